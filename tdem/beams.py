@@ -1,0 +1,106 @@
+"""Element physics of one Euler-Bernoulli beam, as Taichi functions (float64).
+
+Isotropic sections make the global element matrix a function of the axis n alone: with
+N = n n^T, Q = I - N, c = 6 EI / l^2, the end forces of a beam i -> j are, in 3D,
+
+    F_i = -(EA/l)(n.D) n - (12 EI/l^3) Q D - c n x (r_i + r_j),   F_j = -F_i,
+    M_i = -c n x D + (GJ/l)(n.(r_i - r_j)) n + (EI/l) Q (4 r_i + 2 r_j),
+    M_j = -c n x D + (GJ/l)(n.(r_j - r_i)) n + (EI/l) Q (2 r_i + 4 r_j),
+
+with D = u_j - u_i; in 2D the same with t = (-n_y, n_x) and scalar rotations. These are the
+standard 2D 6x6 and 3D 12x12 matrices rotated to the global frame (checked in the tests against
+the textbook local matrices).
+"""
+
+import taichi as ti
+
+vec2 = ti.types.vector(2, ti.f64)
+vec3 = ti.types.vector(3, ti.f64)
+
+
+@ti.func
+def end_forces_2d(n: vec2, l: ti.f64, ea: ti.f64, ei: ti.f64, ui: vec2, ri: ti.f64, uj: vec2,
+                  rj: ti.f64):
+    """2D end forces: returns (F_i, M_i, F_j, M_j) for displacements u and rotations r."""
+    t = ti.Vector([-n[1], n[0]])
+    d = uj - ui
+    c = 6.0 * ei / (l * l)
+    f_i = -(ea / l) * n.dot(d) * n - (12.0 * ei / (l * l * l)) * t.dot(d) * t + c * (ri + rj) * t
+    m_i = -c * t.dot(d) + (ei / l) * (4.0 * ri + 2.0 * rj)
+    m_j = -c * t.dot(d) + (ei / l) * (2.0 * ri + 4.0 * rj)
+    return f_i, m_i, -f_i, m_j
+
+
+@ti.func
+def end_forces_3d(n: vec3, l: ti.f64, ea: ti.f64, ei: ti.f64, gj: ti.f64, ui: vec3, ri: vec3,
+                  uj: vec3, rj: vec3):
+    """3D end forces: returns (F_i, M_i, F_j, M_j)."""
+    d = uj - ui
+    c = 6.0 * ei / (l * l)
+    dq = d - n.dot(d) * n
+    f_i = -(ea / l) * n.dot(d) * n - (12.0 * ei / (l * l * l)) * dq - c * n.cross(ri + rj)
+    a = 4.0 * ri + 2.0 * rj
+    b = 2.0 * ri + 4.0 * rj
+    tw = (gj / l) * n.dot(ri - rj)
+    m_i = -c * n.cross(d) + tw * n + (ei / l) * (a - n.dot(a) * n)
+    m_j = -c * n.cross(d) - tw * n + (ei / l) * (b - n.dot(b) * n)
+    return f_i, m_i, -f_i, m_j
+
+
+@ti.func
+def critical_factor(eps1: ti.f64, dtheta1: ti.f64, inv_eps_cr: ti.f64, inv_theta_cr: ti.f64,
+                    inverse_p: ti.i32) -> ti.f64:
+    """Load factor at which P = (<eps>+/eps_cr)^2 + |dtheta|/theta_cr reaches 1 under u = lambda u1.
+
+    exact: lambda = 2 / (b + sqrt(b^2 + 4a)); inverse-P (the paper's form): 1 / (a + b);
+    inf when a = b = 0 (a beam that never breaks, e.g. steel with 1/eps_cr = 1/theta_cr = 0).
+    """
+    e = ti.max(eps1, 0.0) * inv_eps_cr
+    a = e * e
+    b = ti.abs(dtheta1) * inv_theta_cr
+    lam = ti.math.inf
+    if a > 0.0 or b > 0.0:
+        if inverse_p:
+            lam = 1.0 / (a + b)
+        else:
+            lam = 2.0 / (b + ti.sqrt(b * b + 4.0 * a))
+    return lam
+
+
+def element_matrices(dim: int, normal, length, ea, ei, gj):
+    """Global-frame element matrices (B, 2 nd, 2 nd), numpy, from the same closed form.
+
+    Dof order per beam: particle i then j; per particle (ux, uy, rz) in 2D,
+    (ux, uy, uz, rx, ry, rz) in 3D. A 2D beam is the 3D one with n_z = 0, restricted.
+    """
+    import numpy as np
+
+    normal = np.asarray(normal, dtype=np.float64)
+    b = len(length)
+    n = np.zeros((b, 3))
+    n[:, :dim] = normal
+    l = np.asarray(length, dtype=np.float64)[:, None, None]
+    ea, ei, gj = (np.asarray(x, dtype=np.float64)[:, None, None] for x in (ea, ei, gj))
+    nn = n[:, :, None] * n[:, None, :]
+    q = np.eye(3)[None] - nn
+    s = np.zeros((b, 3, 3))                       # s @ v = n x v
+    s[:, 0, 1], s[:, 0, 2], s[:, 1, 2] = -n[:, 2], n[:, 1], -n[:, 0]
+    s -= s.transpose(0, 2, 1)
+    c = 6.0 * ei / l**2
+    kuu = ea / l * nn + 12.0 * ei / l**3 * q
+    krr_d = gj / l * nn + 4.0 * ei / l * q
+    krr_o = -gj / l * nn + 2.0 * ei / l * q
+    k = np.zeros((b, 12, 12))
+    blocks = {  # (row block, col block): matrix; blocks: 0 u_i, 1 r_i, 2 u_j, 3 r_j
+        (0, 0): kuu, (0, 2): -kuu, (2, 2): kuu,
+        (0, 1): -c * s, (0, 3): -c * s, (2, 1): c * s, (2, 3): c * s,
+        (1, 1): krr_d, (1, 3): krr_o, (3, 3): krr_d,
+    }
+    for (r, col), m in blocks.items():
+        k[:, 3 * r:3 * r + 3, 3 * col:3 * col + 3] = m
+        if r != col:
+            k[:, 3 * col:3 * col + 3, 3 * r:3 * r + 3] = m.transpose(0, 2, 1)
+    if dim == 2:
+        keep = [0, 1, 5, 6, 7, 11]
+        k = k[:, keep][:, :, keep]
+    return k

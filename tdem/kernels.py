@@ -1,0 +1,173 @@
+"""Taichi kernels: loops over beams or particles lifting the element physics of beams.py.
+
+Kernels are built once per dimension (cached factories), take numpy arrays as ndarrays and hold
+no state. Thin wrappers below them check shapes and dtypes and allocate outputs.
+"""
+
+import functools
+
+import numpy as np
+import taichi as ti
+
+from .beams import critical_factor, end_forces_2d, end_forces_3d
+
+f64_1 = ti.types.ndarray(dtype=ti.f64, ndim=1)
+f64_2 = ti.types.ndarray(dtype=ti.f64, ndim=2)
+f64_3 = ti.types.ndarray(dtype=ti.f64, ndim=3)
+i32_1 = ti.types.ndarray(dtype=ti.i32, ndim=1)
+i32_2 = ti.types.ndarray(dtype=ti.i32, ndim=2)
+
+
+def _ends(dim):
+    """A function giving the end forces of beam e for a displacement field u (N, 3 or 6)."""
+    nd = 3 if dim == 2 else 6
+
+    @ti.func
+    def ends(e: ti.i32, u: ti.template(), nodes: ti.template(), normal: ti.template(),
+             length: ti.template(), ea: ti.template(), ei: ti.template(), gj: ti.template()):
+        i, j = nodes[e, 0], nodes[e, 1]
+        fi = ti.Vector([0.0] * nd, dt=ti.f64)
+        fj = ti.Vector([0.0] * nd, dt=ti.f64)
+        if ti.static(dim == 2):
+            n = ti.Vector([normal[e, 0], normal[e, 1]])
+            a, ma, b, mb = end_forces_2d(n, length[e], ea[e], ei[e],
+                                         ti.Vector([u[i, 0], u[i, 1]]), u[i, 2],
+                                         ti.Vector([u[j, 0], u[j, 1]]), u[j, 2])
+            fi = ti.Vector([a[0], a[1], ma])
+            fj = ti.Vector([b[0], b[1], mb])
+        else:
+            n = ti.Vector([normal[e, 0], normal[e, 1], normal[e, 2]])
+            a, ma, b, mb = end_forces_3d(
+                n, length[e], ea[e], ei[e], gj[e],
+                ti.Vector([u[i, 0], u[i, 1], u[i, 2]]), ti.Vector([u[i, 3], u[i, 4], u[i, 5]]),
+                ti.Vector([u[j, 0], u[j, 1], u[j, 2]]), ti.Vector([u[j, 3], u[j, 4], u[j, 5]]))
+            fi = ti.Vector([a[0], a[1], a[2], ma[0], ma[1], ma[2]])
+            fj = ti.Vector([b[0], b[1], b[2], mb[0], mb[1], mb[2]])
+        return fi, fj
+
+    return ends
+
+
+@functools.cache
+def critical_kernel(dim: int):
+    """Kernel: eps1, dtheta1 and the critical load factor of every beam (inf when broken)."""
+
+    @ti.kernel
+    def kernel(u: f64_2, nodes: i32_2, normal: f64_2, length: f64_1, inv_eps: f64_1,
+               inv_theta: f64_1, broken: i32_1, inverse_p: ti.i32, eps: f64_1, dth: f64_1,
+               lam: f64_1):
+        for e in range(nodes.shape[0]):
+            i, j = nodes[e, 0], nodes[e, 1]
+            s = 0.0
+            for k in ti.static(range(dim)):
+                s += (u[j, k] - u[i, k]) * normal[e, k]
+            r = 0.0
+            if ti.static(dim == 2):
+                r = ti.abs(u[j, 2] - u[i, 2])
+            else:
+                r = ti.sqrt((u[j, 3] - u[i, 3]) ** 2 + (u[j, 4] - u[i, 4]) ** 2 +
+                            (u[j, 5] - u[i, 5]) ** 2)
+            eps[e] = s / length[e]
+            dth[e] = r
+            lam[e] = ti.math.inf
+            if broken[e] == 0:
+                lam[e] = critical_factor(eps[e], r, inv_eps[e], inv_theta[e], inverse_p)
+
+    return kernel
+
+
+@functools.cache
+def argmin_kernel():
+    """Kernel: the smallest lambda and the smallest beam index within a relative tie tolerance."""
+
+    @ti.kernel
+    def kernel(lam: f64_1, rel_tol: ti.f64, out_val: f64_1, out_idx: i32_1):
+        out_val[0] = ti.math.inf
+        for e in range(lam.shape[0]):
+            ti.atomic_min(out_val[0], lam[e])
+        big = lam.shape[0]
+        out_idx[0] = big
+        for e in range(lam.shape[0]):
+            if lam[e] <= out_val[0] * (1.0 + rel_tol):
+                ti.atomic_min(out_idx[0], e)
+
+    return kernel
+
+
+@functools.cache
+def particle_force_kernel(dim: int):
+    """Kernel: f = K u summed per particle over its unbroken beams, in a fixed order (no atomics,
+    so results are bitwise reproducible)."""
+    nd = 3 if dim == 2 else 6
+    ends = _ends(dim)
+
+    @ti.kernel
+    def kernel(u: f64_2, nodes: i32_2, normal: f64_2, length: f64_1, ea: f64_1, ei: f64_1,
+               gj: f64_1, broken: i32_1, ptr: i32_1, incident: i32_1, out: f64_2):
+        for p in range(ptr.shape[0] - 1):
+            acc = ti.Vector([0.0] * nd, dt=ti.f64)
+            for k in range(ptr[p], ptr[p + 1]):
+                e = incident[k]
+                if broken[e] == 0:
+                    fi, fj = ends(e, u, nodes, normal, length, ea, ei, gj)
+                    if nodes[e, 0] == p:
+                        acc += fi
+                    else:
+                        acc += fj
+            for k in ti.static(range(nd)):
+                out[p, k] = acc[k]
+
+    return kernel
+
+
+# --------------------------------------------------------------------------- launch wrappers
+def _i32(a: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=np.int32)
+
+
+def _f64(a: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=np.float64)
+
+
+class BeamKernels:
+    """The per-event kernels bound to one model's frozen arrays (int32/float64, contiguous)."""
+
+    def __init__(self, model):
+        lat = model.lattice
+        self.dim = lat.dim
+        self.nd = 3 if lat.dim == 2 else 6
+        self.nodes = _i32(lat.beam_nodes)
+        self.normal = _f64(lat.beam_normal)
+        self.length = _f64(lat.beam_length)
+        self.ea, self.ei, self.gj = _f64(model.ea), _f64(model.ei), _f64(model.gj)
+        self.inv_eps, self.inv_theta = _f64(model.inv_eps_cr), _f64(model.inv_theta_cr)
+        n = lat.particle_count
+        ends = np.concatenate([lat.beam_nodes[:, 0], lat.beam_nodes[:, 1]])
+        beams = np.concatenate([np.arange(lat.beam_count)] * 2)
+        order = np.lexsort((beams, ends))
+        self.incident = _i32(beams[order])
+        self.ptr = _i32(np.concatenate([[0], np.cumsum(np.bincount(ends, minlength=n))]))
+        b = lat.beam_count
+        self.eps, self.dth, self.lam = np.zeros(b), np.zeros(b), np.zeros(b)
+        self._val, self._idx = np.zeros(1), np.zeros(1, dtype=np.int32)
+
+    def critical(self, u: np.ndarray, broken: np.ndarray, inverse_p: bool) -> np.ndarray:
+        """Critical load factors (B,) for the unit solution u (N, nd); also fills eps, dth."""
+        assert u.shape == (len(self.ptr) - 1, self.nd) and broken.dtype == np.int32
+        critical_kernel(self.dim)(_f64(u), self.nodes, self.normal, self.length, self.inv_eps,
+                                  self.inv_theta, broken, int(inverse_p), self.eps, self.dth,
+                                  self.lam)
+        return self.lam
+
+    def argmin(self, lam: np.ndarray, rel_tol: float = 1e-12) -> tuple[float, int]:
+        """(lambda_min, smallest beam index within rel_tol of it); index -1 when all are inf."""
+        argmin_kernel()(lam, rel_tol, self._val, self._idx)
+        val, idx = float(self._val[0]), int(self._idx[0])
+        return (val, idx) if np.isfinite(val) else (np.inf, -1)
+
+    def forces(self, u: np.ndarray, broken: np.ndarray) -> np.ndarray:
+        """Internal forces f = K u per particle (N, nd) over the unbroken beams."""
+        out = np.zeros_like(u)
+        particle_force_kernel(self.dim)(_f64(u), self.nodes, self.normal, self.length, self.ea,
+                                        self.ei, self.gj, broken, self.ptr, self.incident, out)
+        return out

@@ -1,0 +1,326 @@
+"""Nuclei seeding, rebar snapping, Voronoi facets -> Lattice (frozen numpy arrays)."""
+from __future__ import annotations
+
+import itertools
+import logging
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial import Voronoi, cKDTree
+
+from .errors import TdemError
+from .geometry import Solid, polyline_closest, polyline_point
+
+log = logging.getLogger(__name__)
+
+FACET_TOL = 1e-12          # facet measure below this fraction of the mean is no facet
+MERGE_FRACTION = 0.25      # snapped nuclei closer than this fraction of the cell size merge
+KIND_CONCRETE, KIND_STEEL, KIND_INTERFACE = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class Lattice:
+    """Particles (Voronoi cells) and the facets they share.
+
+    Arrays are flat, one entry per particle, beam or facet vertex. Shapes: N particles,
+    B beams, V Voronoi vertices, d = dim. Units: m.
+    """
+
+    dim: int
+    thickness: float                     # 2D out-of-plane thickness (1 in 3D)
+    spacing: np.ndarray                  # (d,) grid cell size
+    points: np.ndarray                   # (N, d) nuclei
+    cell_index: np.ndarray               # (N, d) grid cell of each nucleus
+    particle_volume: np.ndarray          # (N,) cell volume (area x thickness in 2D)
+    particle_bar: np.ndarray             # (N,) rebar index or -1
+    beam_nodes: np.ndarray               # (B, 2) int64, i < j
+    beam_length: np.ndarray              # (B,)
+    beam_normal: np.ndarray              # (B, d) unit, from i to j
+    beam_facet: np.ndarray               # (B,) facet measure: length (2D) or area (3D)
+    beam_centroid: np.ndarray            # (B, d) facet centroid
+    beam_kind: np.ndarray                # (B,) int8: 0 concrete, 1 steel, 2 interface
+    beam_bar: np.ndarray                 # (B,) rebar of a steel or interface beam, else -1
+    vertices: np.ndarray = field(repr=False)          # (V, d) Voronoi vertices
+    facet_ptr: np.ndarray = field(repr=False)         # (B + 1,) into facet_vertices
+    facet_vertices: np.ndarray = field(repr=False)    # polygon (3D, ordered) or segment (2D)
+    boundary_particle: np.ndarray = field(repr=False)  # (F,) owner of each boundary facet
+    boundary_facet: np.ndarray = field(repr=False)     # (F,) its measure
+    boundary_ptr: np.ndarray = field(repr=False)
+    boundary_vertices: np.ndarray = field(repr=False)
+
+    @property
+    def particle_count(self) -> int:
+        return len(self.points)
+
+    @property
+    def beam_count(self) -> int:
+        return len(self.beam_nodes)
+
+
+def seed_nuclei(lo, size, cells, randomness: float, rng: np.random.Generator):
+    """One nucleus per grid cell, uniform in a box of relative size ``randomness`` at its centre.
+
+    Returns (points (n, d), cell index (n, d) int).
+    """
+    cells = np.asarray(cells)
+    h = np.asarray(size) / cells
+    index = np.indices(cells).reshape(len(cells), -1).T
+    offset = 0.5 + randomness * (rng.random(index.shape) - 0.5)
+    return np.asarray(lo) + (index + offset) * h, index
+
+
+def build_lattice(scene, solid: Solid) -> Lattice:
+    """The scene's lattice: seed, snap the nuclei onto the bars, tessellate, classify beams."""
+    rng = np.random.default_rng(scene.seed)
+    spec = scene.lattice
+    points, cell_index = seed_nuclei(solid.lo, solid.size, spec.cells, spec.randomness, rng)
+    h = solid.size / np.asarray(spec.cells)
+    if solid.mesh is not None:
+        inside = solid.contains(points)
+        points, cell_index = points[inside], cell_index[inside]
+    if len(points) < 2:
+        raise TdemError(scene.path, "lattice.cells", "fewer than 2 nuclei inside the solid",
+                        list(spec.cells))
+    particle_bar = np.full(len(points), -1)
+    chains = []
+    if scene.rebars:
+        points, cell_index, particle_bar, chains = snap_rebars(scene, solid, points, cell_index, h)
+    thickness = scene.geometry.thickness if scene.dim == 2 else 1.0
+    lat = tessellate(points, solid, h, thickness)
+    lat = _with_arrays(lat, cell_index=cell_index, particle_bar=particle_bar)
+    if chains:
+        lat = classify_beams(scene, lat, chains)
+    return lat
+
+
+def _with_arrays(lat: Lattice, **arrays) -> Lattice:
+    from dataclasses import replace
+    return replace(lat, **arrays)
+
+
+def tessellate(points: np.ndarray, solid: Solid, h: np.ndarray, thickness: float = 1.0) -> Lattice:
+    """Voronoi cells of ``points`` clipped to the solid by mirroring; facets vectorized."""
+    n, dim = points.shape
+    images, owner = solid.mirror(points, reach=2.0 * float(np.max(h)) * (1 + 1e-9))
+    vor = Voronoi(np.vstack([points, images]), qhull_options="Qbb Qc Qz")
+    pairs = vor.ridge_points
+    inner = (pairs[:, 0] < n) & (pairs[:, 1] < n)
+    border = (pairs[:, 0] < n) ^ (pairs[:, 1] < n)
+    geo = _facet_geometry(vor, np.flatnonzero(inner | border), dim)
+    ridge = geo["ridge"]
+    measure = geo["measure"]
+    keep = measure > FACET_TOL * measure.mean()
+    is_inner = inner[ridge] & keep
+    is_border = border[ridge] & keep
+    nodes = np.sort(pairs[ridge[is_inner]], axis=1)
+    order = np.lexsort((nodes[:, 1], nodes[:, 0]))      # deterministic beam numbering
+    sel = np.flatnonzero(is_inner)[order]
+    nodes = nodes[order]
+    delta = points[nodes[:, 1]] - points[nodes[:, 0]]
+    length = np.linalg.norm(delta, axis=1)
+    b_sel = np.flatnonzero(is_border)
+    b_pairs = pairs[ridge[b_sel]]
+    b_owner = np.where(b_pairs[:, 0] < n, b_pairs[:, 0], b_pairs[:, 1])
+    b_other = np.where(b_pairs[:, 0] < n, b_pairs[:, 1], b_pairs[:, 0])
+    b_dist = np.linalg.norm(vor.points[b_other] - points[b_owner], axis=1)
+    t = thickness if dim == 2 else 1.0
+    volume = np.bincount(nodes.ravel(), np.repeat(measure[sel] * length / 2, 2), minlength=n)
+    volume += np.bincount(b_owner, measure[b_sel] * b_dist / 2, minlength=n)
+    volume *= t / dim
+    ptr, flat = _ragged(geo["ptr"], geo["flat"], sel)
+    b_ptr, b_flat = _ragged(geo["ptr"], geo["flat"], b_sel)
+    return Lattice(
+        dim=dim, thickness=thickness, spacing=np.asarray(h, dtype=np.float64),
+        points=points, cell_index=np.zeros((n, dim), dtype=np.int64),
+        particle_volume=volume, particle_bar=np.full(n, -1),
+        beam_nodes=nodes.astype(np.int64), beam_length=length,
+        beam_normal=delta / length[:, None], beam_facet=measure[sel],
+        beam_centroid=geo["centroid"][sel], beam_kind=np.zeros(len(nodes), dtype=np.int8),
+        beam_bar=np.full(len(nodes), -1),
+        vertices=np.asarray(vor.vertices, dtype=np.float64), facet_ptr=ptr, facet_vertices=flat,
+        boundary_particle=b_owner, boundary_facet=measure[b_sel], boundary_ptr=b_ptr,
+        boundary_vertices=b_flat)
+
+
+def _ragged(ptr: np.ndarray, flat: np.ndarray, rows: np.ndarray):
+    """Select rows of a ragged array (ptr, flat)."""
+    counts = ptr[rows + 1] - ptr[rows]
+    new_ptr = np.concatenate([[0], np.cumsum(counts)])
+    idx = np.repeat(ptr[rows] - new_ptr[:-1], counts) + np.arange(new_ptr[-1])
+    return new_ptr, flat[idx]
+
+
+def _facet_geometry(vor: Voronoi, ridges: np.ndarray, dim: int) -> dict:
+    """Measure, centroid and ordered vertex lists of the given Voronoi ridges (vectorized)."""
+    rv = vor.ridge_vertices
+    counts = np.fromiter((len(rv[r]) for r in ridges), dtype=np.int64, count=len(ridges))
+    flat = np.fromiter(itertools.chain.from_iterable(rv[r] for r in ridges), dtype=np.int64,
+                       count=int(counts.sum()))
+    owner = np.repeat(np.arange(len(ridges)), counts)
+    if np.any(flat < 0):  # only ridges between two unbounded mirror cells can be open
+        bad = np.unique(owner[flat < 0])
+        good = np.setdiff1d(np.arange(len(ridges)), bad)
+        keep = np.isin(owner, good)
+        ridges, counts, flat = ridges[good], counts[good], flat[keep]
+        owner = np.repeat(np.arange(len(ridges)), counts)
+    v = vor.vertices[flat]
+    m = len(ridges)
+    centre = np.stack([np.bincount(owner, v[:, k], minlength=m) for k in range(dim)], 1) / counts[:, None]
+    if dim == 2:
+        a, b = v[0::2], v[1::2]
+        measure = np.linalg.norm(b - a, axis=1)
+        centroid = (a + b) / 2
+    else:
+        p = vor.points[vor.ridge_points[ridges]]
+        normal = p[:, 1] - p[:, 0]
+        normal /= np.linalg.norm(normal, axis=1)[:, None]
+        e1 = np.cross(normal, np.where(np.abs(normal[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]]))
+        e1 /= np.linalg.norm(e1, axis=1)[:, None]
+        e2 = np.cross(normal, e1)
+        rel = v - centre[owner]
+        angle = np.arctan2(np.einsum("ij,ij->i", rel, e2[owner]), np.einsum("ij,ij->i", rel, e1[owner]))
+        order = np.lexsort((angle, owner))
+        flat, v, rel = flat[order], v[order], rel[order]
+        ptr = np.concatenate([[0], np.cumsum(counts)])
+        nxt = np.arange(len(flat)) + 1
+        nxt[ptr[1:] - 1] = ptr[:-1]
+        tri = 0.5 * np.einsum("ij,ij->i", np.cross(rel, rel[nxt]), normal[owner])
+        measure = np.bincount(owner, tri, minlength=m)
+        tri_c = (v + v[nxt] + centre[owner]) / 3
+        weight = np.where(measure > 0, measure, 1.0)
+        centroid = np.stack([np.bincount(owner, tri * tri_c[:, k], minlength=m) for k in range(3)], 1)
+        centroid /= weight[:, None]
+    ptr = np.concatenate([[0], np.cumsum(counts)])
+    return {"ridge": ridges, "measure": measure, "centroid": centroid, "ptr": ptr, "flat": flat}
+
+
+# --------------------------------------------------------------------------- rebar snapping
+def crossed_cells(points: np.ndarray, tree: cKDTree, polyline: np.ndarray, h: float) -> np.ndarray:
+    """Every nucleus whose Voronoi cell the polyline crosses, in order along the bar.
+
+    A point belongs to the cell of its nearest nucleus. The polyline is sampled at h/4; between
+    two samples with different nearest nuclei a and b the crossing of the bisector of a and b is
+    checked, recursively, so that a cell crossed over any length is found (cells are convex, so
+    two samples in the same cell have only that cell between them).
+    """
+    found = []
+    for a, b in zip(polyline[:-1], polyline[1:]):
+        n_s = max(2, int(np.ceil(np.linalg.norm(b - a) / (h / 4))) + 1)
+        t = np.linspace(0.0, 1.0, n_s)
+        _, near = tree.query(a + t[:, None] * (b - a))
+        seq = [int(near[0])]
+        for k in range(1, n_s):
+            if near[k] != seq[-1]:
+                seq.extend(_between(points, tree, a, b, t[k - 1], t[k], seq[-1], int(near[k]), 0))
+        found.extend(seq)
+    out = [found[0]]
+    for c in found[1:]:
+        if c != out[-1]:
+            out.append(c)
+    return np.asarray(out)
+
+
+def _between(points, tree, a, b, t0, t1, c0, c1, depth):
+    """Cells met going from cell c0 at t0 to cell c1 at t1 on the segment a-b (c1 included)."""
+    pa, pb = points[c0], points[c1]
+    d = b - a
+    denom = 2.0 * np.dot(pb - pa, d)
+    if depth > 40 or abs(denom) < 1e-300:
+        return [c1]
+    ts = (np.dot(pb, pb) - np.dot(pa, pa) - 2.0 * np.dot(pb - pa, a)) / denom
+    ts = min(max(ts, t0), t1)
+    x = a + ts * d
+    dist, near = tree.query(x, k=3)
+    ref = np.linalg.norm(x - pa)
+    if near[0] in (c0, c1) or dist[0] >= ref * (1 - 1e-12):
+        return [c1]
+    mid = int(near[0])
+    return (_between(points, tree, a, b, t0, ts, c0, mid, depth + 1) +
+            _between(points, tree, a, b, ts, t1, mid, c1, depth + 1))
+
+
+def snap_rebars(scene, solid: Solid, points, cell_index, h):
+    """Move the nuclei of crossed cells onto the bars, merge close ones.
+
+    Returns (points, cell_index, particle_bar (N,), chains: per bar the particle indices in
+    order along it).
+    """
+    points = points.copy()
+    tree = cKDTree(points)
+    hmin = float(np.min(h))
+    owner = np.full(len(points), -1)
+    bar_cells = []
+    for b, bar in enumerate(scene.rebars):
+        _check_bar_inside(scene, solid, bar)
+        cells = crossed_cells(points, tree, bar.points, hmin)
+        taken = cells[owner[cells] >= 0]
+        if len(taken):
+            other = scene.rebars[owner[taken[0]]].key
+            where = np.round(points[taken[0]], 6).tolist()
+            raise TdemError(scene.path, bar.key, f"crosses a cell already snapped to {other} near",
+                            where)
+        owner[cells] = b
+        bar_cells.append(cells)
+    drop = np.zeros(len(points), dtype=bool)
+    chains_s = []
+    for b, (bar, cells) in enumerate(zip(scene.rebars, bar_cells)):
+        foot, s = polyline_closest(points[cells], bar.points)
+        order = np.argsort(s, kind="stable")
+        cells, s = cells[order], s[order]
+        keep = [0]
+        for k in range(1, len(cells)):      # merge runs of nuclei closer than the fraction
+            if s[k] - s[keep[-1]] < MERGE_FRACTION * hmin:
+                drop[cells[k]] = True
+            else:
+                keep.append(k)
+        groups = np.split(np.arange(len(cells)), keep[1:])
+        s_new = np.array([s[g].mean() for g in groups])
+        kept = cells[keep]
+        points[kept] = polyline_point(bar.points, s_new)
+        chains_s.append(kept)
+    remap = np.cumsum(~drop) - 1
+    particle_bar = owner.copy()
+    particle_bar[drop] = -1
+    chains = [remap[c] for c in chains_s]
+    return points[~drop], cell_index[~drop], particle_bar[~drop], chains
+
+
+def _check_bar_inside(scene, solid: Solid, bar):
+    if solid.mesh is None:
+        return
+    s = np.linspace(0, 1, 11)[:, None]
+    samples = np.concatenate([a + s * (b - a) for a, b in zip(bar.points[:-1], bar.points[1:])])
+    if not np.all(solid.contains(samples)):
+        raise TdemError(scene.path, bar.key + ".points", "rebar leaves the solid", bar.points.tolist())
+
+
+def classify_beams(scene, lat: Lattice, chains) -> Lattice:
+    """Steel beams between consecutive particles of a bar, interface beams around them.
+
+    Raises TdemError naming the bar and the place when two consecutive particles share no facet.
+    """
+    key = lat.beam_nodes[:, 0] * lat.particle_count + lat.beam_nodes[:, 1]
+    order = np.argsort(key)
+    kind = np.zeros(lat.beam_count, dtype=np.int8)
+    beam_bar = np.full(lat.beam_count, -1)
+    for b, (bar, chain) in enumerate(zip(scene.rebars, chains)):
+        if not bar.steel:
+            continue
+        i, j = np.minimum(chain[:-1], chain[1:]), np.maximum(chain[:-1], chain[1:])
+        q = i * lat.particle_count + j
+        pos = np.searchsorted(key[order], q)
+        pos = np.minimum(pos, len(key) - 1)
+        ok = key[order][pos] == q
+        if not np.all(ok):
+            k = int(np.flatnonzero(~ok)[0])
+            where = np.round((lat.points[i[k]] + lat.points[j[k]]) / 2, 6).tolist()
+            raise TdemError(scene.path, bar.key, "consecutive bar particles share no facet near",
+                            where)
+        kind[order[pos]] = KIND_STEEL
+        beam_bar[order[pos]] = b
+        members = np.zeros(lat.particle_count, dtype=bool)
+        members[chain] = True
+        touch = (members[lat.beam_nodes[:, 0]] | members[lat.beam_nodes[:, 1]]) & (kind != KIND_STEEL)
+        kind[touch] = KIND_INTERFACE
+        beam_bar[touch] = b
+    return _with_arrays(lat, beam_kind=kind, beam_bar=beam_bar)

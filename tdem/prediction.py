@@ -1,0 +1,265 @@
+"""The elastic-prediction event loop: one beam (or one batch) broken per solve, fragments pinned,
+drift monitored, every step logged so that a checkpoint can be replayed bitwise."""
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+from .assembly import DofMap, assemble, beam_dofs, element_stack, free_rigid_modes, rigid_modes
+from .errors import NumericalError, TdemError
+from .kernels import BeamKernels
+from .model import Model
+from .solver import Factor, low_rank_factor
+
+log = logging.getLogger(__name__)
+
+TIE_TOL = 1e-12
+OP_BREAK, OP_PIN, OP_REFACTOR = 0, 1, 2
+BROKEN, FRAGMENT = 1, 2          # beam_state values; 0 is intact
+
+
+@dataclass
+class Event:
+    """One recorded point of the saw-tooth curve (before its beams are removed)."""
+
+    index: int                   # 1-based
+    load_factor: float
+    displacement: float          # lambda * max |imposed pattern|, m
+    force: float                 # work-conjugate reaction of the imposed pattern, N
+    beam: int                    # the critical beam (the first of a batch)
+    beams: np.ndarray = field(repr=False)   # every beam broken by this event
+    u1: np.ndarray = field(repr=False)      # (N, nd) unit solution at this point
+    disconnected: bool = False
+
+
+class Predictor:
+    """Mutable event state over a frozen Model and DofMap.
+
+    Parameters
+    ----------
+    criterion : "exact" or "inverse-P".
+    residual_tol : refactorize when ||K u - f|| / ||f|| exceeds it.
+    refactor_every : also refactorize every N events (0: never).
+    batch_tolerance : break every beam with lambda <= lambda_min (1 + delta) in one event.
+    """
+
+    def __init__(self, model: Model, dofmap: DofMap, criterion="exact", residual_tol=1e-10,
+                 refactor_every=0, batch_tolerance=0.0, file="scene"):
+        self.model, self.dofmap, self.file = model, dofmap, file
+        self.inverse_p = criterion == "inverse-P"
+        self.residual_tol, self.refactor_every = residual_tol, refactor_every
+        self.batch_tolerance = batch_tolerance
+        lat = model.lattice
+        self.kernels = BeamKernels(model)
+        self.ke = element_stack(model)
+        self.beam_state = np.zeros(lat.beam_count, dtype=np.int32)
+        self.pinned = np.zeros(lat.particle_count, dtype=bool)
+        self.pins: list[np.ndarray] = []          # particle sets whose rigid modes are pinned
+        self.ops: list[tuple[int, int]] = []      # (kind, beam or pin number)
+        self.events = 0
+        self.max_residual = 0.0
+        self.refactorizations = 0
+        self.residual_floor = 0.0
+        self.since_refactor = 0
+        self.free_index = dofmap.free_index
+        k = assemble(model)
+        self._k_fc = k[dofmap.free][:, dofmap.fixed]
+        self.rhs = -(self._k_fc @ dofmap.pattern[dofmap.fixed])
+        k_ff = k[dofmap.free][:, dofmap.free]
+        diag = k_ff.diagonal()
+        self.pin_stiffness = float(np.median(diag)) if len(diag) else 1.0
+        self.labels = self._initial_components()
+        self.factor = Factor(k_ff)
+        self.pattern_scale = float(np.abs(dofmap.pattern).max()) or 1.0
+
+    # ------------------------------------------------------------------ connectivity
+    def _graph(self, active: np.ndarray) -> sp.csr_matrix:
+        lat = self.model.lattice
+        nodes = lat.beam_nodes[active]
+        n = lat.particle_count
+        return sp.csr_matrix((np.ones(len(nodes)), (nodes[:, 0], nodes[:, 1])), shape=(n, n))
+
+    def _initial_components(self) -> np.ndarray:
+        count, labels = connected_components(self._graph(np.ones(self.model.lattice.beam_count, bool)),
+                                             directed=False)
+        for c in range(count):
+            parts = np.flatnonzero(labels == c)
+            if self._free_modes(parts) and not self._loaded(parts):
+                raise TdemError(self.file, "support", "a part of the lattice is not held by any "
+                                "support (isolated particles?)", f"{len(parts)} particles")
+        return labels
+
+    def _free_modes(self, parts: np.ndarray) -> int:
+        held = self.dofmap.constrained.reshape(-1, self.dofmap.nd)[parts].ravel()
+        return free_rigid_modes(self.model.lattice.points[parts], self.model.dim, held)
+
+    def _loaded(self, parts: np.ndarray) -> bool:
+        return bool(np.any(self.dofmap.pattern.reshape(-1, self.dofmap.nd)[parts] != 0))
+
+    def _supported(self, parts: np.ndarray) -> bool:
+        return bool(np.any(np.isin(parts, self.dofmap.support_particles)))
+
+    def _side(self, a: int, b: int) -> np.ndarray | None:
+        """After a removal: None if a and b are still linked, else the smaller side's particles.
+
+        Bidirectional breadth-first search over intact beams, growing the smaller frontier.
+        """
+        ptr, inc, nodes, state = self.kernels.ptr, self.kernels.incident, \
+            self.model.lattice.beam_nodes, self.beam_state
+        seen = ({a}, {b})
+        queues = ([a], [b])
+        heads = [0, 0]
+        while True:
+            s = 0 if len(queues[0]) - heads[0] <= len(queues[1]) - heads[1] else 1
+            if heads[s] == len(queues[s]):
+                return np.array(sorted(seen[s]))
+            p = queues[s][heads[s]]
+            heads[s] += 1
+            for e in inc[ptr[p]:ptr[p + 1]]:
+                if state[e] == BROKEN:
+                    continue
+                q = int(nodes[e, 0] + nodes[e, 1] - p)
+                if q in seen[1 - s]:
+                    return None
+                if q not in seen[s]:
+                    seen[s].add(q)
+                    queues[s].append(q)
+
+    # ------------------------------------------------------------------ one event
+    def solve(self) -> tuple[np.ndarray, np.ndarray]:
+        """Unit solution u1 (N, nd) and its internal forces, refactorizing on drift."""
+        if self.refactor_every and self.since_refactor >= self.refactor_every:
+            self.refactor()
+        u, f, res = self._solve_once()
+        if res > max(self.residual_tol, 2.0 * self.residual_floor):
+            log.info("residual %.3g above tolerance: refactorizing", res)
+            self.refactor()
+            u, f, res = self._solve_once()
+            if res > self.residual_tol:
+                log.warning("residual %.3g after a fresh factorization exceeds the tolerance %.3g: "
+                            "taken as the floor of this system", res, self.residual_tol)
+                self.residual_floor = res
+        self.max_residual = max(self.max_residual, res)
+        return u, f
+
+    def _solve_once(self):
+        u_free = self.factor.solve(self.rhs)
+        if not np.all(np.isfinite(u_free)):
+            raise NumericalError(f"non-finite displacement at event {self.events + 1}")
+        u = self.dofmap.scatter(u_free)
+        f = self.kernels.forces(u, self.beam_state)
+        norm = float(np.linalg.norm(self.rhs)) or 1.0
+        res = float(np.linalg.norm(f.ravel()[self.dofmap.free] - self._pin_forces(u_free))) / norm
+        return u, f, res
+
+    def _pin_forces(self, u_free: np.ndarray) -> np.ndarray:
+        out = np.zeros_like(u_free)
+        for rows, c in self._pin_terms():
+            out[rows] += c @ (c.T @ u_free[rows])
+        return out
+
+    def step(self) -> Event:
+        """Solve, find the critical beam(s), record, remove them. Returns the recorded Event."""
+        u, f = self.solve()
+        lam = self.kernels.critical(u, self.beam_state, self.inverse_p)
+        val, idx = self.kernels.argmin(lam, TIE_TOL)
+        if idx < 0:
+            raise StopIteration("no breakable beam left")
+        self.events += 1
+        self.since_refactor += 1
+        fixed = self.dofmap.fixed
+        force1 = float(f.ravel()[fixed] @ self.dofmap.pattern[fixed]) / self.pattern_scale
+        beams = self._batch(lam, val, idx)
+        ev = Event(self.events, val, val * self.pattern_scale, val * force1, idx, beams, u)
+        for e in beams:
+            if self.remove(int(e)):
+                ev.disconnected = True
+                ev.beams = beams[: int(np.flatnonzero(beams == e)[0]) + 1]
+                break
+        return ev
+
+    def _batch(self, lam: np.ndarray, val: float, idx: int) -> np.ndarray:
+        if self.batch_tolerance <= 0:
+            return np.array([idx])
+        cand = np.flatnonzero(lam <= val * (1.0 + self.batch_tolerance))
+        order = np.lexsort((cand, lam[cand]))
+        return cand[order]
+
+    def remove(self, e: int) -> bool:
+        """Break beam e. Returns True when the loaded particles lose their supports (no change
+        is made to the factor then)."""
+        i, j = (int(x) for x in self.model.lattice.beam_nodes[e])
+        self.beam_state[e] = BROKEN
+        side = self._side(i, j)
+        if side is not None:
+            old = self.labels[i]
+            rest = np.flatnonzero(self.labels == old)
+            rest = rest[~np.isin(rest, side)]
+            for part in (side, rest):
+                if self._loaded(part) and (not self._supported(part) or self._free_modes(part)):
+                    self.beam_state[e] = 0
+                    return True
+            self.labels[side] = self.labels.max() + 1
+            for part in (side, rest):
+                if self._free_modes(part):
+                    self._pin(part)
+        self._downdate(e)
+        self.ops.append((OP_BREAK, e))
+        return False
+
+    def _downdate(self, e: int) -> None:
+        dofs = beam_dofs(self.model, np.array([e]))[0]
+        loc = self.free_index[dofs]
+        free, fixed = loc >= 0, loc < 0
+        ke = self.ke[e]
+        if np.any(fixed):
+            self.rhs[loc[free]] += ke[np.ix_(free, fixed)] @ self.dofmap.pattern[dofs[fixed]]
+        c = low_rank_factor(ke)[free]
+        self.factor.downdate(loc[free], c)
+
+    def _pin(self, parts: np.ndarray) -> None:
+        """Take a load-free fragment out: K += k R R^T on its free rigid modes (u = 0 there)."""
+        lat = self.model.lattice
+        self.pinned[parts] = True
+        members = np.zeros(lat.particle_count, dtype=bool)
+        members[parts] = True
+        inner = members[lat.beam_nodes[:, 0]] & members[lat.beam_nodes[:, 1]]
+        self.beam_state[inner & (self.beam_state == 0)] = FRAGMENT
+        self.pins.append(parts)
+        rows, c = self._pin_term(parts)
+        self.factor.update(rows, c)
+        self.ops.append((OP_PIN, len(self.pins) - 1))
+        log.info("fragment of %d particles detached: pinned", len(parts))
+
+    def _pin_term(self, parts: np.ndarray):
+        nd = self.dofmap.nd
+        dofs = (parts[:, None] * nd + np.arange(nd)).ravel()
+        loc = self.free_index[dofs]
+        modes = rigid_modes(self.model.lattice.points[parts], self.model.dim)[loc >= 0]
+        q, r = np.linalg.qr(modes)
+        keep = np.abs(np.diag(r)) > 1e-12 * np.abs(np.diag(r)).max()
+        return loc[loc >= 0], q[:, keep] * np.sqrt(self.pin_stiffness)
+
+    def _pin_terms(self):
+        return [self._pin_term(p) for p in self.pins] if self.pins else []
+
+    def current_k_ff(self) -> sp.csc_matrix:
+        """K_ff of the current state (intact and fragment beams plus the pins), assembled fresh."""
+        k = assemble(self.model, self.beam_state != BROKEN)
+        k_ff = k[self.dofmap.free][:, self.dofmap.free]
+        n = k_ff.shape[0]
+        for rows, c in self._pin_terms():
+            r = np.repeat(rows, len(rows))
+            col = np.tile(rows, len(rows))
+            k_ff = k_ff + sp.csc_matrix(((c @ c.T).ravel(), (r, col)), shape=(n, n))
+        return sp.csc_matrix(k_ff)
+
+    def refactor(self) -> None:
+        self.factor.refactor(self.current_k_ff())
+        self.refactorizations += 1
+        self.since_refactor = 0
+        self.ops.append((OP_REFACTOR, self.events))

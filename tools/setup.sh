@@ -1,0 +1,27 @@
+#!/usr/bin/env bash
+# Set up tdem on a fresh Debian 12 machine (idempotent): Debian's SuiteSparse and OpenBLAS,
+# then a virtual environment .venv with the pinned Python packages and tdem installed editable.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+need=()
+for pkg in libsuitesparse-dev libopenblas0-pthread; do
+  dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed" || need+=("$pkg")
+done
+if [ ${#need[@]} -gt 0 ]; then
+  SUDO=""; [ "$(id -u)" -eq 0 ] || SUDO="sudo"
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${need[@]}" >/dev/null
+fi
+
+PY=${PYTHON:-python3}
+[ -x .venv/bin/python ] || "$PY" -m venv .venv
+stamp=.venv/.tdem-installed
+if [ ! -f "$stamp" ] || [ requirements.txt -nt "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
+  .venv/bin/python -m pip install -q --upgrade pip
+  # scikit-sparse builds from source against the numpy and Cython pinned here.
+  .venv/bin/python -m pip install -q $(grep -E '^(numpy|scipy|cython)==' requirements.txt)
+  .venv/bin/python -m pip install -q --no-build-isolation -r requirements.txt
+  .venv/bin/python -m pip install -q --no-build-isolation --no-deps -e .
+  touch "$stamp"
+fi
