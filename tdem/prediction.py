@@ -223,6 +223,12 @@ class Predictor:
 
     def _pin(self, parts: np.ndarray) -> None:
         """Take a load-free fragment out: K += k R R^T on its free rigid modes (u = 0 there)."""
+        self._mark_fragment(parts)
+        self.factor.update(*self._pin_term(parts))
+        self.ops.append((OP_PIN, len(self.pins) - 1))
+        log.info("fragment of %d particles detached: pinned", len(parts))
+
+    def _mark_fragment(self, parts: np.ndarray) -> None:
         lat = self.model.lattice
         self.pinned[parts] = True
         members = np.zeros(lat.particle_count, dtype=bool)
@@ -230,10 +236,6 @@ class Predictor:
         inner = members[lat.beam_nodes[:, 0]] & members[lat.beam_nodes[:, 1]]
         self.beam_state[inner & (self.beam_state == 0)] = FRAGMENT
         self.pins.append(parts)
-        rows, c = self._pin_term(parts)
-        self.factor.update(rows, c)
-        self.ops.append((OP_PIN, len(self.pins) - 1))
-        log.info("fragment of %d particles detached: pinned", len(parts))
 
     def _pin_term(self, parts: np.ndarray):
         nd = self.dofmap.nd

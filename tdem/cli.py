@@ -1,0 +1,148 @@
+"""The command line: tdem run | calibrate | render. The only module (with tests/conftest.py) that
+calls ti.init."""
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import sys
+from importlib import resources
+from pathlib import Path
+
+from .errors import NumericalError, TdemError
+
+DEFAULT_SCENE = "default.toml"
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit 2, no usage dump
+        sys.stderr.write(f"error: command line: {message}\n")
+        sys.exit(2)
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
+    return value
+
+
+def _number(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+
+
+def parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="tdem", description="Discrete-element cracking of reinforced concrete.")
+    sub = p.add_subparsers(dest="command", parser_class=_Parser)
+    r = sub.add_parser("run", help="run a scene")
+    r.add_argument("scene")
+    r.add_argument("-o", "--out", help="output folder (default out/<scene name>)")
+    r.add_argument("--arch", choices=("cpu", "gpu"), default="cpu")
+    r.add_argument("--max-events", type=_positive_int)
+    r.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.npz")
+    c = sub.add_parser("calibrate", help="find E_b and alpha for a target E and nu")
+    c.add_argument("--dim", type=int, choices=(2, 3), required=True)
+    c.add_argument("--E", type=_number, required=True, dest="E")
+    c.add_argument("--nu", type=_number, required=True)
+    c.add_argument("--cells", type=_positive_int)
+    c.add_argument("--seed", type=int, default=1)
+    c.add_argument("--arch", choices=("cpu", "gpu"), default="cpu")
+    d = sub.add_parser("render", help="picture of a run's crack pattern")
+    d.add_argument("out")
+    d.add_argument("--event", type=_positive_int)
+    d.add_argument("-o", "--output", dest="png")
+    return p
+
+
+def init_taichi(arch: str) -> None:
+    """ti.init in float64 on the requested backend; a missing GPU is a user error."""
+    import taichi as ti
+    if arch == "gpu":
+        ti.init(arch=ti.gpu, default_fp=ti.f64, log_level=ti.ERROR)
+        if ti.lang.impl.current_cfg().arch not in (ti.cuda, ti.vulkan, ti.metal, ti.opengl):
+            raise TdemError("command line", "--arch", "no CUDA or Vulkan device found", "gpu")
+    else:
+        ti.init(arch=ti.cpu, default_fp=ti.f64, log_level=ti.ERROR)
+
+
+def main(argv: list[str] | None = None) -> int:
+    logging.basicConfig(level=os.environ.get("TDEM_LOG", "WARNING").upper(),
+                        format="%(levelname)s %(name)s: %(message)s")
+    argv = sys.argv[1:] if argv is None else argv
+    try:
+        return _dispatch(parser().parse_args(argv) if argv else None)
+    except TdemError as exc:
+        sys.stderr.write(f"error: {exc}\n")
+        return 2
+    except NumericalError as exc:
+        sys.stderr.write(f"error: numerical failure: {exc}\n")
+        return 1
+    except KeyboardInterrupt:
+        sys.stderr.write("error: interrupted; resume with --resume\n")
+        return 130
+    except Exception as exc:  # noqa: BLE001 - internal failure, one line unless debugging
+        if os.environ.get("TDEM_DEBUG"):
+            raise
+        sys.stderr.write(f"error: internal failure: {type(exc).__name__}: {exc} "
+                         "(TDEM_DEBUG=1 shows the traceback)\n")
+        return 1
+
+
+def _dispatch(args) -> int:
+    from .scene import load_scene
+    if args is None:  # no argument: the default scene shipped in the package
+        with resources.as_file(resources.files("tdem") / "scenes" / DEFAULT_SCENE) as path:
+            return _run(load_scene(path), None, "cpu", None, False)
+    if args.command == "run":
+        return _run(load_scene(args.scene), args.out, args.arch, args.max_events, args.resume)
+    if args.command == "calibrate":
+        return _calibrate(args)
+    if args.command == "render":
+        return _render(args)
+    parser().error("give a command: run, calibrate or render")
+    return 2
+
+
+def _run(scene, out, arch, max_events, resume) -> int:
+    from .run import default_out, run_scene
+    init_taichi(arch)
+    out = Path(out) if out else default_out(scene)
+    summary = run_scene(scene, out, resume=resume, max_events=max_events, arch=arch)
+    keys = ("scene", "particles", "beams", "events", "stop_reason", "peak_force", "E_x", "nu_x")
+    print(json.dumps({k: summary[k] for k in keys if k in summary}))
+    print(f"results in {out}/")
+    return 0
+
+
+def _calibrate(args) -> int:
+    from .calibrate import calibrate
+    if not args.E > 0:
+        raise TdemError("command line", "--E", "must be > 0", args.E)
+    if not -1 < args.nu < 0.5:
+        raise TdemError("command line", "--nu", "must be in (-1, 0.5)", args.nu)
+    init_taichi(args.arch)
+    cells = args.cells or (128 if args.dim == 2 else 15)
+    print(json.dumps(calibrate(args.dim, args.E, args.nu, cells, args.seed)))
+    return 0
+
+
+def _render(args) -> int:
+    from .render import render_run
+    out = Path(args.out)
+    if not (out / "lattice.npz").is_file():
+        raise TdemError("command line", "OUT", "not a tdem run folder (no lattice.npz)", str(out))
+    paths = render_run(out, event=args.event, png=Path(args.png) if args.png else None)
+    for p in paths:
+        print(p)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,116 @@
+"""Crack openings of broken beams and their clustering into macro-cracks.
+
+Rule: two broken facets belong to the same macro-crack when they share a Voronoi vertex (in 3D
+facets sharing an edge share two). A crack's id is the event at which its first facet broke, so
+ids stay put as a crack grows; when two cracks merge the older id survives.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+CRACK_COLUMNS = ("event", "crack", "facets", "area", "opening_mean", "opening_max",
+                 "cx", "cy", "cz", "nx", "ny", "nz")
+
+
+def openings(lat, u: np.ndarray, beams: np.ndarray) -> np.ndarray:
+    """e = <(u_j - u_i) . n>+ for the given beams (m), u (N, nd) the displacement."""
+    i, j = lat.beam_nodes[beams, 0], lat.beam_nodes[beams, 1]
+    d = lat.dim
+    jump = np.einsum("ij,ij->i", u[j, :d] - u[i, :d], lat.beam_normal[beams])
+    return np.maximum(jump, 0.0)
+
+
+def cluster(lat, beams: np.ndarray) -> np.ndarray:
+    """Component label (0..C-1) of each broken beam: facets linked through shared vertices."""
+    if len(beams) == 0:
+        return np.zeros(0, dtype=np.int64)
+    ptr, flat = lat.facet_ptr, lat.facet_vertices
+    counts = ptr[beams + 1] - ptr[beams]
+    rows = np.repeat(np.arange(len(beams)), counts)
+    cols = flat[np.concatenate([np.arange(ptr[b], ptr[b + 1]) for b in beams])] if len(beams) else []
+    inc = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(len(beams), len(lat.vertices)))
+    _, labels = connected_components(inc @ inc.T, directed=False)
+    return labels
+
+
+def crack_table(lat, u: np.ndarray, beams: np.ndarray, broken_event: np.ndarray, event: int):
+    """Per-crack rows at one recorded point.
+
+    Parameters
+    ----------
+    u : (N, nd) displacement at the point (lambda u1).
+    beams : broken beams at that point.
+    broken_event : (B,) event at which each beam broke.
+
+    Returns (rows (C, 12) ordered as CRACK_COLUMNS, per-beam crack id (len(beams),), openings).
+    """
+    open_ = openings(lat, u, beams)
+    labels = cluster(lat, beams)
+    area = lat.beam_facet[beams] * (lat.thickness if lat.dim == 2 else 1.0)
+    rows, ids = [], np.zeros(len(beams), dtype=np.int64)
+    for c in range(labels.max() + 1 if len(labels) else 0):
+        m = labels == c
+        ids[m] = crack_id = int(broken_event[beams[m]].min())
+        a = area[m]
+        cen = np.zeros(3)
+        cen[: lat.dim] = (a[:, None] * lat.beam_centroid[beams[m]]).sum(0) / a.sum()
+        nrm = np.zeros(3)
+        nvec = lat.beam_normal[beams[m]]
+        w, v = np.linalg.eigh((a[:, None, None] * nvec[:, :, None] * nvec[:, None, :]).sum(0))
+        axis = v[:, -1] * (1 if v[np.argmax(np.abs(v[:, -1])), -1] > 0 else -1)
+        nrm[: lat.dim] = axis
+        rows.append([event, crack_id, int(m.sum()), a.sum(), (a * open_[m]).sum() / a.sum(),
+                     open_[m].max(), *cen, *nrm])
+    rows.sort(key=lambda r: r[1])
+    return np.array(rows, dtype=np.float64).reshape(-1, len(CRACK_COLUMNS)), ids, open_
+
+
+def cracks_csv(rows: np.ndarray) -> str:
+    lines = [",".join(CRACK_COLUMNS)]
+    for r in rows.tolist():
+        lines.append(",".join([str(int(r[0])), str(int(r[1])), str(int(r[2]))] +
+                              [repr(x) for x in r[3:]]))
+    return "\n".join(lines) + "\n"
+
+
+def crack_history(out_dir: str | Path, crack: int | None = None, beams=None):
+    """Follow a crack's opening over the recorded snapshots of a finished run.
+
+    Give either ``crack`` (its id, the event of its first break, as in cracks.csv) or ``beams``
+    (a set of beam indices). Returns a dict of arrays: event, load_factor, displacement, force,
+    opening_mean, opening_max (m), facets.
+    """
+    from .io import read_curve, read_npz
+    from .io import load_lattice
+
+    out = Path(out_dir)
+    lat = load_lattice(out)
+    curve = read_curve(out / "curve.csv")
+    res = {k: [] for k in ("event", "load_factor", "displacement", "force", "opening_mean",
+                           "opening_max", "facets")}
+    for snap in sorted((out / "snapshots").glob("snapshot_*.npz")):
+        s = read_npz(snap)
+        broken = np.flatnonzero(s["beam_state"] == 1)
+        u = s["load_factor"] * s["u1"]
+        if crack is not None:
+            _, ids, op = crack_table(lat, u, broken, s["broken_event"], int(s["event"]))
+            m = ids == crack
+            sel, op = broken[m], op[m]
+        else:
+            sel = np.intersect1d(broken, np.asarray(beams))
+            op = openings(lat, u, sel)
+        a = lat.beam_facet[sel]
+        ev = int(s["event"])
+        row = curve[curve[:, 0] == ev]
+        res["event"].append(ev)
+        res["load_factor"].append(float(s["load_factor"]))
+        res["displacement"].append(float(row[0, 2]) if len(row) else np.nan)
+        res["force"].append(float(row[0, 3]) if len(row) else np.nan)
+        res["opening_mean"].append(float((a * op).sum() / a.sum()) if len(sel) else 0.0)
+        res["opening_max"].append(float(op.max()) if len(sel) else 0.0)
+        res["facets"].append(len(sel))
+    return {k: np.asarray(v) for k, v in res.items()}

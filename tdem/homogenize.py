@@ -1,0 +1,65 @@
+"""Virtual uniaxial tension along each axis of a box: the lattice's E and nu (INTERFACE.md)."""
+from __future__ import annotations
+
+import numpy as np
+from sksparse.cholmod import cholesky
+
+from .assembly import assemble, make_dofmap
+from .errors import TdemError
+from .geometry import Solid
+from .model import Model
+
+STRAIN = 1e-4      # imposed normal strain; the problem is linear, only round-off depends on it
+
+
+def axis_layers(lat, axis: int) -> tuple[np.ndarray, np.ndarray]:
+    layer = lat.cell_index[:, axis]
+    return np.flatnonzero(layer == layer.min()), np.flatnonzero(layer == layer.max())
+
+
+def uniaxial(model: Model, solid: Solid, axis: int, k=None) -> tuple[float, float]:
+    """(E, nu) from tension along ``axis``: normal displacement on the first and last layers,
+    the particle nearest the centre pinned against the remaining rigid motions.
+
+    nu is the mean over the lateral axes of -eps_lateral / eps_axial; eps_lateral from the mean
+    lateral displacement of the two lateral layers.
+    """
+    lat = model.lattice
+    dim, nd = lat.dim, model.dofs_per_particle
+    first, last = axis_layers(lat, axis)
+    length = lat.points[last, axis].mean() - lat.points[first, axis].mean()
+    delta = STRAIN * solid.size[axis]
+    centre = int(np.argmin(np.sum((lat.points - (solid.lo + solid.hi) / 2) ** 2, axis=1)))
+    pin = [(np.array([centre]), c, 0.0, "pin") for c in range(dim) if c != axis]
+    if dim == 3:
+        pin.append((np.array([centre]), 3 + axis, 0.0, "pin"))
+    dm = make_dofmap(nd, lat.particle_count,
+                     [(first, axis, 0.0, "x_min"), (last, axis, delta, "x_max")] + pin)
+    k = assemble(model) if k is None else k
+    k_ff = k[dm.free][:, dm.free]
+    rhs = -(k[dm.free][:, dm.fixed] @ dm.pattern[dm.fixed])
+    u = dm.scatter(cholesky(k_ff.tocsc())(rhs))
+    reaction = (k @ u.ravel()).reshape(-1, nd)
+    force = reaction[last, axis].sum()
+    lateral = [b for b in range(dim) if b != axis]
+    area = np.prod(solid.size[lateral]) * (lat.thickness if dim == 2 else 1.0)
+    eps_axial = delta / length
+    nus = []
+    for b in lateral:
+        lo, hi = axis_layers(lat, b)
+        span = lat.points[hi, b].mean() - lat.points[lo, b].mean()
+        eps_b = (u[hi, b].mean() - u[lo, b].mean()) / span
+        nus.append(-eps_b / eps_axial)
+    return float(force / area / eps_axial), float(np.mean(nus))
+
+
+def homogenize(model: Model, solid: Solid) -> dict:
+    """E_x, E_y (, E_z) in Pa and nu_x, nu_y (, nu_z) of a box lattice."""
+    if solid.mesh is not None:
+        raise TdemError("scene", "analysis.kind", "homogenize needs a box geometry", "homogenize")
+    k = assemble(model)
+    out = {}
+    for axis, name in enumerate("xyz"[: model.dim]):
+        e, nu = uniaxial(model, solid, axis, k)
+        out[f"E_{name}"], out[f"nu_{name}"] = e, nu
+    return out

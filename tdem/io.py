@@ -1,0 +1,153 @@
+"""Files: atomic JSON/CSV/NPZ writes, checkpoints (no pickle), meshio VTU + PVD time series."""
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+CURVE_HEADER = "event,load_factor,displacement,force,beam"
+
+
+def atomic_write(path: Path, data: bytes | str) -> None:
+    """Write a file through a temporary file in the same folder, then rename it."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix="." + path.name + ".")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data.encode() if isinstance(data, str) else data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def write_json(path: Path, obj: dict) -> None:
+    atomic_write(path, json.dumps(obj, indent=2, sort_keys=False) + "\n")
+
+
+def write_npz(path: Path, **arrays) -> None:
+    import io as _io
+    buf = _io.BytesIO()
+    np.savez(buf, **{k: np.asarray(v) for k, v in arrays.items()})
+    atomic_write(path, buf.getvalue())
+
+
+def read_npz(path: Path) -> dict:
+    with np.load(path, allow_pickle=False) as data:
+        return {k: data[k] for k in data.files}
+
+
+def curve_text(rows: np.ndarray) -> str:
+    """CSV text of the curve: rows (K, 5) = event, load_factor, displacement, force, beam."""
+    lines = [CURVE_HEADER]
+    lines += [f"{int(r[0])},{r[1]!r},{r[2]!r},{r[3]!r},{int(r[4])}" for r in rows.tolist()]
+    return "\n".join(lines) + "\n"
+
+
+def read_curve(path: Path) -> np.ndarray:
+    """curve.csv -> (K, 5) float array."""
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    return data.reshape(-1, 5)
+
+
+def write_vtu_particles(path: Path, lat, u: np.ndarray, beam_state: np.ndarray,
+                        beam_p: np.ndarray) -> None:
+    """Nuclei (vertex cells, displacement and rotation) and beams (line cells: kind, broken, P)."""
+    import meshio
+    d = lat.dim
+    pts = np.zeros((lat.particle_count, 3))
+    pts[:, :d] = lat.points
+    disp = np.zeros((lat.particle_count, 3))
+    disp[:, :d] = u[:, :d]
+    rot = np.zeros((lat.particle_count, 3))
+    if d == 2:
+        rot[:, 2] = u[:, 2]
+    else:
+        rot[:] = u[:, 3:6]
+    n, b = lat.particle_count, lat.beam_count
+    cells = [("vertex", np.arange(n).reshape(-1, 1)), ("line", lat.beam_nodes)]
+    zeros_n, zeros_b = np.zeros(n), np.zeros(b)
+    cell_data = {
+        "kind": [zeros_n.astype(np.int32), lat.beam_kind.astype(np.int32)],
+        "broken": [zeros_n.astype(np.int32), (beam_state == 1).astype(np.int32)],
+        "P": [zeros_n, np.asarray(beam_p, dtype=np.float64)],
+    }
+    mesh = meshio.Mesh(pts, cells, point_data={"displacement": disp, "rotation": rot},
+                       cell_data=cell_data)
+    _write_mesh(path, mesh)
+
+
+def write_vtu_cracks(path: Path, lat, beams: np.ndarray, opening: np.ndarray,
+                     crack_id: np.ndarray) -> None:
+    """Broken facets as polygons (3D) or segments (2D), with opening (m) and crack id."""
+    import meshio
+    d = lat.dim
+    verts = np.zeros((len(lat.vertices), 3))
+    verts[:, :d] = lat.vertices
+    ptr, flat = lat.facet_ptr, lat.facet_vertices
+    counts = ptr[beams + 1] - ptr[beams]
+    blocks, data_open, data_id = [], [], []
+    for m in np.unique(counts):
+        sel = np.flatnonzero(counts == m)
+        conn = np.stack([flat[ptr[beams[sel]] + k] for k in range(m)], axis=1)
+        kind = "line" if d == 2 else ("triangle" if m == 3 else ("quad" if m == 4 else "polygon"))
+        blocks.append((kind, conn))
+        data_open.append(opening[sel])
+        data_id.append(crack_id[sel].astype(np.int32))
+    if not blocks:
+        blocks, data_open, data_id = [("vertex", np.zeros((0, 1), dtype=np.int64))], [np.zeros(0)], \
+            [np.zeros(0, dtype=np.int32)]
+    mesh = meshio.Mesh(verts, blocks, cell_data={"opening": data_open, "crack": data_id})
+    _write_mesh(path, mesh)
+
+
+def _write_mesh(path: Path, mesh) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name("." + path.stem + ".tmp.vtu")
+    mesh.write(tmp, file_format="vtu")
+    os.replace(tmp, path)
+
+
+def write_pvd(path: Path, entries: list[tuple[float, int, str]]) -> None:
+    """ParaView collection: (time, part, file name relative to the pvd)."""
+    lines = ['<?xml version="1.0"?>',
+             '<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">',
+             "  <Collection>"]
+    lines += [f'    <DataSet timestep="{t:.0f}" group="" part="{p}" file="{f}"/>'
+              for t, p, f in entries]
+    lines += ["  </Collection>", "</VTKFile>"]
+    atomic_write(path, "\n".join(lines) + "\n")
+
+
+def save_lattice(path: Path, lat, bars: list[np.ndarray], lo: np.ndarray, hi: np.ndarray) -> None:
+    """The lattice arrays (and bar polylines, domain bounds) a finished run needs to be read."""
+    from dataclasses import fields
+    arrays = {f.name: getattr(lat, f.name) for f in fields(lat)}
+    arrays.update(domain_lo=lo, domain_hi=hi, bar_count=len(bars))
+    for k, b in enumerate(bars):
+        arrays[f"bar_{k}"] = b
+    write_npz(path, **arrays)
+
+
+def load_lattice(out_dir: Path):
+    """Lattice of a run folder (written by save_lattice)."""
+    from dataclasses import fields
+    from .lattice import Lattice
+    data = read_npz(Path(out_dir) / "lattice.npz")
+    kw = {f.name: data[f.name] for f in fields(Lattice)}
+    kw["dim"], kw["thickness"] = int(kw["dim"]), float(kw["thickness"])
+    return Lattice(**kw)
+
+
+def load_domain(out_dir: Path):
+    """(lo, hi, bars) of a run folder."""
+    data = read_npz(Path(out_dir) / "lattice.npz")
+    return data["domain_lo"], data["domain_hi"], [data[f"bar_{k}"] for k in range(int(data["bar_count"]))]
