@@ -15,12 +15,18 @@ if [ ${#need[@]} -gt 0 ]; then
 fi
 
 PY=${PYTHON:-python3}
-[ -x .venv/bin/python ] || "$PY" -m venv .venv
+if [ ! -x .venv/bin/python ]; then
+  if ! "$PY" -m venv .venv 2>/dev/null; then   # Debian's own python3 needs python3-venv
+    rm -rf .venv
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq python3-venv >/dev/null
+    "$PY" -m venv .venv
+  fi
+fi
 stamp=.venv/.tdem-installed
 if [ ! -f "$stamp" ] || [ requirements.txt -nt "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
   .venv/bin/python -m pip install -q --upgrade pip
   # scikit-sparse builds from source against the numpy and Cython pinned here.
-  .venv/bin/python -m pip install -q $(grep -E '^(numpy|scipy|cython)==' requirements.txt)
+  .venv/bin/python -m pip install -q $(grep -E '^(numpy|scipy|cython|setuptools|wheel)==' requirements.txt)
   .venv/bin/python -m pip install -q --no-build-isolation -r requirements.txt
   .venv/bin/python -m pip install -q --no-build-isolation --no-deps -e .
   touch "$stamp"
