@@ -125,7 +125,7 @@ def rigid_modes(points: np.ndarray, dim: int, center: np.ndarray | None = None) 
     n = len(points)
     c = points.mean(axis=0) if center is None else center
     rel = points - c
-    scale = max(float(np.abs(rel).max()), 1e-300)
+    scale = float(np.abs(rel).max()) or 1.0
     if dim == 2:
         modes = np.zeros((n, 3, 3))
         modes[:, 0, 0] = modes[:, 1, 1] = 1.0
