@@ -98,6 +98,7 @@ class FractureRun:
         self.broken_event = np.full(pipe.lattice.beam_count, -1, dtype=np.int64)
         self.snapshots: list[int] = []
         self.crack_rows: list[np.ndarray] = []
+        self.final: tuple[int, np.ndarray] | None = None     # a last, non-periodic snapshot
         self.peak = (0.0, 0.0)
         self.loop_seconds = 0.0
         self.stop_reason = "max_events"
@@ -110,7 +111,7 @@ class FractureRun:
             self._restore(pred)
         else:
             if self.out.exists():
-                for stale in ("snapshots", "renders"):
+                for stale in ("snapshots", "renders", "vtu"):
                     shutil.rmtree(self.out / stale, ignore_errors=True)
             self.out.mkdir(parents=True, exist_ok=True)
             io.save_lattice(self.out / "lattice.npz", self.pipe.lattice,
@@ -128,8 +129,9 @@ class FractureRun:
                 break
             self._record(ev)
             done = self._stopped(pred, ev)
-            if done or ev.index % scene.output.every == 0:
-                self._snapshot(pred, ev)
+            periodic = ev.index % scene.output.every == 0
+            if done or periodic:
+                self._snapshot(pred, ev, periodic)
                 self.loop_seconds += time.perf_counter() - t_loop
                 t_loop = time.perf_counter()
                 self._checkpoint(pred)
@@ -172,7 +174,9 @@ class FractureRun:
         return False
 
     # -------------------------------------------------------------- snapshots
-    def _snapshot(self, pred, ev) -> None:
+    def _snapshot(self, pred, ev, periodic: bool) -> None:
+        """Snapshot files at a recorded point. Only periodic ones enter the checkpointed history,
+        so that a run stopped early and resumed lists the same snapshots as one never stopped."""
         lat = self.pipe.lattice
         state = pred.beam_state.copy()
         before = (self.broken_event > 0) & (self.broken_event < ev.index)
@@ -180,8 +184,12 @@ class FractureRun:
         broken = np.flatnonzero(before)
         u = ev.load_factor * ev.u1
         rows, ids, opening = crack_table(lat, u, broken, self.broken_event, ev.index)
-        self.crack_rows.append(rows)
-        self.snapshots.append(ev.index)
+        if periodic:
+            self.crack_rows.append(rows)
+            self.snapshots.append(ev.index)
+            self.final = None
+        else:
+            self.final = (ev.index, rows)
         tag = f"{ev.index:07d}"
         io.write_npz(self.out / "snapshots" / f"snapshot_{tag}.npz", event=ev.index,
                      load_factor=ev.load_factor, u1=ev.u1, beam_state=state,
@@ -193,9 +201,19 @@ class FractureRun:
             io.write_vtu_particles(self.out / "vtu" / f"particles_{tag}.vtu", lat, u, state, p)
             io.write_vtu_cracks(self.out / "vtu" / f"cracks_{tag}.vtu", lat, broken, opening, ids)
             entries = []
-            for k in self.snapshots:
+            for k in self._snapshot_events():
                 entries += [(k, 0, f"vtu/particles_{k:07d}.vtu"), (k, 1, f"vtu/cracks_{k:07d}.vtu")]
             io.write_pvd(self.out / "tdem.pvd", entries)
+
+    def _snapshot_events(self) -> list[int]:
+        return self.snapshots + ([self.final[0]] if self.final else [])
+
+    def _drop_stale_snapshots(self) -> None:
+        keep = {f"{k:07d}" for k in self.snapshots}
+        for folder, pattern in (("snapshots", "snapshot_*.npz"), ("vtu", "*.vtu")):
+            for f in (self.out / folder).glob(pattern):
+                if f.stem.rsplit("_", 1)[-1] not in keep:
+                    f.unlink()
 
     # -------------------------------------------------------------- checkpoints
     def _checkpoint(self, pred) -> None:
@@ -223,6 +241,7 @@ class FractureRun:
         self.broken_event = ck["broken_event"].copy()
         self.snapshots = ck["snapshots"].tolist()
         self.crack_rows = [ck["crack_rows"]]
+        self._drop_stale_snapshots()
         max_res, floor, peak_f, peak_d, self.loop_seconds = ck["stats"].tolist()
         self.peak = (peak_f, peak_d)
         pins = [ck["pin_parts"][a:b] for a, b in zip(ck["pin_ptr"][:-1], ck["pin_ptr"][1:])]
@@ -252,10 +271,11 @@ class FractureRun:
 
     def _finish(self, summary: dict) -> None:
         io.atomic_write(self.out / "curve.csv", io.curve_text(np.array(self.rows).reshape(-1, 5)))
-        rows = np.concatenate(self.crack_rows) if self.crack_rows else np.zeros((0, 12))
+        rows = self.crack_rows + ([self.final[1]] if self.final else [])
+        rows = np.concatenate(rows) if rows else np.zeros((0, 12))
         io.atomic_write(self.out / "cracks.csv", cracks_csv(rows))
         io.write_json(self.out / "summary.json", summary)
-        if self.pipe.scene.output.render and self.snapshots:
+        if self.pipe.scene.output.render and self._snapshot_events():
             from .render import render_run
             render_run(self.out)
 
