@@ -73,6 +73,8 @@ class Predictor:
         diag = k_ff.diagonal()
         self.pin_stiffness = float(np.median(diag)) if len(diag) else 1.0
         self.labels = self._initial_components()
+        self.live = {int(c) for c in np.unique(self.labels[dofmap.load_particles])
+                     if self._supported(np.flatnonzero(self.labels == c))}
         self.factor = Factor(k_ff)
         self.pattern_scale = float(np.abs(dofmap.pattern).max()) or 1.0
 
@@ -190,8 +192,12 @@ class Predictor:
         return cand[order]
 
     def remove(self, e: int) -> bool:
-        """Break beam e. Returns True when the loaded particles lose their supports (no change
-        is made to the factor then)."""
+        """Break beam e. Returns True when no part of the lattice is left that is both loaded and
+        supported (the specimen is broken through); the factor is left untouched then.
+
+        A removal that splits a component pins each new part that is not held against every
+        rigid motion (a fragment carries no load: its displacement stays 0).
+        """
         i, j = (int(x) for x in self.model.lattice.beam_nodes[e])
         self.beam_state[e] = BROKEN
         side = self._side(i, j)
@@ -199,13 +205,19 @@ class Predictor:
             old = self.labels[i]
             rest = np.flatnonzero(self.labels == old)
             rest = rest[~np.isin(rest, side)]
-            for part in (side, rest):
-                if self._loaded(part) and (not self._supported(part) or self._free_modes(part)):
-                    self.beam_state[e] = 0
-                    return True
-            self.labels[side] = self.labels.max() + 1
-            for part in (side, rest):
+            live = [self._loaded(part) and self._supported(part) for part in (side, rest)]
+            if not any(live) and self.live == {old}:
+                self.beam_state[e] = 0
+                return True
+            new = self.labels.max() + 1
+            self.labels[side] = new
+            self.live.discard(old)
+            self.live.update(lab for lab, ok in zip((new, old), live) if ok)
+            for part, ok in zip((side, rest), live):
                 if self._free_modes(part):
+                    if ok:
+                        log.warning("a loaded and supported part of %d particles is not held "
+                                    "against every rigid motion: pinned", len(part))
                     self._pin(part)
         self._downdate(e)
         self.ops.append((OP_BREAK, e))

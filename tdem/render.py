@@ -176,10 +176,10 @@ def opening_norm(view: CrackView) -> Normalize:
 def figure_size(view: CrackView) -> tuple[float, float]:
     """Inches: 8 wide for a wide specimen, 7 tall for a tall one, room for title and colour bar."""
     if view.dim == 3:
-        return (8.0, 6.0)
+        return (8.0, 5.6)
     w, h = view.hi - view.lo
     if w >= h:
-        return (8.0, float(np.clip(8.0 * h / w * 1.1 + 1.6, 3.0, 9.0)))
+        return (8.0, float(np.clip(8.0 * h / w * 0.85 + 1.3, 2.8, 9.0)))
     return (float(np.clip(7.0 * w / h + 2.0, 3.5, 9.0)), 7.0)
 
 
@@ -195,7 +195,7 @@ def length_text(length: float) -> str:
 
 def _colorbar(fig: Figure, ax: Axes, norm: Normalize, horizontal: bool) -> None:
     sm = ScalarMappable(norm=norm, cmap=CRACK_CMAP)
-    fig.colorbar(sm, ax=ax, label="crack opening (mm)", shrink=0.8,
+    fig.colorbar(sm, ax=ax, label="crack opening (mm)", shrink=0.7 if horizontal else 0.8,
                  location="bottom" if horizontal else "right", aspect=40 if horizontal else 25)
 
 

@@ -223,6 +223,7 @@ class FractureRun:
             self.out / "checkpoint.npz", digest=self.pipe.scene.digest, events=pred.events,
             rows=np.array(self.rows, dtype=np.float64).reshape(-1, 5), broken_event=self.broken_event,
             beam_state=pred.beam_state, labels=pred.labels, rhs=pred.rhs, ops=ops,
+            live=np.array(sorted(pred.live), dtype=np.int64),
             pin_ptr=np.concatenate([[0], np.cumsum([len(p) for p in pins])]).astype(np.int64),
             pin_parts=np.concatenate(pins) if pins else np.zeros(0, dtype=np.int64),
             stats=np.array([pred.max_residual, pred.residual_floor, self.peak[0], self.peak[1],
@@ -248,6 +249,7 @@ class FractureRun:
         replay(pred, ck["ops"].tolist(), pins)
         pred.beam_state[:] = ck["beam_state"]
         pred.labels[:] = ck["labels"]
+        pred.live = {int(x) for x in ck["live"]}
         pred.rhs[:] = ck["rhs"]
         pred.events = int(ck["events"])
         pred.max_residual, pred.residual_floor = max_res, floor

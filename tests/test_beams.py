@@ -1,0 +1,340 @@
+"""Beam physics against answers known in advance (MODEL.md sections 2 and 3).
+
+- element_matrices against the textbook local Euler-Bernoulli matrices rotated to the global frame;
+- single-beam closed forms (axial EA/l, cantilever P l^3/3EI and P l^2/2EI, torsion GJ/l);
+- the Taichi kernels (internal forces, critical factors, argmin) against numpy references.
+"""
+import dataclasses
+
+import numpy as np
+import pytest
+
+from tdem.assembly import assemble
+from tdem.beams import element_matrices
+from tdem.geometry import Solid
+from tdem.kernels import BeamKernels
+from tdem.lattice import seed_nuclei, tessellate
+from tdem.model import build_model
+from tdem.scene import Concrete
+
+CONCRETE = Concrete(E_b=40e9, alpha=0.85, eps_cr=1.2e-4, theta_cr=8e-4, nu_b=0.2)
+ND = {2: 3, 3: 6}
+
+
+def make_model(dim, cells, seed=0):
+    """A random unit-box lattice (randomness 1) with concrete beams."""
+    rng = np.random.default_rng(seed)
+    pts, idx = seed_nuclei(np.zeros(dim), np.ones(dim), (cells,) * dim, 1.0, rng)
+    lat = tessellate(pts, Solid(dim, np.zeros(dim), np.ones(dim)), np.ones(dim) / cells)
+    return build_model(dataclasses.replace(lat, cell_index=idx), CONCRETE)
+
+
+@pytest.fixture(scope="module", params=[2, 3], ids=["2d", "3d"])
+def model(request):
+    dim = request.param
+    return make_model(dim, 8 if dim == 2 else 4, seed=3)
+
+
+def random_axis(dim, rng):
+    n = rng.normal(size=dim)
+    return n / np.linalg.norm(n)
+
+
+def completion(n, rng):
+    """A proper orthonormal frame (rows e1 = n, e2, e3) with a random e2 (3D) / the rotated n (2D)."""
+    if len(n) == 2:
+        return np.array([n, [-n[1], n[0]]])
+    v = rng.normal(size=3)
+    e2 = v - v.dot(n) * n
+    e2 /= np.linalg.norm(e2)
+    return np.array([n, e2, np.cross(n, e2)])
+
+
+def textbook_local(dim, l, ea, ei, gj):
+    """The local Euler-Bernoulli stiffness: 2D frame element (u, v, theta) x 2, 6x6;
+    3D (u, v, w, theta_x, theta_y, theta_z) x 2, 12x12 with Iy = Iz and torsion GJ/l."""
+    a, t = ea / l, gj / l
+    k1, k2, k3, k4 = 12 * ei / l**3, 6 * ei / l**2, 4 * ei / l, 2 * ei / l
+    if dim == 2:
+        return np.array([
+            [a, 0, 0, -a, 0, 0],
+            [0, k1, k2, 0, -k1, k2],
+            [0, k2, k3, 0, -k2, k4],
+            [-a, 0, 0, a, 0, 0],
+            [0, -k1, -k2, 0, k1, -k2],
+            [0, k2, k4, 0, -k2, k3]])
+    k = np.zeros((12, 12))
+    k[np.ix_([0, 6], [0, 6])] = [[a, -a], [-a, a]]
+    k[np.ix_([3, 9], [3, 9])] = [[t, -t], [-t, t]]
+    # bending in the local x-y plane: (v, theta_z)
+    k[np.ix_([1, 5, 7, 11], [1, 5, 7, 11])] = [
+        [k1, k2, -k1, k2], [k2, k3, -k2, k4], [-k1, -k2, k1, -k2], [k2, k4, -k2, k3]]
+    # bending in the local x-z plane: (w, theta_y), opposite coupling sign
+    k[np.ix_([2, 4, 8, 10], [2, 4, 8, 10])] = [
+        [k1, -k2, -k1, -k2], [-k2, k3, k2, k4], [-k1, k2, k1, k2], [-k2, k4, k2, k3]]
+    return k
+
+
+def textbook_global(dim, n, l, ea, ei, gj, rng):
+    frame = completion(n, rng)
+    if dim == 2:
+        r = np.eye(3)
+        r[:2, :2] = frame
+        t = np.kron(np.eye(2), r)
+    else:
+        t = np.kron(np.eye(4), frame)
+    return t.T @ textbook_local(dim, l, ea, ei, gj) @ t
+
+
+# ------------------------------------------------------------------ element matrix
+@pytest.mark.parametrize("dim", [2, 3])
+def test_element_matrix_is_textbook_rotated(dim):
+    """1e-12 relative (Frobenius) on 20 random oblique beams, each against two completions."""
+    rng = np.random.default_rng(11)
+    b = 20
+    normal = np.array([random_axis(dim, rng) for _ in range(b)])
+    length = rng.uniform(0.01, 2.0, b)
+    ea, ei, gj = rng.uniform(1e6, 1e9, b), rng.uniform(1e2, 1e5, b), rng.uniform(1e2, 1e5, b)
+    k = element_matrices(dim, normal, length, ea, ei, gj)
+    assert k.shape == (b, 2 * ND[dim], 2 * ND[dim])
+    for e in range(b):
+        for _ in range(2):   # any orthonormal completion of n is a valid local frame
+            ref = textbook_global(dim, normal[e], length[e], ea[e], ei[e], gj[e], rng)
+            err = np.linalg.norm(k[e] - ref) / np.linalg.norm(ref)
+            assert err < 1e-12, (e, err)
+
+
+def clamped_tip(dim, n, l, ea, ei, gj, load):
+    """Tip displacement (u, r) of a beam clamped at i under a tip load (force, moment)."""
+    nd = ND[dim]
+    k = element_matrices(dim, n[None], np.array([l]), np.array([ea]), np.array([ei]),
+                         np.array([gj]))[0]
+    x = np.linalg.solve(k[nd:, nd:], load)
+    return (x[:2], x[2]) if dim == 2 else (x[:3], x[3:])
+
+
+BEAM = dict(l=0.37, ea=2.3e7, ei=4.1e4, gj=2.9e4)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_axial_stiffness(dim):
+    """A tip force P n gives u = P l / EA along n and nothing else (1e-10 relative)."""
+    rng = np.random.default_rng(5)
+    n = random_axis(dim, rng)
+    p = 1.3e3
+    load = np.zeros(ND[dim])
+    load[:dim] = p * n
+    u, r = clamped_tip(dim, n, **BEAM, load=load)
+    stiffness = p / u.dot(n)
+    assert stiffness == pytest.approx(BEAM["ea"] / BEAM["l"], rel=1e-10)
+    assert np.linalg.norm(u - u.dot(n) * n) < 1e-10 * abs(u.dot(n))
+    assert np.linalg.norm(r) < 1e-10 * abs(u.dot(n)) / BEAM["l"]
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_cantilever_tip_force(dim):
+    """A tip force P t (t normal to n): deflection P l^3 / 3EI along t, rotation P l^2 / 2EI
+    about n x t (positive rz in 2D, t = (-n_y, n_x)); 1e-10 relative."""
+    rng = np.random.default_rng(6)
+    n = random_axis(dim, rng)
+    t = completion(n, rng)[1]
+    p = 7.0e2
+    load = np.zeros(ND[dim])
+    load[:dim] = p * t
+    u, r = clamped_tip(dim, n, **BEAM, load=load)
+    l, ei = BEAM["l"], BEAM["ei"]
+    defl, rot = p * l**3 / (3 * ei), p * l**2 / (2 * ei)
+    assert u.dot(t) == pytest.approx(defl, rel=1e-10)
+    assert np.linalg.norm(u - u.dot(t) * t) < 1e-10 * defl
+    if dim == 2:
+        assert r == pytest.approx(rot, rel=1e-10)
+    else:
+        np.testing.assert_allclose(r, rot * np.cross(n, t), rtol=0, atol=1e-10 * rot)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_cantilever_tip_moment(dim):
+    """A tip moment M about n x t: rotation M l / EI, deflection M l^2 / 2EI along t."""
+    rng = np.random.default_rng(7)
+    n = random_axis(dim, rng)
+    t = completion(n, rng)[1]
+    m = 55.0
+    load = np.zeros(ND[dim])
+    if dim == 2:
+        load[2] = m
+    else:
+        load[3:] = m * np.cross(n, t)
+    u, r = clamped_tip(dim, n, **BEAM, load=load)
+    l, ei = BEAM["l"], BEAM["ei"]
+    assert u.dot(t) == pytest.approx(m * l**2 / (2 * ei), rel=1e-10)
+    rot = r if dim == 2 else r.dot(np.cross(n, t))
+    assert rot == pytest.approx(m * l / ei, rel=1e-10)
+
+
+def test_torsion_3d():
+    """A tip torque T n: twist T l / GJ about n, no translation (1e-10 relative)."""
+    rng = np.random.default_rng(8)
+    n = random_axis(3, rng)
+    torque = 12.0
+    load = np.zeros(6)
+    load[3:] = torque * n
+    u, r = clamped_tip(3, n, **BEAM, load=load)
+    twist = r.dot(n)
+    assert torque / twist == pytest.approx(BEAM["gj"] / BEAM["l"], rel=1e-10)
+    assert np.linalg.norm(r - twist * n) < 1e-10 * twist
+    assert np.linalg.norm(u) < 1e-10 * twist * BEAM["l"]
+
+
+# ------------------------------------------------------------------ Taichi kernels
+def broken_mask(model, fraction, seed):
+    rng = np.random.default_rng(seed)
+    return (rng.random(model.lattice.beam_count) < fraction).astype(np.int32)
+
+
+@pytest.mark.parametrize("fraction", [0.0, 0.2], ids=["intact", "20pc-broken"])
+def test_forces_kernel_matches_assembled_k(model, fraction):
+    """BeamKernels.forces(u, broken) = assemble(model, active=broken == 0) @ u, 1e-12 relative."""
+    lat = model.lattice
+    nd = model.dofs_per_particle
+    rng = np.random.default_rng(21)
+    u = rng.normal(size=(lat.particle_count, nd))
+    broken = broken_mask(model, fraction, 4)
+    assert broken.sum() == 0 if fraction == 0 else broken.sum() > 0
+    f = BeamKernels(model).forces(u, broken)
+    k = assemble(model, active=broken == 0)
+    ref = (k @ u.ravel()).reshape(-1, nd)
+    assert f.shape == ref.shape
+    assert np.linalg.norm(f - ref) <= 1e-12 * np.linalg.norm(ref)
+    # per entry, against the size of the summed terms |K| |u|
+    scale = (abs(k) @ abs(u.ravel())).reshape(-1, nd)
+    assert np.all(np.abs(f - ref) <= 1e-12 * scale.max())
+
+
+def test_forces_kernel_rigid_motion_is_free(model):
+    """A rigid-body motion produces no internal force (relative to EA/l * |u|)."""
+    from tdem.assembly import rigid_modes
+    lat = model.lattice
+    nd = model.dofs_per_particle
+    modes = rigid_modes(lat.points, lat.dim)
+    bk = BeamKernels(model)
+    broken = np.zeros(lat.beam_count, dtype=np.int32)
+    scale = np.max(model.ea / lat.beam_length)
+    for m in modes.T:
+        f = bk.forces(m.reshape(-1, nd), broken)
+        assert np.abs(f).max() < 1e-12 * scale * np.abs(m).max()
+
+
+def reference_critical(model, u, broken, inverse_p):
+    """numpy version of MODEL.md section 3."""
+    lat = model.lattice
+    i, j = lat.beam_nodes[:, 0], lat.beam_nodes[:, 1]
+    dim = lat.dim
+    eps = np.einsum("bk,bk->b", u[j, :dim] - u[i, :dim], lat.beam_normal) / lat.beam_length
+    if dim == 2:
+        dth = np.abs(u[j, 2] - u[i, 2])
+    else:
+        dth = np.linalg.norm(u[j, 3:] - u[i, 3:], axis=1)
+    a = (np.maximum(eps, 0.0) * model.inv_eps_cr) ** 2
+    b = dth * model.inv_theta_cr
+    with np.errstate(divide="ignore"):
+        lam = 1.0 / (a + b) if inverse_p else 2.0 / (b + np.sqrt(b * b + 4.0 * a))
+    lam = np.where((a == 0) & (b == 0), np.inf, lam)
+    lam = np.where(broken == 1, np.inf, lam)
+    return eps, dth, a, b, lam
+
+
+def unit_field(model, seed):
+    """A random displacement at the scale of the strength thresholds (eps ~ 1e-4)."""
+    lat = model.lattice
+    rng = np.random.default_rng(seed)
+    u = np.zeros((lat.particle_count, model.dofs_per_particle))
+    u[:, :lat.dim] = 1e-5 * rng.normal(size=(lat.particle_count, lat.dim))
+    u[:, lat.dim:] = 5e-4 * rng.normal(size=(lat.particle_count, u.shape[1] - lat.dim))
+    return u
+
+
+@pytest.mark.parametrize("inverse_p", [False, True], ids=["exact", "inverse-P"])
+def test_critical_kernel_matches_numpy(model, inverse_p):
+    """eps, dtheta and lambda per beam against numpy (1e-12 relative); broken beams give inf."""
+    u = unit_field(model, 31)
+    broken = broken_mask(model, 0.15, 9)
+    bk = BeamKernels(model)
+    lam = bk.critical(u, broken, inverse_p).copy()
+    eps, dth, a, b, ref = reference_critical(model, u, broken, inverse_p)
+    np.testing.assert_allclose(bk.eps, eps, rtol=1e-12, atol=1e-12 * np.abs(eps).max())
+    np.testing.assert_allclose(bk.dth, dth, rtol=1e-12, atol=1e-12 * np.abs(dth).max())
+    assert np.all(np.isinf(lam[broken == 1]))
+    ok = broken == 0
+    assert np.all(np.isfinite(lam[ok]))
+    np.testing.assert_allclose(lam[ok], ref[ok], rtol=1e-12, atol=0)
+    # both branches occur: tension (a > 0) and compression (a = 0)
+    assert np.any(eps[ok] > 0) and np.any(eps[ok] < 0)
+
+
+def test_exact_criterion_reaches_one(model):
+    """P(lambda u) = 1 to 1e-12 for the exact factor; inverse-P is exact where eps <= 0 (a = 0)."""
+    u = unit_field(model, 32)
+    broken = np.zeros(model.lattice.beam_count, dtype=np.int32)
+    bk = BeamKernels(model)
+    lam = bk.critical(u, broken, False).copy()
+    eps, dth, a, b, _ = reference_critical(model, u, broken, False)
+    p = a * lam**2 + b * lam                        # P is quadratic in eps, linear in dtheta
+    np.testing.assert_allclose(p, 1.0, rtol=0, atol=1e-12)
+    # and through the kernel itself at the scaled fields of a few beams
+    for e in np.flatnonzero(np.isfinite(lam))[:5]:
+        bk.critical(lam[e] * u, broken, False)
+        p_e = (max(bk.eps[e], 0) * model.inv_eps_cr[e]) ** 2 + bk.dth[e] * model.inv_theta_cr[e]
+        assert p_e == pytest.approx(1.0, abs=1e-12)
+    lam_ip = bk.critical(u, broken, True).copy()
+    compression = eps <= 0
+    np.testing.assert_allclose(lam_ip[compression], lam[compression], rtol=1e-12)
+    # with a > 0 the degree-one form differs from the root of P = 1
+    tension = (a > 1e-3 * b) & (a > 0)
+    assert np.all(np.abs(lam_ip[tension] - lam[tension]) > 1e-9 * lam[tension])
+
+
+def test_critical_never_breaks_without_tension_or_rotation(model):
+    """lambda = inf for a = b = 0: rigid translation, uniform compression, and zero strengths."""
+    lat = model.lattice
+    nd = model.dofs_per_particle
+    broken = np.zeros(lat.beam_count, dtype=np.int32)
+    bk = BeamKernels(model)
+    shift = np.zeros((lat.particle_count, nd))
+    shift[:, :lat.dim] = [0.3, -0.2, 0.1][:lat.dim]
+    assert np.all(np.isinf(bk.critical(shift, broken, False)))
+    squeeze = np.zeros((lat.particle_count, nd))
+    squeeze[:, :lat.dim] = -1e-4 * lat.points           # eps = -1e-4 < 0 on every beam, no rotation
+    for inverse_p in (False, True):
+        assert np.all(np.isinf(bk.critical(squeeze, broken, inverse_p)))
+    steel = dataclasses.replace(model, inv_eps_cr=np.zeros(lat.beam_count),
+                                inv_theta_cr=np.zeros(lat.beam_count))
+    assert np.all(np.isinf(BeamKernels(steel).critical(unit_field(model, 1), broken, False)))
+
+
+@pytest.mark.parametrize("values, expected", [
+    ([3.0, 1.0, 2.0, 1.0, 1.0], (1.0, 1)),                    # exact ties
+    ([3.0, 1.0 + 5e-13, 2.0, 1.0], (1.0, 1)),                 # tie within 1e-12 relative
+    ([3.0, 1.0 + 3e-12, 2.0, 1.0], (1.0, 3)),                 # outside the tolerance
+    ([np.inf, 2.5, np.inf, 2.5 * (1 - 4e-13)], (2.5 * (1 - 4e-13), 1)),
+    ([7.0], (7.0, 0)),
+    ([np.inf, np.inf, np.inf], (np.inf, -1)),
+])
+def test_argmin_smallest_index_among_ties(model, values, expected):
+    val, idx = BeamKernels(model).argmin(np.array(values, dtype=np.float64))
+    assert (val, idx) == expected
+
+
+def test_argmin_large_array_against_numpy(model):
+    """Many ties scattered over 100 000 entries: the first index within 1e-12 of the minimum."""
+    rng = np.random.default_rng(13)
+    lam = rng.uniform(1.0, 2.0, 100_000)
+    lam[rng.random(lam.size) < 0.1] = np.inf
+    m = 0.75
+    ties = rng.choice(lam.size, 50, replace=False)
+    lam[ties] = m * (1 + rng.uniform(0, 0.9e-12, 50))
+    lam[ties[:5]] = m * (1 + 1.5e-12)                          # just outside
+    lam[ties[-1]] = m
+    expected = int(np.flatnonzero(lam <= lam.min() * (1 + 1e-12))[0])
+    assert expected == min(ties[5:]) and expected != int(np.argmin(lam))
+    val, idx = BeamKernels(model).argmin(lam)
+    assert (val, idx) == (m, expected)
