@@ -252,7 +252,7 @@ def snap_rebars(scene, solid: Solid, points, cell_index, h):
     bar_cells = []
     for b, bar in enumerate(scene.rebars):
         _check_bar_inside(scene, solid, bar)
-        cells = crossed_cells(points, tree, bar.points, hmin)
+        cells = np.unique(crossed_cells(points, tree, bar.points, hmin))
         taken = cells[owner[cells] >= 0]
         if len(taken):
             other = scene.rebars[owner[taken[0]]].key
@@ -294,6 +294,11 @@ def _check_bar_inside(scene, solid: Solid, bar):
         raise TdemError(scene.path, bar.key + ".points", "rebar leaves the solid", bar.points.tolist())
 
 
+def is_closed(polyline: np.ndarray) -> bool:
+    span = np.ptp(polyline, axis=0).max()
+    return bool(np.linalg.norm(polyline[0] - polyline[-1]) <= 1e-9 * span)
+
+
 def classify_beams(scene, lat: Lattice, chains) -> Lattice:
     """Steel beams between consecutive particles of a bar, interface beams around them.
 
@@ -306,7 +311,10 @@ def classify_beams(scene, lat: Lattice, chains) -> Lattice:
     for b, (bar, chain) in enumerate(zip(scene.rebars, chains)):
         if not bar.steel:
             continue
-        i, j = np.minimum(chain[:-1], chain[1:]), np.maximum(chain[:-1], chain[1:])
+        a, c = chain[:-1], chain[1:]
+        if is_closed(bar.points) and len(chain) > 2:      # a stirrup: the chain is a loop
+            a, c = np.append(a, chain[-1]), np.append(c, chain[0])
+        i, j = np.minimum(a, c), np.maximum(a, c)
         q = i * lat.particle_count + j
         pos = np.searchsorted(key[order], q)
         pos = np.minimum(pos, len(key) - 1)

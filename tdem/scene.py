@@ -279,6 +279,8 @@ def _rebar(r: _Reader, dim: int, concrete: Concrete, path: Path) -> Rebar:
         r.fail("path", "give either points or path, not both", r.table["path"])
     if "path" in r.table:
         points = _load_path(r, path)
+        if points.ndim != 2 or points.shape[1] != dim or len(points) < 2:
+            r.fail("path", f"must be a polyline of {dim}D points", r.table["path"])
     else:
         raw = r.get("points", list)
         try:
@@ -311,7 +313,7 @@ def _load_path(r: _Reader, scene_path: Path) -> np.ndarray:
         r.fail("path", "not a path trimesh can load", rel)
     if len(entities) != 1:
         r.fail("path", "must hold exactly one polyline", rel)
-    points = vertices[entities[0].points]
+    points = np.asarray(entities[0].discrete(vertices), dtype=np.float64)
     return points
 
 

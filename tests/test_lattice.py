@@ -1,0 +1,139 @@
+"""Voronoi lattice (MODEL.md section 1): volumes, regular grid, facet geometry, seeding."""
+import dataclasses
+import time
+
+import numpy as np
+import pytest
+from scipy.spatial import ConvexHull
+
+from tdem.geometry import Solid
+from tdem.lattice import seed_nuclei, tessellate
+
+
+def make_lattice(dim, cells, seed=0, randomness=1.0, lo=None, size=None):
+    lo = np.zeros(dim) if lo is None else np.asarray(lo, dtype=np.float64)
+    size = np.ones(dim) if size is None else np.asarray(size, dtype=np.float64)
+    cells = (cells,) * dim if np.isscalar(cells) else tuple(cells)
+    pts, idx = seed_nuclei(lo, size, cells, randomness, np.random.default_rng(seed))
+    h = size / np.asarray(cells)
+    lat = tessellate(pts, Solid(dim, lo, lo + size), h)
+    return dataclasses.replace(lat, cell_index=idx)
+
+
+BOXES = [  # (dim, cells, size)
+    (2, 12, None), (3, 5, None),
+    (2, (16, 4), [2.0, 0.5]), (3, (10, 3, 2), [1.0, 0.3, 0.2]),
+]
+
+
+@pytest.mark.parametrize("randomness", [1.0, 0.0], ids=["random", "regular"])
+@pytest.mark.parametrize("dim, cells, size", BOXES, ids=["2d", "3d", "2d-box", "3d-box"])
+def test_cell_volumes_sum_to_domain(dim, cells, size, randomness):
+    """sum of particle volumes (pyramids on every facet, boundary ones included) = box volume,
+    1e-10 relative; every cell has positive volume."""
+    lat = make_lattice(dim, cells, seed=2, randomness=randomness, size=size)
+    box = np.prod(np.ones(dim) if size is None else size)
+    assert lat.particle_volume.sum() == pytest.approx(box, rel=1e-10)
+    assert np.all(lat.particle_volume > 0)
+    if randomness == 0.0:
+        cell = box / lat.particle_count
+        np.testing.assert_allclose(lat.particle_volume, cell, rtol=1e-9)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_cell_volume_is_convex_hull_of_its_vertices(dim):
+    """Per particle, the facet-pyramid volume equals the convex hull of its facet vertices."""
+    lat = make_lattice(dim, 6 if dim == 2 else 4, seed=5)
+    owners = [[] for _ in range(lat.particle_count)]
+    for b, (i, j) in enumerate(lat.beam_nodes):
+        v = lat.facet_vertices[lat.facet_ptr[b]:lat.facet_ptr[b + 1]]
+        owners[i].extend(v)
+        owners[j].extend(v)
+    for f, p in enumerate(lat.boundary_particle):
+        owners[p].extend(lat.boundary_vertices[lat.boundary_ptr[f]:lat.boundary_ptr[f + 1]])
+    hull = np.array([ConvexHull(lat.vertices[np.unique(o)]).volume for o in owners])
+    np.testing.assert_allclose(lat.particle_volume, hull, rtol=1e-10)
+
+
+@pytest.mark.parametrize("dim, n", [(2, 7), (3, 4)])
+def test_regular_grid_neighbours(dim, n):
+    """randomness 0: exactly the grid neighbours (2D 2n(n-1), 3D 3n^2(n-1)), all facets h^(d-1),
+    all lengths h, axes along the grid."""
+    lat = make_lattice(dim, n, randomness=0.0)
+    expected = 2 * n * (n - 1) if dim == 2 else 3 * n * n * (n - 1)
+    assert lat.beam_count == expected
+    h = 1.0 / n
+    np.testing.assert_allclose(lat.beam_facet, h ** (dim - 1), rtol=1e-9)
+    np.testing.assert_allclose(lat.beam_length, h, rtol=1e-12)
+    steps = np.abs(lat.cell_index[lat.beam_nodes[:, 1]] - lat.cell_index[lat.beam_nodes[:, 0]])
+    assert np.all(steps.sum(axis=1) == 1)
+    np.testing.assert_allclose(np.sort(np.abs(lat.beam_normal), axis=1)[:, -1], 1.0, rtol=1e-12)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_facets_lie_on_the_bisector(dim):
+    """Every facet vertex is equidistant from the two nuclei (1e-9 relative to h), so the facet
+    lies in the bisector plane normal to the beam axis; the centroid too."""
+    lat = make_lattice(dim, 10 if dim == 2 else 5, seed=7)
+    h = float(lat.spacing.max())
+    beam = np.repeat(np.arange(lat.beam_count), np.diff(lat.facet_ptr))
+    v = lat.vertices[lat.facet_vertices]
+    xi, xj = lat.points[lat.beam_nodes[beam, 0]], lat.points[lat.beam_nodes[beam, 1]]
+    gap = np.linalg.norm(v - xi, axis=1) - np.linalg.norm(v - xj, axis=1)
+    assert np.abs(gap).max() < 1e-9 * h
+    mid = (lat.points[lat.beam_nodes[:, 0]] + lat.points[lat.beam_nodes[:, 1]]) / 2
+    along = np.einsum("bk,bk->b", lat.beam_centroid - mid, lat.beam_normal)
+    assert np.abs(along).max() < 1e-9 * h
+    counts = np.diff(lat.facet_ptr)
+    assert np.all(counts == 2) if dim == 2 else np.all(counts >= 3)
+    # the beam data are consistent with the nuclei
+    delta = lat.points[lat.beam_nodes[:, 1]] - lat.points[lat.beam_nodes[:, 0]]
+    np.testing.assert_allclose(lat.beam_length, np.linalg.norm(delta, axis=1), rtol=1e-14)
+    np.testing.assert_allclose(lat.beam_normal * lat.beam_length[:, None], delta, rtol=0,
+                               atol=1e-14)
+    assert np.all(lat.beam_nodes[:, 0] < lat.beam_nodes[:, 1])
+    assert len(np.unique(lat.beam_nodes, axis=0)) == lat.beam_count
+
+
+def _arrays(lat):
+    return {f.name: getattr(lat, f.name) for f in dataclasses.fields(lat)}
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_same_seed_same_lattice(dim):
+    a = _arrays(make_lattice(dim, 6, seed=42))
+    b = _arrays(make_lattice(dim, 6, seed=42))
+    c = _arrays(make_lattice(dim, 6, seed=43))
+    for name, value in a.items():
+        np.testing.assert_array_equal(value, b[name], err_msg=name)
+    assert not np.array_equal(a["points"], c["points"])
+    same_shape = a["beam_facet"].shape == c["beam_facet"].shape
+    assert not (same_shape and np.array_equal(a["beam_facet"], c["beam_facet"]))
+
+
+@pytest.mark.parametrize("randomness", [1.0, 0.3, 0.0])
+@pytest.mark.parametrize("dim", [2, 3])
+def test_nuclei_in_their_grid_cell(dim, randomness):
+    """One nucleus per grid cell, inside the centred box of relative size randomness."""
+    cells = (7, 5) if dim == 2 else (5, 4, 3)
+    lo, size = np.array([-1.0, 0.5, 2.0][:dim]), np.array([2.0, 0.5, 0.3][:dim])
+    rng = np.random.default_rng(3)
+    pts, idx = seed_nuclei(lo, size, cells, randomness, rng)
+    h = size / np.asarray(cells)
+    assert len(pts) == np.prod(cells)
+    assert len(np.unique(idx, axis=0)) == len(idx)
+    assert np.all(idx >= 0) and np.all(idx < np.asarray(cells))
+    rel = (pts - lo) / h - idx - 0.5          # in [-randomness/2, randomness/2]
+    assert np.all(np.abs(rel) <= randomness / 2 + 1e-12)
+    if randomness > 0:                         # and the box is actually used
+        assert np.abs(rel).max() > 0.8 * randomness / 2
+
+
+def test_large_lattice_is_fast():
+    """A 20^3 lattice (8000 particles) tessellates in under 20 s."""
+    start = time.perf_counter()
+    lat = make_lattice(3, 20, seed=1)
+    elapsed = time.perf_counter() - start
+    assert elapsed < 20.0
+    assert lat.particle_count == 8000
+    assert lat.particle_volume.sum() == pytest.approx(1.0, rel=1e-10)

@@ -1,0 +1,326 @@
+"""Offscreen crack pictures and curves: cracks drawn where the run broke beams, in their colour."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tdem import io
+from tdem.cracks import crack_history, crack_table
+from tdem.errors import TdemError
+from tdem.plots import envelope, first_cracks, plot_crack_openings, plot_curve, read_cracks
+from tdem.render import (CRACK_CMAP, box_edges, crack_figure, figure_image, nice_length,
+                         opening_norm, render_image, render_run, show, snapshot_events,
+                         stage_events, to_pixels)
+
+CONCRETE = """
+[concrete]
+E_b = 40e9
+alpha = 0.85
+eps_cr = 1.2e-4
+theta_cr = 8.0e-4
+"""
+
+PLATE = """name = "rplate"
+dim = 2
+seed = 1
+
+[geometry]
+box = [0.2, 0.1]
+thickness = 0.1
+
+[lattice]
+cells = [{nx}, {ny}]
+""" + CONCRETE + """
+[[rebar]]
+points = [[0.0, 0.03], [0.2, 0.03]]
+diameter = 0.008
+
+[[support]]
+region = "x_min"
+fix = ["ux"]
+
+[[support]]
+region = {{ point = [0.0, 0.0] }}
+fix = ["uy"]
+
+[[load]]
+region = "x_max"
+displacement = {{ ux = 1.0e-5 }}
+
+[analysis]
+max_events = {events}
+
+[output]
+every = 10
+vtu = false
+render = {render}
+"""
+
+BOX = """name = "box3d"
+dim = 3
+seed = 1
+
+[geometry]
+box = [0.4, 0.1, 0.1]
+
+[lattice]
+cells = [16, 4, 4]
+""" + CONCRETE + """
+[[support]]
+region = "x_min"
+fix = ["ux"]
+
+[[support]]
+region = { point = [0.0, 0.0, 0.0] }
+fix = ["ux", "uy", "uz", "rx", "ry", "rz"]
+
+[[load]]
+region = "x_max"
+displacement = { ux = 1.0e-5 }
+
+[analysis]
+max_events = 60
+
+[output]
+every = 20
+vtu = false
+render = false
+"""
+
+WHITE = np.array([255, 255, 255])
+
+
+def tdem(*args: str) -> subprocess.CompletedProcess:
+    """The command line in a fresh process (taichi is initialised there, not here)."""
+    exe = Path(sys.executable).with_name("tdem")
+    cmd = [str(exe)] if exe.is_file() else [sys.executable, "-m", "tdem.cli"]
+    env = dict(os.environ, CI="1", MPLBACKEND="Agg")
+    return subprocess.run(cmd + list(args), capture_output=True, text=True, env=env, timeout=300)
+
+
+def make_run(folder: Path, text: str) -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    scene = folder / "scene.toml"
+    scene.write_text(text)
+    out = folder / "out"
+    done = tdem("run", str(scene), "-o", str(out))
+    assert done.returncode == 0, done.stderr
+    return out
+
+
+@pytest.fixture(scope="module")
+def run2d(tmp_path_factory) -> Path:
+    """A reinforced plate in tension, 60 events, snapshots every 10."""
+    text = PLATE.format(nx=40, ny=20, events=60, render="false")
+    return make_run(tmp_path_factory.mktemp("plate"), text)
+
+
+@pytest.fixture(scope="module")
+def run3d(tmp_path_factory) -> Path:
+    return make_run(tmp_path_factory.mktemp("box"), BOX)
+
+
+def snapshot(out: Path, event: int) -> dict:
+    return io.read_npz(out / "snapshots" / f"snapshot_{event:07d}.npz")
+
+
+def broken_at(out: Path, event: int) -> np.ndarray:
+    """Beams broken before ``event``, from the snapshot's break events (not the renderer's)."""
+    be = snapshot(out, event)["broken_event"]
+    return np.flatnonzero((be > 0) & (be < event))
+
+
+def patch(img: np.ndarray, px: np.ndarray, r: int) -> np.ndarray:
+    """RGB pixels within r of the pixel (column, row) px: (k, 3) int."""
+    c, w = int(round(px[0])), int(round(px[1]))
+    return img[w - r:w + r + 1, c - r:c + r + 1, :3].reshape(-1, 3).astype(int)
+
+
+# ----------------------------------------------------------------------------- 2D
+def test_2d_cracks_drawn_where_beams_broke_in_their_colour(run2d):
+    fig, ax, view = crack_figure(run2d)
+    event = max(snapshot_events(run2d))
+    beams = broken_at(run2d, event)
+    assert view.event == event and np.array_equal(view.beams, beams) and len(beams) > 10
+    lat = io.load_lattice(run2d)
+    s = snapshot(run2d, event)
+    _, _, opening = crack_table(lat, s["load_factor"] * s["u1"], beams, s["broken_event"], event)
+    mids = lat.vertices[lat.facet_vertices.reshape(-1, 2)[beams]].mean(axis=1)
+    img = figure_image(fig)
+    expected = (CRACK_CMAP(opening_norm(view)(opening * 1e3))[:, :3] * 255).astype(int)
+    near_colour = []
+    for px, rgb in zip(to_pixels(fig, ax, mids), expected):
+        pixels = patch(img, px, 2)
+        assert np.abs(pixels - WHITE).max() > 100, "a broken facet left no mark"
+        near_colour.append(np.abs(pixels - rgb).max(axis=1).min() < 30)
+    assert np.mean(near_colour) > 0.9
+
+
+def test_2d_background_away_from_cracks_and_bars(run2d):
+    fig, ax, view = crack_figure(run2d)
+    ends = np.concatenate(view.facets)
+    bar = np.column_stack([np.linspace(0, 0.2, 400), np.full(400, 0.03)])
+    g = np.stack(np.meshgrid(np.linspace(0.02, 0.18, 81), np.linspace(0.01, 0.09, 41)), -1)
+    g = g.reshape(-1, 2)
+    marks = np.concatenate([ends, bar])
+    dist = np.min(np.linalg.norm(g[:, None] - marks[None], axis=2), axis=1)
+    far = g[np.argmax(dist)]
+    assert dist.max() > 0.01
+    img = figure_image(fig)
+    assert np.all(patch(img, to_pixels(fig, ax, far)[0], 4) == 255)
+
+
+def test_2d_rebar_drawn_dark(run2d):
+    fig, ax, _ = crack_figure(run2d)
+    img = figure_image(fig)
+    pts = np.column_stack([np.linspace(0.01, 0.19, 19), np.full(19, 0.03)])
+    dark = [patch(img, px, 0).max() < 90 for px in to_pixels(fig, ax, pts)]
+    assert np.mean(dark) > 0.8
+
+
+def test_render_image_is_rgba_of_the_last_snapshot(run2d):
+    img = render_image(run2d)
+    assert img.dtype == np.uint8 and img.ndim == 3 and img.shape[2] == 4
+    first = render_image(run2d, event=min(snapshot_events(run2d)))
+    assert first.shape == img.shape and not np.array_equal(first, img)
+
+
+def test_event_that_is_not_a_snapshot_is_a_user_error(run2d):
+    with pytest.raises(TdemError, match=r"--event: no snapshot at this event .*got 7"):
+        render_image(run2d, event=7)
+
+
+def test_cli_render_event_and_bad_event(run2d, tmp_path):
+    k = snapshot_events(run2d)[1]
+    done = tdem("render", str(run2d), "--event", str(k))
+    assert done.returncode == 0, done.stderr
+    png = run2d / "renders" / f"cracks_{k}.png"
+    assert done.stdout.split() == [str(png)] and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    target = tmp_path / "pic.png"
+    assert tdem("render", str(run2d), "--event", str(k), "-o", str(target)).returncode == 0
+    assert target.is_file()
+    bad = tdem("render", str(run2d), "--event", str(k + 1))
+    assert bad.returncode == 2
+    lines = bad.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error:") and "Traceback" not in bad.stderr
+    assert "no snapshot at this event" in lines[0]
+
+
+def test_render_run_writes_final_and_stages_atomically(run2d):
+    events = snapshot_events(run2d)
+    paths = render_run(run2d)
+    names = {p.name for p in paths}
+    stages = stage_events(events)
+    assert names == {"cracks_final.png", "curve.png"} | {f"cracks_{k}.png" for k in stages}
+    renders = run2d / "renders"
+    assert (renders / "cracks_final.png").read_bytes() == (renders / f"cracks_{events[-1]}.png").read_bytes()
+    assert not [p for p in renders.iterdir() if p.name.startswith(".")]
+
+
+def test_render_run_single_picture(run2d, tmp_path):
+    k = snapshot_events(run2d)[0]
+    assert render_run(run2d, event=k, png=tmp_path / "one.png") == [tmp_path / "one.png"]
+    assert render_run(run2d, png=tmp_path / "last.png") == [tmp_path / "last.png"]
+
+
+@pytest.mark.parametrize("events, stages", [([10, 20, 30, 40, 50, 52], [20, 30, 52]),
+                                            ([20, 40, 60], [20, 40, 60]), ([7], [7]),
+                                            ([50, 100], [50, 100])])
+def test_stage_events_nearest_to_thirds(events, stages):
+    assert stage_events(events) == stages
+
+
+@pytest.mark.parametrize("span, length", [(0.2, 0.05), (1.0, 0.2), (3.0, 0.5), (0.4, 0.1)])
+def test_scale_bar_length_is_round(span, length):
+    assert nice_length(span) == pytest.approx(length)
+
+
+def test_show_without_display_is_a_user_error(run2d, monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setattr(sys, "platform", "linux")
+    with pytest.raises(TdemError, match="no display"):
+        show(run2d)
+
+
+def test_run_with_render_true_writes_pictures(tmp_path):
+    out = make_run(tmp_path, PLATE.format(nx=20, ny=10, events=20, render="true"))
+    assert (out / "renders" / "cracks_final.png").is_file()
+    assert (out / "renders" / "curve.png").is_file()
+
+
+# ----------------------------------------------------------------------------- 3D
+def crack_coloured(rgb: np.ndarray) -> np.ndarray:
+    """Which (k, 3) pixels lie on the crack colour map (and are not grey)."""
+    table = (CRACK_CMAP(np.linspace(0, 1, 256))[:, :3] * 255).astype(int)
+    colours, index = np.unique(rgb, axis=0, return_inverse=True)
+    close = np.abs(colours[:, None, :] - table[None]).max(axis=2).min(axis=1) < 16
+    vivid = colours.max(axis=1) - colours.min(axis=1) > 60
+    return (close & vivid)[index.ravel()]
+
+
+def test_3d_render_shows_cracks_in_crack_colours(run3d):
+    fig, ax, view = crack_figure(run3d)
+    assert view.dim == 3 and len(view.facets) > 10
+    img = figure_image(fig)
+    x0, y0, x1, y1 = ax.bbox.extents.astype(int)
+    h = img.shape[0]
+    inside = img[h - y1:h - y0, x0:x1, :3].reshape(-1, 3).astype(int)
+    assert crack_coloured(inside).sum() > 500
+    centroids = np.array([f.mean(axis=0) for f in view.facets])
+    hits = [crack_coloured(patch(img, px, 1)).any() for px in to_pixels(fig, ax, centroids)]
+    assert np.mean(hits) > 0.8
+
+
+def test_box_edges():
+    edges = box_edges(np.zeros(3), np.array([0.4, 0.1, 0.2]))
+    lengths = np.linalg.norm(edges[:, 1] - edges[:, 0], axis=1)
+    assert edges.shape == (12, 2, 3) and lengths.sum() == pytest.approx(4 * 0.7)
+
+
+# ----------------------------------------------------------------------------- curves
+def test_envelope_hand_example():
+    x = np.array([0.0, 1.0, 2.0, 1.5, 3.0, 2.5])
+    f = np.array([0.0, 10.0, 5.0, 12.0, 8.0, 13.0])
+    xe, fe = envelope(x, f)
+    np.testing.assert_array_equal(xe, [0, 1, 2, 2, 3, 3])
+    np.testing.assert_array_equal(fe, [0, 10, 10, 12, 12, 13])
+    assert np.all(np.diff(xe) >= 0) and np.all(np.diff(fe) >= 0)
+
+
+def test_plot_curve_writes_png(run2d, tmp_path):
+    path = plot_curve(run2d)
+    assert path == run2d / "renders" / "curve.png" and path.read_bytes()[:4] == b"\x89PNG"
+    strain = plot_curve(run2d, tmp_path / "strain.png", x_scale=1 / 0.2, x_label="strain")
+    assert strain.is_file()
+    with pytest.raises(TdemError, match="must be one of"):
+        plot_curve(run2d, x="time")
+
+
+def test_first_cracks_hand_example(tmp_path):
+    rows = ["10,1,2", "10,4,1", "20,1,3", "20,4,5", "20,9,5", "20,12,1", "20,15,4"]
+    zeros = ",0" * 9
+    (tmp_path / "cracks.csv").write_text(
+        "event,crack,facets,area,opening_mean,opening_max,cx,cy,cz,nx,ny,nz\n" +
+        "".join(r + zeros + "\n" for r in rows))
+    assert first_cracks(tmp_path, 2) == [4, 9]
+    assert first_cracks(tmp_path, 3) == [4, 9, 15]
+    assert first_cracks(tmp_path, 10) == [1, 4, 9, 12, 15]
+
+
+def test_plot_crack_openings(run2d):
+    ids = first_cracks(run2d, 2)
+    assert len(ids) == 2 and ids == sorted(ids)
+    path = plot_crack_openings(run2d, ids, labels=["main", "second"])
+    assert path == run2d / "renders" / "crack_openings.png" and path.is_file()
+    rows = read_cracks(run2d)
+    last = rows[rows[:, 0] == rows[:, 0].max()]
+    h = crack_history(run2d, crack=ids[0])
+    assert h["opening_max"][-1] == pytest.approx(last[last[:, 1] == ids[0], 5][0])
+    with pytest.raises(TdemError, match="no crack with this id"):
+        plot_crack_openings(run2d, [123456])
