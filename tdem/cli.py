@@ -5,12 +5,13 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import math
 import os
 import sys
 from importlib import resources
 from pathlib import Path
 
-from .errors import NumericalError, TdemError
+from .errors import NumericalError, TdemError, one_line
 
 DEFAULT_SCENE = "default.toml"
 
@@ -82,7 +83,7 @@ def main(argv: list[str] | None = None) -> int:
         sys.stderr.write(f"error: {exc}\n")
         return 2
     except NumericalError as exc:
-        sys.stderr.write(f"error: numerical failure: {exc}\n")
+        sys.stderr.write(f"error: numerical failure: {one_line(exc)}\n")
         return 1
     except KeyboardInterrupt:
         sys.stderr.write("error: interrupted; resume with --resume\n")
@@ -90,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as exc:  # noqa: BLE001 - internal failure, one line unless debugging
         if os.environ.get("TDEM_DEBUG"):
             raise
-        sys.stderr.write(f"error: internal failure: {type(exc).__name__}: {exc} "
+        sys.stderr.write(f"error: internal failure: {type(exc).__name__}: {one_line(exc)} "
                          "(TDEM_DEBUG=1 shows the traceback)\n")
         return 1
 
@@ -123,8 +124,10 @@ def _run(scene, out, arch, max_events, resume) -> int:
 
 def _calibrate(args) -> int:
     from .calibrate import calibrate
-    if not args.E > 0:
-        raise TdemError("command line", "--E", "must be > 0", args.E)
+    if not (math.isfinite(args.E) and args.E > 0):
+        raise TdemError("command line", "--E", "must be finite and > 0", args.E)
+    if args.seed < 0:
+        raise TdemError("command line", "--seed", "must be >= 0", args.seed)
     if not -1 < args.nu < 0.5:
         raise TdemError("command line", "--nu", "must be in (-1, 0.5)", args.nu)
     init_taichi(args.arch)

@@ -7,10 +7,16 @@ class TdemError(Exception):
 
     def __init__(self, file: str, key: str, message: str, value: object = None, has_value: bool = True):
         self.file, self.key, self.message, self.value = str(file), key, message, value
-        line = f"{self.file}: {key}: {message}" if key else f"{self.file}: {message}"
+        line = f"{one_line(self.file)}: {one_line(key)}: {message}" if key else \
+            f"{one_line(self.file)}: {message}"
         if has_value:
             line += f", got {value!r}" if not isinstance(value, (int, float)) else f", got {value}"
-        super().__init__(line)
+        super().__init__(one_line(line))
+
+
+def one_line(text: str) -> str:
+    """Escape line breaks so that a message stays on one line."""
+    return str(text).replace("\r", "\\r").replace("\n", "\\n")
 
 
 class NumericalError(RuntimeError):

@@ -16,6 +16,7 @@ f64_2 = ti.types.ndarray(dtype=ti.f64, ndim=2)
 f64_3 = ti.types.ndarray(dtype=ti.f64, ndim=3)
 i32_1 = ti.types.ndarray(dtype=ti.i32, ndim=1)
 i32_2 = ti.types.ndarray(dtype=ti.i32, ndim=2)
+ARGMIN_CHUNKS = 256
 
 
 def _ends(dim):
@@ -49,13 +50,21 @@ def _ends(dim):
 
 
 @functools.cache
-def critical_kernel(dim: int):
-    """Kernel: eps1, dtheta1 and the critical load factor of every beam (inf when broken)."""
+def event_kernel(dim: int):
+    """Kernel: per beam eps1, dtheta1 and critical load factor (inf when not intact), per
+    particle the internal forces f = K u over the intact beams.
+
+    End forces are computed once per beam into ``ends`` (B, 2, nd), then gathered per particle
+    in a fixed order (no atomics, so results are bitwise reproducible).
+    """
+    nd = 3 if dim == 2 else 6
+    beam_ends = _ends(dim)
 
     @ti.kernel
-    def kernel(u: f64_2, nodes: i32_2, normal: f64_2, length: f64_1, inv_eps: f64_1,
-               inv_theta: f64_1, broken: i32_1, inverse_p: ti.i32, eps: f64_1, dth: f64_1,
-               lam: f64_1):
+    def kernel(u: f64_2, nodes: i32_2, normal: f64_2, length: f64_1, ea: f64_1, ei: f64_1,
+               gj: f64_1, inv_eps: f64_1, inv_theta: f64_1, state: i32_1, inverse_p: ti.i32,
+               ptr: i32_1, incident: i32_1, eps: f64_1, dth: f64_1, lam: f64_1, ends: f64_3,
+               out: f64_2):
         for e in range(nodes.shape[0]):
             i, j = nodes[e, 0], nodes[e, 1]
             s = 0.0
@@ -70,52 +79,60 @@ def critical_kernel(dim: int):
             eps[e] = s / length[e]
             dth[e] = r
             lam[e] = ti.math.inf
-            if broken[e] == 0:
+            if state[e] == 0:
                 lam[e] = critical_factor(eps[e], r, inv_eps[e], inv_theta[e], inverse_p)
+                fi, fj = beam_ends(e, u, nodes, normal, length, ea, ei, gj)
+                for k in ti.static(range(nd)):
+                    ends[e, 0, k] = fi[k]
+                    ends[e, 1, k] = fj[k]
+        for p in range(ptr.shape[0] - 1):
+            acc = ti.Vector([0.0] * nd, dt=ti.f64)
+            for k in range(ptr[p], ptr[p + 1]):
+                e = incident[k]
+                if state[e] == 0:
+                    side = 0 if nodes[e, 0] == p else 1
+                    for c in ti.static(range(nd)):
+                        acc[c] += ends[e, side, c]
+            for c in ti.static(range(nd)):
+                out[p, c] = acc[c]
 
     return kernel
 
 
 @functools.cache
 def argmin_kernel():
-    """Kernel: the smallest lambda and the smallest beam index within a relative tie tolerance."""
+    """Kernel: the smallest lambda and the smallest beam index within a relative tie tolerance.
+
+    Chunked two-level reduction (exact, so deterministic): chunk minima in parallel, then the
+    global minimum, then per chunk the first index within the tolerance, then the smallest.
+    """
 
     @ti.kernel
-    def kernel(lam: f64_1, rel_tol: ti.f64, out_val: f64_1, out_idx: i32_1):
-        out_val[0] = ti.math.inf
-        for e in range(lam.shape[0]):
-            ti.atomic_min(out_val[0], lam[e])
-        big = lam.shape[0]
-        out_idx[0] = big
-        for e in range(lam.shape[0]):
-            if lam[e] <= out_val[0] * (1.0 + rel_tol):
-                ti.atomic_min(out_idx[0], e)
-
-    return kernel
-
-
-@functools.cache
-def particle_force_kernel(dim: int):
-    """Kernel: f = K u summed per particle over its unbroken beams, in a fixed order (no atomics,
-    so results are bitwise reproducible)."""
-    nd = 3 if dim == 2 else 6
-    ends = _ends(dim)
-
-    @ti.kernel
-    def kernel(u: f64_2, nodes: i32_2, normal: f64_2, length: f64_1, ea: f64_1, ei: f64_1,
-               gj: f64_1, broken: i32_1, ptr: i32_1, incident: i32_1, out: f64_2):
-        for p in range(ptr.shape[0] - 1):
-            acc = ti.Vector([0.0] * nd, dt=ti.f64)
-            for k in range(ptr[p], ptr[p + 1]):
-                e = incident[k]
-                if broken[e] == 0:
-                    fi, fj = ends(e, u, nodes, normal, length, ea, ei, gj)
-                    if nodes[e, 0] == p:
-                        acc += fi
-                    else:
-                        acc += fj
-            for k in ti.static(range(nd)):
-                out[p, k] = acc[k]
+    def kernel(lam: f64_1, rel_tol: ti.f64, chunk: ti.i32, cmin: f64_1, cidx: i32_1,
+               out_val: f64_1, out_idx: i32_1):
+        n = lam.shape[0]
+        for c in range(cmin.shape[0]):
+            m = ti.math.inf
+            for e in range(c * chunk, ti.min((c + 1) * chunk, n)):
+                m = ti.min(m, lam[e])
+            cmin[c] = m
+        for _ in range(1):
+            g = ti.math.inf
+            for c in range(cmin.shape[0]):
+                g = ti.min(g, cmin[c])
+            out_val[0] = g
+        for c in range(cmin.shape[0]):
+            thr = out_val[0] * (1.0 + rel_tol)
+            idx = n
+            for e in range(c * chunk, ti.min((c + 1) * chunk, n)):
+                if lam[e] <= thr and idx == n:
+                    idx = e
+            cidx[c] = idx
+        for _ in range(1):
+            best = n
+            for c in range(cidx.shape[0]):
+                best = ti.min(best, cidx[c])
+            out_idx[0] = best
 
     return kernel
 
@@ -150,24 +167,37 @@ class BeamKernels:
         b = lat.beam_count
         self.eps, self.dth, self.lam = np.zeros(b), np.zeros(b), np.zeros(b)
         self._val, self._idx = np.zeros(1), np.zeros(1, dtype=np.int32)
+        self._ends = np.zeros((b, 2, self.nd))
 
-    def critical(self, u: np.ndarray, broken: np.ndarray, inverse_p: bool) -> np.ndarray:
+    def evaluate(self, u: np.ndarray, state: np.ndarray, inverse_p: bool) -> np.ndarray:
+        """One launch per event: fills eps, dth, lam (B,) and returns f = K u (N, nd).
+
+        u: (N, nd) unit solution; state: (B,) int32, 0 for an intact beam.
+        """
+        if u.shape != (len(self.ptr) - 1, self.nd) or state.dtype != np.int32:
+            raise ValueError(f"u must be (N, {self.nd}) and state int32, got {u.shape}, {state.dtype}")
+        out = np.zeros_like(u)
+        event_kernel(self.dim)(_f64(u), self.nodes, self.normal, self.length, self.ea, self.ei,
+                               self.gj, self.inv_eps, self.inv_theta, state, int(inverse_p),
+                               self.ptr, self.incident, self.eps, self.dth, self.lam, self._ends,
+                               out)
+        return out
+
+    def critical(self, u: np.ndarray, state: np.ndarray, inverse_p: bool) -> np.ndarray:
         """Critical load factors (B,) for the unit solution u (N, nd); also fills eps, dth."""
-        assert u.shape == (len(self.ptr) - 1, self.nd) and broken.dtype == np.int32
-        critical_kernel(self.dim)(_f64(u), self.nodes, self.normal, self.length, self.inv_eps,
-                                  self.inv_theta, broken, int(inverse_p), self.eps, self.dth,
-                                  self.lam)
+        self.evaluate(u, state, inverse_p)
         return self.lam
 
+    def forces(self, u: np.ndarray, state: np.ndarray) -> np.ndarray:
+        """Internal forces f = K u per particle (N, nd) over the intact beams."""
+        return self.evaluate(u, state, False)
+
     def argmin(self, lam: np.ndarray, rel_tol: float = 1e-12) -> tuple[float, int]:
-        """(lambda_min, smallest beam index within rel_tol of it); index -1 when all are inf."""
-        argmin_kernel()(lam, rel_tol, self._val, self._idx)
+        """(lambda_min, smallest beam index within rel_tol of it); (inf, -1) when all are inf."""
+        lam = _f64(lam)
+        chunk = max(1, -(-len(lam) // ARGMIN_CHUNKS))
+        chunks = -(-len(lam) // chunk)
+        argmin_kernel()(lam, rel_tol, chunk, np.zeros(chunks), np.zeros(chunks, dtype=np.int32),
+                        self._val, self._idx)
         val, idx = float(self._val[0]), int(self._idx[0])
         return (val, idx) if np.isfinite(val) else (np.inf, -1)
-
-    def forces(self, u: np.ndarray, broken: np.ndarray) -> np.ndarray:
-        """Internal forces f = K u per particle (N, nd) over the unbroken beams."""
-        out = np.zeros_like(u)
-        particle_force_kernel(self.dim)(_f64(u), self.nodes, self.normal, self.length, self.ea,
-                                        self.ei, self.gj, broken, self.ptr, self.incident, out)
-        return out

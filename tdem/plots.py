@@ -18,7 +18,8 @@ FORCE_UNITS = ((1e6, "MN"), (1e3, "kN"), (1.0, "N"))
 def envelope(x: np.ndarray, force: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The envelope of a saw-tooth curve: running maximum of the force against the running
     maximum of x (both (K,), same units as given). Monotone non-decreasing in both."""
-    return np.maximum.accumulate(np.asarray(x, float)), np.maximum.accumulate(np.asarray(force, float))
+    x, force = np.asarray(x, float), np.asarray(force, float)
+    return np.maximum.accumulate(x), np.maximum.accumulate(force)
 
 
 def force_unit(force: np.ndarray) -> tuple[float, str]:
@@ -61,7 +62,7 @@ def plot_curve(out: str | Path, png: Path | None = None, x: str = "displacement"
     xe, fe = envelope(xs, force)
     ax.plot(xe, fe / scale, lw=2.0, color="C3", label="envelope")
     default = X_LABELS[x] if x_scale == 1.0 else f"{X_LABELS[x]} \u00d7 {x_scale:g}"
-    ax.set(xlabel=x_label or default, ylabel=f"force ({unit})", xlim=(0, None), ylim=(0, None))
+    ax.set(xlabel=x_label or default, ylabel=f"force ({unit})")
     ax.grid(alpha=0.3)
     ax.legend(loc="best")
     return save_png(fig, Path(png) if png is not None else out / "renders" / "curve.png")

@@ -3,7 +3,9 @@ drift monitored, every step logged so that a checkpoint can be replayed bitwise.
 from __future__ import annotations
 
 import logging
+from collections import defaultdict
 from dataclasses import dataclass, field
+from time import perf_counter
 
 import numpy as np
 import scipy.sparse as sp
@@ -20,6 +22,11 @@ log = logging.getLogger(__name__)
 TIE_TOL = 1e-12
 OP_BREAK, OP_PIN, OP_REFACTOR = 0, 1, 2
 BROKEN, FRAGMENT = 1, 2          # beam_state values; 0 is intact
+
+
+def _norm(x: np.ndarray) -> float:
+    """2-norm without BLAS: a threaded ddot contends with Taichi's threads on the hot path."""
+    return float(np.sqrt(np.sum(x * x)))
 
 
 @dataclass
@@ -61,6 +68,7 @@ class Predictor:
         self.pins: list[np.ndarray] = []          # particle sets whose rigid modes are pinned
         self.ops: list[tuple[int, int]] = []      # (kind, beam or pin number)
         self.events = 0
+        self.timers: dict[str, float] = defaultdict(float)   # seconds per phase, for benchmarks
         self.max_residual = 0.0
         self.refactorizations = 0
         self.residual_floor = 0.0
@@ -149,17 +157,23 @@ class Predictor:
         return u, f
 
     def _solve_once(self):
+        t = perf_counter()
         u_free = self.factor.solve(self.rhs)
+        self.timers["solve"] += perf_counter() - t
         if not np.all(np.isfinite(u_free)):
             raise NumericalError(f"non-finite displacement at event {self.events + 1}")
         u = self.dofmap.scatter(u_free)
-        f = self.kernels.forces(u, self.beam_state)
-        norm = float(np.linalg.norm(self.rhs)) or 1.0
-        res = float(np.linalg.norm(f.ravel()[self.dofmap.free] - self._pin_forces(u_free))) / norm
+        t = perf_counter()
+        f = self.kernels.evaluate(u, self.beam_state, self.inverse_p)
+        self.timers["kernels"] += perf_counter() - t
+        norm = _norm(self.rhs) or 1.0
+        res = _norm(f.ravel()[self.dofmap.free] - self._pin_forces(u_free)) / norm
         return u, f, res
 
     def _pin_forces(self, u_free: np.ndarray) -> np.ndarray:
         out = np.zeros_like(u_free)
+        if not self.pins:
+            return out
         for rows, c in self._pin_terms():
             out[rows] += c @ (c.T @ u_free[rows])
         return out
@@ -167,14 +181,16 @@ class Predictor:
     def step(self) -> Event:
         """Solve, find the critical beam(s), record, remove them. Returns the recorded Event."""
         u, f = self.solve()
-        lam = self.kernels.critical(u, self.beam_state, self.inverse_p)
+        t = perf_counter()
+        lam = self.kernels.lam            # filled by evaluate() in solve()
         val, idx = self.kernels.argmin(lam, TIE_TOL)
+        self.timers["kernels"] += perf_counter() - t
         if idx < 0:
             raise StopIteration("no breakable beam left")
         self.events += 1
         self.since_refactor += 1
         fixed = self.dofmap.fixed
-        force1 = float(f.ravel()[fixed] @ self.dofmap.pattern[fixed]) / self.pattern_scale
+        force1 = float(np.sum(f.ravel()[fixed] * self.dofmap.pattern[fixed])) / self.pattern_scale
         beams = self._batch(lam, val, idx)
         ev = Event(self.events, val, val * self.pattern_scale, val * force1, idx, beams, u)
         for e in beams:
@@ -200,7 +216,9 @@ class Predictor:
         """
         i, j = (int(x) for x in self.model.lattice.beam_nodes[e])
         self.beam_state[e] = BROKEN
+        t = perf_counter()
         side = self._side(i, j)
+        self.timers["connectivity"] += perf_counter() - t
         if side is not None:
             old = self.labels[i]
             rest = np.flatnonzero(self.labels == old)
@@ -231,7 +249,9 @@ class Predictor:
         if np.any(fixed):
             self.rhs[loc[free]] += ke[np.ix_(free, fixed)] @ self.dofmap.pattern[dofs[fixed]]
         c = low_rank_factor(ke)[free]
+        t = perf_counter()
         self.factor.downdate(loc[free], c)
+        self.timers["downdate"] += perf_counter() - t
 
     def _pin(self, parts: np.ndarray) -> None:
         """Take a load-free fragment out: K += k R R^T on its free rigid modes (u = 0 there)."""
@@ -273,7 +293,9 @@ class Predictor:
         return sp.csc_matrix(k_ff)
 
     def refactor(self) -> None:
+        t = perf_counter()
         self.factor.refactor(self.current_k_ff())
+        self.timers["refactor"] += perf_counter() - t
         self.refactorizations += 1
         self.since_refactor = 0
         self.ops.append((OP_REFACTOR, self.events))

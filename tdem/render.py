@@ -45,6 +45,7 @@ class CrackView:
 
     Attributes
     ----------
+    beams : (F,) the beams broken before the snapshot (beam_state == 1).
     facets : list of (m, d) arrays, the Voronoi vertices of each broken facet (m = 2 in 2D).
     opening : (F,) crack opening of each broken facet (m).
     lo, hi : (d,) bounding box of the specimen (m).
@@ -65,10 +66,15 @@ class CrackView:
 
 
 # ----------------------------------------------------------------------------- reading a run
+def snapshot_files(out: str | Path) -> dict[int, Path]:
+    """Snapshot file of each recorded event in ``out/snapshots``, by ascending event."""
+    files = Path(out).glob("snapshots/snapshot_*.npz")
+    return dict(sorted((int(f.stem.split("_")[1]), f) for f in files))
+
+
 def snapshot_events(out: str | Path) -> list[int]:
     """Events of the snapshots in ``out/snapshots``, ascending."""
-    files = Path(out).glob("snapshots/snapshot_*.npz")
-    return sorted(int(f.stem.split("_")[1]) for f in files)
+    return list(snapshot_files(out))
 
 
 def _events_text(events: list[int]) -> str:
@@ -122,7 +128,7 @@ def load_view(out: str | Path, event: int | None = None) -> CrackView:
     event = pick_event(out, event)
     lat = io.load_lattice(out)
     lo, hi, bars = io.load_domain(out)
-    snap = io.read_npz(out / "snapshots" / f"snapshot_{event:07d}.npz")
+    snap = io.read_npz(snapshot_files(out)[event])
     beams = np.flatnonzero(snap["beam_state"] == BROKEN_STATE)
     factor = float(snap["load_factor"])
     opening = openings(lat, factor * snap["u1"], beams)
@@ -193,10 +199,11 @@ def length_text(length: float) -> str:
     return f"{length:g} m" if length >= 1.0 else f"{length * 1e3:g} mm"
 
 
-def _colorbar(fig: Figure, ax: Axes, norm: Normalize, horizontal: bool) -> None:
+def _colorbar(fig: Figure, ax: Axes, norm: Normalize, horizontal: bool, pad: float = 0.05) -> None:
     sm = ScalarMappable(norm=norm, cmap=CRACK_CMAP)
     fig.colorbar(sm, ax=ax, label="crack opening (mm)", shrink=0.7 if horizontal else 0.8,
-                 location="bottom" if horizontal else "right", aspect=40 if horizontal else 25)
+                 location="bottom" if horizontal else "right", aspect=40 if horizontal else 25,
+                 pad=pad)
 
 
 def _scale_bar(ax: Axes, lo: np.ndarray, hi: np.ndarray) -> None:
@@ -255,12 +262,14 @@ def draw_3d(fig: Figure, view: CrackView, elev: float = 22.0, azim: float = -62.
         colors = CRACK_CMAP(norm(view.opening * 1e3))
         ax.add_collection3d(Poly3DCollection(view.facets, facecolors=colors, edgecolors=colors,
                                              linewidths=0.3))
-    ax.set(xlim=(lo[0], hi[0]), ylim=(lo[1], hi[1]), zlim=(lo[2], hi[2]),
-           xlabel="x (m)", ylabel="y (m)", zlabel="z (m)")
+    ax.set(xlim=(lo[0], hi[0]), ylim=(lo[1], hi[1]), zlim=(lo[2], hi[2]))
+    ax.set_xlabel("x (m)", labelpad=10)
+    ax.set_ylabel("y (m)", labelpad=10)
+    ax.set_zlabel("z (m)")
     ax.set_box_aspect(tuple(hi - lo), zoom=0.95)
     ax.view_init(elev=elev, azim=azim)
     ax.tick_params(labelsize=7)
-    _colorbar(fig, ax, norm, horizontal=False)
+    _colorbar(fig, ax, norm, horizontal=False, pad=0.12)   # clear of the z label
     ax.set_title(title(view), fontsize=10)
     return ax
 
@@ -270,11 +279,17 @@ def draw(fig: Figure, view: CrackView) -> Axes:
     return draw_2d(fig, view) if view.dim == 2 else draw_3d(fig, view)
 
 
-def crack_figure(out: str | Path, event: int | None = None) -> tuple[Figure, Axes, CrackView]:
-    """The drawn (rendered once) offscreen figure of a snapshot, its axes and what it shows."""
-    view = load_view(out, event)
+def view_figure(view: CrackView) -> tuple[Figure, Axes]:
+    """The offscreen figure of ``view`` and its main axes, not yet rendered."""
     fig = agg_figure(figure_size(view))
-    ax = draw(fig, view)
+    return fig, draw(fig, view)
+
+
+def crack_figure(out: str | Path, event: int | None = None) -> tuple[Figure, Axes, CrackView]:
+    """The rendered offscreen figure of a snapshot (so that :func:`to_pixels` applies), its
+    axes and what it shows."""
+    view = load_view(out, event)
+    fig, ax = view_figure(view)
     fig.canvas.draw()
     return fig, ax, view
 
@@ -291,7 +306,7 @@ def to_pixels(fig: Figure, ax: Axes, points: np.ndarray) -> np.ndarray:
 
 
 def figure_image(fig: Figure) -> np.ndarray:
-    """(H, W, 4) uint8 RGBA of a figure drawn on its Agg canvas."""
+    """(H, W, 4) uint8 RGBA of a figure, rendered on its Agg canvas."""
     fig.canvas.draw()
     return np.asarray(fig.canvas.buffer_rgba()).copy()
 
@@ -305,7 +320,7 @@ def render_image(out: str | Path, event: int | None = None) -> np.ndarray:
     out : run folder written by ``tdem run``.
     event : snapshot event; default the last snapshot. Any other event raises TdemError.
     """
-    fig, _, _ = crack_figure(out, event)
+    fig, _ = view_figure(load_view(out, event))
     return figure_image(fig)
 
 
@@ -328,11 +343,11 @@ def render_run(out: str | Path, event: int | None = None, png: Path | None = Non
     renders = out / "renders"
     last = pick_event(out, event)
     if event is not None or png is not None:
-        fig, _, _ = crack_figure(out, last)
+        fig, _ = view_figure(load_view(out, last))
         return [save_png(fig, Path(png) if png is not None else renders / f"cracks_{last}.png")]
     paths = []
     for k in stage_events(snapshot_events(out)):
-        data = png_bytes(crack_figure(out, k)[0])
+        data = png_bytes(view_figure(load_view(out, k))[0])
         names = ["cracks_final.png", f"cracks_{k}.png"] if k == last else [f"cracks_{k}.png"]
         for name in names:
             io.atomic_write(renders / name, data)

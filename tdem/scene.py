@@ -171,8 +171,11 @@ class _Reader:
 
 
 def _kind_name(kind) -> str:
-    return {float: "a number", int: "an integer", str: "a string", bool: "true or false",
-            list: "a list", dict: "a table"}.get(kind, str(kind))
+    names = {float: "a number", int: "an integer", str: "a string", bool: "true or false",
+             list: "a list", dict: "a table"}
+    if isinstance(kind, tuple):
+        return " or ".join(names[k] for k in kind)
+    return names.get(kind, str(kind))
 
 
 def load_scene(path: str | Path) -> Scene:
@@ -259,7 +262,7 @@ def _lattice(r: _Reader, dim: int) -> LatticeSpec:
     if len(cells) != dim or not all(isinstance(c, int) and not isinstance(c, bool) and c >= 1
                                     for c in cells):
         r.fail("cells", f"must be a list of {dim} integers >= 1", cells)
-    if int(np.prod(cells)) > 5_000_000:
+    if math.prod(cells) > 5_000_000:
         r.fail("cells", "more than 5,000,000 cells", cells)
     randomness = r.get("randomness", float, 1.0, lambda v: 0 <= v <= 1, "must be in [0, 1]")
     r.finish()
@@ -361,6 +364,8 @@ def _load(r: _Reader, dim: int) -> Load:
             r.fail(f"displacement.{k}", f"unknown dof (use {', '.join(names)})", v)
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
             r.fail(f"displacement.{k}", "must be a number", v)
+        if abs(v) > 1.0:
+            r.fail(f"displacement.{k}", "must be a small displacement (|value| <= 1)", v)
         items.append((k, float(v)))
     if not items or all(v == 0 for _, v in items):
         r.fail("displacement", "must impose at least one non-zero dof", disp)

@@ -185,6 +185,28 @@ def test_torsion_3d():
     assert np.linalg.norm(u) < 1e-10 * twist * BEAM["l"]
 
 
+@pytest.mark.parametrize("dim", [2, 3])
+def test_sections_from_facets(dim):
+    """MODEL.md section 2: 2D A = h t, I = alpha t h^3 / 12, no torsion; 3D A = facet area,
+    I = alpha A^2 / (4 pi), GJ = E_b / (2 (1 + nu_b)) (I_y + I_z); all times E_b (1e-14)."""
+    rng = np.random.default_rng(1)
+    pts, idx = seed_nuclei(np.zeros(dim), np.ones(dim), (5,) * dim, 1.0, rng)
+    t = 0.13 if dim == 2 else 1.0
+    lat = tessellate(pts, Solid(dim, np.zeros(dim), np.ones(dim)), np.ones(dim) / 5, t)
+    model = build_model(lat, CONCRETE)
+    e, al, h = CONCRETE.E_b, CONCRETE.alpha, lat.beam_facet
+    if dim == 2:
+        ea, ei, gj = e * h * t, e * al * t * h**3 / 12, np.zeros_like(h)
+    else:
+        ei = e * al * h**2 / (4 * np.pi)
+        ea, gj = e * h, e / (2 * (1 + CONCRETE.nu_b)) * 2 * al * h**2 / (4 * np.pi)
+    np.testing.assert_allclose(model.ea, ea, rtol=1e-14)
+    np.testing.assert_allclose(model.ei, ei, rtol=1e-14)
+    np.testing.assert_allclose(model.gj, gj, rtol=1e-14, atol=0)
+    np.testing.assert_allclose(model.inv_eps_cr, 1 / CONCRETE.eps_cr, rtol=1e-15)
+    np.testing.assert_allclose(model.inv_theta_cr, 1 / CONCRETE.theta_cr, rtol=1e-15)
+
+
 # ------------------------------------------------------------------ Taichi kernels
 def broken_mask(model, fraction, seed):
     rng = np.random.default_rng(seed)

@@ -341,10 +341,7 @@ SCENE_CASES = [
     case("range-cells-too-many", setv("lattice.cells", [4000, 4000]), "lattice.cells",
          "[4000, 4000]"),
     case("range-cells-overflow", setv("lattice.cells", [2**32, 2**32]), "lattice.cells",
-         str(2**32), marks=pytest.mark.xfail(strict=True, reason=(
-             "scene.py _lattice: int(np.prod(cells)) overflows int64 for [2**32, 2**32] "
-             "(2**64 wraps to 0), so the 5,000,000-cell limit passes; the run then dies in "
-             "seed_nuclei with 'internal failure: ValueError: array is too big', exit 1"))),
+         str(2**32)),
     case("range-thickness-zero", setv("geometry.thickness", 0), "geometry.thickness", "0"),
     case("range-max_events-zero", setv("analysis.max_events", 0), "analysis.max_events", "0"),
     case("range-max_events-negative", setv("analysis.max_events", -5), "analysis.max_events", "-5"),
@@ -370,11 +367,7 @@ SCENE_CASES = [
     case("unknown-rebar", with_rebar(diam=0.01), "rebar[0].diam", "0.01"),
     case("unknown-dof-in-displacement", setv("load[0].displacement", {"uz": 1e-5}),
          "load[0].displacement.uz", "1e-05"),
-    case("unknown-key-with-newline", setv("bad\nkey", 1), None, "1",
-         marks=pytest.mark.xfail(strict=True, reason=(
-             "scene.py _Reader.finish / errors.TdemError: the unknown key is written raw, so a "
-             "quoted TOML key holding a newline (\"bad\\nkey\" = 1) splits the message over two "
-             "stderr lines; the key should be escaped (repr) like the value"))),
+    case("unknown-key-with-newline", setv("bad\nkey", 1), None, "1"),
     # ---- lists of the wrong length, bad lengths
     case("length-cells-1", setv("lattice.cells", [8]), "lattice.cells", "[8]"),
     case("length-cells-3", setv("lattice.cells", [8, 4, 2]), "lattice.cells", "[8, 4, 2]"),
@@ -476,9 +469,6 @@ def test_invalid_toml(tdem_main, tmp_path, text):
     assert not (tmp_path / "out").exists()
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "errors.TdemError writes the file name raw: a scene file whose name holds a newline gives a "
-    "two-line message; the file name should be escaped like the value"))
 def test_file_name_with_newline(tdem_main, tmp_path):
     scene = write_scene(tmp_path, scene_doc(setv("concrete.E_b", -3)), "bad\nname.toml")
     rc, stdout, stderr = tdem_main(["run", scene, "-o", tmp_path / "out"])
@@ -507,10 +497,7 @@ CLI_CASES = [
     pytest.param(["calibrate", "--dim", "2", "--E", "x", "--nu", "0.2"], "--E", ["x"],
                  id="calibrate-E-x"),
     pytest.param(["calibrate", "--dim", "2", "--E", "inf", "--nu", "0.2"], "--E", ["inf"],
-                 id="calibrate-E-inf", marks=pytest.mark.xfail(strict=True, reason=(
-                     "cli._calibrate checks only E > 0, so --E inf passes and calibration runs "
-                     "on an infinite modulus (RuntimeWarnings from beams.py, exit 0); it should "
-                     "be 'error: command line: --E: must be finite, got inf', exit 2"))),
+                 id="calibrate-E-inf"),
     pytest.param(["calibrate", "--dim", "2", "--E", "30e9", "--nu", "0.7"], "--nu", ["0.7"],
                  id="calibrate-nu-high"),
     pytest.param(["calibrate", "--dim", "2", "--E", "30e9", "--nu", "nan"], "--nu", ["nan"],
@@ -519,11 +506,7 @@ CLI_CASES = [
     pytest.param(["calibrate", "--dim", "2", "--E", "30e9", "--nu", "0.2", "--cells", "0"],
                  "--cells", ["0"], id="calibrate-cells-0"),
     pytest.param(["calibrate", "--dim", "2", "--E", "30e9", "--nu", "0.2", "--seed", "-1"],
-                 "--seed", ["-1"], id="calibrate-seed-negative",
-                 marks=pytest.mark.xfail(strict=True, reason=(
-                     "cli: --seed is type=int with no range check, so -1 passes validation; the "
-                     "run then fails in numpy default_rng with 'internal failure: ValueError: "
-                     "expected non-negative integer', exit 1 (scene seed is checked >= 0)"))),
+                 "--seed", ["-1"], id="calibrate-seed-negative"),
     pytest.param(["render", "/nonexistent"], None, ["/nonexistent"], id="render-nonexistent"),
     pytest.param(["render", "{out}", "--event", "0"], "--event", ["0"], id="render-event-0"),
 ]

@@ -70,6 +70,29 @@ def test_regular_grid_neighbours(dim, n):
     np.testing.assert_allclose(np.sort(np.abs(lat.beam_normal), axis=1)[:, -1], 1.0, rtol=1e-12)
 
 
+@pytest.mark.parametrize("cells", [(20, 2), (40, 3), (12, 2, 2), (2, 3, 9)])
+def test_regular_grid_neighbours_anisotropic(cells):
+    """randomness 0 on elongated cells: one beam per pair of face-adjacent grid cells,
+    sum over axes of (n_a - 1) prod_{b != a} n_b."""
+    dim = len(cells)
+    size = np.array([1.0, 0.7, 2.0][:dim])
+    lat = make_lattice(dim, cells, randomness=0.0, size=size)
+    c = np.asarray(cells)
+    expected = sum((c[a] - 1) * np.prod(np.delete(c, a)) for a in range(dim))
+    assert lat.beam_count == expected
+    assert lat.particle_volume.sum() == pytest.approx(np.prod(size), rel=1e-10)
+
+
+def test_thickness_scales_2d_volume():
+    """2D particle volume = cell area x thickness."""
+    pts, _ = seed_nuclei(np.zeros(2), np.ones(2), (8, 8), 1.0, np.random.default_rng(0))
+    thin = tessellate(pts, Solid(2, np.zeros(2), np.ones(2)), np.ones(2) / 8, thickness=0.1)
+    unit = tessellate(pts, Solid(2, np.zeros(2), np.ones(2)), np.ones(2) / 8)
+    assert thin.thickness == 0.1
+    np.testing.assert_allclose(thin.particle_volume, 0.1 * unit.particle_volume, rtol=1e-14)
+    assert thin.particle_volume.sum() == pytest.approx(0.1, rel=1e-10)
+
+
 @pytest.mark.parametrize("dim", [2, 3])
 def test_facets_lie_on_the_bisector(dim):
     """Every facet vertex is equidistant from the two nuclei (1e-9 relative to h), so the facet

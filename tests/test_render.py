@@ -34,7 +34,7 @@ box = [0.2, 0.1]
 thickness = 0.1
 
 [lattice]
-cells = [{nx}, {ny}]
+cells = [40, 20]
 """ + CONCRETE + """
 [[rebar]]
 points = [[0.0, 0.03], [0.2, 0.03]]
@@ -58,7 +58,7 @@ max_events = {events}
 [output]
 every = 10
 vtu = false
-render = {render}
+render = false
 """
 
 BOX = """name = "box3d"
@@ -89,7 +89,7 @@ max_events = 60
 [output]
 every = 20
 vtu = false
-render = false
+render = true
 """
 
 WHITE = np.array([255, 255, 255])
@@ -116,12 +116,13 @@ def make_run(folder: Path, text: str) -> Path:
 @pytest.fixture(scope="module")
 def run2d(tmp_path_factory) -> Path:
     """A reinforced plate in tension, 60 events, snapshots every 10."""
-    text = PLATE.format(nx=40, ny=20, events=60, render="false")
+    text = PLATE.format(events=60)
     return make_run(tmp_path_factory.mktemp("plate"), text)
 
 
 @pytest.fixture(scope="module")
 def run3d(tmp_path_factory) -> Path:
+    """A plain prism in tension, 60 events, snapshots every 20; the run renders its pictures."""
     return make_run(tmp_path_factory.mktemp("box"), BOX)
 
 
@@ -218,7 +219,8 @@ def test_render_run_writes_final_and_stages_atomically(run2d):
     stages = stage_events(events)
     assert names == {"cracks_final.png", "curve.png"} | {f"cracks_{k}.png" for k in stages}
     renders = run2d / "renders"
-    assert (renders / "cracks_final.png").read_bytes() == (renders / f"cracks_{events[-1]}.png").read_bytes()
+    final = (renders / "cracks_final.png").read_bytes()
+    assert final == (renders / f"cracks_{events[-1]}.png").read_bytes()
     assert not [p for p in renders.iterdir() if p.name.startswith(".")]
 
 
@@ -248,17 +250,13 @@ def test_show_without_display_is_a_user_error(run2d, monkeypatch):
         show(run2d)
 
 
-def test_run_with_render_true_writes_pictures(tmp_path):
-    out = make_run(tmp_path, PLATE.format(nx=20, ny=10, events=20, render="true"))
-    assert (out / "renders" / "cracks_final.png").is_file()
-    assert (out / "renders" / "curve.png").is_file()
-
-
 # ----------------------------------------------------------------------------- 3D
 def crack_coloured(rgb: np.ndarray) -> np.ndarray:
     """Which (k, 3) pixels lie on the crack colour map (and are not grey)."""
     table = (CRACK_CMAP(np.linspace(0, 1, 256))[:, :3] * 255).astype(int)
-    colours, index = np.unique(rgb, axis=0, return_inverse=True)
+    packed = (rgb[:, 0] << 16) | (rgb[:, 1] << 8) | rgb[:, 2]
+    codes, index = np.unique(packed, return_inverse=True)
+    colours = np.column_stack([codes >> 16, (codes >> 8) & 255, codes & 255])
     close = np.abs(colours[:, None, :] - table[None]).max(axis=2).min(axis=1) < 16
     vivid = colours.max(axis=1) - colours.min(axis=1) > 60
     return (close & vivid)[index.ravel()]
@@ -275,6 +273,12 @@ def test_3d_render_shows_cracks_in_crack_colours(run3d):
     centroids = np.array([f.mean(axis=0) for f in view.facets])
     hits = [crack_coloured(patch(img, px, 1)).any() for px in to_pixels(fig, ax, centroids)]
     assert np.mean(hits) > 0.8
+
+
+def test_run_with_render_true_writes_pictures(run3d):
+    names = {p.name for p in (run3d / "renders").iterdir()}
+    stages = {f"cracks_{k}.png" for k in stage_events(snapshot_events(run3d))}
+    assert names == {"cracks_final.png", "curve.png"} | stages
 
 
 def test_box_edges():
