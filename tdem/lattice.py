@@ -249,18 +249,20 @@ def snap_rebars(scene, solid: Solid, points, cell_index, h):
     tree = cKDTree(points)
     hmin = float(np.min(h))
     owner = np.full(len(points), -1)
-    bar_cells = []
+    best = np.full(len(points), np.inf)
     for b, bar in enumerate(scene.rebars):
         _check_bar_inside(scene, solid, bar)
         cells = np.unique(crossed_cells(points, tree, bar.points, hmin))
-        taken = cells[owner[cells] >= 0]
-        if len(taken):
-            other = scene.rebars[owner[taken[0]]].key
-            where = np.round(points[taken[0]], 6).tolist()
-            raise TdemError(scene.path, bar.key, f"crosses a cell already snapped to {other} near",
-                            where)
-        owner[cells] = b
-        bar_cells.append(cells)
+        foot, _ = polyline_closest(points[cells], bar.points)
+        dist = np.linalg.norm(points[cells] - foot, axis=1)
+        closer = dist < best[cells]          # a cell crossed by several bars goes to the nearest
+        owner[cells[closer]] = b
+        best[cells[closer]] = dist[closer]
+    bar_cells = [np.flatnonzero(owner == b) for b in range(len(scene.rebars))]
+    for b, cells in enumerate(bar_cells):
+        if len(cells) < 2:
+            raise TdemError(scene.path, scene.rebars[b].key, "crosses fewer than 2 cells of its "
+                            "own (bars closer than a cell?)", int(len(cells)))
     drop = np.zeros(len(points), dtype=bool)
     chains_s = []
     for b, (bar, cells) in enumerate(zip(scene.rebars, bar_cells)):

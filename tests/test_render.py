@@ -45,15 +45,15 @@ region = "x_min"
 fix = ["ux"]
 
 [[support]]
-region = {{ point = [0.0, 0.0] }}
+region = { point = [0.0, 0.0] }
 fix = ["uy"]
 
 [[load]]
 region = "x_max"
-displacement = {{ ux = 1.0e-5 }}
+displacement = { ux = 1.0e-5 }
 
 [analysis]
-max_events = {events}
+max_events = 60
 
 [output]
 every = 10
@@ -116,8 +116,7 @@ def make_run(folder: Path, text: str) -> Path:
 @pytest.fixture(scope="module")
 def run2d(tmp_path_factory) -> Path:
     """A reinforced plate in tension, 60 events, snapshots every 10."""
-    text = PLATE.format(events=60)
-    return make_run(tmp_path_factory.mktemp("plate"), text)
+    return make_run(tmp_path_factory.mktemp("plate"), PLATE)
 
 
 @pytest.fixture(scope="module")
