@@ -217,6 +217,7 @@ class FractureRun:
 
     # -------------------------------------------------------------- checkpoints
     def _checkpoint(self, pred) -> None:
+        io.atomic_write(self.out / "curve.csv", io.curve_text(np.array(self.rows).reshape(-1, 5)))
         ops = np.array(pred.ops, dtype=np.int64).reshape(-1, 2)
         pins = pred.pins
         io.write_npz(
@@ -231,7 +232,6 @@ class FractureRun:
             counts=np.array([pred.refactorizations, pred.since_refactor]),
             snapshots=np.array(self.snapshots, dtype=np.int64),
             crack_rows=np.concatenate(self.crack_rows) if self.crack_rows else np.zeros((0, 12)))
-        io.atomic_write(self.out / "curve.csv", io.curve_text(np.array(self.rows).reshape(-1, 5)))
 
     def _restore(self, pred) -> None:
         ck = io.read_npz(self.out / "checkpoint.npz")
