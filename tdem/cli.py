@@ -63,14 +63,19 @@ def parser() -> argparse.ArgumentParser:
 
 
 def init_taichi(arch: str) -> None:
-    """ti.init in float64 on the requested backend; a missing GPU is a user error."""
+    """ti.init in float64 on the requested backend; a missing GPU is a user error.
+
+    ``gpu`` tries CUDA, then Vulkan (Taichi falls back to the CPU silently when neither has a
+    device; its generic ``ti.gpu`` also probes OpenGL, which crashes on machines without one).
+    """
     import taichi as ti
     if arch == "gpu":
-        ti.init(arch=ti.gpu, default_fp=ti.f64, log_level=ti.ERROR)
-        if ti.lang.impl.current_cfg().arch not in (ti.cuda, ti.vulkan, ti.metal, ti.opengl):
-            raise TdemError("command line", "--arch", "no CUDA or Vulkan device found", "gpu")
-    else:
-        ti.init(arch=ti.cpu, default_fp=ti.f64, log_level=ti.ERROR)
+        for backend in (ti.cuda, ti.vulkan):
+            ti.init(arch=backend, default_fp=ti.f64, log_level=ti.ERROR)
+            if ti.lang.impl.current_cfg().arch == backend:
+                return
+        raise TdemError("command line", "--arch", "no CUDA or Vulkan device found", "gpu")
+    ti.init(arch=ti.cpu, default_fp=ti.f64, log_level=ti.ERROR)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -84,3 +84,40 @@ def test_resume_after_sigkill(tmp_path):
                        env=env, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "full/curve.csv").read_bytes() == (tmp_path / "killed/curve.csv").read_bytes()
+
+
+def _gpu_available() -> bool:
+    probe = ("import taichi as ti\n"
+             "for a in (ti.cuda, ti.vulkan):\n"
+             "    ti.init(arch=a, log_level=ti.ERROR)\n"
+             "    if ti.lang.impl.current_cfg().arch == a: raise SystemExit(0)\n"
+             "raise SystemExit(3)\n")
+    return subprocess.run([sys.executable, "-c", probe], capture_output=True).returncode == 0
+
+
+GPU = _gpu_available()
+
+
+@pytest.mark.skipif(GPU, reason="a GPU is present: the error path cannot be exercised")
+def test_arch_gpu_without_device_is_a_clear_error(tmp_path):
+    path = write_scene(tmp_path, plate((8, 4), max_events=3))
+    r = subprocess.run(TDEM + ["run", str(path), "-o", str(tmp_path / "o"), "--arch", "gpu"],
+                       capture_output=True, text=True)
+    assert r.returncode == 2
+    assert r.stderr.strip().splitlines() == [
+        "error: command line: --arch: no CUDA or Vulkan device found, got 'gpu'"]
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.skipif(not GPU, reason="no CUDA or Vulkan device on this machine")
+@pytest.mark.parametrize("dim", [2, 3])
+def test_gpu_curve_equals_cpu(tmp_path, dim):
+    from helpers import bar3d
+    data = plate((24, 12), max_events=40) if dim == 2 else bar3d((8, 3, 3), max_events=40)
+    path = write_scene(tmp_path, data)
+    for arch in ("cpu", "gpu"):
+        subprocess.run(TDEM + ["run", str(path), "-o", str(tmp_path / arch), "--arch", arch],
+                       check=True, capture_output=True)
+    cpu, gpu = read_curve(tmp_path / "cpu/curve.csv"), read_curve(tmp_path / "gpu/curve.csv")
+    np.testing.assert_array_equal(cpu[:, 4], gpu[:, 4])
+    np.testing.assert_allclose(gpu[:, 1:4], cpu[:, 1:4], rtol=1e-12)
