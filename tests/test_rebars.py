@@ -169,3 +169,19 @@ def test_pullout_peak_falls_with_the_interface_threshold(tmp_path):
         s = replace(base, rebars=(replace(base.rebars[0], theta_cr_interface=th),))
         peaks.append(run_scene(s, tmp_path / f"t{th}")["peak_force"])
     assert peaks[0] < peaks[1] < peaks[2]
+
+
+def test_bar_path_loaded_with_trimesh(tmp_path):
+    """A bar given as a path file (DXF, read by trimesh) equals the same bar given as points."""
+    import trimesh
+    pts = np.array([[0.0, 0.2], [0.5, 0.2], [0.8, 0.7], [0.8, 1.0]])
+    path = trimesh.load_path(pts)
+    (tmp_path / "bar.dxf").write_text(path.export(file_type="dxf"))
+    by_file = block(2, bars=[])
+    by_file["rebar"] = [{"path": "bar.dxf", "diameter": 0.02}]
+    s_file = scene(by_file, str(tmp_path / "scene.toml"))
+    np.testing.assert_allclose(s_file.rebars[0].points, pts, atol=1e-12)
+    lat_file = prepare(s_file).lattice
+    lat_pts = prepare(scene(block(2, bars=[pts.tolist()]))).lattice
+    np.testing.assert_array_equal(lat_file.points, lat_pts.points)
+    np.testing.assert_array_equal(lat_file.beam_kind, lat_pts.beam_kind)
