@@ -15,6 +15,7 @@ log = logging.getLogger(__name__)
 
 FACET_TOL = 1e-12          # facet measure below this fraction of the mean is no facet
 MERGE_FRACTION = 0.25      # snapped nuclei closer than this fraction of the cell size merge
+GAP_ROUNDS = 4             # rounds of nuclei added to link a bar's consecutive particles
 KIND_CONCRETE, KIND_STEEL, KIND_INTERFACE = 0, 1, 2
 
 
@@ -87,10 +88,70 @@ def build_lattice(scene, solid: Solid) -> Lattice:
         points, cell_index, particle_bar, chains = snap_rebars(scene, solid, points, cell_index, h)
     thickness = scene.geometry.thickness if scene.dim == 2 else 1.0
     lat = tessellate(points, solid, h, thickness)
+    for _ in range(GAP_ROUNDS):
+        added = _fill_gaps(scene, lat, chains, solid, h)
+        if added is None:
+            break
+        new_points, new_cells, new_bar, chains = added
+        points = np.vstack([points, new_points])
+        cell_index = np.vstack([cell_index, new_cells])
+        particle_bar = np.concatenate([particle_bar, new_bar])
+        lat = tessellate(points, solid, h, thickness)
     lat = _with_arrays(lat, cell_index=cell_index, particle_bar=particle_bar)
     if chains:
         lat = classify_beams(scene, lat, chains)
     return lat
+
+
+def _chain_pairs(bar, chain: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Consecutive particle pairs of a bar (a loop for a closed bar)."""
+    a, c = chain[:-1], chain[1:]
+    if is_closed(bar.points) and len(chain) > 2:
+        a, c = np.append(a, chain[-1]), np.append(c, chain[0])
+    return a, c
+
+
+def _find_beams(lat: Lattice, a: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Beam index linking each pair (a_k, c_k), -1 where they share no facet."""
+    n = lat.particle_count
+    key = lat.beam_nodes[:, 0] * n + lat.beam_nodes[:, 1]
+    order = np.argsort(key)
+    q = np.minimum(a, c) * n + np.maximum(a, c)
+    pos = np.minimum(np.searchsorted(key[order], q), len(key) - 1)
+    return np.where(key[order][pos] == q, order[pos], -1)
+
+
+def _fill_gaps(scene, lat: Lattice, chains, solid: Solid, h):
+    """Where two consecutive particles of a steel bar share no facet (a cell between them went
+    to a nearer bar), add a nucleus on the bar half-way between them.
+
+    Returns None when every bar is linked, else (new points, their cells, their bar, chains).
+    """
+    new_pts, new_bar, new_chains, total = [], [], [], lat.particle_count
+    for b, (bar, chain) in enumerate(zip(scene.rebars, chains)):
+        a, c = _chain_pairs(bar, chain)
+        gaps = np.flatnonzero(_find_beams(lat, a, c) < 0) if bar.steel else np.zeros(0, int)
+        if len(gaps) == 0:
+            new_chains.append(chain)
+            continue
+        _, s = polyline_closest(lat.points[chain], bar.points)
+        length = float(np.sum(np.linalg.norm(np.diff(bar.points, axis=0), axis=1)))
+        s_a = s[gaps]
+        s_c = np.where(gaps + 1 < len(chain), s[(gaps + 1) % len(chain)], s[0] + length)
+        mid = np.mod((s_a + s_c) / 2, length) if is_closed(bar.points) else (s_a + s_c) / 2
+        pts = polyline_point(bar.points, mid)
+        ids = total + np.arange(len(pts))
+        total += len(pts)
+        new_pts.append(pts)
+        new_bar.append(np.full(len(pts), b))
+        s_all = np.concatenate([s, mid])
+        new_chains.append(np.concatenate([chain, ids])[np.argsort(s_all, kind="stable")])
+    if not new_pts:
+        return None
+    pts = np.vstack(new_pts)
+    cells = np.clip(np.floor((pts - solid.lo) / h).astype(np.int64), 0, None)
+    log.info("%d nuclei added on bars to link their chains", len(pts))
+    return pts, cells, np.concatenate(new_bar), new_chains
 
 
 def _with_arrays(lat: Lattice, **arrays) -> Lattice:
@@ -306,28 +367,20 @@ def classify_beams(scene, lat: Lattice, chains) -> Lattice:
 
     Raises TdemError naming the bar and the place when two consecutive particles share no facet.
     """
-    key = lat.beam_nodes[:, 0] * lat.particle_count + lat.beam_nodes[:, 1]
-    order = np.argsort(key)
     kind = np.zeros(lat.beam_count, dtype=np.int8)
     beam_bar = np.full(lat.beam_count, -1)
     for b, (bar, chain) in enumerate(zip(scene.rebars, chains)):
         if not bar.steel:
             continue
-        a, c = chain[:-1], chain[1:]
-        if is_closed(bar.points) and len(chain) > 2:      # a stirrup: the chain is a loop
-            a, c = np.append(a, chain[-1]), np.append(c, chain[0])
-        i, j = np.minimum(a, c), np.maximum(a, c)
-        q = i * lat.particle_count + j
-        pos = np.searchsorted(key[order], q)
-        pos = np.minimum(pos, len(key) - 1)
-        ok = key[order][pos] == q
-        if not np.all(ok):
-            k = int(np.flatnonzero(~ok)[0])
-            where = np.round((lat.points[i[k]] + lat.points[j[k]]) / 2, 6).tolist()
+        a, c = _chain_pairs(bar, chain)
+        beams = _find_beams(lat, a, c)
+        if np.any(beams < 0):
+            k = int(np.flatnonzero(beams < 0)[0])
+            where = np.round((lat.points[a[k]] + lat.points[c[k]]) / 2, 6).tolist()
             raise TdemError(scene.path, bar.key, "consecutive bar particles share no facet near",
                             where)
-        kind[order[pos]] = KIND_STEEL
-        beam_bar[order[pos]] = b
+        kind[beams] = KIND_STEEL
+        beam_bar[beams] = b
         members = np.zeros(lat.particle_count, dtype=bool)
         members[chain] = True
         touch = (members[lat.beam_nodes[:, 0]] | members[lat.beam_nodes[:, 1]]) & (kind != KIND_STEEL)

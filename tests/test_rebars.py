@@ -100,11 +100,37 @@ def test_remeshing_changes_e_by_less_than_one_percent(dim):
         assert abs(r1[f"nu_{axis}"] - r0[f"nu_{axis}"]) < 0.01
 
 
-def test_unlinked_consecutive_bar_particles_are_an_error():
-    # a bar along a lattice diagonal of the regular grid: consecutive cells touch at a corner only
+def test_gaps_in_a_bar_chain_are_filled_on_the_bar():
+    """Neighbouring bars closer than a cell steal cells from each other; nuclei added on the bar
+    link the chains again (MODEL.md section 6: consecutive particles must share a facet)."""
+    bars = [[[0.0, y], [1.0, y]] for y in (0.45, 0.5, 0.55)]       # 0.05 apart, cells 1/16
+    p = prepare(scene(block(2, [16, 16], bars=bars)))
+    lat = p.lattice
+    for b, pts in enumerate(bars):
+        members = np.flatnonzero(lat.particle_bar == b)
+        foot, _ = polyline_closest(lat.points[members], np.asarray(pts))
+        np.testing.assert_allclose(lat.points[members], foot, atol=1e-12)
+        steel = np.flatnonzero((lat.beam_kind == KIND_STEEL) & (lat.beam_bar == b))
+        assert len(steel) == len(members) - 1
+    assert lat.particle_count > 16 * 16 - 3 * 16        # merges drop some, gap nuclei add some
+
+
+def test_the_close_bars_case_needs_the_gap_filling(monkeypatch):
+    import tdem.lattice
+    monkeypatch.setattr(tdem.lattice, "GAP_ROUNDS", 0)
+    bars = [[[0.0, y], [1.0, y]] for y in (0.45, 0.5, 0.55)]
+    with pytest.raises(TdemError, match="share no facet"):
+        prepare(scene(block(2, [16, 16], bars=bars)))
+
+
+def test_unlinked_consecutive_bar_particles_are_an_error(monkeypatch):
+    # a bar along a diagonal of the regular grid: consecutive cells touch at a corner only;
+    # with gap filling switched off the chain cannot be linked
+    import tdem.lattice
+    monkeypatch.setattr(tdem.lattice, "GAP_ROUNDS", 0)
     data = block(2, [10, 10], bars=[[[0.0, 0.0], [1.0, 1.0]]])
     data["lattice"]["randomness"] = 0.0
-    with pytest.raises(TdemError, match="share no facet|rebar"):
+    with pytest.raises(TdemError, match=r"rebar\[0\]: consecutive bar particles share no facet"):
         prepare(scene(data))
 
 
