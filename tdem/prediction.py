@@ -208,8 +208,9 @@ class Predictor:
         return cand[order]
 
     def remove(self, e: int) -> bool:
-        """Break beam e. Returns True when no part of the lattice is left that is both loaded and
-        supported (the specimen is broken through); the factor is left untouched then.
+        """Break beam e. Returns True when no part of the lattice is left that is loaded, supported
+        and held against every rigid motion (the specimen is broken through, or its supports were
+        cut off); the factor is left untouched then.
 
         A removal that splits a component pins each new part that is not held against every
         rigid motion (a fragment carries no load: its displacement stays 0).
@@ -223,7 +224,9 @@ class Predictor:
             old = self.labels[i]
             rest = np.flatnonzero(self.labels == old)
             rest = rest[~np.isin(rest, side)]
-            live = [self._loaded(part) and self._supported(part) for part in (side, rest)]
+            free = [self._free_modes(part) for part in (side, rest)]
+            live = [self._loaded(part) and self._supported(part) and not f
+                    for part, f in zip((side, rest), free)]
             if not any(live) and self.live == {old}:
                 self.beam_state[e] = 0
                 return True
@@ -231,11 +234,8 @@ class Predictor:
             self.labels[side] = new
             self.live.discard(old)
             self.live.update(lab for lab, ok in zip((new, old), live) if ok)
-            for part, ok in zip((side, rest), live):
-                if self._free_modes(part):
-                    if ok:
-                        log.warning("a loaded and supported part of %d particles is not held "
-                                    "against every rigid motion: pinned", len(part))
+            for part, f in zip((side, rest), free):
+                if f:
                     self._pin(part)
         self._downdate(e)
         self.ops.append((OP_BREAK, e))

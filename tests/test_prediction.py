@@ -197,3 +197,15 @@ def test_batched_breaking_breaks_every_beam_within_the_tolerance():
     assert not ev.disconnected
     assert sorted(ev.beams.tolist()) == sorted(expect.tolist())
     assert np.all(pred.beam_state[expect] == BROKEN)
+
+
+def test_cutting_off_the_last_lateral_support_stops_the_run():
+    """The plate is held in y by one particle; isolating it leaves the loaded body free to slide:
+    the run must stop ('disconnected'), not pin the whole body or factor a singular matrix."""
+    pred = predictor(plate((12, 6)))
+    corner = int(pred.dofmap.support_particles[np.argmin(
+        np.sum(pred.model.lattice.points[pred.dofmap.support_particles] ** 2, axis=1))])
+    beams = np.flatnonzero(np.any(pred.model.lattice.beam_nodes == corner, axis=1))
+    results = [pred.remove(int(e)) for e in beams]
+    assert results[-1] is True and not any(results[:-1])
+    assert len(pred.pins) == 0
