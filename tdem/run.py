@@ -265,6 +265,8 @@ class FractureRun:
         s.update({"events": pred.events, "broken_beams": broken, "stop_reason": self.stop_reason,
                   "peak_force": self.peak[0], "displacement_at_peak": self.peak[1],
                   "max_residual": pred.max_residual, "refactorizations": pred.refactorizations,
+                  "residual_tol": self.pipe.scene.analysis.residual_tol,
+                  "residual_floor": pred.residual_floor,
                   "fragments": len(pred.pins), "criterion": self.pipe.scene.analysis.criterion,
                   "batch_tolerance": self.pipe.scene.analysis.batch_tolerance,
                   "wall_seconds": wall,
