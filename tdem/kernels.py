@@ -52,7 +52,8 @@ def _ends(dim):
 @functools.cache
 def event_kernel(dim: int):
     """Kernel: per beam eps1, dtheta1 and critical load factor (inf when not intact), per
-    particle the internal forces f = K u over the intact beams.
+    particle the internal forces f = K u over the intact beams, then the smallest factor and
+    its beam (the reduction of argmin_kernel), all in one launch.
 
     End forces are computed once per beam into ``ends`` (B, 2, nd), then gathered per particle
     in a fixed order (no atomics, so results are bitwise reproducible).
@@ -64,7 +65,8 @@ def event_kernel(dim: int):
     def kernel(u: f64_2, nodes: i32_2, normal: f64_2, length: f64_1, ea: f64_1, ei: f64_1,
                gj: f64_1, inv_eps: f64_1, inv_theta: f64_1, state: i32_1, inverse_p: ti.i32,
                ptr: i32_1, incident: i32_1, eps: f64_1, dth: f64_1, lam: f64_1, ends: f64_3,
-               out: f64_2):
+               out: f64_2, rel_tol: ti.f64, chunk: ti.i32, cmin: f64_1, cidx: i32_1,
+               out_val: f64_1, out_idx: i32_1):
         for e in range(nodes.shape[0]):
             i, j = nodes[e, 0], nodes[e, 1]
             s = 0.0
@@ -95,8 +97,42 @@ def event_kernel(dim: int):
                         acc[c] += ends[e, side, c]
             for c in ti.static(range(nd)):
                 out[p, c] = acc[c]
+        for c in range(cmin.shape[0]):
+            cmin[c] = _chunk_min(lam, c, chunk)
+        for _ in range(1):
+            out_val[0] = _min_of(cmin)
+        for c in range(cidx.shape[0]):
+            cidx[c] = _chunk_first(lam, c, chunk, out_val[0] * (1.0 + rel_tol))
+        for _ in range(1):
+            out_idx[0] = _min_of(cidx)
 
     return kernel
+
+
+@ti.func
+def _chunk_min(lam: ti.template(), c: ti.i32, chunk: ti.i32) -> ti.f64:
+    m = ti.math.inf
+    for e in range(c * chunk, ti.min((c + 1) * chunk, lam.shape[0])):
+        m = ti.min(m, lam[e])
+    return m
+
+
+@ti.func
+def _chunk_first(lam: ti.template(), c: ti.i32, chunk: ti.i32, thr: ti.f64) -> ti.i32:
+    n = lam.shape[0]
+    idx = n
+    for e in range(c * chunk, ti.min((c + 1) * chunk, n)):
+        if lam[e] <= thr and idx == n:
+            idx = e
+    return idx
+
+
+@ti.func
+def _min_of(a: ti.template()):
+    m = a[0]
+    for c in range(1, a.shape[0]):
+        m = ti.min(m, a[c])
+    return m
 
 
 @functools.cache
@@ -105,34 +141,20 @@ def argmin_kernel():
 
     Chunked two-level reduction (exact, so deterministic): chunk minima in parallel, then the
     global minimum, then per chunk the first index within the tolerance, then the smallest.
+    The same four loops end the event kernel.
     """
 
     @ti.kernel
     def kernel(lam: f64_1, rel_tol: ti.f64, chunk: ti.i32, cmin: f64_1, cidx: i32_1,
                out_val: f64_1, out_idx: i32_1):
-        n = lam.shape[0]
         for c in range(cmin.shape[0]):
-            m = ti.math.inf
-            for e in range(c * chunk, ti.min((c + 1) * chunk, n)):
-                m = ti.min(m, lam[e])
-            cmin[c] = m
+            cmin[c] = _chunk_min(lam, c, chunk)
         for _ in range(1):
-            g = ti.math.inf
-            for c in range(cmin.shape[0]):
-                g = ti.min(g, cmin[c])
-            out_val[0] = g
-        for c in range(cmin.shape[0]):
-            thr = out_val[0] * (1.0 + rel_tol)
-            idx = n
-            for e in range(c * chunk, ti.min((c + 1) * chunk, n)):
-                if lam[e] <= thr and idx == n:
-                    idx = e
-            cidx[c] = idx
+            out_val[0] = _min_of(cmin)
+        for c in range(cidx.shape[0]):
+            cidx[c] = _chunk_first(lam, c, chunk, out_val[0] * (1.0 + rel_tol))
         for _ in range(1):
-            best = n
-            for c in range(cidx.shape[0]):
-                best = ti.min(best, cidx[c])
-            out_idx[0] = best
+            out_idx[0] = _min_of(cidx)
 
     return kernel
 
@@ -168,11 +190,16 @@ class BeamKernels:
         self.eps, self.dth, self.lam = np.zeros(b), np.zeros(b), np.zeros(b)
         self._val, self._idx = np.zeros(1), np.zeros(1, dtype=np.int32)
         self._ends = np.zeros((b, 2, self.nd))
+        self._chunks = (*_chunk_arrays(b), self._val, self._idx)
+        self.minimum = (np.inf, -1)
 
-    def evaluate(self, u: np.ndarray, state: np.ndarray, inverse_p: bool) -> np.ndarray:
-        """One launch per event: fills eps, dth, lam (B,) and returns f = K u (N, nd).
+    def evaluate(self, u: np.ndarray, state: np.ndarray, inverse_p: bool,
+                 rel_tol: float = 1e-12) -> np.ndarray:
+        """One launch per event: fills eps, dth, lam (B,) and ``minimum`` = (lambda_min, beam),
+        and returns f = K u (N, nd).
 
-        u: (N, nd) unit solution; state: (B,) int32, 0 for an intact beam.
+        u: (N, nd) unit solution; state: (B,) int32, 0 for an intact beam. The arrays eps, dth
+        and lam are reused by the next call (copy them to keep them).
         """
         if u.shape != (len(self.ptr) - 1, self.nd) or state.dtype != np.int32:
             raise ValueError(f"u must be (N, {self.nd}) and state int32, got {u.shape}, {state.dtype}")
@@ -180,7 +207,8 @@ class BeamKernels:
         event_kernel(self.dim)(_f64(u), self.nodes, self.normal, self.length, self.ea, self.ei,
                                self.gj, self.inv_eps, self.inv_theta, state, int(inverse_p),
                                self.ptr, self.incident, self.eps, self.dth, self.lam, self._ends,
-                               out)
+                               out, rel_tol, *self._chunks)
+        self.minimum = self._result()
         return out
 
     def critical(self, u: np.ndarray, state: np.ndarray, inverse_p: bool) -> np.ndarray:
@@ -195,9 +223,17 @@ class BeamKernels:
     def argmin(self, lam: np.ndarray, rel_tol: float = 1e-12) -> tuple[float, int]:
         """(lambda_min, smallest beam index within rel_tol of it); (inf, -1) when all are inf."""
         lam = _f64(lam)
-        chunk = max(1, -(-len(lam) // ARGMIN_CHUNKS))
-        chunks = -(-len(lam) // chunk)
-        argmin_kernel()(lam, rel_tol, chunk, np.zeros(chunks), np.zeros(chunks, dtype=np.int32),
-                        self._val, self._idx)
+        chunk, cmin, cidx = _chunk_arrays(len(lam))
+        argmin_kernel()(lam, rel_tol, chunk, cmin, cidx, self._val, self._idx)
+        return self._result()
+
+    def _result(self) -> tuple[float, int]:
         val, idx = float(self._val[0]), int(self._idx[0])
         return (val, idx) if np.isfinite(val) else (np.inf, -1)
+
+
+def _chunk_arrays(n: int) -> tuple[int, np.ndarray, np.ndarray]:
+    """Chunk length and scratch arrays of the two-level argmin over n entries."""
+    chunk = max(1, -(-n // ARGMIN_CHUNKS))
+    chunks = max(1, -(-n // chunk))
+    return chunk, np.zeros(chunks), np.zeros(chunks, dtype=np.int32)

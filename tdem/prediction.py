@@ -164,7 +164,7 @@ class Predictor:
             raise NumericalError(f"non-finite displacement at event {self.events + 1}")
         u = self.dofmap.scatter(u_free)
         t = perf_counter()
-        f = self.kernels.evaluate(u, self.beam_state, self.inverse_p)
+        f = self.kernels.evaluate(u, self.beam_state, self.inverse_p, TIE_TOL)
         self.timers["kernels"] += perf_counter() - t
         norm = _norm(self.rhs) or 1.0
         res = _norm(f.ravel()[self.dofmap.free] - self._pin_forces(u_free)) / norm
@@ -181,10 +181,8 @@ class Predictor:
     def step(self) -> Event:
         """Solve, find the critical beam(s), record, remove them. Returns the recorded Event."""
         u, f = self.solve()
-        t = perf_counter()
-        lam = self.kernels.lam            # filled by evaluate() in solve()
-        val, idx = self.kernels.argmin(lam, TIE_TOL)
-        self.timers["kernels"] += perf_counter() - t
+        lam = self.kernels.lam            # filled by evaluate() in solve(), with the minimum
+        val, idx = self.kernels.minimum
         if idx < 0:
             raise StopIteration("no breakable beam left")
         self.events += 1
