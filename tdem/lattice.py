@@ -365,10 +365,15 @@ def is_closed(polyline: np.ndarray) -> bool:
 def classify_beams(scene, lat: Lattice, chains) -> Lattice:
     """Steel beams between consecutive particles of a bar, interface beams around them.
 
+    ``link = "replace"`` (MODEL.md section 6): the facet's beam between two consecutive bar
+    particles becomes the steel beam. ``link = "parallel"``: that beam stays a concrete link (an
+    interface beam) and a steel beam without a facet is appended between the same particles, so
+    the bar adds its stiffness to the concrete's instead of taking the place of a concrete link.
     Raises TdemError naming the bar and the place when two consecutive particles share no facet.
     """
     kind = np.zeros(lat.beam_count, dtype=np.int8)
     beam_bar = np.full(lat.beam_count, -1)
+    extra_nodes, extra_bar = [], []
     for b, (bar, chain) in enumerate(zip(scene.rebars, chains)):
         if not bar.steel:
             continue
@@ -379,11 +384,34 @@ def classify_beams(scene, lat: Lattice, chains) -> Lattice:
             where = np.round((lat.points[a[k]] + lat.points[c[k]]) / 2, 6).tolist()
             raise TdemError(scene.path, bar.key, "consecutive bar particles share no facet near",
                             where)
-        kind[beams] = KIND_STEEL
-        beam_bar[beams] = b
+        if bar.link == "parallel":
+            extra_nodes.append(lat.beam_nodes[beams])
+            extra_bar.append(np.full(len(beams), b))
+        else:
+            kind[beams] = KIND_STEEL
+            beam_bar[beams] = b
         members = np.zeros(lat.particle_count, dtype=bool)
         members[chain] = True
         touch = (members[lat.beam_nodes[:, 0]] | members[lat.beam_nodes[:, 1]]) & (kind != KIND_STEEL)
         kind[touch] = KIND_INTERFACE
         beam_bar[touch] = b
-    return _with_arrays(lat, beam_kind=kind, beam_bar=beam_bar)
+    lat = _with_arrays(lat, beam_kind=kind, beam_bar=beam_bar)
+    return _append_steel(lat, np.concatenate(extra_nodes), np.concatenate(extra_bar)) \
+        if extra_nodes else lat
+
+
+def _append_steel(lat: Lattice, nodes: np.ndarray, bar: np.ndarray) -> Lattice:
+    """Steel beams (no facet: measure 0, empty polygon) after the facet beams, whose indices
+    stay those of their facets."""
+    delta = lat.points[nodes[:, 1]] - lat.points[nodes[:, 0]]
+    length = np.linalg.norm(delta, axis=1)
+    n = len(nodes)
+    return _with_arrays(
+        lat, beam_nodes=np.vstack([lat.beam_nodes, nodes]),
+        beam_length=np.concatenate([lat.beam_length, length]),
+        beam_normal=np.vstack([lat.beam_normal, delta / length[:, None]]),
+        beam_facet=np.concatenate([lat.beam_facet, np.zeros(n)]),
+        beam_centroid=np.vstack([lat.beam_centroid, lat.points[nodes].mean(axis=1)]),
+        beam_kind=np.concatenate([lat.beam_kind, np.full(n, KIND_STEEL, dtype=np.int8)]),
+        beam_bar=np.concatenate([lat.beam_bar, bar]),
+        facet_ptr=np.concatenate([lat.facet_ptr, np.full(n, lat.facet_ptr[-1])]))

@@ -56,6 +56,9 @@ class Concrete:
     nu_b: float
 
 
+LINKS = ("replace", "parallel")
+
+
 @dataclass(frozen=True)
 class Rebar:
     points: np.ndarray = field(repr=False)   # (M, dim) polyline vertices, m
@@ -64,6 +67,7 @@ class Rebar:
     theta_cr_interface: float
     steel: bool
     key: str
+    link: str = "replace"     # "replace" (MODEL.md section 6) or "parallel" (concrete link kept)
 
 
 @dataclass(frozen=True)
@@ -297,7 +301,11 @@ def _rebar(r: _Reader, dim: int, concrete: Concrete, path: Path) -> Rebar:
         r.fail("points", "consecutive points must differ", points.tolist())
     bar = Rebar(points, r.positive("diameter"), r.positive("E", 200e9),
                 r.positive("theta_cr_interface", concrete.theta_cr),
-                r.get("steel", bool, True), r.prefix.rstrip("."))
+                r.get("steel", bool, True), r.prefix.rstrip("."),
+                r.get("link", str, "replace", lambda v: v in LINKS,
+                      "must be " + " or ".join(f'"{v}"' for v in LINKS)))
+    if bar.link == "parallel" and not bar.steel:
+        r.fail("link", 'a "parallel" link needs steel = true', bar.link)
     r.finish()
     return bar
 

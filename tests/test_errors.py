@@ -318,6 +318,10 @@ SCENE_CASES = [
     case("type-displacement-value", setv("load[0].displacement", {"ux": "a"}),
          "load[0].displacement.ux", STR("a")),
     case("type-rebar-steel", with_rebar(steel="yes"), "rebar[0].steel", STR("yes")),
+    case("type-rebar-link-int", with_rebar(link=1), "rebar[0].link", "1"),
+    case("range-rebar-link", with_rebar(link="glued"), "rebar[0].link", STR("glued")),
+    case("range-rebar-link-no-steel", with_rebar(link="parallel", steel=False), "rebar[0].link",
+         STR("parallel")),
     case("type-rebar-points-str", with_rebar(points=[[0.0, "a"], [0.2, 0.05]]), "rebar[0].points",
          STR("a")),
     # ---- out of range

@@ -87,6 +87,58 @@ def test_steel_false_moves_nuclei_but_keeps_concrete():
     assert np.sum(p.lattice.particle_bar >= 0) > 40
 
 
+@pytest.mark.parametrize("dim,case", [(2, "bent"), (3, "straight"), (3, "stirrup")])
+def test_parallel_link_keeps_the_concrete_link_beside_the_steel_beam(dim, case):
+    """link = "parallel": same nuclei and facets as "replace"; the facet beams between
+    consecutive bar particles turn interface (concrete section, the bar's theta_cr_interface) and
+    the steel beams are appended after the facet beams, between the same pairs, with no facet."""
+    bars = (BARS_2D if dim == 2 else BARS_3D)[case]
+    rep = prepare(scene(block(dim, bars=bars)))
+    par = prepare(scene(block(dim, bars=bars, link="parallel", theta_cr_interface=3e-4)))
+    conc = prepare(scene(block(dim, bars=bars, steel=False)))
+    lr, lp = rep.lattice, par.lattice
+    nf = conc.lattice.beam_count
+    np.testing.assert_array_equal(lp.points, lr.points)
+    np.testing.assert_array_equal(lp.beam_nodes[:nf], lr.beam_nodes)
+    steel_r = np.flatnonzero(lr.beam_kind == KIND_STEEL)
+    steel_p = np.flatnonzero(lp.beam_kind == KIND_STEEL)
+    order = lambda idx, nodes: idx[np.lexsort(nodes[idx].T[::-1])]      # noqa: E731
+    steel_r, steel_p = order(steel_r, lr.beam_nodes), order(steel_p, lp.beam_nodes)
+    assert len(steel_p) == len(steel_r) > 3 and steel_p.min() == nf and \
+        lp.beam_count == nf + len(steel_r)
+    np.testing.assert_array_equal(lp.beam_nodes[steel_p], lr.beam_nodes[steel_r])
+    assert np.all(lp.beam_facet[steel_p] == 0) and np.all(np.diff(lp.facet_ptr)[steel_p] == 0)
+    assert len(lp.facet_ptr) == lp.beam_count + 1
+    np.testing.assert_allclose(lp.beam_length[steel_p], lr.beam_length[steel_r], rtol=1e-15)
+    np.testing.assert_allclose(np.abs((lp.beam_normal[steel_p] * lr.beam_normal[steel_r]).sum(1)), 1)
+    # the concrete links between bar particles are interface beams with the concrete section
+    assert np.all(lp.beam_kind[steel_r] == KIND_INTERFACE)
+    np.testing.assert_allclose(par.model.ea[steel_r], conc.model.ea[steel_r], rtol=1e-15)
+    np.testing.assert_allclose(par.model.inv_theta_cr[steel_r], 1 / 3e-4)
+    np.testing.assert_allclose(par.model.inv_eps_cr[steel_r], 1 / CONCRETE["eps_cr"])
+    np.testing.assert_allclose(par.model.ea[steel_p], rep.model.ea[steel_r], rtol=1e-15)
+    assert np.all(par.model.inv_eps_cr[steel_p] == 0) and np.all(par.model.inv_theta_cr[steel_p] == 0)
+    # every other beam is the same in both
+    others = np.setdiff1d(np.arange(nf), steel_r)
+    np.testing.assert_array_equal(lp.beam_kind[others], lr.beam_kind[others])
+    np.testing.assert_array_equal(par.model.ea[others], rep.model.ea[others])
+
+
+def test_parallel_link_adds_the_steel_to_the_remeshed_concrete():
+    """Homogenized E_x along two bars: parallel = remeshed concrete + E_s A_s / A (to 1.5 %:
+    the bar's bending adds little), replace below the remeshed concrete (the steel beams are
+    softer than the concrete links they replace)."""
+    bars = [[[0.0, y, z], [1.0, y, z]] for y in (0.3125, 0.6875) for z in (0.3125, 0.6875)]
+    cells = [8, 8, 8]
+    e = {}
+    for key, extra in {"conc": dict(steel=False), "rep": {}, "par": dict(link="parallel")}.items():
+        p = prepare(scene(block(3, cells, bars=bars, **extra)))
+        e[key] = homogenize(p.model, p.solid)["E_x"]
+    steel = 4 * 200e9 * np.pi * 0.02**2 / 4 / 1.0
+    assert e["par"] == pytest.approx(e["conc"] + steel, rel=0.015)
+    assert e["rep"] < e["conc"] < e["par"]
+
+
 @pytest.mark.parametrize("dim", [2, 3])
 def test_remeshing_changes_e_by_less_than_one_percent(dim):
     cells = [48, 48] if dim == 2 else [10, 10, 10]
@@ -154,6 +206,30 @@ def test_steel_never_breaks_and_the_tie_stiffens_towards_es_as(tie_run):
     late = d > 0.6e-3
     slope = np.polyfit(d[late], f[late], 1)[0]
     assert slope == pytest.approx(es_as_l, rel=0.08)   # measured: 0.988 E_s A_s / L
+
+
+def test_parallel_tie_cracks_the_concrete_across_the_bar_while_the_steel_holds(tmp_path):
+    """tie2d with link = "parallel": the concrete links between bar particles crack (the facet
+    of a crack crosses the bar), the steel beams beside them never break, the ParaView files and
+    the render are written (the steel beams have no facet polygon), and the tie still stiffens
+    towards E_s A_s / L once cracked."""
+    s = load_scene("scenes/tie2d.toml")
+    s = replace(s, rebars=tuple(replace(b, link="parallel") for b in s.rebars),
+                output=replace(s.output, every=200))
+    summary = run_scene(s, tmp_path)
+    curve = read_curve(tmp_path / "curve.csv")
+    lat = prepare(s).lattice
+    steel = np.flatnonzero(lat.beam_kind == KIND_STEEL)
+    broken = curve[:, 4].astype(int)
+    assert summary["stop_reason"] == "displacement" and not np.any(np.isin(broken, steel))
+    on_bar = lat.particle_bar >= 0
+    across = broken[on_bar[lat.beam_nodes[broken, 0]] & on_bar[lat.beam_nodes[broken, 1]]]
+    assert len(across) >= 3          # concrete across the bar broke at least at 3 crack sites
+    assert (tmp_path / "tdem.pvd").is_file() and any((tmp_path / "renders").glob("*.png"))
+    d, f = curve[:, 2], curve[:, 3]
+    late = d > 0.6e-3
+    slope = np.polyfit(d[late], f[late], 1)[0]
+    assert slope == pytest.approx(200e9 * np.pi * 0.016**2 / 4 / 1.0, rel=0.10)
 
 
 def test_drift_after_1000_events_of_a_real_run():

@@ -58,13 +58,49 @@ def test_tie_precracking_stiffness_is_the_reinforced_lattice_modulus(tie):
     assert k0 == pytest.approx(tie["E_comp"] * tie["A_c"] / tie["L_n"], rel=0.02)
 
 
-@pytest.mark.xfail(strict=True, reason="MODEL.md section 6: steel beams replace the concrete link "
-                   "of the bar particles (2 of 5 layers here); measured -37 % (see docs/validation.md)")
+@pytest.mark.xfail(strict=True, reason="MODEL.md section 6 (link = \"replace\"): steel beams replace "
+                   "the concrete link of the bar particles (2 of 5 layers here); measured -37 %; "
+                   "link = \"parallel\" meets it (test above, docs/validation.md)")
 def test_tie_precracking_stiffness_vs_transformed_section(tie):
     """Issue 5's expectation: (E_c A_c + (E_s - E_c) A_s) / L within 10 %."""
     c = tie["curve"]
     k_tr = rs.transformed_axial_stiffness(tie["E_c"], tie["A_c"], tie["E_s"], tie["A_s"], tie["L_n"])
     assert c[0, 3] / c[0, 2] == pytest.approx(k_tr, rel=0.10)
+
+
+def _linked(path: Path, link: str = "parallel", steel: bool = True, kind=None) -> dict:
+    d = rs.scene_data(path)
+    for bar in d["rebar"]:
+        bar["steel"] = steel
+        if steel:
+            bar["link"] = link
+    if kind == "homogenize":
+        d.pop("support"), d.pop("load")
+        d["analysis"] = {"kind": "homogenize"}
+    else:
+        d["analysis"]["max_events"] = 1
+        d["output"] = {"every": 1, "vtu": False, "render": False}
+    return d
+
+
+def test_parallel_tie_precracking_stiffness_is_the_transformed_section(tmp_path):
+    """link = "parallel" (concrete links kept beside the steel beams): k0 = F/u at the first
+    event against (E_c A_c + (E_s - E_c) A_s) / L_n within 5 %, E_c homogenized from the tie's
+    own concrete lattice (the bar nuclei moved, no steel: measured +1.3 %). Against the E_c of
+    the lattice before remeshing the bars add +9.6 %: moving 2 of 5 layers onto straight lines
+    stiffens the concrete lattice by 8.8 % here (docs/validation.md)."""
+    scene = rs.parse(_linked(rs.TIE_SMALL), rs.TIE_SMALL)
+    summary = run_scene(scene, tmp_path)
+    curve, lat = read_curve(tmp_path / "curve.csv"), load_lattice(tmp_path)
+    assert summary["steel_beams"] == np.count_nonzero(lat.beam_kind == KIND_STEEL) > 0
+    k0 = curve[0, 3] / curve[0, 2]
+    e_rem, _ = rs.modulus_x(rs.parse(_linked(rs.TIE_SMALL, steel=False, kind="homogenize"), rs.TIE_SMALL))
+    e_par, _ = rs.modulus_x(rs.parse(_linked(rs.TIE_SMALL, kind="homogenize"), rs.TIE_SMALL))
+    length, width, thick = scene.geometry.box
+    a_c, a_s, l_n = width * thick, rs.steel_area(scene), rs.layer_length(lat)
+    assert k0 == pytest.approx(e_par * a_c / l_n, rel=0.02)          # same lattice, two code paths
+    k_tr = rs.transformed_axial_stiffness(e_rem, a_c, scene.rebars[0].E, a_s, l_n)
+    assert k0 == pytest.approx(k_tr, rel=0.05)
 
 
 def test_tie_first_cracking_force_is_the_lattice_capacity(tie):
