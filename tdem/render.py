@@ -37,6 +37,8 @@ BROKEN_STATE = 1            # beam_state value of a beam broken before the snaps
 CRACK_CMAP = LinearSegmentedColormap.from_list(
     "tdem_cracks", colormaps["plasma"](np.linspace(0.0, 0.85, 256)))
 BAR_COLOR, OUTLINE_COLOR = "0.15", "0.35"
+FAINT, FAINT_COLOR = 0.15, (0.82, 0.82, 0.82, 1.0)   # member views: openings < 15 % of the largest
+MEMBER_WIDTH = 12.0         # inches: a 3D member (beam, tie) drawn at true scale, elevation + plan
 
 
 @dataclass(frozen=True)
@@ -182,7 +184,12 @@ def opening_norm(view: CrackView) -> Normalize:
 def figure_size(view: CrackView) -> tuple[float, float]:
     """Inches: 8 wide for a wide specimen, 7 tall for a tall one, room for title and colour bar."""
     if view.dim == 3:
-        return (8.0, 5.6)
+        axes = view_axes(view.lo, view.hi)
+        if axes == (0, 1, 2):
+            return (8.0, 5.6)
+        size = (view.hi - view.lo)[list(axes)]
+        drawn = MEMBER_WIDTH - 0.8
+        return (MEMBER_WIDTH, float(drawn * (size[2] + size[1]) / size[0] + 2.2))
     w, h = view.hi - view.lo
     if w >= h:
         return (8.0, float(np.clip(8.0 * h / w * 0.85 + 1.3, 2.8, 9.0)))
@@ -249,23 +256,46 @@ def box_edges(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     return corners[np.array(pairs)]
 
 
-def draw_3d(fig: Figure, view: CrackView, elev: float = 22.0, azim: float = -62.0) -> Axes:
-    """Broken facets as polygons coloured by opening, box edges, rebars, colour bar, title."""
+def view_axes(lo: np.ndarray, hi: np.ndarray) -> tuple[int, int, int]:
+    """Which specimen axes are drawn as (across, into the picture, up) in a 3D render.
+
+    An elongated specimen (its longest side at least twice the next) is drawn as a member: the
+    longest axis across, the middle one up, the shortest into the picture (the Pera beam's height
+    y up, the tie's width y up, so that its x-y face shows). Otherwise x, y, z as they are.
+    """
+    size = np.asarray(hi, float) - np.asarray(lo, float)
+    order = np.argsort(-size, kind="stable")           # longest, middle, shortest
+    if size[order[0]] < 2.0 * size[order[1]]:
+        return (0, 1, 2)
+    return (int(order[0]), int(order[2]), int(order[1]))
+
+
+def draw_3d(fig: Figure, view: CrackView, elev: float | None = None, azim: float | None = None) -> Axes:
+    """Broken facets as polygons coloured by opening, box edges, rebars, colour bar, title.
+
+    The axes are permuted by :func:`view_axes` (kept on the returned axes as ``tdem_axes`` for
+    :func:`to_pixels`); their labels name the specimen's axes."""
     from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
     ax = fig.add_subplot(projection="3d")
-    lo, hi = view.lo, view.hi
+    perm = list(view_axes(view.lo, view.hi))
+    ax.tdem_axes = tuple(perm)
+    elev = 22.0 if elev is None else elev
+    azim = -62.0 if azim is None else azim
+    lo, hi = view.lo[perm], view.hi[perm]
     ax.add_collection3d(Line3DCollection(box_edges(lo, hi), colors=OUTLINE_COLOR, lw=0.8))
     for bar in view.bars:
-        ax.plot(bar[:, 0], bar[:, 1], bar[:, 2], color=BAR_COLOR, lw=2.5)
+        b = bar[:, perm]
+        ax.plot(b[:, 0], b[:, 1], b[:, 2], color=BAR_COLOR, lw=2.5)
     norm = opening_norm(view)
     if view.facets:
         colors = CRACK_CMAP(norm(view.opening * 1e3))
-        ax.add_collection3d(Poly3DCollection(view.facets, facecolors=colors, edgecolors=colors,
-                                             linewidths=0.3))
+        ax.add_collection3d(Poly3DCollection([f[:, perm] for f in view.facets], facecolors=colors,
+                                             edgecolors=colors, linewidths=0.3))
     ax.set(xlim=(lo[0], hi[0]), ylim=(lo[1], hi[1]), zlim=(lo[2], hi[2]))
-    ax.set_xlabel("x (m)", labelpad=10)
-    ax.set_ylabel("y (m)", labelpad=10)
-    ax.set_zlabel("z (m)")
+    names = [f"{'xyz'[k]} (m)" for k in perm]
+    ax.set_xlabel(names[0], labelpad=10)
+    ax.set_ylabel(names[1], labelpad=10)
+    ax.set_zlabel(names[2])
     ax.set_box_aspect(tuple(hi - lo), zoom=0.95)
     ax.view_init(elev=elev, azim=azim)
     ax.tick_params(labelsize=7)
@@ -274,9 +304,57 @@ def draw_3d(fig: Figure, view: CrackView, elev: float = 22.0, azim: float = -62.
     return ax
 
 
+def draw_member(fig: Figure, view: CrackView) -> Axes:
+    """A 3D member at true scale: its elevation (longest axis across, middle axis up: the side a
+    structural engineer draws) above its plan (shortest axis up), broken facets projected and
+    coloured by opening (widest on top; light grey below FAINT of the largest, so that the
+    macro-cracks stand out of the diffuse breaks seen through the depth), outlines, bars, scale bar, colour bar. Returns the
+    elevation axes (``tdem_plane`` tells :func:`to_pixels` which specimen axes it shows)."""
+    from matplotlib.collections import PolyCollection
+    across, depth, up = view_axes(view.lo, view.hi)
+    size = view.hi - view.lo
+    elev, plan = fig.subplots(2, 1, sharex=True, height_ratios=[size[up], size[depth]])
+    norm = opening_norm(view)
+    order = np.argsort(view.opening)
+    for ax, vert, name in ((elev, up, "elevation"), (plan, depth, "plan")):
+        plane = [across, vert]
+        lo, hi = view.lo[plane], view.hi[plane]
+        ax.add_patch(Rectangle(lo, *(hi - lo), fill=False, ec=OUTLINE_COLOR, lw=1.0, zorder=1))
+        for bar in view.bars:
+            ax.plot(bar[:, across], bar[:, vert], color=BAR_COLOR, lw=1.6, solid_capstyle="butt",
+                    zorder=2)
+        if len(order):
+            colors = CRACK_CMAP(norm(view.opening[order] * 1e3))
+            colors[view.opening[order] < FAINT * view.opening.max()] = FAINT_COLOR
+            ax.add_collection(PolyCollection([view.facets[k][:, plane] for k in order],
+                                             facecolors=colors, edgecolors=colors, linewidths=0.6,
+                                             zorder=3))
+        pad = 0.01 * size[across]
+        ax.set_xlim(lo[0] - pad, hi[0] + pad)
+        ax.set_ylim(lo[1] - 0.04 * (hi[1] - lo[1]), hi[1] + 0.04 * (hi[1] - lo[1]))
+        ax.set_aspect("equal", adjustable="box")
+        ax.set_yticks([])
+        for side in ("top", "right", "left", "bottom"):
+            ax.spines[side].set_visible(False)
+        ax.set_ylabel(f"{name}\n{'xyz'[vert]} up", fontsize=8, rotation=0, ha="right", va="center")
+        ax.tdem_plane = tuple(plane)
+    plan.set_xlabel(f"{'xyz'[across]} (m)", fontsize=8)
+    elev.tick_params(labelbottom=False, bottom=False)
+    plan.tick_params(labelsize=7)
+    _scale_bar(elev, view.lo[[across, up]], view.hi[[across, up]])
+    _colorbar(fig, [elev, plan], norm, horizontal=True, pad=0.02)
+    elev.set_title(title(view), fontsize=10)
+    return elev
+
+
 def draw(fig: Figure, view: CrackView) -> Axes:
-    """The crack picture of ``view`` on ``fig`` (2D or 3D); returns its main axes."""
-    return draw_2d(fig, view) if view.dim == 2 else draw_3d(fig, view)
+    """The crack picture of ``view`` on ``fig`` (2D, a 3D member, or a compact 3D specimen in
+    perspective); returns its main axes."""
+    if view.dim == 2:
+        return draw_2d(fig, view)
+    if view_axes(view.lo, view.hi) != (0, 1, 2):
+        return draw_member(fig, view)
+    return draw_3d(fig, view)
 
 
 def view_figure(view: CrackView) -> tuple[Figure, Axes]:
@@ -297,8 +375,11 @@ def crack_figure(out: str | Path, event: int | None = None) -> tuple[Figure, Axe
 def to_pixels(fig: Figure, ax: Axes, points: np.ndarray) -> np.ndarray:
     """(n, d) points (m) -> (n, 2) pixel (column, row) in the image of a drawn figure."""
     points = np.atleast_2d(np.asarray(points, float))
-    if points.shape[1] == 3:
+    if points.shape[1] == 3 and hasattr(ax, "tdem_plane"):      # a member's elevation
+        points = points[:, list(ax.tdem_plane)]
+    elif points.shape[1] == 3:
         from mpl_toolkits.mplot3d import proj3d
+        points = points[:, list(ax.tdem_axes)]
         x, y, _ = proj3d.proj_transform(*points.T, ax.get_proj())
         points = np.column_stack([x, y])
     disp = ax.transData.transform(points)

@@ -15,7 +15,7 @@ from tdem.errors import TdemError
 from tdem.plots import envelope, first_cracks, plot_crack_openings, plot_curve, read_cracks
 from tdem.render import (CRACK_CMAP, box_edges, crack_figure, figure_image, nice_length,
                          opening_norm, render_image, render_run, show, snapshot_events,
-                         stage_events, to_pixels)
+                         stage_events, to_pixels, view_axes)
 
 CONCRETE = """
 [concrete]
@@ -272,6 +272,22 @@ def test_3d_render_shows_cracks_in_crack_colours(run3d):
     centroids = np.array([f.mean(axis=0) for f in view.facets])
     hits = [crack_coloured(patch(img, px, 1)).any() for px in to_pixels(fig, ax, centroids)]
     assert np.mean(hits) > 0.8
+
+
+@pytest.mark.parametrize("box, axes", [((5.0, 0.5, 0.2), (0, 2, 1)),    # Pera beam: height y up
+                                        ((5.0, 1.0, 0.42), (0, 2, 1)),   # tie: its x-y face shows
+                                        ((0.2, 3.0, 0.4), (1, 0, 2)),    # a column along y: z up
+                                        ((1.0, 1.0, 1.0), (0, 1, 2)),    # a cube: as it is
+                                        ((1.0, 0.8, 0.6), (0, 1, 2))])
+def test_view_axes_draw_a_member_with_its_height_up(box, axes):
+    assert view_axes(np.zeros(3), np.array(box)) == axes
+
+
+def test_3d_render_of_an_elongated_prism_has_y_up(run3d):
+    """BOX is 0.4 x 0.1 x 0.1: drawn as a member, its y axis is the picture's vertical."""
+    fig, ax, view = crack_figure(run3d)
+    low, high = to_pixels(fig, ax, np.array([[0.2, 0.0, 0.05], [0.2, 0.1, 0.05]]))
+    assert high[1] < low[1] - 20 and abs(high[0] - low[0]) < 0.5 * (low[1] - high[1])
 
 
 def test_run_with_render_true_writes_pictures(run3d):
