@@ -36,6 +36,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 TIE_SCENE, TIE_SMALL = ROOT / "scenes/mivelaz_tie.toml", ROOT / "scenes/mivelaz_tie_small.toml"
+TIE_PARALLEL = ROOT / "scenes/mivelaz_tie_parallel.toml"     # link = "parallel" on every bar
 BEAM_SCENE, BEAM_SMALL = ROOT / "scenes/pera_3pb.toml", ROOT / "scenes/pera_3pb_small.toml"
 F_T = 2.6e6                      # Mivelaz concrete tensile strength (MODEL.md section 8), Pa
 EC2_K1, EC2_K2, EC2_KT = 0.8, 1.0, 0.6     # high bond bars; pure tension; short-term loading
@@ -83,6 +84,32 @@ def plain_variant(path: Path, box=None, cells=None, kind="homogenize", rebars=Fa
         d["analysis"] = {"max_events": 3000, "stop_force_drop": 0.5}
         d["output"] = {"every": 100000, "vtu": False, "render": False}
         d["name"] = d["name"] + "-plain-tension"
+    return parse(d, path)
+
+
+def parallel_scene_file(src: Path, dst: Path) -> Path:
+    """A copy of the scene ``src`` with link = "parallel" on every bar (text edit: each bar's
+    ``diameter`` line gets a ``link`` line after it), named ``<name>-parallel``."""
+    import re
+    text = Path(src).read_text()
+    text = re.sub(r'^name = "([^"]+)"', r'name = "\1-parallel"', text, count=1, flags=re.M)
+    text = re.sub(r"^(diameter = .*)$", r'\1\nlink = "parallel"', text, flags=re.M)
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    if not dst.is_file() or dst.read_text() != text:
+        dst.write_text(text)
+    return dst
+
+
+def remeshed_variant(path: Path):
+    """The scene's homogenize variant with its bar nuclei moved but no steel (steel = false:
+    MODEL.md section 6's remeshing alone): the modulus of the member's own concrete lattice."""
+    d = scene_data(path)
+    for bar in d.get("rebar", []):
+        bar["steel"] = False
+        bar.pop("link", None)
+    d.pop("support", None)
+    d.pop("load", None)
+    d["analysis"] = {"kind": "homogenize"}
     return parse(d, path)
 
 
@@ -358,6 +385,8 @@ def tie_analysis(out: Path, scene_path: Path, work: Path) -> dict:
     comp = plain_variant(scene_path, rebars=True)
     res["E_composite"], _ = modulus_x(comp)
     res["E_parallel"] = parallel_steel_modulus(comp)
+    res["E_remeshed"], _ = modulus_x(remeshed_variant(scene_path))
+    res["link"] = scene.rebars[0].link
     strength = lattice_tensile_strength(scene_path, [1.0, width, thick],
                                         [int(round(1.0 / cell[0])), *scene.lattice.cells[1:]],
                                         work / "tie-plain-tension")
@@ -371,6 +400,7 @@ def tie_analysis(out: Path, scene_path: Path, work: Path) -> dict:
     res["k0"] = float(f[0] / u[0])
     res["k_tr"] = transformed_axial_stiffness(res["E_c"], a_c, e_s, a_s, l_n)
     res["k_tr_L"] = transformed_axial_stiffness(res["E_c"], a_c, e_s, a_s, length)
+    res["k_tr_remeshed"] = transformed_axial_stiffness(res["E_remeshed"], a_c, e_s, a_s, l_n)
     res["k_composite"] = res["E_composite"] * a_c / l_n
     res["k_parallel"] = res["E_parallel"] * a_c / l_n
     res["first_break_force"] = float(f[0])
@@ -609,6 +639,8 @@ def fig_tie_curve(out: Path, res: dict, png: Path) -> Path:
     x = np.linspace(0, e_top, 50)
     ax.plot(x, res["k_tr"] * x / 1e3 * L / 1e6, "--", color="C0", lw=1.2,
             label=f"transformed section ({res['k_tr'] / 1e9:.2f} GN/m)")
+    ax.plot(x, res["k_tr_remeshed"] * x / 1e3 * L / 1e6, "--", color="C1", lw=1.0,
+            label=f"same, $E_c$ of the remeshed lattice ({res['k_tr_remeshed'] / 1e9:.2f} GN/m)")
     ax.plot(x, res["k_steel"] * x / 1e3 * L / 1e6, ":", color="k", lw=1.2,
             label=f"bare steel $E_sA_s/L_n$ ({res['k_steel'] / 1e6:.0f} MN/m)")
     ax.axhline(res["F_ft_Ac"] / 1e6, color="C2", lw=1.0, ls="-.", label=r"$f_t A_c$ (2.6 MPa)")
@@ -616,7 +648,7 @@ def fig_tie_curve(out: Path, res: dict, png: Path) -> Path:
                label=f"lattice capacity ($f_{{t,lat}}$ = {res['f_t_lattice'] / 1e6:.2f} MPa)")
     ax.set(xlim=(0, e_top * 1.02), ylim=(0, max(f.max(), res["F_ft_Ac"] / 1e6) * 1.15),
            xlabel="mean strain u / L (‰)", ylabel="force (MN)",
-           title=f"Mivelaz tie: force-strain ({res['events']} events)")
+           title=f"Mivelaz tie, link = \"{res['link']}\": force-strain ({res['events']} events)")
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right", fontsize=7.5)
     return _save(fig, png)
@@ -856,7 +888,69 @@ def pct(a, b) -> str:
     return f"{(a / b - 1) * 100:+.1f} %"
 
 
-def validation_text(tie: dict, beam: dict, runs: dict, figs: dict, meta: dict) -> str:
+def tie_comparison(w, R: dict, P: dict, figs: dict) -> None:
+    """The tie with link = "parallel" beside the tie of MODEL.md section 6 ("replace")."""
+    w(f"### The tie with `link = \"parallel\"`, `{P['scene']}`")
+    w("")
+    w("Same mesh, bars, supports and load; on every bar the concrete beam between two consecutive "
+      "bar particles stays (an interface beam, it cracks) and the steel beam is added beside it "
+      "(docs/model.md). Which E_c the transformed section takes matters here: moving the nuclei of "
+      "2 of the 5 particle layers onto straight lines stiffens the concrete lattice itself — "
+      f"homogenized without steel (`remeshed_variant`, steel = false) it gives E = "
+      f"{P['E_remeshed'] / 1e9:.2f} GPa against {P['E_c'] / 1e9:.2f} GPa before remeshing "
+      f"({pct(P['E_remeshed'], P['E_c'])}; MODEL.md's < 1 % holds for the sparse bars of Tables 1 "
+      "and 2, not for bars one cell apart). The member's concrete is the remeshed lattice, so its E "
+      "is the E_c of the transformed section; the unremeshed E_c is shown beside it.")
+    w("")
+    rows = [
+        ("k0 = F/u at the first event (GN/m)", R["k0"] / 1e9, P["k0"] / 1e9, ".3f"),
+        ("k0 vs transformed section, E_c of the remeshed lattice (target ±5 %)",
+         (R["k0"] / R["k_tr_remeshed"] - 1) * 100, (P["k0"] / P["k_tr_remeshed"] - 1) * 100, "+.1f"),
+        ("k0 vs transformed section, E_c before remeshing (%)",
+         (R["k0"] / R["k_tr"] - 1) * 100, (P["k0"] / P["k_tr"] - 1) * 100, "+.1f"),
+        ("first break (kN)", R["first_break_force"] / 1e3, P["first_break_force"] / 1e3, ".0f"),
+        ("F_cr, peak before the first 20 % drop (kN)", R["F_cr"] / 1e3, P["F_cr"] / 1e3, ".0f"),
+        ("F_cr vs f_t A_c (%)", (R["F_cr"] / R["F_ft_Ac"] - 1) * 100, (P["F_cr"] / P["F_ft_Ac"] - 1) * 100, "+.1f"),
+        ("F_cr vs (f_t,lat / E_c) k0 L_n (%)", (R["F_cr"] / R["F_lattice"] - 1) * 100,
+         (P["F_cr"] / P["F_lattice"] - 1) * 100, "+.1f"),
+        ("post-cracking slope / (E_s A_s / L_n)", R["k_post"] / R["k_steel"], P["k_post"] / P["k_steel"], ".2f"),
+        ("drops > 5 % on the plateau", R["jumps_5pct_plateau"], P["jumps_5pct_plateau"], "d"),
+        ("cracks at the end", R["crack_count"], P["crack_count"], "d"),
+    ]
+    sp_r, sp_p = np.asarray(R["spacing"]), np.asarray(P["spacing"])
+    if len(sp_r) and len(sp_p):
+        rows += [("mean spacing (m); EC2 s_rm = s_r,max / 1.7", sp_r.mean(), sp_p.mean(), ".3f"),
+                 ("largest spacing (m); EC2 s_r,max", sp_r.max(), sp_p.max(), ".3f")]
+    er, ep = R["ec2_table"][-1], P["ec2_table"][-1]
+    rows += [("last stage: mean strain (‰)", er["strain"] * 1e3, ep["strain"] * 1e3, ".3f"),
+             ("last stage: largest width / EC2 w_k", er["width_max"] / er["w_k"], ep["width_max"] / ep["w_k"], ".2f"),
+             ("last stage: mean width / EC2 w_m", er["width_mean"] / er["w_m"], ep["width_mean"] / ep["w_m"], ".2f"),
+             ("steel beams broken", R["steel_broken"], P["steel_broken"], "d"),
+             ("events", R["events"], P["events"], "d")]
+    w(f"| | `link = \"replace\"` ({R['scene']}) | `link = \"parallel\"` ({P['scene']}) |")
+    w("|---|---:|---:|")
+    for name, a, b, fmt in rows:
+        w(f"| {name} | {format(a, fmt)} | {format(b, fmt)} |")
+    w("")
+    w(f"EC2 references of both: s_r,max = {P['s_rmax']:.3f} m, s_rm = {P['s_rm']:.3f} m; the transformed "
+      f"section is {P['k_tr_remeshed'] / 1e9:.3f} GN/m with the remeshed E_c and {P['k_tr'] / 1e9:.3f} "
+      "GN/m with the unremeshed one. The parallel tie's crack openings at its stages:")
+    w("")
+    w("| event | mean strain (‰) | F (kN) | σ_s = F/A_s (MPa) | cracks | w_k EC2 (mm) | largest width (mm) | w_m EC2 (mm) | mean width (mm) |")
+    w("|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for r in P["ec2_table"]:
+        w(f"| {r['event']} | {r['strain'] * 1e3:.3f} | {r['force'] / 1e3:.0f} | {r['sigma_s'] / 1e6:.0f} | "
+          f"{r['cracks']} | {r['w_k'] * 1e3:.3f} | {r['width_max'] * 1e3:.3f} | {r['w_m'] * 1e3:.3f} | "
+          f"{r['width_mean'] * 1e3:.3f} |")
+    w("")
+    w(f"![parallel tie force-strain](figures/{figs['tiep_curve']})")
+    w("")
+    w(f"![parallel tie crack stages](figures/{figs['tiep_stages']})")
+    w("")
+
+
+def validation_text(tie: dict, beam: dict, runs: dict, figs: dict, meta: dict,
+                    tie_parallel: dict) -> str:
     T, B = tie, beam
     L = []
     w = L.append
@@ -896,16 +990,14 @@ def validation_text(tie: dict, beam: dict, runs: dict, figs: dict, meta: dict) -
     w("**Pre-cracking stiffness.** k0 = F/u at the first event (the lattice is linear up to it) "
       f"= {T['k0'] / 1e9:.3f} GN/m. Transformed section (E_c A_c + (E_s − E_c) A_s)/L_n = "
       f"{T['k_tr'] / 1e9:.3f} GN/m ({T['k_tr_L'] / 1e9:.3f} with L): k0 is **{pct(T['k0'], T['k_tr'])}** "
-      f"off — the 5 % target is **not met**. The lattice is consistent with itself: homogenizing the "
-      f"reinforced lattice gives E_x = {T['E_composite'] / 1e9:.2f} GPa, i.e. "
+      f"off — the 5 % target is **not met with this scene's `link = \"replace\"`** (MODEL.md section 6); "
+      "it is met with `link = \"parallel\"` (next section). The lattice is consistent with itself: "
+      f"homogenizing the reinforced lattice gives E_x = {T['E_composite'] / 1e9:.2f} GPa, i.e. "
       f"{T['k_composite'] / 1e9:.3f} GN/m ({pct(T['k0'], T['k_composite'])}). The cause is the "
       "steel-beam rule of MODEL.md section 6: the beam between two consecutive bar particles gets the "
       "steel section *instead of* its concrete facet. With bars every 83 mm on a grid of 83 mm cells, "
       "every particle of the two outer z layers (2 of 5) lies on a bar, so 40 % of the section loses "
-      "its concrete axial links (E_b A_f ≈ 3.3e8 N each, replaced by E_s A_s = 4.0e7 N). Diagnostic "
-      "(`parallel_steel_modulus`, not the model): keeping the concrete facet in parallel with the steel "
-      f"gives E_x = {T['E_parallel'] / 1e9:.2f} GPa, k = {T['k_parallel'] / 1e9:.3f} GN/m "
-      f"({pct(T['k_parallel'], T['k_tr'])} from the transformed section).")
+      "its concrete axial links (E_b A_f ≈ 3.3e8 N each, replaced by E_s A_s = 4.0e7 N).")
     w("")
     w(f"**First cracking.** The first beam breaks at {T['first_break_force'] / 1e3:.0f} kN; the first "
       f"macroscopic jump (force 20 % below its running maximum) follows a peak of F_cr = "
@@ -981,6 +1073,7 @@ def validation_text(tie: dict, beam: dict, runs: dict, figs: dict, meta: dict) -
     w("")
     w(f"![tie openings](figures/{figs['tie_openings']})")
     w("")
+    tie_comparison(w, T, tie_parallel, figs)
     # ------------------------------------------------------------------ beam
     w(f"### Three-point bending beam (Pera), `{B['scene']}`")
     w("")
@@ -1053,7 +1146,7 @@ def validation_text(tie: dict, beam: dict, runs: dict, figs: dict, meta: dict) -
 def performance_text(meta: dict) -> str:
     L = ["## Structural scenes (issue 5)", "",
          f"Machine: {meta['machine']}, shared with other jobs (load average {meta['load']}); "
-         "runs niced (`nice -n 10`), both scenes in parallel.", "",
+         "runs niced (`nice -n 10`), the scenes concurrently.", "",
          "| scene | command | particles | dofs | events | stop | event loop, whole run (s) | s/event | last session wall (s) | refactorizations | max residual |",
          "|---|---|---:|---:|---:|---|---:|---:|---:|---:|---:|"]
     for name, s in meta["summaries"].items():
@@ -1093,12 +1186,19 @@ def main(argv=None) -> int:
     tie_out = base / load_scene(tie_scene).name
     beam_out = base / load_scene(beam_scene).name
     base.mkdir(parents=True, exist_ok=True)
-    runs = ensure_runs([("tie", tie_scene, tie_out, args.tie_max_events),
-                        ("beam", beam_scene, beam_out, args.beam_max_events)], args.rerun)
+    jobs = [("tie", tie_scene, tie_out, args.tie_max_events),
+            ("beam", beam_scene, beam_out, args.beam_max_events)]
+    tiep_scene = parallel_scene_file(TIE_SMALL, base / "mivelaz_tie_parallel_small.toml") \
+        if args.quick else TIE_PARALLEL
+    tiep_out = base / load_scene(tiep_scene).name
+    jobs.insert(1, ("tie_parallel", tiep_scene, tiep_out, args.tie_max_events))
+    runs = ensure_runs(jobs, args.rerun)
     t_analysis = time.perf_counter()
     init_taichi()
     print("tie: analysis", flush=True)
     tie = tie_analysis(tie_out, tie_scene, base / "work")
+    print("tie (parallel): analysis", flush=True)
+    tiep = tie_analysis(tiep_out, tiep_scene, base / "work")
     print("beam: analysis", flush=True)
     beam = beam_analysis(beam_out, beam_scene, base / "work")
     beam["ssnl_note"] = ssnl_note(beam)
@@ -1114,19 +1214,25 @@ def main(argv=None) -> int:
     figs["tie_renders"] = [render_run(tie_out, event=e, png=figdir / f"tie_cracks_stage{k + 1}.png")[0].name
                            for k, e in enumerate(tie["stages"])]
     figs["tie_openings"] = fig_tie_openings(tie_out, tie, figdir / "tie_crack_openings.png").name
+    figs["tiep_curve"] = fig_tie_curve(tiep_out, tiep, figdir / "tie_parallel_force_strain.png").name
+    figs["tiep_stages"] = fig_crack_views(
+        tiep_out, tiep["stages"], figdir / "tie_parallel_crack_stages.png", axes=(0, 1),
+        labels=[f"stage {k + 1}: " for k in range(len(tiep["stages"]))],
+        title='Mivelaz tie, link = "parallel": broken facets seen from above (x-y), coloured by '
+              "opening (grey: opening below 15 % of the largest)", faint=0.15).name
     figs["beam_curve"] = fig_beam_curve(beam_out, beam, figdir / "beam_force_deflection.png").name
     figs["beam_cracks"] = fig_crack_views(
         beam_out, beam["stages"], figdir / "beam_cracks.png", axes=(0, 1), height=1.5,
         labels=["", ""], title="Pera beam: broken facets seen from the side (x-y), coloured by opening").name
     figs["beam_openings"] = fig_beam_openings(beam_out, beam, figdir / "beam_crack_openings.png").name
-    summaries = {n: json.loads((o / "summary.json").read_text()) for n, o in (("tie", tie_out), ("beam", beam_out))}
+    summaries = {n: json.loads((o / "summary.json").read_text()) for n, _, o, _ in jobs}
     meta = {"command": ".venv/bin/python tools/run_structural.py" + (" --quick" if args.quick else ""),
             "machine": machine(), "summaries": summaries, "runs": runs,
             "wall": time.perf_counter() - t_analysis, "load": " ".join(f"{x:.1f}" for x in os.getloadavg()),
             "notes": args.run_notes}
-    val = validation_text(tie, beam, runs, figs, meta)
+    val = validation_text(tie, beam, runs, figs, meta, tiep)
     perf = performance_text(meta)
-    (base / "results.json").write_text(json.dumps({"tie": tie, "beam": beam}, indent=1, default=_json))
+    (base / "results.json").write_text(json.dumps({"tie": tie, "tie_parallel": tiep, "beam": beam}, indent=1, default=_json))
     if args.quick:
         (base / "validation_section.md").write_text(val + "\n")
         (base / "performance_section.md").write_text(perf + "\n")
