@@ -38,6 +38,7 @@ CRACK_CMAP = LinearSegmentedColormap.from_list(
     "tdem_cracks", colormaps["plasma"](np.linspace(0.0, 0.85, 256)))
 BAR_COLOR, OUTLINE_COLOR = "0.15", "0.35"
 FAINT, FAINT_COLOR = 0.15, (0.82, 0.82, 0.82, 1.0)   # member views: openings < 15 % of the largest
+OUTLIER = 1.25             # colour scale: clip at the 99th percentile above this ratio
 MEMBER_WIDTH = 12.0         # inches: a 3D member (beam, tie) drawn at true scale, elevation + plan
 
 
@@ -176,8 +177,15 @@ def title(view: CrackView) -> str:
 
 
 def opening_norm(view: CrackView) -> Normalize:
-    """Colour scale of the openings, 0 .. largest opening (mm)."""
-    top = float(view.opening.max()) * 1e3 if len(view.opening) else 0.0
+    """Colour scale of the openings (mm): 0 .. the largest opening, or .. the 99th percentile
+    when a few outliers (a bearing corner, a free edge) open more than 1.25 times that; wider
+    facets then take the top colour and the colour bar shows an arrow."""
+    if not len(view.opening):
+        return Normalize(0.0, 1.0)
+    top = float(view.opening.max()) * 1e3
+    p99 = float(np.percentile(view.opening, 99)) * 1e3
+    if p99 > 0 and top > OUTLIER * p99:
+        top = p99
     return Normalize(0.0, top if top > 0 else 1.0)
 
 
@@ -206,11 +214,16 @@ def length_text(length: float) -> str:
     return f"{length:g} m" if length >= 1.0 else f"{length * 1e3:g} mm"
 
 
-def _colorbar(fig: Figure, ax: Axes, norm: Normalize, horizontal: bool, pad: float = 0.05) -> None:
+def _colorbar(fig: Figure, ax: Axes, norm: Normalize, horizontal: bool, pad: float = 0.05,
+              clipped: bool = False) -> None:
     sm = ScalarMappable(norm=norm, cmap=CRACK_CMAP)
     fig.colorbar(sm, ax=ax, label="crack opening (mm)", shrink=0.7 if horizontal else 0.8,
                  location="bottom" if horizontal else "right", aspect=40 if horizontal else 25,
-                 pad=pad)
+                 pad=pad, extend="max" if clipped else "neither")
+
+
+def _clipped(view: CrackView, norm: Normalize) -> bool:
+    return bool(len(view.opening)) and float(view.opening.max()) * 1e3 > norm.vmax * (1 + 1e-12)
 
 
 def _scale_bar(ax: Axes, lo: np.ndarray, hi: np.ndarray) -> None:
@@ -243,7 +256,8 @@ def draw_2d(fig: Figure, view: CrackView) -> Axes:
     ax.set_aspect("equal", adjustable="box")
     ax.set_axis_off()
     _scale_bar(ax, lo, hi)
-    _colorbar(fig, ax, norm, horizontal=(hi[0] - lo[0]) > 2.5 * (hi[1] - lo[1]))
+    _colorbar(fig, ax, norm, horizontal=(hi[0] - lo[0]) > 2.5 * (hi[1] - lo[1]),
+              clipped=_clipped(view, norm))
     ax.set_title(title(view), fontsize=10)
     return ax
 
@@ -299,7 +313,8 @@ def draw_3d(fig: Figure, view: CrackView, elev: float | None = None, azim: float
     ax.set_box_aspect(tuple(hi - lo), zoom=0.95)
     ax.view_init(elev=elev, azim=azim)
     ax.tick_params(labelsize=7)
-    _colorbar(fig, ax, norm, horizontal=False, pad=0.12)   # clear of the z label
+    _colorbar(fig, ax, norm, horizontal=False, pad=0.12,   # clear of the z label
+              clipped=_clipped(view, norm))
     ax.set_title(title(view), fontsize=10)
     return ax
 
@@ -307,7 +322,7 @@ def draw_3d(fig: Figure, view: CrackView, elev: float | None = None, azim: float
 def draw_member(fig: Figure, view: CrackView) -> Axes:
     """A 3D member at true scale: its elevation (longest axis across, middle axis up: the side a
     structural engineer draws) above its plan (shortest axis up), broken facets projected and
-    coloured by opening (widest on top; light grey below FAINT of the largest, so that the
+    coloured by opening (widest on top; light grey below FAINT of the colour scale, so that the
     macro-cracks stand out of the diffuse breaks seen through the depth), outlines, bars, scale bar, colour bar. Returns the
     elevation axes (``tdem_plane`` tells :func:`to_pixels` which specimen axes it shows)."""
     from matplotlib.collections import PolyCollection
@@ -325,7 +340,7 @@ def draw_member(fig: Figure, view: CrackView) -> Axes:
                     zorder=2)
         if len(order):
             colors = CRACK_CMAP(norm(view.opening[order] * 1e3))
-            colors[view.opening[order] < FAINT * view.opening.max()] = FAINT_COLOR
+            colors[view.opening[order] * 1e3 < FAINT * norm.vmax] = FAINT_COLOR
             ax.add_collection(PolyCollection([view.facets[k][:, plane] for k in order],
                                              facecolors=colors, edgecolors=colors, linewidths=0.6,
                                              zorder=3))
@@ -342,7 +357,7 @@ def draw_member(fig: Figure, view: CrackView) -> Axes:
     elev.tick_params(labelbottom=False, bottom=False)
     plan.tick_params(labelsize=7)
     _scale_bar(elev, view.lo[[across, up]], view.hi[[across, up]])
-    _colorbar(fig, [elev, plan], norm, horizontal=True, pad=0.02)
+    _colorbar(fig, [elev, plan], norm, horizontal=True, pad=0.02, clipped=_clipped(view, norm))
     elev.set_title(title(view), fontsize=10)
     return elev
 

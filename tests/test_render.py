@@ -236,6 +236,23 @@ def test_stage_events_nearest_to_thirds(events, stages):
     assert stage_events(events) == stages
 
 
+def _view(opening) -> "CrackView":
+    from tdem.render import CrackView
+    op = np.asarray(opening, float)
+    return CrackView("v", 2, 1, 1.0, 1.0, np.zeros(2), np.ones(2), [], np.arange(len(op)),
+                     [np.zeros((2, 2))] * len(op), op)
+
+
+def test_colour_scale_is_the_largest_opening_unless_a_few_outliers_dwarf_the_rest():
+    even = np.linspace(1e-5, 1e-4, 200)                    # mm: 0.01 .. 0.1
+    assert opening_norm(_view(even)).vmax == pytest.approx(0.1)
+    spiky = np.append(even, [5e-4, 6e-4])                  # two bearing facets at 0.5, 0.6 mm
+    norm = opening_norm(_view(spiky))
+    assert norm.vmax == pytest.approx(np.percentile(spiky, 99) * 1e3)
+    assert norm.vmax < 0.6 and norm(0.6) > 1               # the outliers take the top colour
+    assert opening_norm(_view([])).vmax == 1.0 and opening_norm(_view([0.0, 0.0])).vmax == 1.0
+
+
 @pytest.mark.parametrize("span, length", [(0.2, 0.05), (1.0, 0.2), (3.0, 0.5), (0.4, 0.1)])
 def test_scale_bar_length_is_round(span, length):
     assert nice_length(span) == pytest.approx(length)
