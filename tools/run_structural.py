@@ -571,6 +571,14 @@ def beam_analysis(out: Path, scene_path: Path, work: Path) -> dict:
         sig = steel_stress(lat, s["u"], e_s)
         stress.append((s["event"], s["force"], float(sig.max())))
     res["steel_stress"] = stress
+    snap_ev = np.array([e for e, _, _ in stress])
+    for row in res["ssnl119"]:                 # the lattice's steel at the SSNL119 deflections
+        if row["lattice"] is None:
+            continue
+        ev = int(c[int(np.searchsorted(env_u, row["deflection"])), 0])
+        k = int(np.argmin(np.abs(snap_ev - ev)))
+        row.update(event=ev, snapshot=int(snap_ev[k]), steel_stress_max=stress[k][2],
+                   force_at_snapshot=stress[k][1])
     final = rows[rows[:, 0] == final_ev]
     ny, nz = scene.lattice.cells[1], scene.lattice.cells[2]
     res["major_facets"] = min_facets = max(5, int(round(0.25 * ny * nz)))
@@ -1248,29 +1256,39 @@ def main(argv=None) -> int:
 def ssnl_note(beam: dict) -> str:
     """Where and why the lattice and SSNL119 part, from the numbers of this run."""
     (d1, p1), (d2, p2), (d3, p3) = SSNL119
-    u_end, f_end = beam["u_end"], beam["F_end"]
+    u_end = beam["u_end"]
     env_end = beam["envelope_end"]
     ref_end = float(np.interp(u_end, [0.0, d1, d2, d3], [0.0, p1, p2, p3]))
     d_bar = beam["h"] - 0.032
     z = 0.9 * d_bar
     a_s = 2 * np.pi * 0.032 ** 2 / 4
     sig = [p * beam["span"] / 4 / (a_s * z) for p in (p2, p3)]
-    last = max(beam["steel_stress"], key=lambda t: t[0])
     txt = (f"At the end of the run (u = {u_end * 1e3:.2f} mm) the envelope is {env_end / 1e3:.0f} kN "
            f"against {ref_end / 1e3:.0f} kN on the SSNL119 polyline ({pct(env_end, ref_end)}). "
            f"A cracked-section estimate of the bottom-bar stress, σ_s = (P L/4) / (A_s z) with "
            f"z ≈ 0.9 d = {z:.3f} m, gives {sig[0] / 1e6:.0f} MPa at {p2 / 1e3:.0f} kN and "
            f"{sig[1] / 1e6:.0f} MPa at {p3 / 1e3:.0f} kN: the regression's flattening between 14 and "
-           f"26.8 mm (+{(p3 - p2) / 1e3:.0f} kN for +{(d3 - d2) * 1e3:.1f} mm) is the bars yielding. "
-           f"The lattice's steel is elastic (MODEL.md section 6) and its largest steel-beam stress "
-           f"is {last[2] / 1e6:.0f} MPa at {last[1] / 1e3:.0f} kN, far from yield: up to here the "
-           "difference comes from the concrete (brittle beams vs. the regression's damage law) and "
-           "from the lattice's lower uncracked stiffness, not from steel plasticity. Past yield the "
-           "curves must part: the lattice would keep rising with the stiffness of its cracked "
-           "elastic section, SSNL119 bends over.")
+           f"26.8 mm (+{(p3 - p2) / 1e3:.0f} kN for +{(d3 - d2) * 1e3:.1f} mm, against "
+           f"+{(p2 - p1) / 1e3:.0f} kN for the 13 mm before) is its bars yielding. The lattice's "
+           "steel is elastic (MODEL.md section 6: E_s, no yield):")
+    for row in beam["ssnl119"]:
+        if row["lattice"] is None:
+            continue
+        txt += (f" at {row['deflection'] * 1e3:g} mm its largest steel-beam stress is "
+                f"{row['steel_stress_max'] / 1e6:.0f} MPa (snapshot {row['snapshot']}, "
+                f"{row['force_at_snapshot'] / 1e3:.0f} kN);")
+    txt = txt.rstrip(";:") + ". "
+    txt += ("Before the bars yield the two curves differ by the concrete: perfectly brittle "
+            "beams against the regression's damage law, and the lattice's own uncracked "
+            "stiffness and strength. Once SSNL119's bars yield, the curves must part: the lattice "
+            "keeps rising with the stiffness of its cracked elastic section, SSNL119 bends over; "
+            "the lattice's force past that point overestimates the beam.")
     if u_end < d2:
         txt += (f" This run stops at {u_end * 1e3:.2f} mm (event cap, see the wall times), "
                 f"before 14 mm, so the 14 and 26.8 mm points are not reached.")
+    elif u_end < d3:
+        txt += (f" This run stops at {u_end * 1e3:.2f} mm, before 26.8 mm: that point is not "
+                "reached.")
     return txt
 
 
