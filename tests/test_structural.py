@@ -5,9 +5,11 @@ separately labelled, golden values of the current implementation as a regression
 reference formulas and crack measures are the ones of tools/run_structural.py (the validation
 tool), so the tests and docs/validation.md cannot drift apart.
 
-Two expectations of the issue fail because of the steel-beam rule of MODEL.md section 6 (a steel
-beam replaces the concrete link of the bar particles instead of adding to it); they are kept as
-strict xfails so that a change of the rule shows up here.
+Two expectations of the issue fail with the steel-beam rule of MODEL.md section 6 (link =
+"replace": a steel beam replaces the concrete link of the bar particles instead of adding to it);
+they are kept as strict xfails so that a change of the rule shows up here. With link = "parallel"
+the tie meets its 5 % (test_parallel_tie_precracking_stiffness_is_the_transformed_section); the
+reduced beam does not (+29 %, docs/model.md), so its xfail has no parallel counterpart.
 """
 from __future__ import annotations
 
