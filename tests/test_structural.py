@@ -240,3 +240,13 @@ def test_beam_golden_values_regression_guard(beam):
     s = beam["summary"]
     assert s["events"] == 142
     assert s["peak_force"] == pytest.approx(62267.401679867624, rel=1e-9)
+
+
+def test_ec2_shear_resistance_hand_example():
+    """The Pera section, 2 phi32 at d = 0.468 m, b = 0.2 m, f_ck = 39 MPa: k = 1 + sqrt(200/468)
+    = 1.6537, rho_l = 1.6085e-3 / 0.0936 = 0.017185, (100 rho_l f_ck)^(1/3) = 67.02^(1/3) = 4.0618,
+    V = 0.18 x 1.6537 x 4.0618 x 0.0936 MN = 113.2 kN; rho_l and k are capped at 0.02 and 2."""
+    a_sl = 2 * np.pi * 0.032 ** 2 / 4
+    assert rs.ec2_shear_resistance(0.2, 0.468, a_sl, 39e6) == pytest.approx(113.2e3, rel=1e-3)
+    capped = rs.ec2_shear_resistance(0.2, 0.1, 1.0, 39e6)          # k = 2, rho_l = 0.02
+    assert capped == pytest.approx(0.18 * 2 * (2.0 * 39) ** (1 / 3) * 0.02 * 1e6, rel=1e-12)

@@ -39,6 +39,7 @@ TIE_SCENE, TIE_SMALL = ROOT / "scenes/mivelaz_tie.toml", ROOT / "scenes/mivelaz_
 TIE_PARALLEL = ROOT / "scenes/mivelaz_tie_parallel.toml"     # link = "parallel" on every bar
 BEAM_SCENE, BEAM_SMALL = ROOT / "scenes/pera_3pb.toml", ROOT / "scenes/pera_3pb_small.toml"
 F_T = 2.6e6                      # Mivelaz concrete tensile strength (MODEL.md section 8), Pa
+F_CK = 39e6                      # Mivelaz f_c, used for the beam's EC2 shear scale (none given)
 EC2_K1, EC2_K2, EC2_KT = 0.8, 1.0, 0.6     # high bond bars; pure tension; short-term loading
 THROUGH_FRACTION = 0.5           # a tie crack is "through" when its facet area >= 0.5 A_c
 SSNL119 = ((1.0e-3, 35e3), (14.0e-3, 221e3), (26.8e-3, 242e3))   # (deflection m, total load N)
@@ -165,6 +166,15 @@ def layer_length(lat) -> float:
 def transformed_axial_stiffness(e_c, a_c, e_s, a_s, length) -> float:
     """(E_c A_c + (E_s - E_c) A_s) / L, N/m (A_c the gross concrete section)."""
     return (e_c * a_c + (e_s - e_c) * a_s) / length
+
+
+def ec2_shear_resistance(b: float, d: float, a_sl: float, f_ck: float) -> float:
+    """Eurocode 2 6.2.2 (1), member without shear reinforcement, no axial force, gamma_c = 1:
+    V = 0.18 k (100 rho_l f_ck)^(1/3) b d, k = min(1 + sqrt(200 mm / d), 2), rho_l <= 0.02 (N;
+    SI in, f_ck in Pa)."""
+    k = min(1.0 + np.sqrt(0.2 / d), 2.0)
+    rho_l = min(a_sl / (b * d), 0.02)
+    return float(0.18 * k * (100.0 * rho_l * f_ck / 1e6) ** (1.0 / 3.0) * b * d * 1e6)
 
 
 def ec2_crack_spacing(cover, phi, rho_eff, k1=EC2_K1, k2=EC2_K2) -> float:
@@ -527,6 +537,14 @@ def beam_analysis(out: Path, scene_path: Path, work: Path) -> dict:
     c = read_curve(out)
     u, f = c[:, 2], c[:, 3]
     res["events"], res["u_end"], res["F_end"], res["F_peak"] = int(c[-1, 0]), float(u[-1]), float(f[-1]), float(f.max())
+    i_peak = int(np.argmax(f))
+    res["u_peak"], res["event_peak"], res["u_max"] = float(u[i_peak]), int(c[i_peak, 0]), float(u.max())
+    res["stop_reason"] = json.loads((out / "summary.json").read_text())["stop_reason"]
+    res["stop_force_drop"] = scene.analysis.stop_force_drop
+    d_eff = h - min(bar.points[0][1] for bar in scene.rebars)
+    a_sl = sum(np.pi * bar.diameter ** 2 / 4 for bar in scene.rebars if bar.points[0][1] < h / 2)
+    res["f_ck"] = F_CK
+    res["V_Rd_c"] = ec2_shear_resistance(b, d_eff, a_sl, F_CK)
     res["k0"] = float(f[0] / u[0])
     beams = c[:, 4].astype(int)
     cen = lat.beam_centroid[beams]
@@ -755,6 +773,8 @@ def fig_beam_curve(out: Path, res: dict, png: Path) -> Path:
                 label=f"beam theory, uncracked ({res['k_theory'] / 1e6:.1f} MN/m)")
         ax.axhline(res["P_cr_lattice"] / 1e3, color="C4", lw=1.0, ls="-.",
                    label=f"$P_{{cr}}$ = 4 $M_{{cr}}$/L ($f_{{t,lat}}$ = {res['f_t_lattice'] / 1e6:.2f} MPa)")
+        ax.axhline(2 * res["V_Rd_c"] / 1e3, color="C2", lw=1.0, ls=":",
+                   label=f"EC2 shear resistance, no stirrups: 2 $V_{{Rc}}$ ({2 * res['V_Rd_c'] / 1e3:.0f} kN)")
         ax.plot(np.array(dd) * 1e3, np.array(pp) / 1e3, "s-" if k == 0 else "s", color="k", ms=6,
                 mfc="none", lw=0.6, label="code_aster SSNL119 (3 points; steel plasticity)")
         if k == 0:
@@ -1085,8 +1105,10 @@ def validation_text(tie: dict, beam: dict, runs: dict, figs: dict, meta: dict,
     # ------------------------------------------------------------------ beam
     w(f"### Three-point bending beam (Pera), `{B['scene']}`")
     w("")
-    w(f"{B['particles']} particles; {B['events']} events up to a mid-span deflection of "
-      f"{B['u_end'] * 1e3:.2f} mm (force {B['F_end'] / 1e3:.0f} kN, peak {B['F_peak'] / 1e3:.0f} kN). "
+    w(f"{B['particles']} particles; {B['events']} events, stop `{B['stop_reason']}`; largest "
+      f"mid-span deflection {B['u_max'] * 1e3:.2f} mm, peak {B['F_peak'] / 1e3:.0f} kN at "
+      f"{B['u_peak'] * 1e3:.2f} mm (event {B['event_peak']}), last event at {B['u_end'] * 1e3:.2f} mm "
+      f"and {B['F_end'] / 1e3:.0f} kN. "
       f"Span L = {B['span']:.3f} m (between the mean x of the two supports' particles, `support_span`), "
       f"b = {B['b']:.2f} m, h = {B['h']:.2f} m.")
     w("")
@@ -1256,15 +1278,14 @@ def main(argv=None) -> int:
 def ssnl_note(beam: dict) -> str:
     """Where and why the lattice and SSNL119 part, from the numbers of this run."""
     (d1, p1), (d2, p2), (d3, p3) = SSNL119
-    u_end = beam["u_end"]
-    env_end = beam["envelope_end"]
-    ref_end = float(np.interp(u_end, [0.0, d1, d2, d3], [0.0, p1, p2, p3]))
+    u_pk, f_pk = beam["u_peak"], beam["F_peak"]
+    ref_pk = float(np.interp(u_pk, [0.0, d1, d2, d3], [0.0, p1, p2, p3]))
     d_bar = beam["h"] - 0.032
     z = 0.9 * d_bar
     a_s = 2 * np.pi * 0.032 ** 2 / 4
     sig = [p * beam["span"] / 4 / (a_s * z) for p in (p2, p3)]
-    txt = (f"At the end of the run (u = {u_end * 1e3:.2f} mm) the envelope is {env_end / 1e3:.0f} kN "
-           f"against {ref_end / 1e3:.0f} kN on the SSNL119 polyline ({pct(env_end, ref_end)}). "
+    txt = (f"At the lattice's peak (u = {u_pk * 1e3:.2f} mm) the force is {f_pk / 1e3:.0f} kN "
+           f"against {ref_pk / 1e3:.0f} kN on the SSNL119 polyline ({pct(f_pk, ref_pk)}). "
            f"A cracked-section estimate of the bottom-bar stress, σ_s = (P L/4) / (A_s z) with "
            f"z ≈ 0.9 d = {z:.3f} m, gives {sig[0] / 1e6:.0f} MPa at {p2 / 1e3:.0f} kN and "
            f"{sig[1] / 1e6:.0f} MPa at {p3 / 1e3:.0f} kN: the regression's flattening between 14 and "
@@ -1283,12 +1304,34 @@ def ssnl_note(beam: dict) -> str:
             "stiffness and strength. Once SSNL119's bars yield, the curves must part: the lattice "
             "keeps rising with the stiffness of its cracked elastic section, SSNL119 bends over; "
             "the lattice's force past that point overestimates the beam.")
-    if u_end < d2:
-        txt += (f" This run stops at {u_end * 1e3:.2f} mm (event cap, see the wall times), "
-                f"before 14 mm, so the 14 and 26.8 mm points are not reached.")
-    elif u_end < d3:
-        txt += (f" This run stops at {u_end * 1e3:.2f} mm, before 26.8 mm: that point is not "
-                "reached.")
+    u_max = beam["u_max"]
+    if beam["stop_reason"] == "force_drop":
+        txt += (f" **The lattice beam fails in shear** before the bars could yield: its envelope "
+                f"peaks at {beam['F_peak'] / 1e3:.0f} kN at u = {beam['u_peak'] * 1e3:.2f} mm "
+                f"(event {beam['event_peak']}), and the run stops at event {beam['events']} "
+                f"(force below {beam['stop_force_drop']:g} of the peak) after the largest deflection "
+                f"u = {u_max * 1e3:.2f} mm; a diagonal crack crosses a shear span from the bottom bars "
+                "to the loading zone, with splitting along the bottom bars towards the support "
+                "(figure below). The scene has no stirrups (MODEL.md section 8: horizontal bars "
+                "only), and perfectly brittle beams carry no shear across an open crack (no "
+                "aggregate interlock, no friction): the paper notes the same early failure "
+                "(\"the failure of the beam is obtained for a lower force level because the "
+                "stirrups are not considered\"). SSNL119's regression has no such failure mode, so "
+                "its 14 and 26.8 mm points lie beyond the lattice beam's capacity: the curves part "
+                "at the lattice's shear failure, not at yield.")
+        if beam.get("V_Rd_c"):
+            txt += (f" For scale: Eurocode 2's shear resistance of a member without shear "
+                    f"reinforcement (6.2.2, mean values, γ_c = 1, f_ck = {beam['f_ck'] / 1e6:.0f} MPa "
+                    f"taken from the Mivelaz concrete as the paper gives none for this beam) is "
+                    f"V_Rc = {beam['V_Rd_c'] / 1e3:.0f} kN, i.e. P = 2 V = {2 * beam['V_Rd_c'] / 1e3:.0f} kN: "
+                    f"the lattice's {beam['F_peak'] / 1e3:.0f} kN is "
+                    f"{pct(beam['F_peak'], 2 * beam['V_Rd_c'])} from it.")
+    elif u_max < d2:
+        txt += (f" This run stops at {u_max * 1e3:.2f} mm ({beam['stop_reason']}), before 14 mm, "
+                "so the 14 and 26.8 mm points are not reached.")
+    elif u_max < d3:
+        txt += (f" This run stops at {u_max * 1e3:.2f} mm ({beam['stop_reason']}), before 26.8 mm: "
+                "that point is not reached.")
     return txt
 
 
