@@ -623,7 +623,10 @@ def beam_analysis(out: Path, scene_path: Path, work: Path) -> dict:
     res["central_cracks"] = sorted(r["id"] for r in near)
     res["crack_height_history"] = {cid: hist[cid] for cid in res["central_cracks"]}
     snaps = np.unique(rows[:, 0]).astype(int)
-    res["stages"] = [int(snaps[np.argmin(np.abs(snaps - final_ev / 2))]), final_ev]
+    if res["stop_reason"] == "force_drop":          # at the peak, then after the failure
+        res["stages"] = [int(snaps[snaps <= res["event_peak"]].max()), final_ev]
+    else:
+        res["stages"] = [int(snaps[np.argmin(np.abs(snaps - final_ev / 2))]), final_ev]
     return res
 
 
@@ -985,7 +988,7 @@ def validation_text(tie: dict, beam: dict, runs: dict, figs: dict, meta: dict,
     w("## Structural cases (issue 5): the Mivelaz tie and the Pera beam")
     w("")
     w(f"Produced by `{meta['command']}` ({meta['wall']:.0f} s of wall time for the analyses and "
-      f"figures after the runs; machine: {meta['machine']}; shared with other jobs, runs niced). "
+      f"figures after the runs; machine: {meta['machine']}; shared with other jobs). "
       f"The runs themselves:")
     w("")
     for name, (cmd, wall) in runs.items():
@@ -1125,7 +1128,9 @@ def validation_text(tie: dict, beam: dict, runs: dict, figs: dict, meta: dict,
       f"bars): {B['k0_plain'] / 1e6:.2f} MN/m against {B['k_theory_plain'] / 1e6:.2f} "
       f"({pct(B['k0_plain'], B['k_theory_plain'])}). The bars stiffen the lattice less than the "
       "transformed section says for the reason given for the tie (the bar chains replace concrete "
-      "links), here on a small part of the section.")
+      "links), here on a small part of the section. With `link = \"parallel\"` the same beam is "
+      "+9.9 % stiff (docs/model.md: the aligned nuclei of the outer layers stiffen the concrete in "
+      "bending); both rules meet the 10 % here.")
     w("")
     fb, ff, fo = B["first_break"], B["first_flexural"], B["first_off_support"]
     w(f"**Cracking load.** M_cr = f_t I_tr / y_c, P_cr = 4 M_cr / L: {B['P_cr_2p6'] / 1e3:.1f} kN with "
@@ -1165,10 +1170,10 @@ def validation_text(tie: dict, beam: dict, runs: dict, figs: dict, meta: dict,
     for r in B["ssnl119"]:
         got = "not reached" if r["lattice"] is None else f"{r['lattice'] / 1e3:.0f} kN ({pct(r['lattice'], r['reference'])})"
         rows.append(f"{r['deflection'] * 1e3:g} mm: SSNL119 {r['reference'] / 1e3:.0f} kN, lattice envelope {got}")
-    smax = max(B["steel_stress"], key=lambda t: t[0])
+    smax = max(B["steel_stress"], key=lambda t: t[2])
     w("**Load–deflection against code_aster SSNL119** (envelope of the saw-tooth, interpolated): " +
-      "; ".join(rows) + f". The steel of the lattice is elastic: at the last snapshot (event {smax[0]}, "
-      f"{smax[1] / 1e3:.0f} kN) the largest steel-beam stress is {smax[2] / 1e6:.0f} MPa. "
+      "; ".join(rows) + f". The steel of the lattice is elastic; its largest steel-beam stress over "
+      f"the snapshots is {smax[2] / 1e6:.0f} MPa (snapshot {smax[0]}, {smax[1] / 1e3:.0f} kN). "
       + B.get("ssnl_note", ""))
     return "\n".join(L)
 
@@ -1176,7 +1181,7 @@ def validation_text(tie: dict, beam: dict, runs: dict, figs: dict, meta: dict,
 def performance_text(meta: dict) -> str:
     L = ["## Structural scenes (issue 5)", "",
          f"Machine: {meta['machine']}, shared with other jobs (load average {meta['load']}); "
-         "runs niced (`nice -n 10`), the scenes concurrently.", "",
+         "how the runs shared it is told below the table.", "",
          "| scene | command | particles | dofs | events | stop | event loop, whole run (s) | s/event | last session wall (s) | refactorizations | max residual |",
          "|---|---|---:|---:|---:|---|---:|---:|---:|---:|---:|"]
     for name, s in meta["summaries"].items():
@@ -1301,10 +1306,12 @@ def ssnl_note(beam: dict) -> str:
     txt = txt.rstrip(";:") + ". "
     txt += ("Before the bars yield the two curves differ by the concrete: perfectly brittle "
             "beams against the regression's damage law, and the lattice's own uncracked "
-            "stiffness and strength. Once SSNL119's bars yield, the curves must part: the lattice "
-            "keeps rising with the stiffness of its cracked elastic section, SSNL119 bends over; "
-            "the lattice's force past that point overestimates the beam.")
+            "stiffness and strength.")
     u_max = beam["u_max"]
+    if beam["stop_reason"] != "force_drop":
+        txt += (" Once SSNL119's bars yield, the curves must part: the lattice keeps rising with "
+                "the stiffness of its cracked elastic section, SSNL119 bends over; the lattice's "
+                "force past that point overestimates the beam.")
     if beam["stop_reason"] == "force_drop":
         txt += (f" **The lattice beam fails in shear** before the bars could yield: its envelope "
                 f"peaks at {beam['F_peak'] / 1e3:.0f} kN at u = {beam['u_peak'] * 1e3:.2f} mm "
@@ -1312,8 +1319,8 @@ def ssnl_note(beam: dict) -> str:
                 f"(force below {beam['stop_force_drop']:g} of the peak) after the largest deflection "
                 f"u = {u_max * 1e3:.2f} mm; a diagonal crack crosses a shear span from the bottom bars "
                 "to the loading zone, with splitting along the bottom bars towards the support "
-                "(figure below). The scene has no stirrups (MODEL.md section 8: horizontal bars "
-                "only), and perfectly brittle beams carry no shear across an open crack (no "
+                "(the last stage of the crack figure above). The scene has no stirrups (MODEL.md "
+                "section 8: horizontal bars only), and perfectly brittle beams carry no shear across an open crack (no "
                 "aggregate interlock, no friction): the paper notes the same early failure "
                 "(\"the failure of the beam is obtained for a lower force level because the "
                 "stirrups are not considered\"). SSNL119's regression has no such failure mode, so "
