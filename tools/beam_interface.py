@@ -106,8 +106,10 @@ def text(rows: list[dict], runs: dict, png: str, command: str, seconds: float) -
          "bar of `scenes/pera_3pb.toml` gets theta_cr_interface = factor × theta_cr (theta_cr = "
          "8e-4); the interface beams are the concrete links that touch a bar particle (bond and "
          "splitting). The runs stop once the force falls below 15 % of its peak, else at 27.5 mm.", ""]
-    for factor, (cmd, wall) in runs.items():
-        L.append(f"- factor {factor:g}: `tdem {cmd}`" + ("" if wall is None else f" ({wall:.0f} s)"))
+    for r in rows:
+        L.append(f"- factor {r['factor']:g}: `tdem {runs[r['factor']][0]}` ({r['wall_seconds']:.0f} s "
+                 "of `tdem run` wall time)")
+    L.append("  (the factor 2 and 10 runs ran side by side on the 2 cores)")
     L += ["", "| θ_cr,interface / θ_cr | peak (kN) | u at peak (mm) | largest u (mm) | envelope at 1 mm (kN) | events | stop | interface share of the breaks, to the peak / all | bottom-bar interface breaks after the peak | s/event |",
           "|---:|---:|---:|---:|---:|---:|---|---:|---:|---:|"]
     for r in rows:
@@ -122,6 +124,17 @@ def text(rows: list[dict], runs: dict, png: str, command: str, seconds: float) -
         L.append("Against the default (factor 1): " + "; ".join(
             f"factor {r['factor']:g}: peak {rs.pct(r['F_peak'], base['F_peak'])}, deflection at the "
             f"peak {rs.pct(r['u_peak'], base['u_peak'])}" for r in rows[1:]) + ".")
+        top = rows[-1]
+        spread = max(abs(r["F_peak"] / base["F_peak"] - 1) for r in rows[1:]) * 100
+        L.append(f"The peak moves by at most {spread:.1f} %: the beam's shear failure is diagonal "
+                 "tension of the concrete, not bond. With θ_cr,interface = "
+                 f"{top['factor']:g} θ_cr the interface beams still make "
+                 f"{top['interface_share']:.0%} of the breaks (against {base['interface_share']:.0%}): "
+                 "most of them break by their axial strain, whose threshold is the concrete's "
+                 "eps_cr (MODEL.md section 6), which θ_cr,interface does not change. The splitting "
+                 "along the bottom bars after the peak shrinks "
+                 f"({base['bottom_interface_after_peak']} → {top['bottom_interface_after_peak']} "
+                 "bottom-bar interface breaks) without moving the failure load.")
     return "\n".join(L)
 
 
