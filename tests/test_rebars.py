@@ -232,6 +232,21 @@ def test_parallel_tie_cracks_the_concrete_across_the_bar_while_the_steel_holds(t
     assert slope == pytest.approx(200e9 * np.pi * 0.016**2 / 4 / 1.0, rel=0.10)
 
 
+def test_parallel_tie_resumes_byte_identical(tmp_path):
+    """The appended steel beams are rebuilt identically on --resume: an interrupted parallel run
+    ends with the curve and cracks of an uninterrupted one."""
+    s = load_scene("scenes/tie2d.toml")
+    s = replace(s, rebars=tuple(replace(b, link="parallel") for b in s.rebars),
+                analysis=replace(s.analysis, max_events=120),
+                output=replace(s.output, every=25, vtu=False, render=False))
+    run_scene(s, tmp_path / "full")
+    run_scene(s, tmp_path / "part", max_events=55)
+    run_scene(s, tmp_path / "part", resume=True)
+    assert len((tmp_path / "full/curve.csv").read_bytes().splitlines()) == 121   # header + 120
+    for name in ("curve.csv", "cracks.csv"):
+        assert (tmp_path / "full" / name).read_bytes() == (tmp_path / "part" / name).read_bytes()
+
+
 def test_drift_after_1000_events_of_a_real_run():
     """1,000 downdates of the cracking tie against fresh factorizations.
 
