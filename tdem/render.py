@@ -284,32 +284,24 @@ def view_axes(lo: np.ndarray, hi: np.ndarray) -> tuple[int, int, int]:
     return (int(order[0]), int(order[2]), int(order[1]))
 
 
-def draw_3d(fig: Figure, view: CrackView, elev: float | None = None, azim: float | None = None) -> Axes:
-    """Broken facets as polygons coloured by opening, box edges, rebars, colour bar, title.
-
-    The axes are permuted by :func:`view_axes` (kept on the returned axes as ``tdem_axes`` for
-    :func:`to_pixels`); their labels name the specimen's axes."""
+def draw_3d(fig: Figure, view: CrackView, elev: float = 22.0, azim: float = -62.0) -> Axes:
+    """A compact 3D specimen in perspective: broken facets as polygons coloured by opening, box
+    edges, rebars, colour bar, title (members go to :func:`draw_member`)."""
     from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
     ax = fig.add_subplot(projection="3d")
-    perm = list(view_axes(view.lo, view.hi))
-    ax.tdem_axes = tuple(perm)
-    elev = 22.0 if elev is None else elev
-    azim = -62.0 if azim is None else azim
-    lo, hi = view.lo[perm], view.hi[perm]
+    lo, hi = view.lo, view.hi
     ax.add_collection3d(Line3DCollection(box_edges(lo, hi), colors=OUTLINE_COLOR, lw=0.8))
     for bar in view.bars:
-        b = bar[:, perm]
-        ax.plot(b[:, 0], b[:, 1], b[:, 2], color=BAR_COLOR, lw=2.5)
+        ax.plot(bar[:, 0], bar[:, 1], bar[:, 2], color=BAR_COLOR, lw=2.5)
     norm = opening_norm(view)
     if view.facets:
         colors = CRACK_CMAP(norm(view.opening * 1e3))
-        ax.add_collection3d(Poly3DCollection([f[:, perm] for f in view.facets], facecolors=colors,
-                                             edgecolors=colors, linewidths=0.3))
+        ax.add_collection3d(Poly3DCollection(view.facets, facecolors=colors, edgecolors=colors,
+                                             linewidths=0.3))
     ax.set(xlim=(lo[0], hi[0]), ylim=(lo[1], hi[1]), zlim=(lo[2], hi[2]))
-    names = [f"{'xyz'[k]} (m)" for k in perm]
-    ax.set_xlabel(names[0], labelpad=10)
-    ax.set_ylabel(names[1], labelpad=10)
-    ax.set_zlabel(names[2])
+    ax.set_xlabel("x (m)", labelpad=10)
+    ax.set_ylabel("y (m)", labelpad=10)
+    ax.set_zlabel("z (m)")
     ax.set_box_aspect(tuple(hi - lo), zoom=0.95)
     ax.view_init(elev=elev, azim=azim)
     ax.tick_params(labelsize=7)
@@ -394,7 +386,6 @@ def to_pixels(fig: Figure, ax: Axes, points: np.ndarray) -> np.ndarray:
         points = points[:, list(ax.tdem_plane)]
     elif points.shape[1] == 3:
         from mpl_toolkits.mplot3d import proj3d
-        points = points[:, list(ax.tdem_axes)]
         x, y, _ = proj3d.proj_transform(*points.T, ax.get_proj())
         points = np.column_stack([x, y])
     disp = ax.transData.transform(points)
