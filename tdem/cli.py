@@ -1,4 +1,4 @@
-"""The command line: tdem run | calibrate | render. The only module (with tests/conftest.py) that
+"""The command line: tdem run | sweep | calibrate | render. The only module (with tests/conftest.py) that
 calls ti.init."""
 from __future__ import annotations
 
@@ -48,6 +48,14 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--arch", choices=("cpu", "gpu"), default="cpu")
     r.add_argument("--max-events", type=_positive_int)
     r.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.npz")
+    w = sub.add_parser("sweep", help="run a scene once per seed on dask.distributed")
+    w.add_argument("scene")
+    w.add_argument("--seeds", required=True, help="A-B (inclusive) or A,B,C")
+    w.add_argument("-o", "--out", help="sweep folder (default out/<scene name>-sweep)")
+    where = w.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=_positive_int, help="LocalCluster workers (default: cores)")
+    where.add_argument("--scheduler", help="address of a running dask scheduler")
+    w.add_argument("--arch", choices=("cpu", "gpu"), default="cpu")
     c = sub.add_parser("calibrate", help="find E_b and alpha for a target E and nu")
     c.add_argument("--dim", type=int, choices=(2, 3), required=True)
     c.add_argument("--E", type=_number, required=True, dest="E")
@@ -108,11 +116,13 @@ def _dispatch(args) -> int:
             return _run(load_scene(path), None, "cpu", None, False)
     if args.command == "run":
         return _run(load_scene(args.scene), args.out, args.arch, args.max_events, args.resume)
+    if args.command == "sweep":
+        return _sweep(args)
     if args.command == "calibrate":
         return _calibrate(args)
     if args.command == "render":
         return _render(args)
-    parser().error("give a command: run, calibrate or render")
+    parser().error("give a command: run, sweep, calibrate or render")
     return 2
 
 
@@ -125,6 +135,22 @@ def _run(scene, out, arch, max_events, resume) -> int:
     print(json.dumps({k: summary[k] for k in keys if k in summary}))
     print(f"results in {out}/")
     return 0
+
+
+def _sweep(args) -> int:
+    from .scene import load_scene
+    from .sweep import parse_seeds, run_sweep
+    seeds = parse_seeds(args.seeds)
+    out = Path(args.out) if args.out else Path("out") / f"{load_scene(args.scene).name}-sweep"
+    try:
+        res = run_sweep(args.scene, seeds, out, workers=args.workers, scheduler=args.scheduler,
+                        arch=args.arch)
+    except KeyboardInterrupt:
+        sys.stderr.write("error: interrupted; rerun the same command to resume\n")
+        return 130
+    print(json.dumps({"seeds": len(seeds), "finished": len(res.rows), "failed": sorted(res.failed)}))
+    print(f"results in {out}/")
+    return 1 if res.failed else 0
 
 
 def _calibrate(args) -> int:

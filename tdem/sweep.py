@@ -1,0 +1,425 @@
+"""Statistics over mesh realizations: one run of a scene per seed on dask.distributed.
+
+Layout of a sweep folder ``OUT``::
+
+    OUT/scene.toml        the scene file's bytes (a rerun must name the same scene)
+    OUT/seed-<s>/         what ``tdem run`` writes for the scene with ``seed = s``
+    OUT/sweep.csv         one row per finished seed: ``seed``, every scalar field of its
+                          summary.json except the timings, and ``cracks`` for fracture runs
+    OUT/sweep.json        per numeric column: mean, sd (sample, ddof = 1), min, max, n
+    OUT/sweep.png         distributions of the fields that matter for the scene's kind
+
+Each seed is a dask task that decides for itself what to do with its folder: nothing when
+summary.json is there (finished), ``--resume`` when a checkpoint is there, a fresh run otherwise.
+So a rerun of the same command, a task rescheduled after its worker died, and a sweep whose client
+was killed all end in the same files. The tasks run in persistent single-threaded worker
+processes (Taichi is initialised once per worker); tools/bench_sweep.py measured this against a
+``tdem run`` subprocess per task (docs/sweep-benchmark.md).
+"""
+from __future__ import annotations
+
+import contextlib
+import csv
+import dataclasses
+import fcntl
+import hashlib
+import io as _stdio
+import json
+import logging
+import math
+import os
+import re
+import shutil
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from . import io
+from .errors import NumericalError, TdemError, one_line
+from .scene import Scene, load_scene
+
+log = logging.getLogger(__name__)
+
+TIMING_FIELDS = ("wall_seconds", "seconds_per_event")   # differ between identical runs
+THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+CONNECT_TIMEOUT = 5.0                                     # s, for --scheduler
+PLOT_FIELDS = {"fracture": ("peak_force", "cracks", "peak_stress", "strain_at_peak", "E", "nu",
+                            "fracture_energy"),
+               "homogenize": ("E_x", "E_y", "E_z", "nu_x", "nu_y", "nu_z"),
+               "uniaxial": ("peak_stress", "strain_at_peak", "E", "nu", "fracture_energy",
+                            "cracks")}
+_TEMP = re.compile(r"^\..+\.[a-z0-9_]{8}$")          # io.atomic_write's mkstemp names
+_RUN_LOCK = threading.Lock()                          # one tdem run per worker process at a time
+_TAICHI: list[str] = []                               # the arch this process initialised
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepResult:
+    """What a sweep produced: rows of sweep.csv (seed order) and the seeds that failed."""
+    rows: list[dict]
+    failed: dict[int, str]
+    out: Path
+
+
+# ------------------------------------------------------------------ arguments
+def parse_seeds(text: str) -> list[int]:
+    """``"A-B"`` (inclusive, A <= B) or ``"A,B,C"`` -> seeds; TdemError (exit 2) otherwise."""
+    text = text.strip()
+    m = re.fullmatch(r"(\d+)\s*-\s*(\d+)", text)
+    if m:
+        a, b = int(m[1]), int(m[2])
+        if a > b:
+            raise TdemError("command line", "--seeds", "empty range (A-B needs A <= B)", text)
+        return list(range(a, b + 1))
+    parts = [p.strip() for p in text.split(",")]
+    if not text or not all(p.isdigit() for p in parts):
+        raise TdemError("command line", "--seeds", "must be A-B or A,B,C with integers >= 0", text)
+    seeds = [int(p) for p in parts]
+    if len(set(seeds)) != len(seeds):
+        raise TdemError("command line", "--seeds", "repeats a seed", text)
+    return seeds
+
+
+def seed_scene(scene: Scene, seed: int) -> Scene:
+    """The scene with ``seed = seed``; its digest (which binds checkpoints) includes the seed."""
+    digest = hashlib.sha256(f"{scene.digest}:seed={seed}".encode()).hexdigest()
+    return dataclasses.replace(scene, seed=seed, digest=digest)
+
+
+def seed_dir(out: Path, seed: int) -> Path:
+    return Path(out) / f"seed-{seed}"
+
+
+# ------------------------------------------------------------------ the task (on a worker)
+def run_seed(scene_path: str, digest: str, seed: int, out: str, arch: str = "cpu") -> dict:
+    """Run (or finish, or skip) one seed into ``out/seed-<seed>/``; the dask task.
+
+    Never raises for a failing run: returns ``{"seed", "error"}`` with the one-line error, or
+    ``{"seed", "events", "new_events", "skipped"}``. Holds a process-wide lock, so a worker
+    with several threads still runs one seed at a time (Taichi and CHOLMOD state are global).
+    """
+    with _RUN_LOCK, contextlib.redirect_stderr(_stdio.StringIO()):   # no per-run tqdm bar
+        try:
+            _init_taichi(arch)
+            scene = load_scene(scene_path)
+            if scene.digest != digest:
+                raise TdemError(scene_path, "", "the scene file changed during the sweep",
+                                has_value=False)
+            return {"seed": seed, **_run_folder(seed_scene(scene, seed), seed_dir(Path(out), seed),
+                                                 arch)}
+        except (TdemError, NumericalError) as exc:
+            return {"seed": seed, "error": one_line(exc)}
+        except Exception as exc:  # noqa: BLE001 - reported per seed, the others go on
+            return {"seed": seed, "error": f"internal failure: {type(exc).__name__}: "
+                                           f"{one_line(exc)}"}
+
+
+def _init_taichi(arch: str) -> None:
+    """ti.init once per worker process, through the command line's own initialiser."""
+    if not _TAICHI:
+        os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")    # quiet on the terminal
+        import taichi  # noqa: F401 - imported before stdout is redirected (Taichi checks it)
+
+        from .cli import init_taichi
+        with contextlib.redirect_stdout(_stdio.StringIO()):
+            init_taichi(arch)
+        _TAICHI.append(arch)
+
+
+def _run_folder(scene: Scene, folder: Path, arch: str) -> dict:
+    """Skip a finished folder, resume one with a checkpoint, start the others afresh."""
+    from .run import run_scene
+    if (folder / "summary.json").is_file():
+        events = json.loads((folder / "summary.json").read_text())["events"]
+        return {"events": events, "new_events": 0, "skipped": True}
+    _drop_temp_files(folder)
+    resume = (folder / "checkpoint.npz").is_file()
+    before = int(io.read_npz(folder / "checkpoint.npz")["events"]) if resume else 0
+    if not resume and folder.exists():
+        shutil.rmtree(folder)          # killed before its first checkpoint: nothing to keep
+    summary = run_scene(scene, folder, resume=resume, arch=arch)
+    return {"events": summary["events"], "new_events": summary["events"] - before,
+            "skipped": False}
+
+
+def _drop_temp_files(folder: Path) -> None:
+    """Remove the temporary files of atomic writes that a killed process left behind."""
+    if folder.is_dir():
+        for f in folder.rglob(".*"):
+            if f.is_file() and _TEMP.match(f.name):
+                f.unlink()
+
+
+# ------------------------------------------------------------------ the client
+def run_sweep(scene_path: str | Path, seeds: Sequence[int], out: str | Path,
+              workers: int | None = None, scheduler: str | None = None, arch: str = "cpu",
+              progress: bool | None = None, task: Callable = run_seed) -> SweepResult:
+    """Run ``scene_path`` once per seed on dask.distributed and write the sweep files.
+
+    Parameters
+    ----------
+    scene_path : the scene file (read by the workers too: a shared file system beyond one host).
+    seeds : distinct seeds >= 0.
+    out : the sweep folder.
+    workers : K single-threaded worker processes of a LocalCluster (default: the core count).
+    scheduler : address of an existing dask scheduler instead (``tcp://host:8786``).
+    progress : one bar over the sweep; default: only when stderr is a terminal and not in CI.
+    task : the function each seed runs on a worker (tools/bench_sweep.py passes a variant).
+
+    Returns
+    -------
+    SweepResult with the rows of sweep.csv and the one-line error of each failed seed.
+    """
+    scene = load_scene(scene_path)
+    _check_args(seeds, workers, scheduler)
+    out = Path(out)
+    with _claim(out, scene), _client(workers, scheduler) as client:
+        failed = _execute(client, task, scene, list(seeds), out, arch, _want_bar(progress))
+    rows = sweep_rows(out, seeds, scene.analysis.kind)
+    write_sweep(out, rows, scene.analysis.kind)
+    return SweepResult(rows, failed, out)
+
+
+def _check_args(seeds: Sequence[int], workers: int | None, scheduler: str | None) -> None:
+    if not seeds:
+        raise TdemError("command line", "--seeds", "no seed given", list(seeds))
+    if any(s < 0 for s in seeds) or len(set(seeds)) != len(seeds):
+        raise TdemError("command line", "--seeds", "must be distinct integers >= 0", list(seeds))
+    if workers is not None and workers < 1:
+        raise TdemError("command line", "--workers", "must be >= 1", workers)
+    if workers is not None and scheduler is not None:
+        raise TdemError("command line", "--scheduler", "give --workers or --scheduler, not both",
+                        scheduler)
+
+
+@contextlib.contextmanager
+def _claim(out: Path, scene: Scene) -> Iterator[None]:
+    """Own ``out`` for the sweep: a new, empty or same-scene sweep folder, locked (flock)."""
+    if out.exists() and not out.is_dir():
+        raise TdemError(str(out), "OUT", "not a folder", str(out))
+    record = out / "scene.toml"
+    if record.is_file():
+        if hashlib.sha256(record.read_bytes()).hexdigest() != scene.digest:
+            raise TdemError(str(out), "OUT", "holds a sweep of another scene (or the scene file "
+                            "changed)", str(scene.path))
+    elif out.is_dir() and any(p.name != ".sweep.lock" for p in out.iterdir()):
+        raise TdemError(str(out), "OUT", "not empty and not a tdem sweep folder", str(out))
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / ".sweep.lock", "a") as lock:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise TdemError(str(out), "OUT", "another tdem sweep is writing into this folder",
+                            str(out)) from None
+        if not record.is_file():
+            io.atomic_write(record, Path(scene.path).read_bytes())
+        yield
+
+
+@contextlib.contextmanager
+def _client(workers: int | None, scheduler: str | None):
+    """A dask Client on a new LocalCluster, or connected to ``scheduler`` (short timeout)."""
+    import dask
+    from distributed import Client, LocalCluster
+    if not log.isEnabledFor(logging.INFO):      # the in-process scheduler's INFO lines
+        logging.getLogger("distributed").setLevel(logging.WARNING)
+    if scheduler is not None:
+        try:
+            client = Client(scheduler, timeout=CONNECT_TIMEOUT)
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise TdemError("command line", "--scheduler", f"no dask scheduler answers "
+                            f"({type(exc).__name__})", scheduler) from None
+        with client:
+            yield client
+        return
+    k = workers or os.cpu_count() or 1
+    with dask.config.set({"distributed.nanny.pre-spawn-environ": _spawn_environ()}):
+        cluster = LocalCluster(n_workers=k, threads_per_worker=1, processes=True,
+                               dashboard_address=None, silence_logs=logging.ERROR)
+    with cluster, Client(cluster) as client:
+        yield client
+
+
+def _spawn_environ() -> dict:
+    """Dask's environment for new workers without its thread limits (OMP/MKL/OPENBLAS = 1):
+    CHOLMOD's last bits depend on the BLAS thread count, and a seed must give what a plain
+    ``tdem run`` in the caller's environment gives."""
+    import dask
+    env = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
+    return {k: v for k, v in env.items() if k not in THREAD_VARS}
+
+
+def _want_bar(progress: bool | None) -> bool:
+    if progress is not None:
+        return progress
+    return not os.environ.get("CI") and sys.stderr.isatty()
+
+
+def _execute(client, task: Callable, scene: Scene, seeds: list[int], out: Path, arch: str,
+             bar: bool) -> dict[int, str]:
+    """Submit one task per seed, follow them to the end; returns {seed: error line}."""
+    from distributed import as_completed
+    futures = [client.submit(task, str(Path(scene.path).resolve()), scene.digest, s,
+                             str(out.resolve()), arch, pure=False, key=f"tdem-seed-{s}-"
+                             f"{os.urandom(4).hex()}") for s in seeds]
+    failed: dict[int, str] = {}
+    with _Progress(len(seeds), bar) as prog:
+        for fut, seed in _completed(as_completed(futures, with_results=False), futures, seeds):
+            result = _outcome(fut, seed)
+            if "error" in result:
+                failed[seed] = result["error"]
+                sys.stderr.write(f"error: seed {seed}: {result['error']}\n")
+            prog.done(result)
+    return failed
+
+
+def _completed(it, futures, seeds) -> Iterator:
+    index = {f.key: s for f, s in zip(futures, seeds)}
+    for fut in it:
+        yield fut, index[fut.key]
+
+
+def _outcome(fut, seed: int) -> dict:
+    """A task's result dict; a task lost with its workers (KilledWorker) becomes an error."""
+    try:
+        return fut.result()
+    except Exception as exc:  # noqa: BLE001 - e.g. distributed.KilledWorker
+        return {"seed": seed, "error": f"task lost: {type(exc).__name__}: {one_line(exc)}"}
+
+
+class _Progress:
+    """One tqdm bar over the sweep: seeds done, events per second of this session, ETA."""
+
+    def __init__(self, total: int, show: bool):
+        self.t0, self.events = time.perf_counter(), 0
+        self.bar = None
+        if show:
+            from tqdm import tqdm
+            self.bar = tqdm(total=total, unit="seed", dynamic_ncols=True, file=sys.stderr)
+
+    def done(self, result: dict) -> None:
+        self.events += result.get("new_events", 0)
+        if self.bar is not None:
+            rate = self.events / max(time.perf_counter() - self.t0, 1e-9)
+            self.bar.set_postfix_str(f"{rate:.3g} ev/s", refresh=False)
+            self.bar.update(1)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        if self.bar is not None:
+            self.bar.close()
+
+
+# ------------------------------------------------------------------ sweep files
+def sweep_rows(out: Path, seeds: Sequence[int], kind: str) -> list[dict]:
+    """One row per seed with a summary.json: seed, its scalar non-timing fields, cracks."""
+    rows = []
+    for s in seeds:
+        folder = seed_dir(out, s)
+        if not (folder / "summary.json").is_file():
+            continue
+        summary = json.loads((folder / "summary.json").read_text())
+        row = {"seed": s} | {k: v for k, v in summary.items() if k not in ("seed", *TIMING_FIELDS)
+                             and isinstance(v, (str, int, float, bool))}
+        if kind != "homogenize" and (folder / "cracks.csv").is_file():
+            row["cracks"] = final_crack_count(folder / "cracks.csv")
+        rows.append(row)
+    return rows
+
+
+def final_crack_count(path: Path) -> int:
+    """Macro-cracks (clusters of broken facets) at the last recorded point of cracks.csv."""
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    if data.size == 0:
+        return 0
+    return int(np.sum(data[:, 0] == data[:, 0].max()))
+
+
+def sweep_stats(rows: list[dict]) -> dict:
+    """Per numeric column: mean, sd (sample standard deviation, ddof = 1; null for n < 2), min,
+    max and n (the rows that have it)."""
+    stats = {}
+    for key in _columns(rows):
+        vals = [r[key] for r in rows if _numeric(r.get(key))]
+        if key == "seed" or not vals or len(vals) < sum(key in r for r in rows):
+            continue
+        v = np.asarray(vals, dtype=np.float64)
+        stats[key] = {"mean": float(v.mean()), "sd": float(v.std(ddof=1)) if len(v) > 1 else None,
+                      "min": float(v.min()), "max": float(v.max()), "n": len(v)}
+    return stats
+
+
+def _numeric(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _columns(rows: list[dict]) -> list[str]:
+    cols: dict[str, None] = {}
+    for r in rows:
+        cols.update(dict.fromkeys(r))
+    return list(cols)
+
+
+def sweep_csv(rows: list[dict]) -> str:
+    """CSV text: a header (the union of the rows' keys, first-seen order) and one line a row."""
+    buf = _stdio.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    cols = _columns(rows) or ["seed"]
+    w.writerow(cols)
+    for r in rows:
+        w.writerow([_cell(r.get(c)) for c in cols])
+    return buf.getvalue()
+
+
+def _cell(v) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    return repr(v) if isinstance(v, float) else str(v)
+
+
+def write_sweep(out: Path, rows: list[dict], kind: str) -> None:
+    """sweep.csv, sweep.json and sweep.png (atomic writes)."""
+    io.atomic_write(out / "sweep.csv", sweep_csv(rows))
+    io.atomic_write(out / "sweep.json", json.dumps(sweep_stats(rows), indent=2,
+                                                   allow_nan=False) + "\n")
+    io.atomic_write(out / "sweep.png", sweep_png(rows, kind))
+
+
+def plot_fields(rows: list[dict], kind: str) -> list[str]:
+    """The fields drawn in sweep.png for a scene kind, those the rows have."""
+    cols = set(_columns(rows))
+    return [f for f in PLOT_FIELDS.get(kind, ()) if f in cols]
+
+
+def sweep_png(rows: list[dict], kind: str) -> bytes:
+    """PNG bytes: per plotted field a histogram over the seeds, each seed a tick, the mean."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    fields = plot_fields(rows, kind) or ["events"]
+    stats = sweep_stats(rows)
+    fig = Figure(figsize=(3.2 * len(fields), 2.8), layout="constrained")
+    FigureCanvasAgg(fig)
+    for ax, field in zip(np.atleast_1d(fig.subplots(1, len(fields))), fields):
+        _histogram(ax, [r[field] for r in rows if _numeric(r.get(field))], field, stats.get(field))
+    buf = _stdio.BytesIO()
+    fig.savefig(buf, format="png", dpi=100)
+    return buf.getvalue()
+
+
+def _histogram(ax, values: list[float], field: str, st: dict | None) -> None:
+    if values:
+        ax.hist(values, bins=min(max(len(values) // 2, 1), 20), color="0.75", edgecolor="0.3")
+        ax.plot(values, np.zeros(len(values)), "|", color="C3", markersize=12)
+        ax.axvline(st["mean"], color="C0")
+    sd = "" if not st or st["sd"] is None else f" ± {st['sd']:.3g}"
+    ax.set_title(f"{field}: {st['mean']:.4g}{sd} (n={st['n']})" if st else field, fontsize=9)
+    ax.set_xlabel(field)
+    ax.set_ylabel("seeds")
