@@ -157,7 +157,7 @@ def _drop_temp_files(folder: Path) -> None:
 # ------------------------------------------------------------------ the client
 def run_sweep(scene_path: str | Path, seeds: Sequence[int], out: str | Path,
               workers: int | None = None, scheduler: str | None = None, arch: str = "cpu",
-              progress: bool | None = None, task: Callable = run_seed) -> SweepResult:
+              progress: bool | None = None, task: Callable | None = None) -> SweepResult:
     """Run ``scene_path`` once per seed on dask.distributed and write the sweep files.
 
     Parameters
@@ -168,7 +168,8 @@ def run_sweep(scene_path: str | Path, seeds: Sequence[int], out: str | Path,
     workers : K single-threaded worker processes of a LocalCluster (default: the core count).
     scheduler : address of an existing dask scheduler instead (``tcp://host:8786``).
     progress : one bar over the sweep; default: only when stderr is a terminal and not in CI.
-    task : the function each seed runs on a worker (tools/bench_sweep.py passes a variant).
+    task : the function each seed runs on a worker, by default :func:`run_seed`
+        (tools/bench_sweep.py passes a variant).
 
     Returns
     -------
@@ -177,11 +178,24 @@ def run_sweep(scene_path: str | Path, seeds: Sequence[int], out: str | Path,
     scene = load_scene(scene_path)
     _check_args(seeds, workers, scheduler)
     out = Path(out)
-    with _claim(out, scene), _client(workers, scheduler) as client:
-        failed = _execute(client, task, scene, list(seeds), out, arch, _want_bar(progress))
-    rows = sweep_rows(out, seeds, scene.analysis.kind)
-    write_sweep(out, rows, scene.analysis.kind)
+    _check_out(out, scene)                      # before the cluster: nothing written on a refusal
+    todo = [s for s in seeds if not (seed_dir(out, s) / "summary.json").is_file()]
+    if not todo:                                # a finished sweep: no cluster needed
+        with _claim(out, scene):
+            return SweepResult(finish_sweep(str(out), list(seeds), scene.analysis.kind), {}, out)
+    with _client(workers, scheduler) as client, _claim(out, scene):
+        failed = _execute(client, task or run_seed, scene, todo, out, arch, _want_bar(progress))
+        # on a worker, which has matplotlib imported already
+        rows = client.submit(finish_sweep, str(out.resolve()), list(seeds), scene.analysis.kind,
+                             pure=False).result()
     return SweepResult(rows, failed, out)
+
+
+def finish_sweep(out: str, seeds: list[int], kind: str) -> list[dict]:
+    """The task that writes sweep.csv, sweep.json and sweep.png from the seeds' folders."""
+    rows = sweep_rows(Path(out), seeds, kind)
+    write_sweep(Path(out), rows, kind)
+    return rows
 
 
 def _check_args(seeds: Sequence[int], workers: int | None, scheduler: str | None) -> None:
@@ -196,9 +210,8 @@ def _check_args(seeds: Sequence[int], workers: int | None, scheduler: str | None
                         scheduler)
 
 
-@contextlib.contextmanager
-def _claim(out: Path, scene: Scene) -> Iterator[None]:
-    """Own ``out`` for the sweep: a new, empty or same-scene sweep folder, locked (flock)."""
+def _check_out(out: Path, scene: Scene) -> None:
+    """``out`` must be missing, empty, or a sweep folder of this very scene file."""
     if out.exists() and not out.is_dir():
         raise TdemError(str(out), "OUT", "not a folder", str(out))
     record = out / "scene.toml"
@@ -208,6 +221,12 @@ def _claim(out: Path, scene: Scene) -> Iterator[None]:
                             "changed)", str(scene.path))
     elif out.is_dir() and any(p.name != ".sweep.lock" for p in out.iterdir()):
         raise TdemError(str(out), "OUT", "not empty and not a tdem sweep folder", str(out))
+
+
+@contextlib.contextmanager
+def _claim(out: Path, scene: Scene) -> Iterator[None]:
+    """Own ``out`` for the sweep: create it, lock it (flock), record the scene file."""
+    record = out / "scene.toml"
     out.mkdir(parents=True, exist_ok=True)
     with open(out / ".sweep.lock", "a") as lock:
         try:
@@ -335,10 +354,8 @@ def sweep_rows(out: Path, seeds: Sequence[int], kind: str) -> list[dict]:
 
 def final_crack_count(path: Path) -> int:
     """Macro-cracks (clusters of broken facets) at the last recorded point of cracks.csv."""
-    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-    if data.size == 0:
-        return 0
-    return int(np.sum(data[:, 0] == data[:, 0].max()))
+    events = [int(line.split(",", 1)[0]) for line in path.read_text().splitlines()[1:] if line]
+    return events.count(max(events)) if events else 0
 
 
 def sweep_stats(rows: list[dict]) -> dict:

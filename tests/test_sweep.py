@@ -1,0 +1,226 @@
+"""tdem sweep: per-seed folders equal to plain runs, kill-and-rerun, statistics, bad arguments."""
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import psutil
+import pytest
+
+from helpers import plate, toml_text
+from tdem import cli, sweep
+from tdem.run import run_scene
+from tdem.scene import load_scene
+
+SEEDS = [1, 2, 3]
+_run_seed = sweep.run_seed
+
+
+def _scene_file(folder: Path, seed: int = 1) -> Path:
+    data = plate(cells=(16, 8), seed=seed)
+    data["output"] = {"every": 4, "vtu": True, "render": False}
+    path = folder / f"plate-{seed}.toml"
+    path.write_text(toml_text(data))
+    return path
+
+
+@pytest.fixture(scope="module")
+def swept(tmp_path_factory):
+    """One sweep of 3 seeds on a 2-worker LocalCluster, and 3 plain runs of the scene files
+    with ``seed = s`` written out, for reference."""
+    tmp = tmp_path_factory.mktemp("sweep")
+    scene = _scene_file(tmp)
+    res = sweep.run_sweep(scene, SEEDS, tmp / "out", workers=2, progress=False)
+    for s in SEEDS:
+        run_scene(load_scene(_scene_file(tmp, s)), tmp / "plain" / f"seed-{s}")
+    return scene, res, tmp
+
+
+def _files(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*"))
+            if p.is_file()}
+
+
+def test_seed_folders_equal_plain_runs(swept):
+    """Every file byte-identical to `tdem run` of the scene with seed = s, except the
+    checkpoint and summary.json's timings."""
+    scene, res, tmp = swept
+    assert res.failed == {} and [r["seed"] for r in res.rows] == SEEDS
+    curves = []
+    for s in SEEDS:
+        got, want = _files(tmp / "out" / f"seed-{s}"), _files(tmp / "plain" / f"seed-{s}")
+        assert got.keys() == want.keys()
+        assert any(k.startswith("vtu/") for k in got)
+        for name in got.keys() - {"checkpoint.npz", "summary.json"}:
+            assert got[name] == want[name], (s, name)
+        sg, sw = (json.loads(d["summary.json"]) for d in (got, want))
+        for k in sweep.TIMING_FIELDS:
+            sg.pop(k), sw.pop(k)
+        assert sg == sw
+        curves.append(got["curve.csv"])
+    assert len(set(curves)) == 3          # the seeds really differ
+
+
+def test_statistics_against_numpy(swept):
+    """sweep.json against numpy on the rows of sweep.csv (sample sd, ddof = 1)."""
+    _, _, tmp = swept
+    with open(tmp / "out" / "sweep.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    stats = json.loads((tmp / "out" / "sweep.json").read_text())
+    assert [int(r["seed"]) for r in rows] == SEEDS
+    assert {"peak_force", "events", "cracks", "broken_beams"} <= stats.keys()
+    assert "wall_seconds" not in rows[0] and "scene" in rows[0] and "scene" not in stats
+    for key, st in stats.items():
+        v = np.array([float(r[key]) for r in rows])
+        assert st["n"] == 3
+        np.testing.assert_allclose([st["mean"], st["sd"], st["min"], st["max"]],
+                                   [v.mean(), v.std(ddof=1), v.min(), v.max()], rtol=1e-12)
+    peaks = [json.loads((tmp / "out" / f"seed-{s}" / "summary.json").read_text())["peak_force"]
+             for s in SEEDS]
+    assert [float(r["peak_force"]) for r in rows] == peaks
+    assert (tmp / "out" / "sweep.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_stats_of_one_row_and_mixed_columns():
+    st = sweep.sweep_stats([{"seed": 4, "a": 2.5, "b": "x", "c": True}])
+    assert st == {"a": {"mean": 2.5, "sd": None, "min": 2.5, "max": 2.5, "n": 1}}
+
+
+def test_crack_count_is_the_last_recorded_point(tmp_path):
+    p = tmp_path / "cracks.csv"
+    p.write_text("event,crack,facets\n4,1,1\n4,3,2\n8,1,2\n8,3,2\n8,7,1\n")
+    assert sweep.final_crack_count(p) == 3
+    p.write_text("event,crack,facets\n")
+    assert sweep.final_crack_count(p) == 0
+
+
+def _children(pid: int) -> list[psutil.Process]:
+    try:
+        return psutil.Process(pid).children(recursive=True)
+    except psutil.NoSuchProcess:
+        return []
+
+
+def _start_sweep(scene: Path, out: Path) -> subprocess.Popen:
+    cmd = [sys.executable, "-m", "tdem.cli", "sweep", str(scene), "--seeds", "1-3",
+           "--workers", "2", "-o", str(out)]
+    return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            env=os.environ | {"CI": "1"})
+
+
+def _wait_for_checkpoint(proc: subprocess.Popen, out: Path, timeout: float = 60.0) -> None:
+    t = time.monotonic()
+    while not list(out.glob("seed-*/checkpoint.npz")):
+        assert proc.poll() is None and time.monotonic() - t < timeout, proc.stderr.read()
+        time.sleep(0.005)
+
+
+def test_client_killed_then_rerun_gives_the_same_sweep(swept):
+    """SIGKILL of the sweep's client mid-run: its workers go too, the rerun resumes and ends with
+    the sweep.csv and curves of the uninterrupted sweep."""
+    scene, _, tmp = swept
+    out = tmp / "killed"
+    proc = _start_sweep(scene, out)
+    _wait_for_checkpoint(proc, out)
+    workers = _children(proc.pid)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert len(list(out.glob("seed-*/summary.json"))) < 3      # it was interrupted
+    psutil.wait_procs(workers, timeout=20)
+    assert not [w for w in workers if w.is_running() and w.status() != psutil.STATUS_ZOMBIE]
+    res = sweep.run_sweep(scene, SEEDS, out, workers=2, progress=False)
+    assert res.failed == {}
+    assert (out / "sweep.csv").read_bytes() == (tmp / "out" / "sweep.csv").read_bytes()
+    for s in SEEDS:
+        assert (out / f"seed-{s}" / "curve.csv").read_bytes() == \
+            (tmp / "out" / f"seed-{s}" / "curve.csv").read_bytes()
+        assert not [p for p in (out / f"seed-{s}").rglob(".*")]     # no temporary file left
+
+
+def test_worker_killed_the_sweep_goes_on(swept):
+    """SIGKILL of a worker mid-run: dask restarts it, the seed resumes from its checkpoint, and
+    the sweep ends by itself with the uninterrupted sweep's sweep.csv."""
+    scene, _, tmp = swept
+    out = tmp / "worker-killed"
+    proc = _start_sweep(scene, out)
+    _wait_for_checkpoint(proc, out)
+    spawned = [p for p in _children(proc.pid) if "spawn_main" in " ".join(p.cmdline())]
+    spawned[0].send_signal(signal.SIGKILL)
+    assert proc.wait(timeout=120) == 0, proc.stderr.read()
+    assert (out / "sweep.csv").read_bytes() == (tmp / "out" / "sweep.csv").read_bytes()
+
+
+def test_rerun_of_a_finished_sweep_skips_every_seed(swept):
+    scene, _, tmp = swept
+    before = {s: (tmp / "out" / f"seed-{s}" / "summary.json").stat().st_mtime_ns for s in SEEDS}
+    res = sweep.run_sweep(scene, SEEDS, tmp / "out", workers=1, progress=False)
+    assert res.failed == {} and len(res.rows) == 3
+    assert before == {s: (tmp / "out" / f"seed-{s}" / "summary.json").stat().st_mtime_ns
+                      for s in SEEDS}
+
+
+def _fails_for_seed_2(scene_path, digest, seed, out, arch):
+    """The real task, handed a wrong scene digest for seed 2 (as if the file had changed)."""
+    return _run_seed(scene_path, "0" * 64 if seed == 2 else digest, seed, out, arch)
+
+
+def test_a_failing_seed_is_reported_and_the_others_go_on(swept, capsys, monkeypatch):
+    scene, _, tmp = swept
+    monkeypatch.setattr(sweep, "run_seed", _fails_for_seed_2)
+    code = cli.main(["sweep", str(scene), "--seeds", "1,2", "--workers", "2",
+                     "-o", str(tmp / "failing")])
+    err = capsys.readouterr().err.splitlines()
+    assert code == 1
+    assert err == [f"error: seed 2: {scene}: the scene file changed during the sweep"]
+    with open(tmp / "failing" / "sweep.csv", newline="") as fh:
+        assert [r["seed"] for r in csv.DictReader(fh)] == ["1"]
+    assert (tmp / "failing" / "seed-1" / "curve.csv").read_bytes() == \
+        (tmp / "out" / "seed-1" / "curve.csv").read_bytes()
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--seeds", "5-3"], "error: command line: --seeds: empty range (A-B needs A <= B), got '5-3'"),
+    (["--seeds", ""], "error: command line: --seeds: must be A-B or A,B,C with integers >= 0"),
+    (["--seeds", "1,x"], "error: command line: --seeds: must be A-B or A,B,C with integers >= 0"),
+    (["--seeds", "2,2"], "error: command line: --seeds: repeats a seed, got '2,2'"),
+    (["--seeds", "1-2", "--workers", "0"], "error: command line: argument --workers: must be >= 1"),
+    (["--seeds", "1-2", "--workers", "2", "--scheduler", "tcp://127.0.0.1:9"],
+     "error: command line: argument --scheduler: not allowed with argument --workers"),
+    (["--seeds", "1-2", "--scheduler", "tcp://127.0.0.1:9"],
+     "error: command line: --scheduler: no dask scheduler answers"),
+])
+def test_bad_arguments_exit_2_one_line(tmp_path, capsys, monkeypatch, args, message):
+    monkeypatch.setattr(sweep, "CONNECT_TIMEOUT", 1.0)
+    scene = _scene_file(tmp_path)
+    out = tmp_path / "out"
+    code = _exit_code(["sweep", str(scene), *args, "-o", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2 and err.startswith(message) and err.count("\n") == 1, err
+    assert not out.exists()
+
+
+def test_foreign_or_other_scene_folder_refused(swept, tmp_path, capsys):
+    scene, _, tmp = swept
+    (tmp_path / "notes.txt").write_text("mine")
+    assert cli.main(["sweep", str(scene), "--seeds", "1", "-o", str(tmp_path)]) == 2
+    other = _scene_file(tmp_path, seed=7)
+    assert cli.main(["sweep", str(other), "--seeds", "1", "-o", str(tmp / "out")]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert err == [f"error: {tmp_path}: OUT: not empty and not a tdem sweep folder, got "
+                   f"'{tmp_path}'", f"error: {tmp / 'out'}: OUT: holds a sweep of another scene "
+                   f"(or the scene file changed), got '{other}'"]
+
+
+def _exit_code(argv: list[str]) -> int:
+    """cli.main's status, also for argparse's errors (which exit through SystemExit)."""
+    try:
+        return cli.main(argv)
+    except SystemExit as exc:
+        return exc.code
