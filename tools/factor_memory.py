@@ -1,0 +1,144 @@
+"""Memory and time of the CHOLMOD factor L of K_ff for 3D lattices of growing size.
+
+    .venv/bin/python tools/factor_memory.py [--cells 14 20 26]
+
+For each n, a fresh process builds a plain concrete cube of n x n x n cells (one nucleus a cell,
+randomness 1, clamped at x_min, pulled at x_max), assembles K_ff, factorizes it with CHOLMOD as
+tdem.solver does, and reports: particles, free dofs, nnz(K_ff), nnz(L), the bytes of L stored as
+CSC (8 bytes a value, 4 an index, plus column pointers), the factorization and solve times (one
+core's worth: OPENBLAS_NUM_THREADS=1), the peak RSS before and after the factorization. Then a
+power-law fit nnz(L) = a N^b over the sizes and the particle count at which one 24 GiB machine
+runs out. Prints a markdown table (docs/scale-out.md); the measurements go to stderr as JSON
+lines, which ``--rows FILE`` fits again without measuring.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+GIB = 1024 ** 3
+
+
+def cube(n: int) -> dict:
+    """Scene dict: a plain 3D cube of n^3 cells, size 0.1 m a cell."""
+    return {"name": f"cube{n}", "dim": 3, "seed": 1,
+            "geometry": {"box": [0.1 * n] * 3}, "lattice": {"cells": [n, n, n]},
+            "concrete": {"E_b": 40e9, "alpha": 0.85, "eps_cr": 1.2e-4, "theta_cr": 8.0e-4},
+            "support": [{"region": "x_min", "fix": ["ux", "uy", "uz", "rx", "ry", "rz"]}],
+            "load": [{"region": "x_max", "displacement": {"ux": 1e-5}}],
+            "analysis": {"max_events": 1}, "output": {"every": 1, "vtu": False, "render": False}}
+
+
+def rss_mib() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def current_mib() -> float:
+    import psutil
+    return psutil.Process().memory_info().rss / 2 ** 20
+
+
+def one(n: int) -> dict:
+    """Measure one size in this process."""
+    from pathlib import Path
+
+    import taichi as ti
+    ti.init(arch=ti.cpu, default_fp=ti.f64, log_level=ti.ERROR)
+    from tdem.assembly import assemble
+    from tdem.run import prepare
+    from tdem.scene import parse_scene
+    from tdem.solver import Factor
+    pipe = prepare(parse_scene(cube(n), Path(f"cube{n}.toml"), "cube"))
+    free = pipe.dofmap.free
+    k_ff = assemble(pipe.model)[free][:, free].tocsc()
+    rss0, cur0 = rss_mib(), current_mib()
+    t = time.perf_counter()
+    f = Factor(k_ff)
+    t_fact = time.perf_counter() - t
+    rss1, cur1 = rss_mib(), current_mib()
+    b = np.random.default_rng(0).standard_normal(k_ff.shape[0])
+    t = time.perf_counter()
+    for _ in range(5):
+        f.solve(b)
+    t_solve = (time.perf_counter() - t) / 5
+    nnz_l = f._factor.L().nnz
+    return {"cells": n, "particles": pipe.lattice.particle_count, "beams": pipe.lattice.beam_count,
+            "dofs": int(len(free)), "nnz_K": int(k_ff.nnz), "nnz_L": int(nnz_l),
+            "L_MiB": (12 * nnz_l + 8 * (len(free) + 1)) / 2 ** 20, "t_factor": t_fact,
+            "t_solve": t_solve, "rss_before_MiB": rss0, "rss_peak_MiB": rss1,
+            "factor_rss_MiB": cur1 - cur0}
+
+
+def fit(x, y) -> tuple[float, float]:
+    """(a, b) of y = a x^b, least squares in log-log."""
+    b, loga = np.polyfit(np.log(x), np.log(y), 1)
+    return float(np.exp(loga)), float(b)
+
+
+def table(rows: list[dict]) -> str:
+    head = ("| cells | particles | free dofs | nnz(K) | nnz(L) | L (MiB) | factor (s) | solve (s) "
+            "| RSS added by the factor (MiB) | peak RSS before / after factor (MiB) |\n"
+            "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    body = [f"| {r['cells']}^3 | {r['particles']} | {r['dofs']} | {r['nnz_K']:.3e} | "
+            f"{r['nnz_L']:.3e} | {r['L_MiB']:.0f} | {r['t_factor']:.2f} | {r['t_solve']:.3f} | "
+            f"{r['factor_rss_MiB']:.0f} | {r['rss_before_MiB']:.0f} / {r['rss_peak_MiB']:.0f} |" for r in rows]
+    return "\n".join([head, *body])
+
+
+def extrapolate(rows: list[dict], budget_gib: float = 24.0) -> str:
+    """Where one machine ends: the process without its factor grows linearly in N (lattice,
+    model, Taichi arrays: peak RSS after the factorization less the RSS the factor added), L as
+    the power law of nnz(L) at 12 bytes an entry; their sum meets the budget at N*."""
+    n = np.array([r["particles"] for r in rows], float)
+    a, b = fit(n, [r["nnz_L"] for r in rows])
+    rest = np.polyfit(n, [r["rss_peak_MiB"] - r["factor_rss_MiB"] for r in rows], 1)
+    af, bf = fit(n, [r["t_factor"] for r in rows])
+    as_, bs = fit(n, [r["t_solve"] for r in rows])
+    total = lambda x: np.polyval(rest, x) + 12 * a * x ** b / 2 ** 20   # MiB  # noqa: E731
+    lo, hi = n[-1], 1e9
+    while hi / lo > 1.001:                                   # bisection on a monotone total
+        mid = np.sqrt(lo * hi)
+        lo, hi = (mid, hi) if total(mid) < budget_gib * 1024 else (lo, mid)
+    return (f"Fits over N particles: nnz(L) = {a:.3g} N^{b:.3f}; the process without its factor "
+            f"{rest[1]:.0f} + {rest[0]:.4f} N MiB; factor time = {af:.3g} N^{bf:.3f} s; solve "
+            f"time = {as_:.3g} N^{bs:.3f} s (one core).\n"
+            f"One {budget_gib:.0f} GiB machine ends at N* = {lo:.3g} particles "
+            f"(L = {12 * a * lo ** b / GIB:.1f} GiB, nnz(L) = {a * lo ** b:.3g}); there the fits "
+            f"give a factorization of {af * lo ** bf:.3g} s and a solve of {as_ * lo ** bs:.3g} s.")
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--cells", type=int, nargs="+", default=[14, 20, 26])
+    p.add_argument("--rows", help="JSON lines of earlier measurements: only fit and print")
+    p.add_argument("--one", type=int, help=argparse.SUPPRESS)
+    args = p.parse_args()
+    if args.one:
+        print(json.dumps(one(args.one)))
+        return
+    if args.rows:
+        rows = [json.loads(x) for x in open(args.rows) if x.startswith("{")]
+        print(table(rows) + "\n\n" + extrapolate(rows))
+        return
+    rows = []
+    for n in args.cells:
+        env = os.environ | {"OPENBLAS_NUM_THREADS": "1", "CI": "1"}
+        out = subprocess.run([sys.executable, __file__, "--one", str(n)], check=True,
+                             capture_output=True, text=True, env=env).stdout
+        rows.append(json.loads(out.strip().splitlines()[-1]))
+        print(json.dumps(rows[-1]), file=sys.stderr)
+    print(f"Load average before/after: {os.getloadavg()}\n")
+    print(table(rows))
+    print()
+    print(extrapolate(rows))
+
+
+if __name__ == "__main__":
+    main()
