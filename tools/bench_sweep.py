@@ -161,6 +161,10 @@ def report(args, m: dict) -> str:
     lines += [
         "", f"Target: sweep <= 0.6 x serial; measured {med['sweep'] / med['serial']:.2f}.",
         f"Curves of the sweep byte-identical to the serial runs: {'yes' if m['identical'] else 'NO'}.",
+        "", f"Against one Python process looping over the seeds, the sweep takes "
+        f"{med['sweep'] / med['in_process']:.2f} x: with runs this short (about "
+        f"{med['in_process'] / n:.1f} s each in that loop) the cluster's fixed cost and the second "
+        "worker's own start-up eat most of the second core; runs of minutes amortize them.",
         "", "Dask overhead on this machine (LocalCluster of "
         f"{args.workers} single-threaded worker processes): start-up {ov['startup']:.2f} s, "
         f"close {ov['close']:.2f} s, round trip of one empty task {1e3 * ov['task']:.1f} ms. "
