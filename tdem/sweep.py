@@ -99,7 +99,7 @@ def run_seed(scene_path: str, digest: str, seed: int, out: str, arch: str = "cpu
     """Run (or finish, or skip) one seed into ``out/seed-<seed>/``; the dask task.
 
     Never raises for a failing run: returns ``{"seed", "error"}`` with the one-line error, or
-    ``{"seed", "events", "new_events", "skipped"}``. Holds a process-wide lock, so a worker
+    ``{"seed", "events", "skipped"}``. Holds a process-wide lock, so a worker
     with several threads still runs one seed at a time (Taichi and CHOLMOD state are global).
     """
     with _RUN_LOCK, contextlib.redirect_stderr(_stdio.StringIO()):   # no per-run tqdm bar
@@ -135,15 +135,13 @@ def _run_folder(scene: Scene, folder: Path, arch: str) -> dict:
     from .run import run_scene
     if (folder / "summary.json").is_file():
         events = json.loads((folder / "summary.json").read_text())["events"]
-        return {"events": events, "new_events": 0, "skipped": True}
+        return {"events": events, "skipped": True}
     _drop_temp_files(folder)
     resume = (folder / "checkpoint.npz").is_file()
-    before = int(io.read_npz(folder / "checkpoint.npz")["events"]) if resume else 0
     if not resume and folder.exists():
         shutil.rmtree(folder)          # killed before its first checkpoint: nothing to keep
     summary = run_scene(scene, folder, resume=resume, arch=arch)
-    return {"events": summary["events"], "new_events": summary["events"] - before,
-            "skipped": False}
+    return {"events": summary["events"], "skipped": False}
 
 
 def _drop_temp_files(folder: Path) -> None:
@@ -281,25 +279,35 @@ def _want_bar(progress: bool | None) -> bool:
 def _execute(client, task: Callable, scene: Scene, seeds: list[int], out: Path, arch: str,
              bar: bool) -> dict[int, str]:
     """Submit one task per seed, follow them to the end; returns {seed: error line}."""
-    from distributed import as_completed
-    futures = [client.submit(task, str(Path(scene.path).resolve()), scene.digest, s,
-                             str(out.resolve()), arch, pure=False, key=f"tdem-seed-{s}-"
-                             f"{os.urandom(4).hex()}") for s in seeds]
+    futures = {client.submit(task, str(Path(scene.path).resolve()), scene.digest, s,
+                             str(out.resolve()), arch, pure=False,
+                             key=f"tdem-seed-{s}-{os.urandom(4).hex()}"): s for s in seeds}
     failed: dict[int, str] = {}
-    with _Progress(len(seeds), bar) as prog:
-        for fut, seed in _completed(as_completed(futures, with_results=False), futures, seeds):
+    with _Progress(out, seeds, bar) as prog:
+        for fut, seed in _as_completed(futures, prog.poll_seconds):
+            if fut is None:
+                prog.refresh()
+                continue
             result = _outcome(fut, seed)
             if "error" in result:
                 failed[seed] = result["error"]
                 sys.stderr.write(f"error: seed {seed}: {result['error']}\n")
-            prog.done(result)
+            prog.done(seed)
     return failed
 
 
-def _completed(it, futures, seeds) -> Iterator:
-    index = {f.key: s for f, s in zip(futures, seeds)}
-    for fut in it:
-        yield fut, index[fut.key]
+def _as_completed(futures: dict, poll: float | None) -> Iterator:
+    """(future, seed) as the tasks end; (None, None) every ``poll`` seconds meanwhile."""
+    from distributed import wait
+    pending = set(futures)
+    while pending:
+        try:
+            done, pending = wait(pending, timeout=poll, return_when="FIRST_COMPLETED")
+        except TimeoutError:
+            yield None, None
+            continue
+        for fut in done:
+            yield fut, futures[fut]
 
 
 def _outcome(fut, seed: int) -> dict:
@@ -311,20 +319,35 @@ def _outcome(fut, seed: int) -> dict:
 
 
 class _Progress:
-    """One tqdm bar over the sweep: seeds done, events per second of this session, ETA."""
+    """One tqdm bar over the sweep: seeds done, events per second, ETA. Events are read from the
+    seeds' checkpoints (their ``events`` entry) while they run, so the rate moves between seeds."""
 
-    def __init__(self, total: int, show: bool):
-        self.t0, self.events = time.perf_counter(), 0
-        self.bar = None
+    def __init__(self, out: Path, seeds: list[int], show: bool):
+        self.out, self.running = out, set(seeds)
+        self.finished_events, self.bar = 0, None
+        self.poll_seconds = 1.0 if show else None
         if show:
             from tqdm import tqdm
-            self.bar = tqdm(total=total, unit="seed", dynamic_ncols=True, file=sys.stderr)
+            self.start = self._events()
+            self.t0 = time.perf_counter()
+            self.bar = tqdm(total=len(seeds), unit="seed", dynamic_ncols=True, file=sys.stderr)
 
-    def done(self, result: dict) -> None:
-        self.events += result.get("new_events", 0)
+    def _events(self) -> int:
+        """Events recorded so far by the seeds of this sweep (finished ones included)."""
+        return self.finished_events + sum(_checkpoint_events(seed_dir(self.out, s))
+                                          for s in self.running)
+
+    def refresh(self) -> None:
         if self.bar is not None:
-            rate = self.events / max(time.perf_counter() - self.t0, 1e-9)
+            rate = (self._events() - self.start) / max(time.perf_counter() - self.t0, 1e-9)
             self.bar.set_postfix_str(f"{rate:.3g} ev/s", refresh=False)
+            self.bar.refresh()
+
+    def done(self, seed: int) -> None:
+        if self.bar is not None:
+            self.running.discard(seed)
+            self.finished_events += _summary_events(seed_dir(self.out, seed))
+            self.refresh()
             self.bar.update(1)
 
     def __enter__(self):
@@ -333,6 +356,21 @@ class _Progress:
     def __exit__(self, *exc):
         if self.bar is not None:
             self.bar.close()
+
+
+def _checkpoint_events(folder: Path) -> int:
+    try:
+        with np.load(folder / "checkpoint.npz", allow_pickle=False) as ck:
+            return int(ck["events"])
+    except (OSError, KeyError, ValueError):     # none yet, or being replaced
+        return 0
+
+
+def _summary_events(folder: Path) -> int:
+    try:
+        return int(json.loads((folder / "summary.json").read_text())["events"])
+    except (OSError, KeyError, ValueError):     # a failed seed
+        return _checkpoint_events(folder)
 
 
 # ------------------------------------------------------------------ sweep files

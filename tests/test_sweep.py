@@ -224,3 +224,20 @@ def _exit_code(argv: list[str]) -> int:
         return cli.main(argv)
     except SystemExit as exc:
         return exc.code
+
+
+def test_progress_counts_events_of_running_and_finished_seeds(tmp_path, capsys, monkeypatch):
+    """The bar's event count: checkpoints of running seeds, summaries of finished ones."""
+    for s, events in ((1, 10), (2, 4)):
+        (tmp_path / f"seed-{s}").mkdir()
+        np.savez(tmp_path / f"seed-{s}" / "checkpoint.npz", events=np.int64(events))
+    with sweep._Progress(tmp_path, [1, 2], show=True) as prog:
+        assert prog._events() == 14 and prog.poll_seconds == 1.0
+        np.savez(tmp_path / "seed-1" / "checkpoint.npz", events=np.int64(30))
+        (tmp_path / "seed-2" / "summary.json").write_text('{"events": 25}')
+        prog.done(2)
+        assert prog._events() == 55
+    err = capsys.readouterr().err
+    assert "1/2" in err and "ev/s" in err
+    monkeypatch.setenv("CI", "1")
+    assert sweep._want_bar(None) is False and sweep._Progress(tmp_path, [1], False).bar is None

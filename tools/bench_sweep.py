@@ -70,7 +70,7 @@ def task(scene_path, digest, seed, out, arch):
     f = seed_file(Path(scene_path), seed, Path(out))
     subprocess.run([sys.executable, "-m", "tdem.cli", "run", str(f), "-o", str(folder)],
                    check=True, capture_output=True)
-    return {{"seed": seed, "new_events": 0}}
+    return {{"seed": seed}}
 
 if __name__ == "__main__":
     run_sweep({scene!r}, {seeds!r}, {out!r}, workers={workers}, progress=False, task=task)
