@@ -109,13 +109,23 @@ def run_seed(scene_path: str, digest: str, seed: int, out: str, arch: str = "cpu
             if scene.digest != digest:
                 raise TdemError(scene_path, "", "the scene file changed during the sweep",
                                 has_value=False)
-            return {"seed": seed, **_run_folder(seed_scene(scene, seed), seed_dir(Path(out), seed),
-                                                 arch)}
+            with _seed_lock(Path(out), seed):
+                return {"seed": seed, **_run_folder(seed_scene(scene, seed),
+                                                     seed_dir(Path(out), seed), arch)}
         except (TdemError, NumericalError) as exc:
             return {"seed": seed, "error": one_line(exc)}
         except Exception as exc:  # noqa: BLE001 - reported per seed, the others go on
             return {"seed": seed, "error": f"internal failure: {type(exc).__name__}: "
                                            f"{one_line(exc)}"}
+
+
+@contextlib.contextmanager
+def _seed_lock(out: Path, seed: int) -> Iterator[None]:
+    """Wait for any other task on this seed: on an existing cluster, a task of a killed client
+    runs on to its end (a thread cannot be stopped); its rerun then waits and finds it done."""
+    with open(out / f".seed-{seed}.lock", "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        yield
 
 
 def _init_taichi(arch: str) -> None:

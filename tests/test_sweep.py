@@ -241,3 +241,11 @@ def test_progress_counts_events_of_running_and_finished_seeds(tmp_path, capsys, 
     assert "1/2" in err and "ev/s" in err
     monkeypatch.setenv("CI", "1")
     assert sweep._want_bar(None) is False and sweep._Progress(tmp_path, [1], False).bar is None
+
+
+def test_missing_scene_exit_2(tmp_path, capsys):
+    missing = tmp_path / "none.toml"
+    assert cli.main(["sweep", str(missing), "--seeds", "1-2", "-o", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: {missing}: cannot read scene file") and err.count("\n") == 1
+    assert not (tmp_path / "o").exists()
