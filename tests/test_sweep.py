@@ -174,7 +174,7 @@ def _fails_for_seed_2(scene_path, digest, seed, out, arch):
 def test_a_failing_seed_is_reported_and_the_others_go_on(swept, capsys, monkeypatch):
     scene, _, tmp = swept
     monkeypatch.setattr(sweep, "run_seed", _fails_for_seed_2)
-    code = cli.main(["sweep", str(scene), "--seeds", "1,2", "--workers", "2",
+    code = cli.main(["sweep", str(scene), "--seeds", "1,2", "--workers", "1",
                      "-o", str(tmp / "failing")])
     err = capsys.readouterr().err.splitlines()
     assert code == 1
