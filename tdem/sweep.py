@@ -261,6 +261,9 @@ def _client(workers: int | None, scheduler: str | None):
             raise TdemError("command line", "--scheduler", f"no dask scheduler answers "
                             f"({type(exc).__name__})", scheduler) from None
         with client:
+            if not client.scheduler_info().get("workers"):
+                log.warning("the scheduler at %s has no workers yet: the seeds wait for them",
+                            scheduler)
             yield client
         return
     k = workers or os.cpu_count() or 1
