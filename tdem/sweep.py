@@ -52,6 +52,7 @@ PLOT_FIELDS = {"fracture": ("peak_force", "cracks", "peak_stress", "strain_at_pe
                "homogenize": ("E_x", "E_y", "E_z", "nu_x", "nu_y", "nu_z"),
                "uniaxial": ("peak_stress", "strain_at_peak", "E", "nu", "fracture_energy",
                             "cracks")}
+UNITS = {"peak_force": "N", "E": "Pa", "peak_stress": "Pa", "fracture_energy": "J/m^2"}
 _TEMP = re.compile(r"^\..+\.[a-z0-9_]{8}$")          # io.atomic_write's mkstemp names
 _RUN_LOCK = threading.Lock()                          # one tdem run per worker process at a time
 _TAICHI: list[str] = []                               # the arch this process initialised
@@ -484,10 +485,12 @@ def sweep_png(rows: list[dict], kind: str) -> bytes:
 
 def _histogram(ax, values: list[float], field: str, st: dict | None) -> None:
     if values:
-        ax.hist(values, bins=min(max(len(values) // 2, 1), 20), color="0.75", edgecolor="0.3")
-        ax.plot(values, np.zeros(len(values)), "|", color="C3", markersize=12)
+        ax.hist(values, bins=min(max(len(values), 3), 20), color="0.8", edgecolor="0.4")
+        ax.plot(values, np.zeros(len(values)), "|", color="C3", markersize=16, zorder=3,
+                clip_on=False)
         ax.axvline(st["mean"], color="C0")
     sd = "" if not st or st["sd"] is None else f" ± {st['sd']:.3g}"
-    ax.set_title(f"{field}: {st['mean']:.4g}{sd} (n={st['n']})" if st else field, fontsize=9)
-    ax.set_xlabel(field)
+    ax.set_title(f"{field}: {st['mean']:.5g}{sd} (n={st['n']})" if st else field, fontsize=9)
+    unit = UNITS.get(field) or UNITS.get(field.split("_")[0], "")
+    ax.set_xlabel(f"{field} ({unit})" if unit else field)
     ax.set_ylabel("seeds")
