@@ -5,7 +5,7 @@ Layout of a sweep folder ``OUT``::
     OUT/scene.toml        the scene file's bytes (a rerun must name the same scene)
     OUT/seed-<s>/         what ``tdem run`` writes for the scene with ``seed = s``
     OUT/sweep.csv         one row per finished seed: ``seed``, every scalar field of its
-                          summary.json except the timings, and ``cracks`` for fracture runs
+                          summary.json, and ``cracks`` for fracture runs
     OUT/sweep.json        per numeric column: mean, sd (sample, ddof = 1), min, max, n
     OUT/sweep.png         distributions of the fields that matter for the scene's kind
 
@@ -389,14 +389,16 @@ def _summary_events(folder: Path) -> int:
 
 # ------------------------------------------------------------------ sweep files
 def sweep_rows(out: Path, seeds: Sequence[int], kind: str) -> list[dict]:
-    """One row per seed with a summary.json: seed, its scalar non-timing fields, cracks."""
+    """One row per seed with a summary.json: seed, its scalar fields (timings included, as
+    INTERFACE.md asks: they are the only columns that differ between a sweep and its rerun),
+    cracks."""
     rows = []
     for s in seeds:
         folder = seed_dir(out, s)
         if not (folder / "summary.json").is_file():
             continue
         summary = json.loads((folder / "summary.json").read_text())
-        row = {"seed": s} | {k: v for k, v in summary.items() if k not in ("seed", *TIMING_FIELDS)
+        row = {"seed": s} | {k: v for k, v in summary.items() if k != "seed"
                              and isinstance(v, (str, int, float, bool))}
         if kind != "homogenize" and (folder / "cracks.csv").is_file():
             row["cracks"] = final_crack_count(folder / "cracks.csv")

@@ -68,6 +68,13 @@ def test_seed_folders_equal_plain_runs(swept):
     assert len(set(curves)) == 3          # the seeds really differ
 
 
+def _untimed(path: Path) -> list[dict]:
+    """sweep.csv's rows without the timing columns, the only ones a rerun may change."""
+    with open(path, newline="") as fh:
+        return [{k: v for k, v in r.items() if k not in sweep.TIMING_FIELDS}
+                for r in csv.DictReader(fh)]
+
+
 def test_statistics_against_numpy(swept):
     """sweep.json against numpy on the rows of sweep.csv (sample sd, ddof = 1)."""
     _, _, tmp = swept
@@ -76,7 +83,7 @@ def test_statistics_against_numpy(swept):
     stats = json.loads((tmp / "out" / "sweep.json").read_text())
     assert [int(r["seed"]) for r in rows] == SEEDS
     assert {"peak_force", "events", "cracks", "broken_beams"} <= stats.keys()
-    assert "wall_seconds" not in rows[0] and "scene" in rows[0] and "scene" not in stats
+    assert "wall_seconds" in rows[0] and "scene" in rows[0] and "scene" not in stats
     for key, st in stats.items():
         v = np.array([float(r[key]) for r in rows])
         assert st["n"] == 3
@@ -137,7 +144,7 @@ def test_client_killed_then_rerun_gives_the_same_sweep(swept):
     assert not [w for w in workers if w.is_running() and w.status() != psutil.STATUS_ZOMBIE]
     res = sweep.run_sweep(scene, SEEDS, out, workers=2, progress=False)
     assert res.failed == {}
-    assert (out / "sweep.csv").read_bytes() == (tmp / "out" / "sweep.csv").read_bytes()
+    assert _untimed(out / "sweep.csv") == _untimed(tmp / "out" / "sweep.csv")
     for s in SEEDS:
         assert (out / f"seed-{s}" / "curve.csv").read_bytes() == \
             (tmp / "out" / f"seed-{s}" / "curve.csv").read_bytes()
@@ -154,7 +161,7 @@ def test_worker_killed_the_sweep_goes_on(swept):
     spawned = [p for p in _children(proc.pid) if "spawn_main" in " ".join(p.cmdline())]
     spawned[0].send_signal(signal.SIGKILL)
     assert proc.wait(timeout=120) == 0, proc.stderr.read()
-    assert (out / "sweep.csv").read_bytes() == (tmp / "out" / "sweep.csv").read_bytes()
+    assert _untimed(out / "sweep.csv") == _untimed(tmp / "out" / "sweep.csv")
 
 
 def test_rerun_of_a_finished_sweep_skips_every_seed(swept):
