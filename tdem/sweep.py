@@ -1,0 +1,498 @@
+"""Statistics over mesh realizations: one run of a scene per seed on dask.distributed.
+
+Layout of a sweep folder ``OUT``::
+
+    OUT/scene.toml        the scene file's bytes (a rerun must name the same scene)
+    OUT/seed-<s>/         what ``tdem run`` writes for the scene with ``seed = s``
+    OUT/sweep.csv         one row per finished seed: ``seed``, every scalar field of its
+                          summary.json, and ``cracks`` for fracture runs
+    OUT/sweep.json        per numeric column: mean, sd (sample, ddof = 1), min, max, n
+    OUT/sweep.png         distributions of the fields that matter for the scene's kind
+
+Each seed is a dask task that decides for itself what to do with its folder: nothing when
+summary.json is there (finished), ``--resume`` when a checkpoint is there, a fresh run otherwise.
+So a rerun of the same command, a task rescheduled after its worker died, and a sweep whose client
+was killed all end in the same files. The tasks run in persistent single-threaded worker
+processes (Taichi is initialised once per worker); tools/bench_sweep.py measured this against a
+``tdem run`` subprocess per task (docs/sweep-benchmark.md).
+"""
+from __future__ import annotations
+
+import contextlib
+import csv
+import dataclasses
+import fcntl
+import hashlib
+import io as _stdio
+import json
+import logging
+import math
+import os
+import re
+import shutil
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from . import io
+from .errors import NumericalError, TdemError, one_line
+from .scene import Scene, load_scene
+
+log = logging.getLogger(__name__)
+
+TIMING_FIELDS = ("wall_seconds", "seconds_per_event")   # differ between identical runs
+THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+CONNECT_TIMEOUT = 5.0                                     # s, for --scheduler
+PLOT_FIELDS = {"fracture": ("peak_force", "cracks", "peak_stress", "strain_at_peak", "E", "nu",
+                            "fracture_energy"),
+               "homogenize": ("E_x", "E_y", "E_z", "nu_x", "nu_y", "nu_z"),
+               "uniaxial": ("peak_stress", "strain_at_peak", "E", "nu", "fracture_energy",
+                            "cracks")}
+UNITS = {"peak_force": "N", "E": "Pa", "peak_stress": "Pa", "fracture_energy": "J/m^2"}
+_TEMP = re.compile(r"^\..+\.[a-z0-9_]{8}$")          # io.atomic_write's mkstemp names
+_RUN_LOCK = threading.Lock()                          # one tdem run per worker process at a time
+_TAICHI: list[str] = []                               # the arch this process initialised
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepResult:
+    """What a sweep produced: rows of sweep.csv (seed order) and the seeds that failed."""
+    rows: list[dict]
+    failed: dict[int, str]
+    out: Path
+
+
+# ------------------------------------------------------------------ arguments
+def parse_seeds(text: str) -> list[int]:
+    """``"A-B"`` (inclusive, A <= B) or ``"A,B,C"`` -> seeds; TdemError (exit 2) otherwise."""
+    text = text.strip()
+    m = re.fullmatch(r"(\d+)\s*-\s*(\d+)", text)
+    if m:
+        a, b = int(m[1]), int(m[2])
+        if a > b:
+            raise TdemError("command line", "--seeds", "empty range (A-B needs A <= B)", text)
+        return list(range(a, b + 1))
+    parts = [p.strip() for p in text.split(",")]
+    if not text or not all(p.isdigit() for p in parts):
+        raise TdemError("command line", "--seeds", "must be A-B or A,B,C with integers >= 0", text)
+    seeds = [int(p) for p in parts]
+    if len(set(seeds)) != len(seeds):
+        raise TdemError("command line", "--seeds", "repeats a seed", text)
+    return seeds
+
+
+def seed_scene(scene: Scene, seed: int) -> Scene:
+    """The scene with ``seed = seed``; its digest (which binds checkpoints) includes the seed."""
+    digest = hashlib.sha256(f"{scene.digest}:seed={seed}".encode()).hexdigest()
+    return dataclasses.replace(scene, seed=seed, digest=digest)
+
+
+def seed_dir(out: Path, seed: int) -> Path:
+    return Path(out) / f"seed-{seed}"
+
+
+# ------------------------------------------------------------------ the task (on a worker)
+def run_seed(scene_path: str, digest: str, seed: int, out: str, arch: str = "cpu") -> dict:
+    """Run (or finish, or skip) one seed into ``out/seed-<seed>/``; the dask task.
+
+    Never raises for a failing run: returns ``{"seed", "error"}`` with the one-line error, or
+    ``{"seed", "events", "skipped"}``. Holds a process-wide lock, so a worker
+    with several threads still runs one seed at a time (Taichi and CHOLMOD state are global).
+    """
+    with _RUN_LOCK, contextlib.redirect_stderr(_stdio.StringIO()):   # no per-run tqdm bar
+        try:
+            _init_taichi(arch)
+            scene = load_scene(scene_path)
+            if scene.digest != digest:
+                raise TdemError(scene_path, "", "the scene file changed during the sweep",
+                                has_value=False)
+            with _seed_lock(Path(out), seed):
+                return {"seed": seed, **_run_folder(seed_scene(scene, seed),
+                                                     seed_dir(Path(out), seed), arch)}
+        except (TdemError, NumericalError) as exc:
+            return {"seed": seed, "error": one_line(exc)}
+        except Exception as exc:  # noqa: BLE001 - reported per seed, the others go on
+            return {"seed": seed, "error": f"internal failure: {type(exc).__name__}: "
+                                           f"{one_line(exc)}"}
+
+
+@contextlib.contextmanager
+def _seed_lock(out: Path, seed: int) -> Iterator[None]:
+    """Wait for any other task on this seed: on an existing cluster, a task of a killed client
+    runs on to its end (a thread cannot be stopped); its rerun then waits and finds it done."""
+    with open(out / f".seed-{seed}.lock", "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        yield
+
+
+def _init_taichi(arch: str) -> None:
+    """ti.init once per worker process, through the command line's own initialiser."""
+    if not _TAICHI:
+        os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")    # quiet on the terminal
+        import taichi  # noqa: F401 - imported before stdout is redirected (Taichi checks it)
+
+        from .cli import init_taichi
+        with contextlib.redirect_stdout(_stdio.StringIO()):
+            init_taichi(arch)
+        _TAICHI.append(arch)
+
+
+def _run_folder(scene: Scene, folder: Path, arch: str) -> dict:
+    """Skip a finished folder, resume one with a checkpoint, start the others afresh."""
+    from .run import run_scene
+    if (folder / "summary.json").is_file():
+        events = json.loads((folder / "summary.json").read_text())["events"]
+        return {"events": events, "skipped": True}
+    _drop_temp_files(folder)
+    resume = (folder / "checkpoint.npz").is_file()
+    if not resume and folder.exists():
+        shutil.rmtree(folder)          # killed before its first checkpoint: nothing to keep
+    summary = run_scene(scene, folder, resume=resume, arch=arch)
+    return {"events": summary["events"], "skipped": False}
+
+
+def _drop_temp_files(folder: Path) -> None:
+    """Remove the temporary files of atomic writes that a killed process left behind."""
+    if folder.is_dir():
+        for f in folder.rglob(".*"):
+            if f.is_file() and _TEMP.match(f.name):
+                f.unlink()
+
+
+# ------------------------------------------------------------------ the client
+def run_sweep(scene_path: str | Path, seeds: Sequence[int], out: str | Path,
+              workers: int | None = None, scheduler: str | None = None, arch: str = "cpu",
+              progress: bool | None = None, task: Callable | None = None) -> SweepResult:
+    """Run ``scene_path`` once per seed on dask.distributed and write the sweep files.
+
+    Parameters
+    ----------
+    scene_path : the scene file (read by the workers too: a shared file system beyond one host).
+    seeds : distinct seeds >= 0.
+    out : the sweep folder.
+    workers : K single-threaded worker processes of a LocalCluster (default: the core count).
+    scheduler : address of an existing dask scheduler instead (``tcp://host:8786``).
+    progress : one bar over the sweep; default: only when stderr is a terminal and not in CI.
+    task : the function each seed runs on a worker, by default :func:`run_seed`
+        (tools/bench_sweep.py passes a variant).
+
+    Returns
+    -------
+    SweepResult with the rows of sweep.csv and the one-line error of each failed seed.
+    """
+    scene = load_scene(scene_path)
+    _check_args(seeds, workers, scheduler)
+    out = Path(out)
+    _check_out(out, scene)                      # before the cluster: nothing written on a refusal
+    todo = [s for s in seeds if not (seed_dir(out, s) / "summary.json").is_file()]
+    if not todo:                                # a finished sweep: no cluster needed
+        with _claim(out, scene):
+            return SweepResult(finish_sweep(str(out), list(seeds), scene.analysis.kind), {}, out)
+    with _client(workers, scheduler) as client, _claim(out, scene):
+        failed = _execute(client, task or run_seed, scene, todo, out, arch, _want_bar(progress))
+        # on a worker, which has matplotlib imported already
+        rows = client.submit(finish_sweep, str(out.resolve()), list(seeds), scene.analysis.kind,
+                             pure=False).result()
+    return SweepResult(rows, failed, out)
+
+
+def finish_sweep(out: str, seeds: list[int], kind: str) -> list[dict]:
+    """The task that writes sweep.csv, sweep.json and sweep.png from the seeds' folders."""
+    rows = sweep_rows(Path(out), seeds, kind)
+    write_sweep(Path(out), rows, kind)
+    return rows
+
+
+def _check_args(seeds: Sequence[int], workers: int | None, scheduler: str | None) -> None:
+    if not seeds:
+        raise TdemError("command line", "--seeds", "no seed given", list(seeds))
+    if any(s < 0 for s in seeds) or len(set(seeds)) != len(seeds):
+        raise TdemError("command line", "--seeds", "must be distinct integers >= 0", list(seeds))
+    if workers is not None and workers < 1:
+        raise TdemError("command line", "--workers", "must be >= 1", workers)
+    if workers is not None and scheduler is not None:
+        raise TdemError("command line", "--scheduler", "give --workers or --scheduler, not both",
+                        scheduler)
+
+
+def _check_out(out: Path, scene: Scene) -> None:
+    """``out`` must be missing, empty, or a sweep folder of this very scene file."""
+    if out.exists() and not out.is_dir():
+        raise TdemError(str(out), "OUT", "not a folder", str(out))
+    record = out / "scene.toml"
+    if record.is_file():
+        if hashlib.sha256(record.read_bytes()).hexdigest() != scene.digest:
+            raise TdemError(str(out), "OUT", "holds a sweep of another scene (or the scene file "
+                            "changed)", str(scene.path))
+    elif out.is_dir() and any(p.name != ".sweep.lock" for p in out.iterdir()):
+        raise TdemError(str(out), "OUT", "not empty and not a tdem sweep folder", str(out))
+
+
+@contextlib.contextmanager
+def _claim(out: Path, scene: Scene) -> Iterator[None]:
+    """Own ``out`` for the sweep: create it, lock it (flock), record the scene file."""
+    record = out / "scene.toml"
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / ".sweep.lock", "a") as lock:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise TdemError(str(out), "OUT", "another tdem sweep is writing into this folder",
+                            str(out)) from None
+        if not record.is_file():
+            io.atomic_write(record, Path(scene.path).read_bytes())
+        yield
+
+
+@contextlib.contextmanager
+def _client(workers: int | None, scheduler: str | None):
+    """A dask Client on a new LocalCluster, or connected to ``scheduler`` (short timeout)."""
+    import dask
+    from distributed import Client, LocalCluster
+    if not log.isEnabledFor(logging.INFO):      # the in-process scheduler's INFO lines
+        logging.getLogger("distributed").setLevel(logging.WARNING)
+    if scheduler is not None:
+        try:
+            client = Client(scheduler, timeout=CONNECT_TIMEOUT)
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise TdemError("command line", "--scheduler", f"no dask scheduler answers "
+                            f"({type(exc).__name__})", scheduler) from None
+        with client:
+            if not client.scheduler_info().get("workers"):
+                log.warning("the scheduler at %s has no workers yet: the seeds wait for them",
+                            scheduler)
+            yield client
+        return
+    k = workers or os.cpu_count() or 1
+    with dask.config.set({"distributed.nanny.pre-spawn-environ": _spawn_environ()}):
+        cluster = LocalCluster(n_workers=k, threads_per_worker=1, processes=True,
+                               dashboard_address=None, silence_logs=logging.ERROR)
+    with cluster, Client(cluster) as client:
+        yield client
+
+
+def _spawn_environ() -> dict:
+    """Dask's environment for new workers without its thread limits (OMP/MKL/OPENBLAS = 1):
+    CHOLMOD's last bits depend on the BLAS thread count, and a seed must give what a plain
+    ``tdem run`` in the caller's environment gives."""
+    import dask
+    env = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
+    return {k: v for k, v in env.items() if k not in THREAD_VARS}
+
+
+def _want_bar(progress: bool | None) -> bool:
+    if progress is not None:
+        return progress
+    return not os.environ.get("CI") and sys.stderr.isatty()
+
+
+def _execute(client, task: Callable, scene: Scene, seeds: list[int], out: Path, arch: str,
+             bar: bool) -> dict[int, str]:
+    """Submit one task per seed, follow them to the end; returns {seed: error line}."""
+    futures = {client.submit(task, str(Path(scene.path).resolve()), scene.digest, s,
+                             str(out.resolve()), arch, pure=False,
+                             key=f"tdem-seed-{s}-{os.urandom(4).hex()}"): s for s in seeds}
+    failed: dict[int, str] = {}
+    with _Progress(out, seeds, bar) as prog:
+        for fut, seed in _as_completed(futures, prog.poll_seconds):
+            if fut is None:
+                prog.refresh()
+                continue
+            result = _outcome(fut, seed)
+            if "error" in result:
+                failed[seed] = result["error"]
+                sys.stderr.write(f"error: seed {seed}: {result['error']}\n")
+            prog.done(seed)
+    return failed
+
+
+def _as_completed(futures: dict, poll: float | None) -> Iterator:
+    """(future, seed) as the tasks end; (None, None) every ``poll`` seconds meanwhile."""
+    from distributed import wait
+    pending = set(futures)
+    while pending:
+        try:
+            done, pending = wait(pending, timeout=poll, return_when="FIRST_COMPLETED")
+        except TimeoutError:
+            yield None, None
+            continue
+        for fut in done:
+            yield fut, futures[fut]
+
+
+def _outcome(fut, seed: int) -> dict:
+    """A task's result dict; a task lost with its workers (KilledWorker) becomes an error."""
+    try:
+        return fut.result()
+    except Exception as exc:  # noqa: BLE001 - e.g. distributed.KilledWorker
+        return {"seed": seed, "error": f"task lost: {type(exc).__name__}: {one_line(exc)}"}
+
+
+class _Progress:
+    """One tqdm bar over the sweep: seeds done, events per second, ETA. Events are read from the
+    seeds' checkpoints (their ``events`` entry) while they run, so the rate moves between seeds."""
+
+    def __init__(self, out: Path, seeds: list[int], show: bool):
+        self.out, self.running = out, set(seeds)
+        self.finished_events, self.bar = 0, None
+        self.poll_seconds = 1.0 if show else None
+        if show:
+            from tqdm import tqdm
+            self.start = self._events()
+            self.t0 = time.perf_counter()
+            self.bar = tqdm(total=len(seeds), unit="seed", dynamic_ncols=True, file=sys.stderr)
+
+    def _events(self) -> int:
+        """Events recorded so far by the seeds of this sweep (finished ones included)."""
+        return self.finished_events + sum(_checkpoint_events(seed_dir(self.out, s))
+                                          for s in self.running)
+
+    def refresh(self) -> None:
+        if self.bar is not None:
+            rate = (self._events() - self.start) / max(time.perf_counter() - self.t0, 1e-9)
+            self.bar.set_postfix_str(f"{rate:.3g} ev/s", refresh=False)
+            self.bar.refresh()
+
+    def done(self, seed: int) -> None:
+        if self.bar is not None:
+            self.running.discard(seed)
+            self.finished_events += _summary_events(seed_dir(self.out, seed))
+            self.refresh()
+            self.bar.update(1)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _checkpoint_events(folder: Path) -> int:
+    try:
+        with np.load(folder / "checkpoint.npz", allow_pickle=False) as ck:
+            return int(ck["events"])
+    except (OSError, KeyError, ValueError):     # none yet, or being replaced
+        return 0
+
+
+def _summary_events(folder: Path) -> int:
+    try:
+        return int(json.loads((folder / "summary.json").read_text())["events"])
+    except (OSError, KeyError, ValueError):     # a failed seed
+        return _checkpoint_events(folder)
+
+
+# ------------------------------------------------------------------ sweep files
+def sweep_rows(out: Path, seeds: Sequence[int], kind: str) -> list[dict]:
+    """One row per seed with a summary.json: seed, its scalar fields (timings included, as
+    INTERFACE.md asks: they are the only columns that differ between a sweep and its rerun),
+    cracks."""
+    rows = []
+    for s in seeds:
+        folder = seed_dir(out, s)
+        if not (folder / "summary.json").is_file():
+            continue
+        summary = json.loads((folder / "summary.json").read_text())
+        row = {"seed": s} | {k: v for k, v in summary.items() if k != "seed"
+                             and isinstance(v, (str, int, float, bool))}
+        if kind != "homogenize" and (folder / "cracks.csv").is_file():
+            row["cracks"] = final_crack_count(folder / "cracks.csv")
+        rows.append(row)
+    return rows
+
+
+def final_crack_count(path: Path) -> int:
+    """Macro-cracks (clusters of broken facets) at the last recorded point of cracks.csv."""
+    events = [int(line.split(",", 1)[0]) for line in path.read_text().splitlines()[1:] if line]
+    return events.count(max(events)) if events else 0
+
+
+def sweep_stats(rows: list[dict]) -> dict:
+    """Per numeric column: mean, sd (sample standard deviation, ddof = 1; null for n < 2), min,
+    max and n (the rows that have it)."""
+    stats = {}
+    for key in _columns(rows):
+        vals = [r[key] for r in rows if _numeric(r.get(key))]
+        if key == "seed" or not vals or len(vals) < sum(key in r for r in rows):
+            continue
+        v = np.asarray(vals, dtype=np.float64)
+        stats[key] = {"mean": float(v.mean()), "sd": float(v.std(ddof=1)) if len(v) > 1 else None,
+                      "min": float(v.min()), "max": float(v.max()), "n": len(v)}
+    return stats
+
+
+def _numeric(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _columns(rows: list[dict]) -> list[str]:
+    cols: dict[str, None] = {}
+    for r in rows:
+        cols.update(dict.fromkeys(r))
+    return list(cols)
+
+
+def sweep_csv(rows: list[dict]) -> str:
+    """CSV text: a header (the union of the rows' keys, first-seen order) and one line a row."""
+    buf = _stdio.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    cols = _columns(rows) or ["seed"]
+    w.writerow(cols)
+    for r in rows:
+        w.writerow([_cell(r.get(c)) for c in cols])
+    return buf.getvalue()
+
+
+def _cell(v) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    return repr(v) if isinstance(v, float) else str(v)
+
+
+def write_sweep(out: Path, rows: list[dict], kind: str) -> None:
+    """sweep.csv, sweep.json and sweep.png (atomic writes)."""
+    io.atomic_write(out / "sweep.csv", sweep_csv(rows))
+    io.atomic_write(out / "sweep.json", json.dumps(sweep_stats(rows), indent=2,
+                                                   allow_nan=False) + "\n")
+    io.atomic_write(out / "sweep.png", sweep_png(rows, kind))
+
+
+def plot_fields(rows: list[dict], kind: str) -> list[str]:
+    """The fields drawn in sweep.png for a scene kind, those the rows have."""
+    cols = set(_columns(rows))
+    return [f for f in PLOT_FIELDS.get(kind, ()) if f in cols]
+
+
+def sweep_png(rows: list[dict], kind: str) -> bytes:
+    """PNG bytes: per plotted field a histogram over the seeds, each seed a tick, the mean."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    fields = plot_fields(rows, kind) or ["events"]
+    stats = sweep_stats(rows)
+    fig = Figure(figsize=(3.2 * len(fields), 2.8), layout="constrained")
+    FigureCanvasAgg(fig)
+    for ax, field in zip(np.atleast_1d(fig.subplots(1, len(fields))), fields):
+        _histogram(ax, [r[field] for r in rows if _numeric(r.get(field))], field, stats.get(field))
+    buf = _stdio.BytesIO()
+    fig.savefig(buf, format="png", dpi=100)
+    return buf.getvalue()
+
+
+def _histogram(ax, values: list[float], field: str, st: dict | None) -> None:
+    if values:
+        ax.hist(values, bins=min(max(len(values), 3), 20), color="0.8", edgecolor="0.4")
+        ax.plot(values, np.zeros(len(values)), "|", color="C3", markersize=16, zorder=3,
+                clip_on=False)
+        ax.axvline(st["mean"], color="C0")
+    sd = "" if not st or st["sd"] is None else f" ± {st['sd']:.3g}"
+    ax.set_title(f"{field}: {st['mean']:.5g}{sd} (n={st['n']})" if st else field, fontsize=9)
+    unit = UNITS.get(field) or UNITS.get(field.split("_")[0], "")
+    ax.set_xlabel(f"{field} ({unit})" if unit else field)
+    ax.set_ylabel("seeds")
