@@ -140,15 +140,21 @@ def rigid_modes(points: np.ndarray, dim: int, center: np.ndarray | None = None) 
     return modes.reshape(6 * n, 6)
 
 
-def free_rigid_modes(points: np.ndarray, dim: int, constrained: np.ndarray) -> int:
-    """Number of rigid-body modes of a particle set left free by its constrained dofs (nd per
-    particle, flattened, bool)."""
+def free_mode_basis(points: np.ndarray, dim: int, constrained: np.ndarray) -> np.ndarray:
+    """The rigid-body motions of a particle set that its constrained dofs (nd per particle,
+    flattened, bool) leave free: (N nd, f), orthonormal combinations of rigid_modes' columns."""
     modes = rigid_modes(points, dim)
     held = modes[constrained]
     if held.size == 0:
-        return modes.shape[1]
-    sv = np.linalg.svd(held, compute_uv=False)
-    return modes.shape[1] - int(np.sum(sv > 1e-9 * max(sv[0], 1e-300)))
+        return modes
+    _, sv, vt = np.linalg.svd(held, full_matrices=True)
+    rank = int(np.sum(sv > 1e-9 * max(sv[0], 1e-300)))
+    return modes @ vt[rank:].T
+
+
+def free_rigid_modes(points: np.ndarray, dim: int, constrained: np.ndarray) -> int:
+    """Number of rigid-body modes of a particle set left free by its constrained dofs."""
+    return free_mode_basis(points, dim, constrained).shape[1]
 
 
 MODE_NAMES = {2: ("x translation", "y translation", "rotation about z"),

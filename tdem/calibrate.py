@@ -56,3 +56,135 @@ def calibrate(dim: int, e_target: float, nu_target: float, cells: int, seed: int
     e_b = e_target * e_b0 / e0
     e, nu = sample.measure(e_b, alpha)
     return {"dim": dim, "cells": cells, "seed": seed, "E_b": e_b, "alpha": alpha, "E": e, "nu": nu}
+
+
+# ---------------------------------------------------------------- strengths (eps_cr, theta_cr)
+RATIO_RANGE = (0.25, 4000.0)     # theta_cr / eps_cr searched
+STRENGTH_CELLS = {2: 20, 3: 8}   # cells across the default strength prism (2n x n (x n))
+STRENGTH_DROP = 0.3
+STRENGTH_EVENTS = {2: 3000, 3: 8000}
+
+
+class _Prism:
+    """The virtual strength specimen: a (2n, n[, n])-cell prism of cell size h, per seed."""
+
+    def __init__(self, dim: int, n: int, h: float, seeds: list[int]):
+        from .geometry import make_solid
+        from .scene import parse_scene
+        from pathlib import Path
+        self.dim, self.seeds = dim, seeds
+        cells = [2 * n] + [n] * (dim - 1)
+        self.samples = []
+        for seed in seeds:
+            data = {"name": "calibrate", "dim": dim, "seed": seed,
+                    "geometry": {"box": [c * h for c in cells]}, "lattice": {"cells": cells},
+                    "concrete": {"E_b": 1.0, "alpha": 1.0, "eps_cr": 1.0, "theta_cr": 1.0},
+                    "analysis": {"kind": "uniaxial"}}
+            scene = parse_scene(data, Path("calibrate"))
+            solid = make_solid(scene)
+            self.samples.append((solid, build_lattice(scene, solid)))
+
+    def tests(self, concrete: Concrete, events: int) -> list[tuple[dict, dict]]:
+        """(tension, compression) strength summaries per seed, frictionless platens along x."""
+        from .material import run_strength
+        out = []
+        for solid, lat in self.samples:
+            model = build_model(lat, concrete)
+            out.append(tuple(run_strength(model, solid, 0, mode, "frictionless", events, STRENGTH_DROP)
+                             for mode in ("tension", "compression")))
+        return out
+
+
+def _stats(values) -> dict:
+    v = np.asarray(values, float)
+    return {"mean": float(v.mean()), "sd": float(v.std(ddof=1)) if len(v) > 1 else 0.0}
+
+
+def _fit_elastic(prism: _Prism, e_target: float, nu_target: float) -> tuple[float, float]:
+    """alpha from nu (root find), then E_b by scaling: the intact prisms in tension along x with
+    frictionless platens, the test that then measures E and nu (mean over the seeds)."""
+    from .material import elastic_constants, uniaxial_setup
+    e_b0 = 1e9
+
+    def measure(alpha):
+        c = Concrete(E_b=e_b0, alpha=alpha, eps_cr=1.0, theta_cr=1.0, nu_b=0.2)
+        en = [elastic_constants(m, uniaxial_setup(m, solid, 0, "tension", "frictionless"))
+              for m, solid in ((build_model(lat, c), solid) for solid, lat in prism.samples)]
+        return tuple(np.mean(en, axis=0))
+
+    lo, hi = ALPHA_RANGE
+    nu_lo, nu_hi = measure(lo)[1], measure(hi)[1]
+    if (nu_lo - nu_target) * (nu_hi - nu_target) > 0:
+        raise TdemError("calibrate", "--nu", f"out of reach: this lattice gives nu from {nu_hi:.4f} "
+                        f"to {nu_lo:.4f} for alpha in {list(ALPHA_RANGE)}", nu_target)
+    alpha = brentq(lambda a: measure(a)[1] - nu_target, lo, hi, xtol=1e-6, rtol=1e-10)
+    return float(e_target * e_b0 / measure(alpha)[0]), float(alpha)
+
+
+def calibrate_strength(dim: int, e_target: float, nu_target: float, ft: float, fc: float,
+                       h: float, n: int | None = None, seeds: int = 3, progress=None) -> dict:
+    """All four parameters from E, nu, f_t and f_c at cell size h (m), MODEL.md section 7.
+
+    alpha from nu and E_b from E (homogenization of the prism); then the exact invariance of the
+    criterion, P(s eps_cr, s theta_cr) giving every critical load factor times s, leaves one root
+    find on the ratio r = theta_cr / eps_cr for f_c / f_t, and eps_cr = s eps_cr0 for f_t.
+    """
+    n = n or STRENGTH_CELLS[dim]
+    prism = _Prism(dim, n, h, list(range(1, seeds + 1)))
+    e_b, alpha = _fit_elastic(prism, e_target, nu_target)
+    events = STRENGTH_EVENTS[dim]
+    eps0 = 1e-4
+    cache: dict[float, tuple[float, float]] = {}
+
+    def strengths(r):
+        if r not in cache:
+            c = Concrete(E_b=e_b, alpha=alpha, eps_cr=eps0, theta_cr=r * eps0, nu_b=0.2)
+            res = prism.tests(c, events)
+            cache[r] = (float(np.mean([t["peak_stress"] for t, _ in res])),
+                        float(np.mean([k["peak_stress"] for _, k in res])))
+            if progress is not None:
+                progress(r, cache[r])
+        return cache[r]
+
+    def ratio(log_r):
+        t, c = strengths(float(np.exp(log_r)))
+        return c / t - target
+
+    target = fc / ft
+    lo, hi = np.log(RATIO_RANGE[0]), np.log(RATIO_RANGE[1])
+    g_lo, g_hi = ratio(lo) + target, ratio(hi) + target
+    if (g_lo - target) * (g_hi - target) > 0:
+        reach = sorted((g_lo * ft, g_hi * ft))
+        raise TdemError("calibrate", "--fc", f"out of reach: with f_t = {ft:.4g} Pa this model reaches "
+                        f"f_c from {reach[0]:.4g} to {reach[1]:.4g} Pa (theta_cr / eps_cr in "
+                        f"{list(RATIO_RANGE)})", fc)
+    r = float(np.exp(brentq(ratio, lo, hi, xtol=1e-3)))
+    s = ft / strengths(r)[0]
+    fitted = Concrete(E_b=e_b, alpha=alpha, eps_cr=s * eps0, theta_cr=s * r * eps0, nu_b=0.2)
+    return _measured(prism, fitted, events, h, n, seeds)
+
+
+def _measured(prism: _Prism, c: Concrete, events: int, h: float, n: int, seeds: int) -> dict:
+    """The fitted values with E, nu, f_t, f_c and G_F measured with them (mean, sd over seeds)."""
+    res = prism.tests(c, events)
+    tension = [t for t, _ in res]
+    compression = [k for _, k in res]
+    return {"dim": prism.dim, "cell": h, "cells": n, "seeds": seeds,
+            "E_b": c.E_b, "alpha": c.alpha, "eps_cr": c.eps_cr, "theta_cr": c.theta_cr, "nu_b": c.nu_b,
+            "E": _stats([t["E"] for t in tension]), "nu": _stats([t["nu"] for t in tension]),
+            "f_t": _stats([t["peak_stress"] for t in tension]),
+            "f_c": _stats([k["peak_stress"] for k in compression]),
+            "G_F": _stats([t["fracture_energy"] for t in tension]),
+            "events": {"tension": _stats([t["events"] for t in tension]),
+                       "compression": _stats([k["events"] for k in compression])}}
+
+
+def concrete_toml(result: dict, source: str) -> str:
+    """One complete [concrete] table for a scene, with where the numbers come from."""
+    keys = ("E_b", "alpha", "eps_cr", "theta_cr", "nu_b")
+    lines = [f"# {source}",
+             f"# measured: E {result['E']['mean']:.4g} Pa, nu {result['nu']['mean']:.4g}, "
+             f"f_t {result['f_t']['mean']:.4g} Pa, f_c {result['f_c']['mean']:.4g} Pa, "
+             f"G_F {result['G_F']['mean']:.4g} J/m^2 (mean of {result['seeds']} seeds)",
+             "[concrete]"] + [f"{k} = {float(result[k])!r}" for k in keys]
+    return "\n".join(lines) + "\n"

@@ -52,8 +52,14 @@ def parser() -> argparse.ArgumentParser:
     c.add_argument("--dim", type=int, choices=(2, 3), required=True)
     c.add_argument("--E", type=_number, required=True, dest="E")
     c.add_argument("--nu", type=_number, required=True)
-    c.add_argument("--cells", type=_positive_int)
+    c.add_argument("--ft", type=_number, help="tensile strength (Pa): also fit eps_cr")
+    c.add_argument("--fc", type=_number, help="compressive strength (Pa): also fit theta_cr")
+    size = c.add_mutually_exclusive_group()
+    size.add_argument("--cells", type=_positive_int)
+    size.add_argument("--cell", type=_number, help="grid cell size of the scene (m)")
     c.add_argument("--seed", type=int, default=1)
+    c.add_argument("--seeds", type=_positive_int, default=3, help="strength samples (seeds 1..N)")
+    c.add_argument("-o", "--out", help="write the [concrete] table to this TOML file")
     c.add_argument("--arch", choices=("cpu", "gpu"), default="cpu")
     d = sub.add_parser("render", help="picture of a run's crack pattern")
     d.add_argument("out")
@@ -121,7 +127,7 @@ def _run(scene, out, arch, max_events, resume) -> int:
     init_taichi(arch)
     out = Path(out) if out else default_out(scene)
     summary = run_scene(scene, out, resume=resume, max_events=max_events, arch=arch)
-    keys = ("scene", "particles", "beams", "events", "stop_reason", "peak_force", "E_x", "nu_x")
+    keys = ("scene", "particles", "beams", "events", "stop_reason", "peak_force", "peak_stress", "E_x", "nu_x")
     print(json.dumps({k: summary[k] for k in keys if k in summary}))
     print(f"results in {out}/")
     return 0
@@ -135,10 +141,46 @@ def _calibrate(args) -> int:
         raise TdemError("command line", "--seed", "must be >= 0", args.seed)
     if not -1 < args.nu < 0.5:
         raise TdemError("command line", "--nu", "must be in (-1, 0.5)", args.nu)
+    if (args.ft is None) != (args.fc is None):
+        flag = "--fc" if args.fc is None else "--ft"
+        raise TdemError("command line", flag, "--ft and --fc go together", None, has_value=False)
+    if args.ft is not None:
+        return _calibrate_strength(args)
     init_taichi(args.arch)
     cells = args.cells or (128 if args.dim == 2 else 15)
     print(json.dumps(calibrate(args.dim, args.E, args.nu, cells, args.seed)))
     return 0
+
+
+def _calibrate_strength(args) -> int:
+    from .calibrate import calibrate_strength, concrete_toml
+    from . import io
+    for flag, value in (("--ft", args.ft), ("--fc", args.fc)):
+        if not (math.isfinite(value) and 1e3 <= value <= 1e9):
+            raise TdemError("command line", flag, "must be a strength in [1e3, 1e9] Pa", value)
+    if args.cell is not None and not (math.isfinite(args.cell) and 1e-4 <= args.cell <= 10):
+        raise TdemError("command line", "--cell", "must be a cell size in [1e-4, 10] m", args.cell)
+    if args.cells is not None and args.cells > 64:
+        raise TdemError("command line", "--cells", "must be <= 64 for a strength prism", args.cells)
+    out = Path(args.out) if args.out else None
+    if out is not None and not out.parent.is_dir():
+        raise TdemError("command line", "-o", "folder does not exist", str(out.parent))
+    init_taichi(args.arch)
+    h = args.cell if args.cell is not None else 0.01
+    result = calibrate_strength(args.dim, args.E, args.nu, args.ft, args.fc, h, args.cells,
+                                args.seeds, _calibration_progress())
+    print(json.dumps(result))
+    if out is not None:
+        io.atomic_write(out, concrete_toml(result, "tdem calibrate " + " ".join(sys.argv[1:])))
+    return 0
+
+
+def _calibration_progress():
+    """A one-line progress report per strength evaluation, on a terminal only."""
+    if os.environ.get("CI") or not sys.stderr.isatty():
+        return None
+    return lambda r, ft_fc: sys.stderr.write(
+        f"theta_cr/eps_cr = {r:.4g}: f_t {ft_fc[0]:.4g} Pa, f_c {ft_fc[1]:.4g} Pa\n")
 
 
 def _render(args) -> int:

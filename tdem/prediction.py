@@ -8,10 +8,11 @@ from dataclasses import dataclass, field
 from time import perf_counter
 
 import numpy as np
+import scipy.linalg
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from .assembly import DofMap, assemble, beam_dofs, element_stack, free_rigid_modes, rigid_modes
+from .assembly import DofMap, assemble, beam_dofs, element_stack, free_mode_basis, free_rigid_modes
 from .errors import NumericalError, TdemError
 from .kernels import BeamKernels
 from .model import Model
@@ -223,8 +224,7 @@ class Predictor:
             rest = np.flatnonzero(self.labels == old)
             rest = rest[~np.isin(rest, side)]
             free = [self._free_modes(part) for part in (side, rest)]
-            live = [self._loaded(part) and self._supported(part) and not f
-                    for part, f in zip((side, rest), free)]
+            live = [self._loaded(part) and self._supported(part) for part in (side, rest)]
             if not any(live) and self.live == {old}:
                 self.beam_state[e] = 0
                 return True
@@ -252,29 +252,38 @@ class Predictor:
         self.timers["downdate"] += perf_counter() - t
 
     def _pin(self, parts: np.ndarray) -> None:
-        """Take a load-free fragment out: K += k R R^T on its free rigid modes (u = 0 there)."""
-        self._mark_fragment(parts)
+        """Hold a part's free rigid motions by an isostatic set of springs (_pin_term)."""
+        self._register_pin(parts)
         self.factor.update(*self._pin_term(parts))
         self.ops.append((OP_PIN, len(self.pins) - 1))
-        log.info("fragment of %d particles detached: pinned", len(parts))
+        log.info("part of %d particles left with a free rigid motion: pinned", len(parts))
 
-    def _mark_fragment(self, parts: np.ndarray) -> None:
+    def _register_pin(self, parts: np.ndarray) -> None:
+        """Record a pin; a part that is not both loaded and supported is a fragment: it carries
+        no load, its beams are set aside (never critical) and its particles marked pinned."""
+        self.pins.append(parts)
+        if self._loaded(parts) and self._supported(parts):
+            return
         lat = self.model.lattice
         self.pinned[parts] = True
         members = np.zeros(lat.particle_count, dtype=bool)
         members[parts] = True
         inner = members[lat.beam_nodes[:, 0]] & members[lat.beam_nodes[:, 1]]
         self.beam_state[inner & (self.beam_state == 0)] = FRAGMENT
-        self.pins.append(parts)
 
     def _pin_term(self, parts: np.ndarray):
+        """Springs k on f free dofs of the part chosen so that they hold exactly its f free rigid
+        motions (an isostatic set: rows of the free modes picked by a pivoted QR). Imposed
+        displacements do no work on a free rigid motion, so the springs carry no force: a loaded
+        part keeps carrying its load, a load-free fragment stays at rest."""
         nd = self.dofmap.nd
         dofs = (parts[:, None] * nd + np.arange(nd)).ravel()
         loc = self.free_index[dofs]
-        modes = rigid_modes(self.model.lattice.points[parts], self.model.dim)[loc >= 0]
-        q, r = np.linalg.qr(modes)
-        keep = np.abs(np.diag(r)) > 1e-12 * np.abs(np.diag(r)).max()
-        return loc[loc >= 0], q[:, keep] * np.sqrt(self.pin_stiffness)
+        held = self.dofmap.constrained[dofs]
+        basis = free_mode_basis(self.model.lattice.points[parts], self.model.dim, held)[loc >= 0]
+        _, _, piv = scipy.linalg.qr(basis.T, mode="economic", pivoting=True)
+        rows = np.sort(loc[loc >= 0][piv[: basis.shape[1]]])
+        return rows, np.eye(len(rows)) * np.sqrt(self.pin_stiffness)
 
     def _pin_terms(self):
         return [self._pin_term(p) for p in self.pins] if self.pins else []

@@ -17,6 +17,8 @@ from .cracks import crack_table, cracks_csv
 from .errors import TdemError
 from .geometry import Solid, make_solid
 from .lattice import Lattice, build_lattice
+from .material import ENVELOPE_WINDOW, UniaxialSetup, elastic_constants, envelope_fell, \
+    strength_summary, uniaxial_setup
 from .model import Model, build_model
 from .prediction import BROKEN, OP_BREAK, OP_PIN, OP_REFACTOR, Predictor
 from .scene import Scene
@@ -31,6 +33,7 @@ class Pipeline:
     lattice: Lattice
     model: Model
     dofmap: DofMap | None
+    uniaxial: UniaxialSetup | None = None
 
 
 def prepare(scene: Scene) -> Pipeline:
@@ -38,11 +41,15 @@ def prepare(scene: Scene) -> Pipeline:
     solid = make_solid(scene)
     lat = build_lattice(scene, solid)
     model = build_model(lat, scene.concrete, scene.rebars)
-    dofmap = None
-    if scene.analysis.kind == "fracture":
+    dofmap = setup = None
+    a = scene.analysis
+    if a.kind == "fracture":
         dofmap = scene_dofmap(scene, lat)
         check_supports(scene, lat, dofmap)
-    return Pipeline(scene, solid, lat, model, dofmap)
+    elif a.kind == "uniaxial":
+        setup = uniaxial_setup(model, solid, a.axis, a.mode, a.platens)
+        dofmap = setup.dofmap
+    return Pipeline(scene, solid, lat, model, dofmap, setup)
 
 
 def default_out(scene: Scene) -> Path:
@@ -160,7 +167,7 @@ class FractureRun:
         if ev is not None and ev.disconnected:
             self.stop_reason = "disconnected"
             return True
-        if ev is not None and a.stop_force_drop is not None and ev.force < a.stop_force_drop * self.peak[0]:
+        if ev is not None and a.stop_force_drop is not None and self._force_dropped(ev):
             self.stop_reason = "force_drop"
             return True
         if ev is not None and a.stop_displacement is not None and ev.displacement >= a.stop_displacement:
@@ -172,6 +179,14 @@ class FractureRun:
             self.stop_reason = "max_events"
             return True
         return False
+
+    def _force_dropped(self, ev) -> bool:
+        """Below stop_force_drop x the peak: the event's force, or for a strength test the
+        post-peak envelope (the largest force of the last ENVELOPE_WINDOW events)."""
+        drop = self.pipe.scene.analysis.stop_force_drop
+        if self.pipe.uniaxial is None:
+            return ev.force < drop * self.peak[0]
+        return envelope_fell([r[3] for r in self.rows[-ENVELOPE_WINDOW:]], self.peak[0], drop)
 
     # -------------------------------------------------------------- snapshots
     def _snapshot(self, pred, ev, periodic: bool) -> None:
@@ -271,6 +286,9 @@ class FractureRun:
                   "batch_tolerance": self.pipe.scene.analysis.batch_tolerance,
                   "wall_seconds": wall,
                   "seconds_per_event": self.loop_seconds / pred.events if pred.events else 0.0})
+        if self.pipe.uniaxial is not None:
+            e, nu = elastic_constants(self.pipe.model, self.pipe.uniaxial)
+            s.update(strength_summary(np.array(self.rows), self.pipe.uniaxial, e, nu))
         return s
 
     def _finish(self, summary: dict) -> None:
@@ -297,7 +315,7 @@ def replay(pred: Predictor, ops: list, pins: list[np.ndarray]) -> None:
         elif kind == OP_PIN:
             nxt = next(a for kk, a in ops[k:] if kk == OP_BREAK)
             pred.beam_state[nxt] = BROKEN
-            pred._mark_fragment(pins[arg])
+            pred._register_pin(pins[arg])
             if numeric:
                 pred.factor.update(*pred._pin_term(pins[arg]))
         elif k == last:

@@ -92,6 +92,9 @@ class Analysis:
     residual_tol: float
     refactor_every: int
     batch_tolerance: float
+    axis: int = 0                  # uniaxial: the loaded axis (0, 1, 2 for x, y, z)
+    mode: str = "tension"          # uniaxial: "tension" or "compression"
+    platens: str = "frictionless"  # uniaxial: "frictionless" or "fixed"
 
 
 @dataclass(frozen=True)
@@ -218,6 +221,8 @@ def parse_scene(data: dict, path: Path, digest: str = "") -> Scene:
     rebars = tuple(_rebar(_Reader(file, r, f"rebar[{i}]."), dim, concrete, path)
                    for i, r in enumerate(_array_of_tables(top, "rebar")))
     fracture = analysis.kind == "fracture"
+    if analysis.kind == "uniaxial":
+        _check_uniaxial(top, analysis, dim)
     supports = tuple(_support(_Reader(file, s, f"support[{i}]."), dim)
                      for i, s in enumerate(_array_of_tables(top, "support")))
     loads = tuple(_load(_Reader(file, s, f"load[{i}]."), dim)
@@ -381,9 +386,12 @@ def _load(r: _Reader, dim: int) -> Load:
     return Load(region, tuple(items))
 
 
+KINDS = ("fracture", "homogenize", "uniaxial")
+
+
 def _analysis(r: _Reader) -> Analysis:
-    kind = r.get("kind", str, "fracture", lambda v: v in ("fracture", "homogenize"),
-                 'must be "fracture" or "homogenize"')
+    kind = r.get("kind", str, "fracture", lambda v: v in KINDS,
+                 "must be " + ", ".join(f'"{k}"' for k in KINDS))
     a = Analysis(
         kind=kind,
         max_events=r.get("max_events", int, 1000, lambda v: v >= 1, "must be >= 1"),
@@ -394,9 +402,37 @@ def _analysis(r: _Reader) -> Analysis:
         residual_tol=r.get("residual_tol", float, 1e-10, lambda v: 0 < v < 1, "must be in (0, 1)"),
         refactor_every=r.get("refactor_every", int, 0, lambda v: v >= 0, "must be >= 0"),
         batch_tolerance=r.get("batch_tolerance", float, 0.0, lambda v: 0 <= v < 1, "must be in [0, 1)"),
+        **_uniaxial_keys(r, kind),
     )
     r.finish()
     return a
+
+
+def _uniaxial_keys(r: _Reader, kind: str) -> dict:
+    """axis, mode and platens: keys of kind = "uniaxial" only."""
+    if kind != "uniaxial":
+        for name in ("axis", "mode", "platens"):
+            if name in r.table:
+                r.fail(name, 'is a key of kind = "uniaxial" only', r.table[name])
+        return {}
+    axis = r.get("axis", str, "x", lambda v: v in ("x", "y", "z"), 'must be "x", "y" or "z"')
+    return {"axis": "xyz".index(axis),
+            "mode": r.get("mode", str, "tension", lambda v: v in ("tension", "compression"),
+                          'must be "tension" or "compression"'),
+            "platens": r.get("platens", str, "frictionless", lambda v: v in ("frictionless", "fixed"),
+                             'must be "frictionless" or "fixed"')}
+
+
+def _check_uniaxial(top: _Reader, analysis: Analysis, dim: int) -> None:
+    """A uniaxial test implies its supports and loads, and needs a box along its axis."""
+    for name in ("support", "load"):
+        if top.table.get(name):
+            top.fail(name, 'kind = "uniaxial" implies its supports and loads; remove [[' + name + "]]",
+                     has_value=False)
+    if analysis.axis >= dim:
+        raise TdemError(top.file, "analysis.axis", f"must be an axis of a {dim}D box", "xyz"[analysis.axis])
+    if "geometry" in top.table and "mesh" in top.table["geometry"]:
+        raise TdemError(top.file, "geometry.mesh", 'kind = "uniaxial" needs a box', top.table["geometry"]["mesh"])
 
 
 def _output(r: _Reader) -> Output:

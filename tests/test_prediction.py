@@ -199,13 +199,45 @@ def test_batched_breaking_breaks_every_beam_within_the_tolerance():
     assert np.all(pred.beam_state[expect] == BROKEN)
 
 
-def test_cutting_off_the_last_lateral_support_stops_the_run():
-    """The plate is held in y by one particle; isolating it leaves the loaded body free to slide:
-    the run must stop ('disconnected'), not pin the whole body or factor a singular matrix."""
+def test_cutting_off_the_last_lateral_support_pins_the_body_isostatically():
+    """The plate is held in y by one particle; isolating it leaves the loaded body free to slide
+    in y. Its free rigid motion is held by one spring (an isostatic pin), which carries no force
+    since the imposed displacements do no work on it: the unit solution equals the one with a
+    true support on the pinned dof (a fresh sparse LU), and the run goes on."""
     pred = predictor(plate((12, 6)))
     corner = int(pred.dofmap.support_particles[np.argmin(
         np.sum(pred.model.lattice.points[pred.dofmap.support_particles] ** 2, axis=1))])
     beams = np.flatnonzero(np.any(pred.model.lattice.beam_nodes == corner, axis=1))
-    results = [pred.remove(int(e)) for e in beams]
-    assert results[-1] is True and not any(results[:-1])
-    assert len(pred.pins) == 0
+    assert not any(pred.remove(int(e)) for e in beams)
+    body = [r for parts, (r, _) in zip(pred.pins, pred._pin_terms()) if len(parts) > 1]
+    assert len(body) == 1 and len(body[0]) == 1    # one spring holds the body's y translation
+    u = pred.factor.solve(pred.rhs)
+    keep = np.setdiff1d(np.arange(len(pred.rhs)), body[0])
+    k = pred.current_k_ff()[keep][:, keep]
+    ref = spla.spsolve(k.tocsc(), pred.rhs[keep])  # the pinned dof held at 0 instead
+    assert abs(u[body[0][0]]) < 1e-12 * np.abs(u).max()
+    assert np.allclose(u[keep], ref, rtol=0, atol=1e-10 * np.abs(ref).max())
+    pred.step()
+    assert pred.max_residual < 1e-10
+
+
+@pytest.mark.parametrize("data", [plate((12, 6)), bar3d((6, 3, 3))], ids=["2d", "3d"])
+def test_a_loaded_particle_cut_free_keeps_the_run_exact(data):
+    """A loaded-face particle (u_x imposed) cut free: its other dofs have no stiffness left. The
+    pin must hold them (a pin built from an unpivoted QR of [0 | I] held none and the factor
+    went singular); the run continues with the residual below 1e-10 and the particle moves
+    rigidly with its imposed displacement, carrying no force."""
+    pred = predictor(data)
+    lat = pred.model.lattice
+    loaded = pred.dofmap.load_particles
+    p = int(loaded[np.argmin(np.sum((lat.points[loaded] - lat.points.mean(axis=0)) ** 2, axis=1))])
+    beams = np.flatnonzero(np.any(lat.beam_nodes == p, axis=1))
+    assert not any(pred.remove(int(e)) for e in beams)
+    u, f = pred.solve()
+    nd = pred.dofmap.nd
+    assert pred.max_residual < 1e-10
+    assert np.allclose(u[p, 1:], 0.0, atol=1e-14) and u[p, 0] == pred.dofmap.pattern[p * nd]
+    assert np.allclose(f[p], 0.0, atol=1e-9 * np.abs(f).max())
+    for _ in range(5):
+        pred.step()
+    assert pred.max_residual < 1e-10

@@ -1,0 +1,152 @@
+"""Virtual strength tests of a box (INTERFACE.md "Material tests"): uniaxial tension or compression
+along one axis, with frictionless or fixed platens; peak stress, strain at peak, E, nu and the
+fracture energy from the saw-tooth curve."""
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from .assembly import DofMap, assemble, make_dofmap
+from .geometry import Solid
+from .homogenize import axis_layers
+from .model import Model
+from .solver import Factor
+
+AXES = "xyz"
+MODES = ("tension", "compression")
+PLATENS = ("frictionless", "fixed")
+STRAIN = 1e-4        # unit imposed strain: the problem is linear, the load factor scales it
+ENVELOPE_WINDOW = 25  # events: the post-peak envelope is the largest force of the last ones
+
+
+@dataclass(frozen=True)
+class UniaxialSetup:
+    """Where a uniaxial test holds and drives the box (particle indices into the lattice)."""
+
+    axis: int
+    first: np.ndarray          # held layer (normal displacement 0)
+    last: np.ndarray           # driven layer
+    length: float              # distance between the mean positions of the two layers, m
+    area: float                # loaded face area (lateral sizes, times the thickness in 2D), m^2
+    dofmap: DofMap
+
+
+def uniaxial_setup(model: Model, solid: Solid, axis: int, mode: str, platens: str) -> UniaxialSetup:
+    """The dof map of a uniaxial test: the first grid layer normal to ``axis`` held, the last
+    displaced by +-STRAIN x the box length; frictionless platens leave the layers free laterally
+    and pin the particle nearest the centre against the remaining rigid motions, fixed platens
+    hold the lateral displacements of both layers."""
+    lat = model.lattice
+    dim, nd = lat.dim, model.dofs_per_particle
+    first, last = axis_layers(lat, axis)
+    delta = (1.0 if mode == "tension" else -1.0) * STRAIN * float(solid.size[axis])
+    lateral = [b for b in range(dim) if b != axis]
+    cons = [(first, axis, 0.0, "platen"), (last, axis, delta, "platen")]
+    if platens == "fixed":
+        cons += [(layer, b, 0.0, "platen") for layer in (first, last) for b in lateral]
+    else:
+        centre = int(np.argmin(np.sum((lat.points - (solid.lo + solid.hi) / 2) ** 2, axis=1)))
+        cons += [(np.array([centre]), b, 0.0, "pin") for b in lateral]
+        if dim == 3:
+            cons.append((np.array([centre]), 3 + axis, 0.0, "pin"))
+    length = float(lat.points[last, axis].mean() - lat.points[first, axis].mean())
+    area = float(np.prod(solid.size[lateral])) * (lat.thickness if dim == 2 else 1.0)
+    # only the held layer supports: the pin and the lateral holds carry no axial load, and a part
+    # that keeps them but has lost the held layer is not held (it would move rigidly)
+    dofmap = replace(make_dofmap(nd, lat.particle_count, cons), support_particles=first)
+    return UniaxialSetup(axis, first, last, length, area, dofmap)
+
+
+def elastic_constants(model: Model, setup: UniaxialSetup) -> tuple[float, float]:
+    """(E, nu) of the intact box under the test's own boundary conditions.
+
+    E = (reaction / area) / (|imposed displacement| / length); nu = mean over the lateral axes
+    of -eps_lateral / eps_axial, eps_lateral from the mean displacements of the lateral layers.
+    """
+    lat, dm = model.lattice, setup.dofmap
+    k = assemble(model)
+    rhs = -(k[dm.free][:, dm.fixed] @ dm.pattern[dm.fixed])
+    u = dm.scatter(Factor(k[dm.free][:, dm.free].tocsc()).solve(rhs))
+    reaction = (k @ u.ravel()).reshape(-1, dm.nd)
+    delta = float(dm.pattern.reshape(-1, dm.nd)[setup.last[0], setup.axis])
+    eps_axial = delta / setup.length
+    stress = float(reaction[setup.last, setup.axis].sum()) / setup.area
+    return stress / eps_axial, lateral_contraction(lat, u, setup.axis, eps_axial)
+
+
+def lateral_contraction(lat, u: np.ndarray, axis: int, eps_axial: float) -> float:
+    """Mean over the lateral axes of -eps_b / eps_axial (u: (N, nd) displacements)."""
+    nus = []
+    for b in range(lat.dim):
+        if b == axis:
+            continue
+        lo, hi = axis_layers(lat, b)
+        span = lat.points[hi, b].mean() - lat.points[lo, b].mean()
+        nus.append(-(u[hi, b].mean() - u[lo, b].mean()) / span / eps_axial)
+    return float(np.mean(nus))
+
+
+def dissipated_energy(displacement: np.ndarray, force: np.ndarray) -> float:
+    """Energy (J) dissipated by the breaks before the last recorded point of a saw-tooth curve.
+
+    Between events the secant s_k = F_k / d_k is constant; a break at d_k releases
+    (s_k - s_{k+1}) d_k^2 / 2. Summed: W_ext along the path minus the elastic energy at the last
+    point, sum_k s_k (d_k^2 - d_{k-1}^2) / 2 - F_K d_K / 2 with d_0 = 0.
+    """
+    d, f = np.asarray(displacement, float), np.asarray(force, float)
+    if len(d) == 0:
+        return 0.0
+    s = np.divide(f, d, out=np.zeros_like(f), where=d > 0)
+    d_prev = np.concatenate([[0.0], d[:-1]])
+    return float(np.sum(s * (d * d - d_prev * d_prev)) / 2.0 - f[-1] * d[-1] / 2.0)
+
+
+def envelope_fell(force: np.ndarray, peak: float, drop: float, window: int = ENVELOPE_WINDOW) -> bool:
+    """True once the post-peak envelope, the largest force of the last ``window`` events, has
+    fallen below ``drop`` x the peak: one saw-tooth trough does not stop a strength test."""
+    f = np.asarray(force, float)
+    if len(f) < window or peak <= 0:
+        return False
+    return bool(f[-window:].max() < drop * peak)
+
+
+def strength_summary(rows: np.ndarray, setup: UniaxialSetup, e: float, nu: float) -> dict:
+    """The uniaxial fields of summary.json from the curve rows (K, 5) of a run."""
+    rows = np.asarray(rows, float).reshape(-1, 5)
+    d, f = rows[:, 2], rows[:, 3]
+    k = int(np.argmax(f)) if len(f) else -1
+    return {"peak_stress": float(f[k]) / setup.area if k >= 0 else 0.0,
+            "strain_at_peak": float(d[k]) / setup.length if k >= 0 else 0.0,
+            "E": e, "nu": nu,
+            "fracture_energy": dissipated_energy(d, f) / setup.area}
+
+
+def run_strength(model: Model, solid: Solid, axis: int, mode: str, platens: str = "frictionless",
+                 max_events: int = 4000, drop: float = 0.3, criterion: str = "exact") -> dict:
+    """A strength test in memory (no files): events until the post-peak envelope falls below
+    ``drop`` x the peak, the box breaks through, or ``max_events``. Returns the strength summary
+    plus ``events``, ``stop_reason`` and the curve ``rows`` (K, 5)."""
+    from .prediction import Predictor
+    setup = uniaxial_setup(model, solid, axis, mode, platens)
+    pred = Predictor(model, setup.dofmap, criterion)
+    rows, forces, peak, reason = [], [], 0.0, "max_events"
+    while pred.events < max_events:
+        try:
+            ev = pred.step()
+        except StopIteration:
+            reason = "no_breakable_beam"
+            break
+        rows.append((ev.index, ev.load_factor, ev.displacement, ev.force, ev.beam))
+        if ev.disconnected:
+            reason = "disconnected"
+            break
+        forces.append(ev.force)
+        peak = max(peak, ev.force)
+        if envelope_fell(forces[-ENVELOPE_WINDOW:], peak, drop):
+            reason = "force_drop"
+            break
+    rows = np.array(rows, float).reshape(-1, 5)
+    e, nu = elastic_constants(model, setup)
+    return strength_summary(rows, setup, e, nu) | {"events": len(rows), "stop_reason": reason,
+                                                   "rows": rows}
