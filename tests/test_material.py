@@ -1,0 +1,165 @@
+"""Virtual strength tests (analysis.kind = "uniaxial") and the identification of eps_cr and
+theta_cr from f_t and f_c (tdem calibrate --ft --fc)."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from helpers import CONCRETE, scene, write_scene
+from tdem.calibrate import calibrate_strength, _Prism
+from tdem.errors import TdemError
+from tdem.homogenize import homogenize
+from tdem.material import dissipated_energy, envelope_fell, run_strength
+from tdem.model import build_model
+from tdem.run import prepare, run_scene
+
+TDEM = [sys.executable, "-m", "tdem.cli"]
+
+
+def prism(mode="tension", platens="frictionless", cells=(20, 10), **analysis) -> dict:
+    return {"name": "prism", "dim": 2, "seed": 1,
+            "geometry": {"box": [0.2, 0.1], "thickness": 0.1},
+            "lattice": {"cells": list(cells)}, "concrete": dict(CONCRETE),
+            "analysis": {"kind": "uniaxial", "axis": "x", "mode": mode, "platens": platens,
+                         "max_events": 2000, "stop_force_drop": 0.3, **analysis},
+            "output": {"every": 1000, "vtu": False, "render": False}}
+
+
+def test_dissipated_energy_of_a_hand_worked_saw_tooth():
+    # d = 1, 2, 3 mm; F = 10, 5, 3 N: secants 10, 2.5, 1 N/mm. The breaks at d = 1 and 2 release
+    # (10 - 2.5) 1^2 / 2 + (2.5 - 1) 2^2 / 2 = 3.75 + 3 = 6.75 N mm; the last point's break is
+    # after the stop and not counted.
+    d = np.array([1.0, 2.0, 3.0]) * 1e-3
+    f = np.array([10.0, 5.0, 3.0])
+    assert dissipated_energy(d, f) == pytest.approx(6.75e-3, rel=1e-12)
+    assert dissipated_energy(d[:1], f[:1]) == pytest.approx(0.0, abs=1e-15)
+
+
+def test_envelope_stop_ignores_one_trough():
+    f = [1.0] * 30 + [0.1] + [0.9] * 24
+    assert not envelope_fell(f[-25:], 1.0, 0.3)          # one trough below 30 % of the peak
+    assert envelope_fell([0.2] * 25, 1.0, 0.3)
+
+
+def test_tension_summary_matches_its_curve_and_the_homogenized_modulus(tmp_path):
+    s = run_scene(scene(prism()), tmp_path / "t")
+    curve = np.loadtxt(tmp_path / "t" / "curve.csv", delimiter=",", skiprows=1).reshape(-1, 5)
+    area = 0.1 * 0.1
+    k = int(np.argmax(curve[:, 3]))
+    assert s["peak_stress"] == pytest.approx(curve[k, 3] / area, rel=1e-12)
+    pipe = prepare(scene(prism()))
+    length = pipe.uniaxial.length
+    assert s["strain_at_peak"] == pytest.approx(curve[k, 2] / length, rel=1e-12)
+    # the intact modulus along x equals the homogenization's (same boundary conditions)
+    h = homogenize(pipe.model, pipe.solid)
+    assert s["E"] == pytest.approx(h["E_x"], rel=1e-9)
+    assert s["nu"] == pytest.approx(h["nu_x"], rel=1e-9)
+    # E is the slope of the first, elastic point: stress / strain
+    assert s["E"] == pytest.approx(curve[0, 3] / area / (curve[0, 2] / length), rel=1e-9)
+    assert s["fracture_energy"] == pytest.approx(dissipated_energy(curve[:, 2], curve[:, 3]) / area,
+                                                 rel=1e-12)
+    assert s["stop_reason"] in ("force_drop", "disconnected") and s["fracture_energy"] > 0
+
+
+def test_strengths_scale_exactly_with_both_thresholds():
+    """P(s eps_cr, s theta_cr): every critical load factor times s, so the same event sequence
+    and every stress times s."""
+    pipe = prepare(scene(prism("compression")))
+    c = pipe.scene.concrete
+    a = run_strength(pipe.model, pipe.solid, 0, "compression", max_events=400)
+    m2 = build_model(pipe.lattice, replace(c, eps_cr=2 * c.eps_cr, theta_cr=2 * c.theta_cr))
+    b = run_strength(m2, pipe.solid, 0, "compression", max_events=400)
+    assert b["events"] == a["events"]
+    assert np.array_equal(a["rows"][:, 4], b["rows"][:, 4])
+    assert b["peak_stress"] == pytest.approx(2 * a["peak_stress"], rel=1e-9)
+    assert b["fracture_energy"] == pytest.approx(4 * a["fracture_energy"], rel=1e-9)
+
+
+def test_compression_is_stronger_than_tension_and_fixed_platens_stronger_still():
+    pt = prepare(scene(prism()))
+    ft = run_strength(pt.model, pt.solid, 0, "tension")["peak_stress"]
+    fc = run_strength(pt.model, pt.solid, 0, "compression")["peak_stress"]
+    fcf = run_strength(pt.model, pt.solid, 0, "compression", "fixed")["peak_stress"]
+    assert 2.0 < fc / ft < 10.0
+    assert fcf > fc
+
+
+def test_calibration_round_trip_on_held_out_seeds():
+    """Fit on seeds 1-2 of a 16 x 8 prism, check on seeds 3-4: E and nu within 2 %, f_t within
+    6 % and f_c within 10 % of the targets (the held-out seeds' scatter at this small size)."""
+    r = calibrate_strength(2, 32e9, 0.2, 2.6e6, 20e6, 0.01, n=8, seeds=2)
+    assert r["f_t"]["mean"] == pytest.approx(2.6e6, rel=1e-6)
+    assert r["f_c"]["mean"] == pytest.approx(20e6, rel=0.02)
+    held = _Prism(2, 8, 0.01, [3, 4])
+    from tdem.scene import Concrete
+    c = Concrete(E_b=r["E_b"], alpha=r["alpha"], eps_cr=r["eps_cr"], theta_cr=r["theta_cr"], nu_b=0.2)
+    res = held.tests(c, 3000)
+    assert np.mean([t["E"] for t, _ in res]) == pytest.approx(32e9, rel=0.02)
+    assert np.mean([t["nu"] for t, _ in res]) == pytest.approx(0.2, rel=0.02)
+    assert np.mean([t["peak_stress"] for t, _ in res]) == pytest.approx(2.6e6, rel=0.06)
+    assert np.mean([k["peak_stress"] for _, k in res]) == pytest.approx(20e6, rel=0.10)
+
+
+def test_calibrate_writes_a_concrete_table_a_scene_accepts(tmp_path):
+    out = tmp_path / "concrete.toml"
+    p = subprocess.run(TDEM + ["calibrate", "--dim", "2", "--E", "32e9", "--nu", "0.2", "--ft", "2.6e6",
+                               "--fc", "15e6", "--cells", "6", "--seeds", "1", "-o", str(out)],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    printed = json.loads(p.stdout.strip().splitlines()[-1])
+    assert printed["f_t"]["mean"] == pytest.approx(2.6e6, rel=1e-6)
+    doc = prism()
+    del doc["concrete"]
+    path = write_scene(tmp_path, doc)
+    path.write_text(path.read_text() + "\n" + out.read_text())
+    from tdem.scene import load_scene
+    c = load_scene(path).concrete
+    assert c.eps_cr == pytest.approx(printed["eps_cr"], rel=1e-15)
+    assert c.theta_cr == pytest.approx(printed["theta_cr"], rel=1e-15)
+
+
+@pytest.mark.parametrize("argv, flag", [
+    (["--ft", "2.6e6"], "--fc"),
+    (["--ft", "-1", "--fc", "3e7"], "--ft"),
+    (["--ft", "2.6e6", "--fc", "1e6"], "--fc"),          # f_c < f_t: out of this model's reach
+    (["--ft", "2.6e6", "--fc", "3e7", "--cell", "0"], "--cell"),
+])
+def test_calibrate_rejects_bad_strength_flags(argv, flag, tmp_path):
+    p = subprocess.run(TDEM + ["calibrate", "--dim", "2", "--E", "32e9", "--nu", "0.2", "--cells", "4",
+                               "--seeds", "1", "-o", str(tmp_path / "c.toml")] + argv,
+                       capture_output=True, text=True, timeout=300)
+    lines = [ln for ln in p.stderr.splitlines() if not ln.startswith("[Taichi]")]
+    assert p.returncode == 2 and len(lines) == 1 and flag in lines[0], p.stderr
+    assert not (tmp_path / "c.toml").exists()
+
+
+@pytest.mark.parametrize("path, value, key", [
+    (("analysis", "axis"), "w", "analysis.axis"),
+    (("analysis", "mode"), "shear", "analysis.mode"),
+    (("analysis", "platens"), "glued", "analysis.platens"),
+])
+def test_uniaxial_keys_reject_bad_values(path, value, key):
+    doc = prism()
+    doc[path[0]][path[1]] = value
+    with pytest.raises(TdemError, match=key.replace(".", r"\.")):
+        scene(doc)
+
+
+def test_uniaxial_keys_belong_to_the_uniaxial_kind_and_imply_the_supports():
+    doc = prism()
+    doc["analysis"]["kind"] = "fracture"
+    with pytest.raises(TdemError, match=r"analysis\.axis"):
+        scene(doc)
+    doc = prism()
+    doc["support"] = [{"region": "x_min", "fix": ["ux"]}]
+    with pytest.raises(TdemError, match="support"):
+        scene(doc)
+    doc = prism()
+    doc["analysis"]["axis"] = "z"
+    with pytest.raises(TdemError, match=r"analysis\.axis"):
+        scene(doc)
