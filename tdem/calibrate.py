@@ -60,8 +60,11 @@ def calibrate(dim: int, e_target: float, nu_target: float, cells: int, seed: int
 
 # ---------------------------------------------------------------- strengths (eps_cr, theta_cr)
 RATIO_RANGE = (0.25, 4000.0)     # theta_cr / eps_cr searched
+RATIO_START, RATIO_STEP = 10.0, 4.0   # the bracket grows from 10 by factors of 4
 STRENGTH_CELLS = {2: 20, 3: 8}   # cells across the default strength prism (2n x n (x n))
-STRENGTH_DROP = 0.3
+# stop once the envelope falls below this fraction of the peak: tension runs on (its fracture
+# energy is reported), compression only needs its peak
+STRENGTH_DROP = {"tension": 0.3, "compression": 0.8}
 STRENGTH_EVENTS = {2: 3000, 3: 8000}
 
 
@@ -90,8 +93,8 @@ class _Prism:
         out = []
         for solid, lat in self.samples:
             model = build_model(lat, concrete)
-            out.append(tuple(run_strength(model, solid, 0, mode, "frictionless", events, STRENGTH_DROP)
-                             for mode in ("tension", "compression")))
+            out.append(tuple(run_strength(model, solid, 0, mode, "frictionless", events,
+                                          STRENGTH_DROP[mode]) for mode in ("tension", "compression")))
         return out
 
 
@@ -146,22 +149,38 @@ def calibrate_strength(dim: int, e_target: float, nu_target: float, ft: float, f
                 progress(r, cache[r])
         return cache[r]
 
-    def ratio(log_r):
+    target = fc / ft
+
+    def excess(log_r):
         t, c = strengths(float(np.exp(log_r)))
         return c / t - target
 
-    target = fc / ft
-    lo, hi = np.log(RATIO_RANGE[0]), np.log(RATIO_RANGE[1])
-    g_lo, g_hi = ratio(lo) + target, ratio(hi) + target
-    if (g_lo - target) * (g_hi - target) > 0:
-        reach = sorted((g_lo * ft, g_hi * ft))
-        raise TdemError("calibrate", "--fc", f"out of reach: with f_t = {ft:.4g} Pa this model reaches "
-                        f"f_c from {reach[0]:.4g} to {reach[1]:.4g} Pa (theta_cr / eps_cr in "
-                        f"{list(RATIO_RANGE)})", fc)
-    r = float(np.exp(brentq(ratio, lo, hi, xtol=1e-3)))
+    lo, hi = _bracket(excess, ft, fc)
+    r = float(np.exp(brentq(excess, lo, hi, xtol=1e-3)))
     s = ft / strengths(r)[0]
     fitted = Concrete(E_b=e_b, alpha=alpha, eps_cr=s * eps0, theta_cr=s * r * eps0, nu_b=0.2)
     return _measured(prism, fitted, events, h, n, seeds)
+
+
+def _bracket(excess, ft: float, fc: float) -> tuple[float, float]:
+    """log r bracketing the root of excess, grown from RATIO_START by RATIO_STEP within
+    RATIO_RANGE; a target outside the reachable range is an exit-2 error naming --fc."""
+    a = np.log(RATIO_START)
+    fa = excess(a)
+    step = np.log(RATIO_STEP) * (1.0 if fa < 0 else -1.0)
+    bounds = np.log(RATIO_RANGE)
+    while True:
+        b = float(np.clip(a + step, *bounds))
+        fb = excess(b)
+        if fa * fb <= 0:
+            return (a, b) if a < b else (b, a)
+        if b in bounds:
+            reach = (fb + fc / ft) * ft
+            side = "at most" if step > 0 else "at least"
+            raise TdemError("calibrate", "--fc", f"out of reach: with f_t = {ft:.4g} Pa this model "
+                            f"gives f_c {side} {reach:.4g} Pa (theta_cr / eps_cr = "
+                            f"{np.exp(b):.4g}, the end of {list(RATIO_RANGE)})", fc)
+        a, fa = b, fb
 
 
 def _measured(prism: _Prism, c: Concrete, events: int, h: float, n: int, seeds: int) -> dict:

@@ -176,11 +176,16 @@ def _calibrate_strength(args) -> int:
 
 
 def _calibration_progress():
-    """A one-line progress report per strength evaluation, on a terminal only."""
+    """A tqdm bar over the strength evaluations (one per threshold ratio), on a terminal only."""
     if os.environ.get("CI") or not sys.stderr.isatty():
         return None
-    return lambda r, ft_fc: sys.stderr.write(
-        f"theta_cr/eps_cr = {r:.4g}: f_t {ft_fc[0]:.4g} Pa, f_c {ft_fc[1]:.4g} Pa\n")
+    from tqdm import tqdm
+    bar = tqdm(unit="eval", desc="strength tests", dynamic_ncols=True, file=sys.stderr)
+
+    def report(r, strengths):
+        bar.update(1)
+        bar.set_postfix(ratio=f"{r:.4g}", f_t=f"{strengths[0]:.4g}", f_c=f"{strengths[1]:.4g}")
+    return report
 
 
 def _render(args) -> int:
