@@ -1,0 +1,156 @@
+#!/usr/bin/env python
+"""The material: tdem's lattice against the concrete a scene names, before and after calibration.
+
+    nice -n 10 .venv/bin/python tools/validate_material.py [--quick]
+
+For each concrete (Mivelaz: E 32 GPa, nu 0.2, f_t 2.6 MPa, f_c 39 MPa; C30/37: 33 GPa, 0.2,
+2.9 MPa, 38 MPa) and dimension, the strength tests (tdem.material.run_strength, frictionless
+platens along x) with the paper's printed parameters ("before") and with the calibrated
+[concrete] tables of scenes/concrete/ ("after", written by `tdem calibrate ... -o`), on seeds
+not used to fit (4-6) of the calibration prism and on one other box. Then G_F against the cell
+size h beside fib Model Code 2010's G_F = 73 f_cm^0.18. Writes the section between
+``<!-- material:begin -->`` and ``<!-- material:end -->`` of docs/validation.md from
+tools/templates/material.md. Per-test results are cached in out/validate_material/results.json.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import string
+import sys
+import time
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+TOOL = "nice -n 10 .venv/bin/python tools/validate_material.py"
+TARGETS = {"mivelaz": (32e9, 0.2, 2.6e6, 39e6), "c30": (33e9, 0.2, 2.9e6, 38e6)}
+PAPER = {2: dict(E_b=40e9, alpha=0.85, eps_cr=1.2e-4, theta_cr=8.0e-4, nu_b=0.2),
+         3: dict(E_b=47e9, alpha=0.74, eps_cr=1.2e-4, theta_cr=8.0e-4, nu_b=0.2)}
+CELL = {2: 0.01, 3: 0.033}
+PRISM = {2: (40, 20), 3: (16, 8, 8)}          # the calibration prism (tdem.calibrate._Prism)
+OTHER = {2: (50, 20), 3: (20, 8, 8)}          # a held-out box
+HELD_OUT = (4, 5, 6)
+DROP = {"tension": 0.3, "compression": 0.8}
+GF_CELLS = (0.01, 0.033, 0.083)
+
+
+def concrete_of(name: str, dim: int, quick: bool):
+    from tdem.scene import Concrete
+    if name == "paper":
+        return Concrete(**PAPER[dim])
+    table = tomllib.loads((ROOT / "scenes" / "concrete" / f"{name}_{dim}d.toml").read_text())
+    return Concrete(**table["concrete"])
+
+
+def strength(concrete, dim: int, cells, h: float, seed: int, mode: str) -> dict:
+    from tdem.geometry import make_solid
+    from tdem.lattice import build_lattice
+    from tdem.material import run_strength
+    from tdem.model import build_model
+    from tdem.scene import parse_scene
+    data = {"name": "material", "dim": dim, "seed": seed, "geometry": {"box": [c * h for c in cells]},
+            "lattice": {"cells": list(cells)}, "concrete": concrete.__dict__,
+            "analysis": {"kind": "uniaxial"}}
+    scene = parse_scene(data, Path("validate_material"))
+    solid = make_solid(scene)
+    model = build_model(build_lattice(scene, solid), concrete)
+    t = time.perf_counter()
+    r = run_strength(model, solid, 0, mode, "frictionless", 20000, DROP[mode])
+    return {k: r[k] for k in ("peak_stress", "E", "nu", "fracture_energy", "events", "stop_reason")} | \
+        {"seconds": time.perf_counter() - t}
+
+
+class Cache:
+    def __init__(self, path: Path):
+        self.path = path
+        self.data = json.loads(path.read_text()) if path.is_file() else {}
+
+    def get(self, key: str, fn):
+        if key not in self.data:
+            self.data[key] = fn()
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self.path.write_text(json.dumps(self.data, indent=1))
+        return self.data[key]
+
+
+def measure(cache: Cache, name: str, dim: int, quick: bool) -> dict:
+    """Mean and sd of E, nu, f_t, f_c over the held-out seeds, and the other box (one seed)."""
+    c = concrete_of(name, dim, quick)
+    seeds = HELD_OUT[:1] if quick else HELD_OUT
+    out = {}
+    for label, cells, ss in (("prism", PRISM[dim], seeds), ("other", OTHER[dim], seeds[:1])):
+        tests = {mode: [cache.get(f"{name}|{dim}|{cells}|{s}|{mode}",
+                                  lambda s=s, mode=mode: strength(c, dim, cells, CELL[dim], s, mode))
+                        for s in ss] for mode in ("tension", "compression")}
+        t, k = tests["tension"], tests["compression"]
+        out[label] = {"E": [x["E"] for x in t], "nu": [x["nu"] for x in t],
+                      "f_t": [x["peak_stress"] for x in t], "f_c": [x["peak_stress"] for x in k],
+                      "G_F": [x["fracture_energy"] for x in t]}
+    return out
+
+
+def fmt(values, scale: float, digits: int, target: float | None = None) -> str:
+    v = np.asarray(values) / scale
+    text = f"{v.mean():.{digits}f}" + (f" ± {v.std(ddof=1):.{digits}f}" if len(v) > 1 else "")
+    if target is not None:
+        text += f" ({(v.mean() * scale / target - 1) * 100:+.1f} %)"
+    return text
+
+
+def rows(results: dict) -> str:
+    lines = []
+    for (name, dim), res in results.items():
+        e, nu, ft, fc = TARGETS[name]
+        for label, data in res.items():
+            for box, m in data.items():
+                lines.append(f"| {name} | {dim}D | {label} | {box} | {fmt(m['E'], 1e9, 2, e)} | "
+                             f"{fmt(m['nu'], 1, 3, nu)} | {fmt(m['f_t'], 1e6, 2, ft)} | "
+                             f"{fmt(m['f_c'], 1e6, 1, fc)} | "
+                             f"{np.mean(m['f_c']) / np.mean(m['f_t']):.1f} | {fmt(m['G_F'], 1, 1)} |")
+    return "\n".join(lines)
+
+
+def gf_rows(cache: Cache, quick: bool) -> str:
+    c = concrete_of("mivelaz", 3, quick)
+    lines = []
+    for h in GF_CELLS[:2] if quick else GF_CELLS:
+        r = cache.get(f"gf|{h}", lambda h=h: strength(c, 3, PRISM[3], h, HELD_OUT[0], "tension"))
+        lines.append(f"| {h * 1000:.0f} | {r['fracture_energy']:.1f} | {r['fracture_energy'] / h:.0f} |")
+    return "\n".join(lines)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="one seed, 2D only, no document")
+    args = ap.parse_args()
+    import taichi as ti
+    ti.init(arch=ti.cpu, default_fp=ti.f64, log_level=ti.ERROR)
+    cache = Cache(ROOT / "out" / "validate_material" / ("quick.json" if args.quick else "results.json"))
+    dims = (2,) if args.quick else (2, 3)
+    results = {}
+    for dim in dims:
+        for name in TARGETS:
+            results[(name, dim)] = {"before": measure(cache, "paper", dim, args.quick),
+                                    "after": measure(cache, name, dim, args.quick)}
+    fc = TARGETS["mivelaz"][3]
+    text = string.Template((ROOT / "tools" / "templates" / "material.md").read_text()).substitute(
+        tool=TOOL, rows=rows(results), gf_rows=gf_rows(cache, args.quick) if not args.quick else "",
+        gf_mc2010=f"{73 * (fc / 1e6) ** 0.18:.0f}")
+    if args.quick:
+        print(text)
+        return 0
+    doc = ROOT / "docs" / "validation.md"
+    begin, end = "<!-- material:begin -->", "<!-- material:end -->"
+    old = doc.read_text()
+    if begin in old:
+        old = old[: old.index(begin)] + old[old.index(end) + len(end):].lstrip("\n")
+    doc.write_text(old.rstrip("\n") + "\n\n" + begin + "\n" + text.rstrip("\n") + "\n" + end + "\n")
+    print(f"wrote {doc}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
