@@ -204,6 +204,7 @@ def concrete_toml(result: dict, source: str) -> str:
     lines = [f"# {source}",
              f"# measured: E {result['E']['mean']:.4g} Pa, nu {result['nu']['mean']:.4g}, "
              f"f_t {result['f_t']['mean']:.4g} Pa, f_c {result['f_c']['mean']:.4g} Pa, "
-             f"G_F {result['G_F']['mean']:.4g} J/m^2 (mean of {result['seeds']} seeds)",
+             f"G_F {result['G_F']['mean']:.4g} J/m^2 (mean of {result['seeds']} seeds, cell "
+             f"{result['cell']} m, {result.get('seconds', 0.0):.0f} s)",
              "[concrete]"] + [f"{k} = {float(result[k])!r}" for k in keys]
     return "\n".join(lines) + "\n"

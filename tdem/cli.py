@@ -8,6 +8,7 @@ import logging
 import math
 import os
 import sys
+import time
 from importlib import resources
 from pathlib import Path
 
@@ -167,8 +168,10 @@ def _calibrate_strength(args) -> int:
         raise TdemError("command line", "-o", "folder does not exist", str(out.parent))
     init_taichi(args.arch)
     h = args.cell if args.cell is not None else 0.01
+    t0 = time.perf_counter()
     result = calibrate_strength(args.dim, args.E, args.nu, args.ft, args.fc, h, args.cells,
                                 args.seeds, _calibration_progress())
+    result["seconds"] = time.perf_counter() - t0
     print(json.dumps(result))
     if out is not None:
         io.atomic_write(out, concrete_toml(result, "tdem calibrate " + " ".join(sys.argv[1:])))
