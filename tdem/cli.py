@@ -174,7 +174,7 @@ def _calibrate_strength(args) -> int:
     result["seconds"] = time.perf_counter() - t0
     print(json.dumps(result))
     if out is not None:
-        io.atomic_write(out, concrete_toml(result, "tdem calibrate " + " ".join(sys.argv[1:])))
+        io.atomic_write(out, concrete_toml(result, "tdem " + " ".join(sys.argv[1:])))
     return 0
 
 
