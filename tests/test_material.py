@@ -163,3 +163,18 @@ def test_uniaxial_keys_belong_to_the_uniaxial_kind_and_imply_the_supports():
     doc["analysis"]["axis"] = "z"
     with pytest.raises(TdemError, match=r"analysis\.axis"):
         scene(doc)
+
+
+def test_cell_size_changes_only_the_fracture_energy():
+    """All lengths times 2: the same events and strengths, G_F times 2 (a brittle beam
+    dissipates in proportion to its facet)."""
+    from tdem.calibrate import _Prism
+    from tdem.scene import Concrete
+    c = Concrete(**CONCRETE, nu_b=0.2)
+    out = []
+    for h in (0.01, 0.02):
+        (solid, lat), = _Prism(2, 6, h, [1]).samples
+        out.append(run_strength(build_model(lat, c), solid, 0, "tension", max_events=300))
+    assert np.array_equal(out[0]["rows"][:, 4], out[1]["rows"][:, 4])
+    assert out[1]["peak_stress"] == pytest.approx(out[0]["peak_stress"], rel=1e-9)
+    assert out[1]["fracture_energy"] == pytest.approx(2 * out[0]["fracture_energy"], rel=1e-9)
