@@ -5,6 +5,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .errors import TdemError
+from .geometry import region_particles
 from .lattice import KIND_INTERFACE, KIND_STEEL, Lattice
 
 NU_STEEL = 0.3
@@ -33,8 +35,10 @@ class Model:
         return 3 if self.dim == 2 else 6
 
 
-def build_model(lat: Lattice, concrete, rebars=()) -> Model:
-    """Concrete sections from the facets (MODEL.md section 2), steel and interface beams (section 6)."""
+def build_model(lat: Lattice, concrete, rebars=(), plates=(), file: str = "scene") -> Model:
+    """Concrete sections from the facets (MODEL.md section 2), steel and interface beams
+    (section 6), bearing plates (section 9: beams with both ends in a plate are elastic, E_plate
+    in place of E_b on the same section, and never break)."""
     e_b, alpha = concrete.E_b, concrete.alpha
     h = lat.beam_facet
     if lat.dim == 2:
@@ -58,4 +62,23 @@ def build_model(lat: Lattice, concrete, rebars=()) -> Model:
         inv_theta = np.where(steel, 0.0, inv_theta)
         interface = (lat.beam_kind == KIND_INTERFACE) & (lat.beam_bar == b)
         inv_theta = np.where(interface, 1.0 / bar.theta_cr_interface, inv_theta)
+    for plate in plates:
+        inside = plate_beams(lat, plate, file)
+        scale = np.where(inside, plate.E / e_b, 1.0)
+        ea, ei, gj = ea * scale, ei * scale, gj * scale
+        inv_eps = np.where(inside, 0.0, inv_eps)
+        inv_theta = np.where(inside, 0.0, inv_theta)
     return Model(lat, ea, ei, gj, inv_eps, inv_theta)
+
+
+def plate_beams(lat: Lattice, plate, file: str = "scene") -> np.ndarray:
+    """(B,) bool: the concrete and interface beams with both ends in the plate's region (steel
+    beams keep their own sections)."""
+    members = np.zeros(lat.particle_count, dtype=bool)
+    members[region_particles(plate.region, lat.points, lat.cell_index)] = True
+    inside = members[lat.beam_nodes[:, 0]] & members[lat.beam_nodes[:, 1]]
+    inside &= lat.beam_kind != KIND_STEEL
+    if not np.any(inside):
+        raise TdemError(file, plate.key + ".region", "holds no beam (needs two linked particles)",
+                        plate.region.describe())
+    return inside

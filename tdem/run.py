@@ -40,7 +40,7 @@ def prepare(scene: Scene) -> Pipeline:
     """Every stage up to the event state; raises TdemError on any bad input (nothing written)."""
     solid = make_solid(scene)
     lat = build_lattice(scene, solid)
-    model = build_model(lat, scene.concrete, scene.rebars)
+    model = build_model(lat, scene.concrete, scene.rebars, scene.plates, str(scene.path))
     dofmap = setup = None
     a = scene.analysis
     if a.kind == "fracture":

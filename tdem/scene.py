@@ -71,6 +71,15 @@ class Rebar:
 
 
 @dataclass(frozen=True)
+class Plate:
+    """A bearing plate: every beam with both ends in the region is elastic steel, never broken."""
+
+    region: Region
+    E: float
+    key: str
+
+
+@dataclass(frozen=True)
 class Support:
     region: Region
     fix: tuple[str, ...]
@@ -119,6 +128,7 @@ class Scene:
     analysis: Analysis
     output: Output
     digest: str                    # sha256 of the scene's bytes: checkpoints are bound to it
+    plates: tuple[Plate, ...] = ()
 
     @property
     def dof_names(self) -> tuple[str, ...]:
@@ -231,11 +241,13 @@ def parse_scene(data: dict, path: Path, digest: str = "") -> Scene:
         top.fail("support", "kind = \"fracture\" needs at least one [[support]]", has_value=False)
     if fracture and not loads:
         top.fail("load", "kind = \"fracture\" needs at least one [[load]]", has_value=False)
+    plates = tuple(_plate(_Reader(file, s, f"plate[{i}]."), dim)
+                   for i, s in enumerate(_array_of_tables(top, "plate")))
     output = _output(top.table_of("output", {}))
     top.finish()
-    _check_inside(file, geometry, rebars, supports, loads, dim)
+    _check_inside(file, geometry, rebars, (*supports, *plates), loads, dim)
     return Scene(name, dim, seed, path, geometry, lattice, concrete, rebars, supports, loads,
-                 analysis, output, digest)
+                 analysis, output, digest, plates)
 
 
 def _array_of_tables(top: _Reader, name: str) -> list:
@@ -365,6 +377,16 @@ def _support(r: _Reader, dim: int) -> Support:
         r.fail("fix", f"must be a non-empty list of distinct dofs from {', '.join(names)}", fix)
     r.finish()
     return Support(region, tuple(fix))
+
+
+def _plate(r: _Reader, dim: int) -> Plate:
+    region = _region(r, dim)
+    if region.kind == "point":
+        r.fail("region", "a plate needs a face or a box (a point selects one particle, no beam)",
+               r.table["region"])
+    plate = Plate(region, r.positive("E", 200e9), r.prefix.rstrip("."))
+    r.finish()
+    return plate
 
 
 def _load(r: _Reader, dim: int) -> Load:
