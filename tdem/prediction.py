@@ -67,6 +67,8 @@ class Predictor:
         self.beam_state = np.zeros(lat.beam_count, dtype=np.int32)
         self.pinned = np.zeros(lat.particle_count, dtype=bool)
         self.pins: list[np.ndarray] = []          # particle sets whose rigid modes are pinned
+        self.pin_rows: list[np.ndarray] = []      # the free dofs holding each pin's springs
+        self.pin_dof = np.zeros(len(dofmap.free), dtype=bool)   # free dofs with a spring
         self.ops: list[tuple[int, int]] = []      # (kind, beam or pin number)
         self.events = 0
         self.timers: dict[str, float] = defaultdict(float)   # seconds per phase, for benchmarks
@@ -105,8 +107,14 @@ class Predictor:
         return labels
 
     def _free_modes(self, parts: np.ndarray) -> int:
-        held = self.dofmap.constrained.reshape(-1, self.dofmap.nd)[parts].ravel()
-        return free_rigid_modes(self.model.lattice.points[parts], self.model.dim, held)
+        return free_rigid_modes(self.model.lattice.points[parts], self.model.dim, self._held(parts))
+
+    def _held(self, parts: np.ndarray) -> np.ndarray:
+        """(len(parts) nd,) bool: dofs held by a support, a load or an earlier pin's spring."""
+        nd = self.dofmap.nd
+        dofs = (parts[:, None] * nd + np.arange(nd)).ravel()
+        loc = self.free_index[dofs]
+        return self.dofmap.constrained[dofs] | ((loc >= 0) & self.pin_dof[np.maximum(loc, 0)])
 
     def _loaded(self, parts: np.ndarray) -> bool:
         return bool(np.any(self.dofmap.pattern.reshape(-1, self.dofmap.nd)[parts] != 0))
@@ -168,7 +176,7 @@ class Predictor:
         f = self.kernels.evaluate(u, self.beam_state, self.inverse_p, TIE_TOL)
         self.timers["kernels"] += perf_counter() - t
         norm = _norm(self.rhs) or 1.0
-        res = _norm(f.ravel()[self.dofmap.free] - self._pin_forces(u_free)) / norm
+        res = _norm(f.ravel()[self.dofmap.free] + self._pin_forces(u_free)) / norm
         return u, f, res
 
     def _pin_forces(self, u_free: np.ndarray) -> np.ndarray:
@@ -252,41 +260,47 @@ class Predictor:
         self.timers["downdate"] += perf_counter() - t
 
     def _pin(self, parts: np.ndarray) -> None:
-        """Hold a part's free rigid motions by an isostatic set of springs (_pin_term)."""
-        self._register_pin(parts)
-        self.factor.update(*self._pin_term(parts))
+        """Hold a part's free rigid motions by an isostatic set of springs (_register_pin)."""
+        self.factor.update(*self._register_pin(parts))
         self.ops.append((OP_PIN, len(self.pins) - 1))
         log.info("part of %d particles left with a free rigid motion: pinned", len(parts))
 
-    def _register_pin(self, parts: np.ndarray) -> None:
-        """Record a pin; a part that is not both loaded and supported is a fragment: it carries
-        no load, its beams are set aside (never critical) and its particles marked pinned."""
+    def _register_pin(self, parts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Record a pin and return its springs (rows, C). A part that is not both loaded and
+        supported is a fragment: it carries no load, its beams are set aside (never critical)
+        and its particles are marked pinned."""
+        rows = self._pin_rows(parts)
         self.pins.append(parts)
-        if self._loaded(parts) and self._supported(parts):
-            return
-        lat = self.model.lattice
-        self.pinned[parts] = True
-        members = np.zeros(lat.particle_count, dtype=bool)
-        members[parts] = True
-        inner = members[lat.beam_nodes[:, 0]] & members[lat.beam_nodes[:, 1]]
-        self.beam_state[inner & (self.beam_state == 0)] = FRAGMENT
+        self.pin_rows.append(rows)
+        self.pin_dof[rows] = True
+        if not (self._loaded(parts) and self._supported(parts)):
+            lat = self.model.lattice
+            self.pinned[parts] = True
+            members = np.zeros(lat.particle_count, dtype=bool)
+            members[parts] = True
+            inner = members[lat.beam_nodes[:, 0]] & members[lat.beam_nodes[:, 1]]
+            self.beam_state[inner & (self.beam_state == 0)] = FRAGMENT
+        return rows, self._springs(len(rows))
 
-    def _pin_term(self, parts: np.ndarray):
-        """Springs k on f free dofs of the part chosen so that they hold exactly its f free rigid
-        motions (an isostatic set: rows of the free modes picked by a pivoted QR). Imposed
-        displacements do no work on a free rigid motion, so the springs carry no force: a loaded
-        part keeps carrying its load, a load-free fragment stays at rest."""
+    def _pin_rows(self, parts: np.ndarray) -> np.ndarray:
+        """f free dofs of the part whose springs hold exactly its f free rigid motions (held by
+        neither a constraint nor an earlier spring): an isostatic set, the rows of the free modes
+        picked by a QR with column pivoting. Imposed displacements do no work on a free rigid
+        motion, so such springs carry no force: a loaded part keeps carrying its load, a
+        load-free fragment stays at rest."""
         nd = self.dofmap.nd
         dofs = (parts[:, None] * nd + np.arange(nd)).ravel()
         loc = self.free_index[dofs]
-        held = self.dofmap.constrained[dofs]
-        basis = free_mode_basis(self.model.lattice.points[parts], self.model.dim, held)[loc >= 0]
+        basis = free_mode_basis(self.model.lattice.points[parts], self.model.dim,
+                                self._held(parts))[loc >= 0]
         _, _, piv = scipy.linalg.qr(basis.T, mode="economic", pivoting=True)
-        rows = np.sort(loc[loc >= 0][piv[: basis.shape[1]]])
-        return rows, np.eye(len(rows)) * np.sqrt(self.pin_stiffness)
+        return np.sort(loc[loc >= 0][piv[: basis.shape[1]]])
+
+    def _springs(self, count: int) -> np.ndarray:
+        return np.eye(count) * np.sqrt(self.pin_stiffness)
 
     def _pin_terms(self):
-        return [self._pin_term(p) for p in self.pins] if self.pins else []
+        return [(rows, self._springs(len(rows))) for rows in self.pin_rows]
 
     def current_k_ff(self) -> sp.csc_matrix:
         """K_ff of the current state (intact and fragment beams plus the pins), assembled fresh."""

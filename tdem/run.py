@@ -315,9 +315,9 @@ def replay(pred: Predictor, ops: list, pins: list[np.ndarray]) -> None:
         elif kind == OP_PIN:
             nxt = next(a for kk, a in ops[k:] if kk == OP_BREAK)
             pred.beam_state[nxt] = BROKEN
-            pred._register_pin(pins[arg])
+            term = pred._register_pin(pins[arg])
             if numeric:
-                pred.factor.update(*pred._pin_term(pins[arg]))
+                pred.factor.update(*term)
         elif k == last:
             pred.factor.refactor(pred.current_k_ff())
     pred.ops = [tuple(o) for o in ops]
