@@ -42,6 +42,7 @@ class Event:
     beams: np.ndarray = field(repr=False)   # every beam broken by this event
     u1: np.ndarray = field(repr=False)      # (N, nd) unit solution at this point
     disconnected: bool = False
+    cut: np.ndarray | None = field(default=None, repr=False)   # the smaller part of that last split
 
 
 class Predictor:
@@ -88,6 +89,7 @@ class Predictor:
                      if self._supported(np.flatnonzero(self.labels == c))}
         self.factor = Factor(k_ff)
         self.pattern_scale = float(np.abs(dofmap.pattern).max()) or 1.0
+        self.cut: np.ndarray | None = None        # the smaller part of a split that stopped the run
 
     # ------------------------------------------------------------------ connectivity
     def _graph(self, active: np.ndarray) -> sp.csr_matrix:
@@ -202,7 +204,7 @@ class Predictor:
         ev = Event(self.events, val, val * self.pattern_scale, val * force1, idx, beams, u)
         for e in beams:
             if self.remove(int(e)):
-                ev.disconnected = True
+                ev.disconnected, ev.cut = True, self.cut
                 ev.beams = beams[: int(np.flatnonzero(beams == e)[0]) + 1]
                 break
         return ev
@@ -235,6 +237,7 @@ class Predictor:
             live = [self._loaded(part) and self._supported(part) for part in (side, rest)]
             if not any(live) and self.live == {old}:
                 self.beam_state[e] = 0
+                self.cut = side
                 return True
             new = self.labels.max() + 1
             self.labels[side] = new

@@ -15,7 +15,7 @@ from . import io
 from .assembly import DofMap, check_supports, scene_dofmap
 from .cracks import crack_table, cracks_csv
 from .errors import TdemError
-from .geometry import Solid, make_solid
+from .geometry import Solid, make_solid, region_particles
 from .lattice import Lattice, build_lattice
 from .material import ENVELOPE_WINDOW, UniaxialSetup, elastic_constants, envelope_fell, \
     strength_summary, uniaxial_setup
@@ -109,6 +109,7 @@ class FractureRun:
         self.peak = (0.0, 0.0)
         self.loop_seconds = 0.0
         self.stop_reason = "max_events"
+        self.local_failure: dict | None = None
 
     def run(self, resume: bool, t0: float) -> dict:
         scene, a = self.pipe.scene, self.pipe.scene.analysis
@@ -165,7 +166,8 @@ class FractureRun:
     def _stopped(self, pred, ev=None) -> bool:
         a = self.pipe.scene.analysis
         if ev is not None and ev.disconnected:
-            self.stop_reason = "disconnected"
+            self.local_failure = local_failure(self.pipe, ev.cut)
+            self.stop_reason = "local_failure" if self.local_failure else "disconnected"
             return True
         if ev is not None and a.stop_force_drop is not None and self._force_dropped(ev):
             self.stop_reason = "force_drop"
@@ -173,7 +175,8 @@ class FractureRun:
         if ev is not None and a.stop_displacement is not None and ev.displacement >= a.stop_displacement:
             self.stop_reason = "displacement"
             return True
-        if self.stop_reason in ("disconnected", "force_drop", "displacement", "no_breakable_beam"):
+        if self.stop_reason in ("disconnected", "local_failure", "force_drop", "displacement",
+                                "no_breakable_beam"):
             return True
         if pred.events >= self.max_events:
             self.stop_reason = "max_events"
@@ -286,6 +289,8 @@ class FractureRun:
                   "batch_tolerance": self.pipe.scene.analysis.batch_tolerance,
                   "wall_seconds": wall,
                   "seconds_per_event": self.loop_seconds / pred.events if pred.events else 0.0})
+        if self.local_failure:
+            s["local_failure"] = self.local_failure
         if self.pipe.uniaxial is not None:
             e, nu = elastic_constants(self.pipe.model, self.pipe.uniaxial)
             s.update(strength_summary(np.array(self.rows), self.pipe.uniaxial, e, nu))
@@ -300,6 +305,23 @@ class FractureRun:
         if self.pipe.scene.output.render and self._snapshot_events():
             from .render import render_run
             render_run(self.out)
+
+
+LOCAL_SHARE = 0.1   # a cut-off part below this share of the particles is a local failure
+
+
+def local_failure(pipe: Pipeline, cut: np.ndarray | None) -> dict | None:
+    """The stop's split as a local failure: the smaller part holds under LOCAL_SHARE of the
+    particles and some of a load's or support's particles (punched out under a load, torn off
+    at a support). Returns {"region": scene key, "particles": count} or None (a member failure,
+    broken through)."""
+    scene, lat = pipe.scene, pipe.lattice
+    if cut is None or len(cut) >= LOCAL_SHARE * lat.particle_count:
+        return None
+    for item in (*scene.loads, *scene.supports):
+        if np.any(np.isin(region_particles(item.region, lat.points, lat.cell_index), cut)):
+            return {"region": item.region.key.rsplit(".", 1)[0], "particles": int(len(cut))}
+    return None
 
 
 def replay(pred: Predictor, ops: list, pins: list[np.ndarray]) -> None:

@@ -84,3 +84,18 @@ def test_bad_plates_are_refused(plate, key):
     doc["plate"] = [plate]
     with pytest.raises(TdemError, match=key.replace(".", r"\.").replace("[", r"\[").replace("]", r"\]")):
         prepare(scene(doc))
+
+
+def test_the_punch_out_is_reported_as_a_local_failure_at_the_load(tmp_path):
+    """The default beam without a plate: the 50-particle block cut out under the load is a
+    local failure of load[0], not a member failure; a plate broken through in tension is."""
+    from helpers import plate as tension_plate
+    from tdem.run import run_scene
+    doc = _default_doc()
+    doc["output"] = {"every": 1000, "vtu": False, "render": False}
+    s = run_scene(parse_scene(doc, Path("default.toml")), tmp_path / "default")
+    assert s["stop_reason"] == "local_failure"
+    assert s["local_failure"]["region"] == "load[0]"
+    assert 10 <= s["local_failure"]["particles"] < 0.1 * s["particles"]
+    t = run_scene(scene(tension_plate((16, 8))), tmp_path / "tension")
+    assert t["stop_reason"] == "disconnected" and "local_failure" not in t
