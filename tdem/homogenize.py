@@ -5,8 +5,9 @@ import numpy as np
 from sksparse.cholmod import cholesky
 
 from .assembly import assemble, make_dofmap
-from .errors import TdemError
+from .errors import NumericalError, TdemError
 from .geometry import Solid
+from .lattice import KIND_STEEL
 from .model import Model
 
 STRAIN = 1e-4      # imposed normal strain; the problem is linear, only round-off depends on it
@@ -63,3 +64,32 @@ def homogenize(model: Model, solid: Solid) -> dict:
         e, nu = uniaxial(model, solid, axis, k)
         out[f"E_{name}"], out[f"nu_{name}"] = e, nu
     return out
+
+
+def remeshing_beta(plain: Model, solid: Solid, reinforced: Model, chain: np.ndarray, axis: int,
+                   tol: float = 1e-4) -> float:
+    """The factor beta on the chain links (the concrete links between consecutive particles of
+    a bar) that makes the remeshed lattice without its steel as stiff along ``axis`` as the
+    plain lattice: moving nuclei onto a bar lines them up, and an aligned chain of beams is
+    stiffer than the random lattice (docs/model.md, "Rebar links"). Secant iteration on
+    E(beta), which is close to linear; steel beams are left out (zero stiffness)."""
+    from dataclasses import replace
+    steel = reinforced.lattice.beam_kind == KIND_STEEL
+    target = uniaxial(plain, solid, axis)[0]
+
+    def excess(beta):
+        scale = np.where(chain, beta, np.where(steel, 0.0, 1.0))
+        m = replace(reinforced, ea=reinforced.ea * scale, ei=reinforced.ei * scale,
+                    gj=reinforced.gj * scale)
+        return uniaxial(m, solid, axis)[0] / target - 1.0
+
+    b0, b1 = 1.0, 0.8
+    f0, f1 = excess(b0), excess(b1)
+    for _ in range(8):
+        if abs(f1) < tol or f1 == f0:
+            break
+        b0, b1, f0 = b1, b1 - f1 * (b1 - b0) / (f1 - f0), f1
+        f1 = excess(b1)
+    if abs(f1) >= tol or not 0.0 < b1 <= 2.0:
+        raise NumericalError(f"remeshing correction did not converge (beta {b1:.4g}, E off by {f1:.2e})")
+    return float(b1)

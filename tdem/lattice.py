@@ -384,7 +384,7 @@ def classify_beams(scene, lat: Lattice, chains) -> Lattice:
             where = np.round((lat.points[a[k]] + lat.points[c[k]]) / 2, 6).tolist()
             raise TdemError(scene.path, bar.key, "consecutive bar particles share no facet near",
                             where)
-        if bar.link == "parallel":
+        if bar.link != "replace":          # "parallel" and "composite": the concrete link stays
             extra_nodes.append(lat.beam_nodes[beams])
             extra_bar.append(np.full(len(beams), b))
         else:

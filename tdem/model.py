@@ -35,10 +35,13 @@ class Model:
         return 3 if self.dim == 2 else 6
 
 
-def build_model(lat: Lattice, concrete, rebars=(), plates=(), file: str = "scene") -> Model:
+def build_model(lat: Lattice, concrete, rebars=(), plates=(), file: str = "scene",
+                chain_beta: float = 1.0) -> Model:
     """Concrete sections from the facets (MODEL.md section 2), steel and interface beams
     (section 6), bearing plates (section 9: beams with both ends in a plate are elastic, E_plate
-    in place of E_b on the same section, and never break)."""
+    in place of E_b on the same section, and never break). Bars with ``link = "composite"``:
+    the concrete link beside each steel beam keeps (chain_beta - A_s / A_f) of its section, the
+    bar's area taken out and the aligned chain's stiffening corrected (composite_chain_links)."""
     e_b, alpha = concrete.E_b, concrete.alpha
     h = lat.beam_facet
     if lat.dim == 2:
@@ -62,6 +65,13 @@ def build_model(lat: Lattice, concrete, rebars=(), plates=(), file: str = "scene
         inv_theta = np.where(steel, 0.0, inv_theta)
         interface = (lat.beam_kind == KIND_INTERFACE) & (lat.beam_bar == b)
         inv_theta = np.where(interface, 1.0 / bar.theta_cr_interface, inv_theta)
+    scale = np.ones(lat.beam_count)
+    for b, bar in enumerate(rebars):
+        if bar.link == "composite":
+            chain = composite_chain_links(lat, b)
+            a_s = np.pi * bar.diameter**2 / 4.0
+            scale[chain] = np.maximum(chain_beta - a_s / lat.beam_facet[chain], 0.0)
+    ea, ei, gj = ea * scale, ei * scale, gj * scale
     for plate in plates:
         inside = plate_beams(lat, plate, file)
         scale = np.where(inside, plate.E / e_b, 1.0)
@@ -69,6 +79,15 @@ def build_model(lat: Lattice, concrete, rebars=(), plates=(), file: str = "scene
         inv_eps = np.where(inside, 0.0, inv_eps)
         inv_theta = np.where(inside, 0.0, inv_theta)
     return Model(lat, ea, ei, gj, inv_eps, inv_theta)
+
+
+def composite_chain_links(lat: Lattice, bar: int) -> np.ndarray:
+    """(B,) bool: the concrete links of bar ``bar`` that have a steel beam beside them (the
+    links between consecutive bar particles under link = "parallel" or "composite")."""
+    n = lat.particle_count
+    code = lat.beam_nodes[:, 0].astype(np.int64) * n + lat.beam_nodes[:, 1]
+    steel = (lat.beam_kind == KIND_STEEL) & (lat.beam_bar == bar)
+    return (lat.beam_kind != KIND_STEEL) & np.isin(code, code[steel])
 
 
 def plate_beams(lat: Lattice, plate, file: str = "scene") -> np.ndarray:

@@ -40,7 +40,8 @@ def prepare(scene: Scene) -> Pipeline:
     """Every stage up to the event state; raises TdemError on any bad input (nothing written)."""
     solid = make_solid(scene)
     lat = build_lattice(scene, solid)
-    model = build_model(lat, scene.concrete, scene.rebars, scene.plates, str(scene.path))
+    model = build_model(lat, scene.concrete, scene.rebars, scene.plates, str(scene.path),
+                        _chain_beta(scene, solid, lat))
     dofmap = setup = None
     a = scene.analysis
     if a.kind == "fracture":
@@ -50,6 +51,25 @@ def prepare(scene: Scene) -> Pipeline:
         setup = uniaxial_setup(model, solid, a.axis, a.mode, a.platens)
         dofmap = setup.dofmap
     return Pipeline(scene, solid, lat, model, dofmap, setup)
+
+
+def _chain_beta(scene: Scene, solid: Solid, lat: Lattice) -> float:
+    """The remeshing correction of link = "composite" bars (homogenize.remeshing_beta), along
+    the axis the composite bars run along most; 1 without such bars."""
+    from dataclasses import replace
+    from .homogenize import remeshing_beta
+    from .model import composite_chain_links
+    bars = [b for b, bar in enumerate(scene.rebars) if bar.link == "composite"]
+    if not bars:
+        return 1.0
+    run = sum(np.abs(np.diff(scene.rebars[b].points, axis=0)).sum(axis=0) for b in bars)
+    plain_lat = build_lattice(replace(scene, rebars=()), solid)
+    plain = build_model(plain_lat, scene.concrete)
+    as_parallel = tuple(replace(bar, link="parallel") if bar.link == "composite" else bar
+                        for bar in scene.rebars)            # the chain links uncorrected
+    reinforced = build_model(lat, scene.concrete, as_parallel)
+    chain = np.any([composite_chain_links(lat, b) for b in bars], axis=0)
+    return remeshing_beta(plain, solid, reinforced, chain, int(np.argmax(run)))
 
 
 def default_out(scene: Scene) -> Path:

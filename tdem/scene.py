@@ -56,7 +56,7 @@ class Concrete:
     nu_b: float
 
 
-LINKS = ("replace", "parallel")
+LINKS = ("replace", "parallel", "composite")
 
 
 @dataclass(frozen=True)
@@ -67,7 +67,8 @@ class Rebar:
     theta_cr_interface: float
     steel: bool
     key: str
-    link: str = "replace"     # "replace" (MODEL.md section 6) or "parallel" (concrete link kept)
+    link: str = "replace"     # "replace" (MODEL.md section 6), "parallel" (concrete link kept) or
+    #                           "composite" (kept, less the bar's area, remeshing corrected)
 
 
 @dataclass(frozen=True)
@@ -321,8 +322,8 @@ def _rebar(r: _Reader, dim: int, concrete: Concrete, path: Path) -> Rebar:
                 r.get("steel", bool, True), r.prefix.rstrip("."),
                 r.get("link", str, "replace", lambda v: v in LINKS,
                       "must be " + " or ".join(f'"{v}"' for v in LINKS)))
-    if bar.link == "parallel" and not bar.steel:
-        r.fail("link", 'a "parallel" link needs steel = true', bar.link)
+    if bar.link != "replace" and not bar.steel:
+        r.fail("link", f'a "{bar.link}" link needs steel = true', bar.link)
     r.finish()
     return bar
 

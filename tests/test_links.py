@@ -1,0 +1,88 @@
+"""Bar link rules for members: link = "composite" gives the transformed-section stiffness."""
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tdem.homogenize import axis_layers, uniaxial
+from tdem.lattice import build_lattice
+from tdem.model import build_model, composite_chain_links
+from tdem.prediction import Predictor
+from tdem.run import prepare
+from tdem.scene import load_scene
+
+ROOT = Path(__file__).resolve().parent.parent
+E_S = 200e9
+
+
+def small_tie(link: str):
+    """scenes/mivelaz_tie_small.toml (1.25 x 1.0 x 0.42 m, 2 x 12 phi16) with its bars' link."""
+    scene = load_scene(ROOT / "scenes" / "mivelaz_tie_small.toml")
+    return dataclasses.replace(scene, rebars=tuple(dataclasses.replace(b, link=link)
+                                                   for b in scene.rebars))
+
+
+def k0(pipe) -> float:
+    ev = Predictor(pipe.model, pipe.dofmap).step()
+    return ev.force / ev.displacement
+
+
+@pytest.fixture(scope="module")
+def plain_modulus():
+    """E_c of the plain lattice of the same box (no bar, no remeshing) along x."""
+    scene = small_tie("replace")
+    pipe = prepare(dataclasses.replace(scene, rebars=()))
+    return uniaxial(pipe.model, pipe.solid, 0)[0]
+
+
+@pytest.mark.parametrize("link, within", [("composite", 0.05)])
+def test_small_tie_meets_the_transformed_section(link, within, plain_modulus):
+    """k0 = (E_c A_c + (E_s - E_c) A_s) / L_n, E_c the plain lattice's own modulus, L_n the
+    distance between the mean positions of the held and the driven layers."""
+    pipe = prepare(small_tie(link))
+    first, last = axis_layers(pipe.lattice, 0)
+    l_n = pipe.lattice.points[last, 0].mean() - pipe.lattice.points[first, 0].mean()
+    a_c, a_s = 1.0 * 0.42, 24 * np.pi * 0.016**2 / 4
+    k_tr = (plain_modulus * a_c + (E_S - plain_modulus) * a_s) / l_n
+    assert k0(pipe) == pytest.approx(k_tr, rel=within)
+
+
+def test_the_other_rules_miss_it(plain_modulus):
+    """The same reference separates the rules: replace is far too soft, parallel too stiff."""
+    ks = {}
+    for link in ("replace", "parallel", "composite"):
+        ks[link] = k0(prepare(small_tie(link)))
+    assert ks["replace"] < 0.8 * ks["composite"]
+    assert ks["parallel"] > 1.05 * ks["composite"]
+
+
+def test_composite_chain_links_keep_beta_minus_the_bar_area():
+    scene = small_tie("composite")
+    pipe = prepare(scene)
+    lat = pipe.lattice
+    parallel = build_model(lat, scene.concrete, small_tie("parallel").rebars)
+    chain = composite_chain_links(lat, 0)
+    ratio = pipe.model.ea[chain] / parallel.ea[chain]
+    beta = ratio + np.pi * 0.016**2 / 4 / lat.beam_facet[chain]
+    assert np.allclose(beta, beta[0], rtol=1e-12) and 0.5 < beta[0] < 1.0
+    others = ~np.any([composite_chain_links(lat, b) for b in range(len(scene.rebars))], axis=0)
+    assert np.array_equal(pipe.model.ea[others], parallel.ea[others])
+
+
+def test_the_correction_gives_the_remeshed_concrete_the_plain_modulus(plain_modulus):
+    """Without its steel, the tie's remeshed concrete with the chain links at beta (the bar
+    area left in) is as stiff along x as the plain lattice, to the secant iteration's 1e-4:
+    remeshing alone no longer changes E."""
+    scene = small_tie("composite")
+    pipe = prepare(scene)
+    lat = pipe.lattice
+    parallel = build_model(lat, scene.concrete, small_tie("parallel").rebars)
+    chain = np.any([composite_chain_links(lat, b) for b in range(len(scene.rebars))], axis=0)
+    beta = (pipe.model.ea[chain] / parallel.ea[chain] + np.pi * 0.016**2 / 4 / lat.beam_facet[chain])[0]
+    scale = np.where(chain, beta, np.where(lat.beam_kind == 1, 0.0, 1.0))
+    concrete = dataclasses.replace(parallel, ea=parallel.ea * scale, ei=parallel.ei * scale,
+                                   gj=parallel.gj * scale)
+    assert uniaxial(concrete, pipe.solid, 0)[0] == pytest.approx(plain_modulus, rel=2e-4)
