@@ -12,6 +12,7 @@ standard 2D 6x6 and 3D 12x12 matrices rotated to the global frame (checked in th
 the textbook local matrices).
 """
 
+import numpy as np
 import taichi as ti
 
 vec2 = ti.types.vector(2, ti.f64)
@@ -104,3 +105,24 @@ def element_matrices(dim: int, normal, length, ea, ei, gj):
         keep = [0, 1, 5, 6, 7, 11]
         k = k[:, keep][:, :, keep]
     return k
+
+
+# ---------------------------------------------------------------- bilinear steel, secant steps
+YIELD_TOL = 0.02     # largest relative stress error of a secant step against the bilinear curve
+
+
+def yield_switch_strain(stage: np.ndarray, eps_y: np.ndarray, tol: float = YIELD_TOL) -> np.ndarray:
+    """|strain| at which a steel beam at secant ``stage`` takes its next step: eps_y (1 + d)^k
+    with d = tol / (1 - tol), so that consecutive secants differ by at most tol in stress."""
+    return eps_y * (1.0 + tol / (1.0 - tol)) ** stage
+
+
+def secant_ratio(stage: np.ndarray, eps_y: np.ndarray, hardening: np.ndarray,
+                 tol: float = YIELD_TOL) -> np.ndarray:
+    """E_k / E_s of a steel beam at secant ``stage`` (0: elastic): the secant through the
+    bilinear curve sigma = f_y + E_h (eps - eps_y) at the stage's switch strain. On the strains
+    it covers, [switch(k - 1), switch(k)], it stays below the curve by at most tol."""
+    stage = np.asarray(stage)
+    eps = yield_switch_strain(stage, eps_y, tol)
+    ratio = (eps_y + hardening * (eps - eps_y)) / eps
+    return np.where(stage == 0, 1.0, ratio)

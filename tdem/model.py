@@ -25,6 +25,8 @@ class Model:
     gj: np.ndarray
     inv_eps_cr: np.ndarray
     inv_theta_cr: np.ndarray
+    yield_strain: np.ndarray | None = None   # (B,) f_y / E_s of yielding steel beams, inf otherwise
+    hardening: np.ndarray | None = None      # (B,) E_h / E_s
 
     @property
     def dim(self) -> int:
@@ -65,6 +67,11 @@ def build_model(lat: Lattice, concrete, rebars=(), plates=(), file: str = "scene
         inv_theta = np.where(steel, 0.0, inv_theta)
         interface = (lat.beam_kind == KIND_INTERFACE) & (lat.beam_bar == b)
         inv_theta = np.where(interface, 1.0 / bar.theta_cr_interface, inv_theta)
+    eps_y, hard = np.full(lat.beam_count, np.inf), np.zeros(lat.beam_count)
+    for b, bar in enumerate(rebars):
+        if bar.f_y is not None:
+            steel = (lat.beam_kind == KIND_STEEL) & (lat.beam_bar == b)
+            eps_y[steel], hard[steel] = bar.f_y / bar.E, bar.E_h / bar.E
     scale = np.ones(lat.beam_count)
     for b, bar in enumerate(rebars):
         if bar.link == "composite":
@@ -78,7 +85,9 @@ def build_model(lat: Lattice, concrete, rebars=(), plates=(), file: str = "scene
         ea, ei, gj = ea * scale, ei * scale, gj * scale
         inv_eps = np.where(inside, 0.0, inv_eps)
         inv_theta = np.where(inside, 0.0, inv_theta)
-    return Model(lat, ea, ei, gj, inv_eps, inv_theta)
+    yielding = np.isfinite(eps_y).any()
+    return Model(lat, ea, ei, gj, inv_eps, inv_theta, eps_y if yielding else None,
+                 hard if yielding else None)
 
 
 def composite_chain_links(lat: Lattice, bar: int) -> np.ndarray:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import logging
 from collections import defaultdict
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from time import perf_counter
 
 import numpy as np
@@ -12,6 +12,7 @@ import scipy.linalg
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
+from .beams import secant_ratio, yield_switch_strain
 from .assembly import DofMap, assemble, beam_dofs, element_stack, free_mode_basis, free_rigid_modes
 from .errors import NumericalError, TdemError
 from .kernels import BeamKernels
@@ -21,8 +22,16 @@ from .solver import Factor, low_rank_factor
 log = logging.getLogger(__name__)
 
 TIE_TOL = 1e-12
-OP_BREAK, OP_PIN, OP_REFACTOR = 0, 1, 2
+OP_BREAK, OP_PIN, OP_REFACTOR, OP_YIELD = 0, 1, 2, 3
 BROKEN, FRAGMENT = 1, 2          # beam_state values; 0 is intact
+
+
+def _first(a_val: float, a_idx: int, b_val: float, b_idx: int) -> bool:
+    """Whether candidate a comes first: the smaller load factor, ties within TIE_TOL relative
+    to the smaller beam index (MODEL.md section 4)."""
+    if abs(a_val - b_val) <= TIE_TOL * max(abs(a_val), abs(b_val)):
+        return a_idx < b_idx
+    return a_val < b_val
 
 
 def _norm(x: np.ndarray) -> float:
@@ -42,6 +51,7 @@ class Event:
     beams: np.ndarray = field(repr=False)   # every beam broken by this event
     u1: np.ndarray = field(repr=False)      # (N, nd) unit solution at this point
     disconnected: bool = False
+    yielded: bool = False        # a secant step of steel beam ``beam`` (nothing broken)
     cut: np.ndarray | None = field(default=None, repr=False)   # the smaller part of that last split
 
 
@@ -89,6 +99,11 @@ class Predictor:
                      if self._supported(np.flatnonzero(self.labels == c))}
         self.factor = Factor(k_ff)
         self.pattern_scale = float(np.abs(dofmap.pattern).max()) or 1.0
+        self.yield_stage = np.zeros(lat.beam_count, dtype=np.int64)   # secant steps taken
+        self.yielding = (np.flatnonzero(np.isfinite(model.yield_strain))
+                         if model.yield_strain is not None else np.zeros(0, dtype=np.int64))
+        if len(self.yielding):
+            self.kernels.ea = self.kernels.ea.copy()      # the secant EA of each steel beam
         self.cut: np.ndarray | None = None        # the smaller part of a split that stopped the run
 
     # ------------------------------------------------------------------ connectivity
@@ -190,16 +205,23 @@ class Predictor:
         return out
 
     def step(self) -> Event:
-        """Solve, find the critical beam(s), record, remove them. Returns the recorded Event."""
+        """Solve, find the critical beam(s), record, remove them (or take the secant step of a
+        yielding steel beam). Returns the recorded Event."""
         u, f = self.solve()
         lam = self.kernels.lam            # filled by evaluate() in solve(), with the minimum
         val, idx = self.kernels.minimum
-        if idx < 0:
+        y_val, y_idx = self._yield_candidate()
+        if idx < 0 and y_idx < 0:
             raise StopIteration("no breakable beam left")
         self.events += 1
         self.since_refactor += 1
         fixed = self.dofmap.fixed
         force1 = float(np.sum(f.ravel()[fixed] * self.dofmap.pattern[fixed])) / self.pattern_scale
+        if y_idx >= 0 and (idx < 0 or _first(y_val, y_idx, val, idx)):
+            ev = Event(self.events, y_val, y_val * self.pattern_scale, y_val * force1, y_idx,
+                       np.zeros(0, dtype=np.int64), u, yielded=True)
+            self.yield_step(y_idx)
+            return ev
         beams = self._batch(lam, val, idx)
         ev = Event(self.events, val, val * self.pattern_scale, val * force1, idx, beams, u)
         for e in beams:
@@ -208,6 +230,49 @@ class Predictor:
                 ev.beams = beams[: int(np.flatnonzero(beams == e)[0]) + 1]
                 break
         return ev
+
+    def _yield_candidate(self) -> tuple[float, int]:
+        """(lambda, beam) of the next secant step of a yielding steel beam: |eps| reaching the
+        switch strain of its stage (tension or compression); (inf, -1) when none can."""
+        if not len(self.yielding):
+            return np.inf, -1
+        b = self.yielding
+        eps = np.abs(self.kernels.eps[b])
+        target = yield_switch_strain(self.yield_stage[b], self.model.yield_strain[b])
+        lam = np.divide(target, eps, out=np.full(len(b), np.inf), where=eps > 0)
+        k = int(np.argmin(lam))
+        if not np.isfinite(lam[k]):
+            return np.inf, -1
+        ties = np.flatnonzero(lam <= lam[k] * (1.0 + TIE_TOL))
+        return float(lam[k]), int(b[ties].min())
+
+    def yield_step(self, e: int, numeric: bool = True) -> None:
+        """Steel beam e takes its next secant: EA from s_k to s_(k+1) times its elastic EA, a
+        rank-1 downdate of the axial part (EA/l) a a^T, a = (-n, +n) on the translations
+        (``numeric`` False: the state only, for a replay before a refactorization)."""
+        m, k = self.model, int(self.yield_stage[e])
+        ratios = secant_ratio(np.array([k, k + 1]), m.yield_strain[e], m.hardening[e])
+        d_ea = m.ea[e] * (ratios[0] - ratios[1])
+        self.yield_stage[e] = k + 1
+        self.kernels.ea[e] = m.ea[e] * ratios[1]
+        self.ops.append((OP_YIELD, e))
+        self._downdate_axial(e, d_ea, numeric)
+
+    def _downdate_axial(self, e: int, d_ea: float, numeric: bool = True) -> None:
+        dofs = beam_dofs(self.model, np.array([e]))[0]
+        nd, dim = self.dofmap.nd, self.model.dim
+        a = np.zeros(2 * nd)
+        n = self.model.lattice.beam_normal[e]
+        a[:dim], a[nd:nd + dim] = -n, n
+        a *= np.sqrt(d_ea / self.model.lattice.beam_length[e])
+        loc = self.free_index[dofs]
+        free, fixed = loc >= 0, loc < 0
+        if np.any(fixed):
+            self.rhs[loc[free]] += a[free] * (a[fixed] @ self.dofmap.pattern[dofs[fixed]])
+        if numeric:
+            t = perf_counter()
+            self.factor.downdate(loc[free], a[free][:, None])
+            self.timers["downdate"] += perf_counter() - t
 
     def _batch(self, lam: np.ndarray, val: float, idx: int) -> np.ndarray:
         if self.batch_tolerance <= 0:
@@ -307,7 +372,8 @@ class Predictor:
 
     def current_k_ff(self) -> sp.csc_matrix:
         """K_ff of the current state (intact and fragment beams plus the pins), assembled fresh."""
-        k = assemble(self.model, self.beam_state != BROKEN)
+        model = self.model if not len(self.yielding) else replace(self.model, ea=self.kernels.ea)
+        k = assemble(model, self.beam_state != BROKEN)
         k_ff = k[self.dofmap.free][:, self.dofmap.free]
         n = k_ff.shape[0]
         for rows, c in self._pin_terms():

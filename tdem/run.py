@@ -20,7 +20,7 @@ from .lattice import Lattice, build_lattice
 from .material import ENVELOPE_WINDOW, UniaxialSetup, elastic_constants, envelope_fell, \
     strength_summary, uniaxial_setup
 from .model import Model, build_model
-from .prediction import BROKEN, OP_BREAK, OP_PIN, OP_REFACTOR, Predictor
+from .prediction import BROKEN, OP_BREAK, OP_PIN, OP_REFACTOR, OP_YIELD, Predictor
 from .scene import Scene
 
 log = logging.getLogger(__name__)
@@ -311,6 +311,8 @@ class FractureRun:
                   "seconds_per_event": self.loop_seconds / pred.events if pred.events else 0.0})
         if self.local_failure:
             s["local_failure"] = self.local_failure
+        if self.pipe.model.yield_strain is not None:
+            s["steel_yielded"] = int(np.sum(pred.yield_stage > 0))
         if self.pipe.uniaxial is not None:
             e, nu = elastic_constants(self.pipe.model, self.pipe.uniaxial)
             s.update(strength_summary(np.array(self.rows), self.pipe.uniaxial, e, nu))
@@ -360,6 +362,8 @@ def replay(pred: Predictor, ops: list, pins: list[np.ndarray]) -> None:
             term = pred._register_pin(pins[arg])
             if numeric:
                 pred.factor.update(*term)
+        elif kind == OP_YIELD:
+            pred.yield_step(arg, numeric)
         elif k == last:
             pred.factor.refactor(pred.current_k_ff())
     pred.ops = [tuple(o) for o in ops]

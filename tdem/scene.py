@@ -67,6 +67,8 @@ class Rebar:
     theta_cr_interface: float
     steel: bool
     key: str
+    f_y: float | None = None  # yield stress (Pa): bilinear steel; None: elastic
+    E_h: float = 0.0          # hardening modulus after yield (Pa)
     link: str = "replace"     # "replace" (MODEL.md section 6), "parallel" (concrete link kept) or
     #                           "composite" (kept, less the bar's area, remeshing corrected)
 
@@ -320,8 +322,14 @@ def _rebar(r: _Reader, dim: int, concrete: Concrete, path: Path) -> Rebar:
     bar = Rebar(points, r.positive("diameter"), r.positive("E", 200e9),
                 r.positive("theta_cr_interface", concrete.theta_cr),
                 r.get("steel", bool, True), r.prefix.rstrip("."),
+                r.get("f_y", float, None, lambda v: 1e6 <= v <= 1e10, "must be in [1e6, 1e10] Pa"),
+                r.get("E_h", float, 0.0, lambda v: v >= 0, "must be >= 0"),
                 r.get("link", str, "replace", lambda v: v in LINKS,
                       "must be " + " or ".join(f'"{v}"' for v in LINKS)))
+    if bar.E_h >= bar.E:
+        r.fail("E_h", "must be below the bar's E", bar.E_h)
+    if bar.f_y is None and "E_h" in r.table:
+        r.fail("E_h", "needs f_y", bar.E_h)
     if bar.link != "replace" and not bar.steel:
         r.fail("link", f'a "{bar.link}" link needs steel = true', bar.link)
     r.finish()

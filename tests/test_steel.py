@@ -1,0 +1,95 @@
+"""Yielding steel: bilinear bars in the sequentially linear way (secant steps)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from helpers import CONCRETE, scene
+from tdem.beams import YIELD_TOL, secant_ratio, yield_switch_strain
+from tdem.run import prepare, run_scene
+
+F_Y, E_S, E_H, PHI = 500e6, 200e9, 2e9, 0.016
+A_S = np.pi * PHI**2 / 4
+
+
+def bar(cells=10, f_y=F_Y, e_h=E_H, **analysis) -> dict:
+    """A bare bar: one row of cells, every particle on the bar, so every beam is steel."""
+    return {"name": "bar", "dim": 2, "seed": 1,
+            "geometry": {"box": [1.0, 0.1], "thickness": 0.1},
+            "lattice": {"cells": [cells, 1]}, "concrete": dict(CONCRETE),
+            "rebar": [{"points": [[0.0, 0.05], [1.0, 0.05]], "diameter": PHI, "f_y": f_y, "E_h": e_h}],
+            "support": [{"region": "x_min", "fix": ["ux", "uy", "rz"]}],
+            "load": [{"region": "x_max", "displacement": {"ux": 1e-4}}],
+            "analysis": {"max_events": 3000, "stop_displacement": 0.02, **analysis},
+            "output": {"every": 100, "vtu": False, "render": False}}
+
+
+def bilinear(eps):
+    eps_y = F_Y / E_S
+    return np.where(eps <= eps_y, E_S * eps, F_Y + E_H * (eps - eps_y))
+
+
+def test_secants_meet_the_curve_at_their_switch_strains():
+    eps_y, h = F_Y / E_S, E_H / E_S
+    k = np.arange(0, 50)
+    sw = yield_switch_strain(k, eps_y)
+    s = secant_ratio(k, eps_y, h)
+    assert sw[0] == eps_y and s[0] == 1.0
+    np.testing.assert_allclose(E_S * s[1:] * sw[1:], bilinear(sw[1:]), rtol=1e-13)
+    # on the strains a secant covers, [switch(k-1), switch(k)], it is below the curve by <= tol
+    np.testing.assert_array_less(1.0 - YIELD_TOL - 1e-12, E_S * s[1:] * sw[:-1] / bilinear(sw[:-1]))
+
+
+def test_a_bare_bar_follows_the_bilinear_curve_within_the_secant_tolerance(tmp_path):
+    """The beams are in series, so at every event each carries sigma = F / A_s at the strain
+    sigma / (E_s s_k) of its own secant: that point lies on the bilinear curve within
+    YIELD_TOL (below it, never above). First yield at F = f_y A_s; one event per secant step."""
+    s = run_scene(scene(bar()), tmp_path / "bar")
+    curve = np.loadtxt(tmp_path / "bar" / "curve.csv", delimiter=",", skiprows=1)
+    pipe = prepare(scene(bar()))
+    steel = np.flatnonzero(pipe.lattice.beam_kind == 1)
+    assert len(steel) == pipe.lattice.beam_count == 9
+    stage = np.zeros(pipe.lattice.beam_count, dtype=int)
+    worst = 0.0
+    for _, lam, d, force, beam in curve:
+        sigma = force / A_S
+        eps = sigma / (E_S * secant_ratio(stage[steel], F_Y / E_S, E_H / E_S))
+        ratio = sigma / bilinear(eps)
+        assert np.all(ratio <= 1 + 1e-9)
+        worst = max(worst, 1 - ratio.min())
+        stage[int(beam)] += 1
+    assert worst <= YIELD_TOL + 1e-12
+    assert curve[0, 3] == pytest.approx(F_Y * A_S, rel=1e-9)
+    assert s["steel_yielded"] == 9 and s["stop_reason"] == "displacement"
+    # the end of the curve: the mean strain over the bar on the hardening branch
+    first, last = pipe.lattice.points[[0, -1], 0]
+    assert curve[-1, 3] / A_S == pytest.approx(bilinear(curve[-1, 2] / (last - first)), rel=YIELD_TOL)
+    assert s["max_residual"] < 1e-10
+
+
+def test_elastic_bars_take_no_secant_step(tmp_path):
+    doc = bar()
+    del doc["rebar"][0]["f_y"], doc["rebar"][0]["E_h"]
+    doc["analysis"] = {"max_events": 5}
+    with pytest.raises(StopIteration):          # nothing can break or yield
+        from tdem.prediction import Predictor
+        p = prepare(scene(doc))
+        Predictor(p.model, p.dofmap).step()
+
+
+def test_yield_resume_is_byte_identical(tmp_path):
+    full = tmp_path / "full"
+    run_scene(scene(bar()), full)
+    part = tmp_path / "part"
+    run_scene(scene(bar()), part, max_events=450)
+    run_scene(scene(bar()), part, resume=True)
+    assert (part / "curve.csv").read_bytes() == (full / "curve.csv").read_bytes()
+
+
+@pytest.mark.parametrize("key, value", [("f_y", -1.0), ("f_y", 1e12), ("E_h", -1.0), ("E_h", 3e11)])
+def test_bad_steel_keys_are_refused(key, value):
+    from tdem.errors import TdemError
+    doc = bar()
+    doc["rebar"][0][key] = value
+    with pytest.raises(TdemError, match=rf"rebar\[0\]\.{key}"):
+        scene(doc)
