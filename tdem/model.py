@@ -5,6 +5,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .errors import TdemError
+from .geometry import region_particles
 from .lattice import KIND_INTERFACE, KIND_STEEL, Lattice
 
 NU_STEEL = 0.3
@@ -23,6 +25,8 @@ class Model:
     gj: np.ndarray
     inv_eps_cr: np.ndarray
     inv_theta_cr: np.ndarray
+    yield_strain: np.ndarray | None = None   # (B,) f_y / E_s of yielding steel beams, inf otherwise
+    hardening: np.ndarray | None = None      # (B,) E_h / E_s
 
     @property
     def dim(self) -> int:
@@ -33,8 +37,13 @@ class Model:
         return 3 if self.dim == 2 else 6
 
 
-def build_model(lat: Lattice, concrete, rebars=()) -> Model:
-    """Concrete sections from the facets (MODEL.md section 2), steel and interface beams (section 6)."""
+def build_model(lat: Lattice, concrete, rebars=(), plates=(), file: str = "scene",
+                chain_beta: float = 1.0) -> Model:
+    """Concrete sections from the facets (MODEL.md section 2), steel and interface beams
+    (section 6), bearing plates (section 9: beams with both ends in a plate are elastic, E_plate
+    in place of E_b on the same section, and never break). Bars with ``link = "composite"``:
+    the concrete link beside each steel beam keeps (chain_beta - A_s / A_f) of its section, the
+    bar's area taken out and the aligned chain's stiffening corrected (composite_chain_links)."""
     e_b, alpha = concrete.E_b, concrete.alpha
     h = lat.beam_facet
     if lat.dim == 2:
@@ -58,4 +67,46 @@ def build_model(lat: Lattice, concrete, rebars=()) -> Model:
         inv_theta = np.where(steel, 0.0, inv_theta)
         interface = (lat.beam_kind == KIND_INTERFACE) & (lat.beam_bar == b)
         inv_theta = np.where(interface, 1.0 / bar.theta_cr_interface, inv_theta)
-    return Model(lat, ea, ei, gj, inv_eps, inv_theta)
+    eps_y, hard = np.full(lat.beam_count, np.inf), np.zeros(lat.beam_count)
+    for b, bar in enumerate(rebars):
+        if bar.f_y is not None:
+            steel = (lat.beam_kind == KIND_STEEL) & (lat.beam_bar == b)
+            eps_y[steel], hard[steel] = bar.f_y / bar.E, bar.E_h / bar.E
+    scale = np.ones(lat.beam_count)
+    for b, bar in enumerate(rebars):
+        if bar.link == "composite":
+            chain = composite_chain_links(lat, b)
+            a_s = np.pi * bar.diameter**2 / 4.0
+            scale[chain] = np.maximum(chain_beta - a_s / lat.beam_facet[chain], 0.0)
+    ea, ei, gj = ea * scale, ei * scale, gj * scale
+    for plate in plates:
+        inside = plate_beams(lat, plate, file)
+        scale = np.where(inside, plate.E / e_b, 1.0)
+        ea, ei, gj = ea * scale, ei * scale, gj * scale
+        inv_eps = np.where(inside, 0.0, inv_eps)
+        inv_theta = np.where(inside, 0.0, inv_theta)
+    yielding = np.isfinite(eps_y).any()
+    return Model(lat, ea, ei, gj, inv_eps, inv_theta, eps_y if yielding else None,
+                 hard if yielding else None)
+
+
+def composite_chain_links(lat: Lattice, bar: int) -> np.ndarray:
+    """(B,) bool: the concrete links of bar ``bar`` that have a steel beam beside them (the
+    links between consecutive bar particles under link = "parallel" or "composite")."""
+    n = lat.particle_count
+    code = lat.beam_nodes[:, 0].astype(np.int64) * n + lat.beam_nodes[:, 1]
+    steel = (lat.beam_kind == KIND_STEEL) & (lat.beam_bar == bar)
+    return (lat.beam_kind != KIND_STEEL) & np.isin(code, code[steel])
+
+
+def plate_beams(lat: Lattice, plate, file: str = "scene") -> np.ndarray:
+    """(B,) bool: the concrete and interface beams with both ends in the plate's region (steel
+    beams keep their own sections)."""
+    members = np.zeros(lat.particle_count, dtype=bool)
+    members[region_particles(plate.region, lat.points, lat.cell_index)] = True
+    inside = members[lat.beam_nodes[:, 0]] & members[lat.beam_nodes[:, 1]]
+    inside &= lat.beam_kind != KIND_STEEL
+    if not np.any(inside):
+        raise TdemError(file, plate.key + ".region", "holds no beam (needs two linked particles)",
+                        plate.region.describe())
+    return inside

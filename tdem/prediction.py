@@ -4,14 +4,16 @@ from __future__ import annotations
 
 import logging
 from collections import defaultdict
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from time import perf_counter
 
 import numpy as np
+import scipy.linalg
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from .assembly import DofMap, assemble, beam_dofs, element_stack, free_rigid_modes, rigid_modes
+from .beams import secant_ratio, yield_switch_strain
+from .assembly import DofMap, assemble, beam_dofs, element_stack, free_mode_basis, free_rigid_modes
 from .errors import NumericalError, TdemError
 from .kernels import BeamKernels
 from .model import Model
@@ -20,8 +22,16 @@ from .solver import Factor, low_rank_factor
 log = logging.getLogger(__name__)
 
 TIE_TOL = 1e-12
-OP_BREAK, OP_PIN, OP_REFACTOR = 0, 1, 2
+OP_BREAK, OP_PIN, OP_REFACTOR, OP_YIELD = 0, 1, 2, 3
 BROKEN, FRAGMENT = 1, 2          # beam_state values; 0 is intact
+
+
+def _first(a_val: float, a_idx: int, b_val: float, b_idx: int) -> bool:
+    """Whether candidate a comes first: the smaller load factor, ties within TIE_TOL relative
+    to the smaller beam index (MODEL.md section 4)."""
+    if abs(a_val - b_val) <= TIE_TOL * max(abs(a_val), abs(b_val)):
+        return a_idx < b_idx
+    return a_val < b_val
 
 
 def _norm(x: np.ndarray) -> float:
@@ -41,6 +51,8 @@ class Event:
     beams: np.ndarray = field(repr=False)   # every beam broken by this event
     u1: np.ndarray = field(repr=False)      # (N, nd) unit solution at this point
     disconnected: bool = False
+    yielded: bool = False        # a secant step of steel beam ``beam`` (nothing broken)
+    cut: np.ndarray | None = field(default=None, repr=False)   # the smaller part of that last split
 
 
 class Predictor:
@@ -66,6 +78,8 @@ class Predictor:
         self.beam_state = np.zeros(lat.beam_count, dtype=np.int32)
         self.pinned = np.zeros(lat.particle_count, dtype=bool)
         self.pins: list[np.ndarray] = []          # particle sets whose rigid modes are pinned
+        self.pin_rows: list[np.ndarray] = []      # the free dofs holding each pin's springs
+        self.pin_dof = np.zeros(len(dofmap.free), dtype=bool)   # free dofs with a spring
         self.ops: list[tuple[int, int]] = []      # (kind, beam or pin number)
         self.events = 0
         self.timers: dict[str, float] = defaultdict(float)   # seconds per phase, for benchmarks
@@ -85,6 +99,12 @@ class Predictor:
                      if self._supported(np.flatnonzero(self.labels == c))}
         self.factor = Factor(k_ff)
         self.pattern_scale = float(np.abs(dofmap.pattern).max()) or 1.0
+        self.yield_stage = np.zeros(lat.beam_count, dtype=np.int64)   # secant steps taken
+        self.yielding = (np.flatnonzero(np.isfinite(model.yield_strain))
+                         if model.yield_strain is not None else np.zeros(0, dtype=np.int64))
+        if len(self.yielding):
+            self.kernels.ea = self.kernels.ea.copy()      # the secant EA of each steel beam
+        self.cut: np.ndarray | None = None        # the smaller part of a split that stopped the run
 
     # ------------------------------------------------------------------ connectivity
     def _graph(self, active: np.ndarray) -> sp.csr_matrix:
@@ -104,8 +124,14 @@ class Predictor:
         return labels
 
     def _free_modes(self, parts: np.ndarray) -> int:
-        held = self.dofmap.constrained.reshape(-1, self.dofmap.nd)[parts].ravel()
-        return free_rigid_modes(self.model.lattice.points[parts], self.model.dim, held)
+        return free_rigid_modes(self.model.lattice.points[parts], self.model.dim, self._held(parts))
+
+    def _held(self, parts: np.ndarray) -> np.ndarray:
+        """(len(parts) nd,) bool: dofs held by a support, a load or an earlier pin's spring."""
+        nd = self.dofmap.nd
+        dofs = (parts[:, None] * nd + np.arange(nd)).ravel()
+        loc = self.free_index[dofs]
+        return self.dofmap.constrained[dofs] | ((loc >= 0) & self.pin_dof[np.maximum(loc, 0)])
 
     def _loaded(self, parts: np.ndarray) -> bool:
         return bool(np.any(self.dofmap.pattern.reshape(-1, self.dofmap.nd)[parts] != 0))
@@ -167,7 +193,7 @@ class Predictor:
         f = self.kernels.evaluate(u, self.beam_state, self.inverse_p, TIE_TOL)
         self.timers["kernels"] += perf_counter() - t
         norm = _norm(self.rhs) or 1.0
-        res = _norm(f.ravel()[self.dofmap.free] - self._pin_forces(u_free)) / norm
+        res = _norm(f.ravel()[self.dofmap.free] + self._pin_forces(u_free)) / norm
         return u, f, res
 
     def _pin_forces(self, u_free: np.ndarray) -> np.ndarray:
@@ -179,24 +205,74 @@ class Predictor:
         return out
 
     def step(self) -> Event:
-        """Solve, find the critical beam(s), record, remove them. Returns the recorded Event."""
+        """Solve, find the critical beam(s), record, remove them (or take the secant step of a
+        yielding steel beam). Returns the recorded Event."""
         u, f = self.solve()
         lam = self.kernels.lam            # filled by evaluate() in solve(), with the minimum
         val, idx = self.kernels.minimum
-        if idx < 0:
+        y_val, y_idx = self._yield_candidate()
+        if idx < 0 and y_idx < 0:
             raise StopIteration("no breakable beam left")
         self.events += 1
         self.since_refactor += 1
         fixed = self.dofmap.fixed
         force1 = float(np.sum(f.ravel()[fixed] * self.dofmap.pattern[fixed])) / self.pattern_scale
+        if y_idx >= 0 and (idx < 0 or _first(y_val, y_idx, val, idx)):
+            ev = Event(self.events, y_val, y_val * self.pattern_scale, y_val * force1, y_idx,
+                       np.zeros(0, dtype=np.int64), u, yielded=True)
+            self.yield_step(y_idx)
+            return ev
         beams = self._batch(lam, val, idx)
         ev = Event(self.events, val, val * self.pattern_scale, val * force1, idx, beams, u)
         for e in beams:
             if self.remove(int(e)):
-                ev.disconnected = True
+                ev.disconnected, ev.cut = True, self.cut
                 ev.beams = beams[: int(np.flatnonzero(beams == e)[0]) + 1]
                 break
         return ev
+
+    def _yield_candidate(self) -> tuple[float, int]:
+        """(lambda, beam) of the next secant step of a yielding steel beam: |eps| reaching the
+        switch strain of its stage (tension or compression); (inf, -1) when none can."""
+        if not len(self.yielding):
+            return np.inf, -1
+        b = self.yielding
+        eps = np.abs(self.kernels.eps[b])
+        target = yield_switch_strain(self.yield_stage[b], self.model.yield_strain[b])
+        lam = np.divide(target, eps, out=np.full(len(b), np.inf), where=eps > 0)
+        k = int(np.argmin(lam))
+        if not np.isfinite(lam[k]):
+            return np.inf, -1
+        ties = np.flatnonzero(lam <= lam[k] * (1.0 + TIE_TOL))
+        return float(lam[k]), int(b[ties].min())
+
+    def yield_step(self, e: int, numeric: bool = True) -> None:
+        """Steel beam e takes its next secant: EA from s_k to s_(k+1) times its elastic EA, a
+        rank-1 downdate of the axial part (EA/l) a a^T, a = (-n, +n) on the translations
+        (``numeric`` False: the state only, for a replay before a refactorization)."""
+        m, k = self.model, int(self.yield_stage[e])
+        ratios = secant_ratio(np.array([k, k + 1]), m.yield_strain[e], m.hardening[e])
+        d_ea = m.ea[e] * (ratios[0] - ratios[1])
+        self.yield_stage[e] = k + 1
+        self.kernels.ea[e] = m.ea[e] * ratios[1]
+        self.ops.append((OP_YIELD, e))
+        self._downdate_axial(e, d_ea, numeric)
+
+    def _downdate_axial(self, e: int, d_ea: float, numeric: bool = True) -> None:
+        dofs = beam_dofs(self.model, np.array([e]))[0]
+        nd, dim = self.dofmap.nd, self.model.dim
+        a = np.zeros(2 * nd)
+        n = self.model.lattice.beam_normal[e]
+        a[:dim], a[nd:nd + dim] = -n, n
+        a *= np.sqrt(d_ea / self.model.lattice.beam_length[e])
+        loc = self.free_index[dofs]
+        free, fixed = loc >= 0, loc < 0
+        if np.any(fixed):
+            self.rhs[loc[free]] += a[free] * (a[fixed] @ self.dofmap.pattern[dofs[fixed]])
+        if numeric:
+            t = perf_counter()
+            self.factor.downdate(loc[free], a[free][:, None])
+            self.timers["downdate"] += perf_counter() - t
 
     def _batch(self, lam: np.ndarray, val: float, idx: int) -> np.ndarray:
         if self.batch_tolerance <= 0:
@@ -223,10 +299,10 @@ class Predictor:
             rest = np.flatnonzero(self.labels == old)
             rest = rest[~np.isin(rest, side)]
             free = [self._free_modes(part) for part in (side, rest)]
-            live = [self._loaded(part) and self._supported(part) and not f
-                    for part, f in zip((side, rest), free)]
+            live = [self._loaded(part) and self._supported(part) for part in (side, rest)]
             if not any(live) and self.live == {old}:
                 self.beam_state[e] = 0
+                self.cut = side
                 return True
             new = self.labels.max() + 1
             self.labels[side] = new
@@ -252,36 +328,52 @@ class Predictor:
         self.timers["downdate"] += perf_counter() - t
 
     def _pin(self, parts: np.ndarray) -> None:
-        """Take a load-free fragment out: K += k R R^T on its free rigid modes (u = 0 there)."""
-        self._mark_fragment(parts)
-        self.factor.update(*self._pin_term(parts))
+        """Hold a part's free rigid motions by an isostatic set of springs (_register_pin)."""
+        self.factor.update(*self._register_pin(parts))
         self.ops.append((OP_PIN, len(self.pins) - 1))
-        log.info("fragment of %d particles detached: pinned", len(parts))
+        log.info("part of %d particles left with a free rigid motion: pinned", len(parts))
 
-    def _mark_fragment(self, parts: np.ndarray) -> None:
-        lat = self.model.lattice
-        self.pinned[parts] = True
-        members = np.zeros(lat.particle_count, dtype=bool)
-        members[parts] = True
-        inner = members[lat.beam_nodes[:, 0]] & members[lat.beam_nodes[:, 1]]
-        self.beam_state[inner & (self.beam_state == 0)] = FRAGMENT
+    def _register_pin(self, parts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Record a pin and return its springs (rows, C). A part that is not both loaded and
+        supported is a fragment: it carries no load, its beams are set aside (never critical)
+        and its particles are marked pinned."""
+        rows = self._pin_rows(parts)
         self.pins.append(parts)
+        self.pin_rows.append(rows)
+        self.pin_dof[rows] = True
+        if not (self._loaded(parts) and self._supported(parts)):
+            lat = self.model.lattice
+            self.pinned[parts] = True
+            members = np.zeros(lat.particle_count, dtype=bool)
+            members[parts] = True
+            inner = members[lat.beam_nodes[:, 0]] & members[lat.beam_nodes[:, 1]]
+            self.beam_state[inner & (self.beam_state == 0)] = FRAGMENT
+        return rows, self._springs(len(rows))
 
-    def _pin_term(self, parts: np.ndarray):
+    def _pin_rows(self, parts: np.ndarray) -> np.ndarray:
+        """f free dofs of the part whose springs hold exactly its f free rigid motions (held by
+        neither a constraint nor an earlier spring): an isostatic set, the rows of the free modes
+        picked by a QR with column pivoting. Imposed displacements do no work on a free rigid
+        motion, so such springs carry no force: a loaded part keeps carrying its load, a
+        load-free fragment stays at rest."""
         nd = self.dofmap.nd
         dofs = (parts[:, None] * nd + np.arange(nd)).ravel()
         loc = self.free_index[dofs]
-        modes = rigid_modes(self.model.lattice.points[parts], self.model.dim)[loc >= 0]
-        q, r = np.linalg.qr(modes)
-        keep = np.abs(np.diag(r)) > 1e-12 * np.abs(np.diag(r)).max()
-        return loc[loc >= 0], q[:, keep] * np.sqrt(self.pin_stiffness)
+        basis = free_mode_basis(self.model.lattice.points[parts], self.model.dim,
+                                self._held(parts))[loc >= 0]
+        _, _, piv = scipy.linalg.qr(basis.T, mode="economic", pivoting=True)
+        return np.sort(loc[loc >= 0][piv[: basis.shape[1]]])
+
+    def _springs(self, count: int) -> np.ndarray:
+        return np.eye(count) * np.sqrt(self.pin_stiffness)
 
     def _pin_terms(self):
-        return [self._pin_term(p) for p in self.pins] if self.pins else []
+        return [(rows, self._springs(len(rows))) for rows in self.pin_rows]
 
     def current_k_ff(self) -> sp.csc_matrix:
         """K_ff of the current state (intact and fragment beams plus the pins), assembled fresh."""
-        k = assemble(self.model, self.beam_state != BROKEN)
+        model = self.model if not len(self.yielding) else replace(self.model, ea=self.kernels.ea)
+        k = assemble(model, self.beam_state != BROKEN)
         k_ff = k[self.dofmap.free][:, self.dofmap.free]
         n = k_ff.shape[0]
         for rows, c in self._pin_terms():

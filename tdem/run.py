@@ -15,10 +15,12 @@ from . import io
 from .assembly import DofMap, check_supports, scene_dofmap
 from .cracks import crack_table, cracks_csv
 from .errors import TdemError
-from .geometry import Solid, make_solid
+from .geometry import Solid, make_solid, region_particles
 from .lattice import Lattice, build_lattice
+from .material import ENVELOPE_WINDOW, UniaxialSetup, elastic_constants, envelope_fell, \
+    strength_summary, uniaxial_setup
 from .model import Model, build_model
-from .prediction import BROKEN, OP_BREAK, OP_PIN, OP_REFACTOR, Predictor
+from .prediction import BROKEN, OP_BREAK, OP_PIN, OP_REFACTOR, OP_YIELD, Predictor
 from .scene import Scene
 
 log = logging.getLogger(__name__)
@@ -31,18 +33,43 @@ class Pipeline:
     lattice: Lattice
     model: Model
     dofmap: DofMap | None
+    uniaxial: UniaxialSetup | None = None
 
 
 def prepare(scene: Scene) -> Pipeline:
     """Every stage up to the event state; raises TdemError on any bad input (nothing written)."""
     solid = make_solid(scene)
     lat = build_lattice(scene, solid)
-    model = build_model(lat, scene.concrete, scene.rebars)
-    dofmap = None
-    if scene.analysis.kind == "fracture":
+    model = build_model(lat, scene.concrete, scene.rebars, scene.plates, str(scene.path),
+                        _chain_beta(scene, solid, lat))
+    dofmap = setup = None
+    a = scene.analysis
+    if a.kind == "fracture":
         dofmap = scene_dofmap(scene, lat)
         check_supports(scene, lat, dofmap)
-    return Pipeline(scene, solid, lat, model, dofmap)
+    elif a.kind == "uniaxial":
+        setup = uniaxial_setup(model, solid, a.axis, a.mode, a.platens)
+        dofmap = setup.dofmap
+    return Pipeline(scene, solid, lat, model, dofmap, setup)
+
+
+def _chain_beta(scene: Scene, solid: Solid, lat: Lattice) -> float:
+    """The remeshing correction of link = "composite" bars (homogenize.remeshing_beta), along
+    the axis the composite bars run along most; 1 without such bars."""
+    from dataclasses import replace
+    from .homogenize import remeshing_beta
+    from .model import composite_chain_links
+    bars = [b for b, bar in enumerate(scene.rebars) if bar.link == "composite"]
+    if not bars:
+        return 1.0
+    run = sum(np.abs(np.diff(scene.rebars[b].points, axis=0)).sum(axis=0) for b in bars)
+    plain_lat = build_lattice(replace(scene, rebars=()), solid)
+    plain = build_model(plain_lat, scene.concrete)
+    as_parallel = tuple(replace(bar, link="parallel") if bar.link == "composite" else bar
+                        for bar in scene.rebars)            # the chain links uncorrected
+    reinforced = build_model(lat, scene.concrete, as_parallel)
+    chain = np.any([composite_chain_links(lat, b) for b in bars], axis=0)
+    return remeshing_beta(plain, solid, reinforced, chain, int(np.argmax(run)))
 
 
 def default_out(scene: Scene) -> Path:
@@ -102,6 +129,7 @@ class FractureRun:
         self.peak = (0.0, 0.0)
         self.loop_seconds = 0.0
         self.stop_reason = "max_events"
+        self.local_failure: dict | None = None
 
     def run(self, resume: bool, t0: float) -> dict:
         scene, a = self.pipe.scene, self.pipe.scene.analysis
@@ -158,20 +186,30 @@ class FractureRun:
     def _stopped(self, pred, ev=None) -> bool:
         a = self.pipe.scene.analysis
         if ev is not None and ev.disconnected:
-            self.stop_reason = "disconnected"
+            self.local_failure = local_failure(self.pipe, ev.cut)
+            self.stop_reason = "local_failure" if self.local_failure else "disconnected"
             return True
-        if ev is not None and a.stop_force_drop is not None and ev.force < a.stop_force_drop * self.peak[0]:
+        if ev is not None and a.stop_force_drop is not None and self._force_dropped(ev):
             self.stop_reason = "force_drop"
             return True
         if ev is not None and a.stop_displacement is not None and ev.displacement >= a.stop_displacement:
             self.stop_reason = "displacement"
             return True
-        if self.stop_reason in ("disconnected", "force_drop", "displacement", "no_breakable_beam"):
+        if self.stop_reason in ("disconnected", "local_failure", "force_drop", "displacement",
+                                "no_breakable_beam"):
             return True
         if pred.events >= self.max_events:
             self.stop_reason = "max_events"
             return True
         return False
+
+    def _force_dropped(self, ev) -> bool:
+        """Below stop_force_drop x the peak: the event's force, or for a strength test the
+        post-peak envelope (the largest force of the last ENVELOPE_WINDOW events)."""
+        drop = self.pipe.scene.analysis.stop_force_drop
+        if self.pipe.uniaxial is None:
+            return ev.force < drop * self.peak[0]
+        return envelope_fell([r[3] for r in self.rows[-ENVELOPE_WINDOW:]], self.peak[0], drop)
 
     # -------------------------------------------------------------- snapshots
     def _snapshot(self, pred, ev, periodic: bool) -> None:
@@ -271,6 +309,13 @@ class FractureRun:
                   "batch_tolerance": self.pipe.scene.analysis.batch_tolerance,
                   "wall_seconds": wall,
                   "seconds_per_event": self.loop_seconds / pred.events if pred.events else 0.0})
+        if self.local_failure:
+            s["local_failure"] = self.local_failure
+        if self.pipe.model.yield_strain is not None:
+            s["steel_yielded"] = int(np.sum(pred.yield_stage > 0))
+        if self.pipe.uniaxial is not None:
+            e, nu = elastic_constants(self.pipe.model, self.pipe.uniaxial)
+            s.update(strength_summary(np.array(self.rows), self.pipe.uniaxial, e, nu))
         return s
 
     def _finish(self, summary: dict) -> None:
@@ -282,6 +327,23 @@ class FractureRun:
         if self.pipe.scene.output.render and self._snapshot_events():
             from .render import render_run
             render_run(self.out)
+
+
+LOCAL_SHARE = 0.1   # a cut-off part below this share of the particles is a local failure
+
+
+def local_failure(pipe: Pipeline, cut: np.ndarray | None) -> dict | None:
+    """The stop's split as a local failure: the smaller part holds under LOCAL_SHARE of the
+    particles and some of a load's or support's particles (punched out under a load, torn off
+    at a support). Returns {"region": scene key, "particles": count} or None (a member failure,
+    broken through)."""
+    scene, lat = pipe.scene, pipe.lattice
+    if cut is None or len(cut) >= LOCAL_SHARE * lat.particle_count:
+        return None
+    for item in (*scene.loads, *scene.supports):
+        if np.any(np.isin(region_particles(item.region, lat.points, lat.cell_index), cut)):
+            return {"region": item.region.key.rsplit(".", 1)[0], "particles": int(len(cut))}
+    return None
 
 
 def replay(pred: Predictor, ops: list, pins: list[np.ndarray]) -> None:
@@ -297,9 +359,11 @@ def replay(pred: Predictor, ops: list, pins: list[np.ndarray]) -> None:
         elif kind == OP_PIN:
             nxt = next(a for kk, a in ops[k:] if kk == OP_BREAK)
             pred.beam_state[nxt] = BROKEN
-            pred._mark_fragment(pins[arg])
+            term = pred._register_pin(pins[arg])
             if numeric:
-                pred.factor.update(*pred._pin_term(pins[arg]))
+                pred.factor.update(*term)
+        elif kind == OP_YIELD:
+            pred.yield_step(arg, numeric)
         elif k == last:
             pred.factor.refactor(pred.current_k_ff())
     pred.ops = [tuple(o) for o in ops]

@@ -56,7 +56,7 @@ class Concrete:
     nu_b: float
 
 
-LINKS = ("replace", "parallel")
+LINKS = ("replace", "parallel", "composite")
 
 
 @dataclass(frozen=True)
@@ -67,7 +67,19 @@ class Rebar:
     theta_cr_interface: float
     steel: bool
     key: str
-    link: str = "replace"     # "replace" (MODEL.md section 6) or "parallel" (concrete link kept)
+    f_y: float | None = None  # yield stress (Pa): bilinear steel; None: elastic
+    E_h: float = 0.0          # hardening modulus after yield (Pa)
+    link: str = "replace"     # "replace" (MODEL.md section 6), "parallel" (concrete link kept) or
+    #                           "composite" (kept, less the bar's area, remeshing corrected)
+
+
+@dataclass(frozen=True)
+class Plate:
+    """A bearing plate: every beam with both ends in the region is elastic steel, never broken."""
+
+    region: Region
+    E: float
+    key: str
 
 
 @dataclass(frozen=True)
@@ -92,6 +104,9 @@ class Analysis:
     residual_tol: float
     refactor_every: int
     batch_tolerance: float
+    axis: int = 0                  # uniaxial: the loaded axis (0, 1, 2 for x, y, z)
+    mode: str = "tension"          # uniaxial: "tension" or "compression"
+    platens: str = "frictionless"  # uniaxial: "frictionless" or "fixed"
 
 
 @dataclass(frozen=True)
@@ -116,6 +131,7 @@ class Scene:
     analysis: Analysis
     output: Output
     digest: str                    # sha256 of the scene's bytes: checkpoints are bound to it
+    plates: tuple[Plate, ...] = ()
 
     @property
     def dof_names(self) -> tuple[str, ...]:
@@ -218,6 +234,8 @@ def parse_scene(data: dict, path: Path, digest: str = "") -> Scene:
     rebars = tuple(_rebar(_Reader(file, r, f"rebar[{i}]."), dim, concrete, path)
                    for i, r in enumerate(_array_of_tables(top, "rebar")))
     fracture = analysis.kind == "fracture"
+    if analysis.kind == "uniaxial":
+        _check_uniaxial(top, analysis, dim)
     supports = tuple(_support(_Reader(file, s, f"support[{i}]."), dim)
                      for i, s in enumerate(_array_of_tables(top, "support")))
     loads = tuple(_load(_Reader(file, s, f"load[{i}]."), dim)
@@ -226,11 +244,13 @@ def parse_scene(data: dict, path: Path, digest: str = "") -> Scene:
         top.fail("support", "kind = \"fracture\" needs at least one [[support]]", has_value=False)
     if fracture and not loads:
         top.fail("load", "kind = \"fracture\" needs at least one [[load]]", has_value=False)
+    plates = tuple(_plate(_Reader(file, s, f"plate[{i}]."), dim)
+                   for i, s in enumerate(_array_of_tables(top, "plate")))
     output = _output(top.table_of("output", {}))
     top.finish()
-    _check_inside(file, geometry, rebars, supports, loads, dim)
+    _check_inside(file, geometry, rebars, (*supports, *plates), loads, dim)
     return Scene(name, dim, seed, path, geometry, lattice, concrete, rebars, supports, loads,
-                 analysis, output, digest)
+                 analysis, output, digest, plates)
 
 
 def _array_of_tables(top: _Reader, name: str) -> list:
@@ -302,10 +322,16 @@ def _rebar(r: _Reader, dim: int, concrete: Concrete, path: Path) -> Rebar:
     bar = Rebar(points, r.positive("diameter"), r.positive("E", 200e9),
                 r.positive("theta_cr_interface", concrete.theta_cr),
                 r.get("steel", bool, True), r.prefix.rstrip("."),
+                r.get("f_y", float, None, lambda v: 1e6 <= v <= 1e10, "must be in [1e6, 1e10] Pa"),
+                r.get("E_h", float, 0.0, lambda v: v >= 0, "must be >= 0"),
                 r.get("link", str, "replace", lambda v: v in LINKS,
                       "must be " + " or ".join(f'"{v}"' for v in LINKS)))
-    if bar.link == "parallel" and not bar.steel:
-        r.fail("link", 'a "parallel" link needs steel = true', bar.link)
+    if bar.E_h >= bar.E:
+        r.fail("E_h", "must be below the bar's E", bar.E_h)
+    if bar.f_y is None and "E_h" in r.table:
+        r.fail("E_h", "needs f_y", bar.E_h)
+    if bar.link != "replace" and not bar.steel:
+        r.fail("link", f'a "{bar.link}" link needs steel = true', bar.link)
     r.finish()
     return bar
 
@@ -362,6 +388,16 @@ def _support(r: _Reader, dim: int) -> Support:
     return Support(region, tuple(fix))
 
 
+def _plate(r: _Reader, dim: int) -> Plate:
+    region = _region(r, dim)
+    if region.kind == "point":
+        r.fail("region", "a plate needs a face or a box (a point selects one particle, no beam)",
+               r.table["region"])
+    plate = Plate(region, r.positive("E", 200e9), r.prefix.rstrip("."))
+    r.finish()
+    return plate
+
+
 def _load(r: _Reader, dim: int) -> Load:
     region = _region(r, dim)
     disp = r.get("displacement", dict)
@@ -381,9 +417,12 @@ def _load(r: _Reader, dim: int) -> Load:
     return Load(region, tuple(items))
 
 
+KINDS = ("fracture", "homogenize", "uniaxial")
+
+
 def _analysis(r: _Reader) -> Analysis:
-    kind = r.get("kind", str, "fracture", lambda v: v in ("fracture", "homogenize"),
-                 'must be "fracture" or "homogenize"')
+    kind = r.get("kind", str, "fracture", lambda v: v in KINDS,
+                 "must be " + ", ".join(f'"{k}"' for k in KINDS))
     a = Analysis(
         kind=kind,
         max_events=r.get("max_events", int, 1000, lambda v: v >= 1, "must be >= 1"),
@@ -394,9 +433,37 @@ def _analysis(r: _Reader) -> Analysis:
         residual_tol=r.get("residual_tol", float, 1e-10, lambda v: 0 < v < 1, "must be in (0, 1)"),
         refactor_every=r.get("refactor_every", int, 0, lambda v: v >= 0, "must be >= 0"),
         batch_tolerance=r.get("batch_tolerance", float, 0.0, lambda v: 0 <= v < 1, "must be in [0, 1)"),
+        **_uniaxial_keys(r, kind),
     )
     r.finish()
     return a
+
+
+def _uniaxial_keys(r: _Reader, kind: str) -> dict:
+    """axis, mode and platens: keys of kind = "uniaxial" only."""
+    if kind != "uniaxial":
+        for name in ("axis", "mode", "platens"):
+            if name in r.table:
+                r.fail(name, 'is a key of kind = "uniaxial" only', r.table[name])
+        return {}
+    axis = r.get("axis", str, "x", lambda v: v in ("x", "y", "z"), 'must be "x", "y" or "z"')
+    return {"axis": "xyz".index(axis),
+            "mode": r.get("mode", str, "tension", lambda v: v in ("tension", "compression"),
+                          'must be "tension" or "compression"'),
+            "platens": r.get("platens", str, "frictionless", lambda v: v in ("frictionless", "fixed"),
+                             'must be "frictionless" or "fixed"')}
+
+
+def _check_uniaxial(top: _Reader, analysis: Analysis, dim: int) -> None:
+    """A uniaxial test implies its supports and loads, and needs a box along its axis."""
+    for name in ("support", "load"):
+        if top.table.get(name):
+            top.fail(name, 'kind = "uniaxial" implies its supports and loads; remove [[' + name + "]]",
+                     has_value=False)
+    if analysis.axis >= dim:
+        raise TdemError(top.file, "analysis.axis", f"must be an axis of a {dim}D box", "xyz"[analysis.axis])
+    if "geometry" in top.table and "mesh" in top.table["geometry"]:
+        raise TdemError(top.file, "geometry.mesh", 'kind = "uniaxial" needs a box', top.table["geometry"]["mesh"])
 
 
 def _output(r: _Reader) -> Output:
