@@ -48,7 +48,7 @@ def calibrate(dim: int, e_target: float, nu_target: float, cells: int, seed: int
     lo, hi = ALPHA_RANGE
     f_lo, f_hi = f(lo), f(hi)
     if f_lo * f_hi > 0:
-        raise TdemError("calibrate", "--nu", f"out of reach: this lattice gives nu from "
+        raise TdemError("command line", "--nu", f"out of reach: this lattice gives nu from "
                         f"{nu_of[hi][1]:.4f} to {nu_of[lo][1]:.4f} for alpha in {list(ALPHA_RANGE)}",
                         nu_target)
     alpha = brentq(f, lo, hi, xtol=1e-6, rtol=1e-10)

@@ -48,6 +48,10 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--arch", choices=("cpu", "gpu"), default="cpu")
     r.add_argument("--max-events", type=_positive_int)
     r.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.npz")
+    r.add_argument("--overwrite", action="store_true",
+                   help="replace an earlier tdem run in OUT (only tdem's own files are removed)")
+    r.add_argument("--allow-external-files", action="store_true",
+                   help="let the scene read files (mesh, bar paths) outside its folder")
     c = sub.add_parser("calibrate", help="find E_b and alpha for a target E and nu")
     c.add_argument("--dim", type=int, choices=(2, 3), required=True)
     c.add_argument("--E", type=_number, required=True, dest="E")
@@ -78,11 +82,22 @@ def init_taichi(arch: str) -> None:
     ti.init(arch=ti.cpu, default_fp=ti.f64, log_level=ti.ERROR)
 
 
+LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR", "CRITICAL")
+
+
+def _log_level() -> str:
+    """The level named by TDEM_LOG (default WARNING); another value is a TdemError."""
+    level = os.environ.get("TDEM_LOG", "WARNING").strip().upper() or "WARNING"
+    if level not in LOG_LEVELS:
+        raise TdemError("environment", "TDEM_LOG", f"must be one of {', '.join(LOG_LEVELS)}",
+                        os.environ["TDEM_LOG"])
+    return level
+
+
 def main(argv: list[str] | None = None) -> int:
-    logging.basicConfig(level=os.environ.get("TDEM_LOG", "WARNING").upper(),
-                        format="%(levelname)s %(name)s: %(message)s")
     argv = sys.argv[1:] if argv is None else argv
     try:
+        logging.basicConfig(level=_log_level(), format="%(levelname)s %(name)s: %(message)s")
         return _dispatch(parser().parse_args(argv) if argv else None)
     except TdemError as exc:
         sys.stderr.write(f"error: {exc}\n")
@@ -107,7 +122,8 @@ def _dispatch(args) -> int:
         with resources.as_file(resources.files("tdem") / "scenes" / DEFAULT_SCENE) as path:
             return _run(load_scene(path), None, "cpu", None, False)
     if args.command == "run":
-        return _run(load_scene(args.scene), args.out, args.arch, args.max_events, args.resume)
+        scene = load_scene(args.scene, allow_external=args.allow_external_files)
+        return _run(scene, args.out, args.arch, args.max_events, args.resume, args.overwrite)
     if args.command == "calibrate":
         return _calibrate(args)
     if args.command == "render":
@@ -116,28 +132,55 @@ def _dispatch(args) -> int:
     return 2
 
 
-def _run(scene, out, arch, max_events, resume) -> int:
-    from .run import default_out, run_scene
-    init_taichi(arch)
+def _run(scene, out, arch, max_events, resume, overwrite=False) -> int:
+    from . import outdir
+    from .run import FAILED_STOPS, default_out, run_scene
+    if resume and overwrite:
+        raise TdemError("command line", "--overwrite", "give either --resume or --overwrite", True)
     out = Path(out) if out else default_out(scene)
-    summary = run_scene(scene, out, resume=resume, max_events=max_events, arch=arch)
+    outdir.check(out, scene.name, "resume" if resume else "overwrite" if overwrite else "new")
+    init_taichi(arch)
+    try:
+        summary = run_scene(scene, out, resume=resume, max_events=max_events, arch=arch,
+                            overwrite=overwrite)
+    except OSError as exc:                 # the output folder cannot be written (disk full, ...)
+        raise TdemError(exc.filename or str(out), "", f"cannot write ({exc.strerror or exc}); "
+                        "free the space or fix the folder, then resume with --resume",
+                        has_value=False) from None
     keys = ("scene", "particles", "beams", "events", "stop_reason", "peak_force", "E_x", "nu_x")
     print(json.dumps({k: summary[k] for k in keys if k in summary}))
     print(f"results in {out}/")
+    if summary.get("stop_reason") in FAILED_STOPS:
+        sys.stderr.write(f"error: numerical failure: {one_line(out)}: the run stopped after event "
+                         f"{summary['events']} ({summary['stop_reason']}: "
+                         f"{one_line(summary.get('stop_detail', ''))}); only the results up to "
+                         "that event are meaningful\n")
+        return 1
     return 0
 
 
 def _calibrate(args) -> int:
     from .calibrate import calibrate
+    from .scene import MODULUS, available_memory, memory_estimate
     if not (math.isfinite(args.E) and args.E > 0):
         raise TdemError("command line", "--E", "must be finite and > 0", args.E)
+    if not MODULUS[0] <= args.E <= MODULUS[1]:
+        raise TdemError("command line", "--E", f"must be in [{MODULUS[0]:g}, {MODULUS[1]:g}] Pa",
+                        args.E)
     if args.seed < 0:
         raise TdemError("command line", "--seed", "must be >= 0", args.seed)
     if not -1 < args.nu < 0.5:
         raise TdemError("command line", "--nu", "must be in (-1, 0.5)", args.nu)
-    init_taichi(args.arch)
     cells = args.cells or (128 if args.dim == 2 else 15)
-    print(json.dumps(calibrate(args.dim, args.E, args.nu, cells, args.seed)))
+    need, have = memory_estimate(args.dim, min(cells, 10**7) ** args.dim), available_memory()
+    if need > have:
+        raise TdemError("command line", "--cells", f"{cells}^{args.dim} cells need about "
+                        f"{need / 1e9:.3g} GB of memory, {have / 1e9:.3g} GB are available", cells)
+    init_taichi(args.arch)
+    result = calibrate(args.dim, args.E, args.nu, cells, args.seed)
+    if not all(math.isfinite(v) for v in result.values()):
+        raise NumericalError(f"calibration gave a non-finite value: {result}")
+    print(json.dumps(result))
     return 0
 
 
@@ -146,7 +189,11 @@ def _render(args) -> int:
     out = Path(args.out)
     if not (out / "lattice.npz").is_file():
         raise TdemError("command line", "OUT", "not a tdem run folder (no lattice.npz)", str(out))
-    paths = render_run(out, event=args.event, png=Path(args.png) if args.png else None)
+    try:
+        paths = render_run(out, event=args.event, png=Path(args.png) if args.png else None)
+    except (KeyError, ValueError, IndexError) as exc:
+        raise TdemError(str(out), "", f"damaged run files ({type(exc).__name__}: {exc})",
+                        has_value=False) from None
     for p in paths:
         print(p)
     return 0

@@ -1,22 +1,38 @@
 """Project exceptions: user errors (exit 2) and internal failures (exit 1)."""
 from __future__ import annotations
 
+MAX_VALUE_CHARS = 200        # a value longer than this is cut in an error line
+MAX_LINE_CHARS = 1000        # an error line never exceeds this
+
 
 class TdemError(Exception):
     """Bad user input. Rendered as one line naming file, key and value; exit status 2."""
 
     def __init__(self, file: str, key: str, message: str, value: object = None, has_value: bool = True):
         self.file, self.key, self.message, self.value = str(file), key, message, value
-        line = f"{one_line(self.file)}: {one_line(key)}: {message}" if key else \
-            f"{one_line(self.file)}: {message}"
+        line = f"{clip(self.file)}: {clip(key)}: {message}" if key else f"{clip(self.file)}: {message}"
         if has_value:
-            line += f", got {value!r}" if not isinstance(value, (int, float)) else f", got {value}"
+            line += f", got {clip(value if isinstance(value, (int, float)) else repr(value))}"
         super().__init__(one_line(line))
 
 
-def one_line(text: str) -> str:
-    """Escape line breaks so that a message stays on one line."""
-    return str(text).replace("\r", "\\r").replace("\n", "\\n")
+def one_line(text: str, limit: int = MAX_LINE_CHARS) -> str:
+    """The text on one printable line of at most ``limit`` characters: line breaks, escape
+    sequences and every other non-printable character are written as Python escapes."""
+    text = str(text)
+    if len(text) > 4 * limit:
+        text = text[: 4 * limit]
+    out = "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+    return out if len(out) <= limit else out[: limit - 3] + "..."
+
+
+def clip(text: object, limit: int = MAX_VALUE_CHARS) -> str:
+    """``text`` escaped like one_line and cut to ``limit`` characters, the length noted."""
+    text = str(text)
+    short = one_line(text, limit=10 * limit)
+    if len(short) <= limit:
+        return short
+    return f"{short[:limit]}... ({len(text)} characters)"
 
 
 class NumericalError(RuntimeError):

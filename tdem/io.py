@@ -4,9 +4,12 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+import zipfile
 from pathlib import Path
 
 import numpy as np
+
+from .errors import NumericalError, TdemError
 
 CURVE_HEADER = "event,load_factor,displacement,force,beam"
 
@@ -32,19 +35,44 @@ def atomic_write(path: Path, data: bytes | str) -> None:
 
 
 def write_json(path: Path, obj: dict) -> None:
-    atomic_write(path, json.dumps(obj, indent=2, sort_keys=False) + "\n")
+    """Write ``obj`` as JSON; a NaN or an infinity in it is a NumericalError (nothing written)."""
+    try:
+        text = json.dumps(obj, indent=2, sort_keys=False, allow_nan=False)
+    except ValueError:
+        bad = [k for k, v in obj.items() if isinstance(v, float) and not np.isfinite(v)]
+        raise NumericalError(f"{path}: non-finite result {', '.join(bad) or '(nested)'}: "
+                             "nothing written") from None
+    atomic_write(path, text + "\n")
+
+
+ZIP_DATE = (1980, 1, 1, 0, 0, 0)     # fixed member dates: the same arrays give the same bytes
+
+
+def npz_bytes(**arrays) -> bytes:
+    """The bytes of an uncompressed .npz (what np.savez writes) without the time stamps."""
+    import io as _io
+    buf = _io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_STORED) as zf:
+        for name, value in arrays.items():
+            with zf.open(zipfile.ZipInfo(name + ".npy", date_time=ZIP_DATE), "w",
+                         force_zip64=True) as fh:
+                np.lib.format.write_array(fh, np.asarray(value), allow_pickle=False)
+    return buf.getvalue()
 
 
 def write_npz(path: Path, **arrays) -> None:
-    import io as _io
-    buf = _io.BytesIO()
-    np.savez(buf, **{k: np.asarray(v) for k, v in arrays.items()})
-    atomic_write(path, buf.getvalue())
+    atomic_write(path, npz_bytes(**arrays))
 
 
 def read_npz(path: Path) -> dict:
-    with np.load(path, allow_pickle=False) as data:
-        return {k: data[k] for k in data.files}
+    """Arrays of an .npz run file; a missing, truncated or otherwise damaged file (or one that
+    holds pickled objects) is a TdemError naming it."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            return {k: data[k] for k in data.files}
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as exc:
+        raise TdemError(str(path), "", f"damaged run file ({type(exc).__name__}: {exc})",
+                        has_value=False) from None
 
 
 def curve_text(rows: np.ndarray) -> str:
@@ -114,7 +142,7 @@ def write_vtu_cracks(path: Path, lat, beams: np.ndarray, opening: np.ndarray,
 def _write_mesh(path: Path, mesh) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name("." + path.stem + ".tmp.vtu")
+    tmp = path.with_name("." + path.name + ".tmp")
     mesh.write(tmp, file_format="vtu")
     os.replace(tmp, path)
 

@@ -22,6 +22,11 @@ log = logging.getLogger(__name__)
 TIE_TOL = 1e-12
 OP_BREAK, OP_PIN, OP_REFACTOR = 0, 1, 2
 BROKEN, FRAGMENT = 1, 2          # beam_state values; 0 is intact
+RESIDUAL_LIMIT = 1e-6            # a fresh factorization's residual beyond it: results meaningless
+
+
+class IllConditioned(NumericalError):
+    """The residual stays above RESIDUAL_LIMIT after a fresh factorization (no event counted)."""
 
 
 def _norm(x: np.ndarray) -> float:
@@ -149,6 +154,10 @@ class Predictor:
             log.info("residual %.3g above tolerance: refactorizing", res)
             self.refactor()
             u, f, res = self._solve_once()
+            if res > RESIDUAL_LIMIT:
+                self.max_residual = max(self.max_residual, res)
+                raise IllConditioned(f"residual {res:.3g} after a fresh factorization at event "
+                                     f"{self.events + 1} (limit {RESIDUAL_LIMIT:g})")
             if res > self.residual_tol:
                 log.warning("residual %.3g after a fresh factorization exceeds the tolerance %.3g: "
                             "taken as the floor of this system", res, self.residual_tol)

@@ -1,9 +1,9 @@
 """Scene -> outputs: builds the pipeline, drives the event loop, writes results and checkpoints."""
 from __future__ import annotations
 
+import json
 import logging
 import os
-import shutil
 import sys
 import time
 from dataclasses import dataclass
@@ -11,14 +11,14 @@ from pathlib import Path
 
 import numpy as np
 
-from . import io
+from . import io, outdir
 from .assembly import DofMap, check_supports, scene_dofmap
 from .cracks import crack_table, cracks_csv
 from .errors import TdemError
 from .geometry import Solid, make_solid
 from .lattice import Lattice, build_lattice
 from .model import Model, build_model
-from .prediction import BROKEN, OP_BREAK, OP_PIN, OP_REFACTOR, Predictor
+from .prediction import BROKEN, OP_BREAK, OP_PIN, OP_REFACTOR, IllConditioned, Predictor
 from .scene import Scene
 
 log = logging.getLogger(__name__)
@@ -49,23 +49,77 @@ def default_out(scene: Scene) -> Path:
     return Path("out") / scene.name
 
 
+# Stop reasons. A run stopped for one of FAILED_STOPS has valid results up to its last event
+# only (the command line exits 1); "max_events" is the one a --resume with more events continues.
+TERMINAL_STOPS = ("disconnected", "force_drop", "displacement", "no_breakable_beam",
+                  "ill_conditioned", "displacement_limit")
+FAILED_STOPS = ("ill_conditioned", "displacement_limit")
+DISPLACEMENT_LIMIT = 0.1        # of the specimen's largest size: beyond, small strains are moot
+
+
 def run_scene(scene: Scene, out: Path, resume: bool = False, max_events: int | None = None,
-              arch: str = "cpu") -> dict:
-    """Run a scene into ``out``; returns the summary written to out/summary.json."""
+              arch: str = "cpu", overwrite: bool = False) -> dict:
+    """Run a scene into ``out``; returns the summary written to out/summary.json.
+
+    ``out`` must be missing or empty, or hold an earlier tdem run (of this scene with
+    ``resume``, of any scene with ``overwrite``; see tdem.outdir). ``resume`` of a finished
+    run changes nothing and returns its summary.
+    """
     out = Path(out)
-    if resume and not (out / "checkpoint.npz").is_file():
-        raise TdemError(str(out), "--resume", "no checkpoint.npz in the output folder", str(out))
+    if resume and overwrite:
+        raise TdemError("command line", "--overwrite", "give either --resume or --overwrite", True)
+    mode = "resume" if resume else ("overwrite" if overwrite else "new")
+    outdir.check(out, scene.name, mode)            # before any costly stage; writes nothing
+    if resume and (done := finished_summary(out, scene, max_events)) is not None:
+        return done
     t0 = time.perf_counter()
     pipe = prepare(scene)
-    if scene.analysis.kind == "homogenize":
-        from .homogenize import homogenize
-        result = homogenize(pipe.model, pipe.solid)
-        summary = _base_summary(pipe, arch) | {"events": 0, "stop_reason": "homogenized",
-                                               "wall_seconds": time.perf_counter() - t0} | result
-        out.mkdir(parents=True, exist_ok=True)
-        io.write_json(out / "summary.json", summary)
-        return summary
-    return FractureRun(pipe, out, arch, max_events).run(resume, t0)
+    with outdir.claim(out, scene.name, mode) as held:
+        try:
+            if scene.analysis.kind == "homogenize":
+                return _homogenize(pipe, out, arch, t0)
+            return FractureRun(pipe, out, arch, max_events).run(resume, t0)
+        except TdemError:
+            if not resume:                          # bad input found late: leave nothing
+                held.abandon()
+            raise
+
+
+def _homogenize(pipe: Pipeline, out: Path, arch: str, t0: float) -> dict:
+    from .homogenize import homogenize
+    result = homogenize(pipe.model, pipe.solid)
+    summary = _base_summary(pipe, arch) | {"events": 0, "stop_reason": "homogenized",
+                                           "wall_seconds": time.perf_counter() - t0} | result
+    io.write_json(out / "summary.json", summary)
+    outdir.write_marker(out, pipe.scene.name, finished=True)
+    return summary
+
+
+def read_summary(out: Path) -> dict:
+    """OUT/summary.json; a missing or damaged one is a TdemError naming it."""
+    path = Path(out) / "summary.json"
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise TdemError(str(path), "", f"damaged run file ({type(exc).__name__})",
+                        has_value=False) from None
+    if not isinstance(data, dict):
+        raise TdemError(str(path), "", "damaged run file (not a JSON object)", has_value=False)
+    return data
+
+
+def finished_summary(out: Path, scene: Scene, max_events: int | None) -> dict | None:
+    """The summary of a finished run in ``out`` that a resume would not extend, else None."""
+    if outdir.folder_state(out) != "finished":
+        return None
+    if scene.analysis.kind == "fracture":
+        path = Path(out) / outdir.CHECKPOINT
+        ck = io.read_npz(path)
+        _check_origin(ck, path, scene)
+        limit = max_events if max_events is not None else scene.analysis.max_events
+        if str(ck["stop_reason"]) not in TERMINAL_STOPS and int(ck["events"]) < limit:
+            return None
+    return read_summary(out)
 
 
 def _base_summary(pipe: Pipeline, arch: str) -> dict:
@@ -101,7 +155,9 @@ class FractureRun:
         self.final: tuple[int, np.ndarray] | None = None     # a last, non-periodic snapshot
         self.peak = (0.0, 0.0)
         self.loop_seconds = 0.0
-        self.stop_reason = "max_events"
+        self.stop_reason = ""             # "" while running, then one of TERMINAL_STOPS or max_events
+        self.stop_detail = ""
+        self.displacement_limit = DISPLACEMENT_LIMIT * float(np.max(pipe.solid.size))
 
     def run(self, resume: bool, t0: float) -> dict:
         scene, a = self.pipe.scene, self.pipe.scene.analysis
@@ -110,40 +166,75 @@ class FractureRun:
         if resume:
             self._restore(pred)
         else:
-            if self.out.exists():
-                for stale in ("snapshots", "renders", "vtu"):
-                    shutil.rmtree(self.out / stale, ignore_errors=True)
-            self.out.mkdir(parents=True, exist_ok=True)
             io.save_lattice(self.out / "lattice.npz", self.pipe.lattice,
                             [b.points for b in scene.rebars], self.pipe.solid.lo, self.pipe.solid.hi)
+        outdir.write_marker(self.out, scene.name, loop_seconds=self.loop_seconds)
         bar = _progress(self.max_events)
         if bar is not None:
             bar.update(pred.events)
-        done = self._stopped(pred)
-        t_loop = time.perf_counter()
-        while not done:
-            try:
-                ev = pred.step()
-            except StopIteration:
-                self.stop_reason = "no_breakable_beam"
-                break
-            self._record(ev)
-            done = self._stopped(pred, ev)
-            periodic = ev.index % scene.output.every == 0
-            if done or periodic:
-                self._snapshot(pred, ev, periodic)
-                self.loop_seconds += time.perf_counter() - t_loop
-                t_loop = time.perf_counter()
-                self._checkpoint(pred)
-            if bar is not None:
-                bar.update(1)
-                bar.set_postfix(lam=f"{ev.load_factor:.4g}", F=f"{ev.force:.4g}", refresh=False)
-        self.loop_seconds += time.perf_counter() - t_loop
+        self._loop(pred, bar)
         if bar is not None:
             bar.close()
         summary = self._summary(pred, time.perf_counter() - t0)
         self._finish(summary)
         return summary
+
+    def _loop(self, pred, bar) -> None:
+        """Events until a stop rule holds; a checkpoint at every periodic snapshot and at the end."""
+        every = self.pipe.scene.output.every
+        done, last = self._stopped(pred), None
+        t_loop = time.perf_counter()
+        while not done:
+            ev = self._step(pred)
+            if ev is None:                  # stopped without a valid new event
+                self._close(pred, last)
+                break
+            self._record(ev)
+            done = self._stopped(pred, ev)
+            periodic = ev.index % every == 0
+            if done or periodic:
+                self._snapshot(pred, ev, periodic)
+                self.loop_seconds += time.perf_counter() - t_loop
+                t_loop = time.perf_counter()
+                self._checkpoint(pred)
+            last = ev
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(lam=f"{ev.load_factor:.4g}", F=f"{ev.force:.4g}", refresh=False)
+        self.loop_seconds += time.perf_counter() - t_loop
+
+    def _step(self, pred):
+        """The next event, or None (stop_reason set) when there is no valid one."""
+        try:
+            ev = pred.step()
+        except StopIteration:
+            self.stop_reason = "no_breakable_beam"
+            return None
+        except IllConditioned as exc:
+            self.stop_reason, self.stop_detail = "ill_conditioned", str(exc)
+            return self._refuse_at_start()
+        if ev.displacement > self.displacement_limit:
+            self.stop_reason = "displacement_limit"
+            self.stop_detail = (f"event {ev.index} needs a displacement of {ev.displacement:.3g} m, "
+                                f"beyond {100 * DISPLACEMENT_LIMIT:g} % of the specimen size "
+                                f"(limit {self.displacement_limit:.3g} m)")
+            return self._refuse_at_start()
+        return ev
+
+    def _refuse_at_start(self) -> None:
+        """A failed first event means the scene cannot be run: supports that barely hold it."""
+        if not self.rows:
+            described = "; ".join(f"{s.region.describe()}: {' '.join(s.fix)}"
+                                  for s in self.pipe.scene.supports)
+            raise TdemError(self.pipe.scene.path, "support", "the supports barely hold the "
+                            f"specimen ({self.stop_detail}); fix more dofs", described)
+        return None
+
+    def _close(self, pred, last) -> None:
+        """The stop came without an event: the last event becomes the final snapshot."""
+        if last is not None and not (self.snapshots and self.snapshots[-1] == last.index):
+            self._snapshot(pred, last, periodic=False)
+        self._checkpoint(pred)
 
     # -------------------------------------------------------------- records and stop rules
     def _record(self, ev) -> None:
@@ -166,12 +257,10 @@ class FractureRun:
         if ev is not None and a.stop_displacement is not None and ev.displacement >= a.stop_displacement:
             self.stop_reason = "displacement"
             return True
-        if self.stop_reason in ("disconnected", "force_drop", "displacement", "no_breakable_beam"):
+        if self.stop_reason in TERMINAL_STOPS:
             return True
-        if pred.events >= self.max_events:
-            self.stop_reason = "max_events"
-            return True
-        return False
+        self.stop_reason = "max_events" if pred.events >= self.max_events else ""
+        return self.stop_reason != ""
 
     # -------------------------------------------------------------- snapshots
     def _snapshot(self, pred, ev, periodic: bool) -> None:
@@ -209,7 +298,7 @@ class FractureRun:
         return self.snapshots + ([self.final[0]] if self.final else [])
 
     def _drop_stale_snapshots(self) -> None:
-        keep = {f"{k:07d}" for k in self.snapshots}
+        keep = {f"{k:07d}" for k in self._snapshot_events()}
         for folder, pattern in (("snapshots", "snapshot_*.npz"), ("vtu", "*.vtu")):
             for f in (self.out / folder).glob(pattern):
                 if f.stem.rsplit("_", 1)[-1] not in keep:
@@ -217,34 +306,40 @@ class FractureRun:
 
     # -------------------------------------------------------------- checkpoints
     def _checkpoint(self, pred) -> None:
+        """curve.csv, then checkpoint.npz (each atomic), then the marker with the loop time (the
+        one thing that differs between runs, kept out of the checkpoint)."""
         io.atomic_write(self.out / "curve.csv", io.curve_text(np.array(self.rows).reshape(-1, 5)))
         ops = np.array(pred.ops, dtype=np.int64).reshape(-1, 2)
         pins = pred.pins
+        final_event, final_rows = self.final if self.final else (0, np.zeros((0, 12)))
         io.write_npz(
-            self.out / "checkpoint.npz", digest=self.pipe.scene.digest, events=pred.events,
+            self.out / outdir.CHECKPOINT, digest=self.pipe.scene.digest, seed=self.pipe.scene.seed,
+            events=pred.events, stop_reason=self.stop_reason, stop_detail=self.stop_detail,
             rows=np.array(self.rows, dtype=np.float64).reshape(-1, 5), broken_event=self.broken_event,
             beam_state=pred.beam_state, labels=pred.labels, rhs=pred.rhs, ops=ops,
             live=np.array(sorted(pred.live), dtype=np.int64),
             pin_ptr=np.concatenate([[0], np.cumsum([len(p) for p in pins])]).astype(np.int64),
-            pin_parts=np.concatenate(pins) if pins else np.zeros(0, dtype=np.int64),
-            stats=np.array([pred.max_residual, pred.residual_floor, self.peak[0], self.peak[1],
-                            self.loop_seconds]),
-            counts=np.array([pred.refactorizations, pred.since_refactor]),
+            pin_parts=np.concatenate(pins).astype(np.int64) if pins else np.zeros(0, dtype=np.int64),
+            stats=np.array([pred.max_residual, pred.residual_floor, self.peak[0], self.peak[1]]),
+            counts=np.array([pred.refactorizations, pred.since_refactor], dtype=np.int64),
             snapshots=np.array(self.snapshots, dtype=np.int64),
-            crack_rows=np.concatenate(self.crack_rows) if self.crack_rows else np.zeros((0, 12)))
+            crack_rows=np.concatenate(self.crack_rows) if self.crack_rows else np.zeros((0, 12)),
+            final_event=final_event, final_rows=final_rows)
+        outdir.write_marker(self.out, self.pipe.scene.name, loop_seconds=self.loop_seconds)
 
     def _restore(self, pred) -> None:
-        ck = io.read_npz(self.out / "checkpoint.npz")
-        if str(ck["digest"]) != self.pipe.scene.digest:
-            raise TdemError(str(self.out), "--resume", "the checkpoint belongs to another scene "
-                            "(the scene file changed)", str(self.out / "checkpoint.npz"))
+        path = self.out / outdir.CHECKPOINT
+        ck = io.read_npz(path)
+        check_checkpoint(ck, path, self.pipe)
         self.rows = ck["rows"].tolist()
         self.broken_event = ck["broken_event"].copy()
         self.snapshots = ck["snapshots"].tolist()
         self.crack_rows = [ck["crack_rows"]]
-        self._drop_stale_snapshots()
-        max_res, floor, peak_f, peak_d, self.loop_seconds = ck["stats"].tolist()
+        self.stop_reason, self.stop_detail = str(ck["stop_reason"]), str(ck["stop_detail"])
+        self.final = (int(ck["final_event"]), ck["final_rows"]) if int(ck["final_event"]) else None
+        max_res, floor, peak_f, peak_d = ck["stats"].tolist()
         self.peak = (peak_f, peak_d)
+        self.loop_seconds = self._restored_loop_seconds()
         pins = [ck["pin_parts"][a:b] for a, b in zip(ck["pin_ptr"][:-1], ck["pin_ptr"][1:])]
         replay(pred, ck["ops"].tolist(), pins)
         pred.beam_state[:] = ck["beam_state"]
@@ -254,15 +349,27 @@ class FractureRun:
         pred.events = int(ck["events"])
         pred.max_residual, pred.residual_floor = max_res, floor
         pred.refactorizations, pred.since_refactor = (int(x) for x in ck["counts"])
-        last = self.rows[-1] if self.rows else None
-        if last is not None and pred.events >= self.max_events:
-            self.stop_reason = "max_events"
+        if not self._stopped(pred):
+            self.final = None               # the run goes on: its last stop was only max_events
+        self._drop_stale_snapshots()
+
+    def _restored_loop_seconds(self) -> float:
+        """Loop time of the earlier processes: in the marker while the run is open, else from the
+        finished run's summary (seconds_per_event times events)."""
+        marker = outdir.read_marker(self.out) or {}
+        if isinstance(marker.get("loop_seconds"), (int, float)):
+            return float(marker["loop_seconds"])
+        try:
+            s = read_summary(self.out)
+            return float(s["seconds_per_event"]) * float(s["events"])
+        except (TdemError, KeyError, TypeError, ValueError):
+            return 0.0
 
     # -------------------------------------------------------------- final files
     def _summary(self, pred, wall: float) -> dict:
         s = _base_summary(self.pipe, self.arch)
         broken = int(np.sum(self.broken_event > 0))
-        s.update({"events": pred.events, "broken_beams": broken, "stop_reason": self.stop_reason,
+        s.update({"events": len(self.rows), "broken_beams": broken, "stop_reason": self.stop_reason,
                   "peak_force": self.peak[0], "displacement_at_peak": self.peak[1],
                   "max_residual": pred.max_residual, "refactorizations": pred.refactorizations,
                   "residual_tol": self.pipe.scene.analysis.residual_tol,
@@ -270,7 +377,9 @@ class FractureRun:
                   "fragments": len(pred.pins), "criterion": self.pipe.scene.analysis.criterion,
                   "batch_tolerance": self.pipe.scene.analysis.batch_tolerance,
                   "wall_seconds": wall,
-                  "seconds_per_event": self.loop_seconds / pred.events if pred.events else 0.0})
+                  "seconds_per_event": self.loop_seconds / len(self.rows) if self.rows else 0.0})
+        if self.stop_detail:
+            s["stop_detail"] = self.stop_detail
         return s
 
     def _finish(self, summary: dict) -> None:
@@ -279,9 +388,11 @@ class FractureRun:
         rows = np.concatenate(rows) if rows else np.zeros((0, 12))
         io.atomic_write(self.out / "cracks.csv", cracks_csv(rows))
         io.write_json(self.out / "summary.json", summary)
+        outdir.remove_renders(self.out)             # pictures of an earlier write-out
         if self.pipe.scene.output.render and self._snapshot_events():
             from .render import render_run
             render_run(self.out)
+        outdir.write_marker(self.out, self.pipe.scene.name, finished=True)
 
 
 def replay(pred: Predictor, ops: list, pins: list[np.ndarray]) -> None:
@@ -303,3 +414,69 @@ def replay(pred: Predictor, ops: list, pins: list[np.ndarray]) -> None:
         elif k == last:
             pred.factor.refactor(pred.current_k_ff())
     pred.ops = [tuple(o) for o in ops]
+
+
+# ----------------------------------------------------------------------------- checkpoint checks
+def checkpoint_layout(pipe: Pipeline) -> dict[str, tuple[str, tuple]]:
+    """Member -> (dtype kind, shape; None: any length) of a checkpoint of this scene."""
+    lat = pipe.lattice
+    b, n, f = lat.beam_count, lat.particle_count, len(pipe.dofmap.free)
+    return {"digest": ("U", ()), "seed": ("i", ()), "events": ("i", ()),
+            "stop_reason": ("U", ()), "stop_detail": ("U", ()), "rows": ("f", (None, 5)),
+            "broken_event": ("i", (b,)), "beam_state": ("i", (b,)), "labels": ("i", (n,)),
+            "rhs": ("f", (f,)), "ops": ("i", (None, 2)), "live": ("i", (None,)),
+            "pin_ptr": ("i", (None,)), "pin_parts": ("i", (None,)), "stats": ("f", (4,)),
+            "counts": ("i", (2,)), "snapshots": ("i", (None,)), "crack_rows": ("f", (None, 12)),
+            "final_event": ("i", ()), "final_rows": ("f", (None, 12))}
+
+
+def _check_origin(ck: dict, path: Path, scene: Scene) -> None:
+    for key in ("digest", "seed", "stop_reason", "events"):
+        if key not in ck:
+            raise TdemError(str(path), key, "corrupt checkpoint: member missing", has_value=False)
+    if str(ck["digest"]) != scene.digest or int(ck["seed"]) != scene.seed:
+        raise TdemError(str(path.parent), "--resume", "the checkpoint belongs to another scene "
+                        "(the scene file, a file it reads, or its seed changed)", str(path))
+
+
+def check_checkpoint(ck: dict, path: Path, pipe: Pipeline) -> None:
+    """A checkpoint must come from this scene and hold arrays of the kinds and shapes the scene
+    gives, with indices in range: anything else is a corrupt checkpoint (TdemError, exit 2)."""
+    _check_origin(ck, path, pipe.scene)
+    for key, (kind, shape) in checkpoint_layout(pipe).items():
+        a = ck.get(key)
+        if a is None:
+            raise TdemError(str(path), key, "corrupt checkpoint: member missing", has_value=False)
+        fits = len(a.shape) == len(shape) and all(w is None or w == h for w, h in zip(shape, a.shape))
+        if a.dtype.kind != kind or not fits:
+            raise TdemError(str(path), key, f"corrupt checkpoint: want {kind} {shape}",
+                            f"{a.dtype} {a.shape}")
+        if kind == "f" and not np.all(np.isfinite(a)):
+            raise TdemError(str(path), key, "corrupt checkpoint: non-finite values", has_value=False)
+    _check_indices(ck, path, pipe)
+
+
+def _check_indices(ck: dict, path: Path, pipe: Pipeline) -> None:
+    lat = pipe.lattice
+    events, ops, ptr = int(ck["events"]), ck["ops"], ck["pin_ptr"]
+    pins = len(ptr) - 1
+    arg_limit = np.where(ops[:, 0] == OP_BREAK, lat.beam_count, pins)
+    checks = {
+        "events": len(ck["rows"]) in (events, events - 1) and 0 <= events,
+        "ops": bool(np.all(np.isin(ops[:, 0], (OP_BREAK, OP_PIN, OP_REFACTOR))) and
+                    np.all((ops[:, 0] == OP_REFACTOR) | ((ops[:, 1] >= 0) & (ops[:, 1] < arg_limit)))),
+        "pin_ptr": pins >= 0 and ptr[0] == 0 and bool(np.all(np.diff(ptr) >= 0)) and
+                   ptr[-1] == len(ck["pin_parts"]),
+        "pin_parts": bool(np.all((ck["pin_parts"] >= 0) & (ck["pin_parts"] < lat.particle_count))),
+        "beam_state": bool(np.all(np.isin(ck["beam_state"], (0, 1, 2)))),
+        "broken_event": bool(np.all((ck["broken_event"] >= -1) & (ck["broken_event"] <= events))),
+        "labels": bool(np.all((ck["labels"] >= 0))),
+        "snapshots": bool(np.all(np.diff(ck["snapshots"]) > 0) and
+                          np.all((ck["snapshots"] > 0) & (ck["snapshots"] <= events))),
+        "final_event": 0 <= int(ck["final_event"]) <= events,
+        "stop_reason": str(ck["stop_reason"]) in TERMINAL_STOPS + ("max_events", ""),
+    }
+    for key, ok in checks.items():
+        if not ok:
+            raise TdemError(str(path), key, "corrupt checkpoint: values out of range",
+                            has_value=False)

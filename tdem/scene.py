@@ -3,8 +3,10 @@ from __future__ import annotations
 
 import hashlib
 import math
+import os
+import stat
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +15,22 @@ from .errors import TdemError
 
 DOF_NAMES = {2: ("ux", "uy", "rz"), 3: ("ux", "uy", "uz", "rx", "ry", "rz")}
 FACES = ("x_min", "x_max", "y_min", "y_max", "z_min", "z_max")
+
+MAX_SCENE_BYTES = 8 * 2**20          # a scene file larger than this is refused unread
+MAX_NAME_CHARS = 100
+# Plausible ranges of the physical quantities (SI): values outside are typing errors, and the
+# solver's float64 arithmetic overflows or underflows far outside them.
+MODULUS = (1e5, 1e13)                # Pa: E_b, a bar's E
+LENGTH = (1e-4, 1e4)                 # m: box edges, thickness
+DIAMETER = (1e-5, 10.0)              # m
+STRAIN = (1e-8, 0.1)                 # eps_cr
+ROTATION = (1e-8, 1.0)               # rad: theta_cr, theta_cr_interface
+ALPHA = (1e-3, 1e3)
+DISPLACEMENT = (1e-12, 1.0)          # m: |imposed displacement| (or 0)
+# Memory of a run per grid cell (RSS growth measured on 20-event runs, plus margin:
+# docs/reliability.md gives the command) and the interpreter's base.
+BYTES_PER_CELL = {2: 12e3, 3: 140e3}
+BASE_BYTES = 0.4e9
 
 
 @dataclass(frozen=True)
@@ -68,6 +86,7 @@ class Rebar:
     steel: bool
     key: str
     link: str = "replace"     # "replace" (MODEL.md section 6) or "parallel" (concrete link kept)
+    source: Path | None = None   # the path file the points were read from, if any
 
 
 @dataclass(frozen=True)
@@ -115,11 +134,17 @@ class Scene:
     loads: tuple[Load, ...]
     analysis: Analysis
     output: Output
-    digest: str                    # sha256 of the scene's bytes: checkpoints are bound to it
+    digest: str                    # sha256 of the scene's bytes and of every file it reads
 
     @property
     def dof_names(self) -> tuple[str, ...]:
         return DOF_NAMES[self.dim]
+
+    @property
+    def input_files(self) -> tuple[Path, ...]:
+        """Every file besides the scene that the run reads (mesh, bar paths)."""
+        files = [self.geometry.mesh] + [b.source for b in self.rebars]
+        return tuple(f for f in files if f is not None)
 
 
 class _Reader:
@@ -154,6 +179,14 @@ class _Reader:
     def positive(self, name, default=...):
         return self.get(name, float, default, lambda v: v > 0, "must be > 0")
 
+    def quantity(self, name, bounds: tuple[float, float], unit: str, default=...):
+        """A float within the plausible ``bounds`` (inclusive) of its kind."""
+        lo, hi = bounds
+        value = self.get(name, float, default, lambda v: v > 0, "must be > 0")
+        if value is not None and not lo <= value <= hi:
+            self.fail(name, f"must be in [{lo:g}, {hi:g}] {unit}".rstrip(), value)
+        return value
+
     def table_of(self, name, default=...) -> "_Reader":
         value = self.get(name, dict, default)
         return _Reader(self.file, value if value is not None else {}, self.key(name) + ".")
@@ -182,40 +215,73 @@ def _kind_name(kind) -> str:
     return names.get(kind, str(kind))
 
 
-def load_scene(path: str | Path) -> Scene:
+def load_scene(path: str | Path, allow_external: bool = False) -> Scene:
     """Read and validate a scene file.
 
     Raises
     ------
     TdemError
-        On a missing file, bad TOML, or any missing, mistyped, out-of-range or unknown key.
+        On a missing file, bad TOML, or any missing, mistyped, out-of-range or unknown key;
+        on a referenced file outside the scene's folder unless ``allow_external``.
     """
     path = Path(path)
-    file = str(path)
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise TdemError(file, "", f"cannot read scene file ({exc.strerror})", has_value=False) from None
+    raw = _read_scene_bytes(path)
     try:
         data = tomllib.loads(raw.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise TdemError(file, "", f"not valid TOML ({exc})", has_value=False) from None
-    return parse_scene(data, path, hashlib.sha256(raw).hexdigest())
+        raise TdemError(str(path), "", f"not valid TOML ({exc})", has_value=False) from None
+    except RecursionError:
+        raise TdemError(str(path), "", "not valid TOML (nested too deeply)", has_value=False) from None
+    scene = parse_scene(data, path, allow_external=allow_external)
+    return replace(scene, digest=inputs_digest(raw, scene.input_files))
 
 
-def parse_scene(data: dict, path: Path, digest: str = "") -> Scene:
-    """Validate a parsed TOML document; ``path`` locates relative files and names errors."""
+def _read_scene_bytes(path: Path) -> bytes:
+    """The scene file's bytes: a regular file of at most MAX_SCENE_BYTES."""
+    file = str(path)
+    try:
+        with open(path, "rb") as fh:
+            if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
+                raise TdemError(file, "", "not a regular file", has_value=False)
+            raw = fh.read(MAX_SCENE_BYTES + 1)
+    except OSError as exc:
+        raise TdemError(file, "", f"cannot read scene file ({exc.strerror})", has_value=False) from None
+    if len(raw) > MAX_SCENE_BYTES:
+        raise TdemError(file, "", f"scene file larger than {MAX_SCENE_BYTES} bytes", has_value=False)
+    return raw
+
+
+def inputs_digest(raw: bytes, files: tuple[Path, ...]) -> str:
+    """sha256 over the scene's bytes and, for each file it reads, that file's sha256."""
+    h = hashlib.sha256(raw)
+    for f in files:
+        h.update(b"\0" + hashlib.sha256(Path(f).read_bytes()).hexdigest().encode())
+    return h.hexdigest()
+
+
+def _plain_name(v: str) -> bool:
+    """A scene name is a plain file name: printable, no separator, not hidden, not . or .."""
+    return 0 < len(v) <= MAX_NAME_CHARS and v.isprintable() and v == v.strip() and \
+        not v.startswith(".") and "/" not in v and "\\" not in v
+
+
+def parse_scene(data: dict, path: Path, digest: str = "", allow_external: bool = False) -> Scene:
+    """Validate a parsed TOML document; ``path`` locates relative files and names errors.
+
+    ``allow_external``: files named by the scene (mesh, bar paths) may lie outside its folder.
+    """
     file = str(path)
     top = _Reader(file, data, "")
-    name = top.get("name", str, check=lambda v: v.strip() != "" and "/" not in v,
-                   message="must be a non-empty name without '/'")
+    name = top.get("name", str, check=_plain_name,
+                   message=f"must be a plain file name (1 to {MAX_NAME_CHARS} printable "
+                   "characters, no '/' or '\\', not starting with '.')")
     dim = top.get("dim", int, check=lambda v: v in (2, 3), message="must be 2 or 3")
     seed = top.get("seed", int, 0, lambda v: v >= 0, "must be >= 0")
     analysis = _analysis(top.table_of("analysis", {}))
-    geometry = _geometry(top.table_of("geometry"), dim, path)
+    geometry = _geometry(top.table_of("geometry"), dim, path, allow_external)
     lattice = _lattice(top.table_of("lattice"), dim)
     concrete = _concrete(top.table_of("concrete"))
-    rebars = tuple(_rebar(_Reader(file, r, f"rebar[{i}]."), dim, concrete, path)
+    rebars = tuple(_rebar(_Reader(file, r, f"rebar[{i}]."), dim, concrete, path, allow_external)
                    for i, r in enumerate(_array_of_tables(top, "rebar")))
     fracture = analysis.kind == "fracture"
     supports = tuple(_support(_Reader(file, s, f"support[{i}]."), dim)
@@ -228,9 +294,21 @@ def parse_scene(data: dict, path: Path, digest: str = "") -> Scene:
         top.fail("load", "kind = \"fracture\" needs at least one [[load]]", has_value=False)
     output = _output(top.table_of("output", {}))
     top.finish()
+    if analysis.kind == "homogenize":
+        _check_homogenize(file, geometry, lattice)
     _check_inside(file, geometry, rebars, supports, loads, dim)
     return Scene(name, dim, seed, path, geometry, lattice, concrete, rebars, supports, loads,
                  analysis, output, digest)
+
+
+def _check_homogenize(file: str, geometry: Geometry, lattice: LatticeSpec) -> None:
+    """Virtual tension tests need a box with two distinct grid layers on every axis."""
+    if geometry.mesh is not None:
+        raise TdemError(file, "geometry.mesh", 'kind = "homogenize" needs a box geometry',
+                        str(geometry.mesh))
+    if min(lattice.cells) < 2:
+        raise TdemError(file, "lattice.cells", 'kind = "homogenize" needs at least 2 cells on '
+                        "every axis", list(lattice.cells))
 
 
 def _array_of_tables(top: _Reader, name: str) -> list:
@@ -241,20 +319,35 @@ def _array_of_tables(top: _Reader, name: str) -> list:
     return items
 
 
-def _geometry(r: _Reader, dim: int, path: Path) -> Geometry:
+def input_file(r: _Reader, name: str, scene_path: Path, allow_external: bool) -> Path:
+    """The file named by key ``name``, relative to the scene's folder; it must lie inside that
+    folder (after resolving links) unless ``allow_external``, and exist."""
+    rel = r.get(name, str)
+    if rel == "" or "\0" in rel:
+        r.fail(name, "must be a file name", rel)
+    base = scene_path.parent.resolve()
+    file = (base / rel).resolve()
+    if not allow_external and not file.is_relative_to(base):
+        r.fail(name, "must name a file inside the scene's folder (tdem run "
+               "--allow-external-files lifts this)", rel)
+    if not file.is_file():
+        r.fail(name, "file does not exist", rel)
+    return file
+
+
+def _geometry(r: _Reader, dim: int, path: Path, allow_external: bool = False) -> Geometry:
     box = mesh = None
     if "mesh" in r.table:
         if dim != 3:
             r.fail("mesh", "a mesh solid needs dim = 3", r.table["mesh"])
         if "box" in r.table:
             r.fail("mesh", "give either box or mesh, not both", r.table["mesh"])
-        rel = r.get("mesh", str)
-        mesh = (path.parent / rel).resolve()
-        if not mesh.is_file():
-            r.fail("mesh", "file does not exist", rel)
+        mesh = input_file(r, "mesh", path, allow_external)
     else:
-        box = r.vector("box", dim, lambda v: all(x > 0 for x in v), "lengths must be > 0")
-    thickness = r.positive("thickness", 1.0)
+        lo, hi = LENGTH
+        box = r.vector("box", dim, lambda v: all(lo <= x <= hi for x in v),
+                       f"lengths must be in [{lo:g}, {hi:g}] m")
+    thickness = r.quantity("thickness", LENGTH, "m", 1.0)
     if dim == 3 and "thickness" in r.table:
         r.fail("thickness", "thickness is for dim = 2 only", thickness)
     r.finish()
@@ -266,56 +359,85 @@ def _lattice(r: _Reader, dim: int) -> LatticeSpec:
     if len(cells) != dim or not all(isinstance(c, int) and not isinstance(c, bool) and c >= 1
                                     for c in cells):
         r.fail("cells", f"must be a list of {dim} integers >= 1", cells)
-    if math.prod(cells) > 5_000_000:
-        r.fail("cells", "more than 5,000,000 cells", cells)
+    need, have = memory_estimate(dim, math.prod(cells)), available_memory()
+    if need > have:
+        r.fail("cells", f"a run needs about {need / 1e9:.3g} GB of memory, "
+               f"{have / 1e9:.3g} GB are available", cells)
     randomness = r.get("randomness", float, 1.0, lambda v: 0 <= v <= 1, "must be in [0, 1]")
     r.finish()
     return LatticeSpec(tuple(cells), randomness)
 
 
+def memory_estimate(dim: int, cells: int) -> float:
+    """Bytes a run of ``cells`` grid cells in ``dim`` D needs (BYTES_PER_CELL, BASE_BYTES)."""
+    return BASE_BYTES + BYTES_PER_CELL[dim] * float(cells)
+
+
+def available_memory() -> float:
+    """Bytes of memory available to a new process (MemAvailable of /proc/meminfo)."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return float(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return float(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+
+
 def _concrete(r: _Reader) -> Concrete:
-    c = Concrete(r.positive("E_b"), r.positive("alpha"), r.positive("eps_cr"),
-                 r.positive("theta_cr"),
+    c = Concrete(r.quantity("E_b", MODULUS, "Pa"), r.quantity("alpha", ALPHA, ""),
+                 r.quantity("eps_cr", STRAIN, ""), r.quantity("theta_cr", ROTATION, "rad"),
                  r.get("nu_b", float, 0.2, lambda v: -1 < v < 0.5, "must be in (-1, 0.5)"))
     r.finish()
     return c
 
 
-def _rebar(r: _Reader, dim: int, concrete: Concrete, path: Path) -> Rebar:
+def _number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _points(r: _Reader, dim: int) -> np.ndarray:
+    """A bar's ``points``: a list of 2 or more lists of ``dim`` numbers (no strings, no bools)."""
+    raw = r.get("points", list)
+    ok = len(raw) >= 2 and all(isinstance(p, list) and len(p) == dim and all(map(_number, p))
+                               for p in raw)
+    points = np.asarray(raw, dtype=np.float64) if ok else np.zeros((0,))
+    if not ok or not np.all(np.isfinite(points)):
+        r.fail("points", f"must be a list of 2 or more points of {dim} numbers", raw)
+    return points
+
+
+def _rebar(r: _Reader, dim: int, concrete: Concrete, path: Path,
+           allow_external: bool = False) -> Rebar:
     if "path" in r.table and "points" in r.table:
         r.fail("path", "give either points or path, not both", r.table["path"])
+    source = None
     if "path" in r.table:
-        points = _load_path(r, path)
-        if points.ndim != 2 or points.shape[1] != dim or len(points) < 2:
-            r.fail("path", f"must be a polyline of {dim}D points", r.table["path"])
+        source = input_file(r, "path", path, allow_external)
+        points = _load_path(r, source, dim)
     else:
-        raw = r.get("points", list)
-        try:
-            points = np.asarray(raw, dtype=np.float64)
-        except (TypeError, ValueError):
-            points = np.zeros((0,))
-        if points.ndim != 2 or points.shape[0] < 2 or points.shape[1] != dim or \
-                not np.all(np.isfinite(points)) or any(isinstance(v, bool) for p in raw for v in p):
-            r.fail("points", f"must be a list of 2 or more points of {dim} numbers", raw)
+        points = _points(r, dim)
     if np.any(np.linalg.norm(np.diff(points, axis=0), axis=1) <= 0):
         r.fail("points", "consecutive points must differ", points.tolist())
-    bar = Rebar(points, r.positive("diameter"), r.positive("E", 200e9),
-                r.positive("theta_cr_interface", concrete.theta_cr),
+    bar = Rebar(points, r.quantity("diameter", DIAMETER, "m"), r.quantity("E", MODULUS, "Pa", 200e9),
+                r.quantity("theta_cr_interface", ROTATION, "rad", concrete.theta_cr),
                 r.get("steel", bool, True), r.prefix.rstrip("."),
                 r.get("link", str, "replace", lambda v: v in LINKS,
-                      "must be " + " or ".join(f'"{v}"' for v in LINKS)))
+                      "must be " + " or ".join(f'"{v}"' for v in LINKS)), source)
     if bar.link == "parallel" and not bar.steel:
         r.fail("link", 'a "parallel" link needs steel = true', bar.link)
     r.finish()
     return bar
 
 
-def _load_path(r: _Reader, scene_path: Path) -> np.ndarray:
+def _load_path(r: _Reader, file: Path, dim: int) -> np.ndarray:
+    """The polyline of a path file (trimesh); DXF files hold 2D paths only (trimesh drops z,
+    so a DXF with a non-zero z is refused rather than flattened)."""
     import trimesh
-    rel = r.get("path", str)
-    file = (scene_path.parent / rel).resolve()
-    if not file.is_file():
-        r.fail("path", "file does not exist", rel)
+    rel = r.table["path"]
+    if file.suffix.lower() == ".dxf" and _dxf_has_z(file):
+        r.fail("path", "a DXF path with non-zero z coordinates (tdem reads DXF paths as 2D)", rel)
     try:
         loaded = trimesh.load(str(file))
         vertices = np.asarray(loaded.vertices, dtype=np.float64)
@@ -325,7 +447,33 @@ def _load_path(r: _Reader, scene_path: Path) -> np.ndarray:
     if len(entities) != 1:
         r.fail("path", "must hold exactly one polyline", rel)
     points = np.asarray(entities[0].discrete(vertices), dtype=np.float64)
+    if points.ndim != 2 or points.shape[1] != dim or len(points) < 2 or \
+            not np.all(np.isfinite(points)):
+        r.fail("path", f"must be a polyline of {dim}D points", rel)
     return points
+
+
+def _dxf_has_z(file: Path) -> bool:
+    """Whether a DXF file's ENTITIES section gives a non-zero z (group codes 30-38: point z
+    coordinates and the elevation)."""
+    lines = file.read_text(errors="replace").splitlines()
+    pairs = [(c.strip(), v.strip()) for c, v in zip(lines[0::2], lines[1::2])]
+    inside = False
+    for code, value in pairs:
+        if code == "2" and value == "ENTITIES":
+            inside = True
+        elif code == "0" and value == "ENDSEC":
+            inside = False
+        elif inside and code in Z_CODES:
+            try:
+                if float(value) != 0.0:
+                    return True
+            except ValueError:
+                return True
+    return False
+
+
+Z_CODES = {str(c) for c in range(30, 39)}
 
 
 def _region(r: _Reader, dim: int, name: str = "region") -> Region:
@@ -372,8 +520,9 @@ def _load(r: _Reader, dim: int) -> Load:
             r.fail(f"displacement.{k}", f"unknown dof (use {', '.join(names)})", v)
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
             r.fail(f"displacement.{k}", "must be a number", v)
-        if abs(v) > 1.0:
-            r.fail(f"displacement.{k}", "must be a small displacement (|value| <= 1)", v)
+        lo, hi = DISPLACEMENT
+        if v != 0 and not lo <= abs(v) <= hi:
+            r.fail(f"displacement.{k}", f"must be 0 or of magnitude in [{lo:g}, {hi:g}] m", v)
         items.append((k, float(v)))
     if not items or all(v == 0 for _, v in items):
         r.fail("displacement", "must impose at least one non-zero dof", disp)
@@ -388,10 +537,12 @@ def _analysis(r: _Reader) -> Analysis:
         kind=kind,
         max_events=r.get("max_events", int, 1000, lambda v: v >= 1, "must be >= 1"),
         stop_force_drop=r.get("stop_force_drop", float, None, lambda v: 0 < v < 1, "must be in (0, 1)"),
-        stop_displacement=r.get("stop_displacement", float, None, lambda v: v > 0, "must be > 0"),
+        stop_displacement=r.get("stop_displacement", float, None, lambda v: 0 < v <= LENGTH[1],
+                                f"must be in (0, {LENGTH[1]:g}] m"),
         criterion=r.get("criterion", str, "exact", lambda v: v in ("exact", "inverse-P"),
                         'must be "exact" or "inverse-P"'),
-        residual_tol=r.get("residual_tol", float, 1e-10, lambda v: 0 < v < 1, "must be in (0, 1)"),
+        residual_tol=r.get("residual_tol", float, 1e-10, lambda v: 0 < v <= 1e-6,
+                           "must be in (0, 1e-6]"),
         refactor_every=r.get("refactor_every", int, 0, lambda v: v >= 0, "must be >= 0"),
         batch_tolerance=r.get("batch_tolerance", float, 0.0, lambda v: 0 <= v < 1, "must be in [0, 1)"),
     )

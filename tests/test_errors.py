@@ -594,10 +594,12 @@ def meshes(tmp_path_factory):
 
 
 def _populated_out(folder: Path) -> Path:
-    """An OUT folder from an earlier run (stale snapshots/ and renders/ included)."""
+    """An OUT folder from an earlier tdem run (its marker, stale snapshots/ and renders/)."""
     out = folder / "out"
     (out / "snapshots").mkdir(parents=True)
     (out / "renders").mkdir()
+    (out / ".tdem-run.json").write_text('{"tdem": "run folder", "scene": "errors-base", '
+                                        '"finished": false}\n')
     (out / "summary.json").write_text('{"scene": "earlier"}\n')
     (out / "snapshots" / "snapshot_0000001.npz").write_bytes(b"old")
     (out / "renders" / "crack.png").write_bytes(b"old")
@@ -628,7 +630,7 @@ def test_exe_rigid_body_mode(tmp_path):
     scene = write_scene(tmp_path, scene_doc(drop("support[1]")))
     out = _populated_out(tmp_path)
     before = tree_state(out)
-    rc, stdout, stderr = run_tdem(["run", scene, "-o", out])
+    rc, stdout, stderr = run_tdem(["run", scene, "-o", out, "--overwrite"])
     check_error(rc, stdout, stderr, file=scene, key="support", values=["x_min", "ux"])
     assert tree_state(out) == before, "a rejected scene changed the existing OUT folder"
 

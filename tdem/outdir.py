@@ -1,0 +1,268 @@
+"""Output folders (INTERFACE.md): which folders a run may write into, the marker that makes a
+folder a tdem run folder, the lock that keeps a second run out, and --overwrite.
+
+A run writes only into a missing or empty folder, into a folder holding an earlier tdem run of
+the same scene with ``resume``, or of any scene with ``overwrite`` (then only tdem's own files are
+removed, never through a symbolic link). Everything else is refused with a TdemError (exit 2).
+
+The marker ``OUT/.tdem-run.json`` is written when a run claims the folder and rewritten with
+``"finished": true`` as the very last step of its write-out, so that a folder's state can be read
+from its files (``folder_state``): missing, empty, foreign, started, resumable or finished.
+The lock is ``fcntl.flock`` on ``OUT/.tdem.lock``; the holder writes its pid into it and empties
+it again when it lets go.
+"""
+from __future__ import annotations
+
+import errno
+import fcntl
+import json
+import logging
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from .errors import TdemError
+
+log = logging.getLogger(__name__)
+
+MARKER = ".tdem-run.json"
+LOCK = ".tdem.lock"
+CHECKPOINT = "checkpoint.npz"
+OWN_FILES = ("summary.json", "curve.csv", "cracks.csv", CHECKPOINT, "lattice.npz", "tdem.pvd",
+             MARKER)
+OWN_FOLDERS = {"snapshots": ("snapshot_*.npz",),
+               "vtu": ("particles_*.vtu", "cracks_*.vtu"),
+               "renders": ("cracks_*.png", "curve.png")}
+MODES = ("new", "resume", "overwrite")
+STATES = ("missing", "empty", "foreign", "started", "resumable", "finished")
+
+
+def _temp_patterns(patterns) -> list[str]:
+    """Temporary files of tdem's atomic writes: ``.<name>.<random>`` beside ``<name>``."""
+    return [f".{p}.*" for p in patterns]
+
+
+# ----------------------------------------------------------------------------- reading a folder
+def read_marker(out: Path) -> dict | None:
+    """The marker's content, or None when the folder has no (readable) marker."""
+    path = Path(out) / MARKER
+    if path.is_symlink() or not path.is_file():
+        return None
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) and data.get("tdem") == "run folder" else None
+
+
+def folder_state(out: str | Path) -> str:
+    """What ``out`` holds: one of STATES.
+
+    ``started``: a tdem run that wrote no checkpoint yet (it can only be overwritten);
+    ``resumable``: a tdem run with a checkpoint; ``finished``: a run whose write-out completed.
+    """
+    out = Path(out)
+    if not out.exists() and not out.is_symlink():
+        return "missing"
+    if not out.is_dir():
+        return "foreign"
+    entries = {p.name for p in out.iterdir()} - {LOCK}
+    if not entries:
+        return "empty"
+    marker = read_marker(out)
+    if marker is None:
+        return "foreign"
+    if marker.get("finished") is True:
+        return "finished"
+    return "resumable" if (out / CHECKPOINT).is_file() else "started"
+
+
+def holder(out: Path) -> int | None:
+    """Pid of the process that holds the lock of ``out`` (0 if it wrote none), None if free."""
+    path = Path(out) / LOCK
+    if path.is_symlink() or not path.is_file():
+        return None
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except OSError:
+        return _pid_in(fd)
+    finally:
+        os.close(fd)
+    return None
+
+
+def _pid_in(fd: int) -> int:
+    text = os.pread(fd, 32, 0).decode(errors="replace").strip()
+    return int(text) if text.isdigit() else 0
+
+
+def _busy(out: Path, pid: int) -> TdemError:
+    who = f"pid {pid}" if pid else "a process"
+    return TdemError(str(out), "-o", f"another tdem run ({who}) is writing into this folder",
+                     str(out))
+
+
+# ----------------------------------------------------------------------------- the checks
+def check(out: str | Path, scene_name: str, mode: str = "new", locked: bool = False) -> str:
+    """Refuse (TdemError) an ``out`` that a run in ``mode`` (one of MODES) must not write into;
+    returns the folder's state. Writes nothing. ``locked``: the caller holds the lock."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise TdemError(str(out), "-o", "exists and is not a folder", str(out))
+    pid = None if locked else holder(out)
+    if pid is not None:
+        raise _busy(out, pid)
+    state = folder_state(out)
+    if state == "foreign":
+        raise TdemError(str(out), "-o", "not empty and not a tdem run folder (no "
+                        f"{MARKER}): tdem writes only into a new or empty folder", str(out))
+    if mode == "resume":
+        _check_resume(out, state, scene_name)
+    elif mode == "new" and state not in ("missing", "empty"):
+        raise TdemError(str(out), "-o", "holds an earlier tdem run: continue it with --resume "
+                        "or replace it with --overwrite", str(out))
+    return state
+
+
+def _check_resume(out: Path, state: str, scene_name: str) -> None:
+    if state in ("missing", "empty", "started"):
+        raise TdemError(str(out), "--resume", f"no {CHECKPOINT} in the output folder", str(out))
+    marker = read_marker(out)
+    if marker.get("scene") != scene_name:
+        raise TdemError(str(out), "--resume", f"the folder holds a run of another scene "
+                        f"({marker.get('scene')!r}, not {scene_name!r})", str(out))
+    for name in (*OWN_FILES, *OWN_FOLDERS):
+        if (out / name).is_symlink():
+            raise TdemError(str(out / name), "--resume", "is a symbolic link: tdem neither "
+                            "writes nor deletes through links", os.readlink(out / name))
+
+
+# ----------------------------------------------------------------------------- changing a folder
+def remove_own_files(out: Path, temps_only: bool = False) -> None:
+    """Remove tdem's own files in ``out`` (only its temporary files with ``temps_only``).
+
+    Symbolic links in tdem's places are removed as links, never followed; a folder of tdem's
+    is removed only when nothing but tdem's files was in it.
+    """
+    out = Path(out)
+    top = _temp_patterns(OWN_FILES) + ([] if temps_only else list(OWN_FILES))
+    _unlink_matching(out, top)
+    for folder, patterns in OWN_FOLDERS.items():
+        path = out / folder
+        if path.is_symlink():
+            if not temps_only:
+                path.unlink()
+            continue
+        if not path.is_dir():
+            continue
+        _unlink_matching(path, _temp_patterns(patterns) + ([] if temps_only else list(patterns)))
+        if not temps_only and not any(path.iterdir()):
+            path.rmdir()
+
+
+def _unlink_matching(folder: Path, patterns: list[str]) -> None:
+    for pattern in patterns:
+        for f in folder.glob(pattern):
+            if f.is_symlink() or f.is_file():
+                f.unlink()
+
+
+def write_marker(out: Path, scene_name: str, finished: bool = False, **extra) -> None:
+    """(Re)write the marker atomically; ``extra`` keys are kept only while the run is open."""
+    from .io import atomic_write
+    data = {"tdem": "run folder", "scene": scene_name, "finished": finished}
+    if not finished:
+        data.update(extra)
+    atomic_write(Path(out) / MARKER, json.dumps(data, indent=2) + "\n")
+
+
+@dataclass
+class Claim:
+    """A run's hold on its output folder (see ``claim``)."""
+
+    out: Path
+    fd: int
+    created: bool          # the folder did not exist (or was empty) before
+
+    def release(self) -> None:
+        """Let go of the lock (the lock file stays, emptied)."""
+        if self.fd < 0:
+            return
+        os.ftruncate(self.fd, 0)
+        fcntl.flock(self.fd, fcntl.LOCK_UN)
+        os.close(self.fd)
+        self.fd = -1
+
+    def abandon(self) -> None:
+        """Undo the claim of a run refused after it started: tdem's files go, and the folder
+        too when this run created it."""
+        remove_own_files(self.out)
+        self.release()
+        if self.created:
+            (self.out / LOCK).unlink(missing_ok=True)
+            try:
+                self.out.rmdir()
+            except OSError:
+                pass
+
+    def __enter__(self) -> "Claim":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.release()
+
+
+def claim(out: str | Path, scene_name: str, mode: str = "new") -> Claim:
+    """Create ``out`` if needed, take its lock, check it again under the lock, then prepare it
+    for ``mode``: temporary files of an interrupted run go; ``overwrite`` removes tdem's own
+    files; ``new`` and ``overwrite`` write a fresh marker.
+
+    Raises
+    ------
+    TdemError
+        ``out`` cannot be created or locked, another run holds it, or ``check`` refuses it.
+    """
+    out = Path(out)
+    state = check(out, scene_name, mode)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        fd = os.open(out / LOCK, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o666)
+    except OSError as exc:
+        raise TdemError(str(out), "-o", f"cannot create the output folder ({exc.strerror})",
+                        str(out)) from None
+    held = Claim(out, fd, state in ("missing", "empty"))
+    try:
+        _lock(held)
+        check(out, scene_name, mode, locked=True)
+        remove_own_files(out, temps_only=mode == "resume")
+        if mode != "resume":
+            write_marker(out, scene_name)
+    except BaseException:
+        held.release()
+        raise
+    return held
+
+
+def _lock(held: Claim) -> None:
+    try:
+        fcntl.flock(held.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError as exc:
+        if exc.errno not in (errno.EWOULDBLOCK, errno.EAGAIN):
+            raise
+        pid = _pid_in(held.fd)
+        os.close(held.fd)
+        held.fd = -1
+        raise _busy(held.out, pid) from None
+    os.ftruncate(held.fd, 0)
+    os.pwrite(held.fd, f"{os.getpid()}\n".encode(), 0)
+
+
+def remove_renders(out: Path) -> None:
+    """Remove tdem's pictures in ``out/renders`` (before a write-out renders anew)."""
+    path = Path(out) / "renders"
+    if path.is_dir() and not path.is_symlink():
+        _unlink_matching(path, list(OWN_FOLDERS["renders"]))
