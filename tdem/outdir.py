@@ -116,6 +116,8 @@ def check(out: str | Path, scene_name: str, mode: str = "new", locked: bool = Fa
     pid = None if locked else holder(out)
     if pid is not None:
         raise _busy(out, pid)
+    if not out.exists():
+        _check_creatable(out)
     state = folder_state(out)
     if state == "foreign":
         raise TdemError(str(out), "-o", "not empty and not a tdem run folder (no "
@@ -126,6 +128,16 @@ def check(out: str | Path, scene_name: str, mode: str = "new", locked: bool = Fa
         raise TdemError(str(out), "-o", "holds an earlier tdem run: continue it with --resume "
                         "or replace it with --overwrite", str(out))
     return state
+
+
+def _check_creatable(out: Path) -> None:
+    """A missing ``out`` must have a writable folder as its nearest existing ancestor."""
+    parent = out.absolute().parent
+    while not parent.exists() and not parent.is_symlink():
+        parent = parent.parent
+    if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
+        raise TdemError(str(out), "-o", f"cannot create the output folder ({parent} is not a "
+                        "writable folder)", str(out))
 
 
 def _check_resume(out: Path, state: str, scene_name: str) -> None:

@@ -74,6 +74,9 @@ def run_scene(scene: Scene, out: Path, resume: bool = False, max_events: int | N
         return done
     t0 = time.perf_counter()
     pipe = prepare(scene)
+    if resume and scene.analysis.kind == "fracture":     # a corrupt checkpoint changes nothing
+        path = out / outdir.CHECKPOINT
+        check_checkpoint(io.read_npz(path), path, pipe)
     with outdir.claim(out, scene.name, mode) as held:
         try:
             if scene.analysis.kind == "homogenize":
@@ -316,7 +319,7 @@ class FractureRun:
             self.out / outdir.CHECKPOINT, digest=self.pipe.scene.digest, seed=self.pipe.scene.seed,
             events=pred.events, stop_reason=self.stop_reason, stop_detail=self.stop_detail,
             rows=np.array(self.rows, dtype=np.float64).reshape(-1, 5), broken_event=self.broken_event,
-            beam_state=pred.beam_state, labels=pred.labels, rhs=pred.rhs, ops=ops,
+            beam_state=pred.beam_state, labels=pred.labels.astype(np.int32), rhs=pred.rhs, ops=ops,
             live=np.array(sorted(pred.live), dtype=np.int64),
             pin_ptr=np.concatenate([[0], np.cumsum([len(p) for p in pins])]).astype(np.int64),
             pin_parts=np.concatenate(pins).astype(np.int64) if pins else np.zeros(0, dtype=np.int64),
@@ -418,16 +421,17 @@ def replay(pred: Predictor, ops: list, pins: list[np.ndarray]) -> None:
 
 # ----------------------------------------------------------------------------- checkpoint checks
 def checkpoint_layout(pipe: Pipeline) -> dict[str, tuple[str, tuple]]:
-    """Member -> (dtype kind, shape; None: any length) of a checkpoint of this scene."""
+    """Member -> (dtype: kind and size, or kind only for strings; shape, None: any length) of
+    a checkpoint of this scene."""
     lat = pipe.lattice
     b, n, f = lat.beam_count, lat.particle_count, len(pipe.dofmap.free)
-    return {"digest": ("U", ()), "seed": ("i", ()), "events": ("i", ()),
-            "stop_reason": ("U", ()), "stop_detail": ("U", ()), "rows": ("f", (None, 5)),
-            "broken_event": ("i", (b,)), "beam_state": ("i", (b,)), "labels": ("i", (n,)),
-            "rhs": ("f", (f,)), "ops": ("i", (None, 2)), "live": ("i", (None,)),
-            "pin_ptr": ("i", (None,)), "pin_parts": ("i", (None,)), "stats": ("f", (4,)),
-            "counts": ("i", (2,)), "snapshots": ("i", (None,)), "crack_rows": ("f", (None, 12)),
-            "final_event": ("i", ()), "final_rows": ("f", (None, 12))}
+    return {"digest": ("U", ()), "seed": ("i8", ()), "events": ("i8", ()),
+            "stop_reason": ("U", ()), "stop_detail": ("U", ()), "rows": ("f8", (None, 5)),
+            "broken_event": ("i8", (b,)), "beam_state": ("i4", (b,)), "labels": ("i4", (n,)),
+            "rhs": ("f8", (f,)), "ops": ("i8", (None, 2)), "live": ("i8", (None,)),
+            "pin_ptr": ("i8", (None,)), "pin_parts": ("i8", (None,)), "stats": ("f8", (4,)),
+            "counts": ("i8", (2,)), "snapshots": ("i8", (None,)), "crack_rows": ("f8", (None, 12)),
+            "final_event": ("i8", ()), "final_rows": ("f8", (None, 12))}
 
 
 def _check_origin(ck: dict, path: Path, scene: Scene) -> None:
@@ -448,10 +452,10 @@ def check_checkpoint(ck: dict, path: Path, pipe: Pipeline) -> None:
         if a is None:
             raise TdemError(str(path), key, "corrupt checkpoint: member missing", has_value=False)
         fits = len(a.shape) == len(shape) and all(w is None or w == h for w, h in zip(shape, a.shape))
-        if a.dtype.kind != kind or not fits:
+        if (a.dtype.kind if kind == "U" else a.dtype.str[1:]) != kind or not fits:
             raise TdemError(str(path), key, f"corrupt checkpoint: want {kind} {shape}",
                             f"{a.dtype} {a.shape}")
-        if kind == "f" and not np.all(np.isfinite(a)):
+        if kind == "f8" and not np.all(np.isfinite(a)):
             raise TdemError(str(path), key, "corrupt checkpoint: non-finite values", has_value=False)
     _check_indices(ck, path, pipe)
 

@@ -1,0 +1,518 @@
+"""Runs that never destroy or corrupt data (issue 11), in the style of test_errors.py: a bad input
+exits 2 with one bounded line naming file, key and value and writes nothing; a fault (SIGKILL,
+a damaged or foreign file, a second run) leaves the same bytes as an uninterrupted run.
+
+The numbers in comments refer to the defects of issue 11. docs/reliability.md counts the cases.
+"""
+from __future__ import annotations
+
+import fcntl
+import json
+import os
+import shutil
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from helpers import plate, scene, toml_text
+from test_errors import (BASE, ROOT, as_3d_mesh, check_error, error_lines, scene_doc, setv,  # noqa: F401
+                         tdem_main, tree_state, with_rebar, write_scene)
+from tdem import cli, io, outdir
+from tdem.errors import MAX_LINE_CHARS
+from tdem.run import run_scene
+from tdem.scene import load_scene
+
+KILLER = [sys.executable, str(Path(__file__).with_name("killer.py"))]
+
+
+@pytest.fixture
+def tdem_cli(monkeypatch, tmp_path, capfd):
+    """tdem.cli.main in-process with Taichi already initialized (conftest): the whole run."""
+    monkeypatch.setattr(cli, "init_taichi", lambda arch: None)
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("TDEM_DEBUG", raising=False)
+    monkeypatch.setenv("CI", "1")
+
+    def run(argv):
+        capfd.readouterr()
+        rc = cli.main([str(a) for a in argv])
+        out, err = capfd.readouterr()
+        return rc, out, err
+    return run
+
+
+def small_plate(**output) -> dict:
+    """A 16 x 8 plate that breaks through at event 22 (snapshots every 5 events)."""
+    data = plate((16, 8))
+    data["output"] = {"every": 5, "vtu": False, "render": False, **output}
+    return data
+
+
+def bounded(line: str) -> str:
+    assert len(line) <= MAX_LINE_CHARS + len("error: "), len(line)
+    assert "\x1b" not in line and "\x00" not in line
+    return line
+
+
+def files_of(folder: Path) -> dict[str, bytes]:
+    """relative path -> bytes of every file (links are listed as such)."""
+    out = {}
+    for p in sorted(folder.rglob("*")):
+        if p.is_symlink():
+            out[str(p.relative_to(folder))] = b"link -> " + os.readlink(p).encode()
+        elif p.is_file():
+            out[str(p.relative_to(folder))] = p.read_bytes()
+    return out
+
+
+def same_run(a: Path, b: Path) -> None:
+    """Every file byte for byte, summary.json apart from its two timing fields."""
+    fa, fb = files_of(a), files_of(b)
+    assert sorted(fa) == sorted(fb)
+    for name in fa:
+        if name == "summary.json":
+            sa, sb = json.loads(fa[name]), json.loads(fb[name])
+            for key in ("wall_seconds", "seconds_per_event"):
+                sa.pop(key), sb.pop(key)
+            assert sa == sb
+        else:
+            assert fa[name] == fb[name], name
+
+
+# =========================================================================== High
+# ---- 1. an existing folder is never destroyed
+@pytest.mark.parametrize("content", ["vtu/m.vtu", "notes.txt", "summary.json", "root"])
+def test_foreign_out_is_refused(tdem_main, tmp_path, content):
+    scene_path = write_scene(tmp_path, BASE)
+    out = Path("/") if content == "root" else tmp_path / "out"
+    if content != "root":
+        (out / content).parent.mkdir(parents=True, exist_ok=True)
+        (out / content).write_text("x\n")
+    before = tree_state(out) if content != "root" else None
+    for flags in ([], ["--overwrite"], ["--resume"]):
+        rc, stdout, stderr = tdem_main(["run", scene_path, "-o", out, *flags])
+        line = check_error(rc, stdout, stderr, file=out, key=None, values=[str(out)])
+        assert "not a tdem run folder" in line or "--resume" in line, line
+    if before is not None:
+        assert tree_state(out) == before
+
+
+def test_earlier_run_needs_resume_or_overwrite(tdem_main, tmp_path):
+    scene_path = write_scene(tmp_path, BASE)
+    out = tmp_path / "out"
+    run_scene(scene(BASE), out)
+    before = tree_state(out)
+    rc, stdout, stderr = tdem_main(["run", scene_path, "-o", out])
+    line = check_error(rc, stdout, stderr, file=out, key="-o", values=[str(out)])
+    assert "--resume" in line and "--overwrite" in line
+    rc, stdout, stderr = tdem_main(["run", scene_path, "-o", out, "--resume", "--overwrite"])
+    check_error(rc, stdout, stderr, key="--overwrite", dotted=False)
+    assert tree_state(out) == before
+    assert outdir.folder_state(out) == "finished"
+
+
+def test_overwrite_removes_only_tdems_files_never_through_links(tmp_path):
+    out, elsewhere = tmp_path / "out", tmp_path / "elsewhere"
+    run_scene(scene(small_plate(vtu=True)), out)
+    (out / "notes.txt").write_text("mine\n")
+    (out / "vtu" / "mine.vtu").write_text("mine\n")
+    elsewhere.mkdir()
+    (elsewhere / "snapshot_0000005.npz").write_text("not tdem's\n")
+    shutil.rmtree(out / "snapshots")
+    (out / "snapshots").symlink_to(elsewhere)
+    other = small_plate(vtu=True)
+    other["seed"] = 2
+    run_scene(scene(other), out, overwrite=True)
+    run_scene(scene(other), tmp_path / "fresh")
+    assert (out / "notes.txt").read_text() == "mine\n"
+    assert (out / "vtu" / "mine.vtu").read_text() == "mine\n"
+    assert (elsewhere / "snapshot_0000005.npz").read_text() == "not tdem's\n"
+    (out / "notes.txt").unlink()
+    (out / "vtu" / "mine.vtu").unlink()
+    same_run(out, tmp_path / "fresh")
+
+
+# ---- 2 and 12. scene names are plain file names
+@pytest.mark.parametrize("name", ["..", ".", ".hidden", "a\x00b", "a\\b", " padded", "x" * 101,
+                                  "esc\x1b[31mred", "y" * 5_000_000],
+                         ids=["dotdot", "dot", "hidden", "nul", "backslash", "padded", "101-chars",
+                              "escape", "5-MB"])
+def test_scene_name_must_be_a_plain_file_name(tdem_main, tmp_path, name):
+    scene_path = write_scene(tmp_path, scene_doc(setv("name", name)))
+    before = tree_state(tmp_path)
+    rc, stdout, stderr = tdem_main(["run", scene_path])
+    line = bounded(check_error(rc, stdout, stderr, file=scene_path, key="name"))
+    assert "plain file name" in line
+    assert tree_state(tmp_path) == before and not (tmp_path / "out").exists()
+
+
+# ---- 3 and 15. a kill in any phase, then --resume: the bytes of an uninterrupted run
+def test_kill_at_every_phase_then_resume_is_byte_identical(tmp_path):
+    """SIGKILL during the event loop (after event 8), during a checkpoint write (half the bytes
+    in the temporary file), during the final write-out (before summary.json, after the last
+    checkpoint: the stop reason must survive) and during the renders; each time --resume."""
+    data = small_plate(vtu=True, render=True)
+    path = tmp_path / "scene.toml"
+    path.write_text(toml_text(data))
+    run_scene(load_scene(path), tmp_path / "full")
+    out = tmp_path / "killed"
+    env = dict(os.environ, CI="1")
+    points = ["step:8", "write:checkpoint.npz:2", "write:summary.json:1",
+              "write:cracks_final.png:1"]
+    for k, point in enumerate(points):
+        argv = ["run", str(path), "-o", str(out)] + (["--resume"] if k else [])
+        r = subprocess.run(KILLER + [point] + argv, env=env, capture_output=True, text=True,
+                           cwd=ROOT, timeout=120)
+        assert r.returncode == -9, (point, r.stderr)
+        if point.startswith("write:checkpoint"):
+            assert list(out.glob(".checkpoint.npz.*")), "no half-written checkpoint left"
+        assert outdir.folder_state(out) == "resumable"
+    assert json.loads((out / outdir.MARKER).read_text())["finished"] is False
+    r = subprocess.run([sys.executable, "-m", "tdem.cli", "run", str(path), "-o", str(out),
+                        "--resume"], env=env, capture_output=True, text=True, cwd=ROOT,
+                       timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert json.loads([ln for ln in r.stdout.splitlines() if ln.startswith("{")][0])["events"] == 22
+    same_run(out, tmp_path / "full")
+
+
+def test_resume_of_a_finished_run_changes_nothing(tmp_path):
+    out = tmp_path / "o"
+    first = run_scene(scene(small_plate()), out)
+    before = tree_state(out)
+    again = run_scene(scene(small_plate()), out, resume=True)
+    assert again == first and first["events"] == 22 and first["stop_reason"] == "disconnected"
+    assert tree_state(out) == before
+
+
+def test_resume_with_more_events_leaves_no_stale_files(tmp_path):
+    """A run stopped by --max-events, then resumed: no picture, snapshot or VTU file of the
+    first write-out is left over, and every file equals the uninterrupted run's."""
+    data = small_plate(vtu=True, render=True)
+    run_scene(scene(data), tmp_path / "full")
+    run_scene(scene(data), tmp_path / "part", max_events=12)
+    assert (tmp_path / "part" / "renders" / "cracks_12.png").is_file()
+    run_scene(scene(data), tmp_path / "part", resume=True)
+    same_run(tmp_path / "part", tmp_path / "full")
+
+
+# =========================================================================== Medium
+# ---- 4. two runs never write into one folder at once
+def test_second_run_is_refused_naming_the_first(tdem_main, tmp_path):
+    scene_path = write_scene(tmp_path, BASE)
+    out = tmp_path / "out"
+    run_scene(scene(BASE), out)
+    holder = subprocess.Popen([sys.executable, "-c", textwrap.dedent(f"""
+        import fcntl, os, sys, time
+        fd = os.open({str(out / outdir.LOCK)!r}, os.O_RDWR)
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        os.pwrite(fd, f"{{os.getpid()}}\\n".encode(), 0)
+        print("locked", flush=True)
+        sys.stdin.read()
+        """)], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        before = tree_state(out)
+        for flags in (["--resume"], ["--overwrite"], []):
+            rc, stdout, stderr = tdem_main(["run", scene_path, "-o", out, *flags])
+            line = check_error(rc, stdout, stderr, file=out, key="-o", values=[str(out)])
+            assert f"pid {holder.pid}" in line, line
+        assert tree_state(out) == before
+        fd = os.open(out / outdir.LOCK, os.O_RDONLY)
+        with pytest.raises(BlockingIOError):
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        os.close(fd)
+    finally:
+        holder.communicate("")
+    assert outdir.holder(out) is None
+
+
+# ---- 5. the checkpoint is bound to every input file
+def test_resume_after_a_referenced_file_changed_is_refused(tdem_cli, tmp_path):
+    import trimesh
+    bar = tmp_path / "bar.dxf"
+    bar.write_text(trimesh.load_path(np.array([[0.0, 0.05], [0.2, 0.05]])).export(file_type="dxf"))
+    scene_path = write_scene(tmp_path, scene_doc(setv("rebar", [{"path": "bar.dxf",
+                                                                  "diameter": 0.01}])))
+    out = tmp_path / "out"
+    rc, _, stderr = tdem_cli(["run", scene_path, "-o", out, "--max-events", "2"])
+    assert rc == 0, stderr
+    bar.write_text(trimesh.load_path(np.array([[0.0, 0.04], [0.2, 0.04]])).export(file_type="dxf"))
+    before = tree_state(out)
+    rc, stdout, stderr = tdem_cli(["run", scene_path, "-o", out, "--resume"])
+    line = check_error(rc, stdout, stderr, key="--resume", values=[str(out)], dotted=False)
+    assert "a file it reads" in line
+    assert tree_state(out) == before
+
+
+# ---- 6 and 11. a damaged or crafted checkpoint is refused (exit 2), nothing changes
+def _broadcast(ck):
+    ck["beam_state"] = np.ones(1, dtype=np.int32)        # would mark every beam broken
+
+
+def _float32(ck):
+    ck["rhs"] = ck["rhs"].astype(np.float32)
+
+
+def _op_out_of_range(ck):
+    ck["ops"] = np.array([[0, 10**6]], dtype=np.int64)
+
+
+def _nan(ck):
+    ck["stats"] = np.array([np.nan, 0.0, 0.0, 0.0])
+
+
+def _missing(ck):
+    del ck["labels"]
+
+
+@pytest.mark.parametrize("mutate,key", [(_broadcast, "beam_state"), (_float32, "rhs"),
+                                        (_op_out_of_range, "ops"), (_nan, "stats"),
+                                        (_missing, "labels"), ("truncate", None),
+                                        ("pickle", None)],
+                         ids=["broadcast", "float32", "op-range", "nan", "missing", "truncated",
+                              "pickle"])
+def test_corrupt_checkpoint_is_refused(tdem_cli, tmp_path, mutate, key):
+    scene_path = write_scene(tmp_path, scene_doc(setv("analysis.max_events", 8)))
+    out = tmp_path / "out"
+    rc, _, stderr = tdem_cli(["run", scene_path, "-o", out, "--max-events", "3"])
+    assert rc == 0, stderr
+    path = out / outdir.CHECKPOINT
+    if mutate == "truncate":
+        path.write_bytes(path.read_bytes()[:500])
+    elif mutate == "pickle":
+        np.savez(path, digest=np.array([object()], dtype=object))
+    else:
+        ck = io.read_npz(path)
+        mutate(ck)
+        io.write_npz(path, **ck)
+    before = tree_state(out)
+    rc, stdout, stderr = tdem_cli(["run", scene_path, "-o", out, "--resume"])
+    line = bounded(check_error(rc, stdout, stderr, file=path, key=key))
+    assert "corrupt checkpoint" in line or "damaged run file" in line, line
+    assert tree_state(out) == before
+
+
+# ---- 7. memory, calibrate cells, scene file size
+def test_too_big_for_memory_is_refused_with_the_estimate(tdem_main, tmp_path):
+    doc = scene_doc(setv("dim", 3), setv("geometry.box", [0.2, 0.1, 0.1]),
+                    setv("lattice.cells", [400, 400, 400]), setv("support[1].region",
+                                                                 {"point": [0.0, 0.0, 0.0]}))
+    scene_path = write_scene(tmp_path, doc)
+    rc, stdout, stderr = tdem_main(["run", scene_path, "-o", tmp_path / "out"])
+    line = check_error(rc, stdout, stderr, file=scene_path, key="lattice.cells",
+                       values=["[400, 400, 400]"])
+    assert "8.96e+03 GB" in line, line                 # 0.4 GB + 64e6 cells x 140 kB
+    rc, stdout, stderr = tdem_main(["calibrate", "--dim", "3", "--E", "30e9", "--nu", "0.2",
+                                    "--cells", "100000"])
+    check_error(rc, stdout, stderr, key="--cells", values=["100000"], dotted=False)
+    big = tmp_path / "big.toml"
+    big.write_text(toml_text(BASE) + "#" * (9 * 2**20) + "\n")
+    rc, stdout, stderr = tdem_main(["run", big, "-o", tmp_path / "out"])
+    assert "larger than" in check_error(rc, stdout, stderr, file=big)
+    assert not (tmp_path / "out").exists()
+
+
+# ---- 8. a run whose results become meaningless stops and says so
+def test_runaway_run_stops_with_a_clear_reason(tdem_cli, tmp_path):
+    """tie2d at (50, 5) without its stop_displacement: once the concrete has cracked through, the
+    next event would need 2e6 m. The run stops before it (exit 1), the files up to it stand."""
+    text = (ROOT / "scenes" / "tie2d.toml").read_text().replace("cells = [100, 10]",
+                                                                "cells = [50, 5]")
+    text = "\n".join(ln for ln in text.splitlines() if not ln.startswith("stop_displacement"))
+    scene_path = tmp_path / "tie.toml"
+    scene_path.write_text(text.replace("every = 50", "every = 50\nvtu = false\nrender = false"))
+    out = tmp_path / "out"
+    rc, stdout, stderr = tdem_cli(["run", scene_path, "-o", out])
+    assert rc == 1
+    lines = error_lines(stderr)
+    assert len(lines) == 1 and "displacement_limit" in lines[0] and "Traceback" not in stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["stop_reason"] == "displacement_limit"
+    curve = io.read_curve(out / "curve.csv")
+    assert len(curve) == summary["events"] > 100 and np.all(np.isfinite(curve))
+    assert curve[:, 2].max() <= 0.1 * 1.0              # 10 % of the 1 m tie
+    assert outdir.folder_state(out) == "finished"
+
+
+def test_ill_conditioned_run_stops_with_a_clear_reason(tdem_cli, tmp_path, monkeypatch):
+    """A fault: from event 6 on, every solve (also after a fresh factorization) leaves a 3 %
+    residual. The run stops after event 5 with stop_reason ill_conditioned and exit 1."""
+    from tdem import prediction
+    original = prediction.Predictor._solve_once
+
+    def drifting(self):
+        u, f, res = original(self)
+        return u, f, (0.03 if self.events >= 5 else res)
+    monkeypatch.setattr(prediction.Predictor, "_solve_once", drifting)
+    scene_path = write_scene(tmp_path, scene_doc(setv("analysis.max_events", 20)))
+    rc, stdout, stderr = tdem_cli(["run", scene_path, "-o", tmp_path / "out"])
+    assert rc == 1 and len(error_lines(stderr)) == 1 and "ill_conditioned" in stderr, stderr
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["stop_reason"] == "ill_conditioned" and summary["events"] == 5
+    assert summary["max_residual"] == 0.03
+    assert len(io.read_curve(tmp_path / "out" / "curve.csv")) == 5
+
+
+# =========================================================================== Low
+# ---- 9. supports that barely hold the specimen
+def test_nearly_free_supports_are_refused(tdem_cli, tmp_path):
+    """ux held only on a line of bar particles (all at y = 0.05), uy at one corner: the rotation
+    about the point of the line above that corner is held by nothing but round-off."""
+    doc = scene_doc(setv("lattice.cells", [16, 8]),
+                    with_rebar(points=[[0.0, 0.05], [0.2, 0.05]], steel=False),
+                    setv("support", [{"region": {"box": [[0.0, 0.0499], [0.2, 0.0501]]},
+                                      "fix": ["ux"]},
+                                     {"region": {"point": [0.0, 0.0]}, "fix": ["uy"]}]),
+                    setv("load", [{"region": {"point": [0.2, 0.1]},
+                                   "displacement": {"uy": 1e-5}}]))
+    scene_path = write_scene(tmp_path, doc)
+    rc, stdout, stderr = tdem_cli(["run", scene_path, "-o", tmp_path / "out"])
+    line = check_error(rc, stdout, stderr, file=scene_path, key="support", values=["ux"])
+    assert "barely hold" in line
+    assert not (tmp_path / "out").exists()
+
+
+# ---- 10, 13, 14, 16, 17, 18, 20: bad inputs refused before anything runs
+def deep(doc_text: str) -> str:
+    return doc_text + "deep = " + "[" * 900 + "]" * 900 + "\n"
+
+
+IN_PROCESS = [
+    # 13: unbounded values and escape bytes; 14: strings as coordinates
+    ("escape-key", scene_doc(setv("bad\x1bkey", 1)), None, ["1"]),
+    ("huge-value", scene_doc(setv("concrete.Eb", "z" * 1_000_000)), "concrete.Eb", ["characters"]),
+    ("string-coordinates", scene_doc(with_rebar(points=[["0.0", "0.05"], ["0.2", "0.05"]])),
+     "rebar[0].points", ["'0.0'"]),
+    # 16: a homogenization that cannot be measured
+    ("homogenize-1-cell", scene_doc(setv("analysis", {"kind": "homogenize"}),
+                                    setv("lattice.cells", [1, 5])), "lattice.cells", ["[1, 5]"]),
+    # 17: plausible ranges
+    ("E_b-1e300", scene_doc(setv("concrete.E_b", 1e300)), "concrete.E_b", ["1e+300"]),
+    ("E_b-1e-300", scene_doc(setv("concrete.E_b", 1e-300)), "concrete.E_b", ["1e-300"]),
+    ("eps_cr-1e-300", scene_doc(setv("concrete.eps_cr", 1e-300)), "concrete.eps_cr", ["1e-300"]),
+    ("theta_cr-1e300", scene_doc(setv("concrete.theta_cr", 1e300)), "concrete.theta_cr",
+     ["1e+300"]),
+    ("alpha-1e300", scene_doc(setv("concrete.alpha", 1e300)), "concrete.alpha", ["1e+300"]),
+    ("box-1e-300", scene_doc(setv("geometry.box", [1e-300, 0.1])), "geometry.box", ["1e-300"]),
+    ("thickness-1e300", scene_doc(setv("geometry.thickness", 1e300)), "geometry.thickness",
+     ["1e+300"]),
+    ("diameter-1e300", scene_doc(with_rebar(diameter=1e300)), "rebar[0].diameter", ["1e+300"]),
+    ("bar-E-1e-300", scene_doc(with_rebar(E=1e-300)), "rebar[0].E", ["1e-300"]),
+    ("displacement-1e-300", scene_doc(setv("load[0].displacement", {"ux": 1e-300})),
+     "load[0].displacement.ux", ["1e-300"]),
+    ("stop_displacement-1e300", scene_doc(setv("analysis.stop_displacement", 1e300)),
+     "analysis.stop_displacement", ["1e+300"]),
+    ("residual_tol-0.5", scene_doc(setv("analysis.residual_tol", 0.5)), "analysis.residual_tol",
+     ["0.5"]),
+    # 20: referenced files stay inside the scene's folder
+    ("bar-path-absolute", scene_doc(setv("rebar", [{"path": "/etc/passwd", "diameter": 0.01}])),
+     "rebar[0].path", ["/etc/passwd"]),
+    ("bar-path-parent", scene_doc(setv("rebar", [{"path": "../bar.dxf", "diameter": 0.01}])),
+     "rebar[0].path", ["../bar.dxf"]),
+    ("mesh-parent", scene_doc(as_3d_mesh("../closed.stl")), "geometry.mesh", ["../closed.stl"]),
+]
+
+
+@pytest.mark.parametrize("doc,key,values", [pytest.param(*c[1:], id=c[0]) for c in IN_PROCESS])
+def test_bad_input_is_refused(tdem_main, tmp_path, doc, key, values):
+    folder = tmp_path / "scenes"
+    folder.mkdir()
+    (tmp_path / "bar.dxf").write_text("0\nEOF\n")
+    (tmp_path / "closed.stl").write_text("solid x\nendsolid x\n")
+    scene_path = write_scene(folder, doc)
+    before = tree_state(tmp_path)
+    rc, stdout, stderr = tdem_main(["run", scene_path, "-o", tmp_path / "out"])
+    bounded(check_error(rc, stdout, stderr, file=scene_path, key=key, values=values))
+    assert tree_state(tmp_path) == before
+
+
+def test_deep_nesting_is_refused(tdem_main, tmp_path):                        # 10
+    scene_path = tmp_path / "deep.toml"
+    scene_path.write_text(deep(toml_text(BASE)))
+    rc, stdout, stderr = tdem_main(["run", scene_path, "-o", tmp_path / "out"])
+    assert "nested too deeply" in check_error(rc, stdout, stderr, file=scene_path)
+
+
+def test_external_files_need_the_flag(tdem_main, tmp_path):                   # 20
+    folder = tmp_path / "scenes"
+    folder.mkdir()
+    import trimesh
+    (tmp_path / "bar.dxf").write_text(
+        trimesh.load_path(np.array([[0.0, 0.05], [0.2, 0.05]])).export(file_type="dxf"))
+    scene_path = write_scene(folder, scene_doc(setv("rebar", [{"path": "../bar.dxf",
+                                                                "diameter": 0.01}])))
+    with pytest.raises(pytest.fail.Exception, match="reached ti.init"):
+        tdem_main(["run", scene_path, "-o", tmp_path / "out", "--allow-external-files"])
+
+
+def test_3d_dxf_path_is_not_flattened(tdem_main, tmp_path):                   # 14
+    (tmp_path / "bar.dxf").write_text("0\nSECTION\n2\nENTITIES\n0\nLINE\n8\n0\n10\n0.0\n20\n0.05\n"
+                                      "30\n0.0\n11\n0.2\n21\n0.05\n31\n0.03\n0\nENDSEC\n0\nEOF\n")
+    scene_path = write_scene(tmp_path, scene_doc(setv("rebar", [{"path": "bar.dxf",
+                                                                  "diameter": 0.01}])))
+    rc, stdout, stderr = tdem_main(["run", scene_path, "-o", tmp_path / "out"])
+    line = check_error(rc, stdout, stderr, file=scene_path, key="rebar[0].path",
+                       values=["bar.dxf"])
+    assert "non-zero z" in line
+
+
+def test_homogenize_mesh_error_names_the_file(tdem_main, tmp_path):           # 13
+    (tmp_path / "closed.stl").write_text("solid x\nendsolid x\n")
+    doc = scene_doc(as_3d_mesh("closed.stl"), setv("analysis", {"kind": "homogenize"}))
+    scene_path = write_scene(tmp_path, doc)
+    rc, stdout, stderr = tdem_main(["run", scene_path, "-o", tmp_path / "out"])
+    check_error(rc, stdout, stderr, file=scene_path, key="geometry.mesh", values=["closed.stl"])
+
+
+def test_non_finite_results_are_never_written(tdem_main, tmp_path):           # 16
+    rc, stdout, stderr = tdem_main(["calibrate", "--dim", "2", "--E", "1e308", "--nu", "0.2"])
+    check_error(rc, stdout, stderr, key="--E", values=["1e+308"], dotted=False)
+    from tdem.errors import NumericalError
+    with pytest.raises(NumericalError, match="E_x"):
+        io.write_json(tmp_path / "summary.json", {"E_x": float("nan"), "nu_x": 0.2})
+    assert not (tmp_path / "summary.json").exists() and list(tmp_path.iterdir()) == []
+
+
+def test_bad_log_level_is_refused(tdem_main, tmp_path, monkeypatch):          # 18
+    monkeypatch.setenv("TDEM_LOG", "nonsense")
+    rc, stdout, stderr = tdem_main(["run", write_scene(tmp_path, BASE), "-o", tmp_path / "out"])
+    check_error(rc, stdout, stderr, file="environment", key="TDEM_LOG", values=["nonsense"])
+    assert not (tmp_path / "out").exists()
+
+
+# ---- 11. unusable output paths and damaged run files
+def test_unusable_out_and_damaged_run_files(tdem_main, tmp_path):
+    scene_path = write_scene(tmp_path, BASE)
+    (tmp_path / "afile").write_text("x\n")
+    for out in (tmp_path / "afile", tmp_path / "afile" / "sub"):
+        before = tree_state(tmp_path)
+        rc, stdout, stderr = tdem_main(["run", scene_path, "-o", out])
+        check_error(rc, stdout, stderr, key="-o", values=[str(out)], dotted=False)
+        assert tree_state(tmp_path) == before
+    out = tmp_path / "run"
+    run_scene(scene(small_plate()), out)
+    (out / "lattice.npz").write_bytes(b"PK\x03\x04 not a zip")
+    rc, stdout, stderr = tdem_main(["render", out])
+    check_error(rc, stdout, stderr, file=out / "lattice.npz")
+
+
+# ---- 19. a symbolic link in tdem's place is never followed
+def test_resume_refuses_a_symlinked_vtu_folder(tdem_main, tmp_path):
+    scene_path = write_scene(tmp_path, scene_doc(setv("output", {"vtu": True, "render": False,
+                                                                 "every": 2})))
+    out, theirs = tmp_path / "out", tmp_path / "theirs"
+    run_scene(load_scene(scene_path), out, max_events=3)
+    theirs.mkdir()
+    (theirs / "particles_0000099.vtu").write_text("theirs\n")
+    shutil.rmtree(out / "vtu")
+    (out / "vtu").symlink_to(theirs)
+    before = tree_state(tmp_path)
+    rc, stdout, stderr = tdem_main(["run", scene_path, "-o", out, "--resume"])
+    check_error(rc, stdout, stderr, file=out / "vtu", key="--resume", values=[str(theirs)])
+    assert tree_state(tmp_path) == before
+    assert (theirs / "particles_0000099.vtu").read_text() == "theirs\n"
