@@ -6,6 +6,7 @@ The numbers in comments refer to the defects of issue 11. docs/reliability.md co
 """
 from __future__ import annotations
 
+import errno
 import fcntl
 import json
 import os
@@ -177,6 +178,30 @@ def test_kill_at_every_phase_then_resume_is_byte_identical(tmp_path):
                        timeout=120)
     assert r.returncode == 0, r.stderr
     assert json.loads([ln for ln in r.stdout.splitlines() if ln.startswith("{")][0])["events"] == 22
+    same_run(out, tmp_path / "full")
+
+
+def test_disk_full_during_the_renders_then_resume(tdem_cli, tmp_path, monkeypatch):
+    """ENOSPC while the final pictures are written: exit 2, one line naming the file; --resume
+    then completes the write-out only, and every file equals the uninterrupted run's."""
+    data = small_plate(render=True)
+    path = tmp_path / "scene.toml"
+    path.write_text(toml_text(data))
+    run_scene(load_scene(path), tmp_path / "full")
+    original = io.atomic_write
+
+    def full_disk(target, content):
+        if Path(target).name == "cracks_final.png":
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(target))
+        return original(target, content)
+    monkeypatch.setattr(io, "atomic_write", full_disk)
+    out = tmp_path / "out"
+    rc, stdout, stderr = tdem_cli(["run", path, "-o", out])
+    line = check_error(rc, stdout, stderr, file=out / "renders" / "cracks_final.png")
+    assert "No space left on device" in line and "--resume" in line
+    monkeypatch.setattr(io, "atomic_write", original)
+    rc, stdout, stderr = tdem_cli(["run", path, "-o", out, "--resume"])
+    assert rc == 0, stderr
     same_run(out, tmp_path / "full")
 
 

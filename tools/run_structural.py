@@ -145,7 +145,7 @@ def lattice_tensile_strength(path: Path, box, cells, out: Path) -> dict:
     from tdem.io import read_curve
     from tdem.run import run_scene
     scene = plain_variant(path, box=box, cells=cells, kind="fracture")
-    summary = run_scene(scene, out)
+    summary = run_scene(scene, out, overwrite=True)
     curve = read_curve(out / "curve.csv")
     area = box[1] * box[2]
     return {"f_t": summary["peak_force"] / area, "first_break": curve[0, 3] / area,
@@ -826,8 +826,8 @@ def checkpoint_digest(out: Path) -> str | None:
 
 
 def scene_digest(path: Path) -> str:
-    import hashlib
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    from tdem.scene import load_scene
+    return load_scene(path).digest
 
 
 def _progress(outs: dict, stop: threading.Event, every: float = 60.0) -> None:
@@ -867,6 +867,8 @@ def ensure_runs(jobs: list[tuple[str, Path, Path, int | None]], rerun: bool) -> 
         resume = same and not rerun and not done
         if resume:
             cmd.append("--resume")
+        elif out.exists():
+            cmd.append("--overwrite")            # a fresh run replaces the earlier one
         print(f"{name}: {' '.join(cmd)}", flush=True)
         out.parent.mkdir(parents=True, exist_ok=True)
         log = open(out.parent / f"{out.name}.log", "w")
