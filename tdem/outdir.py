@@ -110,7 +110,15 @@ def _busy(out: Path, pid: int) -> TdemError:
 def check(out: str | Path, scene_name: str, mode: str = "new", locked: bool = False) -> str:
     """Refuse (TdemError) an ``out`` that a run in ``mode`` (one of MODES) must not write into;
     returns the folder's state. Writes nothing. ``locked``: the caller holds the lock."""
-    out = Path(out)
+    try:
+        return _check(Path(out), scene_name, mode, locked)
+    except (OSError, ValueError) as exc:          # a NUL byte, a name too long, no access
+        raise TdemError(str(out), "-o", f"unusable output path ({exc})", str(out)) from None
+
+
+def _check(out: Path, scene_name: str, mode: str, locked: bool) -> str:
+    if "\0" in str(out):
+        raise ValueError("embedded null byte")
     if out.exists() and not out.is_dir():
         raise TdemError(str(out), "-o", "exists and is not a folder", str(out))
     pid = None if locked else holder(out)

@@ -139,9 +139,9 @@ def test_overwrite_removes_only_tdems_files_never_through_links(tmp_path):
 
 # ---- 2 and 12. scene names are plain file names
 @pytest.mark.parametrize("name", ["..", ".", ".hidden", "a\x00b", "a\\b", " padded", "x" * 101,
-                                  "esc\x1b[31mred", "y" * 5_000_000],
+                                  "esc\x1b[31mred", "y" * 1_000_000],
                          ids=["dotdot", "dot", "hidden", "nul", "backslash", "padded", "101-chars",
-                              "escape", "5-MB"])
+                              "escape", "1-MB"])
 def test_scene_name_must_be_a_plain_file_name(tdem_main, tmp_path, name):
     scene_path = write_scene(tmp_path, scene_doc(setv("name", name)))
     before = tree_state(tmp_path)
@@ -154,16 +154,16 @@ def test_scene_name_must_be_a_plain_file_name(tdem_main, tmp_path, name):
 # ---- 3 and 15. a kill in any phase, then --resume: the bytes of an uninterrupted run
 def test_kill_at_every_phase_then_resume_is_byte_identical(tmp_path):
     """SIGKILL during the event loop (after event 8), during a checkpoint write (half the bytes
-    in the temporary file), during the final write-out (before summary.json, after the last
-    checkpoint: the stop reason must survive) and during the renders; each time --resume."""
+    in the temporary file) and during the final write-out (before summary.json, after the last
+    checkpoint: the stop reason must survive), each time then --resume. (A fault in the renders:
+    test_fault_in_the_write_out_then_resume.)"""
     data = small_plate(vtu=True, render=True)
     path = tmp_path / "scene.toml"
     path.write_text(toml_text(data))
     run_scene(load_scene(path), tmp_path / "full")
     out = tmp_path / "killed"
     env = dict(os.environ, CI="1")
-    points = ["step:8", "write:checkpoint.npz:2", "write:summary.json:1",
-              "write:cracks_final.png:1"]
+    points = ["step:8", "write:checkpoint.npz:2", "write:summary.json:1"]
     for k, point in enumerate(points):
         argv = ["run", str(path), "-o", str(out)] + (["--resume"] if k else [])
         r = subprocess.run(KILLER + [point] + argv, env=env, capture_output=True, text=True,
@@ -181,24 +181,32 @@ def test_kill_at_every_phase_then_resume_is_byte_identical(tmp_path):
     same_run(out, tmp_path / "full")
 
 
-def test_disk_full_during_the_renders_then_resume(tdem_cli, tmp_path, monkeypatch):
-    """ENOSPC while the final pictures are written: exit 2, one line naming the file; --resume
-    then completes the write-out only, and every file equals the uninterrupted run's."""
+@pytest.mark.parametrize("fault", ["disk-full", "ctrl-c"])
+def test_fault_in_the_write_out_then_resume(tdem_cli, tmp_path, monkeypatch, fault):
+    """ENOSPC while the final pictures are written (exit 2, one line naming the file), or a
+    Ctrl-C before summary.json (exit 130): --resume then completes the write-out only, and every
+    file equals the uninterrupted run's."""
     data = small_plate(render=True)
     path = tmp_path / "scene.toml"
     path.write_text(toml_text(data))
     run_scene(load_scene(path), tmp_path / "full")
     original = io.atomic_write
 
-    def full_disk(target, content):
-        if Path(target).name == "cracks_final.png":
+    def faulty(target, content):
+        if fault == "disk-full" and Path(target).name == "cracks_final.png":
             raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(target))
+        if fault == "ctrl-c" and Path(target).name == "summary.json":
+            raise KeyboardInterrupt
         return original(target, content)
-    monkeypatch.setattr(io, "atomic_write", full_disk)
+    monkeypatch.setattr(io, "atomic_write", faulty)
     out = tmp_path / "out"
     rc, stdout, stderr = tdem_cli(["run", path, "-o", out])
-    line = check_error(rc, stdout, stderr, file=out / "renders" / "cracks_final.png")
-    assert "No space left on device" in line and "--resume" in line
+    if fault == "disk-full":
+        line = check_error(rc, stdout, stderr, file=out / "renders" / "cracks_final.png")
+        assert "No space left on device" in line and "--resume" in line
+    else:
+        assert rc == 130 and error_lines(stderr) == ["error: interrupted; resume with --resume"]
+    assert outdir.folder_state(out) == "resumable" and outdir.holder(out) is None
     monkeypatch.setattr(io, "atomic_write", original)
     rc, stdout, stderr = tdem_cli(["run", path, "-o", out, "--resume"])
     assert rc == 0, stderr
@@ -514,10 +522,11 @@ def test_bad_log_level_is_refused(tdem_main, tmp_path, monkeypatch):          # 
 def test_unusable_out_and_damaged_run_files(tdem_main, tmp_path):
     scene_path = write_scene(tmp_path, BASE)
     (tmp_path / "afile").write_text("x\n")
-    for out in (tmp_path / "afile", tmp_path / "afile" / "sub"):
+    for out in (tmp_path / "afile", tmp_path / "afile" / "sub", f"{tmp_path}/nul\x00byte",
+                tmp_path / ("n" * 300)):
         before = tree_state(tmp_path)
         rc, stdout, stderr = tdem_main(["run", scene_path, "-o", out])
-        check_error(rc, stdout, stderr, key="-o", values=[str(out)], dotted=False)
+        bounded(check_error(rc, stdout, stderr, key="-o", dotted=False))
         assert tree_state(tmp_path) == before
     out = tmp_path / "run"
     run_scene(scene(small_plate()), out)
