@@ -172,6 +172,9 @@ def _calibrate(args) -> int:
     if not -1 < args.nu < 0.5:
         raise TdemError("command line", "--nu", "must be in (-1, 0.5)", args.nu)
     cells = args.cells or (128 if args.dim == 2 else 15)
+    if cells < 2:
+        raise TdemError("command line", "--cells", "must be >= 2 (a virtual specimen needs two "
+                        "grid layers per axis)", cells)
     need, have = memory_estimate(args.dim, min(cells, 10**7) ** args.dim), available_memory()
     if need > have:
         raise TdemError("command line", "--cells", f"{cells}^{args.dim} cells need about "

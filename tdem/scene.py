@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import hashlib
+import json
 import math
 import os
 import stat
@@ -134,7 +135,7 @@ class Scene:
     loads: tuple[Load, ...]
     analysis: Analysis
     output: Output
-    digest: str                    # sha256 of the scene's bytes and of every file it reads
+    digest: str                    # sha256 of the scene's content (but its seed) and of its files
 
     @property
     def dof_names(self) -> tuple[str, ...]:
@@ -233,7 +234,7 @@ def load_scene(path: str | Path, allow_external: bool = False) -> Scene:
     except RecursionError:
         raise TdemError(str(path), "", "not valid TOML (nested too deeply)", has_value=False) from None
     scene = parse_scene(data, path, allow_external=allow_external)
-    return replace(scene, digest=inputs_digest(raw, scene.input_files))
+    return replace(scene, digest=inputs_digest(data, scene.input_files))
 
 
 def _read_scene_bytes(path: Path) -> bytes:
@@ -251,9 +252,13 @@ def _read_scene_bytes(path: Path) -> bytes:
     return raw
 
 
-def inputs_digest(raw: bytes, files: tuple[Path, ...]) -> str:
-    """sha256 over the scene's bytes and, for each file it reads, that file's sha256."""
-    h = hashlib.sha256(raw)
+def inputs_digest(data: dict, files: tuple[Path, ...]) -> str:
+    """sha256 over the scene's content but its seed (canonical JSON: comments and layout do not
+    count; the seed is checked on its own, so that a scene run with another seed, as a sweep
+    does, is bound to the same digest as the file with that seed) and, for each file the scene
+    reads, that file's sha256."""
+    content = {k: v for k, v in data.items() if k != "seed"}
+    h = hashlib.sha256(json.dumps(content, sort_keys=True, default=str).encode())
     for f in files:
         h.update(b"\0" + hashlib.sha256(Path(f).read_bytes()).hexdigest().encode())
     return h.hexdigest()

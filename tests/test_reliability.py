@@ -282,6 +282,15 @@ def test_resume_after_a_referenced_file_changed_is_refused(tdem_cli, tmp_path):
     assert tree_state(out) == before
 
 
+def test_digest_binds_the_content_not_the_layout(tmp_path):
+    base = load_scene(write_scene(tmp_path, BASE, "a.toml"))
+    (tmp_path / "b.toml").write_text("# a comment\n" + toml_text(BASE).replace(" = ", "   =   "))
+    other_seed = load_scene(write_scene(tmp_path, scene_doc(setv("seed", 7)), "c.toml"))
+    other_e = load_scene(write_scene(tmp_path, scene_doc(setv("concrete.E_b", 41e9)), "d.toml"))
+    assert load_scene(tmp_path / "b.toml").digest == base.digest == other_seed.digest
+    assert other_seed.seed == 7 and other_e.digest != base.digest
+
+
 # ---- 6 and 11. a damaged or crafted checkpoint is refused (exit 2), nothing changes
 def _broadcast(ck):
     ck["beam_state"] = np.ones(1, dtype=np.int32)        # would mark every beam broken
@@ -505,6 +514,9 @@ def test_homogenize_mesh_error_names_the_file(tdem_main, tmp_path):           # 
 def test_non_finite_results_are_never_written(tdem_main, tmp_path):           # 16
     rc, stdout, stderr = tdem_main(["calibrate", "--dim", "2", "--E", "1e308", "--nu", "0.2"])
     check_error(rc, stdout, stderr, key="--E", values=["1e+308"], dotted=False)
+    rc, stdout, stderr = tdem_main(["calibrate", "--dim", "2", "--E", "3e10", "--nu", "0.2",
+                                    "--cells", "1"])                  # 13: named the file "calibrate"
+    check_error(rc, stdout, stderr, file="command line", key="--cells", values=["1"])
     from tdem.errors import NumericalError
     with pytest.raises(NumericalError, match="E_x"):
         io.write_json(tmp_path / "summary.json", {"E_x": float("nan"), "nu_x": 0.2})
