@@ -10,7 +10,8 @@ class TdemError(Exception):
 
     def __init__(self, file: str, key: str, message: str, value: object = None, has_value: bool = True):
         self.file, self.key, self.message, self.value = str(file), key, message, value
-        line = f"{clip(self.file)}: {clip(key)}: {message}" if key else f"{clip(self.file)}: {message}"
+        file = clip(self.file, 2 * MAX_VALUE_CHARS)
+        line = f"{file}: {clip(key)}: {message}" if key else f"{file}: {message}"
         if has_value:
             line += f", got {clip(value if isinstance(value, (int, float)) else repr(value))}"
         super().__init__(one_line(line))

@@ -257,7 +257,9 @@ def claim(out: str | Path, scene_name: str, mode: str = "new") -> Claim:
     held = Claim(out, fd, state in ("missing", "empty"))
     try:
         _lock(held)
-        check(out, scene_name, mode, locked=True)
+        if check(out, scene_name, mode, locked=True) not in ("missing", "empty") and \
+                mode == "overwrite":
+            log.info("replacing the earlier tdem run in %s", out)
         remove_own_files(out, temps_only=mode == "resume")
         if mode != "resume":
             write_marker(out, scene_name)

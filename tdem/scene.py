@@ -241,9 +241,9 @@ def _read_scene_bytes(path: Path) -> bytes:
     """The scene file's bytes: a regular file of at most MAX_SCENE_BYTES."""
     file = str(path)
     try:
+        if not stat.S_ISREG(os.stat(path).st_mode):   # a folder, a FIFO, a device: not read
+            raise TdemError(file, "", "not a regular file", has_value=False)
         with open(path, "rb") as fh:
-            if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
-                raise TdemError(file, "", "not a regular file", has_value=False)
             raw = fh.read(MAX_SCENE_BYTES + 1)
     except OSError as exc:
         raise TdemError(file, "", f"cannot read scene file ({exc.strerror})", has_value=False) from None

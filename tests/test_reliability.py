@@ -356,6 +356,10 @@ def test_too_big_for_memory_is_refused_with_the_estimate(tdem_main, tmp_path):
     big.write_text(toml_text(BASE) + "#" * (9 * 2**20) + "\n")
     rc, stdout, stderr = tdem_main(["run", big, "-o", tmp_path / "out"])
     assert "larger than" in check_error(rc, stdout, stderr, file=big)
+    fifo = tmp_path / "fifo.toml"                       # would block an open() for reading
+    os.mkfifo(fifo)
+    rc, stdout, stderr = tdem_main(["run", fifo, "-o", tmp_path / "out"])
+    assert "not a regular file" in check_error(rc, stdout, stderr, file=fifo)
     assert not (tmp_path / "out").exists()
 
 
