@@ -206,7 +206,8 @@ class Claim:
 
     out: Path
     fd: int
-    created: bool          # the folder did not exist (or was empty) before
+    created: bool          # the folder did not exist before
+    new_lock: bool = False  # nor did its lock file
 
     def release(self) -> None:
         """Let go of the lock (the lock file stays, emptied)."""
@@ -222,8 +223,9 @@ class Claim:
         too when this run created it."""
         remove_own_files(self.out)
         self.release()
-        if self.created:
+        if self.new_lock:
             (self.out / LOCK).unlink(missing_ok=True)
+        if self.created:
             try:
                 self.out.rmdir()
             except OSError:
@@ -248,13 +250,14 @@ def claim(out: str | Path, scene_name: str, mode: str = "new") -> Claim:
     """
     out = Path(out)
     state = check(out, scene_name, mode)
+    new_lock = not (out / LOCK).exists()
     try:
         out.mkdir(parents=True, exist_ok=True)
         fd = os.open(out / LOCK, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o666)
     except OSError as exc:
         raise TdemError(str(out), "-o", f"cannot create the output folder ({exc.strerror})",
                         str(out)) from None
-    held = Claim(out, fd, state in ("missing", "empty"))
+    held = Claim(out, fd, state == "missing", new_lock)
     try:
         _lock(held)
         if check(out, scene_name, mode, locked=True) not in ("missing", "empty") and \

@@ -421,6 +421,10 @@ def test_nearly_free_supports_are_refused(tdem_cli, tmp_path):
     line = check_error(rc, stdout, stderr, file=scene_path, key="support", values=["ux"])
     assert "barely hold" in line
     assert not (tmp_path / "out").exists()
+    (tmp_path / "empty").mkdir()                     # a folder the user made stays, empty
+    rc, stdout, stderr = tdem_cli(["run", scene_path, "-o", tmp_path / "empty"])
+    check_error(rc, stdout, stderr, file=scene_path, key="support")
+    assert list((tmp_path / "empty").iterdir()) == []
 
 
 # ---- 10, 13, 14, 16, 17, 18, 20: bad inputs refused before anything runs
