@@ -192,6 +192,9 @@ def _render(args) -> int:
     out = Path(args.out)
     if not (out / "lattice.npz").is_file():
         raise TdemError("command line", "OUT", "not a tdem run folder (no lattice.npz)", str(out))
+    if args.png is None and (out / "renders").is_symlink():
+        raise TdemError(str(out / "renders"), "OUT", "is a symbolic link: tdem neither writes nor "
+                        "deletes through links", os.readlink(out / "renders"))
     try:
         paths = render_run(out, event=args.event, png=Path(args.png) if args.png else None)
     except (KeyError, ValueError, IndexError) as exc:

@@ -569,4 +569,9 @@ def test_resume_refuses_a_symlinked_vtu_folder(tdem_main, tmp_path):
     rc, stdout, stderr = tdem_main(["run", scene_path, "-o", out, "--resume"])
     check_error(rc, stdout, stderr, file=out / "vtu", key="--resume", values=[str(theirs)])
     assert tree_state(tmp_path) == before
+    (out / "renders").symlink_to(theirs)               # tdem render neither
+    before = tree_state(tmp_path)
+    rc, stdout, stderr = tdem_main(["render", out])
+    check_error(rc, stdout, stderr, file=out / "renders", key="OUT", values=[str(theirs)])
+    assert tree_state(tmp_path) == before
     assert (theirs / "particles_0000099.vtu").read_text() == "theirs\n"
