@@ -14,7 +14,7 @@ import numpy as np
 from . import io, outdir
 from .assembly import DofMap, check_supports, scene_dofmap
 from .cracks import crack_table, cracks_csv
-from .errors import TdemError
+from .errors import NumericalError, TdemError
 from .geometry import Solid, make_solid
 from .lattice import Lattice, build_lattice
 from .model import Model, build_model
@@ -82,9 +82,9 @@ def run_scene(scene: Scene, out: Path, resume: bool = False, max_events: int | N
             if scene.analysis.kind == "homogenize":
                 return _homogenize(pipe, out, arch, t0)
             return FractureRun(pipe, out, arch, max_events).run(resume, t0)
-        except TdemError:
-            if not resume:                          # bad input found late: leave nothing
-                held.abandon()
+        except (TdemError, NumericalError) as exc:
+            if not resume and (isinstance(exc, TdemError) or scene.analysis.kind == "homogenize"):
+                held.abandon()                      # found before any result: leave nothing
             raise
 
 

@@ -531,6 +531,19 @@ def test_non_finite_results_are_never_written(tdem_main, tmp_path):           # 
     assert not (tmp_path / "summary.json").exists() and list(tmp_path.iterdir()) == []
 
 
+def test_non_finite_homogenization_leaves_nothing(tdem_cli, tmp_path, monkeypatch):  # 16
+    """A fault: the homogenization returns a NaN. Exit 1, one line, no OUT."""
+    from tdem import homogenize
+    monkeypatch.setattr(homogenize, "homogenize",
+                        lambda model, solid: {"E_x": float("nan"), "E_y": 1.0, "nu_x": 0.2,
+                                              "nu_y": 0.2})
+    scene_path = write_scene(tmp_path, scene_doc(setv("analysis", {"kind": "homogenize"})))
+    rc, stdout, stderr = tdem_cli(["run", scene_path, "-o", tmp_path / "out"])
+    lines = error_lines(stderr)
+    assert rc == 1 and len(lines) == 1 and "non-finite result E_x" in lines[0], stderr
+    assert not (tmp_path / "out").exists()
+
+
 def test_bad_log_level_is_refused(tdem_main, tmp_path, monkeypatch):          # 18
     monkeypatch.setenv("TDEM_LOG", "nonsense")
     rc, stdout, stderr = tdem_main(["run", write_scene(tmp_path, BASE), "-o", tmp_path / "out"])
