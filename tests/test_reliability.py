@@ -96,8 +96,8 @@ def test_foreign_out_is_refused(tdem_main, tmp_path, content):
     before = tree_state(out) if content != "root" else None
     for flags in ([], ["--overwrite"], ["--resume"]):
         rc, stdout, stderr = tdem_main(["run", scene_path, "-o", out, *flags])
-        line = check_error(rc, stdout, stderr, file=out, key=None, values=[str(out)])
-        assert "not a tdem run folder" in line or "--resume" in line, line
+        line = check_error(rc, stdout, stderr, file=out, key="-o", values=[str(out)])
+        assert "not a tdem run folder" in line, line
     if before is not None:
         assert tree_state(out) == before
 
