@@ -10,7 +10,8 @@ Layout of a sweep folder ``OUT``::
     OUT/sweep.png         distributions of the fields that matter for the scene's kind
 
 Each seed is a dask task that decides for itself what to do with its folder: nothing when
-summary.json is there (finished), ``--resume`` when a checkpoint is there, a fresh run otherwise.
+its write-out finished (tdem.outdir.folder_state), ``--resume`` when a checkpoint is there,
+``--overwrite`` of a run killed before its first checkpoint, a fresh run otherwise.
 So a rerun of the same command, a task rescheduled after its worker died, and a sweep whose client
 was killed all end in the same files. The tasks run in persistent single-threaded worker
 processes (Taichi is initialised once per worker); tools/bench_sweep.py measured this against a
@@ -22,14 +23,12 @@ import contextlib
 import csv
 import dataclasses
 import fcntl
-import hashlib
 import io as _stdio
 import json
 import logging
 import math
 import os
 import re
-import shutil
 import sys
 import threading
 import time
@@ -38,12 +37,13 @@ from pathlib import Path
 
 import numpy as np
 
-from . import io
+from . import io, outdir
 from .errors import NumericalError, TdemError, one_line
 from .scene import Scene, load_scene
 
 log = logging.getLogger(__name__)
 
+DIGEST = ".sweep-digest"                                  # the swept scene's digest
 TIMING_FIELDS = ("wall_seconds", "seconds_per_event")   # differ between identical runs
 THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
 CONNECT_TIMEOUT = 5.0                                     # s, for --scheduler
@@ -86,9 +86,9 @@ def parse_seeds(text: str) -> list[int]:
 
 
 def seed_scene(scene: Scene, seed: int) -> Scene:
-    """The scene with ``seed = seed``; its digest (which binds checkpoints) includes the seed."""
-    digest = hashlib.sha256(f"{scene.digest}:seed={seed}".encode()).hexdigest()
-    return dataclasses.replace(scene, seed=seed, digest=digest)
+    """The scene with ``seed = seed``: the digest stays, it leaves the seed out (a checkpoint
+    records its seed beside it), so the folder is what `tdem run` writes for that seed."""
+    return dataclasses.replace(scene, seed=seed)
 
 
 def seed_dir(out: Path, seed: int) -> Path:
@@ -142,16 +142,16 @@ def _init_taichi(arch: str) -> None:
 
 
 def _run_folder(scene: Scene, folder: Path, arch: str) -> dict:
-    """Skip a finished folder, resume one with a checkpoint, start the others afresh."""
+    """Skip a finished folder, resume one with a checkpoint (or whose write-out was cut short),
+    start the others afresh (tdem.outdir.folder_state)."""
     from .run import run_scene
-    if (folder / "summary.json").is_file():
+    state = outdir.folder_state(folder)
+    if state == "finished":
         events = json.loads((folder / "summary.json").read_text())["events"]
         return {"events": events, "skipped": True}
     _drop_temp_files(folder)
-    resume = (folder / "checkpoint.npz").is_file()
-    if not resume and folder.exists():
-        shutil.rmtree(folder)          # killed before its first checkpoint: nothing to keep
-    summary = run_scene(scene, folder, resume=resume, arch=arch)
+    summary = run_scene(scene, folder, resume=state == "resumable", overwrite=state == "started",
+                        arch=arch)
     return {"events": summary["events"], "skipped": False}
 
 
@@ -188,7 +188,7 @@ def run_sweep(scene_path: str | Path, seeds: Sequence[int], out: str | Path,
     _check_args(seeds, workers, scheduler)
     out = Path(out)
     _check_out(out, scene)                      # before the cluster: nothing written on a refusal
-    todo = [s for s in seeds if not (seed_dir(out, s) / "summary.json").is_file()]
+    todo = [s for s in seeds if outdir.folder_state(seed_dir(out, s)) != "finished"]
     if not todo:                                # a finished sweep: no cluster needed
         with _claim(out, scene):
             return SweepResult(finish_sweep(str(out), list(seeds), scene.analysis.kind), {}, out)
@@ -223,18 +223,19 @@ def _check_out(out: Path, scene: Scene) -> None:
     """``out`` must be missing, empty, or a sweep folder of this very scene file."""
     if out.exists() and not out.is_dir():
         raise TdemError(str(out), "OUT", "not a folder", str(out))
-    record = out / "scene.toml"
+    record = out / DIGEST
     if record.is_file():
-        if hashlib.sha256(record.read_bytes()).hexdigest() != scene.digest:
+        if record.read_text().strip() != scene.digest:
             raise TdemError(str(out), "OUT", "holds a sweep of another scene (or the scene file "
-                            "changed)", str(scene.path))
+                            "or a file it reads changed)", str(scene.path))
     elif out.is_dir() and any(p.name != ".sweep.lock" for p in out.iterdir()):
         raise TdemError(str(out), "OUT", "not empty and not a tdem sweep folder", str(out))
 
 
 @contextlib.contextmanager
 def _claim(out: Path, scene: Scene) -> Iterator[None]:
-    """Own ``out`` for the sweep: create it, lock it (flock), record the scene file."""
+    """Own ``out`` for the sweep: create it, lock it (flock), record the scene file and its
+    digest (tdem.scene: its content and the files it reads, the seed apart)."""
     record = out / "scene.toml"
     out.mkdir(parents=True, exist_ok=True)
     with open(out / ".sweep.lock", "a") as lock:
@@ -245,6 +246,7 @@ def _claim(out: Path, scene: Scene) -> Iterator[None]:
                             str(out)) from None
         if not record.is_file():
             io.atomic_write(record, Path(scene.path).read_bytes())
+            io.atomic_write(out / DIGEST, scene.digest + "\n")
         yield
 
 
@@ -395,7 +397,7 @@ def sweep_rows(out: Path, seeds: Sequence[int], kind: str) -> list[dict]:
     rows = []
     for s in seeds:
         folder = seed_dir(out, s)
-        if not (folder / "summary.json").is_file():
+        if outdir.folder_state(folder) != "finished":
             continue
         summary = json.loads((folder / "summary.json").read_text())
         row = {"seed": s} | {k: v for k, v in summary.items() if k != "seed"

@@ -15,7 +15,7 @@ import psutil
 import pytest
 
 from helpers import plate, toml_text
-from tdem import cli, sweep
+from tdem import cli, outdir, sweep
 from tdem.run import run_scene
 from tdem.scene import load_scene
 
@@ -148,7 +148,8 @@ def test_client_killed_then_rerun_gives_the_same_sweep(swept):
     for s in SEEDS:
         assert (out / f"seed-{s}" / "curve.csv").read_bytes() == \
             (tmp / "out" / f"seed-{s}" / "curve.csv").read_bytes()
-        assert not [p for p in (out / f"seed-{s}").rglob(".*")]     # no temporary file left
+        left = {p.name for p in (out / f"seed-{s}").rglob(".*")} - {outdir.MARKER, outdir.LOCK}
+        assert not left                                             # no temporary file left
 
 
 def test_worker_killed_the_sweep_goes_on(swept):
@@ -217,12 +218,13 @@ def test_foreign_or_other_scene_folder_refused(swept, tmp_path, capsys):
     scene, _, tmp = swept
     (tmp_path / "notes.txt").write_text("mine")
     assert cli.main(["sweep", str(scene), "--seeds", "1", "-o", str(tmp_path)]) == 2
-    other = _scene_file(tmp_path, seed=7)
+    other = _scene_file(tmp_path, seed=7)             # another seed only: the same sweep
+    other.write_text(other.read_text().replace("max_events = 200", "max_events = 150"))
     assert cli.main(["sweep", str(other), "--seeds", "1", "-o", str(tmp / "out")]) == 2
     err = capsys.readouterr().err.splitlines()
     assert err == [f"error: {tmp_path}: OUT: not empty and not a tdem sweep folder, got "
                    f"'{tmp_path}'", f"error: {tmp / 'out'}: OUT: holds a sweep of another scene "
-                   f"(or the scene file changed), got '{other}'"]
+                   f"(or the scene file or a file it reads changed), got '{other}'"]
 
 
 def _exit_code(argv: list[str]) -> int:
