@@ -1,0 +1,112 @@
+"""Behaviour guard for refactors: run every shipped scene and compare file digests to a manifest.
+
+Each scene of scenes/ and tdem/scenes/ runs in one process (one ti.init, CPU, float64) into a
+temporary folder; fracture scenes stop after ``--max-events`` events (default 150, so the whole
+check takes a few minutes on one core), renders are switched off (pictures are not compared). The
+manifest holds, per scene, the sha256 of curve.csv and cracks.csv, of every array in the snapshot
+and lattice .npz files (the zip containers carry timestamps), of the VTU files, and the
+physical fields of summary.json (timings dropped).
+
+    python tools/check_identical.py --write     # make tools/identical_manifest.json
+    python tools/check_identical.py             # compare; exit 1 and list what differs
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import hashlib
+import json
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+MANIFEST = ROOT / "tools" / "identical_manifest.json"
+TIMING_KEYS = {"wall_seconds", "seconds_per_event"}
+
+
+def scene_paths() -> list[Path]:
+    return sorted((ROOT / "scenes").glob("*.toml")) + sorted((ROOT / "tdem" / "scenes").glob("*.toml"))
+
+
+def sha(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def npz_digest(path: Path) -> str:
+    with np.load(path) as z:
+        h = hashlib.sha256()
+        for name in sorted(z.files):
+            a = z[name]
+            h.update(name.encode() + str(a.dtype).encode() + str(a.shape).encode() + a.tobytes())
+        return h.hexdigest()
+
+
+def folder_digests(out: Path) -> dict:
+    files = {}
+    for f in sorted(out.rglob("*")):
+        rel = str(f.relative_to(out))
+        if not f.is_file() or rel == "summary.json" or f.suffix == ".png":
+            continue
+        files[rel] = npz_digest(f) if f.suffix == ".npz" else sha(f.read_bytes())
+    summary = json.loads((out / "summary.json").read_text())
+    return {"files": files, "summary": {k: v for k, v in summary.items() if k not in TIMING_KEYS}}
+
+
+def run_one(path: Path, max_events: int, tmp: Path) -> dict:
+    from tdem.run import run_scene
+    from tdem.scene import load_scene
+    scene = load_scene(path)
+    scene = dataclasses.replace(scene, output=dataclasses.replace(scene.output, render=False))
+    out = tmp / path.stem
+    run_scene(scene, out, max_events=max_events)
+    return folder_digests(out)
+
+
+def compare(ref: dict, new: dict) -> list[str]:
+    bad = []
+    for name in sorted(set(ref) | set(new)):
+        r, n = ref.get(name), new.get(name)
+        if r is None or n is None:
+            bad.append(f"{name}: only in {'new run' if r is None else 'manifest'}")
+            continue
+        for f in sorted(set(r["files"]) | set(n["files"])):
+            if r["files"].get(f) != n["files"].get(f):
+                bad.append(f"{name}: {f} differs")
+        for k in sorted(set(r["summary"]) | set(n["summary"])):
+            if r["summary"].get(k) != n["summary"].get(k):
+                bad.append(f"{name}: summary {k}: {r['summary'].get(k)!r} -> {n['summary'].get(k)!r}")
+    return bad
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--write", action="store_true", help="write the manifest instead of comparing")
+    p.add_argument("--max-events", type=int, default=150)
+    p.add_argument("--only", nargs="*", help="scene stems to run (default all)")
+    args = p.parse_args()
+    import taichi as ti
+    ti.init(arch=ti.cpu, default_fp=ti.f64, log_level=ti.ERROR)
+    paths = [q for q in scene_paths() if not args.only or q.stem in args.only]
+    with tempfile.TemporaryDirectory() as tmp:
+        new = {}
+        for q in paths:
+            new[q.stem] = run_one(q, args.max_events, Path(tmp))
+            print(f"ran {q.relative_to(ROOT)}", flush=True)
+    if args.write:
+        MANIFEST.write_text(json.dumps({"max_events": args.max_events, "scenes": new}, indent=1) + "\n")
+        print(f"wrote {MANIFEST.relative_to(ROOT)}")
+        return 0
+    ref = json.loads(MANIFEST.read_text())
+    if ref["max_events"] != args.max_events:
+        print(f"manifest made with --max-events {ref['max_events']}", file=sys.stderr)
+        return 2
+    bad = compare({k: v for k, v in ref["scenes"].items() if k in new}, new)
+    print("\n".join(bad) if bad else f"identical: {len(new)} scenes")
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
