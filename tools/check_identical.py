@@ -40,6 +40,8 @@ def npz_digest(path: Path) -> str:
         h = hashlib.sha256()
         for name in sorted(z.files):
             a = z[name]
+            if path.name == "checkpoint.npz" and name == "stats":
+                a = a[:-1]             # the last entry is the loop's wall time
             h.update(name.encode() + str(a.dtype).encode() + str(a.shape).encode() + a.tobytes())
         return h.hexdigest()
 
