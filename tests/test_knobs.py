@@ -1,8 +1,11 @@
 """Stability under the speed knobs (docs/speed-vs-error.md, section 5).
 
 Each knob at its extreme on the report's small case ``tie2d-test`` (scenes/tie2d.toml at cells
-(50, 5), 250 particles, stopped at 1 mm): batch_tolerance 5e-2, residual_tol 1e-6 and 1e-12,
-refactor_every 1, criterion inverse-P. Checked: no NaN anywhere in curve.csv, the summary or the
+(50, 5), 250 particles, stopped at 1 mm): batch_tolerance 5e-2, residual_tol 1e-6 and 3e-14,
+refactor_every 1, criterion inverse-P. The exact run's residual never exceeds 1.7e-13 on this
+case, so residual_tol 1e-6 and 1e-12 (the report's extremes) never refactorize here: the run at
+1e-6 is checked to be the exact run byte for byte, and 3e-14, below the drift, stands for the
+tight extreme (4 refactorizations, then a floor of 1.6e-13 is taken). Checked: no NaN anywhere in curve.csv, the summary or the
 final solution; max_residual below the residual tolerance in force; the curve against the exact
 run within the error the report measured on this very case, times a safety margin.
 
@@ -42,7 +45,7 @@ BATCH_OK = {"peak": 0.01, "envelope_l2": 0.01, "work": 0.01, "jaccard_stop_min":
 # criterion inverse-P: peak 44.8 %, envelope L2 47.4 %, work 41.9 % -> bound 60 % (a large but
 # stated error: inverse-P is not an approximation of exact, see the report, section 2)
 INVERSE_P = {"peak": 0.60, "envelope_l2": 0.60, "work": 0.60}
-# refactorization (residual_tol 1e-6 / 1e-12, refactor_every 1 against the default): the same
+# refactorization (residual_tol 3e-14, refactor_every 1 against the default): the same
 # beam at every event; load-factor drift 2.5e-9, u1 drift 1.5e-8, envelope 4e-10 at most
 DRIFT = {"lambda": 1e-7, "u1": 1e-6, "envelope_l2": 1e-7}
 
@@ -58,7 +61,7 @@ VARIANTS = {
     "batch-5e-2": {"batch_tolerance": 5e-2},
     "batch-1e-3": {"batch_tolerance": 1e-3},
     "tol-1e-6": {"residual_tol": 1e-6},
-    "tol-1e-12": {"residual_tol": 1e-12},
+    "tol-3e-14": {"residual_tol": 3e-14},
     "every-1": {"refactor_every": 1},
     "inverse-P": {"criterion": "inverse-P"},
 }
@@ -81,7 +84,9 @@ def runs(tmp_path_factory):
 def check_stable(sc, r):
     assert SVE.finite_run(r), "NaN or inf in curve.csv, summary or u1"
     s = r["summary"]
-    assert s["max_residual"] < sc.analysis.residual_tol, (s["max_residual"], sc.analysis.residual_tol)
+    tol = max(sc.analysis.residual_tol, 2 * s["residual_floor"])
+    assert s["max_residual"] < tol, (s["max_residual"], tol)
+    assert s["residual_floor"] < 1e-12
     assert s["broken_beams"] >= s["events"] > 0
     assert s["stop_reason"] == "displacement"
     assert np.all(r["curve"][:, 3] > 0) and np.all(r["curve"][:, 1] > 0)
@@ -128,10 +133,21 @@ def test_inverse_p_within_stated_error(runs):
         assert c[k] <= bound, (k, c[k])
 
 
-@pytest.mark.parametrize("name", ["tol-1e-6", "tol-1e-12", "every-1"])
+def test_loose_tolerance_never_refactorizes_here(runs):
+    """residual_tol 1e-6 is above every residual of this case (1.7e-13): the exact run, byte
+    for byte, with no refactorization."""
+    _, ex = runs("exact")
+    _, r = runs("tol-1e-6")
+    assert r["summary"]["refactorizations"] == 0
+    np.testing.assert_array_equal(r["curve"], ex["curve"])
+
+
+@pytest.mark.parametrize("name", ["tol-3e-14", "every-1"])
 def test_refactor_policy_does_not_drift(runs, name):
     _, ex = runs("exact")
     sc, r = runs(name)
+    assert r["summary"]["refactorizations"] > 0
+    assert not np.array_equal(r["curve"], ex["curve"])      # the refactorizations changed bits
     d = SVE.drift(r, ex)
     assert d["first_different_event"] == 0 and d["same_length"]
     assert d["lambda_max_rel"] <= DRIFT["lambda"], d["lambda_max_rel"]

@@ -160,3 +160,28 @@ def test_large_lattice_is_fast():
     assert elapsed < 20.0
     assert lat.particle_count == 8000
     assert lat.particle_volume.sum() == pytest.approx(1.0, rel=1e-10)
+
+
+def test_mesh_solid_cell_volumes_are_bounded(tmp_path):
+    """A trimesh box [0, .3] x [0, .1] x [0, .1] (the same solid as the box geometry): cell
+    volumes overshoot the solid (mirroring across the closest surface point is an approximation
+    near edges and corners, docs/model.md) and the overshoot shrinks with the cell size.
+    Seen (seed 2, randomness 1): +16.8 % at 8 x 4 x 4 cells, +4.5 % at 16 x 8 x 8. Bounds:
+    [0, +20 %] and [0, +7 %], and the finer lattice at most half the coarse excess. The box
+    geometry gives the solid's volume exactly (1e-12)."""
+    import trimesh
+    from helpers import bar3d, scene
+    from tdem.run import prepare
+    solid = trimesh.creation.box(extents=[0.3, 0.1, 0.1])
+    solid.apply_translation([0.15, 0.05, 0.05])
+    solid.export(tmp_path / "box.stl")
+    excess = []
+    for cells in ((8, 4, 4), (16, 8, 8)):
+        data = bar3d(cells)
+        box = prepare(scene(data)).lattice.particle_volume.sum()
+        data["geometry"] = {"mesh": str(tmp_path / "box.stl")}
+        mesh = prepare(scene(data)).lattice.particle_volume.sum()
+        assert box == pytest.approx(0.003, rel=1e-12)
+        excess.append(mesh / 0.003 - 1)
+    assert 0 <= excess[0] < 0.20 and 0 <= excess[1] < 0.07
+    assert excess[1] < 0.5 * excess[0]

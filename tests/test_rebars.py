@@ -125,8 +125,9 @@ def test_parallel_link_keeps_the_concrete_link_beside_the_steel_beam(dim, case):
 
 
 def test_parallel_link_adds_the_steel_to_the_remeshed_concrete():
-    """Homogenized E_x along two bars: parallel = remeshed concrete + E_s A_s / A (to 1.5 %:
-    the bar's bending adds little), replace below the remeshed concrete (the steel beams are
+    """Homogenized E_x along four bars: parallel - remeshed concrete = E_s A_s / A, the steel
+    term itself (4 x 200 GPa x pi 0.02^2 / 4 / 1 m^2 = 251.3 MPa) within 5 % (measured +1.2 %:
+    the bars' bending adds little); replace below the remeshed concrete (the steel beams are
     softer than the concrete links they replace)."""
     bars = [[[0.0, y, z], [1.0, y, z]] for y in (0.3125, 0.6875) for z in (0.3125, 0.6875)]
     cells = [8, 8, 8]
@@ -135,7 +136,8 @@ def test_parallel_link_adds_the_steel_to_the_remeshed_concrete():
         p = prepare(scene(block(3, cells, bars=bars, **extra)))
         e[key] = homogenize(p.model, p.solid)["E_x"]
     steel = 4 * 200e9 * np.pi * 0.02**2 / 4 / 1.0
-    assert e["par"] == pytest.approx(e["conc"] + steel, rel=0.015)
+    assert steel == pytest.approx(251.327e6, rel=1e-5)
+    assert e["par"] - e["conc"] == pytest.approx(steel, rel=0.05)
     assert e["rep"] < e["conc"] < e["par"]
 
 

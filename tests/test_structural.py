@@ -1,7 +1,7 @@
 """Structural cases on the reduced scenes (issue 5): the Mivelaz tie piece and the coarse Pera beam.
 
-Physics first, each with its tolerance and the value measured when the test was written; then,
-separately labelled, golden values of the current implementation as a regression guard. The
+Physics, each with its tolerance and the value measured when the test was written (no golden
+values of the implementation: tools/check_identical.py guards the behaviour of refactors). The
 reference formulas and crack measures are the ones of tools/run_structural.py (the validation
 tool), so the tests and docs/validation.md cannot drift apart.
 
@@ -151,14 +151,6 @@ def test_tie_forms_several_cracks_at_about_the_eurocode_spacing(tie):
     assert 0.6 * s_rmax < np.diff(np.sort(xs)).max() < 1.5 * s_rmax
 
 
-def test_tie_golden_values_regression_guard(tie):
-    """REGRESSION GUARD, not physics: values of the current implementation (seed 1). A change
-    here means the lattice, the solver or the stop rule changed; update after checking why."""
-    s = tie["summary"]
-    assert s["events"] == 1973
-    assert s["peak_force"] == pytest.approx(1114311.1688245344, rel=1e-9)
-
-
 # ============================================================================ beam
 @pytest.fixture(scope="module")
 def beam(tmp_path_factory):
@@ -233,13 +225,6 @@ def test_beam_flexural_cracks_grow_upwards(beam):
 def test_beam_steel_never_breaks(beam):
     steel = np.flatnonzero(beam["lat"].beam_kind == KIND_STEEL)
     assert not np.any(np.isin(beam["curve"][:, 4].astype(int), steel))
-
-
-def test_beam_golden_values_regression_guard(beam):
-    """REGRESSION GUARD, not physics: values of the current implementation (seed 1)."""
-    s = beam["summary"]
-    assert s["events"] == 142
-    assert s["peak_force"] == pytest.approx(62267.401679867624, rel=1e-9)
 
 
 def test_ec2_shear_resistance_hand_example():

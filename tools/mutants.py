@@ -1,0 +1,135 @@
+"""The test audit of issue 10: each one-line change below must make at least one test fail.
+
+The committed tree (``git archive HEAD``) is unpacked into a temporary folder; for each mutant the
+one line is changed there, the tests that should catch it run against that copy (PYTHONPATH points
+at it, so ``import tdem`` and ``python -m tdem.cli`` take the mutated package), and the line is
+put back. Prints a Markdown table (docs/test-audit.md holds the last one).
+
+    python tools/mutants.py            # all mutants
+    python tools/mutants.py 1 4        # some of them, by number
+"""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import tarfile
+import tempfile
+import time
+from io import BytesIO
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# (what the audit found, file, old line text, new line text, pytest arguments)
+MUTANTS = [
+    ("every reported force 5 % too high", "tdem/prediction.py",
+     "force1 = float(np.sum(f.ravel()[fixed] * self.dofmap.pattern[fixed])) / self.pattern_scale",
+     "force1 = 1.05 * float(np.sum(f.ravel()[fixed] * self.dofmap.pattern[fixed])) / self.pattern_scale",
+     ["tests/test_outputs.py", "-k", "force"]),
+    ("homogenized E 1.5 % too high", "tdem/homogenize.py",
+     "return float(force / area / eps_axial), float(np.mean(nus))",
+     "return float(1.015 * force / area / eps_axial), float(np.mean(nus))",
+     ["tests/test_outputs.py", "-k", "homogenize_scene"]),
+    ("crack openings: |jump| instead of its positive part", "tdem/cracks.py",
+     "return np.maximum(jump, 0.0)", "return np.abs(jump)",
+     ["tests/test_outputs.py", "-k", "crack_table"]),
+    ("crack openings: u_j + u_i instead of u_j - u_i", "tdem/cracks.py",
+     'jump = np.einsum("ij,ij->i", u[j, :d] - u[i, :d], lat.beam_normal[beams])',
+     'jump = np.einsum("ij,ij->i", u[j, :d] + u[i, :d], lat.beam_normal[beams])',
+     ["tests/test_outputs.py", "-k", "crack_table"]),
+    ("crack normals: the eigenvector of the smallest eigenvalue", "tdem/cracks.py",
+     "axis = v[:, -1] * (1 if v[np.argmax(np.abs(v[:, -1])), -1] > 0 else -1)",
+     "axis = v[:, 0] * (1 if v[np.argmax(np.abs(v[:, 0])), 0] > 0 else -1)",
+     ["tests/test_outputs.py", "-k", "crack_table"]),
+    ("--resume: the fragment pin not replayed into the factor", "tdem/run.py",
+     "pred.factor.update(*pred._pin_term(pins[arg]))", "pass",
+     ["tests/test_outputs.py", "-k", "fragment"]),
+    ("residual tolerance never triggers a refactorization", "tdem/prediction.py",
+     "if res > max(self.residual_tol, 2.0 * self.residual_floor):", "if False:",
+     ["tests/test_knobs.py", "-k", "refactor"]),
+    ("steel beams 10 % softer (the parallel-link steel term)", "tdem/model.py",
+     "ea = np.where(steel, bar.E * a_s, ea)", "ea = np.where(steel, 0.9 * bar.E * a_s, ea)",
+     ["tests/test_rebars.py", "-k", "parallel_link_adds"]),
+    ("VTU: rotation written from the uy column", "tdem/io.py",
+     "rot[:, 2] = u[:, 2]", "rot[:, 2] = u[:, 1]",
+     ["tests/test_outputs.py", "-k", "vtu"]),
+    ("default scene (`tdem` alone) stops after one event", "tdem/cli.py",
+     'return _run(load_scene(path), None, "cpu", None, False)',
+     'return _run(load_scene(path), None, "cpu", 1, False)',
+     ["tests/test_outputs.py", "-k", "default_scene"]),
+    ("`tdem calibrate` calibrates another seed's lattice", "tdem/cli.py",
+     "print(json.dumps(calibrate(args.dim, args.E, args.nu, cells, args.seed)))",
+     "print(json.dumps(calibrate(args.dim, args.E, args.nu, cells, args.seed + 1)))",
+     ["tests/test_outputs.py", "-k", "calibrate"]),
+    ("`tdem run` of a homogenize scene drops the moduli", "tdem/run.py",
+     '"wall_seconds": time.perf_counter() - t0} | result',
+     '"wall_seconds": time.perf_counter() - t0}',
+     ["tests/test_outputs.py", "-k", "homogenize_scene"]),
+    ("mesh solids: nuclei mirrored only within half the reach", "tdem/geometry.py",
+     "near = np.flatnonzero((distance < reach) & (distance > 0))",
+     "near = np.flatnonzero((distance < 0.5 * reach) & (distance > 0))",
+     ["tests/test_lattice.py", "-k", "mesh"]),
+    ("a shipped scene's key refused (link = \"parallel\")", "tdem/scene.py",
+     'LINKS = ("replace", "parallel")', 'LINKS = ("replace",)',
+     ["tests/test_outputs.py", "-k", "shipped"]),
+]
+
+
+def unpack_head(dest: Path) -> None:
+    data = subprocess.run(["git", "archive", "HEAD"], cwd=ROOT, check=True, capture_output=True).stdout
+    with tarfile.open(fileobj=BytesIO(data)) as tar:
+        tar.extractall(dest, filter="data")
+
+
+def mutate(copy: Path, rel: str, old: str, new: str) -> str:
+    path = copy / rel
+    text = path.read_text()
+    if text.count(old) != 1:
+        raise SystemExit(f"{rel}: the line to change occurs {text.count(old)} times: {old}")
+    path.write_text(text.replace(old, new))
+    return text
+
+
+def run_tests(copy: Path, args: list[str]) -> tuple[int, str]:
+    env = dict(os.environ, PYTHONPATH=str(copy), CI="1")
+    r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider", *args],
+                       cwd=copy, env=env, capture_output=True, text=True)
+    tail = [ln for ln in r.stdout.splitlines() if ln.startswith("FAILED") or " passed" in ln
+            or " failed" in ln]
+    return r.returncode, (tail[0] if tail else r.stdout.strip().splitlines()[-1])
+
+
+def main(argv: list[str]) -> int:
+    pick = [int(a) for a in argv] or list(range(1, len(MUTANTS) + 1))
+    rows = ["| # | one-line change | file | tests run | result |", "|---|---|---|---|---|"]
+    survivors = 0
+    with tempfile.TemporaryDirectory() as tmp:
+        copy = Path(tmp)
+        unpack_head(copy)
+        where = subprocess.run([sys.executable, "-c", "import tdem; print(tdem.__file__)"],
+                               env=dict(os.environ, PYTHONPATH=str(copy)), capture_output=True,
+                               text=True).stdout.strip()
+        if not where.startswith(str(copy)):
+            raise SystemExit(f"the copy's tdem is not the one imported: {where}")
+        rc, line = run_tests(copy, ["tests/test_outputs.py", "-k", "regular_plate"])
+        if rc != 0:
+            raise SystemExit(f"the unmutated copy fails: {line}")
+        for k in pick:
+            what, rel, old, new, args = MUTANTS[k - 1]
+            text = mutate(copy, rel, old, new)
+            t = time.perf_counter()
+            rc, line = run_tests(copy, args)
+            (copy / rel).write_text(text)
+            caught = rc == 1
+            survivors += not caught
+            verdict = ("caught: " if caught else "NOT CAUGHT: ") + line.replace("|", "/")
+            rows.append(f"| {k} | {what} | {rel} | `{' '.join(args)}` | {verdict} "
+                        f"({time.perf_counter() - t:.0f} s) |")
+            print(rows[-1], flush=True)
+    print("\n".join(rows))
+    return 1 if survivors else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
