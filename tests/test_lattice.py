@@ -167,7 +167,7 @@ def test_mesh_solid_cell_volumes_are_bounded(tmp_path):
     volumes overshoot the solid (mirroring across the closest surface point is an approximation
     near edges and corners, docs/model.md) and the overshoot shrinks with the cell size.
     Seen (seed 2, randomness 1): +16.8 % at 8 x 4 x 4 cells, +4.5 % at 16 x 8 x 8. Bounds:
-    [0, +20 %] and [0, +7 %], and the finer lattice at most half the coarse excess. The box
+    [0, +19 %] and [0, +5.5 %], and the finer lattice at most half the coarse excess. The box
     geometry gives the solid's volume exactly (1e-12)."""
     import trimesh
     from helpers import bar3d, scene
@@ -183,5 +183,5 @@ def test_mesh_solid_cell_volumes_are_bounded(tmp_path):
         mesh = prepare(scene(data)).lattice.particle_volume.sum()
         assert box == pytest.approx(0.003, rel=1e-12)
         excess.append(mesh / 0.003 - 1)
-    assert 0 <= excess[0] < 0.20 and 0 <= excess[1] < 0.07
+    assert 0 <= excess[0] < 0.19 and 0 <= excess[1] < 0.055
     assert excess[1] < 0.5 * excess[0]

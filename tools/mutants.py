@@ -66,9 +66,9 @@ MUTANTS = [
      '"wall_seconds": time.perf_counter() - t0} | result',
      '"wall_seconds": time.perf_counter() - t0}',
      ["tests/test_outputs.py", "-k", "homogenize_scene"]),
-    ("mesh solids: nuclei mirrored only within half the reach", "tdem/geometry.py",
-     "near = np.flatnonzero((distance < reach) & (distance > 0))",
-     "near = np.flatnonzero((distance < 0.5 * reach) & (distance > 0))",
+    ("mesh solids: mirror images 20 % too far from the surface", "tdem/geometry.py",
+     "return 2.0 * closest[near] - points[near], near",
+     "return 2.2 * closest[near] - 1.2 * points[near], near",
      ["tests/test_lattice.py", "-k", "mesh"]),
     ("a shipped scene's key refused (link = \"parallel\")", "tdem/scene.py",
      'LINKS = ("replace", "parallel")', 'LINKS = ("replace",)',
@@ -108,7 +108,7 @@ def main(argv: list[str]) -> int:
         copy = Path(tmp)
         unpack_head(copy)
         where = subprocess.run([sys.executable, "-c", "import tdem; print(tdem.__file__)"],
-                               env=dict(os.environ, PYTHONPATH=str(copy)), capture_output=True,
+                               env=dict(os.environ, PYTHONPATH=str(copy)), cwd=copy, capture_output=True,
                                text=True).stdout.strip()
         if not where.startswith(str(copy)):
             raise SystemExit(f"the copy's tdem is not the one imported: {where}")
