@@ -6,8 +6,6 @@ ids stay put as a crack grows; when two cracks merge the older id survives.
 """
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
@@ -75,42 +73,3 @@ def cracks_csv(rows: np.ndarray) -> str:
         lines.append(",".join([str(int(r[0])), str(int(r[1])), str(int(r[2]))] +
                               [repr(x) for x in r[3:]]))
     return "\n".join(lines) + "\n"
-
-
-def crack_history(out_dir: str | Path, crack: int | None = None, beams=None):
-    """Follow a crack's opening over the recorded snapshots of a finished run.
-
-    Give either ``crack`` (its id, the event of its first break, as in cracks.csv) or ``beams``
-    (a set of beam indices). Returns a dict of arrays: event, load_factor, displacement, force,
-    opening_mean, opening_max (m), facets.
-    """
-    from .io import read_curve, read_npz
-    from .io import load_lattice
-
-    out = Path(out_dir)
-    lat = load_lattice(out)
-    curve = read_curve(out / "curve.csv")
-    res = {k: [] for k in ("event", "load_factor", "displacement", "force", "opening_mean",
-                           "opening_max", "facets")}
-    for snap in sorted((out / "snapshots").glob("snapshot_*.npz")):
-        s = read_npz(snap)
-        broken = np.flatnonzero(s["beam_state"] == 1)
-        u = s["load_factor"] * s["u1"]
-        if crack is not None:
-            _, ids, op = crack_table(lat, u, broken, s["broken_event"], int(s["event"]))
-            m = ids == crack
-            sel, op = broken[m], op[m]
-        else:
-            sel = np.intersect1d(broken, np.asarray(beams))
-            op = openings(lat, u, sel)
-        a = lat.beam_facet[sel]
-        ev = int(s["event"])
-        row = curve[curve[:, 0] == ev]
-        res["event"].append(ev)
-        res["load_factor"].append(float(s["load_factor"]))
-        res["displacement"].append(float(row[0, 2]) if len(row) else np.nan)
-        res["force"].append(float(row[0, 3]) if len(row) else np.nan)
-        res["opening_mean"].append(float((a * op).sum() / a.sum()) if len(sel) else 0.0)
-        res["opening_max"].append(float(op.max()) if len(sel) else 0.0)
-        res["facets"].append(len(sel))
-    return {k: np.asarray(v) for k, v in res.items()}

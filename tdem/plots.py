@@ -5,21 +5,15 @@ from pathlib import Path
 
 import numpy as np
 
-from .cracks import CRACK_COLUMNS, crack_history
 from .errors import TdemError
 from .io import read_curve
-from .render import agg_figure, save_png
+from .figures import agg_figure, save_png
+from .metrics import envelope
+from .results import crack_history, read_cracks
 
 CURVE_COLUMNS = {"event": 0, "load_factor": 1, "displacement": 2}
 X_LABELS = {"event": "event", "load_factor": "load factor", "displacement": "displacement (m)"}
 FORCE_UNITS = ((1e6, "MN"), (1e3, "kN"), (1.0, "N"))
-
-
-def envelope(x: np.ndarray, force: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The envelope of a saw-tooth curve: running maximum of the force against the running
-    maximum of x (both (K,), same units as given). Monotone non-decreasing in both."""
-    x, force = np.asarray(x, float), np.asarray(force, float)
-    return np.maximum.accumulate(x), np.maximum.accumulate(force)
 
 
 def force_unit(force: np.ndarray) -> tuple[float, str]:
@@ -68,14 +62,6 @@ def plot_curve(out: str | Path, png: Path | None = None, x: str = "displacement"
     return save_png(fig, Path(png) if png is not None else out / "renders" / "curve.png")
 
 
-def read_cracks(out: str | Path) -> np.ndarray:
-    """cracks.csv -> (R, 12) float array, columns as CRACK_COLUMNS."""
-    path = Path(out) / "cracks.csv"
-    if not path.is_file():
-        raise TdemError(str(out), "", "not a finished run folder (no cracks.csv)", has_value=False)
-    return np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2).reshape(-1, len(CRACK_COLUMNS))
-
-
 def first_cracks(out: str | Path, count: int) -> list[int]:
     """Ids of the ``count`` largest cracks (most facets) of the final snapshot, ordered by id.
 
@@ -106,7 +92,7 @@ def plot_crack_openings(out: str | Path, crack_ids, png: Path | None = None,
     png : picture path; default ``OUT/renders/crack_openings.png``.
     labels : legend names, one per crack; default "crack <id>".
 
-    One point per snapshot (tdem.cracks.crack_history); 0 before the crack exists.
+    One point per snapshot (tdem.results.crack_history); 0 before the crack exists.
     """
     out = Path(out)
     ids = [int(c) for c in crack_ids]

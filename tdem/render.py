@@ -12,13 +12,11 @@ import logging
 import os
 import sys
 from dataclasses import dataclass
-from io import BytesIO
 from pathlib import Path
 
 import numpy as np
 from matplotlib import colormaps
 from matplotlib.axes import Axes
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.cm import ScalarMappable
 from matplotlib.collections import LineCollection
 from matplotlib.colors import LinearSegmentedColormap, Normalize
@@ -26,12 +24,14 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
 from . import io
+from .figures import DPI, agg_figure, png_bytes, save_png  # noqa: F401 (re-exported)
 from .cracks import openings
 from .errors import TdemError
+from .plots import plot_curve
+from .results import snapshot_files
 
 log = logging.getLogger(__name__)
 
-DPI = 150
 BROKEN_STATE = 1            # beam_state value of a beam broken before the snapshot
 # plasma without its pale yellow end: every opening stays visible on a white background
 CRACK_CMAP = LinearSegmentedColormap.from_list(
@@ -69,12 +69,6 @@ class CrackView:
 
 
 # ----------------------------------------------------------------------------- reading a run
-def snapshot_files(out: str | Path) -> dict[int, Path]:
-    """Snapshot file of each recorded event in ``out/snapshots``, by ascending event."""
-    files = Path(out).glob("snapshots/snapshot_*.npz")
-    return dict(sorted((int(f.stem.split("_")[1]), f) for f in files))
-
-
 def snapshot_events(out: str | Path) -> list[int]:
     """Events of the snapshots in ``out/snapshots``, ascending."""
     return list(snapshot_files(out))
@@ -141,26 +135,6 @@ def load_view(out: str | Path, event: int | None = None) -> CrackView:
 
 
 # ----------------------------------------------------------------------------- drawing
-def agg_figure(figsize: tuple[float, float], dpi: int = DPI) -> Figure:
-    """A Figure with its own Agg canvas (constrained layout), outside pyplot."""
-    fig = Figure(figsize=figsize, dpi=dpi, layout="constrained")
-    FigureCanvasAgg(fig)
-    return fig
-
-
-def png_bytes(fig: Figure) -> bytes:
-    """The figure as PNG bytes."""
-    buf = BytesIO()
-    fig.savefig(buf, format="png", dpi=fig.dpi)
-    return buf.getvalue()
-
-
-def save_png(fig: Figure, path: Path) -> Path:
-    """Write the figure to ``path`` atomically (temporary file, then os.replace)."""
-    io.atomic_write(Path(path), png_bytes(fig))
-    return Path(path)
-
-
 def force_text(force: float) -> str:
     """A force with a readable unit: '30.97 kN'."""
     if not np.isfinite(force):
@@ -440,7 +414,6 @@ def render_run(out: str | Path, event: int | None = None, png: Path | None = Non
             io.atomic_write(renders / name, data)
             paths.append(renders / name)
     if (out / "curve.csv").is_file():
-        from .plots import plot_curve
         paths.append(plot_curve(out))
     log.info("wrote %d pictures to %s", len(paths), renders)
     return paths

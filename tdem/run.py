@@ -270,7 +270,8 @@ class FractureRun:
                   "fragments": len(pred.pins), "criterion": self.pipe.scene.analysis.criterion,
                   "batch_tolerance": self.pipe.scene.analysis.batch_tolerance,
                   "wall_seconds": wall,
-                  "seconds_per_event": self.loop_seconds / pred.events if pred.events else 0.0})
+                  "seconds_per_event": self.loop_seconds / pred.events if pred.events else 0.0,
+                  "timers": dict(sorted(pred.timers.items()))})
         return s
 
     def _finish(self, summary: dict) -> None:

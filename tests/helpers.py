@@ -5,38 +5,7 @@ import copy
 from pathlib import Path
 
 from tdem.scene import parse_scene
-
-CONCRETE = {"E_b": 40e9, "alpha": 0.85, "eps_cr": 1.2e-4, "theta_cr": 8.0e-4}
-
-
-def plate(cells=(16, 8), randomness=1.0, seed=1, **analysis) -> dict:
-    """A 2D plate in uniaxial tension (x), as a scene dict."""
-    return {
-        "name": "plate", "dim": 2, "seed": seed,
-        "geometry": {"box": [0.2, 0.1], "thickness": 0.1},
-        "lattice": {"cells": list(cells), "randomness": randomness},
-        "concrete": dict(CONCRETE),
-        "support": [{"region": "x_min", "fix": ["ux"]},
-                    {"region": {"point": [0.0, 0.0]}, "fix": ["uy"]}],
-        "load": [{"region": "x_max", "displacement": {"ux": 1e-5}}],
-        "analysis": {"max_events": 200, **analysis},
-        "output": {"every": 10, "vtu": False, "render": False},
-    }
-
-
-def bar3d(cells=(10, 3, 3), **analysis) -> dict:
-    """A 3D prism in tension along x."""
-    return {
-        "name": "bar3d", "dim": 3, "seed": 2,
-        "geometry": {"box": [0.3, 0.1, 0.1]},
-        "lattice": {"cells": list(cells)},
-        "concrete": dict(CONCRETE),
-        "support": [{"region": "x_min", "fix": ["ux"]},
-                    {"region": {"point": [0.0, 0.0, 0.0]}, "fix": ["uy", "uz", "rx", "ry", "rz"]}],
-        "load": [{"region": "x_max", "displacement": {"ux": 1e-5}}],
-        "analysis": {"max_events": 100, **analysis},
-        "output": {"every": 10, "vtu": False, "render": False},
-    }
+from tdem.variants import CONCRETE, bar3d, plate  # noqa: F401 (the tests' scene builders)
 
 
 def scene(data: dict, path: str = "test.toml"):

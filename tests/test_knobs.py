@@ -9,16 +9,16 @@ tight extreme (4 refactorizations, then a floor of 1.6e-13 is taken). Checked: n
 final solution; max_residual below the residual tolerance in force; the curve against the exact
 run within the error the report measured on this very case, times a safety margin.
 
-The error metrics are the report's (tools/speed_vs_error.py): peak = envelope at the stop
+The error metrics are the report's (tdem.metrics, used by tools/speed_vs_error.py): peak = envelope at the stop
 displacement, envelope L2 = relative L2 of the running-max envelope on a common displacement grid,
 work = external work along the saw-tooth path to the stop, Jaccard of the broken-beam sets at the
 stop displacement.
 """
 from __future__ import annotations
 
-import importlib.util
 import math
-import sys
+import shutil
+import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -26,13 +26,14 @@ import numpy as np
 import pytest
 
 from helpers import bar3d, scene
+from tdem.metrics import compare, drift, finite_run
+from tdem.results import read_run
+from tdem.run import run_scene
 from tdem.scene import load_scene
+from tdem.variants import knob, quiet
 
 ROOT = Path(__file__).resolve().parents[1]
-_spec = importlib.util.spec_from_file_location("speed_vs_error", ROOT / "tools" / "speed_vs_error.py")
-SVE = importlib.util.module_from_spec(_spec)
-sys.modules.setdefault("speed_vs_error", SVE)
-_spec.loader.exec_module(SVE)
+TEST_CELLS = (50, 5)              # tie2d at half density (docs/speed-vs-error.md: tie2d-test)
 
 # Bounds: (measured on tie2d-test in docs/speed-vs-error.md) -> (bound asserted here).
 # batch_tolerance = 5e-2: peak 1.89 %, envelope L2 2.67 %, work 0.83 %, Jaccard(stop) 0.850,
@@ -51,9 +52,18 @@ DRIFT = {"lambda": 1e-7, "u1": 1e-6, "envelope_l2": 1e-7}
 
 
 def small_case(**analysis):
-    sc = SVE.quiet(load_scene(ROOT / "scenes" / "tie2d.toml"))
-    sc = replace(sc, name="tie2d-test", lattice=replace(sc.lattice, cells=SVE.TEST_CELLS))
-    return SVE.knob(sc, **analysis) if analysis else sc
+    sc = quiet(load_scene(ROOT / "scenes" / "tie2d.toml"))
+    sc = replace(sc, name="tie2d-test", lattice=replace(sc.lattice, cells=TEST_CELLS))
+    return knob(sc, **analysis) if analysis else sc
+
+
+def run(sc, out: Path, fraction: float = 0.5) -> dict:
+    """A fresh run into ``out``, read back for the metrics (cracks reaching ``fraction`` of the
+    section count, as in the report)."""
+    shutil.rmtree(out, ignore_errors=True)
+    t, c = time.perf_counter(), time.process_time()
+    run_scene(sc, out)
+    return read_run(out, sc, fraction, time.perf_counter() - t, time.process_time() - c)
 
 
 VARIANTS = {
@@ -76,13 +86,13 @@ def runs(tmp_path_factory):
     def get(name):
         if name not in cache:
             sc = small_case(**VARIANTS[name])
-            cache[name] = (sc, SVE.run(sc, base / name, SVE.CRACK_FRACTION["tie2d-test"]))
+            cache[name] = (sc, run(sc, base / name, 0.5))
         return cache[name]
     return get
 
 
 def check_stable(sc, r):
-    assert SVE.finite_run(r), "NaN or inf in curve.csv, summary or u1"
+    assert finite_run(r), "NaN or inf in curve.csv, summary or u1"
     s = r["summary"]
     tol = max(sc.analysis.residual_tol, 2 * s["residual_floor"])
     assert s["max_residual"] < tol, (s["max_residual"], tol)
@@ -101,7 +111,7 @@ def test_knob_extreme_is_stable(runs, name):
 def test_batch_extreme_within_stated_error(runs):
     _, ex = runs("exact")
     sc, r = runs("batch-5e-2")
-    c = SVE.compare(r, ex)
+    c = compare(r, ex)
     assert c["peak"] <= BATCH["peak"], c["peak"]
     assert c["envelope_l2"] <= BATCH["envelope_l2"], c["envelope_l2"]
     assert c["work"] <= BATCH["work"], c["work"]
@@ -118,7 +128,7 @@ def test_batch_extreme_within_stated_error(runs):
 def test_batch_small_delta_under_one_percent_on_this_case(runs):
     _, ex = runs("exact")
     _, r = runs("batch-1e-3")
-    c = SVE.compare(r, ex)
+    c = compare(r, ex)
     for k in ("peak", "envelope_l2", "work"):
         assert c[k] < BATCH_OK[k], (k, c[k])
     assert c["jaccard_stop"] >= BATCH_OK["jaccard_stop_min"]
@@ -128,7 +138,7 @@ def test_batch_small_delta_under_one_percent_on_this_case(runs):
 def test_inverse_p_within_stated_error(runs):
     _, ex = runs("exact")
     _, r = runs("inverse-P")
-    c = SVE.compare(r, ex)
+    c = compare(r, ex)
     for k, bound in INVERSE_P.items():
         assert c[k] <= bound, (k, c[k])
 
@@ -148,7 +158,7 @@ def test_refactor_policy_does_not_drift(runs, name):
     sc, r = runs(name)
     assert r["summary"]["refactorizations"] > 0
     assert not np.array_equal(r["curve"], ex["curve"])      # the refactorizations changed bits
-    d = SVE.drift(r, ex)
+    d = drift(r, ex)
     assert d["first_different_event"] == 0 and d["same_length"]
     assert d["lambda_max_rel"] <= DRIFT["lambda"], d["lambda_max_rel"]
     assert d["u1_rel"] <= DRIFT["u1"], d["u1_rel"]
@@ -163,8 +173,8 @@ def test_knob_extreme_is_stable_in_3d(tmp_path, analysis):
     """A 3D bar to break-through (fragments, disconnection) at each extreme: no NaN, the
     residual under the tolerance."""
     sc = scene(bar3d((8, 3, 3), max_events=400, **analysis))
-    r = SVE.run(sc, tmp_path / "out")
-    assert SVE.finite_run(r)
+    r = run(sc, tmp_path / "out")
+    assert finite_run(r)
     assert r["summary"]["max_residual"] < sc.analysis.residual_tol
     assert r["summary"]["stop_reason"] in ("disconnected", "max_events")
     assert math.isfinite(r["summary"]["peak_force"]) and r["summary"]["peak_force"] > 0

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from tdem import io
-from tdem.cracks import crack_history, crack_table
+from tdem.cracks import crack_table
+from tdem.results import crack_history
 from tdem.errors import TdemError
 from tdem.plots import envelope, first_cracks, plot_crack_openings, plot_curve, read_cracks
 from tdem.render import (CRACK_CMAP, box_edges, crack_figure, figure_image, nice_length,

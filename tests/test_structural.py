@@ -2,8 +2,9 @@
 
 Physics, each with its tolerance and the value measured when the test was written (no golden
 values of the implementation: tools/check_identical.py guards the behaviour of refactors). The
-reference formulas and crack measures are the ones of tools/run_structural.py (the validation
-tool), so the tests and docs/validation.md cannot drift apart.
+reference formulas and crack measures are tdem.references and tdem.metrics, the ones
+tools/run_structural.py (the validation tool) uses, so the tests and docs/validation.md cannot
+drift apart.
 
 Two expectations of the issue fail with the steel-beam rule of MODEL.md section 6 (link =
 "replace": a steel beam replaces the concrete link of the bar particles instead of adding to it);
@@ -13,21 +14,21 @@ reduced beam does not (+29 %, docs/model.md), so its xfail has no parallel count
 """
 from __future__ import annotations
 
-import sys
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tools"))
+from tdem import metrics, references, variants
+from tdem.io import load_lattice, read_curve
+from tdem.lattice import KIND_STEEL
+from tdem.results import snapshots
+from tdem.run import run_scene
+from tdem.scene import load_scene
 
-import run_structural as rs                     # noqa: E402
-from tdem.io import load_lattice, read_curve     # noqa: E402
-from tdem.lattice import KIND_STEEL              # noqa: E402
-from tdem.run import run_scene                   # noqa: E402
-from tdem.scene import load_scene                # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
+TIE_SMALL, BEAM_SMALL = ROOT / "scenes/mivelaz_tie_small.toml", ROOT / "scenes/pera_3pb_small.toml"
 
 
 def _run(path: Path, out: Path, every: int):
@@ -42,14 +43,14 @@ def _run(path: Path, out: Path, every: int):
 @pytest.fixture(scope="module")
 def tie(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("tie")
-    scene, summary, curve, lat = _run(rs.TIE_SMALL, tmp / "run", every=100)
+    scene, summary, curve, lat = _run(TIE_SMALL, tmp / "run", every=100)
     length, width, thick = scene.geometry.box
-    e_c, _ = rs.modulus_x(rs.plain_variant(rs.TIE_SMALL))
-    e_comp, _ = rs.modulus_x(rs.plain_variant(rs.TIE_SMALL, rebars=True))
-    strength = rs.lattice_tensile_strength(rs.TIE_SMALL, [1.0, width, thick], [12, 12, 5], tmp / "plain")
+    e_c, _ = variants.modulus_x(variants.plain_variant(TIE_SMALL))
+    e_comp, _ = variants.modulus_x(variants.plain_variant(TIE_SMALL, rebars=True))
+    strength = variants.lattice_tensile_strength(TIE_SMALL, [1.0, width, thick], [12, 12, 5], tmp / "plain")
     return {"scene": scene, "summary": summary, "curve": curve, "lat": lat, "out": tmp / "run",
             "E_c": e_c, "E_comp": e_comp, "f_t": strength["f_t"], "A_c": width * thick,
-            "A_s": rs.steel_area(scene), "E_s": scene.rebars[0].E, "L_n": rs.layer_length(lat)}
+            "A_s": variants.steel_area(scene), "E_s": scene.rebars[0].E, "L_n": variants.layer_length(lat)}
 
 
 def test_tie_precracking_stiffness_is_the_reinforced_lattice_modulus(tie):
@@ -66,12 +67,12 @@ def test_tie_precracking_stiffness_is_the_reinforced_lattice_modulus(tie):
 def test_tie_precracking_stiffness_vs_transformed_section(tie):
     """Issue 5's expectation: (E_c A_c + (E_s - E_c) A_s) / L within 10 %."""
     c = tie["curve"]
-    k_tr = rs.transformed_axial_stiffness(tie["E_c"], tie["A_c"], tie["E_s"], tie["A_s"], tie["L_n"])
+    k_tr = references.transformed_axial_stiffness(tie["E_c"], tie["A_c"], tie["E_s"], tie["A_s"], tie["L_n"])
     assert c[0, 3] / c[0, 2] == pytest.approx(k_tr, rel=0.10)
 
 
 def _linked(path: Path, link: str = "parallel", steel: bool = True, kind=None) -> dict:
-    d = rs.scene_data(path)
+    d = variants.scene_data(path)
     for bar in d["rebar"]:
         bar["steel"] = steel
         if steel:
@@ -91,17 +92,17 @@ def test_parallel_tie_precracking_stiffness_is_the_transformed_section(tmp_path)
     own concrete lattice (the bar nuclei moved, no steel: measured +1.3 %). Against the E_c of
     the lattice before remeshing the bars add +9.6 %: moving 2 of 5 layers onto straight lines
     stiffens the concrete lattice by 8.8 % here (docs/validation.md)."""
-    scene = rs.parse(_linked(rs.TIE_SMALL), rs.TIE_SMALL)
+    scene = variants.parse(_linked(TIE_SMALL), TIE_SMALL)
     summary = run_scene(scene, tmp_path)
     curve, lat = read_curve(tmp_path / "curve.csv"), load_lattice(tmp_path)
     assert summary["steel_beams"] == np.count_nonzero(lat.beam_kind == KIND_STEEL) > 0
     k0 = curve[0, 3] / curve[0, 2]
-    e_rem, _ = rs.modulus_x(rs.parse(_linked(rs.TIE_SMALL, steel=False, kind="homogenize"), rs.TIE_SMALL))
-    e_par, _ = rs.modulus_x(rs.parse(_linked(rs.TIE_SMALL, kind="homogenize"), rs.TIE_SMALL))
+    e_rem, _ = variants.modulus_x(variants.parse(_linked(TIE_SMALL, steel=False, kind="homogenize"), TIE_SMALL))
+    e_par, _ = variants.modulus_x(variants.parse(_linked(TIE_SMALL, kind="homogenize"), TIE_SMALL))
     length, width, thick = scene.geometry.box
-    a_c, a_s, l_n = width * thick, rs.steel_area(scene), rs.layer_length(lat)
+    a_c, a_s, l_n = width * thick, variants.steel_area(scene), variants.layer_length(lat)
     assert k0 == pytest.approx(e_par * a_c / l_n, rel=0.02)          # same lattice, two code paths
-    k_tr = rs.transformed_axial_stiffness(e_rem, a_c, scene.rebars[0].E, a_s, l_n)
+    k_tr = references.transformed_axial_stiffness(e_rem, a_c, scene.rebars[0].E, a_s, l_n)
     assert k0 == pytest.approx(k_tr, rel=0.05)
 
 
@@ -111,7 +112,7 @@ def test_tie_first_cracking_force_is_the_lattice_capacity(tie):
     envelope, above the first beam break."""
     c = tie["curve"]
     f = c[:, 3]
-    j = rs.first_jump(f)
+    j = metrics.first_jump(f)
     f_cr = f[:j].max()
     k0 = f[0] / c[0, 2]
     capacity = tie["f_t"] / tie["E_c"] * k0 * tie["L_n"]
@@ -136,17 +137,17 @@ def test_tie_steel_never_breaks_and_carries_the_load_past_cracking(tie):
     steel = np.flatnonzero(lat.beam_kind == KIND_STEEL)
     assert not np.any(np.isin(c[:, 4].astype(int), steel))
     assert tie["summary"]["stop_reason"] == "displacement"
-    assert c[-1, 3] > c[: rs.first_jump(c[:, 3]), 3].max()
+    assert c[-1, 3] > c[: metrics.first_jump(c[:, 3]), 3].max()
 
 
 def test_tie_forms_several_cracks_at_about_the_eurocode_spacing(tie):
     """At 1 mm (0.8 per mille): at least 3 cracks (measured 3, at x = 0.24, 0.59, 1.00 m); their
     largest spacing within [0.6, 1.5] s_r,max = 0.407 m (measured 1.01)."""
-    snaps = list(rs.snapshot_cracks(tie["out"]))
-    xs, ws, _, _ = rs.axial_cracks(tie["lat"], snaps[-1]["u"], tie["f_t"] / tie["E_c"])
+    snaps = list(snapshots(tie["out"]))
+    xs, ws, _, _ = metrics.axial_cracks(tie["lat"], snaps[-1]["u"], tie["f_t"] / tie["E_c"])
     assert len(xs) >= 3
     assert np.all(ws > 0)
-    s_rmax = rs.ec2_crack_spacing(0.040, 0.016, tie["A_s"] / (2 * 0.12 * 1.0))
+    s_rmax = references.ec2_crack_spacing(0.040, 0.016, tie["A_s"] / (2 * 0.12 * 1.0))
     assert s_rmax == pytest.approx(0.4066, abs=1e-3)
     assert 0.6 * s_rmax < np.diff(np.sort(xs)).max() < 1.5 * s_rmax
 
@@ -155,19 +156,19 @@ def test_tie_forms_several_cracks_at_about_the_eurocode_spacing(tie):
 @pytest.fixture(scope="module")
 def beam(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("beam")
-    scene, summary, curve, lat = _run(rs.BEAM_SMALL, tmp / "run", every=20)
+    scene, summary, curve, lat = _run(BEAM_SMALL, tmp / "run", every=20)
     length, h, b = scene.geometry.box
-    e_c, nu = rs.modulus_x(rs.plain_variant(rs.BEAM_SMALL))
-    strength = rs.lattice_tensile_strength(rs.BEAM_SMALL, [0.5, h, b], [6, 6, 3], tmp / "plain")
+    e_c, nu = variants.modulus_x(variants.plain_variant(BEAM_SMALL))
+    strength = variants.lattice_tensile_strength(BEAM_SMALL, [0.5, h, b], [6, 6, 3], tmp / "plain")
     return {"scene": scene, "summary": summary, "curve": curve, "lat": lat, "out": tmp / "run",
-            "E_c": e_c, "nu": nu, "f_t": strength["f_t"], "span": rs.support_span(scene, lat),
-            "h": h, "k0_plain": rs.elastic_stiffness(rs.plain_variant(rs.BEAM_SMALL, kind="keep"))}
+            "E_c": e_c, "nu": nu, "f_t": strength["f_t"], "span": variants.support_span(scene, lat),
+            "h": h, "k0_plain": variants.elastic_stiffness(variants.plain_variant(BEAM_SMALL, kind="keep"))}
 
 
 def test_beam_plain_lattice_bends_as_a_timoshenko_beam(beam):
     """Same beam without bars: k0 within 20 % of L^3/(48 E I) + L/(4 kappa G A) (measured +11 %
     on this 6-cell-high mesh; +2 % on the full 15-cell mesh)."""
-    sec = replace(rs.beam_section(beam["scene"], beam["E_c"], beam["nu"]), bars=())
+    sec = replace(variants.beam_section(beam["scene"], beam["E_c"], beam["nu"]), bars=())
     assert beam["k0_plain"] == pytest.approx(sec.stiffness(beam["span"]), rel=0.20)
 
 
@@ -177,7 +178,7 @@ def test_beam_plain_lattice_bends_as_a_timoshenko_beam(beam):
 def test_beam_reinforced_stiffness_vs_transformed_section(beam):
     """Issue 5's expectation for the reduced mesh: within 20 % of beam theory, bars included."""
     c = beam["curve"]
-    sec = rs.beam_section(beam["scene"], beam["E_c"], beam["nu"])
+    sec = variants.beam_section(beam["scene"], beam["E_c"], beam["nu"])
     assert c[0, 3] / c[0, 2] == pytest.approx(sec.stiffness(beam["span"]), rel=0.20)
 
 
@@ -198,7 +199,7 @@ def test_beam_first_break_off_the_supports_is_a_bottom_flexural_crack_at_mid_spa
     k = int(np.flatnonzero(off)[0])
     assert cen[k, 1] < beam["h"] / 4
     assert abs(cen[k, 0] - length / 2) < beam["span"] / 4
-    sec = rs.beam_section(beam["scene"], beam["E_c"], beam["nu"])
+    sec = variants.beam_section(beam["scene"], beam["E_c"], beam["nu"])
     assert c[k, 3] == pytest.approx(sec.cracking_load(beam["span"], beam["f_t"]), rel=0.25)
 
 
@@ -208,7 +209,7 @@ def test_beam_flexural_cracks_grow_upwards(beam):
     h, lat = beam["h"], beam["lat"]
     length = beam["scene"].geometry.box[0]
     heights = []
-    for s in rs.snapshot_cracks(beam["out"]):
+    for s in snapshots(beam["out"]):
         cy = lat.beam_centroid[s["beams"]]
         top = 0.0
         for cid in np.unique(s["ids"]):
@@ -225,13 +226,3 @@ def test_beam_flexural_cracks_grow_upwards(beam):
 def test_beam_steel_never_breaks(beam):
     steel = np.flatnonzero(beam["lat"].beam_kind == KIND_STEEL)
     assert not np.any(np.isin(beam["curve"][:, 4].astype(int), steel))
-
-
-def test_ec2_shear_resistance_hand_example():
-    """The Pera section, 2 phi32 at d = 0.468 m, b = 0.2 m, f_ck = 39 MPa: k = 1 + sqrt(200/468)
-    = 1.6537, rho_l = 1.6085e-3 / 0.0936 = 0.017185, (100 rho_l f_ck)^(1/3) = 67.02^(1/3) = 4.0618,
-    V = 0.18 x 1.6537 x 4.0618 x 0.0936 MN = 113.2 kN; rho_l and k are capped at 0.02 and 2."""
-    a_sl = 2 * np.pi * 0.032 ** 2 / 4
-    assert rs.ec2_shear_resistance(0.2, 0.468, a_sl, 39e6) == pytest.approx(113.2e3, rel=1e-3)
-    capped = rs.ec2_shear_resistance(0.2, 0.1, 1.0, 39e6)          # k = 2, rho_l = 0.02
-    assert capped == pytest.approx(0.18 * 2 * (2.0 * 39) ** (1 / 3) * 0.02 * 1e6, rel=1e-12)

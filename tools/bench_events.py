@@ -34,9 +34,8 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-for _p in (ROOT, ROOT / "tests"):
-    if str(_p) not in sys.path:
-        sys.path.insert(0, str(_p))
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
 
 PHASES = ("kernels", "downdate", "solve", "connectivity", "refactor")
 SECTIONS = ("Event loop", "Lattice", "Structural scenes")
@@ -149,8 +148,8 @@ def loglog_slope(x, y) -> tuple[float, float]:
 
 # --------------------------------------------------------------------------- scenes
 def plate_spec(n: int) -> dict:
-    """1 m x 1 m plate, n x n cells, tension along x (helpers.plate supports and load)."""
-    from helpers import plate
+    """1 m x 1 m plate, n x n cells, tension along x (tdem.variants.plate supports and load)."""
+    from tdem.variants import plate
     d = plate(cells=(n, n), seed=1)
     d["geometry"]["box"] = [1.0, 1.0]
     return d
@@ -158,7 +157,7 @@ def plate_spec(n: int) -> dict:
 
 def box_spec(cells, box) -> dict:
     """3D box in tension along x: x_min ux, point (0,0,0) uy uz rx ry rz, x_max ux imposed."""
-    from helpers import bar3d
+    from tdem.variants import bar3d
     d = bar3d(cells=tuple(cells))
     d["geometry"]["box"] = [float(b) for b in box]
     return d
@@ -167,12 +166,12 @@ def box_spec(cells, box) -> dict:
 # --------------------------------------------------------------------------- measurement
 class Bench:
     def __init__(self, name: str, spec: dict):
-        from helpers import scene
+        from tdem.variants import parse
         from tdem.prediction import Predictor
         from tdem.run import prepare
         self.name = name
         t = T()
-        self.pipe = prepare(scene(spec))
+        self.pipe = prepare(parse(spec, Path("test.toml"), digest="test"))
         self.t_build = T() - t
         t = T()
         self.pred = Predictor(self.pipe.model, self.pipe.dofmap)

@@ -24,7 +24,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 MANIFEST = ROOT / "tools" / "identical_manifest.json"
-TIMING_KEYS = {"wall_seconds", "seconds_per_event"}
+TIMING_KEYS = {"wall_seconds", "seconds_per_event", "timers"}
 
 
 def scene_paths() -> list[Path]:

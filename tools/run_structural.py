@@ -26,8 +26,7 @@ import subprocess
 import sys
 import threading
 import time
-import tomllib
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -35,57 +34,26 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from tdem.metrics import (THROUGH_FRACTION, axial_cracks, envelope, first_jump, steel_stress,  # noqa: E402
+                          through_cracks, track_cracks)
+from tdem.references import (EC2_K1, EC2_K2, EC2_KT, SSNL119, ec2_crack_spacing, ec2_shear_resistance,  # noqa: E402
+                             ec2_strain_difference, transformed_axial_stiffness)
+from tdem.results import read_cracks, read_curve, snapshots as snapshot_cracks  # noqa: E402
+from tdem.variants import (beam_section, elastic_stiffness, lattice_tensile_strength,  # noqa: E402
+                           layer_length, modulus_x, parallel_steel_modulus, plain_variant,
+                           remeshed_variant, steel_area, support_span)
+
 TIE_SCENE, TIE_SMALL = ROOT / "scenes/mivelaz_tie.toml", ROOT / "scenes/mivelaz_tie_small.toml"
 TIE_PARALLEL = ROOT / "scenes/mivelaz_tie_parallel.toml"     # link = "parallel" on every bar
 BEAM_SCENE, BEAM_SMALL = ROOT / "scenes/pera_3pb.toml", ROOT / "scenes/pera_3pb_small.toml"
 F_T = 2.6e6                      # Mivelaz concrete tensile strength (MODEL.md section 8), Pa
 F_CK = 39e6                      # Mivelaz f_c, used for the beam's EC2 shear scale (none given)
-EC2_K1, EC2_K2, EC2_KT = 0.8, 1.0, 0.6     # high bond bars; pure tension; short-term loading
-THROUGH_FRACTION = 0.5           # a tie crack is "through" when its facet area >= 0.5 A_c
-SSNL119 = ((1.0e-3, 35e3), (14.0e-3, 221e3), (26.8e-3, 242e3))   # (deflection m, total load N)
-KAPPA = 5.0 / 6.0                # shear coefficient of a rectangle
 
 
 # ============================================================================ scenes and set-up
 def init_taichi() -> None:
     import taichi as ti
     ti.init(arch=ti.cpu, default_fp=ti.f64, log_level=ti.ERROR)
-
-
-def scene_data(path: Path) -> dict:
-    return tomllib.loads(Path(path).read_text())
-
-
-def parse(data: dict, path: Path):
-    from tdem.scene import parse_scene
-    return parse_scene(data, Path(path), digest="structural")
-
-
-def plain_variant(path: Path, box=None, cells=None, kind="homogenize", rebars=False):
-    """The scene's concrete (E_b, alpha, eps_cr, theta_cr, lattice statistics) without bars, on
-    its own box or another one, for homogenization or a virtual tension test along x."""
-    d = scene_data(path)
-    if not rebars:
-        d.pop("rebar", None)
-    if box is not None:
-        d["geometry"]["box"] = list(box)
-    if cells is not None:
-        d["lattice"]["cells"] = list(cells)
-    if kind == "keep":                   # the scene's own supports and load, bars removed
-        pass
-    elif kind == "homogenize":
-        d.pop("support", None)
-        d.pop("load", None)
-        d["analysis"] = {"kind": "homogenize"}
-    else:
-        dim_zero = [0.0, 0.0, 0.0]
-        d["support"] = [{"region": "x_min", "fix": ["ux"]},
-                        {"region": {"point": dim_zero}, "fix": ["uy", "uz", "rx", "ry", "rz"]}]
-        d["load"] = [{"region": "x_max", "displacement": {"ux": 1e-5}}]
-        d["analysis"] = {"max_events": 3000, "stop_force_drop": 0.5}
-        d["output"] = {"every": 100000, "vtu": False, "render": False}
-        d["name"] = d["name"] + "-plain-tension"
-    return parse(d, path)
 
 
 def parallel_scene_file(src: Path, dst: Path) -> Path:
@@ -101,273 +69,10 @@ def parallel_scene_file(src: Path, dst: Path) -> Path:
     return dst
 
 
-def remeshed_variant(path: Path):
-    """The scene's homogenize variant with its bar nuclei moved but no steel (steel = false:
-    MODEL.md section 6's remeshing alone): the modulus of the member's own concrete lattice."""
-    d = scene_data(path)
-    for bar in d.get("rebar", []):
-        bar["steel"] = False
-        bar.pop("link", None)
-    d.pop("support", None)
-    d.pop("load", None)
-    d["analysis"] = {"kind": "homogenize"}
-    return parse(d, path)
-
-
-def modulus_x(scene) -> tuple[float, float]:
-    """(E_x, nu_x) of a homogenize scene: uniaxial tension along x only (tdem.homogenize)."""
-    from tdem.homogenize import uniaxial
-    from tdem.run import prepare
-    pipe = prepare(scene)
-    return uniaxial(pipe.model, pipe.solid, 0)
-
-
-def parallel_steel_modulus(scene) -> float:
-    """Diagnostic, not the model: E_x of the scene's lattice if each steel beam kept the concrete
-    beam of its facet in parallel (E_b A_f + E_s A_s, ...) instead of replacing it."""
-    from tdem.homogenize import uniaxial
-    from tdem.lattice import KIND_STEEL
-    from tdem.model import build_model
-    from tdem.run import prepare
-    pipe = prepare(scene)
-    m = pipe.model
-    concrete = build_model(pipe.lattice, scene.concrete, ())
-    steel = pipe.lattice.beam_kind == KIND_STEEL
-    par = replace(m, ea=m.ea + np.where(steel, concrete.ea, 0.0),
-                  ei=m.ei + np.where(steel, concrete.ei, 0.0),
-                  gj=m.gj + np.where(steel, concrete.gj, 0.0))
-    return uniaxial(par, pipe.solid, 0)[0]
-
-
-def lattice_tensile_strength(path: Path, box, cells, out: Path) -> dict:
-    """Virtual uniaxial tension (x) of a plain-concrete prism with the scene's lattice: peak and
-    first-break stresses (Pa)."""
-    from tdem.io import read_curve
-    from tdem.run import run_scene
-    scene = plain_variant(path, box=box, cells=cells, kind="fracture")
-    summary = run_scene(scene, out)
-    curve = read_curve(out / "curve.csv")
-    area = box[1] * box[2]
-    return {"f_t": summary["peak_force"] / area, "first_break": curve[0, 3] / area,
-            "box": list(box), "cells": list(cells), "events": summary["events"]}
-
-
-def steel_area(scene) -> float:
-    return float(sum(np.pi * b.diameter ** 2 / 4 for b in scene.rebars))
-
-
-def layer_length(lat) -> float:
-    """Distance between the mean x of the first and last grid layers (the loaded length)."""
-    layer = lat.cell_index[:, 0]
-    return float(lat.points[layer == layer.max(), 0].mean() - lat.points[layer == layer.min(), 0].mean())
-
-
 # ============================================================================ reference formulas
-def transformed_axial_stiffness(e_c, a_c, e_s, a_s, length) -> float:
-    """(E_c A_c + (E_s - E_c) A_s) / L, N/m (A_c the gross concrete section)."""
-    return (e_c * a_c + (e_s - e_c) * a_s) / length
-
-
-def ec2_shear_resistance(b: float, d: float, a_sl: float, f_ck: float) -> float:
-    """Eurocode 2 6.2.2 (1), member without shear reinforcement, no axial force, gamma_c = 1:
-    V = 0.18 k (100 rho_l f_ck)^(1/3) b d, k = min(1 + sqrt(200 mm / d), 2), rho_l <= 0.02 (N;
-    SI in, f_ck in Pa)."""
-    k = min(1.0 + np.sqrt(0.2 / d), 2.0)
-    rho_l = min(a_sl / (b * d), 0.02)
-    return float(0.18 * k * (100.0 * rho_l * f_ck / 1e6) ** (1.0 / 3.0) * b * d * 1e6)
-
-
-def ec2_crack_spacing(cover, phi, rho_eff, k1=EC2_K1, k2=EC2_K2) -> float:
-    """Eurocode 2 (7.11): s_r,max = 3.4 c + 0.425 k1 k2 phi / rho_eff (k3 = 3.4, k4 = 0.425)."""
-    return 3.4 * cover + 0.425 * k1 * k2 * phi / rho_eff
-
-
-def ec2_strain_difference(sigma_s, f_ct, rho_eff, alpha_e, e_s, k_t=EC2_KT):
-    """Eurocode 2 (7.9): eps_sm - eps_cm = max(sigma_s - k_t f_ct/rho_eff (1 + alpha_e rho_eff),
-    0.6 sigma_s) / E_s."""
-    sigma_s = np.asarray(sigma_s, float)
-    return np.maximum(sigma_s - k_t * f_ct / rho_eff * (1 + alpha_e * rho_eff), 0.6 * sigma_s) / e_s
-
-
-@dataclass(frozen=True)
-class Section:
-    """Transformed rectangular section b x h with bar layers (y from the bottom face)."""
-
-    b: float
-    h: float
-    e_c: float
-    nu_c: float
-    e_s: float
-    bars: tuple          # ((y, area), ...)
-
-    @property
-    def n(self) -> float:
-        return self.e_s / self.e_c
-
-    @property
-    def area(self) -> float:
-        return self.b * self.h + (self.n - 1) * sum(a for _, a in self.bars)
-
-    @property
-    def centroid(self) -> float:
-        return (self.b * self.h * self.h / 2 + (self.n - 1) * sum(y * a for y, a in self.bars)) / self.area
-
-    @property
-    def inertia(self) -> float:
-        yc = self.centroid
-        return (self.b * self.h ** 3 / 12 + self.b * self.h * (self.h / 2 - yc) ** 2 +
-                (self.n - 1) * sum(a * (y - yc) ** 2 for y, a in self.bars))
-
-    def flexibility(self, span: float) -> tuple[float, float]:
-        """Mid-span deflection per unit central load (m/N): bending L^3/(48 E I_tr) and shear
-        L/(4 kappa G A) with G = E/(2(1 + nu)), A = b h, kappa = 5/6."""
-        g = self.e_c / (2 * (1 + self.nu_c))
-        return span ** 3 / (48 * self.e_c * self.inertia), span / (4 * KAPPA * g * self.b * self.h)
-
-    def stiffness(self, span: float) -> float:
-        return 1.0 / sum(self.flexibility(span))
-
-    def cracking_load(self, span: float, f_t: float) -> float:
-        """P_cr = 4 M_cr / L with M_cr = f_t I_tr / y_bottom (the centroid's height)."""
-        return 4 * f_t * self.inertia / self.centroid / span
-
-
-def beam_section(scene, e_c, nu_c) -> Section:
-    box = scene.geometry.box
-    bars = [(float(b.points[0][1]), np.pi * b.diameter ** 2 / 4) for b in scene.rebars]
-    return Section(b=box[2], h=box[1], e_c=e_c, nu_c=nu_c, e_s=scene.rebars[0].E, bars=tuple(bars))
-
-
-def support_span(scene, lat) -> float:
-    """Distance between the mean x of the particles of the first two supports (m)."""
-    from tdem.geometry import region_particles
-    xs = [lat.points[region_particles(s.region, lat.points, lat.cell_index), 0].mean()
-          for s in scene.supports[:2]]
-    return float(abs(xs[1] - xs[0]))
 
 
 # ============================================================================ reading a run
-def read_curve(out: Path) -> np.ndarray:
-    from tdem.io import read_curve as rc
-    return rc(Path(out) / "curve.csv")
-
-
-def read_cracks(out: Path) -> np.ndarray:
-    from tdem.plots import read_cracks as rc
-    return rc(out)
-
-
-def first_jump(force: np.ndarray, drop: float = 0.2) -> int:
-    """Index of the first event whose force falls below (1 - drop) x the running maximum."""
-    hit = np.flatnonzero(force < (1 - drop) * np.maximum.accumulate(force))
-    return int(hit[0]) if len(hit) else len(force) - 1
-
-
-def snapshot_cracks(out: Path):
-    """Per snapshot: dict(event, load_factor, force, beams, ids, opening, u) (tdem.cracks)."""
-    from tdem.cracks import crack_table
-    from tdem.io import load_lattice, read_npz
-    from tdem.render import snapshot_files
-    out = Path(out)
-    lat = load_lattice(out)
-    curve = read_curve(out)
-    force = dict(zip(curve[:, 0].astype(int).tolist(), curve[:, 3].tolist()))
-    for ev, f in snapshot_files(out).items():
-        s = read_npz(f)
-        beams = np.flatnonzero(s["beam_state"] == 1)
-        u = float(s["load_factor"]) * s["u1"]
-        _, ids, opening = crack_table(lat, u, beams, s["broken_event"], ev)
-        yield {"event": ev, "load_factor": float(s["load_factor"]), "force": force.get(ev, np.nan),
-               "beams": beams, "ids": ids, "opening": opening, "u": u}
-
-
-def steel_stress(lat, u: np.ndarray, e_s: float) -> np.ndarray:
-    """Axial stress (Pa) of every steel beam at displacement u."""
-    from tdem.lattice import KIND_STEEL
-    steel = np.flatnonzero(lat.beam_kind == KIND_STEEL)
-    i, j = lat.beam_nodes[steel, 0], lat.beam_nodes[steel, 1]
-    eps = np.einsum("ij,ij->i", u[j, :3] - u[i, :3], lat.beam_normal[steel]) / lat.beam_length[steel]
-    return e_s * eps
-
-
-def axial_cracks(lat, u: np.ndarray, eps_ref_max: float, w_min: float = 2e-5):
-    """Transverse cracks of a member pulled along x, from the jumps of the mean axial
-    displacement between consecutive grid layers (concrete particles only).
-
-    The excess of each gap over the elastic stretch, e_k = dU_k - eps_ref dX_k (eps_ref: the
-    smallest gap strain, at most ``eps_ref_max``), is split at its local minima; every local
-    maximum with e_k >= w_min is one crack, its width the sum of e over its gaps (the crack
-    meanders over about one cell, so one crack spreads over two or three gaps); two neighbouring
-    maxima whose valley keeps at least half of the lower one are one crack.
-
-    Returns (x of each crack (m), width (m), per-gap excess (m), gap midpoints (m)).
-    """
-    layer = lat.cell_index[:, 0]
-    conc = lat.particle_bar < 0
-    ks = np.unique(layer)
-    xl = np.array([lat.points[(layer == k) & conc, 0].mean() for k in ks])
-    ul = np.array([u[(layer == k) & conc, 0].mean() for k in ks])
-    du, dx = np.diff(ul), np.diff(xl)
-    eps_ref = min(float(np.min(du / dx)), eps_ref_max)
-    e = np.maximum(du - eps_ref * dx, 0.0)
-    mid = 0.5 * (xl[1:] + xl[:-1])
-    peaks = [k for k in range(len(e)) if e[k] >= w_min and (k == 0 or e[k] >= e[k - 1])
-             and (k == len(e) - 1 or e[k] > e[k + 1])]
-    segs = []
-    for p in peaks:
-        a = p
-        while a > 0 and e[a - 1] < e[a] and e[a - 1] > 0:
-            a -= 1
-        b = p
-        while b < len(e) - 1 and e[b + 1] <= e[b] and e[b + 1] > 0:
-            b += 1
-        segs.append([a, b, e[p]])
-    merged = []                      # neighbours with a shallow valley (>= half the lower peak): one crack
-    for s in segs:
-        if merged and s[0] <= merged[-1][1] + 1 and \
-                min(e[merged[-1][1]], e[s[0]]) >= 0.5 * min(merged[-1][2], s[2]):
-            merged[-1] = [merged[-1][0], s[1], max(merged[-1][2], s[2])]
-        else:
-            merged.append(s)
-    xs, ws = [], []
-    for a, b, _ in merged:
-        seg = slice(a, b + 1)
-        ws.append(float(e[seg].sum()))
-        xs.append(float(np.average(mid[seg], weights=e[seg])))
-    return np.asarray(xs), np.asarray(ws), e, mid
-
-
-def track_cracks(snaps: list[tuple[int, float, np.ndarray, np.ndarray]], tol: float):
-    """Follow the final cracks back over the snapshots (nearest crack within ``tol`` m).
-
-    snaps: (event, force, xs, ws) per snapshot, ascending. Returns a list, by order of
-    appearance, of dicts: x (final), appeared (event), width (per snapshot), force, event.
-    """
-    xs_final = snaps[-1][2]
-    widths = np.zeros((len(xs_final), len(snaps)))
-    for j, (_, _, xs, ws) in enumerate(snaps):
-        if not len(xs):
-            continue
-        d = np.abs(xs_final[:, None] - xs[None, :])
-        for _ in range(min(d.shape)):            # nearest pairs first, each crack used once
-            a, b = np.unravel_index(np.argmin(d), d.shape)
-            if d[a, b] > tol:
-                break
-            widths[a, j] = ws[b]
-            d[a, :], d[:, b] = np.inf, np.inf
-    out = []
-    for x, w in zip(xs_final, widths):
-        first = int(np.flatnonzero(w > 0)[0]) if np.any(w > 0) else len(w) - 1
-        out.append({"x": float(x), "appeared": snaps[first][0], "width": w})
-    out.sort(key=lambda r: (r["appeared"], r["x"]))
-    return out
-
-
-def through_cracks(rows: np.ndarray, a_c: float, fraction: float = THROUGH_FRACTION,
-                   min_nx: float = 0.7) -> np.ndarray:
-    """Rows of cracks.csv that are transverse cracks through the tie: area >= fraction A_c and
-    mean normal within ~45 degrees of the axis."""
-    return rows[(rows[:, 3] >= fraction * a_c) & (np.abs(rows[:, 9]) >= min_nx)]
 
 
 # ============================================================================ tie
@@ -630,31 +335,19 @@ def beam_analysis(out: Path, scene_path: Path, work: Path) -> dict:
     return res
 
 
-def elastic_stiffness(scene) -> float:
-    """Force / displacement at the first event of a fracture scene (the intact lattice)."""
-    from tdem.prediction import Predictor
-    from tdem.run import prepare
-    pipe = prepare(scene)
-    a = scene.analysis
-    pred = Predictor(pipe.model, pipe.dofmap, a.criterion, a.residual_tol, a.refactor_every,
-                     a.batch_tolerance, str(scene.path))
-    ev = pred.step()
-    return ev.force / ev.displacement
-
-
 # ============================================================================ figures
 def _fig(size):
-    from tdem.render import agg_figure
+    from tdem.figures import agg_figure
     return agg_figure(size)
 
 
 def _save(fig, path: Path) -> Path:
-    from tdem.render import save_png
+    from tdem.figures import save_png
     return save_png(fig, Path(path))
 
 
 def fig_tie_curve(out: Path, res: dict, png: Path) -> Path:
-    from tdem.plots import envelope
+
     c = read_curve(out)
     L = res["L"]
     eps = np.concatenate([[0], c[:, 2] / L]) * 1e3
@@ -760,7 +453,7 @@ def fig_tie_openings(out: Path, res: dict, png: Path) -> Path:
 
 
 def fig_beam_curve(out: Path, res: dict, png: Path) -> Path:
-    from tdem.plots import envelope
+
     c = read_curve(out)
     d = np.concatenate([[0], c[:, 2]]) * 1e3
     f = np.concatenate([[0], c[:, 3]]) / 1e3
@@ -793,8 +486,8 @@ def fig_beam_curve(out: Path, res: dict, png: Path) -> Path:
 
 def fig_beam_openings(out: Path, res: dict, png: Path) -> Path:
     """Largest and mean facet opening of the two central cracks against the force and the
-    deflection (tdem.cracks.crack_history, one point per snapshot)."""
-    from tdem.cracks import crack_history
+    deflection (tdem.results.crack_history, one point per snapshot)."""
+    from tdem.results import crack_history
     fig = _fig((11.0, 4.4))
     ax, bx = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
     info = {r["id"]: r for r in res["flexural_big"]}
@@ -1164,7 +857,7 @@ def validation_text(tie: dict, beam: dict, runs: dict, figs: dict, meta: dict,
     w("")
     w(f"![beam openings](figures/{figs['beam_openings']}) Central cracks {B['central_cracks']} "
       "(the two flexural cracks with the most facets that start within 0.5 m of mid-span), "
-      "from `tdem.cracks.crack_history`: largest and area-weighted mean facet opening per snapshot.")
+      "from `tdem.results.crack_history`: largest and area-weighted mean facet opening per snapshot.")
     w("")
     rows = []
     for r in B["ssnl119"]:

@@ -14,8 +14,8 @@ inverse-P), refactorization policy (residual_tol, refactor_every; against refact
 batched breaking (batch_tolerance). Every ratio of wall times is measured in the same process,
 runs interleaved, the minimum over repeats kept (the machine is shared).
 
-The error metrics (``peak_load``, ``envelope``, ``envelope_l2``, ``work``, ``broken_at``,
-``jaccard``, ``crack_stats``) are importable: tests/test_knobs.py uses the same definitions.
+The error metrics are tdem.metrics (tests/test_knobs.py uses the same definitions); the run
+folders are read with tdem.results.read_run, the per-phase timers from summary.json.
 """
 from __future__ import annotations
 
@@ -34,14 +34,22 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-for _p in (str(ROOT), str(ROOT / "tests")):
-    if _p not in sys.path:
-        sys.path.insert(0, _p)
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from tdem.metrics import (compare, curve_envelope as envelope, drift, finite_run,  # noqa: E402
+                          peak_load, rel, work)
+from tdem.results import read_run  # noqa: E402
+from tdem.variants import bar3d, knob, parse, plate, quiet, scale_load  # noqa: E402,F401
+
+
+def make(data: dict, path: str):
+    """A scene from a builder's dict (digest "test", as the scenes of tests/helpers)."""
+    return parse(data, Path(path), digest="test")
 
 DELTAS = (1e-4, 1e-3, 1e-2, 5e-2)                   # 1e-4: a probe below the asked set
 TOLS = (1e-6, 1e-8, 1e-10, 1e-12, 1e-13, 1e-14)     # 1e-13, 1e-14: probes below the range
 EVERY = (100, 10)
-GRID = 1001                                          # points of the common displacement grid
 # crack counting: a macro-crack counts when its area projected on the cross-section (normal x),
 # area * |n_x| from cracks.csv, is at least this fraction of the cross-section
 CRACK_FRACTION = {"plate2d": 0.5, "tie2d": 0.5, "tie2d-test": 0.5, "mivelaz-tie-small": 0.5,
@@ -50,240 +58,19 @@ TEST_CELLS = (50, 5)             # the small case of tests/test_knobs.py (tie2d 
 
 
 # ====================================================================== error metrics
-def envelope(curve: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The envelope of a saw-tooth curve (K, 5): running maximum of the force against the running
-    maximum of the displacement (tdem.plots.envelope), from the origin, repeated x collapsed to
-    their largest force, so that it can be interpolated (np.interp) on any displacement."""
-    d, f = curve[:, 2], curve[:, 3]
-    x = np.concatenate([[0.0], np.maximum.accumulate(d)])
-    y = np.concatenate([[0.0], np.maximum.accumulate(f)])
-    keep = np.r_[x[1:] != x[:-1], True]
-    return x[keep], y[keep]
-
-
-def stop_displacement(curve: np.ndarray, stop: float | None) -> float:
-    """The displacement a run is compared up to: the scene's stop displacement when the run
-    reached it, else the largest displacement it reached."""
-    reach = float(np.max(curve[:, 2])) if len(curve) else 0.0
-    return min(stop, reach) if stop is not None else reach
-
-
-def peak_load(curve: np.ndarray, stop: float | None) -> float:
-    """Peak load: the envelope at the stop displacement (= the largest force of the run for a
-    run stopped otherwise, e.g. broken through). Scenes stopped at a displacement are so compared
-    at the same displacement, not at their (event-dependent) overshoot of the stop."""
-    x, y = envelope(curve)
-    return float(np.interp(stop_displacement(curve, stop), x, y))
-
-
-def envelope_l2(curve: np.ndarray, ref: np.ndarray, stop: float | None) -> float:
-    """Relative L2 error of the envelope on a common grid of GRID points over [0, D], D the
-    smaller of the two runs' compared displacements: ||e - e_ref||_2 / ||e_ref||_2."""
-    dmax = min(stop_displacement(curve, stop), stop_displacement(ref, stop))
-    grid = np.linspace(0.0, dmax, GRID)
-    a = np.interp(grid, *envelope(curve))
-    b = np.interp(grid, *envelope(ref))
-    return float(np.linalg.norm(a - b) / (np.linalg.norm(b) or 1.0))
-
-
-def work(curve: np.ndarray, stop: float | None, drop: float | None = 0.1) -> float:
-    """Work of fracture: the external work along the saw-tooth path up to the stop (J).
-
-    Between events the stiffness is constant, so the path from event k-1 to event k runs on the
-    secant K_k = F_k / d_k from d_{k-1} to d_k (the drop at d_{k-1} does no work):
-    W = sum_k F_k / d_k (d_k^2 - d_{k-1}^2) / 2, d_0 = 0 (= the sum of the energies released by
-    the breaks, each >= 0). A run stopped at a displacement D is cut at D on its last secant.
-    A run without a stop displacement (the plate, run to break-through) is cut at the first event
-    after the peak whose force is below ``drop`` x the peak (the stop rule stop_force_drop = drop
-    applied after the fact); drop None: to break-through, where the last ligament's breaks at
-    large displacement dominate the sum (see the report).
-    """
-    d, f = curve[:, 2], curve[:, 3]
-    if len(d) == 0:
-        return 0.0
-    d, f = d.copy(), f.copy()
-    if stop is None and drop is not None:
-        k = int(np.argmax(f))
-        below = np.flatnonzero(f[k:] < drop * f[k])
-        if len(below):
-            d, f = d[: k + below[0] + 1], f[: k + below[0] + 1]
-    if stop is not None and d[-1] >= stop and (len(d) == 1 or d[:-1].max() < stop):
-        f[-1] = f[-1] / d[-1] * stop          # same secant, cut at the stop
-        d[-1] = stop
-    k = np.divide(f, d, out=np.zeros_like(f), where=d != 0)
-    prev = np.concatenate([[0.0], d[:-1]])
-    return float(np.sum(0.5 * k * (d ** 2 - prev ** 2)))
-
-
-def broken_at(curve: np.ndarray, broken_event: np.ndarray, x: float | None) -> np.ndarray:
-    """Beams broken at (running-max) displacement <= x; x None: every beam broken in the run."""
-    if x is None:
-        return np.flatnonzero(broken_event > 0)
-    runmax = np.maximum.accumulate(curve[:, 2])
-    ok_events = curve[runmax <= x, 0].astype(np.int64)
-    return np.flatnonzero(np.isin(broken_event, ok_events) & (broken_event > 0))
-
-
-def jaccard(a: np.ndarray, b: np.ndarray) -> float:
-    union = len(np.union1d(a, b))
-    return 1.0 if union == 0 else len(np.intersect1d(a, b)) / union
-
-
-def crack_stats(cracks: np.ndarray, section: float, fraction: float) -> tuple[int, float]:
-    """(count, mean spacing in m) of the macro-cracks of the last snapshot of cracks.csv whose
-    projected area (area * |n_x|) reaches ``fraction`` of the cross-section; the spacing is the
-    mean gap between the sorted x-centroids (nan with fewer than two cracks)."""
-    if len(cracks) == 0:
-        return 0, math.nan
-    last = cracks[cracks[:, 0] == cracks[:, 0].max()]
-    big = last[last[:, 3] * np.abs(last[:, 9]) >= fraction * section]
-    cx = np.sort(big[:, 6])
-    return len(big), float(np.mean(np.diff(cx))) if len(cx) > 1 else math.nan
-
-
-def rel(a: float, b: float) -> float:
-    """Relative error |a - b| / |b| (nan when b is 0 or either is nan)."""
-    if b == 0 or not (math.isfinite(a) and math.isfinite(b)):
-        return math.nan if not (a == b) else 0.0
-    return abs(a - b) / abs(b)
-
-
-def section_area(scene) -> float:
-    box = scene.geometry.box
-    return box[1] * scene.geometry.thickness if scene.dim == 2 else box[1] * box[2]
-
-
-def compare(run: dict, ref: dict) -> dict:
-    """Every error of ``run`` against ``ref`` (same scene, another knob setting)."""
-    stop = run["stop"]
-    pa, pb = peak_load(run["curve"], stop), peak_load(ref["curve"], stop)
-    wa, wb = work(run["curve"], stop), work(ref["curve"], stop)
-    if stop is not None:
-        dmax = min(stop_displacement(run["curve"], stop), stop_displacement(ref["curve"], stop))
-        j_stop = jaccard(broken_at(run["curve"], run["broken_event"], dmax),
-                         broken_at(ref["curve"], ref["broken_event"], dmax))
-        j_half = jaccard(broken_at(run["curve"], run["broken_event"], dmax / 2),
-                         broken_at(ref["curve"], ref["broken_event"], dmax / 2))
-    else:   # broken through: the final sets; midway: at the (smaller) peak displacement
-        j_stop = jaccard(broken_at(run["curve"], run["broken_event"], None),
-                         broken_at(ref["curve"], ref["broken_event"], None))
-        dpk = min(run["summary"]["displacement_at_peak"], ref["summary"]["displacement_at_peak"])
-        j_half = jaccard(broken_at(run["curve"], run["broken_event"], dpk),
-                         broken_at(ref["curve"], ref["broken_event"], dpk))
-    na, sa = run["cracks_n"], run["cracks_s"]
-    nb, sb = ref["cracks_n"], ref["cracks_s"]
-    out = {
-        "peak": rel(pa, pb), "peak_value": pa, "envelope_l2": envelope_l2(run["curve"], ref["curve"], stop),
-        "work": rel(wa, wb), "work_value": wa,
-        "jaccard_half": j_half, "jaccard_stop": j_stop,
-        "cracks": na, "cracks_ref": nb, "cracks_err": rel(na, nb) if nb else (0.0 if na == nb else math.nan),
-        "spacing": sa, "spacing_ref": sb,
-        "spacing_err": rel(sa, sb) if math.isfinite(sb) else (0.0 if not math.isfinite(sa) else math.nan),
-        "events": run["summary"]["events"], "broken_beams": run["summary"]["broken_beams"],
-        "multi_events": int(np.sum(np.bincount(run["broken_event"][run["broken_event"] > 0]) > 1)),
-        "wall": run["wall"], "wall_ref": ref["wall"],
-        "speedup_wall": ref["wall"] / run["wall"], "speedup_cpu": ref["cpu"] / run["cpu"],
-        "speedup_solves": ref["summary"]["events"] / max(run["summary"]["events"], 1),
-    }
-    # every error as a fraction, for the "< 1 %" verdicts (nan counts as a failure)
-    # the first event that broke 2+ beams: how many of its beams the reference never breaks
-    be = run["broken_event"]
-    cnt = np.bincount(be[be > 0]) if np.any(be > 0) else np.zeros(1, int)
-    multi = np.flatnonzero(cnt > 1)
-    if len(multi):
-        first = np.flatnonzero(be == multi[0])
-        out["first_batch"] = {"event": int(multi[0]), "beams": first.tolist(),
-                              "never_in_ref": int(np.sum(ref["broken_event"][first] <= 0))}
-    else:
-        out["first_batch"] = None
-    out["errors"] = {"peak": out["peak"], "envelope L2": out["envelope_l2"], "work": out["work"],
-                     "1 - Jaccard": 1.0 - j_stop, "crack count": out["cracks_err"],
-                     "crack spacing": out["spacing_err"]}
-    return out
-
-
-def drift(run: dict, ref: dict) -> dict:
-    """Drift metrics of a refactorization policy against ref (refactor_every = 1)."""
-    a, b = run["curve"], ref["curve"]
-    n = min(len(a), len(b))
-    same = np.flatnonzero(a[:n, 4] != b[:n, 4])
-    first_diff = int(same[0]) + 1 if len(same) else 0          # 0: same beam at every event
-    m = first_diff - 1 if first_diff else n
-    lam = float(np.max(np.abs(a[:m, 1] - b[:m, 1]) / np.abs(b[:m, 1]))) if m else 0.0
-    u = math.nan
-    if len(a) == len(b) and run["u1"].shape == ref["u1"].shape and not first_diff:
-        u = float(np.linalg.norm(run["u1"] - ref["u1"]) / np.linalg.norm(ref["u1"]))
-    c = compare(run, ref)
-    return {"lambda_max_rel": lam, "u1_rel": u, "first_different_event": first_diff,
-            "same_length": len(a) == len(b), "peak": c["peak"], "envelope_l2": c["envelope_l2"],
-            "jaccard_stop": c["jaccard_stop"], "events": run["summary"]["events"],
-            "refactorizations": run["summary"]["refactorizations"],
-            "max_residual": run["summary"]["max_residual"], "wall": run["wall"],
-            "refactor_s": run["timers"].get("refactor", 0.0),
-            "speedup_wall": ref["wall"] / run["wall"]}
-
-
-def finite_run(run: dict) -> bool:
-    """No NaN or inf anywhere in curve.csv, the summary's numbers, the final u1."""
-    nums = [v for v in run["summary"].values() if isinstance(v, (int, float)) and not isinstance(v, bool)]
-    return bool(np.all(np.isfinite(run["curve"])) and all(math.isfinite(v) for v in nums)
-                and np.all(np.isfinite(run["u1"])))
 
 
 # ====================================================================== runs
-_LAST: dict = {}
-
-
-def _install_recorder():
-    """Keep a handle on each run's Predictor (for its per-phase ``timers``), without touching
-    tdem: the run module's Predictor name is rebound to a subclass that records itself."""
-    import tdem.run as tr
-    if getattr(tr.Predictor, "_records", False):
-        return
-
-    class Recording(tr.Predictor):
-        _records = True
-
-        def __init__(self, *args, **kw):
-            super().__init__(*args, **kw)
-            _LAST["pred"] = self
-
-    tr.Predictor = Recording
-
-
-def quiet(scene):
-    return replace(scene, output=replace(scene.output, vtu=False, render=False))
-
-
-def knob(scene, **analysis):
-    return replace(scene, analysis=replace(scene.analysis, **analysis))
-
-
-def scale_load(scene, factor: float):
-    loads = tuple(replace(ld, displacement=tuple((k, v * factor) for k, v in ld.displacement))
-                  for ld in scene.loads)
-    return replace(scene, loads=loads)
 
 
 def run(scene, out: Path, fraction: float = 0.5) -> dict:
     """One run into ``out`` (cleared first); returns what the comparisons need."""
-    from tdem.io import read_curve, read_npz
     from tdem.run import run_scene
     shutil.rmtree(out, ignore_errors=True)
-    _LAST.clear()
     t, c = time.perf_counter(), time.process_time()
-    summary = run_scene(scene, out)
+    run_scene(scene, out)
     wall, cpu = time.perf_counter() - t, time.process_time() - c
-    curve = read_curve(out / "curve.csv")
-    snaps = sorted((out / "snapshots").glob("snapshot_*.npz"))
-    last = read_npz(snaps[-1])
-    raw = np.loadtxt(out / "cracks.csv", delimiter=",", skiprows=1, ndmin=2).reshape(-1, 12)
-    n, s = crack_stats(raw, section_area(scene), fraction)
-    pred = _LAST.get("pred")
-    return {"summary": summary, "curve": curve, "broken_event": last["broken_event"],
-            "u1": last["u1"], "wall": wall, "cpu": cpu, "stop": scene.analysis.stop_displacement,
-            "cracks_n": n, "cracks_s": s, "snapshot_event": int(last["event"]),
-            "timers": dict(pred.timers) if pred is not None else {}}
+    return read_run(out, scene, fraction, wall, cpu)
 
 
 def timed(variants: dict, base: Path, reps: int, fraction: float, log) -> dict:
@@ -339,7 +126,6 @@ def machine() -> dict:
 
 def warm_up(base: Path, log) -> None:
     """Compile the Taichi kernels (2D and 3D) before anything is timed."""
-    from helpers import bar3d, plate, scene as make
     for name, data in (("plate", plate((8, 4), max_events=20)), ("bar3d", bar3d((6, 3, 3), max_events=20))):
         t = time.perf_counter()
         run(make(data, f"warmup-{name}.toml"), base / name)
@@ -349,7 +135,6 @@ def warm_up(base: Path, log) -> None:
 def density_study(base: Path, ns, ref_n: int, seeds, ref_seeds, log) -> dict:
     """Plate in tension (tests/helpers.plate, 0.2 m x 0.1 m, cells (2n, n)): E_x, nu_x by
     homogenization, peak load and work of fracture of the run to break-through."""
-    from helpers import plate, scene as make
     from tdem.homogenize import homogenize
     from tdem.run import prepare
     rows = {}
@@ -1193,11 +978,9 @@ def main(argv=None) -> int:
     ti.init(arch=ti.cpu, default_fp=ti.f64, log_level=ti.ERROR)
     # import every module used now: others edit tdem/ while the study runs, and a module
     # imported late could come from another version than those already loaded
-    import helpers  # noqa: F401
     import tdem.cracks, tdem.homogenize, tdem.io, tdem.run, tdem.scene  # noqa: F401,E401
     import logging
     logging.getLogger("tdem").setLevel(logging.ERROR)
-    _install_recorder()
     t0 = time.perf_counter()
 
     def log(msg):

@@ -1,0 +1,123 @@
+"""Engineering references a run is measured against: transformed sections, Eurocode 2 and fib Model
+Code 2010 crack spacing and width, the EC2 shear resistance V_Rc, beam theory, code_aster SSNL119.
+
+SI units throughout (m, m^2, Pa, N); no Taichi, no lattice: plain formulas on floats.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+EC2_K1, EC2_K2, EC2_KT = 0.8, 1.0, 0.6     # high bond bars; pure tension; short-term loading
+MC2010_K, MC2010_BETA, MC2010_TAU = 1.0, 0.6, 1.8    # cover factor; short-term; tau_bms / f_ctm
+KAPPA = 5.0 / 6.0                          # shear coefficient of a rectangle
+# code_aster SSNL119 (the Pera beam): (mid-span deflection m, total load N), steel plasticity
+SSNL119 = ((1.0e-3, 35e3), (14.0e-3, 221e3), (26.8e-3, 242e3))
+
+
+def transformed_axial_stiffness(e_c: float, a_c: float, e_s: float, a_s: float,
+                                length: float) -> float:
+    """(E_c A_c + (E_s - E_c) A_s) / L (N/m), A_c the gross concrete section."""
+    return (e_c * a_c + (e_s - e_c) * a_s) / length
+
+
+def ec2_shear_resistance(b: float, d: float, a_sl: float, f_ck: float) -> float:
+    """Eurocode 2 6.2.2 (1), no shear reinforcement, no axial force, gamma_c = 1 (N):
+    V = 0.18 k (100 rho_l f_ck[MPa])^(1/3) b d, k = min(1 + sqrt(200 mm / d), 2), rho_l <= 0.02."""
+    k = min(1.0 + np.sqrt(0.2 / d), 2.0)
+    rho_l = min(a_sl / (b * d), 0.02)
+    return float(0.18 * k * (100.0 * rho_l * f_ck / 1e6) ** (1.0 / 3.0) * b * d * 1e6)
+
+
+def ec2_crack_spacing(cover: float, phi: float, rho_eff: float, k1: float = EC2_K1,
+                      k2: float = EC2_K2) -> float:
+    """Eurocode 2 (7.11): s_r,max = 3.4 c + 0.425 k1 k2 phi / rho_eff (m)."""
+    return 3.4 * cover + 0.425 * k1 * k2 * phi / rho_eff
+
+
+def ec2_strain_difference(sigma_s, f_ct: float, rho_eff: float, alpha_e: float, e_s: float,
+                          k_t: float = EC2_KT):
+    """Eurocode 2 (7.9): eps_sm - eps_cm = max(sigma_s - k_t f_ct / rho_eff (1 + alpha_e rho_eff),
+    0.6 sigma_s) / E_s."""
+    sigma_s = np.asarray(sigma_s, float)
+    return np.maximum(sigma_s - k_t * f_ct / rho_eff * (1 + alpha_e * rho_eff), 0.6 * sigma_s) / e_s
+
+
+def ec2_crack_width(sigma_s, cover: float, phi: float, f_ct: float, rho_eff: float,
+                    alpha_e: float, e_s: float):
+    """Eurocode 2 (7.8): w_k = s_r,max (eps_sm - eps_cm) (m)."""
+    return ec2_crack_spacing(cover, phi, rho_eff) * ec2_strain_difference(
+        sigma_s, f_ct, rho_eff, alpha_e, e_s)
+
+
+def mc2010_transfer_length(cover: float, phi: float, rho_eff: float) -> float:
+    """fib Model Code 2010 (7.6-4): l_s,max = k c + f_ctm / (4 tau_bms) phi / rho_eff with
+    tau_bms = 1.8 f_ctm (short-term), k = 1: l_s,max = c + phi / (7.2 rho_eff) (m)."""
+    return MC2010_K * cover + phi / (4.0 * MC2010_TAU * rho_eff)
+
+
+def mc2010_crack_spacing(cover: float, phi: float, rho_eff: float) -> float:
+    """The largest crack spacing of Model Code 2010: 2 l_s,max (m)."""
+    return 2.0 * mc2010_transfer_length(cover, phi, rho_eff)
+
+
+def mc2010_crack_width(sigma_s, cover: float, phi: float, f_ct: float, rho_eff: float,
+                       alpha_e: float, e_s: float):
+    """Model Code 2010 (7.6-3, 7.6-5), no shrinkage: w_d = 2 l_s,max (sigma_s - beta sigma_sr)
+    / E_s, sigma_sr = f_ctm / rho_eff (1 + alpha_e rho_eff), beta = 0.6 (m)."""
+    sigma_sr = f_ct / rho_eff * (1.0 + alpha_e * rho_eff)
+    strain = (np.asarray(sigma_s, float) - MC2010_BETA * sigma_sr) / e_s
+    return mc2010_crack_spacing(cover, phi, rho_eff) * np.maximum(strain, 0.0)
+
+
+@dataclass(frozen=True)
+class Section:
+    """Transformed rectangular section b x h with bar layers ((y from the bottom face, area), ...)."""
+
+    b: float
+    h: float
+    e_c: float
+    nu_c: float
+    e_s: float
+    bars: tuple
+
+    @property
+    def n(self) -> float:
+        return self.e_s / self.e_c
+
+    @property
+    def area(self) -> float:
+        return self.b * self.h + (self.n - 1) * sum(a for _, a in self.bars)
+
+    @property
+    def centroid(self) -> float:
+        return (self.b * self.h * self.h / 2 + (self.n - 1) * sum(y * a for y, a in self.bars)) / self.area
+
+    @property
+    def inertia(self) -> float:
+        yc = self.centroid
+        return (self.b * self.h ** 3 / 12 + self.b * self.h * (self.h / 2 - yc) ** 2 +
+                (self.n - 1) * sum(a * (y - yc) ** 2 for y, a in self.bars))
+
+    def flexibility(self, span: float) -> tuple[float, float]:
+        """Mid-span deflection per unit central load (m/N): bending L^3 / (48 E I_tr) and shear
+        L / (4 kappa G A) with G = E / (2 (1 + nu)), A = b h, kappa = 5/6."""
+        g = self.e_c / (2 * (1 + self.nu_c))
+        return span ** 3 / (48 * self.e_c * self.inertia), span / (4 * KAPPA * g * self.b * self.h)
+
+    def stiffness(self, span: float) -> float:
+        """Central load per mid-span deflection (N/m), bending and shear in series."""
+        return 1.0 / sum(self.flexibility(span))
+
+    def cracking_load(self, span: float, f_t: float) -> float:
+        """P_cr = 4 M_cr / L with M_cr = f_t I_tr / y_bottom (the centroid's height) (N)."""
+        return 4 * f_t * self.inertia / self.centroid / span
+
+
+def ssnl119_load(deflection: float) -> float | None:
+    """SSNL119's total load at a mid-span deflection, linear between its points (None outside)."""
+    d, p = (np.array(v) for v in zip(*SSNL119))
+    if not d[0] <= deflection <= d[-1]:
+        return None
+    return float(np.interp(deflection, d, p))

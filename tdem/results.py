@@ -1,0 +1,124 @@
+"""A finished run folder, read back: summary, curve, envelope, cracks, snapshots, lattice.
+
+Everything a report needs from ``tdem run`` OUT (INTERFACE.md) without re-running anything.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from . import io
+from .cracks import CRACK_COLUMNS, crack_table, openings
+from .errors import TdemError
+from .metrics import crack_stats, curve_envelope
+
+
+def read_summary(out: str | Path) -> dict:
+    """summary.json of a run folder."""
+    return json.loads((Path(out) / "summary.json").read_text())
+
+
+def read_curve(out: str | Path) -> np.ndarray:
+    """curve.csv -> (K, 5): event, load_factor, displacement (m), force (N), beam."""
+    return io.read_curve(Path(out) / "curve.csv")
+
+
+def read_envelope(out: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """The force envelope against the displacement, from the origin (tdem.metrics.curve_envelope)."""
+    return curve_envelope(read_curve(out))
+
+
+def read_cracks(out: str | Path) -> np.ndarray:
+    """cracks.csv -> (R, 12) float array, columns as tdem.cracks.CRACK_COLUMNS."""
+    path = Path(out) / "cracks.csv"
+    if not path.is_file():
+        raise TdemError(str(out), "", "not a finished run folder (no cracks.csv)", has_value=False)
+    return np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2).reshape(-1, len(CRACK_COLUMNS))
+
+
+def read_lattice(out: str | Path):
+    """The run's Lattice (lattice.npz)."""
+    return io.load_lattice(Path(out))
+
+
+def snapshot_files(out: str | Path) -> dict[int, Path]:
+    """Snapshot file of each recorded event in ``out/snapshots``, by ascending event."""
+    files = Path(out).glob("snapshots/snapshot_*.npz")
+    return dict(sorted((int(f.stem.split("_")[1]), f) for f in files))
+
+
+def snapshots(out: str | Path):
+    """Per snapshot, ascending: dict(event, load_factor, force, beams (broken), ids (their crack
+    ids), opening (m), u (N, nd) = lambda u1, broken_event)."""
+    out = Path(out)
+    lat = read_lattice(out)
+    curve = read_curve(out)
+    force = dict(zip(curve[:, 0].astype(int).tolist(), curve[:, 3].tolist()))
+    for ev, f in snapshot_files(out).items():
+        s = io.read_npz(f)
+        beams = np.flatnonzero(s["beam_state"] == 1)
+        u = float(s["load_factor"]) * s["u1"]
+        _, ids, opening = crack_table(lat, u, beams, s["broken_event"], ev)
+        yield {"event": ev, "load_factor": float(s["load_factor"]), "force": force.get(ev, np.nan),
+               "beams": beams, "ids": ids, "opening": opening, "u": u,
+               "broken_event": s["broken_event"]}
+
+
+def section_area(scene) -> float:
+    """Cross-section normal to x of a box scene (m^2): height x thickness (2D) or x depth (3D)."""
+    box = scene.geometry.box
+    return box[1] * scene.geometry.thickness if scene.dim == 2 else box[1] * box[2]
+
+
+def read_run(out: str | Path, scene, fraction: float = 0.5, wall: float = 0.0,
+             cpu: float = 0.0) -> dict:
+    """What tdem.metrics.compare and drift need of a run folder: summary, curve, broken_event
+    and u1 of the last snapshot, the scene's stop displacement, the macro-crack count and mean
+    spacing (cracks reaching ``fraction`` of the section), the per-phase timers of the summary,
+    and the wall and CPU seconds the caller measured."""
+    out = Path(out)
+    summary = read_summary(out)
+    last = io.read_npz(list(snapshot_files(out).values())[-1])
+    n, s = crack_stats(read_cracks(out), section_area(scene), fraction)
+    return {"summary": summary, "curve": read_curve(out), "broken_event": last["broken_event"],
+            "u1": last["u1"], "wall": wall, "cpu": cpu, "stop": scene.analysis.stop_displacement,
+            "cracks_n": n, "cracks_s": s, "snapshot_event": int(last["event"]),
+            "timers": dict(summary.get("timers", {}))}
+
+
+def crack_history(out_dir: str | Path, crack: int | None = None, beams=None):
+    """Follow a crack's opening over the recorded snapshots of a finished run.
+
+    Give either ``crack`` (its id, the event of its first break, as in cracks.csv) or ``beams``
+    (a set of beam indices). Returns a dict of arrays: event, load_factor, displacement, force,
+    opening_mean, opening_max (m), facets.
+    """
+    out = Path(out_dir)
+    lat = read_lattice(out)
+    curve = read_curve(out)
+    res = {k: [] for k in ("event", "load_factor", "displacement", "force", "opening_mean",
+                           "opening_max", "facets")}
+    for snap in snapshot_files(out).values():
+        s = io.read_npz(snap)
+        broken = np.flatnonzero(s["beam_state"] == 1)
+        u = s["load_factor"] * s["u1"]
+        if crack is not None:
+            _, ids, op = crack_table(lat, u, broken, s["broken_event"], int(s["event"]))
+            m = ids == crack
+            sel, op = broken[m], op[m]
+        else:
+            sel = np.intersect1d(broken, np.asarray(beams))
+            op = openings(lat, u, sel)
+        a = lat.beam_facet[sel]
+        ev = int(s["event"])
+        row = curve[curve[:, 0] == ev]
+        res["event"].append(ev)
+        res["load_factor"].append(float(s["load_factor"]))
+        res["displacement"].append(float(row[0, 2]) if len(row) else np.nan)
+        res["force"].append(float(row[0, 3]) if len(row) else np.nan)
+        res["opening_mean"].append(float((a * op).sum() / a.sum()) if len(sel) else 0.0)
+        res["opening_max"].append(float(op.max()) if len(sel) else 0.0)
+        res["facets"].append(len(sel))
+    return {k: np.asarray(v) for k, v in res.items()}

@@ -1,0 +1,102 @@
+"""The layout of the code (issue 10 targets): the tdem import graph (lazy imports included) has no
+cycle and never goes from a lower pipeline stage to a higher one; tests import the library, never
+a tool; tools do not import the tests' helpers; functions stay small."""
+from __future__ import annotations
+
+import ast
+import statistics
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+# scene -> lattice -> model -> events -> results (run.py writes the outputs: results) -> cli
+STAGES = {
+    "errors": 0, "scene": 0,
+    "geometry": 1, "lattice": 1,
+    "beams": 2, "model": 2, "assembly": 2,
+    "kernels": 3, "solver": 3, "prediction": 3, "cracks": 3, "homogenize": 3, "calibrate": 3,
+    "io": 3,
+    "run": 4, "results": 4, "metrics": 4, "references": 4, "variants": 4, "figures": 4,
+    "plots": 4, "render": 4,
+    "cli": 5, "__init__": 5,
+}
+
+
+def tdem_imports(path: Path) -> set[str]:
+    """tdem modules a file imports, at any depth (function-level imports too)."""
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom):
+            mod = node.module or ""
+            if node.level == 1:                            # from .x import y / from . import x
+                out.update([mod.split(".")[0]] if mod else [a.name for a in node.names])
+            elif mod == "tdem":
+                out.update(a.name for a in node.names)
+            elif mod.startswith("tdem."):
+                out.add(mod.split(".")[1])
+        elif isinstance(node, ast.Import):
+            out.update(a.name.split(".")[1] for a in node.names if a.name.startswith("tdem."))
+    return out
+
+
+def graph() -> dict[str, set[str]]:
+    return {p.stem: tdem_imports(p) & set(STAGES) for p in sorted((ROOT / "tdem").glob("*.py"))}
+
+
+def test_every_module_has_a_stage():
+    assert set(graph()) == set(STAGES)
+
+
+def test_no_import_from_a_lower_stage_to_a_higher_one():
+    bad = [(a, b) for a, deps in graph().items() for b in deps if STAGES[b] > STAGES[a]]
+    assert bad == []
+
+
+def test_no_import_cycle():
+    g = graph()
+    state: dict[str, int] = {}
+
+    def visit(node, path):
+        state[node] = 1
+        for nxt in sorted(g[node]):
+            if state.get(nxt) == 1:
+                raise AssertionError(f"import cycle: {' -> '.join(path + [nxt])}")
+            if nxt not in state:
+                visit(nxt, path + [nxt])
+        state[node] = 2
+
+    for node in sorted(g):
+        if node not in state:
+            visit(node, [node])
+
+
+def _imported_names(path: Path) -> set[str]:
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.module:
+            names.add(node.module.split(".")[0])
+        elif isinstance(node, ast.Import):
+            names.update(a.name.split(".")[0] for a in node.names)
+    return names
+
+
+def test_tests_import_no_tool_and_tools_no_test_helper():
+    tools = {p.stem for p in (ROOT / "tools").glob("*.py")}
+    for p in (ROOT / "tests").glob("*.py"):
+        assert not (_imported_names(p) & tools), p.name
+    for p in (ROOT / "tools").glob("*.py"):
+        assert not (_imported_names(p) & {"helpers", "conftest", "tests"}), p.name
+
+
+def function_lengths(folder: Path) -> list[int]:
+    """Lines of every function and method (def line to last line, docstring included)."""
+    out = []
+    for p in folder.glob("*.py"):
+        for node in ast.walk(ast.parse(p.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                out.append(node.end_lineno - node.lineno + 1)
+    return out
+
+
+def test_median_function_length():
+    """The library's median function is at most 10 lines."""
+    assert statistics.median(function_lengths(ROOT / "tdem")) <= 10

@@ -1,0 +1,83 @@
+"""tdem.references against numbers worked by hand (the working is in each docstring)."""
+import numpy as np
+import pytest
+
+from tdem import references as ref
+
+# A tie-like case: cover c = 40 mm, phi = 16 mm, rho_eff = 0.02, f_ct = 2.6 MPa, alpha_e = 6,
+# E_s = 200 GPa, sigma_s = 300 MPa.
+C, PHI, RHO, F_CT, ALPHA_E, E_S = 0.040, 0.016, 0.02, 2.6e6, 6.0, 200e9
+
+
+def test_transformed_axial_stiffness():
+    """E_c = 30 GPa, A_c = 0.1 m^2, E_s = 200 GPa, A_s = 1e-3 m^2, L = 2 m:
+    (30e9 x 0.1 + 170e9 x 1e-3) / 2 = (3e9 + 0.17e9) / 2 = 1.585e9 N/m."""
+    assert ref.transformed_axial_stiffness(30e9, 0.1, 200e9, 1e-3, 2.0) == pytest.approx(1.585e9, rel=1e-12)
+
+
+def test_ec2_crack_spacing():
+    """s_r,max = 3.4 c + 0.425 k1 k2 phi / rho_eff = 3.4 x 0.04 + 0.425 x 0.8 x 1.0 x 0.016 / 0.02
+    = 0.136 + 0.272 = 0.408 m."""
+    assert ref.ec2_crack_spacing(C, PHI, RHO) == pytest.approx(0.408, rel=1e-12)
+
+
+def test_ec2_strain_difference_and_width():
+    """k_t f_ct / rho (1 + alpha_e rho) = 0.6 x 2.6e6 / 0.02 x 1.12 = 87.36 MPa;
+    sigma_s = 300 MPa: (300 - 87.36) / 200e3 = 1.0632e-3 (above 0.6 sigma_s / E_s = 0.9e-3);
+    w_k = 0.408 x 1.0632e-3 = 0.43379 mm. sigma_s = 150 MPa: 150 - 87.36 = 62.64 < 0.6 x 150 = 90:
+    the floor, 90 / 200e3 = 0.45e-3."""
+    d = ref.ec2_strain_difference([300e6, 150e6], F_CT, RHO, ALPHA_E, E_S)
+    np.testing.assert_allclose(d, [1.0632e-3, 0.45e-3], rtol=1e-12)
+    w = ref.ec2_crack_width(300e6, C, PHI, F_CT, RHO, ALPHA_E, E_S)
+    assert w == pytest.approx(0.408 * 1.0632e-3, rel=1e-12)
+    assert w == pytest.approx(4.337856e-4, rel=1e-9)
+
+
+def test_mc2010_spacing_and_width():
+    """l_s,max = c + phi / (4 x 1.8 rho) = 0.04 + 0.016 / 0.144 = 0.04 + 0.11111 = 0.15111 m;
+    s_r,max = 2 l_s,max = 0.30222 m; sigma_sr = 2.6e6 / 0.02 x 1.12 = 145.6 MPa, beta sigma_sr
+    = 87.36 MPa; w_d = 0.30222 x (300 - 87.36) / 200e3 = 0.30222 x 1.0632e-3 = 0.32132 mm.
+    Below beta sigma_sr (sigma_s = 80 MPa) no width."""
+    assert ref.mc2010_transfer_length(C, PHI, RHO) == pytest.approx(0.04 + 0.016 / 0.144, rel=1e-12)
+    assert ref.mc2010_crack_spacing(C, PHI, RHO) == pytest.approx(0.302222, rel=1e-5)
+    w = ref.mc2010_crack_width([300e6, 80e6], C, PHI, F_CT, RHO, ALPHA_E, E_S)
+    np.testing.assert_allclose(w, [0.302222 * 1.0632e-3, 0.0], rtol=1e-5)
+
+
+def test_ec2_shear_resistance_hand_example():
+    """The Pera section, 2 phi32 at d = 0.468 m, b = 0.2 m, f_ck = 39 MPa: k = 1 + sqrt(200/468)
+    = 1.6537, rho_l = 1.6085e-3 / 0.0936 = 0.017185, (100 rho_l f_ck)^(1/3) = 67.02^(1/3) = 4.0618,
+    V = 0.18 x 1.6537 x 4.0618 x 0.0936 MN = 113.2 kN; rho_l and k are capped at 0.02 and 2."""
+    a_sl = 2 * np.pi * 0.032 ** 2 / 4
+    assert ref.ec2_shear_resistance(0.2, 0.468, a_sl, 39e6) == pytest.approx(113.2e3, rel=1e-3)
+    capped = ref.ec2_shear_resistance(0.2, 0.1, 1.0, 39e6)          # k = 2, rho_l = 0.02
+    assert capped == pytest.approx(0.18 * 2 * (2.0 * 39) ** (1 / 3) * 0.02 * 1e6, rel=1e-12)
+
+
+def test_transformed_section_and_beam_theory():
+    """b x h = 0.2 x 0.5 m, E_c = 30 GPa, nu = 0.2, one layer A_s = 1e-3 m^2 at y = 0.05 m,
+    E_s = 200 GPa: n = 6.6667, A_tr = 0.1 + 5.6667 x 1e-3 = 0.105667 m^2;
+    y_c = (0.1 x 0.25 + 5.6667e-3 x 0.05) / 0.105667 = 0.0252833 / 0.105667 = 0.239274 m;
+    I_tr = 0.2 x 0.5^3 / 12 + 0.1 x (0.25 - 0.239274)^2 + 5.6667e-3 x (0.05 - 0.239274)^2
+         = 2.083333e-3 + 1.1504e-5 + 2.03007e-4 = 2.297844e-3 m^4.
+    Span 2 m: bending 8 / (48 x 30e9 x 2.297844e-3) = 2.41772e-9 m/N, shear 2 / (4 x 5/6 x 12.5e9
+    x 0.1) = 4.8e-10 m/N; k = 1 / 2.89772e-9 = 3.45098e8 N/m. f_t = 3 MPa: P_cr = 4 x 3e6 x
+    2.297844e-3 / 0.239274 / 2 = 57.62 kN."""
+    s = ref.Section(b=0.2, h=0.5, e_c=30e9, nu_c=0.2, e_s=200e9, bars=((0.05, 1e-3),))
+    assert s.area == pytest.approx(0.105667, rel=1e-5)
+    assert s.centroid == pytest.approx(0.239274, rel=1e-5)
+    assert s.inertia == pytest.approx(2.297844e-3, rel=1e-6)
+    bend, shear = s.flexibility(2.0)
+    assert bend == pytest.approx(2.41772e-9, rel=1e-5) and shear == pytest.approx(4.8e-10, rel=1e-12)
+    assert s.stiffness(2.0) == pytest.approx(3.45098e8, rel=1e-5)
+    assert s.cracking_load(2.0, 3e6) == pytest.approx(57.620e3, rel=1e-4)
+    plain = ref.Section(b=0.2, h=0.5, e_c=30e9, nu_c=0.2, e_s=200e9, bars=())
+    assert plain.inertia == pytest.approx(0.2 * 0.5 ** 3 / 12, rel=1e-12) and plain.centroid == 0.25
+
+
+def test_ssnl119_curve():
+    """The three published points; linear between them: at 7.5 mm, 35 + (221 - 35) x 6.5 / 13
+    = 128 kN; outside the points none."""
+    assert ref.SSNL119[1] == (14.0e-3, 221e3)
+    assert ref.ssnl119_load(7.5e-3) == pytest.approx(128e3, rel=1e-12)
+    assert ref.ssnl119_load(30e-3) is None
