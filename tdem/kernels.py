@@ -53,7 +53,7 @@ def _ends(dim):
 def event_kernel(dim: int):
     """Kernel: per beam eps1, dtheta1 and critical load factor (inf when not intact), per
     particle the internal forces f = K u over the intact beams, then the smallest factor and
-    its beam (the reduction of argmin_kernel), all in one launch.
+    its beam (_argmin), all in one launch.
 
     End forces are computed once per beam into ``ends`` (B, 2, nd), then gathered per particle
     in a fixed order (no atomics, so results are bitwise reproducible).
@@ -97,16 +97,27 @@ def event_kernel(dim: int):
                         acc[c] += ends[e, side, c]
             for c in ti.static(range(nd)):
                 out[p, c] = acc[c]
-        for c in range(cmin.shape[0]):
-            cmin[c] = _chunk_min(lam, c, chunk)
-        for _ in range(1):
-            out_val[0] = _min_of(cmin)
-        for c in range(cidx.shape[0]):
-            cidx[c] = _chunk_first(lam, c, chunk, out_val[0] * (1.0 + rel_tol))
-        for _ in range(1):
-            out_idx[0] = _min_of(cidx)
+        _argmin(lam, rel_tol, chunk, cmin, cidx, out_val, out_idx)
 
     return kernel
+
+
+@ti.func
+def _argmin(lam: ti.template(), rel_tol: ti.f64, chunk: ti.i32, cmin: ti.template(),
+            cidx: ti.template(), out_val: ti.template(), out_idx: ti.template()):
+    """The smallest lambda and the smallest beam index within a relative tie tolerance.
+
+    Chunked two-level reduction (exact, so deterministic): chunk minima, then the global
+    minimum, then per chunk the first index within the tolerance, then the smallest.
+    """
+    for c in range(cmin.shape[0]):
+        cmin[c] = _chunk_min(lam, c, chunk)
+    for _ in range(1):
+        out_val[0] = _min_of(cmin)
+    for c in range(cidx.shape[0]):
+        cidx[c] = _chunk_first(lam, c, chunk, out_val[0] * (1.0 + rel_tol))
+    for _ in range(1):
+        out_idx[0] = _min_of(cidx)
 
 
 @ti.func
@@ -137,24 +148,12 @@ def _min_of(a: ti.template()):
 
 @functools.cache
 def argmin_kernel():
-    """Kernel: the smallest lambda and the smallest beam index within a relative tie tolerance.
-
-    Chunked two-level reduction (exact, so deterministic): chunk minima in parallel, then the
-    global minimum, then per chunk the first index within the tolerance, then the smallest.
-    The same four loops end the event kernel.
-    """
+    """Kernel: _argmin alone (the event kernel ends with the same reduction)."""
 
     @ti.kernel
     def kernel(lam: f64_1, rel_tol: ti.f64, chunk: ti.i32, cmin: f64_1, cidx: i32_1,
                out_val: f64_1, out_idx: i32_1):
-        for c in range(cmin.shape[0]):
-            cmin[c] = _chunk_min(lam, c, chunk)
-        for _ in range(1):
-            out_val[0] = _min_of(cmin)
-        for c in range(cidx.shape[0]):
-            cidx[c] = _chunk_first(lam, c, chunk, out_val[0] * (1.0 + rel_tol))
-        for _ in range(1):
-            out_idx[0] = _min_of(cidx)
+        _argmin(lam, rel_tol, chunk, cmin, cidx, out_val, out_idx)
 
     return kernel
 
