@@ -1,8 +1,6 @@
 """Identification (MODEL.md section 7): alpha from nu by a 1D root find, then E_b by scaling."""
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 from scipy.optimize import brentq
 
@@ -11,7 +9,7 @@ from .geometry import Solid
 from .homogenize import homogenize
 from .lattice import build_lattice
 from .model import build_model
-from .scene import Concrete, Geometry, LatticeSpec
+from .scene import Concrete, LatticeSpec
 
 ALPHA_RANGE = (0.02, 5.0)
 
@@ -20,11 +18,9 @@ class _Sample:
     """A unit-box lattice used as the virtual specimen."""
 
     def __init__(self, dim: int, cells: int, seed: int):
-        from types import SimpleNamespace
         self.solid = Solid(dim, np.zeros(dim), np.ones(dim))
-        scene = SimpleNamespace(seed=seed, dim=dim, lattice=LatticeSpec((cells,) * dim, 1.0),
-                                geometry=Geometry((1.0,) * dim, None, 1.0), rebars=(), path="calibrate")
-        self.lattice = build_lattice(scene, self.solid)
+        self.lattice = build_lattice(LatticeSpec((cells,) * dim, 1.0), self.solid, seed=seed,
+                                     file="calibrate")
 
     def measure(self, e_b: float, alpha: float) -> tuple[float, float]:
         """(mean E, mean nu) over the axes."""

@@ -2,12 +2,12 @@
 from __future__ import annotations
 
 import numpy as np
-from sksparse.cholmod import cholesky
 
 from .assembly import assemble, make_dofmap
 from .errors import TdemError
 from .geometry import Solid
 from .model import Model
+from .solver import Factor
 
 STRAIN = 1e-4      # imposed normal strain; the problem is linear, only round-off depends on it
 
@@ -38,7 +38,7 @@ def uniaxial(model: Model, solid: Solid, axis: int, k=None) -> tuple[float, floa
     k = assemble(model) if k is None else k
     k_ff = k[dm.free][:, dm.free]
     rhs = -(k[dm.free][:, dm.fixed] @ dm.pattern[dm.fixed])
-    u = dm.scatter(cholesky(k_ff.tocsc())(rhs))
+    u = dm.scatter(Factor(k_ff.tocsc()).solve(rhs))
     reaction = (k @ u.ravel()).reshape(-1, nd)
     force = reaction[last, axis].sum()
     lateral = [b for b in range(dim) if b != axis]

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .model import BeamState
+
 CURVE_HEADER = "event,load_factor,displacement,force,beam"
 
 
@@ -79,7 +81,7 @@ def write_vtu_particles(path: Path, lat, u: np.ndarray, beam_state: np.ndarray,
     zeros_n, zeros_b = np.zeros(n), np.zeros(b)
     cell_data = {
         "kind": [zeros_n.astype(np.int32), lat.beam_kind.astype(np.int32)],
-        "broken": [zeros_n.astype(np.int32), (beam_state == 1).astype(np.int32)],
+        "broken": [zeros_n.astype(np.int32), (beam_state == BeamState.BROKEN).astype(np.int32)],
         "P": [zeros_n, np.asarray(beam_p, dtype=np.float64)],
     }
     mesh = meshio.Mesh(pts, cells, point_data={"displacement": disp, "rotation": rot},

@@ -3,20 +3,34 @@ from __future__ import annotations
 
 import itertools
 import logging
+import operator
 from dataclasses import dataclass, field
+from enum import IntEnum
+from pathlib import Path
 
 import numpy as np
 from scipy.spatial import Voronoi, cKDTree
 
 from .errors import TdemError
 from .geometry import Solid, polyline_closest, polyline_point
+from .scene import LatticeSpec
 
 log = logging.getLogger(__name__)
 
 FACET_TOL = 1e-12          # facet measure below this fraction of the mean is no facet
 MERGE_FRACTION = 0.25      # snapped nuclei closer than this fraction of the cell size merge
 GAP_ROUNDS = 4             # rounds of nuclei added to link a bar's consecutive particles
-KIND_CONCRETE, KIND_STEEL, KIND_INTERFACE = 0, 1, 2
+
+
+class BeamKind(IntEnum):
+    """What a beam is (Lattice.beam_kind, int8)."""
+
+    CONCRETE = 0
+    STEEL = 1            # a rebar segment; never breaks
+    INTERFACE = 2        # a concrete link touching a bar particle (its own theta_cr)
+
+
+KIND_CONCRETE, KIND_STEEL, KIND_INTERFACE = BeamKind.CONCRETE, BeamKind.STEEL, BeamKind.INTERFACE
 
 
 @dataclass(frozen=True)
@@ -70,26 +84,37 @@ def seed_nuclei(lo, size, cells, randomness: float, rng: np.random.Generator):
     return np.asarray(lo) + (index + offset) * h, index
 
 
-def build_lattice(scene, solid: Solid) -> Lattice:
-    """The scene's lattice: seed, snap the nuclei onto the bars, tessellate, classify beams."""
-    rng = np.random.default_rng(scene.seed)
-    spec = scene.lattice
+def build_lattice(spec: LatticeSpec, solid: Solid, bars: tuple = (), *, seed: int,
+                  thickness: float = 1.0, file: str | Path = "scene") -> Lattice:
+    """A lattice: seed the nuclei, snap them onto the bars, tessellate, classify beams.
+
+    Parameters
+    ----------
+    spec : cells and randomness of the grid of nuclei.
+    solid : the domain (box or trimesh solid).
+    bars : the scene's Rebar objects (polyline, diameter, link ...), in scene order.
+    seed : seed of the nuclei's random offsets.
+    thickness : plate thickness in 2D (m); ignored in 3D.
+    file : the scene file, named by the errors.
+    """
+    rng = np.random.default_rng(seed)
     points, cell_index = seed_nuclei(solid.lo, solid.size, spec.cells, spec.randomness, rng)
     h = solid.size / np.asarray(spec.cells)
     if solid.mesh is not None:
         inside = solid.contains(points)
         points, cell_index = points[inside], cell_index[inside]
     if len(points) < 2:
-        raise TdemError(scene.path, "lattice.cells", "fewer than 2 nuclei inside the solid",
+        raise TdemError(file, "lattice.cells", "fewer than 2 nuclei inside the solid",
                         list(spec.cells))
     particle_bar = np.full(len(points), -1)
     chains = []
-    if scene.rebars:
-        points, cell_index, particle_bar, chains = snap_rebars(scene, solid, points, cell_index, h)
-    thickness = scene.geometry.thickness if scene.dim == 2 else 1.0
+    if bars:
+        points, cell_index, particle_bar, chains = snap_rebars(bars, file, solid, points,
+                                                               cell_index, h)
+    thickness = thickness if solid.dim == 2 else 1.0
     lat = tessellate(points, solid, h, thickness)
     for _ in range(GAP_ROUNDS):
-        added = _fill_gaps(scene, lat, chains, solid, h)
+        added = _fill_gaps(bars, lat, chains, solid, h)
         if added is None:
             break
         new_points, new_cells, new_bar, chains = added
@@ -99,7 +124,7 @@ def build_lattice(scene, solid: Solid) -> Lattice:
         lat = tessellate(points, solid, h, thickness)
     lat = _with_arrays(lat, cell_index=cell_index, particle_bar=particle_bar)
     if chains:
-        lat = classify_beams(scene, lat, chains)
+        lat = classify_beams(bars, file, lat, chains)
     return lat
 
 
@@ -121,14 +146,14 @@ def _find_beams(lat: Lattice, a: np.ndarray, c: np.ndarray) -> np.ndarray:
     return np.where(key[order][pos] == q, order[pos], -1)
 
 
-def _fill_gaps(scene, lat: Lattice, chains, solid: Solid, h):
+def _fill_gaps(bars, lat: Lattice, chains, solid: Solid, h):
     """Where two consecutive particles of a steel bar share no facet (a cell between them went
     to a nearer bar), add a nucleus on the bar half-way between them.
 
     Returns None when every bar is linked, else (new points, their cells, their bar, chains).
     """
     new_pts, new_bar, new_chains, total = [], [], [], lat.particle_count
-    for b, (bar, chain) in enumerate(zip(scene.rebars, chains)):
+    for b, (bar, chain) in enumerate(zip(bars, chains)):
         a, c = _chain_pairs(bar, chain)
         gaps = np.flatnonzero(_find_beams(lat, a, c) < 0) if bar.steel else np.zeros(0, int)
         if len(gaps) == 0:
@@ -211,47 +236,73 @@ def _ragged(ptr: np.ndarray, flat: np.ndarray, rows: np.ndarray):
     return new_ptr, flat[idx]
 
 
+def _ridge_vertices(vor: Voronoi, ridges: np.ndarray):
+    """(ridges, counts, flat): the vertex lists of the given ridges, flattened; ridges with an
+    open (-1) vertex dropped (only ridges between two unbounded mirror cells can be open).
+
+    The lists are picked with operator.itemgetter and flattened with map(len) and chain: no
+    per-ridge generator frames (1.6-2x faster than a generator, the same arrays).
+    """
+    rv = vor.ridge_vertices
+    idx = ridges.tolist()
+    sel = operator.itemgetter(*idx)(rv) if len(idx) > 1 else tuple(rv[r] for r in idx)
+    counts = np.fromiter(map(len, sel), dtype=np.int64, count=len(sel))
+    flat = np.fromiter(itertools.chain.from_iterable(sel), dtype=np.int64, count=int(counts.sum()))
+    if np.any(flat < 0):
+        owner = np.repeat(np.arange(len(ridges)), counts)
+        good = np.setdiff1d(np.arange(len(ridges)), np.unique(owner[flat < 0]))
+        ridges, counts, flat = ridges[good], counts[good], flat[np.isin(owner, good)]
+    return ridges, counts, flat
+
+
+def _angle_order(angle: np.ndarray, counts: np.ndarray, ptr: np.ndarray) -> np.ndarray:
+    """Permutation sorting each polygon's vertices by angle (stable): one row-wise argsort per
+    polygon size (the same permutation as np.lexsort((angle, owner)))."""
+    order = np.empty(len(angle), dtype=np.int64)
+    for c in np.unique(counts):
+        rows = np.flatnonzero(counts == c)
+        pos = ptr[rows][:, None] + np.arange(c)
+        order[pos] = np.take_along_axis(pos, np.argsort(angle[pos], axis=1, kind="stable"), 1)
+    return order
+
+
+def _polygons_3d(vor: Voronoi, ridges, counts, flat, ptr, owner, centre):
+    """3D facets: vertices ordered by angle around the centre, area and centroid by a fan."""
+    m = len(ridges)
+    v = vor.vertices[flat]
+    p = vor.points[vor.ridge_points[ridges]]
+    normal = p[:, 1] - p[:, 0]
+    normal /= np.linalg.norm(normal, axis=1)[:, None]
+    e1 = np.cross(normal, np.where(np.abs(normal[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]]))
+    e1 /= np.linalg.norm(e1, axis=1)[:, None]
+    e2 = np.cross(normal, e1)
+    rel = v - centre[owner]
+    angle = np.arctan2(np.einsum("ij,ij->i", rel, e2[owner]), np.einsum("ij,ij->i", rel, e1[owner]))
+    order = _angle_order(angle, counts, ptr)
+    flat, v, rel = flat[order], v[order], rel[order]
+    nxt = np.arange(len(flat)) + 1
+    nxt[ptr[1:] - 1] = ptr[:-1]
+    tri = 0.5 * np.einsum("ij,ij->i", np.cross(rel, rel[nxt]), normal[owner])
+    measure = np.bincount(owner, tri, minlength=m)
+    tri_c = (v + v[nxt] + centre[owner]) / 3
+    weight = np.where(measure > 0, measure, 1.0)
+    centroid = np.stack([np.bincount(owner, tri * tri_c[:, k], minlength=m) for k in range(3)], 1)
+    return flat, measure, centroid / weight[:, None]
+
+
 def _facet_geometry(vor: Voronoi, ridges: np.ndarray, dim: int) -> dict:
     """Measure, centroid and ordered vertex lists of the given Voronoi ridges (vectorized)."""
-    rv = vor.ridge_vertices
-    counts = np.fromiter((len(rv[r]) for r in ridges), dtype=np.int64, count=len(ridges))
-    flat = np.fromiter(itertools.chain.from_iterable(rv[r] for r in ridges), dtype=np.int64,
-                       count=int(counts.sum()))
+    ridges, counts, flat = _ridge_vertices(vor, ridges)
     owner = np.repeat(np.arange(len(ridges)), counts)
-    if np.any(flat < 0):  # only ridges between two unbounded mirror cells can be open
-        bad = np.unique(owner[flat < 0])
-        good = np.setdiff1d(np.arange(len(ridges)), bad)
-        keep = np.isin(owner, good)
-        ridges, counts, flat = ridges[good], counts[good], flat[keep]
-        owner = np.repeat(np.arange(len(ridges)), counts)
     v = vor.vertices[flat]
     m = len(ridges)
     centre = np.stack([np.bincount(owner, v[:, k], minlength=m) for k in range(dim)], 1) / counts[:, None]
+    ptr = np.concatenate([[0], np.cumsum(counts)])
     if dim == 2:
         a, b = v[0::2], v[1::2]
-        measure = np.linalg.norm(b - a, axis=1)
-        centroid = (a + b) / 2
+        measure, centroid = np.linalg.norm(b - a, axis=1), (a + b) / 2
     else:
-        p = vor.points[vor.ridge_points[ridges]]
-        normal = p[:, 1] - p[:, 0]
-        normal /= np.linalg.norm(normal, axis=1)[:, None]
-        e1 = np.cross(normal, np.where(np.abs(normal[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]]))
-        e1 /= np.linalg.norm(e1, axis=1)[:, None]
-        e2 = np.cross(normal, e1)
-        rel = v - centre[owner]
-        angle = np.arctan2(np.einsum("ij,ij->i", rel, e2[owner]), np.einsum("ij,ij->i", rel, e1[owner]))
-        order = np.lexsort((angle, owner))
-        flat, v, rel = flat[order], v[order], rel[order]
-        ptr = np.concatenate([[0], np.cumsum(counts)])
-        nxt = np.arange(len(flat)) + 1
-        nxt[ptr[1:] - 1] = ptr[:-1]
-        tri = 0.5 * np.einsum("ij,ij->i", np.cross(rel, rel[nxt]), normal[owner])
-        measure = np.bincount(owner, tri, minlength=m)
-        tri_c = (v + v[nxt] + centre[owner]) / 3
-        weight = np.where(measure > 0, measure, 1.0)
-        centroid = np.stack([np.bincount(owner, tri * tri_c[:, k], minlength=m) for k in range(3)], 1)
-        centroid /= weight[:, None]
-    ptr = np.concatenate([[0], np.cumsum(counts)])
+        flat, measure, centroid = _polygons_3d(vor, ridges, counts, flat, ptr, owner, centre)
     return {"ridge": ridges, "measure": measure, "centroid": centroid, "ptr": ptr, "flat": flat}
 
 
@@ -300,7 +351,7 @@ def _between(points, tree, a, b, t0, t1, c0, c1, depth):
             _between(points, tree, a, b, ts, t1, mid, c1, depth + 1))
 
 
-def snap_rebars(scene, solid: Solid, points, cell_index, h):
+def snap_rebars(bars, file, solid: Solid, points, cell_index, h):
     """Move the nuclei of crossed cells onto the bars, merge close ones.
 
     Returns (points, cell_index, particle_bar (N,), chains: per bar the particle indices in
@@ -311,22 +362,22 @@ def snap_rebars(scene, solid: Solid, points, cell_index, h):
     hmin = float(np.min(h))
     owner = np.full(len(points), -1)
     best = np.full(len(points), np.inf)
-    for b, bar in enumerate(scene.rebars):
-        _check_bar_inside(scene, solid, bar)
+    for b, bar in enumerate(bars):
+        _check_bar_inside(file, solid, bar)
         cells = np.unique(crossed_cells(points, tree, bar.points, hmin))
         foot, _ = polyline_closest(points[cells], bar.points)
         dist = np.linalg.norm(points[cells] - foot, axis=1)
         closer = dist < best[cells]          # a cell crossed by several bars goes to the nearest
         owner[cells[closer]] = b
         best[cells[closer]] = dist[closer]
-    bar_cells = [np.flatnonzero(owner == b) for b in range(len(scene.rebars))]
+    bar_cells = [np.flatnonzero(owner == b) for b in range(len(bars))]
     for b, cells in enumerate(bar_cells):
         if len(cells) < 2:
-            raise TdemError(scene.path, scene.rebars[b].key, "crosses fewer than 2 cells of its "
+            raise TdemError(file, bars[b].key, "crosses fewer than 2 cells of its "
                             "own (bars closer than a cell?)", int(len(cells)))
     drop = np.zeros(len(points), dtype=bool)
     chains_s = []
-    for b, (bar, cells) in enumerate(zip(scene.rebars, bar_cells)):
+    for b, (bar, cells) in enumerate(zip(bars, bar_cells)):
         foot, s = polyline_closest(points[cells], bar.points)
         order = np.argsort(s, kind="stable")
         cells, s = cells[order], s[order]
@@ -348,13 +399,13 @@ def snap_rebars(scene, solid: Solid, points, cell_index, h):
     return points[~drop], cell_index[~drop], particle_bar[~drop], chains
 
 
-def _check_bar_inside(scene, solid: Solid, bar):
+def _check_bar_inside(file, solid: Solid, bar):
     if solid.mesh is None:
         return
     s = np.linspace(0, 1, 11)[:, None]
     samples = np.concatenate([a + s * (b - a) for a, b in zip(bar.points[:-1], bar.points[1:])])
     if not np.all(solid.contains(samples)):
-        raise TdemError(scene.path, bar.key + ".points", "rebar leaves the solid", bar.points.tolist())
+        raise TdemError(file, bar.key + ".points", "rebar leaves the solid", bar.points.tolist())
 
 
 def is_closed(polyline: np.ndarray) -> bool:
@@ -362,7 +413,7 @@ def is_closed(polyline: np.ndarray) -> bool:
     return bool(np.linalg.norm(polyline[0] - polyline[-1]) <= 1e-9 * span)
 
 
-def classify_beams(scene, lat: Lattice, chains) -> Lattice:
+def classify_beams(bars, file, lat: Lattice, chains) -> Lattice:
     """Steel beams between consecutive particles of a bar, interface beams around them.
 
     ``link = "replace"`` (MODEL.md section 6): the facet's beam between two consecutive bar
@@ -374,7 +425,7 @@ def classify_beams(scene, lat: Lattice, chains) -> Lattice:
     kind = np.zeros(lat.beam_count, dtype=np.int8)
     beam_bar = np.full(lat.beam_count, -1)
     extra_nodes, extra_bar = [], []
-    for b, (bar, chain) in enumerate(zip(scene.rebars, chains)):
+    for b, (bar, chain) in enumerate(zip(bars, chains)):
         if not bar.steel:
             continue
         a, c = _chain_pairs(bar, chain)
@@ -382,7 +433,7 @@ def classify_beams(scene, lat: Lattice, chains) -> Lattice:
         if np.any(beams < 0):
             k = int(np.flatnonzero(beams < 0)[0])
             where = np.round((lat.points[a[k]] + lat.points[c[k]]) / 2, 6).tolist()
-            raise TdemError(scene.path, bar.key, "consecutive bar particles share no facet near",
+            raise TdemError(file, bar.key, "consecutive bar particles share no facet near",
                             where)
         if bar.link == "parallel":
             extra_nodes.append(lat.beam_nodes[beams])

@@ -2,12 +2,21 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from enum import IntEnum
 
 import numpy as np
 
 from .lattice import KIND_INTERFACE, KIND_STEEL, Lattice
 
 NU_STEEL = 0.3
+
+
+class BeamState(IntEnum):
+    """What an event has made of a beam (the event state's beam_state, int32)."""
+
+    INTACT = 0
+    BROKEN = 1
+    FRAGMENT = 2         # inside a pinned, load-free fragment: kept in K, never critical
 
 
 @dataclass(frozen=True)

@@ -14,14 +14,14 @@ from scipy.sparse.csgraph import connected_components
 from .assembly import DofMap, assemble, beam_dofs, element_stack, free_rigid_modes, rigid_modes
 from .errors import NumericalError, TdemError
 from .kernels import BeamKernels
-from .model import Model
+from .model import BeamState, Model
 from .solver import Factor, low_rank_factor
 
 log = logging.getLogger(__name__)
 
 TIE_TOL = 1e-12
 OP_BREAK, OP_PIN, OP_REFACTOR = 0, 1, 2
-BROKEN, FRAGMENT = 1, 2          # beam_state values; 0 is intact
+BROKEN, FRAGMENT = BeamState.BROKEN, BeamState.FRAGMENT
 
 
 def _norm(x: np.ndarray) -> float:
@@ -264,7 +264,7 @@ class Predictor:
         members = np.zeros(lat.particle_count, dtype=bool)
         members[parts] = True
         inner = members[lat.beam_nodes[:, 0]] & members[lat.beam_nodes[:, 1]]
-        self.beam_state[inner & (self.beam_state == 0)] = FRAGMENT
+        self.beam_state[inner & (self.beam_state == BeamState.INTACT)] = FRAGMENT
         self.pins.append(parts)
 
     def _pin_term(self, parts: np.ndarray):

@@ -27,12 +27,12 @@ from . import io
 from .figures import DPI, agg_figure, png_bytes, save_png  # noqa: F401 (re-exported)
 from .cracks import openings
 from .errors import TdemError
+from .model import BeamState
 from .plots import plot_curve
 from .results import snapshot_files
 
 log = logging.getLogger(__name__)
 
-BROKEN_STATE = 1            # beam_state value of a beam broken before the snapshot
 # plasma without its pale yellow end: every opening stays visible on a white background
 CRACK_CMAP = LinearSegmentedColormap.from_list(
     "tdem_cracks", colormaps["plasma"](np.linspace(0.0, 0.85, 256)))
@@ -126,7 +126,7 @@ def load_view(out: str | Path, event: int | None = None) -> CrackView:
     lat = io.load_lattice(out)
     lo, hi, bars = io.load_domain(out)
     snap = io.read_npz(snapshot_files(out)[event])
-    beams = np.flatnonzero(snap["beam_state"] == BROKEN_STATE)
+    beams = np.flatnonzero(snap["beam_state"] == BeamState.BROKEN)
     factor = float(snap["load_factor"])
     opening = openings(lat, factor * snap["u1"], beams)
     return CrackView(_scene_name(out), lat.dim, event, factor, _force_at(out, event),

@@ -13,6 +13,7 @@ from . import io
 from .cracks import CRACK_COLUMNS, crack_table, openings
 from .errors import TdemError
 from .metrics import crack_stats, curve_envelope
+from .model import BeamState
 
 
 def read_summary(out: str | Path) -> dict:
@@ -58,7 +59,7 @@ def snapshots(out: str | Path):
     force = dict(zip(curve[:, 0].astype(int).tolist(), curve[:, 3].tolist()))
     for ev, f in snapshot_files(out).items():
         s = io.read_npz(f)
-        beams = np.flatnonzero(s["beam_state"] == 1)
+        beams = np.flatnonzero(s["beam_state"] == BeamState.BROKEN)
         u = float(s["load_factor"]) * s["u1"]
         _, ids, opening = crack_table(lat, u, beams, s["broken_event"], ev)
         yield {"event": ev, "load_factor": float(s["load_factor"]), "force": force.get(ev, np.nan),
@@ -102,7 +103,7 @@ def crack_history(out_dir: str | Path, crack: int | None = None, beams=None):
                            "opening_max", "facets")}
     for snap in snapshot_files(out).values():
         s = io.read_npz(snap)
-        broken = np.flatnonzero(s["beam_state"] == 1)
+        broken = np.flatnonzero(s["beam_state"] == BeamState.BROKEN)
         u = s["load_factor"] * s["u1"]
         if crack is not None:
             _, ids, op = crack_table(lat, u, broken, s["broken_event"], int(s["event"]))

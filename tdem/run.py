@@ -16,7 +16,7 @@ from .assembly import DofMap, check_supports, scene_dofmap
 from .cracks import crack_table, cracks_csv
 from .errors import TdemError
 from .geometry import Solid, make_solid
-from .lattice import Lattice, build_lattice
+from .lattice import BeamKind, Lattice, build_lattice
 from .model import Model, build_model
 from .prediction import BROKEN, OP_BREAK, OP_PIN, OP_REFACTOR, Predictor
 from .scene import Scene
@@ -36,7 +36,8 @@ class Pipeline:
 def prepare(scene: Scene) -> Pipeline:
     """Every stage up to the event state; raises TdemError on any bad input (nothing written)."""
     solid = make_solid(scene)
-    lat = build_lattice(scene, solid)
+    lat = build_lattice(scene.lattice, solid, scene.rebars, seed=scene.seed,
+                        thickness=scene.geometry.thickness, file=scene.path)
     model = build_model(lat, scene.concrete, scene.rebars)
     dofmap = None
     if scene.analysis.kind == "fracture":
@@ -75,8 +76,8 @@ def _base_summary(pipe: Pipeline, arch: str) -> dict:
             "particles": lat.particle_count, "beams": lat.beam_count,
             "dofs": lat.particle_count * nd,
             "free_dofs": int(len(pipe.dofmap.free)) if pipe.dofmap is not None else lat.particle_count * nd,
-            "steel_beams": int(np.sum(lat.beam_kind == 1)),
-            "interface_beams": int(np.sum(lat.beam_kind == 2))}
+            "steel_beams": int(np.sum(lat.beam_kind == BeamKind.STEEL)),
+            "interface_beams": int(np.sum(lat.beam_kind == BeamKind.INTERFACE))}
 
 
 def _progress(total: int):

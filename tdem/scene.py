@@ -117,10 +117,6 @@ class Scene:
     output: Output
     digest: str                    # sha256 of the scene's bytes: checkpoints are bound to it
 
-    @property
-    def dof_names(self) -> tuple[str, ...]:
-        return DOF_NAMES[self.dim]
-
 
 class _Reader:
     """Typed access to one TOML table that remembers which keys were read."""

@@ -59,8 +59,3 @@ class Factor:
 
     def update(self, rows: np.ndarray, c: np.ndarray) -> None:
         self._rank_update(rows, c, subtract=False)
-
-    def pivot_range(self) -> tuple[float, float]:
-        """(smallest, largest) diagonal of D in L D L^T: a cheap definiteness check."""
-        d = self._factor.D()
-        return float(d.min()), float(d.max())

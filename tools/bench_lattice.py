@@ -9,8 +9,8 @@ Writes the "## Lattice" section of docs/performance.md (only that section is rep
 Per size, repeated (median of --reps), interleaved so that machine noise hits every variant
 alike: tessellate (mirroring, Qhull Voronoi, facet geometry, beams, volumes);
 scipy.spatial.Delaunay on the points tessellate gives Qhull (nuclei + mirror images) and on the
-nuclei alone; a phase split of tessellate; and a prototype of a faster _facet_geometry
-(checked to give identical Lattice arrays). At the largest size a cProfile of tessellate.
+nuclei alone; a phase split of tessellate. At the largest size a cProfile of tessellate. (The
+prototype of a faster _facet_geometry this tool once timed is tdem.lattice's own since issue 10.)
 """
 from __future__ import annotations
 
@@ -18,13 +18,10 @@ import argparse
 import cProfile
 import gc
 import io
-import itertools
 import json
-import operator
 import pstats
 import sys
 import time
-from dataclasses import fields
 from pathlib import Path
 
 import numpy as np
@@ -41,73 +38,6 @@ T = time.perf_counter
 QHULL_OPTIONS = "Qbb Qc Qz"          # as tdem.lattice.tessellate passes to scipy's Voronoi
 
 
-# --------------------------------------------------------------------------- prototype
-def fast_facet_geometry(vor, ridges: np.ndarray, dim: int) -> dict:
-    """Drop-in for tdem.lattice._facet_geometry giving bitwise identical arrays.
-
-    Two changes: (1) the ridge vertex lists are picked with operator.itemgetter and flattened
-    with map(len)/chain (no per-ridge generator frames); (2) the np.lexsort((angle, owner)) of
-    all polygon vertices is replaced by a row-wise stable argsort of the angles, one batch per
-    polygon size (owner is already non-decreasing, so this is the same permutation exactly).
-    """
-    rv = vor.ridge_vertices
-    idx = ridges.tolist()
-    sel = operator.itemgetter(*idx)(rv) if len(idx) > 1 else tuple(rv[r] for r in idx)
-    counts = np.fromiter(map(len, sel), dtype=np.int64, count=len(sel))
-    flat = np.fromiter(itertools.chain.from_iterable(sel), dtype=np.int64,
-                       count=int(counts.sum()))
-    owner = np.repeat(np.arange(len(ridges)), counts)
-    if np.any(flat < 0):  # only ridges between two unbounded mirror cells can be open
-        bad = np.unique(owner[flat < 0])
-        good = np.setdiff1d(np.arange(len(ridges)), bad)
-        keep = np.isin(owner, good)
-        ridges, counts, flat = ridges[good], counts[good], flat[keep]
-        owner = np.repeat(np.arange(len(ridges)), counts)
-    v = vor.vertices[flat]
-    m = len(ridges)
-    centre = np.stack([np.bincount(owner, v[:, k], minlength=m) for k in range(dim)], 1) / counts[:, None]
-    ptr = np.concatenate([[0], np.cumsum(counts)])
-    if dim == 2:
-        a, b = v[0::2], v[1::2]
-        measure = np.linalg.norm(b - a, axis=1)
-        centroid = (a + b) / 2
-    else:
-        p = vor.points[vor.ridge_points[ridges]]
-        normal = p[:, 1] - p[:, 0]
-        normal /= np.linalg.norm(normal, axis=1)[:, None]
-        e1 = np.cross(normal, np.where(np.abs(normal[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]]))
-        e1 /= np.linalg.norm(e1, axis=1)[:, None]
-        e2 = np.cross(normal, e1)
-        rel = v - centre[owner]
-        angle = np.arctan2(np.einsum("ij,ij->i", rel, e2[owner]), np.einsum("ij,ij->i", rel, e1[owner]))
-        order = np.empty(len(flat), dtype=np.int64)
-        for c in np.unique(counts):          # polygons of c vertices: one (rows, c) argsort
-            rows = np.flatnonzero(counts == c)
-            pos = ptr[rows][:, None] + np.arange(c)
-            order[pos] = np.take_along_axis(pos, np.argsort(angle[pos], axis=1, kind="stable"), 1)
-        flat, v, rel = flat[order], v[order], rel[order]
-        nxt = np.arange(len(flat)) + 1
-        nxt[ptr[1:] - 1] = ptr[:-1]
-        tri = 0.5 * np.einsum("ij,ij->i", np.cross(rel, rel[nxt]), normal[owner])
-        measure = np.bincount(owner, tri, minlength=m)
-        tri_c = (v + v[nxt] + centre[owner]) / 3
-        weight = np.where(measure > 0, measure, 1.0)
-        centroid = np.stack([np.bincount(owner, tri * tri_c[:, k], minlength=m) for k in range(3)], 1)
-        centroid /= weight[:, None]
-    return {"ridge": ridges, "measure": measure, "centroid": centroid, "ptr": ptr, "flat": flat}
-
-
-def identical(a, b) -> tuple[bool, list[str]]:
-    """Every Lattice field equal (arrays bitwise, with dtype and shape)."""
-    bad = []
-    for f in fields(a):
-        x, y = getattr(a, f.name), getattr(b, f.name)
-        if isinstance(x, np.ndarray):
-            if x.dtype != y.dtype or x.shape != y.shape or not np.array_equal(x, y):
-                bad.append(f.name)
-        elif x != y:
-            bad.append(f.name)
-    return not bad, bad
 
 
 # --------------------------------------------------------------------------- measurement
@@ -170,11 +100,8 @@ def timed_tessellate(points, solid, h, facet_geometry=None) -> tuple[object, dic
         Solid.mirror, L.Voronoi, L._facet_geometry = saved
     ph["rest"] = ph["total"] - ph["mirror"] - ph["voronoi"] - ph["facet"]
     vor, ridges = keep["vor"], keep["ridges"]
-    rv = vor.ridge_vertices
-    t = T()                                   # the ridge flattening, as _facet_geometry does it
-    counts = np.fromiter((len(rv[r]) for r in ridges), dtype=np.int64, count=len(ridges))
-    np.fromiter(itertools.chain.from_iterable(rv[r] for r in ridges), dtype=np.int64,
-                count=int(counts.sum()))
+    t = T()                                   # the ridge flattening of _facet_geometry
+    _, counts, _ = L._ridge_vertices(vor, ridges)
     ph["flatten"] = T() - t
     ph.update(ridges_total=len(vor.ridge_points), ridges_used=len(ridges),
               polygon_vertices=int(counts.sum()), voronoi_vertices=len(vor.vertices))
@@ -191,22 +118,14 @@ def measure(n: int, reps: int, log) -> dict:
     jitter[len(points):] += 1e-9 * float(np.min(h)) * \
         np.random.default_rng(7).standard_normal((len(allp) - len(points), 3))
     res = {"cells": n, "particles": len(points), "qhull_points": len(allp),
-           "tessellate": [], "fast": [], "delaunay_all": [], "delaunay_nuclei": [], "phases": [],
-           "fast_phases": [], "delaunay_jitter": []}
-    held = {}
+           "tessellate": [], "delaunay_all": [], "delaunay_nuclei": [], "phases": [],
+           "delaunay_jitter": []}
 
     def run_current():
         lat, ph = timed_tessellate(points, solid, h)
         res["tessellate"].append(ph["total"])
         res["phases"].append(ph)
         res["beams"] = lat.beam_count
-        held["current"] = lat
-
-    def run_fast():
-        lat, ph = timed_tessellate(points, solid, h, fast_facet_geometry)
-        res["fast"].append(ph["total"])
-        res["fast_phases"].append(ph)
-        held["fast"] = lat
 
     def run_delaunay_all():
         t = T()
@@ -223,48 +142,23 @@ def measure(n: int, reps: int, log) -> dict:
         Delaunay(jitter)
         res["delaunay_jitter"].append(T() - t)
 
-    variants = [run_current, run_fast, run_delaunay_all, run_delaunay_nuclei, run_delaunay_jitter]
-    same, bad = True, []
+    variants = [run_current, run_delaunay_all, run_delaunay_nuclei, run_delaunay_jitter]
     for r in range(reps):
         for k in range(len(variants)):       # rotate the order between repetitions
             gc.collect()
             variants[(k + r) % len(variants)]()
-        ok, why = identical(held.pop("current"), held.pop("fast"))
-        same &= ok
-        bad += why
-        log(f"  {n}^3 rep {r + 1}/{reps}: tessellate {res['tessellate'][-1]:.2f} s, prototype "
-            f"{res['fast'][-1]:.2f} s, Delaunay(nuclei+images) {res['delaunay_all'][-1]:.2f} s, "
-            f"Delaunay(nuclei) {res['delaunay_nuclei'][-1]:.2f} s, identical {ok}")
-    res["identical"] = same
-    res["mismatch"] = sorted(set(bad))
-    # the two facet-geometry versions alone, alternated on one Voronoi object
-    from scipy.spatial import Voronoi
-    from tdem.lattice import _facet_geometry
-    gc.collect()
-    vor = Voronoi(allp, qhull_options=QHULL_OPTIONS)
-    pairs = vor.ridge_points
-    ridges = np.flatnonzero((pairs[:, 0] < len(points)) | (pairs[:, 1] < len(points)))
-    res["facet_current"], res["facet_fast"] = [], []
-    for r in range(reps):
-        for k in ((0, 1) if r % 2 == 0 else (1, 0)):
-            gc.collect()
-            t = T()
-            (_facet_geometry if k == 0 else fast_facet_geometry)(vor, ridges, 3)
-            res["facet_current" if k == 0 else "facet_fast"].append(T() - t)
-    del vor
-    res["facet_speedup"] = float(np.median(res["facet_current"]) / np.median(res["facet_fast"]))
-    med = {k: float(np.median(res[k])) for k in ("tessellate", "fast", "delaunay_all",
+        log(f"  {n}^3 rep {r + 1}/{reps}: tessellate {res['tessellate'][-1]:.2f} s, "
+            f"Delaunay(nuclei+images) {res['delaunay_all'][-1]:.2f} s, "
+            f"Delaunay(nuclei) {res['delaunay_nuclei'][-1]:.2f} s")
+    med = {k: float(np.median(res[k])) for k in ("tessellate", "delaunay_all",
                                                  "delaunay_nuclei", "delaunay_jitter")}
     res["median"] = med
     # stages of the repetition whose total is the median (so that they add up)
-    for key, src in (("phase_median", "phases"), ("fast_phase_median", "fast_phases")):
+    for key, src in (("phase_median", "phases"),):
         totals = [p["total"] for p in res[src]]
         res[key] = res[src][int(np.argsort(totals)[len(totals) // 2])]
     res["ratio_all"] = med["tessellate"] / med["delaunay_all"]
     res["ratio_nuclei"] = med["tessellate"] / med["delaunay_nuclei"]
-    res["fast_ratio_all"] = med["fast"] / med["delaunay_all"]
-    res["fast_ratio_nuclei"] = med["fast"] / med["delaunay_nuclei"]
-    res["speedup"] = med["tessellate"] / med["fast"]
     vor = float(np.median([p["voronoi"] for p in res["phases"]]))
     res["voronoi_median"] = vor
     res["voronoi_ratio_all"] = vor / med["delaunay_all"]
@@ -346,8 +240,7 @@ def report(results, prof, info, args, wall) -> str:
     for name, key in (("mirroring (`Solid.mirror`)", "mirror"),
                       ("Qhull Voronoi incl. scipy's ridge lists (`scipy.spatial.Voronoi`)", "voronoi"),
                       ("facet geometry (`_facet_geometry`)", "facet"),
-                      ("&nbsp;&nbsp;of which ridge flattening (per-ridge generators into "
-                       "`np.fromiter`)", "flatten"),
+                      ("&nbsp;&nbsp;of which ridge flattening (`_ridge_vertices`)", "flatten"),
                       ("rest of tessellate (ridge selection, beam numbering, volumes, ragged "
                        "arrays)", "rest"),
                       ("**tessellate**", "total")):
@@ -379,33 +272,7 @@ def report(results, prof, info, args, wall) -> str:
         lines.append(f"| {tt:.2f} | {ct:.2f} | {nc} | `{where}` |")
     lines += [
         "",
-        "### Prototype: a faster `_facet_geometry`",
-        "",
-        "`fast_facet_geometry` in `tools/bench_lattice.py` is a drop-in for "
-        "`tdem.lattice._facet_geometry`: the ridge lists are picked with `operator.itemgetter` "
-        "and flattened with `map(len)` / `itertools.chain` (no generator per ridge), and the "
-        "`np.lexsort((angle, owner))` of all polygon vertices becomes a row-wise stable argsort "
-        "per polygon size (owner is already sorted, so the permutation is the same). "
-        f"Every Lattice array is bitwise identical to tessellate's: "
-        f"**{'yes' if all(r['identical'] for r in results) else 'NO: ' + str([r['mismatch'] for r in results])}**"
-        " (checked at every size and repetition).",
-        "",
-        "`_facet_geometry` alone is timed on one Voronoi object, current and prototype "
-        f"alternated ({args.reps} times each, medians); the end-to-end columns come from the "
-        "interleaved tessellate runs above, where the machine's noise is of the same order as "
-        "the saving.",
-        "",
-        "| cells | `_facet_geometry` alone: current -> prototype | speed-up | tessellate | with the "
-        "prototype | end-to-end speed-up | prototype / Delaunay (nuclei + images) | prototype / "
-        "Delaunay (nuclei) |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|",
     ]
-    for r in results:
-        lines.append(f"| {r['cells']}^3 | {np.median(r['facet_current']):.2f} -> "
-                     f"{np.median(r['facet_fast']):.2f} s | **{r['facet_speedup']:.2f}x** | "
-                     f"{r['median']['tessellate']:.2f} | {r['median']['fast']:.2f} | "
-                     f"{r['speedup']:.2f}x | {r['fast_ratio_all']:.2f} | "
-                     f"{r['fast_ratio_nuclei']:.2f} |")
     lines.append("")
     return "\n".join(lines)
 
@@ -433,8 +300,7 @@ def main(argv=None) -> int:
     results = [measure(n, args.reps, log) for n in sizes]
     for r in results:
         log(f"{r['cells']}^3: tessellate/Delaunay(all) {r['ratio_all']:.2f}, "
-            f"/Delaunay(nuclei) {r['ratio_nuclei']:.2f}, prototype speed-up {r['speedup']:.2f}, "
-            f"identical {r['identical']}")
+            f"/Delaunay(nuclei) {r['ratio_nuclei']:.2f}")
     prof = profile(sizes[-1], 12)
     wall = T() - t0
     body = report(results, prof, info, args, wall)
