@@ -47,6 +47,26 @@ def end_forces_3d(n: vec3, l: ti.f64, ea: ti.f64, ei: ti.f64, gj: ti.f64, ui: ve
     return f_i, m_i, -f_i, m_j
 
 
+def breaking_terms(eps, dtheta, inv_eps_cr, inv_theta_cr):
+    """The two terms of P = (<eps>+ / eps_cr)^2 + |dtheta| / theta_cr: (a, b), P = a + b.
+
+    Written with abs and arithmetic only (<x>+ = (x + |x|) / 2, exact in floating point), so
+    the same code is a Taichi function (breaking_terms_ti, in the kernels) and a numpy one (on
+    arrays, for the outputs).
+    """
+    e = 0.5 * (eps + abs(eps)) * inv_eps_cr
+    return e * e, abs(dtheta) * inv_theta_cr
+
+
+breaking_terms_ti = ti.func(breaking_terms)
+
+
+def breaking_index(eps, dtheta, inv_eps_cr, inv_theta_cr):
+    """P of each beam (numpy arrays of its strain, rotation jump and 1/eps_cr, 1/theta_cr)."""
+    a, b = breaking_terms(eps, dtheta, inv_eps_cr, inv_theta_cr)
+    return a + b
+
+
 @ti.func
 def critical_factor(eps1: ti.f64, dtheta1: ti.f64, inv_eps_cr: ti.f64, inv_theta_cr: ti.f64,
                     inverse_p: ti.i32) -> ti.f64:
@@ -55,9 +75,7 @@ def critical_factor(eps1: ti.f64, dtheta1: ti.f64, inv_eps_cr: ti.f64, inv_theta
     exact: lambda = 2 / (b + sqrt(b^2 + 4a)); inverse-P (the paper's form): 1 / (a + b);
     inf when a = b = 0 (a beam that never breaks, e.g. steel with 1/eps_cr = 1/theta_cr = 0).
     """
-    e = ti.max(eps1, 0.0) * inv_eps_cr
-    a = e * e
-    b = ti.abs(dtheta1) * inv_theta_cr
+    a, b = breaking_terms_ti(eps1, dtheta1, inv_eps_cr, inv_theta_cr)
     lam = ti.math.inf
     if a > 0.0 or b > 0.0:
         if inverse_p:

@@ -13,6 +13,7 @@ import numpy as np
 
 from . import io
 from .assembly import DofMap, check_supports, scene_dofmap
+from .beams import breaking_index
 from .cracks import crack_table, cracks_csv
 from .errors import TdemError
 from .geometry import Solid, make_solid
@@ -197,8 +198,7 @@ class FractureRun:
                      broken_event=self.broken_event, pinned=pred.pinned)
         if self.pipe.scene.output.vtu:
             eps, dth = pred.kernels.eps * ev.load_factor, pred.kernels.dth * ev.load_factor
-            m = self.pipe.model
-            p = (np.maximum(eps, 0) * m.inv_eps_cr) ** 2 + np.abs(dth) * m.inv_theta_cr
+            p = breaking_index(eps, dth, self.pipe.model.inv_eps_cr, self.pipe.model.inv_theta_cr)
             io.write_vtu_particles(self.out / "vtu" / f"particles_{tag}.vtu", lat, u, state, p)
             io.write_vtu_cracks(self.out / "vtu" / f"cracks_{tag}.vtu", lat, broken, opening, ids)
             entries = []
