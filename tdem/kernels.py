@@ -5,6 +5,7 @@ no state. Thin wrappers below them check shapes and dtypes and allocate outputs.
 """
 
 import functools
+from typing import NamedTuple
 
 import numpy as np
 import taichi as ti
@@ -17,6 +18,16 @@ f64_3 = ti.types.ndarray(dtype=ti.f64, ndim=3)
 i32_1 = ti.types.ndarray(dtype=ti.i32, ndim=1)
 i32_2 = ti.types.ndarray(dtype=ti.i32, ndim=2)
 ARGMIN_CHUNKS = 256
+
+
+class Evaluation(NamedTuple):
+    """What one event-kernel launch computes for a unit solution u1."""
+
+    forces: np.ndarray        # (N, nd) f = K u1 over the intact beams
+    eps: np.ndarray           # (B,) axial strain of every beam
+    dth: np.ndarray           # (B,) rotation jump |theta_j - theta_i|
+    lam: np.ndarray           # (B,) critical load factor (inf unless intact)
+    minimum: tuple            # (lambda_min, its beam) or (inf, -1)
 
 
 def _ends(dim):
@@ -193,31 +204,32 @@ class BeamKernels:
         self.minimum = (np.inf, -1)
 
     def evaluate(self, u: np.ndarray, state: np.ndarray, inverse_p: bool,
-                 rel_tol: float = 1e-12) -> np.ndarray:
-        """One launch per event: fills eps, dth, lam (B,) and ``minimum`` = (lambda_min, beam),
-        and returns f = K u (N, nd).
+                 rel_tol: float = 1e-12) -> Evaluation:
+        """One launch per event: f = K u (N, nd), per beam eps, dth, lam (B,) and the minimum
+        (lambda_min, beam), returned as fresh arrays (also kept as the attributes of the same
+        names, the latest call's).
 
-        u: (N, nd) unit solution; state: (B,) int32, 0 for an intact beam. The arrays eps, dth
-        and lam are reused by the next call (copy them to keep them).
+        u: (N, nd) unit solution; state: (B,) int32, 0 for an intact beam.
         """
         if u.shape != (len(self.ptr) - 1, self.nd) or state.dtype != np.int32:
             raise ValueError(f"u must be (N, {self.nd}) and state int32, got {u.shape}, {state.dtype}")
         out = np.zeros_like(u)
+        b = len(self.length)
+        self.eps, self.dth, self.lam = np.zeros(b), np.zeros(b), np.zeros(b)
         event_kernel(self.dim)(_f64(u), self.nodes, self.normal, self.length, self.ea, self.ei,
                                self.gj, self.inv_eps, self.inv_theta, state, int(inverse_p),
                                self.ptr, self.incident, self.eps, self.dth, self.lam, self._ends,
                                out, rel_tol, *self._chunks)
         self.minimum = self._result()
-        return out
+        return Evaluation(out, self.eps, self.dth, self.lam, self.minimum)
 
     def critical(self, u: np.ndarray, state: np.ndarray, inverse_p: bool) -> np.ndarray:
         """Critical load factors (B,) for the unit solution u (N, nd); also fills eps, dth."""
-        self.evaluate(u, state, inverse_p)
-        return self.lam
+        return self.evaluate(u, state, inverse_p).lam
 
     def forces(self, u: np.ndarray, state: np.ndarray) -> np.ndarray:
         """Internal forces f = K u per particle (N, nd) over the intact beams."""
-        return self.evaluate(u, state, False)
+        return self.evaluate(u, state, False).forces
 
     def argmin(self, lam: np.ndarray, rel_tol: float = 1e-12) -> tuple[float, int]:
         """(lambda_min, smallest beam index within rel_tol of it); (inf, -1) when all are inf."""

@@ -30,6 +30,40 @@ def _norm(x: np.ndarray) -> float:
 
 
 @dataclass
+class EventState:
+    """Everything an event changes, with shapes fixed when the Predictor is built: beam states
+    (B,), pinned particles and component labels (N,), the free right-hand side (F,), the live
+    components, the pinned fragments, the op log that replays the factor, counters, timers."""
+
+    beam_state: np.ndarray                  # (B,) int32 BeamState
+    pinned: np.ndarray                      # (N,) bool: inside a pinned fragment
+    labels: np.ndarray                      # (N,) connected-component label
+    rhs: np.ndarray                         # (F,) free right-hand side of the unit pattern
+    live: set                               # labels of loaded, supported, held components
+    pins: list = field(default_factory=list)     # particle sets whose rigid modes are pinned
+    ops: list = field(default_factory=list)      # (kind, beam or pin number), OP_*
+    events: int = 0
+    max_residual: float = 0.0
+    residual_floor: float = 0.0
+    refactorizations: int = 0
+    since_refactor: int = 0
+    timers: dict = field(default_factory=lambda: defaultdict(float))   # seconds per phase
+
+    def checkpoint(self) -> dict[str, np.ndarray]:
+        """The state as plain arrays (the checkpoint.npz entries of INTERFACE.md)."""
+        return {"events": self.events, "beam_state": self.beam_state, "labels": self.labels,
+                "rhs": self.rhs, "ops": np.array(self.ops, dtype=np.int64).reshape(-1, 2),
+                "live": np.array(sorted(self.live), dtype=np.int64),
+                "pin_ptr": np.concatenate([[0], np.cumsum([len(p) for p in self.pins])]).astype(np.int64),
+                "pin_parts": np.concatenate(self.pins) if self.pins else np.zeros(0, dtype=np.int64),
+                "counts": np.array([self.refactorizations, self.since_refactor])}
+
+
+STATE_FIELDS = ("beam_state", "pinned", "labels", "rhs", "live", "pins", "ops", "events",
+                "max_residual", "residual_floor", "refactorizations", "since_refactor", "timers")
+
+
+@dataclass
 class Event:
     """One recorded point of the saw-tooth curve (before its beams are removed)."""
 
@@ -41,50 +75,54 @@ class Event:
     beams: np.ndarray = field(repr=False)   # every beam broken by this event
     u1: np.ndarray = field(repr=False)      # (N, nd) unit solution at this point
     disconnected: bool = False
+    eps: np.ndarray | None = field(default=None, repr=False)   # (B,) per unit load factor
+    dth: np.ndarray | None = field(default=None, repr=False)   # (B,) per unit load factor
+
+
+KNOBS = {"criterion": "exact", "residual_tol": 1e-10, "refactor_every": 0, "batch_tolerance": 0.0}
 
 
 class Predictor:
-    """Mutable event state over a frozen Model and DofMap.
+    """The event loop over a frozen Model and DofMap; everything it changes is ``self.state``
+    (an EventState, whose fields are also readable and settable as attributes of the Predictor).
 
     Parameters
     ----------
-    criterion : "exact" or "inverse-P".
-    residual_tol : refactorize when ||K u - f|| / ||f|| exceeds it.
-    refactor_every : also refactorize every N events (0: never).
-    batch_tolerance : break every beam with lambda <= lambda_min (1 + delta) in one event.
+    analysis : the scene's Analysis (criterion "exact" or "inverse-P"; residual_tol:
+        refactorize when ||K u - f|| / ||f|| exceeds it; refactor_every: also every N events,
+        0 never; batch_tolerance: break every beam with lambda <= lambda_min (1 + delta) in one
+        event). None: the defaults of KNOBS.
+    file : the scene file, named by the errors.
+    knobs : any of KNOBS, overriding the analysis.
     """
 
-    def __init__(self, model: Model, dofmap: DofMap, criterion="exact", residual_tol=1e-10,
-                 refactor_every=0, batch_tolerance=0.0, file="scene"):
+    def __init__(self, model: Model, dofmap: DofMap, analysis=None, file: str = "scene", **knobs):
+        kn = {k: getattr(analysis, k) if analysis is not None else v for k, v in KNOBS.items()}
+        kn.update(knobs)
         self.model, self.dofmap, self.file = model, dofmap, file
-        self.inverse_p = criterion == "inverse-P"
-        self.residual_tol, self.refactor_every = residual_tol, refactor_every
-        self.batch_tolerance = batch_tolerance
-        lat = model.lattice
+        self.inverse_p = kn["criterion"] == "inverse-P"
+        self.residual_tol, self.refactor_every = kn["residual_tol"], kn["refactor_every"]
+        self.batch_tolerance = kn["batch_tolerance"]
         self.kernels = BeamKernels(model)
         self.ke = element_stack(model)
-        self.beam_state = np.zeros(lat.beam_count, dtype=np.int32)
-        self.pinned = np.zeros(lat.particle_count, dtype=bool)
-        self.pins: list[np.ndarray] = []          # particle sets whose rigid modes are pinned
-        self.ops: list[tuple[int, int]] = []      # (kind, beam or pin number)
-        self.events = 0
-        self.timers: dict[str, float] = defaultdict(float)   # seconds per phase, for benchmarks
-        self.max_residual = 0.0
-        self.refactorizations = 0
-        self.residual_floor = 0.0
-        self.since_refactor = 0
         self.free_index = dofmap.free_index
         k = assemble(model)
         self._k_fc = k[dofmap.free][:, dofmap.fixed]
-        self.rhs = -(self._k_fc @ dofmap.pattern[dofmap.fixed])
         k_ff = k[dofmap.free][:, dofmap.free]
         diag = k_ff.diagonal()
         self.pin_stiffness = float(np.median(diag)) if len(diag) else 1.0
-        self.labels = self._initial_components()
-        self.live = {int(c) for c in np.unique(self.labels[dofmap.load_particles])
-                     if self._supported(np.flatnonzero(self.labels == c))}
+        self.state = self._initial_state()
         self.factor = Factor(k_ff)
         self.pattern_scale = float(np.abs(dofmap.pattern).max()) or 1.0
+
+    def _initial_state(self) -> EventState:
+        lat, dm = self.model.lattice, self.dofmap
+        labels = self._initial_components()
+        live = {int(c) for c in np.unique(labels[dm.load_particles])
+                if self._supported(np.flatnonzero(labels == c))}
+        return EventState(np.zeros(lat.beam_count, dtype=np.int32),
+                          np.zeros(lat.particle_count, dtype=bool), labels,
+                          -(self._k_fc @ dm.pattern[dm.fixed]), live)
 
     # ------------------------------------------------------------------ connectivity
     def _graph(self, active: np.ndarray) -> sp.csr_matrix:
@@ -142,19 +180,24 @@ class Predictor:
     # ------------------------------------------------------------------ one event
     def solve(self) -> tuple[np.ndarray, np.ndarray]:
         """Unit solution u1 (N, nd) and its internal forces, refactorizing on drift."""
+        u, ev = self._solve()
+        return u, ev.forces
+
+    def _solve(self):
+        """(u1, its Evaluation), refactorizing on drift."""
         if self.refactor_every and self.since_refactor >= self.refactor_every:
             self.refactor()
-        u, f, res = self._solve_once()
+        u, ev, res = self._solve_once()
         if res > max(self.residual_tol, 2.0 * self.residual_floor):
             log.info("residual %.3g above tolerance: refactorizing", res)
             self.refactor()
-            u, f, res = self._solve_once()
+            u, ev, res = self._solve_once()
             if res > self.residual_tol:
                 log.warning("residual %.3g after a fresh factorization exceeds the tolerance %.3g: "
                             "taken as the floor of this system", res, self.residual_tol)
                 self.residual_floor = res
         self.max_residual = max(self.max_residual, res)
-        return u, f
+        return u, ev
 
     def _solve_once(self):
         t = perf_counter()
@@ -164,11 +207,11 @@ class Predictor:
             raise NumericalError(f"non-finite displacement at event {self.events + 1}")
         u = self.dofmap.scatter(u_free)
         t = perf_counter()
-        f = self.kernels.evaluate(u, self.beam_state, self.inverse_p, TIE_TOL)
+        ev = self.kernels.evaluate(u, self.beam_state, self.inverse_p, TIE_TOL)
         self.timers["kernels"] += perf_counter() - t
         norm = _norm(self.rhs) or 1.0
-        res = _norm(f.ravel()[self.dofmap.free] - self._pin_forces(u_free)) / norm
-        return u, f, res
+        res = _norm(ev.forces.ravel()[self.dofmap.free] - self._pin_forces(u_free)) / norm
+        return u, ev, res
 
     def _pin_forces(self, u_free: np.ndarray) -> np.ndarray:
         out = np.zeros_like(u_free)
@@ -180,9 +223,9 @@ class Predictor:
 
     def step(self) -> Event:
         """Solve, find the critical beam(s), record, remove them. Returns the recorded Event."""
-        u, f = self.solve()
-        lam = self.kernels.lam            # filled by evaluate() in solve(), with the minimum
-        val, idx = self.kernels.minimum
+        u, evaluation = self._solve()
+        f, lam = evaluation.forces, evaluation.lam
+        val, idx = evaluation.minimum
         if idx < 0:
             raise StopIteration("no breakable beam left")
         self.events += 1
@@ -190,7 +233,8 @@ class Predictor:
         fixed = self.dofmap.fixed
         force1 = float(np.sum(f.ravel()[fixed] * self.dofmap.pattern[fixed])) / self.pattern_scale
         beams = self._batch(lam, val, idx)
-        ev = Event(self.events, val, val * self.pattern_scale, val * force1, idx, beams, u)
+        ev = Event(self.events, val, val * self.pattern_scale, val * force1, idx, beams, u,
+                   eps=evaluation.eps, dth=evaluation.dth)
         for e in beams:
             if self.remove(int(e)):
                 ev.disconnected = True
@@ -297,3 +341,52 @@ class Predictor:
         self.refactorizations += 1
         self.since_refactor = 0
         self.ops.append((OP_REFACTOR, self.events))
+
+    # ------------------------------------------------------------------ checkpoints
+    def checkpoint(self) -> dict[str, np.ndarray]:
+        """The event state as arrays for checkpoint.npz (EventState.checkpoint)."""
+        return self.state.checkpoint()
+
+    def restore(self, ck: dict) -> None:
+        """Back to a checkpointed state, bitwise: the factor replayed from the op log, then every
+        array and counter of the state. ``ck`` holds the entries of checkpoint() and ``stats``
+        (max_residual and residual_floor first)."""
+        pins = [ck["pin_parts"][a:b] for a, b in zip(ck["pin_ptr"][:-1], ck["pin_ptr"][1:])]
+        self.replay(ck["ops"].tolist(), pins)
+        st = self.state
+        st.beam_state[:] = ck["beam_state"]
+        st.labels[:] = ck["labels"]
+        st.live = {int(x) for x in ck["live"]}
+        st.rhs[:] = ck["rhs"]
+        st.events = int(ck["events"])
+        st.max_residual, st.residual_floor = (float(x) for x in ck["stats"][:2])
+        st.refactorizations, st.since_refactor = (int(x) for x in ck["counts"])
+
+    def replay(self, ops: list, pins: list[np.ndarray]) -> None:
+        """Rebuild the factor of a checkpointed state bitwise: the same refactorization, then the
+        same up/downdates in the same order as the interrupted run."""
+        last = max((k for k, (kind, _) in enumerate(ops) if kind == OP_REFACTOR), default=-1)
+        for k, (kind, arg) in enumerate(ops):
+            numeric = k > last
+            if kind == OP_BREAK:
+                self.beam_state[arg] = BROKEN
+                if numeric:
+                    self._downdate(arg)
+            elif kind == OP_PIN:
+                nxt = next(a for kk, a in ops[k:] if kk == OP_BREAK)
+                self.beam_state[nxt] = BROKEN
+                self._mark_fragment(pins[arg])
+                if numeric:
+                    self.factor.update(*self._pin_term(pins[arg]))
+            elif k == last:
+                self.factor.refactor(self.current_k_ff())
+        self.ops = [tuple(o) for o in ops]
+
+
+def _forward(name: str) -> property:
+    return property(lambda self: getattr(self.state, name),
+                    lambda self, value: setattr(self.state, name, value))
+
+
+for _name in STATE_FIELDS:
+    setattr(Predictor, _name, _forward(_name))

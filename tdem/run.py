@@ -19,7 +19,7 @@ from .errors import TdemError
 from .geometry import Solid, make_solid
 from .lattice import BeamKind, Lattice, build_lattice
 from .model import Model, build_model
-from .prediction import BROKEN, OP_BREAK, OP_PIN, OP_REFACTOR, Predictor
+from .prediction import BROKEN, Predictor
 from .scene import Scene
 
 log = logging.getLogger(__name__)
@@ -107,8 +107,7 @@ class FractureRun:
 
     def run(self, resume: bool, t0: float) -> dict:
         scene, a = self.pipe.scene, self.pipe.scene.analysis
-        pred = Predictor(self.pipe.model, self.pipe.dofmap, a.criterion, a.residual_tol,
-                         a.refactor_every, a.batch_tolerance, str(scene.path))
+        pred = Predictor(self.pipe.model, self.pipe.dofmap, a, str(scene.path))
         if resume:
             self._restore(pred)
         else:
@@ -197,7 +196,7 @@ class FractureRun:
                      load_factor=ev.load_factor, u1=ev.u1, beam_state=state,
                      broken_event=self.broken_event, pinned=pred.pinned)
         if self.pipe.scene.output.vtu:
-            eps, dth = pred.kernels.eps * ev.load_factor, pred.kernels.dth * ev.load_factor
+            eps, dth = ev.eps * ev.load_factor, ev.dth * ev.load_factor
             p = breaking_index(eps, dth, self.pipe.model.inv_eps_cr, self.pipe.model.inv_theta_cr)
             io.write_vtu_particles(self.out / "vtu" / f"particles_{tag}.vtu", lat, u, state, p)
             io.write_vtu_cracks(self.out / "vtu" / f"cracks_{tag}.vtu", lat, broken, opening, ids)
@@ -219,18 +218,11 @@ class FractureRun:
     # -------------------------------------------------------------- checkpoints
     def _checkpoint(self, pred) -> None:
         io.atomic_write(self.out / "curve.csv", io.curve_text(np.array(self.rows).reshape(-1, 5)))
-        ops = np.array(pred.ops, dtype=np.int64).reshape(-1, 2)
-        pins = pred.pins
         io.write_npz(
-            self.out / "checkpoint.npz", digest=self.pipe.scene.digest, events=pred.events,
+            self.out / "checkpoint.npz", digest=self.pipe.scene.digest, **pred.checkpoint(),
             rows=np.array(self.rows, dtype=np.float64).reshape(-1, 5), broken_event=self.broken_event,
-            beam_state=pred.beam_state, labels=pred.labels, rhs=pred.rhs, ops=ops,
-            live=np.array(sorted(pred.live), dtype=np.int64),
-            pin_ptr=np.concatenate([[0], np.cumsum([len(p) for p in pins])]).astype(np.int64),
-            pin_parts=np.concatenate(pins) if pins else np.zeros(0, dtype=np.int64),
             stats=np.array([pred.max_residual, pred.residual_floor, self.peak[0], self.peak[1],
                             self.loop_seconds]),
-            counts=np.array([pred.refactorizations, pred.since_refactor]),
             snapshots=np.array(self.snapshots, dtype=np.int64),
             crack_rows=np.concatenate(self.crack_rows) if self.crack_rows else np.zeros((0, 12)))
 
@@ -244,17 +236,9 @@ class FractureRun:
         self.snapshots = ck["snapshots"].tolist()
         self.crack_rows = [ck["crack_rows"]]
         self._drop_stale_snapshots()
-        max_res, floor, peak_f, peak_d, self.loop_seconds = ck["stats"].tolist()
+        _, _, peak_f, peak_d, self.loop_seconds = ck["stats"].tolist()
         self.peak = (peak_f, peak_d)
-        pins = [ck["pin_parts"][a:b] for a, b in zip(ck["pin_ptr"][:-1], ck["pin_ptr"][1:])]
-        replay(pred, ck["ops"].tolist(), pins)
-        pred.beam_state[:] = ck["beam_state"]
-        pred.labels[:] = ck["labels"]
-        pred.live = {int(x) for x in ck["live"]}
-        pred.rhs[:] = ck["rhs"]
-        pred.events = int(ck["events"])
-        pred.max_residual, pred.residual_floor = max_res, floor
-        pred.refactorizations, pred.since_refactor = (int(x) for x in ck["counts"])
+        pred.restore(ck)
         last = self.rows[-1] if self.rows else None
         if last is not None and pred.events >= self.max_events:
             self.stop_reason = "max_events"
@@ -287,21 +271,5 @@ class FractureRun:
 
 
 def replay(pred: Predictor, ops: list, pins: list[np.ndarray]) -> None:
-    """Rebuild the factor of a checkpointed state bitwise: the same refactorization, then the
-    same up/downdates in the same order as the interrupted run."""
-    last = max((k for k, (kind, _) in enumerate(ops) if kind == OP_REFACTOR), default=-1)
-    for k, (kind, arg) in enumerate(ops):
-        numeric = k > last
-        if kind == OP_BREAK:
-            pred.beam_state[arg] = BROKEN
-            if numeric:
-                pred._downdate(arg)
-        elif kind == OP_PIN:
-            nxt = next(a for kk, a in ops[k:] if kk == OP_BREAK)
-            pred.beam_state[nxt] = BROKEN
-            pred._mark_fragment(pins[arg])
-            if numeric:
-                pred.factor.update(*pred._pin_term(pins[arg]))
-        elif k == last:
-            pred.factor.refactor(pred.current_k_ff())
-    pred.ops = [tuple(o) for o in ops]
+    """Rebuild the factor of a checkpointed state bitwise (Predictor.replay)."""
+    pred.replay(ops, pins)

@@ -138,8 +138,7 @@ def elastic_stiffness(scene) -> float:
     """Force / displacement at the first event of a fracture scene (the intact lattice)."""
     pipe = prepare(scene)
     a = scene.analysis
-    pred = Predictor(pipe.model, pipe.dofmap, a.criterion, a.residual_tol, a.refactor_every,
-                     a.batch_tolerance, str(scene.path))
+    pred = Predictor(pipe.model, pipe.dofmap, a, str(scene.path))
     ev = pred.step()
     return ev.force / ev.displacement
 

@@ -31,7 +31,7 @@ MUTANTS = [
      "return float(force / area / eps_axial), float(np.mean(nus))",
      "return float(1.015 * force / area / eps_axial), float(np.mean(nus))",
      ["tests/test_outputs.py", "-k", "homogenize_scene"]),
-    ("crack openings: |jump| instead of its positive part", "tdem/cracks.py",
+    ("crack openings: the absolute jump instead of its positive part", "tdem/cracks.py",
      "return np.maximum(jump, 0.0)", "return np.abs(jump)",
      ["tests/test_outputs.py", "-k", "crack_table"]),
     ("crack openings: u_j + u_i instead of u_j - u_i", "tdem/cracks.py",
@@ -42,8 +42,8 @@ MUTANTS = [
      "axis = v[:, -1] * (1 if v[np.argmax(np.abs(v[:, -1])), -1] > 0 else -1)",
      "axis = v[:, 0] * (1 if v[np.argmax(np.abs(v[:, 0])), 0] > 0 else -1)",
      ["tests/test_outputs.py", "-k", "crack_table"]),
-    ("--resume: the fragment pin not replayed into the factor", "tdem/run.py",
-     "pred.factor.update(*pred._pin_term(pins[arg]))", "pass",
+    ("--resume: the fragment pin not replayed into the factor", "tdem/prediction.py",
+     "self.factor.update(*self._pin_term(pins[arg]))", "pass",
      ["tests/test_outputs.py", "-k", "fragment"]),
     ("residual tolerance never triggers a refactorization", "tdem/prediction.py",
      "if res > max(self.residual_tol, 2.0 * self.residual_floor):", "if False:",
@@ -95,9 +95,9 @@ def run_tests(copy: Path, args: list[str]) -> tuple[int, str]:
     env = dict(os.environ, PYTHONPATH=str(copy), CI="1")
     r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider", *args],
                        cwd=copy, env=env, capture_output=True, text=True)
-    tail = [ln for ln in r.stdout.splitlines() if ln.startswith("FAILED") or " passed" in ln
-            or " failed" in ln]
-    return r.returncode, (tail[0] if tail else r.stdout.strip().splitlines()[-1])
+    lines = r.stdout.strip().splitlines()
+    failed = [ln.split(" - ")[0].removeprefix("FAILED ") for ln in lines if ln.startswith("FAILED")]
+    return r.returncode, (failed[0] if failed else lines[-1] if lines else "no output")
 
 
 def main(argv: list[str]) -> int:
@@ -123,8 +123,8 @@ def main(argv: list[str]) -> int:
             (copy / rel).write_text(text)
             caught = rc == 1
             survivors += not caught
-            verdict = ("caught: " if caught else "NOT CAUGHT: ") + line.replace("|", "/")
-            rows.append(f"| {k} | {what} | {rel} | `{' '.join(args)}` | {verdict} "
+            verdict = ("caught by `" if caught else "NOT CAUGHT: `") + line.replace("|", "/") + "`"
+            rows.append(f"| {k} | {what.replace('|', '&#124;')} | {rel} | `{' '.join(args)}` | {verdict} "
                         f"({time.perf_counter() - t:.0f} s) |")
             print(rows[-1], flush=True)
     print("\n".join(rows))

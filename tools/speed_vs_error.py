@@ -37,7 +37,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from tdem.metrics import (compare, curve_envelope as envelope, drift, finite_run,  # noqa: E402
+from tdem.metrics import (GRID, compare, curve_envelope as envelope, drift, envelope_l2, finite_run,  # noqa: E402
                           peak_load, rel, work)
 from tdem.results import read_run  # noqa: E402
 from tdem.variants import bar3d, knob, parse, plate, quiet, scale_load  # noqa: E402,F401
