@@ -80,7 +80,7 @@ def measure(out: Path, factor: float, scene_path: Path) -> dict:
 
 
 def figure(outs: dict, rows: list[dict], png: Path) -> Path:
-    from tdem.plots import envelope
+    from tdem.metrics import envelope
     fig = rs._fig((7.5, 4.4))
     ax = fig.add_subplot()
     for r in rows:

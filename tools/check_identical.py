@@ -7,6 +7,9 @@ manifest holds, per scene, the sha256 of curve.csv and cracks.csv, of every arra
 and lattice .npz files (the zip containers carry timestamps), of the VTU files, and the
 physical fields of summary.json (timings dropped).
 
+The manifest in the repository was made from the code at commit 7fcbeeb (before issue 10's
+refactors); every refactor commit of issue 10 was checked against it.
+
     python tools/check_identical.py --write     # make tools/identical_manifest.json
     python tools/check_identical.py             # compare; exit 1 and list what differs
 """
