@@ -1,0 +1,82 @@
+"""tdem.metrics and tdem.results on hand-made curves and crack tables (worked in the docstrings)."""
+import numpy as np
+import pytest
+
+from tdem import metrics
+from tdem.results import read_cracks, read_envelope
+
+
+def curve(d, f) -> np.ndarray:
+    """Rows (event, load factor, displacement, force, beam) with the given d and f."""
+    n = len(d)
+    return np.column_stack([np.arange(1, n + 1), np.ones(n), d, f, np.zeros(n)]).astype(float)
+
+
+SAW = curve([1.0, 2.0, 3.0], [10.0, 8.0, 12.0])
+
+
+def test_work_along_the_saw_tooth():
+    """Secants K_k = F_k / d_k: 10, 4, 4; W = sum K_k (d_k^2 - d_{k-1}^2) / 2
+    = 10 x 1 / 2 + 4 x 3 / 2 + 4 x 5 / 2 = 5 + 6 + 10 = 21 J. Cut at a stop of 2.5 on the last
+    secant: 5 + 6 + 4 x (6.25 - 4) / 2 = 15.5 J."""
+    assert metrics.work(SAW, None) == pytest.approx(21.0, rel=1e-15)
+    assert metrics.work(SAW, 2.5) == pytest.approx(15.5, rel=1e-15)
+
+
+def test_peak_load_and_envelopes():
+    """Envelope from the origin: x = 0, 1, 2, 3; F = 0, 10, 10, 12. Peak at the reach (3): 12;
+    at a stop of 2.5: 10 + (12 - 10) / 2 = 11. A repeated displacement keeps its largest force:
+    d = 1, 1, 2 and F = 5, 7, 6 give x = 0, 1, 2 and F = 0, 7, 7."""
+    x, y = metrics.curve_envelope(SAW)
+    np.testing.assert_array_equal(x, [0, 1, 2, 3])
+    np.testing.assert_array_equal(y, [0, 10, 10, 12])
+    assert metrics.peak_load(SAW, None) == 12.0
+    assert metrics.peak_load(SAW, 2.5) == pytest.approx(11.0, rel=1e-15)
+    x, y = metrics.curve_envelope(curve([1.0, 1.0, 2.0], [5.0, 7.0, 6.0]))
+    np.testing.assert_array_equal(x, [0, 1, 2])
+    np.testing.assert_array_equal(y, [0, 7, 7])
+    xe, fe = metrics.envelope([1.0, 0.5, 2.0], [3.0, 4.0, 1.0])
+    np.testing.assert_array_equal(xe, [1, 1, 2])
+    np.testing.assert_array_equal(fe, [3, 4, 4])
+
+
+def test_envelope_l2():
+    """The same curve: 0; every force doubled: ||2e - e|| / ||e|| = 1."""
+    assert metrics.envelope_l2(SAW, SAW, None) == 0.0
+    doubled = SAW.copy()
+    doubled[:, 3] *= 2
+    assert metrics.envelope_l2(doubled, SAW, None) == pytest.approx(1.0, rel=1e-12)
+
+
+def test_jaccard_and_first_jump():
+    """|{2, 3}| / |{1, 2, 3, 4}| = 0.5; two empty sets agree (1). Running maximum of
+    1, 2, 3, 1.5, 4 is 1, 2, 3, 3, 4: the first force below 0.8 x it is 1.5 (index 3)."""
+    assert metrics.jaccard(np.array([1, 2, 3]), np.array([2, 3, 4])) == 0.5
+    assert metrics.jaccard(np.array([]), np.array([])) == 1.0
+    assert metrics.first_jump(np.array([1.0, 2.0, 3.0, 1.5, 4.0])) == 3
+
+
+def test_crack_count_and_spacing(tmp_path):
+    """Last snapshot (event 10), section 0.01 m^2, fraction 0.5 (projected area >= 0.005):
+    area 0.008 x |1| counts (x = 0.2), 0.006 x |0.5| = 0.003 does not, 0.01 x |-0.9| = 0.009
+    counts (x = 0.7): 2 cracks, spacing 0.5 m; the row of event 5 is ignored. Through cracks of
+    a 0.012 m^2 tie (area >= 0.006, |n_x| >= 0.7): the first and third. Written as cracks.csv
+    and read back, the same rows."""
+    rows = np.array([[5, 1, 3, 0.02, 0, 0, 0.4, 0, 0, 1, 0, 0],
+                     [10, 1, 3, 0.008, 0, 0, 0.2, 0, 0, 1, 0, 0],
+                     [10, 2, 3, 0.006, 0, 0, 0.5, 0, 0, 0.5, 0.866, 0],
+                     [10, 4, 3, 0.010, 0, 0, 0.7, 0, 0, -0.9, 0.436, 0]], dtype=float)
+    n, s = metrics.crack_stats(rows, 0.01, 0.5)
+    assert n == 2 and s == pytest.approx(0.5, rel=1e-12)
+    np.testing.assert_array_equal(metrics.through_cracks(rows[1:], 0.012)[:, 1], [1, 4])
+    from tdem.cracks import cracks_csv
+    (tmp_path / "cracks.csv").write_text(cracks_csv(rows))
+    np.testing.assert_array_equal(read_cracks(tmp_path), rows)
+
+
+def test_read_envelope_of_a_run_folder(tmp_path):
+    """curve.csv written by tdem.io and read back as its envelope: that of the saw-tooth."""
+    from tdem.io import curve_text
+    (tmp_path / "curve.csv").write_text(curve_text(SAW))
+    x, y = read_envelope(tmp_path)
+    np.testing.assert_array_equal(y, [0, 10, 10, 12])
