@@ -1,8 +1,6 @@
 """Identification (MODEL.md section 7): alpha from nu by a 1D root find, then E_b by scaling."""
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 from scipy.optimize import brentq
 
@@ -11,7 +9,7 @@ from .geometry import Solid
 from .homogenize import homogenize
 from .lattice import build_lattice
 from .model import build_model
-from .scene import Concrete, Geometry, LatticeSpec
+from .scene import Concrete, LatticeSpec
 
 ALPHA_RANGE = (0.02, 5.0)
 
@@ -20,11 +18,9 @@ class _Sample:
     """A unit-box lattice used as the virtual specimen."""
 
     def __init__(self, dim: int, cells: int, seed: int):
-        from types import SimpleNamespace
         self.solid = Solid(dim, np.zeros(dim), np.ones(dim))
-        scene = SimpleNamespace(seed=seed, dim=dim, lattice=LatticeSpec((cells,) * dim, 1.0),
-                                geometry=Geometry((1.0,) * dim, None, 1.0), rebars=(), path="calibrate")
-        self.lattice = build_lattice(scene, self.solid)
+        self.lattice = build_lattice(LatticeSpec((cells,) * dim, 1.0), self.solid, seed=seed,
+                                     file="calibrate")
 
     def measure(self, e_b: float, alpha: float) -> tuple[float, float]:
         """(mean E, mean nu) over the axes."""
@@ -72,20 +68,9 @@ class _Prism:
     """The virtual strength specimen: a (2n, n[, n])-cell prism of cell size h, per seed."""
 
     def __init__(self, dim: int, n: int, h: float, seeds: list[int]):
-        from .geometry import make_solid
-        from .scene import parse_scene
-        from pathlib import Path
         self.dim, self.seeds = dim, seeds
-        cells = [2 * n] + [n] * (dim - 1)
-        self.samples = []
-        for seed in seeds:
-            data = {"name": "calibrate", "dim": dim, "seed": seed,
-                    "geometry": {"box": [c * h for c in cells]}, "lattice": {"cells": cells},
-                    "concrete": {"E_b": 30e9, "alpha": 0.8, "eps_cr": 1e-4, "theta_cr": 1e-3},   # placeholders
-                    "analysis": {"kind": "uniaxial"}}
-            scene = parse_scene(data, Path("calibrate"))
-            solid = make_solid(scene)
-            self.samples.append((solid, build_lattice(scene, solid)))
+        cells = (2 * n,) + (n,) * (dim - 1)
+        self.samples = [prism_sample(dim, cells, h, seed) for seed in seeds]
 
     def tests(self, concrete: Concrete, events: int) -> list[tuple[dict, dict]]:
         """(tension, compression) strength summaries per seed, frictionless platens along x."""
@@ -96,6 +81,12 @@ class _Prism:
             out.append(tuple(run_strength(model, solid, 0, mode, "frictionless", events,
                                           STRENGTH_DROP[mode]) for mode in ("tension", "compression")))
         return out
+
+
+def prism_sample(dim: int, cells: tuple[int, ...], h: float, seed: int) -> tuple[Solid, object]:
+    """(solid, lattice) of a box of ``cells`` grid cells of size h (m), randomness 1."""
+    solid = Solid(dim, np.zeros(dim), np.array(cells, dtype=float) * h)
+    return solid, build_lattice(LatticeSpec(tuple(cells), 1.0), solid, seed=seed, file="calibrate")
 
 
 def _stats(values) -> dict:

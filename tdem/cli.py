@@ -1,5 +1,5 @@
-"""The command line: tdem run | sweep | calibrate | render. The only module (with tests/conftest.py) that
-calls ti.init."""
+"""The command line: tdem run | sweep | calibrate | render. Taichi starts here (tdem.backend),
+in the sweep's workers and in tests/conftest.py, nowhere else."""
 from __future__ import annotations
 
 import argparse
@@ -12,6 +12,7 @@ import time
 from importlib import resources
 from pathlib import Path
 
+from .backend import init_taichi  # noqa: F401 - the tests replace cli.init_taichi
 from .errors import NumericalError, TdemError, one_line
 
 DEFAULT_SCENE = "default.toml"
@@ -79,22 +80,6 @@ def parser() -> argparse.ArgumentParser:
     d.add_argument("--event", type=_positive_int)
     d.add_argument("-o", "--output", dest="png")
     return p
-
-
-def init_taichi(arch: str) -> None:
-    """ti.init in float64 on the requested backend; a missing GPU is a user error.
-
-    ``gpu`` tries CUDA, then Vulkan (Taichi falls back to the CPU silently when neither has a
-    device; its generic ``ti.gpu`` also probes OpenGL, which crashes on machines without one).
-    """
-    import taichi as ti
-    if arch == "gpu":
-        for backend in (ti.cuda, ti.vulkan):
-            ti.init(arch=backend, default_fp=ti.f64, log_level=ti.ERROR)
-            if ti.lang.impl.current_cfg().arch == backend:
-                return
-        raise TdemError("command line", "--arch", "no CUDA or Vulkan device found", "gpu")
-    ti.init(arch=ti.cpu, default_fp=ti.f64, log_level=ti.ERROR)
 
 
 LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR", "CRITICAL")

@@ -5,6 +5,7 @@ no state. Thin wrappers below them check shapes and dtypes and allocate outputs.
 """
 
 import functools
+from typing import NamedTuple
 
 import numpy as np
 import taichi as ti
@@ -17,6 +18,16 @@ f64_3 = ti.types.ndarray(dtype=ti.f64, ndim=3)
 i32_1 = ti.types.ndarray(dtype=ti.i32, ndim=1)
 i32_2 = ti.types.ndarray(dtype=ti.i32, ndim=2)
 ARGMIN_CHUNKS = 256
+
+
+class Evaluation(NamedTuple):
+    """What one event-kernel launch computes for a unit solution u1."""
+
+    forces: np.ndarray        # (N, nd) f = K u1 over the intact beams
+    eps: np.ndarray           # (B,) axial strain of every beam
+    dth: np.ndarray           # (B,) rotation jump |theta_j - theta_i|
+    lam: np.ndarray           # (B,) critical load factor (inf unless intact)
+    minimum: tuple            # (lambda_min, its beam) or (inf, -1)
 
 
 def _ends(dim):
@@ -53,7 +64,7 @@ def _ends(dim):
 def event_kernel(dim: int):
     """Kernel: per beam eps1, dtheta1 and critical load factor (inf when not intact), per
     particle the internal forces f = K u over the intact beams, then the smallest factor and
-    its beam (the reduction of argmin_kernel), all in one launch.
+    its beam (_argmin), all in one launch.
 
     End forces are computed once per beam into ``ends`` (B, 2, nd), then gathered per particle
     in a fixed order (no atomics, so results are bitwise reproducible).
@@ -97,16 +108,27 @@ def event_kernel(dim: int):
                         acc[c] += ends[e, side, c]
             for c in ti.static(range(nd)):
                 out[p, c] = acc[c]
-        for c in range(cmin.shape[0]):
-            cmin[c] = _chunk_min(lam, c, chunk)
-        for _ in range(1):
-            out_val[0] = _min_of(cmin)
-        for c in range(cidx.shape[0]):
-            cidx[c] = _chunk_first(lam, c, chunk, out_val[0] * (1.0 + rel_tol))
-        for _ in range(1):
-            out_idx[0] = _min_of(cidx)
+        _argmin(lam, rel_tol, chunk, cmin, cidx, out_val, out_idx)
 
     return kernel
+
+
+@ti.func
+def _argmin(lam: ti.template(), rel_tol: ti.f64, chunk: ti.i32, cmin: ti.template(),
+            cidx: ti.template(), out_val: ti.template(), out_idx: ti.template()):
+    """The smallest lambda and the smallest beam index within a relative tie tolerance.
+
+    Chunked two-level reduction (exact, so deterministic): chunk minima, then the global
+    minimum, then per chunk the first index within the tolerance, then the smallest.
+    """
+    for c in range(cmin.shape[0]):
+        cmin[c] = _chunk_min(lam, c, chunk)
+    for _ in range(1):
+        out_val[0] = _min_of(cmin)
+    for c in range(cidx.shape[0]):
+        cidx[c] = _chunk_first(lam, c, chunk, out_val[0] * (1.0 + rel_tol))
+    for _ in range(1):
+        out_idx[0] = _min_of(cidx)
 
 
 @ti.func
@@ -137,24 +159,12 @@ def _min_of(a: ti.template()):
 
 @functools.cache
 def argmin_kernel():
-    """Kernel: the smallest lambda and the smallest beam index within a relative tie tolerance.
-
-    Chunked two-level reduction (exact, so deterministic): chunk minima in parallel, then the
-    global minimum, then per chunk the first index within the tolerance, then the smallest.
-    The same four loops end the event kernel.
-    """
+    """Kernel: _argmin alone (the event kernel ends with the same reduction)."""
 
     @ti.kernel
     def kernel(lam: f64_1, rel_tol: ti.f64, chunk: ti.i32, cmin: f64_1, cidx: i32_1,
                out_val: f64_1, out_idx: i32_1):
-        for c in range(cmin.shape[0]):
-            cmin[c] = _chunk_min(lam, c, chunk)
-        for _ in range(1):
-            out_val[0] = _min_of(cmin)
-        for c in range(cidx.shape[0]):
-            cidx[c] = _chunk_first(lam, c, chunk, out_val[0] * (1.0 + rel_tol))
-        for _ in range(1):
-            out_idx[0] = _min_of(cidx)
+        _argmin(lam, rel_tol, chunk, cmin, cidx, out_val, out_idx)
 
     return kernel
 
@@ -194,31 +204,32 @@ class BeamKernels:
         self.minimum = (np.inf, -1)
 
     def evaluate(self, u: np.ndarray, state: np.ndarray, inverse_p: bool,
-                 rel_tol: float = 1e-12) -> np.ndarray:
-        """One launch per event: fills eps, dth, lam (B,) and ``minimum`` = (lambda_min, beam),
-        and returns f = K u (N, nd).
+                 rel_tol: float = 1e-12) -> Evaluation:
+        """One launch per event: f = K u (N, nd), per beam eps, dth, lam (B,) and the minimum
+        (lambda_min, beam), returned as fresh arrays (also kept as the attributes of the same
+        names, the latest call's).
 
-        u: (N, nd) unit solution; state: (B,) int32, 0 for an intact beam. The arrays eps, dth
-        and lam are reused by the next call (copy them to keep them).
+        u: (N, nd) unit solution; state: (B,) int32, 0 for an intact beam.
         """
         if u.shape != (len(self.ptr) - 1, self.nd) or state.dtype != np.int32:
             raise ValueError(f"u must be (N, {self.nd}) and state int32, got {u.shape}, {state.dtype}")
         out = np.zeros_like(u)
+        b = len(self.length)
+        self.eps, self.dth, self.lam = np.zeros(b), np.zeros(b), np.zeros(b)
         event_kernel(self.dim)(_f64(u), self.nodes, self.normal, self.length, self.ea, self.ei,
                                self.gj, self.inv_eps, self.inv_theta, state, int(inverse_p),
                                self.ptr, self.incident, self.eps, self.dth, self.lam, self._ends,
                                out, rel_tol, *self._chunks)
         self.minimum = self._result()
-        return out
+        return Evaluation(out, self.eps, self.dth, self.lam, self.minimum)
 
     def critical(self, u: np.ndarray, state: np.ndarray, inverse_p: bool) -> np.ndarray:
         """Critical load factors (B,) for the unit solution u (N, nd); also fills eps, dth."""
-        self.evaluate(u, state, inverse_p)
-        return self.lam
+        return self.evaluate(u, state, inverse_p).lam
 
     def forces(self, u: np.ndarray, state: np.ndarray) -> np.ndarray:
         """Internal forces f = K u per particle (N, nd) over the intact beams."""
-        return self.evaluate(u, state, False)
+        return self.evaluate(u, state, False).forces
 
     def argmin(self, lam: np.ndarray, rel_tol: float = 1e-12) -> tuple[float, int]:
         """(lambda_min, smallest beam index within rel_tol of it); (inf, -1) when all are inf."""

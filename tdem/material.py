@@ -129,7 +129,7 @@ def run_strength(model: Model, solid: Solid, axis: int, mode: str, platens: str 
     plus ``events``, ``stop_reason`` and the curve ``rows`` (K, 5)."""
     from .prediction import Predictor
     setup = uniaxial_setup(model, solid, axis, mode, platens)
-    pred = Predictor(model, setup.dofmap, criterion)
+    pred = Predictor(model, setup.dofmap, criterion=criterion)
     rows, forces, peak, reason = [], [], 0.0, "max_events"
     while pred.events < max_events:
         try:

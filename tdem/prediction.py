@@ -12,18 +12,18 @@ import scipy.linalg
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from .beams import secant_ratio, yield_switch_strain
 from .assembly import DofMap, assemble, beam_dofs, element_stack, free_mode_basis, free_rigid_modes
+from .beams import secant_ratio, yield_switch_strain
 from .errors import NumericalError, TdemError
 from .kernels import BeamKernels
-from .model import Model
+from .model import BeamState, Model
 from .solver import Factor, low_rank_factor
 
 log = logging.getLogger(__name__)
 
 TIE_TOL = 1e-12
 OP_BREAK, OP_PIN, OP_REFACTOR, OP_YIELD = 0, 1, 2, 3
-BROKEN, FRAGMENT = 1, 2          # beam_state values; 0 is intact
+BROKEN, FRAGMENT = BeamState.BROKEN, BeamState.FRAGMENT
 RESIDUAL_LIMIT = 1e-6            # a fresh factorization's residual beyond it: results meaningless
 
 
@@ -45,6 +45,46 @@ def _norm(x: np.ndarray) -> float:
 
 
 @dataclass
+class EventState:
+    """Everything an event changes, with shapes fixed when the Predictor is built: beam states
+    (B,), pinned particles and component labels (N,), the free right-hand side (F,), the live
+    components, the pinned fragments, the op log that replays the factor, counters, timers."""
+
+    beam_state: np.ndarray                  # (B,) int32 BeamState
+    pinned: np.ndarray                      # (N,) bool: inside a pinned fragment
+    labels: np.ndarray                      # (N,) connected-component label
+    rhs: np.ndarray                         # (F,) free right-hand side of the unit pattern
+    live: set                               # labels of loaded, supported, held components
+    pin_dof: np.ndarray                     # (F,) bool: free dofs holding a pin's spring
+    yield_stage: np.ndarray                 # (B,) secant steps taken by each steel beam
+    pins: list = field(default_factory=list)     # particle sets whose rigid modes are pinned
+    pin_rows: list = field(default_factory=list)  # the free dofs of each pin's springs
+    ops: list = field(default_factory=list)      # (kind, beam or pin number), OP_*
+    events: int = 0
+    max_residual: float = 0.0
+    residual_floor: float = 0.0
+    refactorizations: int = 0
+    since_refactor: int = 0
+    timers: dict = field(default_factory=lambda: defaultdict(float))   # seconds per phase
+
+    def checkpoint(self) -> dict[str, np.ndarray]:
+        """The state as plain arrays (the checkpoint.npz entries of INTERFACE.md)."""
+        return {"events": self.events, "beam_state": self.beam_state,
+                "labels": self.labels.astype(np.int32),
+                "rhs": self.rhs, "ops": np.array(self.ops, dtype=np.int64).reshape(-1, 2),
+                "live": np.array(sorted(self.live), dtype=np.int64),
+                "pin_ptr": np.concatenate([[0], np.cumsum([len(p) for p in self.pins])]).astype(np.int64),
+                "pin_parts": np.concatenate(self.pins).astype(np.int64) if self.pins else
+                np.zeros(0, dtype=np.int64),
+                "counts": np.array([self.refactorizations, self.since_refactor], dtype=np.int64)}
+
+
+STATE_FIELDS = ("beam_state", "pinned", "labels", "rhs", "live", "pin_dof", "yield_stage",
+                "pins", "pin_rows", "ops", "events",
+                "max_residual", "residual_floor", "refactorizations", "since_refactor", "timers")
+
+
+@dataclass
 class Event:
     """One recorded point of the saw-tooth curve (before its beams are removed)."""
 
@@ -56,60 +96,62 @@ class Event:
     beams: np.ndarray = field(repr=False)   # every beam broken by this event
     u1: np.ndarray = field(repr=False)      # (N, nd) unit solution at this point
     disconnected: bool = False
-    yielded: bool = False        # a secant step of steel beam ``beam`` (nothing broken)
     cut: np.ndarray | None = field(default=None, repr=False)   # the smaller part of that last split
+    yielded: bool = False        # a secant step of steel beam ``beam`` (nothing broken)
+    eps: np.ndarray | None = field(default=None, repr=False)   # (B,) per unit load factor
+    dth: np.ndarray | None = field(default=None, repr=False)   # (B,) per unit load factor
+
+
+KNOBS = {"criterion": "exact", "residual_tol": 1e-10, "refactor_every": 0, "batch_tolerance": 0.0}
 
 
 class Predictor:
-    """Mutable event state over a frozen Model and DofMap.
+    """The event loop over a frozen Model and DofMap; everything it changes is ``self.state``
+    (an EventState, whose fields are also readable and settable as attributes of the Predictor).
 
     Parameters
     ----------
-    criterion : "exact" or "inverse-P".
-    residual_tol : refactorize when ||K u - f|| / ||f|| exceeds it.
-    refactor_every : also refactorize every N events (0: never).
-    batch_tolerance : break every beam with lambda <= lambda_min (1 + delta) in one event.
+    analysis : the scene's Analysis (criterion "exact" or "inverse-P"; residual_tol:
+        refactorize when ||K u - f|| / ||f|| exceeds it; refactor_every: also every N events,
+        0 never; batch_tolerance: break every beam with lambda <= lambda_min (1 + delta) in one
+        event). None: the defaults of KNOBS.
+    file : the scene file, named by the errors.
+    knobs : any of KNOBS, overriding the analysis.
     """
 
-    def __init__(self, model: Model, dofmap: DofMap, criterion="exact", residual_tol=1e-10,
-                 refactor_every=0, batch_tolerance=0.0, file="scene"):
+    def __init__(self, model: Model, dofmap: DofMap, analysis=None, file: str = "scene", **knobs):
+        kn = {k: getattr(analysis, k) if analysis is not None else v for k, v in KNOBS.items()}
+        kn.update(knobs)
         self.model, self.dofmap, self.file = model, dofmap, file
-        self.inverse_p = criterion == "inverse-P"
-        self.residual_tol, self.refactor_every = residual_tol, refactor_every
-        self.batch_tolerance = batch_tolerance
-        lat = model.lattice
+        self.inverse_p = kn["criterion"] == "inverse-P"
+        self.residual_tol, self.refactor_every = kn["residual_tol"], kn["refactor_every"]
+        self.batch_tolerance = kn["batch_tolerance"]
         self.kernels = BeamKernels(model)
         self.ke = element_stack(model)
-        self.beam_state = np.zeros(lat.beam_count, dtype=np.int32)
-        self.pinned = np.zeros(lat.particle_count, dtype=bool)
-        self.pins: list[np.ndarray] = []          # particle sets whose rigid modes are pinned
-        self.pin_rows: list[np.ndarray] = []      # the free dofs holding each pin's springs
-        self.pin_dof = np.zeros(len(dofmap.free), dtype=bool)   # free dofs with a spring
-        self.ops: list[tuple[int, int]] = []      # (kind, beam or pin number)
-        self.events = 0
-        self.timers: dict[str, float] = defaultdict(float)   # seconds per phase, for benchmarks
-        self.max_residual = 0.0
-        self.refactorizations = 0
-        self.residual_floor = 0.0
-        self.since_refactor = 0
         self.free_index = dofmap.free_index
         k = assemble(model)
         self._k_fc = k[dofmap.free][:, dofmap.fixed]
-        self.rhs = -(self._k_fc @ dofmap.pattern[dofmap.fixed])
         k_ff = k[dofmap.free][:, dofmap.free]
         diag = k_ff.diagonal()
         self.pin_stiffness = float(np.median(diag)) if len(diag) else 1.0
-        self.labels = self._initial_components()
-        self.live = {int(c) for c in np.unique(self.labels[dofmap.load_particles])
-                     if self._supported(np.flatnonzero(self.labels == c))}
+        self.state = self._initial_state()
         self.factor = Factor(k_ff)
         self.pattern_scale = float(np.abs(dofmap.pattern).max()) or 1.0
-        self.yield_stage = np.zeros(lat.beam_count, dtype=np.int64)   # secant steps taken
+        self.cut: np.ndarray | None = None        # the smaller part of a split that stopped the run
         self.yielding = (np.flatnonzero(np.isfinite(model.yield_strain))
                          if model.yield_strain is not None else np.zeros(0, dtype=np.int64))
         if len(self.yielding):
             self.kernels.ea = self.kernels.ea.copy()      # the secant EA of each steel beam
-        self.cut: np.ndarray | None = None        # the smaller part of a split that stopped the run
+
+    def _initial_state(self) -> EventState:
+        lat, dm = self.model.lattice, self.dofmap
+        labels = self._initial_components()
+        live = {int(c) for c in np.unique(labels[dm.load_particles])
+                if self._supported(np.flatnonzero(labels == c))}
+        return EventState(np.zeros(lat.beam_count, dtype=np.int32),
+                          np.zeros(lat.particle_count, dtype=bool), labels,
+                          -(self._k_fc @ dm.pattern[dm.fixed]), live,
+                          np.zeros(len(dm.free), dtype=bool), np.zeros(lat.beam_count, dtype=np.int64))
 
     # ------------------------------------------------------------------ connectivity
     def _graph(self, active: np.ndarray) -> sp.csr_matrix:
@@ -135,6 +177,8 @@ class Predictor:
         """(len(parts) nd,) bool: dofs held by a support, a load or an earlier pin's spring."""
         nd = self.dofmap.nd
         dofs = (parts[:, None] * nd + np.arange(nd)).ravel()
+        if "state" not in self.__dict__:        # the initial components: no pin yet
+            return self.dofmap.constrained[dofs]
         loc = self.free_index[dofs]
         return self.dofmap.constrained[dofs] | ((loc >= 0) & self.pin_dof[np.maximum(loc, 0)])
 
@@ -173,13 +217,18 @@ class Predictor:
     # ------------------------------------------------------------------ one event
     def solve(self) -> tuple[np.ndarray, np.ndarray]:
         """Unit solution u1 (N, nd) and its internal forces, refactorizing on drift."""
+        u, ev = self._solve()
+        return u, ev.forces
+
+    def _solve(self):
+        """(u1, its Evaluation), refactorizing on drift."""
         if self.refactor_every and self.since_refactor >= self.refactor_every:
             self.refactor()
-        u, f, res = self._solve_once()
+        u, ev, res = self._solve_once()
         if res > max(self.residual_tol, 2.0 * self.residual_floor):
             log.info("residual %.3g above tolerance: refactorizing", res)
             self.refactor()
-            u, f, res = self._solve_once()
+            u, ev, res = self._solve_once()
             if res > RESIDUAL_LIMIT:
                 self.max_residual = max(self.max_residual, res)
                 raise IllConditioned(f"residual {res:.3g} after a fresh factorization at event "
@@ -189,7 +238,7 @@ class Predictor:
                             "taken as the floor of this system", res, self.residual_tol)
                 self.residual_floor = res
         self.max_residual = max(self.max_residual, res)
-        return u, f
+        return u, ev
 
     def _solve_once(self):
         t = perf_counter()
@@ -199,11 +248,11 @@ class Predictor:
             raise NumericalError(f"non-finite displacement at event {self.events + 1}")
         u = self.dofmap.scatter(u_free)
         t = perf_counter()
-        f = self.kernels.evaluate(u, self.beam_state, self.inverse_p, TIE_TOL)
+        ev = self.kernels.evaluate(u, self.beam_state, self.inverse_p, TIE_TOL)
         self.timers["kernels"] += perf_counter() - t
         norm = _norm(self.rhs) or 1.0
-        res = _norm(f.ravel()[self.dofmap.free] + self._pin_forces(u_free)) / norm
-        return u, f, res
+        res = _norm(ev.forces.ravel()[self.dofmap.free] + self._pin_forces(u_free)) / norm
+        return u, ev, res
 
     def _pin_forces(self, u_free: np.ndarray) -> np.ndarray:
         out = np.zeros_like(u_free)
@@ -216,10 +265,10 @@ class Predictor:
     def step(self) -> Event:
         """Solve, find the critical beam(s), record, remove them (or take the secant step of a
         yielding steel beam). Returns the recorded Event."""
-        u, f = self.solve()
-        lam = self.kernels.lam            # filled by evaluate() in solve(), with the minimum
-        val, idx = self.kernels.minimum
-        y_val, y_idx = self._yield_candidate()
+        u, evaluation = self._solve()
+        f, lam = evaluation.forces, evaluation.lam
+        val, idx = evaluation.minimum
+        y_val, y_idx = self._yield_candidate(evaluation.eps)
         if idx < 0 and y_idx < 0:
             raise StopIteration("no breakable beam left")
         self.events += 1
@@ -228,11 +277,13 @@ class Predictor:
         force1 = float(np.sum(f.ravel()[fixed] * self.dofmap.pattern[fixed])) / self.pattern_scale
         if y_idx >= 0 and (idx < 0 or _first(y_val, y_idx, val, idx)):
             ev = Event(self.events, y_val, y_val * self.pattern_scale, y_val * force1, y_idx,
-                       np.zeros(0, dtype=np.int64), u, yielded=True)
+                       np.zeros(0, dtype=np.int64), u, yielded=True, eps=evaluation.eps,
+                       dth=evaluation.dth)
             self.yield_step(y_idx)
             return ev
         beams = self._batch(lam, val, idx)
-        ev = Event(self.events, val, val * self.pattern_scale, val * force1, idx, beams, u)
+        ev = Event(self.events, val, val * self.pattern_scale, val * force1, idx, beams, u,
+                   eps=evaluation.eps, dth=evaluation.dth)
         for e in beams:
             if self.remove(int(e)):
                 ev.disconnected, ev.cut = True, self.cut
@@ -240,13 +291,13 @@ class Predictor:
                 break
         return ev
 
-    def _yield_candidate(self) -> tuple[float, int]:
+    def _yield_candidate(self, eps1: np.ndarray) -> tuple[float, int]:
         """(lambda, beam) of the next secant step of a yielding steel beam: |eps| reaching the
         switch strain of its stage (tension or compression); (inf, -1) when none can."""
         if not len(self.yielding):
             return np.inf, -1
         b = self.yielding
-        eps = np.abs(self.kernels.eps[b])
+        eps = np.abs(eps1[b])
         target = yield_switch_strain(self.yield_stage[b], self.model.yield_strain[b])
         lam = np.divide(target, eps, out=np.full(len(b), np.inf), where=eps > 0)
         k = int(np.argmin(lam))
@@ -291,12 +342,12 @@ class Predictor:
         return cand[order]
 
     def remove(self, e: int) -> bool:
-        """Break beam e. Returns True when no part of the lattice is left that is loaded, supported
-        and held against every rigid motion (the specimen is broken through, or its supports were
-        cut off); the factor is left untouched then.
+        """Break beam e. Returns True when no part of the lattice is left that is loaded and
+        supported (the specimen is broken through, or its supports were cut off); the factor is
+        left untouched then, and ``cut`` is the smaller part of the split.
 
-        A removal that splits a component pins each new part that is not held against every
-        rigid motion (a fragment carries no load: its displacement stays 0).
+        A removal that splits a component pins each new part that its constraints do not hold
+        against every rigid motion (_pin: isostatic springs that carry no force).
         """
         i, j = (int(x) for x in self.model.lattice.beam_nodes[e])
         self.beam_state[e] = BROKEN
@@ -356,7 +407,7 @@ class Predictor:
             members = np.zeros(lat.particle_count, dtype=bool)
             members[parts] = True
             inner = members[lat.beam_nodes[:, 0]] & members[lat.beam_nodes[:, 1]]
-            self.beam_state[inner & (self.beam_state == 0)] = FRAGMENT
+            self.beam_state[inner & (self.beam_state == BeamState.INTACT)] = FRAGMENT
         return rows, self._springs(len(rows))
 
     def _pin_rows(self, parts: np.ndarray) -> np.ndarray:
@@ -398,3 +449,54 @@ class Predictor:
         self.refactorizations += 1
         self.since_refactor = 0
         self.ops.append((OP_REFACTOR, self.events))
+
+    # ------------------------------------------------------------------ checkpoints
+    def checkpoint(self) -> dict[str, np.ndarray]:
+        """The event state as arrays for checkpoint.npz (EventState.checkpoint)."""
+        return self.state.checkpoint()
+
+    def restore(self, ck: dict) -> None:
+        """Back to a checkpointed state, bitwise: the factor replayed from the op log, then every
+        array and counter of the state. ``ck`` holds the entries of checkpoint() and ``stats``
+        (max_residual and residual_floor first)."""
+        pins = [ck["pin_parts"][a:b] for a, b in zip(ck["pin_ptr"][:-1], ck["pin_ptr"][1:])]
+        self.replay(ck["ops"].tolist(), pins)
+        st = self.state
+        st.beam_state[:] = ck["beam_state"]
+        st.labels[:] = ck["labels"]
+        st.live = {int(x) for x in ck["live"]}
+        st.rhs[:] = ck["rhs"]
+        st.events = int(ck["events"])
+        st.max_residual, st.residual_floor = (float(x) for x in ck["stats"][:2])
+        st.refactorizations, st.since_refactor = (int(x) for x in ck["counts"])
+
+    def replay(self, ops: list, pins: list[np.ndarray]) -> None:
+        """Rebuild the factor of a checkpointed state bitwise: the same refactorization, then the
+        same up/downdates in the same order as the interrupted run."""
+        last = max((k for k, (kind, _) in enumerate(ops) if kind == OP_REFACTOR), default=-1)
+        for k, (kind, arg) in enumerate(ops):
+            numeric = k > last
+            if kind == OP_BREAK:
+                self.beam_state[arg] = BROKEN
+                if numeric:
+                    self._downdate(arg)
+            elif kind == OP_PIN:
+                nxt = next(a for kk, a in ops[k:] if kk == OP_BREAK)
+                self.beam_state[nxt] = BROKEN
+                term = self._register_pin(pins[arg])
+                if numeric:
+                    self.factor.update(*term)
+            elif kind == OP_YIELD:
+                self.yield_step(arg, numeric)
+            elif k == last:
+                self.factor.refactor(self.current_k_ff())
+        self.ops = [tuple(o) for o in ops]
+
+
+def _forward(name: str) -> property:
+    return property(lambda self: getattr(self.state, name),
+                    lambda self, value: setattr(self.state, name, value))
+
+
+for _name in STATE_FIELDS:
+    setattr(Predictor, _name, _forward(_name))

@@ -13,10 +13,11 @@ import numpy as np
 
 from . import io, outdir
 from .assembly import DofMap, check_supports, scene_dofmap
+from .beams import breaking_index
 from .cracks import crack_table, cracks_csv
 from .errors import NumericalError, TdemError
 from .geometry import Solid, make_solid, region_particles
-from .lattice import Lattice, build_lattice
+from .lattice import BeamKind, Lattice, build_lattice
 from .material import ENVELOPE_WINDOW, UniaxialSetup, elastic_constants, envelope_fell, \
     strength_summary, uniaxial_setup
 from .model import Model, build_model
@@ -39,7 +40,8 @@ class Pipeline:
 def prepare(scene: Scene) -> Pipeline:
     """Every stage up to the event state; raises TdemError on any bad input (nothing written)."""
     solid = make_solid(scene)
-    lat = build_lattice(scene, solid)
+    lat = build_lattice(scene.lattice, solid, scene.rebars, seed=scene.seed,
+                        thickness=scene.geometry.thickness, file=scene.path)
     model = build_model(lat, scene.concrete, scene.rebars, scene.plates, str(scene.path),
                         _chain_beta(scene, solid, lat))
     dofmap = setup = None
@@ -63,7 +65,8 @@ def _chain_beta(scene: Scene, solid: Solid, lat: Lattice) -> float:
     if not bars:
         return 1.0
     run = sum(np.abs(np.diff(scene.rebars[b].points, axis=0)).sum(axis=0) for b in bars)
-    plain_lat = build_lattice(replace(scene, rebars=()), solid)
+    plain_lat = build_lattice(scene.lattice, solid, (), seed=scene.seed,
+                              thickness=scene.geometry.thickness, file=scene.path)
     plain = build_model(plain_lat, scene.concrete)
     as_parallel = tuple(replace(bar, link="parallel") if bar.link == "composite" else bar
                         for bar in scene.rebars)            # the chain links uncorrected
@@ -159,8 +162,8 @@ def _base_summary(pipe: Pipeline, arch: str) -> dict:
             "particles": lat.particle_count, "beams": lat.beam_count,
             "dofs": lat.particle_count * nd,
             "free_dofs": int(len(pipe.dofmap.free)) if pipe.dofmap is not None else lat.particle_count * nd,
-            "steel_beams": int(np.sum(lat.beam_kind == 1)),
-            "interface_beams": int(np.sum(lat.beam_kind == 2))}
+            "steel_beams": int(np.sum(lat.beam_kind == BeamKind.STEEL)),
+            "interface_beams": int(np.sum(lat.beam_kind == BeamKind.INTERFACE))}
 
 
 def _progress(total: int):
@@ -192,8 +195,7 @@ class FractureRun:
 
     def run(self, resume: bool, t0: float) -> dict:
         scene, a = self.pipe.scene, self.pipe.scene.analysis
-        pred = Predictor(self.pipe.model, self.pipe.dofmap, a.criterion, a.residual_tol,
-                         a.refactor_every, a.batch_tolerance, str(scene.path))
+        pred = Predictor(self.pipe.model, self.pipe.dofmap, a, str(scene.path))
         if resume:
             self._restore(pred)
         else:
@@ -324,9 +326,8 @@ class FractureRun:
                      load_factor=ev.load_factor, u1=ev.u1, beam_state=state,
                      broken_event=self.broken_event, pinned=pred.pinned)
         if self.pipe.scene.output.vtu:
-            eps, dth = pred.kernels.eps * ev.load_factor, pred.kernels.dth * ev.load_factor
-            m = self.pipe.model
-            p = (np.maximum(eps, 0) * m.inv_eps_cr) ** 2 + np.abs(dth) * m.inv_theta_cr
+            eps, dth = ev.eps * ev.load_factor, ev.dth * ev.load_factor
+            p = breaking_index(eps, dth, self.pipe.model.inv_eps_cr, self.pipe.model.inv_theta_cr)
             io.write_vtu_particles(self.out / "vtu" / f"particles_{tag}.vtu", lat, u, state, p)
             io.write_vtu_cracks(self.out / "vtu" / f"cracks_{tag}.vtu", lat, broken, opening, ids)
             entries = []
@@ -349,19 +350,12 @@ class FractureRun:
         """curve.csv, then checkpoint.npz (each atomic), then the marker with the loop time (the
         one thing that differs between runs, kept out of the checkpoint)."""
         io.atomic_write(self.out / "curve.csv", io.curve_text(np.array(self.rows).reshape(-1, 5)))
-        ops = np.array(pred.ops, dtype=np.int64).reshape(-1, 2)
-        pins = pred.pins
         final_event, final_rows = self.final if self.final else (0, np.zeros((0, 12)))
         io.write_npz(
             self.out / outdir.CHECKPOINT, digest=self.pipe.scene.digest, seed=self.pipe.scene.seed,
-            events=pred.events, stop_reason=self.stop_reason, stop_detail=self.stop_detail,
+            stop_reason=self.stop_reason, stop_detail=self.stop_detail, **pred.checkpoint(),
             rows=np.array(self.rows, dtype=np.float64).reshape(-1, 5), broken_event=self.broken_event,
-            beam_state=pred.beam_state, labels=pred.labels.astype(np.int32), rhs=pred.rhs, ops=ops,
-            live=np.array(sorted(pred.live), dtype=np.int64),
-            pin_ptr=np.concatenate([[0], np.cumsum([len(p) for p in pins])]).astype(np.int64),
-            pin_parts=np.concatenate(pins).astype(np.int64) if pins else np.zeros(0, dtype=np.int64),
             stats=np.array([pred.max_residual, pred.residual_floor, self.peak[0], self.peak[1]]),
-            counts=np.array([pred.refactorizations, pred.since_refactor], dtype=np.int64),
             snapshots=np.array(self.snapshots, dtype=np.int64),
             crack_rows=np.concatenate(self.crack_rows) if self.crack_rows else np.zeros((0, 12)),
             final_event=final_event, final_rows=final_rows,
@@ -379,18 +373,10 @@ class FractureRun:
         self.stop_reason, self.stop_detail = str(ck["stop_reason"]), str(ck["stop_detail"])
         self.local_failure = _local_failure_of(ck, path)
         self.final = (int(ck["final_event"]), ck["final_rows"]) if int(ck["final_event"]) else None
-        max_res, floor, peak_f, peak_d = ck["stats"].tolist()
+        _, _, peak_f, peak_d = ck["stats"].tolist()
         self.peak = (peak_f, peak_d)
         self.loop_seconds = self._restored_loop_seconds()
-        pins = [ck["pin_parts"][a:b] for a, b in zip(ck["pin_ptr"][:-1], ck["pin_ptr"][1:])]
-        replay(pred, ck["ops"].tolist(), pins)
-        pred.beam_state[:] = ck["beam_state"]
-        pred.labels[:] = ck["labels"]
-        pred.live = {int(x) for x in ck["live"]}
-        pred.rhs[:] = ck["rhs"]
-        pred.events = int(ck["events"])
-        pred.max_residual, pred.residual_floor = max_res, floor
-        pred.refactorizations, pred.since_refactor = (int(x) for x in ck["counts"])
+        pred.restore(ck)
         if not self._stopped(pred):
             self.final = None               # the run goes on: its last stop was only max_events
         self._drop_stale_snapshots()
@@ -419,7 +405,8 @@ class FractureRun:
                   "fragments": len(pred.pins), "criterion": self.pipe.scene.analysis.criterion,
                   "batch_tolerance": self.pipe.scene.analysis.batch_tolerance,
                   "wall_seconds": wall,
-                  "seconds_per_event": self.loop_seconds / len(self.rows) if self.rows else 0.0})
+                  "seconds_per_event": self.loop_seconds / len(self.rows) if self.rows else 0.0,
+                  "timers": dict(sorted(pred.timers.items()))})
         if self.stop_detail:
             s["stop_detail"] = self.stop_detail
         if self.local_failure:
@@ -462,26 +449,8 @@ def local_failure(pipe: Pipeline, cut: np.ndarray | None) -> dict | None:
 
 
 def replay(pred: Predictor, ops: list, pins: list[np.ndarray]) -> None:
-    """Rebuild the factor of a checkpointed state bitwise: the same refactorization, then the
-    same up/downdates in the same order as the interrupted run."""
-    last = max((k for k, (kind, _) in enumerate(ops) if kind == OP_REFACTOR), default=-1)
-    for k, (kind, arg) in enumerate(ops):
-        numeric = k > last
-        if kind == OP_BREAK:
-            pred.beam_state[arg] = BROKEN
-            if numeric:
-                pred._downdate(arg)
-        elif kind == OP_PIN:
-            nxt = next(a for kk, a in ops[k:] if kk == OP_BREAK)
-            pred.beam_state[nxt] = BROKEN
-            term = pred._register_pin(pins[arg])
-            if numeric:
-                pred.factor.update(*term)
-        elif kind == OP_YIELD:
-            pred.yield_step(arg, numeric)
-        elif k == last:
-            pred.factor.refactor(pred.current_k_ff())
-    pred.ops = [tuple(o) for o in ops]
+    """Rebuild the factor of a checkpointed state bitwise (Predictor.replay)."""
+    pred.replay(ops, pins)
 
 
 # ----------------------------------------------------------------------------- checkpoint checks

@@ -155,10 +155,6 @@ class Scene:
     plates: tuple[Plate, ...] = ()
 
     @property
-    def dof_names(self) -> tuple[str, ...]:
-        return DOF_NAMES[self.dim]
-
-    @property
     def input_files(self) -> tuple[Path, ...]:
         """Every file besides the scene that the run reads (mesh, bar paths)."""
         files = [self.geometry.mesh] + [b.source for b in self.rebars]

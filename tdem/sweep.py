@@ -44,7 +44,7 @@ from .scene import Scene, load_scene
 log = logging.getLogger(__name__)
 
 DIGEST = ".sweep-digest"                                  # the swept scene's digest
-TIMING_FIELDS = ("wall_seconds", "seconds_per_event")   # differ between identical runs
+TIMING_FIELDS = ("wall_seconds", "seconds_per_event", "timers")   # differ between identical runs
 THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
 CONNECT_TIMEOUT = 5.0                                     # s, for --scheduler
 PLOT_FIELDS = {"fracture": ("peak_force", "cracks", "peak_stress", "strain_at_peak", "E", "nu",
@@ -135,7 +135,7 @@ def _init_taichi(arch: str) -> None:
         os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")    # quiet on the terminal
         import taichi  # noqa: F401 - imported before stdout is redirected (Taichi checks it)
 
-        from .cli import init_taichi
+        from .backend import init_taichi
         with contextlib.redirect_stdout(_stdio.StringIO()):
             init_taichi(arch)
         _TAICHI.append(arch)

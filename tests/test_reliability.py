@@ -77,7 +77,7 @@ def same_run(a: Path, b: Path) -> None:
     for name in fa:
         if name == "summary.json":
             sa, sb = json.loads(fa[name]), json.loads(fb[name])
-            for key in ("wall_seconds", "seconds_per_event"):
+            for key in ("wall_seconds", "seconds_per_event", "timers"):
                 sa.pop(key), sb.pop(key)
             assert sa == sb
         else:

@@ -46,19 +46,12 @@ def concrete_of(name: str, dim: int, quick: bool):
 
 
 def strength(concrete, dim: int, cells, h: float, seed: int, mode: str) -> dict:
-    from tdem.geometry import make_solid
-    from tdem.lattice import build_lattice
+    from tdem.calibrate import prism_sample
     from tdem.material import run_strength
     from tdem.model import build_model
-    from tdem.scene import parse_scene
-    data = {"name": "material", "dim": dim, "seed": seed, "geometry": {"box": [c * h for c in cells]},
-            "lattice": {"cells": list(cells)}, "concrete": concrete.__dict__,
-            "analysis": {"kind": "uniaxial"}}
-    scene = parse_scene(data, Path("validate_material"))
-    solid = make_solid(scene)
-    model = build_model(build_lattice(scene, solid), concrete)
+    solid, lat = prism_sample(dim, tuple(cells), h, seed)
     t = time.perf_counter()
-    r = run_strength(model, solid, 0, mode, "frictionless", 20000, DROP[mode])
+    r = run_strength(build_model(lat, concrete), solid, 0, mode, "frictionless", 20000, DROP[mode])
     return {k: r[k] for k in ("peak_stress", "E", "nu", "fracture_energy", "events", "stop_reason")} | \
         {"seconds": time.perf_counter() - t}
 
