@@ -183,3 +183,32 @@ def load_domain(out_dir: Path):
     """(lo, hi, bars) of a run folder."""
     data = read_npz(Path(out_dir) / "lattice.npz")
     return data["domain_lo"], data["domain_hi"], [data[f"bar_{k}"] for k in range(int(data["bar_count"]))]
+
+
+def scene_toml(data: dict) -> str:
+    """A scene as a dict (tomllib's reading of a scene file) back to TOML text: top-level keys,
+    tables, arrays of tables and inline tables of strings, numbers, booleans and lists."""
+    def value(v):
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, str):
+            return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+        if isinstance(v, (int, float)):
+            return repr(v)
+        if isinstance(v, list):
+            return "[" + ", ".join(value(x) for x in v) + "]"
+        if isinstance(v, dict):
+            return "{ " + ", ".join(f"{k} = {value(x)}" for k, x in v.items()) + " }"
+        raise TypeError(v)
+
+    lines = [f"{k} = {value(v)}" for k, v in data.items() if not isinstance(v, (dict, list)) or
+             (isinstance(v, list) and not (v and isinstance(v[0], dict)))]
+    for k, v in data.items():
+        if isinstance(v, dict):
+            lines.append(f"\n[{k}]")
+            lines += [f"{kk} = {value(x)}" for kk, x in v.items()]
+        elif isinstance(v, list) and v and isinstance(v[0], dict):
+            for item in v:
+                lines.append(f"\n[[{k}]]")
+                lines += [f"{kk} = {value(x)}" for kk, x in item.items()]
+    return "\n".join(lines) + "\n"

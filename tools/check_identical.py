@@ -7,8 +7,12 @@ manifest holds, per scene, the sha256 of curve.csv and cracks.csv, of every arra
 and lattice .npz files (the zip containers carry timestamps), of the VTU files, and the
 physical fields of summary.json (timings dropped).
 
-The manifest in the repository was made from the code at commit 7fcbeeb (before issue 10's
-refactors); every refactor commit of issue 10 was checked against it.
+The first manifest was made from the code at commit 7fcbeeb (before issue 10's refactors); every
+refactor commit of issue 10 was checked against it. After issues 10, 11 and 13 and the material
+work were merged, every shipped scene still gave the same curve.csv, cracks.csv, VTU files,
+snapshot arrays and summary fields; only checkpoint.npz had changed (issue 11 added the stop
+reason, the final snapshot and the seed, and took the loop time out) and the material scenes were
+new, so the manifest was made again at that merge (bf6beb3 and its follow-ups).
 
     python tools/check_identical.py --write     # make tools/identical_manifest.json
     python tools/check_identical.py             # compare; exit 1 and list what differs
@@ -28,6 +32,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 MANIFEST = ROOT / "tools" / "identical_manifest.json"
 TIMING_KEYS = {"wall_seconds", "seconds_per_event", "timers"}
+RUN_FILES = (".tdem-run.json", ".tdem.lock")    # tdem.outdir's marker (loop time) and lock (pid)
 
 
 def scene_paths() -> list[Path]:
@@ -43,8 +48,8 @@ def npz_digest(path: Path) -> str:
         h = hashlib.sha256()
         for name in sorted(z.files):
             a = z[name]
-            if path.name == "checkpoint.npz" and name == "stats":
-                a = a[:-1]             # the last entry is the loop's wall time
+            if path.name == "checkpoint.npz" and name == "stats" and len(a) == 5:
+                a = a[:-1]             # before issue 11 the last entry was the loop's wall time
             h.update(name.encode() + str(a.dtype).encode() + str(a.shape).encode() + a.tobytes())
         return h.hexdigest()
 
@@ -53,7 +58,7 @@ def folder_digests(out: Path) -> dict:
     files = {}
     for f in sorted(out.rglob("*")):
         rel = str(f.relative_to(out))
-        if not f.is_file() or rel == "summary.json" or f.suffix == ".png":
+        if not f.is_file() or rel in ("summary.json", *RUN_FILES) or f.suffix == ".png":
             continue
         files[rel] = npz_digest(f) if f.suffix == ".npz" else sha(f.read_bytes())
     summary = json.loads((out / "summary.json").read_text())

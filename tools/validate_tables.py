@@ -13,22 +13,25 @@ docs/validation.md (only that section; the rest of the file is left as it is).
 2. ``tdem.calibrate.calibrate`` for the paper's E and nu (2D on 128^2, 3D on 15^3), then the
    reference rows recomputed with the calibrated E_b and alpha over the same seeds.
 
-Raw per-seed numbers are cached in out/validate_tables/results.json (``--fresh`` ignores the
-cache), so an interrupted run resumes where it stopped. ``--quick`` is a smoke test on small
+Each column is one ``tdem sweep`` (tdem.sweep.run_sweep, 2 workers) of a variant scene written to
+out/validate_tables/variants/, whose folder in out/validate_tables/sweeps/ holds the per-seed runs:
+an interrupted run resumes where it stopped (``--fresh`` starts over); the calibrations are
+cached in out/validate_tables/results.json. ``--quick`` is a smoke test on small
 lattices with 2 seeds; it writes out/validate_tables/quick.md unless ``--doc`` is given.
 """
 from __future__ import annotations
 
 import argparse
 import datetime as dt
-import functools
 import json
 import os
 import platform
 import re
+import shutil
 import subprocess
 import sys
 import time
+import tomllib
 from dataclasses import replace
 from pathlib import Path
 
@@ -78,6 +81,7 @@ class Runner:
     def __init__(self, cache: Path, fresh: bool):
         self.cache_path = cache
         self.cache = {} if fresh or not cache.is_file() else json.loads(cache.read_text())
+        self.fresh = fresh
         self.used: dict[str, dict] = {}
         self.computed = 0
 
@@ -104,26 +108,31 @@ class Runner:
         self.used[key] = self.cache[key]
         return self.cache[key]
 
-    def homogenize(self, scene_file: str, seed: int, cells: int, e_b: float, alpha: float) -> dict:
-        key = f"homogenize|{scene_file}|cells={cells}|seed={seed}|E_b={e_b:.9g}|alpha={alpha:.9g}"
-
-        def compute():
-            from tdem.errors import TdemError
-            from tdem.homogenize import homogenize
-            from tdem.run import prepare
-            from tdem.scene import load_scene
-            scene = load_scene(ROOT / scene_file)
-            scene = replace(scene, seed=seed,
-                            lattice=replace(scene.lattice, cells=(cells,) * scene.dim),
-                            concrete=replace(scene.concrete, E_b=e_b, alpha=alpha))
-            try:
-                pipe = prepare(scene)
-                out = homogenize(pipe.model, pipe.solid)
-            except TdemError as exc:
-                return {"error": str(exc)}
-            lat = pipe.lattice
-            return out | {"particles": int(lat.particle_count), "beams": int(lat.beam_count)}
-        return self._get(key, compute)
+    def homogenize(self, scene_file: str, seeds: list[int], cells: int, e_b: float,
+                   alpha: float) -> dict[int, dict]:
+        """seed -> the homogenization of the scene with these cells, E_b and alpha: one
+        `tdem sweep` over the seeds (tdem.sweep.run_sweep, 2 workers) of a variant scene file
+        written to out/validate_tables/variants/; its sweep folder (sweeps/) is the cache, and a
+        rerun skips the seeds it has."""
+        from tdem.io import scene_toml
+        from tdem.sweep import run_sweep
+        data = tomllib.loads((ROOT / scene_file).read_text())
+        name = f"{Path(scene_file).stem}-c{cells}-Eb{e_b:.9g}-a{alpha:.9g}".replace(".", "p")
+        data["name"] = name.replace("+", "")
+        data["lattice"]["cells"] = [cells] * data["dim"]
+        data["concrete"].update(E_b=e_b, alpha=alpha)
+        path = self.cache_path.parent / "variants" / f"{data['name']}.toml"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(scene_toml(data))
+        folder = self.cache_path.parent / "sweeps" / data["name"]
+        if self.fresh and folder.exists():
+            shutil.rmtree(folder)
+        res = run_sweep(path, seeds, folder, workers=2, progress=False)
+        out = {int(r["seed"]): r for r in res.rows} | {s: {"error": e} for s, e in res.failed.items()}
+        for seed, r in out.items():
+            self.used[f"{name}|seed={seed}"] = {"seconds": r.get("wall_seconds", 0.0)}
+        log(f"  {name}: seeds {sorted(out)}")
+        return out
 
     def calibrate(self, dim: int, e: float, nu: float, cells: int, seed: int) -> dict:
         key = f"calibrate|dim={dim}|E={e:.9g}|nu={nu:.9g}|cells={cells}|seed={seed}"
@@ -436,9 +445,6 @@ def main(argv=None) -> int:
     ap.add_argument("--doc", type=Path, help="document to write (default docs/validation.md; "
                                              "--quick: out/validate_tables/quick.md)")
     ap.add_argument("--cal-cells-3d", type=int, default=15, help="3D calibration sample (default 15)")
-    ap.add_argument("--ordering", choices=["metis", "default"], default="metis",
-                    help="CHOLMOD fill-reducing ordering for the homogenization solves (default metis: "
-                         "same solution to ~1e-11, 3-5x faster in 3D than CHOLMOD's default AMD)")
     ap.add_argument("--fresh", action="store_true", help="ignore the cache of earlier runs")
     args = ap.parse_args(argv)
     if args.seeds < 2:
@@ -448,10 +454,6 @@ def main(argv=None) -> int:
 
     import taichi as ti
     ti.init(arch=ti.cpu, default_fp=ti.f64, log_level=ti.ERROR)
-    if args.ordering == "metis":
-        import sksparse.cholmod as cholmod
-        import tdem.homogenize
-        tdem.homogenize.cholesky = functools.partial(cholmod.cholesky, ordering_method="metis")
 
     if args.quick:
         seeds = [1, 2] if args.seeds == 5 else list(range(1, args.seeds + 1))
@@ -465,8 +467,7 @@ def main(argv=None) -> int:
         doc = args.doc or ROOT / "docs/validation.md"
     extra = "".join([f" --seeds {args.seeds}" if args.seeds != 5 else "",
                      " --quick" if args.quick else "",
-                     f" --cal-cells-3d {args.cal_cells_3d}" if args.cal_cells_3d != 15 else "",
-                     " --ordering default" if args.ordering == "default" else ""])
+                     f" --cal-cells-3d {args.cal_cells_3d}" if args.cal_cells_3d != 15 else ""])
     runner = Runner(ROOT / "out/validate_tables" / ("quick.json" if args.quick else "results.json"),
                     args.fresh)
 
@@ -476,8 +477,8 @@ def main(argv=None) -> int:
         res[dim] = {}
         for s in p["scenes"]:
             log(f"{p['title']}: {s}, {cells[dim]}^{dim}, seeds {seeds}")
-            res[dim][s] = {seed: runner.homogenize(f"scenes/table{dim - 1}_{s}.toml", seed, cells[dim],
-                                                   p["E_b"], p["alpha"]) for seed in seeds}
+            res[dim][s] = runner.homogenize(f"scenes/table{dim - 1}_{s}.toml", seeds, cells[dim],
+                                            p["E_b"], p["alpha"])
     cal, res_cal = {}, {}
     for dim in (2, 3):
         e, nu = TARGET[dim]
@@ -485,9 +486,8 @@ def main(argv=None) -> int:
         cal[dim] = runner.calibrate(dim, e, nu, cal_cells[dim], 1)
         if "error" not in cal[dim]:
             log(f"{PAPER[dim]['title']} reference with the calibrated parameters")
-            res_cal[dim] = {seed: runner.homogenize(f"scenes/table{dim - 1}_reference.toml", seed,
-                                                    cells[dim], cal[dim]["E_b"], cal[dim]["alpha"])
-                            for seed in seeds}
+            res_cal[dim] = runner.homogenize(f"scenes/table{dim - 1}_reference.toml", seeds,
+                                             cells[dim], cal[dim]["E_b"], cal[dim]["alpha"])
 
     wall = time.perf_counter() - t_start
     compute = sum(v["seconds"] for v in runner.used.values())
@@ -514,12 +514,10 @@ def main(argv=None) -> int:
             f"Python {platform.python_version()}, {dt.date.today().isoformat()}.",
             f"- Wall time: {timing}.",
             f"- Seeds {seeds[0]}..{seeds[-1]}; homogenization: `kind = \"homogenize\"` "
-            "(virtual uniaxial tension along each axis, INTERFACE.md), E in GPa. CHOLMOD "
-            + ("with the METIS ordering (the tool's `--ordering metis`, same solution to about 1e-11 "
-               "relative as `tdem run`; `tdem` itself uses CHOLMOD's default ordering, which is "
-               "several times slower on the 3D 20^3 lattice)." if args.ordering == "metis"
-               else "with its default ordering, as `tdem run`."),
-            f"- Raw per-seed numbers: `out/validate_tables/{runner.cache_path.name}`.", ""]
+            "(virtual uniaxial tension along each axis, INTERFACE.md), E in GPa. Each column is "
+            "one `tdem sweep` of a variant scene over the seeds (2 workers; tdem.sweep.run_sweep).",
+            "- Raw per-seed numbers: `out/validate_tables/sweeps/<variant>/sweep.csv`; the "
+            f"calibrations: `out/validate_tables/{runner.cache_path.name}`.", ""]
     body = "\n".join(head + l2 + l3 + lc + li)
     write_section(doc, body)
     log(f"wrote {doc.relative_to(ROOT) if doc.is_relative_to(ROOT) else doc}; wall {wall / 60:.1f} min")
