@@ -184,7 +184,7 @@ def _measured(prism: _Prism, c: Concrete, events: int, h: float, n: int, seeds: 
             "E": _stats([t["E"] for t in tension]), "nu": _stats([t["nu"] for t in tension]),
             "f_t": _stats([t["peak_stress"] for t in tension]),
             "f_c": _stats([k["peak_stress"] for k in compression]),
-            "G_F": _stats([t["fracture_energy"] for t in tension]),
+            "fracture_energy": _stats([t["fracture_energy"] for t in tension]),
             "events": {"tension": _stats([t["events"] for t in tension]),
                        "compression": _stats([k["events"] for k in compression])}}
 
@@ -195,7 +195,7 @@ def concrete_toml(result: dict, source: str) -> str:
     lines = [f"# {source}",
              f"# measured: E {result['E']['mean']:.4g} Pa, nu {result['nu']['mean']:.4g}, "
              f"f_t {result['f_t']['mean']:.4g} Pa, f_c {result['f_c']['mean']:.4g} Pa, "
-             f"G_F {result['G_F']['mean']:.4g} J/m^2 (mean of {result['seeds']} seeds, cell "
+             f"G_F {result['fracture_energy']['mean']:.4g} J/m^2 (mean of {result['seeds']} seeds, cell "
              f"{result['cell']} m, {result.get('seconds', 0.0):.0f} s)",
              "[concrete]"] + [f"{k} = {float(result[k])!r}" for k in keys]
     return "\n".join(lines) + "\n"
