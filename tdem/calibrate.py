@@ -109,7 +109,7 @@ def _fit_elastic(prism: _Prism, e_target: float, nu_target: float) -> tuple[floa
     lo, hi = ALPHA_RANGE
     nu_lo, nu_hi = measure(lo)[1], measure(hi)[1]
     if (nu_lo - nu_target) * (nu_hi - nu_target) > 0:
-        raise TdemError("calibrate", "--nu", f"out of reach: this lattice gives nu from {nu_hi:.4f} "
+        raise TdemError("command line", "--nu", f"out of reach: this lattice gives nu from {nu_hi:.4f} "
                         f"to {nu_lo:.4f} for alpha in {list(ALPHA_RANGE)}", nu_target)
     alpha = brentq(lambda a: measure(a)[1] - nu_target, lo, hi, xtol=1e-6, rtol=1e-10)
     return float(e_target * e_b0 / measure(alpha)[0]), float(alpha)
@@ -168,7 +168,7 @@ def _bracket(excess, ft: float, fc: float) -> tuple[float, float]:
         if b in bounds:
             reach = (fb + fc / ft) * ft
             side = "at most" if step > 0 else "at least"
-            raise TdemError("calibrate", "--fc", f"out of reach: with f_t = {ft:.4g} Pa this model "
+            raise TdemError("command line", "--fc", f"out of reach: with f_t = {ft:.4g} Pa this model "
                             f"gives f_c {side} {reach:.4g} Pa (theta_cr / eps_cr = "
                             f"{np.exp(b):.4g}, the end of {list(RATIO_RANGE)})", fc)
         a, fa = b, fb
