@@ -120,7 +120,7 @@ def _dispatch(args) -> int:
     from .scene import load_scene
     if args is None:  # no argument: the default scene shipped in the package
         with resources.as_file(resources.files("tdem") / "scenes" / DEFAULT_SCENE) as path:
-            return _run(load_scene(path), None, "cpu", None, False)
+            return _run_default(load_scene(path))
     if args.command == "run":
         scene = load_scene(args.scene, allow_external=args.allow_external_files)
         return _run(scene, args.out, args.arch, args.max_events, args.resume, args.overwrite)
@@ -132,6 +132,15 @@ def _dispatch(args) -> int:
         return _render(args)
     parser().error("give a command: run, sweep, calibrate or render")
     return 2
+
+
+def _run_default(scene) -> int:
+    """`tdem` alone: the default scene into out/default/, resuming (or, once finished, just
+    reporting) an earlier default run there, so that the command can be repeated."""
+    from . import outdir
+    from .run import default_out
+    state = outdir.folder_state(default_out(scene))
+    return _run(scene, None, "cpu", None, state in ("resumable", "finished"), state == "started")
 
 
 def _run(scene, out, arch, max_events, resume, overwrite=False) -> int:
