@@ -137,6 +137,17 @@ def test_default_scene_runs_whole(default_run):
     assert list((out / "renders").glob("*.png"))
 
 
+def test_default_scene_can_be_run_again(default_run):
+    """`tdem` a second time in the same folder (the README's first command, repeated): exit 0,
+    the finished run reported again and every file left as it was."""
+    out, stdout = default_run
+    before = {p: p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()}
+    r = subprocess.run(TDEM, cwd=out.parent.parent, env=ENV, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert json_line(r.stdout) == json_line(stdout)
+    assert {p: p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()} == before
+
+
 def test_vtu_files_read_back(default_run):
     """Every VTU of the default run, read with meshio: particle positions, displacement and
     rotation equal lambda u1 of the snapshot of the same event (1e-12); the line cells are the
