@@ -103,9 +103,9 @@ def write_vtu_particles(path: Path, lat, u: np.ndarray, beam_state: np.ndarray,
         rot[:, 2] = u[:, 2]
     else:
         rot[:] = u[:, 3:6]
-    n, b = lat.particle_count, lat.beam_count
+    n = lat.particle_count
     cells = [("vertex", np.arange(n).reshape(-1, 1)), ("line", lat.beam_nodes)]
-    zeros_n, zeros_b = np.zeros(n), np.zeros(b)
+    zeros_n = np.zeros(n)
     cell_data = {
         "kind": [zeros_n.astype(np.int32), lat.beam_kind.astype(np.int32)],
         "broken": [zeros_n.astype(np.int32), (beam_state == BeamState.BROKEN).astype(np.int32)],

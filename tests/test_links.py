@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 
 from tdem.homogenize import axis_layers, uniaxial
-from tdem.lattice import build_lattice
 from tdem.model import build_model, composite_chain_links
 from tdem.prediction import Predictor
 from tdem.run import prepare

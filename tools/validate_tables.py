@@ -32,7 +32,6 @@ import subprocess
 import sys
 import time
 import tomllib
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -224,9 +223,9 @@ def table_section(dim: int, res: dict, seeds: list[int], cells: int, extra: str)
                 nums["diff"][(s, q)] = stats(d)
                 row_chg.append(fmt_pct(d))
         lines += [f"| {qlabel(q)} | paper | " + " | ".join(row_paper) + " |",
-                  f"| | tdem, mean ± sd | " + " | ".join(row_ours) + " |",
-                  f"| | paper, change vs reference (%) | " + " | ".join(row_pchg) + " |",
-                  f"| | tdem, paired change vs reference (%), mean ± sd | " + " | ".join(row_chg) + " |"]
+                  "| | tdem, mean ± sd | " + " | ".join(row_ours) + " |",
+                  "| | paper, change vs reference (%) | " + " | ".join(row_pchg) + " |",
+                  "| | tdem, paired change vs reference (%), mean ± sd | " + " | ".join(row_chg) + " |"]
     parts = [f"{stats([res[s][seed]['particles'] for seed in ok])[0]:.0f}" for s in p["scenes"]]
     lines += ["| particles | tdem, mean | " + " | ".join(parts) + " |", ""]
     sc = ", ".join(f"{q} {nums['scatter'][q]:.2f}%" for q in qs)
