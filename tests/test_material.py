@@ -178,3 +178,16 @@ def test_cell_size_changes_only_the_fracture_energy():
     assert np.array_equal(out[0]["rows"][:, 4], out[1]["rows"][:, 4])
     assert out[1]["peak_stress"] == pytest.approx(out[0]["peak_stress"], rel=1e-9)
     assert out[1]["fracture_energy"] == pytest.approx(2 * out[0]["fracture_energy"], rel=1e-9)
+
+
+def test_a_strength_test_resumes_byte_identical(tmp_path):
+    """A compression test stopped after 60 events and resumed ends as the uninterrupted one:
+    the same curve and the same strength summary (timings apart)."""
+    doc = prism("compression")
+    run_scene(scene(doc), tmp_path / "full")
+    run_scene(scene(doc), tmp_path / "part", max_events=60)
+    resumed = run_scene(scene(doc), tmp_path / "part", resume=True)
+    assert (tmp_path / "part" / "curve.csv").read_bytes() == (tmp_path / "full" / "curve.csv").read_bytes()
+    full = json.loads((tmp_path / "full" / "summary.json").read_text())
+    for key in ("peak_stress", "strain_at_peak", "E", "nu", "fracture_energy", "stop_reason", "events"):
+        assert resumed[key] == full[key], key

@@ -99,3 +99,17 @@ def test_the_punch_out_is_reported_as_a_local_failure_at_the_load(tmp_path):
     assert 10 <= s["local_failure"]["particles"] < 0.1 * s["particles"]
     t = run_scene(scene(tension_plate((16, 8))), tmp_path / "tension")
     assert t["stop_reason"] == "disconnected" and "local_failure" not in t
+
+
+def test_a_local_failure_survives_a_resume(tmp_path):
+    """Stopped at event 300 and resumed: the default beam still ends in its local failure, with
+    the same region and curve as the uninterrupted run."""
+    from tdem.run import run_scene
+    doc = _default_doc()
+    doc["output"] = {"every": 100, "vtu": False, "render": False}
+    sc = parse_scene(doc, Path("default.toml"))
+    full = run_scene(sc, tmp_path / "full")
+    run_scene(sc, tmp_path / "part", max_events=300)
+    part = run_scene(sc, tmp_path / "part", resume=True)
+    assert part["local_failure"] == full["local_failure"] and part["stop_reason"] == "local_failure"
+    assert (tmp_path / "part" / "curve.csv").read_bytes() == (tmp_path / "full" / "curve.csv").read_bytes()
