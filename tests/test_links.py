@@ -85,3 +85,28 @@ def test_the_correction_gives_the_remeshed_concrete_the_plain_modulus(plain_modu
     concrete = dataclasses.replace(parallel, ea=parallel.ea * scale, ei=parallel.ei * scale,
                                    gj=parallel.gj * scale)
     assert uniaxial(concrete, pipe.solid, 0)[0] == pytest.approx(plain_modulus, rel=2e-4)
+
+
+def test_small_beam_bars_stiffen_it_as_the_transformed_section_says():
+    """scenes/pera_3pb_small.toml (6 cells deep): the coarse plain lattice is itself about 12 %
+    stiffer in bending than beam theory, so the bar rule is checked on what it adds: k0 of the
+    reinforced beam over k0 of the plain one, against the beam-theory ratio for I_tr (n = E_s /
+    E_c, 2 phi32 at 32 mm, 2 phi8 at 468 mm) over I (bending plus shear, kappa = 5/6, L = 4.917 m
+    between the support boxes' centres), E_c and nu of the plain lattice. Within 5 %."""
+    scene = load_scene(ROOT / "scenes" / "pera_3pb_small.toml")
+    composite = dataclasses.replace(scene, rebars=tuple(dataclasses.replace(b, link="composite")
+                                                        for b in scene.rebars))
+    plain = prepare(dataclasses.replace(scene, rebars=()))
+    e_c, nu = uniaxial(plain.model, plain.solid, 0)
+    b, h, span = 0.2, 0.5, 4.917
+    bars = [(2 * np.pi * 0.032**2 / 4, 0.032), (2 * np.pi * 0.008**2 / 4, 0.468)]
+    n = E_S / e_c
+    area = b * h + sum((n - 1) * a for a, _ in bars)
+    yc = (b * h * h / 2 + sum((n - 1) * a * y for a, y in bars)) / area
+    i_tr = b * h**3 / 12 + b * h * (h / 2 - yc) ** 2 + sum((n - 1) * a * (y - yc) ** 2 for a, y in bars)
+    shear = span / (4 * 5 / 6 * e_c / (2 * (1 + nu)) * b * h)
+
+    def theory(inertia):
+        return 1 / (span**3 / (48 * e_c * inertia) + shear)
+    ratio = theory(i_tr) / theory(b * h**3 / 12)
+    assert k0(prepare(composite)) / k0(plain) == pytest.approx(ratio, rel=0.05)
