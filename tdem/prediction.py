@@ -165,22 +165,25 @@ class Predictor:
                                              directed=False)
         for c in range(count):
             parts = np.flatnonzero(labels == c)
-            if self._free_modes(parts) and not self._loaded(parts):
+            if self._free_modes(parts, self._constrained(parts)) and not self._loaded(parts):
                 raise TdemError(self.file, "support", "a part of the lattice is not held by any "
                                 "support (isolated particles?)", f"{len(parts)} particles")
         return labels
 
-    def _free_modes(self, parts: np.ndarray) -> int:
-        return free_rigid_modes(self.model.lattice.points[parts], self.model.dim, self._held(parts))
+    def _free_modes(self, parts: np.ndarray, held: np.ndarray | None = None) -> int:
+        held = self._held(parts) if held is None else held
+        return free_rigid_modes(self.model.lattice.points[parts], self.model.dim, held)
+
+    def _constrained(self, parts: np.ndarray) -> np.ndarray:
+        """(len(parts) nd,) bool: dofs held by a support or a load."""
+        nd = self.dofmap.nd
+        return self.dofmap.constrained[(parts[:, None] * nd + np.arange(nd)).ravel()]
 
     def _held(self, parts: np.ndarray) -> np.ndarray:
         """(len(parts) nd,) bool: dofs held by a support, a load or an earlier pin's spring."""
         nd = self.dofmap.nd
-        dofs = (parts[:, None] * nd + np.arange(nd)).ravel()
-        if "state" not in self.__dict__:        # the initial components: no pin yet
-            return self.dofmap.constrained[dofs]
-        loc = self.free_index[dofs]
-        return self.dofmap.constrained[dofs] | ((loc >= 0) & self.pin_dof[np.maximum(loc, 0)])
+        loc = self.free_index[(parts[:, None] * nd + np.arange(nd)).ravel()]
+        return self._constrained(parts) | ((loc >= 0) & self.pin_dof[np.maximum(loc, 0)])
 
     def _loaded(self, parts: np.ndarray) -> bool:
         return bool(np.any(self.dofmap.pattern.reshape(-1, self.dofmap.nd)[parts] != 0))
