@@ -69,9 +69,12 @@ def parser() -> argparse.ArgumentParser:
     c.add_argument("--ft", type=_number, help="tensile strength (Pa): also fit eps_cr")
     c.add_argument("--fc", type=_number, help="compressive strength (Pa): also fit theta_cr")
     size = c.add_mutually_exclusive_group()
-    size.add_argument("--cells", type=_positive_int)
+    size.add_argument("--cells", type=_positive_int,
+                      help="cells per axis of the sample (E and nu only: a cube, default 128 in "
+                           "2D, 15 in 3D; with --ft/--fc: n of the 2n x n (x n) prism, default "
+                           "20 in 2D, 8 in 3D)")
     size.add_argument("--cell", type=_number, help="grid cell size of the scene (m)")
-    c.add_argument("--seed", type=int, default=1)
+    c.add_argument("--seed", type=int, default=1, help="seed of the E and nu sample")
     c.add_argument("--seeds", type=_positive_int, default=3, help="strength samples (seeds 1..N)")
     c.add_argument("-o", "--out", help="write the [concrete] table to this TOML file")
     c.add_argument("--arch", choices=("cpu", "gpu"), default="cpu")
