@@ -123,13 +123,14 @@ def strength_summary(rows: np.ndarray, setup: UniaxialSetup, e: float, nu: float
 
 
 def run_strength(model: Model, solid: Solid, axis: int, mode: str, platens: str = "frictionless",
-                 max_events: int = 4000, drop: float = 0.3, criterion: str = "exact") -> dict:
+                 max_events: int = 4000, drop: float = 0.3, criterion: str = "exact",
+                 contact: str = "none") -> dict:
     """A strength test in memory (no files): events until the post-peak envelope falls below
     ``drop`` x the peak, the box breaks through, or ``max_events``. Returns the strength summary
     plus ``events``, ``stop_reason`` and the curve ``rows`` (K, 5)."""
-    from .prediction import Predictor
+    from .contact import make_predictor
     setup = uniaxial_setup(model, solid, axis, mode, platens)
-    pred = Predictor(model, setup.dofmap, criterion=criterion)
+    pred = make_predictor(model, setup.dofmap, criterion=criterion, contact=contact)
     rows, forces, peak, reason = [], [], 0.0, "max_events"
     while pred.events < max_events:
         try:

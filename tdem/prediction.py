@@ -57,6 +57,8 @@ class EventState:
     live: set                               # labels of loaded, supported, held components
     pin_dof: np.ndarray                     # (F,) bool: free dofs holding a pin's spring
     yield_stage: np.ndarray                 # (B,) secant steps taken by each steel beam
+    contact: np.ndarray | None = None       # (B,) bool: broken beam carrying compression (contact.py)
+    spring_dof: np.ndarray | None = None    # (F,) bool: free dofs holding a mechanism spring (contact.py)
     pins: list = field(default_factory=list)     # particle sets whose rigid modes are pinned
     pin_rows: list = field(default_factory=list)  # the free dofs of each pin's springs
     ops: list = field(default_factory=list)      # (kind, beam or pin number), OP_*
@@ -80,7 +82,7 @@ class EventState:
 
 
 STATE_FIELDS = ("beam_state", "pinned", "labels", "rhs", "live", "pin_dof", "yield_stage",
-                "pins", "pin_rows", "ops", "events",
+                "contact", "spring_dof", "pins", "pin_rows", "ops", "events",
                 "max_residual", "residual_floor", "refactorizations", "since_refactor", "timers")
 
 
@@ -103,6 +105,7 @@ class Event:
 
 
 KNOBS = {"criterion": "exact", "residual_tol": 1e-10, "refactor_every": 0, "batch_tolerance": 0.0}
+# (contact.make_predictor also takes contact = "none" | "axial")
 
 
 class Predictor:
@@ -151,7 +154,8 @@ class Predictor:
         return EventState(np.zeros(lat.beam_count, dtype=np.int32),
                           np.zeros(lat.particle_count, dtype=bool), labels,
                           -(self._k_fc @ dm.pattern[dm.fixed]), live,
-                          np.zeros(len(dm.free), dtype=bool), np.zeros(lat.beam_count, dtype=np.int64))
+                          np.zeros(len(dm.free), dtype=bool), np.zeros(lat.beam_count, dtype=np.int64),
+                          np.zeros(lat.beam_count, dtype=bool), np.zeros(len(dm.free), dtype=bool))
 
     # ------------------------------------------------------------------ connectivity
     def _graph(self, active: np.ndarray) -> sp.csr_matrix:
@@ -252,10 +256,14 @@ class Predictor:
         u = self.dofmap.scatter(u_free)
         t = perf_counter()
         ev = self.kernels.evaluate(u, self.beam_state, self.inverse_p, TIE_TOL)
+        self._add_contact_forces(ev)
         self.timers["kernels"] += perf_counter() - t
         norm = _norm(self.rhs) or 1.0
         res = _norm(ev.forces.ravel()[self.dofmap.free] + self._pin_forces(u_free)) / norm
         return u, ev, res
+
+    def _add_contact_forces(self, ev) -> None:
+        """Add the forces of closed cracks to ev.forces (none here: contact.ContactPredictor)."""
 
     def _pin_forces(self, u_free: np.ndarray) -> np.ndarray:
         out = np.zeros_like(u_free)

@@ -21,6 +21,7 @@ from .lattice import BeamKind, Lattice, build_lattice
 from .material import ENVELOPE_WINDOW, UniaxialSetup, elastic_constants, envelope_fell, \
     strength_summary, uniaxial_setup
 from .model import Model, build_model
+from .contact import OP_CONTACT_OFF, OP_CONTACT_ON, OP_GROUP, OP_SPRING_ON, make_predictor
 from .prediction import BROKEN, OP_BREAK, OP_PIN, OP_REFACTOR, OP_YIELD, IllConditioned, Predictor
 from .scene import Scene
 
@@ -195,7 +196,7 @@ class FractureRun:
 
     def run(self, resume: bool, t0: float) -> dict:
         scene, a = self.pipe.scene, self.pipe.scene.analysis
-        pred = Predictor(self.pipe.model, self.pipe.dofmap, a, str(scene.path))
+        pred = make_predictor(self.pipe.model, self.pipe.dofmap, a, str(scene.path))
         if resume:
             self._restore(pred)
         else:
@@ -413,6 +414,9 @@ class FractureRun:
             s["local_failure"] = self.local_failure
         if self.pipe.model.yield_strain is not None:
             s["steel_yielded"] = int(np.sum(pred.yield_stage > 0))
+        if self.pipe.scene.analysis.contact != "none":
+            s.update({"contact": self.pipe.scene.analysis.contact, "contacts": int(np.sum(pred.contact)),
+                      "contact_settle_steps": pred.settle_steps, "spring_share": pred.spring_share})
         if self.pipe.uniaxial is not None:
             e, nu = elastic_constants(self.pipe.model, self.pipe.uniaxial)
             s.update(strength_summary(np.array(self.rows), self.pipe.uniaxial, e, nu))
@@ -511,13 +515,16 @@ def _check_indices(ck: dict, path: Path, pipe: Pipeline) -> None:
     lat = pipe.lattice
     events, ops, ptr = int(ck["events"]), ck["ops"], ck["pin_ptr"]
     pins = len(ptr) - 1
-    arg_limit = np.where(np.isin(ops[:, 0], (OP_BREAK, OP_YIELD)), lat.beam_count, pins)
+    beam_ops = (OP_BREAK, OP_YIELD, OP_CONTACT_ON, OP_CONTACT_OFF)
+    arg_limit = np.select([np.isin(ops[:, 0], beam_ops), (ops[:, 0] == OP_SPRING_ON),
+                           ops[:, 0] == OP_GROUP], [lat.beam_count, len(pipe.dofmap.free), len(ops)], pins)
     yielding = pipe.model.yield_strain if pipe.model.yield_strain is not None else \
         np.full(lat.beam_count, np.inf)
     yields = ops[ops[:, 0] == OP_YIELD, 1]
     checks = {
         "events": len(ck["rows"]) in (events, events - 1) and 0 <= events,
-        "ops": bool(np.all(np.isin(ops[:, 0], (OP_BREAK, OP_PIN, OP_REFACTOR, OP_YIELD))) and
+        "ops": bool(np.all(np.isin(ops[:, 0], (OP_BREAK, OP_PIN, OP_REFACTOR, *beam_ops[1:], OP_SPRING_ON,
+                                               OP_GROUP))) and
                     np.all(np.isfinite(yielding[np.clip(yields, 0, lat.beam_count - 1)])) and
                     np.all((ops[:, 0] == OP_REFACTOR) | ((ops[:, 1] >= 0) & (ops[:, 1] < arg_limit)))),
         "pin_ptr": pins >= 0 and ptr[0] == 0 and bool(np.all(np.diff(ptr) >= 0)) and

@@ -128,6 +128,7 @@ class Analysis:
     axis: int = 0                  # uniaxial: the loaded axis (0, 1, 2 for x, y, z)
     mode: str = "tension"          # uniaxial: "tension" or "compression"
     platens: str = "frictionless"  # uniaxial: "frictionless" or "fixed"
+    contact: str = "none"          # "axial": closed cracks carry compression (contact.py)
 
 
 @dataclass(frozen=True)
@@ -586,6 +587,9 @@ def _analysis(r: _Reader) -> Analysis:
                            "must be in (0, 1e-6]"),
         refactor_every=r.get("refactor_every", int, 0, lambda v: v >= 0, "must be >= 0"),
         batch_tolerance=r.get("batch_tolerance", float, 0.0, lambda v: 0 <= v < 1, "must be in [0, 1)"),
+        contact=r.get("contact", str, "none", lambda v: v in ("none", "axial") and
+                      (v == "none" or kind != "homogenize"),
+                      'must be "none" or "axial" (and "none" for kind = "homogenize")'),
         **_uniaxial_keys(r, kind),
     )
     r.finish()

@@ -13,7 +13,7 @@ STAGES = {
     "errors": 0, "scene": 0, "backend": 0,
     "geometry": 1, "lattice": 1,
     "beams": 2, "model": 2, "assembly": 2,
-    "kernels": 3, "solver": 3, "prediction": 3, "cracks": 3, "homogenize": 3, "calibrate": 3,
+    "kernels": 3, "solver": 3, "prediction": 3, "contact": 3, "cracks": 3, "homogenize": 3, "calibrate": 3,
     "io": 3, "outdir": 3, "material": 3,
     "run": 4, "results": 4, "metrics": 4, "references": 4, "variants": 4, "figures": 4,
     "plots": 4, "render": 4,

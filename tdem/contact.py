@@ -1,0 +1,345 @@
+"""Compression across closed cracks (MODEL.md section 9, ``[analysis] contact = "axial"``).
+
+A broken beam whose particles come back together, axial gap g = (u_j - u_i) . n < 0, carries its
+axial stiffness EA/l again, in compression only. The unit problem (imposed dofs at the unit
+pattern) minimises the energy
+
+    Pi(u) = 1/2 u^T K_s u + sum over broken beams of EA / (2 l) min(0, g_e(u))^2,
+
+K_s holding the intact beams and the mechanism springs. Pi is convex, piecewise quadratic and
+C^1, and strictly convex on the free dofs, so its minimiser u1 is unique; the loads being imposed
+displacements scaled by lambda, the minimiser at lambda is lambda u1. The contact set is thus a
+property of u1 alone, each event's critical load factor stays the exact root of the criterion, and
+the set only changes when a beam breaks or a steel beam takes a secant step.
+
+After each event the set is settled by a semismooth Newton method with an exact line search
+(``ContactPredictor._settle``): the factor holds K_A = K_s + sum over the set A of EA/l a a^T; the
+Newton point v minimises Pi_A (one solve); if the gaps of v agree with A it is the solution, else
+the iterate moves to the minimiser of Pi on the segment towards v (exact_line_search) and A
+becomes the iterate's own set, each change a rank-k up/downdate of the factor. Pi decreases
+strictly at every step; the directions are Newton directions of a strongly convex C^1 function
+with bounded generalized Hessians, so the iterates converge to u1, and once they are near it every
+Newton point is u1 itself (each piece active there has its minimiser at u1): the method stops
+after finitely many steps. SETTLE_LIMIT guards the loop anyway.
+
+Contacts count as links: a part cut off by broken beams is held by its contacts. So that every
+K_A stays positive definite whatever contacts are open, a part cut off with free rigid motions
+gets weak springs (SPRING_SHARE x the median diagonal stiffness) on an isostatic set of its dofs
+when it is cut off, and keeps them: the energy stays one fixed function during a settle, which the
+termination argument needs. They carry a force of order SPRING_SHARE against the contacts; the
+largest share of the reaction they take is reported (``spring_share``). The run stops
+``disconnected`` when no part that is loaded is also supported through intact beams and contacts.
+"""
+from __future__ import annotations
+
+import logging
+from time import perf_counter
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+from .assembly import beam_dofs
+from .errors import NumericalError
+from .model import BeamState
+from .prediction import OP_BREAK, OP_REFACTOR, OP_YIELD, Predictor
+
+log = logging.getLogger(__name__)
+
+OP_CONTACT_ON, OP_CONTACT_OFF, OP_SPRING_ON, OP_GROUP = 4, 5, 6, 8
+SETTLE_LIMIT = 2000        # Newton steps per event before the contact set is declared unsettled
+GAP_TOL = 1e-12            # gaps within GAP_TOL x the largest one count as zero
+SPRING_SHARE = 1e-6        # stiffness of the weak springs of cut-off parts, x the median diagonal
+BROKEN = BeamState.BROKEN
+CONTACT_MODES = ("none", "axial")
+
+
+def exact_line_search(g0: np.ndarray, dg: np.ndarray, k: np.ndarray, s0: float, s1: float) -> float:
+    """The step t in [0, 1] that minimises the convex energy along a segment x + t d.
+
+    phi'(t) = (1 - t) s0 + t s1 + sum_e k_e min(0, g0_e + t dg_e) dg_e is continuous, piecewise
+    linear and non-decreasing: s0 and s1 are the slopes of the smooth part at the two ends, g0 the
+    gaps at x (m), dg their change along d, k the contact stiffnesses (N/m). Returns 1 when
+    phi'(1) <= 0, else the root of phi', found on its linear piece between two kinks.
+    """
+    def slope(t: float) -> float:
+        return (1.0 - t) * s0 + t * s1 + float(np.sum(k * np.minimum(0.0, g0 + t * dg) * dg))
+
+    if slope(1.0) <= 0.0:
+        return 1.0
+    moving = dg != 0
+    knots = -g0[moving] / dg[moving]
+    pts = np.concatenate([[0.0], np.unique(knots[(knots > 0) & (knots < 1)]), [1.0]])
+    lo, hi = 0, len(pts) - 1
+    if slope(0.0) >= 0.0:
+        return 0.0
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        lo, hi = (mid, hi) if slope(pts[mid]) < 0.0 else (lo, mid)
+    fa, fb = slope(pts[lo]), slope(pts[hi])
+    return float(pts[lo] + (pts[hi] - pts[lo]) * (-fa) / (fb - fa))
+
+
+def make_predictor(model, dofmap, analysis=None, file: str = "scene", **knobs) -> Predictor:
+    """The event loop a scene asks for: ContactPredictor with ``contact = "axial"``, else Predictor."""
+    mode = knobs.pop("contact", getattr(analysis, "contact", "none"))
+    cls = ContactPredictor if mode == "axial" else Predictor
+    return cls(model, dofmap, analysis, file, **knobs)
+
+
+class ContactPredictor(Predictor):
+    """The event loop with compression across closed cracks (module docstring). The contact set
+    (``contact``, (B,) bool) and the mechanism springs (``spring_dof``, (F,) bool) are part of the
+    event state; every change of them is logged in the op log for a bitwise replay."""
+
+    def __init__(self, model, dofmap, analysis=None, file: str = "scene", **knobs):
+        super().__init__(model, dofmap, analysis, file, **knobs)
+        self.contact_k = model.ea / model.lattice.beam_length       # (B,) EA/l, N/m
+        self.spring_k = SPRING_SHARE * self.pin_stiffness
+        self._parts_changed, self._last_cut = False, None
+        self.spring_share = 0.0         # largest |spring forces| / |reactions| of a settled state
+        self._cache = None              # (u, Evaluation) of the settled set, for the next event
+        self._beam_forces = None        # (F,) intact-beam forces of the latest solve
+        self._event_eps = None
+        self.settle_steps = 0
+
+    # ------------------------------------------------------------------ solves
+    def _solve(self):
+        if self._cache is not None:
+            out, self._cache = self._cache, None
+        else:
+            out = super()._solve()
+        self._event_eps = out[1].eps
+        return out
+
+    def _add_contact_forces(self, ev) -> None:
+        """Keep the intact-beam forces, then add EA/l g a of every contact (the linear K_A u)."""
+        self._beam_forces = ev.forces.ravel()[self.dofmap.free].copy()
+        act = np.flatnonzero(self.contact)
+        if not len(act):
+            return
+        lat, dim = self.model.lattice, self.model.dim
+        push = (self.contact_k[act] * ev.eps[act] * lat.beam_length[act])[:, None] * lat.beam_normal[act]
+        np.add.at(ev.forces[:, :dim], lat.beam_nodes[act, 1], push)
+        np.add.at(ev.forces[:, :dim], lat.beam_nodes[act, 0], -push)
+
+    def _pin_forces(self, u_free: np.ndarray) -> np.ndarray:
+        return self._spring_forces(u_free)
+
+    def _spring_forces(self, u_free: np.ndarray) -> np.ndarray:
+        out = np.zeros_like(u_free)
+        rows = self.spring_dof
+        out[rows] = self.spring_k * u_free[rows]
+        return out
+
+    def _pin_terms(self):
+        rows = np.flatnonzero(self.spring_dof)
+        return [(rows, self._springs(len(rows)))] if len(rows) else []
+
+    def current_k_ff(self) -> sp.csc_matrix:
+        k = super().current_k_ff()
+        act = np.flatnonzero(self.contact)
+        if len(act):
+            rows, c = self._axial_columns(act)
+            r, col = np.repeat(rows, len(rows)), np.tile(rows, len(rows))
+            k = k + sp.csc_matrix(((c @ c.T).ravel(), (r, col)), shape=k.shape)
+        return sp.csc_matrix(k)
+
+    # ------------------------------------------------------------------ events
+    def step(self):
+        """An event (Predictor.step), then the contact set settled for the new state; an event
+        after which nothing loaded is supported any more is marked disconnected."""
+        ev = super().step()
+        t = perf_counter()
+        cut = self._settle()
+        self.timers["contact"] += perf_counter() - t
+        if cut is not None:
+            ev.disconnected, ev.cut = True, cut
+        return ev
+
+    def remove(self, e: int) -> bool:
+        """Break beam e; closed at the event (eps < 0), it stays in contact. The split, if any,
+        is settled with the contacts (never a stop here: see step)."""
+        closed = self._event_eps is not None and self._event_eps[e] < 0
+        self._change(on=[e] if closed else [], breaks=[e])
+        return False
+
+    def _change(self, on=(), breaks=(), off=()) -> None:
+        """Contacts closed (``on``), beams broken, contacts opened (``off``), in an order that
+        keeps K SPD: additions (contacts, the weak springs of new parts), then removals."""
+        if len(on):
+            self._flip(OP_CONTACT_ON, on)
+            self._parts_changed = True
+        springs = []
+        for e in breaks:
+            self.beam_state[e] = BROKEN
+            springs.append(self._split(int(e)))
+        add = np.unique(np.concatenate(springs)) if springs else np.zeros(0, dtype=np.int64)
+        if len(add):
+            self._flip(OP_SPRING_ON, add)
+        for e in breaks:
+            self._downdate(int(e))
+            self.ops.append((OP_BREAK, int(e)))
+        if len(off):
+            self._flip(OP_CONTACT_OFF, off)
+            self._parts_changed = True
+        self._cache = None
+
+    def _flip(self, kind: int, args, numeric: bool = True, log_op: bool = True) -> None:
+        """One rank-k up/downdate: contacts closed or opened, springs added or removed."""
+        args = np.asarray(args, dtype=np.int64)
+        grow = kind in (OP_CONTACT_ON, OP_SPRING_ON)
+        if kind in (OP_CONTACT_ON, OP_CONTACT_OFF):
+            self.contact[args] = grow
+            rows, c = self._axial_columns(args, rhs_sign=-1.0 if grow else 1.0)
+        else:
+            self.spring_dof[args] = grow
+            rows, c = args, self._springs(len(args))
+        if log_op:
+            self.ops.append((OP_GROUP, len(args)))
+            self.ops.extend((kind, int(a)) for a in args)
+        if numeric:
+            t = perf_counter()
+            (self.factor.update if grow else self.factor.downdate)(rows, c)
+            self.timers["downdate"] += perf_counter() - t
+
+    def _axial_columns(self, beams: np.ndarray, rhs_sign: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """(rows, C): C C^T = sum of EA/l a a^T over ``beams`` on the free rows, a = (-n, +n) on
+        the translations; rhs_sign -1 (added) or +1 (removed) moves the right-hand side for the
+        imposed dofs they touch."""
+        dofs = beam_dofs(self.model, beams)
+        nd, dim = self.dofmap.nd, self.model.dim
+        n = self.model.lattice.beam_normal[beams]
+        a = np.zeros((len(beams), 2 * nd))
+        a[:, :dim], a[:, nd:nd + dim] = -n, n
+        a *= np.sqrt(self.contact_k[beams])[:, None]
+        loc = self.free_index[dofs]
+        free = loc >= 0
+        if rhs_sign and not np.all(free):
+            w = np.sum(a * np.where(free, 0.0, self.dofmap.pattern[dofs]), axis=1)
+            np.add.at(self.rhs, loc[free], rhs_sign * (a * w[:, None])[free])
+        rows = np.unique(loc[free])
+        c = np.zeros((len(rows), len(beams)))
+        col = np.broadcast_to(np.arange(len(beams))[:, None], loc.shape)
+        np.add.at(c, (np.searchsorted(rows, loc[free]), col[free]), a[free])
+        return rows, c
+
+    # ------------------------------------------------------------------ parts
+    def _split(self, e: int) -> np.ndarray:
+        """After beam e broke: relabel the part it cut off (intact beams only); returns the free
+        dofs of new weak springs, an isostatic set for the rigid motions of either side that
+        neither a constraint nor an earlier spring holds (Predictor._pin_rows)."""
+        i, j = (int(x) for x in self.model.lattice.beam_nodes[e])
+        t = perf_counter()
+        side = self._side(i, j)
+        self.timers["connectivity"] += perf_counter() - t
+        if side is None:
+            return np.zeros(0, dtype=np.int64)
+        old = self.labels[i]
+        rest = np.flatnonzero(self.labels == old)
+        rest = rest[~np.isin(rest, side)]
+        self.labels[side] = int(self.labels.max()) + 1
+        self._parts_changed = True
+        rows = [self._pin_rows(part) for part in (side, rest) if self._free_modes(part)]
+        return np.unique(np.concatenate(rows)) if rows else np.zeros(0, dtype=np.int64)
+
+    def _held(self, parts: np.ndarray) -> np.ndarray:
+        """Dofs held by a support, a load or a weak spring."""
+        nd = self.dofmap.nd
+        loc = self.free_index[(parts[:, None] * nd + np.arange(nd)).ravel()]
+        return self._constrained(parts) | ((loc >= 0) & self.spring_dof[np.maximum(loc, 0)])
+
+    def _springs(self, count: int) -> np.ndarray:
+        return np.eye(count) * np.sqrt(self.spring_k)
+
+    def _cut(self) -> np.ndarray | None:
+        """None while a loaded part is supported through intact beams and contacts; else the
+        particles of the smallest part."""
+        if not self._parts_changed:
+            return self._last_cut
+        self._parts_changed = False
+        labs, inv = np.unique(self.labels, return_inverse=True)
+        ends = inv[self.model.lattice.beam_nodes[np.flatnonzero(self.contact)]]
+        n = len(labs)
+        graph = sp.csr_matrix((np.ones(len(ends)), (ends[:, 0], ends[:, 1])), shape=(n, n))
+        _, cluster = connected_components(graph, directed=False)
+        of = cluster[inv]
+        if np.intersect1d(of[self.dofmap.load_particles], of[self.dofmap.support_particles]).size:
+            self._last_cut = None
+            return None
+        sizes = np.bincount(of)
+        self._last_cut = np.flatnonzero(of == int(np.argmin(np.where(sizes > 0, sizes, of.size + 1))))
+        return self._last_cut
+
+    # ------------------------------------------------------------------ the contact set
+    def _settle(self) -> np.ndarray | None:
+        """Settle the contact set of the current state (module docstring); returns _cut()."""
+        broken = np.flatnonzero(self.beam_state == BROKEN)
+        if not len(broken):
+            return None
+        k = self.contact_k[broken]
+        length = self.model.lattice.beam_length[broken]
+        u, ev = Predictor._solve(self)
+        x = None
+        for _ in range(SETTLE_LIMIT):
+            g_v = ev.eps[broken] * length
+            act = self.contact[broken]
+            tol = GAP_TOL * max(float(np.max(np.abs(g_v))), 1e-300)
+            if not np.any((act & (g_v > tol)) | (~act & (g_v < -tol))):
+                self._cache = (u, ev)
+                self._note_spring_share(u, ev)
+                return self._cut()
+            self.settle_steps += 1
+            v = (u.ravel()[self.dofmap.free], g_v, self._beam_forces)
+            x = v if x is None else self._line_step(x, v, k)
+            want = np.where(x[1] < -tol, True, np.where(x[1] > tol, False, g_v < 0))
+            on, off = broken[want & ~act], broken[~want & act]
+            if len(on) or len(off):
+                self._change(on=on, off=off)
+                u, ev = Predictor._solve(self)
+        raise NumericalError(f"the contact set did not settle in {SETTLE_LIMIT} Newton steps at "
+                             f"event {self.events}")
+
+    def _note_spring_share(self, u: np.ndarray, ev) -> None:
+        if not np.any(self.spring_dof):
+            return
+        spring = np.sum(np.abs(self._spring_forces(u.ravel()[self.dofmap.free])))
+        reaction = np.sum(np.abs(ev.forces.ravel()[self.dofmap.fixed]))
+        self.spring_share = max(self.spring_share, float(spring / max(reaction, 1e-300)))
+
+    def _line_step(self, x: tuple, v: tuple, k: np.ndarray) -> tuple:
+        """The minimiser of the energy on the segment from x to the Newton point v; each is
+        (free displacements, gaps of the broken beams, intact-beam forces)."""
+        d = v[0] - x[0]
+        s0 = float(d @ (x[2] + self._spring_forces(x[0])))
+        s1 = float(d @ (v[2] + self._spring_forces(v[0])))
+        t = exact_line_search(x[1], v[1] - x[1], k, s0, s1)
+        return tuple(a + t * (b - a) for a, b in zip(x, v))
+
+    # ------------------------------------------------------------------ checkpoints
+    def restore(self, ck: dict) -> None:
+        super().restore(ck)
+        self._parts_changed, self._cache = True, None
+
+    def replay(self, ops: list, pins: list[np.ndarray]) -> None:
+        """Predictor.replay plus the contact and spring groups, each one rank-k call as in the run."""
+        last = max((k for k, (kind, _) in enumerate(ops) if kind == OP_REFACTOR), default=-1)
+        k = 0
+        while k < len(ops):
+            kind, arg = ops[k]
+            numeric = k > last
+            if kind == OP_GROUP:
+                group = ops[k + 1:k + 1 + arg]
+                self._flip(group[0][0], [a for _, a in group], numeric, log_op=False)
+                k += 1 + arg
+                continue
+            if kind == OP_BREAK:
+                self.beam_state[arg] = BROKEN
+                if numeric:
+                    self._downdate(arg)
+            elif kind == OP_YIELD:
+                self.yield_step(arg, numeric)
+            elif k == last:
+                self.factor.refactor(self.current_k_ff())
+            k += 1
+        self.ops = [tuple(o) for o in ops]
