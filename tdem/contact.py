@@ -42,7 +42,7 @@ from scipy.sparse.csgraph import connected_components
 from .assembly import beam_dofs
 from .errors import NumericalError
 from .model import BeamState
-from .prediction import OP_BREAK, OP_REFACTOR, OP_YIELD, Predictor
+from .prediction import OP_BREAK, OP_REFACTOR, OP_YIELD, TIE_TOL, Predictor, _norm
 
 log = logging.getLogger(__name__)
 
@@ -99,7 +99,6 @@ class ContactPredictor(Predictor):
         self._parts_changed, self._last_cut = False, None
         self.spring_share = 0.0         # largest |spring forces| / |reactions| of a settled state
         self._cache = None              # (u, Evaluation) of the settled set, for the next event
-        self._beam_forces = None        # (F,) intact-beam forces of the latest solve
         self._event_eps = None
         self.settle_steps = 0
 
@@ -113,8 +112,7 @@ class ContactPredictor(Predictor):
         return out
 
     def _add_contact_forces(self, ev) -> None:
-        """Keep the intact-beam forces, then add EA/l g a of every contact (the linear K_A u)."""
-        self._beam_forces = ev.forces.ravel()[self.dofmap.free].copy()
+        """Add EA/l g a of every contact to the intact beams' forces (the linear K_A u)."""
         act = np.flatnonzero(self.contact)
         if not len(act):
             return
@@ -273,32 +271,75 @@ class ContactPredictor(Predictor):
 
     # ------------------------------------------------------------------ the contact set
     def _settle(self) -> np.ndarray | None:
-        """Settle the contact set of the current state (module docstring); returns _cut()."""
+        """Settle the contact set of the current state (module docstring); returns _cut(). The
+        first solve is the next event's (kernels and drift check); the Newton steps after it
+        solve and take the gaps of the broken beams alone, and the settled state is evaluated
+        once more by the kernels."""
         broken = np.flatnonzero(self.beam_state == BROKEN)
         if not len(broken):
             return None
         k = self.contact_k[broken]
-        length = self.model.lattice.beam_length[broken]
         u, ev = Predictor._solve(self)
+        g_v = ev.eps[broken] * self.model.lattice.beam_length[broken]
         x = None
         for _ in range(SETTLE_LIMIT):
-            g_v = ev.eps[broken] * length
             act = self.contact[broken]
             tol = GAP_TOL * max(float(np.max(np.abs(g_v))), 1e-300)
             if not np.any((act & (g_v > tol)) | (~act & (g_v < -tol))):
+                u, ev = (u, ev) if ev is not None else self._evaluated(u)
                 self._cache = (u, ev)
                 self._note_spring_share(u, ev)
                 return self._cut()
             self.settle_steps += 1
-            v = (u.ravel()[self.dofmap.free], g_v, self._beam_forces)
+            v = (u.ravel()[self.dofmap.free], g_v, self._smooth_forces(broken[act], g_v[act]))
             x = v if x is None else self._line_step(x, v, k)
             want = np.where(x[1] < -tol, True, np.where(x[1] > tol, False, g_v < 0))
             on, off = broken[want & ~act], broken[~want & act]
             if len(on) or len(off):
                 self._change(on=on, off=off)
-                u, ev = Predictor._solve(self)
+                u, ev = self._newton_point(), None
+                g_v = self._gaps(u, broken)
         raise NumericalError(f"the contact set did not settle in {SETTLE_LIMIT} Newton steps at "
                              f"event {self.events}")
+
+    def _newton_point(self) -> np.ndarray:
+        """u (N, nd) of the factor's system: a solve without the kernels."""
+        t = perf_counter()
+        u_free = self.factor.solve(self.rhs)
+        self.timers["solve"] += perf_counter() - t
+        if not np.all(np.isfinite(u_free)):
+            raise NumericalError(f"non-finite displacement at event {self.events}")
+        return self.dofmap.scatter(u_free)
+
+    def _gaps(self, u: np.ndarray, beams: np.ndarray) -> np.ndarray:
+        """Axial gaps (u_j - u_i) . n of the given beams (m)."""
+        lat, dim = self.model.lattice, self.model.dim
+        nodes = lat.beam_nodes[beams]
+        return np.sum((u[nodes[:, 1], :dim] - u[nodes[:, 0], :dim]) * lat.beam_normal[beams], axis=1)
+
+    def _smooth_forces(self, closed: np.ndarray, gaps: np.ndarray) -> np.ndarray:
+        """K_s v on the free dofs at a Newton point v of the set ``closed``: minus the contacts'
+        forces EA/l g a there (equilibrium of K_A v = b), no kernel needed."""
+        lat, dim, nd = self.model.lattice, self.model.dim, self.dofmap.nd
+        f = np.zeros((lat.particle_count, nd))
+        push = (self.contact_k[closed] * gaps)[:, None] * lat.beam_normal[closed]
+        np.add.at(f[:, :dim], lat.beam_nodes[closed, 1], push)
+        np.add.at(f[:, :dim], lat.beam_nodes[closed, 0], -push)
+        return -f.ravel()[self.dofmap.free]
+
+    def _evaluated(self, u: np.ndarray):
+        """(u, Evaluation) of a settled Newton point: the kernels and the drift check (a fresh
+        solve through Predictor._solve when the residual is above the tolerance)."""
+        t = perf_counter()
+        ev = self.kernels.evaluate(u, self.beam_state, self.inverse_p, TIE_TOL)
+        self._add_contact_forces(ev)
+        self.timers["kernels"] += perf_counter() - t
+        u_free = u.ravel()[self.dofmap.free]
+        res = _norm(ev.forces.ravel()[self.dofmap.free] + self._pin_forces(u_free)) / (_norm(self.rhs) or 1.0)
+        if res > max(self.residual_tol, 2.0 * self.residual_floor):
+            return Predictor._solve(self)
+        self.max_residual = max(self.max_residual, res)
+        return u, ev
 
     def _note_spring_share(self, u: np.ndarray, ev) -> None:
         if not np.any(self.spring_dof):
@@ -309,10 +350,9 @@ class ContactPredictor(Predictor):
 
     def _line_step(self, x: tuple, v: tuple, k: np.ndarray) -> tuple:
         """The minimiser of the energy on the segment from x to the Newton point v; each is
-        (free displacements, gaps of the broken beams, intact-beam forces)."""
+        (free displacements, gaps of the broken beams, K_s u on the free dofs)."""
         d = v[0] - x[0]
-        s0 = float(d @ (x[2] + self._spring_forces(x[0])))
-        s1 = float(d @ (v[2] + self._spring_forces(v[0])))
+        s0, s1 = float(d @ x[2]), float(d @ v[2])
         t = exact_line_search(x[1], v[1] - x[1], k, s0, s1)
         return tuple(a + t * (b - a) for a, b in zip(x, v))
 

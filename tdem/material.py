@@ -127,11 +127,15 @@ def run_strength(model: Model, solid: Solid, axis: int, mode: str, platens: str 
                  contact: str = "none") -> dict:
     """A strength test in memory (no files): events until the post-peak envelope falls below
     ``drop`` x the peak, the box breaks through, or ``max_events``. Returns the strength summary
-    plus ``events``, ``stop_reason`` and the curve ``rows`` (K, 5)."""
+    plus ``events``, ``stop_reason``, the curve ``rows`` (K, 5), the event loop's ``seconds``
+    and its ``timers`` (seconds per phase)."""
+    from time import perf_counter
+
     from .contact import make_predictor
     setup = uniaxial_setup(model, solid, axis, mode, platens)
     pred = make_predictor(model, setup.dofmap, criterion=criterion, contact=contact)
     rows, forces, peak, reason = [], [], 0.0, "max_events"
+    t0 = perf_counter()
     while pred.events < max_events:
         try:
             ev = pred.step()
@@ -147,7 +151,9 @@ def run_strength(model: Model, solid: Solid, axis: int, mode: str, platens: str 
         if envelope_fell(forces[-ENVELOPE_WINDOW:], peak, drop):
             reason = "force_drop"
             break
+    seconds = perf_counter() - t0
     rows = np.array(rows, float).reshape(-1, 5)
     e, nu = elastic_constants(model, setup)
     return strength_summary(rows, setup, e, nu) | {"events": len(rows), "stop_reason": reason,
-                                                   "rows": rows}
+                                                   "rows": rows, "seconds": seconds,
+                                                   "timers": dict(pred.timers)}
