@@ -42,7 +42,7 @@ from scipy.sparse.csgraph import connected_components
 from .assembly import beam_dofs
 from .errors import NumericalError
 from .model import BeamState
-from .prediction import OP_BREAK, OP_REFACTOR, OP_YIELD, TIE_TOL, Predictor, _norm
+from .prediction import OP_BREAK, OP_REFACTOR, OP_SOFTEN, OP_YIELD, TIE_TOL, Predictor, _norm
 
 log = logging.getLogger(__name__)
 
@@ -379,6 +379,8 @@ class ContactPredictor(Predictor):
                     self._downdate(arg)
             elif kind == OP_YIELD:
                 self.yield_step(arg, numeric)
+            elif kind == OP_SOFTEN:
+                self.soften_step(arg, numeric)
             elif k == last:
                 self.factor.refactor(self.current_k_ff())
             k += 1

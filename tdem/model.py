@@ -6,6 +6,7 @@ from enum import IntEnum
 
 import numpy as np
 
+from .beams import teeth_for, tooth_capacity, tooth_ratio
 from .errors import TdemError
 from .geometry import region_particles
 from .lattice import KIND_INTERFACE, KIND_STEEL, Lattice
@@ -36,6 +37,8 @@ class Model:
     inv_theta_cr: np.ndarray
     yield_strain: np.ndarray | None = None   # (B,) f_y / E_s of yielding steel beams, inf otherwise
     hardening: np.ndarray | None = None      # (B,) E_h / E_s
+    soften: np.ndarray | None = None         # (B,) saw-tooth r = eps_u / eps_cr (0: brittle)
+    teeth: int = 0                           # the saw-tooth's teeth (concrete.teeth)
 
     @property
     def dim(self) -> int:
@@ -95,8 +98,28 @@ def build_model(lat: Lattice, concrete, rebars=(), plates=(), file: str = "scene
         inv_eps = np.where(inside, 0.0, inv_eps)
         inv_theta = np.where(inside, 0.0, inv_theta)
     yielding = np.isfinite(eps_y).any()
+    soften, teeth = (None, 0) if concrete.G_F is None else softening_ratio(lat, concrete, inv_eps, file)
     return Model(lat, ea, ei, gj, inv_eps, inv_theta, eps_y if yielding else None,
-                 hard if yielding else None)
+                 hard if yielding else None, soften, teeth)
+
+
+def softening_ratio(lat: Lattice, concrete, inv_eps: np.ndarray, file: str = "scene") -> tuple[np.ndarray, int]:
+    """((B,) r of each breakable beam's saw-tooth, its teeth): in tension each beam dissipates G_F
+    over its section whatever its length l, G_F / (E_b eps_cr^2 l / 2) brittle energies
+    (beams.tooth_ratio). Teeth: concrete.teeth, or the fewest that can hold it. r = 0 for beams
+    that never break."""
+    breakable = inv_eps > 0
+    brittle = 0.5 * concrete.E_b * concrete.eps_cr**2 * lat.beam_length
+    need = np.where(breakable, concrete.G_F / brittle, 1.0)
+    if np.any(need < 1.0):
+        raise TdemError(file, "concrete.G_F", "is below what a brittle beam of this lattice already "
+                        f"dissipates (up to {brittle[breakable].max():.3g} J/m^2 at this cell size)", concrete.G_F)
+    teeth = concrete.teeth or teeth_for(float(need.max()))
+    if tooth_capacity(teeth) < need.max():
+        raise TdemError(file, "concrete.teeth", f"too few for G_F = {concrete.G_F:g} J/m^2 at this cell "
+                        f"size: the longest beams need {need.max():.3g} brittle energies, {teeth} teeth "
+                        f"hold {tooth_capacity(teeth):.3g} (at least {teeth_for(float(need.max()))} teeth)", teeth)
+    return np.where(breakable, tooth_ratio(need, teeth), 0.0), teeth
 
 
 def composite_chain_links(lat: Lattice, bar: int) -> np.ndarray:

@@ -13,7 +13,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from .assembly import DofMap, assemble, beam_dofs, element_stack, free_mode_basis, free_rigid_modes
-from .beams import secant_ratio, yield_switch_strain
+from .beams import secant_ratio, tooth_strain, yield_switch_strain
 from .errors import NumericalError, TdemError
 from .kernels import BeamKernels
 from .model import BeamState, Model
@@ -22,7 +22,7 @@ from .solver import Factor, low_rank_factor
 log = logging.getLogger(__name__)
 
 TIE_TOL = 1e-12
-OP_BREAK, OP_PIN, OP_REFACTOR, OP_YIELD = 0, 1, 2, 3
+OP_BREAK, OP_PIN, OP_REFACTOR, OP_YIELD, OP_SOFTEN = 0, 1, 2, 3, 9
 BROKEN, FRAGMENT = BeamState.BROKEN, BeamState.FRAGMENT
 RESIDUAL_LIMIT = 1e-6            # a fresh factorization's residual beyond it: results meaningless
 
@@ -57,6 +57,7 @@ class EventState:
     live: set                               # labels of loaded, supported, held components
     pin_dof: np.ndarray                     # (F,) bool: free dofs holding a pin's spring
     yield_stage: np.ndarray                 # (B,) secant steps taken by each steel beam
+    tooth: np.ndarray | None = None         # (B,) saw-tooth stages taken by each concrete beam
     contact: np.ndarray | None = None       # (B,) bool: broken beam carrying compression (contact.py)
     spring_dof: np.ndarray | None = None    # (F,) bool: free dofs holding a mechanism spring (contact.py)
     pins: list = field(default_factory=list)     # particle sets whose rigid modes are pinned
@@ -82,7 +83,7 @@ class EventState:
 
 
 STATE_FIELDS = ("beam_state", "pinned", "labels", "rhs", "live", "pin_dof", "yield_stage",
-                "contact", "spring_dof", "pins", "pin_rows", "ops", "events",
+                "tooth", "contact", "spring_dof", "pins", "pin_rows", "ops", "events",
                 "max_residual", "residual_floor", "refactorizations", "since_refactor", "timers")
 
 
@@ -100,6 +101,7 @@ class Event:
     disconnected: bool = False
     cut: np.ndarray | None = field(default=None, repr=False)   # the smaller part of that last split
     yielded: bool = False        # a secant step of steel beam ``beam`` (nothing broken)
+    softened: bool = False       # a saw-tooth step of concrete beam ``beam`` (nothing broken)
     eps: np.ndarray | None = field(default=None, repr=False)   # (B,) per unit load factor
     dth: np.ndarray | None = field(default=None, repr=False)   # (B,) per unit load factor
 
@@ -145,6 +147,11 @@ class Predictor:
                          if model.yield_strain is not None else np.zeros(0, dtype=np.int64))
         if len(self.yielding):
             self.kernels.ea = self.kernels.ea.copy()      # the secant EA of each steel beam
+        self.softening = model.soften is not None
+        if self.softening:                                # each beam's saw-tooth stage
+            k = self.kernels
+            k.ea, k.ei, k.gj = k.ea.copy(), k.ei.copy(), k.gj.copy()
+            k.inv_eps, k.inv_theta = k.inv_eps.copy(), k.inv_theta.copy()
 
     def _initial_state(self) -> EventState:
         lat, dm = self.model.lattice, self.dofmap
@@ -155,6 +162,7 @@ class Predictor:
                           np.zeros(lat.particle_count, dtype=bool), labels,
                           -(self._k_fc @ dm.pattern[dm.fixed]), live,
                           np.zeros(len(dm.free), dtype=bool), np.zeros(lat.beam_count, dtype=np.int64),
+                          np.zeros(lat.beam_count, dtype=np.int64),
                           np.zeros(lat.beam_count, dtype=bool), np.zeros(len(dm.free), dtype=bool))
 
     # ------------------------------------------------------------------ connectivity
@@ -292,6 +300,11 @@ class Predictor:
                        dth=evaluation.dth)
             self.yield_step(y_idx)
             return ev
+        if self.softening and self.tooth[idx] < self.model.teeth:
+            self.soften_step(idx)
+            return Event(self.events, val, val * self.pattern_scale, val * force1, idx,
+                         np.zeros(0, dtype=np.int64), u, softened=True, eps=evaluation.eps,
+                         dth=evaluation.dth)
         beams = self._batch(lam, val, idx)
         ev = Event(self.events, val, val * self.pattern_scale, val * force1, idx, beams, u,
                    eps=evaluation.eps, dth=evaluation.dth)
@@ -328,6 +341,19 @@ class Predictor:
         self.kernels.ea[e] = m.ea[e] * ratios[1]
         self.ops.append((OP_YIELD, e))
         self._downdate_axial(e, d_ea, numeric)
+
+    def soften_step(self, e: int, numeric: bool = True) -> None:
+        """Concrete beam e takes its next saw-tooth: half its stiffness goes (a partial rank-3/6
+        downdate of the element matrix) and its thresholds follow the softening line
+        (beams.tooth_strain); ``numeric`` False: the state only, for a replay."""
+        m, i = self.model, int(self.tooth[e])
+        self._downdate(e, 2.0 ** -(i + 1), numeric)
+        self.tooth[e] = i + 1
+        k, drop = self.kernels, 2.0 ** -(i + 1)
+        k.ea[e], k.ei[e], k.gj[e] = m.ea[e] * drop, m.ei[e] * drop, m.gj[e] * drop
+        ratio = 1.0 / float(tooth_strain(np.array([i + 1]), np.array([m.soften[e]]))[0])
+        k.inv_eps[e], k.inv_theta[e] = m.inv_eps_cr[e] * ratio, m.inv_theta_cr[e] * ratio
+        self.ops.append((OP_SOFTEN, e))
 
     def _downdate_axial(self, e: int, d_ea: float, numeric: bool = True) -> None:
         dofs = beam_dofs(self.model, np.array([e]))[0]
@@ -386,17 +412,24 @@ class Predictor:
         self.ops.append((OP_BREAK, e))
         return False
 
-    def _downdate(self, e: int) -> None:
+    def _downdate(self, e: int, share: float | None = None, numeric: bool = True) -> None:
+        """Take ``share`` of beam e's element matrix out of K (all it has left by default)."""
         dofs = beam_dofs(self.model, np.array([e]))[0]
         loc = self.free_index[dofs]
         free, fixed = loc >= 0, loc < 0
-        ke = self.ke[e]
+        ke = self.ke[e] * (share if share is not None else self._left(e))
         if np.any(fixed):
             self.rhs[loc[free]] += ke[np.ix_(free, fixed)] @ self.dofmap.pattern[dofs[fixed]]
+        if not numeric:
+            return
         c = low_rank_factor(ke)[free]
         t = perf_counter()
         self.factor.downdate(loc[free], c)
         self.timers["downdate"] += perf_counter() - t
+
+    def _left(self, e: int) -> float:
+        """The share of its element matrix beam e still has (saw-tooth stages halve it)."""
+        return 2.0 ** -int(self.tooth[e]) if self.softening else 1.0
 
     def _pin(self, parts: np.ndarray) -> None:
         """Hold a part's free rigid motions by an isostatic set of springs (_register_pin)."""
@@ -443,7 +476,9 @@ class Predictor:
 
     def current_k_ff(self) -> sp.csc_matrix:
         """K_ff of the current state (intact and fragment beams plus the pins), assembled fresh."""
-        model = self.model if not len(self.yielding) else replace(self.model, ea=self.kernels.ea)
+        k = self.kernels
+        model = self.model if not (len(self.yielding) or self.softening) else \
+            replace(self.model, ea=k.ea, ei=k.ei, gj=k.gj)
         k = assemble(model, self.beam_state != BROKEN)
         k_ff = k[self.dofmap.free][:, self.dofmap.free]
         n = k_ff.shape[0]
@@ -499,6 +534,8 @@ class Predictor:
                     self.factor.update(*term)
             elif kind == OP_YIELD:
                 self.yield_step(arg, numeric)
+            elif kind == OP_SOFTEN:
+                self.soften_step(arg, numeric)
             elif k == last:
                 self.factor.refactor(self.current_k_ff())
         self.ops = [tuple(o) for o in ops]

@@ -22,7 +22,7 @@ from .material import ENVELOPE_WINDOW, UniaxialSetup, elastic_constants, envelop
     strength_summary, uniaxial_setup
 from .model import Model, build_model
 from .contact import OP_CONTACT_OFF, OP_CONTACT_ON, OP_GROUP, OP_SPRING_ON, make_predictor
-from .prediction import BROKEN, OP_BREAK, OP_PIN, OP_REFACTOR, OP_YIELD, IllConditioned, Predictor
+from .prediction import BROKEN, OP_BREAK, OP_PIN, OP_REFACTOR, OP_SOFTEN, OP_YIELD, IllConditioned, Predictor
 from .scene import Scene
 
 log = logging.getLogger(__name__)
@@ -414,6 +414,8 @@ class FractureRun:
             s["local_failure"] = self.local_failure
         if self.pipe.model.yield_strain is not None:
             s["steel_yielded"] = int(np.sum(pred.yield_stage > 0))
+        if self.pipe.model.soften is not None:
+            s["softened_beams"] = int(np.sum(pred.tooth > 0))
         if self.pipe.scene.analysis.contact != "none":
             s.update({"contact": self.pipe.scene.analysis.contact, "contacts": int(np.sum(pred.contact)),
                       "contact_settle_steps": pred.settle_steps, "spring_share": pred.spring_share})
@@ -515,7 +517,7 @@ def _check_indices(ck: dict, path: Path, pipe: Pipeline) -> None:
     lat = pipe.lattice
     events, ops, ptr = int(ck["events"]), ck["ops"], ck["pin_ptr"]
     pins = len(ptr) - 1
-    beam_ops = (OP_BREAK, OP_YIELD, OP_CONTACT_ON, OP_CONTACT_OFF)
+    beam_ops = (OP_BREAK, OP_YIELD, OP_CONTACT_ON, OP_CONTACT_OFF, OP_SOFTEN)
     arg_limit = np.select([np.isin(ops[:, 0], beam_ops), (ops[:, 0] == OP_SPRING_ON),
                            ops[:, 0] == OP_GROUP], [lat.beam_count, len(pipe.dofmap.free), len(ops)], pins)
     yielding = pipe.model.yield_strain if pipe.model.yield_strain is not None else \

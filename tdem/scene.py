@@ -74,6 +74,8 @@ class Concrete:
     eps_cr: float
     theta_cr: float
     nu_b: float
+    G_F: float | None = None       # J/m^2: saw-tooth softening of the concrete beams (regularized)
+    teeth: int = 0                 # its teeth before a beam breaks, each halving the stiffness (0: the fewest that hold G_F)
 
 
 LINKS = ("replace", "parallel", "composite")
@@ -411,7 +413,11 @@ def available_memory() -> float:
 def _concrete(r: _Reader) -> Concrete:
     c = Concrete(r.quantity("E_b", MODULUS, "Pa"), r.quantity("alpha", ALPHA, ""),
                  r.quantity("eps_cr", STRAIN, ""), r.quantity("theta_cr", ROTATION, "rad"),
-                 r.get("nu_b", float, 0.2, lambda v: -1 < v < 0.5, "must be in (-1, 0.5)"))
+                 r.get("nu_b", float, 0.2, lambda v: -1 < v < 0.5, "must be in (-1, 0.5)"),
+                 r.get("G_F", float, None, lambda v: 1.0 <= v <= 1e4, "must be in [1, 1e4] J/m^2"),
+                 r.get("teeth", int, 0, lambda v: 1 <= v <= 20, "must be in [1, 20]"))
+    if "teeth" in r.table and c.G_F is None:
+        r.fail("teeth", "needs G_F (the saw-tooth softening it shapes)", r.table["teeth"])
     r.finish()
     return c
 
