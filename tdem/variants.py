@@ -4,6 +4,7 @@ theory; quieter or re-tuned copies of a scene. Each variant is a new frozen Scen
 """
 from __future__ import annotations
 
+import re
 import tomllib
 from dataclasses import replace
 from pathlib import Path
@@ -179,3 +180,16 @@ def scale_load(scene, factor: float):
                   for ld in scene.loads)
     return replace(scene, loads=loads)
 
+
+
+def bar_variant_file(src: Path, dst: Path, suffix: str, bar_line: str) -> Path:
+    """A copy of scene file ``src`` at ``dst`` named ``<name>-<suffix>``, with ``bar_line`` (TOML,
+    e.g. ``link = "parallel"``) added after the ``diameter`` line of every bar; written only when
+    its text changes (a text edit, so the copy keeps the file's comments)."""
+    text = Path(src).read_text()
+    text = re.sub(r'^name = "([^"]+)"', rf'name = "\1-{suffix}"', text, count=1, flags=re.M)
+    text = re.sub(r"^(diameter = .*)$", lambda m: f"{m.group(1)}\n{bar_line}", text, flags=re.M)
+    Path(dst).parent.mkdir(parents=True, exist_ok=True)
+    if not Path(dst).is_file() or Path(dst).read_text() != text:
+        Path(dst).write_text(text)
+    return Path(dst)

@@ -16,8 +16,8 @@ STAGES = {
     "kernels": 3, "solver": 3, "prediction": 3, "cracks": 3, "homogenize": 3, "calibrate": 3,
     "io": 3, "outdir": 3, "material": 3,
     "run": 4, "results": 4, "metrics": 4, "references": 4, "variants": 4, "figures": 4,
-    "plots": 4, "render": 4,
-    "sweep": 5, "cli": 5, "__init__": 5,
+    "plots": 4, "render": 4, "report": 4, "structural": 4, "structural_figures": 4,
+    "sweep": 5, "batch": 5, "cli": 5, "__init__": 5,
 }
 
 
