@@ -20,6 +20,7 @@ log = logging.getLogger(__name__)
 FACET_TOL = 1e-12          # facet measure below this fraction of the mean is no facet
 MERGE_FRACTION = 0.25      # snapped nuclei closer than this fraction of the cell size merge
 GAP_ROUNDS = 4             # rounds of nuclei added to link a bar's consecutive particles
+QHULL_OPTIONS = "Qbb Qc Qz"    # Qhull options of the Voronoi diagram (scipy.spatial.Voronoi)
 
 
 class BeamKind(IntEnum):
@@ -184,15 +185,44 @@ def _with_arrays(lat: Lattice, **arrays) -> Lattice:
     return replace(lat, **arrays)
 
 
-def tessellate(points: np.ndarray, solid: Solid, h: np.ndarray, thickness: float = 1.0) -> Lattice:
-    """Voronoi cells of ``points`` clipped to the solid by mirroring; facets vectorized."""
-    n, dim = points.shape
-    images, owner = solid.mirror(points, reach=2.0 * float(np.max(h)) * (1 + 1e-9))
-    vor = Voronoi(np.vstack([points, images]), qhull_options="Qbb Qc Qz")
+def qhull_points(points: np.ndarray, solid: Solid, h: np.ndarray) -> np.ndarray:
+    """The points whose Voronoi diagram tessellate takes: the nuclei, then their mirror images
+    across the solid's faces within two cell sizes."""
+    images, _ = solid.mirror(points, reach=2.0 * float(np.max(h)) * (1 + 1e-9))
+    return np.vstack([points, images])
+
+
+def voronoi(qhull_input: np.ndarray) -> Voronoi:
+    """Qhull's Voronoi diagram of the nuclei and their images."""
+    return Voronoi(qhull_input, qhull_options=QHULL_OPTIONS)
+
+
+def used_ridges(vor: Voronoi, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(inner, border, ridges): masks of the ridges between two nuclei and between a nucleus and
+    an image, and the indices of both kinds (the ridges whose facets tessellate measures)."""
     pairs = vor.ridge_points
     inner = (pairs[:, 0] < n) & (pairs[:, 1] < n)
     border = (pairs[:, 0] < n) ^ (pairs[:, 1] < n)
-    geo = _facet_geometry(vor, np.flatnonzero(inner | border), dim)
+    return inner, border, np.flatnonzero(inner | border)
+
+
+def tessellate(points: np.ndarray, solid: Solid, h: np.ndarray, thickness: float = 1.0) -> Lattice:
+    """Voronoi cells of ``points`` clipped to the solid by mirroring; facets vectorized.
+
+    The stages (qhull_points, voronoi, used_ridges, _facet_geometry, lattice_of) are public so
+    that a benchmark can time each of them (tools/bench_lattice.py)."""
+    vor = voronoi(qhull_points(points, solid, h))
+    inner, border, ridges = used_ridges(vor, len(points))
+    return lattice_of(points, vor, _facet_geometry(vor, ridges, points.shape[1]), inner, border, h, thickness)
+
+
+def lattice_of(points: np.ndarray, vor: Voronoi, geo: dict, inner: np.ndarray, border: np.ndarray,
+               h: np.ndarray, thickness: float = 1.0) -> Lattice:
+    """The Lattice of the nuclei ``points`` from their Voronoi diagram and its facet geometry:
+    beams between nuclei whose facet is not negligible (numbered in lexicographic order),
+    boundary facets, particle volumes."""
+    n, dim = points.shape
+    pairs = vor.ridge_points
     ridge = geo["ridge"]
     measure = geo["measure"]
     keep = measure > FACET_TOL * measure.mean()
