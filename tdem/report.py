@@ -80,6 +80,17 @@ def cpu_line(info: dict) -> str:
             f"Python {info['versions']['python']}")
 
 
+def machine_line(info: dict) -> str:
+    """"Machine: model, cores, memory, load; versions; thread settings." of a :func:`machine` dict."""
+    v = info["versions"]
+    load = ", ".join(f"{x:.1f}" for x in info["loadavg_start"])
+    env = ", ".join(f"{k}={x}" for k, x in info["threads_env"].items()) or "thread counts at defaults"
+    return (f"Machine: {info['model']}, {info['cpus']} cores, {info.get('memory_gib')} GiB, shared "
+            f"with other jobs (load average at start {load}); Python {v['python']}, numpy "
+            f"{v['numpy']}, scipy {v['scipy']}, taichi {v.get('taichi', '?')}, scikit-sparse "
+            f"{v.get('sksparse', '?')}; {env}.")
+
+
 def pct(a: float, b: float) -> str:
     """The relative difference a / b - 1 as a signed percentage with one decimal ("+1.2 %")."""
     return f"{(a / b - 1) * 100:+.1f} %"
@@ -120,3 +131,18 @@ def replace_section(path: Path, text: str, tag: str) -> None:
     head, rest = old.split(begin, 1)
     _, tail = rest.split(end, 1)
     io.atomic_write(path, (head + begin + "\n" + text.strip("\n") + "\n" + end + tail).encode())
+
+
+def replace_titled_section(path: Path, title: str, body: str) -> None:
+    """Rewrite the section ``## title`` of ``path`` (up to the next ``## `` header or ``<!-- ``
+    marker line), or add it at the end; the rest stays as it is."""
+    path = Path(path)
+    lines = (path.read_text() if path.is_file() else "").splitlines(keepends=True)
+    block = [f"## {title}\n", "\n", *(body.strip() + "\n").splitlines(keepends=True), "\n"]
+    k = next((i for i, line in enumerate(lines) if line.rstrip("\n") == f"## {title}"), None)
+    if k is None:
+        lines += (["\n"] if lines and lines[-1].strip() else []) + block
+    else:
+        end = next((j for j in range(k + 1, len(lines)) if lines[j].startswith(("## ", "<!-- "))), len(lines))
+        lines[k:end] = block
+    io.atomic_write(path, ("".join(lines).rstrip("\n") + "\n").encode())

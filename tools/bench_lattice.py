@@ -27,92 +27,50 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-TOOLS = Path(__file__).resolve().parent
-for _p in (ROOT, TOOLS):
-    if str(_p) not in sys.path:
-        sys.path.insert(0, str(_p))
+sys.path.insert(0, str(ROOT))
 
-from bench_events import machine, machine_line, write_section  # noqa: E402
+from tdem import lattice as L, report  # noqa: E402
+from tdem.geometry import Solid  # noqa: E402
 
 T = time.perf_counter
-QHULL_OPTIONS = "Qbb Qc Qz"          # as tdem.lattice.tessellate passes to scipy's Voronoi
 
 
-
-
-# --------------------------------------------------------------------------- measurement
 def case(n: int, seed: int = 1):
-    from tdem.geometry import Solid
-    from tdem.lattice import seed_nuclei
+    """Nuclei of the unit cube with n^3 cells (randomness 1), the solid, the cell size."""
     solid = Solid(3, np.zeros(3), np.ones(3))
-    cells = (n, n, n)
-    points, _ = seed_nuclei(solid.lo, solid.size, cells, 1.0, np.random.default_rng(seed))
-    h = solid.size / np.asarray(cells)
-    return points, solid, h
+    points, _ = L.seed_nuclei(solid.lo, solid.size, (n, n, n), 1.0, np.random.default_rng(seed))
+    return points, solid, solid.size / n
 
 
-def qhull_points(points, solid, h):
-    """The points tessellate hands to Qhull: the nuclei, then their mirror images."""
-    images, _ = solid.mirror(points, reach=2.0 * float(np.max(h)) * (1 + 1e-9))
-    return np.vstack([points, images])
+def _timed(ph: dict, key: str, fn, *args):
+    t = T()
+    out = fn(*args)
+    ph[key] = T() - t
+    return out
 
 
-def timed_tessellate(points, solid, h, facet_geometry=None) -> tuple[object, dict]:
-    """tessellate(points, solid, h), timed as a whole and per stage in the same call.
-
-    Solid.mirror, the module's Voronoi and _facet_geometry are wrapped by timers for the call
-    (facet_geometry, if given, replaces _facet_geometry). The ridge flattening that
-    _facet_geometry starts with is timed afterwards on the same Voronoi object.
-    """
-    import tdem.lattice as L
-    from tdem.geometry import Solid
+def timed_tessellate(points, solid, h) -> tuple[object, dict]:
+    """tessellate(points, solid, h) stage by stage (the stages it is made of), each timed; the
+    ridge flattening that _facet_geometry starts with is re-timed on the same Voronoi object."""
     ph = {}
-    saved = (Solid.mirror, L.Voronoi, L._facet_geometry)
-    inner_facet = facet_geometry or saved[2]
-    keep = {}
-
-    def mirror(self, *a, **k):
-        t = T()
-        out = saved[0](self, *a, **k)
-        ph["mirror"] = T() - t
-        return out
-
-    def voronoi(*a, **k):
-        t = T()
-        out = saved[1](*a, **k)
-        ph["voronoi"] = T() - t
-        keep["vor"] = out
-        return out
-
-    def facet(vor, ridges, dim):
-        t = T()
-        out = inner_facet(vor, ridges, dim)
-        ph["facet"] = T() - t
-        keep["ridges"] = ridges
-        return out
-
-    Solid.mirror, L.Voronoi, L._facet_geometry = mirror, voronoi, facet
-    try:
-        t = T()
-        lat = L.tessellate(points, solid, h)
-        ph["total"] = T() - t
-    finally:
-        Solid.mirror, L.Voronoi, L._facet_geometry = saved
+    allp = _timed(ph, "mirror", L.qhull_points, points, solid, h)
+    vor = _timed(ph, "voronoi", L.voronoi, allp)
+    t = T()
+    inner, border, ridges = L.used_ridges(vor, len(points))
+    geo = _timed(ph, "facet", L._facet_geometry, vor, ridges, 3)
+    lat = L.lattice_of(points, vor, geo, inner, border, h)
+    ph["total"] = ph["mirror"] + ph["voronoi"] + T() - t
     ph["rest"] = ph["total"] - ph["mirror"] - ph["voronoi"] - ph["facet"]
-    vor, ridges = keep["vor"], keep["ridges"]
-    t = T()                                   # the ridge flattening of _facet_geometry
-    _, counts, _ = L._ridge_vertices(vor, ridges)
-    ph["flatten"] = T() - t
+    _, counts, _ = _timed(ph, "flatten", L._ridge_vertices, vor, ridges)
     ph.update(ridges_total=len(vor.ridge_points), ridges_used=len(ridges),
               polygon_vertices=int(counts.sum()), voronoi_vertices=len(vor.vertices))
-    del vor, keep
     return lat, ph
 
 
 def measure(n: int, reps: int, log) -> dict:
     from scipy.spatial import Delaunay
     points, solid, h = case(n)
-    allp = qhull_points(points, solid, h)
+    allp = L.qhull_points(points, solid, h)
     # the same points with the images moved by 1e-9 h: no exactly cospherical mirror sets
     jitter = allp.copy()
     jitter[len(points):] += 1e-9 * float(np.min(h)) * \
@@ -167,12 +125,11 @@ def measure(n: int, reps: int, log) -> dict:
 
 
 def profile(n: int, top: int) -> tuple[str, float, list]:
-    from tdem.lattice import tessellate
     points, solid, h = case(n)
     prof = cProfile.Profile()
     t = T()
     prof.enable()
-    tessellate(points, solid, h)
+    L.tessellate(points, solid, h)
     prof.disable()
     wall = T() - t
     st = pstats.Stats(prof, stream=io.StringIO())
@@ -188,93 +145,12 @@ def spread(xs) -> str:
     return f"{np.median(xs):.2f} [{min(xs):.2f} - {max(xs):.2f}]"
 
 
-def report(results, prof, info, args, wall) -> str:
-    cmd = ".venv/bin/python tools/bench_lattice.py" + (" --quick" if args.quick else "")
-    big = results[-1]
-    lines = [
-        f"Written by `{cmd}` ({time.strftime('%Y-%m-%d %H:%M')}, {wall / 60:.1f} min).",
-        "",
-        machine_line(info),
-        "",
-        f"3D unit cube, `randomness = 1`, seed 1, n^3 grid cells (one nucleus each). Median of "
-        f"{args.reps} repetitions [min - max], in seconds, interleaved in one process. "
-        "`tessellate` is `tdem.lattice.tessellate(points, solid, h)`: mirroring, Qhull Voronoi "
-        f"(scipy `Voronoi`, options `{QHULL_OPTIONS}`), ridge flattening, facet geometry, beam "
-        "numbering, cell volumes. `Delaunay` is `scipy.spatial.Delaunay` (default options "
-        "`Qbb Qc Qz Q12 Qt`) on (a) the very points tessellate gives Qhull, the nuclei plus their "
-        "mirror images, and (b) the nuclei alone. Target (issue 2, scope 3): at 100,000 "
-        "particles, tessellate <= 3 x Delaunay on the same points.",
-        "",
-        "| cells | particles | Qhull points (nuclei + images) | beams | tessellate | Delaunay "
-        "(nuclei + images) | Delaunay (nuclei) | **tessellate / Delaunay (nuclei + images)** | "
-        "**tessellate / Delaunay (nuclei)** |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
-    ]
-    for r in results:
-        lines.append(
-            f"| {r['cells']}^3 | {r['particles']} | {r['qhull_points']} | {r['beams']} | "
-            f"{spread(r['tessellate'])} | {spread(r['delaunay_all'])} | "
-            f"{spread(r['delaunay_nuclei'])} | **{r['ratio_all']:.2f}** | "
-            f"**{r['ratio_nuclei']:.2f}** |")
-    ok_all = big["ratio_all"] <= 3.0
-    ok_nuc = big["ratio_nuclei"] <= 3.0
-    lines += [
-        "",
-        f"At {big['particles']} particles: against Delaunay on the same Qhull input the target "
-        f"is {'met' if ok_all else 'missed'} ({big['ratio_all']:.2f}x); against Delaunay on "
-        f"the nuclei alone it is {'met' if ok_nuc else 'missed'} ({big['ratio_nuclei']:.2f}x"
-        + ("" if ok_nuc else f", {big['ratio_nuclei'] / 3:.2f}x over the 3x budget") + ").",
-        "",
-        f"### Where the time goes ({big['cells']}^3)",
-        "",
-        "Stages timed inside the same tessellate calls (wrappers around `Solid.mirror`, the "
-        "module's `Voronoi` and `_facet_geometry`; the repetition with the median total); the ridge "
-        "flattening that `_facet_geometry` starts with was re-timed on the same Voronoi object "
-        "right after each call:",
-        "",
-        "| stage | seconds | share of tessellate |",
-        "|---|---:|---:|",
-    ]
-    ph = big["phase_median"]
-    tess = ph["total"]
-    for name, key in (("mirroring (`Solid.mirror`)", "mirror"),
-                      ("Qhull Voronoi incl. scipy's ridge lists (`scipy.spatial.Voronoi`)", "voronoi"),
-                      ("facet geometry (`_facet_geometry`)", "facet"),
-                      ("&nbsp;&nbsp;of which ridge flattening (`_ridge_vertices`)", "flatten"),
-                      ("rest of tessellate (ridge selection, beam numbering, volumes, ragged "
-                       "arrays)", "rest"),
-                      ("**tessellate**", "total")):
-        lines.append(f"| {name} | {ph[key]:.2f} | {100 * ph[key] / tess:.0f}% |")
-    lines += [
-        "",
-        f"Qhull's Voronoi alone (inside tessellate, median {big['voronoi_median']:.2f} s) costs "
-        f"{big['voronoi_ratio_all']:.2f}x Delaunay on the same input and "
-        f"{big['voronoi_ratio_nuclei']:.2f}x Delaunay on the nuclei: that part is scipy/Qhull "
-        "(the Voronoi centres and scipy's per-ridge Python lists), not tdem code. The mirror "
-        "images make exactly cospherical point sets, which Qhull merges: Delaunay on the same "
-        f"points with the images moved by 1e-9 h takes {big['median']['delaunay_jitter']:.2f} s "
-        f"against {big['median']['delaunay_all']:.2f} s (a diagnostic only: moved images no "
-        "longer clip the cells exactly). Per point, Delaunay on nuclei + images costs "
-        f"{big['median']['delaunay_all'] / big['qhull_points'] / (big['median']['delaunay_nuclei'] / big['particles']):.2f}x "
-        "Delaunay on the nuclei.",
-        "",
-        f"Qhull output: {ph['ridges_total']:.0f} ridges, {ph['ridges_used']:.0f} with a "
-        f"nucleus (used), {ph['polygon_vertices']:.0f} polygon vertex entries, "
-        f"{ph['voronoi_vertices']:.0f} Voronoi vertices.",
-        "",
-        f"cProfile of one tessellate call ({prof[0]:.1f} s under the profiler; the Qhull call is a "
-        "C extension type's constructor, so it is counted in `tessellate`'s own time):",
-        "",
-        "| own time (s) | cumulative (s) | calls | function |",
-        "|---:|---:|---:|---|",
-    ]
-    for tt, ct, nc, where in prof[1]:
-        lines.append(f"| {tt:.2f} | {ct:.2f} | {nc} | `{where}` |")
-    lines += [
-        "",
-    ]
-    lines.append("")
-    return "\n".join(lines)
+def text(results, prof, info, args, wall) -> str:
+    """The "Lattice" section of docs/performance.md."""
+    return report.render(ROOT / "tools/templates/lattice.md", results=results, big=results[-1], prof=prof,
+                         machine=report.machine_line(info), reps=args.reps, wall=wall,
+                         date=time.strftime("%Y-%m-%d %H:%M"), qhull=L.QHULL_OPTIONS, spread=spread,
+                         command=".venv/bin/python tools/bench_lattice.py" + (" --quick" if args.quick else ""))
 
 
 def main(argv=None) -> int:
@@ -291,20 +167,20 @@ def main(argv=None) -> int:
     js = args.json or ROOT / ("out/bench/bench_lattice_quick.json" if args.quick
                               else "out/bench/bench_lattice.json")
     t0 = T()
-    info = machine()
+    info = report.machine()
 
     def log(msg):
         print(f"[{T() - t0:6.0f} s] {msg}", flush=True)
 
-    log(machine_line(info))
+    log(report.machine_line(info))
     results = [measure(n, args.reps, log) for n in sizes]
     for r in results:
         log(f"{r['cells']}^3: tessellate/Delaunay(all) {r['ratio_all']:.2f}, "
             f"/Delaunay(nuclei) {r['ratio_nuclei']:.2f}")
     prof = profile(sizes[-1], 12)
     wall = T() - t0
-    body = report(results, prof, info, args, wall)
-    write_section(doc, "Lattice", body)
+    body = text(results, prof, info, args, wall)
+    report.replace_titled_section(doc, "Lattice", body)
     js.parent.mkdir(parents=True, exist_ok=True)
     js.write_text(json.dumps({"machine": info, "results": results,
                               "profile": {"wall": prof[0], "top": prof[1]}, "wall": wall},
