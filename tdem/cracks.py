@@ -10,16 +10,15 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
+from .beams import axial_jump
+
 CRACK_COLUMNS = ("event", "crack", "facets", "area", "opening_mean", "opening_max",
                  "cx", "cy", "cz", "nx", "ny", "nz")
 
 
 def openings(lat, u: np.ndarray, beams: np.ndarray) -> np.ndarray:
     """e = <(u_j - u_i) . n>+ for the given beams (m), u (N, nd) the displacement."""
-    i, j = lat.beam_nodes[beams, 0], lat.beam_nodes[beams, 1]
-    d = lat.dim
-    jump = np.einsum("ij,ij->i", u[j, :d] - u[i, :d], lat.beam_normal[beams])
-    return np.maximum(jump, 0.0)
+    return np.maximum(axial_jump(u, lat.beam_nodes[beams], lat.beam_normal[beams]), 0.0)
 
 
 def cluster(lat, beams: np.ndarray) -> np.ndarray:

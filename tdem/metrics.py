@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 
+from .beams import axial_strain
 from .lattice import KIND_STEEL
 
 GRID = 1001                  # points of the common displacement grid of envelope_l2
@@ -207,9 +208,7 @@ def first_jump(force: np.ndarray, drop: float = 0.2) -> int:
 def steel_stress(lat, u: np.ndarray, e_s: float) -> np.ndarray:
     """Axial stress (Pa) of every steel beam at displacement u."""
     steel = np.flatnonzero(lat.beam_kind == KIND_STEEL)
-    i, j = lat.beam_nodes[steel, 0], lat.beam_nodes[steel, 1]
-    eps = np.einsum("ij,ij->i", u[j, :3] - u[i, :3], lat.beam_normal[steel]) / lat.beam_length[steel]
-    return e_s * eps
+    return e_s * axial_strain(u, lat.beam_nodes[steel], lat.beam_normal[steel], lat.beam_length[steel])
 
 
 def axial_cracks(lat, u: np.ndarray, eps_ref_max: float, w_min: float = 2e-5):
