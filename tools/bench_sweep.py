@@ -26,6 +26,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 PY = sys.executable
+sys.path.insert(0, str(ROOT))
+
+from tdem.report import render  # noqa: E402
 
 
 def seed_file(scene: Path, seed: int, folder: Path) -> Path:
@@ -139,48 +142,20 @@ def measure(scene: Path, seeds: list[int], workers: int, repeat: int) -> dict:
 
 
 def report(args, m: dict) -> str:
+    """docs/sweep-benchmark.md from the measurements ``m``."""
     t = m["times"]
     med = {k: statistics.median(v) for k, v in t.items() if k != "overhead"}
-    ov = {k: statistics.median(o[k] for o in t["overhead"]) for k in ("startup", "task", "close")}
-    n = len(args.seed_list)
-    cmd = (f".venv/bin/python tools/bench_sweep.py --scene {args.scene} --seeds {args.seeds} "
-           f"--workers {args.workers} --repeat {args.repeat}")
     rows = [("serial: one `tdem run` process per seed", med["serial"]),
             (f"`tdem sweep --workers {args.workers}` (tasks in persistent workers)", med["sweep"]),
             ("the same sweep, each task a `tdem run` subprocess", med["sweep_subprocess"]),
             ("one Python process looping over the seeds (reference)", med["in_process"])]
-    lines = [
-        "# tdem sweep: measured speed-up", "",
-        f"Reproduce: `{cmd}` (writes this file).", "",
-        f"{n} seeds of `{args.scene}` on {args.workers} workers, {os.cpu_count()} cores, median "
-        f"of {args.repeat} repeat(s); all variants measured side by side in one run of the tool.",
-        f"Load average (1, 5, 15 min) before: {fmt_load(m['load'][0])}; after: "
-        f"{fmt_load(m['load'][1])} (the machine was shared: other engineers' tests ran meanwhile).",
-        "", "| variant | wall time (s) | / serial |", "|---|---:|---:|"]
-    lines += [f"| {name} | {v:.2f} | {v / med['serial']:.2f} |" for name, v in rows]
-    lines += [
-        "", f"Target: sweep <= 0.6 x serial; measured {med['sweep'] / med['serial']:.2f}.",
-        f"Curves of the sweep byte-identical to the serial runs: {'yes' if m['identical'] else 'NO'}.",
-        "", f"Against one Python process looping over the seeds, the sweep takes "
-        f"{med['sweep'] / med['in_process']:.2f} x: with runs this short (about "
-        f"{med['in_process'] / n:.1f} s each in that loop) the cluster's fixed cost and the second "
-        "worker's own start-up eat most of the second core; runs of minutes amortize them.",
-        "", "Dask overhead on this machine (LocalCluster of "
-        f"{args.workers} single-threaded worker processes): start-up {ov['startup']:.2f} s, "
-        f"close {ov['close']:.2f} s, round trip of one empty task {1e3 * ov['task']:.1f} ms. "
-        f"Per task of this sweep: {1e3 * ov['task']:.1f} ms plus the cluster's fixed "
-        f"{ov['startup'] + ov['close']:.2f} s shared by the {n} tasks "
-        f"({(ov['startup'] + ov['close']) / n:.2f} s a task).", "",
-        "Every `tdem run` process pays Python imports, Taichi start-up and kernel loading "
-        "(about 1 s) before its event loop; a persistent worker pays that once, which is why "
-        "`tdem sweep` runs the seeds in its workers rather than as subprocesses.",
-        "", "Raw times (s): " + json.dumps({k: [round(x, 3) for x in v] for k, v in t.items()
-                                             if k != "overhead"}), ""]
-    return "\n".join(lines)
-
-
-def fmt_load(load) -> str:
-    return ", ".join(f"{x:.2f}" for x in load)
+    return render(
+        ROOT / "tools/templates/sweep_benchmark.md", med=med, rows=rows, n=len(args.seed_list),
+        ov={k: statistics.median(o[k] for o in t["overhead"]) for k in ("startup", "task", "close")},
+        scene=args.scene, workers=args.workers, repeat=args.repeat, cores=os.cpu_count(), load=m["load"],
+        identical=m["identical"], raw=json.dumps({k: [round(x, 3) for x in v] for k, v in t.items() if k != "overhead"}),
+        cmd=(f".venv/bin/python tools/bench_sweep.py --scene {args.scene} --seeds {args.seeds} "
+             f"--workers {args.workers} --repeat {args.repeat}"))
 
 
 def main() -> None:

@@ -21,7 +21,14 @@ import subprocess
 import sys
 import time
 
+from pathlib import Path
+
 import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from tdem.report import render  # noqa: E402
 
 GIB = 1024 ** 3
 
@@ -82,17 +89,7 @@ def fit(x, y) -> tuple[float, float]:
     return float(np.exp(loga)), float(b)
 
 
-def table(rows: list[dict]) -> str:
-    head = ("| cells | particles | free dofs | nnz(K) | nnz(L) | L (MiB) | factor (s) | solve (s) "
-            "| RSS added by the factor (MiB) | peak RSS before / after factor (MiB) |\n"
-            "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
-    body = [f"| {r['cells']}^3 | {r['particles']} | {r['dofs']} | {r['nnz_K']:.3e} | "
-            f"{r['nnz_L']:.3e} | {r['L_MiB']:.0f} | {r['t_factor']:.2f} | {r['t_solve']:.3f} | "
-            f"{r['factor_rss_MiB']:.0f} | {r['rss_before_MiB']:.0f} / {r['rss_peak_MiB']:.0f} |" for r in rows]
-    return "\n".join([head, *body])
-
-
-def extrapolate(rows: list[dict], budget_gib: float = 24.0) -> str:
+def extrapolate(rows: list[dict], budget_gib: float = 24.0) -> dict:
     """Where one machine ends: the process without its factor grows linearly in N (lattice,
     model, Taichi arrays: peak RSS after the factorization less the RSS the factor added), L as
     the power law of nnz(L) at 12 bytes an entry; their sum meets the budget at N*."""
@@ -106,12 +103,12 @@ def extrapolate(rows: list[dict], budget_gib: float = 24.0) -> str:
     while hi / lo > 1.001:                                   # bisection on a monotone total
         mid = np.sqrt(lo * hi)
         lo, hi = (mid, hi) if total(mid) < budget_gib * 1024 else (lo, mid)
-    return (f"Fits over N particles: nnz(L) = {a:.3g} N^{b:.3f}; the process without its factor "
-            f"{rest[1]:.0f} + {rest[0]:.4f} N MiB; factor time = {af:.3g} N^{bf:.3f} s; solve "
-            f"time = {as_:.3g} N^{bs:.3f} s (one core).\n"
-            f"One {budget_gib:.0f} GiB machine ends at N* = {lo:.3g} particles "
-            f"(L = {12 * a * lo ** b / GIB:.1f} GiB, nnz(L) = {a * lo ** b:.3g}); there the fits "
-            f"give a factorization of {af * lo ** bf:.3g} s and a solve of {as_ * lo ** bs:.3g} s.")
+    return dict(a=a, b=b, rest=rest, af=af, bf=bf, as_=as_, bs=bs, n=lo, budget=budget_gib)
+
+
+def text(rows: list[dict]) -> str:
+    """The table of the measurements and the fits, from tools/templates/factor_memory.md."""
+    return render(ROOT / "tools/templates/factor_memory.md", rows=rows, x=extrapolate(rows), GIB=GIB).strip()
 
 
 def main() -> None:
@@ -125,7 +122,7 @@ def main() -> None:
         return
     if args.rows:
         rows = [json.loads(x) for x in open(args.rows) if x.startswith("{")]
-        print(table(rows) + "\n\n" + extrapolate(rows))
+        print(text(rows))
         return
     rows = []
     for n in args.cells:
@@ -135,9 +132,7 @@ def main() -> None:
         rows.append(json.loads(out.strip().splitlines()[-1]))
         print(json.dumps(rows[-1]), file=sys.stderr)
     print(f"Load average before/after: {os.getloadavg()}\n")
-    print(table(rows))
-    print()
-    print(extrapolate(rows))
+    print(text(rows))
 
 
 if __name__ == "__main__":

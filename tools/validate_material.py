@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import string
 import sys
 import time
 import tomllib
@@ -25,6 +24,9 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from tdem.report import render, replace_section  # noqa: E402
 TOOL = "nice -n 10 .venv/bin/python tools/validate_material.py"
 TARGETS = {"mivelaz": (32e9, 0.2, 2.6e6, 39e6), "c30": (33e9, 0.2, 2.9e6, 38e6)}
 PAPER = {2: dict(E_b=40e9, alpha=0.85, eps_cr=1.2e-4, theta_cr=8.0e-4, nu_b=0.2),
@@ -93,26 +95,11 @@ def fmt(values, scale: float, digits: int, target: float | None = None) -> str:
     return text
 
 
-def rows(results: dict) -> str:
-    lines = []
-    for (name, dim), res in results.items():
-        e, nu, ft, fc = TARGETS[name]
-        for label, data in res.items():
-            for box, m in data.items():
-                lines.append(f"| {name} | {dim}D | {label} | {box} | {fmt(m['E'], 1e9, 2, e)} | "
-                             f"{fmt(m['nu'], 1, 3, nu)} | {fmt(m['f_t'], 1e6, 2, ft)} | "
-                             f"{fmt(m['f_c'], 1e6, 1, fc)} | "
-                             f"{np.mean(m['f_c']) / np.mean(m['f_t']):.1f} | {fmt(m['G_F'], 1, 1)} |")
-    return "\n".join(lines)
-
-
-def gf_rows(cache: Cache, quick: bool) -> str:
+def gf_tests(cache: Cache, quick: bool) -> list:
+    """(h, tension test) of the 3D Mivelaz calibration at each cell size of GF_CELLS."""
     c = concrete_of("mivelaz", 3, quick)
-    lines = []
-    for h in GF_CELLS[:2] if quick else GF_CELLS:
-        r = cache.get(f"gf|{h}", lambda h=h: strength(c, 3, PRISM[3], h, HELD_OUT[0], "tension"))
-        lines.append(f"| {h * 1000:.0f} | {r['fracture_energy']:.1f} | {r['fracture_energy'] / h:.0f} |")
-    return "\n".join(lines)
+    return [(h, cache.get(f"gf|{h}", lambda h=h: strength(c, 3, PRISM[3], h, HELD_OUT[0], "tension")))
+            for h in (GF_CELLS[:2] if quick else GF_CELLS)]
 
 
 def main() -> int:
@@ -129,19 +116,13 @@ def main() -> int:
             results[(name, dim)] = {"before": measure(cache, "paper", dim, args.quick),
                                     "after": measure(cache, name, dim, args.quick)}
     fc = TARGETS["mivelaz"][3]
-    text = string.Template((ROOT / "tools" / "templates" / "material.md").read_text()).substitute(
-        tool=TOOL, rows=rows(results), gf_rows=gf_rows(cache, args.quick) if not args.quick else "",
-        gf_mc2010=f"{73 * (fc / 1e6) ** 0.18:.0f}")
+    text = render(ROOT / "tools" / "templates" / "material.md", tool=TOOL, results=results, TARGETS=TARGETS,
+                  gf=gf_tests(cache, args.quick) if not args.quick else [], fc=fc, fmt=fmt)
     if args.quick:
         print(text)
         return 0
-    doc = ROOT / "docs" / "validation.md"
-    begin, end = "<!-- material:begin -->", "<!-- material:end -->"
-    old = doc.read_text()
-    if begin in old:
-        old = old[: old.index(begin)] + old[old.index(end) + len(end):].lstrip("\n")
-    doc.write_text(old.rstrip("\n") + "\n\n" + begin + "\n" + text.rstrip("\n") + "\n" + end + "\n")
-    print(f"wrote {doc}")
+    replace_section(ROOT / "docs" / "validation.md", text, "material")
+    print("wrote docs/validation.md (material section)")
     return 0
 
 
