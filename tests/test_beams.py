@@ -360,3 +360,28 @@ def test_argmin_large_array_against_numpy(model):
     assert expected == min(ties[5:]) and expected != int(np.argmin(lam))
     val, idx = BeamKernels(model).argmin(lam)
     assert (val, idx) == (m, expected)
+
+
+def test_axial_jump_and_strain_by_hand():
+    """Beam 0 -> 1 along x (l = 2): u_1 - u_0 = (0.002, 0.5) gives a jump 0.002 and eps 1e-3;
+    beam 1 -> 2 along (0.6, 0.8) (l = 1): (0.01, 0.02) . n = 0.006 + 0.016 = 0.022. The 2D
+    rotation column (third) does not enter."""
+    from tdem.beams import axial_jump, axial_strain
+    u = np.array([[0.0, 0.0, 0.3], [0.002, 0.5, -0.1], [0.012, 0.52, 7.0]])
+    nodes = np.array([[0, 1], [1, 2]])
+    normal = np.array([[1.0, 0.0], [0.6, 0.8]])
+    np.testing.assert_allclose(axial_jump(u, nodes, normal), [0.002, 0.022], rtol=1e-12)
+    np.testing.assert_allclose(axial_strain(u, nodes, normal, np.array([2.0, 1.0])), [1e-3, 0.022],
+                               rtol=1e-12)
+
+
+def test_steel_stress_2d_ignores_rotations():
+    """A 2D steel beam along y, l = 0.5, stretched by 1e-4 with any end rotations: sigma =
+    E eps = 200e9 x 2e-4 = 40 MPa (the concrete beam beside it is left out)."""
+    from types import SimpleNamespace
+    from tdem.lattice import KIND_STEEL
+    from tdem.metrics import steel_stress
+    lat = SimpleNamespace(beam_kind=np.array([0, KIND_STEEL], dtype=np.int8), beam_nodes=np.array([[0, 1], [0, 1]]),
+                          beam_normal=np.array([[0.0, 1.0], [0.0, 1.0]]), beam_length=np.array([0.5, 0.5]))
+    u = np.array([[0.0, 0.0, 0.01], [0.3, 1e-4, -0.02]])
+    np.testing.assert_allclose(steel_stress(lat, u, 200e9), [40e6], rtol=1e-12)
