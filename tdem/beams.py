@@ -48,22 +48,6 @@ def end_forces_3d(n: vec3, l: ti.f64, ea: ti.f64, ei: ti.f64, gj: ti.f64, ui: ve
     return f_i, m_i, -f_i, m_j
 
 
-def axial_jump(u: np.ndarray, nodes: np.ndarray, normal: np.ndarray) -> np.ndarray:
-    """(u_j - u_i) . n of every beam i -> j (numpy), its elongation eps l (m).
-
-    u (N, nd) the displacements (translations first), nodes (B, 2), normal (B, d). The one
-    numpy form of the axial strain, for the post-processing (crack openings, steel stresses);
-    the event kernels compute the same sum in their loop.
-    """
-    d = normal.shape[1]
-    return np.einsum("ij,ij->i", u[nodes[:, 1], :d] - u[nodes[:, 0], :d], normal)
-
-
-def axial_strain(u: np.ndarray, nodes: np.ndarray, normal: np.ndarray, length: np.ndarray) -> np.ndarray:
-    """eps = (u_j - u_i) . n / l of every beam (numpy; see axial_jump)."""
-    return axial_jump(u, nodes, normal) / length
-
-
 def breaking_terms(eps, dtheta, inv_eps_cr, inv_theta_cr):
     """The two terms of P = (<eps>+ / eps_cr)^2 + |dtheta| / theta_cr: (a, b), P = a + b.
 

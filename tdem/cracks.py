@@ -10,7 +10,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from .beams import axial_jump
+from .lattice import axial_jump
 
 CRACK_COLUMNS = ("event", "crack", "facets", "area", "opening_mean", "opening_max",
                  "cx", "cy", "cz", "nx", "ny", "nz")

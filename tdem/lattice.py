@@ -185,6 +185,23 @@ def _with_arrays(lat: Lattice, **arrays) -> Lattice:
     return replace(lat, **arrays)
 
 
+def axial_jump(u: np.ndarray, nodes: np.ndarray, normal: np.ndarray) -> np.ndarray:
+    """(u_j - u_i) . n of every beam i -> j (numpy), its elongation eps l (m).
+
+    u (N, nd) the displacements (translations first), nodes (B, 2), normal (B, d). The one
+    numpy form of the axial strain, for the post-processing (crack openings, steel stresses);
+    the event kernels compute the same sum in their loop. Here, not in tdem.beams, so that the
+    post-processing (tdem render) does not import Taichi.
+    """
+    d = normal.shape[1]
+    return np.einsum("ij,ij->i", u[nodes[:, 1], :d] - u[nodes[:, 0], :d], normal)
+
+
+def axial_strain(u: np.ndarray, nodes: np.ndarray, normal: np.ndarray, length: np.ndarray) -> np.ndarray:
+    """eps = (u_j - u_i) . n / l of every beam (numpy; see axial_jump)."""
+    return axial_jump(u, nodes, normal) / length
+
+
 def qhull_points(points: np.ndarray, solid: Solid, h: np.ndarray) -> np.ndarray:
     """The points whose Voronoi diagram tessellate takes: the nuclei, then their mirror images
     across the solid's faces within two cell sizes."""

@@ -11,8 +11,7 @@ import math
 
 import numpy as np
 
-from .beams import axial_strain
-from .lattice import KIND_STEEL
+from .lattice import KIND_STEEL, axial_strain
 
 GRID = 1001                  # points of the common displacement grid of envelope_l2
 THROUGH_FRACTION = 0.5       # a tie crack is "through" when its facet area >= 0.5 A_c

@@ -366,7 +366,7 @@ def test_axial_jump_and_strain_by_hand():
     """Beam 0 -> 1 along x (l = 2): u_1 - u_0 = (0.002, 0.5) gives a jump 0.002 and eps 1e-3;
     beam 1 -> 2 along (0.6, 0.8) (l = 1): (0.01, 0.02) . n = 0.006 + 0.016 = 0.022. The 2D
     rotation column (third) does not enter."""
-    from tdem.beams import axial_jump, axial_strain
+    from tdem.lattice import axial_jump, axial_strain
     u = np.array([[0.0, 0.0, 0.3], [0.002, 0.5, -0.1], [0.012, 0.52, 7.0]])
     nodes = np.array([[0, 1], [1, 2]])
     normal = np.array([[1.0, 0.0], [0.6, 0.8]])
