@@ -90,6 +90,15 @@ def fig_crack_views(out: Path, events: list[int], png: Path, axes=(0, 1), labels
     return save_png(fig, Path(png))
 
 
+def _finish_pair(fig, axes, title: str, png: Path) -> Path:
+    """Grid and legend on each of two panels side by side, the title, the PNG file."""
+    for a in axes:
+        a.grid(alpha=0.3)
+        a.legend(fontsize=7, loc="upper left")
+    fig.suptitle(title, fontsize=10)
+    return save_png(fig, Path(png))
+
+
 def fig_tie_openings(out: Path, res: dict, png: Path) -> Path:
     """Widths of the first three cracks against the force (with Eurocode 2's w_k and w_m at the
     same steel stress F / A_s) and against the mean strain."""
@@ -112,12 +121,8 @@ def fig_tie_openings(out: Path, res: dict, png: Path) -> Path:
     ax.set(xlabel="force (MN)", ylabel="crack width (mm)", ylim=(0, None), title="against the force")
     bx.set(xlabel="mean strain u / L (‰)", ylabel="crack width (mm)", ylim=(0, None),
            title="against the mean strain")
-    for a in (ax, bx):
-        a.grid(alpha=0.3)
-        a.legend(fontsize=7, loc="upper left")
-    fig.suptitle("Mivelaz tie: widths of the first three cracks (jump of the mean axial "
-                 "displacement across each crack)", fontsize=10)
-    return save_png(fig, Path(png))
+    return _finish_pair(fig, (ax, bx), "Mivelaz tie: widths of the first three cracks (jump of the "
+                        "mean axial displacement across each crack)", png)
 
 
 def fig_beam_curve(out: Path, res: dict, png: Path) -> Path:
@@ -169,11 +174,7 @@ def fig_beam_openings(out: Path, res: dict, png: Path) -> Path:
     ax.set(xlabel="total load (kN)", ylabel="crack opening (mm)", ylim=(0, None), title="against the load")
     bx.set(xlabel="mid-span deflection (mm)", ylabel="crack opening (mm)", ylim=(0, None),
            title="against the deflection")
-    for a in (ax, bx):
-        a.grid(alpha=0.3)
-        a.legend(fontsize=7, loc="upper left")
-    fig.suptitle("Pera beam: openings of the two central cracks", fontsize=10)
-    return save_png(fig, Path(png))
+    return _finish_pair(fig, (ax, bx), "Pera beam: openings of the two central cracks", png)
 
 
 def _stage_title(name: str) -> str:
