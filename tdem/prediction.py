@@ -135,7 +135,7 @@ class Predictor:
         diag = k_ff.diagonal()
         self.pin_stiffness = float(np.median(diag)) if len(diag) else 1.0
         self.state = self._initial_state()
-        self.factor = Factor(k_ff)
+        self.factor = Factor(k_ff, rhs=self.state.rhs)   # tracked: the fused forward solve
         self.pattern_scale = float(np.abs(dofmap.pattern).max()) or 1.0
         self.cut: np.ndarray | None = None        # the smaller part of a split that stopped the run
         self.yielding = (np.flatnonzero(np.isfinite(model.yield_strain))
@@ -245,7 +245,7 @@ class Predictor:
 
     def _solve_once(self):
         t = perf_counter()
-        u_free = self.factor.solve(self.rhs)
+        u_free = self.factor.solution()
         self.timers["solve"] += perf_counter() - t
         if not np.all(np.isfinite(u_free)):
             raise NumericalError(f"non-finite displacement at event {self.events + 1}")
@@ -330,12 +330,21 @@ class Predictor:
         a *= np.sqrt(d_ea / self.model.lattice.beam_length[e])
         loc = self.free_index[dofs]
         free, fixed = loc >= 0, loc < 0
-        if np.any(fixed):
-            self.rhs[loc[free]] += a[free] * (a[fixed] @ self.dofmap.pattern[dofs[fixed]])
-        if numeric:
-            t = perf_counter()
-            self.factor.downdate(loc[free], a[free][:, None])
-            self.timers["downdate"] += perf_counter() - t
+        delta = a[free] * (a[fixed] @ self.dofmap.pattern[dofs[fixed]]) if np.any(fixed) else None
+        self._apply_downdate(loc[free], a[free][:, None], delta, numeric)
+
+    def _apply_downdate(self, rows: np.ndarray, c: np.ndarray, delta: np.ndarray | None,
+                        numeric: bool) -> None:
+        """K <- K - C C^T on the free rows, the rhs changed by ``delta`` (a break or a secant
+        step touching an imposed dof) in the same CHOLMOD pass; ``numeric`` False: the rhs only
+        (a replay before its last refactorization)."""
+        if not numeric:
+            if delta is not None:
+                self.rhs[rows] += delta
+            return
+        t = perf_counter()
+        self.factor.downdate(rows, c, delta)
+        self.timers["downdate"] += perf_counter() - t
 
     def _batch(self, lam: np.ndarray, val: float, idx: int) -> np.ndarray:
         if self.batch_tolerance <= 0:
@@ -378,17 +387,14 @@ class Predictor:
         self.ops.append((OP_BREAK, e))
         return False
 
-    def _downdate(self, e: int) -> None:
+    def _downdate(self, e: int, numeric: bool = True) -> None:
         dofs = beam_dofs(self.model, np.array([e]))[0]
         loc = self.free_index[dofs]
         free, fixed = loc >= 0, loc < 0
         ke = self.ke[e]
-        if np.any(fixed):
-            self.rhs[loc[free]] += ke[np.ix_(free, fixed)] @ self.dofmap.pattern[dofs[fixed]]
-        c = low_rank_factor(ke)[free]
-        t = perf_counter()
-        self.factor.downdate(loc[free], c)
-        self.timers["downdate"] += perf_counter() - t
+        delta = ke[np.ix_(free, fixed)] @ self.dofmap.pattern[dofs[fixed]] if np.any(fixed) else None
+        self._apply_downdate(loc[free], low_rank_factor(ke)[free] if numeric else None, delta,
+                             numeric)
 
     def _pin(self, parts: np.ndarray) -> None:
         """Hold a part's free rigid motions by an isostatic set of springs (_register_pin)."""
@@ -481,8 +487,7 @@ class Predictor:
             numeric = k > last
             if kind == OP_BREAK:
                 self.beam_state[arg] = BROKEN
-                if numeric:
-                    self._downdate(arg)
+                self._downdate(arg, numeric)
             elif kind == OP_PIN:
                 nxt = next(a for kk, a in ops[k:] if kk == OP_BREAK)
                 self.beam_state[nxt] = BROKEN

@@ -1,15 +1,32 @@
-"""The CHOLMOD factor of the free-free stiffness: factor, solve, rank-k up/downdates, refactor."""
+"""The CHOLMOD factor of the free-free stiffness: factor, solve, rank-k up/downdates, refactor.
+
+All of tdem's CHOLMOD access goes through this module. The factor lives in a thin C shim over
+the system libcholmod (``tdem/_cholmod.c``, built by ``tools/setup.sh``, loaded with ctypes),
+because scikit-sparse does not reach ``cholmod_updown_solve``: with a tracked right-hand side b,
+every up/downdate also updates the forward solution x of L x = P b (and applies a sparse change
+of b) in the same pass over the columns of L that it touches, so that the solution of K u = b
+needs only the back solve u = P' (D L')^-1 x (``cholmod_solve2`` with ``CHOLMOD_DLt``).
+"""
 from __future__ import annotations
 
+import ctypes
 import logging
+from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sp
-from sksparse.cholmod import CholmodNotPositiveDefiniteError, cholesky
 
 from .errors import NumericalError
 
 log = logging.getLogger(__name__)
+
+SHIM = Path(__file__).with_name("_cholmod.so")
+BAD_ARG = -100                 # the shim refused an argument before CHOLMOD saw it
+NOT_POSDEF, DSMALL = 1, 2      # CHOLMOD's warnings
+STATUS = {-1: "method not installed", -2: "out of memory", -3: "integer overflow",
+          -4: "invalid input", -5: "GPU problem", NOT_POSDEF: "matrix not positive definite",
+          DSMALL: "tiny diagonal entry", BAD_ARG: "argument refused by the shim"}
+_LIB: ctypes.CDLL | None = None
 
 
 def low_rank_factor(ke: np.ndarray, tol: float = 1e-13) -> np.ndarray:
@@ -22,40 +39,193 @@ def low_rank_factor(ke: np.ndarray, tol: float = 1e-13) -> np.ndarray:
     return v[:, keep] * np.sqrt(w[keep])
 
 
-class Factor:
-    """Sparse Cholesky factor of K_ff (n x n, SPD), kept current under beam removals."""
+def _declare(lib: ctypes.CDLL) -> ctypes.CDLL:
+    """Argument and result types of the shim's functions (tdem/_cholmod.c)."""
+    p, i = ctypes.c_void_p, ctypes.c_int
+    lib.tdem_new.restype = p
+    lib.tdem_new.argtypes = []
+    lib.tdem_free.restype = None
+    lib.tdem_free.argtypes = [p]
+    lib.tdem_factorize.argtypes = [p, i, p, p, p]
+    lib.tdem_track.argtypes = [p, p]
+    lib.tdem_updown.argtypes = [p, i, i, p, i, p, p]
+    lib.tdem_solve.argtypes = [p, p, p]
+    lib.tdem_back.argtypes = [p, p]
+    lib.tdem_forward.argtypes = [p, p]
+    lib.tdem_info.restype = ctypes.c_long
+    lib.tdem_info.argtypes = [p, i]
+    return lib
 
-    def __init__(self, k_ff: sp.csc_matrix):
+
+def shim() -> ctypes.CDLL:
+    """The loaded shim (loaded once per process)."""
+    global _LIB
+    if _LIB is None:
+        if not SHIM.is_file():
+            raise NumericalError(f"the CHOLMOD shim {SHIM} is missing: run tools/setup.sh")
+        _LIB = _declare(ctypes.CDLL(str(SHIM)))
+    return _LIB
+
+
+def _ptr(a: np.ndarray) -> ctypes.c_void_p:
+    return ctypes.c_void_p(a.ctypes.data)
+
+
+def _vector(b: np.ndarray, n: int, what: str) -> np.ndarray:
+    """b as a contiguous float64 (n,) array, or a ValueError naming what is wrong."""
+    b = np.ascontiguousarray(b, dtype=np.float64)
+    if b.shape != (n,):
+        raise ValueError(f"{what} has shape {b.shape}, the factor needs ({n},)")
+    return b
+
+
+class Factor:
+    """Sparse Cholesky factor of K_ff (n x n, SPD), kept current under rank updates.
+
+    Parameters
+    ----------
+    k_ff : (n, n) sparse SPD matrix (its lower triangle is read, as scikit-sparse does).
+    rhs : optional (n,) float64 array to track (see ``track``).
+
+    Notes
+    -----
+    ``free()`` (or garbage collection) releases the CHOLMOD memory; any later call raises
+    ValueError. Wrong sizes, rows out of range or repeated raise ValueError before CHOLMOD
+    sees them.
+    """
+
+    def __init__(self, k_ff: sp.spmatrix, rhs: np.ndarray | None = None):
         self.n = k_ff.shape[0]
         self.factorizations = 0
         self.updates = 0
-        self._factor = None
+        self._lib = shim()
+        self._h = self._lib.tdem_new()
+        if not self._h:
+            raise NumericalError("CHOLMOD: out of memory for a new factor")
+        self._rhs: np.ndarray | None = None
         self.refactor(k_ff)
+        if rhs is not None:
+            self.track(rhs)
 
-    def refactor(self, k_ff: sp.csc_matrix) -> None:
-        """Fresh factorization (the same symbolic ordering is recomputed each time)."""
-        try:
-            self._factor = cholesky(sp.csc_matrix(k_ff))
-        except CholmodNotPositiveDefiniteError as exc:
-            raise NumericalError(f"stiffness matrix is not positive definite ({exc}); "
-                                 "a part of the lattice is not held by the supports") from None
+    def __del__(self):
+        self.free()
+
+    def free(self) -> None:
+        """Release the factor's memory (idempotent)."""
+        if getattr(self, "_h", None):
+            self._lib.tdem_free(self._h)
+            self._h = None
+
+    def _handle(self) -> int:
+        if not self._h:
+            raise ValueError("CHOLMOD factor used after free()")
+        return self._h
+
+    def _check(self, code: int, what: str) -> None:
+        """Raise on a shim or CHOLMOD failure; log a warning for CHOLMOD's other warnings."""
+        if code == 0:
+            return
+        if code == NOT_POSDEF:
+            raise NumericalError("stiffness matrix is not positive definite (CHOLMOD: "
+                                 f"{STATUS[code]}); a part of the lattice is not held by the supports")
+        if code > 0:
+            log.warning("CHOLMOD %s: %s", what, STATUS.get(code, f"status {code}"))
+            return
+        if code == BAD_ARG:
+            raise ValueError(f"CHOLMOD {what}: {STATUS[code]}")
+        raise NumericalError(f"CHOLMOD {what} failed: {STATUS.get(code, f'status {code}')}")
+
+    def refactor(self, k_ff: sp.spmatrix) -> None:
+        """Fresh factorization (the symbolic ordering is recomputed each time); a tracked
+        right-hand side is forward-solved again."""
+        if k_ff.shape != (self.n, self.n):
+            raise ValueError(f"matrix of shape {k_ff.shape}, the factor is {self.n} x {self.n}")
+        a = sp.csc_matrix(k_ff, dtype=np.float64)
+        a.sort_indices()
+        if a.nnz >= 2 ** 31:
+            raise NumericalError(f"K_ff has {a.nnz} entries: beyond the 32-bit CHOLMOD interface")
+        ap, ai = a.indptr.astype(np.int32), a.indices.astype(np.int32)
+        ax = np.ascontiguousarray(a.data)
+        self._check(self._lib.tdem_factorize(self._handle(), self.n, _ptr(ap), _ptr(ai),
+                                             _ptr(ax)), "factorization")
         self.factorizations += 1
+        if self._rhs is not None:
+            self._track()
+
+    def track(self, rhs: np.ndarray) -> None:
+        """Track ``rhs`` (a float64 (n,) array, held by reference): its forward solution is
+        carried through every later update, ``delta`` changes of those calls are added to it,
+        and ``solution()`` gives K^-1 rhs by the back solve alone. Who changes ``rhs`` in any
+        other way calls ``track`` again."""
+        if not isinstance(rhs, np.ndarray) or rhs.dtype != np.float64 or \
+                rhs.shape != (self.n,) or not rhs.flags.c_contiguous:
+            raise ValueError(f"tracked right-hand side must be a contiguous float64 ({self.n},) "
+                             f"array, got {getattr(rhs, 'dtype', type(rhs))} {np.shape(rhs)}")
+        self._rhs = rhs
+        self._track()
+
+    def _track(self) -> None:
+        self._check(self._lib.tdem_track(self._handle(), _ptr(self._rhs)), "forward solve")
 
     def solve(self, b: np.ndarray) -> np.ndarray:
-        return self._factor(b)
+        """K^-1 b, the full solve, for any b of shape (n,) or (n, k)."""
+        b = np.asarray(b, dtype=np.float64)
+        if b.ndim == 2:
+            return np.column_stack([self.solve(col) for col in b.T]) if b.shape[1] else b.copy()
+        b = _vector(b, self.n, "right-hand side")
+        out = np.empty(self.n)
+        self._check(self._lib.tdem_solve(self._handle(), _ptr(b), _ptr(out)), "solve")
+        return out
 
-    def _rank_update(self, rows: np.ndarray, c: np.ndarray, subtract: bool) -> None:
-        """K <- K -/+ C C^T with C given on the free rows ``rows`` (original ordering)."""
+    def solution(self) -> np.ndarray:
+        """K^-1 rhs for the tracked rhs: the back solve P' (D L')^-1 x only."""
+        if self._rhs is None:
+            raise ValueError("no tracked right-hand side: call track(rhs) first")
+        out = np.empty(self.n)
+        self._check(self._lib.tdem_back(self._handle(), _ptr(out)), "back solve")
+        return out
+
+    def forward(self) -> np.ndarray:
+        """The tracked forward solution x = L^-1 P rhs (permuted ordering), a copy."""
+        if self._rhs is None:
+            raise ValueError("no tracked right-hand side: call track(rhs) first")
+        out = np.empty(self.n)
+        self._check(self._lib.tdem_forward(self._handle(), _ptr(out)), "forward copy")
+        return out
+
+    def info(self) -> dict[str, int]:
+        """n, the entries stored for L, whether it is supernodal and whether LL' (else LDL')."""
+        h = self._handle()
+        return {k: int(self._lib.tdem_info(h, w))
+                for w, k in enumerate(("n", "l_entries", "is_super", "is_ll"))}
+
+    def _rank_update(self, rows: np.ndarray, c: np.ndarray, delta: np.ndarray | None,
+                     update: bool) -> None:
+        """K <- K +/- C C^T with C (m, r) on the distinct free rows ``rows`` (m,) (original
+        ordering); ``delta`` (m,): the change of the tracked rhs on those rows, or None."""
+        rows = np.ascontiguousarray(rows, dtype=np.int64)
+        c = np.asarray(c, dtype=np.float64)
+        if rows.ndim != 1 or c.ndim != 2 or c.shape[0] != len(rows):
+            raise ValueError(f"update of rows {rows.shape} with C {c.shape}: C needs one row per row")
+        if len(rows) and (rows.min() < 0 or rows.max() >= self.n or len(np.unique(rows)) < len(rows)):
+            raise ValueError(f"update rows must be distinct and in [0, {self.n}), got {rows.tolist()}")
+        if delta is not None:
+            if self._rhs is None:
+                raise ValueError("a change of the right-hand side needs a tracked rhs (track)")
+            delta = _vector(delta, len(rows), "change of the right-hand side")
+            self._rhs[rows] += delta
         if len(rows) == 0 or c.shape[1] == 0:
             return
-        cols = np.repeat(np.arange(c.shape[1]), len(rows))
-        mat = sp.csc_matrix((c.T.ravel(), (np.tile(rows, c.shape[1]), cols)),
-                            shape=(self.n, c.shape[1]))
-        self._factor.update_inplace(mat, subtract=subtract)
+        r32, cf = rows.astype(np.int32), np.asfortranarray(c)
+        code = self._lib.tdem_updown(self._handle(), int(update), len(rows), _ptr(r32),
+                                     c.shape[1], _ptr(cf), None if delta is None else _ptr(delta))
+        self._check(code, "update" if update else "downdate")
         self.updates += 1
 
-    def downdate(self, rows: np.ndarray, c: np.ndarray) -> None:
-        self._rank_update(rows, c, subtract=True)
+    def downdate(self, rows: np.ndarray, c: np.ndarray, delta: np.ndarray | None = None) -> None:
+        """K <- K - C C^T (see ``_rank_update``)."""
+        self._rank_update(rows, c, delta, update=False)
 
-    def update(self, rows: np.ndarray, c: np.ndarray) -> None:
-        self._rank_update(rows, c, subtract=False)
+    def update(self, rows: np.ndarray, c: np.ndarray, delta: np.ndarray | None = None) -> None:
+        """K <- K + C C^T (see ``_rank_update``)."""
+        self._rank_update(rows, c, delta, update=True)

@@ -1,17 +1,25 @@
 #!/usr/bin/env bash
 # Set up tdem on a fresh Debian 12 machine (idempotent): Debian's SuiteSparse and OpenBLAS,
-# then a virtual environment .venv with the pinned Python packages and tdem installed editable.
+# the CHOLMOD shim tdem/_cholmod.so (gcc), then a virtual environment .venv with the pinned
+# Python packages and tdem installed editable.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 need=()
-for pkg in libsuitesparse-dev libopenblas0-pthread; do
+for pkg in gcc libsuitesparse-dev libopenblas0-pthread; do
   dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed" || need+=("$pkg")
 done
 if [ ${#need[@]} -gt 0 ]; then
   SUDO=""; [ "$(id -u)" -eq 0 ] || SUDO="sudo"
   $SUDO apt-get update -qq
   DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${need[@]}" >/dev/null
+fi
+
+# tdem.solver's thin binding to the system libcholmod (rebuilt when its source is newer).
+so=tdem/_cholmod.so
+if [ ! -f "$so" ] || [ tdem/_cholmod.c -nt "$so" ]; then
+  gcc -O2 -fPIC -shared -Wall -I/usr/include/suitesparse -o "$so.tmp" tdem/_cholmod.c -lcholmod
+  mv "$so.tmp" "$so"
 fi
 
 PY=${PYTHON:-python3}
