@@ -250,7 +250,8 @@ def test_parallel_tie_resumes_byte_identical(tmp_path):
 
 
 def test_drift_after_1000_events_of_a_real_run():
-    """1,000 downdates of the cracking tie against fresh factorizations.
+    """1,000 downdates of the cracking tie, each carrying the forward solve of the tracked rhs
+    (the fused path, Factor.solution), against fresh factorizations.
 
     After 1,000 cracks the tie's K is ill-conditioned: two fresh factorizations that differ only
     in their ordering already disagree by ~7e-8. The downdated factor must agree with a fresh
@@ -266,9 +267,10 @@ def test_drift_after_1000_events_of_a_real_run():
     k = pred.current_k_ff()
     ref = cholesky(k)(pred.rhs)
     natural = cholesky(k, ordering_method="natural")(pred.rhs)
-    got = pred.factor.solve(pred.rhs)
+    got = pred.factor.solution()
     rel = lambda x, y: np.linalg.norm(x - y) / np.linalg.norm(y)  # noqa: E731
-    assert rel(got, ref) < max(1e-9, rel(natural, ref))
+    assert rel(got, ref) < max(1e-9, rel(natural, ref))          # measured 7.6e-9 (natural 7.2e-8)
+    assert rel(got, pred.factor.solve(pred.rhs)) < max(1e-9, rel(natural, ref))   # 1.0e-9
     lams = []
     for u_free in (got, ref, natural):
         u = p.dofmap.scatter(u_free)

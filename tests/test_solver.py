@@ -1,0 +1,120 @@
+"""tdem.solver: the fused update + forward solve against dense references, the rhs change of a
+break at an imposed dof, and the binding's refusals of misuse."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from helpers import bar3d, plate, scene
+from tdem.assembly import assemble
+from tdem.errors import NumericalError
+from tdem.prediction import BROKEN, Predictor
+from tdem.run import prepare
+from tdem.solver import BAD_ARG, Factor, shim
+
+
+def spd(n: int = 30, seed: int = 0) -> sp.csc_matrix:
+    """A sparse SPD matrix: a 1D Laplacian with random positive weights plus a diagonal."""
+    rng = np.random.default_rng(seed)
+    w = rng.uniform(1.0, 2.0, n - 1)
+    lap = sp.diags([np.r_[w, 0] + np.r_[0, w], -w, -w], [0, -1, 1])
+    return sp.csc_matrix(lap + sp.diags(rng.uniform(0.1, 1.0, n)))
+
+
+def test_fused_updates_match_a_dense_solve():
+    """Rank 1-6 updates and downdates with rhs changes: solution() (back solve of the carried
+    forward solution) against numpy's dense solve of the explicitly modified system."""
+    n = 40
+    rng = np.random.default_rng(1)
+    k = spd(n).toarray()
+    b = rng.normal(size=n)
+    expected = b.copy()
+    f = Factor(sp.csc_matrix(k), rhs=b)
+    for step in range(60):
+        rows = np.sort(rng.choice(n, size=rng.integers(2, 13), replace=False))
+        c = 0.3 * rng.normal(size=(len(rows), rng.integers(1, 7)))
+        delta = rng.normal(size=len(rows))
+        up = step % 2 == 0 or np.linalg.eigvalsh(k)[0] < 2.0
+        (f.update if up else f.downdate)(rows[::-1], c[::-1], delta[::-1])   # any row order
+        k[np.ix_(rows, rows)] += (1 if up else -1) * c @ c.T
+        expected[rows] += delta
+        assert np.linalg.eigvalsh(k)[0] > 0
+    ref = np.linalg.solve(k, b)
+    assert np.abs(b - expected).max() <= 1e-14 * np.abs(expected).max()   # tracked in place
+    assert np.linalg.norm(f.solution() - ref) / np.linalg.norm(ref) < 1e-12
+    assert np.linalg.norm(f.solve(b) - ref) / np.linalg.norm(ref) < 1e-12
+    assert f.updates == 60 and f.info()["is_ll"] == 0
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_break_at_an_imposed_dof_updates_the_rhs(dim):
+    """Breaking beams with an end on the loaded face changes b = -K_fc u_imposed; the tracked b
+    and its solution must equal those of the freshly assembled system."""
+    pred = Predictor(*_setup(plate((12, 6)) if dim == 2 else bar3d((6, 3, 3))))
+    dm, lat = pred.dofmap, pred.model.lattice
+    loaded = np.isin(lat.beam_nodes, dm.load_particles)
+    beams = np.flatnonzero(loaded.any(axis=1) & ~loaded.all(axis=1))[:3]
+    rhs0 = pred.rhs.copy()
+    for e in beams:
+        assert pred.remove(int(e)) is False
+    k = assemble(pred.model, pred.beam_state != BROKEN)
+    fresh = -(k[dm.free][:, dm.fixed] @ dm.pattern[dm.fixed])
+    assert np.abs(pred.rhs - rhs0).max() > 1e-3 * np.abs(rhs0).max()     # b did change
+    assert np.abs(pred.rhs - fresh).max() <= 1e-12 * np.abs(fresh).max()
+    ref = spla.spsolve(pred.current_k_ff().tocsc(), fresh)
+    got = pred.factor.solution()
+    assert np.linalg.norm(got - ref) / np.linalg.norm(ref) < 1e-10
+
+
+def _setup(data):
+    p = prepare(scene(data))
+    return p.model, p.dofmap
+
+
+def test_the_binding_refuses_misuse():
+    n = 12
+    f = Factor(spd(n))
+    with pytest.raises(ValueError, match=r"shape \(5,\)"):
+        f.solve(np.ones(5))
+    with pytest.raises(ValueError, match="distinct and in"):
+        f.downdate(np.array([0, n]), np.ones((2, 1)))
+    with pytest.raises(ValueError, match="distinct and in"):
+        f.update(np.array([3, 3]), np.ones((2, 1)))
+    with pytest.raises(ValueError, match="one row per row"):
+        f.update(np.array([1, 2]), np.ones((3, 1)))
+    with pytest.raises(ValueError, match="tracked rhs"):
+        f.update(np.array([1, 2]), np.ones((2, 1)), delta=np.ones(2))
+    with pytest.raises(ValueError, match="no tracked right-hand side"):
+        f.solution()
+    with pytest.raises(ValueError, match="contiguous float64"):
+        f.track(np.ones(n, dtype=np.float32))
+    with pytest.raises(ValueError, match="the factor is 12 x 12"):
+        f.refactor(spd(n + 1))
+    f.free()
+    f.free()                                          # idempotent
+    for call in (lambda: f.solve(np.ones(n)), lambda: f.update(np.array([1]), np.ones((1, 1))),
+                 lambda: f.refactor(spd(n)), lambda: f.info()):
+        with pytest.raises(ValueError, match="after free"):
+            call()
+
+
+def test_the_shim_guards_its_own_arguments():
+    """Below the Python checks, the C shim refuses a null handle and bad rows itself."""
+    lib = shim()
+    assert lib.tdem_solve(None, None, None) == BAD_ARG
+    assert lib.tdem_back(None, None) == BAD_ARG
+    assert lib.tdem_info(None, 0) == -1
+    f = Factor(spd(8))
+    rows, c = np.array([2, 9], dtype=np.int32), np.ones(2)
+    code = lib.tdem_updown(f._h, 1, 2, rows.ctypes.data, 1, c.ctypes.data, None)
+    assert code == BAD_ARG
+
+
+def test_a_singular_matrix_is_a_numerical_error():
+    k = spd(10).tolil()
+    k[4, :] = 0.0
+    k[:, 4] = 0.0
+    with pytest.raises(NumericalError, match="not positive definite"):
+        Factor(sp.csc_matrix(k))
