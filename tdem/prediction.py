@@ -387,14 +387,19 @@ class Predictor:
         self.ops.append((OP_BREAK, e))
         return False
 
-    def _downdate(self, e: int, numeric: bool = True) -> None:
+    def beam_term(self, e: int, numeric: bool = True) -> tuple:
+        """(rows, C, delta) of breaking beam e: its free rows, C with C C^T = K_e on them (None
+        when not ``numeric``), and the change of the rhs on those rows (None when no end dof of
+        the beam is imposed)."""
         dofs = beam_dofs(self.model, np.array([e]))[0]
         loc = self.free_index[dofs]
         free, fixed = loc >= 0, loc < 0
         ke = self.ke[e]
         delta = ke[np.ix_(free, fixed)] @ self.dofmap.pattern[dofs[fixed]] if np.any(fixed) else None
-        self._apply_downdate(loc[free], low_rank_factor(ke)[free] if numeric else None, delta,
-                             numeric)
+        return loc[free], (low_rank_factor(ke)[free] if numeric else None), delta
+
+    def _downdate(self, e: int, numeric: bool = True) -> None:
+        self._apply_downdate(*self.beam_term(e, numeric), numeric)
 
     def _pin(self, parts: np.ndarray) -> None:
         """Hold a part's free rigid motions by an isostatic set of springs (_register_pin)."""

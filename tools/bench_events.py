@@ -1,28 +1,19 @@
 #!/usr/bin/env python
-"""Benchmark of the event loop: per-event cost against its floor and against refactorizing.
+"""Benchmark of the event loop: each event against two floors on the same beams, side by side.
 
 Writes the "## Event loop" section of docs/performance.md (only that section is replaced) and
 the plot docs/event_scaling.png.
 
-    .venv/bin/python tools/bench_events.py            # full run (about 10 minutes on 2 cores)
-    .venv/bin/python tools/bench_events.py --quick    # smoke run on small lattices
+    .venv/bin/python tools/bench_events.py            # the targets' lattices (a few minutes)
+    .venv/bin/python tools/bench_events.py --growth   # also 2D 32^2 and 3D 8^3 to 16^3
+    .venv/bin/python tools/bench_events.py --quick    # smoke run on small lattices (out/bench/)
 
-For each lattice, in one process, events and floor samples alternating one by one (naive
-refactorizations spread among them) so that machine noise hits every quantity alike:
-  * events: Predictor.step() after the first event (which compiles the Taichi kernels), split
-    by Predictor.timers into kernels, downdate, solve, connectivity (and refactor, if drift
-    forced one); bookkeeping = wall - those;
-  * floor: on the same factor, a bare rank-3/rank-6 CHOLMOD downdate of an intact interior beam
-    (C = low_rank_factor(ke), computed outside the timer) plus one solve. The beam is then
-    broken for real (beam_state, ops), so the predictor stays consistent;
-  * naive peer: a fresh factorization Factor(current_k_ff()) plus one solve (assembly timed
-    separately). Its solution is compared with the downdated factor's, as a consistency check.
---quick writes to out/bench/ instead of docs/, so a smoke run never overwrites real results.
+The protocol is PROTOCOL below (it is written into the report too): events and the old and new
+floors alternate one by one on the very same beams, as ratios in one run.
 """
 from __future__ import annotations
 
 import argparse
-import gc
 import json
 import os
 import platform
@@ -42,6 +33,16 @@ SECTIONS = ("Event loop", "Lattice", "Structural scenes")
 PLACEHOLDER = {"Event loop": "(filled by tools/bench_events.py)",
                "Lattice": "(filled by tools/bench_lattice.py)",
                "Structural scenes": "(filled by tools/run_structural.py)"}
+PROTOCOL = (
+    "Protocol: one process; per lattice one Predictor and two mirror factors of the same K_ff. "
+    "After each event (`Predictor.step()`, the fused path: the downdate carries the forward "
+    "solve, then the back solve alone) the mirrors take the very beams the event broke "
+    "(`Predictor.beam_term`), timed: *old floor* (the floor before issue 15), the bare CHOLMOD "
+    "downdate `downdate(rows, C)` of an untracked factor plus one full solve `solve(rhs)`; *new "
+    "floor*, the fused downdate `downdate(rows, C, delta)` of a tracked factor plus the back "
+    "solve `solution()`. So events and both floors alternate one by one on identical beams and "
+    "the shared machine's noise hits them alike.")
+TARGET_OLD, TARGET_NEW = 0.75, 1.15      # issue 15: 3D event / old floor, 2D event / new floor
 T = time.perf_counter
 
 
@@ -139,14 +140,7 @@ def write_section(doc: Path, title: str, body: str) -> None:
     os.replace(tmp, doc)
 
 
-def loglog_slope(x, y) -> tuple[float, float]:
-    """Least-squares fit log y = a + b log x; returns (b, a)."""
-    lx, ly = np.log(np.asarray(x, float)), np.log(np.asarray(y, float))
-    b, a = np.polyfit(lx, ly, 1)
-    return float(b), float(a)
-
-
-# --------------------------------------------------------------------------- scenes
+# --------------------------------------------------------------------------- lattices
 def plate_spec(n: int) -> dict:
     """1 m x 1 m plate, n x n cells, tension along x (tdem.variants.plate supports and load)."""
     from tdem.variants import plate
@@ -156,7 +150,7 @@ def plate_spec(n: int) -> dict:
 
 
 def box_spec(cells, box) -> dict:
-    """3D box in tension along x: x_min ux, point (0,0,0) uy uz rx ry rz, x_max ux imposed."""
+    """3D box in tension along x (tdem.variants.bar3d supports and load)."""
     from tdem.variants import bar3d
     d = bar3d(cells=tuple(cells))
     d["geometry"]["box"] = [float(b) for b in box]
@@ -165,176 +159,114 @@ def box_spec(cells, box) -> dict:
 
 # --------------------------------------------------------------------------- measurement
 class Bench:
-    def __init__(self, name: str, spec: dict):
-        from tdem.variants import parse
+    """One lattice: a Predictor and its two mirror factors (old floor, new floor)."""
+
+    def __init__(self, spec: dict):
         from tdem.prediction import Predictor
         from tdem.run import prepare
-        self.name = name
+        from tdem.variants import parse
         t = T()
-        self.pipe = prepare(parse(spec, Path("test.toml"), digest="test"))
+        pipe = prepare(parse(spec, Path("test.toml"), digest="test"))
         self.t_build = T() - t
         t = T()
-        self.pred = Predictor(self.pipe.model, self.pipe.dofmap)
+        self.pred = Predictor(pipe.model, pipe.dofmap)
         self.t_setup = T() - t
-        lat = self.pipe.lattice
-        self.info = {"name": name, "dim": lat.dim, "cells": list(spec["lattice"]["cells"]),
+        lat = pipe.lattice
+        self.info = {"dim": lat.dim, "cells": list(spec["lattice"]["cells"]),
                      "box": spec["geometry"]["box"], "particles": lat.particle_count,
-                     "beams": lat.beam_count, "dofs": lat.particle_count * (3 if lat.dim == 2 else 6),
-                     "free_dofs": self.pred.factor.n, "t_build": self.t_build,
-                     "t_setup": self.t_setup}
-        before = dict(self.pred.timers)
-        t = T()
-        self.pred.step()
-        self.info["t_first_event"] = T() - t
-        self.info["first_event_phases"] = {p: self.pred.timers.get(p, 0.0) - before.get(p, 0.0)
-                                           for p in PHASES}
-        self.events, self.floor, self.naive = [], [], []
-        self.stopped = None
-        self._candidates = self._floor_candidates()
+                     "beams": lat.beam_count, "free_dofs": self.pred.factor.n,
+                     "t_build": self.t_build, "t_setup": self.t_setup}
+        self.t_factor = self._mirror()
+        self.events, self.old, self.new = [], [], []
+        self.done_ops, self.stopped = 0, None
 
-    def _floor_candidates(self) -> list[int]:
-        """Intact beams with every dof free whose ends keep >= 2 d intact beams, shuffled."""
-        from tdem.assembly import beam_dofs
-        pred, model = self.pred, self.pipe.model
-        lat = model.lattice
-        dofs = beam_dofs(model, np.arange(lat.beam_count))
-        free = np.all(pred.free_index[dofs] >= 0, axis=1)
-        degree = np.bincount(lat.beam_nodes.ravel(), minlength=lat.particle_count)
-        ok = free & (pred.beam_state == 0) & np.all(degree[lat.beam_nodes] > 2 * lat.dim, axis=1)
-        cand = np.flatnonzero(ok)
-        np.random.default_rng(12345).shuffle(cand)
-        return cand.tolist()
-
-    def run_events(self, count: int) -> None:
-        pred = self.pred
-        for _ in range(count):
-            if self.stopped:
-                return
-            before = {p: pred.timers.get(p, 0.0) for p in PHASES}
-            t = T()
-            try:
-                ev = pred.step()
-            except StopIteration:
-                self.stopped = "no breakable beam"
-                return
-            wall = T() - t
-            row = {p: pred.timers.get(p, 0.0) - before[p] for p in PHASES}
-            row["total"] = wall
-            row["bookkeeping"] = wall - sum(row[p] for p in PHASES)
-            self.events.append(row)
-            if ev.disconnected:
-                self.stopped = "disconnected"
-
-    def run_floor(self, count: int) -> None:
-        from tdem.assembly import beam_dofs
-        from tdem.prediction import BROKEN, OP_BREAK
-        from tdem.solver import low_rank_factor
-        pred, model = self.pred, self.pipe.model
-        nodes = model.lattice.beam_nodes
-        done = 0
-        while done < count and self._candidates:
-            e = self._candidates.pop()
-            if pred.beam_state[e] != 0:
-                continue
-            pred.beam_state[e] = BROKEN
-            i, j = (int(x) for x in nodes[e])
-            if pred._side(i, j) is not None:      # would split the lattice: not a floor sample
-                pred.beam_state[e] = 0
-                continue
-            loc = pred.free_index[beam_dofs(model, np.array([e]))[0]]
-            t = T()
-            c = low_rank_factor(pred.ke[e])
-            t_prep = T() - t
-            t = T()
-            pred.factor.downdate(loc, c)
-            t_dd = T() - t
-            t = T()
-            pred.factor.solve(pred.rhs)
-            t_solve = T() - t
-            pred.ops.append((OP_BREAK, e))
-            self.floor.append({"prep": t_prep, "downdate": t_dd, "solve": t_solve,
-                               "total": t_dd + t_solve, "rank": int(c.shape[1])})
-            done += 1
-
-    def run_naive(self) -> None:
+    def _mirror(self) -> float:
+        """(Re)build both mirrors from the predictor's current K_ff; returns one factor time."""
         from tdem.solver import Factor
+        k = self.pred.current_k_ff()
+        t = T()
+        self.f_old = Factor(k)
+        t_factor = T() - t
+        self.rhs = self.pred.rhs.copy()
+        self.rhs_old = self.rhs.copy()
+        self.f_new = Factor(k, rhs=self.rhs)
+        return t_factor
+
+    def step(self) -> None:
+        """One event, then the same beams on the mirrors."""
         pred = self.pred
+        before = {p: pred.timers.get(p, 0.0) for p in PHASES}
         t = T()
-        k = pred.current_k_ff()
-        t_asm = T() - t
-        t = T()
-        f = Factor(k)
-        t_fac = T() - t
-        t = T()
-        x = f.solve(pred.rhs)
-        t_solve = T() - t
-        y = pred.factor.solve(pred.rhs)
-        diff = float(np.linalg.norm(x - y) / max(np.linalg.norm(x), 1e-300))
-        del f, k
-        gc.collect()
-        self.naive.append({"assembly": t_asm, "factor": t_fac, "solve": t_solve,
-                           "total": t_fac + t_solve, "with_assembly": t_asm + t_fac + t_solve,
-                           "rel_diff": diff})
+        try:
+            ev = pred.step()
+        except StopIteration:
+            self.stopped = "no breakable beam"
+            return
+        wall = T() - t
+        row = {p: pred.timers.get(p, 0.0) - before[p] for p in PHASES}
+        row["total"], row["bookkeeping"] = wall, wall - sum(row.values())
+        self.events.append(row)
+        self.stopped = "disconnected" if ev.disconnected else None
+        self._follow(pred.ops[self.done_ops:])
+        self.done_ops = len(pred.ops)
 
-    def summary(self) -> dict:
-        ev = self.events
-        s = dict(self.info)
-        s["events"] = len(ev)
-        s["stopped"] = self.stopped
-        s["refactorizations"] = self.pred.refactorizations
-        s["max_residual"] = self.pred.max_residual
-        for key in PHASES + ("bookkeeping", "total"):
-            vals = np.array([r[key] for r in ev]) if ev else np.array([np.nan])
-            s[f"event_mean_{key}"] = float(vals.mean())
-            s[f"event_median_{key}"] = float(np.median(vals))
-            s[f"event_min_{key}"] = float(vals.min())
-        if ev:
-            s["event_min_total"] = float(min(r["total"] for r in ev))
-            s["event_max_total"] = float(max(r["total"] for r in ev))
-        s["floor_samples"] = len(self.floor)
-        for key in ("prep", "downdate", "solve", "total"):
-            vals = [r[key] for r in self.floor] or [np.nan]
-            s[f"floor_median_{key}"] = float(np.median(vals))
-            s[f"floor_mean_{key}"] = float(np.mean(vals))
-        s["floor_rank"] = self.floor[0]["rank"] if self.floor else None
-        s["naive_samples"] = len(self.naive)
-        for key in ("assembly", "factor", "solve", "total", "with_assembly"):
-            vals = [r[key] for r in self.naive] or [np.nan]
-            s[f"naive_median_{key}"] = float(np.median(vals))
-        s["naive_max_rel_diff"] = max((r["rel_diff"] for r in self.naive), default=None)
-        # in-event floor: the event's own downdate + solve (the critical beam itself)
-        s["inevent_median_dd_solve"] = float(np.median([r["downdate"] + r["solve"] for r in ev])) \
-            if ev else np.nan
-        s["ratio_event_own"] = float(np.median([r["total"] / (r["downdate"] + r["solve"])
-                                                for r in ev])) if ev else np.nan
-        s["ratio_event_floor"] = s["event_median_total"] / s["floor_median_total"]
-        s["ratio_event_floor_mean"] = s["event_mean_total"] / s["floor_mean_total"]
-        s["ratio_naive_event"] = s["naive_median_total"] / s["event_median_total"]
-        return s
+    def _follow(self, ops: list) -> None:
+        from tdem.prediction import OP_BREAK
+        if any(kind != OP_BREAK for kind, _ in ops):
+            self._mirror()
+            return
+        terms = [self.pred.beam_term(e) for _, e in ops]
+        t = T()
+        for rows, c, delta in terms:
+            self.f_old.downdate(rows, c)
+            if delta is not None:
+                self.rhs_old[rows] += delta
+        t_dd = T() - t
+        self.f_old.solve(self.rhs_old)
+        self.old.append(sample(t, t_dd))
+        t = T()
+        for rows, c, delta in terms:
+            self.f_new.downdate(rows, c, delta)
+        t_dd = T() - t
+        self.f_new.solution()
+        self.new.append(sample(t, t_dd))
 
 
-def measure(name, spec, events, naives, log) -> dict:
-    """Events and floor samples alternate one by one; naive refactorizations are spread evenly."""
+def sample(t: float, t_dd: float) -> dict:
+    """A floor sample started at t whose downdate took t_dd."""
+    total = T() - t
+    return {"downdate": t_dd, "solve": total - t_dd, "total": total}
+
+
+def median(rows: list[dict], key: str) -> float:
+    return float(np.median([r[key] for r in rows])) if rows else float("nan")
+
+
+def measure(spec: dict, events: int, log) -> dict:
     t0 = T()
-    b = Bench(name, spec)
-    log(f"{name}: {b.info['particles']} particles, {b.info['beams']} beams, "
-        f"{b.info['free_dofs']} free dofs; build {b.t_build:.2f} s, setup {b.t_setup:.2f} s, "
-        f"first event {b.info['t_first_event']:.2f} s")
-    naive_at = {round((i + 1) * events / (naives + 1)) - 1 for i in range(naives)}
-    for k in range(events):
-        b.run_events(1)
-        b.run_floor(1)
-        if k in naive_at:
-            b.run_naive()
-            log(f"  {len(b.events)} events, {len(b.floor)} floor, {len(b.naive)} naive samples "
-                f"({T() - t0:.0f} s)")
-    s = b.summary()
-    s["wall"] = T() - t0
-    log(f"  event {1e3 * s['event_median_total']:.2f} ms (median), floor "
-        f"{1e3 * s['floor_median_total']:.2f} ms, naive {s['naive_median_total']:.3f} s; "
-        f"event/floor {s['ratio_event_floor']:.2f}, naive/event {s['ratio_naive_event']:.1f}")
-    del b
-    gc.collect()
+    b = Bench(spec)
+    s = dict(b.info)
+    log(f"{describe(s)}: {s['particles']} particles, {s['free_dofs']} free dofs; build "
+        f"{b.t_build:.2f} s, setup {b.t_setup:.2f} s, mirror factor {b.t_factor:.2f} s")
+    t = T()
+    b.step()                                   # compiles the Taichi kernels: timed apart
+    s["t_first_event"] = T() - t
+    b.events, b.old, b.new = [], [], []
+    while len(b.events) < events and not b.stopped:
+        b.step()
+    for key in PHASES + ("bookkeeping", "total"):
+        s[f"event_{key}"] = median(b.events, key)
+        s[f"event_mean_{key}"] = float(np.mean([r[key] for r in b.events]))
+    for name, rows in (("old", b.old), ("new", b.new)):
+        for key in ("downdate", "solve", "total"):
+            s[f"{name}_{key}"] = median(rows, key)
+    check = b.pred.factor.solution()
+    s["mirror_rel_diff"] = float(np.linalg.norm(b.f_new.solution() - check) / np.linalg.norm(check))
+    s.update(events=len(b.events), stopped=b.stopped, t_factor=b.t_factor, wall=T() - t0,
+             refactorizations=b.pred.refactorizations, max_residual=b.pred.max_residual,
+             ratio_old=s["event_total"] / s["old_total"], ratio_new=s["event_total"] / s["new_total"])
+    log(f"  event {ms(s['event_total'])} ms, old floor {ms(s['old_total'])} ms, new floor "
+        f"{ms(s['new_total'])} ms: event / old {s['ratio_old']:.2f}, event / new {s['ratio_new']:.2f}")
     return s
 
 
@@ -347,165 +279,65 @@ def ms(x: float) -> str:
 
 
 def describe(s: dict) -> str:
-    c = s["cells"]
-    size = " x ".join(str(x) for x in c)
-    box = " x ".join(f"{x:g}" for x in s["box"])
-    return f"{s['dim']}D {size} ({box} m)"
+    size = " x ".join(str(x) for x in s["cells"])
+    return f"{s['dim']}D {size} ({' x '.join(f'{x:g}' for x in s['box'])} m)"
 
 
-def report(main: list[dict], scaling: list[dict], fits: dict, info: dict, args, wall: float,
-           plot: Path, doc: Path, date: str | None = None) -> str:
-    cmd = ".venv/bin/python tools/bench_events.py" + (" --quick" if args.quick else "")
-    lines = [
-        f"Written by `{cmd}` ({date or time.strftime('%Y-%m-%d %H:%M')}, {wall / 60:.1f} min).",
-        "",
-        machine_line(info),
-        "",
-        "Protocol: one process; per lattice, the first event (Taichi compilation) is timed apart "
-        "and excluded; then events (`Predictor.step`) and floor samples alternate one by one, "
-        "and naive refactorizations are spread evenly among them, so that the shared machine's "
-        "noise hits them alike. Times are medians unless marked mean. *Floor*: a bare rank-3 (2D) / rank-6 (3D) "
-        "CHOLMOD downdate `factor.downdate(rows, C)` of an intact interior beam (C from "
-        "`low_rank_factor(pred.ke[e])`, computed outside the timer) plus one "
-        "`factor.solve(pred.rhs)`, on the predictor's own factor; the beam is then marked broken "
-        "so the state stays consistent. *Naive peer*: `Factor(pred.current_k_ff())` (symbolic "
-        "analysis + supernodal numeric factorization) plus one solve; the assembly of "
-        "`current_k_ff()` is listed apart and not counted in the ratio. The naive solution "
-        "matches the downdated factor's to the relative difference shown (a consistency check "
-        "of the downdates). Targets (issue 3, item 8): event <= 1.25 x floor; refactor >= 40 x "
-        "event at about 45,000 dofs.",
-        "",
-        "### Lattices",
-        "",
-        "| lattice | particles | beams | free dofs | build: lattice + model (s) | Predictor set-up: "
-        "assembly + first factorization (s) | first event, incl. Taichi compilation (s) |",
-        "|---|---:|---:|---:|---:|---:|---:|",
-    ]
-    for s in main:
-        lines.append(f"| {describe(s)} | {s['particles']} | {s['beams']} | {s['free_dofs']} | "
-                     f"{s['t_build']:.2f} | {s['t_setup']:.2f} | {s['t_first_event']:.2f} |")
-    lines += [
-        "",
-        "### Per event (ms; mean over the events; bookkeeping = wall - the timed phases)",
-        "",
-        "| lattice | events | kernels | downdate | solve | connectivity | refactor | bookkeeping "
-        "| **mean** | **median** | min - max |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
-    ]
-    for s in main:
-        g = lambda k: ms(s[f"event_mean_{k}"])  # noqa: E731
-        lines.append(f"| {describe(s)} | {s['events']} | {g('kernels')} | {g('downdate')} | "
-                     f"{g('solve')} | {g('connectivity')} | {g('refactor')} | {g('bookkeeping')} | "
-                     f"**{g('total')}** | **{ms(s['event_median_total'])}** | "
-                     f"{ms(s.get('event_min_total'))} - {ms(s.get('event_max_total'))} |")
-    lines += [
-        "",
-        "### Floor, naive peer, ratios",
-        "",
-        "| lattice | floor: downdate + solve (ms) | floor samples | event's own downdate + solve "
-        "(ms) | C prep (ms) | naive: assembly (s) | naive: factor + solve (s) | naive rel. diff "
-        "| event / floor (target <= 1.25) | event / its own downdate + solve | refactor / event "
-        "(target >= 40) |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
-    ]
-    for s in main:
-        ok1 = "yes" if s["ratio_event_floor"] <= 1.25 else "**no**"
-        ok2 = "yes" if s["ratio_naive_event"] >= 40 else "**no**"
-        diff = s["naive_max_rel_diff"]
+def verdict(s: dict) -> str:
+    if s["dim"] == 3:
+        return f"event / old floor {s['ratio_old']:.2f} (target <= {TARGET_OLD}: " \
+               f"{'met' if s['ratio_old'] <= TARGET_OLD else 'missed'})"
+    return f"event / new floor {s['ratio_new']:.2f} (target <= {TARGET_NEW}: " \
+           f"{'met' if s['ratio_new'] <= TARGET_NEW else 'missed'})"
+
+
+def report(res: list[dict], data: dict, cmd: str) -> str:
+    lines = [f"Written by `{cmd}` ({data['date']}, {data['wall'] / 60:.1f} min).", "",
+             machine_line(data["machine"]), "", PROTOCOL, "",
+             "Times are medians over the events after the first (which compiles the Taichi "
+             "kernels); ratios are of medians. Targets (issue 15): 3D event <= "
+             f"{TARGET_OLD} x old floor; 2D event <= {TARGET_NEW} x new floor.", "",
+             "| lattice | particles | free dofs | events | first event (s) | factor (s) | kernels "
+             "| downdate | solve | connectivity | bookkeeping | **event** | old floor: downdate + "
+             "solve | new floor: downdate + back solve | **event / old floor** | **event / new "
+             "floor** | mirror rel. diff |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for s in res:
+        e = lambda k: ms(s[f"event_{k}"])  # noqa: E731
         lines.append(
-            f"| {describe(s)} | {ms(s['floor_median_downdate'])} + {ms(s['floor_median_solve'])} "
-            f"= **{ms(s['floor_median_total'])}** | {s['floor_samples']} | "
-            f"{ms(s['inevent_median_dd_solve'])} | {ms(s['floor_median_prep'])} | "
-            f"{s['naive_median_assembly']:.2f} | **{s['naive_median_total']:.2f}** "
-            f"({s['naive_samples']}x) | {diff:.1e} | **{s['ratio_event_floor']:.2f}** "
-            f"(means {s['ratio_event_floor_mean']:.2f}) {ok1} | {s['ratio_event_own']:.2f} | "
-            f"**{s['ratio_naive_event']:.0f}** {ok2} |")
-    lines += ["", "Reading:"]
-    for s in main:
-        lines.append(
-            f"- {describe(s)}, {s['free_dofs']} free dofs: event / floor "
-            f"{s['ratio_event_floor']:.2f} (target <= 1.25: "
-            f"{'met' if s['ratio_event_floor'] <= 1.25 else 'missed'}), refactor / event "
-            f"{s['ratio_naive_event']:.0f} (target >= 40: "
-            f"{'met' if s['ratio_naive_event'] >= 40 else 'missed'}). Overhead above the "
-            f"downdate + solve: kernels {ms(s['event_mean_kernels'])} ms mean, "
-            f"{ms(s['event_min_kernels'])} ms in the fastest event; bookkeeping "
-            f"{ms(s['event_mean_bookkeeping'])} ms; connectivity {ms(s['event_mean_connectivity'])} ms.")
-    lines += [
-        "- The Taichi kernels run on 2 threads; on this shared machine their time varies by "
-        "several times from event to event (a parallel loop waits for its slowest thread), so "
-        "their mean is well above their fastest event.",
-        "- The floor's beams are random interior beams, the events' beams are the critical ones; "
-        "the downdate cost depends on where the beam's dofs sit in the elimination tree, which is "
-        "why the event's own downdate + solve is also listed (event / its own downdate + solve "
-        "is the overhead ratio free of that choice).",
-        "- First event: " + "; ".join(
-            f"{describe(s)} {s['t_first_event']:.2f} s, of which downdate "
-            f"{s['first_event_phases']['downdate']:.2f} s and kernels "
-            f"{s['first_event_phases']['kernels']:.2f} s" for s in main) +
-        ". The kernels compile on the first lattice of each dimension only; the first downdate "
-        "of every factor is slower because CHOLMOD's update/downdate works on a simplicial LDL' "
-        "factor and converts the supernodal factor first.",
-    ]
-    refs = [s for s in main if s["refactorizations"]]
-    if refs:
-        lines += ["", "Drift refactorizations during the timed events: " + ", ".join(
-            f"{describe(s)}: {s['refactorizations']}" for s in refs) + "."]
-    lines += [
-        "",
-        "### Growth with the number of dofs",
-        "",
-        "Same protocol (2 naive samples each); the 2D and cube lattices above are "
-        "included. Exponent b of a least-squares fit t = a n^b on log-log axes (n = free dofs).",
-        "",
-        "| lattice | free dofs | event median (ms) | floor (ms) | event / floor | naive factor + "
-        "solve (s) |",
-        "|---|---:|---:|---:|---:|---:|",
-    ]
-    for s in sorted(scaling, key=lambda s: (s["dim"], s["free_dofs"])):
-        nv = f"{s['naive_median_total']:.3f}" if s["naive_samples"] else "-"
-        lines.append(f"| {describe(s)} | {s['free_dofs']} | {ms(s['event_median_total'])} | "
-                     f"{ms(s['floor_median_total'])} | {s['ratio_event_floor']:.2f} | {nv} |")
-    lines += ["", "| fit | event exponent | floor exponent | naive exponent | range (free dofs) |",
-              "|---|---:|---:|---:|---:|"]
-    for key, f in fits.items():
-        rng = f"{f['n_min']} - {f['n_max']}"
-        nv = f"{f['naive']:.2f}" if f.get("naive") is not None else "-"
-        lines.append(f"| {key} | **{f['event']:.2f}** | {f['floor']:.2f} | {nv} | {rng} |")
-    rel = os.path.relpath(plot, doc.parent)
-    lines += ["", f"![per-event cost against dofs]({rel})", ""]
-    return "\n".join(lines)
+            f"| {describe(s)} | {s['particles']} | {s['free_dofs']} | {s['events']} | "
+            f"{s['t_first_event']:.2f} | {s['t_factor']:.2f} | {e('kernels')} | {e('downdate')} | "
+            f"{e('solve')} | {e('connectivity')} | {e('bookkeeping')} | **{e('total')}** | "
+            f"{ms(s['old_downdate'])} + {ms(s['old_solve'])} = {ms(s['old_total'])} | "
+            f"{ms(s['new_downdate'])} + {ms(s['new_solve'])} = {ms(s['new_total'])} | "
+            f"**{s['ratio_old']:.2f}** | **{s['ratio_new']:.2f}** | {s['mirror_rel_diff']:.0e} |")
+    lines += ["", "Times in ms except where marked (s). *Mirror rel. diff*: the new-floor mirror's "
+              "unit solution against the predictor's after the last event (they broke the same "
+              "beams).", "", "Reading:"]
+    lines += [f"- {describe(s)}: {verdict(s)}; overhead above the event's own downdate + solve: "
+              f"kernels {ms(s['event_kernels'])} ms (mean {ms(s['event_mean_kernels'])}), "
+              f"bookkeeping {ms(s['event_bookkeeping'])} ms, connectivity "
+              f"{ms(s['event_connectivity'])} ms; max residual {s['max_residual']:.1e}, "
+              f"{s['refactorizations']} refactorizations." for s in res]
+    rel = os.path.relpath(data["plot"], Path(data["doc"]).parent)
+    return "\n".join(lines + ["", f"![per-event cost against dofs]({rel})", ""])
 
 
-def plot_scaling(scaling: list[dict], extra: list[dict], fits: dict, path: Path) -> None:
+def plot(res: list[dict], path: Path) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     fig, ax = plt.subplots(figsize=(7, 5))
-    colors = {2: "tab:blue", 3: "tab:orange"}
-    for dim in (2, 3):
-        rows = sorted((s for s in scaling if s["dim"] == dim), key=lambda s: s["free_dofs"])
-        if not rows:
-            continue
-        n = np.array([s["free_dofs"] for s in rows])
-        c = colors[dim]
-        ev = np.array([s["event_median_total"] for s in rows])
-        fl = np.array([s["floor_median_total"] for s in rows])
-        fit = fits.get(f"{dim}D")
-        ax.loglog(n, ev, "o-", color=c,
-                  label=f"{dim}D event" + (f" (b = {fit['event']:.2f})" if fit else ""))
-        ax.loglog(n, fl, "^--", color=c, alpha=0.7, label=f"{dim}D floor: downdate + solve")
-        nv = [(s["free_dofs"], s["naive_median_total"]) for s in rows if s["naive_samples"]]
-        if nv:
-            ax.loglog(*zip(*nv), "s:", color=c, alpha=0.6, label=f"{dim}D naive: factor + solve")
-    for s in extra:
-        ax.loglog([s["free_dofs"]], [s["event_median_total"]], "D", color="tab:red",
-                  label=f"{describe(s)} event")
-        ax.loglog([s["free_dofs"]], [s["floor_median_total"]], "v", color="tab:red",
-                  markerfacecolor="none", markersize=10, label=f"{describe(s)} floor")
+    for dim, c in ((2, "tab:blue"), (3, "tab:orange")):
+        rows = sorted((s for s in res if s["dim"] == dim), key=lambda s: s["free_dofs"])
+        n = [s["free_dofs"] for s in rows]
+        for key, mark, label in (("event_total", "o-", "event"), ("old_total", "^--", "old floor"),
+                                 ("new_total", "v:", "new floor")):
+            if rows:
+                ax.loglog(n, [s[key] for s in rows], mark, color=c, label=f"{dim}D {label}")
     ax.set_xlabel("free dofs")
-    ax.set_ylabel("seconds")
-    ax.set_title("tdem event loop: per-event cost")
+    ax.set_ylabel("seconds per event")
+    ax.set_title("tdem event loop: event against its floors (same beams)")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7)
     fig.tight_layout()
@@ -514,93 +346,46 @@ def plot_scaling(scaling: list[dict], extra: list[dict], fits: dict, path: Path)
     plt.close(fig)
 
 
+def lattices(args) -> list[dict]:
+    if args.quick:
+        return [plate_spec(24), plate_spec(32), box_spec((6, 6, 6), (1, 1, 1)),
+                box_spec((30, 3, 2), (5.0, 0.5, 0.2))]
+    out = [plate_spec(n) for n in ([32] if args.growth else []) + [64, 128, 192]]
+    out += [box_spec((n, n, n), (1, 1, 1)) for n in ([8, 12, 16] if args.growth else [])]
+    return out + [box_spec((20, 20, 20), (1, 1, 1)), box_spec((150, 15, 6), (5.0, 0.5, 0.2))]
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="small lattices, few events (smoke run)")
+    ap.add_argument("--growth", action="store_true", help="also the smaller 2D and 3D lattices")
+    ap.add_argument("--events", type=int, default=20, help="timed events per lattice")
     ap.add_argument("--doc", type=Path, help="markdown file (default docs/performance.md; "
                     "out/bench/performance_quick.md with --quick)")
-    ap.add_argument("--plot", type=Path, help="PNG (default docs/event_scaling.png)")
-    ap.add_argument("--json", type=Path, help="raw results (default out/bench/bench_events.json)")
-    ap.add_argument("--no-3d-scaling", action="store_true", help="skip the 3D growth series")
-    ap.add_argument("--render", type=Path, metavar="JSON",
-                    help="only rewrite the section and plot from a saved results file")
     args = ap.parse_args(argv)
-    if args.render:
-        data = json.loads(args.render.read_text())
-        args.quick = data["settings"]["quick"]
-        doc = args.doc or ROOT / ("out/bench/performance_quick.md" if args.quick
-                                  else "docs/performance.md")
-        plot = args.plot or ROOT / ("out/bench/event_scaling_quick.png" if args.quick
-                                    else "docs/event_scaling.png")
-        finish(data, args, doc, plot)
-        return 0
-
+    out = ROOT / ("out/bench" if args.quick else "docs")
+    doc = args.doc or out / ("performance_quick.md" if args.quick else "performance.md")
+    png = out / ("event_scaling_quick.png" if args.quick else "event_scaling.png")
     import taichi as ti
     ti.init(arch=ti.cpu, default_fp=ti.f64, log_level=ti.ERROR)
-
-    if args.quick:
-        main_set = [("2D plate", plate_spec(32)), ("3D cube", box_spec((6, 6, 6), (1, 1, 1))),
-                    ("3D beam", box_spec((30, 3, 2), (5.0, 0.5, 0.2)))]
-        plates, cubes = [12, 16, 24], [4, 5]
-        events, naives, s_events, s_naives = 6, 2, 6, 1
-        doc = args.doc or ROOT / "out/bench/performance_quick.md"
-        plot = args.plot or ROOT / "out/bench/event_scaling_quick.png"
-        js = args.json or ROOT / "out/bench/bench_events_quick.json"
-    else:
-        main_set = [("2D plate", plate_spec(128)), ("3D cube", box_spec((20, 20, 20), (1, 1, 1))),
-                    ("3D beam", box_spec((150, 15, 6), (5.0, 0.5, 0.2)))]
-        plates, cubes = [32, 64, 192], [8, 12, 16]
-        events, naives, s_events, s_naives = 20, 3, 20, 2
-        doc = args.doc or ROOT / "docs/performance.md"
-        plot = args.plot or ROOT / "docs/event_scaling.png"
-        js = args.json or ROOT / "out/bench/bench_events.json"
-    if args.no_3d_scaling:
-        cubes = []
-
-    t0 = T()
-    info = machine()
+    t0, info = T(), machine()
 
     def log(msg):
         print(f"[{T() - t0:6.0f} s] {msg}", flush=True)
 
     log(machine_line(info))
-    main_res = [measure(name, spec, events, naives, log)
-                for name, spec in main_set]
-    scaling = [s for s in main_res if s["name"] in ("2D plate", "3D cube")]
-    for n in plates:
-        scaling.append(measure("2D plate", plate_spec(n), s_events, s_naives, log))
-    for n in cubes:
-        scaling.append(measure("3D cube", box_spec((n, n, n), (1, 1, 1)), s_events, s_naives, log))
-    fits = {}
-    for dim in (2, 3):
-        rows = [s for s in scaling if s["dim"] == dim]
-        if len(rows) < 2:
-            continue
-        n = [s["free_dofs"] for s in rows]
-        nv = [s for s in rows if s["naive_samples"]]
-        fits[f"{dim}D"] = {
-            "event": loglog_slope(n, [s["event_median_total"] for s in rows])[0],
-            "floor": loglog_slope(n, [s["floor_median_total"] for s in rows])[0],
-            "naive": loglog_slope([s["free_dofs"] for s in nv], [s["naive_median_total"] for s in nv])[0]
-            if len(nv) >= 2 else None,
-            "n_min": min(n), "n_max": max(n)}
-    data = {"machine": info, "main": main_res, "scaling": scaling, "fits": fits,
-            "wall": T() - t0, "settings": {"quick": args.quick},
+    res = [measure(spec, 6 if args.quick else args.events, log) for spec in lattices(args)]
+    data = {"machine": info, "results": res, "wall": T() - t0, "plot": str(png), "doc": str(doc),
             "date": time.strftime("%Y-%m-%d %H:%M")}
-    js.parent.mkdir(parents=True, exist_ok=True)
-    js.write_text(json.dumps(data, indent=1, default=float))
-    finish(data, args, doc, plot)
-    log(f"wrote {doc}, {plot}, {js}")
-    return 0
-
-
-def finish(data: dict, args, doc: Path, plot: Path) -> None:
-    main_res, scaling, fits = data["main"], data["scaling"], data["fits"]
-    plot_scaling(scaling, [s for s in main_res if s["name"] == "3D beam"], fits, plot)
-    body = report(main_res, scaling, fits, data["machine"], args, data["wall"], plot, doc,
-                  data.get("date"))
+    (ROOT / "out/bench").mkdir(parents=True, exist_ok=True)
+    (ROOT / "out/bench/bench_events.json").write_text(json.dumps(data, indent=1, default=float))
+    plot(res, png)
+    flags = "".join(f" --{k}" for k in ("quick", "growth") if getattr(args, k))
+    flags += f" --events {args.events}" if args.events != 20 else ""
+    body = report(res, data, ".venv/bin/python tools/bench_events.py" + flags)
     write_section(doc, "Event loop", body)
     print(body)
+    return 0
 
 
 if __name__ == "__main__":

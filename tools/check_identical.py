@@ -16,6 +16,8 @@ new, so the manifest was made again at that merge (bf6beb3 and its follow-ups).
 
     python tools/check_identical.py --write     # make tools/identical_manifest.json
     python tools/check_identical.py             # compare; exit 1 and list what differs
+    python tools/check_identical.py --keep DIR  # also keep every scene's outputs in DIR/<stem>
+                                                # (for tools/curve_diff.py)
 """
 from __future__ import annotations
 
@@ -96,6 +98,7 @@ def main() -> int:
     p.add_argument("--write", action="store_true", help="write the manifest instead of comparing")
     p.add_argument("--max-events", type=int, default=150)
     p.add_argument("--only", nargs="*", help="scene stems to run (default all)")
+    p.add_argument("--keep", type=Path, help="write the outputs under this folder, not a temporary one")
     args = p.parse_args()
     import taichi as ti
     ti.init(arch=ti.cpu, default_fp=ti.f64, log_level=ti.ERROR)
@@ -103,7 +106,7 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         new = {}
         for q in paths:
-            new[q.stem] = run_one(q, args.max_events, Path(tmp))
+            new[q.stem] = run_one(q, args.max_events, args.keep or Path(tmp))
             print(f"ran {q.relative_to(ROOT)}", flush=True)
     if args.write:
         MANIFEST.write_text(json.dumps({"max_events": args.max_events, "scenes": new}, indent=1) + "\n")
