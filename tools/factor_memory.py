@@ -4,7 +4,8 @@
 
 For each n, a fresh process builds a plain concrete cube of n x n x n cells (one nucleus a cell,
 randomness 1, clamped at x_min, pulled at x_max), assembles K_ff, factorizes it with CHOLMOD as
-tdem.solver does, and reports: particles, free dofs, nnz(K_ff), nnz(L), the bytes of L stored as
+tdem.solver does, and reports: particles, free dofs, nnz(K_ff), nnz(L) (the values CHOLMOD
+stores: for a supernodal factor its xsize, explicit zeros of the supernodes included), the bytes of L stored as
 CSC (8 bytes a value, 4 an index, plus column pointers), the factorization and solve times (one
 core's worth: OPENBLAS_NUM_THREADS=1), the peak RSS before and after the factorization. Then a
 power-law fit nnz(L) = a N^b over the sizes and the particle count at which one 24 GiB machine
@@ -68,7 +69,7 @@ def one(n: int) -> dict:
     for _ in range(5):
         f.solve(b)
     t_solve = (time.perf_counter() - t) / 5
-    nnz_l = f._factor.L().nnz
+    nnz_l = f.info()["l_entries"]     # the values CHOLMOD stores for L (supernodal: xsize)
     return {"cells": n, "particles": pipe.lattice.particle_count, "beams": pipe.lattice.beam_count,
             "dofs": int(len(free)), "nnz_K": int(k_ff.nnz), "nnz_L": int(nnz_l),
             "L_MiB": (12 * nnz_l + 8 * (len(free) + 1)) / 2 ** 20, "t_factor": t_fact,
