@@ -479,7 +479,11 @@ class Predictor:
         st.beam_state[:] = ck["beam_state"]
         st.labels[:] = ck["labels"]
         st.live = {int(x) for x in ck["live"]}
+        same = np.array_equal(st.rhs, ck["rhs"])
         st.rhs[:] = ck["rhs"]
+        if not same:             # the replayed rhs is not the checkpoint's: forward-solve that one
+            log.warning("replayed right-hand side differs from the checkpoint's: forward-solved again")
+            self.factor.track(st.rhs)
         st.events = int(ck["events"])
         st.max_residual, st.residual_floor = (float(x) for x in ck["stats"][:2])
         st.refactorizations, st.since_refactor = (int(x) for x in ck["counts"])

@@ -118,3 +118,24 @@ def test_a_singular_matrix_is_a_numerical_error():
     k[:, 4] = 0.0
     with pytest.raises(NumericalError, match="not positive definite"):
         Factor(sp.csc_matrix(k))
+
+
+def test_restore_replays_the_fused_factor_bitwise(caplog):
+    """A checkpoint taken after breaks at imposed dofs, refactorizations and fused downdates,
+    restored in a new Predictor: the same rhs, forward solution and unit solution, bit for bit."""
+    model, dofmap = _setup(plate((16, 8)))
+    pred = Predictor(model, dofmap, refactor_every=7)
+    loaded = np.isin(model.lattice.beam_nodes, dofmap.load_particles)
+    for e in np.flatnonzero(loaded.any(axis=1) & ~loaded.all(axis=1))[:2]:
+        pred.remove(int(e))              # b changes before the refactorizations below
+    for _ in range(24):
+        pred.step()
+    assert pred.refactorizations >= 3
+    ck = dict(pred.checkpoint(), stats=np.array([pred.max_residual, pred.residual_floor]))
+    again = Predictor(model, dofmap, refactor_every=7)
+    again.restore(ck)
+    assert "differs from the checkpoint" not in caplog.text
+    assert np.array_equal(again.rhs, pred.rhs)
+    assert np.array_equal(again.factor.forward(), pred.factor.forward())
+    assert np.array_equal(again.factor.solution(), pred.factor.solution())
+    assert again.step().beam == pred.step().beam
