@@ -1,0 +1,92 @@
+"""Whole-process cost of a small `tdem run` (a 2D 20 x 10 plate) with a warm Taichi offline cache,
+and where it goes.
+
+    .venv/bin/python tools/bench_startup.py [--repeat 5]
+
+Runs `tdem run` on the plate (tdem.variants.plate, 20 x 10 cells, 200 events at most, no VTU or
+pictures) once to warm the cache, then ``--repeat`` times, and prints the wall time (min and
+median) and the CPU time (user + sys of the child) of each whole process; then, in one more
+fresh process, the CPU time (time.process_time, all threads) of its stages: import taichi,
+ti.init, import tdem.run, scene -> Predictor, the first kernel launch (the kernels come from the
+offline cache), a second launch. CPU time is what a quiet machine's wall time would be; on a
+shared machine the wall time is longer.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+STAGES = r"""
+import time
+c = time.process_time
+t = [c()]
+import taichi as ti
+t.append(c())
+ti.init(arch=ti.cpu, default_fp=ti.f64, log_level=ti.ERROR)
+t.append(c())
+import tdem.run
+from tdem.prediction import Predictor
+from tdem.scene import load_scene
+t.append(c())
+p = tdem.run.prepare(load_scene(SCENE))
+pred = Predictor(p.model, p.dofmap)
+t.append(c())
+u = p.dofmap.scatter(pred.factor.solution())
+pred.kernels.evaluate(u, pred.beam_state, False)
+t.append(c())
+pred.kernels.evaluate(u, pred.beam_state, False)
+t.append(c())
+names = ("import taichi", "ti.init", "import tdem.run", "scene -> Predictor", "first launch",
+         "second launch")
+print("; ".join(f"{n} {b - a:.3f} s" for n, a, b in zip(names, t, t[1:])))
+"""
+
+
+def write_scene(folder: Path) -> Path:
+    from tdem.io import scene_toml
+    from tdem.variants import plate
+    path = folder / "plate20x10.toml"
+    path.write_text(scene_toml(plate(cells=(20, 10))))
+    return path
+
+
+def one_run(tdem: str, scene: Path, out: Path) -> tuple[float, float]:
+    """(wall, cpu) seconds of one whole `tdem run` process."""
+    before = os.times()
+    t = time.perf_counter()
+    subprocess.run([tdem, "run", str(scene), "-o", str(out), "--overwrite"], check=True,
+                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    wall = time.perf_counter() - t
+    after = os.times()
+    return wall, (after.children_user - before.children_user) + (after.children_system -
+                                                                  before.children_system)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=5)
+    args = ap.parse_args()
+    tdem = str(Path(sys.executable).with_name("tdem"))
+    with tempfile.TemporaryDirectory() as tmp:
+        scene = write_scene(Path(tmp))
+        one_run(tdem, scene, Path(tmp) / "out")                     # warms the offline cache
+        runs = [one_run(tdem, scene, Path(tmp) / "out") for _ in range(args.repeat)]
+        walls, cpus = zip(*runs)
+        print(f"tdem run, 2D 20 x 10, warm cache, {args.repeat} runs: wall min {min(walls):.2f} s, "
+              f"median {statistics.median(walls):.2f} s; CPU (user + sys) min {min(cpus):.2f} s, "
+              f"median {statistics.median(cpus):.2f} s; load average {os.getloadavg()[0]:.1f}")
+        code = STAGES.replace("SCENE", repr(str(scene)))
+        stages = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True,
+                                text=True).stdout.strip().splitlines()[-1]
+        print(f"stages (CPU): {stages}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
