@@ -45,6 +45,13 @@ MUTANTS = [
     ("--resume: the fragment pin not replayed into the factor", "tdem/prediction.py",
      "self.factor.update(*self._pin_term(pins[arg]))", "pass",
      ["tests/test_outputs.py", "-k", "fragment"]),
+    ("fused path: a break's change of b not carried into the forward solve", "tdem/solver.py",
+     "c.shape[1], _ptr(cf), None if delta is None else _ptr(delta))",
+     "c.shape[1], _ptr(cf), None)",
+     ["tests/test_solver.py"]),
+    ("resume: the rhs changes before the last refactorization not replayed", "tdem/prediction.py",
+     "                self.rhs[rows] += delta\n            return", "                pass\n            return",
+     ["tests/test_solver.py", "-k", "restore"]),
     ("residual tolerance never triggers a refactorization", "tdem/prediction.py",
      "if res > max(self.residual_tol, 2.0 * self.residual_floor):", "if False:",
      ["tests/test_knobs.py", "-k", "refactor"]),
@@ -80,6 +87,7 @@ def unpack_head(dest: Path) -> None:
     data = subprocess.run(["git", "archive", "HEAD"], cwd=ROOT, check=True, capture_output=True).stdout
     with tarfile.open(fileobj=BytesIO(data)) as tar:
         tar.extractall(dest, filter="data")
+    subprocess.run(["bash", "tools/build_shim.sh"], cwd=dest, check=True)   # the CHOLMOD shim
 
 
 def mutate(copy: Path, rel: str, old: str, new: str) -> str:

@@ -16,11 +16,7 @@ if [ ${#need[@]} -gt 0 ]; then
 fi
 
 # tdem.solver's thin binding to the system libcholmod (rebuilt when its source is newer).
-so=tdem/_cholmod.so
-if [ ! -f "$so" ] || [ tdem/_cholmod.c -nt "$so" ]; then
-  gcc -O2 -fPIC -shared -Wall -I/usr/include/suitesparse -o "$so.tmp" tdem/_cholmod.c -lcholmod
-  mv "$so.tmp" "$so"
-fi
+bash tools/build_shim.sh
 
 PY=${PYTHON:-python3}
 if [ ! -x .venv/bin/python ]; then

@@ -1,0 +1,10 @@
+#!/usr/bin/env bash
+# Build tdem/_cholmod.so, tdem.solver's thin C shim over the system libcholmod (needs gcc and
+# libsuitesparse-dev); rebuilt only when its source is newer. Called by tools/setup.sh.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+so=tdem/_cholmod.so
+if [ ! -f "$so" ] || [ tdem/_cholmod.c -nt "$so" ]; then
+  gcc -O2 -fPIC -shared -Wall -I/usr/include/suitesparse -o "$so.tmp" tdem/_cholmod.c -lcholmod
+  mv "$so.tmp" "$so"
+fi
