@@ -45,13 +45,6 @@ MUTANTS = [
     ("--resume: the fragment pin not replayed into the factor", "tdem/prediction.py",
      "self.factor.update(*self._pin_term(pins[arg]))", "pass",
      ["tests/test_outputs.py", "-k", "fragment"]),
-    ("fused path: a break's change of b not carried into the forward solve", "tdem/solver.py",
-     "c.shape[1], _ptr(cf), None if delta is None else _ptr(delta))",
-     "c.shape[1], _ptr(cf), None)",
-     ["tests/test_solver.py"]),
-    ("resume: the rhs changes before the last refactorization not replayed", "tdem/prediction.py",
-     "                self.rhs[rows] += delta\n            return", "                pass\n            return",
-     ["tests/test_solver.py", "-k", "restore"]),
     ("residual tolerance never triggers a refactorization", "tdem/prediction.py",
      "if res > max(self.residual_tol, 2.0 * self.residual_floor):", "if False:",
      ["tests/test_knobs.py", "-k", "refactor"]),
@@ -80,6 +73,13 @@ MUTANTS = [
     ("a shipped scene's key refused (link = \"parallel\")", "tdem/scene.py",
      'LINKS = ("replace", "parallel")', 'LINKS = ("replace",)',
      ["tests/test_outputs.py", "-k", "shipped"]),
+    ("fused path: a break's change of b not carried into the forward solve", "tdem/solver.py",
+     "c.shape[1], _ptr(cf), None if delta is None else _ptr(delta))",
+     "c.shape[1], _ptr(cf), None)",
+     ["tests/test_solver.py"]),
+    ("resume: the rhs changes before the last refactorization not replayed", "tdem/prediction.py",
+     "                self.rhs[rows] += delta\n            return", "                pass\n            return",
+     ["tests/test_solver.py", "-k", "restore"]),
 ]
 
 
