@@ -43,7 +43,7 @@ PROTOCOL = (
     "solve `solution()`. So events and both floors alternate one by one on identical beams and "
     "the shared machine's noise hits them alike.")
 TARGET_OLD, TARGET_NEW = 0.75, 1.15      # issue 15: 3D event / old floor, 2D event / new floor
-T = time.perf_counter
+T, CPU = time.perf_counter, time.process_time      # wall; CPU of every thread of the process
 
 
 # --------------------------------------------------------------------------- shared helpers
@@ -196,15 +196,16 @@ class Bench:
         """One event, then the same beams on the mirrors."""
         pred = self.pred
         before = {p: pred.timers.get(p, 0.0) for p in PHASES}
-        t = T()
+        t, c = T(), CPU()
         try:
             ev = pred.step()
         except StopIteration:
             self.stopped = "no breakable beam"
             return
-        wall = T() - t
+        wall, cpu = T() - t, CPU() - c
         row = {p: pred.timers.get(p, 0.0) - before[p] for p in PHASES}
         row["total"], row["bookkeeping"] = wall, wall - sum(row.values())
+        row["cpu"] = cpu
         self.events.append(row)
         self.stopped = "disconnected" if ev.disconnected else None
         self._follow(pred.ops[self.done_ops:])
@@ -216,26 +217,26 @@ class Bench:
             self._mirror()
             return
         terms = [self.pred.beam_term(e) for _, e in ops]
-        t = T()
+        t, cpu = T(), CPU()
         for rows, c, delta in terms:
             self.f_old.downdate(rows, c)
             if delta is not None:
                 self.rhs_old[rows] += delta
         t_dd = T() - t
         self.f_old.solve(self.rhs_old)
-        self.old.append(sample(t, t_dd))
-        t = T()
+        self.old.append(sample(t, t_dd, cpu))
+        t, cpu = T(), CPU()
         for rows, c, delta in terms:
             self.f_new.downdate(rows, c, delta)
         t_dd = T() - t
         self.f_new.solution()
-        self.new.append(sample(t, t_dd))
+        self.new.append(sample(t, t_dd, cpu))
 
 
-def sample(t: float, t_dd: float) -> dict:
-    """A floor sample started at t whose downdate took t_dd."""
+def sample(t: float, t_dd: float, cpu: float) -> dict:
+    """A floor sample started at t (CPU clock at cpu) whose downdate took t_dd."""
     total = T() - t
-    return {"downdate": t_dd, "solve": total - t_dd, "total": total}
+    return {"downdate": t_dd, "solve": total - t_dd, "total": total, "cpu": CPU() - cpu}
 
 
 def median(rows: list[dict], key: str) -> float:
@@ -254,17 +255,18 @@ def measure(spec: dict, events: int, log) -> dict:
     b.events, b.old, b.new = [], [], []
     while len(b.events) < events and not b.stopped:
         b.step()
-    for key in PHASES + ("bookkeeping", "total"):
+    for key in PHASES + ("bookkeeping", "total", "cpu"):
         s[f"event_{key}"] = median(b.events, key)
         s[f"event_mean_{key}"] = float(np.mean([r[key] for r in b.events]))
     for name, rows in (("old", b.old), ("new", b.new)):
-        for key in ("downdate", "solve", "total"):
+        for key in ("downdate", "solve", "total", "cpu"):
             s[f"{name}_{key}"] = median(rows, key)
     check = b.pred.factor.solution()
     s["mirror_rel_diff"] = float(np.linalg.norm(b.f_new.solution() - check) / np.linalg.norm(check))
     s.update(events=len(b.events), stopped=b.stopped, t_factor=b.t_factor, wall=T() - t0,
              refactorizations=b.pred.refactorizations, max_residual=b.pred.max_residual,
-             ratio_old=s["event_total"] / s["old_total"], ratio_new=s["event_total"] / s["new_total"])
+             ratio_old=s["event_total"] / s["old_total"], ratio_new=s["event_total"] / s["new_total"],
+             cpu_old=s["event_cpu"] / s["old_cpu"], cpu_new=s["event_cpu"] / s["new_cpu"])
     log(f"  event {ms(s['event_total'])} ms, old floor {ms(s['old_total'])} ms, new floor "
         f"{ms(s['new_total'])} ms: event / old {s['ratio_old']:.2f}, event / new {s['ratio_new']:.2f}")
     return s
@@ -284,11 +286,10 @@ def describe(s: dict) -> str:
 
 
 def verdict(s: dict) -> str:
-    if s["dim"] == 3:
-        return f"event / old floor {s['ratio_old']:.2f} (target <= {TARGET_OLD}: " \
-               f"{'met' if s['ratio_old'] <= TARGET_OLD else 'missed'})"
-    return f"event / new floor {s['ratio_new']:.2f} (target <= {TARGET_NEW}: " \
-           f"{'met' if s['ratio_new'] <= TARGET_NEW else 'missed'})"
+    key, target, name = ("old", TARGET_OLD, "old") if s["dim"] == 3 else ("new", TARGET_NEW, "new")
+    wall, cpu = s[f"ratio_{key}"], s[f"cpu_{key}"]
+    return f"event / {name} floor {wall:.2f} (target <= {target}: " \
+           f"{'met' if wall <= target else 'missed'}; in CPU time {cpu:.2f})"
 
 
 def report(res: list[dict], data: dict, cmd: str) -> str:
@@ -300,8 +301,8 @@ def report(res: list[dict], data: dict, cmd: str) -> str:
              "| lattice | particles | free dofs | events | first event (s) | factor (s) | kernels "
              "| downdate | solve | connectivity | bookkeeping | **event** | old floor: downdate + "
              "solve | new floor: downdate + back solve | **event / old floor** | **event / new "
-             "floor** | mirror rel. diff |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+             "floor** | CPU: event / old, / new floor | mirror rel. diff |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for s in res:
         e = lambda k: ms(s[f"event_{k}"])  # noqa: E731
         lines.append(
@@ -310,10 +311,14 @@ def report(res: list[dict], data: dict, cmd: str) -> str:
             f"{e('solve')} | {e('connectivity')} | {e('bookkeeping')} | **{e('total')}** | "
             f"{ms(s['old_downdate'])} + {ms(s['old_solve'])} = {ms(s['old_total'])} | "
             f"{ms(s['new_downdate'])} + {ms(s['new_solve'])} = {ms(s['new_total'])} | "
-            f"**{s['ratio_old']:.2f}** | **{s['ratio_new']:.2f}** | {s['mirror_rel_diff']:.0e} |")
-    lines += ["", "Times in ms except where marked (s). *Mirror rel. diff*: the new-floor mirror's "
-              "unit solution against the predictor's after the last event (they broke the same "
-              "beams).", "", "Reading:"]
+            f"**{s['ratio_old']:.2f}** | **{s['ratio_new']:.2f}** | {s['cpu_old']:.2f}, "
+            f"{s['cpu_new']:.2f} | {s['mirror_rel_diff']:.0e} |")
+    lines += ["", "Times in ms except where marked (s). *CPU*: the same ratios of medians in CPU "
+              "time (`time.process_time`, every thread of the process), which the other jobs of a "
+              "shared machine do not inflate (an upper bound of the quiet machine's wall ratio: "
+              "the kernels' two threads both count). *Mirror rel. diff*: the new-floor mirror's "
+              "unit solution against the predictor's after the last event (same beams broken).",
+              "", "Reading:"]
     lines += [f"- {describe(s)}: {verdict(s)}; overhead above the event's own downdate + solve: "
               f"kernels {ms(s['event_kernels'])} ms (mean {ms(s['event_mean_kernels'])}), "
               f"bookkeeping {ms(s['event_bookkeeping'])} ms, connectivity "
