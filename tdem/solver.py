@@ -90,7 +90,7 @@ class Factor:
     Notes
     -----
     ``free()`` (or garbage collection) releases the CHOLMOD memory; any later call raises
-    ValueError. Wrong sizes, rows out of range or repeated raise ValueError before CHOLMOD
+    ValueError, and so does any call but ``refactor`` after a failed factorization. Wrong sizes, rows out of range or repeated raise ValueError before CHOLMOD
     sees them.
     """
 
@@ -103,6 +103,7 @@ class Factor:
         if not self._h:
             raise NumericalError("CHOLMOD: out of memory for a new factor")
         self._rhs: np.ndarray | None = None
+        self._failed = False
         self.refactor(k_ff)
         if rhs is not None:
             self.track(rhs)
@@ -119,6 +120,8 @@ class Factor:
     def _handle(self) -> int:
         if not self._h:
             raise ValueError("CHOLMOD factor used after free()")
+        if self._failed:
+            raise ValueError("CHOLMOD factor used after a failed factorization")
         return self._h
 
     def _check(self, code: int, what: str) -> None:
@@ -146,8 +149,10 @@ class Factor:
             raise NumericalError(f"K_ff has {a.nnz} entries: beyond the 32-bit CHOLMOD interface")
         ap, ai = a.indptr.astype(np.int32), a.indices.astype(np.int32)
         ax = np.ascontiguousarray(a.data)
-        self._check(self._lib.tdem_factorize(self._handle(), self.n, _ptr(ap), _ptr(ai),
-                                             _ptr(ax)), "factorization")
+        self._failed = False
+        code = self._lib.tdem_factorize(self._handle(), self.n, _ptr(ap), _ptr(ai), _ptr(ax))
+        self._failed = code < 0 or code == NOT_POSDEF
+        self._check(code, "factorization")
         self.factorizations += 1
         if self._rhs is not None:
             self._track()

@@ -118,6 +118,14 @@ def test_a_singular_matrix_is_a_numerical_error():
     k[:, 4] = 0.0
     with pytest.raises(NumericalError, match="not positive definite"):
         Factor(sp.csc_matrix(k))
+    f = Factor(spd(10), rhs=np.ones(10))
+    with pytest.raises(NumericalError, match="not positive definite"):
+        f.refactor(sp.csc_matrix(k))
+    with pytest.raises(ValueError, match="after a failed factorization"):
+        f.solution()
+    f.refactor(spd(10))                               # usable again after a good one
+    ref = np.linalg.solve(spd(10).toarray(), np.ones(10))
+    assert np.abs(f.solution() - ref).max() <= 1e-12 * np.abs(ref).max()
 
 
 def test_restore_replays_the_fused_factor_bitwise(caplog):
