@@ -245,7 +245,7 @@ class Predictor:
 
     def _solve_once(self):
         t = perf_counter()
-        u_free = self.factor.solution()
+        u_free = self._tracked_factor().solution()
         self.timers["solve"] += perf_counter() - t
         if not np.all(np.isfinite(u_free)):
             raise NumericalError(f"non-finite displacement at event {self.events + 1}")
@@ -256,6 +256,12 @@ class Predictor:
         norm = _norm(self.rhs) or 1.0
         res = _norm(ev.forces.ravel()[self.dofmap.free] + self._pin_forces(u_free)) / norm
         return u, ev, res
+
+    def _tracked_factor(self) -> Factor:
+        """The factor, tracking the state's rhs array (again, if that array was replaced)."""
+        if not self.factor.tracks(self.rhs):
+            self.factor.track(self.rhs)
+        return self.factor
 
     def _pin_forces(self, u_free: np.ndarray) -> np.ndarray:
         out = np.zeros_like(u_free)
@@ -343,7 +349,7 @@ class Predictor:
                 self.rhs[rows] += delta
             return
         t = perf_counter()
-        self.factor.downdate(rows, c, delta)
+        self._tracked_factor().downdate(rows, c, delta)
         self.timers["downdate"] += perf_counter() - t
 
     def _batch(self, lam: np.ndarray, val: float, idx: int) -> np.ndarray:

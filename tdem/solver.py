@@ -169,6 +169,10 @@ class Factor:
         self._rhs = rhs
         self._track()
 
+    def tracks(self, rhs: np.ndarray) -> bool:
+        """Whether ``rhs`` is the very array this factor tracks."""
+        return self._rhs is rhs
+
     def _track(self) -> None:
         self._check(self._lib.tdem_track(self._handle(), _ptr(self._rhs)), "forward solve")
 

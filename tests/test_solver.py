@@ -147,3 +147,25 @@ def test_restore_replays_the_fused_factor_bitwise(caplog):
     assert np.array_equal(again.factor.forward(), pred.factor.forward())
     assert np.array_equal(again.factor.solution(), pred.factor.solution())
     assert again.step().beam == pred.step().beam
+
+
+def test_a_replaced_rhs_array_is_tracked_again():
+    """If the state's rhs array is replaced (not changed in place), the next factor call tracks
+    the new one: a later break at an imposed dof changes it, and the unit solution is the
+    fresh system's."""
+    pred = Predictor(*_setup(plate((12, 6))))
+    dm, lat = pred.dofmap, pred.model.lattice
+    pred.step()
+    old = pred.rhs
+    pred.rhs = old.copy()
+    loaded = np.isin(lat.beam_nodes, dm.load_particles)
+    e = int(np.flatnonzero(loaded.any(axis=1) & ~loaded.all(axis=1))[0])
+    assert pred.remove(e) is False
+    assert pred.factor.tracks(pred.rhs) and not np.array_equal(pred.rhs, old)
+    k = assemble(pred.model, pred.beam_state != BROKEN)
+    fresh = -(k[dm.free][:, dm.fixed] @ dm.pattern[dm.fixed])
+    assert np.abs(pred.rhs - fresh).max() <= 1e-12 * np.abs(fresh).max()
+    u, _ = pred.solve()
+    ref = spla.spsolve(pred.current_k_ff().tocsc(), fresh)
+    got = u.ravel()[dm.free]
+    assert np.linalg.norm(got - ref) / np.linalg.norm(ref) < 1e-10
