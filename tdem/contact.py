@@ -138,7 +138,7 @@ class ContactPredictor(Predictor):
         k = super().current_k_ff()
         act = np.flatnonzero(self.contact)
         if len(act):
-            rows, c = self._axial_columns(act)
+            rows, c, _ = self._axial_columns(act)
             r, col = np.repeat(rows, len(rows)), np.tile(rows, len(rows))
             k = k + sp.csc_matrix(((c @ c.T).ravel(), (r, col)), shape=k.shape)
         return sp.csc_matrix(k)
@@ -184,27 +184,32 @@ class ContactPredictor(Predictor):
         self._cache = None
 
     def _flip(self, kind: int, args, numeric: bool = True, log_op: bool = True) -> None:
-        """One rank-k up/downdate: contacts closed or opened, springs added or removed."""
+        """One rank-k up/downdate: contacts closed or opened, springs added or removed
+        (``numeric`` False: the state and the rhs only, for a replay)."""
         args = np.asarray(args, dtype=np.int64)
         grow = kind in (OP_CONTACT_ON, OP_SPRING_ON)
         if kind in (OP_CONTACT_ON, OP_CONTACT_OFF):
             self.contact[args] = grow
-            rows, c = self._axial_columns(args, rhs_sign=-1.0 if grow else 1.0)
+            rows, c, delta = self._axial_columns(args, rhs_sign=-1.0 if grow else 1.0)
         else:
             self.spring_dof[args] = grow
-            rows, c = args, self._springs(len(args))
+            rows, c, delta = args, self._springs(len(args)), None
         if log_op:
             self.ops.append((OP_GROUP, len(args)))
             self.ops.extend((kind, int(a)) for a in args)
-        if numeric:
-            t = perf_counter()
-            (self.factor.update if grow else self.factor.downdate)(rows, c)
-            self.timers["downdate"] += perf_counter() - t
+        if not numeric:
+            if delta is not None:
+                self.rhs[rows] += delta
+            return
+        t = perf_counter()
+        factor = self._tracked_factor()
+        (factor.update if grow else factor.downdate)(rows, c, delta)
+        self.timers["downdate"] += perf_counter() - t
 
-    def _axial_columns(self, beams: np.ndarray, rhs_sign: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-        """(rows, C): C C^T = sum of EA/l a a^T over ``beams`` on the free rows, a = (-n, +n) on
-        the translations; rhs_sign -1 (added) or +1 (removed) moves the right-hand side for the
-        imposed dofs they touch."""
+    def _axial_columns(self, beams: np.ndarray, rhs_sign: float = 0.0) -> tuple:
+        """(rows, C, delta): C C^T = sum of EA/l a a^T over ``beams`` on the free rows, a = (-n, +n)
+        on the translations; delta: the change of the right-hand side on those rows for the
+        imposed dofs they touch, rhs_sign -1 (added) or +1 (removed); None when none is touched."""
         dofs = beam_dofs(self.model, beams)
         nd, dim = self.dofmap.nd, self.model.dim
         n = self.model.lattice.beam_normal[beams]
@@ -213,14 +218,17 @@ class ContactPredictor(Predictor):
         a *= np.sqrt(self.contact_k[beams])[:, None]
         loc = self.free_index[dofs]
         free = loc >= 0
-        if rhs_sign and not np.all(free):
-            w = np.sum(a * np.where(free, 0.0, self.dofmap.pattern[dofs]), axis=1)
-            np.add.at(self.rhs, loc[free], rhs_sign * (a * w[:, None])[free])
         rows = np.unique(loc[free])
+        pos = np.searchsorted(rows, loc[free])
         c = np.zeros((len(rows), len(beams)))
         col = np.broadcast_to(np.arange(len(beams))[:, None], loc.shape)
-        np.add.at(c, (np.searchsorted(rows, loc[free]), col[free]), a[free])
-        return rows, c
+        np.add.at(c, (pos, col[free]), a[free])
+        delta = None
+        if rhs_sign and not np.all(free):
+            w = np.sum(a * np.where(free, 0.0, self.dofmap.pattern[dofs]), axis=1)
+            delta = np.zeros(len(rows))
+            np.add.at(delta, pos, rhs_sign * (a * w[:, None])[free])
+        return rows, c, delta
 
     # ------------------------------------------------------------------ parts
     def _split(self, e: int) -> np.ndarray:
@@ -305,7 +313,7 @@ class ContactPredictor(Predictor):
     def _newton_point(self) -> np.ndarray:
         """u (N, nd) of the factor's system: a solve without the kernels."""
         t = perf_counter()
-        u_free = self.factor.solve(self.rhs)
+        u_free = self._tracked_factor().solution()
         self.timers["solve"] += perf_counter() - t
         if not np.all(np.isfinite(u_free)):
             raise NumericalError(f"non-finite displacement at event {self.events}")
@@ -375,8 +383,7 @@ class ContactPredictor(Predictor):
                 continue
             if kind == OP_BREAK:
                 self.beam_state[arg] = BROKEN
-                if numeric:
-                    self._downdate(arg)
+                self._downdate(arg, numeric)
             elif kind == OP_YIELD:
                 self.yield_step(arg, numeric)
             elif kind == OP_SOFTEN:

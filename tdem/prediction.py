@@ -140,7 +140,7 @@ class Predictor:
         diag = k_ff.diagonal()
         self.pin_stiffness = float(np.median(diag)) if len(diag) else 1.0
         self.state = self._initial_state()
-        self.factor = Factor(k_ff)
+        self.factor = Factor(k_ff, rhs=self.state.rhs)   # tracked: the fused forward solve
         self.pattern_scale = float(np.abs(dofmap.pattern).max()) or 1.0
         self.cut: np.ndarray | None = None        # the smaller part of a split that stopped the run
         self.yielding = (np.flatnonzero(np.isfinite(model.yield_strain))
@@ -257,7 +257,7 @@ class Predictor:
 
     def _solve_once(self):
         t = perf_counter()
-        u_free = self.factor.solve(self.rhs)
+        u_free = self._tracked_factor().solution()
         self.timers["solve"] += perf_counter() - t
         if not np.all(np.isfinite(u_free)):
             raise NumericalError(f"non-finite displacement at event {self.events + 1}")
@@ -272,6 +272,12 @@ class Predictor:
 
     def _add_contact_forces(self, ev) -> None:
         """Add the forces of closed cracks to ev.forces (none here: contact.ContactPredictor)."""
+
+    def _tracked_factor(self) -> Factor:
+        """The factor, tracking the state's rhs array (again, if that array was replaced)."""
+        if not self.factor.tracks(self.rhs):
+            self.factor.track(self.rhs)
+        return self.factor
 
     def _pin_forces(self, u_free: np.ndarray) -> np.ndarray:
         out = np.zeros_like(u_free)
@@ -347,7 +353,7 @@ class Predictor:
         downdate of the element matrix) and its thresholds follow the softening line
         (beams.tooth_strain); ``numeric`` False: the state only, for a replay."""
         m, i = self.model, int(self.tooth[e])
-        self._downdate(e, 2.0 ** -(i + 1), numeric)
+        self._downdate(e, numeric, 2.0 ** -(i + 1))
         self.tooth[e] = i + 1
         k, drop = self.kernels, 2.0 ** -(i + 1)
         k.ea[e], k.ei[e], k.gj[e] = m.ea[e] * drop, m.ei[e] * drop, m.gj[e] * drop
@@ -364,12 +370,21 @@ class Predictor:
         a *= np.sqrt(d_ea / self.model.lattice.beam_length[e])
         loc = self.free_index[dofs]
         free, fixed = loc >= 0, loc < 0
-        if np.any(fixed):
-            self.rhs[loc[free]] += a[free] * (a[fixed] @ self.dofmap.pattern[dofs[fixed]])
-        if numeric:
-            t = perf_counter()
-            self.factor.downdate(loc[free], a[free][:, None])
-            self.timers["downdate"] += perf_counter() - t
+        delta = a[free] * (a[fixed] @ self.dofmap.pattern[dofs[fixed]]) if np.any(fixed) else None
+        self._apply_downdate(loc[free], a[free][:, None], delta, numeric)
+
+    def _apply_downdate(self, rows: np.ndarray, c: np.ndarray, delta: np.ndarray | None,
+                        numeric: bool) -> None:
+        """K <- K - C C^T on the free rows, the rhs changed by ``delta`` (a break or a secant
+        step touching an imposed dof) in the same CHOLMOD pass; ``numeric`` False: the rhs only
+        (a replay before its last refactorization)."""
+        if not numeric:
+            if delta is not None:
+                self.rhs[rows] += delta
+            return
+        t = perf_counter()
+        self._tracked_factor().downdate(rows, c, delta)
+        self.timers["downdate"] += perf_counter() - t
 
     def _batch(self, lam: np.ndarray, val: float, idx: int) -> np.ndarray:
         if self.batch_tolerance <= 0:
@@ -412,20 +427,20 @@ class Predictor:
         self.ops.append((OP_BREAK, e))
         return False
 
-    def _downdate(self, e: int, share: float | None = None, numeric: bool = True) -> None:
-        """Take ``share`` of beam e's element matrix out of K (all it has left by default)."""
+    def beam_term(self, e: int, numeric: bool = True, share: float | None = None) -> tuple:
+        """(rows, C, delta) of taking ``share`` of beam e's element matrix out of K (all it has
+        left by default: saw-tooth stages halve it): its free rows, C with C C^T = share K_e on
+        them (None when not ``numeric``), and the change of the rhs on those rows (None when no
+        end dof of the beam is imposed)."""
         dofs = beam_dofs(self.model, np.array([e]))[0]
         loc = self.free_index[dofs]
         free, fixed = loc >= 0, loc < 0
         ke = self.ke[e] * (share if share is not None else self._left(e))
-        if np.any(fixed):
-            self.rhs[loc[free]] += ke[np.ix_(free, fixed)] @ self.dofmap.pattern[dofs[fixed]]
-        if not numeric:
-            return
-        c = low_rank_factor(ke)[free]
-        t = perf_counter()
-        self.factor.downdate(loc[free], c)
-        self.timers["downdate"] += perf_counter() - t
+        delta = ke[np.ix_(free, fixed)] @ self.dofmap.pattern[dofs[fixed]] if np.any(fixed) else None
+        return loc[free], (low_rank_factor(ke)[free] if numeric else None), delta
+
+    def _downdate(self, e: int, numeric: bool = True, share: float | None = None) -> None:
+        self._apply_downdate(*self.beam_term(e, numeric, share), numeric)
 
     def _left(self, e: int) -> float:
         """The share of its element matrix beam e still has (saw-tooth stages halve it)."""
@@ -511,7 +526,11 @@ class Predictor:
         st.beam_state[:] = ck["beam_state"]
         st.labels[:] = ck["labels"]
         st.live = {int(x) for x in ck["live"]}
+        same = np.array_equal(st.rhs, ck["rhs"])
         st.rhs[:] = ck["rhs"]
+        if not same:             # the replayed rhs is not the checkpoint's: forward-solve that one
+            log.warning("replayed right-hand side differs from the checkpoint's: forward-solved again")
+            self.factor.track(st.rhs)
         st.events = int(ck["events"])
         st.max_residual, st.residual_floor = (float(x) for x in ck["stats"][:2])
         st.refactorizations, st.since_refactor = (int(x) for x in ck["counts"])
@@ -524,8 +543,7 @@ class Predictor:
             numeric = k > last
             if kind == OP_BREAK:
                 self.beam_state[arg] = BROKEN
-                if numeric:
-                    self._downdate(arg)
+                self._downdate(arg, numeric)
             elif kind == OP_PIN:
                 nxt = next(a for kk, a in ops[k:] if kk == OP_BREAK)
                 self.beam_state[nxt] = BROKEN

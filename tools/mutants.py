@@ -73,6 +73,13 @@ MUTANTS = [
     ("a shipped scene's key refused (link = \"parallel\")", "tdem/scene.py",
      'LINKS = ("replace", "parallel")', 'LINKS = ("replace",)',
      ["tests/test_outputs.py", "-k", "shipped"]),
+    ("fused path: a break's change of b not carried into the forward solve", "tdem/solver.py",
+     "c.shape[1], _ptr(cf), None if delta is None else _ptr(delta))",
+     "c.shape[1], _ptr(cf), None)",
+     ["tests/test_solver.py"]),
+    ("resume: the rhs changes before the last refactorization not replayed", "tdem/prediction.py",
+     "                self.rhs[rows] += delta\n            return", "                pass\n            return",
+     ["tests/test_solver.py", "-k", "restore"]),
 ]
 
 
@@ -80,6 +87,7 @@ def unpack_head(dest: Path) -> None:
     data = subprocess.run(["git", "archive", "HEAD"], cwd=ROOT, check=True, capture_output=True).stdout
     with tarfile.open(fileobj=BytesIO(data)) as tar:
         tar.extractall(dest, filter="data")
+    subprocess.run(["bash", "tools/build_shim.sh"], cwd=dest, check=True)   # the CHOLMOD shim
 
 
 def mutate(copy: Path, rel: str, old: str, new: str) -> str:

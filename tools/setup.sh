@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
 # Set up tdem on a fresh Debian 12 machine (idempotent): Debian's SuiteSparse and OpenBLAS,
-# then a virtual environment .venv with the pinned Python packages and tdem installed editable.
+# the CHOLMOD shim tdem/_cholmod.so (gcc), then a virtual environment .venv with the pinned
+# Python packages and tdem installed editable.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 need=()
-for pkg in libsuitesparse-dev libopenblas0-pthread; do
+for pkg in gcc libsuitesparse-dev libopenblas0-pthread; do
   dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed" || need+=("$pkg")
 done
 if [ ${#need[@]} -gt 0 ]; then
@@ -13,6 +14,9 @@ if [ ${#need[@]} -gt 0 ]; then
   $SUDO apt-get update -qq
   DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${need[@]}" >/dev/null
 fi
+
+# tdem.solver's thin binding to the system libcholmod (rebuilt when its source is newer).
+bash tools/build_shim.sh
 
 PY=${PYTHON:-python3}
 if [ ! -x .venv/bin/python ]; then
