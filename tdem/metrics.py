@@ -291,3 +291,37 @@ def through_cracks(rows: np.ndarray, a_c: float, fraction: float = THROUGH_FRACT
     mean normal within ~45 degrees of the axis."""
     return rows[(rows[:, 3] >= fraction * a_c) & (np.abs(rows[:, 9]) >= min_nx)]
 
+
+
+# ---------------------------------------------------------------- a member's cross-section
+def cut_beams(lat, x_cut: float, alive: np.ndarray) -> np.ndarray:
+    """Unbroken beams whose two nuclei lie on either side of the plane x = x_cut (2D)."""
+    xi, xj = lat.points[lat.beam_nodes[:, 0], 0], lat.points[lat.beam_nodes[:, 1], 0]
+    return np.flatnonzero(((xi - x_cut) * (xj - x_cut) < 0) & alive)
+
+
+def section_moments(lat, ea, ei, u: np.ndarray, beams: np.ndarray, about) -> np.ndarray:
+    """z-moment (N m) about the point ``about`` that each beam crossing a vertical cut applies to
+    the part left of the cut: its end force and end couple on its left particle (2D).
+
+    ea, ei: (B,) current section stiffnesses (the secant EA of yielded steel); u: (N, 3)
+    displacements. Their sum balances the moment of the left part's external forces; for a
+    beam on supports it is the bending moment at the cut, sagging positive.
+    """
+    from .beams import element_matrices
+    i, j = lat.beam_nodes[beams, 0], lat.beam_nodes[beams, 1]
+    k = element_matrices(2, lat.beam_normal[beams], lat.beam_length[beams], ea[beams], ei[beams],
+                         np.zeros(len(beams)))
+    f = -np.einsum("bij,bj->bi", k, np.hstack([u[i], u[j]]))
+    left_i = lat.points[i, 0] < lat.points[j, 0]
+    fl = np.where(left_i[:, None], f[:, :3], f[:, 3:])
+    r = lat.points[np.where(left_i, i, j)] - np.asarray(about, float)
+    return r[:, 0] * fl[:, 1] - r[:, 1] * fl[:, 0] + fl[:, 2]
+
+
+def axial_forces(lat, ea, u: np.ndarray, beams: np.ndarray) -> np.ndarray:
+    """Axial force (N, tension positive) of each of ``beams`` at displacement u."""
+    i, j = lat.beam_nodes[beams, 0], lat.beam_nodes[beams, 1]
+    d = lat.points.shape[1]
+    eps = np.einsum("ij,ij->i", u[j, :d] - u[i, :d], lat.beam_normal[beams]) / lat.beam_length[beams]
+    return ea[beams] * eps

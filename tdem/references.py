@@ -121,3 +121,11 @@ def ssnl119_load(deflection: float) -> float | None:
     if not d[0] <= deflection <= d[-1]:
         return None
     return float(np.interp(deflection, d, p))
+
+
+def flexural_load(a_s: float, f_y: float, d: float, b: float, f_c: float, span: float) -> float:
+    """Central load at which a simply supported rectangular section of width b reaches its
+    yield moment, the concrete in compression as a rectangular block (N):
+    a = A_s f_y / (0.85 f_c b), M_y = A_s f_y (d - a/2), P = 4 M_y / span."""
+    a = a_s * f_y / (0.85 * f_c * b)
+    return 4.0 * a_s * f_y * (d - a / 2.0) / span

@@ -80,3 +80,45 @@ def test_read_envelope_of_a_run_folder(tmp_path):
     (tmp_path / "curve.csv").write_text(curve_text(SAW))
     x, y = read_envelope(tmp_path)
     np.testing.assert_array_equal(y, [0, 10, 10, 12])
+
+
+# ------------------------------------------------------------------ a member's cross-section
+def two_beams():
+    """Beam 0 from (0, 0) to (1, 0), beam 1 from (2, 0) to (3, 0): only beam 0 crosses x = 0.5."""
+    from types import SimpleNamespace
+    pts = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [3.0, 0.0]])
+    return SimpleNamespace(points=pts, beam_nodes=np.array([[0, 1], [2, 3]]),
+                           beam_normal=np.array([[1.0, 0.0], [1.0, 0.0]]),
+                           beam_length=np.array([1.0, 1.0]))
+
+
+def test_axial_force_and_the_moment_of_a_tension_below_the_point():
+    """EA = 2e6 N, EI = 3e3 N m^2, l = 1 m, u_x(j) = 1e-4: N = 2e6 x 1e-4 = 200 N (tension).
+    The beam pulls its left particle towards +x with 200 N, 1 m below the point (0.5, 1):
+    a sagging moment of 200 x 1 = 200 N m on the left part. A rigid rotation (u = theta x
+    (-y, x), r = theta) gives no force and no moment."""
+    lat = two_beams()
+    ea, ei = np.array([2e6, 2e6]), np.array([3e3, 3e3])
+    alive = np.array([True, True])
+    cut = metrics.cut_beams(lat, 0.5, alive)
+    np.testing.assert_array_equal(cut, [0])
+    assert metrics.cut_beams(lat, 0.5, np.array([False, True])).size == 0
+    u = np.zeros((4, 3))
+    u[1, 0] = 1e-4
+    assert metrics.axial_forces(lat, ea, u, cut)[0] == pytest.approx(200.0, rel=1e-12)
+    assert metrics.section_moments(lat, ea, ei, u, cut, (0.5, 1.0))[0] == pytest.approx(200.0, rel=1e-12)
+    theta = 1e-3
+    rigid = np.column_stack([-theta * lat.points[:, 1], theta * lat.points[:, 0], np.full(4, theta)])
+    assert abs(metrics.section_moments(lat, ea, ei, rigid, cut, (0.5, 1.0))[0]) < 1e-12
+
+
+def test_the_moment_of_a_beam_in_pure_bending():
+    """End rotations -phi (left) and +phi (right), no transverse displacement: curvature
+    2 phi / l, moment EI 2 phi / l = 3e3 x 2e-3 / 1 = 6 N m, sagging, the same about any point
+    (no end force: the shear 6 EI / l^2 (r_i + r_j) is zero)."""
+    lat = two_beams()
+    ea, ei = np.array([2e6, 2e6]), np.array([3e3, 3e3])
+    u = np.zeros((4, 3))
+    u[0, 2], u[1, 2] = -1e-3, 1e-3
+    for about in ((0.5, 0.0), (0.5, 1.0), (-3.0, 2.0)):
+        assert metrics.section_moments(lat, ea, ei, u, [0], about)[0] == pytest.approx(6.0, rel=1e-12)

@@ -81,3 +81,13 @@ def test_ssnl119_curve():
     assert ref.SSNL119[1] == (14.0e-3, 221e3)
     assert ref.ssnl119_load(7.5e-3) == pytest.approx(128e3, rel=1e-12)
     assert ref.ssnl119_load(30e-3) is None
+
+
+def test_flexural_load():
+    """phi 10 mm (A_s = 78.540 mm^2), f_y = 500 MPa: T = 39.270 kN; b = 0.1 m, f_c = 39 MPa:
+    a = 39270 / (0.85 x 39e6 x 0.1) = 39270 / 3.315e6 = 11.846 mm; d = 0.17 m: z = 0.17 - 0.005923
+    = 0.164077 m, M_y = 39270 x 0.164077 = 6443.3 N m; L = 0.96 m: P = 4 x 6443.3 / 0.96
+    = 26847 N. Half the span: twice the load."""
+    a_s = np.pi * 0.010 ** 2 / 4
+    assert ref.flexural_load(a_s, 500e6, 0.17, 0.1, 39e6, 0.96) == pytest.approx(26847.0, rel=1e-4)
+    assert ref.flexural_load(a_s, 500e6, 0.17, 0.1, 39e6, 0.48) == pytest.approx(2 * 26847.0, rel=1e-4)
