@@ -17,3 +17,23 @@ def write_scene(tmp_path: Path, data: dict, name: str = "scene.toml") -> Path:
     path = Path(tmp_path) / name
     path.write_text(toml_text(data))
     return path
+
+
+def punch_beam() -> dict:
+    """The default scene before issue 14, as a scene dict: a 1.0 x 0.2 m beam (0.1 m thick,
+    100 x 20 cells, the paper's concrete), one elastic 12 mm bar 30 mm above the soffit, supports
+    on the first and last 30 mm of the bottom layer, driven on one top layer over 100 mm without
+    a plate. A 50-particle block holding every loaded particle is punched out after 512 events
+    (a local failure at load[0]); at event 149 a fragment is detached and pinned."""
+    return {
+        "name": "default", "dim": 2, "seed": 1,
+        "geometry": {"box": [1.0, 0.2], "thickness": 0.1},
+        "lattice": {"cells": [100, 20]},
+        "concrete": {"E_b": 40e9, "alpha": 0.85, "eps_cr": 1.2e-4, "theta_cr": 8.0e-4},
+        "rebar": [{"points": [[0.0, 0.03], [1.0, 0.03]], "diameter": 0.012}],
+        "support": [{"region": {"box": [[0.0, 0.0], [0.03, 0.01]]}, "fix": ["ux", "uy"]},
+                    {"region": {"box": [[0.97, 0.0], [1.0, 0.01]]}, "fix": ["uy"]}],
+        "load": [{"region": {"box": [[0.45, 0.19], [0.55, 0.2]]}, "displacement": {"uy": -1.0e-4}}],
+        "analysis": {"max_events": 1500, "stop_displacement": 2.0e-3},
+        "output": {"every": 100},
+    }

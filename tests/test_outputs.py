@@ -22,7 +22,7 @@ import meshio
 import numpy as np
 import pytest
 
-from helpers import bar3d, plate, scene, write_scene
+from helpers import bar3d, plate, punch_beam, scene, write_scene
 from tdem.assembly import assemble
 from tdem.cracks import crack_table
 from tdem.io import load_lattice, read_curve, read_npz
@@ -129,7 +129,7 @@ def test_default_scene_runs_whole(default_run):
     summary = json.loads((out / "summary.json").read_text())
     printed = json_line(stdout)
     assert printed == {k: summary[k] for k in printed}
-    assert summary["scene"] == "default" and summary["stop_reason"] in ("local_failure", "disconnected", "displacement")
+    assert summary["scene"] == "default" and summary["stop_reason"] == "force_drop"
     c = read_curve(out / "curve.csv")
     assert len(c) == summary["events"] > 100
     assert summary["peak_force"] == c[:, 3].max() > 0
@@ -181,11 +181,12 @@ def test_vtu_files_read_back(default_run):
 
 
 def test_resume_after_a_fragment_pin_is_byte_identical(tmp_path):
-    """The default beam detaches (and pins) a fragment at event 149: stopped at 160 and resumed,
-    it equals the run never stopped, to the byte, through event 200."""
-    sc = load_scene(ROOT / "tdem" / "scenes" / "default.toml")
-    sc = replace(sc, analysis=replace(sc.analysis, max_events=200),
-                 output=replace(sc.output, every=40, vtu=False, render=False))
+    """The old default beam (tests/helpers.punch_beam) detaches (and pins) a fragment at event
+    149: stopped at 160 and resumed, it equals the run never stopped, to the byte, through 200."""
+    doc = punch_beam()
+    doc["analysis"]["max_events"] = 200
+    doc["output"] = {"every": 40, "vtu": False, "render": False}
+    sc = scene(doc, "default.toml")
     full = run_scene(sc, tmp_path / "full")
     part = run_scene(sc, tmp_path / "part", max_events=160)
     assert part["fragments"] == 1 and part["events"] == 160

@@ -1,16 +1,14 @@
 """Bearing plates ([[plate]]): beams with both ends in the region are elastic steel, unbroken."""
 from __future__ import annotations
 
-import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-import tdem
 from tdem.scene import parse_scene
 
-from helpers import CONCRETE, scene
+from helpers import CONCRETE, punch_beam, scene
 from tdem.errors import TdemError
 from tdem.model import build_model, plate_beams
 from tdem.prediction import Predictor
@@ -49,11 +47,12 @@ def test_plate_beams_are_steel_sections_that_never_break():
 
 
 def _default_doc() -> dict:
-    return tomllib.loads((Path(tdem.__file__).parent / "scenes" / "default.toml").read_text())
+    """The default scene before issue 14 (tests/helpers.punch_beam): driven on one top layer."""
+    return punch_beam()
 
 
 def test_a_plate_on_one_layer_keeps_every_loaded_particle_attached_through_peak():
-    """The default beam is driven on one top layer. Without a plate a block holding every loaded
+    """The old default beam is driven on one top layer. Without a plate a block holding every loaded
     particle is punched out (the run stops 'disconnected'); with a plate over that layer and the
     one below, every loaded particle stays in the live part through the peak and to the stop."""
     def run(plate):
@@ -87,7 +86,7 @@ def test_bad_plates_are_refused(plate, key):
 
 
 def test_the_punch_out_is_reported_as_a_local_failure_at_the_load(tmp_path):
-    """The default beam without a plate: the 50-particle block cut out under the load is a
+    """The old default beam without a plate: the 50-particle block cut out under the load is a
     local failure of load[0], not a member failure; a plate broken through in tension is."""
     from helpers import plate as tension_plate
     from tdem.run import run_scene
@@ -102,7 +101,7 @@ def test_the_punch_out_is_reported_as_a_local_failure_at_the_load(tmp_path):
 
 
 def test_a_local_failure_survives_a_resume(tmp_path):
-    """Stopped at event 300 and resumed: the default beam still ends in its local failure, with
+    """Stopped at event 300 and resumed: the old default beam still ends in its local failure, with
     the same region and curve as the uninterrupted run."""
     from tdem.run import run_scene
     doc = _default_doc()
