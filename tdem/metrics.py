@@ -325,3 +325,45 @@ def axial_forces(lat, ea, u: np.ndarray, beams: np.ndarray) -> np.ndarray:
     d = lat.points.shape[1]
     eps = np.einsum("ij,ij->i", u[j, :d] - u[i, :d], lat.beam_normal[beams]) / lat.beam_length[beams]
     return ea[beams] * eps
+
+
+# ---------------------------------------------------------------- a tie's cracks over seeds
+def spacing_stats(xs: np.ndarray) -> tuple[int, float, float]:
+    """(number of cracks, mean and largest spacing between neighbouring cracks (m)); the
+    spacings are nan with fewer than two cracks."""
+    gaps = np.diff(np.sort(np.asarray(xs, float)))
+    if not len(gaps):
+        return len(xs), math.nan, math.nan
+    return len(xs), float(gaps.mean()), float(gaps.max())
+
+
+def off_axis_share(normals: np.ndarray, axis: int = 0, angle: float = 45.0) -> float:
+    """Share of the beams (unit axes, (M, d)) that lie more than ``angle`` degrees off the
+    coordinate axis ``axis``; nan for no beam."""
+    if not len(normals):
+        return math.nan
+    return float(np.mean(np.abs(normals[:, axis]) < np.cos(np.radians(angle))))
+
+
+def nearest(values: np.ndarray, target: float) -> int:
+    """Index of the value nearest to target (the first of equals)."""
+    return int(np.argmin(np.abs(np.asarray(values, float) - target)))
+
+
+def mean_sd(values) -> tuple[float, float]:
+    """Mean and sample standard deviation (ddof = 1; nan for one value) of the finite values."""
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v)]
+    if not len(v):
+        return math.nan, math.nan
+    return float(v.mean()), float(v.std(ddof=1)) if len(v) > 1 else math.nan
+
+
+def tie_stage(lat, u: np.ndarray, eps_ref_max: float) -> dict:
+    """Cracks of a tie pulled along x at displacement u (axial_cracks): count, mean and largest
+    spacing (m), mean and largest width (m), crack positions and spacings."""
+    xs, ws, _, _ = axial_cracks(lat, u, eps_ref_max)
+    n, s_mean, s_max = spacing_stats(xs)
+    return {"n": n, "s_mean": s_mean, "s_max": s_max,
+            "w_mean": float(ws.mean()) if n else 0.0, "w_max": float(ws.max()) if n else 0.0,
+            "x": np.sort(xs), "spacings": np.diff(np.sort(xs))}

@@ -122,3 +122,49 @@ def test_the_moment_of_a_beam_in_pure_bending():
     u[0, 2], u[1, 2] = -1e-3, 1e-3
     for about in ((0.5, 0.0), (0.5, 1.0), (-3.0, 2.0)):
         assert metrics.section_moments(lat, ea, ei, u, [0], about)[0] == pytest.approx(6.0, rel=1e-12)
+
+
+# ------------------------------------------------------------------ a tie's cracks
+def layered_tie(excess_mm: dict[int, float], eps: float = 1e-4):
+    """21 grid layers 0.1 m apart, one concrete particle each at x = 0.1 k, stretched by eps, with
+    the given excess opening (mm) across gap k (between layers k and k + 1)."""
+    from types import SimpleNamespace
+    x = 0.1 * np.arange(21)
+    jumps = np.zeros(20)
+    for k, w in excess_mm.items():
+        jumps[k] = w * 1e-3
+    u = np.zeros((21, 3))
+    u[:, 0] = eps * x + np.concatenate([[0.0], np.cumsum(jumps)])
+    cells = np.zeros((21, 2), dtype=int)
+    cells[:, 0] = np.arange(21)
+    lat = SimpleNamespace(points=np.column_stack([x, np.zeros(21)]), cell_index=cells,
+                          particle_bar=np.full(21, -1))
+    return lat, u
+
+
+def test_cracks_two_cells_apart_are_two_cracks():
+    """Openings 0.10 and 0.08 mm across gaps 5 and 7 (2 cells apart, nothing across gap 6): two
+    cracks at x = 0.55 and 0.75 m, spacing 0.20 m. A crack spread over gaps 12, 13, 14 (0.02,
+    0.10, 0.03 mm) is one crack of 0.15 mm at the weighted mid-gap 0.1 x (12.5 x 0.02 + 13.5 x
+    0.1 + 14.5 x 0.03) / 0.15 = 0.1 x 2.035 / 0.15 = 1.35667 m. Spacings 0.20 and 0.60667 m: mean
+    0.40333, largest 0.60667 m;
+    widths 0.10, 0.08, 0.15 mm: mean 0.11 mm, largest 0.15 mm."""
+    lat, u = layered_tie({5: 0.10, 7: 0.08, 12: 0.02, 13: 0.10, 14: 0.03})
+    st = metrics.tie_stage(lat, u, eps_ref_max=2e-4)
+    np.testing.assert_allclose(st["x"], [0.55, 0.75, 1.356667], atol=1e-6)
+    assert st["n"] == 3
+    assert st["s_mean"] == pytest.approx(0.403333, rel=1e-5) and st["s_max"] == pytest.approx(0.606667, rel=1e-5)
+    assert st["w_mean"] == pytest.approx(0.11e-3, rel=1e-6) and st["w_max"] == pytest.approx(0.15e-3, rel=1e-6)
+
+
+def test_spacing_off_axis_and_seed_statistics():
+    """Cracks at 0.3, 0.1, 0.6 m: spacings 0.2 and 0.3 (mean 0.25, largest 0.3); one crack: no
+    spacing. Axes at 0, 30, 50 and 90 degrees from x: 2 of 4 lie more than 45 degrees off.
+    Values 1, 2, 3 and nan: mean 2, sd 1."""
+    assert metrics.spacing_stats(np.array([0.3, 0.1, 0.6])) == pytest.approx((3, 0.25, 0.3), rel=1e-12)
+    n, s, m = metrics.spacing_stats(np.array([0.3]))
+    assert n == 1 and np.isnan(s) and np.isnan(m)
+    a = np.radians([0.0, 30.0, 50.0, 90.0])
+    assert metrics.off_axis_share(np.column_stack([np.cos(a), np.sin(a)])) == 0.5
+    assert metrics.mean_sd([1.0, 2.0, 3.0, np.nan]) == pytest.approx((2.0, 1.0), rel=1e-12)
+    assert metrics.nearest(np.array([0.4, 0.52, 0.6]), 0.5) == 1
