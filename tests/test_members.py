@@ -9,11 +9,9 @@ import numpy as np
 import pytest
 
 import tdem
-from tdem import metrics, references
+from tdem import members, metrics, references
 from tdem.geometry import region_particles
 from tdem.lattice import KIND_STEEL
-from tdem.model import BeamState
-from tdem.prediction import Predictor
 from tdem.run import prepare
 from tdem.scene import load_scene
 
@@ -26,25 +24,13 @@ E_C, NU_C, F_C = 32e9, 0.2, 39e6        # scenes/concrete/mivelaz_2d.toml, measu
 
 @pytest.fixture(scope="module")
 def default_member():
-    """The default scene's event loop to its own stop (force below 0.2 of the peak), keeping the
-    first event and, at the peak event, u = lambda u1, the beams alive and the EA it used."""
+    """The default scene's event loop to its own stop (tdem.members.peak_state) and its pins."""
     sc = load_scene(DEFAULT)
     p = prepare(sc)
-    pred = Predictor(p.model, p.dofmap)
-    first, peak = None, None
-    while pred.events < sc.analysis.max_events:
-        ea, alive = pred.kernels.ea.copy(), pred.beam_state != BeamState.BROKEN
-        ev = pred.step()
-        first = first or (ev.force, ev.displacement)
-        if peak is None or ev.force > peak["force"]:
-            peak = {"force": ev.force, "u": ev.load_factor * ev.u1, "ea": ea, "alive": alive,
-                    "displacement": ev.displacement}
-        if ev.force < sc.analysis.stop_force_drop * peak["force"]:
-            break
     pins = [p.lattice.points[region_particles(s.region, p.lattice.points, p.lattice.cell_index)][0]
             for s in sc.supports]
-    return {"pins": pins, "lat": p.lattice, "ei": p.model.ei, "first": first, "peak": peak, "events": pred.events,
-            "yielded": int(np.count_nonzero(pred.yield_stage))}
+    return {**members.peak_state(p, sc.analysis.max_events, sc.analysis.stop_force_drop),
+            "pins": pins, "lat": p.lattice, "ei": p.model.ei}
 
 
 def test_the_default_beam_is_as_stiff_as_beam_theory(default_member):

@@ -1,0 +1,161 @@
+"""Members against the codes: a tie's cracks over seeds against Eurocode 2 and Model Code 2010,
+read back from finished run folders; markdown tables and marked sections of the reports.
+
+Plain numpy on what tdem.results reads; the formulas are tdem.references, the crack measures
+tdem.metrics. Forces are taken from the envelope of the saw-tooth curve only.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from . import io, metrics, references
+from .figures import agg_figure, save_png
+from .model import BeamState
+from .results import read_curve, read_lattice, snapshot_files
+
+STRAINS = (0.5e-3, 1.0e-3, 1.5e-3)        # mean strains of the tie's stages
+OFF_AXIS = 45.0                           # degrees: a broken beam "off the axis"
+
+
+def tie_references(scene, e_c: float, f_t: float) -> dict:
+    """Eurocode 2 (7.3.4) and Model Code 2010 of a box tie along x with two symmetric bar layers:
+    cover c to the bar surface, h_c,ef = min(2.5 (h - d), h / 2) per face, rho_eff = A_s / A_c,eff;
+    s_r,max, its mean s_r,max / 1.7, l_s,max and 2 l_s,max; the first-cracking force
+    f_t (A_c + (n - 1) A_s) with A_c the gross section."""
+    length, width, thick = scene.geometry.box
+    phi = scene.rebars[0].diameter
+    z_bar = float(min(b.points[0][2] for b in scene.rebars))
+    a_s = sum(math.pi * b.diameter ** 2 / 4 for b in scene.rebars)
+    cover, e_s = z_bar - phi / 2, scene.rebars[0].E
+    rho = a_s / (2 * min(2.5 * z_bar, thick / 2) * width)
+    s_rmax = references.ec2_crack_spacing(cover, phi, rho)
+    l_s = references.mc2010_transfer_length(cover, phi, rho)
+    return {"L": length, "A_c": width * thick, "A_s": a_s, "E_s": e_s, "E_c": e_c, "f_t": f_t,
+            "cover": cover, "phi": phi, "rho_eff": rho, "alpha_e": e_s / e_c,
+            "s_rmax": s_rmax, "s_rm": s_rmax / 1.7, "l_smax": l_s, "mc_smax": 2 * l_s,
+            "F_tr": f_t * (width * thick + (e_s / e_c - 1) * a_s)}
+
+
+def code_widths(ref: dict, force: float) -> tuple[float, float]:
+    """EC2 w_k and MC2010 w_d (m) at the steel stress of a crack, sigma_s = force / A_s."""
+    args = (force / ref["A_s"], ref["cover"], ref["phi"], ref["f_t"], ref["rho_eff"],
+            ref["alpha_e"], ref["E_s"])
+    return float(references.ec2_crack_width(*args)), float(references.mc2010_crack_width(*args))
+
+
+def first_cracking(curve: np.ndarray) -> float:
+    """The envelope's force before the first jump (a 20 % drop): the first cracking force (N)."""
+    return float(curve[: metrics.first_jump(curve[:, 3]), 3].max())
+
+
+def tie_stage_at(out: Path, lat, curve: np.ndarray, files: dict, strain: float, ref: dict) -> dict:
+    """The tie's cracks at the snapshot whose mean strain (displacement / L) is nearest to
+    ``strain``: tdem.metrics.tie_stage, the envelope's force at that displacement, the share of
+    the broken beams more than 45 degrees off the axis, and the code widths at the steel stress
+    of that state (the snapshot's own force: its widths and its force belong together)."""
+    events = np.array(sorted(files))
+    disp = dict(zip(curve[:, 0].astype(int).tolist(), curve[:, 2].tolist()))
+    force = dict(zip(curve[:, 0].astype(int).tolist(), curve[:, 3].tolist()))
+    ev = int(events[metrics.nearest([disp[e] / ref["L"] for e in events], strain)])
+    s = io.read_npz(files[ev])
+    u = float(s["load_factor"]) * s["u1"]
+    st = metrics.tie_stage(lat, u, ref["f_t"] / ref["E_c"])
+    x_env, f_env = metrics.curve_envelope(curve)
+    broken = np.flatnonzero(s["beam_state"] == BeamState.BROKEN)
+    w_k, w_d = code_widths(ref, force[ev])
+    return {**st, "event": ev, "strain": disp[ev] / ref["L"], "force": force[ev],
+            "envelope": float(np.interp(disp[ev], x_env, f_env)), "w_k": w_k, "w_d": w_d,
+            "broken": len(broken), "off_axis": metrics.off_axis_share(lat.beam_normal[broken], 0, OFF_AXIS)}
+
+
+def tie_seed(out: str | Path, ref: dict, strains=STRAINS) -> dict:
+    """One seed's run folder: first cracking force (N) and the stages at ``strains``."""
+    out = Path(out)
+    curve, lat, files = read_curve(out), read_lattice(out), snapshot_files(out)
+    return {"F_cr": first_cracking(curve), "k0": float(curve[0, 3] / curve[0, 2]),
+            "stages": [tie_stage_at(out, lat, curve, files, e, ref) for e in strains]}
+
+
+def over_seeds(seeds: list[dict], stage: int, key: str) -> tuple[float, float]:
+    """Mean and sample sd over seeds of a stage's value."""
+    return metrics.mean_sd([s["stages"][stage][key] for s in seeds])
+
+
+def spacing_histogram(seeds: list[dict], ref: dict, stage: int, png: Path, cell: float) -> Path:
+    """Histogram of the crack spacings of every seed at one stage (bins one grid cell wide),
+    with EC2's band (s_r,max / 1.7 to s_r,max) and MC2010's (l_s,max to 2 l_s,max)."""
+    gaps = np.concatenate([s["stages"][stage]["spacings"] for s in seeds])
+    fig = agg_figure((6.4, 3.6))
+    ax = fig.add_subplot()
+    top = max(gaps.max() if len(gaps) else 0.0, ref["s_rmax"]) + cell
+    ax.hist(gaps, bins=np.arange(0.0, top + cell, cell), color="0.45", edgecolor="white")
+    for lo, hi, name, col in ((ref["s_rm"], ref["s_rmax"], "EC2 s_r,max/1.7 .. s_r,max", "tab:red"),
+                              (ref["l_smax"], ref["mc_smax"], "MC2010 l_s,max .. 2 l_s,max", "tab:blue")):
+        ax.axvspan(lo, hi, color=col, alpha=0.12, label=name)
+    ax.set_xlabel("spacing of neighbouring cracks (m)")
+    ax.set_ylabel(f"count ({len(seeds)} seeds)")
+    ax.set_title(f"crack spacings at {1e3 * seeds[0]['stages'][stage]['strain']:.2f} per mille (nearest snapshot)")
+    ax.legend(fontsize=8)
+    return save_png(fig, png)
+
+
+def markdown_table(header: list[str], rows: list[list[str]]) -> str:
+    """A GitHub markdown table."""
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows])
+
+
+def replace_section(path: Path, text: str, tag: str) -> None:
+    """Rewrite the part of ``path`` between <!-- tag:begin --> and <!-- tag:end --> (appended
+    at the end of the file when the markers are missing)."""
+    begin, end = f"<!-- {tag}:begin -->", f"<!-- {tag}:end -->"
+    old = path.read_text() if path.is_file() else ""
+    if begin not in old or end not in old:
+        old = old.rstrip("\n") + ("\n\n" if old.strip() else "") + f"{begin}\n{end}\n"
+    a, rest = old.split(begin, 1)
+    _, b = rest.split(end, 1)
+    io.atomic_write(path, a + begin + "\n" + text.strip("\n") + "\n" + end + b)
+
+
+# ---------------------------------------------------------------- a beam's peak, section by section
+def peak_state(pipe, max_events: int, drop: float) -> dict:
+    """Run the event loop of a prepared fracture scene until the force falls below ``drop`` x
+    its peak (or ``max_events``), keeping the first event's (force, displacement) and, at the
+    peak event, u = lambda u1 with the beams alive and the EA (secants included) it was solved
+    with; the count of steel beams that took a secant step."""
+    from .prediction import Predictor
+    pred = Predictor(pipe.model, pipe.dofmap)
+    first, peak = None, None
+    while pred.events < max_events:
+        ea, alive = pred.kernels.ea.copy(), pred.beam_state != BeamState.BROKEN
+        ev = pred.step()
+        first = first or (ev.force, ev.displacement)
+        if peak is None or ev.force > peak["force"]:
+            peak = {"force": ev.force, "displacement": ev.displacement, "event": ev.index,
+                    "u": ev.load_factor * ev.u1, "ea": ea, "alive": alive}
+        if ev.force < drop * peak["force"]:
+            break
+    return {"first": first, "peak": peak, "events": pred.events,
+            "yielded": int(np.count_nonzero(pred.yield_stage))}
+
+
+def moment_partition(lat, ei: np.ndarray, peak: dict, x: float) -> dict:
+    """The bending moment at the vertical cut x of a 2D beam (tdem.metrics.section_moments about
+    the centroid of the concrete compression, sagging positive) and the shares of it carried by
+    the steel, the concrete beams in tension and those in compression; steel force (N) and the
+    lever arm from the compression centroid to the bar (m)."""
+    from .lattice import KIND_STEEL
+    cut = metrics.cut_beams(lat, x, peak["alive"])
+    n = metrics.axial_forces(lat, peak["ea"], peak["u"], cut)
+    steel = lat.beam_kind[cut] == KIND_STEEL
+    y = lat.points[lat.beam_nodes[cut]].mean(axis=1)[:, 1]
+    comp = ~steel & (n < 0)
+    y_c = float((n[comp] * y[comp]).sum() / n[comp].sum())
+    m = metrics.section_moments(lat, peak["ea"], ei, peak["u"], cut, (x, y_c))
+    total = float(m.sum())
+    return {"x": x, "M": total, "steel": float(m[steel].sum() / total),
+            "tension": float(m[~steel & (n >= 0)].sum() / total), "compression": float(m[comp].sum() / total),
+            "T_s": float(n[steel].sum()), "z": float(y_c - y[steel].mean()) if steel.any() else math.nan}
