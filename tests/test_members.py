@@ -44,14 +44,14 @@ def test_the_default_beam_is_as_stiff_as_beam_theory(default_member):
 def test_the_default_beam_fails_in_flexure_with_the_bar_yielding(default_member):
     """The beam stops by its force drop, not before 2000 events, past a peak within 20 % of the
     hand value 4 A_s f_y (d - a/2) / L = 26.85 kN (measured 31.38 kN, +16.9 %) at a deflection
-    more than three times that of first yield (about 2.5 mm): a plateau. At the peak the bar at
+    more than three times that of first yield (2.2 mm): a plateau. At the peak the bar at
     mid-span carries A_s f_y (within the secant tolerance, 2 % below)."""
     m = default_member
     hand = references.flexural_load(A_S, F_Y, D, B, F_C, SPAN)
     assert hand == pytest.approx(26847.0, rel=1e-4)
     assert m["events"] > 2000 and m["yielded"] > 0
     assert 1.0 < m["peak"]["force"] / hand < 1.2
-    assert m["peak"]["displacement"] > 3 * 2.5e-3
+    assert m["peak"]["displacement"] > 3 * 2.2e-3
     pk = m["peak"]
     cut = metrics.cut_beams(m["lat"], 0.5, pk["alive"])
     steel = cut[m["lat"].beam_kind[cut] == KIND_STEEL]

@@ -77,8 +77,8 @@ load plate's edges, P = 4 M_y / (L - c) = {hand_plate / 1e3:.2f} kN (c = 0.1 m).
 {markdown(head, body)}
 
 The shipped scene peaks at {s['peak_force'] / 1e3:.2f} kN ({100 * (s['peak_force'] / hand - 1):+.1f} % from 4 M_y / L,
-{100 * (s['peak_force'] / hand_plate - 1):+.1f} % from 4 M_y / (L - c)) after a plateau: the bar yields near 2.5 mm and
-the force stays within a few per cent of its peak until the compression zone gives way.
+{100 * (s['peak_force'] / hand_plate - 1):+.1f} % from 4 M_y / (L - c)) after a plateau: the bar first yields at 2.2 mm (29.0 kN; 1,272 of the 2,400 events are secant steps of the steel) and
+the force stays within a few per cent of its peak until a crack cuts through the thin compression zone (about 10 mm deep by then).
 Moment at the peak event across two cuts (`tdem.members.moment_partition`: the moments that the
 beams crossing the cut apply to the left part, about the centroid of the concrete compression;
 shares of steel, of concrete beams in tension and in compression, bending and shear of the
