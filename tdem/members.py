@@ -51,7 +51,7 @@ def first_cracking(curve: np.ndarray) -> float:
     return float(curve[: metrics.first_jump(curve[:, 3]), 3].max())
 
 
-def tie_stage_at(out: Path, lat, curve: np.ndarray, files: dict, strain: float, ref: dict) -> dict:
+def tie_stage_at(lat, curve: np.ndarray, files: dict, strain: float, ref: dict) -> dict:
     """The tie's cracks at the snapshot whose mean strain (displacement / L) is nearest to
     ``strain``: tdem.metrics.tie_stage, the envelope's force at that displacement, the share of
     the broken beams more than 45 degrees off the axis, and the code widths at the steel stress
@@ -76,7 +76,7 @@ def tie_seed(out: str | Path, ref: dict, strains=STRAINS) -> dict:
     out = Path(out)
     curve, lat, files = read_curve(out), read_lattice(out), snapshot_files(out)
     return {"F_cr": first_cracking(curve), "k0": float(curve[0, 3] / curve[0, 2]),
-            "stages": [tie_stage_at(out, lat, curve, files, e, ref) for e in strains]}
+            "stages": [tie_stage_at(lat, curve, files, e, ref) for e in strains]}
 
 
 def over_seeds(seeds: list[dict], stage: int, key: str) -> tuple[float, float]:

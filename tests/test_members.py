@@ -1,6 +1,7 @@
 """Members against the references an engineer would use (docs/validation.md): the default scene,
 a reinforced 2D beam on pins and plates with calibrated concrete and a yielding bar, against beam
-theory and the hand value of its section."""
+theory and the hand value of its section; a strip of the Mivelaz tie member against the
+transformed section and Eurocode 2."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -9,9 +10,10 @@ import numpy as np
 import pytest
 
 import tdem
-from tdem import members, metrics, references
+from tdem import members, metrics, references, variants
 from tdem.geometry import region_particles
 from tdem.lattice import KIND_STEEL
+from tdem.results import read_lattice
 from tdem.run import prepare
 from tdem.scene import load_scene
 
@@ -73,3 +75,55 @@ def test_the_section_moments_balance_the_support_reaction(default_member):
                  / (x - m["pins"][0][0]))
     np.testing.assert_allclose(r, r[0], rtol=1e-6)
     assert r[0] == pytest.approx(pk["force"] / 2, rel=0.05)
+
+
+# ------------------------------------------------------------------ a reduced tie
+TIE = Path(__file__).resolve().parents[1] / "scenes" / "mivelaz_tie_member.toml"
+STRIP = 2 / 12                   # m: two of the tie's twelve bar columns (83 mm per bar)
+
+
+def tie_strip(seed: int, out: Path) -> dict:
+    """A 1.25 m x 0.167 m x 0.42 m strip of the tie member (4 of its bars, the same rho_eff,
+    cover and calibrated concrete; 15 x 2 x 5 cells) pulled to 1.0 per mille."""
+    import tomllib
+    from tdem.run import run_scene
+    from tdem.scene import parse_scene
+    d = tomllib.loads(TIE.read_text())
+    d["seed"] = seed
+    d["geometry"]["box"], d["lattice"]["cells"] = [1.25, STRIP, 0.42], [15, 2, 5]
+    d["rebar"] = [b for b in d["rebar"] if b["points"][0][1] < STRIP]
+    for b in d["rebar"]:
+        b["points"][1][0] = 1.25
+    d["analysis"] = {"max_events": 2000, "stop_displacement": 1.25e-3}
+    d["output"] = {"every": 10, "vtu": False, "render": False}
+    sc = parse_scene(d, TIE)
+    run_scene(sc, out)
+    ref = members.tie_references(sc, E_C, 2.6e6)
+    res = members.tie_seed(out, ref, strains=(1.0e-3,))
+    k_tr = references.transformed_axial_stiffness(E_C, ref["A_c"], 200e9, ref["A_s"],
+                                                  variants.layer_length(read_lattice(out)))
+    return {"ref": ref, "k0": res["k0"] / k_tr, "F_cr": res["F_cr"] / ref["F_tr"], **res["stages"][0]}
+
+
+@pytest.fixture(scope="module")
+def strips(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("strip")
+    return [tie_strip(s, tmp / f"seed-{s}") for s in (1, 2)]
+
+
+def test_the_tie_strip_against_the_transformed_section_and_eurocode_2(strips):
+    """Mean of seeds 1 and 2. Pre-cracking stiffness against (E_c A_c + (E_s - E_c) A_s) / L_n
+    (measured +2.5 / -0.1 %): within 4 %. First cracking (envelope before the first 20 % drop)
+    against f_t (A_c + (n - 1) A_s) = 2.6 MPa x (0.07 + 5.25 x 8.04e-4) m^2 = 193.0 kN (-6.2 / -6.0 %): within 10 %, the issue's target.
+    At 1.0 per mille: 3 and 4 cracks, mean spacing 0.389 / 0.326 m inside EC2's band s_r,max / 1.7
+    = 0.239 to s_r,max = 0.407 m (rho_eff = 0.0201, c = 40 mm, phi 16); largest width 0.558 /
+    0.440 mm against w_k = 0.429 / 0.422 mm at the state's steel stress: within 30 %."""
+    ref = strips[0]["ref"]
+    assert ref["F_tr"] == pytest.approx(192.98e3, rel=1e-4)
+    assert ref["s_rmax"] == pytest.approx(0.4066, abs=1e-4) and ref["s_rm"] == pytest.approx(0.2392, abs=1e-4)
+    mean = {k: np.mean([s[k] for s in strips]) for k in ("k0", "F_cr", "n", "s_mean", "w_max", "w_k")}
+    assert mean["k0"] == pytest.approx(1.0, abs=0.04)
+    assert mean["F_cr"] == pytest.approx(1.0, abs=0.10)
+    assert 3 <= mean["n"] <= 1.25 / ref["s_rm"]
+    assert ref["s_rm"] <= mean["s_mean"] <= ref["s_rmax"]
+    assert mean["w_max"] == pytest.approx(mean["w_k"], rel=0.30)
