@@ -97,7 +97,8 @@ def spacing_histogram(seeds: list[dict], ref: dict, stage: int, png: Path, cell:
         ax.axvspan(lo, hi, color=col, alpha=0.12, label=name)
     ax.set_xlabel("spacing of neighbouring cracks (m)")
     ax.set_ylabel(f"count ({len(seeds)} seeds)")
-    ax.set_title(f"crack spacings at {1e3 * seeds[0]['stages'][stage]['strain']:.2f} per mille (nearest snapshot)")
+    strain = 1e3 * seeds[0]["stages"][stage]["strain"]
+    ax.set_title(f"crack spacings at {strain:.2f} per mille (nearest snapshot)")
     ax.legend(fontsize=8)
     return save_png(fig, png)
 
@@ -157,5 +158,6 @@ def moment_partition(lat, ei: np.ndarray, peak: dict, x: float) -> dict:
     m = metrics.section_moments(lat, peak["ea"], ei, peak["u"], cut, (x, y_c))
     total = float(m.sum())
     return {"x": x, "M": total, "steel": float(m[steel].sum() / total),
-            "tension": float(m[~steel & (n >= 0)].sum() / total), "compression": float(m[comp].sum() / total),
+            "tension": float(m[~steel & (n >= 0)].sum() / total),
+            "compression": float(m[comp].sum() / total),
             "T_s": float(n[steel].sum()), "z": float(y_c - y[steel].mean()) if steel.any() else math.nan}
