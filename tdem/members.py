@@ -67,15 +67,36 @@ def tie_stage_at(lat, curve: np.ndarray, files: dict, strain: float, ref: dict) 
     broken = np.flatnonzero(s["beam_state"] == BeamState.BROKEN)
     w_k, w_d = code_widths(ref, force[ev])
     return {**st, "event": ev, "strain": disp[ev] / ref["L"], "force": force[ev],
+            "k_t": tension_stiffening(ref, force[ev], disp[ev] / ref["L"]),
+            "deps_ec2": float(references.ec2_strain_difference(force[ev] / ref["A_s"], ref["f_t"],
+                                                               ref["rho_eff"], ref["alpha_e"], ref["E_s"])),
             "envelope": float(np.interp(disp[ev], x_env, f_env)), "w_k": w_k, "w_d": w_d,
             "broken": len(broken), "off_axis": metrics.off_axis_share(lat.beam_normal[broken], 0, OFF_AXIS)}
 
 
+def tension_stiffening(ref: dict, force: float, strain: float) -> float:
+    """The tie's tension stiffening as EC2's k_t: (F / A_s - E_s eps_m) over
+    f_ct / rho_eff (1 + alpha_e rho_eff) (EC2 takes 0.6 short-term, 0.4 long-term)."""
+    carried = force / ref["A_s"] - ref["E_s"] * strain
+    return float(carried / (ref["f_t"] / ref["rho_eff"] * (1 + ref["alpha_e"] * ref["rho_eff"])))
+
+
+def bar_share_before_cracking(curve: np.ndarray, lat) -> tuple[float, float]:
+    """Share of the beams broken up to the first jump that touch a bar particle, and the share
+    of all breakable (not steel) beams that do."""
+    from .lattice import KIND_STEEL
+    touch = (lat.particle_bar[lat.beam_nodes] >= 0).any(axis=1)
+    early = curve[: metrics.first_jump(curve[:, 3]) + 1, 4].astype(int)
+    return float(touch[early].mean()), float(touch[lat.beam_kind != KIND_STEEL].mean())
+
+
 def tie_seed(out: str | Path, ref: dict, strains=STRAINS) -> dict:
-    """One seed's run folder: first cracking force (N) and the stages at ``strains``."""
+    """One seed's run folder: first cracking force (N), the share of the beams broken before it
+    that touch a bar (and of all beams), and the stages at ``strains``."""
     out = Path(out)
     curve, lat, files = read_curve(out), read_lattice(out), snapshot_files(out)
     return {"F_cr": first_cracking(curve), "k0": float(curve[0, 3] / curve[0, 2]),
+            "bar_share": bar_share_before_cracking(curve, lat),
             "stages": [tie_stage_at(lat, curve, files, e, ref) for e in strains]}
 
 
@@ -161,3 +182,25 @@ def moment_partition(lat, ei: np.ndarray, peak: dict, x: float) -> dict:
             "tension": float(m[~steel & (n >= 0)].sum() / total),
             "compression": float(m[comp].sum() / total),
             "T_s": float(n[steel].sum()), "z": float(y_c - y[steel].mean()) if steel.any() else math.nan}
+
+
+def plain_cracking(scene_path: Path, seed: int, out: Path) -> dict:
+    """First cracking force (N) of a tie's concrete alone, with the scene's supports and load:
+    "plain" (no bars, the lattice as drawn) and "remeshed" (the bar nuclei moved onto the bars,
+    no steel: MODEL.md section 6's remeshing alone), each to a 50 % force drop."""
+    from .run import run_scene
+    from .variants import parse, scene_data
+    res = {}
+    for name in ("plain", "remeshed"):
+        d = scene_data(scene_path)
+        d["seed"] = seed
+        if name == "plain":
+            d.pop("rebar")
+        for bar in d.get("rebar", []):
+            bar["steel"] = False
+            bar.pop("link", None)
+        d["analysis"] = {"max_events": 3000, "stop_force_drop": 0.5}
+        d["output"] = {"every": 100000, "vtu": False, "render": False}
+        run_scene(parse(d, scene_path), out / f"{name}-{seed}", overwrite=True)
+        res[name] = first_cracking(read_curve(out / f"{name}-{seed}"))
+    return res
