@@ -19,6 +19,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from tdem import io, members, metrics  # noqa: E402
+from tdem.backend import init_taichi  # noqa: E402
 from tdem.results import read_summary  # noqa: E402
 from tdem.scene import load_scene  # noqa: E402
 from tdem.sweep import parse_seeds, run_sweep  # noqa: E402
@@ -39,8 +40,7 @@ def sweep_scene(path: Path) -> Path:
     return path
 
 
-def ms(seeds, i, key, scale=1.0, fmt=".3f") -> str:
-    """Mean ± sd over the seeds of one stage's value, scaled."""
+def ms(seeds, i, key, scale=1.0, fmt=".3f") -> str:          # mean ± sd over the seeds
     m, s = members.over_seeds(seeds, i, key)
     return f"{m * scale:{fmt}} ± {s * scale:{fmt}}"
 
@@ -114,8 +114,9 @@ f_t (A_c + (n - 1) A_s) = {ref['F_tr'] / 1e3:.0f} kN ({100 * (m / ref['F_tr'] - 
 {mechanisms(seeds, ref, plain)}
 ![Crack spacings over seeds at 1.5 per mille](figures/{FIG.name})
 
-Runs: {ev[0]:.0f} ± {ev[1]:.0f} events, {wall_s[0]:.0f} ± {wall_s[1]:.0f} s each (2 shared cores, two seeds at once).
-Reproduce: `{cmd}` ({wall / 60:.0f} min here, the sweep included; finished seeds are skipped).
+Runs: {ev[0]:.0f} ± {ev[1]:.0f} events, {wall_s[0]:.0f} ± {wall_s[1]:.0f} s each, {sum(s["wall_seconds"] for s in summaries) / 60:.0f} min in all (2 cores shared
+with other jobs, two seeds at once). Reproduce: `{cmd}` (finished seeds are skipped: this
+invocation took {wall:.0f} s).
 """
 
 
@@ -124,19 +125,18 @@ def main() -> int:
     p.add_argument("--seeds", default="1-5")
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--out", default=str(ROOT / "out" / "tie-sweep"))
-    args = p.parse_args()
-    t0 = time.perf_counter()
+    args, t0 = p.parse_args(), time.perf_counter()
     numbers = parse_seeds(args.seeds)
     scene_path = sweep_scene(ROOT / "out" / "tie_member_cracks.toml")
     res = run_sweep(scene_path, numbers, args.out, workers=args.workers)
     if res.failed:
-        print(f"error: seeds failed: {res.failed}", file=sys.stderr)
-        return 1
+        return print(f"error: seeds failed: {res.failed}", file=sys.stderr) or 1
     ref = members.tie_references(load_scene(scene_path), E_C, F_T)
     dirs = [Path(args.out) / f"seed-{n}" for n in numbers]
     seeds = [members.tie_seed(d, ref) for d in dirs]
     members.spacing_histogram(seeds, ref, 2, FIG, ref["L"] / 60)
     summaries = [read_summary(d) for d in dirs]
+    init_taichi("cpu")
     plain = [{"seed": n, **members.plain_cracking(scene_path, n, Path(args.out).parent / "tie-plain")}
              for n in numbers[:2]]
     cmd = f"nice .venv/bin/python tools/tie_cracks.py --seeds {args.seeds} --workers {args.workers}"
