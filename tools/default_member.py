@@ -78,7 +78,7 @@ load plate's edges, P = 4 M_y / (L - c) = {hand_plate / 1e3:.2f} kN (c = 0.1 m).
 
 The shipped scene peaks at {s['peak_force'] / 1e3:.2f} kN ({100 * (s['peak_force'] / hand - 1):+.1f} % from 4 M_y / L,
 {100 * (s['peak_force'] / hand_plate - 1):+.1f} % from 4 M_y / (L - c)) after a plateau: the bar first yields at 2.2 mm (29.0 kN; 1,272 of the 2,400 events are secant steps of the steel) and
-the force stays within a few per cent of its peak until a crack cuts through the thin compression zone (about 10 mm deep by then).
+the force stays within a few per cent of its peak until a crack cuts through the thin compression zone (its centroid {1e3 * (D - parts[1]['z']):.0f} mm below the top face at mid-span at the peak).
 Moment at the peak event across two cuts (`tdem.members.moment_partition`: the moments that the
 beams crossing the cut apply to the left part, about the centroid of the concrete compression;
 shares of steel, of concrete beams in tension and in compression, bending and shear of the
