@@ -212,7 +212,8 @@ def steel_stress(lat, u: np.ndarray, e_s: float) -> np.ndarray:
     return e_s * eps
 
 
-def axial_cracks(lat, u: np.ndarray, eps_ref_max: float, w_min: float = 2e-5):
+def axial_cracks(lat, u: np.ndarray, eps_ref_max: float, w_min: float = 2e-5,
+                 merge_gaps: int | None = None):
     """Transverse cracks of a member pulled along x, from the jumps of the mean axial
     displacement between consecutive grid layers (concrete particles only).
 
@@ -221,6 +222,11 @@ def axial_cracks(lat, u: np.ndarray, eps_ref_max: float, w_min: float = 2e-5):
     maximum with e_k >= w_min is one crack, its width the sum of e over its gaps (the crack
     meanders over about one cell, so one crack spreads over two or three gaps); two neighbouring
     maxima whose valley keeps at least half of the lower one are one crack.
+
+    ``merge_gaps`` (None: the rule above): merge only maxima at most that many gaps apart (2: a
+    crack spread over three gaps stays one, cracks three cells apart always stay two, so a
+    baseline raised by diffuse breaking between cracks does not merge them), and split a valley
+    gap shared by two cracks evenly between them.
 
     Returns (x of each crack (m), width (m), per-gap excess (m), gap midpoints (m)).
     """
@@ -243,20 +249,32 @@ def axial_cracks(lat, u: np.ndarray, eps_ref_max: float, w_min: float = 2e-5):
         b = p
         while b < len(e) - 1 and e[b + 1] <= e[b] and e[b + 1] > 0:
             b += 1
-        segs.append([a, b, e[p]])
+        segs.append([a, b, e[p], p])
     merged = []                      # neighbours with a shallow valley (>= half the lower peak): one crack
     for s in segs:
-        if merged and s[0] <= merged[-1][1] + 1 and \
+        near = merge_gaps is None or (merged and s[3] - merged[-1][3] <= merge_gaps)
+        if merged and near and s[0] <= merged[-1][1] + 1 and \
                 min(e[merged[-1][1]], e[s[0]]) >= 0.5 * min(merged[-1][2], s[2]):
-            merged[-1] = [merged[-1][0], s[1], max(merged[-1][2], s[2])]
+            merged[-1] = [merged[-1][0], s[1], max(merged[-1][2], s[2]), s[3]]
         else:
             merged.append(s)
-    xs, ws = [], []
-    for a, b, _ in merged:
-        seg = slice(a, b + 1)
-        ws.append(float(e[seg].sum()))
-        xs.append(float(np.average(mid[seg], weights=e[seg])))
+    xs, ws = _crack_sums(e, mid, merged, shared=merge_gaps is not None)
     return np.asarray(xs), np.asarray(ws), e, mid
+
+
+def _crack_sums(e: np.ndarray, mid: np.ndarray, segs: list, shared: bool):
+    """Width (sum of the excess over a crack's gaps) and excess-weighted position of each crack;
+    with ``shared``, a gap covered by k cracks gives each of them 1/k of its excess."""
+    cover = np.zeros(len(e))
+    for a, b, *_ in segs:
+        cover[a:b + 1] += 1
+    share = e / np.maximum(cover, 1) if shared else e
+    xs, ws = [], []
+    for a, b, *_ in segs:
+        seg = slice(a, b + 1)
+        ws.append(float(share[seg].sum()))
+        xs.append(float(np.average(mid[seg], weights=share[seg])))
+    return xs, ws
 
 
 def track_cracks(snaps: list[tuple[int, float, np.ndarray, np.ndarray]], tol: float):
@@ -360,9 +378,10 @@ def mean_sd(values) -> tuple[float, float]:
 
 
 def tie_stage(lat, u: np.ndarray, eps_ref_max: float) -> dict:
-    """Cracks of a tie pulled along x at displacement u (axial_cracks): count, mean and largest
-    spacing (m), mean and largest width (m), crack positions and spacings."""
-    xs, ws, _, _ = axial_cracks(lat, u, eps_ref_max)
+    """Cracks of a tie pulled along x at displacement u (axial_cracks, maxima more than two gaps
+    apart never merged): count, mean and largest spacing (m), mean and largest width (m), crack
+    positions and spacings."""
+    xs, ws, _, _ = axial_cracks(lat, u, eps_ref_max, merge_gaps=2)
     n, s_mean, s_max = spacing_stats(xs)
     return {"n": n, "s_mean": s_mean, "s_max": s_max,
             "w_mean": float(ws.mean()) if n else 0.0, "w_max": float(ws.max()) if n else 0.0,

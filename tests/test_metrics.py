@@ -168,3 +168,19 @@ def test_spacing_off_axis_and_seed_statistics():
     assert metrics.off_axis_share(np.column_stack([np.cos(a), np.sin(a)])) == 0.5
     assert metrics.mean_sd([1.0, 2.0, 3.0, np.nan]) == pytest.approx((2.0, 1.0), rel=1e-12)
     assert metrics.nearest(np.array([0.4, 0.52, 0.6]), 0.5) == 1
+
+
+def test_cracks_three_gaps_apart_stay_two_over_a_raised_valley():
+    """Excess 0.10, 0.07, 0.07, 0.09 mm across gaps 5 to 8: maxima at gaps 5 and 8 (3 cells
+    apart) with a valley of 0.07 >= half the lower maximum. The default rule makes one crack of
+    0.33 mm; with merge_gaps = 2 (tie_stage) they are two, gap 7 shared between them: widths
+    0.10 + 0.07 + 0.035 = 0.205 mm and 0.035 + 0.09 = 0.125 mm (the sum is kept), at
+    (0.55 x 0.10 + 0.65 x 0.07 + 0.75 x 0.035) / 0.205 = 0.61829 m and (0.75 x 0.035 + 0.85 x 0.09)
+    / 0.125 = 0.822 m."""
+    lat, u = layered_tie({5: 0.10, 6: 0.07, 7: 0.07, 8: 0.09})
+    xs, ws, _, _ = metrics.axial_cracks(lat, u, 2e-4)
+    np.testing.assert_allclose(ws, [0.33e-3], rtol=1e-6)
+    xs, ws, _, _ = metrics.axial_cracks(lat, u, 2e-4, merge_gaps=2)
+    np.testing.assert_allclose(ws, [0.205e-3, 0.125e-3], rtol=1e-6)
+    np.testing.assert_allclose(xs, [0.618293, 0.822], atol=1e-6)
+    assert metrics.tie_stage(lat, u, 2e-4)["n"] == 2

@@ -24,9 +24,8 @@ from tdem.results import read_summary  # noqa: E402
 from tdem.scene import load_scene  # noqa: E402
 from tdem.sweep import parse_seeds, run_sweep  # noqa: E402
 
-SCENE = ROOT / "scenes" / "mivelaz_tie_member.toml"
+SCENE, FIG = ROOT / "scenes" / "mivelaz_tie_member.toml", ROOT / "docs" / "figures" / "tie_spacing_hist.png"
 E_C, F_T = 32e9, 2.6e6          # scenes/concrete/mivelaz_3d.toml, as measured by tdem calibrate
-FIG = ROOT / "docs" / "figures" / "tie_spacing_hist.png"
 
 
 def sweep_scene(path: Path) -> Path:
@@ -96,8 +95,9 @@ def text(seeds, numbers, ref, cmd, wall, summaries, plain) -> str:
 
 `scenes/mivelaz_tie_member.toml` (composite bars, calibrated 3D concrete: E_c 32 GPa, f_t 2.6 MPa),
 seeds {', '.join(map(str, numbers))}, snapshots every 50 events. Cracks: `tdem.metrics.axial_cracks` on the
-mean axial displacement of each grid layer (one crack per local maximum of the excess opening,
-cracks two cells apart resolved), at the snapshot nearest to each strain. Forces from the
+mean axial displacement of each grid layer, `merge_gaps = 2`: one crack per local maximum of
+the excess opening; cracks two cells apart count as two when the gap between them opens less
+than half the smaller, three cells or more apart always), at the snapshot nearest to each strain. Forces from the
 envelope only; the code widths at the steel stress of the snapshot's own state (F / A_s).
 Eurocode 2 (7.3.4, k1 0.8, k2 1.0, k_t 0.6): c = {1e3 * ref['cover']:.0f} mm, rho_eff = {ref['rho_eff']:.4f},
 s_r,max = {ref['s_rmax']:.3f} m, mean s_r,max / 1.7 = {ref['s_rm']:.3f} m ({ref['L'] / ref['s_rm']:.0f} cracks over {ref['L']:.0f} m);
