@@ -210,7 +210,8 @@ def steel_stress(lat, u: np.ndarray, e_s: float) -> np.ndarray:
     return e_s * axial_strain(u, lat.beam_nodes[steel], lat.beam_normal[steel], lat.beam_length[steel])
 
 
-def axial_cracks(lat, u: np.ndarray, eps_ref_max: float, w_min: float = 2e-5):
+def axial_cracks(lat, u: np.ndarray, eps_ref_max: float, w_min: float = 2e-5,
+                 merge_gaps: int | None = None):
     """Transverse cracks of a member pulled along x, from the jumps of the mean axial
     displacement between consecutive grid layers (concrete particles only).
 
@@ -219,6 +220,11 @@ def axial_cracks(lat, u: np.ndarray, eps_ref_max: float, w_min: float = 2e-5):
     maximum with e_k >= w_min is one crack, its width the sum of e over its gaps (the crack
     meanders over about one cell, so one crack spreads over two or three gaps); two neighbouring
     maxima whose valley keeps at least half of the lower one are one crack.
+
+    ``merge_gaps`` (None: the rule above): merge only maxima at most that many gaps apart (2: a
+    crack spread over three gaps stays one, cracks three cells apart always stay two, so a
+    baseline raised by diffuse breaking between cracks does not merge them), and split a valley
+    gap shared by two cracks evenly between them.
 
     Returns (x of each crack (m), width (m), per-gap excess (m), gap midpoints (m)).
     """
@@ -241,20 +247,32 @@ def axial_cracks(lat, u: np.ndarray, eps_ref_max: float, w_min: float = 2e-5):
         b = p
         while b < len(e) - 1 and e[b + 1] <= e[b] and e[b + 1] > 0:
             b += 1
-        segs.append([a, b, e[p]])
+        segs.append([a, b, e[p], p])
     merged = []                      # neighbours with a shallow valley (>= half the lower peak): one crack
     for s in segs:
-        if merged and s[0] <= merged[-1][1] + 1 and \
+        near = merge_gaps is None or (merged and s[3] - merged[-1][3] <= merge_gaps)
+        if merged and near and s[0] <= merged[-1][1] + 1 and \
                 min(e[merged[-1][1]], e[s[0]]) >= 0.5 * min(merged[-1][2], s[2]):
-            merged[-1] = [merged[-1][0], s[1], max(merged[-1][2], s[2])]
+            merged[-1] = [merged[-1][0], s[1], max(merged[-1][2], s[2]), s[3]]
         else:
             merged.append(s)
-    xs, ws = [], []
-    for a, b, _ in merged:
-        seg = slice(a, b + 1)
-        ws.append(float(e[seg].sum()))
-        xs.append(float(np.average(mid[seg], weights=e[seg])))
+    xs, ws = _crack_sums(e, mid, merged, shared=merge_gaps is not None)
     return np.asarray(xs), np.asarray(ws), e, mid
+
+
+def _crack_sums(e: np.ndarray, mid: np.ndarray, segs: list, shared: bool):
+    """Width (sum of the excess over a crack's gaps) and excess-weighted position of each crack;
+    with ``shared``, a gap covered by k cracks gives each of them 1/k of its excess."""
+    cover = np.zeros(len(e))
+    for a, b, *_ in segs:
+        cover[a:b + 1] += 1
+    share = e / np.maximum(cover, 1) if shared else e
+    xs, ws = [], []
+    for a, b, *_ in segs:
+        seg = slice(a, b + 1)
+        ws.append(float(share[seg].sum()))
+        xs.append(float(np.average(mid[seg], weights=share[seg])))
+    return xs, ws
 
 
 def track_cracks(snaps: list[tuple[int, float, np.ndarray, np.ndarray]], tol: float):
@@ -289,3 +307,80 @@ def through_cracks(rows: np.ndarray, a_c: float, fraction: float = THROUGH_FRACT
     mean normal within ~45 degrees of the axis."""
     return rows[(rows[:, 3] >= fraction * a_c) & (np.abs(rows[:, 9]) >= min_nx)]
 
+
+
+# ---------------------------------------------------------------- a member's cross-section
+def cut_beams(lat, x_cut: float, alive: np.ndarray) -> np.ndarray:
+    """Unbroken beams whose two nuclei lie on either side of the plane x = x_cut (2D)."""
+    xi, xj = lat.points[lat.beam_nodes[:, 0], 0], lat.points[lat.beam_nodes[:, 1], 0]
+    return np.flatnonzero(((xi - x_cut) * (xj - x_cut) < 0) & alive)
+
+
+def section_moments(lat, ea, ei, u: np.ndarray, beams: np.ndarray, about) -> np.ndarray:
+    """z-moment (N m) about the point ``about`` that each beam crossing a vertical cut applies to
+    the part left of the cut: its end force and end couple on its left particle (2D).
+
+    ea, ei: (B,) current section stiffnesses (the secant EA of yielded steel); u: (N, 3)
+    displacements. Their sum balances the moment of the left part's external forces; for a
+    beam on supports it is the bending moment at the cut, sagging positive.
+    """
+    from .beams import element_matrices
+    i, j = lat.beam_nodes[beams, 0], lat.beam_nodes[beams, 1]
+    k = element_matrices(2, lat.beam_normal[beams], lat.beam_length[beams], ea[beams], ei[beams],
+                         np.zeros(len(beams)))
+    f = -np.einsum("bij,bj->bi", k, np.hstack([u[i], u[j]]))
+    left_i = lat.points[i, 0] < lat.points[j, 0]
+    fl = np.where(left_i[:, None], f[:, :3], f[:, 3:])
+    r = lat.points[np.where(left_i, i, j)] - np.asarray(about, float)
+    return r[:, 0] * fl[:, 1] - r[:, 1] * fl[:, 0] + fl[:, 2]
+
+
+def axial_forces(lat, ea, u: np.ndarray, beams: np.ndarray) -> np.ndarray:
+    """Axial force (N, tension positive) of each of ``beams`` at displacement u."""
+    i, j = lat.beam_nodes[beams, 0], lat.beam_nodes[beams, 1]
+    d = lat.points.shape[1]
+    eps = np.einsum("ij,ij->i", u[j, :d] - u[i, :d], lat.beam_normal[beams]) / lat.beam_length[beams]
+    return ea[beams] * eps
+
+
+# ---------------------------------------------------------------- a tie's cracks over seeds
+def spacing_stats(xs: np.ndarray) -> tuple[int, float, float]:
+    """(number of cracks, mean and largest spacing between neighbouring cracks (m)); the
+    spacings are nan with fewer than two cracks."""
+    gaps = np.diff(np.sort(np.asarray(xs, float)))
+    if not len(gaps):
+        return len(xs), math.nan, math.nan
+    return len(xs), float(gaps.mean()), float(gaps.max())
+
+
+def off_axis_share(normals: np.ndarray, axis: int = 0, angle: float = 45.0) -> float:
+    """Share of the beams (unit axes, (M, d)) that lie more than ``angle`` degrees off the
+    coordinate axis ``axis``; nan for no beam."""
+    if not len(normals):
+        return math.nan
+    return float(np.mean(np.abs(normals[:, axis]) < np.cos(np.radians(angle))))
+
+
+def nearest(values: np.ndarray, target: float) -> int:
+    """Index of the value nearest to target (the first of equals)."""
+    return int(np.argmin(np.abs(np.asarray(values, float) - target)))
+
+
+def mean_sd(values) -> tuple[float, float]:
+    """Mean and sample standard deviation (ddof = 1; nan for one value) of the finite values."""
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v)]
+    if not len(v):
+        return math.nan, math.nan
+    return float(v.mean()), float(v.std(ddof=1)) if len(v) > 1 else math.nan
+
+
+def tie_stage(lat, u: np.ndarray, eps_ref_max: float) -> dict:
+    """Cracks of a tie pulled along x at displacement u (axial_cracks, maxima more than two gaps
+    apart never merged): count, mean and largest spacing (m), mean and largest width (m), crack
+    positions and spacings."""
+    xs, ws, _, _ = axial_cracks(lat, u, eps_ref_max, merge_gaps=2)
+    n, s_mean, s_max = spacing_stats(xs)
+    return {"n": n, "s_mean": s_mean, "s_max": s_max,
+            "w_mean": float(ws.mean()) if n else 0.0, "w_max": float(ws.max()) if n else 0.0,
+            "x": np.sort(xs), "spacings": np.diff(np.sort(xs))}

@@ -1,0 +1,131 @@
+"""Members against the references an engineer would use (docs/validation.md): the default scene,
+a reinforced 2D beam on pins and plates with calibrated concrete and a yielding bar, against beam
+theory and the hand value of its section; a strip of the Mivelaz tie member against the
+transformed section and Eurocode 2."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import tdem
+from tdem import members, metrics, references, variants
+from tdem.geometry import region_particles
+from tdem.lattice import KIND_STEEL
+from tdem.results import read_lattice
+from tdem.run import prepare
+from tdem.scene import load_scene
+
+DEFAULT = Path(tdem.__file__).parent / "scenes" / "default.toml"
+# the default beam's section as its scene builds it (the scene's header)
+B, H, D, SPAN, F_Y = 0.1, 0.2, 0.17, 0.96, 500e6
+A_S = np.pi * 0.010 ** 2 / 4
+E_C, NU_C, F_C = 32e9, 0.2, 39e6        # scenes/concrete/mivelaz_2d.toml, measured by calibrate
+
+
+@pytest.fixture(scope="module")
+def default_member():
+    """The default scene's event loop to its own stop (tdem.members.peak_state) and its pins."""
+    sc = load_scene(DEFAULT)
+    p = prepare(sc)
+    pins = [p.lattice.points[region_particles(s.region, p.lattice.points, p.lattice.cell_index)][0]
+            for s in sc.supports]
+    return {**members.peak_state(p, sc.analysis.max_events, sc.analysis.stop_force_drop),
+            "pins": pins, "lat": p.lattice, "ei": p.model.ei}
+
+
+def test_the_default_beam_is_as_stiff_as_beam_theory(default_member):
+    """Initial stiffness against bending and shear of the transformed section on the 0.96 m span
+    (tdem.references.Section): measured +2.0 %; within 4 %."""
+    sec = references.Section(B, H, E_C, NU_C, 200e9, ((H - D, A_S),))
+    force, disp = default_member["first"]
+    assert force / disp == pytest.approx(sec.stiffness(SPAN), rel=0.04)
+
+
+def test_the_default_beam_fails_in_flexure_with_the_bar_yielding(default_member):
+    """The beam stops by its force drop, not before 2000 events, past a peak within 20 % of the
+    hand value 4 A_s f_y (d - a/2) / L = 26.85 kN (measured 31.38 kN, +16.9 %) at a deflection
+    more than three times that of first yield (2.2 mm): a plateau. At the peak the bar at
+    mid-span carries A_s f_y (within the secant tolerance, 2 % below)."""
+    m = default_member
+    hand = references.flexural_load(A_S, F_Y, D, B, F_C, SPAN)
+    assert hand == pytest.approx(26847.0, rel=1e-4)
+    assert m["events"] > 2000 and m["yielded"] > 0
+    assert 1.0 < m["peak"]["force"] / hand < 1.2
+    assert m["peak"]["displacement"] > 3 * 2.2e-3
+    pk = m["peak"]
+    cut = metrics.cut_beams(m["lat"], 0.5, pk["alive"])
+    steel = cut[m["lat"].beam_kind[cut] == KIND_STEEL]
+    tension = metrics.axial_forces(m["lat"], pk["ea"], pk["u"], steel)
+    assert len(steel) == 1 and 0.98 * A_S * F_Y <= tension[0] <= 1.0001 * A_S * F_Y
+
+
+def test_the_section_moments_balance_the_support_reaction(default_member):
+    """Between the left support's pin (the particle nearest to (0.02, 0): x = 0.0266 m) and the
+    load, the beams crossing a cut carry the bending moment R (x - x_pin): the same reaction R
+    from three cuts (1e-6), and R is about half the peak load (the lattice is not symmetric: 5 %).
+    The pins are 0.9604 m apart (the scene's 0.96 m within 0.1 %)."""
+    assert default_member["pins"][1][0] - default_member["pins"][0][0] == pytest.approx(SPAN, rel=1e-3)
+    m, pk = default_member, default_member["peak"]
+    r = []
+    for x in (0.205, 0.305, 0.405):
+        cut = metrics.cut_beams(m["lat"], x, pk["alive"])
+        r.append(metrics.section_moments(m["lat"], pk["ea"], m["ei"], pk["u"], cut, (x, 0.1)).sum()
+                 / (x - m["pins"][0][0]))
+    np.testing.assert_allclose(r, r[0], rtol=1e-6)
+    assert r[0] == pytest.approx(pk["force"] / 2, rel=0.05)
+
+
+# ------------------------------------------------------------------ a reduced tie
+TIE = Path(__file__).resolve().parents[1] / "scenes" / "mivelaz_tie_member.toml"
+STRIP = 2 / 12                   # m: two of the tie's twelve bar columns (83 mm per bar)
+
+
+def tie_strip(seed: int, out: Path) -> dict:
+    """A 1.25 m x 0.167 m x 0.42 m strip of the tie member (4 of its bars, the same rho_eff,
+    cover and calibrated concrete; 15 x 2 x 5 cells) pulled to 1.0 per mille."""
+    import tomllib
+    from tdem.run import run_scene
+    from tdem.scene import parse_scene
+    d = tomllib.loads(TIE.read_text())
+    d["seed"] = seed
+    d["geometry"]["box"], d["lattice"]["cells"] = [1.25, STRIP, 0.42], [15, 2, 5]
+    d["rebar"] = [b for b in d["rebar"] if b["points"][0][1] < STRIP]
+    for b in d["rebar"]:
+        b["points"][1][0] = 1.25
+    d["analysis"] = {"max_events": 2000, "stop_displacement": 1.25e-3}
+    d["output"] = {"every": 10, "vtu": False, "render": False}
+    sc = parse_scene(d, TIE)
+    run_scene(sc, out)
+    ref = members.tie_references(sc, E_C, 2.6e6)
+    res = members.tie_seed(out, ref, strains=(1.0e-3,))
+    k_tr = references.transformed_axial_stiffness(E_C, ref["A_c"], 200e9, ref["A_s"],
+                                                  variants.layer_length(read_lattice(out)))
+    return {"ref": ref, "k0": res["k0"] / k_tr, "F_cr": res["F_cr"] / ref["F_tr"], **res["stages"][0]}
+
+
+@pytest.fixture(scope="module")
+def strips(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("strip")
+    return [tie_strip(s, tmp / f"seed-{s}") for s in (1, 2)]
+
+
+def test_the_tie_strip_against_the_transformed_section_and_eurocode_2(strips):
+    """Mean of seeds 1 and 2. Pre-cracking stiffness against (E_c A_c + (E_s - E_c) A_s) / L_n
+    (measured +2.5 / -0.1 %): within 4 %. First cracking (envelope before the first 20 % drop)
+    against f_t (A_c + (n - 1) A_s) = 2.6 MPa x (0.07 + 5.25 x 8.04e-4) m^2 = 193.0 kN
+    (measured -6.2 / -6.0 %): within 10 %, the issue's target.
+    At 1.0 per mille: 3 and 4 cracks, mean spacing 0.393 / 0.328 m inside EC2's band s_r,max / 1.7
+    = 0.239 to s_r,max = 0.407 m (rho_eff = 0.0201, c = 40 mm, phi 16); largest width 0.545 /
+    0.433 mm against w_k = 0.429 / 0.422 mm at the state's steel stress: within 30 %."""
+    ref = strips[0]["ref"]
+    assert ref["F_tr"] == pytest.approx(192.98e3, rel=1e-4)
+    assert ref["s_rmax"] == pytest.approx(0.4066, abs=1e-4)
+    assert ref["s_rm"] == pytest.approx(0.2392, abs=1e-4)
+    mean = {k: np.mean([s[k] for s in strips]) for k in ("k0", "F_cr", "n", "s_mean", "w_max", "w_k")}
+    assert mean["k0"] == pytest.approx(1.0, abs=0.04)
+    assert mean["F_cr"] == pytest.approx(1.0, abs=0.10)
+    assert 3 <= mean["n"] <= 1.25 / ref["s_rm"]
+    assert ref["s_rm"] <= mean["s_mean"] <= ref["s_rmax"]
+    assert mean["w_max"] == pytest.approx(mean["w_k"], rel=0.30)
