@@ -6,7 +6,6 @@ from enum import IntEnum
 
 import numpy as np
 
-from .beams import teeth_for, tooth_capacity, tooth_ratio
 from .errors import TdemError
 from .geometry import region_particles
 from .lattice import KIND_INTERFACE, KIND_STEEL, Lattice
@@ -142,3 +141,49 @@ def plate_beams(lat: Lattice, plate, file: str = "scene") -> np.ndarray:
         raise TdemError(file, plate.key + ".region", "holds no beam (needs two linked particles)",
                         plate.region.describe())
     return inside
+
+# ---------------------------------------------------------------- the saw-tooth softening law
+
+def tooth_strain(stage: np.ndarray, ratio: np.ndarray) -> np.ndarray:
+    """eps_i / eps_cr of the saw-tooth softening (Rots' sequentially linear law, MODEL.md 9): at
+    stage i the beam has 2^-i of its stiffness and breaks again where that secant meets the
+    linear softening line from (eps_cr, f_t) to (r eps_cr, 0): r / (2^-i (r - 1) + 1)."""
+    return ratio / (2.0 ** -np.asarray(stage, dtype=np.float64) * (ratio - 1.0) + 1.0)
+
+
+def tooth_energy(ratio: np.ndarray, teeth: int) -> np.ndarray:
+    """Energy a beam dissipates in tension over its teeth and final break, in units of its
+    brittle energy E A eps_cr^2 l / 2: sum over i < N of (2^-i - 2^-(i+1)) (eps_i/eps_cr)^2 plus
+    2^-N (eps_N/eps_cr)^2 (1 at r = 1: the brittle beam)."""
+    i = np.arange(teeth)
+    e = tooth_strain(i[:, None], np.atleast_1d(ratio)[None, :]) ** 2
+    last = tooth_strain(np.full(1, teeth), np.atleast_1d(ratio)) ** 2
+    return np.sum(2.0 ** -(i[:, None] + 1.0) * e, axis=0) + 2.0 ** -teeth * last
+
+
+def tooth_capacity(teeth: int) -> float:
+    """The most a saw-tooth of N teeth can dissipate, in brittle energies (r -> inf:
+    eps_i -> 2^i eps_cr): (2^N - 1) / 2 + 2^N."""
+    return (2.0**teeth - 1.0) / 2.0 + 2.0**teeth
+
+
+def teeth_for(target: float) -> int:
+    """The fewest teeth whose capacity holds ``target`` brittle energies with a 25 % margin."""
+    n = 1
+    while tooth_capacity(n) < 1.25 * target:
+        n += 1
+    return n
+
+
+def tooth_ratio(target: np.ndarray, teeth: int) -> np.ndarray:
+    """The r of each beam whose saw-tooth dissipates ``target`` brittle energies (1 <= target <
+    tooth_capacity): a bisection in log r on the increasing tooth_energy, to 1e-12 relative."""
+    target = np.asarray(target, dtype=np.float64)
+    lo, hi = np.zeros_like(target), np.full_like(target, 60.0)      # log r in [0, 60]
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        low = tooth_energy(np.exp(mid), teeth) < target
+        lo, hi = np.where(low, mid, lo), np.where(low, hi, mid)
+        if np.all(hi - lo <= 1e-13):
+            break
+    return np.exp(0.5 * (lo + hi))

@@ -13,10 +13,10 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from .assembly import DofMap, assemble, beam_dofs, element_stack, free_mode_basis, free_rigid_modes
-from .beams import secant_ratio, tooth_strain, yield_switch_strain
+from .beams import secant_ratio, yield_switch_strain
 from .errors import NumericalError, TdemError
 from .kernels import BeamKernels
-from .model import BeamState, Model
+from .model import BeamState, Model, tooth_strain
 from .solver import Factor, low_rank_factor
 
 log = logging.getLogger(__name__)

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from helpers import CONCRETE, plate, scene
-from tdem.beams import teeth_for, tooth_capacity, tooth_energy, tooth_ratio, tooth_strain
+from tdem.model import teeth_for, tooth_capacity, tooth_energy, tooth_ratio, tooth_strain
 from tdem.errors import TdemError
 from tdem.prediction import Predictor
 from tdem.run import prepare, run_scene
