@@ -1,5 +1,5 @@
 """Members against the codes: a tie's cracks over seeds against Eurocode 2 and Model Code 2010,
-read back from finished run folders; markdown tables and marked sections of the reports.
+read back from finished run folders, and the numbers of their reports.
 
 Plain numpy on what tdem.results reads; the formulas are tdem.references, the crack measures
 tdem.metrics. Forces are taken from the envelope of the saw-tooth curve only.
@@ -124,22 +124,37 @@ def spacing_histogram(seeds: list[dict], ref: dict, stage: int, png: Path, cell:
     return save_png(fig, png)
 
 
-def markdown_table(header: list[str], rows: list[list[str]]) -> str:
-    """A GitHub markdown table."""
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows])
+STAGE_KEYS = ("strain", "envelope", "n", "s_mean", "s_max", "w_mean", "w_max", "w_k", "w_d", "off_axis")
 
 
-def replace_section(path: Path, text: str, tag: str) -> None:
-    """Rewrite the part of ``path`` between <!-- tag:begin --> and <!-- tag:end --> (appended
-    at the end of the file when the markers are missing)."""
-    begin, end = f"<!-- {tag}:begin -->", f"<!-- {tag}:end -->"
-    old = path.read_text() if path.is_file() else ""
-    if begin not in old or end not in old:
-        old = old.rstrip("\n") + ("\n\n" if old.strip() else "") + f"{begin}\n{end}\n"
-    a, rest = old.split(begin, 1)
-    _, b = rest.split(end, 1)
-    io.atomic_write(path, a + begin + "\n" + text.strip("\n") + "\n" + end + b)
+def stage_stats(seeds: list[dict]) -> list[dict]:
+    """Per stage, the (mean, sample sd) over seeds of each of ``STAGE_KEYS``."""
+    return [{k: over_seeds(seeds, i, k) for k in STAGE_KEYS} for i in range(len(seeds[0]["stages"]))]
+
+
+def _mean(values) -> float:
+    return metrics.mean_sd(values)[0]
+
+
+def tie_mechanisms(seeds: list[dict], plain: list[dict], stage: int = 1) -> dict:
+    """Means over the seeds that explain first cracking and the largest width at ``stage``:
+    first cracking force of the plain and remeshed lattices (N, ``plain_cracking``), of the
+    tie ((mean, sd), N), shares of the beams touching a bar (before the first jump, of all),
+    k_t and mean spacing (m), w_max / w_mean, w_max / w_k and strain / (eps_sm - eps_cm)."""
+    at = [s["stages"][stage] for s in seeds]
+    return {"plain": _mean([p["plain"] for p in plain]), "remeshed": _mean([p["remeshed"] for p in plain]),
+            "F_cr": metrics.mean_sd([s["F_cr"] for s in seeds]),
+            "early": _mean([s["bar_share"][0] for s in seeds]), "share": _mean([s["bar_share"][1] for s in seeds]),
+            "k_t": over_seeds(seeds, stage, "k_t")[0], "s_mean": over_seeds(seeds, stage, "s_mean")[0],
+            "ratio": _mean([m["w_max"] / m["w_mean"] for m in at]), "wk": _mean([m["w_max"] / m["w_k"] for m in at]),
+            "de": _mean([m["strain"] / m["deps_ec2"] for m in at])}
+
+
+def run_stats(summaries: list[dict]) -> dict:
+    """(mean, sd) of the events and of the wall time (s) of runs, and their total time (min)."""
+    return {"events": metrics.mean_sd([s["events"] for s in summaries]),
+            "wall": metrics.mean_sd([s["wall_seconds"] for s in summaries]),
+            "minutes": sum(s["wall_seconds"] for s in summaries) / 60}
 
 
 # ---------------------------------------------------------------- a beam's peak, section by section
