@@ -366,6 +366,12 @@ def nearest(values: np.ndarray, target: float) -> int:
     return int(np.argmin(np.abs(np.asarray(values, float) - target)))
 
 
+def max_rel_diff(old: np.ndarray, new: np.ndarray) -> float:
+    """max_k |new_k - old_k| / |old_k| over the entries with old_k != 0 (0 when there are none)."""
+    nz = old != 0
+    return float(np.max(np.abs(new[nz] - old[nz]) / np.abs(old[nz]), initial=0.0))
+
+
 def mean_sd(values) -> tuple[float, float]:
     """Mean and sample standard deviation (ddof = 1; nan for one value) of the finite values."""
     v = np.asarray(values, float)

@@ -1,10 +1,12 @@
-"""A finished run folder, read back: summary, curve, envelope, cracks, snapshots, lattice.
+"""A finished run folder, read back: summary, curve, envelope, cracks, snapshots, lattice; two
+folders of one scene compared.
 
 Everything a report needs from ``tdem run`` OUT (INTERFACE.md) without re-running anything.
 """
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -12,7 +14,7 @@ import numpy as np
 from . import io
 from .cracks import CRACK_COLUMNS, crack_table, openings
 from .errors import TdemError
-from .metrics import crack_stats, curve_envelope
+from .metrics import crack_stats, curve_envelope, max_rel_diff
 from .model import BeamState
 
 
@@ -24,6 +26,26 @@ def read_summary(out: str | Path) -> dict:
 def read_curve(out: str | Path) -> np.ndarray:
     """curve.csv -> (K, 5): event, load_factor, displacement (m), force (N), beam."""
     return io.read_curve(Path(out) / "curve.csv")
+
+
+def same_broken(old: str | Path, new: str | Path) -> bool | None:
+    """Whether the final beam states of two run folders' checkpoints agree (None without both)."""
+    a, b = Path(old) / "checkpoint.npz", Path(new) / "checkpoint.npz"
+    if not (a.is_file() and b.is_file()):
+        return None
+    return bool(np.array_equal(io.read_npz(a)["beam_state"], io.read_npz(b)["beam_state"]))
+
+
+def compare_runs(old: str | Path, new: str | Path) -> dict:
+    """Two run folders of one scene (two code versions): ``events`` of ``old``, ``same_events``
+    (the event and beam columns of curve.csv agree), ``same_broken`` (:func:`same_broken`) and
+    ``rel_diff``: the largest relative difference (tdem.metrics.max_rel_diff) of the load factor,
+    displacement and force columns (nan where the events differ)."""
+    co, cn = read_curve(old), read_curve(new)
+    same = co.shape == cn.shape and bool(np.array_equal(co[:, [0, 4]], cn[:, [0, 4]]))
+    diff = {c: max_rel_diff(co[:, k], cn[:, k]) if same else math.nan
+            for k, c in enumerate(("load_factor", "displacement", "force"), 1)}
+    return {"events": len(co), "same_events": same, "same_broken": same_broken(old, new), "rel_diff": diff}
 
 
 def read_envelope(out: str | Path) -> tuple[np.ndarray, np.ndarray]:

@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from tdem import metrics
-from tdem.results import read_cracks, read_envelope
+from tdem import io, metrics
+from tdem.results import compare_runs, read_cracks, read_envelope
 
 
 def curve(d, f) -> np.ndarray:
@@ -184,3 +184,29 @@ def test_cracks_three_gaps_apart_stay_two_over_a_raised_valley():
     np.testing.assert_allclose(ws, [0.205e-3, 0.125e-3], rtol=1e-6)
     np.testing.assert_allclose(xs, [0.618293, 0.822], atol=1e-6)
     assert metrics.tie_stage(lat, u, 2e-4)["n"] == 2
+
+
+def run_folder(path, rows, beam_state=None):
+    """A run folder with curve.csv (rows: event, load factor, displacement, force, beam) and,
+    with ``beam_state``, a checkpoint.npz."""
+    path.mkdir()
+    (path / "curve.csv").write_text(io.curve_text(np.array(rows, float)))
+    if beam_state is not None:
+        np.savez(path / "checkpoint.npz", beam_state=np.array(beam_state, np.int8))
+    return path
+
+
+def test_compare_runs_of_two_code_versions(tmp_path):
+    """Old load factors 2, 0, 4 and new 2, 0, 4.4: the zero row is skipped, the largest relative
+    difference is 0.4 / 4 = 0.1; displacements 1, 2, 4 against 1, 2.5, 4: 0.25; forces equal: 0.
+    Same events and beams, same final states. One event more: the events differ (nan); one
+    checkpoint missing: no verdict on the broken beams (None)."""
+    old = run_folder(tmp_path / "old", [[1, 2, 1, 5, 3], [2, 0, 2, 6, 7], [3, 4, 4, 7, 1]], [0, 2, 2])
+    new = run_folder(tmp_path / "new", [[1, 2, 1, 5, 3], [2, 0, 2.5, 6, 7], [3, 4.4, 4, 7, 1]], [0, 2, 2])
+    c = compare_runs(old, new)
+    assert c["events"] == 3 and c["same_events"] and c["same_broken"] is True
+    assert c["rel_diff"] == pytest.approx({"load_factor": 0.1, "displacement": 0.25, "force": 0.0}, rel=1e-12)
+    more = run_folder(tmp_path / "more", [[1, 2, 1, 5, 3], [2, 0, 2, 6, 7], [3, 4, 4, 7, 1], [4, 1, 5, 2, 0]])
+    c = compare_runs(old, more)
+    assert not c["same_events"] and c["same_broken"] is None and np.isnan(c["rel_diff"]["force"])
+    assert metrics.max_rel_diff(np.zeros(2), np.ones(2)) == 0.0

@@ -17,7 +17,9 @@ new, so the manifest was made again at that merge (bf6beb3 and its follow-ups).
     python tools/check_identical.py --write     # make tools/identical_manifest.json
     python tools/check_identical.py             # compare; exit 1 and list what differs
     python tools/check_identical.py --keep DIR  # also keep every scene's outputs in DIR/<stem>
-                                                # (for tools/curve_diff.py)
+    python tools/check_identical.py --diff OLD NEW  # two --keep trees (two code versions): per scene,
+        # same events and beams, same broken beams, largest relative difference of the load factor,
+        # displacement and force (tdem.results.compare_runs); a markdown table, exit 1 if events differ
 """
 from __future__ import annotations
 
@@ -93,13 +95,30 @@ def compare(ref: dict, new: dict) -> list[str]:
     return bad
 
 
+def diff_table(old: Path, new: Path) -> tuple[list[str], bool]:
+    from tdem.results import compare_runs
+    yes = {True: "yes", False: "**no**", None: "-"}
+    lines = ["| scene | events | same events and beams | same broken beams | max rel. diff load_factor | "
+             "max rel. diff displacement | max rel. diff force |", "|---|---:|---|---|---:|---:|---:|"]
+    runs = {d.name: compare_runs(d, new / d.name) for d in sorted(old.iterdir()) if (d / "curve.csv").is_file()}
+    for name, c in runs.items():
+        cells = [name, str(c["events"]), yes[c["same_events"]], yes[c["same_broken"]]]
+        lines.append("| " + " | ".join(cells + [f"{d:.1e}" for d in c["rel_diff"].values()]) + " |")
+    return lines, all(c["same_events"] for c in runs.values())
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--write", action="store_true", help="write the manifest instead of comparing")
     p.add_argument("--max-events", type=int, default=150)
     p.add_argument("--only", nargs="*", help="scene stems to run (default all)")
     p.add_argument("--keep", type=Path, help="write the outputs under this folder, not a temporary one")
+    p.add_argument("--diff", nargs=2, type=Path, metavar=("OLD", "NEW"), help="compare two --keep trees, run nothing")
     args = p.parse_args()
+    if args.diff:
+        lines, ok = diff_table(*args.diff)
+        print("\n".join(lines))
+        return 0 if ok else 1
     import taichi as ti
     ti.init(arch=ti.cpu, default_fp=ti.f64, log_level=ti.ERROR)
     paths = [q for q in scene_paths() if not args.only or q.stem in args.only]
