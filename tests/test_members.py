@@ -1,7 +1,7 @@
 """Members against the references an engineer would use (docs/validation.md): the default scene,
 a reinforced 2D beam on pins and plates with calibrated concrete and a yielding bar, against beam
 theory and the hand value of its section; a strip of the Mivelaz tie member against the
-transformed section and Eurocode 2."""
+transformed section and Eurocode 2; the numbers of the tie's report on hand-made seeds."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -129,3 +129,30 @@ def test_the_tie_strip_against_the_transformed_section_and_eurocode_2(strips):
     assert 3 <= mean["n"] <= 1.25 / ref["s_rm"]
     assert ref["s_rm"] <= mean["s_mean"] <= ref["s_rmax"]
     assert mean["w_max"] == pytest.approx(mean["w_k"], rel=0.30)
+
+
+def fake_seed(f_cr, share, n0, **at_1):
+    """A tie_seed-like dict: two stages, every STAGE_KEYS value 0 but n at stage 0 and ``at_1``."""
+    zero = dict.fromkeys(members.STAGE_KEYS, 0.0)
+    return {"F_cr": f_cr, "bar_share": share, "stages": [{**zero, "n": n0}, {**zero, **at_1}]}
+
+
+def test_the_tie_reports_numbers_over_seeds():
+    """Two seeds: F_cr 100 and 120 N (mean 110, sd 10 sqrt 2); bar shares 0.8 and 0.6 of the
+    early beams (0.7), 0.2 of all; at stage 1 w_max / w_mean 3 and 2 (2.5), w_max / w_k 1.5 and
+    1 (1.25), strain / deps_ec2 2 and 1 (1.5), k_t 0.5, mean spacing 0.25 m; crack counts 3 and
+    5 at stage 0: 4 +- sqrt 2. Plain lattices 90 and 110 N (100), remeshed 80 and 100 (90). Runs
+    of 100 and 200 events (150 +- 50 sqrt 2), 60 and 120 s: 3 min in all."""
+    seeds = [fake_seed(100.0, (0.8, 0.2), 3, strain=1e-3, deps_ec2=0.5e-3, w_max=0.3, w_mean=0.1, w_k=0.2,
+                       k_t=0.4, s_mean=0.3),
+             fake_seed(120.0, (0.6, 0.2), 5, strain=1e-3, deps_ec2=1e-3, w_max=0.2, w_mean=0.1, w_k=0.2,
+                       k_t=0.6, s_mean=0.2)]
+    k = members.tie_mechanisms(seeds, [{"plain": 90.0, "remeshed": 80.0}, {"plain": 110.0, "remeshed": 100.0}])
+    assert k["F_cr"] == pytest.approx((110.0, 10 * np.sqrt(2)), rel=1e-12)
+    assert {key: k[key] for key in ("plain", "remeshed", "early", "share", "k_t", "s_mean", "ratio", "wk", "de")} \
+        == pytest.approx({"plain": 100.0, "remeshed": 90.0, "early": 0.7, "share": 0.2, "k_t": 0.5,
+                          "s_mean": 0.25, "ratio": 2.5, "wk": 1.25, "de": 1.5}, rel=1e-12)
+    stages = members.stage_stats(seeds)
+    assert len(stages) == 2 and stages[0]["n"] == pytest.approx((4.0, np.sqrt(2)), rel=1e-12)
+    runs = members.run_stats([{"events": 100, "wall_seconds": 60.0}, {"events": 200, "wall_seconds": 120.0}])
+    assert runs["events"] == pytest.approx((150.0, 50 * np.sqrt(2)), rel=1e-12) and runs["minutes"] == 3.0
