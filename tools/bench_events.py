@@ -16,8 +16,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -27,6 +25,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
+from tdem.report import machine, machine_line  # noqa: E402
 
 PHASES = ("kernels", "downdate", "solve", "connectivity", "refactor")
 SECTIONS = ("Event loop", "Lattice", "Structural scenes")
@@ -47,49 +46,6 @@ T, CPU = time.perf_counter, time.process_time      # wall; CPU of every thread o
 
 
 # --------------------------------------------------------------------------- shared helpers
-def machine() -> dict:
-    """What the numbers were measured on (lscpu model name and cores, memory, load, versions)."""
-    info = {"model": platform.processor() or "unknown", "cpus": os.cpu_count()}
-    try:
-        out = subprocess.run(["lscpu"], capture_output=True, text=True, check=True).stdout
-        fields = dict(line.split(":", 1) for line in out.splitlines() if ":" in line)
-        fields = {k.strip(): v.strip() for k, v in fields.items()}
-        info["model"] = fields.get("Model name", info["model"])
-        info["cpus"] = int(fields.get("CPU(s)", info["cpus"]))
-        info["threads_per_core"] = fields.get("Thread(s) per core", "?")
-    except (OSError, subprocess.CalledProcessError, ValueError):
-        pass
-    try:
-        mem = Path("/proc/meminfo").read_text().split("\n")[0].split()[1]
-        info["memory_gib"] = round(int(mem) / 2**20, 1)
-    except (OSError, IndexError, ValueError):
-        info["memory_gib"] = None
-    info["loadavg_start"] = os.getloadavg()
-    import numpy
-    import scipy
-    info["versions"] = {"python": platform.python_version(), "numpy": numpy.__version__,
-                        "scipy": scipy.__version__}
-    for mod in ("taichi", "sksparse"):
-        try:
-            ver = __import__(mod).__version__
-            info["versions"][mod] = ".".join(map(str, ver)) if isinstance(ver, tuple) else str(ver)
-        except Exception:  # noqa: BLE001 - versions are informative only
-            pass
-    info["threads_env"] = {k: os.environ[k] for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")
-                           if k in os.environ}
-    return info
-
-
-def machine_line(info: dict) -> str:
-    v = info["versions"]
-    load = ", ".join(f"{x:.1f}" for x in info["loadavg_start"])
-    env = ", ".join(f"{k}={x}" for k, x in info["threads_env"].items()) or "thread counts at defaults"
-    return (f"Machine: {info['model']}, {info['cpus']} cores, {info.get('memory_gib')} GiB, shared "
-            f"with other jobs (load average at start {load}); Python {v['python']}, numpy "
-            f"{v['numpy']}, scipy {v['scipy']}, taichi {v.get('taichi', '?')}, scikit-sparse "
-            f"{v.get('sksparse', '?')}; {env}.")
-
-
 def write_section(doc: Path, title: str, body: str) -> None:
     """Replace (or add) the section "## title" of doc, keeping everything else verbatim.
 
