@@ -58,7 +58,8 @@ def contact_row(cache: Cache, name: str, dim: int, quick: bool) -> dict:
     return {"name": name, "dim": dim, "seeds": len(seeds), "ft": mean[MODES[0]], "fc_off": mean[off],
             "fc_on": mean[on], "events_off": np.mean([r["events"] for r in runs[off]]),
             "events_on": np.mean([r["events"] for r in runs[on]]),
-            "time_ratio": per_event[on] / per_event[off], "cost": (per_event[on] - per_event[off]) / floor}
+            "time_ratio": per_event[on] / per_event[off], "cost": (per_event[on] - per_event[off]) / floor,
+            "gain_ratio": mean[on] / mean[off]}
 
 
 def tooth_row(cache: Cache, dim: int, h: float) -> dict:
