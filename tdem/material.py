@@ -13,6 +13,14 @@ from .homogenize import axis_layers
 from .model import Model
 from .solver import Factor
 
+# The validation protocol of the material (docs/validation.md, "Material"): the paper's printed
+# parameters (MODEL.md section 8: Table 1 in 2D, the Mivelaz tie in 3D), the cell sizes of the
+# calibrated tables of scenes/concrete/, and the seeds `tdem calibrate --seeds 3` did not use.
+PAPER_CONCRETE = {2: dict(E_b=40e9, alpha=0.85, eps_cr=1.2e-4, theta_cr=8.0e-4, nu_b=0.2),
+                  3: dict(E_b=47e9, alpha=0.74, eps_cr=1.2e-4, theta_cr=8.0e-4, nu_b=0.2)}
+CALIBRATED_CELL = {2: 0.01, 3: 0.033}
+HELD_OUT_SEEDS = (4, 5, 6)
+
 AXES = "xyz"
 MODES = ("tension", "compression")
 PLATENS = ("frictionless", "fixed")

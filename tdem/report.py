@@ -2,6 +2,7 @@
 sections of the docs that the tools rewrite."""
 from __future__ import annotations
 
+import json
 import os
 import platform
 import subprocess
@@ -146,3 +147,19 @@ def replace_titled_section(path: Path, title: str, body: str) -> None:
         end = next((j for j in range(k + 1, len(lines)) if lines[j].startswith(("## ", "<!-- "))), len(lines))
         lines[k:end] = block
     io.atomic_write(path, ("".join(lines).rstrip("\n") + "\n").encode())
+
+
+class JsonCache:
+    """Results of slow runs kept in a JSON file by key: ``get(key, fn)`` computes ``fn()`` once,
+    writes the file at once, and returns the stored value ever after."""
+
+    def __init__(self, path: Path):
+        self.path = Path(path)
+        self.data = json.loads(self.path.read_text()) if self.path.is_file() else {}
+
+    def get(self, key: str, fn):
+        if key not in self.data:
+            self.data[key] = fn()
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            io.atomic_write(self.path, json.dumps(self.data, indent=1).encode())
+        return self.data[key]

@@ -410,6 +410,13 @@ def available_memory() -> float:
     return float(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
 
 
+def load_concrete(path: str | Path) -> Concrete:
+    """The [concrete] table of a TOML file (one written by `tdem calibrate -o`), checked as in a
+    scene."""
+    path = Path(path)
+    return _concrete(_Reader(str(path), tomllib.loads(path.read_text()), "").table_of("concrete"))
+
+
 def _concrete(r: _Reader) -> Concrete:
     c = Concrete(r.quantity("E_b", MODULUS, "Pa"), r.quantity("alpha", ALPHA, ""),
                  r.quantity("eps_cr", STRAIN, ""), r.quantity("theta_cr", ROTATION, "rad"),

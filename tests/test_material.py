@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 from dataclasses import replace
 
 import numpy as np
@@ -191,3 +192,13 @@ def test_a_strength_test_resumes_byte_identical(tmp_path):
     full = json.loads((tmp_path / "full" / "summary.json").read_text())
     for key in ("peak_stress", "strain_at_peak", "E", "nu", "fracture_energy", "stop_reason", "events"):
         assert resumed[key] == full[key], key
+
+
+def test_a_calibrated_table_loads_as_the_scene_reads_it(tmp_path):
+    from tdem.scene import load_concrete
+    c = load_concrete(Path(__file__).resolve().parents[1] / "scenes" / "concrete" / "mivelaz_2d.toml")
+    assert c.E_b == pytest.approx(39773562695.866264, rel=1e-15) and c.nu_b == 0.2 and c.G_F is None
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[concrete]\nE_b = 40e9\nalpha = 0.85\neps_cr = -1.0\ntheta_cr = 8e-4\n")
+    with pytest.raises(TdemError, match=r"concrete\.eps_cr"):
+        load_concrete(bad)

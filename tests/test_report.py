@@ -160,3 +160,12 @@ def test_batch_command_and_progress(tmp_path):
     out.mkdir(parents=True)
     (out / "curve.csv").write_text("event,lambda,u,F,beam\n7,0.5,0.00125,2500,3\n")
     assert batch.progress_line("tie", out) == "tie: event 7, u = 1.250 mm, F = 2 kN"
+
+
+def test_json_cache_computes_each_key_once_and_keeps_it_on_disk(tmp_path):
+    calls = []
+    cache = report.JsonCache(tmp_path / "c" / "results.json")
+    assert cache.get("a", lambda: calls.append(1) or {"x": 1.5}) == {"x": 1.5}
+    assert cache.get("a", lambda: calls.append(1) or {"x": 9.0}) == {"x": 1.5}
+    again = report.JsonCache(tmp_path / "c" / "results.json")
+    assert again.get("a", lambda: calls.append(1) or {"x": 9.0}) == {"x": 1.5} and calls == [1]

@@ -17,18 +17,32 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from validate_material import CELL, DROP, HELD_OUT, PRISM, Cache, concrete_of  # noqa: E402
+sys.path.insert(0, str(ROOT))
+from tdem.calibrate import STRENGTH_DROP as DROP  # noqa: E402
+from tdem.material import CALIBRATED_CELL as CELL, HELD_OUT_SEEDS as HELD_OUT, PAPER_CONCRETE  # noqa: E402
+from tdem.report import JsonCache  # noqa: E402
 
 TOOL = "nice -n 10 .venv/bin/python tools/material_options.py"
 CONCRETES = ("paper", "mivelaz", "c30")
 MODES = (("tension", "none"), ("compression", "none"), ("compression", "axial"))
+PRISM = {2: (40, 20), 3: (16, 8, 8)}          # the calibration prism (tdem.calibrate._Prism)
+BENCH = {"2D 128 x 128": ((128, 128), (1.0, 1.0)), "3D 20 x 20 x 20": ((20, 20, 20), (1.0, 1.0, 1.0)),
+         "3D 150 x 15 x 6": ((150, 15, 6), (5.0, 0.5, 0.2))}   # tools/bench_events.py's lattices
+
+
+def concrete_of(name: str, dim: int):
+    """The paper's printed parameters, or a calibrated table of scenes/concrete/."""
+    from tdem.scene import Concrete, load_concrete
+    if name == "paper":
+        return Concrete(**PAPER_CONCRETE[dim])
+    return load_concrete(ROOT / "scenes" / "concrete" / f"{name}_{dim}d.toml")
 G_F, GF_CELLS = 141.0, {2: (0.005, 0.01, 0.02), 3: (0.033, 0.083)}
 
 
@@ -46,8 +60,8 @@ def strength(concrete, dim: int, h: float, seed: int, mode: str, contact: str = 
             "floor": t.get("downdate", 0.0) + t.get("solve", 0.0), "teeth": model.teeth}
 
 
-def contact_row(cache: Cache, name: str, dim: int, quick: bool) -> dict:
-    c = concrete_of(name, dim, quick)
+def contact_row(cache: JsonCache, name: str, dim: int, quick: bool) -> dict:
+    c = concrete_of(name, dim)
     seeds = HELD_OUT[:1] if quick or dim == 3 else HELD_OUT
     runs = {m: [cache.get(f"contact|{name}|{dim}|{s}|{m[0]}|{m[1]}",
                           lambda s=s, m=m: strength(c, dim, CELL[dim], s, *m)) for s in seeds] for m in MODES}
@@ -62,8 +76,35 @@ def contact_row(cache: Cache, name: str, dim: int, quick: bool) -> dict:
             "gain_ratio": mean[on] / mean[off]}
 
 
-def tooth_row(cache: Cache, dim: int, h: float) -> dict:
-    c = concrete_of("mivelaz", dim, False)
+def bench_row(name: str, events: int) -> dict:
+    """Contact off and on, 10 events each in turn, on one of bench_events' lattices in tension:
+    (time per event on - off) / the floor (downdate + solve) of the run without contact."""
+    from tdem.contact import make_predictor
+    from tdem.run import prepare
+    from tdem.scene import parse_scene
+    from tdem.variants import bar3d, plate
+    cells, box = BENCH[name]
+    d = plate(cells=cells, seed=1, max_events=10**6) if len(cells) == 2 else bar3d(cells=cells, max_events=10**6)
+    d["geometry"]["box"] = list(box)
+    p = prepare(parse_scene(d, ROOT / "bench.toml"))
+    preds = {k: make_predictor(p.model, p.dofmap, contact=k) for k in ("none", "axial")}
+    seconds = {k: 0.0 for k in preds}
+    for pred in preds.values():       # the first event of each (kernel compilation) is not timed
+        pred.step()
+    for _ in range(events // 10):
+        for k, pred in preds.items():
+            t = time.perf_counter()
+            for _ in range(10):
+                pred.step()
+            seconds[k] += time.perf_counter() - t
+    off, on = preds["none"], preds["axial"]
+    floor = (off.timers["downdate"] + off.timers["solve"]) / off.events     # the untimed event too
+    return {"name": name, "events": events, "off": seconds["none"] / events, "on": seconds["axial"] / events,
+            "floor": floor, "contacts": int(on.contact.sum()), "steps": on.settle_steps}
+
+
+def tooth_row(cache: JsonCache, dim: int, h: float) -> dict:
+    c = concrete_of("mivelaz", dim)
     runs = {gf: cache.get(f"teeth|{dim}|{h}|{gf}", lambda gf=gf: strength(
         replace(c, G_F=gf), dim, h, HELD_OUT[0], "tension", drop=0.02)) for gf in (None, G_F)}
     return {"dim": dim, "h": h, "brittle": runs[None], "teeth": runs[G_F]}
@@ -77,12 +118,13 @@ def main() -> None:
     from tdem.report import machine, machine_line, render, replace_section
     init_taichi("cpu")
     info = machine(ROOT)
-    cache = Cache(ROOT / "out/material_options" / ("quick.json" if args.quick else "results.json"))
+    cache = JsonCache(ROOT / "out/material_options" / ("quick.json" if args.quick else "results.json"))
     dims = (2,) if args.quick else (2, 3)
     contact = [contact_row(cache, n, d, args.quick) for d in dims for n in CONCRETES]
     teeth = [tooth_row(cache, d, h) for d in dims for h in (GF_CELLS[d][:2] if args.quick else GF_CELLS[d])]
-    text = render(ROOT / "tools/templates/material_options.md", contact=contact, teeth=teeth, tool=TOOL,
-                  machine=machine_line(info), G_F=G_F)
+    bench = [bench_row(name, 20 if args.quick else 200) for name in (list(BENCH)[:1] if args.quick else BENCH)]
+    text = render(ROOT / "tools/templates/material_options.md", contact=contact, teeth=teeth, bench=bench,
+                  tool=TOOL, machine=machine_line(info), G_F=G_F)
     print(text)
     if not args.quick:
         replace_section(ROOT / "docs/validation.md", text, "material-options")

@@ -15,10 +15,8 @@ tools/templates/material.md. Per-test results are cached in out/validate_materia
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
-import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -26,25 +24,22 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from tdem.report import render, replace_section  # noqa: E402
+from tdem.calibrate import STRENGTH_DROP as DROP  # noqa: E402
+from tdem.material import CALIBRATED_CELL as CELL, HELD_OUT_SEEDS as HELD_OUT, PAPER_CONCRETE  # noqa: E402
+from tdem.report import JsonCache as Cache, render, replace_section  # noqa: E402
 TOOL = "nice -n 10 .venv/bin/python tools/validate_material.py"
 TARGETS = {"mivelaz": (32e9, 0.2, 2.6e6, 39e6), "c30": (33e9, 0.2, 2.9e6, 38e6)}
-PAPER = {2: dict(E_b=40e9, alpha=0.85, eps_cr=1.2e-4, theta_cr=8.0e-4, nu_b=0.2),
-         3: dict(E_b=47e9, alpha=0.74, eps_cr=1.2e-4, theta_cr=8.0e-4, nu_b=0.2)}
-CELL = {2: 0.01, 3: 0.033}
 PRISM = {2: (40, 20), 3: (16, 8, 8)}          # the calibration prism (tdem.calibrate._Prism)
 OTHER = {2: (50, 20), 3: (20, 8, 8)}          # a held-out box
-HELD_OUT = (4, 5, 6)
-DROP = {"tension": 0.3, "compression": 0.8}
 GF_CELLS = (0.01, 0.033, 0.083)
 
 
-def concrete_of(name: str, dim: int, quick: bool):
-    from tdem.scene import Concrete
+def concrete_of(name: str, dim: int, quick: bool = False):
+    """The paper's printed parameters, or a calibrated table of scenes/concrete/."""
+    from tdem.scene import Concrete, load_concrete
     if name == "paper":
-        return Concrete(**PAPER[dim])
-    table = tomllib.loads((ROOT / "scenes" / "concrete" / f"{name}_{dim}d.toml").read_text())
-    return Concrete(**table["concrete"])
+        return Concrete(**PAPER_CONCRETE[dim])
+    return load_concrete(ROOT / "scenes" / "concrete" / f"{name}_{dim}d.toml")
 
 
 def strength(concrete, dim: int, cells, h: float, seed: int, mode: str) -> dict:
@@ -56,19 +51,6 @@ def strength(concrete, dim: int, cells, h: float, seed: int, mode: str) -> dict:
     r = run_strength(build_model(lat, concrete), solid, 0, mode, "frictionless", 20000, DROP[mode])
     return {k: r[k] for k in ("peak_stress", "E", "nu", "fracture_energy", "events", "stop_reason")} | \
         {"seconds": time.perf_counter() - t}
-
-
-class Cache:
-    def __init__(self, path: Path):
-        self.path = path
-        self.data = json.loads(path.read_text()) if path.is_file() else {}
-
-    def get(self, key: str, fn):
-        if key not in self.data:
-            self.data[key] = fn()
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            self.path.write_text(json.dumps(self.data, indent=1))
-        return self.data[key]
 
 
 def measure(cache: Cache, name: str, dim: int, quick: bool) -> dict:
