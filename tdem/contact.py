@@ -42,7 +42,7 @@ from scipy.sparse.csgraph import connected_components
 from .assembly import beam_dofs
 from .errors import NumericalError
 from .model import BeamState
-from .prediction import OP_BREAK, OP_REFACTOR, OP_SOFTEN, OP_YIELD, TIE_TOL, Predictor, _norm
+from .prediction import OP_BREAK, TIE_TOL, Predictor, _norm
 
 log = logging.getLogger(__name__)
 
@@ -369,26 +369,12 @@ class ContactPredictor(Predictor):
         super().restore(ck)
         self._parts_changed, self._cache = True, None
 
-    def replay(self, ops: list, pins: list[np.ndarray]) -> None:
-        """Predictor.replay plus the contact and spring groups, each one rank-k call as in the run."""
-        last = max((k for k, (kind, _) in enumerate(ops) if kind == OP_REFACTOR), default=-1)
-        k = 0
-        while k < len(ops):
-            kind, arg = ops[k]
-            numeric = k > last
-            if kind == OP_GROUP:
-                group = ops[k + 1:k + 1 + arg]
-                self._flip(group[0][0], [a for _, a in group], numeric, log_op=False)
-                k += 1 + arg
-                continue
-            if kind == OP_BREAK:
-                self.beam_state[arg] = BROKEN
-                self._downdate(arg, numeric)
-            elif kind == OP_YIELD:
-                self.yield_step(arg, numeric)
-            elif kind == OP_SOFTEN:
-                self.soften_step(arg, numeric)
-            elif k == last:
-                self.factor.refactor(self.current_k_ff())
-            k += 1
-        self.ops = [tuple(o) for o in ops]
+    def _replay_op(self, ops: list, k: int, numeric: bool, refactor: bool, pins: list) -> int:
+        """Predictor._replay_op plus the contact and spring groups, each one rank-k call as in
+        the run."""
+        kind, arg = ops[k]
+        if kind != OP_GROUP:
+            return super()._replay_op(ops, k, numeric, refactor, pins)
+        group = ops[k + 1:k + 1 + arg]
+        self._flip(group[0][0], [a for _, a in group], numeric, log_op=False)
+        return k + 1 + arg

@@ -537,27 +537,33 @@ class Predictor:
 
     def replay(self, ops: list, pins: list[np.ndarray]) -> None:
         """Rebuild the factor of a checkpointed state bitwise: the same refactorization, then the
-        same up/downdates in the same order as the interrupted run."""
+        same up/downdates in the same order as the interrupted run (before the last
+        refactorization only the state and the rhs)."""
         last = max((k for k, (kind, _) in enumerate(ops) if kind == OP_REFACTOR), default=-1)
-        for k, (kind, arg) in enumerate(ops):
-            numeric = k > last
-            if kind == OP_BREAK:
-                self.beam_state[arg] = BROKEN
-                self._downdate(arg, numeric)
-            elif kind == OP_PIN:
-                nxt = next(a for kk, a in ops[k:] if kk == OP_BREAK)
-                self.beam_state[nxt] = BROKEN
-                term = self._register_pin(pins[arg])
-                if numeric:
-                    self.factor.update(*term)
-            elif kind == OP_YIELD:
-                self.yield_step(arg, numeric)
-            elif kind == OP_SOFTEN:
-                self.soften_step(arg, numeric)
-            elif k == last:
-                self.factor.refactor(self.current_k_ff())
+        k = 0
+        while k < len(ops):
+            k = self._replay_op(ops, k, k > last, k == last, pins)
         self.ops = [tuple(o) for o in ops]
 
+    def _replay_op(self, ops: list, k: int, numeric: bool, refactor: bool, pins: list) -> int:
+        """Replay op k of the log; returns the index of the next op."""
+        kind, arg = ops[k]
+        if kind == OP_BREAK:
+            self.beam_state[arg] = BROKEN
+            self._downdate(arg, numeric)
+        elif kind == OP_PIN:
+            nxt = next(a for kk, a in ops[k:] if kk == OP_BREAK)
+            self.beam_state[nxt] = BROKEN
+            term = self._register_pin(pins[arg])
+            if numeric:
+                self.factor.update(*term)
+        elif kind == OP_YIELD:
+            self.yield_step(arg, numeric)
+        elif kind == OP_SOFTEN:
+            self.soften_step(arg, numeric)
+        elif refactor:
+            self.factor.refactor(self.current_k_ff())
+        return k + 1
 
 def _forward(name: str) -> property:
     return property(lambda self: getattr(self.state, name),

@@ -44,7 +44,7 @@ MUTANTS = [
      "axis = v[:, 0] * (1 if v[np.argmax(np.abs(v[:, 0])), 0] > 0 else -1)",
      ["tests/test_outputs.py", "-k", "crack_table"]),
     ("--resume: the fragment pin not replayed into the factor", "tdem/prediction.py",
-     "                    self.factor.update(*term)", "                    pass",
+     "                self.factor.update(*term)", "                pass",
      ["tests/test_outputs.py", "-k", "fragment"]),
     ("residual tolerance never triggers a refactorization", "tdem/prediction.py",
      "if res > max(self.residual_tol, 2.0 * self.residual_floor):", "if False:",
