@@ -40,7 +40,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from .assembly import beam_dofs
-from .errors import NumericalError
+from .errors import NumericalError, TdemError
 from .model import BeamState
 from .prediction import OP_BREAK, TIE_TOL, Predictor, _norm
 
@@ -122,9 +122,7 @@ class ContactPredictor(Predictor):
         np.add.at(ev.forces[:, :dim], lat.beam_nodes[act, 0], -push)
 
     def _pin_forces(self, u_free: np.ndarray) -> np.ndarray:
-        return self._spring_forces(u_free)
-
-    def _spring_forces(self, u_free: np.ndarray) -> np.ndarray:
+        """The weak springs' forces on the free dofs."""
         out = np.zeros_like(u_free)
         rows = self.spring_dof
         out[rows] = self.spring_k * u_free[rows]
@@ -352,7 +350,7 @@ class ContactPredictor(Predictor):
     def _note_spring_share(self, u: np.ndarray, ev) -> None:
         if not np.any(self.spring_dof):
             return
-        spring = np.sum(np.abs(self._spring_forces(u.ravel()[self.dofmap.free])))
+        spring = np.sum(np.abs(self._pin_forces(u.ravel()[self.dofmap.free])))
         reaction = np.sum(np.abs(ev.forces.ravel()[self.dofmap.fixed]))
         self.spring_share = max(self.spring_share, float(spring / max(reaction, 1e-300)))
 
@@ -365,8 +363,17 @@ class ContactPredictor(Predictor):
         return tuple(a + t * (b - a) for a, b in zip(x, v))
 
     # ------------------------------------------------------------------ checkpoints
+    def checkpoint(self) -> dict[str, np.ndarray]:
+        """Predictor.checkpoint plus the settle counters summary.json reports."""
+        return super().checkpoint() | {"contact_stats": np.array([self.settle_steps, self.spring_share], float)}
+
     def restore(self, ck: dict) -> None:
         super().restore(ck)
+        stats = np.asarray(ck.get("contact_stats", np.zeros(2)), dtype=float)
+        if stats.shape != (2,) or not np.all(np.isfinite(stats)):
+            raise TdemError("checkpoint.npz", "contact_stats", "corrupt checkpoint: want f8 (2,)",
+                            f"{stats.dtype} {stats.shape}")
+        self.settle_steps, self.spring_share = int(stats[0]), float(stats[1])
         self._parts_changed, self._cache = True, None
 
     def _replay_op(self, ops: list, k: int, numeric: bool, refactor: bool, pins: list) -> int:

@@ -142,7 +142,8 @@ def test_resume_with_contact_is_byte_identical(tmp_path):
     data["output"]["every"] = 23
     s = run_scene(scene(data), tmp_path / "full")
     run_scene(scene(data), tmp_path / "part", max_events=60)
-    run_scene(scene(data), tmp_path / "part", resume=True)
+    r = run_scene(scene(data), tmp_path / "part", resume=True)
+    assert (r["contact_settle_steps"], r["spring_share"]) == (s["contact_settle_steps"], s["spring_share"])
     full, part = (tmp_path / "full/curve.csv").read_bytes(), (tmp_path / "part/curve.csv").read_bytes()
     assert s["contacts"] > 0 and s["contact_settle_steps"] > 0 and s["max_residual"] < 1e-8
     assert len(full.splitlines()) > 61 and full == part
