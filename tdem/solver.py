@@ -6,6 +6,13 @@ because scikit-sparse does not reach ``cholmod_updown_solve``: with a tracked ri
 every up/downdate also updates the forward solution x of L x = P b (and applies a sparse change
 of b) in the same pass over the columns of L that it touches, so that the solution of K u = b
 needs only the back solve u = P' (D L')^-1 x (``cholmod_solve2`` with ``CHOLMOD_DLt``).
+
+A tracked factor's updates go by default through the shim's own one-pass rank-k update of the
+simplicial L D L' (``method="onepass"``), which reads and writes each column of the update's
+path once and carries x in the same pass; CHOLMOD's ``cholmod_updown_solve`` reads those columns
+twice more for x. The one pass is CHOLMOD's own method (Gill, Golub, Murray and Saunders' C1) and
+runs only where the update needs no new entries of L; otherwise, and with
+``method="cholmod"``, CHOLMOD does the update.
 """
 from __future__ import annotations
 
@@ -52,6 +59,7 @@ def _declare(lib: ctypes.CDLL) -> ctypes.CDLL:
     lib.tdem_solve.argtypes = [p, p, p]
     lib.tdem_back.argtypes = [p, p]
     lib.tdem_forward.argtypes = [p, p]
+    lib.tdem_method.argtypes = [p, i]
     lib.tdem_info.restype = ctypes.c_long
     lib.tdem_info.argtypes = [p, i]
     return lib
@@ -86,6 +94,8 @@ class Factor:
     ----------
     k_ff : (n, n) sparse SPD matrix (its lower triangle is read, as scikit-sparse does).
     rhs : optional (n,) float64 array to track (see ``track``).
+    method : "onepass" (default): a tracked factor's updates by the shim's one pass where it
+        applies, else by CHOLMOD; "cholmod": every update by ``cholmod_updown(_solve)``.
 
     Notes
     -----
@@ -94,7 +104,12 @@ class Factor:
     sees them.
     """
 
-    def __init__(self, k_ff: sp.spmatrix, rhs: np.ndarray | None = None):
+    METHODS = ("onepass", "cholmod")
+
+    def __init__(self, k_ff: sp.spmatrix, rhs: np.ndarray | None = None,
+                 method: str = "onepass"):
+        if method not in self.METHODS:
+            raise ValueError(f"update method {method!r}: one of {', '.join(self.METHODS)}")
         self.n = k_ff.shape[0]
         self.factorizations = 0
         self.updates = 0
@@ -104,6 +119,8 @@ class Factor:
             raise NumericalError("CHOLMOD: out of memory for a new factor")
         self._rhs: np.ndarray | None = None
         self._failed = False
+        self.method = method
+        self._check(self._lib.tdem_method(self._h, self.METHODS.index(method)), "method")
         self.refactor(k_ff)
         if rhs is not None:
             self.track(rhs)
@@ -203,10 +220,12 @@ class Factor:
         return out
 
     def info(self) -> dict[str, int]:
-        """n, the entries stored for L, whether it is supernodal and whether LL' (else LDL')."""
+        """n, the entries stored for L, whether it is supernodal and whether LL' (else LDL'),
+        and how many updates the one pass and CHOLMOD did."""
         h = self._handle()
-        return {k: int(self._lib.tdem_info(h, w))
-                for w, k in enumerate(("n", "l_entries", "is_super", "is_ll"))}
+        names = ("n", "l_entries", "is_super", "is_ll", "minor", "onepass_updates",
+                 "cholmod_updates")
+        return {k: int(self._lib.tdem_info(h, w)) for w, k in enumerate(names) if k != "minor"}
 
     def _rank_update(self, rows: np.ndarray, c: np.ndarray, delta: np.ndarray | None,
                      update: bool) -> None:

@@ -43,7 +43,8 @@ def test_isolated_particle_leaves_the_system():
     assert pred.pinned[p] and len(pred.pins) == 1
     u, f = pred.solve()
     assert np.all(np.isfinite(u))
-    assert np.all(u[p] == 0.0) or np.abs(u[p]).max() < 1e-20
+    # it stays put: zero up to the rounding of the downdates that cut it loose
+    assert np.abs(u[p]).max() <= 1e-12 * np.abs(u).max()
     ref = fresh_solution(pred)
     got = u.ravel()[pred.dofmap.free]
     assert np.linalg.norm(got - ref) / np.linalg.norm(ref) < 1e-10

@@ -23,15 +23,18 @@ def spd(n: int = 30, seed: int = 0) -> sp.csc_matrix:
     return sp.csc_matrix(lap + sp.diags(rng.uniform(0.1, 1.0, n)))
 
 
-def test_fused_updates_match_a_dense_solve():
+@pytest.mark.parametrize("method", Factor.METHODS)
+def test_fused_updates_match_a_dense_solve(method):
     """Rank 1-6 updates and downdates with rhs changes: solution() (back solve of the carried
-    forward solution) against numpy's dense solve of the explicitly modified system."""
+    forward solution) against numpy's dense solve of the explicitly modified system. Random rows
+    on a tridiagonal matrix: the first updates need new entries in L (CHOLMOD does them), later
+    ones fall in the grown pattern (the one pass does them, by default)."""
     n = 40
     rng = np.random.default_rng(1)
     k = spd(n).toarray()
     b = rng.normal(size=n)
     expected = b.copy()
-    f = Factor(sp.csc_matrix(k), rhs=b)
+    f = Factor(sp.csc_matrix(k), rhs=b, method=method)
     for step in range(60):
         rows = np.sort(rng.choice(n, size=rng.integers(2, 13), replace=False))
         c = 0.3 * rng.normal(size=(len(rows), rng.integers(1, 7)))
@@ -45,7 +48,46 @@ def test_fused_updates_match_a_dense_solve():
     assert np.abs(b - expected).max() <= 1e-14 * np.abs(expected).max()   # tracked in place
     assert np.linalg.norm(f.solution() - ref) / np.linalg.norm(ref) < 1e-12
     assert np.linalg.norm(f.solve(b) - ref) / np.linalg.norm(ref) < 1e-12
-    assert f.updates == 60 and f.info()["is_ll"] == 0
+    info = f.info()
+    assert f.updates == 60 and info["is_ll"] == 0
+    assert info["onepass_updates"] + info["cholmod_updates"] == 60
+    if method == "cholmod":
+        assert info["onepass_updates"] == 0
+    else:
+        assert info["onepass_updates"] >= 10 and info["cholmod_updates"] >= 1
+
+
+def test_one_pass_matches_cholmod_on_a_lattice():
+    """The beams of a 2D plate downdated one by one (every 25th, so that no particle comes
+    loose), each with the rhs change of its imposed end dofs: tdem's one pass and CHOLMOD's
+    cholmod_updown_solve give the same unit solution, and a fresh factorization agrees."""
+    pred = Predictor(*_setup(plate((40, 20))))
+    k = pred.current_k_ff()
+    f1, f2 = (Factor(k, rhs=pred.rhs.copy(), method=m) for m in Factor.METHODS)
+    beams = np.arange(0, pred.model.lattice.beam_count, 25)
+    for e in beams:
+        pred.beam_state[e] = BROKEN
+        rows, c, delta = pred.beam_term(int(e))
+        f1.downdate(rows, c, delta)
+        f2.downdate(rows, c, delta)
+    u1, u2 = f1.solution(), f2.solution()
+    ref = Factor(pred.current_k_ff()).solve(f1._rhs)
+    assert len(beams) > 80 and f1.info()["onepass_updates"] == len(beams)
+    assert f2.info()["onepass_updates"] == 0
+    assert np.abs(f1._rhs - f2._rhs).max() == 0.0
+    assert np.linalg.norm(u1 - u2) / np.linalg.norm(u2) < 1e-12
+    assert np.linalg.norm(u1 - ref) / np.linalg.norm(ref) < 1e-10
+
+
+def test_a_downdate_past_definiteness_is_caught():
+    """The one pass checks its pivots: taking twice a diagonal entry out of a tracked factor is
+    a NumericalError (CHOLMOD's downdate does not check, and would return garbage)."""
+    k = spd(12)
+    f = Factor(k, rhs=np.ones(12))
+    f.downdate(np.array([5]), np.array([[0.5 * np.sqrt(k[5, 5])]]))     # fine: 1/4 of it
+    assert f.info()["onepass_updates"] == 1
+    with pytest.raises(NumericalError, match="not positive definite"):
+        f.downdate(np.array([5]), np.array([[np.sqrt(2.0 * k[5, 5])]]))
 
 
 @pytest.mark.parametrize("dim", [2, 3])

@@ -34,12 +34,13 @@ PLACEHOLDER = {"Event loop": "(filled by tools/bench_events.py)",
                "Structural scenes": "(filled by tools/run_structural.py)"}
 PROTOCOL = (
     "Protocol: one process; per lattice one Predictor and two mirror factors of the same K_ff. "
-    "After each event (`Predictor.step()`, the fused path: the downdate carries the forward "
+    "After each event (`Predictor.step()`: tdem's one-pass downdate carries the forward "
     "solve, then the back solve alone) the mirrors take the very beams the event broke "
     "(`Predictor.beam_term`), timed: *old floor* (the floor before issue 15), the bare CHOLMOD "
     "downdate `downdate(rows, C)` of an untracked factor plus one full solve `solve(rhs)`; *new "
-    "floor*, the fused downdate `downdate(rows, C, delta)` of a tracked factor plus the back "
-    "solve `solution()`. So events and both floors alternate one by one on identical beams and "
+    "floor* (issue 15's fused path), CHOLMOD's fused `cholmod_updown_solve` "
+    "(`Factor(..., method=\"cholmod\").downdate(rows, C, delta)` of a tracked factor) plus the "
+    "back solve `solution()`. So events and both floors alternate one by one on identical beams and "
     "the shared machine's noise hits them alike.")
 TARGET_OLD, TARGET_NEW = 0.75, 1.15      # issue 15: 3D event / old floor, 2D event / new floor
 T, CPU = time.perf_counter, time.process_time      # wall; CPU of every thread of the process
@@ -145,7 +146,7 @@ class Bench:
         t_factor = T() - t
         self.rhs = self.pred.rhs.copy()
         self.rhs_old = self.rhs.copy()
-        self.f_new = Factor(k, rhs=self.rhs)
+        self.f_new = Factor(k, rhs=self.rhs, method="cholmod")
         return t_factor
 
     def step(self) -> None:
