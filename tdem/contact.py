@@ -42,7 +42,7 @@ from scipy.sparse.csgraph import connected_components
 from .assembly import beam_dofs
 from .errors import NumericalError, TdemError
 from .model import BeamState
-from .prediction import OP_BREAK, TIE_TOL, Predictor, _norm
+from .prediction import OP_BREAK, TIE_TOL, Predictor
 
 log = logging.getLogger(__name__)
 
@@ -120,6 +120,9 @@ class ContactPredictor(Predictor):
         push = (self.contact_k[act] * ev.eps[act] * lat.beam_length[act])[:, None] * lat.beam_normal[act]
         np.add.at(ev.forces[:, :dim], lat.beam_nodes[act, 1], push)
         np.add.at(ev.forces[:, :dim], lat.beam_nodes[act, 0], -push)
+
+    def _has_pin_forces(self) -> bool:
+        return True
 
     def _pin_forces(self, u_free: np.ndarray) -> np.ndarray:
         """The weak springs' forces on the free dofs."""
@@ -340,8 +343,7 @@ class ContactPredictor(Predictor):
         ev = self.kernels.evaluate(u, self.beam_state, self.inverse_p, TIE_TOL)
         self._add_contact_forces(ev)
         self.timers["kernels"] += perf_counter() - t
-        u_free = u.ravel()[self.dofmap.free]
-        res = _norm(ev.forces.ravel()[self.dofmap.free] + self._pin_forces(u_free)) / (_norm(self.rhs) or 1.0)
+        res = self._residual(ev.forces, u.ravel()[self.dofmap.free])
         if res > max(self.residual_tol, 2.0 * self.residual_floor):
             return Predictor._solve(self)
         self.max_residual = max(self.max_residual, res)

@@ -5,6 +5,7 @@ no state. Thin wrappers below them check shapes and dtypes and allocate outputs.
 """
 
 import functools
+import time
 from typing import NamedTuple
 
 import numpy as np
@@ -30,27 +31,32 @@ class Evaluation(NamedTuple):
     minimum: tuple            # (lambda_min, its beam) or (inf, -1)
 
 
+# Columns of the packed per-beam array ``props`` (B, dim + 6): the axis n, then these.
+P_LENGTH, P_EA, P_EI, P_GJ, P_INV_EPS, P_INV_THETA = range(6)
+
+
 def _ends(dim):
-    """A function giving the end forces of beam e for a displacement field u (N, 3 or 6)."""
+    """A function giving the end forces of beam e for a displacement field u (N, 3 or 6), with
+    beam e's axis and section in row e of props (see P_LENGTH)."""
     nd = 3 if dim == 2 else 6
 
     @ti.func
-    def ends(e: ti.i32, u: ti.template(), nodes: ti.template(), normal: ti.template(),
-             length: ti.template(), ea: ti.template(), ei: ti.template(), gj: ti.template()):
-        i, j = nodes[e, 0], nodes[e, 1]
+    def ends(e: ti.i32, i: ti.i32, j: ti.i32, u: ti.template(), props: ti.template()):
         fi = ti.Vector([0.0] * nd, dt=ti.f64)
         fj = ti.Vector([0.0] * nd, dt=ti.f64)
+        length, ea = props[e, dim + P_LENGTH], props[e, dim + P_EA]
+        ei = props[e, dim + P_EI]
         if ti.static(dim == 2):
-            n = ti.Vector([normal[e, 0], normal[e, 1]])
-            a, ma, b, mb = end_forces_2d(n, length[e], ea[e], ei[e],
+            n = ti.Vector([props[e, 0], props[e, 1]])
+            a, ma, b, mb = end_forces_2d(n, length, ea, ei,
                                          ti.Vector([u[i, 0], u[i, 1]]), u[i, 2],
                                          ti.Vector([u[j, 0], u[j, 1]]), u[j, 2])
             fi = ti.Vector([a[0], a[1], ma])
             fj = ti.Vector([b[0], b[1], mb])
         else:
-            n = ti.Vector([normal[e, 0], normal[e, 1], normal[e, 2]])
+            n = ti.Vector([props[e, 0], props[e, 1], props[e, 2]])
             a, ma, b, mb = end_forces_3d(
-                n, length[e], ea[e], ei[e], gj[e],
+                n, length, ea, ei, props[e, dim + P_GJ],
                 ti.Vector([u[i, 0], u[i, 1], u[i, 2]]), ti.Vector([u[i, 3], u[i, 4], u[i, 5]]),
                 ti.Vector([u[j, 0], u[j, 1], u[j, 2]]), ti.Vector([u[j, 3], u[j, 4], u[j, 5]]))
             fi = ti.Vector([a[0], a[1], a[2], ma[0], ma[1], ma[2]])
@@ -61,56 +67,118 @@ def _ends(dim):
 
 
 @functools.cache
-def event_kernel(dim: int):
-    """Kernel: per beam eps1, dtheta1 and critical load factor (inf when not intact), per
-    particle the internal forces f = K u over the intact beams, then the smallest factor and
-    its beam (_argmin), all in one launch.
+def event_kernel(dim: int, serial: bool = False, inverse_p: bool = False):
+    """Kernel: per beam eps1, dtheta1 and critical load factor (inf when not intact), and per
+    chunk of beams the smallest factor; per particle the internal forces f = K u over the
+    intact beams. Two loops in one launch (the host finishes the minimum, ``_finish_min``).
+
+    Arguments are packed (Taichi's Python side costs about 8 us an argument, more than a small
+    lattice's loops): topo = [beam nodes (2B) | particle pointers (N + 1) | incident beams
+    (2B)], props (B, dim + 6) the axis and P_* columns, res = [eps (B) | dth (B) | lam (B) |
+    chunk minima (C)], the chunk length being ceil(B / C) (``_chunking``).
 
     End forces are computed once per beam into ``ends`` (B, 2, nd), then gathered per particle
-    in a fixed order (no atomics, so results are bitwise reproducible).
+    in a fixed order (no atomics, so results are bitwise reproducible). ``serial``: both loops
+    run on the calling thread (Taichi's thread pool costs about 70 us a parallel loop on a CPU,
+    more than a small lattice's whole loop gains); the results are bitwise the same either way.
     """
     nd = 3 if dim == 2 else 6
     beam_ends = _ends(dim)
+    ip = int(inverse_p)
+
+    @ti.func
+    def beam_factors(e: ti.i32, i: ti.i32, j: ti.i32, u: ti.template(), props: ti.template(),
+                     res: ti.template(), nb: ti.i32) -> ti.f64:
+        """eps1 and dtheta1 of beam e into res, and its critical factor (returned)."""
+        s = 0.0
+        for k in ti.static(range(dim)):
+            s += (u[j, k] - u[i, k]) * props[e, k]
+        r = 0.0
+        if ti.static(dim == 2):
+            r = ti.abs(u[j, 2] - u[i, 2])
+        else:
+            r = ti.sqrt((u[j, 3] - u[i, 3]) ** 2 + (u[j, 4] - u[i, 4]) ** 2 +
+                        (u[j, 5] - u[i, 5]) ** 2)
+        eps = s / props[e, dim + P_LENGTH]
+        res[e] = eps
+        res[nb + e] = r
+        lam = critical_factor(eps, r, props[e, dim + P_INV_EPS], props[e, dim + P_INV_THETA], ip)
+        res[2 * nb + e] = lam
+        return lam
 
     @ti.kernel
-    def kernel(u: f64_2, nodes: i32_2, normal: f64_2, length: f64_1, ea: f64_1, ei: f64_1,
-               gj: f64_1, inv_eps: f64_1, inv_theta: f64_1, state: i32_1, inverse_p: ti.i32,
-               ptr: i32_1, incident: i32_1, eps: f64_1, dth: f64_1, lam: f64_1, ends: f64_3,
-               out: f64_2, rel_tol: ti.f64, chunk: ti.i32, cmin: f64_1, cidx: i32_1,
-               out_val: f64_1, out_idx: i32_1):
-        for e in range(nodes.shape[0]):
-            i, j = nodes[e, 0], nodes[e, 1]
-            s = 0.0
-            for k in ti.static(range(dim)):
-                s += (u[j, k] - u[i, k]) * normal[e, k]
-            r = 0.0
-            if ti.static(dim == 2):
-                r = ti.abs(u[j, 2] - u[i, 2])
-            else:
-                r = ti.sqrt((u[j, 3] - u[i, 3]) ** 2 + (u[j, 4] - u[i, 4]) ** 2 +
-                            (u[j, 5] - u[i, 5]) ** 2)
-            eps[e] = s / length[e]
-            dth[e] = r
-            lam[e] = ti.math.inf
-            if state[e] == 0:
-                lam[e] = critical_factor(eps[e], r, inv_eps[e], inv_theta[e], inverse_p)
-                fi, fj = beam_ends(e, u, nodes, normal, length, ea, ei, gj)
-                for k in ti.static(range(nd)):
-                    ends[e, 0, k] = fi[k]
-                    ends[e, 1, k] = fj[k]
-        for p in range(ptr.shape[0] - 1):
-            acc = ti.Vector([0.0] * nd, dt=ti.f64)
-            for k in range(ptr[p], ptr[p + 1]):
-                e = incident[k]
-                if state[e] == 0:
-                    side = 0 if nodes[e, 0] == p else 1
-                    for c in ti.static(range(nd)):
-                        acc[c] += ends[e, side, c]
-            for c in ti.static(range(nd)):
-                out[p, c] = acc[c]
-        _argmin(lam, rel_tol, chunk, cmin, cidx, out_val, out_idx)
+    def kernel(u: f64_2, topo: i32_1, props: f64_2, state: i32_1, res: f64_1, ends: f64_3,
+               out: f64_2):
+        nb, npart = state.shape[0], u.shape[0]
+        nc = res.shape[0] - 3 * nb
+        chunk = ti.max(1, (nb + nc - 1) // nc)
+        if ti.static(serial):
+            # one pass in beam order, each beam's end forces added to its two particles at
+            # once: per particle in increasing beam order, the gather's order below
+            ti.loop_config(serialize=True)
+            for p in range(npart):
+                for c in ti.static(range(nd)):
+                    out[p, c] = 0.0
+            ti.loop_config(serialize=True)
+            for c in range(nc):
+                m = ti.math.inf
+                for e in range(c * chunk, ti.min((c + 1) * chunk, nb)):
+                    i, j = topo[2 * e], topo[2 * e + 1]
+                    lam = beam_factors(e, i, j, u, props, res, nb)
+                    if state[e] == 0:
+                        m = ti.min(m, lam)
+                        fi, fj = beam_ends(e, i, j, u, props)
+                        for k in ti.static(range(nd)):
+                            out[i, k] += fi[k]
+                            out[j, k] += fj[k]
+                    else:
+                        res[2 * nb + e] = ti.math.inf
+                res[3 * nb + c] = m
+        else:
+            for c in range(nc):
+                m = ti.math.inf
+                for e in range(c * chunk, ti.min((c + 1) * chunk, nb)):
+                    i, j = topo[2 * e], topo[2 * e + 1]
+                    lam = beam_factors(e, i, j, u, props, res, nb)
+                    if state[e] == 0:
+                        m = ti.min(m, lam)
+                        fi, fj = beam_ends(e, i, j, u, props)
+                        for k in ti.static(range(nd)):
+                            ends[e, 0, k] = fi[k]
+                            ends[e, 1, k] = fj[k]
+                    else:
+                        res[2 * nb + e] = ti.math.inf
+                res[3 * nb + c] = m
+            for p in range(npart):
+                acc = ti.Vector([0.0] * nd, dt=ti.f64)
+                for k in range(topo[2 * nb + p], topo[2 * nb + p + 1]):
+                    e = topo[2 * nb + npart + 1 + k]
+                    if state[e] == 0:
+                        side = 0 if topo[2 * e] == p else 1
+                        for c in ti.static(range(nd)):
+                            acc[c] += ends[e, side, c]
+                for c in ti.static(range(nd)):
+                    out[p, c] = acc[c]
 
     return kernel
+
+
+def _chunking(beams: int) -> tuple[int, int]:
+    """(C, chunk): the number of chunk minima of the event kernel and the chunk length."""
+    c = max(1, min(ARGMIN_CHUNKS, beams))
+    return c, max(1, -(-beams // c))
+
+
+def _finish_min(lam: np.ndarray, cmin: np.ndarray, chunk: int, rel_tol: float
+                ) -> tuple[float, int]:
+    """(lambda_min, the smallest beam index within rel_tol of it) from the chunk minima: the
+    first chunk whose minimum is within the tolerance holds that index. (inf, -1) if none."""
+    m = float(cmin.min()) if len(cmin) else np.inf
+    if not np.isfinite(m):
+        return np.inf, -1
+    thr = m * (1.0 + rel_tol)
+    c = int(np.flatnonzero(cmin <= thr)[0])
+    return m, c * chunk + int(np.flatnonzero(lam[c * chunk:(c + 1) * chunk] <= thr)[0])
 
 
 @ti.func
@@ -179,29 +247,54 @@ def _f64(a: np.ndarray) -> np.ndarray:
 
 
 class BeamKernels:
-    """The per-event kernels bound to one model's frozen arrays (int32/float64, contiguous)."""
+    """The per-event kernels bound to one model's arrays, packed for the event kernel
+    (int32/float64, contiguous; see event_kernel). ``normal``, ``length``, ``ea``, ``ei``,
+    ``gj``, ``inv_eps`` and ``inv_theta`` are views of the packed array: writing into them (or
+    assigning to them) changes what the kernel sees."""
 
     def __init__(self, model):
         lat = model.lattice
         self.dim = lat.dim
         self.nd = 3 if lat.dim == 2 else 6
-        self.nodes = _i32(lat.beam_nodes)
-        self.normal = _f64(lat.beam_normal)
-        self.length = _f64(lat.beam_length)
-        self.ea, self.ei, self.gj = _f64(model.ea), _f64(model.ei), _f64(model.gj)
-        self.inv_eps, self.inv_theta = _f64(model.inv_eps_cr), _f64(model.inv_theta_cr)
-        n = lat.particle_count
+        n, b = lat.particle_count, lat.beam_count
+        self.props = np.zeros((b, self.dim + 6))
+        self.props[:, :self.dim] = lat.beam_normal
+        for col, values in ((P_LENGTH, lat.beam_length), (P_EA, model.ea), (P_EI, model.ei),
+                            (P_GJ, model.gj), (P_INV_EPS, model.inv_eps_cr),
+                            (P_INV_THETA, model.inv_theta_cr)):
+            self.props[:, self.dim + col] = values
         ends = np.concatenate([lat.beam_nodes[:, 0], lat.beam_nodes[:, 1]])
-        beams = np.concatenate([np.arange(lat.beam_count)] * 2)
+        beams = np.concatenate([np.arange(b)] * 2)
         order = np.lexsort((beams, ends))
-        self.incident = _i32(beams[order])
-        self.ptr = _i32(np.concatenate([[0], np.cumsum(np.bincount(ends, minlength=n))]))
-        b = lat.beam_count
+        ptr = np.concatenate([[0], np.cumsum(np.bincount(ends, minlength=n))])
+        self.topo = _i32(np.concatenate([np.ravel(lat.beam_nodes), ptr, beams[order]]))
+        self.nodes = self.topo[:2 * b].reshape(b, 2)
+        self.ptr = self.topo[2 * b:2 * b + n + 1]
+        self.incident = self.topo[2 * b + n + 1:]
         self.eps, self.dth, self.lam = np.zeros(b), np.zeros(b), np.zeros(b)
         self._val, self._idx = np.zeros(1), np.zeros(1, dtype=np.int32)
         self._ends = np.zeros((b, 2, self.nd))
-        self._chunks = (*_chunk_arrays(b), self._val, self._idx)
+        self._nc, self._chunk = _chunking(b)
         self.minimum = (np.inf, -1)
+        # loop mode of the event kernel: True serial, False parallel, None still timing both
+        self.serial = _serial_default(b)
+        self._timings: list[tuple[bool, float]] = []
+
+    def _column(k):
+        def get(self):
+            return self.props[:, self.dim + k]
+
+        def put(self, values):
+            self.props[:, self.dim + k] = values
+        return property(get, put)
+
+    length, ea, ei, gj = _column(P_LENGTH), _column(P_EA), _column(P_EI), _column(P_GJ)
+    inv_eps, inv_theta = _column(P_INV_EPS), _column(P_INV_THETA)
+    del _column
+
+    @property
+    def normal(self) -> np.ndarray:
+        return self.props[:, :self.dim]
 
     def evaluate(self, u: np.ndarray, state: np.ndarray, inverse_p: bool,
                  rel_tol: float = 1e-12) -> Evaluation:
@@ -211,17 +304,29 @@ class BeamKernels:
 
         u: (N, nd) unit solution; state: (B,) int32, 0 for an intact beam.
         """
-        if u.shape != (len(self.ptr) - 1, self.nd) or state.dtype != np.int32:
+        if u.shape != (len(self.ptr) - 1, self.nd) or state.dtype != np.int32 or \
+                state.shape != (len(self.props),):
             raise ValueError(f"u must be (N, {self.nd}) and state int32, got {u.shape}, {state.dtype}")
-        out = np.zeros_like(u)
-        b = len(self.length)
-        self.eps, self.dth, self.lam = np.zeros(b), np.zeros(b), np.zeros(b)
-        event_kernel(self.dim)(_f64(u), self.nodes, self.normal, self.length, self.ea, self.ei,
-                               self.gj, self.inv_eps, self.inv_theta, state, int(inverse_p),
-                               self.ptr, self.incident, self.eps, self.dth, self.lam, self._ends,
-                               out, rel_tol, *self._chunks)
-        self.minimum = self._result()
+        out = np.empty_like(u)
+        b = len(state)
+        res = np.empty(3 * b + self._nc)
+        self.eps, self.dth, self.lam = res[:b], res[b:2 * b], res[2 * b:3 * b]
+        serial = self.serial if self.serial is not None else len(self._timings) % 2 == 1
+        t = time.perf_counter()
+        event_kernel(self.dim, serial, bool(inverse_p))(_f64(u), self.topo, self.props, state,
+                                                        res, self._ends, out)
+        if self.serial is None:
+            self._timed(serial, time.perf_counter() - t)
+        self.minimum = _finish_min(self.lam, res[3 * b:], self._chunk, rel_tol)
         return Evaluation(out, self.eps, self.dth, self.lam, self.minimum)
+
+    def _timed(self, serial: bool, seconds: float) -> None:
+        """Record a timing launch; after TUNE_LAUNCHES of each mode (the first of each, which
+        compiles, left out) keep the mode with the smaller best time."""
+        self._timings.append((serial, seconds))
+        if len(self._timings) == 2 * (TUNE_LAUNCHES + 1):
+            best = {m: min(t for k, t in self._timings[2:] if k == m) for m in (False, True)}
+            self.serial = best[True] <= best[False]
 
     def critical(self, u: np.ndarray, state: np.ndarray, inverse_p: bool) -> np.ndarray:
         """Critical load factors (B,) for the unit solution u (N, nd); also fills eps, dth."""
@@ -241,6 +346,22 @@ class BeamKernels:
     def _result(self) -> tuple[float, int]:
         val, idx = float(self._val[0]), int(self._idx[0])
         return (val, idx) if np.isfinite(val) else (np.inf, -1)
+
+
+SERIAL_BELOW = 50_000   # beams: below, a CPU runs the event kernel's loops serially
+TUNE_LAUNCHES = 3       # from SERIAL_BELOW up, timed launches of each mode before choosing
+
+
+def _serial_default(beams: int) -> bool | None:
+    """The event kernel's loop mode: serial on a CPU below SERIAL_BELOW beams (Taichi's thread
+    pool costs about 70 us a parallel loop, more than such a lattice's loop gains from it:
+    docs/performance.md, "Event kernel"); None (time both on the first launches, keep the
+    faster) on a CPU from there up; parallel on a GPU. Both modes give bitwise the same
+    results, so the choice never changes an answer."""
+    from taichi.lang import impl
+    if impl.current_cfg().arch != ti.cpu:
+        return False
+    return True if beams < SERIAL_BELOW else None
 
 
 def _chunk_arrays(n: int) -> tuple[int, np.ndarray, np.ndarray]:

@@ -40,8 +40,15 @@ def _first(a_val: float, a_idx: int, b_val: float, b_idx: int) -> bool:
 
 
 def _norm(x: np.ndarray) -> float:
-    """2-norm without BLAS: a threaded ddot contends with Taichi's threads on the hot path."""
-    return float(np.sqrt(np.sum(x * x)))
+    """2-norm without BLAS (a threaded ddot contends with Taichi's threads on the hot path) and
+    without a temporary array."""
+    return float(np.sqrt(np.einsum("i,i", x, x)))
+
+
+def _all_finite(x: np.ndarray) -> bool:
+    """Whether every entry is finite: a NaN or inf makes the sum non-finite, so the sum
+    decides unless it overflowed."""
+    return bool(np.isfinite(np.add.reduce(x))) or bool(np.all(np.isfinite(x)))
 
 
 @dataclass
@@ -134,6 +141,8 @@ class Predictor:
         self.kernels = BeamKernels(model)
         self.ke = element_stack(model)
         self.free_index = dofmap.free_index
+        self._free_mask = np.zeros(dofmap.pattern.size)     # 1.0 on the free dofs
+        self._free_mask[dofmap.free] = 1.0
         k = assemble(model)
         self._k_fc = k[dofmap.free][:, dofmap.fixed]
         k_ff = k[dofmap.free][:, dofmap.free]
@@ -259,16 +268,22 @@ class Predictor:
         t = perf_counter()
         u_free = self._tracked_factor().solution()
         self.timers["solve"] += perf_counter() - t
-        if not np.all(np.isfinite(u_free)):
+        if not _all_finite(u_free):
             raise NumericalError(f"non-finite displacement at event {self.events + 1}")
         u = self.dofmap.scatter(u_free)
         t = perf_counter()
         ev = self.kernels.evaluate(u, self.beam_state, self.inverse_p, TIE_TOL)
         self._add_contact_forces(ev)
         self.timers["kernels"] += perf_counter() - t
+        return u, ev, self._residual(ev.forces, u_free)
+
+    def _residual(self, forces: np.ndarray, u_free: np.ndarray) -> float:
+        """|f_free + pin forces| / |rhs|: the drift monitor's residual of the unit solution."""
         norm = _norm(self.rhs) or 1.0
-        res = _norm(ev.forces.ravel()[self.dofmap.free] + self._pin_forces(u_free)) / norm
-        return u, ev, res
+        f = forces.ravel()
+        if self._has_pin_forces():
+            return _norm(f[self.dofmap.free] + self._pin_forces(u_free)) / norm
+        return float(np.sqrt(np.einsum("i,i,i", f, f, self._free_mask))) / norm
 
     def _add_contact_forces(self, ev) -> None:
         """Add the forces of closed cracks to ev.forces (none here: contact.ContactPredictor)."""
@@ -278,6 +293,10 @@ class Predictor:
         if not self.factor.tracks(self.rhs):
             self.factor.track(self.rhs)
         return self.factor
+
+    def _has_pin_forces(self) -> bool:
+        """Whether _pin_forces can be nonzero (pins of fragments)."""
+        return bool(self.pins)
 
     def _pin_forces(self, u_free: np.ndarray) -> np.ndarray:
         out = np.zeros_like(u_free)

@@ -12,7 +12,7 @@ import pytest
 from tdem.assembly import assemble
 from tdem.beams import element_matrices
 from tdem.geometry import Solid
-from tdem.kernels import BeamKernels
+from tdem.kernels import TUNE_LAUNCHES, BeamKernels, _chunking, _finish_min
 from tdem.lattice import seed_nuclei, tessellate
 from tdem.model import build_model
 from tdem.scene import Concrete
@@ -360,6 +360,70 @@ def test_argmin_large_array_against_numpy(model):
     assert expected == min(ties[5:]) and expected != int(np.argmin(lam))
     val, idx = BeamKernels(model).argmin(lam)
     assert (val, idx) == (m, expected)
+
+
+def chunk_minima(lam: np.ndarray) -> tuple[np.ndarray, int]:
+    """The chunk minima the event kernel leaves for _finish_min, by numpy."""
+    nc, chunk = _chunking(len(lam))
+    return np.array([lam[c * chunk:(c + 1) * chunk].min(initial=np.inf) for c in range(nc)]), chunk
+
+
+@pytest.mark.parametrize("values, expected", [
+    ([3.0, 1.0, 2.0, 1.0, 1.0], (1.0, 1)),
+    ([3.0, 1.0 + 5e-13, 2.0, 1.0], (1.0, 1)),
+    ([3.0, 1.0 + 3e-12, 2.0, 1.0], (1.0, 3)),
+    ([np.inf, 2.5, np.inf, 2.5 * (1 - 4e-13)], (2.5 * (1 - 4e-13), 1)),
+    ([7.0], (7.0, 0)),
+    ([np.inf, np.inf, np.inf], (np.inf, -1)),
+])
+def test_event_minimum_smallest_index_among_ties(values, expected):
+    """The event kernel's minimum (chunk minima, finished on the host) keeps the rule of the
+    argmin kernel: the smallest index within 1e-12 of the minimum."""
+    lam = np.array(values, dtype=np.float64)
+    assert _finish_min(lam, *chunk_minima(lam), 1e-12) == expected
+
+
+def test_event_minimum_ties_across_chunks():
+    """100 000 entries (chunks of 391): a tie inside the tolerance in an earlier chunk than the
+    exact minimum wins."""
+    rng = np.random.default_rng(14)
+    lam = rng.uniform(1.0, 2.0, 100_000)
+    lam[70_000] = 0.5
+    lam[1_000] = 0.5 * (1 + 0.8e-12)             # tied, earlier chunk
+    lam[500] = 0.5 * (1 + 1.2e-12)               # outside the tolerance
+    cmin, chunk = chunk_minima(lam)
+    assert chunk > 1 and 1_000 // chunk != 70_000 // chunk
+    assert _finish_min(lam, cmin, chunk, 1e-12) == (0.5, 1_000)
+
+
+def test_event_kernel_serial_and_parallel_agree_bitwise(model):
+    """Both loop modes of the event kernel give bitwise the same forces, eps, dtheta, lambda
+    and minimum; the minimum is numpy's first index within the tolerance."""
+    u = unit_field(model, 33)
+    broken = broken_mask(model, 0.15, 9)
+    runs = []
+    for serial in (True, False):
+        bk = BeamKernels(model)
+        bk.serial = serial
+        runs.append(bk.evaluate(u, broken, False))
+    for a, b in zip(runs[0][:4], runs[1][:4]):
+        assert np.array_equal(a, b)
+    lam = runs[0].lam
+    assert runs[0].minimum == runs[1].minimum == (
+        lam.min(), int(np.flatnonzero(lam <= lam.min() * (1 + 1e-12))[0]))
+
+
+def test_event_kernel_times_both_modes_then_keeps_one(model):
+    """With no mode set, the first launches alternate the two modes and then one is kept."""
+    u = unit_field(model, 34)
+    broken = broken_mask(model, 0.1, 5)
+    bk = BeamKernels(model)
+    bk.serial = None
+    first = bk.evaluate(u, broken, False).lam.copy()
+    for _ in range(2 * TUNE_LAUNCHES + 1):
+        assert np.array_equal(bk.evaluate(u, broken, False).lam, first)
+    assert [m for m, _ in bk._timings] == [False, True] * (TUNE_LAUNCHES + 1)
+    assert bk.serial in (True, False)
 
 
 def test_axial_jump_and_strain_by_hand():
