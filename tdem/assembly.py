@@ -103,11 +103,13 @@ def beam_dofs(model: Model, beams: np.ndarray) -> np.ndarray:
     return (nodes[:, :, None] * nd + np.arange(nd)).reshape(len(beams), 2 * nd)
 
 
-def assemble(model: Model, active: np.ndarray | None = None) -> sp.csc_matrix:
-    """Global K (total x total, CSC) summed over the active beams (all when None)."""
+def assemble(model: Model, active: np.ndarray | None = None,
+             ke: np.ndarray | None = None) -> sp.csc_matrix:
+    """Global K (total x total, CSC) summed over the active beams (all when None); ``ke``: the
+    model's element_stack, when the caller has it already."""
     lat = model.lattice
     beams = np.arange(lat.beam_count) if active is None else np.flatnonzero(active)
-    ke = element_stack(model)[beams]
+    ke = (element_stack(model) if ke is None else ke)[beams]
     dofs = beam_dofs(model, beams)
     m = dofs.shape[1]
     rows = np.repeat(dofs, m, axis=1).ravel()

@@ -109,19 +109,29 @@ def element_matrices(dim: int, normal, length, ea, ei, gj):
     kuu = ea / l * nn + 12.0 * ei / l**3 * q
     krr_d = gj / l * nn + 4.0 * ei / l * q
     krr_o = -gj / l * nn + 2.0 * ei / l * q
-    k = np.zeros((b, 12, 12))
     blocks = {  # (row block, col block): matrix; blocks: 0 u_i, 1 r_i, 2 u_j, 3 r_j
         (0, 0): kuu, (0, 2): -kuu, (2, 2): kuu,
         (0, 1): -c * s, (0, 3): -c * s, (2, 1): c * s, (2, 3): c * s,
         (1, 1): krr_d, (1, 3): krr_o, (3, 3): krr_d,
     }
+    if dim == 3:
+        k = np.zeros((b, 12, 12))
+        for (r, col), m in blocks.items():
+            k[:, 3 * r:3 * r + 3, 3 * col:3 * col + 3] = m
+            if r != col:
+                k[:, 3 * col:3 * col + 3, 3 * r:3 * r + 3] = m.transpose(0, 2, 1)
+        return k
+    # 2D: the entries of the 3D matrix on the dofs (ux, uy, rz) of each end, copied straight in
+    pos = {0: 0, 1: 1, 5: 2, 6: 3, 7: 4, 11: 5}          # 3D dof -> 2D dof
+    k = np.zeros((b, 6, 6))
     for (r, col), m in blocks.items():
-        k[:, 3 * r:3 * r + 3, 3 * col:3 * col + 3] = m
-        if r != col:
-            k[:, 3 * col:3 * col + 3, 3 * r:3 * r + 3] = m.transpose(0, 2, 1)
-    if dim == 2:
-        keep = [0, 1, 5, 6, 7, 11]
-        k = k[:, keep][:, :, keep]
+        for a in range(3):
+            for e in range(3):
+                i, j = pos.get(3 * r + a), pos.get(3 * col + e)
+                if i is not None and j is not None:
+                    k[:, i, j] = m[:, a, e]
+                    if r != col:
+                        k[:, j, i] = m[:, a, e]
     return k
 
 

@@ -143,7 +143,7 @@ class Predictor:
         self.free_index = dofmap.free_index
         self._free_mask = np.zeros(dofmap.pattern.size)     # 1.0 on the free dofs
         self._free_mask[dofmap.free] = 1.0
-        k = assemble(model)
+        k = assemble(model, ke=self.ke)
         self._k_fc = k[dofmap.free][:, dofmap.fixed]
         k_ff = k[dofmap.free][:, dofmap.free]
         diag = k_ff.diagonal()

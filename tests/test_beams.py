@@ -104,6 +104,18 @@ def test_element_matrix_is_textbook_rotated(dim):
             assert err < 1e-12, (e, err)
 
 
+def test_2d_element_matrix_is_the_3d_one_restricted():
+    """A 2D beam is the 3D one with n_z = 0 on the dofs (ux, uy, rz) of each end: bitwise."""
+    rng = np.random.default_rng(12)
+    b = 50
+    normal = np.array([random_axis(2, rng) for _ in range(b)])
+    length, ea, ei, gj = (rng.uniform(0.1, 2.0, b) for _ in range(4))
+    k3 = element_matrices(3, np.c_[normal, np.zeros(b)], length, ea, ei, gj)
+    keep = [0, 1, 5, 6, 7, 11]
+    assert np.array_equal(element_matrices(2, normal, length, ea, ei, gj),
+                          k3[:, keep][:, :, keep])
+
+
 def clamped_tip(dim, n, l, ea, ei, gj, load):
     """Tip displacement (u, r) of a beam clamped at i under a tip load (force, moment)."""
     nd = ND[dim]
