@@ -13,7 +13,6 @@ array arguments, and of a trivial loop over 12,000 entries parallel and serializ
 per-launch, per-argument and per-parallel-loop costs). Medians in ms; ratios in one run.
 Writes the "event-kernel" section of docs/performance.md (tools/templates/bench_kernel.md).
 """
-from __future__ import annotations
 
 import sys
 import time
@@ -44,7 +43,7 @@ def ms(samples: list[float]) -> float:
 def launch_costs() -> dict:
     """Taichi's fixed costs: an empty launch, 20 array arguments, a parallel loop."""
     import taichi as ti
-    a1 = ti.types.ndarray(dtype=ti.f64, ndim=1)
+    a1 = ti.types.ndarray(dtype=ti.f64, ndim=1)   # (no postponed annotations in this file: Taichi reads them)
 
     @ti.kernel
     def empty():

@@ -9,7 +9,8 @@ median) and the CPU time (user + sys of the child) of each whole process; then, 
 fresh process, the CPU time (time.process_time, all threads) of its stages: import taichi,
 ti.init, import tdem.run, scene -> Predictor, the first kernel launch (the kernels come from the
 offline cache), a second launch. CPU time is what a quiet machine's wall time would be; on a
-shared machine the wall time is longer.
+shared machine the wall time is longer. Writes the "startup" section of docs/performance.md
+(between its markers; the text around it is the doc's own).
 """
 from __future__ import annotations
 
@@ -21,6 +22,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
 
 STAGES = r"""
 import time
@@ -78,14 +81,35 @@ def main() -> int:
         one_run(tdem, scene, Path(tmp) / "out")                     # warms the offline cache
         runs = [one_run(tdem, scene, Path(tmp) / "out") for _ in range(args.repeat)]
         walls, cpus = zip(*runs)
+        load = os.getloadavg()[0]
         print(f"tdem run, 2D 20 x 10, warm cache, {args.repeat} runs: wall min {min(walls):.2f} s, "
               f"median {statistics.median(walls):.2f} s; CPU (user + sys) min {min(cpus):.2f} s, "
-              f"median {statistics.median(cpus):.2f} s; load average {os.getloadavg()[0]:.1f}")
+              f"median {statistics.median(cpus):.2f} s; load average {load:.1f}")
         code = STAGES.replace("SCENE", repr(str(scene)))
         stages = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True,
                                 text=True).stdout.strip().splitlines()[-1]
         print(f"stages (CPU): {stages}")
+    write_doc(walls, cpus, stages, load)
     return 0
+
+
+def write_doc(walls, cpus, stages: str, load: float) -> None:
+    """The "startup" section of docs/performance.md: the runs and the stage table."""
+    sys.path.insert(0, str(ROOT))
+    from tdem.report import machine, machine_line, replace_section
+    rows = [part.rsplit(" ", 2) for part in stages.split("; ")]
+    text = "\n".join([
+        f"`.venv/bin/python tools/bench_startup.py` ({time.strftime('%Y-%m-%d %H:%M')}, load "
+        f"average {load:.1f} at the end). {machine_line(machine(ROOT))}",
+        "",
+        f"A whole `tdem run` of the 2D 20 x 10 plate with a warm offline cache, {len(walls)} runs: "
+        f"**wall min {min(walls):.2f} s, median {statistics.median(walls):.2f} s** (target: at "
+        f"most 1 s); CPU of the process (user + sys, both of Taichi's threads) min "
+        f"{min(cpus):.2f} s, median {statistics.median(cpus):.2f} s.",
+        "", "CPU time of the stages, in one more fresh process:", "",
+        "| stage | CPU (s) |", "|---|---:|",
+        *[f"| {name} | {float(sec):.3f} |" for name, sec, _ in rows]])
+    replace_section(ROOT / "docs/performance.md", text, "startup")
 
 
 if __name__ == "__main__":
