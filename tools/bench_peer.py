@@ -1,12 +1,14 @@
 #!/usr/bin/env python
 """tdem against a peer, side by side: LAMMPS's BPM package (explicit bonded particles).
 
-    .venv/bin/python tools/bench_peer.py [--only 2D-28 ...] [--render] [--setup]
+    .venv/bin/python tools/bench_peer.py [--only 2D-28 ...] [--render] [--resume] [--setup]
 
 tdem builds each lattice; its beams become LAMMPS bpm/rotational bonds (tdem.peer) at theta_cr ->
 infinity. LAMMPS runs in its own venv (.peer-venv, pinned, made on first use or by --setup),
 never a dependency of tdem; this file is also its worker (--worker: numpy and lammps only).
-Writes the "peer" section of docs/performance.md; raw results in out/peer/results.json."""
+Writes the "peer" section of docs/performance.md; raw results in out/peer/results.json. A run
+measures both codes afresh (the cached results of the cases it runs are dropped first), so the
+ratios come from one run; ``--resume`` keeps what an interrupted run had measured."""
 from __future__ import annotations
 
 import argparse
@@ -355,6 +357,8 @@ def main(argv=None) -> int:
     ap.add_argument("--setup", action="store_true", help="make the peer's venv and stop")
     ap.add_argument("--only", nargs="+", choices=list(CASES), help="these cases only")
     ap.add_argument("--render", action="store_true", help="re-render from the cache, run nothing")
+    ap.add_argument("--resume", action="store_true",
+                    help="keep the cached measurements of an interrupted run")
     args = ap.parse_args(argv)
     if args.setup or not (PEER / "bin/python").exists():
         setup()
@@ -369,6 +373,9 @@ def main(argv=None) -> int:
         ti.init(arch=ti.cpu, default_fp=ti.f64, log_level=ti.ERROR)
         t0 = T()
         log = lambda msg: print(f"[{T() - t0:6.0f} s] {msg}", flush=True)  # noqa: E731
+        if not args.resume:
+            for key in [k for k in cache.data if k.split("/")[0] in names]:
+                del cache.data[key]
         cache.data["machine"] = machine(ROOT)
         for n in names:
             cache.data.pop(f"{n}/case", None)
