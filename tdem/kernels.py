@@ -113,42 +113,32 @@ def event_kernel(dim: int, serial: bool = False, inverse_p: bool = False):
         nc = res.shape[0] - 3 * nb
         chunk = ti.max(1, (nb + nc - 1) // nc)
         if ti.static(serial):
-            # one pass in beam order, each beam's end forces added to its two particles at
-            # once: per particle in increasing beam order, the gather's order below
             ti.loop_config(serialize=True)
             for p in range(npart):
                 for c in ti.static(range(nd)):
                     out[p, c] = 0.0
-            ti.loop_config(serialize=True)
-            for c in range(nc):
-                m = ti.math.inf
-                for e in range(c * chunk, ti.min((c + 1) * chunk, nb)):
-                    i, j = topo[2 * e], topo[2 * e + 1]
-                    lam = beam_factors(e, i, j, u, props, res, nb)
-                    if state[e] == 0:
-                        m = ti.min(m, lam)
-                        fi, fj = beam_ends(e, i, j, u, props)
-                        for k in ti.static(range(nd)):
+        ti.loop_config(serialize=serial)
+        for c in range(nc):
+            m = ti.math.inf
+            for e in range(c * chunk, ti.min((c + 1) * chunk, nb)):
+                i, j = topo[2 * e], topo[2 * e + 1]
+                lam = beam_factors(e, i, j, u, props, res, nb)
+                if state[e] == 0:
+                    m = ti.min(m, lam)
+                    fi, fj = beam_ends(e, i, j, u, props)
+                    for k in ti.static(range(nd)):
+                        if ti.static(serial):
+                            # one pass in beam order: each particle gets its beams' end forces
+                            # in increasing beam order, the gather's order below
                             out[i, k] += fi[k]
                             out[j, k] += fj[k]
-                    else:
-                        res[2 * nb + e] = ti.math.inf
-                res[3 * nb + c] = m
-        else:
-            for c in range(nc):
-                m = ti.math.inf
-                for e in range(c * chunk, ti.min((c + 1) * chunk, nb)):
-                    i, j = topo[2 * e], topo[2 * e + 1]
-                    lam = beam_factors(e, i, j, u, props, res, nb)
-                    if state[e] == 0:
-                        m = ti.min(m, lam)
-                        fi, fj = beam_ends(e, i, j, u, props)
-                        for k in ti.static(range(nd)):
+                        else:
                             ends[e, 0, k] = fi[k]
                             ends[e, 1, k] = fj[k]
-                    else:
-                        res[2 * nb + e] = ti.math.inf
-                res[3 * nb + c] = m
+                else:
+                    res[2 * nb + e] = ti.math.inf
+            res[3 * nb + c] = m
+        if ti.static(not serial):
             for p in range(npart):
                 acc = ti.Vector([0.0] * nd, dt=ti.f64)
                 for k in range(topo[2 * nb + p], topo[2 * nb + p + 1]):
