@@ -217,7 +217,8 @@ def _min_of(a: ti.template()):
 
 @functools.cache
 def argmin_kernel():
-    """Kernel: _argmin alone (the event kernel ends with the same reduction)."""
+    """Kernel: _argmin alone, all in Taichi (the event kernel computes the same chunk minima
+    and leaves the last step to the host, _finish_min)."""
 
     @ti.kernel
     def kernel(lam: f64_1, rel_tol: ti.f64, chunk: ti.i32, cmin: f64_1, cidx: i32_1,
@@ -355,7 +356,7 @@ def _serial_default(beams: int) -> bool | None:
 
 
 def _chunk_arrays(n: int) -> tuple[int, np.ndarray, np.ndarray]:
-    """Chunk length and scratch arrays of the two-level argmin over n entries."""
-    chunk = max(1, -(-n // ARGMIN_CHUNKS))
-    chunks = max(1, -(-n // chunk))
+    """Chunk length and scratch arrays of the two-level argmin over n entries (the event
+    kernel's chunks, ``_chunking``; trailing chunks may be empty)."""
+    chunks, chunk = _chunking(n)
     return chunk, np.zeros(chunks), np.zeros(chunks, dtype=np.int32)
