@@ -1,17 +1,38 @@
-"""Taichi's start-up: float64 on the CPU or a GPU. The command line and the sweep's workers call
-it; nothing else in the library calls ``ti.init``."""
+"""The process's start-up: Taichi in float64 on the CPU or a GPU, and numpy's and scipy's own
+BLAS limited to one thread. The command line and the sweep's workers call it; nothing else in the
+library calls ``ti.init``."""
 from __future__ import annotations
 
 from .errors import TdemError
 
 
+# numpy's and scipy's wheels each bundle an OpenBLAS (libscipy_openblas64_, libscipy_openblas);
+# CHOLMOD links the system's (libopenblas).
+WHEEL_BLAS = "libscipy_openblas"
+
+
+def limit_wheel_blas() -> None:
+    """numpy's and scipy's OpenBLAS to one thread; CHOLMOD's keeps its threads.
+
+    Each OpenBLAS keeps its own pool, and its idle threads spin for a while after a call. tdem's
+    numpy work is small (element matrices, 6 x 6 eigenproblems), but the threads it wakes then
+    spin beside CHOLMOD's during a factorization: on 2 cores the first factorization of a 2D
+    lattice of 3,249 particles took 0.10 s instead of 0.025 s (docs/performance.md, "Thread
+    pools")."""
+    import scipy.linalg  # noqa: F401 - loads scipy's OpenBLAS, so that it is limited too
+    from threadpoolctl import ThreadpoolController
+    ThreadpoolController().select(prefix=WHEEL_BLAS).limit(limits=1)
+
+
 def init_taichi(arch: str) -> None:
-    """ti.init in float64 on the requested backend; a missing GPU is a user error.
+    """ti.init in float64 on the requested backend (a missing GPU is a user error), after
+    ``limit_wheel_blas``.
 
     ``gpu`` tries CUDA, then Vulkan (Taichi falls back to the CPU silently when neither has a
     device; its generic ``ti.gpu`` also probes OpenGL, which crashes on machines without one).
     """
     import taichi as ti
+    limit_wheel_blas()
     if arch == "gpu":
         for backend in (ti.cuda, ti.vulkan):
             ti.init(arch=backend, default_fp=ti.f64, log_level=ti.ERROR)

@@ -2,6 +2,8 @@
 break at an imposed dof, and the binding's refusals of misuse."""
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import scipy.sparse as sp
@@ -211,3 +213,21 @@ def test_a_replaced_rhs_array_is_tracked_again():
     ref = spla.spsolve(pred.current_k_ff().tocsc(), fresh)
     got = u.ravel()[dm.free]
     assert np.linalg.norm(got - ref) / np.linalg.norm(ref) < 1e-10
+
+
+def test_the_wheels_blas_runs_on_one_thread_and_cholmods_keeps_its_pool():
+    """init_taichi limits numpy's and scipy's bundled OpenBLAS to one thread (their idle threads
+    spin beside CHOLMOD's during a factorization) and leaves the system OpenBLAS of CHOLMOD as
+    it was."""
+    from threadpoolctl import threadpool_info
+    from tdem.backend import WHEEL_BLAS, limit_wheel_blas
+    shim()                                          # CHOLMOD, and with it the system OpenBLAS
+    system = {i["filepath"]: i["num_threads"] for i in threadpool_info()
+              if i["internal_api"] == "openblas" and i["prefix"] != WHEEL_BLAS}
+    limit_wheel_blas()
+    info = threadpool_info()
+    wheels = [i for i in info if i["prefix"] == WHEEL_BLAS]
+    assert sorted(Path(i["filepath"]).parent.name for i in wheels) == ["numpy.libs", "scipy.libs"]
+    assert [i["num_threads"] for i in wheels] == [1, 1]
+    assert system and {i["filepath"]: i["num_threads"] for i in info
+                       if i["filepath"] in system} == system

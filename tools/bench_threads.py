@@ -1,0 +1,124 @@
+"""numpy's and scipy's BLAS thread pools against CHOLMOD's: the Predictor's set-up and the events to
+the peak, with the wheels' OpenBLAS limited to one thread (what `tdem.backend.init_taichi` does)
+and with every pool at its default, side by side.
+
+    .venv/bin/python tools/bench_threads.py [--repeat 5] [--cases 2D-57 2D-113 3D-10]
+
+The cases are tools/bench_peer.py's lattices (rotation never breaking, to the peak: the peer's
+"tdem in process"). Each measurement is a fresh child process; the two settings alternate,
+``--repeat`` children each. A child builds the scene, compiles the kernels with a first
+Predictor step (not timed), then times three Predictor runs from their set-up to the peak
+event and reports their median. Writes the "thread-pools" section of docs/performance.md.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SETTINGS = ("limited", "default")
+
+
+def child(case: str, setting: str) -> None:
+    """One measurement (run in a fresh process): prints a JSON line."""
+    sys.path[:0] = [str(ROOT), str(ROOT / "tools")]
+    import dataclasses
+    import numpy as np
+    if setting == "limited":
+        from tdem.backend import init_taichi
+        init_taichi("cpu")
+    else:
+        import taichi as ti
+        ti.init(arch=ti.cpu, default_fp=ti.f64, log_level=ti.ERROR)
+    import bench_peer as peer
+    from tdem.prediction import Predictor
+    from tdem.run import prepare
+    from tdem.variants import parse
+    kind, n = peer.CASES[case]
+    pipe = prepare(parse(peer.scene(kind, n), ROOT / "out/bench/threads.toml", digest="peer"))
+    model = dataclasses.replace(pipe.model, inv_theta_cr=np.zeros_like(pipe.model.inv_theta_cr))
+    Predictor(model, pipe.dofmap).step()                     # compiles the kernels
+    runs = [peer.tdem_loop(pipe, model, 0.0, None) for _ in range(3)]
+    mid = sorted(runs, key=lambda r: r["peak"][2])[1]
+    print(json.dumps({"setup": mid["t_setup"], "peak": mid["peak"][2], "events": mid["peak"][3],
+                      "particles": pipe.lattice.particle_count, "force": mid["peak"][1]}))
+
+
+def measure(case: str, setting: str) -> dict:
+    out = subprocess.run([sys.executable, __file__, "--child", case, setting], check=True,
+                         capture_output=True, text=True).stdout.strip().splitlines()[-1]
+    return json.loads(out)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--cases", nargs="+", default=["2D-57", "2D-113", "3D-10"])
+    ap.add_argument("--child", nargs=2, metavar=("CASE", "SETTING"), help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.child:
+        child(*args.child)
+        return 0
+    (ROOT / "out/bench").mkdir(parents=True, exist_ok=True)
+    load0 = os.getloadavg()
+    rows = []
+    for case in args.cases:
+        res = {s: [] for s in SETTINGS}
+        for _ in range(args.repeat):
+            for s in SETTINGS:
+                res[s].append(measure(case, s))
+        forces = {r["force"] for s in SETTINGS for r in res[s]}
+        row = {"case": case, "particles": res["limited"][0]["particles"],
+               "events": res["limited"][0]["events"], "same_peak": len(forces) == 1}
+        for s in SETTINGS:
+            row[s] = {k: statistics.median(r[k] for r in res[s]) for k in ("setup", "peak")}
+        rows.append(row)
+        print(f"{case}: set-up {row['limited']['setup']:.3f} s limited, {row['default']['setup']:.3f} s "
+              f"default; to the peak {row['limited']['peak']:.3f} s / {row['default']['peak']:.3f} s; "
+              f"same peak {row['same_peak']}", flush=True)
+    write_doc(rows, args.repeat, load0)
+    return 0
+
+
+def write_doc(rows: list[dict], repeat: int, load0) -> None:
+    sys.path.insert(0, str(ROOT))
+    from tdem.report import machine, machine_line, replace_section
+    table = ["| lattice | particles | events to the peak | set-up, limited (s) | set-up, default (s) | "
+             "to the peak, limited (s) | to the peak, default (s) | default / limited | same peak |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---|"]
+    for r in rows:
+        lim, dft = r["limited"], r["default"]
+        table.append(f"| {r['case']} | {r['particles']} | {r['events']} | {lim['setup']:.3f} | "
+                     f"{dft['setup']:.3f} | {lim['peak']:.3f} | {dft['peak']:.3f} | "
+                     f"{dft['peak'] / lim['peak']:.2f} | {'yes' if r['same_peak'] else '**no**'} |")
+    text = "\n".join([
+        "## Thread pools: numpy's and scipy's BLAS against CHOLMOD's (issue 15)",
+        "",
+        f"Written by `.venv/bin/python tools/bench_threads.py` ({time.strftime('%Y-%m-%d %H:%M')}; "
+        f"load average at start {load0[0]:.1f}, {load0[1]:.1f}, {load0[2]:.1f}). "
+        f"{machine_line(machine(ROOT))}",
+        "",
+        "A tdem process holds three OpenBLAS builds, each with its own thread pool: numpy's and "
+        "scipy's wheels bundle one each, and CHOLMOD links the system's. An idle OpenBLAS thread "
+        "spins for a while after each call. The Predictor's numpy work (element matrices, "
+        "eigenproblems) wakes numpy's pool, whose threads then spin beside CHOLMOD's through "
+        "the first factorization: on 2 cores that factorization does several times its work. "
+        "`tdem.backend.init_taichi` therefore limits the wheels' two pools to one thread "
+        "(threadpoolctl) and leaves CHOLMOD's at its default.",
+        "",
+        f"The lattices of tools/bench_peer.py (theta_cr -> infinity), from the Predictor's set-up "
+        f"(the first factorization) to the peak event; each cell is the median over {repeat} "
+        "fresh processes (the two settings alternating) of each process's median of 3 runs. "
+        "*limited*: what `tdem` does; *default*: every pool at its default.",
+        "", *table])
+    replace_section(ROOT / "docs/performance.md", text, "thread-pools")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
