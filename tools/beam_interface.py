@@ -66,8 +66,8 @@ def main(argv=None) -> int:
     outs = {f: BASE / load_scene(p).name for f, p in paths.items()}
     info = ensure_runs([(f"x{f:g}", paths[f], outs[f], None) for f in factors], args.rerun, ROOT)
     t = time.perf_counter()
-    import taichi as ti
-    ti.init(arch=ti.cpu, default_fp=ti.f64, log_level=ti.ERROR)
+    from tdem.backend import init_taichi
+    init_taichi("cpu")
     rows = [{"factor": f} | interface_breaks(outs[f], paths[f]) | {"scene": str(paths[f].relative_to(ROOT))}
             for f in factors]
     png = fig_interface(outs, rows, ROOT / "docs/figures/beam_interface.png").name

@@ -328,8 +328,8 @@ def main(argv=None) -> int:
     out = ROOT / ("out/bench" if args.quick else "docs")
     doc = args.doc or out / ("performance_quick.md" if args.quick else "performance.md")
     png = out / ("event_scaling_quick.png" if args.quick else "event_scaling.png")
-    import taichi as ti
-    ti.init(arch=ti.cpu, default_fp=ti.f64, log_level=ti.ERROR)
+    from tdem.backend import init_taichi
+    init_taichi("cpu")
     t0, info = T(), machine()
 
     def log(msg):

@@ -111,8 +111,8 @@ def lattice_row(label: str, make, args) -> dict:
 
 
 def main() -> int:
-    import taichi as ti
-    ti.init(arch=ti.cpu, default_fp=ti.f64, log_level=ti.ERROR)
+    from tdem.backend import init_taichi
+    init_taichi("cpu")
     from tdem.kernels import SERIAL_BELOW, TUNE_LAUNCHES
     info = machine(ROOT)
     costs = launch_costs()

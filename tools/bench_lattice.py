@@ -160,8 +160,8 @@ def main(argv=None) -> int:
     ap.add_argument("--doc", type=Path)
     ap.add_argument("--json", type=Path)
     args = ap.parse_args(argv)
-    import taichi as ti
-    ti.init(arch=ti.cpu, default_fp=ti.f64, log_level=ti.ERROR)
+    from tdem.backend import init_taichi
+    init_taichi("cpu")
     sizes = [8, 12] if args.quick else [20, 47]
     doc = args.doc or (ROOT / ("out/bench/performance_quick.md" if args.quick else "docs/performance.md"))
     js = args.json or ROOT / ("out/bench/bench_lattice_quick.json" if args.quick

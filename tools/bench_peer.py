@@ -344,8 +344,13 @@ def render_doc(cache, names, cmd: str) -> str:
     from tdem.report import machine_line, render, replace_section
     cases = [cache.data[f"{n}/case"] for n in names if f"{n}/case" in cache.data]
     sums = [summary(c) for c in cases]
+    runs: dict[str, list[str]] = {}                 # date of a case's run -> its cases
+    for n in names:
+        if f"{n}/case" in cache.data:
+            runs.setdefault(cache.data.get(f"{n}/date", cache.data["machine"]["date"]), []).append(n)
+    date = "; ".join(f"{d}: {', '.join(ns)}" for d, ns in sorted(runs.items(), reverse=True))
     text = render(ROOT / "tools/templates/bench_peer.md", cases=cases,
-                  sums=sums, machine=machine_line(cache.data["machine"]), date=cache.data["machine"]["date"],
+                  sums=sums, machine=machine_line(cache.data["machine"]), date=date,
                   cmd=cmd, pins=PINS, DROP=DROP, TOL=TOL, WALL=WALL, DT=DT, BETA=BETA,
                   SWITCH=SWITCH, PERIODS=PERIODS, fit=size_fit(cases, sums))
     replace_section(ROOT / "docs/performance.md", text, "peer")
@@ -369,8 +374,8 @@ def main(argv=None) -> int:
     cache = JsonCache(OUT / "results.json")
     names = args.only or list(CASES)
     if not args.render:
-        import taichi as ti
-        ti.init(arch=ti.cpu, default_fp=ti.f64, log_level=ti.ERROR)
+        from tdem.backend import init_taichi
+        init_taichi("cpu")
         t0 = T()
         log = lambda msg: print(f"[{T() - t0:6.0f} s] {msg}", flush=True)  # noqa: E731
         if not args.resume:
@@ -379,6 +384,7 @@ def main(argv=None) -> int:
         cache.data["machine"] = machine(ROOT)
         for n in names:
             cache.data.pop(f"{n}/case", None)
+            cache.data[f"{n}/date"] = time.strftime("%Y-%m-%d %H:%M")
             cache.get(f"{n}/case", lambda: case(cache, n, log))
     print(render_doc(cache, list(CASES), ".venv/bin/python tools/bench_peer.py"))
     return 0

@@ -7,8 +7,8 @@ Runs `tdem run` on the plate (tdem.variants.plate, 20 x 10 cells, 200 events at 
 pictures) once to warm the cache, then ``--repeat`` times, and prints the wall time (min and
 median) and the CPU time (user + sys of the child) of each whole process; then, in one more
 fresh process, the CPU time (time.process_time, all threads) of its stages: import taichi,
-ti.init, import tdem.run, scene -> Predictor, the first kernel launch (the kernels come from the
-offline cache), a second launch. CPU time is what a quiet machine's wall time would be; on a
+init_taichi (ti.init and the BLAS limit), import tdem.run, scene -> Predictor, the first kernel
+launch (the kernels come from the offline cache), a second launch. CPU time is what a quiet machine's wall time would be; on a
 shared machine the wall time is longer. Writes the "startup" section of docs/performance.md
 (between its markers; the text around it is the doc's own).
 """
@@ -31,7 +31,8 @@ c = time.process_time
 t = [c()]
 import taichi as ti
 t.append(c())
-ti.init(arch=ti.cpu, default_fp=ti.f64, log_level=ti.ERROR)
+from tdem.backend import init_taichi
+init_taichi("cpu")
 t.append(c())
 import tdem.run
 from tdem.prediction import Predictor
@@ -45,7 +46,7 @@ pred.kernels.evaluate(u, pred.beam_state, False)
 t.append(c())
 pred.kernels.evaluate(u, pred.beam_state, False)
 t.append(c())
-names = ("import taichi", "ti.init", "import tdem.run", "scene -> Predictor", "first launch",
+names = ("import taichi", "init_taichi", "import tdem.run", "scene -> Predictor", "first launch",
          "second launch")
 print("; ".join(f"{n} {b - a:.3f} s" for n, a, b in zip(names, t, t[1:])))
 """

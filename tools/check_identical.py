@@ -119,8 +119,8 @@ def main() -> int:
         lines, ok = diff_table(*args.diff)
         print("\n".join(lines))
         return 0 if ok else 1
-    import taichi as ti
-    ti.init(arch=ti.cpu, default_fp=ti.f64, log_level=ti.ERROR)
+    from tdem.backend import init_taichi
+    init_taichi("cpu")
     paths = [q for q in scene_paths() if not args.only or q.stem in args.only]
     with tempfile.TemporaryDirectory() as tmp:
         new = {}

@@ -60,8 +60,8 @@ def current_mib() -> float:
 
 def one(n: int) -> dict:
     """Measure one size in this process."""
-    import taichi as ti
-    ti.init(arch=ti.cpu, default_fp=ti.f64, log_level=ti.ERROR)
+    from tdem.backend import init_taichi
+    init_taichi("cpu")
     from tdem.assembly import assemble
     from tdem.run import prepare
     from tdem.scene import parse_scene

@@ -43,8 +43,8 @@ BEAM_SCENE, BEAM_SMALL = ROOT / "scenes/pera_3pb.toml", ROOT / "scenes/pera_3pb_
 
 
 def init_taichi() -> None:
-    import taichi as ti
-    ti.init(arch=ti.cpu, default_fp=ti.f64, log_level=ti.ERROR)
+    from tdem.backend import init_taichi
+    init_taichi("cpu")
 
 
 def jobs_of(args, base: Path) -> list[tuple]:

@@ -72,9 +72,8 @@ def main(argv=None) -> int:
         doc.write_text(report(R, knob_figures.figures(R, figdir), doc, quick))
         print(f"rewrote {doc} from {base / 'results.json'}")
         return 0
-
-    import taichi as ti
-    ti.init(arch=ti.cpu, default_fp=ti.f64, log_level=ti.ERROR)
+    from tdem.backend import init_taichi
+    init_taichi("cpu")
     # import every module used now: others edit tdem/ while the study runs, and a module
     # imported late could come from another version than those already loaded
     import tdem.cracks, tdem.homogenize, tdem.io, tdem.run, tdem.scene  # noqa: F401,E401

@@ -88,8 +88,8 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="one seed, 2D only, no document")
     args = ap.parse_args()
-    import taichi as ti
-    ti.init(arch=ti.cpu, default_fp=ti.f64, log_level=ti.ERROR)
+    from tdem.backend import init_taichi
+    init_taichi("cpu")
     cache = Cache(ROOT / "out" / "validate_material" / ("quick.json" if args.quick else "results.json"))
     dims = (2,) if args.quick else (2, 3)
     results = {}

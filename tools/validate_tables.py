@@ -56,9 +56,8 @@ def main(argv=None) -> int:
         ap.error("--seeds must be at least 2 (an sd is reported)")
     t_start = time.perf_counter()
     os.chdir(ROOT)
-
-    import taichi as ti
-    ti.init(arch=ti.cpu, default_fp=ti.f64, log_level=ti.ERROR)
+    from tdem.backend import init_taichi
+    init_taichi("cpu")
 
     if args.quick:
         seeds = [1, 2] if args.seeds == 5 else list(range(1, args.seeds + 1))
