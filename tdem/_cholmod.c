@@ -4,7 +4,9 @@
  * tracked, the forward solution x of L x = P b. A rank-k update/downdate of A goes through
  * cholmod_updown_solve, which updates x (with a sparse change of b) in the same pass over the
  * columns of L that the update already touches; the solution of A u = b is then the back solve
- * u = P' (D L')^-1 x alone (cholmod_solve2 with CHOLMOD_DLt).
+ * u = P' (D L')^-1 x alone: CHOLMOD's own arithmetic (bitwise its cholmod_solve2 with
+ * CHOLMOD_DLt), on two threads over disjoint subtrees of the elimination tree where L is large
+ * (``back_solve`` below).
  *
  * A tracked factor takes its updates by default through tdem's own one-pass rank-k update of
  * the simplicial L D L' (``onepass`` below): each column of the update's path is read and
@@ -18,8 +20,11 @@
  * Every function returns 0 on success, TDEM_BAD_ARG for an argument it refuses (checked
  * before CHOLMOD sees it), or CHOLMOD's status (negative: an error, positive: a warning such
  * as CHOLMOD_NOT_POSDEF). Built by tools/setup.sh. */
+#include <pthread.h>
+#include <sched.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 #include <cholmod.h>
 
 #define TDEM_BAD_ARG (-100)
@@ -38,11 +43,292 @@ typedef struct {
     int *mark, stamp;        /* onepass: the pattern check of the path's first column */
     int sorted;              /* onepass: rows sorted in every column of L (-1: not known) */
     long calls[2];           /* updates done by onepass, by CHOLMOD */
+    struct backplan *plan;   /* the two-thread back solve's split of the etree, or NULL */
+    int planned;             /* plan made (or found not worth making) for the current pattern */
 } tdem_chol;
 
 #define RANK_MAX 8
 
 static int status(tdem_chol *h) { return h->cm.status == CHOLMOD_OK ? 0 : h->cm.status; }
+
+/* ---- the back solve (D L') z = x of the simplicial L D L', on one or two threads.
+ *
+ * Column by column from the last: z_j = x_j / d_j - sum over the rows i > j of column j of
+ * l_ij z_i, in CHOLMOD's own arithmetic (its ldl_dltsolve_1: a run of up to three columns that
+ * form a chain of the same pattern is done in one sweep over their rows, in the same grouping),
+ * so the result is bitwise CHOLMOD's. Each z_j needs only the z of its ancestors in the
+ * elimination tree, so disjoint subtrees are independent. The plan gives thread B a set of
+ * whole subtrees hanging off the heavy path (the path from the root that always goes to the
+ * child with the most entries below it), about half of the entries, each rooted at the head of
+ * one of CHOLMOD's runs; thread A (the caller) does every other run. Both go from the last
+ * column to the first; B starts a subtree only when A has finished the subtree's parent (A
+ * never waits: no ancestor of its columns is B's). Every run is the same arithmetic on
+ * whichever thread, so the result does not depend on the split or on the timing. */
+#ifndef BACK_PARALLEL_MIN
+#define BACK_PARALLEL_MIN 2000000L  /* entries of L from which the back solve takes two threads */
+#endif
+
+/* Wait for cond: spin a while, then yield the core (the other thread may need it). */
+#define SPIN_UNTIL(cond) do { \
+        for (int spin_ = 0; !(cond); spin_++) { \
+            if (spin_ < 4000) __builtin_ia32_pause(); else sched_yield(); \
+        } \
+    } while (0)
+
+struct backplan {
+    int n;
+    int *runs_a, *runs_b;    /* each thread's runs: their last (head) column, from the last */
+    int *wait_b;             /* for each of B's runs: A's column it waits for, or -1 */
+    int na, nb;
+    char *size;              /* size[j]: 1-3 if column j heads a run of that many columns */
+    pid_t pid;               /* the process whose thread this is (none after a fork) */
+    int started;
+    pthread_t thread;
+    pthread_mutex_t mu;
+    pthread_cond_t cv;
+    int job, quit;           /* job: a solve to do (set by A, cleared by B when done) */
+    const cholmod_factor *L;
+    double *z;
+    volatile int progress;   /* A has finished every one of its columns >= progress */
+    volatile int b_done;
+};
+
+/* The run CHOLMOD's ldl_dltsolve_1 takes at column j (1, 2 or 3 columns: j, j-1, j-2). */
+static inline int run_size(const int *Lp, const int *Li, const int *Lnz, int j)
+{
+    int lnz = Lnz[j];
+    if (j < 4 || lnz != Lnz[j - 1] - 1 || Li[Lp[j - 1] + 1] != j) return 1;
+    if (lnz != Lnz[j - 2] - 2 || Li[Lp[j - 2] + 2] != j) return 2;
+    return 3;
+}
+
+/* One run headed by column j, in place on X (x on entry, z once done): ldl_dltsolve_1's. */
+static inline void back_run(const int *Lp, const int *Li, const int *Lnz, const double *Lx,
+                            double *X, int j, int size)
+{
+    int p = Lp[j], pend = p + Lnz[j];
+    if (size == 1) {
+        double y = X[j];
+        double d = Lx[p];
+        y /= d;
+        for (p++; p < pend; p++) y -= Lx[p] * X[Li[p]];
+        X[j] = y;
+    } else if (size == 2) {
+        double y[2], t, d[2];
+        int q = Lp[j - 1];
+        d[0] = Lx[p];
+        d[1] = Lx[q];
+        t = Lx[q + 1];
+        y[0] = X[j] / d[0];
+        y[1] = X[j - 1] / d[1];
+        for (p++, q += 2; p < pend; p++, q++) {
+            int i = Li[p];
+            y[0] -= Lx[p] * X[i];
+            y[1] -= Lx[q] * X[i];
+        }
+        y[1] -= t * y[0];
+        X[j] = y[0];
+        X[j - 1] = y[1];
+    } else {
+        double y[3], t[3], d[3];
+        int q = Lp[j - 1], r = Lp[j - 2];
+        d[0] = Lx[p];
+        d[1] = Lx[q];
+        d[2] = Lx[r];
+        t[0] = Lx[q + 1];
+        t[1] = Lx[r + 1];
+        t[2] = Lx[r + 2];
+        y[0] = X[j] / d[0];
+        y[1] = X[j - 1] / d[1];
+        y[2] = X[j - 2] / d[2];
+        for (p++, q += 2, r += 3; p < pend; p++, q++, r++) {
+            int i = Li[p];
+            y[0] -= Lx[p] * X[i];
+            y[1] -= Lx[q] * X[i];
+            y[2] -= Lx[r] * X[i];
+        }
+        y[1] -= t[0] * y[0];
+        y[2] -= t[2] * y[0] + t[1] * y[1];
+        X[j - 2] = y[2];
+        X[j - 1] = y[1];
+        X[j] = y[0];
+    }
+}
+
+static void back_b(struct backplan *pl)
+{
+    const cholmod_factor *L = pl->L;
+    const int *Lp = L->p, *Li = L->i, *Lnz = L->nz;
+    const double *Lx = L->x;
+    for (int k = 0; k < pl->nb; k++) {
+        int j = pl->runs_b[k], w = pl->wait_b[k];
+        if (w >= 0) SPIN_UNTIL(__atomic_load_n(&pl->progress, __ATOMIC_ACQUIRE) <= w);
+        back_run(Lp, Li, Lnz, Lx, pl->z, j, pl->size[j]);
+    }
+}
+
+static void *back_worker(void *arg)
+{
+    struct backplan *pl = arg;
+    pthread_mutex_lock(&pl->mu);
+    for (;;) {
+        while (!pl->job && !pl->quit) pthread_cond_wait(&pl->cv, &pl->mu);
+        if (pl->quit) break;
+        pthread_mutex_unlock(&pl->mu);
+        back_b(pl);
+        pthread_mutex_lock(&pl->mu);
+        pl->job = 0;
+        __atomic_store_n(&pl->b_done, 1, __ATOMIC_RELEASE);
+    }
+    pthread_mutex_unlock(&pl->mu);
+    return NULL;
+}
+
+static void plan_free(tdem_chol *h)
+{
+    struct backplan *pl = h->plan;
+    h->planned = 0;
+    if (pl == NULL) return;
+    if (pl->started && pl->pid == getpid()) {
+        pthread_mutex_lock(&pl->mu);
+        pl->quit = 1;
+        pthread_cond_signal(&pl->cv);
+        pthread_mutex_unlock(&pl->mu);
+        pthread_join(pl->thread, NULL);
+    }
+    if (pl->started) {
+        pthread_mutex_destroy(&pl->mu);
+        pthread_cond_destroy(&pl->cv);
+    }
+    free(pl->runs_a);
+    free(pl->runs_b);
+    free(pl->wait_b);
+    free(pl->size);
+    free(pl);
+    h->plan = NULL;
+}
+
+/* The split (NULL when L is too small or no split helps; the solve is then serial). */
+static struct backplan *plan_make(const cholmod_factor *L)
+{
+    int n = (int) L->n;
+    const int *Lp = L->p, *Li = L->i, *Lnz = L->nz;
+    long total = 0;
+    int *parent = malloc((size_t) n * sizeof(int)), *stack = malloc((size_t) n * sizeof(int));
+    int *head = malloc((size_t) (n + 1) * sizeof(int)), *next = malloc((size_t) n * sizeof(int));
+    long *work = malloc((size_t) (n + 1) * sizeof(long));
+    char *is_b = calloc((size_t) n, 1);
+    struct backplan *pl = calloc(1, sizeof *pl);
+    if (!parent || !stack || !head || !next || !work || !is_b || !pl) goto fail;
+    for (int j = 0; j < n; j++) {          /* the etree: the smallest row below the diagonal */
+        int par = n;                         /* n: the virtual root of the forest */
+        for (int p = Lp[j] + 1; p < Lp[j] + Lnz[j]; p++) if (Li[p] < par) par = Li[p];
+        if (par <= j) goto fail;             /* not a factor's pattern: stay serial */
+        parent[j] = par;
+        work[j] = Lnz[j];
+        total += Lnz[j];
+    }
+    if (total < BACK_PARALLEL_MIN) goto fail;
+    pl->size = calloc((size_t) n, 1);
+    if (!pl->size) goto fail;
+    for (int j = n - 1; j >= 0; ) {        /* CHOLMOD's runs, from the last column */
+        int g = run_size(Lp, Li, Lnz, j);
+        pl->size[j] = (char) g;
+        j -= g;
+    }
+    work[n] = 0;
+    for (int j = 0; j <= n; j++) head[j] = -1;
+    for (int j = n - 1; j >= 0; j--) { next[j] = head[parent[j]]; head[parent[j]] = j; }
+    for (int j = 0; j < n; j++) work[parent[j]] += work[j];   /* parent > j: bottom-up */
+    long wb = 0, half = total / 2;
+    for (int v = n; wb < half - total / 50; ) {                /* down the heavy path */
+        int big = -1;
+        for (int c = head[v]; c >= 0; c = next[c]) if (big < 0 || work[c] > work[big]) big = c;
+        if (big < 0) break;
+        for (int c = head[v]; c >= 0; c = next[c])
+            if (c != big && pl->size[c] && wb + work[c] <= half) {   /* c's subtree to B */
+                wb += work[c];
+                int top = 0;
+                stack[top++] = c;
+                while (top) {
+                    int u = stack[--top];
+                    is_b[u] = 1;
+                    for (int d = head[u]; d >= 0; d = next[d]) stack[top++] = d;
+                }
+            }
+        v = big;
+    }
+    if (wb < total / 5) goto fail;         /* not worth a second thread */
+    int na = 0, nb = 0;
+    for (int j = 0; j < n; j++) if (pl->size[j]) { if (is_b[j]) nb++; else na++; }
+    pl->runs_a = malloc((size_t) na * sizeof(int));
+    pl->runs_b = malloc((size_t) nb * sizeof(int));
+    pl->wait_b = malloc((size_t) nb * sizeof(int));
+    if (!pl->runs_a || !pl->runs_b || !pl->wait_b) goto fail;
+    int ka = 0, kb = 0;
+    for (int j = n - 1; j >= 0; j--) {
+        if (!pl->size[j]) continue;
+        if (is_b[j]) {
+            pl->runs_b[kb] = j;
+            pl->wait_b[kb++] = (parent[j] < n && !is_b[parent[j]]) ? parent[j] : -1;
+        } else {
+            pl->runs_a[ka++] = j;
+        }
+    }
+    pl->na = na;
+    pl->nb = nb;
+    pl->n = n;
+    free(parent); free(stack); free(head); free(next); free(work); free(is_b);
+    return pl;
+fail:
+    free(parent); free(stack); free(head); free(next); free(work); free(is_b);
+    if (pl) { free(pl->runs_a); free(pl->runs_b); free(pl->wait_b); free(pl->size); free(pl); }
+    return NULL;
+}
+
+/* z = (D L')^-1 x, on two threads where the plan allows. */
+static void back_solve(tdem_chol *h, const double *x, double *z)
+{
+    const cholmod_factor *L = h->L;
+    const int *Lp = L->p, *Li = L->i, *Lnz = L->nz;
+    const double *Lx = L->x;
+    int n = (int) L->n;
+    memcpy(z, x, (size_t) n * sizeof(double));
+    struct backplan *pl = h->plan;
+    if (pl != NULL && pl->started && pl->pid != getpid()) pl = NULL;   /* a forked child */
+    if (pl != NULL && !pl->started) {
+        pthread_mutex_init(&pl->mu, NULL);
+        pthread_cond_init(&pl->cv, NULL);
+        pl->started = 1;
+        pl->pid = getpid();
+        if (pthread_create(&pl->thread, NULL, back_worker, pl) != 0) {
+            pl->pid = -1;                    /* no thread: serial from now on */
+            pl = NULL;
+        }
+    }
+    if (pl == NULL) {
+        for (int j = n - 1; j >= 0; ) {
+            int g = run_size(Lp, Li, Lnz, j);
+            back_run(Lp, Li, Lnz, Lx, z, j, g);
+            j -= g;
+        }
+        return;
+    }
+    pl->L = L;
+    pl->z = z;
+    __atomic_store_n(&pl->progress, n, __ATOMIC_RELAXED);
+    __atomic_store_n(&pl->b_done, 0, __ATOMIC_RELAXED);
+    pthread_mutex_lock(&pl->mu);
+    pl->job = 1;
+    pthread_cond_signal(&pl->cv);
+    pthread_mutex_unlock(&pl->mu);
+    for (int k = 0; k < pl->na; k++) {
+        int j = pl->runs_a[k], g = pl->size[j];
+        back_run(Lp, Li, Lnz, Lx, z, j, g);
+        __atomic_store_n(&pl->progress, j - g + 1, __ATOMIC_RELEASE);
+    }
+    SPIN_UNTIL(__atomic_load_n(&pl->b_done, __ATOMIC_ACQUIRE));
+}
 
 static void free_numeric(tdem_chol *h)
 {
@@ -56,6 +342,7 @@ static void free_numeric(tdem_chol *h)
     free(h->iperm);
     free(h->w);
     free(h->mark);
+    plan_free(h);
     h->iperm = NULL;
     h->w = NULL;
     h->mark = NULL;
@@ -327,7 +614,8 @@ int tdem_updown(tdem_chol *h, int update, int nrows, const int *rows, int ncol, 
         }
     }
     h->calls[1]++;
-    h->sorted = -1;          /* CHOLMOD may change the pattern of L */
+    h->sorted = -1;          /* CHOLMOD may change the pattern of L, and with it the etree */
+    plan_free(h);
     cholmod_sparse *cs = cholmod_allocate_sparse((size_t) h->n, (size_t) ncol,
                                                  (size_t) nrows * ncol, 1, 1, 0,
                                                  CHOLMOD_REAL, &h->cm);
@@ -368,6 +656,32 @@ int tdem_solve(tdem_chol *h, const double *b, double *out)
 int tdem_back(tdem_chol *h, double *out)
 {
     if (h == NULL || h->L == NULL || h->x == NULL || out == NULL) return TDEM_BAD_ARG;
+    const cholmod_factor *L = h->L;
+    if (L->is_super || L->is_ll || L->xtype != CHOLMOD_REAL) {      /* not tdem's own form */
+        if (!cholmod_solve2(CHOLMOD_DLt, h->L, h->x, NULL, &h->z, NULL, &h->y, &h->e, &h->cm))
+            return h->cm.status ? h->cm.status : TDEM_BAD_ARG;
+    } else {
+        if (h->z == NULL || h->z->nrow != (size_t) h->n || h->z->ncol != 1) {
+            cholmod_free_dense(&h->z, &h->cm);
+            h->z = cholmod_allocate_dense((size_t) h->n, 1, (size_t) h->n, CHOLMOD_REAL, &h->cm);
+            if (h->z == NULL) return CHOLMOD_OUT_OF_MEMORY;
+        }
+        if (!h->planned) {
+            h->plan = plan_make(L);
+            h->planned = 1;
+        }
+        back_solve(h, h->x->x, h->z->x);
+    }
+    const int *perm = h->L->Perm;
+    const double *z = h->z->x;
+    for (int k = 0; k < h->n; k++) out[perm[k]] = z[k];
+    return status(h);
+}
+
+/* The same back solve by cholmod_solve2 (CHOLMOD_DLt): the reference of tdem_back. */
+int tdem_back_cholmod(tdem_chol *h, double *out)
+{
+    if (h == NULL || h->L == NULL || h->x == NULL || out == NULL) return TDEM_BAD_ARG;
     if (!cholmod_solve2(CHOLMOD_DLt, h->L, h->x, NULL, &h->z, NULL, &h->y, &h->e, &h->cm))
         return h->cm.status ? h->cm.status : TDEM_BAD_ARG;
     const int *perm = h->L->Perm;
@@ -386,7 +700,8 @@ int tdem_forward(tdem_chol *h, double *out)
 
 /* Facts about the factor: 0 n, 1 nnz(L) (simplicial) or its supernodal size, 2 is_super,
  * 3 is_ll, 4 minor (the column where a factorization failed; n if it did not), 5 the updates
- * done by the one pass, 6 those done by CHOLMOD. */
+ * done by the one pass, 6 those done by CHOLMOD, 7 the threads of the last back solve (0: none
+ * since the pattern last changed). */
 long tdem_info(tdem_chol *h, int what)
 {
     if (h == NULL || h->L == NULL) return -1;
@@ -399,6 +714,7 @@ long tdem_info(tdem_chol *h, int what)
         case 4: return (long) L->minor;
         case 5: return h->calls[0];
         case 6: return h->calls[1];
+        case 7: return h->planned ? (h->plan != NULL ? 2 : 1) : 0;
         default: return -1;
     }
 }

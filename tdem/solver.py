@@ -58,6 +58,7 @@ def _declare(lib: ctypes.CDLL) -> ctypes.CDLL:
     lib.tdem_updown.argtypes = [p, i, i, p, i, p, p]
     lib.tdem_solve.argtypes = [p, p, p]
     lib.tdem_back.argtypes = [p, p]
+    lib.tdem_back_cholmod.argtypes = [p, p]
     lib.tdem_forward.argtypes = [p, p]
     lib.tdem_method.argtypes = [p, i]
     lib.tdem_info.restype = ctypes.c_long
@@ -211,6 +212,15 @@ class Factor:
         self._check(self._lib.tdem_back(self._handle(), _ptr(out)), "back solve")
         return out
 
+    def solution_by_cholmod(self) -> np.ndarray:
+        """``solution()`` by CHOLMOD's own back solve (cholmod_solve2, CHOLMOD_DLt): the
+        reference that the shim's one- or two-thread back solve matches bitwise."""
+        if self._rhs is None:
+            raise ValueError("no tracked right-hand side: call track(rhs) first")
+        out = np.empty(self.n)
+        self._check(self._lib.tdem_back_cholmod(self._handle(), _ptr(out)), "back solve")
+        return out
+
     def forward(self) -> np.ndarray:
         """The tracked forward solution x = L^-1 P rhs (permuted ordering), a copy."""
         if self._rhs is None:
@@ -221,10 +231,12 @@ class Factor:
 
     def info(self) -> dict[str, int]:
         """n, the entries stored for L, whether it is supernodal and whether LL' (else LDL'),
-        and how many updates the one pass and CHOLMOD did."""
+        how many updates the one pass and CHOLMOD did, and the threads of the back solve
+        (``back_threads``: 2 from BACK_PARALLEL_MIN entries of L where the split helps, 1 else,
+        0 before the first back solve since the pattern of L last changed)."""
         h = self._handle()
         names = ("n", "l_entries", "is_super", "is_ll", "minor", "onepass_updates",
-                 "cholmod_updates")
+                 "cholmod_updates", "back_threads")
         return {k: int(self._lib.tdem_info(h, w)) for w, k in enumerate(names) if k != "minor"}
 
     def _rank_update(self, rows: np.ndarray, c: np.ndarray, delta: np.ndarray | None,

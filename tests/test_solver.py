@@ -231,3 +231,33 @@ def test_the_wheels_blas_runs_on_one_thread_and_cholmods_keeps_its_pool():
     assert [i["num_threads"] for i in wheels] == [1, 1]
     assert system and {i["filepath"]: i["num_threads"] for i in info
                        if i["filepath"] in system} == system
+
+
+@pytest.mark.parametrize("data, threads", [(plate((40, 20)), 1), (bar3d((12, 10, 10)), 2)],
+                         ids=["2D-one-thread", "3D-two-threads"])
+def test_the_back_solve_is_cholmods_bitwise(data, threads):
+    """The shim's back solve (two threads from 2e6 entries of L) gives bitwise what
+    cholmod_solve2's CHOLMOD_DLt gives, fresh, after one-pass downdates (same pattern, same
+    split) and after CHOLMOD's updates (the split is made again for the new pattern)."""
+    pred = Predictor(*_setup(data))
+    onepass = Factor(pred.current_k_ff(), rhs=pred.rhs.copy())
+    by_cholmod = Factor(pred.current_k_ff(), rhs=pred.rhs.copy(), method="cholmod")
+    for f in (onepass, by_cholmod):
+        assert f.info()["back_threads"] == 0                 # no back solve yet
+        assert np.array_equal(f.solution(), f.solution_by_cholmod())
+        assert f.info()["back_threads"] == threads
+    beams = np.arange(0, pred.model.lattice.beam_count, 40)
+    for e in beams:
+        pred.beam_state[e] = BROKEN
+        rows, c, delta = pred.beam_term(int(e))
+        for f in (onepass, by_cholmod):
+            f.downdate(rows, c, delta)
+    assert onepass.info()["onepass_updates"] == len(beams)
+    assert by_cholmod.info()["cholmod_updates"] == len(beams)
+    assert by_cholmod.info()["back_threads"] == 0            # the split went with the pattern
+    for f in (onepass, by_cholmod):
+        u = f.solution()
+        assert np.array_equal(u, f.solution_by_cholmod())
+        assert f.info()["back_threads"] == threads
+    ref = Factor(pred.current_k_ff()).solve(onepass._rhs)
+    assert np.linalg.norm(onepass.solution() - ref) / np.linalg.norm(ref) < 1e-10
