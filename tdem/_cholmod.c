@@ -208,6 +208,52 @@ static void plan_free(tdem_chol *h)
     h->plan = NULL;
 }
 
+/* Mark B's subtrees for a share of ``target`` entries: going down the heavy path, every lighter
+ * child subtree (rooted at the head of a run) that still fits. Returns B's entries. */
+static long split(int n, const int *head, const int *next, const long *work, const char *size,
+                  int *stack, char *is_b, long target)
+{
+    memset(is_b, 0, (size_t) n);
+    long wb = 0;
+    for (int v = n; wb < target; ) {
+        int big = -1;
+        for (int c = head[v]; c >= 0; c = next[c]) if (big < 0 || work[c] > work[big]) big = c;
+        if (big < 0) break;
+        for (int c = head[v]; c >= 0; c = next[c])
+            if (c != big && size[c] && wb + work[c] <= target) {
+                wb += work[c];
+                int top = 0;
+                stack[top++] = c;
+                while (top) {
+                    int u = stack[--top];
+                    is_b[u] = 1;
+                    for (int d = head[u]; d >= 0; d = next[d]) stack[top++] = d;
+                }
+            }
+        v = big;
+    }
+    return wb;
+}
+
+/* The split's finish time in entries: A does its runs from the last; B does its own, each
+ * subtree once A has done the subtree's parent. */
+static long simulate(int n, const int *Lnz, const int *parent, const char *size,
+                     const char *is_b, long *done)
+{
+    long ta = 0, tb = 0;
+    for (int j = n - 1; j >= 0; j--) {
+        if (!size[j] || is_b[j]) continue;
+        for (int c = j; c > j - size[j]; c--) ta += Lnz[c];
+        for (int c = j; c > j - size[j]; c--) done[c] = ta;
+    }
+    for (int j = n - 1; j >= 0; j--) {
+        if (!size[j] || !is_b[j]) continue;
+        if (parent[j] < n && !is_b[parent[j]] && done[parent[j]] > tb) tb = done[parent[j]];
+        for (int c = j; c > j - size[j]; c--) tb += Lnz[c];
+    }
+    return ta > tb ? ta : tb;
+}
+
 /* The split (NULL when L is too small or no split helps; the solve is then serial). */
 static struct backplan *plan_make(const cholmod_factor *L)
 {
@@ -216,10 +262,10 @@ static struct backplan *plan_make(const cholmod_factor *L)
     long total = 0;
     int *parent = malloc((size_t) n * sizeof(int)), *stack = malloc((size_t) n * sizeof(int));
     int *head = malloc((size_t) (n + 1) * sizeof(int)), *next = malloc((size_t) n * sizeof(int));
-    long *work = malloc((size_t) (n + 1) * sizeof(long));
+    long *work = malloc((size_t) (n + 1) * sizeof(long)), *done = malloc((size_t) n * sizeof(long));
     char *is_b = calloc((size_t) n, 1);
     struct backplan *pl = calloc(1, sizeof *pl);
-    if (!parent || !stack || !head || !next || !work || !is_b || !pl) goto fail;
+    if (!parent || !stack || !head || !next || !work || !done || !is_b || !pl) goto fail;
     for (int j = 0; j < n; j++) {          /* the etree: the smallest row below the diagonal */
         int par = n;                         /* n: the virtual root of the forest */
         for (int p = Lp[j] + 1; p < Lp[j] + Lnz[j]; p++) if (Li[p] < par) par = Li[p];
@@ -240,25 +286,21 @@ static struct backplan *plan_make(const cholmod_factor *L)
     for (int j = 0; j <= n; j++) head[j] = -1;
     for (int j = n - 1; j >= 0; j--) { next[j] = head[parent[j]]; head[parent[j]] = j; }
     for (int j = 0; j < n; j++) work[parent[j]] += work[j];   /* parent > j: bottom-up */
-    long wb = 0, half = total / 2;
-    for (int v = n; wb < half - total / 50; ) {                /* down the heavy path */
-        int big = -1;
-        for (int c = head[v]; c >= 0; c = next[c]) if (big < 0 || work[c] > work[big]) big = c;
-        if (big < 0) break;
-        for (int c = head[v]; c >= 0; c = next[c])
-            if (c != big && pl->size[c] && wb + work[c] <= half) {   /* c's subtree to B */
-                wb += work[c];
-                int top = 0;
-                stack[top++] = c;
-                while (top) {
-                    int u = stack[--top];
-                    is_b[u] = 1;
-                    for (int d = head[u]; d >= 0; d = next[d]) stack[top++] = d;
-                }
-            }
-        v = big;
+    /* B's share: the split whose simulated finish (time = entries; B waits for A as the solve
+     * will) is the earliest, over targets from 1/8 to 1/2 of the entries */
+    long best_t = total, best_wb = 0;
+    int best_k = -1;
+    for (int k = 0; k <= 8; k++) {
+        long target = total / 8 + (long) k * (total / 2 - total / 8) / 8;
+        long wb = split(n, head, next, work, pl->size, stack, is_b, target);
+        long t = simulate(n, Lnz, parent, pl->size, is_b, done);
+        if (t < best_t) { best_t = t; best_wb = wb; best_k = k; }
     }
-    if (wb < total / 5) goto fail;         /* not worth a second thread */
+    if (best_k < 0 || best_t > total - total / 10) goto fail;   /* under 10 %: not worth it */
+    long wb = split(n, head, next, work, pl->size, stack, is_b,
+                    total / 8 + (long) best_k * (total / 2 - total / 8) / 8);
+    (void) best_wb;
+    (void) wb;
     int na = 0, nb = 0;
     for (int j = 0; j < n; j++) if (pl->size[j]) { if (is_b[j]) nb++; else na++; }
     pl->runs_a = malloc((size_t) na * sizeof(int));
@@ -278,10 +320,10 @@ static struct backplan *plan_make(const cholmod_factor *L)
     pl->na = na;
     pl->nb = nb;
     pl->n = n;
-    free(parent); free(stack); free(head); free(next); free(work); free(is_b);
+    free(parent); free(stack); free(head); free(next); free(work); free(done); free(is_b);
     return pl;
 fail:
-    free(parent); free(stack); free(head); free(next); free(work); free(is_b);
+    free(parent); free(stack); free(head); free(next); free(work); free(done); free(is_b);
     if (pl) { free(pl->runs_a); free(pl->runs_b); free(pl->wait_b); free(pl->size); free(pl); }
     return NULL;
 }
