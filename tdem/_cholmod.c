@@ -45,6 +45,7 @@ typedef struct {
     long calls[2];           /* updates done by onepass, by CHOLMOD */
     struct backplan *plan;   /* the two-thread back solve's split of the etree, or NULL */
     int planned;             /* plan made (or found not worth making) for the current pattern */
+    int serial_back;         /* 1: the back solve on one thread whatever the plan */
 } tdem_chol;
 
 #define RANK_MAX 8
@@ -336,7 +337,7 @@ static void back_solve(tdem_chol *h, const double *x, double *z)
     const double *Lx = L->x;
     int n = (int) L->n;
     memcpy(z, x, (size_t) n * sizeof(double));
-    struct backplan *pl = h->plan;
+    struct backplan *pl = h->serial_back ? NULL : h->plan;
     if (pl != NULL && pl->started && pl->pid != getpid()) pl = NULL;   /* a forked child */
     if (pl != NULL && !pl->started) {
         pthread_mutex_init(&pl->mu, NULL);
@@ -624,6 +625,14 @@ static int onepass(tdem_chol *h, double sigma, int nrows, const int *prow, const
     return bad ? CHOLMOD_NOT_POSDEF : 0;
 }
 
+/* The back solve's threads: 2 (default) where the plan splits it, 1 always serial. */
+int tdem_back_threads(tdem_chol *h, int threads)
+{
+    if (h == NULL || (threads != 1 && threads != 2)) return TDEM_BAD_ARG;
+    h->serial_back = threads == 1;
+    return 0;
+}
+
 /* How updates are done: 0 (default) tdem's one pass where it applies, 1 CHOLMOD always. */
 int tdem_method(tdem_chol *h, int method)
 {
@@ -756,7 +765,7 @@ long tdem_info(tdem_chol *h, int what)
         case 4: return (long) L->minor;
         case 5: return h->calls[0];
         case 6: return h->calls[1];
-        case 7: return h->planned ? (h->plan != NULL ? 2 : 1) : 0;
+        case 7: return h->planned ? (h->plan != NULL && !h->serial_back ? 2 : 1) : 0;
         default: return -1;
     }
 }

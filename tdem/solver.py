@@ -59,6 +59,7 @@ def _declare(lib: ctypes.CDLL) -> ctypes.CDLL:
     lib.tdem_solve.argtypes = [p, p, p]
     lib.tdem_back.argtypes = [p, p]
     lib.tdem_back_cholmod.argtypes = [p, p]
+    lib.tdem_back_threads.argtypes = [p, i]
     lib.tdem_forward.argtypes = [p, p]
     lib.tdem_method.argtypes = [p, i]
     lib.tdem_info.restype = ctypes.c_long
@@ -211,6 +212,13 @@ class Factor:
         out = np.empty(self.n)
         self._check(self._lib.tdem_back(self._handle(), _ptr(out)), "back solve")
         return out
+
+    def back_threads(self, threads: int) -> None:
+        """At most this many threads (1 or 2) for the back solve of ``solution()``; 2 by default
+        (used where L has BACK_PARALLEL_MIN entries and the split pays). Same result either way."""
+        if threads not in (1, 2):
+            raise ValueError(f"back solve threads: 1 or 2, got {threads!r}")
+        self._check(self._lib.tdem_back_threads(self._handle(), threads), "back threads")
 
     def solution_by_cholmod(self) -> np.ndarray:
         """``solution()`` by CHOLMOD's own back solve (cholmod_solve2, CHOLMOD_DLt): the

@@ -39,9 +39,11 @@ PROTOCOL = (
     "(`Predictor.beam_term`), timed: *old floor* (the floor before issue 15), the bare CHOLMOD "
     "downdate `downdate(rows, C)` of an untracked factor plus one full solve `solve(rhs)`; *new "
     "floor* (issue 15's fused path), CHOLMOD's fused `cholmod_updown_solve` "
-    "(`Factor(..., method=\"cholmod\").downdate(rows, C, delta)` of a tracked factor) plus the "
-    "back solve `solution()`. So events and both floors alternate one by one on identical beams and "
-    "the shared machine's noise hits them alike.")
+    "(`Factor(..., method=\"cholmod\").downdate(rows, C, delta)` of a tracked factor) plus "
+    "CHOLMOD's back solve (`solution_by_cholmod()`: cholmod_solve2, CHOLMOD_DLt, one thread; the "
+    "event's own back solve is the shim's, bitwise the same, on two threads where L is large). "
+    "So events and both floors alternate one by one on identical beams and the shared machine's "
+    "noise hits them alike.")
 TARGET_OLD, TARGET_NEW = 0.75, 1.15      # issue 15: 3D event / old floor, 2D event / new floor
 T, CPU = time.perf_counter, time.process_time      # wall; CPU of every thread of the process
 
@@ -165,6 +167,14 @@ class Bench:
         row["cpu"] = cpu
         self.events.append(row)
         self.stopped = "disconnected" if ev.disconnected else None
+        f = pred.factor
+        order = (1, 2) if len(self.events) % 2 else (2, 1)     # alternated: no cache bias
+        for threads in order:                        # the event's back solve, alone, both ways
+            f.back_threads(threads)
+            t = T()
+            f.solution()
+            row[f"back{threads}"] = T() - t
+        f.back_threads(2)
         self._follow(pred.ops[self.done_ops:])
         self.done_ops = len(pred.ops)
 
@@ -186,7 +196,7 @@ class Bench:
         for rows, c, delta in terms:
             self.f_new.downdate(rows, c, delta)
         t_dd = T() - t
-        self.f_new.solution()
+        self.f_new.solution_by_cholmod()
         self.new.append(sample(t, t_dd, cpu))
 
 
@@ -212,14 +222,14 @@ def measure(spec: dict, events: int, log) -> dict:
     b.events, b.old, b.new = [], [], []
     while len(b.events) < events and not b.stopped:
         b.step()
-    for key in PHASES + ("bookkeeping", "total", "cpu"):
+    for key in PHASES + ("bookkeeping", "total", "cpu", "back1", "back2"):
         s[f"event_{key}"] = median(b.events, key)
         s[f"event_mean_{key}"] = float(np.mean([r[key] for r in b.events]))
     for name, rows in (("old", b.old), ("new", b.new)):
         for key in ("downdate", "solve", "total", "cpu"):
             s[f"{name}_{key}"] = median(rows, key)
     check = b.pred.factor.solution()
-    s["mirror_rel_diff"] = float(np.linalg.norm(b.f_new.solution() - check) / np.linalg.norm(check))
+    s["mirror_rel_diff"] = float(np.linalg.norm(b.f_new.solution_by_cholmod() - check) / np.linalg.norm(check))
     s.update(events=len(b.events), stopped=b.stopped, t_factor=b.t_factor, wall=T() - t0,
              refactorizations=b.pred.refactorizations, max_residual=b.pred.max_residual,
              ratio_old=s["event_total"] / s["old_total"], ratio_new=s["event_total"] / s["new_total"],
@@ -258,8 +268,9 @@ def report(res: list[dict], data: dict, cmd: str) -> str:
              "| lattice | particles | free dofs | events | first event (s) | factor (s) | kernels "
              "| downdate | solve | connectivity | bookkeeping | **event** | old floor: downdate + "
              "solve | new floor: downdate + back solve | **event / old floor** | **event / new "
-             "floor** | CPU: event / old, / new floor | mirror rel. diff |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+             "floor** | CPU: event / old, / new floor | back solve: 1 thread, 2 threads | mirror "
+             "rel. diff |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for s in res:
         e = lambda k: ms(s[f"event_{k}"])  # noqa: E731
         lines.append(
@@ -269,11 +280,15 @@ def report(res: list[dict], data: dict, cmd: str) -> str:
             f"{ms(s['old_downdate'])} + {ms(s['old_solve'])} = {ms(s['old_total'])} | "
             f"{ms(s['new_downdate'])} + {ms(s['new_solve'])} = {ms(s['new_total'])} | "
             f"**{s['ratio_old']:.2f}** | **{s['ratio_new']:.2f}** | {s['cpu_old']:.2f}, "
-            f"{s['cpu_new']:.2f} | {s['mirror_rel_diff']:.0e} |")
+            f"{s['cpu_new']:.2f} | {e('back1')}, {e('back2')} | {s['mirror_rel_diff']:.0e} |")
     lines += ["", "Times in ms except where marked (s). *CPU*: the same ratios of medians in CPU "
               "time (`time.process_time`, every thread of the process), which the other jobs of a "
               "shared machine do not inflate (an upper bound of the quiet machine's wall ratio: "
-              "the kernels' two threads both count). *Mirror rel. diff*: the new-floor mirror's "
+              "the kernels' and the back solve's two threads both count). *Back solve*: after each "
+              "event, the predictor's back solve `solution()` timed again alone with one thread "
+              "and with two, in alternating order (`Factor.back_threads`; bitwise the same "
+              "result; the event itself "
+              "uses two where L is large enough). *Mirror rel. diff*: the new-floor mirror's "
               "unit solution against the predictor's after the last event (same beams broken).",
               "", "Reading:"]
     lines += [f"- {describe(s)}: {verdict(s)}; overhead above the event's own downdate + solve: "
