@@ -92,6 +92,15 @@ struct backplan {
     double *z;
     volatile int progress;   /* A has finished every one of its columns >= progress */
     volatile int b_done;
+    /* the one-pass update's long columns, shared row by row (job 2): A publishes a column's
+     * scalars and the rows [q0, q1) that are B's, then bumps pseq; B does them, then sets
+     * pdone = pseq; end: no more columns on this path */
+    volatile int pseq, pdone;
+    struct { int q0, q1, end; double g[8], wj[8], xo, xn; } col;
+    int ncol;
+    double *Lx, *w;
+    const int *Li;
+    long shared;             /* path columns shared so far (a count for the tests) */
 };
 
 /* The run CHOLMOD's ldl_dltsolve_1 takes at column j (1, 2 or 3 columns: j, j-1, j-2). */
@@ -168,6 +177,8 @@ static void back_b(struct backplan *pl)
     }
 }
 
+static void path_b(struct backplan *pl);
+
 static void *back_worker(void *arg)
 {
     struct backplan *pl = arg;
@@ -176,7 +187,7 @@ static void *back_worker(void *arg)
         while (!pl->job && !pl->quit) pthread_cond_wait(&pl->cv, &pl->mu);
         if (pl->quit) break;
         pthread_mutex_unlock(&pl->mu);
-        back_b(pl);
+        if (pl->job == 2) path_b(pl); else back_b(pl);
         pthread_mutex_lock(&pl->mu);
         pl->job = 0;
         __atomic_store_n(&pl->b_done, 1, __ATOMIC_RELEASE);
@@ -549,29 +560,98 @@ static inline __attribute__((always_inline)) int pivot(
         wi[ACC] += lo * (xo) - l * (xn); \
     } while (0)
 
+/* Rows [q0, q1) of a path column: the k steps (STEP) for each; rows are distinct, so two
+ * threads can share a column by rows with the same arithmetic per row. */
+static inline __attribute__((always_inline)) void path_rows(
+    int q0, int q1, int ncol, const int *Li, double *Lx, double *w, const double *wj,
+    const double *g, double xo, double xn)
+{
+    for (int q = q0; q < q1; q++) {
+        double *wi = w + (size_t) Li[q] * RANK_MAX;
+        STEP(q, wj, g, xo, xn);
+    }
+}
+
+#define PATH_SPLIT_MIN 1024      /* rows of a path column from which B takes half of them */
+
+/* B's side of a path: each published column's rows [q0, q1), until the path's end. */
+static void path_b(struct backplan *pl)
+{
+    int seen = 0;
+    for (;;) {
+        SPIN_UNTIL(__atomic_load_n(&pl->pseq, __ATOMIC_ACQUIRE) != seen);
+        seen = pl->pseq;
+        if (pl->col.end) break;
+        const double *g = pl->col.g, *wj = pl->col.wj;
+        double xo = pl->col.xo, xn = pl->col.xn;
+        switch (pl->ncol) {
+            case 1: path_rows(pl->col.q0, pl->col.q1, 1, pl->Li, pl->Lx, pl->w, wj, g, xo, xn); break;
+            case 3: path_rows(pl->col.q0, pl->col.q1, 3, pl->Li, pl->Lx, pl->w, wj, g, xo, xn); break;
+            case 6: path_rows(pl->col.q0, pl->col.q1, 6, pl->Li, pl->Lx, pl->w, wj, g, xo, xn); break;
+            default: path_rows(pl->col.q0, pl->col.q1, pl->ncol, pl->Li, pl->Lx, pl->w, wj, g, xo, xn);
+        }
+        __atomic_store_n(&pl->pdone, seen, __ATOMIC_RELEASE);
+    }
+}
+
 /* One path for ncol columns (inlined with a constant ncol, so that the loops over r unroll).
  * sorted: every column's rows are in increasing order, so the parent is the first row below
- * the diagonal (else the smallest, found on the way). */
+ * the diagonal (else the smallest, found on the way). pl: the worker thread to share the
+ * long columns with (sorted factors only), or NULL. */
 static inline __attribute__((always_inline)) int onepass_path(
     int j, int n, int ncol, double sigma, int sorted, const int *Lp, const int *Li,
-    const int *Lnz, double *Lx, double *x, double *w)
+    const int *Lnz, double *Lx, double *x, double *w, struct backplan *pl)
 {
     double alpha[RANK_MAX] = {0}, g[RANK_MAX] = {0}, wj[RANK_MAX] = {0};
     for (int r = 0; r < ncol; r++) alpha[r] = 1.0;
-    int bad = 0;
+    int bad = 0, seq = 0, woken = 0;
     while (j >= 0) {
         int p = Lp[j], len = Lnz[j];
         double xo, xn;
         bad |= pivot(j, ncol, sigma, Lp, Lx, x, w, alpha, g, wj, &xo, &xn);
         int next = n;
-        for (int q = p + 1; q < p + len; q++) {
-            int i = Li[q];
-            double *wi = w + (size_t) i * RANK_MAX;
-            STEP(q, wj, g, xo, xn);
-            if (i < next) next = i;
+        if (pl != NULL && len - 1 >= PATH_SPLIT_MIN) {
+            if (!woken) {                    /* the first long column: wake B */
+                woken = 1;
+                pl->ncol = ncol;
+                pl->Li = Li;
+                pl->Lx = Lx;
+                pl->w = w;
+                pl->col.end = 0;
+                __atomic_store_n(&pl->pseq, 0, __ATOMIC_RELAXED);
+                __atomic_store_n(&pl->pdone, 0, __ATOMIC_RELAXED);
+                __atomic_store_n(&pl->b_done, 0, __ATOMIC_RELAXED);
+                pthread_mutex_lock(&pl->mu);
+                pl->job = 2;
+                pthread_cond_signal(&pl->cv);
+                pthread_mutex_unlock(&pl->mu);
+            }
+            int mid = p + 1 + (len - 1) / 2;
+            pl->shared++;
+            for (int r = 0; r < ncol; r++) { pl->col.g[r] = g[r]; pl->col.wj[r] = wj[r]; }
+            pl->col.xo = xo;
+            pl->col.xn = xn;
+            pl->col.q0 = mid;
+            pl->col.q1 = p + len;
+            __atomic_store_n(&pl->pseq, ++seq, __ATOMIC_RELEASE);
+            path_rows(p + 1, mid, ncol, Li, Lx, w, wj, g, xo, xn);
+            SPIN_UNTIL(__atomic_load_n(&pl->pdone, __ATOMIC_ACQUIRE) == seq);
+            next = Li[p + 1];                /* sorted */
+        } else {
+            for (int q = p + 1; q < p + len; q++) {
+                int i = Li[q];
+                double *wi = w + (size_t) i * RANK_MAX;
+                STEP(q, wj, g, xo, xn);
+                if (i < next) next = i;
+            }
+            if (sorted) next = len > 1 ? Li[p + 1] : n;
         }
-        if (sorted) next = len > 1 ? Li[p + 1] : n;
         j = next < n ? next : -1;
+    }
+    if (woken) {
+        pl->col.end = 1;
+        __atomic_store_n(&pl->pseq, ++seq, __ATOMIC_RELEASE);
+        SPIN_UNTIL(__atomic_load_n(&pl->b_done, __ATOMIC_ACQUIRE));
     }
     return bad;
 }
@@ -616,11 +696,13 @@ static int onepass(tdem_chol *h, double sigma, int nrows, const int *prow, const
         if (db != NULL) wk[ACC] += db[order[k]];
     }
     int bad, sorted = h->sorted;
+    struct backplan *pl = h->plan;           /* the back solve's thread, where it runs */
+    if (pl == NULL || h->serial_back || !sorted || !pl->started || pl->pid != getpid()) pl = NULL;
     switch (ncol) {     /* the ranks of beams (3 in 2D, 6 in 3D), secant steps and pins */
-        case 1: bad = onepass_path(j, n, 1, sigma, sorted, Lp, Li, Lnz, Lx, x, w); break;
-        case 3: bad = onepass_path(j, n, 3, sigma, sorted, Lp, Li, Lnz, Lx, x, w); break;
-        case 6: bad = onepass_path(j, n, 6, sigma, sorted, Lp, Li, Lnz, Lx, x, w); break;
-        default: bad = onepass_path(j, n, ncol, sigma, sorted, Lp, Li, Lnz, Lx, x, w); break;
+        case 1: bad = onepass_path(j, n, 1, sigma, sorted, Lp, Li, Lnz, Lx, x, w, pl); break;
+        case 3: bad = onepass_path(j, n, 3, sigma, sorted, Lp, Li, Lnz, Lx, x, w, pl); break;
+        case 6: bad = onepass_path(j, n, 6, sigma, sorted, Lp, Li, Lnz, Lx, x, w, pl); break;
+        default: bad = onepass_path(j, n, ncol, sigma, sorted, Lp, Li, Lnz, Lx, x, w, pl); break;
     }
     return bad ? CHOLMOD_NOT_POSDEF : 0;
 }
@@ -752,7 +834,8 @@ int tdem_forward(tdem_chol *h, double *out)
 /* Facts about the factor: 0 n, 1 nnz(L) (simplicial) or its supernodal size, 2 is_super,
  * 3 is_ll, 4 minor (the column where a factorization failed; n if it did not), 5 the updates
  * done by the one pass, 6 those done by CHOLMOD, 7 the threads of the last back solve (0: none
- * since the pattern last changed). */
+ * since the pattern last changed), 8 the path columns the one pass shared with the second
+ * thread since then. */
 long tdem_info(tdem_chol *h, int what)
 {
     if (h == NULL || h->L == NULL) return -1;
@@ -766,6 +849,7 @@ long tdem_info(tdem_chol *h, int what)
         case 5: return h->calls[0];
         case 6: return h->calls[1];
         case 7: return h->planned ? (h->plan != NULL && !h->serial_back ? 2 : 1) : 0;
+        case 8: return h->plan != NULL ? h->plan->shared : 0;
         default: return -1;
     }
 }

@@ -214,8 +214,9 @@ class Factor:
         return out
 
     def back_threads(self, threads: int) -> None:
-        """At most this many threads (1 or 2) for the back solve of ``solution()``; 2 by default
-        (used where L has BACK_PARALLEL_MIN entries and the split pays). Same result either way."""
+        """At most this many threads (1 or 2) for the back solve of ``solution()`` and the long
+        columns of one-pass updates; 2 by default (used where L has BACK_PARALLEL_MIN entries
+        and the split pays). Bitwise the same result either way."""
         if threads not in (1, 2):
             raise ValueError(f"back solve threads: 1 or 2, got {threads!r}")
         self._check(self._lib.tdem_back_threads(self._handle(), threads), "back threads")
@@ -241,10 +242,12 @@ class Factor:
         """n, the entries stored for L, whether it is supernodal and whether LL' (else LDL'),
         how many updates the one pass and CHOLMOD did, and the threads of the back solve
         (``back_threads``: 2 from BACK_PARALLEL_MIN entries of L where the split helps, 1 else,
-        0 before the first back solve since the pattern of L last changed)."""
+        0 before the first back solve since the pattern of L last changed), and the columns of
+        one-pass updates shared with the back solve's second thread since then
+        (``shared_columns``: those of PATH_SPLIT_MIN rows or more, once that thread runs)."""
         h = self._handle()
         names = ("n", "l_entries", "is_super", "is_ll", "minor", "onepass_updates",
-                 "cholmod_updates", "back_threads")
+                 "cholmod_updates", "back_threads", "shared_columns")
         return {k: int(self._lib.tdem_info(h, w)) for w, k in enumerate(names) if k != "minor"}
 
     def _rank_update(self, rows: np.ndarray, c: np.ndarray, delta: np.ndarray | None,

@@ -261,3 +261,29 @@ def test_the_back_solve_is_cholmods_bitwise(data, threads):
         assert f.info()["back_threads"] == threads
     ref = Factor(pred.current_k_ff()).solve(onepass._rhs)
     assert np.linalg.norm(onepass.solution() - ref) / np.linalg.norm(ref) < 1e-10
+
+
+def test_the_shared_one_pass_is_the_serial_one_bitwise():
+    """On a 3D lattice large enough for the second thread, the one pass shares its long path
+    columns with it by rows: after the same downdates, forward and unit solutions are bitwise
+    those of a factor kept on one thread, and within 1e-9 of CHOLMOD's own updates (which
+    round differently: 5e-11 here)."""
+    pred = Predictor(*_setup(bar3d((12, 10, 10))))
+    k = pred.current_k_ff()
+    two, one = Factor(k, rhs=pred.rhs.copy()), Factor(k, rhs=pred.rhs.copy())
+    ref = Factor(k, rhs=pred.rhs.copy(), method="cholmod")
+    one.back_threads(1)
+    for f in (two, one, ref):
+        f.solution()                                      # starts the second thread of ``two``
+    beams = np.arange(0, pred.model.lattice.beam_count, 60)
+    for e in beams:
+        pred.beam_state[e] = BROKEN
+        rows, c, delta = pred.beam_term(int(e))
+        for f in (two, one, ref):
+            f.downdate(rows, c, delta)
+    assert two.info()["back_threads"] == 2 and one.info()["back_threads"] == 1
+    assert two.info()["shared_columns"] > 0 and one.info()["shared_columns"] == 0
+    assert np.array_equal(two.forward(), one.forward())
+    u = two.solution()
+    assert np.array_equal(u, one.solution())
+    assert np.linalg.norm(u - ref.solution()) / np.linalg.norm(u) < 1e-9
