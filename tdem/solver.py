@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import ctypes
 import logging
+import os
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +29,9 @@ from .errors import NumericalError
 log = logging.getLogger(__name__)
 
 SHIM = Path(__file__).with_name("_cholmod.so")
+# "1" in the environment: every factor's back solve and one-pass update on one thread (the sweep
+# sets it for its workers where they fill the cores; the results are bitwise the same)
+SOLVER_THREADS_VAR = "TDEM_SOLVER_THREADS"
 BAD_ARG = -100                 # the shim refused an argument before CHOLMOD saw it
 NOT_POSDEF, DSMALL = 1, 2      # CHOLMOD's warnings
 STATUS = {-1: "method not installed", -2: "out of memory", -3: "integer overflow",
@@ -123,6 +127,8 @@ class Factor:
         self._failed = False
         self.method = method
         self._check(self._lib.tdem_method(self._h, self.METHODS.index(method)), "method")
+        if os.environ.get(SOLVER_THREADS_VAR) == "1":
+            self.back_threads(1)
         self.refactor(k_ff)
         if rhs is not None:
             self.track(rhs)

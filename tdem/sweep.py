@@ -270,20 +270,26 @@ def _client(workers: int | None, scheduler: str | None):
             yield client
         return
     k = workers or os.cpu_count() or 1
-    with dask.config.set({"distributed.nanny.pre-spawn-environ": _spawn_environ()}):
+    with dask.config.set({"distributed.nanny.pre-spawn-environ": _spawn_environ(k)}):
         cluster = LocalCluster(n_workers=k, threads_per_worker=1, processes=True,
                                dashboard_address=None, silence_logs=logging.ERROR)
     with cluster, Client(cluster) as client:
         yield client
 
 
-def _spawn_environ() -> dict:
+def _spawn_environ(workers: int = 1) -> dict:
     """Dask's environment for new workers without its thread limits (OMP/MKL/OPENBLAS = 1):
     CHOLMOD's last bits depend on the BLAS thread count, and a seed must give what a plain
-    ``tdem run`` in the caller's environment gives."""
+    ``tdem run`` in the caller's environment gives. Where the workers fill the cores, the
+    solver's own second thread (tdem.solver, SOLVER_THREADS_VAR: bitwise the same results)
+    is left off, so that no worker's threads wait on a core another worker holds."""
     import dask
+    from .solver import SOLVER_THREADS_VAR
     env = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
-    return {k: v for k, v in env.items() if k not in THREAD_VARS}
+    env = {k: v for k, v in env.items() if k not in THREAD_VARS}
+    if 2 * workers > (os.cpu_count() or 1):
+        env[SOLVER_THREADS_VAR] = "1"
+    return env
 
 
 def _want_bar(progress: bool | None) -> bool:

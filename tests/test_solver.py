@@ -268,14 +268,14 @@ def test_the_shared_one_pass_is_the_serial_one_bitwise():
     columns with it by rows: after the same downdates, forward and unit solutions are bitwise
     those of a factor kept on one thread, and within 1e-9 of CHOLMOD's own updates (which
     round differently: 5e-11 here)."""
-    pred = Predictor(*_setup(bar3d((12, 10, 10))))
+    pred = Predictor(*_setup(bar3d((16, 12, 12))))     # its top columns have 1024 rows and more
     k = pred.current_k_ff()
     two, one = Factor(k, rhs=pred.rhs.copy()), Factor(k, rhs=pred.rhs.copy())
     ref = Factor(k, rhs=pred.rhs.copy(), method="cholmod")
     one.back_threads(1)
     for f in (two, one, ref):
         f.solution()                                      # starts the second thread of ``two``
-    beams = np.arange(0, pred.model.lattice.beam_count, 60)
+    beams = np.arange(0, pred.model.lattice.beam_count, 150)
     for e in beams:
         pred.beam_state[e] = BROKEN
         rows, c, delta = pred.beam_term(int(e))
@@ -287,3 +287,19 @@ def test_the_shared_one_pass_is_the_serial_one_bitwise():
     u = two.solution()
     assert np.array_equal(u, one.solution())
     assert np.linalg.norm(u - ref.solution()) / np.linalg.norm(u) < 1e-9
+
+
+def test_one_solver_thread_where_the_environment_asks(monkeypatch):
+    """TDEM_SOLVER_THREADS=1 (what the sweep gives its workers when they fill the cores) keeps
+    a large factor's back solve on one thread; the sweep sets it only then."""
+    from tdem.solver import SOLVER_THREADS_VAR
+    from tdem.sweep import _spawn_environ
+    import os
+    pred = Predictor(*_setup(bar3d((12, 10, 10))))
+    monkeypatch.setenv(SOLVER_THREADS_VAR, "1")
+    f = Factor(pred.current_k_ff(), rhs=pred.rhs.copy())
+    f.solution()
+    assert f.info()["back_threads"] == 1
+    cores = os.cpu_count() or 1
+    assert _spawn_environ(cores).get(SOLVER_THREADS_VAR) == ("1" if cores > 1 else None)
+    assert SOLVER_THREADS_VAR not in _spawn_environ(1) or cores < 2
