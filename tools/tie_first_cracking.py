@@ -80,7 +80,23 @@ def one(variant: str, seed: int) -> dict:
     f_cr = first_cracking(curve)
     return {"variant": variant, "seed": seed, "F_cr": f_cr, "k0": k0, "u_first": float(curve[0, 2]),
             "u_cr": f_cr / k0, "events": int(first_jump(curve[:, 3])), "wall": wall,
-            "chain_share": float(chain[beams].mean()), "chain_all": float(chain.mean())}
+            "chain_share": float(chain[beams].mean()), "chain_all": float(chain.mean()),
+            "chain_peak_strain": chain_peak_strain(d, chain)}
+
+
+def chain_peak_strain(d: dict, chain: np.ndarray) -> float:
+    """The largest axial strain of a chain link in the intact tie's elastic solution, over the
+    mean strain (imposed displacement / length); nan without chain links."""
+    if not chain.any():
+        return float("nan")
+    from tdem.prediction import Predictor
+    from tdem.run import prepare
+    from tdem.variants import parse
+    pipe = prepare(parse(d, SCENE))
+    pred = Predictor(pipe.model, pipe.dofmap, pipe.scene.analysis)
+    u, ev = pred._solve()
+    mean = pipe.dofmap.pattern.max() / pipe.scene.geometry.box[0]
+    return float(np.max(np.asarray(ev.eps)[chain]) / mean)
 
 
 def main() -> int:
@@ -125,6 +141,8 @@ def write_doc(res: list[dict], args, wall: float, date: str) -> None:
             "first cracking: F_cr / k0 / L (1e-6) | reserve from first break to cracking | "
             f"chain links among the first {EARLY} broken (all beams) |",
             "|---|---:|---:|---:|---:|---:|---:|---:|"]
+    peaks = [r["chain_peak_strain"] for r in res if r["variant"] == "composite"]
+    peak_txt = f"{min(peaks):.2f} to {max(peaks):.2f}" if len(peaks) > 1 else f"{peaks[0]:.2f}"
     reserve_of, off = {}, {}
     for v in VARIANTS:
         rs = [r for r in res if r["variant"] == v]
@@ -163,8 +181,8 @@ def write_doc(res: list[dict], args, wall: float, date: str) -> None:
         f"the bars drawn, by {100 * min(reserve_of[v] for v in VARIANTS[1:]):.0f} to "
         f"{100 * max(reserve_of[v] for v in VARIANTS[1:]):.0f} %. With the bars, 2 of the "
         "5 layers are rows of bar cells whose nuclei sit on the bars: their chain links are all "
-        "aligned with the load, so they carry the axial strain in full, and one seed's first solve "
-        "puts the most strained of them at 1.36 times the mean strain. They are most of the first "
+        "aligned with the load, so they carry the axial strain in full: in the intact tie's elastic "
+        f"solution the most strained of them is at {peak_txt} times the mean strain. They are most of the first "
         "broken beams, and a break in one chain loads the parallel chains beside it at the same "
         "section: the crack runs across the bar layers soon after the first break. So the "
         "remeshing that MODEL.md section 6 prescribes lowers the cracking strain, and the "
