@@ -219,6 +219,7 @@ class Predictor:
         """
         ptr, inc, nodes, state = self.kernels.ptr, self.kernels.incident, \
             self.model.lattice.beam_nodes, self.beam_state
+        broken = int(BROKEN)          # a plain int: comparing with the enum costs numpy lookups
         seen = ({a}, {b})
         queues = ([a], [b])
         heads = [0, 0]
@@ -228,14 +229,14 @@ class Predictor:
                 return np.array(sorted(seen[s]))
             p = queues[s][heads[s]]
             heads[s] += 1
-            for e in inc[ptr[p]:ptr[p + 1]]:
-                if state[e] == BROKEN:
-                    continue
-                q = int(nodes[e, 0] + nodes[e, 1] - p)
-                if q in seen[1 - s]:
+            edges = inc[ptr[p]:ptr[p + 1]]
+            edges = edges[state[edges] != broken]          # intact, in the incidence order
+            mine, other = seen[s], seen[1 - s]
+            for q in (nodes[edges, 0] + nodes[edges, 1] - p).tolist():
+                if q in other:
                     return None
-                if q not in seen[s]:
-                    seen[s].add(q)
+                if q not in mine:
+                    mine.add(q)
                     queues[s].append(q)
 
     # ------------------------------------------------------------------ one event
