@@ -117,6 +117,28 @@ KNOBS = {"criterion": "exact", "residual_tol": 1e-10, "refactor_every": 0, "batc
 # (contact.make_predictor also takes contact = "none" | "axial")
 
 
+def split_side(a: int, b: int, neighbours) -> np.ndarray | None:
+    """None if particles a and b are linked, else the particles of the smaller side (sorted):
+    a bidirectional breadth-first search that grows the smaller frontier. ``neighbours(p)``
+    gives the particles linked to p, in a fixed order."""
+    seen = ({a}, {b})
+    queues = ([a], [b])
+    heads = [0, 0]
+    while True:
+        s = 0 if len(queues[0]) - heads[0] <= len(queues[1]) - heads[1] else 1
+        if heads[s] == len(queues[s]):
+            return np.array(sorted(seen[s]))
+        p = queues[s][heads[s]]
+        heads[s] += 1
+        mine, other = seen[s], seen[1 - s]
+        for q in neighbours(p):
+            if q in other:
+                return None
+            if q not in mine:
+                mine.add(q)
+                queues[s].append(q)
+
+
 class Predictor:
     """The event loop over a frozen Model and DofMap; everything it changes is ``self.state``
     (an EventState, whose fields are also readable and settable as attributes of the Predictor).
@@ -213,31 +235,17 @@ class Predictor:
         return bool(np.any(np.isin(parts, self.dofmap.support_particles)))
 
     def _side(self, a: int, b: int) -> np.ndarray | None:
-        """After a removal: None if a and b are still linked, else the smaller side's particles.
-
-        Bidirectional breadth-first search over intact beams, growing the smaller frontier.
-        """
+        """After a removal: None if a and b are still linked, else the smaller side's particles
+        (``split_side`` over the intact beams)."""
         ptr, inc, nodes, state = self.kernels.ptr, self.kernels.incident, \
             self.model.lattice.beam_nodes, self.beam_state
         broken = int(BROKEN)          # a plain int: comparing with the enum costs numpy lookups
-        seen = ({a}, {b})
-        queues = ([a], [b])
-        heads = [0, 0]
-        while True:
-            s = 0 if len(queues[0]) - heads[0] <= len(queues[1]) - heads[1] else 1
-            if heads[s] == len(queues[s]):
-                return np.array(sorted(seen[s]))
-            p = queues[s][heads[s]]
-            heads[s] += 1
+
+        def neighbours(p: int) -> list:
             edges = inc[ptr[p]:ptr[p + 1]]
             edges = edges[state[edges] != broken]          # intact, in the incidence order
-            mine, other = seen[s], seen[1 - s]
-            for q in (nodes[edges, 0] + nodes[edges, 1] - p).tolist():
-                if q in other:
-                    return None
-                if q not in mine:
-                    mine.add(q)
-                    queues[s].append(q)
+            return (nodes[edges, 0] + nodes[edges, 1] - p).tolist()
+        return split_side(a, b, neighbours)
 
     # ------------------------------------------------------------------ one event
     def solve(self) -> tuple[np.ndarray, np.ndarray]:

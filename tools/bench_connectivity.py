@@ -23,28 +23,18 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def per_edge(pred, a: int, b: int):
-    """The sixth stop's loop: one numpy scalar test per incident beam, against the enum."""
-    from tdem.prediction import BROKEN
+    """The sixth stop's form: one numpy scalar test per incident beam, against the enum (the
+    same search driver, tdem.prediction.split_side)."""
+    from tdem.prediction import BROKEN, split_side
     ptr, inc, nodes, state = pred.kernels.ptr, pred.kernels.incident, \
         pred.model.lattice.beam_nodes, pred.beam_state
-    seen = ({a}, {b})
-    queues = ([a], [b])
-    heads = [0, 0]
-    while True:
-        s = 0 if len(queues[0]) - heads[0] <= len(queues[1]) - heads[1] else 1
-        if heads[s] == len(queues[s]):
-            return np.array(sorted(seen[s]))
-        p = queues[s][heads[s]]
-        heads[s] += 1
+
+    def neighbours(p):
         for e in inc[ptr[p]:ptr[p + 1]]:
             if state[e] == BROKEN:
                 continue
-            q = int(nodes[e, 0] + nodes[e, 1] - p)
-            if q in seen[1 - s]:
-                return None
-            if q not in seen[s]:
-                seen[s].add(q)
-                queues[s].append(q)
+            yield int(nodes[e, 0] + nodes[e, 1] - p)
+    return split_side(a, b, neighbours)
 
 
 def main() -> int:
