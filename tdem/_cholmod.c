@@ -77,7 +77,6 @@ static int status(tdem_chol *h) { return h->cm.status == CHOLMOD_OK ? 0 : h->cm.
     } while (0)
 
 struct backplan {
-    int n;
     int *runs_a, *runs_b;    /* each thread's runs: their last (head) column, from the last */
     int *wait_b;             /* for each of B's runs: A's column it waits for, or -1 */
     int na, nb;
@@ -221,8 +220,8 @@ static void plan_free(tdem_chol *h)
 }
 
 /* Mark B's subtrees for a share of ``target`` entries: going down the heavy path, every lighter
- * child subtree (rooted at the head of a run) that still fits. Returns B's entries. */
-static long split(int n, const int *head, const int *next, const long *work, const char *size,
+ * child subtree (rooted at the head of a run) that still fits. */
+static void split(int n, const int *head, const int *next, const long *work, const char *size,
                   int *stack, char *is_b, long target)
 {
     memset(is_b, 0, (size_t) n);
@@ -244,7 +243,6 @@ static long split(int n, const int *head, const int *next, const long *work, con
             }
         v = big;
     }
-    return wb;
 }
 
 /* The split's finish time in entries: A does its runs from the last; B does its own, each
@@ -300,19 +298,15 @@ static struct backplan *plan_make(const cholmod_factor *L)
     for (int j = 0; j < n; j++) work[parent[j]] += work[j];   /* parent > j: bottom-up */
     /* B's share: the split whose simulated finish (time = entries; B waits for A as the solve
      * will) is the earliest, over targets from 1/8 to 1/2 of the entries */
-    long best_t = total, best_wb = 0;
-    int best_k = -1;
+    long best_t = total, best_target = 0;
     for (int k = 0; k <= 8; k++) {
         long target = total / 8 + (long) k * (total / 2 - total / 8) / 8;
-        long wb = split(n, head, next, work, pl->size, stack, is_b, target);
+        split(n, head, next, work, pl->size, stack, is_b, target);
         long t = simulate(n, Lnz, parent, pl->size, is_b, done);
-        if (t < best_t) { best_t = t; best_wb = wb; best_k = k; }
+        if (t < best_t) { best_t = t; best_target = target; }
     }
-    if (best_k < 0 || best_t > total - total / 10) goto fail;   /* under 10 %: not worth it */
-    long wb = split(n, head, next, work, pl->size, stack, is_b,
-                    total / 8 + (long) best_k * (total / 2 - total / 8) / 8);
-    (void) best_wb;
-    (void) wb;
+    if (best_t > total - total / 10) goto fail;   /* under 10 % saved: not worth a thread */
+    split(n, head, next, work, pl->size, stack, is_b, best_target);
     int na = 0, nb = 0;
     for (int j = 0; j < n; j++) if (pl->size[j]) { if (is_b[j]) nb++; else na++; }
     pl->runs_a = malloc((size_t) na * sizeof(int));
@@ -331,7 +325,6 @@ static struct backplan *plan_make(const cholmod_factor *L)
     }
     pl->na = na;
     pl->nb = nb;
-    pl->n = n;
     free(parent); free(stack); free(head); free(next); free(work); free(done); free(is_b);
     return pl;
 fail:
@@ -785,14 +778,31 @@ int tdem_solve(tdem_chol *h, const double *b, double *out)
     return status(h);
 }
 
+/* h->z = (D L')^-1 x by cholmod_solve2 (CHOLMOD_DLt). */
+static int cholmod_back(tdem_chol *h)
+{
+    if (!cholmod_solve2(CHOLMOD_DLt, h->L, h->x, NULL, &h->z, NULL, &h->y, &h->e, &h->cm))
+        return h->cm.status ? h->cm.status : TDEM_BAD_ARG;
+    return 0;
+}
+
+/* out = P' h->z (the original ordering). */
+static void permute_out(tdem_chol *h, double *out)
+{
+    const int *perm = h->L->Perm;
+    const double *z = h->z->x;
+    for (int k = 0; k < h->n; k++) out[perm[k]] = z[k];
+}
+
 /* out = A^-1 b for the tracked b: the back solve P' (D L')^-1 x alone. */
 int tdem_back(tdem_chol *h, double *out)
 {
     if (h == NULL || h->L == NULL || h->x == NULL || out == NULL) return TDEM_BAD_ARG;
     const cholmod_factor *L = h->L;
+    int code = 0;
     if (L->is_super || L->is_ll || L->xtype != CHOLMOD_REAL) {      /* not tdem's own form */
-        if (!cholmod_solve2(CHOLMOD_DLt, h->L, h->x, NULL, &h->z, NULL, &h->y, &h->e, &h->cm))
-            return h->cm.status ? h->cm.status : TDEM_BAD_ARG;
+        if ((code = cholmod_back(h)) != 0) return code;
+        code = status(h);                    /* CHOLMOD's warning, if any */
     } else {
         if (h->z == NULL || h->z->nrow != (size_t) h->n || h->z->ncol != 1) {
             cholmod_free_dense(&h->z, &h->cm);
@@ -805,21 +815,17 @@ int tdem_back(tdem_chol *h, double *out)
         }
         back_solve(h, h->x->x, h->z->x);
     }
-    const int *perm = h->L->Perm;
-    const double *z = h->z->x;
-    for (int k = 0; k < h->n; k++) out[perm[k]] = z[k];
-    return status(h);
+    permute_out(h, out);
+    return code;
 }
 
 /* The same back solve by cholmod_solve2 (CHOLMOD_DLt): the reference of tdem_back. */
 int tdem_back_cholmod(tdem_chol *h, double *out)
 {
     if (h == NULL || h->L == NULL || h->x == NULL || out == NULL) return TDEM_BAD_ARG;
-    if (!cholmod_solve2(CHOLMOD_DLt, h->L, h->x, NULL, &h->z, NULL, &h->y, &h->e, &h->cm))
-        return h->cm.status ? h->cm.status : TDEM_BAD_ARG;
-    const int *perm = h->L->Perm;
-    const double *z = h->z->x;
-    for (int k = 0; k < h->n; k++) out[perm[k]] = z[k];
+    int code = cholmod_back(h);
+    if (code) return code;
+    permute_out(h, out);
     return status(h);
 }
 

@@ -17,8 +17,8 @@ def limit_wheel_blas() -> None:
     Each OpenBLAS keeps its own pool, and its idle threads spin for a while after a call. tdem's
     numpy work is small (element matrices, 6 x 6 eigenproblems), but the threads it wakes then
     spin beside CHOLMOD's during a factorization: on 2 cores the first factorization of a 2D
-    lattice of 3,249 particles took 0.10 s instead of 0.025 s (docs/performance.md, "Thread
-    pools")."""
+    lattice of 3,249 particles took 0.10 s instead of 0.025 s (docs/performance.md,
+    "Threads")."""
     import scipy.linalg  # noqa: F401 - loads scipy's OpenBLAS, so that it is limited too
     from threadpoolctl import ThreadpoolController
     ThreadpoolController().select(prefix=WHEEL_BLAS).limit(limits=1)

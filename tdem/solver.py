@@ -211,13 +211,26 @@ class Factor:
         self._check(self._lib.tdem_solve(self._handle(), _ptr(b), _ptr(out)), "solve")
         return out
 
-    def solution(self) -> np.ndarray:
-        """K^-1 rhs for the tracked rhs: the back solve P' (D L')^-1 x only."""
+    def _tracked_out(self, call, what: str) -> np.ndarray:
+        """A fresh (n,) array filled by the shim's ``call(handle, out)`` on the tracked rhs."""
         if self._rhs is None:
             raise ValueError("no tracked right-hand side: call track(rhs) first")
         out = np.empty(self.n)
-        self._check(self._lib.tdem_back(self._handle(), _ptr(out)), "back solve")
+        self._check(call(self._handle(), _ptr(out)), what)
         return out
+
+    def solution(self) -> np.ndarray:
+        """K^-1 rhs for the tracked rhs: the back solve P' (D L')^-1 x only."""
+        return self._tracked_out(self._lib.tdem_back, "back solve")
+
+    def solution_by_cholmod(self) -> np.ndarray:
+        """``solution()`` by CHOLMOD's own back solve (cholmod_solve2, CHOLMOD_DLt): the
+        reference that the shim's one- or two-thread back solve matches bitwise."""
+        return self._tracked_out(self._lib.tdem_back_cholmod, "back solve")
+
+    def forward(self) -> np.ndarray:
+        """The tracked forward solution x = L^-1 P rhs (permuted ordering), a copy."""
+        return self._tracked_out(self._lib.tdem_forward, "forward copy")
 
     def back_threads(self, threads: int) -> None:
         """At most this many threads (1 or 2) for the back solve of ``solution()`` and the long
@@ -226,23 +239,6 @@ class Factor:
         if threads not in (1, 2):
             raise ValueError(f"back solve threads: 1 or 2, got {threads!r}")
         self._check(self._lib.tdem_back_threads(self._handle(), threads), "back threads")
-
-    def solution_by_cholmod(self) -> np.ndarray:
-        """``solution()`` by CHOLMOD's own back solve (cholmod_solve2, CHOLMOD_DLt): the
-        reference that the shim's one- or two-thread back solve matches bitwise."""
-        if self._rhs is None:
-            raise ValueError("no tracked right-hand side: call track(rhs) first")
-        out = np.empty(self.n)
-        self._check(self._lib.tdem_back_cholmod(self._handle(), _ptr(out)), "back solve")
-        return out
-
-    def forward(self) -> np.ndarray:
-        """The tracked forward solution x = L^-1 P rhs (permuted ordering), a copy."""
-        if self._rhs is None:
-            raise ValueError("no tracked right-hand side: call track(rhs) first")
-        out = np.empty(self.n)
-        self._check(self._lib.tdem_forward(self._handle(), _ptr(out)), "forward copy")
-        return out
 
     def info(self) -> dict[str, int]:
         """n, the entries stored for L, whether it is supernodal and whether LL' (else LDL'),
