@@ -9,8 +9,12 @@ median) and the CPU time (user + sys of the child) of each whole process; then, 
 fresh process, the CPU time (time.process_time, all threads) of its stages: import taichi,
 init_taichi (ti.init and the BLAS limit), import tdem.run, scene -> Predictor, the first kernel
 launch (the kernels come from the offline cache), a second launch. CPU time is what a quiet machine's wall time would be; on a
-shared machine the wall time is longer. Writes the "startup" section of docs/performance.md
-(between its markers; the text around it is the doc's own).
+shared machine the wall time is longer. Then, in one more process that has called init_taichi
+(a sweep's worker, or the test suite's session), the same plate as ``--repeat`` + 1 sweep tasks
+(``tdem.sweep.run_seed``, seeds 1, 2, ...; the first compiles the kernels of that process): the
+wall time of each task, and its start (the task's wall time less its event loop, from its
+summary.json: wall_seconds - events x seconds_per_event). Writes the "startup" section of
+docs/performance.md (between its markers; the text around it is the doc's own).
 """
 from __future__ import annotations
 
@@ -52,6 +56,36 @@ print("; ".join(f"{n} {b - a:.3f} s" for n, a, b in zip(names, t, t[1:])))
 """
 
 
+WORKER = r"""
+import json, time
+from pathlib import Path
+from tdem.backend import init_taichi
+init_taichi("cpu")
+from tdem.scene import load_scene
+from tdem.sweep import run_seed
+digest = load_scene(SCENE).digest
+Path(OUT).mkdir(parents=True, exist_ok=True)      # (the sweep's client makes it)
+for seed in range(1, REPEAT + 2):
+    t = time.perf_counter()
+    r = run_seed(SCENE, digest, seed, OUT)
+    wall = time.perf_counter() - t
+    assert "error" not in r, r
+    s = json.loads((Path(OUT) / f"seed-{seed}" / "summary.json").read_text())
+    start = s["wall_seconds"] - s["events"] * s["seconds_per_event"]
+    print(f"task {seed} {wall:.4f} {start:.4f} {s['events']}")
+"""
+
+
+def worker_tasks(scene: Path, out: Path, repeat: int) -> list[tuple[float, float, int]]:
+    """(wall, start, events) of repeat + 1 sweep tasks of the scene in one initialised process."""
+    code = WORKER.replace("SCENE", repr(str(scene))).replace("OUT", repr(str(out))).replace(
+        "REPEAT", str(repeat))
+    lines = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True,
+                           text=True, cwd=ROOT).stdout.splitlines()
+    return [(float(w), float(s), int(e)) for _, _, w, s, e in
+            (line.split() for line in lines if line.startswith("task "))]
+
+
 def write_scene(folder: Path) -> Path:
     from tdem.io import scene_toml
     from tdem.variants import plate
@@ -90,12 +124,15 @@ def main() -> int:
         stages = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True,
                                 text=True).stdout.strip().splitlines()[-1]
         print(f"stages (CPU): {stages}")
-    write_doc(walls, cpus, stages, load)
+        tasks = worker_tasks(scene, Path(tmp) / "sweep", args.repeat)
+        print("sweep tasks in one worker (wall, start, events): " +
+              ", ".join(f"{w:.3f} s, {st:.3f} s, {e}" for w, st, e in tasks))
+    write_doc(walls, cpus, stages, load, tasks)
     return 0
 
 
-def write_doc(walls, cpus, stages: str, load: float) -> None:
-    """The "startup" section of docs/performance.md: the runs and the stage table."""
+def write_doc(walls, cpus, stages: str, load: float, tasks) -> None:
+    """The "startup" section of docs/performance.md: the runs, the stage table, the tasks."""
     sys.path.insert(0, str(ROOT))
     from tdem.report import machine, machine_line, replace_section
     rows = [part.rsplit(" ", 2) for part in stages.split("; ")]
@@ -109,7 +146,18 @@ def write_doc(walls, cpus, stages: str, load: float) -> None:
         f"{min(cpus):.2f} s, median {statistics.median(cpus):.2f} s.",
         "", "CPU time of the stages, in one more fresh process:", "",
         "| stage | CPU (s) |", "|---|---:|",
-        *[f"| {name} | {float(sec):.3f} |" for name, sec, _ in rows]])
+        *[f"| {name} | {float(sec):.3f} |" for name, sec, _ in rows],
+        "", f"The same plate as {len(tasks)} sweep tasks in one process that has called "
+        "`init_taichi` (a sweep's worker; the test suite's session is the same), wall time of "
+        "each task and its *start* (the task less its event loop: scene, lattice, factorization "
+        "and outputs; the first launches fall in the loop, so the first task's compilation is in "
+        "its wall time only; issue 15's item 2 asks for a start under 0.3 s once warm):", "",
+        "| task | wall (s) | start (s) | events |", "|---:|---:|---:|---:|",
+        *[f"| {k}{' (compiles)' if k == 1 else ''} | {w:.3f} | {st:.3f} | {e} |"
+          for k, (w, st, e) in enumerate(tasks, 1)],
+        "", f"Warm tasks (2 to {len(tasks)}): start min {min(t[1] for t in tasks[1:]):.3f} s, "
+        f"median {statistics.median(t[1] for t in tasks[1:]):.3f} s; whole task median "
+        f"{statistics.median(t[0] for t in tasks[1:]):.3f} s."])
     replace_section(ROOT / "docs/performance.md", text, "startup")
 
 
