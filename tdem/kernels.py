@@ -304,8 +304,8 @@ class BeamKernels:
         self.eps, self.dth, self.lam = res[:b], res[b:2 * b], res[2 * b:3 * b]
         serial = self.serial if self.serial is not None else len(self._timings) % 2 == 1
         t = time.perf_counter()
-        event_kernel(self.dim, serial, bool(inverse_p))(_f64(u), self.topo, self.props, state,
-                                                        res, self._ends, out)
+        launch(event_kernel(self.dim, serial, bool(inverse_p)),
+               (_f64(u), self.topo, self.props, state, res, self._ends, out))
         if self.serial is None:
             self._timed(serial, time.perf_counter() - t)
         self.minimum = _finish_min(self.lam, res[3 * b:], self._chunk, rel_tol)
@@ -337,6 +337,61 @@ class BeamKernels:
     def _result(self) -> tuple[float, int]:
         val, idx = float(self._val[0]), int(self._idx[0])
         return (val, idx) if np.isfinite(val) else (np.inf, -1)
+
+
+# --------------------------------------------------------------------------- the launch itself
+class _Launcher:
+    """A compiled Taichi kernel whose arguments are all contiguous numpy arrays, launched on the
+    CPU without Taichi's Python argument handling.
+
+    A call of a Taichi kernel spends about 7 us of Python on each array argument (its shape
+    product, np.iinfo, ``ndarray.ctypes``) and some more on the call itself: about 0.09 ms of a
+    0.29 ms event-kernel launch at 64 x 64 (docs/performance.md, "The event kernel"). This sets
+    the same pointers, byte counts and shapes on a launch context of the same compiled kernel
+    that Taichi's own call would (its ``launch_kernel`` for a C-contiguous numpy array), so the
+    kernel computes the same bits. Each array must keep the dtype and the number of dimensions
+    it had in Taichi's own first call (the compiled instance is for those): anything else, or a
+    Taichi runtime started anew since, goes back through Taichi's own call."""
+
+    def __init__(self, kernel, args: tuple):
+        from taichi.lang import impl
+        prim = kernel._primal
+        instance, _ = prim.mapper.lookup(args)
+        self.kernel = prim.compiled_kernels[(prim.func, instance, prim.autodiff_mode)]
+        self.prog = impl.get_runtime().prog
+        self.compiled = self.prog.compile_kernel(self.prog.config(), self.prog.get_device_caps(),
+                                                 self.kernel)
+        self.types = tuple((a.dtype, a.ndim) for a in args)
+
+    def fits(self, args: tuple) -> bool:
+        from taichi.lang import impl
+        return impl.get_runtime().prog is self.prog and len(args) == len(self.types) and all(
+            isinstance(a, np.ndarray) and a.dtype == dt and a.ndim == nd and a.flags.c_contiguous
+            for a, (dt, nd) in zip(args, self.types))
+
+    def __call__(self, args: tuple) -> None:
+        ctx = self.kernel.make_launch_context()
+        for i, a in enumerate(args):
+            ctx.set_arg_external_array_with_shape((i,), a.__array_interface__["data"][0], a.nbytes,
+                                                  a.shape, 0)
+        self.prog.launch_kernel(self.compiled, ctx)
+
+
+_LAUNCHERS: dict = {}
+
+
+def launch(kernel, args: tuple) -> None:
+    """kernel(*args) for a kernel of numpy-array arguments only: on the CPU after Taichi's own
+    first call, through ``_Launcher`` (the same compiled kernel, the same bits); on a GPU, and
+    whenever the launcher does not fit the arguments, through Taichi's own call."""
+    fast = _LAUNCHERS.get(kernel)
+    if fast is not None and fast.fits(args):
+        fast(args)
+        return
+    kernel(*args)
+    from taichi.lang import impl
+    if impl.current_cfg().arch == ti.cpu and all(isinstance(a, np.ndarray) for a in args):
+        _LAUNCHERS[kernel] = _Launcher(kernel, args)
 
 
 SERIAL_BELOW = 50_000   # beams: below, a CPU runs the event kernel's loops serially

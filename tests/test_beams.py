@@ -438,6 +438,55 @@ def test_event_kernel_times_both_modes_then_keeps_one(model):
     assert bk.serial in (True, False)
 
 
+@pytest.mark.parametrize("serial", [True, False], ids=["serial", "parallel"])
+def test_event_kernel_fast_launch_is_taichis_own_call(model, serial, monkeypatch):
+    """The launcher (tdem.kernels.launch on the CPU) gives bitwise the results of Taichi's own
+    call of the same kernel on the same arrays, and it is the path the event takes."""
+    from tdem import kernels
+    u = unit_field(model, 35)
+    state = broken_mask(model, 0.2, 11)
+    bk = BeamKernels(model)
+    bk.serial = serial
+    bk.evaluate(u, state, False)                      # Taichi's own first call, then the launcher
+    kern = kernels.event_kernel(model.dim, serial, False)
+    assert kern in kernels._LAUNCHERS
+    calls = []
+    monkeypatch.setattr(kernels._Launcher, "__call__",
+                        lambda self, args, _f=kernels._Launcher.__call__: calls.append(1) or _f(self, args))
+    fast = bk.evaluate(u, state, False)
+    assert calls == [1]
+    b = len(state)
+    res, out = np.full(3 * b + bk._nc, np.nan), np.full_like(u, np.nan)
+    kern(np.ascontiguousarray(u), bk.topo, bk.props, state, res, bk._ends, out)
+    assert np.array_equal(fast.forces, out)
+    assert np.array_equal(np.concatenate([fast.eps, fast.dth, fast.lam]), res[:3 * b])
+    assert np.isfinite(fast.forces).all() and np.abs(fast.forces).max() > 0
+
+
+def test_fast_launch_refuses_arrays_it_was_not_built_for(model):
+    """The launcher takes only arrays of the dtype, dimensions and C order of Taichi's first
+    call, and only in the runtime it was built in; anything else goes through Taichi's call."""
+    from tdem import kernels
+    bk = BeamKernels(model)
+    u = unit_field(model, 36)
+    bk.evaluate(u, broken_mask(model, 0.1, 2), False)
+    fast = kernels._LAUNCHERS[kernels.event_kernel(model.dim, bk.serial, False)]
+    b = len(bk.props)
+    args = [np.ascontiguousarray(u), bk.topo, bk.props, np.zeros(b, dtype=np.int32),
+            np.zeros(3 * b + bk._nc), bk._ends, np.zeros_like(u)]
+    assert fast.fits(tuple(args))
+    for k, bad in ((0, u.astype(np.float32)), (0, np.asfortranarray(u)), (3, np.zeros(b)),
+                   (4, np.zeros((1, 3 * b + bk._nc))), (2, bk.props[:, ::-1])):
+        assert not fast.fits(tuple(args[:k] + [bad] + args[k + 1:])), k
+    assert not fast.fits(tuple(args[:-1]))
+    real = fast.prog
+    try:
+        fast.prog = object()                          # as after a new ti.init
+        assert not fast.fits(tuple(args))
+    finally:
+        fast.prog = real
+
+
 def test_axial_jump_and_strain_by_hand():
     """Beam 0 -> 1 along x (l = 2): u_1 - u_0 = (0.002, 0.5) gives a jump 0.002 and eps 1e-3;
     beam 1 -> 2 along (0.6, 0.8) (l = 1): (0.01, 0.02) . n = 0.006 + 0.016 = 0.022. The 2D
