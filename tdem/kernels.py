@@ -262,6 +262,10 @@ class BeamKernels:
         self.nodes = self.topo[:2 * b].reshape(b, 2)
         self.ptr = self.topo[2 * b:2 * b + n + 1]
         self.incident = self.topo[2 * b + n + 1:]
+        # the particle at the other end of each incidence (connectivity searches, host side)
+        owner = np.repeat(np.arange(n), np.diff(self.ptr))
+        self.other = lat.beam_nodes[self.incident].sum(axis=1) - owner
+        self.ptr_list = self.ptr.tolist()
         self.eps, self.dth, self.lam = np.zeros(b), np.zeros(b), np.zeros(b)
         self._val, self._idx = np.zeros(1), np.zeros(1, dtype=np.int32)
         self._ends = np.zeros((b, 2, self.nd))

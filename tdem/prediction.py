@@ -163,6 +163,8 @@ class Predictor:
         self.kernels = BeamKernels(model)
         self.ke = element_stack(model)
         self.free_index = dofmap.free_index
+        # (B, 2 nd) each beam's end dofs among the free ones, -1 where imposed
+        self._beam_loc = self.free_index[beam_dofs(model, np.arange(model.lattice.beam_count))]
         self._free_mask = np.zeros(dofmap.pattern.size)     # 1.0 on the free dofs
         self._free_mask[dofmap.free] = 1.0
         k = assemble(model, ke=self.ke)
@@ -237,14 +239,13 @@ class Predictor:
     def _side(self, a: int, b: int) -> np.ndarray | None:
         """After a removal: None if a and b are still linked, else the smaller side's particles
         (``split_side`` over the intact beams)."""
-        ptr, inc, nodes, state = self.kernels.ptr, self.kernels.incident, \
-            self.model.lattice.beam_nodes, self.beam_state
+        k, state = self.kernels, self.beam_state
+        ptr, inc, other = k.ptr_list, k.incident, k.other
         broken = int(BROKEN)          # a plain int: comparing with the enum costs numpy lookups
 
         def neighbours(p: int) -> list:
-            edges = inc[ptr[p]:ptr[p + 1]]
-            edges = edges[state[edges] != broken]          # intact, in the incidence order
-            return (nodes[edges, 0] + nodes[edges, 1] - p).tolist()
+            lo, hi = ptr[p], ptr[p + 1]
+            return other[lo:hi][state[inc[lo:hi]] != broken].tolist()   # intact, incidence order
         return split_side(a, b, neighbours)
 
     # ------------------------------------------------------------------ one event
@@ -460,12 +461,15 @@ class Predictor:
         left by default: saw-tooth stages halve it): its free rows, C with C C^T = share K_e on
         them (None when not ``numeric``), and the change of the rhs on those rows (None when no
         end dof of the beam is imposed)."""
-        dofs = beam_dofs(self.model, np.array([e]))[0]
-        loc = self.free_index[dofs]
-        free, fixed = loc >= 0, loc < 0
+        loc = self._beam_loc[e]
         ke = self.ke[e] * (share if share is not None else self._left(e))
-        delta = ke[np.ix_(free, fixed)] @ self.dofmap.pattern[dofs[fixed]] if np.any(fixed) else None
-        return loc[free], (low_rank_factor(ke)[free] if numeric else None), delta
+        c = low_rank_factor(ke) if numeric else None
+        if loc.min() >= 0:                                  # no end dof imposed
+            return loc, c, None
+        free, fixed = loc >= 0, loc < 0
+        dofs = beam_dofs(self.model, np.array([e]))[0]
+        delta = ke[np.ix_(free, fixed)] @ self.dofmap.pattern[dofs[fixed]]
+        return loc[free], (c[free] if numeric else None), delta
 
     def _downdate(self, e: int, numeric: bool = True, share: float | None = None) -> None:
         self._apply_downdate(*self.beam_term(e, numeric, share), numeric)

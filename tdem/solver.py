@@ -260,7 +260,8 @@ class Factor:
         c = np.asarray(c, dtype=np.float64)
         if rows.ndim != 1 or c.ndim != 2 or c.shape[0] != len(rows):
             raise ValueError(f"update of rows {rows.shape} with C {c.shape}: C needs one row per row")
-        if len(rows) and (rows.min() < 0 or rows.max() >= self.n or len(np.unique(rows)) < len(rows)):
+        srt = np.sort(rows)
+        if len(rows) and (srt[0] < 0 or srt[-1] >= self.n or np.any(srt[1:] == srt[:-1])):
             raise ValueError(f"update rows must be distinct and in [0, {self.n}), got {rows.tolist()}")
         if delta is not None:
             if self._rhs is None:
