@@ -91,7 +91,9 @@ def main() -> int:
         "without it). It now filters a particle's "
         "beams in one array operation and compares with a plain int, in the same order (the same "
         "searches, the same results: the tool checks every event, and the 28 shipped scenes are "
-        "bitwise identical). Both forms timed on the same states after each event:", "",
+        "bitwise identical); since the eighth stop the particle at the other end of each of its "
+        "beams comes from a table made once (`BeamKernels.other`), one slice and one mask a "
+        "particle. Both forms timed on the same states after each event:", "",
         f"- {line}."])
     replace_section(ROOT / "docs/performance.md", text, "connectivity")
     return 0

@@ -65,8 +65,10 @@ def launch_costs() -> dict:
         for e in range(x.shape[0]):
             x[e] = x[e] * 1.0
 
+    from tdem.kernels import launch
     x = np.zeros(12_000)
     calls = {"empty launch": lambda: empty(), "20 array arguments": lambda: args20(*[x] * 20),
+             "20 array arguments through tdem.kernels.launch": lambda: launch(args20, (x,) * 20),
              "loop over 12,000, parallel": lambda: loop_par(x),
              "loop over 12,000, serialized": lambda: loop_ser(x)}
     out = {}
