@@ -20,6 +20,7 @@
  * Every function returns 0 on success, TDEM_BAD_ARG for an argument it refuses (checked
  * before CHOLMOD sees it), or CHOLMOD's status (negative: an error, positive: a warning such
  * as CHOLMOD_NOT_POSDEF). Built by tools/setup.sh. */
+#include <math.h>
 #include <pthread.h>
 #include <sched.h>
 #include <stdlib.h>
@@ -794,15 +795,16 @@ static void permute_out(tdem_chol *h, double *out)
     for (int k = 0; k < h->n; k++) out[perm[k]] = z[k];
 }
 
-/* out = A^-1 b for the tracked b: the back solve P' (D L')^-1 x alone. */
-int tdem_back(tdem_chol *h, double *out)
+/* h->z = (D L')^-1 x for the tracked b: the back solve alone (tdem_back, tdem_back_into).
+ * Returns 0 when z is there (*warn: CHOLMOD's warning, if any), else the failure's code. */
+static int back_z(tdem_chol *h, int *warn)
 {
-    if (h == NULL || h->L == NULL || h->x == NULL || out == NULL) return TDEM_BAD_ARG;
     const cholmod_factor *L = h->L;
-    int code = 0;
+    int code;
+    *warn = 0;
     if (L->is_super || L->is_ll || L->xtype != CHOLMOD_REAL) {      /* not tdem's own form */
         if ((code = cholmod_back(h)) != 0) return code;
-        code = status(h);                    /* CHOLMOD's warning, if any */
+        *warn = status(h);                   /* CHOLMOD's warning, if any */
     } else {
         if (h->z == NULL || h->z->nrow != (size_t) h->n || h->z->ncol != 1) {
             cholmod_free_dense(&h->z, &h->cm);
@@ -815,8 +817,41 @@ int tdem_back(tdem_chol *h, double *out)
         }
         back_solve(h, h->x->x, h->z->x);
     }
+    return 0;
+}
+
+/* out = A^-1 b for the tracked b: the back solve P' (D L')^-1 x alone. */
+int tdem_back(tdem_chol *h, double *out)
+{
+    if (h == NULL || h->L == NULL || h->x == NULL || out == NULL) return TDEM_BAD_ARG;
+    int warn, code = back_z(h, &warn);
+    if (code != 0) return code;
     permute_out(h, out);
-    return code;
+    return warn;
+}
+
+/* The same solution u = A^-1 b written into out (m entries) at out[dest[i]] = u_i, the rest of
+ * out left as it is (a full displacement vector: the free dofs filled in around the imposed
+ * ones); *nonfinite: how many of the n values written are NaN or infinite. Every dest[i] must
+ * lie in [0, m) (checked before anything is written). */
+int tdem_back_into(tdem_chol *h, double *out, long m, const int *dest, int *nonfinite)
+{
+    if (h == NULL || h->L == NULL || h->x == NULL || out == NULL || dest == NULL ||
+        nonfinite == NULL)
+        return TDEM_BAD_ARG;
+    for (int i = 0; i < h->n; i++) if (dest[i] < 0 || dest[i] >= m) return TDEM_BAD_ARG;
+    int warn, code = back_z(h, &warn);
+    if (code != 0) return code;
+    const int *perm = h->L->Perm;
+    const double *z = h->z->x;
+    int bad = 0;
+    for (int k = 0; k < h->n; k++) {
+        double v = z[k];
+        out[dest[perm[k]]] = v;
+        bad += !isfinite(v);
+    }
+    *nonfinite = bad;
+    return warn;
 }
 
 /* The same back solve by cholmod_solve2 (CHOLMOD_DLt): the reference of tdem_back. */

@@ -343,7 +343,7 @@ class ContactPredictor(Predictor):
         ev = self.kernels.evaluate(u, self.beam_state, self.inverse_p, TIE_TOL)
         self._add_contact_forces(ev)
         self.timers["kernels"] += perf_counter() - t
-        res = self._residual(ev.forces, u.ravel()[self.dofmap.free])
+        res = self._residual(ev.forces, u)
         if res > max(self.residual_tol, 2.0 * self.residual_floor):
             return Predictor._solve(self)
         self.max_residual = max(self.max_residual, res)

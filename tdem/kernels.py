@@ -19,6 +19,7 @@ f64_3 = ti.types.ndarray(dtype=ti.f64, ndim=3)
 i32_1 = ti.types.ndarray(dtype=ti.i32, ndim=1)
 i32_2 = ti.types.ndarray(dtype=ti.i32, ndim=2)
 ARGMIN_CHUNKS = 256
+RES_TAIL = 3           # the event kernel's res ends with [tie tolerance | lambda_min | its beam]
 
 
 class Evaluation(NamedTuple):
@@ -69,13 +70,16 @@ def _ends(dim):
 @functools.cache
 def event_kernel(dim: int, serial: bool = False, inverse_p: bool = False):
     """Kernel: per beam eps1, dtheta1 and critical load factor (inf when not intact), and per
-    chunk of beams the smallest factor; per particle the internal forces f = K u over the
-    intact beams. Two loops in one launch (the host finishes the minimum, ``_finish_min``).
+    chunk of beams the smallest factor, then the smallest factor and the smallest beam index
+    within the tie tolerance of it (the first chunk whose minimum is within it holds that beam:
+    ``_finish_min``'s rule, in a last serial pass over the chunk minima and that chunk); per
+    particle the internal forces f = K u over the intact beams. One launch.
 
     Arguments are packed (Taichi's Python side costs about 8 us an argument, more than a small
     lattice's loops): topo = [beam nodes (2B) | particle pointers (N + 1) | incident beams
     (2B)], props (B, dim + 6) the axis and P_* columns, res = [eps (B) | dth (B) | lam (B) |
-    chunk minima (C)], the chunk length being ceil(B / C) (``_chunking``).
+    chunk minima (C) | the tie tolerance (in) | lambda_min | its beam, -1 if none], the chunk
+    length being ceil(B / C) (``_chunking``).
 
     End forces are computed once per beam into ``ends`` (B, 2, nd), then gathered per particle
     in a fixed order (no atomics, so results are bitwise reproducible). ``serial``: both loops
@@ -110,7 +114,7 @@ def event_kernel(dim: int, serial: bool = False, inverse_p: bool = False):
     def kernel(u: f64_2, topo: i32_1, props: f64_2, state: i32_1, res: f64_1, ends: f64_3,
                out: f64_2):
         nb, npart = state.shape[0], u.shape[0]
-        nc = res.shape[0] - 3 * nb
+        nc = res.shape[0] - 3 * nb - RES_TAIL
         chunk = ti.max(1, (nb + nc - 1) // nc)
         if ti.static(serial):
             ti.loop_config(serialize=True)
@@ -149,6 +153,22 @@ def event_kernel(dim: int, serial: bool = False, inverse_p: bool = False):
                             acc[c] += ends[e, side, c]
                 for c in ti.static(range(nd)):
                     out[p, c] = acc[c]
+        ti.loop_config(serialize=True)
+        for _ in range(1):
+            m = ti.math.inf
+            for c in range(nc):
+                m = ti.min(m, res[3 * nb + c])
+            idx = -1
+            if m < ti.math.inf:
+                thr = m * (1.0 + res[3 * nb + nc])
+                c = 0
+                while res[3 * nb + c] > thr:
+                    c += 1
+                idx = c * chunk
+                while res[2 * nb + idx] > thr:
+                    idx += 1
+            res[3 * nb + nc + 1] = m
+            res[3 * nb + nc + 2] = idx
 
     return kernel
 
@@ -162,7 +182,8 @@ def _chunking(beams: int) -> tuple[int, int]:
 def _finish_min(lam: np.ndarray, cmin: np.ndarray, chunk: int, rel_tol: float
                 ) -> tuple[float, int]:
     """(lambda_min, the smallest beam index within rel_tol of it) from the chunk minima: the
-    first chunk whose minimum is within the tolerance holds that index. (inf, -1) if none."""
+    first chunk whose minimum is within the tolerance holds that index. (inf, -1) if none.
+    The numpy form of the event kernel's last pass (its reference in the tests)."""
     m = float(cmin.min()) if len(cmin) else np.inf
     if not np.isfinite(m):
         return np.inf, -1
@@ -217,8 +238,8 @@ def _min_of(a: ti.template()):
 
 @functools.cache
 def argmin_kernel():
-    """Kernel: _argmin alone, all in Taichi (the event kernel computes the same chunk minima
-    and leaves the last step to the host, _finish_min)."""
+    """Kernel: _argmin alone, all in Taichi (the event kernel finds the same minimum from its
+    chunk minima in one serial pass, _finish_min's rule)."""
 
     @ti.kernel
     def kernel(lam: f64_1, rel_tol: ti.f64, chunk: ti.i32, cmin: f64_1, cidx: i32_1,
@@ -304,7 +325,8 @@ class BeamKernels:
             raise ValueError(f"u must be (N, {self.nd}) and state int32, got {u.shape}, {state.dtype}")
         out = np.empty_like(u)
         b = len(state)
-        res = np.empty(3 * b + self._nc)
+        res = np.empty(3 * b + self._nc + RES_TAIL)
+        res[-RES_TAIL] = rel_tol
         self.eps, self.dth, self.lam = res[:b], res[b:2 * b], res[2 * b:3 * b]
         serial = self.serial if self.serial is not None else len(self._timings) % 2 == 1
         t = time.perf_counter()
@@ -312,7 +334,8 @@ class BeamKernels:
                (_f64(u), self.topo, self.props, state, res, self._ends, out))
         if self.serial is None:
             self._timed(serial, time.perf_counter() - t)
-        self.minimum = _finish_min(self.lam, res[3 * b:], self._chunk, rel_tol)
+        val, idx = float(res[-2]), int(res[-1])
+        self.minimum = (val, idx) if idx >= 0 else (np.inf, -1)
         return Evaluation(out, self.eps, self.dth, self.lam, self.minimum)
 
     def _timed(self, serial: bool, seconds: float) -> None:

@@ -45,12 +45,6 @@ def _norm(x: np.ndarray) -> float:
     return float(np.sqrt(np.einsum("i,i", x, x)))
 
 
-def _all_finite(x: np.ndarray) -> bool:
-    """Whether every entry is finite: a NaN or inf makes the sum non-finite, so the sum
-    decides unless it overflowed."""
-    return bool(np.isfinite(np.add.reduce(x))) or bool(np.all(np.isfinite(x)))
-
-
 @dataclass
 class EventState:
     """Everything an event changes, with shapes fixed when the Predictor is built: beam states
@@ -165,6 +159,7 @@ class Predictor:
         self.free_index = dofmap.free_index
         # (B, 2 nd) each beam's end dofs among the free ones, -1 where imposed
         self._beam_loc = self.free_index[beam_dofs(model, np.arange(model.lattice.beam_count))]
+        self._free32 = dofmap.free.astype(np.int32)         # where the solve writes into u
         self._free_mask = np.zeros(dofmap.pattern.size)     # 1.0 on the free dofs
         self._free_mask[dofmap.free] = 1.0
         k = assemble(model, ke=self.ke)
@@ -276,22 +271,24 @@ class Predictor:
 
     def _solve_once(self):
         t = perf_counter()
-        u_free = self._tracked_factor().solution()
-        self.timers["solve"] += perf_counter() - t
-        if not _all_finite(u_free):
+        u = self.dofmap.pattern.copy()           # the imposed unit values; the solve fills the rest
+        if self._tracked_factor().solution_into(u, self._free32):
             raise NumericalError(f"non-finite displacement at event {self.events + 1}")
-        u = self.dofmap.scatter(u_free)
+        self.timers["solve"] += perf_counter() - t
+        u = u.reshape(-1, self.dofmap.nd)
         t = perf_counter()
         ev = self.kernels.evaluate(u, self.beam_state, self.inverse_p, TIE_TOL)
         self._add_contact_forces(ev)
         self.timers["kernels"] += perf_counter() - t
-        return u, ev, self._residual(ev.forces, u_free)
+        return u, ev, self._residual(ev.forces, u)
 
-    def _residual(self, forces: np.ndarray, u_free: np.ndarray) -> float:
-        """|f_free + pin forces| / |rhs|: the drift monitor's residual of the unit solution."""
+    def _residual(self, forces: np.ndarray, u: np.ndarray) -> float:
+        """|f_free + pin forces| / |rhs|: the drift monitor's residual of the unit solution u
+        (N, nd)."""
         norm = _norm(self.rhs) or 1.0
         f = forces.ravel()
         if self._has_pin_forces():
+            u_free = u.ravel()[self.dofmap.free]
             return _norm(f[self.dofmap.free] + self._pin_forces(u_free)) / norm
         return float(np.sqrt(np.einsum("i,i,i", f, f, self._free_mask))) / norm
 

@@ -63,6 +63,7 @@ def _declare(lib: ctypes.CDLL) -> ctypes.CDLL:
     lib.tdem_solve.argtypes = [p, p, p]
     lib.tdem_back.argtypes = [p, p]
     lib.tdem_back_cholmod.argtypes = [p, p]
+    lib.tdem_back_into.argtypes = [p, p, ctypes.c_long, p, ctypes.POINTER(ctypes.c_int)]
     lib.tdem_back_threads.argtypes = [p, i]
     lib.tdem_forward.argtypes = [p, p]
     lib.tdem_method.argtypes = [p, i]
@@ -222,6 +223,29 @@ class Factor:
     def solution(self) -> np.ndarray:
         """K^-1 rhs for the tracked rhs: the back solve P' (D L')^-1 x only."""
         return self._tracked_out(self._lib.tdem_back, "back solve")
+
+    def solution_into(self, out: np.ndarray, dest: np.ndarray) -> int:
+        """``solution()`` written into ``out`` at the positions ``dest`` (out[dest] = K^-1 rhs;
+        the rest of out as it was: a full displacement around its imposed values), in the same
+        pass as the shim's permutation. Returns how many of the values are not finite.
+
+        out: float64, 1-D, C-contiguous; dest: int32 (n,) of distinct positions in out (only
+        their range is checked)."""
+        if self._rhs is None:
+            raise ValueError("no tracked right-hand side: call track(rhs) first")
+        if not (isinstance(out, np.ndarray) and out.dtype == np.float64 and out.ndim == 1 and
+                out.flags.c_contiguous and out.flags.writeable):
+            raise ValueError("out must be a writeable contiguous 1-D float64 array")
+        if not (isinstance(dest, np.ndarray) and dest.dtype == np.int32 and
+                dest.shape == (self.n,) and dest.flags.c_contiguous):
+            raise ValueError(f"dest must be a contiguous int32 array of {self.n} positions")
+        bad = ctypes.c_int(0)
+        code = self._lib.tdem_back_into(self._handle(), _ptr(out), len(out), _ptr(dest),
+                                        ctypes.byref(bad))
+        if code == BAD_ARG:
+            raise ValueError(f"dest holds a position outside [0, {len(out)})")
+        self._check(code, "back solve")
+        return bad.value
 
     def solution_by_cholmod(self) -> np.ndarray:
         """``solution()`` by CHOLMOD's own back solve (cholmod_solve2, CHOLMOD_DLt): the

@@ -375,7 +375,7 @@ def test_argmin_large_array_against_numpy(model):
 
 
 def chunk_minima(lam: np.ndarray) -> tuple[np.ndarray, int]:
-    """The chunk minima the event kernel leaves for _finish_min, by numpy."""
+    """The event kernel's chunk minima, by numpy."""
     nc, chunk = _chunking(len(lam))
     return np.array([lam[c * chunk:(c + 1) * chunk].min(initial=np.inf) for c in range(nc)]), chunk
 
@@ -389,7 +389,7 @@ def chunk_minima(lam: np.ndarray) -> tuple[np.ndarray, int]:
     ([np.inf, np.inf, np.inf], (np.inf, -1)),
 ])
 def test_event_minimum_smallest_index_among_ties(values, expected):
-    """The event kernel's minimum (chunk minima, finished on the host) keeps the rule of the
+    """_finish_min, the numpy form of the event kernel's last pass, keeps the rule of the
     argmin kernel: the smallest index within 1e-12 of the minimum."""
     lam = np.array(values, dtype=np.float64)
     assert _finish_min(lam, *chunk_minima(lam), 1e-12) == expected
@@ -406,6 +406,35 @@ def test_event_minimum_ties_across_chunks():
     cmin, chunk = chunk_minima(lam)
     assert chunk > 1 and 1_000 // chunk != 70_000 // chunk
     assert _finish_min(lam, cmin, chunk, 1e-12) == (0.5, 1_000)
+
+
+@pytest.mark.parametrize("serial", [True, False], ids=["serial", "parallel"])
+def test_event_kernel_minimum_keeps_the_tie_rule(model, serial):
+    """The event kernel's own minimum (its last serial pass): pure rotations and the inverse-P
+    criterion give lambda = 1 / (|dtheta| / theta_cr) per beam; the exact minimum is put in the
+    last chunk, beam 0 of the first chunk 2e-12 above it (outside the 1e-12 tolerance), beam 1
+    5e-13 above (inside), beam 2 below it but broken. Beam 1 wins, as _finish_min finds on the
+    kernel's own factors; with every beam broken, (inf, -1)."""
+    from tdem.prediction import TIE_TOL
+    bk = BeamKernels(model)
+    bk.serial = serial
+    b, dim = len(bk.props), model.dim
+    u = unit_field(model, 37)
+    u[:, :dim] = 0.0                                    # eps = 0: lambda = 1 / (r inv_theta)
+    state = np.zeros(b, dtype=np.int32)
+    first = bk.evaluate(u, state, True)
+    r, m = first.dth.copy(), 0.5 * first.lam.min()
+    assert np.all(r > 0)
+    for e, target in ((b - 1, m), (0, m * (1 + 2e-12)), (1, m * (1 + 5e-13)), (2, 0.5 * m)):
+        bk.inv_theta[e] = 1.0 / (r[e] * target)
+    state[2] = 1
+    ev = bk.evaluate(u, state, True, TIE_TOL)
+    lam = ev.lam
+    assert lam[b - 1] < np.delete(lam, [0, 1, b - 1]).min()
+    assert (b - 1) // _chunking(b)[1] > 0 and np.isinf(lam[2])
+    assert lam[0] > lam[b - 1] * (1 + TIE_TOL) >= lam[1] > lam[b - 1]
+    assert ev.minimum == (lam[b - 1], 1) == _finish_min(lam, *chunk_minima(lam), TIE_TOL)
+    assert bk.evaluate(u, np.ones(b, dtype=np.int32), True).minimum == (np.inf, -1)
 
 
 def test_event_kernel_serial_and_parallel_agree_bitwise(model):
@@ -456,10 +485,12 @@ def test_event_kernel_fast_launch_is_taichis_own_call(model, serial, monkeypatch
     fast = bk.evaluate(u, state, False)
     assert calls == [1]
     b = len(state)
-    res, out = np.full(3 * b + bk._nc, np.nan), np.full_like(u, np.nan)
+    res, out = np.full(3 * b + bk._nc + kernels.RES_TAIL, np.nan), np.full_like(u, np.nan)
+    res[-kernels.RES_TAIL] = 1e-12
     kern(np.ascontiguousarray(u), bk.topo, bk.props, state, res, bk._ends, out)
     assert np.array_equal(fast.forces, out)
     assert np.array_equal(np.concatenate([fast.eps, fast.dth, fast.lam]), res[:3 * b])
+    assert fast.minimum == (res[-2], int(res[-1]))
     assert np.isfinite(fast.forces).all() and np.abs(fast.forces).max() > 0
 
 
@@ -473,10 +504,10 @@ def test_fast_launch_refuses_arrays_it_was_not_built_for(model):
     fast = kernels._LAUNCHERS[kernels.event_kernel(model.dim, bk.serial, False)]
     b = len(bk.props)
     args = [np.ascontiguousarray(u), bk.topo, bk.props, np.zeros(b, dtype=np.int32),
-            np.zeros(3 * b + bk._nc), bk._ends, np.zeros_like(u)]
+            np.zeros(3 * b + bk._nc + kernels.RES_TAIL), bk._ends, np.zeros_like(u)]
     assert fast.fits(tuple(args))
     for k, bad in ((0, u.astype(np.float32)), (0, np.asfortranarray(u)), (3, np.zeros(b)),
-                   (4, np.zeros((1, 3 * b + bk._nc))), (2, bk.props[:, ::-1])):
+                   (4, np.zeros((1, 3 * b + bk._nc + kernels.RES_TAIL))), (2, bk.props[:, ::-1])):
         assert not fast.fits(tuple(args[:k] + [bad] + args[k + 1:])), k
     assert not fast.fits(tuple(args[:-1]))
     real = fast.prog

@@ -144,6 +144,71 @@ def test_the_binding_refuses_misuse():
             call()
 
 
+@pytest.mark.parametrize("method", Factor.METHODS)
+def test_solution_into_writes_the_solution_around_the_imposed_values(method):
+    """solution_into(out, dest): out[dest] is bitwise solution() (through CHOLMOD's own back
+    solve too, after an update turned the factor simplicial), every other entry of out is
+    left as it was, and the count of non-finite values is 0; a NaN in the tracked rhs makes
+    the values it reaches non-finite and counts them."""
+    n = 20
+    rng = np.random.default_rng(3)
+    f = Factor(spd(n), rhs=rng.normal(size=n), method=method)
+    dest = rng.permutation(2 * n)[:n].astype(np.int32)
+    for step in range(2):
+        out = np.full(2 * n, 7.5)
+        assert f.solution_into(out, dest) == 0
+        assert np.array_equal(out[dest], f.solution())
+        rest = np.setdiff1d(np.arange(2 * n), dest)
+        assert np.all(out[rest] == 7.5)
+        f.downdate(np.array([3, 4]), 0.1 * np.ones((2, 1)))
+    rhs = rng.normal(size=n)
+    rhs[n - 1] = np.nan
+    f.track(rhs)
+    out = np.zeros(2 * n)
+    bad = f.solution_into(out, dest)
+    assert bad == np.count_nonzero(~np.isfinite(f.solution())) and bad > 0
+
+
+def test_solution_into_refuses_misuse():
+    """Wrong dtypes, shapes or orders and positions outside out are a ValueError, never a
+    write outside out."""
+    n = 10
+    f = Factor(spd(n), rhs=np.ones(n))
+    dest = np.arange(n, dtype=np.int32)
+    out = np.zeros(n)
+    for bad_out in (np.zeros(n, dtype=np.float32), np.zeros((n, 1)), np.zeros(2 * n)[::2]):
+        with pytest.raises(ValueError, match="out must be"):
+            f.solution_into(bad_out, dest)
+    for bad_dest in (dest.astype(np.int64), dest[:-1], np.zeros(2 * n, dtype=np.int32)[::2]):
+        with pytest.raises(ValueError, match="dest must be"):
+            f.solution_into(out, bad_dest)
+    for pos in (n, -1):
+        far = dest.copy()
+        far[4] = pos
+        before = out.copy()
+        with pytest.raises(ValueError, match=r"outside \[0, 10\)"):
+            f.solution_into(out, far)
+        assert np.array_equal(out, before)
+    with pytest.raises(ValueError, match="no tracked right-hand side"):
+        Factor(spd(n)).solution_into(out, dest)
+    f.free()
+    with pytest.raises(ValueError, match="after free"):
+        f.solution_into(out, dest)
+
+
+def test_a_non_finite_solution_stops_the_event_loop():
+    """A NaN that reaches the unit solution is a NumericalError naming the event, before the
+    kernels see it."""
+    pred = Predictor(*_setup(plate((10, 5))))
+    pred.step()
+    rhs = pred.rhs.copy()
+    rhs[len(rhs) // 2] = np.nan
+    pred.factor.track(rhs)
+    pred.state.rhs = rhs
+    with pytest.raises(NumericalError, match="non-finite displacement at event 2"):
+        pred.step()
+
+
 def test_the_shim_guards_its_own_arguments():
     """Below the Python checks, the C shim refuses a null handle and bad rows itself."""
     lib = shim()

@@ -6,7 +6,7 @@ loop, and the same calls repeated hot on the state the loop left.
 
 A 2D plate in tension (the lattice of tools/bench_events.py) takes 3 events, then ``--events``
 more with its methods wrapped in timers (a wrapper costs about 1 us a call; the pieces nest:
-the solve holds the back solve and the kernel, the removal holds the downdate). Then each
+the removal holds the downdate and the break's term). Then each
 piece runs 2,000 times in a row on the last state: *hot*, with its code and data in the
 caches. The ratio is what the event's other work (mostly the back solve, which streams all of
 L through the caches) costs each piece. Writes the "event-pieces" section of
@@ -28,15 +28,12 @@ sys.path.insert(0, str(ROOT / "tools"))
 
 T = time.perf_counter
 PIECES = [  # (label, owner path, attribute)
-    ("back solve (`Factor.solution`)", "solver.Factor", "solution"),
+    ("back solve into u (`Factor.solution_into`)", "solver.Factor", "solution_into"),
     ("event kernel (`BeamKernels.evaluate`)", "kernels.BeamKernels", "evaluate"),
-    ("its host-side minimum (`_finish_min`)", "kernels", "_finish_min"),
     ("downdate (`Factor.downdate`)", "solver.Factor", "downdate"),
     ("the break's rank-3 term (`Predictor.beam_term`)", "prediction.Predictor", "beam_term"),
     ("connectivity (`Predictor._side`)", "prediction.Predictor", "_side"),
     ("drift residual (`Predictor._residual`)", "prediction.Predictor", "_residual"),
-    ("full displacement (`DofMap.scatter`)", "assembly.DofMap", "scatter"),
-    ("finite check (`_all_finite`)", "prediction", "_all_finite"),
 ]
 
 
@@ -78,7 +75,7 @@ def main() -> int:
     from tdem.backend import init_taichi
     init_taichi("cpu")
     from bench_events import Bench, plate_spec
-    from tdem import kernels, prediction
+    from tdem import prediction
     from tdem.report import machine, machine_line, replace_section
     originals = {(p, a): getattr(owner(p), a) for _, p, a in PIECES}
     pred = Bench(plate_spec(args.cells)).pred
@@ -96,27 +93,26 @@ def main() -> int:
     # the same calls, hot, on the state the loop left (an intact beam for the break's pieces)
     e = int(np.flatnonzero(pred.beam_state == 0)[len(pred.beam_state) // 2])
     i, j = (int(x) for x in pred.model.lattice.beam_nodes[e])
-    u_free = pred.factor.solution()
-    u = pred.dofmap.scatter(u_free)
+    u = pred.dofmap.pattern.copy()
+    pred.factor.solution_into(u, pred._free32)
+    u = u.reshape(-1, pred.dofmap.nd)
     k = pred.kernels
     ev = k.evaluate(u, pred.beam_state, pred.inverse_p, prediction.TIE_TOL)
-    cmin = np.minimum.reduceat(k.lam, np.arange(0, len(k.lam), k._chunk))
     rows, c, delta = pred.beam_term(e)
+    by = {a: label for label, _, a in PIECES}
     calls = {
-        PIECES[0][0]: pred.factor.solution,
-        PIECES[1][0]: lambda: k.evaluate(u, pred.beam_state, pred.inverse_p, prediction.TIE_TOL),
-        PIECES[2][0]: lambda: kernels._finish_min(k.lam, cmin, k._chunk, prediction.TIE_TOL),
+        by["solution_into"]: lambda: pred.factor.solution_into(pred.dofmap.pattern.copy(),
+                                                               pred._free32),
+        by["evaluate"]: lambda: k.evaluate(u, pred.beam_state, pred.inverse_p, prediction.TIE_TOL),
         # a downdate and the update that undoes it: half of the pair is one downdate
-        PIECES[3][0]: lambda: (pred.factor.downdate(rows, c), pred.factor.update(rows, c)),
-        PIECES[4][0]: lambda: pred.beam_term(e),
-        PIECES[5][0]: lambda: pred._side(i, j),
-        PIECES[6][0]: lambda: pred._residual(ev.forces, u_free),
-        PIECES[7][0]: lambda: pred.dofmap.scatter(u_free),
-        PIECES[8][0]: lambda: prediction._all_finite(u_free),
+        by["downdate"]: lambda: (pred.factor.downdate(rows, c), pred.factor.update(rows, c)),
+        by["beam_term"]: lambda: pred.beam_term(e),
+        by["_side"]: lambda: pred._side(i, j),
+        by["_residual"]: lambda: pred._residual(ev.forces, u),
     }
     rows_out = []
     for label, *_ in PIECES:
-        t_hot = hot(calls[label]) / (2 if label == PIECES[3][0] else 1)
+        t_hot = hot(calls[label]) / (2 if label == by["downdate"] else 1)
         t_in = acc.get(label, 0.0) / args.events
         rows_out.append((label, 1e3 * t_in, 1e3 * t_hot))
         print(f"{label}: in the event {1e3 * t_in:.3f} ms, hot {1e3 * t_hot:.3f} ms", flush=True)
@@ -129,13 +125,12 @@ def main() -> int:
         f"particles), events 4-{3 + args.events}: {1e3 * per_event:.3f} ms an event with the "
         "timers on. Each piece per event inside the loop, and the same call repeated hot on "
         "the loop's last state (median of 2,000; the downdate hot: half of a downdate and the "
-        "update that undoes it). The pieces nest: the kernel holds its minimum, the break's term "
-        "is part of the removal beside the downdate.", "",
+        "update that undoes it).", "",
         "| piece | in the event (ms) | hot (ms) | in the event / hot |", "|---|---:|---:|---:|",
         *[f"| {lab} | {a:.3f} | {b:.3f} | {a / b:.1f} |" for lab, a, b in rows_out], "",
-        f"The six small pieces (the kernel's minimum to the finite check) take "
-        f"{sum(a for _, a, _ in rows_out[2:3] + rows_out[4:]):.3f} ms in the event against "
-        f"{sum(b for _, _, b in rows_out[2:3] + rows_out[4:]):.3f} ms hot: in the event each "
+        f"The three small pieces (the break's term, connectivity, residual) take "
+        f"{sum(a for _, a, _ in rows_out[3:]):.3f} ms in the event against "
+        f"{sum(b for _, _, b in rows_out[3:]):.3f} ms hot: in the event each "
         "numpy call finds its code and data out of the caches (the back solve and the downdate "
         "stream megabytes of L between two calls), and costs 10 to 40 us whatever its size. The back solve itself streams all of L and is no slower in "
         "the event. What is left above the new floor at this size is the kernel's loop and "
