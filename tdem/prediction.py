@@ -159,6 +159,7 @@ class Predictor:
         self.free_index = dofmap.free_index
         # (B, 2 nd) each beam's end dofs among the free ones, -1 where imposed
         self._beam_loc = self.free_index[beam_dofs(model, np.arange(model.lattice.beam_count))]
+        self._beam_loc.flags.writeable = False              # beam_term hands out its rows
         self._free32 = dofmap.free.astype(np.int32)         # where the solve writes into u
         self._free_mask = np.zeros(dofmap.pattern.size)     # 1.0 on the free dofs
         self._free_mask[dofmap.free] = 1.0
