@@ -417,8 +417,13 @@ def launch(kernel, args: tuple) -> None:
         return
     kernel(*args)
     from taichi.lang import impl
+    if kernel in _LAUNCHERS and fast is None:
+        return                                  # a Taichi whose internals the launcher lacks
     if impl.current_cfg().arch == ti.cpu and all(isinstance(a, np.ndarray) for a in args):
-        _LAUNCHERS[kernel] = _Launcher(kernel, args)
+        try:
+            _LAUNCHERS[kernel] = _Launcher(kernel, args)
+        except (AttributeError, KeyError, TypeError):   # not Taichi 1.7's internals
+            _LAUNCHERS[kernel] = None
 
 
 SERIAL_BELOW = 50_000   # beams: below, a CPU runs the event kernel's loops serially

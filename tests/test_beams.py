@@ -494,6 +494,26 @@ def test_event_kernel_fast_launch_is_taichis_own_call(model, serial, monkeypatch
     assert np.isfinite(fast.forces).all() and np.abs(fast.forces).max() > 0
 
 
+def test_launch_without_the_launchers_internals_is_taichis_call(model, monkeypatch):
+    """Where the launcher cannot be built (another Taichi's internals), launch() keeps using
+    Taichi's own call, with the same results."""
+    from tdem import kernels
+    u, state = unit_field(model, 38), broken_mask(model, 0.1, 3)
+    ref = BeamKernels(model).evaluate(u, state, False)
+    kern = kernels.event_kernel(model.dim, True, False)
+    monkeypatch.setattr(kernels, "_LAUNCHERS", {})
+
+    def broken(self, kernel, args):
+        raise AttributeError("no _primal")
+    monkeypatch.setattr(kernels._Launcher, "__init__", broken)
+    for _ in range(3):
+        bk = BeamKernels(model)
+        bk.serial = True
+        ev = bk.evaluate(u, state, False)
+        assert kernels._LAUNCHERS == {kern: None}
+        assert np.array_equal(ev.lam, ref.lam) and np.array_equal(ev.forces, ref.forces)
+
+
 def test_fast_launch_refuses_arrays_it_was_not_built_for(model):
     """The launcher takes only arrays of the dtype, dimensions and C order of Taichi's first
     call, and only in the runtime it was built in; anything else goes through Taichi's call."""
