@@ -91,6 +91,22 @@ MUTANTS = [
      "return ratio / (2.0 ** -np.asarray(stage, dtype=np.float64) * (ratio - 1.0) + 1.0)",
      "return 1.1 * ratio / (2.0 ** -np.asarray(stage, dtype=np.float64) * (ratio - 1.0) + 1.0)",
      ["tests/test_softening.py"]),
+    ("event kernel: its minimum without the tie tolerance (the exact argmin wins)", "tdem/kernels.py",
+     "thr = m * (1.0 + res[3 * nb + nc])",
+     "thr = m",
+     ["tests/test_beams.py", "-k", "tie_rule"]),
+    ("a non-finite unit solution passed on to the kernels", "tdem/prediction.py",
+     "if self._tracked_factor().solution_into(u, self._free32):",
+     "if self._tracked_factor().solution_into(u, self._free32) and False:",
+     ["tests/test_solver.py", "-k", "non_finite"]),
+    ("shim: the solve written into u without counting its non-finite values", "tdem/_cholmod.c",
+     "bad += !isfinite(v);",
+     "bad += 0 * !isfinite(v);",
+     ["tests/test_solver.py", "-k", "solution_into"]),
+    ("launcher: takes any arrays, whatever their dtype, order or runtime", "tdem/kernels.py",
+     "return impl.get_runtime().prog is self.prog and len(args) == len(self.types) and all(",
+     "return True or impl.get_runtime().prog is self.prog and len(args) == len(self.types) and all(",
+     ["tests/test_beams.py", "-k", "fast_launch"]),
 ]
 
 
@@ -138,8 +154,12 @@ def main(argv: list[str]) -> int:
             what, rel, old, new, args = MUTANTS[k - 1]
             text = mutate(copy, rel, old, new)
             t = time.perf_counter()
+            if rel.endswith(".c"):                  # the shim is built from it: build again
+                subprocess.run(["bash", "tools/build_shim.sh"], cwd=copy, check=True)
             rc, line = run_tests(copy, args)
             (copy / rel).write_text(text)
+            if rel.endswith(".c"):
+                subprocess.run(["bash", "tools/build_shim.sh"], cwd=copy, check=True)
             caught = rc == 1
             survivors += not caught
             verdict = ("caught by `" if caught else "NOT CAUGHT: `") + line.replace("|", "/") + "`"
