@@ -223,11 +223,15 @@ def plain_cracking(scene_path: Path, seed: int, out: Path) -> dict:
 
 
 # ---------------------------------------------------------------- a beam member against SSNL119
-def beam_hand_values(scene, span: float, e_c: float, nu_c: float, f_c: float) -> dict:
+def beam_hand_values(scene, span: float, e_c: float, nu_c: float, f_c: float,
+                     f_t: float | None = None, at: float = 14e-3) -> dict:
     """Hand values of a simply supported beam under a central load: the transformed section's
     stiffness (bending and shear, tdem.references.Section), the load at which the bottom layer
     yields (tdem.references.flexural_load, rectangular block at f_c), and EC2's V_Rc (6.2.2,
-    f_ck = f_c, gamma_c = 1) as the central load 2 V_Rc."""
+    f_ck = f_c, gamma_c = 1) as the central load 2 V_Rc; with ``f_t``, also the central loads
+    at the deflection ``at`` by EC2's deflection rule (7.4.3, Section.ec2_load: "P_ec2" with
+    tension stiffening, beta = 1; "P_II" the bare cracked section, beta = 0) and the steel
+    stress of the cracked section under P_ec2 ("sigma_II": n M (d - c) / I_II, elastic)."""
     from .variants import beam_section
     length, h, b = scene.geometry.box
     sec = beam_section(scene, e_c, nu_c)
@@ -236,7 +240,15 @@ def beam_hand_values(scene, span: float, e_c: float, nu_c: float, f_c: float) ->
     return {"span": span, "k_theory": sec.stiffness(span), "k_bending": 1.0 / bend,
             "shear_share": shear / (bend + shear), "d": h - y_s, "A_s": a_s, "f_y": f_y,
             "P_y": references.flexural_load(a_s, f_y, h - y_s, b, f_c, span) if f_y else math.nan,
-            "P_Rc": 2.0 * references.ec2_shear_resistance(b, h - y_s, a_s, f_c)}
+            "P_Rc": 2.0 * references.ec2_shear_resistance(b, h - y_s, a_s, f_c)} | (
+        {} if f_t is None else _ec2_deflection_values(sec, span, f_t, at, h - y_s))
+
+
+def _ec2_deflection_values(sec, span: float, f_t: float, at: float, d: float) -> dict:
+    p_ec2 = sec.ec2_load(span, at, f_t, 1.0)
+    c, i2 = sec.cracked()
+    return {"at": at, "P_ec2": p_ec2, "P_II": sec.ec2_load(span, at, f_t, 0.0),
+            "sigma_II": sec.n * p_ec2 * span / 4 * (d - c) / i2}
 
 
 def yield_events(curve: np.ndarray, lat, broken_event: np.ndarray) -> np.ndarray:

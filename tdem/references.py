@@ -119,6 +119,49 @@ class Section:
         return 4 * f_t * self.inertia / self.centroid / span
 
 
+    def cracked(self) -> tuple[float, float]:
+        """(c, I_II): the depth of the compression zone from the top face and the cracked
+        transformed inertia about it (state II: no concrete in tension; bars below the neutral
+        axis at n, bars above it at n - 1, as they displace concrete), m and m^4."""
+        n, h = self.n, self.h
+        c = h / 2
+        for _ in range(len(self.bars) + 1):      # bars change side at most once each
+            w = [(n if h - y > c else n - 1) * a for y, a in self.bars]
+            # b c^2 / 2 = sum w_i (d_i - c): the first moment about the neutral axis is zero
+            s1, s2 = sum(w), sum(wi * (h - y) for wi, (y, _) in zip(w, self.bars))
+            c_new = (-s1 + np.sqrt(s1 * s1 + 2 * self.b * s2)) / self.b
+            if c_new == c:
+                break
+            c = c_new
+        w = [(n if h - y > c else n - 1) * a for y, a in self.bars]
+        return c, self.b * c ** 3 / 3 + sum(wi * (h - y - c) ** 2 for wi, (y, _) in zip(w, self.bars))
+
+    def ec2_deflection(self, span: float, load: float, f_ct: float, beta: float = 1.0) -> float:
+        """Mid-span deflection (m) of the simply supported section under a central load by
+        Eurocode 2's interpolation between the uncracked and the cracked state (7.4.3,
+        (7.18)-(7.19)): curvature zeta M / (E_c I_II) + (1 - zeta) M / (E_c I_I) with
+        zeta = 1 - beta (M_cr / M)^2 where M > M_cr = f_ct I_I / y_bottom, else 0 (beta 1: a
+        single short-term load; beta 0: the bare cracked section, no tension stiffening), elastic
+        steel; plus the uncracked shear term of ``flexibility``. In closed form, with
+        M = P x / 2 and x_cr = 2 M_cr / P: (P / 2 E_c) [x_cr^3 / 3 I_I + ((L/2)^3 - x_cr^3) / 3 I_II]
+        - beta (2 M_cr^2 / E_c P) (1 / I_II - 1 / I_I) (L/2 - x_cr)."""
+        i1, (_, i2) = self.inertia, self.cracked()
+        m_cr = f_ct * i1 / self.centroid
+        half = span / 2
+        xc = min(2 * m_cr / load, half)
+        bend = load / (2 * self.e_c) * (xc ** 3 / (3 * i1) + (half ** 3 - xc ** 3) / (3 * i2))
+        bend -= beta * 2 * m_cr ** 2 / (self.e_c * load) * (1 / i2 - 1 / i1) * (half - xc)
+        return bend + load * self.flexibility(span)[1]
+
+    def ec2_load(self, span: float, deflection: float, f_ct: float, beta: float = 1.0) -> float:
+        """The central load (N) at which ``ec2_deflection`` reaches ``deflection`` (it grows with
+        the load)."""
+        from scipy.optimize import brentq
+        k = self.stiffness(span)
+        return float(brentq(lambda p: self.ec2_deflection(span, p, f_ct, beta) - deflection,
+                            0.5 * k * deflection * 1e-3, 2 * k * deflection, xtol=1e-9, rtol=1e-12))
+
+
 def ssnl119_load(deflection: float) -> float | None:
     """SSNL119's total load at a mid-span deflection, linear between its points (None outside)."""
     d, p = (np.array(v) for v in zip(*SSNL119))

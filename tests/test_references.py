@@ -91,3 +91,52 @@ def test_flexural_load():
     a_s = np.pi * 0.010 ** 2 / 4
     assert ref.flexural_load(a_s, 500e6, 0.17, 0.1, 39e6, 0.96) == pytest.approx(26847.0, rel=1e-4)
     assert ref.flexural_load(a_s, 500e6, 0.17, 0.1, 39e6, 0.48) == pytest.approx(2 * 26847.0, rel=1e-4)
+
+
+def test_cracked_section_of_a_singly_reinforced_rectangle():
+    """One bar layer: b c^2 / 2 = n A_s (d - c), so c = (-nA + sqrt((nA)^2 + 2 b nA d)) / b and
+    I_II = b c^3 / 3 + n A_s (d - c)^2 (b 0.3, h 0.6, d 0.55, A_s 2e-3, n = 200 / 30)."""
+    sec = ref.Section(b=0.3, h=0.6, e_c=30e9, nu_c=0.2, e_s=200e9, bars=((0.05, 2e-3),))
+    na = 200 / 30 * 2e-3
+    c = (-na + np.sqrt(na ** 2 + 2 * 0.3 * na * 0.55)) / 0.3
+    got_c, got_i = sec.cracked()
+    assert got_c == pytest.approx(c, rel=1e-12) and 0.15 < c < 0.2
+    assert got_i == pytest.approx(0.3 * c ** 3 / 3 + na * (0.55 - c) ** 2, rel=1e-12)
+
+
+def test_cracked_section_counts_compression_bars_at_n_minus_1():
+    """A bar layer above the neutral axis displaces concrete (n - 1); the first moment of the
+    cracked section about c is zero."""
+    n = 200 / 30
+    sec = ref.Section(b=0.3, h=0.6, e_c=30e9, nu_c=0.2, e_s=200e9, bars=((0.05, 2e-3), (0.55, 1e-3)))
+    c, i2 = sec.cracked()
+    assert 0.05 < c < 0.2                                    # the top bars are in compression
+    moment = 0.3 * c ** 2 / 2 + (n - 1) * 1e-3 * (c - 0.05) - n * 2e-3 * (0.55 - c)
+    assert abs(moment) < 1e-15
+    assert i2 == pytest.approx(0.3 * c ** 3 / 3 + (n - 1) * 1e-3 * (c - 0.05) ** 2 +
+                               n * 2e-3 * (0.55 - c) ** 2, rel=1e-12)
+
+
+@pytest.mark.parametrize("beta", [1.0, 0.5, 0.0])
+def test_ec2_deflection_is_the_integrated_curvature(beta):
+    """The closed form against the unit-load integral of EC2's interpolated curvature (7.18,
+    7.19) along the half span (trapezoid, 200,001 points) plus the shear term; below M_cr it is
+    the uncracked section's P (L^3 / 48 E I + shear) exactly; ec2_load inverts it."""
+    sec = ref.Section(b=0.2, h=0.5, e_c=37.272e9, nu_c=0.2, e_s=200e9,
+                      bars=((0.032, 1.608e-3), (0.468, 1.005e-4)))
+    span, f_ct = 4.944, 3.06e6
+    i1, (_, i2) = sec.inertia, sec.cracked()
+    m_cr = f_ct * i1 / sec.centroid
+    for p in (0.5 * 4 * m_cr / span, 80e3, 220e3):
+        x = np.linspace(0.0, span / 2, 200_001)
+        m = p * x / 2
+        zeta = np.where(m > m_cr, 1 - beta * (m_cr / np.maximum(m, 1e-300)) ** 2, 0.0)
+        kappa = zeta * m / (sec.e_c * i2) + (1 - zeta) * m / (sec.e_c * i1)
+        y = kappa * x / 2
+        want = 2 * float(np.sum((y[1:] + y[:-1]) / 2 * np.diff(x))) + p * sec.flexibility(span)[1]
+        got = sec.ec2_deflection(span, p, f_ct, beta)
+        assert got == pytest.approx(want, rel=1e-6)
+        if 4 * m_cr / span > p:
+            assert got == pytest.approx(p * sum(sec.flexibility(span)), rel=1e-12)
+        assert sec.ec2_load(span, got, f_ct, beta) == pytest.approx(p, rel=1e-9)
+    assert sec.ec2_load(span, 14e-3, f_ct, 1.0) > sec.ec2_load(span, 14e-3, f_ct, 0.0)

@@ -33,6 +33,7 @@ from tdem.sweep import parse_seeds, run_sweep  # noqa: E402
 from tdem.variants import support_span  # noqa: E402
 
 E_C, NU_C, F_C = 37.272e9, 0.2, 40.963e6        # SSNL119's concrete (astest/ssnl119a.comm)
+F_T = 3.06e6                                     # its tensile strength (the same file)
 RUNS = {"minimum stirrups": ("pera_beam", "pera-beam"), "no stirrups": ("pera_beam_no_stirrups", "pera-beam-no-stirrups"),
         "designed stirrups": ("pera_beam_designed_stirrups", "pera-beam-designed-stirrups")}
 FIGS = ROOT / "docs" / "figures"
@@ -75,7 +76,8 @@ def main() -> int:
     res, hands = {}, {}
     for name, scene_path, out, _ in jobs:
         scene = load_scene(scene_path)
-        hands[name] = members.beam_hand_values(scene, support_span(scene, read_lattice(out)), E_C, NU_C, F_C)
+        hands[name] = members.beam_hand_values(scene, support_span(scene, read_lattice(out)), E_C, NU_C, F_C,
+                                               F_T)
         res[name] = members.beam_member(out, scene)
     targets = {"minimum stirrups": (5e-3, 14e-3, 1.0), "no stirrups": (4e-3, res["no stirrups"]["u_peak"]),
                "designed stirrups": (5e-3, 14e-3, 1.0)}
@@ -90,7 +92,8 @@ def main() -> int:
     seeds = over_seeds(parse_seeds(args.seeds) if args.seeds else [], res["designed stirrups"])
     test_14 = float(np.interp(14e-3, *zip(*references.PERA_TEST)))     # the test, interpolated
     text = render(ROOT / "tools" / "templates" / "pera_beam.md", res=res, hand=hands, info=info, zip=zip, ref_test_14=test_14, seeds=seeds,
-                  figs={k: v.relative_to(ROOT / "docs") for k, v in figs.items()}, E_C=E_C, F_C=F_C,
+                  figs={k: v.relative_to(ROOT / "docs") for k, v in figs.items()}, E_C=E_C, F_C=F_C, F_T=F_T,
+                  ssnl119_14=references.ssnl119_load(14e-3),
                   machine=machine_line(machine(ROOT)), cmd="nice .venv/bin/python tools/pera_beam.py",
                   wall=time.perf_counter() - t0)
     replace_section(ROOT / "docs" / "validation.md", text, "pera-beam")
