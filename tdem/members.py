@@ -244,6 +244,48 @@ def beam_hand_values(scene, span: float, e_c: float, nu_c: float, f_c: float,
         {} if f_t is None else _ec2_deflection_values(sec, span, f_t, at, h - y_s))
 
 
+def deflection_parts(out: Path, scene, near: tuple, envelope: float = 0.95) -> list[dict]:
+    """Where a beam run's mid-span deflection comes from, at the snapshots nearest to each
+    deflection in ``near`` (m) among those on the envelope (force at least ``envelope`` times
+    the largest force before them): the deflection imposed at the load, the force, and the part
+    of it that the rotations of the plane sections give ("rotation"): per grid layer along x,
+    the least-squares slope of u_x against y over its concrete particles (the section's mean
+    rotation, cracks included), integrated from each of the first two supports to the load,
+    the mean of the two halves. The rest ("rest") is the shear and local deformation that plane
+    sections leave out."""
+    from .geometry import region_particles
+    lat, curve = read_lattice(out), read_curve(out)
+    sup = [region_particles(s.region, lat.points, lat.cell_index) for s in scene.supports[:2]]
+    x_sup = sorted(float(lat.points[p, 0].mean()) for p in sup)
+    x_load = float(lat.points[region_particles(scene.loads[0].region, lat.points,
+                                               lat.cell_index), 0].mean())
+    layer, conc = lat.cell_index[:, 0], lat.particle_bar < 0
+    groups = [np.flatnonzero((layer == k) & conc) for k in np.unique(layer[conc])]
+    xl = np.array([lat.points[g, 0].mean() for g in groups])
+    order = np.argsort(xl)
+    by_event = {int(r[0]): r for r in curve}
+    running = np.maximum.accumulate(curve[:, 3])
+    peak_before = {int(e): f for e, f in zip(curve[:, 0], running)}
+    cands = [(e, f) for e, f in snapshot_files(out).items()
+             if e in by_event and by_event[e][3] >= envelope * peak_before[e]]
+    rows = []
+    for target in near:
+        e, f = min(cands, key=lambda c: abs(by_event[c[0]][2] - target))
+        z = np.load(f)
+        u = float(z["load_factor"]) * z["u1"]
+        slope = np.array([np.polyfit(lat.points[g, 1], u[g, 0], 1)[0] for g in groups])
+
+        def integral(a: float, b: float) -> float:
+            x = np.linspace(a, b, 2001)
+            y = np.interp(x, xl[order], slope[order])
+            return float(np.sum((y[1:] + y[:-1]) / 2 * np.diff(x)))
+        rot = 0.5 * (integral(x_sup[0], x_load) - integral(x_load, x_sup[1]))
+        disp = float(by_event[e][2])
+        rows.append({"target": target, "event": e, "deflection": disp,
+                     "force": float(by_event[e][3]), "rotation": rot, "rest": disp - rot})
+    return rows
+
+
 def _ec2_deflection_values(sec, span: float, f_t: float, at: float, d: float) -> dict:
     p_ec2 = sec.ec2_load(span, at, f_t, 1.0)
     c, i2 = sec.cracked()

@@ -178,3 +178,24 @@ def test_the_pera_beams_hand_values_against_a_hand_calculation():
     assert h["P_y"] == pytest.approx(218.55e3, rel=1e-3)
     assert h["P_Rc"] == pytest.approx(230.1e3, rel=1e-3)
     assert h["k_theory"] == pytest.approx(34.16e6, rel=1e-3)
+
+
+def test_deflection_parts_of_the_uncracked_default_beam(tmp_path):
+    """tdem.members.deflection_parts at the default scene's first event (intact, elastic): the
+    deflection is beam theory's bending + shear of the transformed section within 4 % (measured
+    -2.0 %), and the plane sections' fitted rotations give 92.5 % of its bending part (within
+    3 points: the fit over a random lattice's particles, near the plates too, undercounts the
+    rotations a little); the rest is the remainder."""
+    from dataclasses import replace
+    from tdem.run import run_scene
+    sc = load_scene(DEFAULT)
+    sc = replace(sc, analysis=replace(sc.analysis, max_events=2),
+                 output=replace(sc.output, every=1, vtu=False, render=False))
+    run_scene(sc, tmp_path / "o")
+    (r,) = members.deflection_parts(tmp_path / "o", sc, (0.0,), envelope=0.0)
+    assert r["event"] == 1
+    sec = references.Section(B, H, E_C, NU_C, 200e9, ((H - D, A_S),))
+    bend, shear = sec.flexibility(SPAN)
+    assert r["deflection"] == pytest.approx(r["force"] * (bend + shear), rel=0.04)
+    assert r["rotation"] / (r["force"] * bend) == pytest.approx(0.925, abs=0.03)
+    assert r["rotation"] + r["rest"] == pytest.approx(r["deflection"], rel=1e-12)

@@ -65,6 +65,20 @@ def over_seeds(numbers: list[int], first: dict) -> list[dict]:
     return [{"seed": 1, **first}] + [{"seed": k, **members.beam_member(sweep / f"seed-{k}", scene)} for k in numbers]
 
 
+def deflection_parts(scene_path: Path, out: Path, span: float) -> list[dict]:
+    """tdem.members.deflection_parts of a run at 6, 10 and 14 mm, with EC2's bending (7.4.3,
+    with and without tension stiffening) and the elastic shear term at each snapshot's force."""
+    from tdem.variants import beam_section
+    scene = load_scene(scene_path)
+    sec = beam_section(scene, E_C, NU_C)
+    rows = members.deflection_parts(out, scene, (6e-3, 10e-3, 14e-3))
+    for r in rows:
+        r["shear"] = r["force"] * sec.flexibility(span)[1]
+        r["ec2"] = sec.ec2_deflection(span, r["force"], F_T, 1.0) - r["shear"]
+        r["bare"] = sec.ec2_deflection(span, r["force"], F_T, 0.0) - r["shear"]
+    return rows
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seeds", default="", help="more seeds of the designed-stirrup beam, e.g. 2,3")
@@ -90,10 +104,11 @@ def main() -> int:
         figs[name] = fig_crack_views(out, stages(out, c[:, 2], c[:, 0].astype(int), t), FIGS / f"{stem}_cracks.png",
                                      labels=labels, title=f"Pera beam, {name}: broken facets seen along z", faint=0.05)
     seeds = over_seeds(parse_seeds(args.seeds) if args.seeds else [], res["designed stirrups"])
+    parts = deflection_parts(jobs[2][1], jobs[2][2], hands["designed stirrups"]["span"])
     test_14 = float(np.interp(14e-3, *zip(*references.PERA_TEST)))     # the test, interpolated
     text = render(ROOT / "tools" / "templates" / "pera_beam.md", res=res, hand=hands, info=info, zip=zip, ref_test_14=test_14, seeds=seeds,
                   figs={k: v.relative_to(ROOT / "docs") for k, v in figs.items()}, E_C=E_C, F_C=F_C, F_T=F_T,
-                  ssnl119_14=references.ssnl119_load(14e-3),
+                  ssnl119_14=references.ssnl119_load(14e-3), parts=parts,
                   machine=machine_line(machine(ROOT)), cmd="nice .venv/bin/python tools/pera_beam.py",
                   wall=time.perf_counter() - t0)
     replace_section(ROOT / "docs" / "validation.md", text, "pera-beam")
