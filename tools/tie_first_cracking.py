@@ -191,7 +191,7 @@ def write_doc(res: list[dict], args, wall: float, date: str) -> None:
         "Making every chain link of a bar the same section (its series mean, tried by hand on seed "
         "1) lowers F_cr further (939 kN against 1025 kN): it is not the facets' scatter along a "
         "chain. This is the mechanism behind the member's first cracking "
-        f"({100 * off['composite']:+.1f} % here, -10.3 % over the five seeds of \"Tie cracks over "
+        f"({100 * off['composite']:+.1f} % here, -10.1 % over the ten seeds of \"Tie cracks over "
         "seeds\"); a finer mesh (fewer of the section's cells on bars) moves it little (-11.1 % at "
         "75 x 15 x 6, seed 1). Correcting it would need a rule for the strength of the chain "
         "links, which neither the paper nor the codes give; it is left as a shown mechanism."])
