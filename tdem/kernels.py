@@ -10,6 +10,7 @@ from typing import NamedTuple
 
 import numpy as np
 import taichi as ti
+from taichi.lang import impl
 
 from .beams import critical_factor, end_forces_2d, end_forces_3d
 
@@ -381,7 +382,6 @@ class _Launcher:
     Taichi runtime started anew since, goes back through Taichi's own call."""
 
     def __init__(self, kernel, args: tuple):
-        from taichi.lang import impl
         prim = kernel._primal
         instance, _ = prim.mapper.lookup(args)
         self.kernel = prim.compiled_kernels[(prim.func, instance, prim.autodiff_mode)]
@@ -391,7 +391,6 @@ class _Launcher:
         self.types = tuple((a.dtype, a.ndim) for a in args)
 
     def fits(self, args: tuple) -> bool:
-        from taichi.lang import impl
         return impl.get_runtime().prog is self.prog and len(args) == len(self.types) and all(
             isinstance(a, np.ndarray) and a.dtype == dt and a.ndim == nd and a.flags.c_contiguous
             for a, (dt, nd) in zip(args, self.types))
@@ -416,7 +415,6 @@ def launch(kernel, args: tuple) -> None:
         fast(args)
         return
     kernel(*args)
-    from taichi.lang import impl
     if kernel in _LAUNCHERS and fast is None:
         return                                  # a Taichi whose internals the launcher lacks
     if impl.current_cfg().arch == ti.cpu and all(isinstance(a, np.ndarray) for a in args):
@@ -436,7 +434,6 @@ def _serial_default(beams: int) -> bool | None:
     docs/performance.md, "Event kernel"); None (time both on the first launches, keep the
     faster) on a CPU from there up; parallel on a GPU. Both modes give bitwise the same
     results, so the choice never changes an answer."""
-    from taichi.lang import impl
     if impl.current_cfg().arch != ti.cpu:
         return False
     return True if beams < SERIAL_BELOW else None
