@@ -3,7 +3,14 @@ BLAS limited to one thread. The command line and the sweep's workers call it; no
 library calls ``ti.init``."""
 from __future__ import annotations
 
+import contextlib
+import io
+import logging
+import os
+
 from .errors import TdemError
+
+log = logging.getLogger(__name__)
 
 
 # numpy's and scipy's wheels each bundle an OpenBLAS (libscipy_openblas64_, libscipy_openblas);
@@ -30,13 +37,24 @@ def init_taichi(arch: str) -> None:
 
     ``gpu`` tries CUDA, then Vulkan (Taichi falls back to the CPU silently when neither has a
     device; its generic ``ti.gpu`` also probes OpenGL, which crashes on machines without one).
+
+    Taichi's banner (its version at import, the arch at ``ti.init``) goes to the log at INFO,
+    not to stdout, which holds tdem's JSON.
     """
-    import taichi as ti
+    os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")
+    import taichi as ti  # imported before stdout is redirected (Taichi checks it)
     limit_wheel_blas()
     if arch == "gpu":
         for backend in (ti.cuda, ti.vulkan):
-            ti.init(arch=backend, default_fp=ti.f64, log_level=ti.ERROR)
+            _quiet_init(ti, backend)
             if ti.lang.impl.current_cfg().arch == backend:
                 return
         raise TdemError("command line", "--arch", "no CUDA or Vulkan device found", "gpu")
-    ti.init(arch=ti.cpu, default_fp=ti.f64, log_level=ti.ERROR)
+    _quiet_init(ti, ti.cpu)
+
+
+def _quiet_init(ti, backend) -> None:
+    banner = io.StringIO()
+    with contextlib.redirect_stdout(banner):
+        ti.init(arch=backend, default_fp=ti.f64, log_level=ti.ERROR)
+    log.info("taichi %s: %s", ".".join(map(str, ti.__version__)), banner.getvalue().strip())

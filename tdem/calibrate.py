@@ -15,30 +15,33 @@ ALPHA_RANGE = (0.02, 5.0)
 
 
 class _Sample:
-    """A unit-box lattice used as the virtual specimen."""
+    """Unit-box lattices (one per seed) used as the virtual specimen."""
 
-    def __init__(self, dim: int, cells: int, seed: int):
+    def __init__(self, dim: int, cells: int, seeds: list[int]):
         self.solid = Solid(dim, np.zeros(dim), np.ones(dim))
-        self.lattice = build_lattice(LatticeSpec((cells,) * dim, 1.0), self.solid, seed=seed,
-                                     file="calibrate")
+        self.lattices = [build_lattice(LatticeSpec((cells,) * dim, 1.0), self.solid, seed=seed,
+                                       file="calibrate") for seed in seeds]
 
-    def measure(self, e_b: float, alpha: float) -> tuple[float, float]:
-        """(mean E, mean nu) over the axes."""
+    def measure(self, e_b: float, alpha: float) -> np.ndarray:
+        """(E, nu) of each seed's lattice, (seeds, 2), each the mean over the axes."""
         c = Concrete(E_b=e_b, alpha=alpha, eps_cr=1.0, theta_cr=1.0, nu_b=0.2)
-        r = homogenize(build_model(self.lattice, c), self.solid)
-        dim = self.lattice.dim
-        return (float(np.mean([r[f"E_{a}"] for a in "xyz"[:dim]])),
-                float(np.mean([r[f"nu_{a}"] for a in "xyz"[:dim]])))
+        out = []
+        for lat in self.lattices:
+            r = homogenize(build_model(lat, c), self.solid)
+            out.append([np.mean([r[f"E_{a}"] for a in "xyz"[:lat.dim]]),
+                        np.mean([r[f"nu_{a}"] for a in "xyz"[:lat.dim]])])
+        return np.array(out)
 
 
-def calibrate(dim: int, e_target: float, nu_target: float, cells: int, seed: int) -> dict:
-    """E_b and alpha that give (e_target, nu_target) on a cells^dim unit sample."""
-    sample = _Sample(dim, cells, seed)
+def calibrate(dim: int, e_target: float, nu_target: float, cells: int, seeds: list[int]) -> dict:
+    """E_b and alpha that give (e_target, nu_target) as the mean over the seeds' cells^dim unit
+    samples; E and nu measured with them (mean and sample sd over the seeds)."""
+    sample = _Sample(dim, cells, list(seeds))
     e_b0 = 1e9
     nu_of = {}
 
     def f(alpha):
-        nu_of[alpha] = sample.measure(e_b0, alpha)
+        nu_of[alpha] = sample.measure(e_b0, alpha).mean(axis=0)
         return nu_of[alpha][1] - nu_target
 
     lo, hi = ALPHA_RANGE
@@ -48,10 +51,12 @@ def calibrate(dim: int, e_target: float, nu_target: float, cells: int, seed: int
                         f"{nu_of[hi][1]:.4f} to {nu_of[lo][1]:.4f} for alpha in {list(ALPHA_RANGE)}",
                         nu_target)
     alpha = brentq(f, lo, hi, xtol=1e-6, rtol=1e-10)
-    e0 = nu_of[alpha][0] if alpha in nu_of else sample.measure(e_b0, alpha)[0]
+    e0 = nu_of[alpha][0] if alpha in nu_of else sample.measure(e_b0, alpha).mean(axis=0)[0]
     e_b = e_target * e_b0 / e0
-    e, nu = sample.measure(e_b, alpha)
-    return {"dim": dim, "cells": cells, "seed": seed, "E_b": e_b, "alpha": alpha, "E": e, "nu": nu}
+    measured = sample.measure(e_b, alpha)
+    return {"dim": dim, "cells": cells, "seeds": len(seeds), "seed_numbers": list(seeds),
+            "E_b": e_b, "alpha": alpha,
+            "E": _stats(measured[:, 0]), "nu": _stats(measured[:, 1])}
 
 
 # ---------------------------------------------------------------- strengths (eps_cr, theta_cr)

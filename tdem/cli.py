@@ -7,6 +7,7 @@ import json
 import logging
 import math
 import os
+import re
 import sys
 import time
 from importlib import resources
@@ -25,10 +26,9 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+    if not re.fullmatch(r"\s*[+-]?[0-9]+\s*", text):
+        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}")
+    value = int(text)
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
     return value
@@ -74,8 +74,8 @@ def parser() -> argparse.ArgumentParser:
                            "2D, 15 in 3D; with --ft/--fc: n of the 2n x n (x n) prism, default "
                            "20 in 2D, 8 in 3D)")
     size.add_argument("--cell", type=_number, help="grid cell size of the scene (m)")
-    c.add_argument("--seed", type=int, default=1, help="seed of the E and nu sample")
-    c.add_argument("--seeds", type=_positive_int, default=3, help="strength samples (seeds 1..N)")
+    c.add_argument("--seed", type=int, help="one seed for the E and nu sample instead of 1..N")
+    c.add_argument("--seeds", type=_positive_int, default=3, help="samples (seeds 1..N)")
     c.add_argument("-o", "--out", help="write the [concrete] table to this TOML file")
     c.add_argument("--arch", choices=("cpu", "gpu"), default="cpu")
     d = sub.add_parser("render", help="picture of a run's crack pattern")
@@ -99,6 +99,7 @@ def _log_level() -> str:
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
+    os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")   # stdout holds tdem's JSON only
     try:
         logging.basicConfig(level=_log_level(), format="%(levelname)s %(name)s: %(message)s")
         return _dispatch(parser().parse_args(argv) if argv else None)
@@ -142,7 +143,10 @@ def _run_default(scene) -> int:
     reporting) an earlier default run there, so that the command can be repeated."""
     from . import outdir
     from .run import default_out
-    state = outdir.folder_state(default_out(scene))
+    out = default_out(scene)
+    state = outdir.folder_state(out)
+    if (outdir.read_marker(out) or {}).get("scene") != scene.name:
+        state = "other"                 # another scene's run: refused like any `tdem run`
     return _run(scene, None, "cpu", None, state in ("resumable", "finished"), state == "started")
 
 
@@ -150,8 +154,11 @@ def _run(scene, out, arch, max_events, resume, overwrite=False) -> int:
     from . import outdir
     from .run import FAILED_STOPS, default_out, run_scene
     if resume and overwrite:
-        raise TdemError("command line", "--overwrite", "give either --resume or --overwrite", True)
-    out = Path(out) if out else default_out(scene)
+        raise TdemError("command line", "--overwrite", "give either --resume or --overwrite",
+                        has_value=False)
+    if out == "":
+        raise TdemError("command line", "-o", "must name a folder", out)
+    out = Path(out) if out is not None else default_out(scene)
     outdir.check(out, scene.name, "resume" if resume else "overwrite" if overwrite else "new")
     init_taichi(arch)
     try:
@@ -178,13 +185,20 @@ def _sweep(args) -> int:
     from .scene import load_scene
     from .sweep import parse_seeds, run_sweep
     seeds = parse_seeds(args.seeds)
-    out = Path(args.out) if args.out else Path("out") / f"{load_scene(args.scene).name}-sweep"
+    if args.out == "":
+        raise TdemError("command line", "-o", "must name a folder", args.out)
+    out = Path(args.out) if args.out is not None else Path("out") / f"{load_scene(args.scene).name}-sweep"
     try:
         res = run_sweep(args.scene, seeds, out, workers=args.workers, scheduler=args.scheduler,
                         arch=args.arch)
     except KeyboardInterrupt:
         sys.stderr.write("error: interrupted; rerun the same command to resume\n")
         return 130
+    if res.refused:                    # every seed refused for bad input: the first one's line
+        sys.stderr.write(f"error: {res.failed[min(res.failed)]}\n")
+        return 2
+    for seed in sorted(res.failed):
+        sys.stderr.write(f"error: seed {seed}: {res.failed[seed]}\n")
     print(json.dumps({"seeds": len(seeds), "finished": len(res.rows), "failed": sorted(res.failed)}))
     print(f"results in {out}/")
     return 1 if res.failed else 0
@@ -198,53 +212,96 @@ def _calibrate(args) -> int:
     if not MODULUS[0] <= args.E <= MODULUS[1]:
         raise TdemError("command line", "--E", f"must be in [{MODULUS[0]:g}, {MODULUS[1]:g}] Pa",
                         args.E)
-    if args.seed < 0:
+    if args.seed is not None and args.seed < 0:
         raise TdemError("command line", "--seed", "must be >= 0", args.seed)
     if not -1 < args.nu < 0.5:
         raise TdemError("command line", "--nu", "must be in (-1, 0.5)", args.nu)
     if (args.ft is None) != (args.fc is None):
         flag = "--fc" if args.fc is None else "--ft"
         raise TdemError("command line", flag, "--ft and --fc go together", None, has_value=False)
+    if args.cell is not None and not (math.isfinite(args.cell) and 1e-4 <= args.cell <= 10):
+        raise TdemError("command line", "--cell", "must be a cell size in [1e-4, 10] m", args.cell)
+    out = _calibration_out(args)
     if args.ft is not None:
-        return _calibrate_strength(args)
+        return _calibrate_strength(args, out)
+    if out is not None:
+        raise TdemError("command line", "-o", "a complete [concrete] table needs eps_cr and "
+                        "theta_cr too: give --ft and --fc", str(out))
     cells = args.cells or (128 if args.dim == 2 else 15)
     if cells < 2:
         raise TdemError("command line", "--cells", "must be >= 2 (a virtual specimen needs two "
                         "grid layers per axis)", cells)
+    seeds = [args.seed] if args.seed is not None else list(range(1, args.seeds + 1))
     need, have = memory_estimate(args.dim, min(cells, 10**7) ** args.dim), available_memory()
     if need > have:
         raise TdemError("command line", "--cells", f"{cells}^{args.dim} cells need about "
                         f"{need / 1e9:.3g} GB of memory, {have / 1e9:.3g} GB are available", cells)
     init_taichi(args.arch)
-    result = calibrate(args.dim, args.E, args.nu, cells, args.seed)
-    if not all(math.isfinite(v) for v in result.values()):
-        raise NumericalError(f"calibration gave a non-finite value: {result}")
+    result = calibrate(args.dim, args.E, args.nu, cells, seeds)
+    _check_fitted(result, args.E)
     print(json.dumps(result))
     return 0
 
 
-def _calibrate_strength(args) -> int:
+def _numbers(value) -> list[float]:
+    """Every number in a nested dict or list (a calibration's result)."""
+    if isinstance(value, dict):
+        return [x for v in value.values() for x in _numbers(v)]
+    if isinstance(value, (list, tuple)):
+        return [x for v in value for x in _numbers(v)]
+    return [float(value)] if isinstance(value, (int, float)) and not isinstance(value, bool) else []
+
+
+def _calibration_out(args) -> Path | None:
+    """The -o file, checked before any work: its folder exists and is writable, it is no folder."""
+    if args.out is None:
+        return None
+    out = Path(args.out)
+    if not args.out or out.is_dir():
+        raise TdemError("command line", "-o", "must name a file, not a folder", args.out)
+    if not out.parent.is_dir():
+        raise TdemError("command line", "-o", "folder does not exist", str(out.parent))
+    if not os.access(out.parent, os.W_OK | os.X_OK):
+        raise TdemError("command line", "-o", "folder is not writable", str(out.parent))
+    return out
+
+
+def _check_fitted(result: dict, e_target: float) -> None:
+    """A fitted E_b that a scene would refuse is a target out of reach (exit 2); a non-finite
+    value is a numerical failure."""
+    from .scene import MODULUS
+    if not all(math.isfinite(v) for v in _numbers(result)):
+        raise NumericalError(f"calibration gave a non-finite value: {result}")
+    if not MODULUS[0] <= result["E_b"] <= MODULUS[1]:
+        raise TdemError("command line", "--E", f"out of reach: the fitted E_b = {result['E_b']:.4g} Pa "
+                        f"is outside the range a scene accepts, [{MODULUS[0]:g}, {MODULUS[1]:g}] Pa",
+                        e_target)
+
+
+def _calibrate_strength(args, out: Path | None) -> int:
     from .calibrate import calibrate_strength, concrete_toml
     from . import io
     for flag, value in (("--ft", args.ft), ("--fc", args.fc)):
         if not (math.isfinite(value) and 1e3 <= value <= 1e9):
             raise TdemError("command line", flag, "must be a strength in [1e3, 1e9] Pa", value)
-    if args.cell is not None and not (math.isfinite(args.cell) and 1e-4 <= args.cell <= 10):
-        raise TdemError("command line", "--cell", "must be a cell size in [1e-4, 10] m", args.cell)
-    if args.cells is not None and args.cells > 64:
-        raise TdemError("command line", "--cells", "must be <= 64 for a strength prism", args.cells)
-    out = Path(args.out) if args.out else None
-    if out is not None and not out.parent.is_dir():
-        raise TdemError("command line", "-o", "folder does not exist", str(out.parent))
+    if args.cells is not None and not 2 <= args.cells <= 64:
+        raise TdemError("command line", "--cells", "must be in [2, 64] for a strength prism", args.cells)
+    if args.seed is not None:
+        raise TdemError("command line", "--seed", "the strength fit runs on seeds 1..N: give --seeds",
+                        args.seed)
     init_taichi(args.arch)
     h = args.cell if args.cell is not None else 0.01
     t0 = time.perf_counter()
     result = calibrate_strength(args.dim, args.E, args.nu, args.ft, args.fc, h, args.cells,
                                 args.seeds, _calibration_progress())
     result["seconds"] = time.perf_counter() - t0
-    print(json.dumps(result))
+    _check_fitted(result, args.E)
     if out is not None:
-        io.atomic_write(out, concrete_toml(result, "tdem " + " ".join(sys.argv[1:])))
+        try:
+            io.atomic_write(out, concrete_toml(result, "tdem " + " ".join(sys.argv[1:])))
+        except OSError as exc:
+            raise _unwritable(exc, out) from None
+    print(json.dumps(result))
     return 0
 
 
@@ -261,19 +318,41 @@ def _calibration_progress():
     return report
 
 
+def _unwritable(exc: OSError, path: Path) -> TdemError:
+    return TdemError("command line", "-o", f"cannot write ({exc.strerror or exc})", str(path))
+
+
+def _render_target(text: str) -> Path:
+    """render's -o: a .png file whose folder exists (or can be made) and is writable."""
+    png = Path(text)
+    if not text or png.is_dir() or png.suffix.lower() != ".png":
+        raise TdemError("command line", "-o", "must name a .png file", text)
+    parent = next((p for p in png.absolute().parents if p.exists()), None)
+    if parent is None or not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
+        raise TdemError("command line", "-o", "folder is not writable", str(png.parent))
+    return png
+
+
 def _render(args) -> int:
+    from . import outdir
     from .render import render_run
     out = Path(args.out)
     if not (out / "lattice.npz").is_file():
         raise TdemError("command line", "OUT", "not a tdem run folder (no lattice.npz)", str(out))
-    if args.png is None and (out / "renders").is_symlink():
+    png = _render_target(args.png) if args.png is not None else None
+    if png is None and (out / "renders").is_symlink():
         raise TdemError(str(out / "renders"), "OUT", "is a symbolic link: tdem neither writes nor "
                         "deletes through links", os.readlink(out / "renders"))
+    if png is None and (pid := outdir.holder(out)) is not None:
+        raise TdemError(str(out), "OUT", f"a tdem run (pid {pid}) is writing into this folder: "
+                        "render it when the run ends, or give -o FILE.png", str(out))
     try:
-        paths = render_run(out, event=args.event, png=Path(args.png) if args.png else None)
+        paths = render_run(out, event=args.event, png=png)
     except (KeyError, ValueError, IndexError) as exc:
         raise TdemError(str(out), "", f"damaged run files ({type(exc).__name__}: {exc})",
                         has_value=False) from None
+    except OSError as exc:
+        raise _unwritable(exc, png or out / "renders") from None
     for p in paths:
         print(p)
     return 0

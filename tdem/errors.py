@@ -13,8 +13,19 @@ class TdemError(Exception):
         file = clip(self.file, 2 * MAX_VALUE_CHARS)
         line = f"{file}: {clip(key)}: {message}" if key else f"{file}: {message}"
         if has_value:
-            line += f", got {clip(value if isinstance(value, (int, float)) else repr(value))}"
+            line += f", got {clip(value if isinstance(value, (int, float)) else _repr(value))}"
         super().__init__(one_line(line))
+
+
+def _repr(value: object) -> str:
+    """repr, or a depth-limited one (reprlib) for values nested too deep for repr."""
+    try:
+        return repr(value)
+    except RecursionError:
+        import reprlib
+        short = reprlib.Repr()
+        short.maxlevel = 4
+        return short.repr(value)
 
 
 def one_line(text: str, limit: int = MAX_LINE_CHARS) -> str:

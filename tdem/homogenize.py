@@ -25,6 +25,11 @@ def uniaxial(model: Model, solid: Solid, axis: int, k=None) -> tuple[float, floa
     nu is the mean over the lateral axes of -eps_lateral / eps_axial; eps_lateral from the mean
     lateral displacement of the two lateral layers.
     """
+    return tension_test(model, solid, axis, k)[:2]
+
+
+def tension_test(model: Model, solid: Solid, axis: int, k=None) -> tuple[float, float, float]:
+    """``uniaxial``'s (E, nu) and the relative residual ||K_ff u_f - b|| / ||b|| of its solve."""
     lat = model.lattice
     dim, nd = lat.dim, model.dofs_per_particle
     first, last = axis_layers(lat, axis)
@@ -39,7 +44,9 @@ def uniaxial(model: Model, solid: Solid, axis: int, k=None) -> tuple[float, floa
     k = assemble(model) if k is None else k
     k_ff = k[dm.free][:, dm.free]
     rhs = -(k[dm.free][:, dm.fixed] @ dm.pattern[dm.fixed])
-    u = dm.scatter(Factor(k_ff.tocsc()).solve(rhs))
+    u_f = Factor(k_ff.tocsc()).solve(rhs)
+    residual = float(np.linalg.norm(k_ff @ u_f - rhs) / np.linalg.norm(rhs))
+    u = dm.scatter(u_f)
     reaction = (k @ u.ravel()).reshape(-1, nd)
     force = reaction[last, axis].sum()
     lateral = [b for b in range(dim) if b != axis]
@@ -51,19 +58,21 @@ def uniaxial(model: Model, solid: Solid, axis: int, k=None) -> tuple[float, floa
         span = lat.points[hi, b].mean() - lat.points[lo, b].mean()
         eps_b = (u[hi, b].mean() - u[lo, b].mean()) / span
         nus.append(-eps_b / eps_axial)
-    return float(force / area / eps_axial), float(np.mean(nus))
+    return float(force / area / eps_axial), float(np.mean(nus)), residual
 
 
 def homogenize(model: Model, solid: Solid) -> dict:
-    """E_x, E_y (, E_z) in Pa and nu_x, nu_y (, nu_z) of a box lattice."""
+    """E_x, E_y (, E_z) in Pa and nu_x, nu_y (, nu_z) of a box lattice, and the largest
+    relative residual of the solves (``max_residual``)."""
     if solid.mesh is not None:
         raise TdemError("scene", "analysis.kind", "homogenize needs a box geometry", "homogenize")
     k = assemble(model)
-    out = {}
+    out, residuals = {}, []
     for axis, name in enumerate("xyz"[: model.dim]):
-        e, nu = uniaxial(model, solid, axis, k)
+        e, nu, res = tension_test(model, solid, axis, k)
         out[f"E_{name}"], out[f"nu_{name}"] = e, nu
-    return out
+        residuals.append(res)
+    return out | {"max_residual": max(residuals)}
 
 
 def remeshing_beta(plain: Model, solid: Solid, reinforced: Model, chain: np.ndarray, axis: int,

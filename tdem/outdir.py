@@ -18,6 +18,7 @@ import fcntl
 import json
 import logging
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,16 +31,22 @@ LOCK = ".tdem.lock"
 CHECKPOINT = "checkpoint.npz"
 OWN_FILES = ("summary.json", "curve.csv", "cracks.csv", CHECKPOINT, "lattice.npz", "tdem.pvd",
              MARKER)
-OWN_FOLDERS = {"snapshots": ("snapshot_*.npz",),
-               "vtu": ("particles_*.vtu", "cracks_*.vtu"),
-               "renders": ("cracks_*.png", "curve.png")}
+# the names tdem writes in its folders, as regular expressions (a user's own files beside them,
+# cracks_mine.png or extra.vtu, are never removed)
+OWN_FOLDERS = {"snapshots": (r"snapshot_[0-9]{7}\.npz",),
+               "vtu": (r"particles_[0-9]{7}\.vtu", r"cracks_[0-9]{7}\.vtu"),
+               "renders": (r"cracks_(?:[0-9]+|final)\.png", r"curve\.png")}
+TEMP_SUFFIX = r"\.[a-z0-9_]{8}"          # tempfile.mkstemp's random part (io.atomic_write)
 MODES = ("new", "resume", "overwrite")
 STATES = ("missing", "empty", "foreign", "started", "resumable", "finished")
 
 
 def _temp_patterns(patterns) -> list[str]:
     """Temporary files of tdem's atomic writes: ``.<name>.<random>`` beside ``<name>``."""
-    return [f".{p}.*" for p in patterns]
+    return [rf"\.{p}{TEMP_SUFFIX}" for p in patterns]
+
+
+OWN_NAMES = tuple(re.escape(name) for name in OWN_FILES)
 
 
 # ----------------------------------------------------------------------------- reading a folder
@@ -149,7 +156,9 @@ def _check_creatable(out: Path) -> None:
 
 
 def _check_resume(out: Path, state: str, scene_name: str) -> None:
-    if state in ("missing", "empty", "started"):
+    """A resume needs a run of this scene; one killed before its first checkpoint ("started")
+    resumes from the start (tdem.run.run_scene)."""
+    if state in ("missing", "empty"):
         raise TdemError(str(out), "--resume", f"no {CHECKPOINT} in the output folder", str(out))
     marker = read_marker(out)
     if marker.get("scene") != scene_name:
@@ -169,7 +178,7 @@ def remove_own_files(out: Path, temps_only: bool = False) -> None:
     is removed only when nothing but tdem's files was in it.
     """
     out = Path(out)
-    top = _temp_patterns(OWN_FILES) + ([] if temps_only else list(OWN_FILES))
+    top = _temp_patterns(OWN_NAMES) + ([] if temps_only else list(OWN_NAMES))
     _unlink_matching(out, top)
     for folder, patterns in OWN_FOLDERS.items():
         path = out / folder
@@ -185,10 +194,17 @@ def remove_own_files(out: Path, temps_only: bool = False) -> None:
 
 
 def _unlink_matching(folder: Path, patterns: list[str]) -> None:
-    for pattern in patterns:
-        for f in folder.glob(pattern):
-            if f.is_symlink() or f.is_file():
-                f.unlink()
+    """Remove the files (and links) of ``folder`` whose whole name matches one of the regular
+    expressions."""
+    names = re.compile("|".join(f"(?:{p})" for p in patterns))
+    for f in folder.iterdir():
+        if names.fullmatch(f.name) and (f.is_symlink() or f.is_file()):
+            f.unlink()
+
+
+def own_file(folder: str, name: str) -> bool:
+    """Whether ``name`` in tdem's ``folder`` (a key of OWN_FOLDERS) is a file tdem writes."""
+    return any(re.fullmatch(p, name) for p in OWN_FOLDERS[folder])
 
 
 def write_marker(out: Path, scene_name: str, finished: bool = False, **extra) -> None:

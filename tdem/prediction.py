@@ -206,9 +206,10 @@ class Predictor:
                                              directed=False)
         for c in range(count):
             parts = np.flatnonzero(labels == c)
-            if self._free_modes(parts, self._constrained(parts)) and not self._loaded(parts):
-                raise TdemError(self.file, "support", "a part of the lattice is not held by any "
-                                "support (isolated particles?)", f"{len(parts)} particles")
+            if self._free_modes(parts, self._constrained(parts)):
+                raise TdemError(self.file, "support", "a part of the lattice is not held against "
+                                "rigid motion by the supports and loads (isolated particles, a "
+                                "separate solid?)", f"{len(parts)} particles")
         return labels
 
     def _free_modes(self, parts: np.ndarray, held: np.ndarray | None = None) -> int:

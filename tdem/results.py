@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import io
+from . import io, outdir
 from .cracks import CRACK_COLUMNS, crack_table, openings
 from .errors import TdemError
 from .metrics import crack_stats, curve_envelope, max_rel_diff
@@ -68,8 +68,9 @@ def read_lattice(out: str | Path):
 
 def snapshot_files(out: str | Path) -> dict[int, Path]:
     """Snapshot file of each recorded event in ``out/snapshots``, by ascending event."""
-    files = Path(out).glob("snapshots/snapshot_*.npz")
-    return dict(sorted((int(f.stem.split("_")[1]), f) for f in files))
+    files = Path(out).glob("snapshots/snapshot_[0-9]*.npz")
+    return dict(sorted((int(f.stem.split("_")[1]), f) for f in files
+                       if outdir.own_file("snapshots", f.name)))
 
 
 def snapshots(out: str | Path):

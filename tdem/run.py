@@ -98,9 +98,11 @@ def run_scene(scene: Scene, out: Path, resume: bool = False, max_events: int | N
     """
     out = Path(out)
     if resume and overwrite:
-        raise TdemError("command line", "--overwrite", "give either --resume or --overwrite", True)
+        raise TdemError("command line", "--overwrite", "give either --resume or --overwrite",
+                        has_value=False)
     mode = "resume" if resume else ("overwrite" if overwrite else "new")
-    outdir.check(out, scene.name, mode)            # before any costly stage; writes nothing
+    if outdir.check(out, scene.name, mode) == "started" and resume:   # writes nothing
+        resume, overwrite, mode = False, True, "overwrite"  # killed before its first checkpoint
     if resume and (done := finished_summary(out, scene, max_events)) is not None:
         return done
     t0 = time.perf_counter()
@@ -120,10 +122,16 @@ def run_scene(scene: Scene, out: Path, resume: bool = False, max_events: int | N
 
 
 def _homogenize(pipe: Pipeline, out: Path, arch: str, t0: float) -> dict:
+    """Virtual tension along each axis: no event, so curve.csv and cracks.csv hold their
+    headers only, and the summary's event fields are those of a run without events."""
     from .homogenize import homogenize
     result = homogenize(pipe.model, pipe.solid)
-    summary = _base_summary(pipe, arch) | {"events": 0, "stop_reason": "homogenized",
-                                           "wall_seconds": time.perf_counter() - t0} | result
+    summary = _base_summary(pipe, arch) | {
+        "events": 0, "broken_beams": 0, "stop_reason": "homogenized", "peak_force": 0.0,
+        "displacement_at_peak": 0.0, "refactorizations": 0,
+        "wall_seconds": time.perf_counter() - t0, "seconds_per_event": 0.0} | result
+    io.atomic_write(out / "curve.csv", io.curve_text(np.zeros((0, 5))))
+    io.atomic_write(out / "cracks.csv", cracks_csv(np.zeros((0, 12))))
     io.write_json(out / "summary.json", summary)
     outdir.write_marker(out, pipe.scene.name, finished=True)
     return summary
@@ -189,6 +197,8 @@ class FractureRun:
         self.final: tuple[int, np.ndarray] | None = None     # a last, non-periodic snapshot
         self.peak = (0.0, 0.0)
         self.loop_seconds = 0.0
+        self.wall_before = 0.0            # wall time of earlier processes of a resumed run (s)
+        self.t0 = 0.0
         self.stop_reason = ""             # "" while running, then one of TERMINAL_STOPS or max_events
         self.stop_detail = ""
         self.displacement_limit = DISPLACEMENT_LIMIT * float(np.max(pipe.solid.size))
@@ -196,20 +206,22 @@ class FractureRun:
 
     def run(self, resume: bool, t0: float) -> dict:
         scene, a = self.pipe.scene, self.pipe.scene.analysis
+        self.t0 = t0
         pred = make_predictor(self.pipe.model, self.pipe.dofmap, a, str(scene.path))
         if resume:
             self._restore(pred)
         else:
             io.save_lattice(self.out / "lattice.npz", self.pipe.lattice,
                             [b.points for b in scene.rebars], self.pipe.solid.lo, self.pipe.solid.hi)
-        outdir.write_marker(self.out, scene.name, loop_seconds=self.loop_seconds)
+        outdir.write_marker(self.out, scene.name, loop_seconds=self.loop_seconds,
+                            wall_seconds=self._wall())
         bar = _progress(self.max_events)
         if bar is not None:
             bar.update(pred.events)
         self._loop(pred, bar)
         if bar is not None:
             bar.close()
-        summary = self._summary(pred, time.perf_counter() - t0)
+        summary = self._summary(pred, self._wall())
         self._finish(summary)
         return summary
 
@@ -341,9 +353,10 @@ class FractureRun:
 
     def _drop_stale_snapshots(self) -> None:
         keep = {f"{k:07d}" for k in self._snapshot_events()}
-        for folder, pattern in (("snapshots", "snapshot_*.npz"), ("vtu", "*.vtu")):
+        for folder, pattern in (("snapshots", "snapshot_[0-9]*.npz"), ("vtu", "particles_[0-9]*.vtu"),
+                                ("vtu", "cracks_[0-9]*.vtu")):
             for f in (self.out / folder).glob(pattern):
-                if f.stem.rsplit("_", 1)[-1] not in keep:
+                if outdir.own_file(folder, f.name) and f.stem.rsplit("_", 1)[-1] not in keep:
                     f.unlink()
 
     # -------------------------------------------------------------- checkpoints
@@ -361,7 +374,13 @@ class FractureRun:
             crack_rows=np.concatenate(self.crack_rows) if self.crack_rows else np.zeros((0, 12)),
             final_event=final_event, final_rows=final_rows,
             local_failure=json.dumps(self.local_failure or {}, sort_keys=True))
-        outdir.write_marker(self.out, self.pipe.scene.name, loop_seconds=self.loop_seconds)
+        outdir.write_marker(self.out, self.pipe.scene.name, loop_seconds=self.loop_seconds,
+                            wall_seconds=self._wall())
+
+    def _wall(self) -> float:
+        """The run's wall time so far: this process's and, after a resume, the earlier ones'
+        up to their last checkpoint."""
+        return self.wall_before + time.perf_counter() - self.t0
 
     def _restore(self, pred) -> None:
         path = self.out / outdir.CHECKPOINT
@@ -376,23 +395,24 @@ class FractureRun:
         self.final = (int(ck["final_event"]), ck["final_rows"]) if int(ck["final_event"]) else None
         _, _, peak_f, peak_d = ck["stats"].tolist()
         self.peak = (peak_f, peak_d)
-        self.loop_seconds = self._restored_loop_seconds()
+        self.loop_seconds, self.wall_before = self._restored_seconds()
         pred.restore(ck)
         if not self._stopped(pred):
             self.final = None               # the run goes on: its last stop was only max_events
         self._drop_stale_snapshots()
 
-    def _restored_loop_seconds(self) -> float:
-        """Loop time of the earlier processes: in the marker while the run is open, else from the
-        finished run's summary (seconds_per_event times events)."""
+    def _restored_seconds(self) -> tuple[float, float]:
+        """(loop, wall) time of the earlier processes: in the marker while the run is open, else
+        from the finished run's summary (seconds_per_event times events, wall_seconds)."""
         marker = outdir.read_marker(self.out) or {}
         if isinstance(marker.get("loop_seconds"), (int, float)):
-            return float(marker["loop_seconds"])
+            wall = marker.get("wall_seconds")
+            return float(marker["loop_seconds"]), float(wall) if isinstance(wall, (int, float)) else 0.0
         try:
             s = read_summary(self.out)
-            return float(s["seconds_per_event"]) * float(s["events"])
+            return float(s["seconds_per_event"]) * float(s["events"]), float(s["wall_seconds"])
         except (TdemError, KeyError, TypeError, ValueError):
-            return 0.0
+            return 0.0, 0.0
 
     # -------------------------------------------------------------- final files
     def _summary(self, pred, wall: float) -> dict:

@@ -14,6 +14,8 @@ import numpy as np
 
 from .errors import TdemError
 
+SEED_MAX = 2**63 - 1          # numpy's seed sequences take any int; checkpoints store an int64
+
 DOF_NAMES = {2: ("ux", "uy", "rz"), 3: ("ux", "uy", "uz", "rx", "ry", "rz")}
 FACES = ("x_min", "x_max", "y_min", "y_max", "z_min", "z_max")
 
@@ -297,7 +299,7 @@ def parse_scene(data: dict, path: Path, digest: str = "", allow_external: bool =
                    message=f"must be a plain file name (1 to {MAX_NAME_CHARS} printable "
                    "characters, no '/' or '\\', not starting with '.')")
     dim = top.get("dim", int, check=lambda v: v in (2, 3), message="must be 2 or 3")
-    seed = top.get("seed", int, 0, lambda v: v >= 0, "must be >= 0")
+    seed = top.get("seed", int, 0, lambda v: 0 <= v <= SEED_MAX, f"must be in [0, {SEED_MAX}]")
     analysis = _analysis(top.table_of("analysis", {}))
     geometry = _geometry(top.table_of("geometry"), dim, path, allow_external)
     lattice = _lattice(top.table_of("lattice"), dim)
@@ -321,6 +323,8 @@ def parse_scene(data: dict, path: Path, digest: str = "", allow_external: bool =
     top.finish()
     if analysis.kind == "homogenize":
         _check_homogenize(file, geometry, lattice)
+    if analysis.kind == "uniaxial":
+        _check_uniaxial_cells(file, analysis, lattice)
     _check_inside(file, geometry, rebars, (*supports, *plates), loads, dim)
     return Scene(name, dim, seed, path, geometry, lattice, concrete, rebars, supports, loads,
                  analysis, output, digest, plates)
@@ -636,6 +640,18 @@ def _check_uniaxial(top: _Reader, analysis: Analysis, dim: int) -> None:
         raise TdemError(top.file, "geometry.mesh", 'kind = "uniaxial" needs a box', top.table["geometry"]["mesh"])
 
 
+def _check_uniaxial_cells(file: str, analysis: Analysis, lattice: LatticeSpec) -> None:
+    """A strength test needs a free grid layer between its two platens and two grid layers
+    across every lateral axis (its nu compares the lateral layers)."""
+    cells = list(lattice.cells)
+    if cells[analysis.axis] < 3:
+        raise TdemError(file, "lattice.cells", f'kind = "uniaxial" needs at least 3 cells along its '
+                        f'axis ({"xyz"[analysis.axis]})', cells)
+    if min(c for i, c in enumerate(cells) if i != analysis.axis) < 2:
+        raise TdemError(file, "lattice.cells", 'kind = "uniaxial" needs at least 2 cells across '
+                        "every lateral axis", cells)
+
+
 def _output(r: _Reader) -> Output:
     o = Output(r.get("every", int, 50, lambda v: v >= 1, "must be >= 1"),
                r.get("vtu", bool, True), r.get("render", bool, True))
@@ -653,6 +669,9 @@ def _check_inside(file, geometry: Geometry, rebars, supports, loads, dim):
         if np.any(bar.points < -tol) or np.any(bar.points > box + tol):
             raise TdemError(file, bar.key + ".points", "rebar leaves the solid [0, box]",
                             bar.points.tolist())
+        if bar.diameter >= box.min():
+            raise TdemError(file, bar.key + ".diameter", f"must be smaller than the box's "
+                            f"smallest side ({box.min():g} m)", bar.diameter)
     for item in (*supports, *loads):
         reg = item.region
         if reg.kind == "point" and (np.any(np.asarray(reg.point) < -tol) or

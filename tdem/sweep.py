@@ -32,6 +32,7 @@ import re
 import sys
 import threading
 import time
+import warnings
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
@@ -39,7 +40,7 @@ import numpy as np
 
 from . import io, outdir
 from .errors import NumericalError, TdemError, one_line
-from .scene import Scene, load_scene
+from .scene import SEED_MAX, Scene, load_scene
 
 log = logging.getLogger(__name__)
 
@@ -56,33 +57,46 @@ UNITS = {"peak_force": "N", "E": "Pa", "peak_stress": "Pa", "fracture_energy": "
 _TEMP = re.compile(r"^\..+\.[a-z0-9_]{8}$")          # io.atomic_write's mkstemp names
 _RUN_LOCK = threading.Lock()                          # one tdem run per worker process at a time
 _TAICHI: list[str] = []                               # the arch this process initialised
+MAX_SEEDS = 100_000                                   # one sweep's folders and rows
 
 
 @dataclasses.dataclass(frozen=True)
 class SweepResult:
-    """What a sweep produced: rows of sweep.csv (seed order) and the seeds that failed."""
+    """What a sweep produced: rows of sweep.csv (seed order), the seeds that failed and, of
+    those, the ones refused for bad input (an exit-2 error of `tdem run`)."""
     rows: list[dict]
     failed: dict[int, str]
     out: Path
+    bad_input: frozenset[int] = frozenset()
+
+    @property
+    def refused(self) -> bool:
+        """Every seed was refused for bad input and nothing was written: exit 2."""
+        return bool(self.failed) and not self.rows and set(self.failed) == set(self.bad_input)
 
 
 # ------------------------------------------------------------------ arguments
 def parse_seeds(text: str) -> list[int]:
     """``"A-B"`` (inclusive, A <= B) or ``"A,B,C"`` -> seeds; TdemError (exit 2) otherwise."""
     text = text.strip()
-    m = re.fullmatch(r"(\d+)\s*-\s*(\d+)", text)
+    m = re.fullmatch(r"([0-9]+)\s*-\s*([0-9]+)", text)
     if m:
         a, b = int(m[1]), int(m[2])
         if a > b:
             raise TdemError("command line", "--seeds", "empty range (A-B needs A <= B)", text)
-        return list(range(a, b + 1))
-    parts = [p.strip() for p in text.split(",")]
-    if not text or not all(p.isdigit() for p in parts):
-        raise TdemError("command line", "--seeds", "must be A-B or A,B,C with integers >= 0", text)
-    seeds = [int(p) for p in parts]
-    if len(set(seeds)) != len(seeds):
-        raise TdemError("command line", "--seeds", "repeats a seed", text)
-    return seeds
+        seeds = range(a, b + 1)
+    else:
+        parts = [p.strip() for p in text.split(",")]
+        if not text or not all(re.fullmatch(r"[0-9]+", p) for p in parts):
+            raise TdemError("command line", "--seeds", "must be A-B or A,B,C with integers >= 0", text)
+        seeds = [int(p) for p in parts]
+        if len(set(seeds)) != len(seeds):
+            raise TdemError("command line", "--seeds", "repeats a seed", text)
+    if len(seeds) > MAX_SEEDS:
+        raise TdemError("command line", "--seeds", f"more than {MAX_SEEDS} seeds", text)
+    if max(seeds) > SEED_MAX:
+        raise TdemError("command line", "--seeds", f"seeds must be in [0, {SEED_MAX}]", text)
+    return list(seeds)
 
 
 def seed_scene(scene: Scene, seed: int) -> Scene:
@@ -99,7 +113,8 @@ def seed_dir(out: Path, seed: int) -> Path:
 def run_seed(scene_path: str, digest: str, seed: int, out: str, arch: str = "cpu") -> dict:
     """Run (or finish, or skip) one seed into ``out/seed-<seed>/``; the dask task.
 
-    Never raises for a failing run: returns ``{"seed", "error"}`` with the one-line error, or
+    Never raises for a failing run: returns ``{"seed", "error"}`` with the one-line error (and
+    ``"bad_input": True`` for what `tdem run` refuses with exit 2), or
     ``{"seed", "events", "skipped"}``. Holds a process-wide lock, so a worker
     with several threads still runs one seed at a time (Taichi and CHOLMOD state are global).
     """
@@ -113,7 +128,9 @@ def run_seed(scene_path: str, digest: str, seed: int, out: str, arch: str = "cpu
             with _seed_lock(Path(out), seed):
                 return {"seed": seed, **_run_folder(seed_scene(scene, seed),
                                                      seed_dir(Path(out), seed), arch)}
-        except (TdemError, NumericalError) as exc:
+        except TdemError as exc:
+            return {"seed": seed, "error": one_line(exc), "bad_input": True}
+        except NumericalError as exc:
             return {"seed": seed, "error": one_line(exc)}
         except Exception as exc:  # noqa: BLE001 - reported per seed, the others go on
             return {"seed": seed, "error": f"internal failure: {type(exc).__name__}: "
@@ -132,12 +149,8 @@ def _seed_lock(out: Path, seed: int) -> Iterator[None]:
 def _init_taichi(arch: str) -> None:
     """ti.init once per worker process, through the command line's own initialiser."""
     if not _TAICHI:
-        os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")    # quiet on the terminal
-        import taichi  # noqa: F401 - imported before stdout is redirected (Taichi checks it)
-
         from .backend import init_taichi
-        with contextlib.redirect_stdout(_stdio.StringIO()):
-            init_taichi(arch)
+        init_taichi(arch)
         _TAICHI.append(arch)
 
 
@@ -192,12 +205,16 @@ def run_sweep(scene_path: str | Path, seeds: Sequence[int], out: str | Path,
     if not todo:                                # a finished sweep: no cluster needed
         with _claim(out, scene):
             return SweepResult(finish_sweep(str(out), list(seeds), scene.analysis.kind), {}, out)
+    fresh = not out.exists() or not any(out.iterdir())
     with _client(workers, scheduler) as client, _claim(out, scene):
-        failed = _execute(client, task or run_seed, scene, todo, out, arch, _want_bar(progress))
+        failed, bad = _execute(client, task or run_seed, scene, todo, out, arch, _want_bar(progress))
+        refused = fresh and bool(failed) and set(failed) == set(bad) == set(todo)
         # on a worker, which has matplotlib imported already
-        rows = client.submit(finish_sweep, str(out.resolve()), list(seeds), scene.analysis.kind,
-                             pure=False).result()
-    return SweepResult(rows, failed, out)
+        rows = [] if refused else client.submit(finish_sweep, str(out.resolve()), list(seeds),
+                                                scene.analysis.kind, pure=False).result()
+    if refused:                                 # bad input for every seed: leave nothing
+        _unclaim(out)
+    return SweepResult(rows, failed, out, frozenset(bad))
 
 
 def finish_sweep(out: str, seeds: list[int], kind: str) -> list[dict]:
@@ -250,6 +267,20 @@ def _claim(out: Path, scene: Scene) -> Iterator[None]:
         yield
 
 
+def _unclaim(out: Path) -> None:
+    """Remove what ``_claim`` wrote into a sweep folder it created, and the folder once empty
+    (each refused seed's run removed its own files)."""
+    for name in ("scene.toml", DIGEST, ".sweep.lock"):
+        (out / name).unlink(missing_ok=True)
+    for f in out.glob(".seed-*.lock"):
+        f.unlink()
+    for d in out.glob("seed-*"):
+        with contextlib.suppress(OSError):
+            d.rmdir()
+    with contextlib.suppress(OSError):
+        out.rmdir()
+
+
 @contextlib.contextmanager
 def _client(workers: int | None, scheduler: str | None):
     """A dask Client on a new LocalCluster, or connected to ``scheduler`` (short timeout)."""
@@ -270,7 +301,10 @@ def _client(workers: int | None, scheduler: str | None):
             yield client
         return
     k = workers or os.cpu_count() or 1
-    with dask.config.set({"distributed.nanny.pre-spawn-environ": _spawn_environ(k)}):
+    with dask.config.set({"distributed.nanny.pre-spawn-environ": _spawn_environ(k)}), \
+            warnings.catch_warnings():
+        # its HTTP server moves to a free port when 8787 is taken (another sweep): no news
+        warnings.filterwarnings("ignore", message="Port .* is already in use", category=UserWarning)
         cluster = LocalCluster(n_workers=k, threads_per_worker=1, processes=True,
                                dashboard_address=None, silence_logs=logging.ERROR)
     with cluster, Client(cluster) as client:
@@ -299,12 +333,14 @@ def _want_bar(progress: bool | None) -> bool:
 
 
 def _execute(client, task: Callable, scene: Scene, seeds: list[int], out: Path, arch: str,
-             bar: bool) -> dict[int, str]:
-    """Submit one task per seed, follow them to the end; returns {seed: error line}."""
+             bar: bool) -> tuple[dict[int, str], list[int]]:
+    """Submit one task per seed, follow them to the end; returns ({seed: error line}, the
+    failed seeds refused for bad input)."""
     futures = {client.submit(task, str(Path(scene.path).resolve()), scene.digest, s,
                              str(out.resolve()), arch, pure=False,
                              key=f"tdem-seed-{s}-{os.urandom(4).hex()}"): s for s in seeds}
     failed: dict[int, str] = {}
+    bad: list[int] = []
     with _Progress(out, seeds, bar) as prog:
         for fut, seed in _as_completed(futures, prog.poll_seconds):
             if fut is None:
@@ -313,9 +349,10 @@ def _execute(client, task: Callable, scene: Scene, seeds: list[int], out: Path, 
             result = _outcome(fut, seed)
             if "error" in result:
                 failed[seed] = result["error"]
-                sys.stderr.write(f"error: seed {seed}: {result['error']}\n")
+                if result.get("bad_input"):
+                    bad.append(seed)
             prog.done(seed)
-    return failed
+    return failed, bad
 
 
 def _as_completed(futures: dict, poll: float | None) -> Iterator:

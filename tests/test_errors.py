@@ -258,6 +258,10 @@ def test_tripwire_is_armed(tdem_main, tmp_path):
 
 
 # --------------------------------------------------------------------------- scene cases (in-process)
+UNIAXIAL = both(drop("support"), drop("load"),
+                setv("analysis", {"kind": "uniaxial", "axis": "x", "mode": "tension", "max_events": 5}))
+
+
 def case(id, mutation, key, *values, marks=()):
     return pytest.param(mutation, key, values, id=id, marks=marks)
 
@@ -430,6 +434,16 @@ SCENE_CASES = [
     case("load-empty-displacement", setv("load[0].displacement", {}), "load[0].displacement", "{}"),
     case("load-nan-displacement", setv("load[0].displacement", {"ux": float("nan")}),
          "load[0].displacement.ux", "nan"),
+    # ---- a strength test too small to be one: no free layer between the platens, one layer across
+    case("uniaxial-2-cells-along", both(UNIAXIAL, setv("lattice.cells", [2, 4])), "lattice.cells",
+         "[2, 4]"),
+    case("uniaxial-1-cell-across", both(UNIAXIAL, setv("lattice.cells", [8, 1])), "lattice.cells",
+         "[8, 1]"),
+    case("uniaxial-y-1-cell-along", both(UNIAXIAL, setv("analysis.axis", "y"),
+                                         setv("lattice.cells", [5, 1])), "lattice.cells", "[5, 1]"),
+    # ---- a bar as thick as the member
+    case("rebar-thicker-than-box", setv("rebar", [dict(REBAR, diameter=0.1)]), "rebar[0].diameter",
+         "0.1"),
 ]
 
 
@@ -473,6 +487,17 @@ def test_invalid_toml(tdem_main, tmp_path, text):
     assert not (tmp_path / "out").exists()
 
 
+def test_key_nested_too_deep_for_repr(tdem_main, tmp_path):
+    """A dotted key 1,500 levels deep (repr of its value would exceed the recursion limit)."""
+    scene = write_scene(tmp_path, BASE)
+    deep = tmp_path / "deep.toml"
+    deep.write_text(scene.read_text().replace("[concrete]\n", "[concrete]\n" + "E_b" + ".y" * 1500 +
+                                              " = 1\n", 1).replace("E_b = 4", "E_c = 4", 1))
+    rc, stdout, stderr = tdem_main(["run", deep, "-o", tmp_path / "out"])
+    check_error(rc, stdout, stderr, file=deep, key="concrete.E_b", values=["{'y': {'y'"])
+    assert not (tmp_path / "out").exists()
+
+
 def test_file_name_with_newline(tdem_main, tmp_path):
     scene = write_scene(tmp_path, scene_doc(setv("concrete.E_b", -3)), "bad\nname.toml")
     rc, stdout, stderr = tdem_main(["run", scene, "-o", tmp_path / "out"])
@@ -511,6 +536,21 @@ CLI_CASES = [
                  "--cells", ["0"], id="calibrate-cells-0"),
     pytest.param(["calibrate", "--dim", "2", "--E", "30e9", "--nu", "0.2", "--seed", "-1"],
                  "--seed", ["-1"], id="calibrate-seed-negative"),
+    pytest.param(["run", "{scene}", "-o", "{out}", "--max-events", "\u0661\u0662"], "--max-events",
+                 ["\u0661\u0662"], id="max-events-arabic-digits"),
+    pytest.param(["run", "{scene}", "-o", ""], "-o", [], id="run-out-empty"),
+    pytest.param(["sweep", "{scene}", "--seeds", "99999999999999999999", "-o", "{out}"], "--seeds",
+                 ["99999999999999999999"], id="sweep-seed-too-large"),
+    pytest.param(["sweep", "{scene}", "--seeds", "0-100000000", "-o", "{out}"], "--seeds",
+                 ["0-100000000"], id="sweep-too-many-seeds"),
+    pytest.param(["calibrate", "--dim", "2", "--E", "30e9", "--nu", "0.2", "-o", "{out}.toml"], "-o",
+                 ["{out}.toml"], id="calibrate-out-without-strengths"),
+    pytest.param(["calibrate", "--dim", "2", "--E", "30e9", "--nu", "0.2", "--ft", "3e6", "--fc", "3e7",
+                  "-o", "{tmp}"], "-o", ["{tmp}"], id="calibrate-out-is-a-folder"),
+    pytest.param(["calibrate", "--dim", "2", "--E", "30e9", "--nu", "0.2", "--cell", "-1"], "--cell",
+                 ["-1"], id="calibrate-cell-negative"),
+    pytest.param(["calibrate", "--dim", "2", "--E", "30e9", "--nu", "0.2", "--ft", "3e6", "--fc", "3e7",
+                  "--cells", "1"], "--cells", ["1"], id="calibrate-strength-cells-1"),
     pytest.param(["render", "/nonexistent"], None, ["/nonexistent"], id="render-nonexistent"),
     pytest.param(["render", "{out}", "--event", "0"], "--event", ["0"], id="render-event-0"),
 ]
@@ -521,7 +561,8 @@ def test_command_line_error(tdem_main, tmp_path, argv, key, values):
     scene = write_scene(tmp_path, BASE)
     out = tmp_path / "out"
     before = tree_state(tmp_path)
-    argv = [a.format(scene=scene, out=out) for a in argv]
+    argv = [a.format(scene=scene, out=out, tmp=tmp_path) for a in argv]
+    values = [v.format(out=out, tmp=tmp_path) for v in values]
     rc, stdout, stderr = tdem_main(argv)
     check_error(rc, stdout, stderr, key=key, values=values, dotted=False)
     assert not out.exists()
@@ -590,6 +631,9 @@ def meshes(tmp_path_factory):
     assert not open_box.is_watertight
     open_box.export(folder / "open.stl")
     (folder / "garbage.stl").write_text("this is not an STL file\n")
+    second = box.copy()
+    second.apply_translation([0.3, 0.0, 0.0])
+    trimesh.util.concatenate([box, second]).export(folder / "two.stl")   # two solids, 0.1 m apart
     return folder
 
 
@@ -613,6 +657,88 @@ def test_exe_mesh_not_a_watertight_solid(meshes, tmp_path, mesh):
     rc, stdout, stderr = run_tdem(["run", scene, "-o", out])
     check_error(rc, stdout, stderr, file=scene, key="geometry.mesh", values=[mesh])
     assert not out.exists()
+
+
+def test_exe_separate_solid_held_by_the_load_only(meshes, tmp_path):
+    """Two solids in one mesh: the supports hold the first, the load (ux on x_max) the second,
+    which can still move sideways: a rigid-body mode, refused before any solve."""
+    doc = scene_doc(as_3d_mesh("two.stl"), setv("lattice.cells", [10, 2, 2]))
+    scene = write_scene(meshes, doc, f"scene_{tmp_path.name}.toml")
+    out = tmp_path / "out"
+    rc, stdout, stderr = run_tdem(["run", scene, "-o", out])
+    line = check_error(rc, stdout, stderr, file=scene, key="support", values=["particles"])
+    assert "rigid motion" in line
+    assert not out.exists()
+
+
+def test_exe_sweep_of_a_scene_refused_for_every_seed(tmp_path):
+    """A support region that selects no particle is found once a seed's lattice exists: the
+    sweep exits 2 with that one line and leaves no sweep folder."""
+    scene = write_scene(tmp_path, scene_doc(setv("support[1].region", {"box": [[1.0, 1.0], [2.0, 2.0]]})))
+    out = tmp_path / "sweep"
+    rc, stdout, stderr = run_tdem(["sweep", scene, "--seeds", "1,2", "-o", out, "--workers", "1"],
+                                  timeout=300)
+    line = check_error(rc, stdout, stderr, file=scene, key="support[1].region")
+    assert "selects no particle" in line
+    assert not out.exists()
+
+
+def test_exe_overwrite_keeps_the_users_files(tmp_path):
+    """--overwrite removes only the names tdem writes: a user's cracks_mine.png, particles_mine.vtu,
+    extra.vtu and snapshot_backup.npz beside tdem's own stay."""
+    scene = write_scene(tmp_path, scene_doc(setv("output", {"every": 2})))
+    out = tmp_path / "out"
+    assert run_tdem(["run", scene, "-o", out])[0] == 0
+    mine = [out / "renders" / "cracks_mine.png", out / "vtu" / "particles_mine.vtu",
+            out / "vtu" / "extra.vtu", out / "snapshots" / "snapshot_backup.npz"]
+    for f in mine:
+        f.parent.mkdir(exist_ok=True)
+        f.write_bytes(b"mine")
+    stale = out / "snapshots" / "snapshot_0009999.npz"
+    stale.write_bytes(b"old")
+    rc, stdout, stderr = run_tdem(["run", scene, "-o", out, "--overwrite"])
+    assert rc == 0, stderr
+    assert all(f.read_bytes() == b"mine" for f in mine)
+    assert not stale.exists() and (out / "snapshots" / "snapshot_0000002.npz").is_file()
+    rc, stdout, stderr = run_tdem(["render", out])
+    assert rc == 0, stderr
+
+
+def test_exe_bare_tdem_leaves_another_scenes_run_alone(tmp_path):
+    """`tdem` alone writes out/default/; a run of another scene there, killed before its first
+    checkpoint, is refused (exit 2), not replaced."""
+    out = tmp_path / "out" / "default"
+    out.mkdir(parents=True)
+    marker = '{"tdem": "run folder", "scene": "someone-else", "finished": false}\n'
+    (out / ".tdem-run.json").write_text(marker)
+    (out / "curve.csv").write_text("theirs\n")
+    env = {k: v for k, v in os.environ.items() if k not in ("TDEM_DEBUG", "TDEM_LOG")}
+    p = subprocess.run(TDEM, capture_output=True, text=True, cwd=tmp_path, env=dict(env, CI="1"),
+                       timeout=120)
+    check_error(p.returncode, p.stdout, p.stderr, key="-o", dotted=False)
+    assert (out / "curve.csv").read_text() == "theirs\n"
+    assert (out / ".tdem-run.json").read_text() == marker
+
+
+def test_exe_render_output_and_busy_folder(tmp_path):
+    """render's -o must be a .png file; without -o a folder whose run is still writing is
+    refused (its lock is held)."""
+    import fcntl
+    scene = write_scene(tmp_path, scene_doc(setv("output", {"every": 2})))
+    out = tmp_path / "out"
+    assert run_tdem(["run", scene, "-o", out])[0] == 0
+    for bad in (tmp_path, tmp_path / "x.jpg"):
+        rc, stdout, stderr = run_tdem(["render", out, "-o", bad])
+        check_error(rc, stdout, stderr, key="-o", values=[str(bad)], dotted=False)
+    assert not (tmp_path / "x.jpg").exists()
+    with open(out / ".tdem.lock", "w") as lock:
+        lock.write("12345\n")
+        lock.flush()
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        rc, stdout, stderr = run_tdem(["render", out])
+        assert "is writing into this folder" in check_error(rc, stdout, stderr, key="OUT", dotted=False)
+        rc, stdout, stderr = run_tdem(["render", out, "-o", tmp_path / "elsewhere.png"])
+        assert rc == 0 and (tmp_path / "elsewhere.png").stat().st_size > 1000, stderr
 
 
 def test_exe_rebar_outside_mesh_solid(meshes, tmp_path):
@@ -650,12 +776,18 @@ def test_exe_region_errors(tmp_path, mutation, key, values):
 
 
 def test_exe_resume_without_checkpoint(tmp_path):
+    """A run of this scene killed before its first checkpoint resumes from the start: the
+    result is a fresh run's, tdem's stale files go, the user's stay. A missing folder has
+    nothing to resume."""
     scene = write_scene(tmp_path, BASE)
     out = _populated_out(tmp_path)
-    before = tree_state(out)
     rc, stdout, stderr = run_tdem(["run", scene, "-o", out, "--resume"])
-    check_error(rc, stdout, stderr, key="--resume", values=[str(out)], dotted=False)
-    assert tree_state(out) == before
+    assert rc == 0 and error_lines(stderr) == [], stderr
+    fresh = tmp_path / "fresh"
+    assert run_tdem(["run", scene, "-o", fresh])[0] == 0
+    assert (out / "curve.csv").read_bytes() == (fresh / "curve.csv").read_bytes()
+    assert not (out / "snapshots" / "snapshot_0000001.npz").exists()
+    assert (out / "renders" / "crack.png").read_bytes() == b"old"
     missing = tmp_path / "never"
     rc, stdout, stderr = run_tdem(["run", scene, "-o", missing, "--resume"])
     check_error(rc, stdout, stderr, key="--resume", values=[str(missing)], dotted=False)

@@ -108,8 +108,11 @@ def test_mesh_independence(dim, coarse, fine):
 
 
 def test_calibration_round_trip():
-    """calibrate(2D, 32 GPa, 0.2, 16 cells, seed 1) returns E and nu at the targets (1e-3)."""
-    r = calibrate(dim=2, e_target=32e9, nu_target=0.2, cells=16, seed=1)
-    assert r["E"] == pytest.approx(32e9, rel=1e-3)
-    assert r["nu"] == pytest.approx(0.2, rel=1e-3)
+    """calibrate(2D, 32 GPa, 0.2, 16 cells, seeds 1 and 2) returns E and nu at the targets
+    (1e-3) as the mean over the seeds, with the seeds' own scatter."""
+    r = calibrate(dim=2, e_target=32e9, nu_target=0.2, cells=16, seeds=[1, 2])
+    assert r["E"]["mean"] == pytest.approx(32e9, rel=1e-3)
+    assert r["nu"]["mean"] == pytest.approx(0.2, rel=1e-3)
+    assert 0 < r["E"]["sd"] < 0.05 * 32e9 and 0 < r["nu"]["sd"] < 0.05
+    assert r["seeds"] == 2 and r["seed_numbers"] == [1, 2]
     assert 0.02 < r["alpha"] < 5.0 and r["E_b"] > 32e9

@@ -40,7 +40,7 @@ def regular(data: dict) -> dict:
 
 
 def json_line(stdout: str) -> dict:
-    """The JSON line the command prints (Taichi prints its banner on stdout first)."""
+    """The JSON line the command prints (`tdem run` prints the output folder after it)."""
     return json.loads(next(line for line in stdout.splitlines() if line.startswith("{")))
 
 
@@ -222,13 +222,46 @@ def test_tdem_run_of_a_homogenize_scene_is_the_closed_form(tmp_path):
     assert abs(summary["nu_x"]) < 1e-9 and summary["stop_reason"] == "homogenized"
 
 
+def test_homogenize_run_writes_the_contract_fields_and_empty_tables(tmp_path):
+    """A homogenize run has no event: summary.json still holds every field INTERFACE.md lists
+    (the event ones as for a run without events, the solves' residual), and curve.csv and
+    cracks.csv hold their headers only."""
+    path = homogenize_scene(tmp_path, {"E_b": 40e9, "alpha": 0.85, "eps_cr": 1e-4, "theta_cr": 1e-3},
+                            (10, 10), 1.0, 3)
+    tdem_json(["run", str(path), "-o", str(tmp_path / "o")], tmp_path)
+    s = json.loads((tmp_path / "o" / "summary.json").read_text())
+    for key in ("scene", "dim", "particles", "beams", "dofs", "events", "stop_reason", "peak_force",
+                "displacement_at_peak", "max_residual", "refactorizations", "wall_seconds",
+                "seconds_per_event", "E_x", "E_y", "nu_x", "nu_y"):
+        assert key in s, key
+    assert s["events"] == 0 and s["peak_force"] == 0.0 and s["refactorizations"] == 0
+    assert 0 <= s["max_residual"] < 1e-10
+    assert (tmp_path / "o" / "curve.csv").read_text() == "event,load_factor,displacement,force,beam\n"
+    assert (tmp_path / "o" / "cracks.csv").read_text().startswith("event,crack,facets,area,")
+    assert len((tmp_path / "o" / "cracks.csv").read_text().splitlines()) == 1
+
+
+def test_calibrate_prints_json_alone_with_the_seeds_scatter(tmp_path):
+    """stdout of `tdem calibrate` (E and nu) is one JSON document, Taichi's banner kept off it;
+    E and nu are the targets as the mean over seeds 1..N, with their sample sd."""
+    r = subprocess.run(TDEM + ["calibrate", "--dim", "2", "--E", "30e9", "--nu", "0.2", "--cells", "8",
+                               "--seeds", "2"], cwd=tmp_path, env=ENV, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    cal = json.loads(r.stdout)
+    assert cal["seeds"] == 2 and cal["seed_numbers"] == [1, 2]
+    assert cal["E"]["mean"] == pytest.approx(30e9, rel=1e-3)
+    assert cal["nu"]["mean"] == pytest.approx(0.2, abs=1e-3)
+    assert 0 < cal["E"]["sd"] < 0.1 * 30e9 and 0 < cal["nu"]["sd"] < 0.1
+
+
 def test_tdem_calibrate_then_run_meets_the_target(tmp_path):
     """`tdem calibrate` for E = 30 GPa, nu = 0.18 on 12 x 12 cells (seed 2), then `tdem run` of
     the same unit box as a homogenize scene with the E_b and alpha it printed: the axes' mean E
     and nu are the targets (1e-3)."""
     cal = tdem_json(["calibrate", "--dim", "2", "--E", "30e9", "--nu", "0.18", "--cells", "12",
                      "--seed", "2"], tmp_path)
-    assert cal["E"] == pytest.approx(30e9, rel=1e-3) and cal["nu"] == pytest.approx(0.18, abs=1e-3)
+    assert cal["E"]["mean"] == pytest.approx(30e9, rel=1e-3)
+    assert cal["nu"]["mean"] == pytest.approx(0.18, abs=1e-3)
     concrete = {"E_b": cal["E_b"], "alpha": cal["alpha"], "eps_cr": 1e-4, "theta_cr": 1e-3}
     path = homogenize_scene(tmp_path, concrete, (12, 12), 1.0, 2)
     tdem_json(["run", str(path), "-o", str(tmp_path / "o")], tmp_path)

@@ -179,6 +179,8 @@ def test_kill_at_every_phase_then_resume_is_byte_identical(tmp_path):
     assert r.returncode == 0, r.stderr
     assert json.loads([ln for ln in r.stdout.splitlines() if ln.startswith("{")][0])["events"] == 22
     same_run(out, tmp_path / "full")
+    s = json.loads((out / "summary.json").read_text())     # the earlier processes' time counts
+    assert s["wall_seconds"] >= s["seconds_per_event"] * s["events"] > 0
 
 
 @pytest.mark.parametrize("fault", ["disk-full", "ctrl-c"])
