@@ -451,8 +451,12 @@ def _check_bar_inside(file, solid: Solid, bar):
         return
     s = np.linspace(0, 1, 11)[:, None]
     samples = np.concatenate([a + s * (b - a) for a, b in zip(bar.points[:-1], bar.points[1:])])
-    if not np.all(solid.contains(samples)):
-        raise TdemError(file, bar.key + ".points", "rebar leaves the solid", bar.points.tolist())
+    out = samples[~solid.contains(samples)]
+    if len(out):    # on the surface (a bar to an end face) counts as inside, as for a box
+        from trimesh.proximity import signed_distance
+        tol = 1e-9 * float(np.max(solid.size))
+        if np.any(signed_distance(solid.mesh, out) < -tol):
+            raise TdemError(file, bar.key + ".points", "rebar leaves the solid", bar.points.tolist())
 
 
 def is_closed(polyline: np.ndarray) -> bool:

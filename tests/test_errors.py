@@ -751,6 +751,17 @@ def test_exe_rebar_outside_mesh_solid(meshes, tmp_path):
     assert not out.exists()
 
 
+def test_exe_rebar_from_face_to_face_of_a_mesh_solid(meshes, tmp_path):
+    """A bar from one end face of the mesh solid to the other lies in it, as in the same box
+    (the mesh's point test alone calls its end points outside)."""
+    bar = {"points": [[0.0, 0.05, 0.05], [0.2, 0.05, 0.05]], "diameter": 0.01}
+    doc = scene_doc(as_3d_mesh("closed.stl", rebar=[bar]))
+    scene = write_scene(meshes, doc, f"scene_{tmp_path.name}.toml")
+    rc, stdout, stderr = run_tdem(["run", scene, "-o", tmp_path / "out"])
+    assert rc == 0 and error_lines(stderr) == [], stderr
+    assert json.loads((tmp_path / "out" / "summary.json").read_text())["steel_beams"] >= 3
+
+
 def test_exe_rigid_body_mode(tmp_path):
     """Only x_min ux is fixed (the load holds x_max ux): the y translation is free."""
     scene = write_scene(tmp_path, scene_doc(drop("support[1]")))
