@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import TdemError
-from .scene import Region, Scene
+from .scene import LENGTH, Region, Scene, check_points_inside
 
 
 @dataclass(frozen=True)
@@ -61,7 +61,12 @@ def make_solid(scene: Scene) -> Solid:
     if geo.mesh is None:
         box = np.asarray(geo.box, dtype=np.float64)
         return Solid(scene.dim, np.zeros(scene.dim), box)
-    return Solid(3, *_mesh_bounds(load_mesh(scene.path, geo.mesh)))
+    lo, hi, mesh = _mesh_bounds(load_mesh(scene.path, geo.mesh))
+    if not np.all((LENGTH[0] <= hi - lo) & (hi - lo <= LENGTH[1])):
+        raise TdemError(scene.path, "geometry.mesh", f"the solid's bounding box edges must be in "
+                        f"[{LENGTH[0]:g}, {LENGTH[1]:g}] m", (hi - lo).tolist())
+    check_points_inside(scene.path, (*scene.supports, *scene.loads, *scene.plates), lo, hi)
+    return Solid(3, lo, hi, mesh)
 
 
 def load_mesh(scene_path: Path, mesh_path: Path):

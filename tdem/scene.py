@@ -672,8 +672,15 @@ def _check_inside(file, geometry: Geometry, rebars, supports, loads, dim):
         if bar.diameter >= box.min():
             raise TdemError(file, bar.key + ".diameter", f"must be smaller than the box's "
                             f"smallest side ({box.min():g} m)", bar.diameter)
-    for item in (*supports, *loads):
+    check_points_inside(file, (*supports, *loads), np.zeros(dim), box)
+
+
+def check_points_inside(file, items, lo: np.ndarray, hi: np.ndarray) -> None:
+    """Point regions of ``items`` (supports, loads, plates) must lie in the solid's bounds
+    [lo, hi] (a mesh solid's bounding box), to a relative 1e-9."""
+    tol = 1e-9 * float(np.max(hi - lo))
+    for item in items:
         reg = item.region
-        if reg.kind == "point" and (np.any(np.asarray(reg.point) < -tol) or
-                                    np.any(np.asarray(reg.point) > box + tol)):
+        if reg.kind == "point" and (np.any(np.asarray(reg.point) < lo - tol) or
+                                    np.any(np.asarray(reg.point) > hi + tol)):
             raise TdemError(file, reg.key + ".point", "point lies outside the solid", list(reg.point))

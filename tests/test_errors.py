@@ -634,6 +634,9 @@ def meshes(tmp_path_factory):
     second = box.copy()
     second.apply_translation([0.3, 0.0, 0.0])
     trimesh.util.concatenate([box, second]).export(folder / "two.stl")   # two solids, 0.1 m apart
+    huge = box.copy()
+    huge.apply_scale(1e6)
+    huge.export(folder / "huge.stl")                                     # 200 km long
     return folder
 
 
@@ -668,6 +671,21 @@ def test_exe_separate_solid_held_by_the_load_only(meshes, tmp_path):
     rc, stdout, stderr = run_tdem(["run", scene, "-o", out])
     line = check_error(rc, stdout, stderr, file=scene, key="support", values=["particles"])
     assert "rigid motion" in line
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("mesh,mutation,key,value", [
+    ("closed.stl", setv("support[0].region", {"point": [5.0, 5.0, 5.0]}), "support[0].region.point",
+     "5.0"),
+    ("huge.stl", lambda doc: None, "geometry.mesh", "200000.0"),
+])
+def test_exe_mesh_solid_bounds(meshes, tmp_path, mesh, mutation, key, value):
+    """A point region outside the mesh solid's bounds, and a solid out of the length range a box
+    may have, are refused as for a box."""
+    scene = write_scene(meshes, scene_doc(as_3d_mesh(mesh), mutation), f"scene_{tmp_path.name}.toml")
+    out = tmp_path / "out"
+    rc, stdout, stderr = run_tdem(["run", scene, "-o", out])
+    check_error(rc, stdout, stderr, file=scene, key=key, values=[value])
     assert not out.exists()
 
 
