@@ -344,7 +344,8 @@ def _render(args) -> int:
         raise TdemError(str(out / "renders"), "OUT", "is a symbolic link: tdem neither writes nor "
                         "deletes through links", os.readlink(out / "renders"))
     if png is None and (pid := outdir.holder(out)) is not None:
-        raise TdemError(str(out), "OUT", f"a tdem run (pid {pid}) is writing into this folder: "
+        who = f"pid {pid}" if pid else "a process"
+        raise TdemError(str(out), "OUT", f"a tdem run ({who}) is writing into this folder: "
                         "render it when the run ends, or give -o FILE.png", str(out))
     try:
         paths = render_run(out, event=args.event, png=png)

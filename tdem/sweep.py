@@ -68,11 +68,7 @@ class SweepResult:
     failed: dict[int, str]
     out: Path
     bad_input: frozenset[int] = frozenset()
-
-    @property
-    def refused(self) -> bool:
-        """Every seed was refused for bad input and nothing was written: exit 2."""
-        return bool(self.failed) and not self.rows and set(self.failed) == set(self.bad_input)
+    refused: bool = False           # every seed of a new sweep refused: nothing left, exit 2
 
 
 # ------------------------------------------------------------------ arguments
@@ -214,7 +210,7 @@ def run_sweep(scene_path: str | Path, seeds: Sequence[int], out: str | Path,
                                                 scene.analysis.kind, pure=False).result()
     if refused:                                 # bad input for every seed: leave nothing
         _unclaim(out)
-    return SweepResult(rows, failed, out, frozenset(bad))
+    return SweepResult(rows, failed, out, frozenset(bad), refused)
 
 
 def finish_sweep(out: str, seeds: list[int], kind: str) -> list[dict]:
