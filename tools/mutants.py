@@ -107,6 +107,18 @@ MUTANTS = [
      "return impl.get_runtime().prog is self.prog and len(args) == len(self.types) and all(",
      "return True or impl.get_runtime().prog is self.prog and len(args) == len(self.types) and all(",
      ["tests/test_beams.py", "-k", "fast_launch"]),
+    ("--overwrite removes a user's picture named like tdem's (cracks_mine.png)", "tdem/outdir.py",
+     '"renders": (r"cracks_(?:[0-9]+|final)\\.png", r"curve\\.png")}',
+     '"renders": (r"cracks_.*\\.png", r"curve\\.png")}',
+     ["tests/test_errors.py", "-k", "keeps_the_users_files"]),
+    ("a part held by a load alone, with a rigid-body mode free, reaches the solver", "tdem/prediction.py",
+     "if self._free_modes(parts, self._constrained(parts)):",
+     "if self._free_modes(parts, self._constrained(parts)) and not self._loaded(parts):",
+     ["tests/test_errors.py", "-k", "separate_solid"]),
+    ("a sweep whose every seed is refused leaves its folder behind", "tdem/sweep.py",
+     "    if refused:                                 # bad input for every seed: leave nothing\n        _unclaim(out)",
+     "    if False:\n        _unclaim(out)",
+     ["tests/test_errors.py", "-k", "refused_for_every_seed"]),
 ]
 
 
