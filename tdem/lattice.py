@@ -230,19 +230,43 @@ def tessellate(points: np.ndarray, solid: Solid, h: np.ndarray, thickness: float
     that a benchmark can time each of them (tools/bench_lattice.py)."""
     vor = voronoi(qhull_points(points, solid, h))
     inner, border, ridges = used_ridges(vor, len(points))
-    return lattice_of(points, vor, _facet_geometry(vor, ridges, points.shape[1]), inner, border, h, thickness)
+    geo = _facet_geometry(vor, ridges, points.shape[1])
+    return lattice_of(points, vor, geo, inner, border, h, thickness,
+                      across_gaps(solid, points, vor, geo, inner))
+
+
+def across_gaps(solid: Solid, points: np.ndarray, vor: Voronoi, geo: dict, inner: np.ndarray
+                ) -> np.ndarray:
+    """(len(geo["ridge"]),) bool: the facets between two nuclei of a non-convex mesh solid whose
+    beam's midpoint lies outside the solid (beyond 1e-6 of its size): beams across a notch or
+    between two separate parts, which the mirror images do not cut. A box, and any convex
+    solid, has none (the midpoint of two points inside lies inside)."""
+    ridge = geo["ridge"]
+    out = np.zeros(len(ridge), dtype=bool)
+    if solid.mesh is None or solid.mesh.is_convex:
+        return out
+    cand = np.flatnonzero(inner[ridge])
+    mid = points[vor.ridge_points[ridge[cand]]].mean(axis=1)
+    outside = np.flatnonzero(~solid.contains(mid))
+    if len(outside):
+        from trimesh.proximity import signed_distance
+        tol = 1e-6 * float(np.max(solid.size))
+        out[cand[outside[signed_distance(solid.mesh, mid[outside]) < -tol]]] = True
+    return out
 
 
 def lattice_of(points: np.ndarray, vor: Voronoi, geo: dict, inner: np.ndarray, border: np.ndarray,
-               h: np.ndarray, thickness: float = 1.0) -> Lattice:
+               h: np.ndarray, thickness: float = 1.0, dropped: np.ndarray | None = None) -> Lattice:
     """The Lattice of the nuclei ``points`` from their Voronoi diagram and its facet geometry:
-    beams between nuclei whose facet is not negligible (numbered in lexicographic order),
-    boundary facets, particle volumes."""
+    beams between nuclei whose facet is not negligible (numbered in lexicographic order) and
+    not ``dropped`` (``across_gaps``), boundary facets, particle volumes."""
     n, dim = points.shape
     pairs = vor.ridge_points
     ridge = geo["ridge"]
     measure = geo["measure"]
     keep = measure > FACET_TOL * measure.mean()
+    if dropped is not None:
+        keep &= ~dropped
     is_inner = inner[ridge] & keep
     is_border = border[ridge] & keep
     nodes = np.sort(pairs[ridge[is_inner]], axis=1)

@@ -185,3 +185,32 @@ def test_mesh_solid_cell_volumes_are_bounded(tmp_path):
         excess.append(mesh / 0.003 - 1)
     assert 0 <= excess[0] < 0.19 and 0 <= excess[1] < 0.055
     assert excess[1] < 0.5 * excess[0]
+
+
+def test_no_beam_crosses_the_gap_of_a_non_convex_mesh(tmp_path):
+    """Two watertight boxes 0.2 m apart in one mesh, [0, .4] and [.6, 1] x [0, .1] x [0, .1] at
+    12 x 3 x 3 cells: the mirror images do not cut the Voronoi cells across the gap, and before
+    the fix one beam joined x = 0.39 to x = 0.62 through it. Now no beam's midpoint lies
+    outside the solid, and the lattice is two parts, one per box."""
+    import trimesh
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from tdem.geometry import Solid
+    from tdem.lattice import build_lattice
+    from tdem.scene import LatticeSpec
+    first = trimesh.creation.box(extents=[0.4, 0.1, 0.1])
+    first.apply_translation([0.2, 0.05, 0.05])
+    second = first.copy()
+    second.apply_translation([0.6, 0.0, 0.0])
+    mesh = trimesh.util.concatenate([first, second])
+    assert mesh.is_watertight and not mesh.is_convex
+    solid = Solid(3, *(np.asarray(b, float) for b in mesh.bounds), mesh)
+    lat = build_lattice(LatticeSpec((12, 3, 3), 1.0), solid, seed=1, file="two")
+    mid = lat.points[lat.beam_nodes].mean(axis=1)
+    assert not np.any((mid[:, 0] > 0.4 + 1e-9) & (mid[:, 0] < 0.6 - 1e-9))
+    assert mesh.contains(mid).all()
+    n = lat.particle_count
+    graph = coo_matrix((np.ones(lat.beam_count), lat.beam_nodes.T), shape=(n, n))
+    count, labels = connected_components(graph, directed=False)
+    assert count == 2
+    assert set(labels[lat.points[:, 0] < 0.5]) != set(labels[lat.points[:, 0] > 0.5])
