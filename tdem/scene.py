@@ -5,6 +5,7 @@ import hashlib
 import json
 import math
 import os
+import re
 import stat
 import tomllib
 from dataclasses import dataclass, field, replace
@@ -20,6 +21,7 @@ DOF_NAMES = {2: ("ux", "uy", "rz"), 3: ("ux", "uy", "uz", "rx", "ry", "rz")}
 FACES = ("x_min", "x_max", "y_min", "y_max", "z_min", "z_max")
 
 MAX_SCENE_BYTES = 8 * 2**20          # a scene file larger than this is refused unread
+MAX_KEY_DEPTH = 64                   # levels of a dotted key or table header
 MAX_NAME_CHARS = 100
 # Plausible ranges of the physical quantities (SI): values outside are typing errors, and the
 # solver's float64 arithmetic overflows or underflows far outside them.
@@ -246,13 +248,30 @@ def load_scene(path: str | Path, allow_external: bool = False) -> Scene:
     path = Path(path)
     raw = _read_scene_bytes(path)
     try:
-        data = tomllib.loads(raw.decode("utf-8"))
+        text = raw.decode("utf-8")
+        _check_key_depth(str(path), text)
+        data = tomllib.loads(text)
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise TdemError(str(path), "", f"not valid TOML ({exc})", has_value=False) from None
     except RecursionError:
         raise TdemError(str(path), "", "not valid TOML (nested too deeply)", has_value=False) from None
     scene = parse_scene(data, path, allow_external=allow_external)
     return replace(scene, digest=inputs_digest(data, scene.input_files))
+
+
+_KEY_PART = re.compile(r"""^[ \t]*(?:\[\[?([\w.\-"' \t]+)\]|([\w.\-"' \t]+)=)""", re.M)
+_QUOTED = re.compile(r""""[^"\n]*"|'[^'\n]*'""")
+
+
+def _check_key_depth(file: str, text: str) -> None:
+    """Refuse a table header or dotted key more than MAX_KEY_DEPTH levels deep before tomllib
+    reads it (its time and memory grow with the square of the depth: a 200 kB file of one
+    100,000-level key took 24 GB)."""
+    for m in _KEY_PART.finditer(text):
+        key = _QUOTED.sub("", m.group(1) or m.group(2))
+        if key.count(".") >= MAX_KEY_DEPTH:
+            raise TdemError(file, "", f"a key nested more than {MAX_KEY_DEPTH} levels deep",
+                            has_value=False)
 
 
 def _read_scene_bytes(path: Path) -> bytes:

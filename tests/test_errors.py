@@ -487,15 +487,26 @@ def test_invalid_toml(tdem_main, tmp_path, text):
     assert not (tmp_path / "out").exists()
 
 
-def test_key_nested_too_deep_for_repr(tdem_main, tmp_path):
-    """A dotted key 1,500 levels deep (repr of its value would exceed the recursion limit)."""
-    scene = write_scene(tmp_path, BASE)
-    deep = tmp_path / "deep.toml"
-    deep.write_text(scene.read_text().replace("[concrete]\n", "[concrete]\n" + "E_b" + ".y" * 1500 +
-                                              " = 1\n", 1).replace("E_b = 4", "E_c = 4", 1))
-    rc, stdout, stderr = tdem_main(["run", deep, "-o", tmp_path / "out"])
-    check_error(rc, stdout, stderr, file=deep, key="concrete.E_b", values=["{'y': {'y'"])
+def test_key_nested_too_deep(tdem_main, tmp_path):
+    """A dotted key 100,000 levels deep (a 200 kB file; tomllib needed 24 GB for it) is refused
+    unread, and one 1,500 levels deep too."""
+    base = write_scene(tmp_path, BASE).read_text()
+    for depth in (1_500, 100_000):
+        deep = tmp_path / f"deep{depth}.toml"
+        deep.write_text("a" + ".b" * depth + " = 1\n" + base)
+        rc, stdout, stderr = tdem_main(["run", deep, "-o", tmp_path / "out"])
+        assert "64 levels" in check_error(rc, stdout, stderr, file=deep)
     assert not (tmp_path / "out").exists()
+
+
+def test_value_nested_too_deep_for_repr():
+    """An error naming a value nested deeper than repr can go (RecursionError) shows its first
+    levels."""
+    from tdem.errors import TdemError
+    value = 1
+    for _ in range(5_000):
+        value = {"y": value}
+    assert "got {'y': {'y': {'y': {'y': {...}}}}}" in str(TdemError("f.toml", "concrete.E_b", "must be a number", value))
 
 
 def test_file_name_with_newline(tdem_main, tmp_path):
