@@ -156,10 +156,11 @@ def _check_creatable(out: Path) -> None:
 
 
 def _check_resume(out: Path, state: str, scene_name: str) -> None:
-    """A resume needs a run of this scene; one killed before its first checkpoint ("started")
-    resumes from the start (tdem.run.run_scene)."""
+    """A resume needs a run of this scene, or nothing yet: a run killed before it wrote its
+    folder ("missing", "empty") or its first checkpoint ("started") resumes from the start
+    (tdem.run.run_scene)."""
     if state in ("missing", "empty"):
-        raise TdemError(str(out), "--resume", f"no {CHECKPOINT} in the output folder", str(out))
+        return
     marker = read_marker(out)
     if marker.get("scene") != scene_name:
         raise TdemError(str(out), "--resume", f"the folder holds a run of another scene "

@@ -101,8 +101,10 @@ def run_scene(scene: Scene, out: Path, resume: bool = False, max_events: int | N
         raise TdemError("command line", "--overwrite", "give either --resume or --overwrite",
                         has_value=False)
     mode = "resume" if resume else ("overwrite" if overwrite else "new")
-    if outdir.check(out, scene.name, mode) == "started" and resume:   # writes nothing
-        resume, overwrite, mode = False, True, "overwrite"  # killed before its first checkpoint
+    state = outdir.check(out, scene.name, mode)            # writes nothing
+    if resume and state in ("missing", "empty", "started"):  # killed before its first checkpoint:
+        resume, overwrite = False, state == "started"       # a resume from event 0
+        mode = "overwrite" if overwrite else "new"
     if resume and (done := finished_summary(out, scene, max_events)) is not None:
         return done
     t0 = time.perf_counter()

@@ -816,9 +816,9 @@ def test_exe_region_errors(tmp_path, mutation, key, values):
 
 
 def test_exe_resume_without_checkpoint(tmp_path):
-    """A run of this scene killed before its first checkpoint resumes from the start: the
-    result is a fresh run's, tdem's stale files go, the user's stay. A missing folder has
-    nothing to resume."""
+    """A run of this scene killed before its first checkpoint, or before it made its folder,
+    resumes from the start: the result is a fresh run's, tdem's stale files go, the user's
+    stay."""
     scene = write_scene(tmp_path, BASE)
     out = _populated_out(tmp_path)
     rc, stdout, stderr = run_tdem(["run", scene, "-o", out, "--resume"])
@@ -828,10 +828,9 @@ def test_exe_resume_without_checkpoint(tmp_path):
     assert (out / "curve.csv").read_bytes() == (fresh / "curve.csv").read_bytes()
     assert not (out / "snapshots" / "snapshot_0000001.npz").exists()
     assert (out / "renders" / "crack.png").read_bytes() == b"old"
-    missing = tmp_path / "never"
+    missing = tmp_path / "never"           # killed before it made its folder
     rc, stdout, stderr = run_tdem(["run", scene, "-o", missing, "--resume"])
-    check_error(rc, stdout, stderr, key="--resume", values=[str(missing)], dotted=False)
-    assert not missing.exists()
+    assert rc == 0 and (missing / "curve.csv").read_bytes() == (fresh / "curve.csv").read_bytes()
 
 
 # ---- sanity: the inputs the error cases start from do run
