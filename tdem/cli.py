@@ -201,7 +201,9 @@ def _sweep(args) -> int:
         sys.stderr.write(f"error: seed {seed}: {res.failed[seed]}\n")
     print(json.dumps({"seeds": len(seeds), "finished": len(res.rows), "failed": sorted(res.failed)}))
     print(f"results in {out}/")
-    return 1 if res.failed else 0
+    if res.failed:                     # bad input only (seeds whose regions select nothing): 2
+        return 2 if set(res.failed) <= res.bad_input else 1
+    return 0
 
 
 def _calibrate(args) -> int:

@@ -205,9 +205,11 @@ def run_sweep(scene_path: str | Path, seeds: Sequence[int], out: str | Path,
     with _client(workers, scheduler) as client, _claim(out, scene):
         failed, bad = _execute(client, task or run_seed, scene, todo, out, arch, _want_bar(progress))
         refused = fresh and bool(failed) and set(failed) == set(bad) == set(todo)
-        # on a worker, which has matplotlib imported already
-        rows = [] if refused else client.submit(finish_sweep, str(out.resolve()), list(seeds),
-                                                scene.analysis.kind, pure=False).result()
+        # on a worker, which has matplotlib imported already; no finished seed: the files of an
+        # earlier sweep in the folder stay as they are
+        done = [x for x in seeds if x not in failed]
+        rows = [] if refused or not done else client.submit(
+            finish_sweep, str(out.resolve()), list(seeds), scene.analysis.kind, pure=False).result()
     if refused:                                 # bad input for every seed: leave nothing
         _unclaim(out)
     return SweepResult(rows, failed, out, frozenset(bad), refused)

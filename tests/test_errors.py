@@ -712,6 +712,30 @@ def test_exe_sweep_of_a_scene_refused_for_every_seed(tmp_path):
     assert not out.exists()
 
 
+def test_exe_sweep_with_some_seeds_refused(tmp_path):
+    """scenes/plate2d.toml at 20 x 10 cells with a 6 mm support box: seed 1's lattice has no nucleus in it, seeds
+    2 and 3 have one. The sweep runs 2 and 3, names seed 1's bad input and exits 2; a later
+    sweep of seed 4 alone (refused too) leaves the folder's earlier sweep.csv as it was."""
+    text = (ROOT / "scenes" / "plate2d.toml").read_text()
+    assert text.count("region = { point = [0.0, 0.0] }") == 1 and text.count("cells = [40, 20]") == 1
+    scene = tmp_path / "tiny.toml"
+    scene.write_text(text.replace("region = { point = [0.0, 0.0] }",
+                                  "region = { box = [[0.0, 0.0], [0.006, 0.006]] }")
+                     .replace("cells = [40, 20]", "cells = [20, 10]"))
+    out = tmp_path / "sweep"
+    rc, stdout, stderr = run_tdem(["sweep", scene, "--seeds", "1-3", "-o", out, "--workers", "1"],
+                                  timeout=300)
+    assert rc == 2, stderr
+    assert error_lines(stderr) == [f"error: seed 1: {scene}: support[1].region: selects no particle, "
+                                   "got 'box [0.0, 0.0]..[0.006, 0.006]'"]
+    assert [r.split(",")[0] for r in (out / "sweep.csv").read_text().splitlines()[1:]] == ["2", "3"]
+    before = (out / "sweep.csv").read_bytes()
+    rc, stdout, stderr = run_tdem(["sweep", scene, "--seeds", "4", "-o", out, "--workers", "1"],
+                                  timeout=300)
+    assert rc == 2 and len(error_lines(stderr)) == 1, stderr
+    assert (out / "sweep.csv").read_bytes() == before
+
+
 def test_exe_overwrite_keeps_the_users_files(tmp_path):
     """--overwrite removes only the names tdem writes: a user's cracks_mine.png, particles_mine.vtu,
     extra.vtu and snapshot_backup.npz beside tdem's own stay."""
