@@ -185,12 +185,28 @@ def test_a_failing_seed_is_reported_and_the_others_go_on(swept, capsys, monkeypa
     code = cli.main(["sweep", str(scene), "--seeds", "1,2", "--workers", "1",
                      "-o", str(tmp / "failing")])
     err = capsys.readouterr().err.splitlines()
-    assert code == 1
+    assert code == 2                    # the input changed under the sweep: bad input, not a crash
     assert err == [f"error: seed 2: {scene}: the scene file changed during the sweep"]
     with open(tmp / "failing" / "sweep.csv", newline="") as fh:
         assert [r["seed"] for r in csv.DictReader(fh)] == ["1"]
     assert (tmp / "failing" / "seed-1" / "curve.csv").read_bytes() == \
         (tmp / "out" / "seed-1" / "curve.csv").read_bytes()
+
+
+def _numerical_failure_for_seed_2(scene_path, digest, seed, out, arch):
+    """The real task, except that seed 2 fails as a numerical failure would (not bad input)."""
+    if seed == 2:
+        return {"seed": seed, "error": "numerical failure: a stand-in"}
+    return _run_seed(scene_path, digest, seed, out, arch)
+
+
+def test_a_seed_failing_inside_tdem_exits_1(swept, capsys, monkeypatch):
+    scene, _, tmp = swept
+    monkeypatch.setattr(sweep, "run_seed", _numerical_failure_for_seed_2)
+    code = cli.main(["sweep", str(scene), "--seeds", "1,2", "--workers", "1",
+                     "-o", str(tmp / "numerical")])
+    assert code == 1
+    assert capsys.readouterr().err.splitlines() == ["error: seed 2: numerical failure: a stand-in"]
 
 
 @pytest.mark.parametrize("args, message", [
