@@ -473,6 +473,9 @@ def snap_rebars(bars, file, solid: Solid, points, cell_index, h):
 def _check_bar_inside(file, solid: Solid, bar):
     if solid.mesh is None:
         return
+    if bar.diameter >= float(np.min(solid.size)):
+        raise TdemError(file, bar.key + ".diameter", f"must be smaller than the solid's smallest "
+                        f"extent ({float(np.min(solid.size)):g} m)", bar.diameter)
     s = np.linspace(0, 1, 11)[:, None]
     samples = np.concatenate([a + s * (b - a) for a, b in zip(bar.points[:-1], bar.points[1:])])
     out = samples[~solid.contains(samples)]

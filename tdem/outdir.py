@@ -140,6 +140,10 @@ def _check(out: Path, scene_name: str, mode: str, locked: bool) -> str:
     if mode == "resume":
         _check_resume(out, state, scene_name)
     elif mode == "new" and state not in ("missing", "empty"):
+        other = (read_marker(out) or {}).get("scene")
+        if other != scene_name:
+            raise TdemError(str(out), "-o", f"holds a tdem run of another scene ({other!r}): "
+                            "replace it with --overwrite", str(out))
         raise TdemError(str(out), "-o", "holds an earlier tdem run: continue it with --resume "
                         "or replace it with --overwrite", str(out))
     return state

@@ -492,6 +492,8 @@ def _rebar(r: _Reader, dim: int, concrete: Concrete, path: Path,
         r.fail("E_h", "needs f_y", bar.E_h)
     if bar.link != "replace" and not bar.steel:
         r.fail("link", f'a "{bar.link}" link needs steel = true', bar.link)
+    if bar.f_y is not None and not bar.steel:
+        r.fail("f_y", "a bar without steel (steel = false) cannot yield", bar.f_y)
     r.finish()
     return bar
 

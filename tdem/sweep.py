@@ -229,9 +229,16 @@ def _check_args(seeds: Sequence[int], workers: int | None, scheduler: str | None
         raise TdemError("command line", "--seeds", "must be distinct integers >= 0", list(seeds))
     if workers is not None and workers < 1:
         raise TdemError("command line", "--workers", "must be >= 1", workers)
+    if workers is not None and workers > max_workers():
+        raise TdemError("command line", "--workers", f"at most {max_workers()} on this machine "
+                        "(4 per core, at least 64): more processes only wait for the cores", workers)
     if workers is not None and scheduler is not None:
         raise TdemError("command line", "--scheduler", "give --workers or --scheduler, not both",
                         scheduler)
+
+
+def max_workers() -> int:
+    return max(64, 4 * (os.cpu_count() or 1))
 
 
 def _check_out(out: Path, scene: Scene) -> None:

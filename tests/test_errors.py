@@ -444,6 +444,8 @@ SCENE_CASES = [
     # ---- a bar as thick as the member
     case("rebar-thicker-than-box", setv("rebar", [dict(REBAR, diameter=0.1)]), "rebar[0].diameter",
          "0.1"),
+    case("rebar-yield-without-steel", setv("rebar", [dict(REBAR, steel=False, f_y=500e6)]),
+         "rebar[0].f_y", "500000000.0"),
 ]
 
 
@@ -562,6 +564,8 @@ CLI_CASES = [
                  ["-1"], id="calibrate-cell-negative"),
     pytest.param(["calibrate", "--dim", "2", "--E", "30e9", "--nu", "0.2", "--ft", "3e6", "--fc", "3e7",
                   "--cells", "1"], "--cells", ["1"], id="calibrate-strength-cells-1"),
+    pytest.param(["sweep", "{scene}", "--seeds", "1", "--workers", "100000", "-o", "{out}"], "--workers",
+                 ["100000"], id="sweep-workers-100000"),
     pytest.param(["render", "/nonexistent"], None, ["/nonexistent"], id="render-nonexistent"),
     pytest.param(["render", "{out}", "--event", "0"], "--event", ["0"], id="render-event-0"),
 ]
@@ -689,6 +693,8 @@ def test_exe_separate_solid_held_by_the_load_only(meshes, tmp_path):
     ("closed.stl", setv("support[0].region", {"point": [5.0, 5.0, 5.0]}), "support[0].region.point",
      "5.0"),
     ("huge.stl", lambda doc: None, "geometry.mesh", "200000.0"),
+    ("closed.stl", setv("rebar", [{"points": [[0.0, 0.05, 0.05], [0.2, 0.05, 0.05]], "diameter": 0.12}]),
+     "rebar[0].diameter", "0.12"),
 ])
 def test_exe_mesh_solid_bounds(meshes, tmp_path, mesh, mutation, key, value):
     """A point region outside the mesh solid's bounds, and a solid out of the length range a box
