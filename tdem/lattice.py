@@ -511,8 +511,8 @@ def classify_beams(bars, file, lat: Lattice, chains) -> Lattice:
         if np.any(beams < 0):
             k = int(np.flatnonzero(beams < 0)[0])
             where = np.round((lat.points[a[k]] + lat.points[c[k]]) / 2, 6).tolist()
-            raise TdemError(file, bar.key, "consecutive bar particles share no facet near",
-                            where)
+            raise TdemError(file, bar.key, "two consecutive particles of the bar share no facet "
+                            "at the point given (a bar on the solid's surface? move it inside)", where)
         if bar.link != "replace":          # "parallel" and "composite": the concrete link stays
             extra_nodes.append(lat.beam_nodes[beams])
             extra_bar.append(np.full(len(beams), b))
