@@ -184,7 +184,7 @@ def test_unlinked_consecutive_bar_particles_are_an_error(monkeypatch):
     monkeypatch.setattr(tdem.lattice, "GAP_ROUNDS", 0)
     data = block(2, [10, 10], bars=[[[0.0, 0.0], [1.0, 1.0]]])
     data["lattice"]["randomness"] = 0.0
-    with pytest.raises(TdemError, match=r"rebar\[0\]: consecutive bar particles share no facet"):
+    with pytest.raises(TdemError, match=r"rebar\[0\]: two consecutive particles of the bar share no facet"):
         prepare(scene(data))
 
 
