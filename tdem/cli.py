@@ -172,6 +172,10 @@ def _run(scene, out, arch, max_events, resume, overwrite=False) -> int:
             "E_x", "nu_x")
     print(json.dumps({k: summary[k] for k in keys if k in summary}))
     print(f"results in {out}/")
+    if summary.get("stop_reason") == "displacement_limit":
+        sys.stderr.write(f"warning: {one_line(out)}: the run ended after event {summary['events']}: "
+                         f"{one_line(summary.get('stop_detail', ''))}; nothing breaks at a "
+                         "displacement that small strains can describe\n")
     if summary.get("stop_reason") in FAILED_STOPS:
         sys.stderr.write(f"error: numerical failure: {one_line(out)}: the run stopped after event "
                          f"{summary['events']} ({summary['stop_reason']}: "

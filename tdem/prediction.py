@@ -12,7 +12,8 @@ import scipy.linalg
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from .assembly import DofMap, assemble, beam_dofs, element_stack, free_mode_basis, free_rigid_modes
+from .assembly import DofMap, assemble, beam_dofs, element_stack, free_mode_basis, free_rigid_modes, \
+    rigid_modes
 from .beams import secant_ratio, yield_switch_strain
 from .errors import NumericalError, TdemError
 from .kernels import BeamKernels
@@ -186,7 +187,7 @@ class Predictor:
         lat, dm = self.model.lattice, self.dofmap
         labels = self._initial_components()
         live = {int(c) for c in np.unique(labels[dm.load_particles])
-                if self._supported(np.flatnonzero(labels == c))}
+                if self._carries_load(np.flatnonzero(labels == c))}
         return EventState(np.zeros(lat.beam_count, dtype=np.int32),
                           np.zeros(lat.particle_count, dtype=bool), labels,
                           -(self._k_fc @ dm.pattern[dm.fixed]), live,
@@ -229,6 +230,19 @@ class Predictor:
 
     def _loaded(self, parts: np.ndarray) -> bool:
         return bool(np.any(self.dofmap.pattern.reshape(-1, self.dofmap.nd)[parts] != 0))
+
+    def _carries_load(self, parts: np.ndarray) -> bool:
+        """Whether a part is in the load path: loaded, supported, and its imposed values (the
+        loads' and the supports' zeros) not met by a rigid motion of it alone. A piece that
+        holds a load and only supports that the load's motion does not strain (a uy support
+        beside a ux load, a zero-valued load dof) is broken off: it carries no force."""
+        if not (self._loaded(parts) and self._supported(parts)):
+            return False
+        held = self._constrained(parts)
+        values = self.dofmap.pattern.reshape(-1, self.dofmap.nd)[parts].ravel()[held]
+        modes = rigid_modes(self.model.lattice.points[parts], self.model.dim)[held]
+        coef = np.linalg.lstsq(modes, values, rcond=None)[0]
+        return bool(np.linalg.norm(modes @ coef - values) > 1e-9 * np.linalg.norm(values))
 
     def _supported(self, parts: np.ndarray) -> bool:
         return bool(np.any(np.isin(parts, self.dofmap.support_particles)))
@@ -439,7 +453,7 @@ class Predictor:
             rest = np.flatnonzero(self.labels == old)
             rest = rest[~np.isin(rest, side)]
             free = [self._free_modes(part) for part in (side, rest)]
-            live = [self._loaded(part) and self._supported(part) for part in (side, rest)]
+            live = [self._carries_load(part) for part in (side, rest)]
             if not any(live) and self.live == {old}:
                 self.beam_state[e] = 0
                 self.cut = side
@@ -491,7 +505,7 @@ class Predictor:
         self.pins.append(parts)
         self.pin_rows.append(rows)
         self.pin_dof[rows] = True
-        if not (self._loaded(parts) and self._supported(parts)):
+        if not self._carries_load(parts):
             lat = self.model.lattice
             self.pinned[parts] = True
             members = np.zeros(lat.particle_count, dtype=bool)

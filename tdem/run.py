@@ -84,7 +84,7 @@ def default_out(scene: Scene) -> Path:
 # only (the command line exits 1); "max_events" is the one a --resume with more events continues.
 TERMINAL_STOPS = ("disconnected", "local_failure", "force_drop", "displacement",
                   "no_breakable_beam", "ill_conditioned", "displacement_limit")
-FAILED_STOPS = ("ill_conditioned", "displacement_limit")
+FAILED_STOPS = ("ill_conditioned",)     # exit 1; "displacement_limit" is the run's natural end
 DISPLACEMENT_LIMIT = 0.1        # of the specimen's largest size: beyond, small strains are moot
 
 
@@ -261,16 +261,30 @@ class FractureRun:
         except IllConditioned as exc:
             self.stop_reason, self.stop_detail = "ill_conditioned", str(exc)
             return self._refuse_at_start()
+        target = self.pipe.scene.analysis.stop_displacement
+        if ev.displacement > self.displacement_limit and self.rows and target is not None \
+                and ev.displacement >= target:
+            self.stop_reason = "displacement"     # the target comes before that event
+            return None
         if ev.displacement > self.displacement_limit:
             self.stop_reason = "displacement_limit"
             self.stop_detail = (f"event {ev.index} needs a displacement of {ev.displacement:.3g} m, "
                                 f"beyond {100 * DISPLACEMENT_LIMIT:g} % of the specimen size "
                                 f"(limit {self.displacement_limit:.3g} m)")
-            return self._refuse_at_start()
+            return self._refuse_at_start(ev)
         return ev
 
-    def _refuse_at_start(self) -> None:
-        """A failed first event means the scene cannot be run: supports that barely hold it."""
+    def _refuse_at_start(self, ev=None) -> None:
+        """A failed first event means the scene cannot be run: supports that barely hold it, or
+        (the specimen stiff, its first event far) a load that strains no beam to its criterion."""
+        if not self.rows and ev is not None and self._stiff(ev):
+            scene = self.pipe.scene
+            key = "analysis.mode" if scene.analysis.kind == "uniaxial" else "load"
+            described = "; ".join(f"{x.region.describe()}: " +
+                                  " ".join(f"{k}={v:g}" for k, v in x.displacement) for x in scene.loads)
+            raise TdemError(scene.path, key, f"the load breaks no beam ({self.stop_detail}): no beam "
+                            "reaches its criterion under it (pure compression of a regular grid?)",
+                            described or scene.analysis.mode)
         if not self.rows:
             described = "; ".join(f"{s.region.describe()}: {' '.join(s.fix)}"
                                   for s in self.pipe.scene.supports)
@@ -293,6 +307,15 @@ class FractureRun:
             self.broken_event[ev.beams[:-1]] = ev.index
         if ev.force > self.peak[0]:
             self.peak = (ev.force, ev.displacement)
+
+    def _stiff(self, ev) -> bool:
+        """Whether the event's force over its displacement is that of a specimen, not of a
+        mechanism: F / (E_b A d / L) above 1e-4, A and L from the solid's size (2D: times the
+        thickness)."""
+        size = float(np.max(self.pipe.solid.size))
+        area = size * (self.pipe.lattice.thickness if self.pipe.lattice.dim == 2 else size)
+        elastic = self.pipe.scene.concrete.E_b * area * ev.displacement / size
+        return abs(ev.force) > 1e-4 * elastic
 
     def _stopped(self, pred, ev=None) -> bool:
         a = self.pipe.scene.analysis

@@ -368,7 +368,9 @@ def test_too_big_for_memory_is_refused_with_the_estimate(tdem_main, tmp_path):
 # ---- 8. a run whose results become meaningless stops and says so
 def test_runaway_run_stops_with_a_clear_reason(tdem_cli, tmp_path):
     """tie2d at (50, 5) without its stop_displacement: once the concrete has cracked through, the
-    next event would need 2e6 m. The run stops before it (exit 1), the files up to it stand."""
+    next event would need 2e6 m. The run stops before it, the files up to it stand; nothing is
+    wrong inside tdem (the bar carries the load, nothing is left to break within small
+    strains), so it exits 0 with one warning line."""
     text = (ROOT / "scenes" / "tie2d.toml").read_text().replace("cells = [100, 10]",
                                                                 "cells = [50, 5]")
     text = "\n".join(ln for ln in text.splitlines() if not ln.startswith("stop_displacement"))
@@ -376,9 +378,9 @@ def test_runaway_run_stops_with_a_clear_reason(tdem_cli, tmp_path):
     scene_path.write_text(text.replace("every = 50", "every = 50\nvtu = false\nrender = false"))
     out = tmp_path / "out"
     rc, stdout, stderr = tdem_cli(["run", scene_path, "-o", out])
-    assert rc == 1
+    assert rc == 0
     lines = error_lines(stderr)
-    assert len(lines) == 1 and "displacement_limit" in lines[0] and "Traceback" not in stderr
+    assert len(lines) == 1 and lines[0].startswith("warning: ") and "2.01e+06 m" in lines[0], stderr
     summary = json.loads((out / "summary.json").read_text())
     assert summary["stop_reason"] == "displacement_limit"
     curve = io.read_curve(out / "curve.csv")
@@ -590,3 +592,82 @@ def test_resume_refuses_a_symlinked_vtu_folder(tdem_main, tmp_path):
     check_error(rc, stdout, stderr, file=out / "renders", key="OUT", values=[str(theirs)])
     assert tree_state(tmp_path) == before
     assert (theirs / "particles_0000099.vtu").read_text() == "theirs\n"
+
+
+# ---- where a run ends: the load path cut, the target displacement, a load that breaks nothing
+PLATE_20 = """name = "{name}"
+dim = 2
+[geometry]
+box = [0.2, 0.1]
+thickness = 0.1
+[lattice]
+cells = [20, 10]
+randomness = {randomness}
+[concrete]
+E_b = 40e9
+alpha = 0.85
+eps_cr = 1.2e-4
+theta_cr = 8.0e-4
+{rebar}
+[[support]]
+region = "x_min"
+fix = {fix}
+[[support]]
+region = {second}
+fix = ["uy"]
+[[load]]
+region = "x_max"
+displacement = {{ ux = {ux} }}
+[analysis]
+max_events = 2000
+{stop}
+[output]
+vtu = false
+render = false
+"""
+
+
+def _plate_20(tmp_path, name, randomness=1.0, rebar="", fix='["ux"]', second='"x_max"', ux="1.0e-5",
+              stop=""):
+    path = tmp_path / f"{name}.toml"
+    path.write_text(PLATE_20.format(name=name, randomness=randomness, rebar=rebar, fix=fix,
+                                    second=second, ux=ux, stop=stop))
+    return path
+
+
+@pytest.mark.parametrize("second", ['"x_max"', '{ point = [0.2, 0.1] }'])
+def test_a_piece_held_only_across_its_load_is_broken_off(tdem_cli, tmp_path, second):
+    """A uy support on the loaded face (or on one loaded particle) does not hold the piece
+    against the ux load: once the crack cuts it off (event 26), it moves rigidly and carries no
+    force, so the run ends there as broken through (it used to go on with the piece alone as
+    the load path, and stop on the 10 % displacement limit: the next event needed 1e8 m)."""
+    scene = _plate_20(tmp_path, "cut", second=second)
+    rc, stdout, stderr = tdem_cli(["run", scene, "-o", tmp_path / "out"])
+    assert rc == 0 and error_lines(stderr) == [], stderr
+    s = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert s["stop_reason"] in ("disconnected", "local_failure") and s["events"] < 60
+    curve = io.read_curve(tmp_path / "out" / "curve.csv")
+    assert curve[:, 2].max() < 1e-3
+
+
+def test_the_target_displacement_comes_before_a_runaway_event(tdem_cli, tmp_path):
+    """A bar tie whose concrete has cracked through: the next event would need 4.7e5 m, far
+    past stop_displacement = 0.01 m: the run ends at its target (exit 0, "displacement")."""
+    bar = "[[rebar]]\npoints = [[0.0, 0.05], [0.2, 0.05]]\ndiameter = 0.008"
+    scene = _plate_20(tmp_path, "target", rebar=bar, second="{ point = [0.0, 0.0] }",
+                      stop="stop_displacement = 0.01")
+    rc, stdout, stderr = tdem_cli(["run", scene, "-o", tmp_path / "out"])
+    assert rc == 0 and error_lines(stderr) == [], stderr
+    s = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert s["stop_reason"] == "displacement" and s["events"] > 100
+    assert io.read_curve(tmp_path / "out" / "curve.csv")[:, 2].max() < 0.01
+
+
+def test_a_load_that_breaks_no_beam_is_named(tdem_cli, tmp_path):
+    """Compression of a regular grid clamped at x_min: no beam reaches its criterion (the first
+    event would need 6.7e9 m), which is the load's doing, not the supports'."""
+    scene = _plate_20(tmp_path, "squeeze", randomness=0.0, fix='["ux", "uy", "rz"]',
+                      second='{ point = [0.0, 0.0] }', ux="-1.0e-5")
+    rc, stdout, stderr = tdem_cli(["run", scene, "-o", tmp_path / "out"])
+    line = check_error(rc, stdout, stderr, file=scene, key="load", values=["x_max: ux=-1e-05"])
+    assert "breaks no beam" in line and not (tmp_path / "out").exists()
