@@ -512,7 +512,8 @@ def classify_beams(bars, file, lat: Lattice, chains) -> Lattice:
             k = int(np.flatnonzero(beams < 0)[0])
             where = np.round((lat.points[a[k]] + lat.points[c[k]]) / 2, 6).tolist()
             raise TdemError(file, bar.key, "two consecutive particles of the bar share no facet "
-                            "at the point given (a bar on the solid's surface? move it inside)", where)
+                            "at the point given (a bar on the solid's surface, or crossing another bar in one "
+                            "cell? move it inside, or apart)", where)
         if bar.link != "replace":          # "parallel" and "composite": the concrete link stays
             extra_nodes.append(lat.beam_nodes[beams])
             extra_bar.append(np.full(len(beams), b))
