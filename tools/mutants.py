@@ -119,6 +119,10 @@ MUTANTS = [
      "    if refused:                                 # bad input for every seed: leave nothing\n        _unclaim(out)",
      "    if False:\n        _unclaim(out)",
      ["tests/test_errors.py", "-k", "refused_for_every_seed"]),
+    ("a cut-off piece that its load moves rigidly stays the load path", "tdem/prediction.py",
+     "return bool(np.linalg.norm(modes @ coef - values) > 1e-9 * np.linalg.norm(values))",
+     "return True",
+     ["tests/test_reliability.py", "-k", "broken_off"]),
 ]
 
 
