@@ -158,6 +158,60 @@ def run_stats(summaries: list[dict]) -> dict:
             "minutes": sum(s["wall_seconds"] for s in summaries) / 60}
 
 
+def layer_strains(lat, u: np.ndarray, eps_cr: float, across: int = 2) -> list[dict]:
+    """A member pulled along x, layer by layer across axis ``across`` (grid layers): per layer,
+    the share of its particles on a bar, and the axial strains of its cells along x (the mean
+    axial displacement of each grid cell column (x-layer, layer), differenced over the mean
+    nuclei positions): smallest and median over ``eps_cr``, the share of cells below ``eps_cr``
+    (intact concrete) and the largest jump between neighbouring columns (m)."""
+    layer, col = lat.cell_index[:, across], lat.cell_index[:, 0]
+    rows = []
+    for k in np.unique(layer):
+        m = layer == k
+        ks = np.unique(col[m])
+        ux = np.array([u[m & (col == i), 0].mean() for i in ks])
+        xs = np.array([lat.points[m & (col == i), 0].mean() for i in ks])
+        du = np.diff(ux)
+        strain = du / np.diff(xs)
+        rows.append({"layer": int(k), "bar": float((lat.particle_bar[m] >= 0).mean()),
+                     "min": float(strain.min() / eps_cr), "median": float(np.median(strain) / eps_cr),
+                     "intact": float((strain < eps_cr).mean()),
+                     "jump": float(du.max())})
+    return rows
+
+
+def broken_by_angle(lat, broken: np.ndarray, bounds=(0.0, 0.3, 0.6, 0.9, 1.0)) -> list[dict]:
+    """Shares of the breakable (not steel) beams broken, by |cos| of their angle to x in the bins
+    ``bounds`` (the last bin closed)."""
+    from .lattice import KIND_STEEL
+    c = np.abs(lat.beam_normal[:, 0])
+    breakable = lat.beam_kind != KIND_STEEL
+    hit = np.zeros(len(c), bool)
+    hit[broken] = True
+    out = []
+    for i, (lo, hi) in enumerate(zip(bounds[:-1], bounds[1:])):
+        m = breakable & (c >= lo) & ((c <= hi) if i == len(bounds) - 2 else (c < hi))
+        out.append({"lo": lo, "hi": hi, "beams": int(m.sum()), "broken": float(hit[m].mean()) if m.any() else 0.0})
+    return out
+
+
+def tie_bond(out: str | Path, ref: dict, eps_cr: float, strain: float = 1.0e-3) -> dict:
+    """Where a tie's concrete has cracked at the snapshot nearest ``strain``: layer_strains across
+    z, broken_by_angle, and the share of the breakable beams broken."""
+    from .lattice import KIND_STEEL
+    out = Path(out)
+    curve, lat, files = read_curve(out), read_lattice(out), snapshot_files(out)
+    events = np.array(sorted(files))
+    disp = dict(zip(curve[:, 0].astype(int).tolist(), curve[:, 2].tolist()))
+    ev = int(events[metrics.nearest([disp[e] / ref["L"] for e in events], strain)])
+    s = io.read_npz(files[ev])
+    u = float(s["load_factor"]) * s["u1"]
+    broken = np.flatnonzero(s["beam_state"] == BeamState.BROKEN)
+    return {"event": ev, "strain": disp[ev] / ref["L"], "layers": layer_strains(lat, u, eps_cr),
+            "angles": broken_by_angle(lat, broken),
+            "broken": len(broken) / int((lat.beam_kind != KIND_STEEL).sum())}
+
+
 # ---------------------------------------------------------------- a beam's peak, section by section
 def peak_state(pipe, max_events: int, drop: float) -> dict:
     """Run the event loop of a prepared fracture scene until the force falls below ``drop`` x

@@ -102,7 +102,8 @@ def tie_strip(seed: int, out: Path) -> dict:
     res = members.tie_seed(out, ref, strains=(1.0e-3,))
     k_tr = references.transformed_axial_stiffness(E_C, ref["A_c"], 200e9, ref["A_s"],
                                                   variants.layer_length(read_lattice(out)))
-    return {"ref": ref, "k0": res["k0"] / k_tr, "F_cr": res["F_cr"] / ref["F_tr"], **res["stages"][0]}
+    return {"ref": ref, "k0": res["k0"] / k_tr, "F_cr": res["F_cr"] / ref["F_tr"], **res["stages"][0],
+            "bond": members.tie_bond(out, ref, d["concrete"]["eps_cr"])}
 
 
 @pytest.fixture(scope="module")
@@ -129,6 +130,46 @@ def test_the_tie_strip_against_the_transformed_section_and_eurocode_2(strips):
     assert 3 <= mean["n"] <= 1.25 / ref["s_rm"]
     assert ref["s_rm"] <= mean["s_mean"] <= ref["s_rmax"]
     assert mean["w_max"] == pytest.approx(mean["w_k"], rel=0.30)
+
+
+def test_the_tie_strips_bar_layers_follow_the_steel(strips):
+    """Bars without slip (MODEL.md section 6: the bar's particles are concrete particles): at 1.0
+    per mille the two outer layers of the strip, whose particles are on bars (96-100 %), have no
+    cell whose mean axial strain is below 2.7 eps_cr (measured smallest 7.0 / 6.5 and 3.5 / 2.8
+    eps_cr), while the middle layer, with no bar particle, keeps cells below eps_cr (0.49 and
+    -2.3): the concrete on the bars is cracked in every cell. Of the beams within 25.8 degrees of
+    the axis (|cos| >= 0.9) 92 / 91 % are broken (within 0.05), of those more than 72.5 degrees
+    off it (|cos| < 0.3) 4 / 9 % (under 0.15)."""
+    for s in strips:
+        layers = s["bond"]["layers"]
+        assert [round(layer["bar"], 1) for layer in layers] in ([1.0, 0.2, 0.0, 0.2, 1.0], [1.0, 0.2, 0.0, 0.1, 1.0])
+        assert min(layers[0]["min"], layers[4]["min"]) > 2.7
+        assert layers[2]["min"] < 1.0
+        angles = s["bond"]["angles"]
+        assert angles[-1]["broken"] == pytest.approx(0.915, abs=0.05)
+        assert angles[0]["broken"] < 0.15
+
+
+def test_layer_strains_and_broken_angles_on_a_hand_made_lattice():
+    """Four particles in two z-layers, two x-columns 0.1 m apart; u_x = 1e-3 x in layer 0 and
+    2e-3 x in layer 1: cell strains 1e-3 and 2e-3, over eps_cr = 1.5e-3: 2/3 (intact) and 4/3
+    (cracked); jumps 1e-4 and 2e-4 m; layer 1 is all on a bar. Beams at cos 1, 0.95, 0.5 and 0.1 to x, one steel; the
+    ones at 1 and 0.5 broken: shares 1/2 in [0.9, 1], 1 in [0.3, 0.6), 0 in [0, 0.3)."""
+    from types import SimpleNamespace
+    from tdem.lattice import KIND_STEEL
+    pts = np.array([[0.0, 0, 0], [0.1, 0, 0], [0.0, 0, 1], [0.1, 0, 1]])
+    lat = SimpleNamespace(points=pts, cell_index=np.array([[0, 0, 0], [1, 0, 0], [0, 0, 1], [1, 0, 1]]),
+                          particle_bar=np.array([-1, -1, 0, 0]))
+    u = np.zeros((4, 6))
+    u[:, 0] = np.array([1e-3, 1e-3, 2e-3, 2e-3]) * pts[:, 0]
+    rows = members.layer_strains(lat, u, 1.5e-3)
+    assert [(r["bar"], r["min"], r["median"], r["intact"], r["jump"]) for r in rows] == \
+        pytest.approx([(0.0, 2 / 3, 2 / 3, 1.0, 1e-4), (1.0, 4 / 3, 4 / 3, 0.0, 2e-4)], rel=1e-12)
+    cos = np.array([1.0, 0.95, 0.5, 0.1, 1.0])
+    normals = np.column_stack([cos, np.sqrt(1 - cos ** 2), np.zeros(5)])
+    lat = SimpleNamespace(beam_normal=normals, beam_kind=np.array([0, 2, 0, 0, KIND_STEEL]))
+    shares = members.broken_by_angle(lat, np.array([0, 2]))
+    assert [(a["beams"], a["broken"]) for a in shares] == [(1, 0.0), (1, 1.0), (0, 0.0), (2, 0.5)]
 
 
 def fake_seed(f_cr, share, n0, **at_1):
