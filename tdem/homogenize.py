@@ -28,8 +28,9 @@ def uniaxial(model: Model, solid: Solid, axis: int, k=None) -> tuple[float, floa
     return tension_test(model, solid, axis, k)[:2]
 
 
-def tension_test(model: Model, solid: Solid, axis: int, k=None) -> tuple[float, float, float]:
-    """``uniaxial``'s (E, nu) and the relative residual ||K_ff u_f - b|| / ||b|| of its solve."""
+def tension_test(model: Model, solid: Solid, axis: int, k=None) -> tuple[float, float, float, np.ndarray]:
+    """``uniaxial``'s (E, nu), the relative residual ||K_ff u_f - b|| / ||b|| of its solve and
+    the displacement (N, dofs per particle) at the imposed strain STRAIN."""
     lat = model.lattice
     dim, nd = lat.dim, model.dofs_per_particle
     first, last = axis_layers(lat, axis)
@@ -58,20 +59,23 @@ def tension_test(model: Model, solid: Solid, axis: int, k=None) -> tuple[float, 
         span = lat.points[hi, b].mean() - lat.points[lo, b].mean()
         eps_b = (u[hi, b].mean() - u[lo, b].mean()) / span
         nus.append(-eps_b / eps_axial)
-    return float(force / area / eps_axial), float(np.mean(nus)), residual
+    return float(force / area / eps_axial), float(np.mean(nus)), residual, u
 
 
-def homogenize(model: Model, solid: Solid) -> dict:
+def homogenize(model: Model, solid: Solid, fields: list | None = None) -> dict:
     """E_x, E_y (, E_z) in Pa and nu_x, nu_y (, nu_z) of a box lattice, and the largest
-    relative residual of the solves (``max_residual``)."""
+    relative residual of the solves (``max_residual``). ``fields``, if given, receives each
+    test's displacement (N, dofs per particle), along x first."""
     if solid.mesh is not None:
         raise TdemError("scene", "analysis.kind", "homogenize needs a box geometry", "homogenize")
     k = assemble(model)
     out, residuals = {}, []
     for axis, name in enumerate("xyz"[: model.dim]):
-        e, nu, res = tension_test(model, solid, axis, k)
+        e, nu, res, u = tension_test(model, solid, axis, k)
         out[f"E_{name}"], out[f"nu_{name}"] = e, nu
         residuals.append(res)
+        if fields is not None:
+            fields.append(u)
     return out | {"max_residual": max(residuals)}
 
 

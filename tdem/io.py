@@ -4,6 +4,7 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+import warnings
 import zipfile
 from pathlib import Path
 
@@ -84,14 +85,17 @@ def curve_text(rows: np.ndarray) -> str:
 
 
 def read_curve(path: Path) -> np.ndarray:
-    """curve.csv -> (K, 5) float array."""
-    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    """curve.csv -> (K, 5) float array (K = 0 for a header-only file)."""
+    with warnings.catch_warnings():         # a run without events (homogenize): header only
+        warnings.filterwarnings("ignore", "loadtxt: input contained no data", UserWarning)
+        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
     return data.reshape(-1, 5)
 
 
 def write_vtu_particles(path: Path, lat, u: np.ndarray, beam_state: np.ndarray,
-                        beam_p: np.ndarray) -> None:
-    """Nuclei (vertex cells, displacement and rotation) and beams (line cells: kind, broken, P)."""
+                        beam_p: np.ndarray, extra: dict | None = None) -> None:
+    """Nuclei (vertex cells, displacement and rotation) and beams (line cells: kind, broken, P).
+    ``extra``: more displacement fields (name: (N, dofs per particle)), written as point data."""
     import meshio
     d = lat.dim
     pts = np.zeros((lat.particle_count, 3))
@@ -111,8 +115,11 @@ def write_vtu_particles(path: Path, lat, u: np.ndarray, beam_state: np.ndarray,
         "broken": [zeros_n.astype(np.int32), (beam_state == BeamState.BROKEN).astype(np.int32)],
         "P": [zeros_n, np.asarray(beam_p, dtype=np.float64)],
     }
-    mesh = meshio.Mesh(pts, cells, point_data={"displacement": disp, "rotation": rot},
-                       cell_data=cell_data)
+    point_data = {"displacement": disp, "rotation": rot}
+    for name, field in (extra or {}).items():
+        point_data[name] = np.zeros((n, 3))
+        point_data[name][:, :d] = field[:, :d]
+    mesh = meshio.Mesh(pts, cells, point_data=point_data, cell_data=cell_data)
     _write_mesh(path, mesh)
 
 

@@ -413,7 +413,7 @@ def render_run(out: str | Path, event: int | None = None, png: Path | None = Non
         for name in names:
             io.atomic_write(renders / name, data)
             paths.append(renders / name)
-    if (out / "curve.csv").is_file():
+    if (out / "curve.csv").is_file() and len(io.read_curve(out / "curve.csv")):   # homogenize: no curve
         paths.append(plot_curve(out))
     log.info("wrote %d pictures to %s", len(paths), renders)
     return paths

@@ -125,18 +125,49 @@ def run_scene(scene: Scene, out: Path, resume: bool = False, max_events: int | N
 
 def _homogenize(pipe: Pipeline, out: Path, arch: str, t0: float) -> dict:
     """Virtual tension along each axis: no event, so curve.csv and cracks.csv hold their
-    headers only, and the summary's event fields are those of a run without events."""
+    headers only, and the summary's event fields are those of a run without events. The
+    snapshot, ParaView files and pictures are of event 0: the tension test along x, intact."""
     from .homogenize import homogenize
-    result = homogenize(pipe.model, pipe.solid)
+    fields: list[np.ndarray] = []
+    result = homogenize(pipe.model, pipe.solid, fields)
     summary = _base_summary(pipe, arch) | {
         "events": 0, "broken_beams": 0, "stop_reason": "homogenized", "peak_force": 0.0,
         "displacement_at_peak": 0.0, "refactorizations": 0,
         "wall_seconds": time.perf_counter() - t0, "seconds_per_event": 0.0} | result
     io.atomic_write(out / "curve.csv", io.curve_text(np.zeros((0, 5))))
     io.atomic_write(out / "cracks.csv", cracks_csv(np.zeros((0, 12))))
+    _homogenized_state(pipe, out, fields)
     io.write_json(out / "summary.json", summary)
+    if pipe.scene.output.render:
+        from .render import render_run
+        render_run(out)
     outdir.write_marker(out, pipe.scene.name, finished=True)
     return summary
+
+
+def _homogenized_state(pipe: Pipeline, out: Path, fields: list[np.ndarray]) -> None:
+    """A homogenize run's event 0 (the tension test along x, no beam broken) as a fracture
+    run writes a snapshot: lattice.npz, snapshots/snapshot_0000000.npz and, with output.vtu,
+    its VTU files and tdem.pvd. The other axes' displacements go into the particles' VTU as displacement_y
+    (and displacement_z)."""
+    lat, model, u = pipe.lattice, pipe.model, fields[0]
+    io.save_lattice(out / "lattice.npz", lat, [b.points for b in pipe.scene.rebars], pipe.solid.lo, pipe.solid.hi)
+    state = np.zeros(lat.beam_count, dtype=np.int32)
+    io.write_npz(out / "snapshots" / "snapshot_0000000.npz", event=0, load_factor=1.0, u1=u,
+                 beam_state=state, broken_event=np.full(lat.beam_count, -1, dtype=np.int64),
+                 pinned=np.zeros(lat.particle_count, dtype=bool))
+    if not pipe.scene.output.vtu:
+        return
+    nodes, rot = lat.beam_nodes, slice(2, 3) if lat.dim == 2 else slice(3, 6)
+    from .lattice import axial_strain
+    eps = axial_strain(u, nodes, lat.beam_normal, lat.beam_length)
+    dth = np.linalg.norm(u[nodes[:, 1], rot] - u[nodes[:, 0], rot], axis=1)
+    extra = {f"displacement_{a}": f for a, f in zip("yz", fields[1:])}
+    io.write_vtu_particles(out / "vtu" / "particles_0000000.vtu", lat, u, state,
+                           breaking_index(eps, dth, model.inv_eps_cr, model.inv_theta_cr), extra)
+    io.write_vtu_cracks(out / "vtu" / "cracks_0000000.vtu", lat, np.zeros(0, dtype=np.int64),
+                        np.zeros(0), np.zeros(0, dtype=np.int64))
+    io.write_pvd(out / "tdem.pvd", [(0, 0, "vtu/particles_0000000.vtu"), (0, 1, "vtu/cracks_0000000.vtu")])
 
 
 def read_summary(out: Path) -> dict:

@@ -241,6 +241,48 @@ def test_homogenize_run_writes_the_contract_fields_and_empty_tables(tmp_path):
     assert len((tmp_path / "o" / "cracks.csv").read_text().splitlines()) == 1
 
 
+def test_homogenize_run_writes_its_state_as_event_0(tmp_path):
+    """A homogenize run writes what INTERFACE.md lists for `tdem run`: lattice.npz, the snapshot
+    of event 0 (the tension test along x, every beam intact), its VTU files in tdem.pvd, and the
+    crack pictures (no curve.png: there is no curve), and `tdem render` reads it. On the regular
+    12 x 12 grid (nu = 0) the x test is u_x = STRAIN (x - x_first) / (x_last - x_first), u_y = 0,
+    and the y test (displacement_y) the same along y, to 1e-12; the x beams' P is (eps / eps_cr)^2
+    with eps = 1e-4 / (11 / 12): 1.190, the y beams' below 1e-12 (round-off). Without vtu and
+    render: no VTU, no pictures."""
+    import tomllib
+    from tdem.homogenize import STRAIN
+    path = homogenize_scene(tmp_path, {"E_b": 40e9, "alpha": 0.85, "eps_cr": 1e-4, "theta_cr": 1e-3},
+                            (12, 12), 0.0, 1)
+    out = tmp_path / "o"
+    tdem_json(["run", str(path), "-o", str(out)], tmp_path)
+    snap = read_npz(out / "snapshots" / "snapshot_0000000.npz")
+    assert int(snap["event"]) == 0 and not snap["beam_state"].any() and (snap["broken_event"] == -1).all()
+    pvd = (out / "tdem.pvd").read_text()
+    assert 'file="vtu/particles_0000000.vtu"' in pvd and 'file="vtu/cracks_0000000.vtu"' in pvd
+    m = meshio.read(out / "vtu" / "particles_0000000.vtu")
+    x = m.points[:, :2]
+    for name, axis in (("displacement", 0), ("displacement_y", 1)):
+        lo, hi = x[:, axis].min(), x[:, axis].max()
+        expect = np.zeros_like(x)
+        expect[:, axis] = STRAIN * (x[:, axis] - lo) / (hi - lo)
+        assert np.abs(m.point_data[name][:, :2] - expect).max() < 1e-12 * STRAIN
+    beams = m.cells_dict["line"]
+    along_x = np.abs(x[beams[:, 1], 1] - x[beams[:, 0], 1]) < 1e-12
+    p = m.cell_data_dict["P"]["line"]
+    assert p[along_x] == pytest.approx((1e-4 * 12 / 11 / 1e-4) ** 2, rel=1e-9)
+    assert np.abs(p[~along_x]).max() < 1e-12
+    assert sorted(f.name for f in (out / "renders").iterdir()) == ["cracks_0.png", "cracks_final.png"]
+    r = subprocess.run(TDEM + ["render", str(out), "-o", str(tmp_path / "h.png")], cwd=tmp_path, env=ENV,
+                       capture_output=True, text=True)
+    assert r.returncode == 0 and (tmp_path / "h.png").stat().st_size > 1000, r.stderr
+    assert "Warning" not in r.stderr
+    doc = tomllib.loads(path.read_text()) | {"output": {"vtu": False, "render": False}}
+    quiet = write_scene(tmp_path, doc, "quiet.toml")
+    tdem_json(["run", str(quiet), "-o", str(tmp_path / "q")], tmp_path)
+    assert not (tmp_path / "q" / "vtu").exists() and not (tmp_path / "q" / "renders").exists()
+    assert not (tmp_path / "q" / "tdem.pvd").exists() and (tmp_path / "q" / "lattice.npz").is_file()
+
+
 def test_calibrate_prints_json_alone_with_the_seeds_scatter(tmp_path):
     """stdout of `tdem calibrate` (E and nu) is one JSON document, Taichi's banner kept off it;
     E and nu are the targets as the mean over seeds 1..N, with their sample sd."""
