@@ -148,7 +148,7 @@ def _homogenize(pipe: Pipeline, out: Path, arch: str, t0: float) -> dict:
 def _homogenized_state(pipe: Pipeline, out: Path, fields: list[np.ndarray]) -> None:
     """A homogenize run's event 0 (the tension test along x, no beam broken) as a fracture
     run writes a snapshot: lattice.npz, snapshots/snapshot_0000000.npz and, with output.vtu,
-    its VTU files and tdem.pvd. The other axes' displacements go into the particles' VTU as displacement_y
+    the particles' VTU file in tdem.pvd (no cracks VTU: meshio cannot read one without cells). The other axes' displacements go into the particles' VTU as displacement_y
     (and displacement_z)."""
     lat, model, u = pipe.lattice, pipe.model, fields[0]
     io.save_lattice(out / "lattice.npz", lat, [b.points for b in pipe.scene.rebars], pipe.solid.lo, pipe.solid.hi)
@@ -165,9 +165,7 @@ def _homogenized_state(pipe: Pipeline, out: Path, fields: list[np.ndarray]) -> N
     extra = {f"displacement_{a}": f for a, f in zip("yz", fields[1:])}
     io.write_vtu_particles(out / "vtu" / "particles_0000000.vtu", lat, u, state,
                            breaking_index(eps, dth, model.inv_eps_cr, model.inv_theta_cr), extra)
-    io.write_vtu_cracks(out / "vtu" / "cracks_0000000.vtu", lat, np.zeros(0, dtype=np.int64),
-                        np.zeros(0), np.zeros(0, dtype=np.int64))
-    io.write_pvd(out / "tdem.pvd", [(0, 0, "vtu/particles_0000000.vtu"), (0, 1, "vtu/cracks_0000000.vtu")])
+    io.write_pvd(out / "tdem.pvd", [(0, 0, "vtu/particles_0000000.vtu")])    # no crack: no cracks VTU
 
 
 def read_summary(out: Path) -> dict:

@@ -243,7 +243,7 @@ def test_homogenize_run_writes_the_contract_fields_and_empty_tables(tmp_path):
 
 def test_homogenize_run_writes_its_state_as_event_0(tmp_path):
     """A homogenize run writes what INTERFACE.md lists for `tdem run`: lattice.npz, the snapshot
-    of event 0 (the tension test along x, every beam intact), its VTU files in tdem.pvd, and the
+    of event 0 (the tension test along x, every beam intact), its particles' VTU in tdem.pvd, the
     crack pictures (no curve.png: there is no curve), and `tdem render` reads it. On the regular
     12 x 12 grid (nu = 0) the x test is u_x = STRAIN (x - x_first) / (x_last - x_first), u_y = 0,
     and the y test (displacement_y) the same along y, to 1e-12; the x beams' P is (eps / eps_cr)^2
@@ -258,7 +258,8 @@ def test_homogenize_run_writes_its_state_as_event_0(tmp_path):
     snap = read_npz(out / "snapshots" / "snapshot_0000000.npz")
     assert int(snap["event"]) == 0 and not snap["beam_state"].any() and (snap["broken_event"] == -1).all()
     pvd = (out / "tdem.pvd").read_text()
-    assert 'file="vtu/particles_0000000.vtu"' in pvd and 'file="vtu/cracks_0000000.vtu"' in pvd
+    assert 'file="vtu/particles_0000000.vtu"' in pvd and "cracks" not in pvd
+    assert sorted(f.name for f in (out / "vtu").iterdir()) == ["particles_0000000.vtu"]
     m = meshio.read(out / "vtu" / "particles_0000000.vtu")
     x = m.points[:, :2]
     for name, axis in (("displacement", 0), ("displacement_y", 1)):
