@@ -95,19 +95,25 @@ def lateral_contraction(lat, u: np.ndarray, axis: int, eps_axial: float) -> floa
     return float(np.mean(nus))
 
 
-def dissipated_energy(displacement: np.ndarray, force: np.ndarray) -> float:
-    """Energy (J) dissipated by the breaks before the last recorded point of a saw-tooth curve.
+SEPARATED = ("disconnected", "local_failure")     # stops whose last break leaves no load path
+
+
+def dissipated_energy(displacement: np.ndarray, force: np.ndarray, separated: bool = False) -> float:
+    """Energy (J) dissipated by the breaks of a saw-tooth curve up to its stop.
 
     Between events the secant s_k = F_k / d_k is constant; a break at d_k releases
-    (s_k - s_{k+1}) d_k^2 / 2. Summed: W_ext along the path minus the elastic energy at the last
-    point, sum_k s_k (d_k^2 - d_{k-1}^2) / 2 - F_K d_K / 2 with d_0 = 0.
+    (s_k - s_{k+1}) d_k^2 / 2. Summed over the breaks before the last recorded point: W_ext
+    along the path minus the elastic energy at that point, sum_k s_k (d_k^2 - d_{k-1}^2) / 2
+    - F_K d_K / 2 with d_0 = 0 (the last break's s_{K+1} is not known). ``separated``: the last
+    break cut the load path (s_{K+1} = 0), so it released F_K d_K / 2 too and the sum is W_ext.
     """
     d, f = np.asarray(displacement, float), np.asarray(force, float)
     if len(d) == 0:
         return 0.0
     s = np.divide(f, d, out=np.zeros_like(f), where=d > 0)
     d_prev = np.concatenate([[0.0], d[:-1]])
-    return float(np.sum(s * (d * d - d_prev * d_prev)) / 2.0 - f[-1] * d[-1] / 2.0)
+    stored = 0.0 if separated else f[-1] * d[-1] / 2.0
+    return float(np.sum(s * (d * d - d_prev * d_prev)) / 2.0 - stored)
 
 
 def envelope_fell(force: np.ndarray, peak: float, drop: float, window: int = ENVELOPE_WINDOW) -> bool:
@@ -119,15 +125,16 @@ def envelope_fell(force: np.ndarray, peak: float, drop: float, window: int = ENV
     return bool(f[-window:].max() < drop * peak)
 
 
-def strength_summary(rows: np.ndarray, setup: UniaxialSetup, e: float, nu: float) -> dict:
-    """The uniaxial fields of summary.json from the curve rows (K, 5) of a run."""
+def strength_summary(rows: np.ndarray, setup: UniaxialSetup, e: float, nu: float,
+                     stop_reason: str = "") -> dict:
+    """The uniaxial fields of summary.json from the curve rows (K, 5) of a run and its stop."""
     rows = np.asarray(rows, float).reshape(-1, 5)
     d, f = rows[:, 2], rows[:, 3]
     k = int(np.argmax(f)) if len(f) else -1
     return {"peak_stress": float(f[k]) / setup.area if k >= 0 else 0.0,
             "strain_at_peak": float(d[k]) / setup.length if k >= 0 else 0.0,
             "E": e, "nu": nu,
-            "fracture_energy": dissipated_energy(d, f) / setup.area}
+            "fracture_energy": dissipated_energy(d, f, stop_reason in SEPARATED) / setup.area}
 
 
 def run_strength(model: Model, solid: Solid, axis: int, mode: str, platens: str = "frictionless",
@@ -162,6 +169,6 @@ def run_strength(model: Model, solid: Solid, axis: int, mode: str, platens: str 
     seconds = perf_counter() - t0
     rows = np.array(rows, float).reshape(-1, 5)
     e, nu = elastic_constants(model, setup)
-    return strength_summary(rows, setup, e, nu) | {"events": len(rows), "stop_reason": reason,
+    return strength_summary(rows, setup, e, nu, reason) | {"events": len(rows), "stop_reason": reason,
                                                    "rows": rows, "seconds": seconds,
                                                    "timers": dict(pred.timers)}

@@ -495,7 +495,7 @@ class FractureRun:
                       "contact_settle_steps": pred.settle_steps, "spring_share": pred.spring_share})
         if self.pipe.uniaxial is not None:
             e, nu = elastic_constants(self.pipe.model, self.pipe.uniaxial)
-            s.update(strength_summary(np.array(self.rows), self.pipe.uniaxial, e, nu))
+            s.update(strength_summary(np.array(self.rows), self.pipe.uniaxial, e, nu, self.stop_reason))
         return s
 
     def _finish(self, summary: dict) -> None:

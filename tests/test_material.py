@@ -39,6 +39,10 @@ def test_dissipated_energy_of_a_hand_worked_saw_tooth():
     f = np.array([10.0, 5.0, 3.0])
     assert dissipated_energy(d, f) == pytest.approx(6.75e-3, rel=1e-12)
     assert dissipated_energy(d[:1], f[:1]) == pytest.approx(0.0, abs=1e-15)
+    # separated at the last point (s_4 = 0): its break releases 3 x 3 / 2 = 4.5 N mm more, and
+    # the sum is W_ext = (10 x 1 + 2.5 x 3 + 1 x 5) / 2 = 11.25 N mm
+    assert dissipated_energy(d, f, separated=True) == pytest.approx(11.25e-3, rel=1e-12)
+    assert dissipated_energy(d[:1], f[:1], separated=True) == pytest.approx(5e-3, rel=1e-12)
 
 
 def test_envelope_stop_ignores_one_trough():
@@ -62,8 +66,11 @@ def test_tension_summary_matches_its_curve_and_the_homogenized_modulus(tmp_path)
     assert s["nu"] == pytest.approx(h["nu_x"], rel=1e-9)
     # E is the slope of the first, elastic point: stress / strain
     assert s["E"] == pytest.approx(curve[0, 3] / area / (curve[0, 2] / length), rel=1e-9)
-    assert s["fracture_energy"] == pytest.approx(dissipated_energy(curve[:, 2], curve[:, 3]) / area,
-                                                 rel=1e-12)
+    # up to the stop: a break-through's last break releases the rest, so then it is W_ext
+    d, f = curve[:, 2], curve[:, 3]
+    w_ext = np.sum(f / d * (d ** 2 - np.concatenate([[0.0], d[:-1]]) ** 2)) / 2
+    stored = 0.0 if s["stop_reason"] == "disconnected" else f[-1] * d[-1] / 2
+    assert s["fracture_energy"] == pytest.approx((w_ext - stored) / area, rel=1e-12)
     assert s["stop_reason"] in ("force_drop", "disconnected") and s["fracture_energy"] > 0
 
 
