@@ -96,7 +96,7 @@ def prism_sample(dim: int, cells: tuple[int, ...], h: float, seed: int) -> tuple
 
 def _stats(values) -> dict:
     v = np.asarray(values, float)
-    return {"mean": float(v.mean()), "sd": float(v.std(ddof=1)) if len(v) > 1 else 0.0}
+    return {"mean": float(v.mean()), "sd": float(v.std(ddof=1)) if len(v) > 1 else None}   # as sweep.json
 
 
 def _fit_elastic(prism: _Prism, e_target: float, nu_target: float) -> tuple[float, float]:

@@ -25,13 +25,22 @@ class _Parser(argparse.ArgumentParser):
         sys.exit(2)
 
 
-def _positive_int(text: str) -> int:
+def _int_at_least(text: str, low: int) -> int:
     if not re.fullmatch(r"\s*[+-]?[0-9]+\s*", text):
         raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}")
     value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
+    if value < low:
+        raise argparse.ArgumentTypeError(f"must be >= {low}, got {text!r}")
     return value
+
+
+def _positive_int(text: str) -> int:
+    return _int_at_least(text, 1)
+
+
+def _event(text: str) -> int:
+    """An event number; 0 is a homogenize run's one snapshot."""
+    return _int_at_least(text, 0)
 
 
 def _number(text: str) -> float:
@@ -80,7 +89,7 @@ def parser() -> argparse.ArgumentParser:
     c.add_argument("--arch", choices=("cpu", "gpu"), default="cpu")
     d = sub.add_parser("render", help="picture of a run's crack pattern")
     d.add_argument("out")
-    d.add_argument("--event", type=_positive_int)
+    d.add_argument("--event", type=_event)
     d.add_argument("-o", "--output", dest="png")
     return p
 

@@ -60,8 +60,9 @@ def crack_table(lat, u: np.ndarray, beams: np.ndarray, broken_event: np.ndarray,
         w, v = np.linalg.eigh((a[:, None, None] * nvec[:, :, None] * nvec[:, None, :]).sum(0))
         axis = v[:, -1] * (1 if v[np.argmax(np.abs(v[:, -1])), -1] > 0 else -1)
         nrm[: lat.dim] = axis
-        rows.append([event, crack_id, int(m.sum()), a.sum(), (a * open_[m]).sum() / a.sum(),
-                     open_[m].max(), *cen, *nrm])
+        top = open_[m].max()
+        rows.append([event, crack_id, int(m.sum()), a.sum(), min((a * open_[m]).sum() / a.sum(), top),
+                     top, *cen, *nrm])           # the mean's round-off never above the max
     rows.sort(key=lambda r: r[1])
     return np.array(rows, dtype=np.float64).reshape(-1, len(CRACK_COLUMNS)), ids, open_
 

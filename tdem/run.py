@@ -396,10 +396,13 @@ class FractureRun:
             eps, dth = ev.eps * ev.load_factor, ev.dth * ev.load_factor
             p = breaking_index(eps, dth, self.pipe.model.inv_eps_cr, self.pipe.model.inv_theta_cr)
             io.write_vtu_particles(self.out / "vtu" / f"particles_{tag}.vtu", lat, u, state, p)
-            io.write_vtu_cracks(self.out / "vtu" / f"cracks_{tag}.vtu", lat, broken, opening, ids)
+            if len(broken):             # no facet: no cracks VTU (meshio reads none without cells)
+                io.write_vtu_cracks(self.out / "vtu" / f"cracks_{tag}.vtu", lat, broken, opening, ids)
             entries = []
             for k in self._snapshot_events():
-                entries += [(k, 0, f"vtu/particles_{k:07d}.vtu"), (k, 1, f"vtu/cracks_{k:07d}.vtu")]
+                entries.append((k, 0, f"vtu/particles_{k:07d}.vtu"))
+                if (self.out / "vtu" / f"cracks_{k:07d}.vtu").is_file():
+                    entries.append((k, 1, f"vtu/cracks_{k:07d}.vtu"))
             io.write_pvd(self.out / "tdem.pvd", entries)
 
     def _snapshot_events(self) -> list[int]:

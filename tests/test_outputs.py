@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import subprocess
 import sys
 from dataclasses import replace
@@ -277,11 +278,41 @@ def test_homogenize_run_writes_its_state_as_event_0(tmp_path):
                        capture_output=True, text=True)
     assert r.returncode == 0 and (tmp_path / "h.png").stat().st_size > 1000, r.stderr
     assert "Warning" not in r.stderr
+    r = subprocess.run(TDEM + ["render", str(out), "--event", "0", "-o", str(tmp_path / "h0.png")],
+                       cwd=tmp_path, env=ENV, capture_output=True, text=True)
+    assert r.returncode == 0 and (tmp_path / "h0.png").read_bytes() == (tmp_path / "h.png").read_bytes(), r.stderr
     doc = tomllib.loads(path.read_text()) | {"output": {"vtu": False, "render": False}}
     quiet = write_scene(tmp_path, doc, "quiet.toml")
     tdem_json(["run", str(quiet), "-o", str(tmp_path / "q")], tmp_path)
     assert not (tmp_path / "q" / "vtu").exists() and not (tmp_path / "q" / "renders").exists()
     assert not (tmp_path / "q" / "tdem.pvd").exists() and (tmp_path / "q" / "lattice.npz").is_file()
+
+
+def test_every_file_in_the_pvd_reads_back_and_crack_means_stay_below_their_max(tmp_path):
+    """The punched beam (tests/helpers.punch_beam) with a snapshot every event, 40 events: the
+    first snapshot has no broken facet, so it has no cracks VTU (meshio cannot read one without
+    cells) and tdem.pvd lists its particles alone; every file tdem.pvd lists reads back with
+    meshio; in cracks.csv no crack's mean opening exceeds its largest (the area-weighted mean of
+    one facet rounded above it on 15 of these 458 rows before)."""
+    data = punch_beam() | {"output": {"every": 1, "vtu": True, "render": False}}
+    data["analysis"] = {"max_events": 40}
+    run_scene(scene(data), tmp_path / "o")
+    out = tmp_path / "o"
+    assert not (out / "vtu" / "cracks_0000001.vtu").exists() and (out / "vtu" / "cracks_0000002.vtu").is_file()
+    files = re.findall(r'file="([^"]+)"', (out / "tdem.pvd").read_text())
+    assert "vtu/particles_0000001.vtu" in files and "vtu/cracks_0000001.vtu" not in files
+    assert len(files) == 2 * 40 - 1
+    for f in files:
+        meshio.read(out / f)
+    rows = np.loadtxt(out / "cracks.csv", delimiter=",", skiprows=1, ndmin=2)
+    assert len(rows) > 100 and (rows[:, 4] <= rows[:, 5]).all()
+
+
+def test_one_seed_has_no_sample_sd():
+    """calibrate's mean and sd of one seed: sd is None (null in JSON), as in sweep.json."""
+    from tdem.calibrate import _stats
+    assert _stats([3.0]) == {"mean": 3.0, "sd": None}
+    assert _stats([1.0, 3.0]) == {"mean": 2.0, "sd": pytest.approx(2 ** 0.5, rel=1e-15)}
 
 
 def test_calibrate_prints_json_alone_with_the_seeds_scatter(tmp_path):
