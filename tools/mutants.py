@@ -123,6 +123,22 @@ MUTANTS = [
      "return bool(np.linalg.norm(modes @ coef - values) > 1e-9 * np.linalg.norm(values))",
      "return True",
      ["tests/test_reliability.py", "-k", "broken_off"]),
+    ("a break-through's last break left out of the fracture energy", "tdem/material.py",
+     "stored = 0.0 if separated else f[-1] * d[-1] / 2.0",
+     "stored = f[-1] * d[-1] / 2.0",
+     ["tests/test_material.py", "-k", "dissipated or tension_summary"]),
+    ("an empty cracks VTU written for a snapshot without a broken facet", "tdem/run.py",
+     "            if len(broken):             # no facet: no cracks VTU (meshio reads none without cells)",
+     "            if True:",
+     ["tests/test_outputs.py", "-k", "pvd_reads"]),
+    ("a homogenize run writes no lattice, snapshot or VTU", "tdem/run.py",
+     "    _homogenized_state(pipe, out, fields)\n",
+     "\n",
+     ["tests/test_outputs.py", "-k", "event_0"]),
+    ("a crack's mean opening rounded above its max", "tdem/cracks.py",
+     "min((a * open_[m]).sum() / a.sum(), top)",
+     "(a * open_[m]).sum() / a.sum()",
+     ["tests/test_outputs.py", "-k", "pvd_reads"]),
 ]
 
 
