@@ -82,7 +82,8 @@ def parser() -> argparse.ArgumentParser:
                       help="cells per axis of the sample (E and nu only: a cube, default 128 in "
                            "2D, 15 in 3D; with --ft/--fc: n of the 2n x n (x n) prism, default "
                            "20 in 2D, 8 in 3D)")
-    size.add_argument("--cell", type=_number, help="grid cell size of the scene (m)")
+    size.add_argument("--cell", type=_number, help="grid cell size of the scene (m; with --ft/--fc, "
+                                                   "default 0.01 and the prism's default n)")
     c.add_argument("--seed", type=int, help="one seed for the E and nu sample instead of 1..N")
     c.add_argument("--seeds", type=_positive_int, default=3, help="samples (seeds 1..N)")
     c.add_argument("-o", "--out", help="write the [concrete] table to this TOML file")

@@ -14,6 +14,7 @@ per-launch, per-argument and per-parallel-loop costs). Medians in ms; ratios in 
 Writes the "event-kernel" section of docs/performance.md (tools/templates/bench_kernel.md).
 """
 
+import argparse
 import sys
 import time
 from pathlib import Path
@@ -113,6 +114,7 @@ def lattice_row(label: str, make, args) -> dict:
 
 
 def main() -> int:
+    argparse.ArgumentParser(description=__doc__.splitlines()[0]).parse_args()   # no options: --help
     from tdem.backend import init_taichi
     init_taichi("cpu")
     from tdem.kernels import SERIAL_BELOW, TUNE_LAUNCHES

@@ -10,6 +10,7 @@ plate (a plate that cannot rotate), "flat load" drives the whole top layer of th
 """
 from __future__ import annotations
 
+import argparse
 import math
 import shutil
 import sys
@@ -57,6 +58,7 @@ def run(name: str, tmp: Path) -> dict:
 
 
 def main() -> int:
+    argparse.ArgumentParser(description=__doc__.splitlines()[0]).parse_args()   # no options: --help
     init_taichi("cpu")
     t0 = time.perf_counter()
     hand = references.flexural_load(A_S, F_Y, D, B, F_C, SPAN)

@@ -10,6 +10,7 @@ put back. Prints a Markdown table (docs/test-audit.md holds the last one).
 """
 from __future__ import annotations
 
+import argparse
 import os
 import subprocess
 import sys
@@ -168,7 +169,9 @@ def run_tests(copy: Path, args: list[str]) -> tuple[int, str]:
 
 
 def main(argv: list[str]) -> int:
-    pick = [int(a) for a in argv] or list(range(1, len(MUTANTS) + 1))
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("numbers", nargs="*", type=int, help=f"mutants to run (1 to {len(MUTANTS)}; default all)")
+    pick = p.parse_args(argv).numbers or list(range(1, len(MUTANTS) + 1))
     rows = ["| # | one-line change | file | tests run | result |", "|---|---|---|---|---|"]
     survivors = 0
     with tempfile.TemporaryDirectory() as tmp:
