@@ -123,6 +123,7 @@ def main() -> None:
     contact = [contact_row(cache, n, d, args.quick) for d in dims for n in CONCRETES]
     teeth = [tooth_row(cache, d, h) for d in dims for h in (GF_CELLS[d][:2] if args.quick else GF_CELLS[d])]
     bench = [bench_row(name, 20 if args.quick else 200) for name in (list(BENCH)[:1] if args.quick else BENCH)]
+    bench = [b | {"cost_pct": 100 * (b["on"] - b["off"]) / b["floor"]} for b in bench]
     text = render(ROOT / "tools/templates/material_options.md", contact=contact, teeth=teeth, bench=bench,
                   tool=TOOL, machine=machine_line(info), G_F=G_F)
     print(text)
