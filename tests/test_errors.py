@@ -567,7 +567,7 @@ CLI_CASES = [
     pytest.param(["sweep", "{scene}", "--seeds", "1", "--workers", "100000", "-o", "{out}"], "--workers",
                  ["100000"], id="sweep-workers-100000"),
     pytest.param(["render", "/nonexistent"], None, ["/nonexistent"], id="render-nonexistent"),
-    pytest.param(["render", "{out}", "--event", "0"], "--event", ["0"], id="render-event-0"),
+    pytest.param(["render", "{out}", "--event", "-1"], "--event", ["-1"], id="render-event-negative"),
 ]
 
 
