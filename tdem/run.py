@@ -136,8 +136,8 @@ def _homogenize(pipe: Pipeline, out: Path, arch: str, t0: float) -> dict:
         "wall_seconds": time.perf_counter() - t0, "seconds_per_event": 0.0} | result
     io.atomic_write(out / "curve.csv", io.curve_text(np.zeros((0, 5))))
     io.atomic_write(out / "cracks.csv", cracks_csv(np.zeros((0, 12))))
+    io.write_json(out / "summary.json", summary)      # a non-finite result stops here, before the state
     _homogenized_state(pipe, out, fields)
-    io.write_json(out / "summary.json", summary)
     if pipe.scene.output.render:
         from .render import render_run
         render_run(out)

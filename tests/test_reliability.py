@@ -539,8 +539,8 @@ def test_non_finite_homogenization_leaves_nothing(tdem_cli, tmp_path, monkeypatc
     """A fault: the homogenization returns a NaN. Exit 1, one line, no OUT."""
     from tdem import homogenize
     monkeypatch.setattr(homogenize, "homogenize",
-                        lambda model, solid: {"E_x": float("nan"), "E_y": 1.0, "nu_x": 0.2,
-                                              "nu_y": 0.2})
+                        lambda model, solid, fields=None: {"E_x": float("nan"), "E_y": 1.0, "nu_x": 0.2,
+                                                           "nu_y": 0.2})
     scene_path = write_scene(tmp_path, scene_doc(setv("analysis", {"kind": "homogenize"})))
     rc, stdout, stderr = tdem_cli(["run", scene_path, "-o", tmp_path / "out"])
     lines = error_lines(stderr)
