@@ -52,7 +52,68 @@ class Solid:
             return np.concatenate(images), np.concatenate(owners)
         closest, distance, _ = self.mesh.nearest.on_surface(points)
         near = np.flatnonzero((distance < reach) & (distance > 0))
-        return 2.0 * closest[near] - points[near], near
+        images, owners = [2.0 * closest[near] - points[near]], [near]
+        planes, plane_owners = _plane_images(self.mesh, points[near], reach)
+        images.append(planes)
+        owners.append(near[plane_owners])
+        return _distinct_images(np.concatenate(images), np.concatenate(owners), float(np.max(self.size)))
+
+
+MIRROR_CHUNK = 2_000_000        # (point, face) pairs per chunk of _plane_images
+
+
+def _plane_images(mesh, points: np.ndarray, reach: float) -> tuple[np.ndarray, np.ndarray]:
+    """Mirror images of ``points`` across every face plane of ``mesh`` within ``reach`` whose
+    foot lies on one of its faces (coplanar faces, trimesh's ``facets``, are one plane): what the
+    box's images across each face are for a mesh. A nucleus near an edge of a flat-faced solid,
+    or in a solid one or two cells thick, is then cut by each face near it, not only by the
+    closest. Returns (images (K, 3), index of each image's point)."""
+    tri = mesh.triangles
+    normal = mesh.face_normals
+    plane = np.arange(len(tri))
+    for k, faces in enumerate(mesh.facets):
+        plane[faces] = len(tri) + k                       # one id per coplanar group
+    e0, e1 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    d00, d01, d11 = (e0 * e0).sum(1), (e0 * e1).sum(1), (e1 * e1).sum(1)
+    den = d00 * d11 - d01 * d01
+    tol = 1e-9
+    out_img, out_own = [], []
+    step = max(1, MIRROR_CHUNK // max(1, len(tri)))
+    for a in range(0, len(points), step):
+        p = points[a:a + step]
+        rel = p[:, None, :] - tri[None, :, 0, :]                  # (P, T, 3)
+        s = np.einsum("ptk,tk->pt", rel, normal)                  # signed distance (outward +)
+        cand = np.nonzero((s < 0) & (s > -reach))
+        if not len(cand[0]):
+            continue
+        pi, fi = cand
+        foot = p[pi] - s[pi, fi][:, None] * normal[fi]
+        w = foot - tri[fi, 0]
+        d20, d21 = (w * e0[fi]).sum(1), (w * e1[fi]).sum(1)
+        v = (d11[fi] * d20 - d01[fi] * d21) / den[fi]
+        u = (d00[fi] * d21 - d01[fi] * d20) / den[fi]
+        on = (v >= -tol) & (u >= -tol) & (u + v <= 1 + tol)
+        if not on.any():
+            continue
+        keys = np.unique(np.column_stack([pi[on], plane[fi[on]]]), axis=0, return_index=True)[1]
+        sel = np.flatnonzero(on)[keys]
+        out_img.append(2.0 * foot[sel] - p[pi[sel]])
+        out_own.append(a + pi[sel])
+    if not out_img:
+        return np.zeros((0, 3)), np.zeros(0, dtype=np.int64)
+    return np.concatenate(out_img), np.concatenate(out_own)
+
+
+def _distinct_images(images: np.ndarray, owners: np.ndarray, size: float) -> tuple[np.ndarray, np.ndarray]:
+    """The images without repeats: of two images of one point closer than 1e-9 of the solid's
+    size (the closest-point image and the image across that point's face plane) the first is
+    kept, in the order given."""
+    from scipy.spatial import cKDTree
+    pairs = cKDTree(images).query_pairs(1e-9 * size, output_type="ndarray")
+    same = pairs[owners[pairs[:, 0]] == owners[pairs[:, 1]]]
+    keep = np.ones(len(images), dtype=bool)
+    keep[same.max(axis=1)] = False
+    return images[keep], owners[keep]
 
 
 def make_solid(scene: Scene) -> Solid:

@@ -162,29 +162,55 @@ def test_large_lattice_is_fast():
     assert lat.particle_volume.sum() == pytest.approx(1.0, rel=1e-10)
 
 
-def test_mesh_solid_cell_volumes_are_bounded(tmp_path):
-    """A trimesh box [0, .3] x [0, .1] x [0, .1] (the same solid as the box geometry): cell
-    volumes overshoot the solid (mirroring across the closest surface point is an approximation
-    near edges and corners, docs/model.md) and the overshoot shrinks with the cell size.
-    Seen (seed 2, randomness 1): +16.8 % at 8 x 4 x 4 cells, +4.5 % at 16 x 8 x 8. Bounds:
-    [0, +19 %] and [0, +5.5 %], and the finer lattice at most half the coarse excess. The box
-    geometry gives the solid's volume exactly (1e-12)."""
+@pytest.mark.parametrize("extents, cells, seed", [((0.3, 0.1, 0.1), (8, 4, 4), 2),
+                                                  ((0.3, 0.1, 0.1), (16, 8, 8), 2),
+                                                  ((1.0, 1.0, 0.05), (12, 12, 2), 3),
+                                                  ((1.0, 1.0, 0.05), (12, 12, 1), 1),
+                                                  ((2.0, 0.05, 0.05), (40, 1, 1), 1)])
+def test_a_mesh_box_gives_the_box_lattice(tmp_path, extents, cells, seed):
+    """A trimesh box and the same box geometry give the same lattice: the mesh's nuclei are
+    mirrored across every face plane near them (not only the closest surface point), as the
+    box's are. Before, the images across the closest point alone left cells near edges and in
+    thin solids unclipped: +16.8 % and +4.5 % of volume on the 0.3 m bar, and on a 0.05 m plate
+    two cells thick a facet of 1.2e12 m^2 (CHOLMOD refused K: exit 1), on the 2 m bar one cell
+    across 36 times the box's stiffness. Same beams; the total volume to 1e-4 (measured at most
+    1.2e-5: the STL's float32 vertices); each cell's volume and each facet to 5 % of their means (measured at
+    most 1.4 %, on 2 of 6,627 facets: a float32 shift of an image moves the vertices of
+    near-degenerate cells)."""
     import trimesh
     from helpers import bar3d, scene
     from tdem.run import prepare
-    solid = trimesh.creation.box(extents=[0.3, 0.1, 0.1])
-    solid.apply_translation([0.15, 0.05, 0.05])
+    solid = trimesh.creation.box(extents=list(extents))
+    solid.apply_translation(np.array(extents) / 2)
     solid.export(tmp_path / "box.stl")
-    excess = []
-    for cells in ((8, 4, 4), (16, 8, 8)):
-        data = bar3d(cells)
-        box = prepare(scene(data)).lattice.particle_volume.sum()
-        data["geometry"] = {"mesh": "box.stl"}
-        mesh = prepare(scene(data, str(tmp_path / "scene.toml"))).lattice.particle_volume.sum()
-        assert box == pytest.approx(0.003, rel=1e-12)
-        excess.append(mesh / 0.003 - 1)
-    assert 0 <= excess[0] < 0.19 and 0 <= excess[1] < 0.055
-    assert excess[1] < 0.5 * excess[0]
+    data = bar3d(cells) | {"seed": seed}
+    data["geometry"] = {"box": list(extents)}
+    box = prepare(scene(data)).lattice
+    data["geometry"] = {"mesh": "box.stl"}
+    mesh = prepare(scene(data, str(tmp_path / "scene.toml"))).lattice
+    assert np.array_equal(box.beam_nodes, mesh.beam_nodes)
+    assert box.particle_volume.sum() == pytest.approx(float(np.prod(extents)), rel=1e-12)
+    assert mesh.particle_volume.sum() == pytest.approx(float(np.prod(extents)), rel=1e-4)
+    np.testing.assert_allclose(mesh.particle_volume, box.particle_volume, rtol=0,
+                               atol=0.05 * box.particle_volume.mean())
+    np.testing.assert_allclose(mesh.beam_facet, box.beam_facet, rtol=0, atol=0.05 * box.beam_facet.mean())
+
+
+def test_a_curved_mesh_is_filled_by_its_cells(tmp_path):
+    """A cylinder of radius 0.1 m and length 1 m (64 segments) at 20 x 4 x 4 cells: its cells
+    fill it to within 6 % (measured +2.9 %); curved faces are cut by the planes of the facets
+    near each nucleus, an approximation that the closest-point images alone made worse."""
+    import trimesh
+    from helpers import bar3d, scene
+    from tdem.run import prepare
+    cyl = trimesh.creation.cylinder(radius=0.1, height=1.0, sections=64)
+    cyl.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [0, 1, 0]))
+    cyl.apply_translation([0.5, 0.1, 0.1])
+    cyl.export(tmp_path / "cyl.stl")
+    data = bar3d((20, 4, 4)) | {"seed": 1}
+    data["geometry"] = {"mesh": "cyl.stl"}
+    lat = prepare(scene(data, str(tmp_path / "scene.toml"))).lattice
+    assert lat.particle_volume.sum() / cyl.volume == pytest.approx(1.0, abs=0.06)
 
 
 def test_no_beam_crosses_the_gap_of_a_non_convex_mesh(tmp_path):
