@@ -85,7 +85,9 @@ def remeshing_beta(plain: Model, solid: Solid, reinforced: Model, chain: np.ndar
     a bar) that makes the remeshed lattice without its steel as stiff along ``axis`` as the
     plain lattice: moving nuclei onto a bar lines them up, and an aligned chain of beams is
     stiffer than the random lattice (docs/model.md, "Rebar links"). Secant iteration on
-    E(beta), which is close to linear; steel beams are left out (zero stiffness)."""
+    E(beta), which is close to linear; steel beams are left out (zero stiffness). Only a
+    stiffening is corrected (beta in (0, 1]): where the remeshed lattice is not stiffer along
+    ``axis`` than the plain one (bars across the axis), beta is 1."""
     from dataclasses import replace
     steel = reinforced.lattice.beam_kind == KIND_STEEL
     target = uniaxial(plain, solid, axis)[0]
@@ -97,12 +99,15 @@ def remeshing_beta(plain: Model, solid: Solid, reinforced: Model, chain: np.ndar
         return uniaxial(m, solid, axis)[0] / target - 1.0
 
     b0, b1 = 1.0, 0.8
-    f0, f1 = excess(b0), excess(b1)
+    f0 = excess(b0)
+    if f0 < tol:            # the remeshing does not stiffen this axis (a bar across it): no correction
+        return 1.0
+    f1 = excess(b1)
     for _ in range(8):
         if abs(f1) < tol or f1 == f0:
             break
         b0, b1, f0 = b1, b1 - f1 * (b1 - b0) / (f1 - f0), f1
         f1 = excess(b1)
-    if abs(f1) >= tol or not 0.0 < b1 <= 2.0:
+    if abs(f1) >= tol or not 0.0 < b1 <= 1.0:
         raise NumericalError(f"remeshing correction did not converge (beta {b1:.4g}, E off by {f1:.2e})")
     return float(b1)

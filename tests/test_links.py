@@ -110,3 +110,21 @@ def test_small_beam_bars_stiffen_it_as_the_transformed_section_says():
         return 1 / (span**3 / (48 * e_c * inertia) + shear)
     ratio = theory(i_tr) / theory(b * h**3 / 12)
     assert k0(prepare(composite)) / k0(plain) == pytest.approx(ratio, rel=0.05)
+
+
+def test_a_bar_across_the_axis_needs_no_remeshing_correction():
+    """A composite bar along the diagonal of a 1.2 x 0.6 x 0.6 m box on the regular grid
+    (12 x 6 x 6 cells): moving its nuclei onto it makes the lattice softer along x, not stiffer
+    (-1.5 % without correction), so there is no stiffening to take out and beta is 1. Before,
+    the secant search ran away (beta 37) and the valid scene ended in exit 1."""
+    from helpers import bar3d, scene
+    from tdem.run import _chain_beta, make_solid, prepare
+    data = bar3d((12, 6, 6)) | {"seed": 3}
+    data["geometry"] = {"box": [1.2, 0.6, 0.6]}
+    data["lattice"]["randomness"] = 0.0
+    data["rebar"] = [{"points": [[0.0, 0.0, 0.0], [1.2, 0.6, 0.6]], "diameter": 0.016, "link": "composite"}]
+    sc = scene(data)
+    pipe = prepare(sc)
+    assert _chain_beta(sc, make_solid(sc), pipe.lattice) == 1.0
+    assert (pipe.lattice.beam_kind == 1).sum() == 11       # its steel beams (nuclei merged along it)
+

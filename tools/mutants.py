@@ -140,6 +140,14 @@ MUTANTS = [
      "min((a * open_[m]).sum() / a.sum(), top)",
      "(a * open_[m]).sum() / a.sum()",
      ["tests/test_outputs.py", "-k", "pvd_reads"]),
+    ("a mesh solid's nuclei mirrored across their closest surface point only", "tdem/geometry.py",
+     "planes, plane_owners = _plane_images(self.mesh, points[near], reach)",
+     "planes, plane_owners = np.zeros((0, 3)), np.zeros(0, dtype=np.int64)",
+     ["tests/test_lattice.py", "-k", "mesh_box"]),
+    ("the remeshing correction searched for a bar across the axis", "tdem/homogenize.py",
+     "if f0 < tol:            # the remeshing does not stiffen this axis (a bar across it): no correction",
+     "if False:",
+     ["tests/test_links.py", "-k", "across_the_axis"]),
 ]
 
 
