@@ -12,7 +12,12 @@ refactor commit of issue 10 was checked against it. After issues 10, 11 and 13 a
 work were merged, every shipped scene still gave the same curve.csv, cracks.csv, VTU files,
 snapshot arrays and summary fields; only checkpoint.npz had changed (issue 11 added the stop
 reason, the final snapshot and the seed, and took the loop time out) and the material scenes were
-new, so the manifest was made again at that merge (bf6beb3 and its follow-ups).
+new, so the manifest was made again at that merge (bf6beb3 and its follow-ups). Made again in the
+tenth stop after checking every difference against the code before it (d11e09c, kept trees
+compared file by file): the homogenize scenes' new files (their state as event 0), cracks.csv's
+opening_mean capped at opening_max on the rows where round-off put it above (at most 2e-16
+relative; every other column identical), the checkpoints that hold those rows, and
+material_tension_2d's fracture_energy (the break-through's energy now counted).
 
     python tools/check_identical.py --write     # make tools/identical_manifest.json
     python tools/check_identical.py             # compare; exit 1 and list what differs
