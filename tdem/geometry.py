@@ -38,7 +38,8 @@ class Solid:
 
         Returns (images (K, d), owner (K,) index of the mirrored nucleus). For a box the images
         across each face clip the Voronoi cells exactly; for a trimesh solid each nearby nucleus
-        is mirrored across its closest surface point.
+        is mirrored across its closest surface point and across every face plane near it whose
+        foot lies on a face (``_plane_images``): a flat-faced solid is clipped as a box is.
         """
         if self.mesh is None:
             images, owners = [], []
