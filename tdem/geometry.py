@@ -31,7 +31,7 @@ class Solid:
         """(M, d) points -> (M,) bool: inside the solid (boundary included for boxes)."""
         if self.mesh is None:
             return np.all((points >= self.lo) & (points <= self.hi), axis=1)
-        return self.mesh.contains(points)
+        return _in_blocks(self.mesh.contains, points, dtype=bool)
 
     def mirror(self, points: np.ndarray, reach: float) -> tuple[np.ndarray, np.ndarray]:
         """Mirror images of the nuclei lying within ``reach`` of the boundary.
@@ -51,7 +51,8 @@ class Solid:
                     images.append(img)
                     owners.append(near)
             return np.concatenate(images), np.concatenate(owners)
-        closest, distance, _ = self.mesh.nearest.on_surface(points)
+        found = _in_blocks(lambda p: np.column_stack(self.mesh.nearest.on_surface(p)[:2]), points, width=4)
+        closest, distance = found[:, :3], found[:, 3]
         near = np.flatnonzero((distance < reach) & (distance > 0))
         images, owners = [2.0 * closest[near] - points[near]], [near]
         planes, plane_owners = _plane_images(self.mesh, points[near], reach)
@@ -60,7 +61,22 @@ class Solid:
         return _distinct_images(np.concatenate(images), np.concatenate(owners), float(np.max(self.size)))
 
 
-MIRROR_CHUNK = 2_000_000        # (point, face) pairs per chunk of _plane_images
+QUERY_BLOCK = 1000              # points per trimesh query: its ray and nearest-point tests hold
+                                # (points x candidate faces) arrays, 24 GB at once for 27,000
+                                # points on a 20,480-face sphere
+
+
+def _in_blocks(query, points: np.ndarray, dtype=float, width: int | None = None) -> np.ndarray:
+    """``query`` (a trimesh test of an (M, 3) array) on blocks of QUERY_BLOCK points."""
+    shape = (len(points),) if width is None else (len(points), width)
+    out = np.zeros(shape, dtype=dtype)
+    for a in range(0, len(points), QUERY_BLOCK):
+        out[a:a + QUERY_BLOCK] = query(points[a:a + QUERY_BLOCK])
+    return out
+
+
+MIRROR_CHUNK = 2_000_000        # (point, face) pairs per block of _plane_images
+MIRROR_POINTS = 256             # points per block: neighbours in the nuclei's grid order
 
 
 def _plane_images(mesh, points: np.ndarray, reach: float) -> tuple[np.ndarray, np.ndarray]:
@@ -68,7 +84,8 @@ def _plane_images(mesh, points: np.ndarray, reach: float) -> tuple[np.ndarray, n
     foot lies on one of its faces (coplanar faces, trimesh's ``facets``, are one plane): what the
     box's images across each face are for a mesh. A nucleus near an edge of a flat-faced solid,
     or in a solid one or two cells thick, is then cut by each face near it, not only by the
-    closest. Returns (images (K, 3), index of each image's point)."""
+    closest. Faces are first screened by their bounding boxes against each block of points.
+    Returns (images (K, 3), index of each image's point), ordered by point, then plane."""
     tri = mesh.triangles
     normal = mesh.face_normals
     plane = np.arange(len(tri))
@@ -77,32 +94,28 @@ def _plane_images(mesh, points: np.ndarray, reach: float) -> tuple[np.ndarray, n
     e0, e1 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
     d00, d01, d11 = (e0 * e0).sum(1), (e0 * e1).sum(1), (e1 * e1).sum(1)
     den = d00 * d11 - d01 * d01
+    t_lo, t_hi = tri.min(axis=1), tri.max(axis=1)
     tol = 1e-9
-    out_img, out_own = [], []
-    step = max(1, MIRROR_CHUNK // max(1, len(tri)))
-    for a in range(0, len(points), step):
-        p = points[a:a + step]
-        rel = p[:, None, :] - tri[None, :, 0, :]                  # (P, T, 3)
-        s = np.einsum("ptk,tk->pt", rel, normal)                  # signed distance (outward +)
-        cand = np.nonzero((s < 0) & (s > -reach))
-        if not len(cand[0]):
-            continue
-        pi, fi = cand
-        foot = p[pi] - s[pi, fi][:, None] * normal[fi]
-        w = foot - tri[fi, 0]
-        d20, d21 = (w * e0[fi]).sum(1), (w * e1[fi]).sum(1)
-        v = (d11[fi] * d20 - d01[fi] * d21) / den[fi]
-        u = (d00[fi] * d21 - d01[fi] * d20) / den[fi]
-        on = (v >= -tol) & (u >= -tol) & (u + v <= 1 + tol)
-        if not on.any():
-            continue
-        keys = np.unique(np.column_stack([pi[on], plane[fi[on]]]), axis=0, return_index=True)[1]
-        sel = np.flatnonzero(on)[keys]
-        out_img.append(2.0 * foot[sel] - p[pi[sel]])
-        out_own.append(a + pi[sel])
-    if not out_img:
-        return np.zeros((0, 3)), np.zeros(0, dtype=np.int64)
-    return np.concatenate(out_img), np.concatenate(out_own)
+    found = []                                            # (point, plane, image) rows
+    for a in range(0, len(points), MIRROR_POINTS):
+        p = points[a:a + MIRROR_POINTS]
+        near = np.flatnonzero(np.all(t_hi >= p.min(0) - reach, axis=1) & np.all(t_lo <= p.max(0) + reach, axis=1))
+        for b in range(0, len(near), max(1, MIRROR_CHUNK // len(p))):
+            f = near[b:b + max(1, MIRROR_CHUNK // len(p))]
+            s = np.einsum("ptk,tk->pt", p[:, None, :] - tri[None, f, 0, :], normal[f])   # outward +
+            pi, fj = np.nonzero((s < 0) & (s > -reach))
+            fi = f[fj]
+            foot = p[pi] - s[pi, fj][:, None] * normal[fi]
+            w = foot - tri[fi, 0]
+            d20, d21 = (w * e0[fi]).sum(1), (w * e1[fi]).sum(1)
+            v = (d11[fi] * d20 - d01[fi] * d21) / den[fi]
+            u = (d00[fi] * d21 - d01[fi] * d20) / den[fi]
+            on = (v >= -tol) & (u >= -tol) & (u + v <= 1 + tol)
+            found.append(np.column_stack([a + pi[on], plane[fi[on]], 2.0 * foot[on] - p[pi[on]]]))
+    rows = np.concatenate(found) if found else np.zeros((0, 5))
+    _, first = np.unique(rows[:, :2].astype(np.int64), axis=0, return_index=True)
+    rows = rows[first]                                    # one image per (point, plane)
+    return rows[:, 2:], rows[:, 0].astype(np.int64)
 
 
 def _distinct_images(images: np.ndarray, owners: np.ndarray, size: float) -> tuple[np.ndarray, np.ndarray]:

@@ -196,6 +196,28 @@ def test_a_mesh_box_gives_the_box_lattice(tmp_path, extents, cells, seed):
     np.testing.assert_allclose(mesh.beam_facet, box.beam_facet, rtol=0, atol=0.05 * box.beam_facet.mean())
 
 
+def test_mesh_queries_in_blocks_give_the_whole_query(monkeypatch):
+    """Solid.contains and the closest-point images query trimesh in blocks of QUERY_BLOCK points
+    (its ray tests hold (points x candidate faces) arrays: 24 GB at once for 27,000 nuclei on a
+    20,480-face sphere, and the process was killed; in blocks of 1,000 it peaks at 1.9 GB). With
+    blocks of 7 points the answers are trimesh's whole-array ones, bit for bit."""
+    import trimesh
+    from tdem import geometry
+    mesh = trimesh.creation.icosphere(subdivisions=2, radius=0.5)
+    solid = geometry.Solid(3, -0.5 * np.ones(3), 0.5 * np.ones(3), mesh)
+    pts = np.random.default_rng(3).uniform(-0.6, 0.6, (100, 3))
+    whole_in = mesh.contains(pts)
+    monkeypatch.setattr(geometry, "QUERY_BLOCK", 7)
+    assert np.array_equal(solid.contains(pts), whole_in) and 20 < whole_in.sum() < 80
+    images, owners = solid.mirror(pts[whole_in], 0.2)
+    inside = pts[whole_in]
+    c, d, _ = mesh.nearest.on_surface(inside)
+    near = np.flatnonzero((d < 0.2) & (d > 0))
+    assert set(near) <= set(owners.tolist())
+    first = {o: i for i, o in reversed(list(enumerate(owners)))}
+    assert np.array_equal(np.array([images[first[o]] for o in near]), 2.0 * c[near] - inside[near])
+
+
 def test_a_curved_mesh_is_filled_by_its_cells(tmp_path):
     """A cylinder of radius 0.1 m and length 1 m (64 segments) at 20 x 4 x 4 cells: its cells
     fill it to within 6 % (measured +2.9 %); curved faces are cut by the planes of the facets
