@@ -95,11 +95,13 @@ def _plane_images(mesh, points: np.ndarray, reach: float) -> tuple[np.ndarray, n
     d00, d01, d11 = (e0 * e0).sum(1), (e0 * e1).sum(1), (e1 * e1).sum(1)
     den = d00 * d11 - d01 * d01
     t_lo, t_hi = tri.min(axis=1), tri.max(axis=1)
+    usable = den > 1e-12 * d00 * d11                      # a zero-area face has no plane
     tol = 1e-9
     found = []                                            # (point, plane, image) rows
     for a in range(0, len(points), MIRROR_POINTS):
         p = points[a:a + MIRROR_POINTS]
-        near = np.flatnonzero(np.all(t_hi >= p.min(0) - reach, axis=1) & np.all(t_lo <= p.max(0) + reach, axis=1))
+        near = np.flatnonzero(usable & np.all(t_hi >= p.min(0) - reach, axis=1)
+                              & np.all(t_lo <= p.max(0) + reach, axis=1))
         for b in range(0, len(near), max(1, MIRROR_CHUNK // len(p))):
             f = near[b:b + max(1, MIRROR_CHUNK // len(p))]
             s = np.einsum("ptk,tk->pt", p[:, None, :] - tri[None, f, 0, :], normal[f])   # outward +

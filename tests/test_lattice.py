@@ -218,6 +218,28 @@ def test_mesh_queries_in_blocks_give_the_whole_query(monkeypatch):
     assert np.array_equal(np.array([images[first[o]] for o in near]), 2.0 * c[near] - inside[near])
 
 
+def test_plane_images_skip_a_zero_area_face():
+    """A zero-area face (three collinear vertices on the cube's y = 0 face, given that face's
+    normal, as a near-degenerate face's computed normal can be) has no plane: the unit cube's
+    images are the same with it as without, and no numpy warning (a division by its zero
+    area) is raised."""
+    import warnings
+    from types import SimpleNamespace
+    import trimesh
+    from tdem.geometry import _plane_images
+    cube = trimesh.creation.box(extents=[1, 1, 1])
+    cube.apply_translation([0.5, 0.5, 0.5])
+    pts = np.random.default_rng(0).uniform(0.05, 0.95, (200, 3))
+    sliver = SimpleNamespace(triangles=np.vstack([cube.triangles, [[[0, 0, 0], [0.5, 0, 0], [1, 0, 0]]]]),
+                             face_normals=np.vstack([cube.face_normals, [[0.0, -1.0, 0.0]]]), facets=cube.facets)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        images, owners = _plane_images(sliver, pts, 0.2)
+    expect_images, expect_owners = _plane_images(cube, pts, 0.2)
+    assert np.array_equal(images, expect_images) and np.array_equal(owners, expect_owners)
+    assert len(images) > 100
+
+
 def test_a_curved_mesh_is_filled_by_its_cells(tmp_path):
     """A cylinder of radius 0.1 m and length 1 m (64 segments) at 20 x 4 x 4 cells: its cells
     fill it to within 6 % (measured +2.9 %); curved faces are cut by the planes of the facets
