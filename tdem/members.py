@@ -57,10 +57,9 @@ def tie_stage_at(lat, curve: np.ndarray, files: dict, strain: float, ref: dict) 
     ``strain``: tdem.metrics.tie_stage, the envelope's force at that displacement, the share of
     the broken beams more than 45 degrees off the axis, and the code widths at the steel stress
     of that state (the snapshot's own force: its widths and its force belong together)."""
-    events = np.array(sorted(files))
     disp = dict(zip(curve[:, 0].astype(int).tolist(), curve[:, 2].tolist()))
     force = dict(zip(curve[:, 0].astype(int).tolist(), curve[:, 3].tolist()))
-    ev = int(events[metrics.nearest([disp[e] / ref["L"] for e in events], strain)])
+    ev = snapshot_near(curve, files, strain, ref["L"])
     s = io.read_npz(files[ev])
     u = float(s["load_factor"]) * s["u1"]
     st = metrics.tie_stage(lat, u, ref["f_t"] / ref["E_c"])
@@ -73,6 +72,14 @@ def tie_stage_at(lat, curve: np.ndarray, files: dict, strain: float, ref: dict) 
                                                                ref["rho_eff"], ref["alpha_e"], ref["E_s"])),
             "envelope": float(np.interp(disp[ev], x_env, f_env)), "w_k": w_k, "w_d": w_d,
             "broken": len(broken), "off_axis": metrics.off_axis_share(lat.beam_normal[broken], 0, OFF_AXIS)}
+
+
+def snapshot_near(curve: np.ndarray, files: dict, strain: float, length: float) -> int:
+    """The event of the snapshot whose mean strain (displacement / ``length``) is nearest to
+    ``strain``."""
+    events = np.array(sorted(files))
+    disp = dict(zip(curve[:, 0].astype(int).tolist(), curve[:, 2].tolist()))
+    return int(events[metrics.nearest([disp[e] / length for e in events], strain)])
 
 
 def tension_stiffening(ref: dict, force: float, strain: float) -> float:
@@ -201,13 +208,12 @@ def tie_bond(out: str | Path, ref: dict, eps_cr: float, strain: float = 1.0e-3) 
     from .lattice import KIND_STEEL
     out = Path(out)
     curve, lat, files = read_curve(out), read_lattice(out), snapshot_files(out)
-    events = np.array(sorted(files))
-    disp = dict(zip(curve[:, 0].astype(int).tolist(), curve[:, 2].tolist()))
-    ev = int(events[metrics.nearest([disp[e] / ref["L"] for e in events], strain)])
+    ev = snapshot_near(curve, files, strain, ref["L"])
     s = io.read_npz(files[ev])
     u = float(s["load_factor"]) * s["u1"]
     broken = np.flatnonzero(s["beam_state"] == BeamState.BROKEN)
-    return {"event": ev, "strain": disp[ev] / ref["L"], "layers": layer_strains(lat, u, eps_cr),
+    strain_at = float(curve[curve[:, 0] == ev, 2][0]) / ref["L"]
+    return {"event": ev, "strain": strain_at, "layers": layer_strains(lat, u, eps_cr),
             "angles": broken_by_angle(lat, broken),
             "broken": len(broken) / int((lat.beam_kind != KIND_STEEL).sum())}
 

@@ -398,10 +398,12 @@ class FractureRun:
             io.write_vtu_particles(self.out / "vtu" / f"particles_{tag}.vtu", lat, u, state, p)
             if len(broken):             # no facet: no cracks VTU (meshio reads none without cells)
                 io.write_vtu_cracks(self.out / "vtu" / f"cracks_{tag}.vtu", lat, broken, opening, ids)
+            broke = self.broken_event[self.broken_event > 0]
+            first = int(broke.min()) if len(broke) else None     # snapshots after it have cracks
             entries = []
             for k in self._snapshot_events():
                 entries.append((k, 0, f"vtu/particles_{k:07d}.vtu"))
-                if (self.out / "vtu" / f"cracks_{k:07d}.vtu").is_file():
+                if first is not None and k > first:
                     entries.append((k, 1, f"vtu/cracks_{k:07d}.vtu"))
             io.write_pvd(self.out / "tdem.pvd", entries)
 
