@@ -98,3 +98,38 @@ def test_bad_steel_keys_are_refused(key, value):
     doc["rebar"][0][key] = value
     with pytest.raises(TdemError, match=rf"rebar\[0\]\.{key}"):
         scene(doc)
+
+
+def test_a_bar_in_compression_yields_at_minus_f_y_and_hardens_with_e_h():
+    """The bilinear law is symmetric: a bare bar shortened yields at sigma = -f_y and then
+    follows sigma = -(f_y + E_h (|eps| - eps_y)). The beams are in series, so at every event each
+    carries the stress F / A_s of the bar at its own strain, on that curve within YIELD_TOL
+    (below it, never above), and its secant stress E_s s_k eps is that same stress."""
+    doc = bar(cells=4)
+    doc["load"][0]["displacement"] = {"ux": -1e-4}
+    p = prepare(scene(doc))
+    from tdem.prediction import Predictor
+    pred = Predictor(p.model, p.dofmap)
+    eps_y = F_Y / E_S
+    first = True
+    while True:
+        stage = pred.yield_stage.copy()
+        ev = pred.step()
+        assert ev.yielded
+        eps = ev.eps * ev.load_factor                  # (B,) each steel beam's strain
+        assert np.all(eps < 0)
+        sigma = ev.force / A_S                         # |F| / A_s: the force is the reaction's work
+        secant = E_S * secant_ratio(stage, eps_y, E_H / E_S) * eps
+        np.testing.assert_allclose(secant, -sigma, rtol=1e-9)
+        ratio = sigma / bilinear(-eps)
+        assert np.all(ratio <= 1 + 1e-9) and np.all(ratio >= 1 - YIELD_TOL - 1e-9)
+        if first:                                      # first yield: at -f_y, at -eps_y
+            assert sigma == pytest.approx(F_Y, rel=1e-9)
+            np.testing.assert_allclose(eps, -eps_y, rtol=1e-9)
+            first = False
+        if eps.max() < -3 * eps_y:
+            break
+    # saturated: far below the elastic line, on the hardening one
+    assert sigma < 0.4 * E_S * -eps.max()
+    assert sigma == pytest.approx(F_Y + E_H * (-eps.mean() - eps_y), rel=YIELD_TOL)
+    assert np.all(pred.yield_stage > 0)
