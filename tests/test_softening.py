@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from helpers import CONCRETE, plate, scene
+from helpers import CONCRETE, bar3d, plate, scene
 from tdem.model import teeth_for, tooth_capacity, tooth_energy, tooth_ratio, tooth_strain
 from tdem.errors import TdemError
 from tdem.prediction import Predictor
@@ -60,6 +60,47 @@ def test_one_beam_follows_its_teeth_and_dissipates_g_f_over_its_section():
     k = f / d
     released = 0.5 * np.sum((k[:-1] - k[1:]) * d[:-1] ** 2) + 0.5 * k[-1] * d[-1] ** 2
     assert released == pytest.approx(40.0 * area, rel=1e-9)                    # G_F over the section
+
+
+def one_beam_3d(displacement: dict) -> dict:
+    """Two cells of a regular 3D grid (0.02 x 0.01 x 0.01 m): one beam along x, l = 0.01 m,
+    A = 1e-4 m^2, clamped at x_min, ``displacement`` imposed at x_max; G_F over 3 teeth."""
+    data = bar3d((2, 1, 1), max_events=50)
+    data["geometry"]["box"] = [0.02, 0.01, 0.01]
+    data["lattice"]["randomness"] = 0.0
+    data["concrete"].update(G_F=10.0, teeth=3)
+    data["support"] = [{"region": "x_min", "fix": ["ux", "uy", "uz", "rx", "ry", "rz"]}]
+    data["load"] = [{"region": "x_max", "displacement": displacement}]
+    return data
+
+
+@pytest.mark.parametrize("displacement", [{"rx": 1e-4}, {"ux": 1e-6, "rx": 1e-4}])
+def test_a_tooth_takes_the_same_share_of_ea_ei_and_gj_in_3d(displacement):
+    """A saw-tooth stage halves the whole element matrix: after k teeth the beam's torsional
+    stiffness is 2^-k G J / l, as its axial one is 2^-k E A / l. One 3D beam twisted (and
+    stretched) by the imposed end values u: F / d = 2^-k (E_b A u_x^2 + G J r_x^2) / (l s^2),
+    s = max |u|, A = 1e-4, J = 2 alpha A^2 / (4 pi), G = E_b / (2 (1 + nu_b)), nu_b = 0.2;
+    twisted alone each tooth comes at the rotation theta_cr eps_k / eps_cr."""
+    p = prepare(scene(one_beam_3d(displacement)))
+    assert p.lattice.beam_count == 1
+    pred = Predictor(p.model, p.dofmap)
+    rows = []
+    while True:
+        ev = pred.step()
+        rows.append((ev.displacement, ev.force, ev.softened))
+        if ev.disconnected:
+            break
+    d, f, soft = (np.array(c) for c in zip(*rows))
+    assert list(soft) == [True] * 3 + [False]
+    e_b, a, length = CONCRETE["E_b"], 1e-4, 0.01
+    gj = e_b / (2.0 * 1.2) * 2.0 * CONCRETE["alpha"] * a**2 / (4.0 * np.pi)
+    ux, rx = displacement.get("ux", 0.0), displacement["rx"]
+    k0 = (e_b * a * ux**2 + gj * rx**2) / (length * max(ux, rx) ** 2)
+    np.testing.assert_allclose(f / d, k0 * 2.0 ** -np.arange(4), rtol=1e-9)
+    if ux == 0.0:
+        r = p.model.soften[0]
+        np.testing.assert_allclose(d, CONCRETE["theta_cr"] * tooth_strain(np.arange(4), np.full(4, r)),
+                                   rtol=1e-9)
 
 
 def test_saw_tooth_runs_resume_byte_identically(tmp_path):
