@@ -306,3 +306,29 @@ def test_bar_path_loaded_with_trimesh(tmp_path):
     lat_pts = prepare(scene(block(2, bars=[pts.tolist()]))).lattice
     np.testing.assert_array_equal(lat_file.points, lat_pts.points)
     np.testing.assert_array_equal(lat_file.beam_kind, lat_pts.beam_kind)
+
+
+def test_a_steel_beam_twists_with_g_from_the_steels_poisson_ratio():
+    """Torsion of one steel beam: a bar on the axis of two regular 3D cells (0.02 x 0.01 x 0.01
+    m) puts both nuclei on it, so the only beam is steel: phi 8 mm, J = 2 I = pi phi^4 / 32,
+    G = E_s / (2 (1 + nu_s)), nu_s = 0.3. Clamped at x_min and twisted at x_max, the unit solution's
+    torque over the twist is G J / l (l = 0.01 m); EA / l and EI for the axial and bending
+    rows."""
+    phi, e_s, length = 0.008, 200e9, 0.01
+    data = {"name": "twist", "dim": 3, "seed": 1, "geometry": {"box": [0.02, 0.01, 0.01]},
+            "lattice": {"cells": [2, 1, 1], "randomness": 0.0}, "concrete": dict(CONCRETE),
+            "rebar": [{"points": [[0.0, 0.005, 0.005], [0.02, 0.005, 0.005]], "diameter": phi}],
+            "support": [{"region": "x_min", "fix": ["ux", "uy", "uz", "rx", "ry", "rz"]}],
+            "load": [{"region": "x_max", "displacement": {"ux": 1e-6, "rx": 1e-3}}],
+            "analysis": {"max_events": 1}}
+    p = prepare(scene(data))
+    lat = p.lattice
+    assert lat.beam_count == 1 and lat.beam_kind[0] == KIND_STEEL
+    assert lat.beam_length[0] == pytest.approx(length, rel=1e-12)
+    u, forces = Predictor(p.model, p.dofmap).solve()
+    end = int(np.argmax(lat.points[:, 0]))
+    area, inertia = np.pi * phi**2 / 4.0, np.pi * phi**4 / 64.0
+    g = e_s / (2.0 * (1.0 + 0.3))
+    assert forces[end, 3] / u[end, 3] == pytest.approx(g * 2.0 * inertia / length, rel=1e-12)
+    assert forces[end, 0] / u[end, 0] == pytest.approx(e_s * area / length, rel=1e-12)
+    assert p.model.ei[0] == pytest.approx(e_s * inertia, rel=1e-12)
