@@ -51,6 +51,37 @@ def test_isolated_particle_leaves_the_system():
     assert pred.max_residual < 1e-10
 
 
+def test_a_cut_off_block_keeps_its_broken_beams_broken():
+    """A 2 x 2 block of a regular 8 x 4 plate (its 4 inner beams a ring), one inner beam broken
+    first, then the 6 beams that tie it to the rest: the block is a load-free fragment, pinned.
+    Its 3 intact inner beams become fragment beams (kept in K, never critical); the one broken
+    before stays broken, out of K: the current K is the assembly of every beam not broken, plus
+    the pin's springs."""
+    from tdem.assembly import assemble
+    from tdem.prediction import FRAGMENT
+    pred = predictor(plate((8, 4), randomness=0.0))
+    lat = pred.model.lattice
+    col, row = (np.round(lat.points[:, k] / 0.025 - 0.5).astype(int) for k in (0, 1))
+    block = np.flatnonzero((col >= 3) & (col <= 4) & (row >= 2))
+    member = np.isin(lat.beam_nodes, block)
+    inner = np.flatnonzero(member.all(axis=1))
+    ties = np.flatnonzero(member.sum(axis=1) == 1)
+    assert len(block) == 4 and len(inner) == 4 and len(ties) == 6
+    removed = [int(inner[0])] + [int(e) for e in ties]
+    assert not any(pred.remove(e) for e in removed)
+    assert len(pred.pins) == 1 and np.array_equal(np.flatnonzero(pred.pinned), block)
+    assert np.all(pred.beam_state[removed] == BROKEN)
+    assert np.all(pred.beam_state[inner[1:]] == FRAGMENT)
+    assert np.count_nonzero(pred.beam_state) == len(removed) + 3
+    keep = np.ones(lat.beam_count, dtype=bool)
+    keep[removed] = False
+    free = pred.dofmap.free
+    want = assemble(pred.model, keep)[free][:, free].toarray()
+    for rows, c in pred._pin_terms():
+        want[np.ix_(rows, rows)] += c @ c.T
+    np.testing.assert_allclose(pred.current_k_ff().toarray(), want, rtol=0, atol=1e-9 * np.abs(want).max())
+
+
 @pytest.mark.parametrize("dim", [2, 3])
 def test_split_specimen_stops_disconnected(dim):
     pred = predictor(plate((12, 6)) if dim == 2 else bar3d((8, 3, 3)))
