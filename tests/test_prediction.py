@@ -102,6 +102,15 @@ def test_plate_runs_until_disconnected(tmp_path):
     assert summary["stop_reason"] == "disconnected"
     assert 0 < summary["events"] < 2000
     assert summary["max_residual"] < 1e-10
+    # the disconnecting event's beam is restored: it breaks nothing, every other event one beam
+    from tdem.io import read_curve, read_npz
+    ck = read_npz(tmp_path / "out" / "checkpoint.npz")
+    last = int(read_curve(tmp_path / "out" / "curve.csv")[-1, 4])
+    broken = np.flatnonzero(ck["beam_state"] == BROKEN)
+    assert summary["broken_beams"] == summary["events"] - 1 == len(broken)
+    np.testing.assert_array_equal(np.flatnonzero(ck["broken_event"] > 0), broken)
+    assert ck["beam_state"][last] == 0 and ck["broken_event"][last] == -1
+    assert sorted(ck["broken_event"][broken]) == list(range(1, summary["events"]))
     # peak stress of a brittle lattice with eps_cr = 1.2e-4 and E ~ 32 GPa: a few MPa
     stress = summary["peak_force"] / (0.1 * 0.1)
     assert 1.5e6 < stress < 5e6

@@ -100,6 +100,17 @@ def test_stats_of_one_row_and_mixed_columns():
     assert st == {"a": {"mean": 2.5, "sd": None, "min": 2.5, "max": 2.5, "n": 1}}
 
 
+def test_stats_count_only_the_seeds_that_have_the_field():
+    """A field missing from a seed's summary is left out of that field's statistics, not taken
+    as 0: b over seeds 1 and 3 only (2 and 6: mean 4, sd sqrt(8), n 2), c over seed 2 alone."""
+    rows = [{"seed": 1, "a": 1.0, "b": 2.0}, {"seed": 2, "a": 3.0, "c": 5}, {"seed": 3, "a": 8.0, "b": 6.0}]
+    st = sweep.sweep_stats(rows)
+    assert st.keys() == {"a", "b", "c"}
+    assert st["a"] == pytest.approx({"mean": 4.0, "sd": 13.0**0.5, "min": 1.0, "max": 8.0, "n": 3}, rel=1e-15)
+    assert st["b"] == pytest.approx({"mean": 4.0, "sd": 8.0**0.5, "min": 2.0, "max": 6.0, "n": 2}, rel=1e-15)
+    assert st["c"] == {"mean": 5.0, "sd": None, "min": 5.0, "max": 5.0, "n": 1}
+
+
 def test_crack_count_is_the_last_recorded_point(tmp_path):
     p = tmp_path / "cracks.csv"
     p.write_text("event,crack,facets\n4,1,1\n4,3,2\n8,1,2\n8,3,2\n8,7,1\n")
