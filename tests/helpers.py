@@ -2,8 +2,12 @@
 from __future__ import annotations
 
 import copy
+import json
 from pathlib import Path
 
+import numpy as np
+
+from tdem.io import read_npz
 from tdem.io import scene_toml as toml_text  # noqa: F401 - the tests' name for it
 from tdem.scene import parse_scene
 from tdem.variants import CONCRETE, bar3d, plate  # noqa: F401 (the tests' scene builders)
@@ -20,7 +24,7 @@ def write_scene(tmp_path: Path, data: dict, name: str = "scene.toml") -> Path:
 
 
 def punch_beam() -> dict:
-    """The default scene before issue 14, as a scene dict: a 1.0 x 0.2 m beam (0.1 m thick,
+    """The former default scene, as a scene dict: a 1.0 x 0.2 m beam (0.1 m thick,
     100 x 20 cells, the paper's concrete), one elastic 12 mm bar 30 mm above the soffit, supports
     on the first and last 30 mm of the bottom layer, driven on one top layer over 100 mm without
     a plate. A 50-particle block holding every loaded particle is punched out after 512 events
@@ -37,3 +41,29 @@ def punch_beam() -> dict:
         "analysis": {"max_events": 1500, "stop_displacement": 2.0e-3},
         "output": {"every": 100},
     }
+
+
+TIMINGS = ("wall_seconds", "seconds_per_event", "timers")   # summary fields that differ between runs
+
+
+def assert_same_run(a: Path, b: Path) -> None:
+    """Two run folders hold the same results: the same files; every array of every .npz
+    (snapshots, checkpoint, lattice) equal in dtype, shape and value, named when not;
+    summary.json equal but for its timings; every other file equal byte for byte."""
+    a, b = Path(a), Path(b)
+    files = sorted(str(p.relative_to(a)) for p in a.rglob("*") if p.is_file())
+    assert files == sorted(str(p.relative_to(b)) for p in b.rglob("*") if p.is_file())
+    for name in files:
+        if name.endswith(".npz"):
+            x, y = read_npz(a / name), read_npz(b / name)
+            assert x.keys() == y.keys(), name
+            for key in x:
+                assert x[key].dtype == y[key].dtype and x[key].shape == y[key].shape, (name, key)
+                differ = np.count_nonzero(x[key] != y[key])
+                assert differ == 0, f"{name}[{key}]: {differ} entries differ"
+        elif name == "summary.json":
+            x, y = (json.loads((f / name).read_text()) for f in (a, b))
+            assert {k: v for k, v in x.items() if k not in TIMINGS} == \
+                {k: v for k, v in y.items() if k not in TIMINGS}
+        else:
+            assert (a / name).read_bytes() == (b / name).read_bytes(), name

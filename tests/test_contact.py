@@ -7,7 +7,7 @@ import pytest
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from helpers import CONCRETE, scene
+from helpers import CONCRETE, assert_same_run, scene
 from tdem.assembly import assemble, beam_dofs
 from tdem.contact import ContactPredictor, exact_line_search, make_predictor
 from tdem.errors import TdemError
@@ -148,6 +148,7 @@ def test_resume_with_contact_is_byte_identical(tmp_path):
     assert s["contacts"] > 0 and s["contact_settle_steps"] > 0 and s["max_residual"] < 1e-8
     assert len(full.splitlines()) > 61 and full == part
     assert (tmp_path / "full/cracks.csv").read_bytes() == (tmp_path / "part/cracks.csv").read_bytes()
+    assert_same_run(tmp_path / "full", tmp_path / "part")
 
 
 def test_contact_off_is_the_plain_predictor():

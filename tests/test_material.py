@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from helpers import CONCRETE, scene, write_scene
+from helpers import CONCRETE, assert_same_run, scene, write_scene
 from tdem.calibrate import calibrate_strength, _Prism
 from tdem.errors import TdemError
 from tdem.homogenize import homogenize
@@ -199,6 +199,7 @@ def test_a_strength_test_resumes_byte_identical(tmp_path):
     full = json.loads((tmp_path / "full" / "summary.json").read_text())
     for key in ("peak_stress", "strain_at_peak", "E", "nu", "fracture_energy", "stop_reason", "events"):
         assert resumed[key] == full[key], key
+    assert_same_run(tmp_path / "full", tmp_path / "part")
 
 
 def test_a_calibrated_table_loads_as_the_scene_reads_it(tmp_path):

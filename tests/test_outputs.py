@@ -23,7 +23,7 @@ import meshio
 import numpy as np
 import pytest
 
-from helpers import bar3d, plate, punch_beam, scene, write_scene
+from helpers import assert_same_run, bar3d, plate, punch_beam, scene, write_scene
 from tdem.assembly import assemble
 from tdem.cracks import crack_table
 from tdem.io import load_lattice, read_curve, read_npz
@@ -183,7 +183,9 @@ def test_vtu_files_read_back(default_run):
 
 def test_resume_after_a_fragment_pin_is_byte_identical(tmp_path):
     """The old default beam (tests/helpers.punch_beam) detaches (and pins) a fragment at event
-    149: stopped at 160 and resumed, it equals the run never stopped, to the byte, through 200."""
+    149: stopped at 160 and resumed, it equals the run never stopped, to the byte, through 200:
+    curve, cracks, and every array of its snapshots (the pinned particles among them) and of
+    its checkpoint."""
     doc = punch_beam()
     doc["analysis"]["max_events"] = 200
     doc["output"] = {"every": 40, "vtu": False, "render": False}
@@ -195,6 +197,8 @@ def test_resume_after_a_fragment_pin_is_byte_identical(tmp_path):
     for name in ("curve.csv", "cracks.csv"):
         assert (tmp_path / "full" / name).read_bytes() == (tmp_path / "part" / name).read_bytes()
     assert full["events"] == 200
+    assert read_npz(tmp_path / "full" / "snapshots" / "snapshot_0000200.npz")["pinned"].any()
+    assert_same_run(tmp_path / "full", tmp_path / "part")    # every snapshot and checkpoint array
 
 
 # ------------------------------------------------------------------ calibrate, homogenize scenes

@@ -8,7 +8,7 @@ import pytest
 
 from tdem.scene import parse_scene
 
-from helpers import CONCRETE, punch_beam, scene
+from helpers import CONCRETE, assert_same_run, punch_beam, scene
 from tdem.errors import TdemError
 from tdem.model import build_model, plate_beams
 from tdem.prediction import Predictor
@@ -112,3 +112,4 @@ def test_a_local_failure_survives_a_resume(tmp_path):
     part = run_scene(sc, tmp_path / "part", resume=True)
     assert part["local_failure"] == full["local_failure"] and part["stop_reason"] == "local_failure"
     assert (tmp_path / "part" / "curve.csv").read_bytes() == (tmp_path / "full" / "curve.csv").read_bytes()
+    assert_same_run(tmp_path / "full", tmp_path / "part")

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from sksparse.cholmod import cholesky
 
-from helpers import CONCRETE, scene
+from helpers import CONCRETE, assert_same_run, scene
 from tdem.errors import TdemError
 from tdem.geometry import polyline_closest
 from tdem.homogenize import homogenize
@@ -247,6 +247,7 @@ def test_parallel_tie_resumes_byte_identical(tmp_path):
     assert len((tmp_path / "full/curve.csv").read_bytes().splitlines()) == 121   # header + 120
     for name in ("curve.csv", "cracks.csv"):
         assert (tmp_path / "full" / name).read_bytes() == (tmp_path / "part" / name).read_bytes()
+    assert_same_run(tmp_path / "full", tmp_path / "part")
 
 
 def test_drift_after_1000_events_of_a_real_run():

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from helpers import plate, scene, write_scene
+from helpers import assert_same_run, plate, scene, write_scene
 from tdem.io import read_curve
 from tdem.run import run_scene
 
@@ -59,6 +59,7 @@ def test_resume_is_byte_identical(tmp_path, tol):
     full, part = (tmp_path / "full/curve.csv").read_bytes(), (tmp_path / "part/curve.csv").read_bytes()
     assert len(full.splitlines()) > 31 and full == part
     assert (tmp_path / "full/cracks.csv").read_bytes() == (tmp_path / "part/cracks.csv").read_bytes()
+    assert_same_run(tmp_path / "full", tmp_path / "part")
 
 
 def test_resume_after_sigkill(tmp_path):

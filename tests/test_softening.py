@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from helpers import CONCRETE, bar3d, plate, scene
+from helpers import CONCRETE, assert_same_run, bar3d, plate, scene
 from tdem.model import teeth_for, tooth_capacity, tooth_energy, tooth_ratio, tooth_strain
 from tdem.errors import TdemError
 from tdem.prediction import Predictor
@@ -112,6 +112,7 @@ def test_saw_tooth_runs_resume_byte_identically(tmp_path):
     run_scene(scene(data), tmp_path / "part", resume=True)
     assert s["softened_beams"] > 0
     assert (tmp_path / "full/curve.csv").read_bytes() == (tmp_path / "part/curve.csv").read_bytes()
+    assert_same_run(tmp_path / "full", tmp_path / "part")
 
 
 @pytest.mark.parametrize("key, value, match", [

@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from helpers import CONCRETE, scene
+from helpers import CONCRETE, assert_same_run, scene
 from tdem.beams import YIELD_TOL, secant_ratio, yield_switch_strain
 from tdem.run import prepare, run_scene
 
@@ -89,6 +89,7 @@ def test_yield_resume_is_byte_identical(tmp_path):
     run_scene(scene(bar()), part, max_events=450)
     run_scene(scene(bar()), part, resume=True)
     assert (part / "curve.csv").read_bytes() == (full / "curve.csv").read_bytes()
+    assert_same_run(full, part)
 
 
 @pytest.mark.parametrize("key, value", [("f_y", -1.0), ("f_y", 1e12), ("E_h", -1.0), ("E_h", 3e11)])
