@@ -1,4 +1,4 @@
-"""The test audit of issue 10: each one-line change below must make at least one test fail.
+"""The test audit: each one-line change below must make at least one test fail.
 
 The committed tree (``git archive HEAD``) is unpacked into a temporary folder; for each mutant the
 one line is changed there, the tests that should catch it run against that copy (PYTHONPATH points
@@ -148,6 +148,30 @@ MUTANTS = [
      "if f0 < tol:            # the remeshing does not stiffen this axis (a bar across it): no correction",
      "if False:",
      ["tests/test_links.py", "-k", "across_the_axis"]),
+    ("yielding steel never yields in compression", "tdem/prediction.py",
+     "eps = np.abs(eps1[b])", "eps = np.maximum(eps1[b], 0.0)",
+     ["tests/test_steel.py", "-k", "compression"]),
+    ("saw-tooth: a tooth halves EA and EI but leaves GJ (3D)", "tdem/prediction.py",
+     "k.ea[e], k.ei[e], k.gj[e] = m.ea[e] * drop, m.ei[e] * drop, m.gj[e] * drop",
+     "k.ea[e], k.ei[e], k.gj[e] = m.ea[e] * drop, m.ei[e] * drop, m.gj[e]",
+     ["tests/test_softening.py", "-k", "same_share"]),
+    ("steel torsion with G = E / (2 (1 - nu))", "tdem/model.py",
+     "bar.E / (2.0 * (1.0 + NU_STEEL))", "bar.E / (2.0 * (1.0 - NU_STEEL))",
+     ["tests/test_rebars.py", "-k", "twists"]),
+    ("sweep statistics: a seed without the field counted as 0", "tdem/sweep.py",
+     "vals = [r[key] for r in rows if _numeric(r.get(key))]",
+     "vals = [r.get(key, 0) for r in rows if _numeric(r.get(key, 0))]",
+     ["tests/test_sweep.py", "-k", "stats"]),
+    ("a fragment's broken beams re-marked as fragment beams", "tdem/prediction.py",
+     "self.beam_state[inner & (self.beam_state == BeamState.INTACT)] = FRAGMENT",
+     "self.beam_state[inner] = FRAGMENT",
+     ["tests/test_prediction.py", "-k", "cut_off_block"]),
+    ("a disconnecting event counts its restored beam as broken", "tdem/run.py",
+     "self.broken_event[ev.beams[:-1]] = ev.index", "self.broken_event[ev.beams] = ev.index",
+     ["tests/test_prediction.py", "-k", "until_disconnected"]),
+    ("--resume: the pin restored, its particles' pinned marks lost", "tdem/prediction.py",
+     'st.labels[:] = ck["labels"]', 'st.labels[:] = ck["labels"]; st.pinned[:] = False',
+     ["tests/test_outputs.py", "-k", "fragment"]),
 ]
 
 
