@@ -1,4 +1,4 @@
-"""What a run reports, checked against closed forms and independent code paths (issue 10, item 4):
+"""What a run reports, checked against closed forms and independent code paths:
 the force column, the crack table, the VTU files read back with meshio, the default scene,
 `tdem calibrate` and `tdem run` of a homogenize scene, and every shipped scene for a few events.
 

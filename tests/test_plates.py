@@ -47,7 +47,7 @@ def test_plate_beams_are_steel_sections_that_never_break():
 
 
 def _default_doc() -> dict:
-    """The default scene before issue 14 (tests/helpers.punch_beam): driven on one top layer."""
+    """The former default scene (tests/helpers.punch_beam): driven on one top layer."""
     return punch_beam()
 
 
