@@ -5,7 +5,10 @@ Most cases call ``tdem.cli.main`` in-process: every one of them must be rejected
 ``ti.init`` (``init_taichi`` is replaced by a tripwire, so a case that slips through validation
 fails loudly and the test process never initializes Taichi). A smaller set runs the real
 ``tdem`` executable: the exit status, the absence of a traceback, and the errors that are only
-found once the lattice exists (mesh files, rigid-body modes, empty regions, --resume).
+found once the lattice exists (mesh files, rigid-body modes, empty regions, --resume). Where
+what a command leaves in its folders is the point, not its process (the set-up runs, a
+successful --overwrite, --resume or render), ``tdem`` runs in this process (conftest's
+``tdem_cli``).
 """
 from __future__ import annotations
 
@@ -23,6 +26,8 @@ from pathlib import Path
 import pytest
 
 from tdem import cli
+from tdem.run import run_scene
+from tdem.scene import load_scene
 
 ROOT = Path(__file__).resolve().parents[1]
 _EXE = ROOT / ".venv" / "bin" / "tdem"
@@ -742,12 +747,13 @@ def test_exe_sweep_with_some_seeds_refused(tmp_path):
     assert (out / "sweep.csv").read_bytes() == before
 
 
-def test_exe_overwrite_keeps_the_users_files(tmp_path):
+def test_exe_overwrite_keeps_the_users_files(tmp_path, tdem_cli):
     """--overwrite removes only the names tdem writes: a user's cracks_mine.png, particles_mine.vtu,
-    extra.vtu and snapshot_backup.npz beside tdem's own stay."""
+    extra.vtu and snapshot_backup.npz beside tdem's own stay. (`tdem` in this process: the files
+    are the point, not the process.)"""
     scene = write_scene(tmp_path, scene_doc(setv("output", {"every": 2})))
     out = tmp_path / "out"
-    assert run_tdem(["run", scene, "-o", out])[0] == 0
+    assert tdem_cli(["run", scene, "-o", out])[0] == 0
     mine = [out / "renders" / "cracks_mine.png", out / "vtu" / "particles_mine.vtu",
             out / "vtu" / "extra.vtu", out / "snapshots" / "snapshot_backup.npz"]
     for f in mine:
@@ -755,11 +761,11 @@ def test_exe_overwrite_keeps_the_users_files(tmp_path):
         f.write_bytes(b"mine")
     stale = out / "snapshots" / "snapshot_0009999.npz"
     stale.write_bytes(b"old")
-    rc, stdout, stderr = run_tdem(["run", scene, "-o", out, "--overwrite"])
+    rc, stdout, stderr = tdem_cli(["run", scene, "-o", out, "--overwrite"])
     assert rc == 0, stderr
     assert all(f.read_bytes() == b"mine" for f in mine)
     assert not stale.exists() and (out / "snapshots" / "snapshot_0000002.npz").is_file()
-    rc, stdout, stderr = run_tdem(["render", out])
+    rc, stdout, stderr = tdem_cli(["render", out])
     assert rc == 0, stderr
 
 
@@ -779,13 +785,14 @@ def test_exe_bare_tdem_leaves_another_scenes_run_alone(tmp_path):
     assert (out / ".tdem-run.json").read_text() == marker
 
 
-def test_exe_render_output_and_busy_folder(tmp_path):
+def test_exe_render_output_and_busy_folder(tmp_path, tdem_cli):
     """render's -o must be a .png file; without -o a folder whose run is still writing is
-    refused (its lock is held)."""
+    refused (its lock is held). (The run folder and the render that succeeds: `tdem` in this
+    process.)"""
     import fcntl
-    scene = write_scene(tmp_path, scene_doc(setv("output", {"every": 2})))
+    scene = write_scene(tmp_path, scene_doc(setv("output", {"every": 2, "vtu": False, "render": False})))
     out = tmp_path / "out"
-    assert run_tdem(["run", scene, "-o", out])[0] == 0
+    assert tdem_cli(["run", scene, "-o", out])[0] == 0
     for bad in (tmp_path, tmp_path / "x.jpg"):
         rc, stdout, stderr = run_tdem(["render", out, "-o", bad])
         check_error(rc, stdout, stderr, key="-o", values=[str(bad)], dotted=False)
@@ -796,7 +803,7 @@ def test_exe_render_output_and_busy_folder(tmp_path):
         fcntl.flock(lock, fcntl.LOCK_EX)
         rc, stdout, stderr = run_tdem(["render", out])
         assert "is writing into this folder" in check_error(rc, stdout, stderr, key="OUT", dotted=False)
-        rc, stdout, stderr = run_tdem(["render", out, "-o", tmp_path / "elsewhere.png"])
+        rc, stdout, stderr = tdem_cli(["render", out, "-o", tmp_path / "elsewhere.png"])
         assert rc == 0 and (tmp_path / "elsewhere.png").stat().st_size > 1000, stderr
 
 
@@ -810,13 +817,13 @@ def test_exe_rebar_outside_mesh_solid(meshes, tmp_path):
     assert not out.exists()
 
 
-def test_exe_rebar_from_face_to_face_of_a_mesh_solid(meshes, tmp_path):
+def test_exe_rebar_from_face_to_face_of_a_mesh_solid(meshes, tmp_path, tdem_cli):
     """A bar from one end face of the mesh solid to the other lies in it, as in the same box
-    (the mesh's point test alone calls its end points outside)."""
+    (the mesh's point test alone calls its end points outside). (`tdem` in this process.)"""
     bar = {"points": [[0.0, 0.05, 0.05], [0.2, 0.05, 0.05]], "diameter": 0.01}
     doc = scene_doc(as_3d_mesh("closed.stl", rebar=[bar]))
     scene = write_scene(meshes, doc, f"scene_{tmp_path.name}.toml")
-    rc, stdout, stderr = run_tdem(["run", scene, "-o", tmp_path / "out"])
+    rc, stdout, stderr = tdem_cli(["run", scene, "-o", tmp_path / "out"])
     assert rc == 0 and error_lines(stderr) == [], stderr
     assert json.loads((tmp_path / "out" / "summary.json").read_text())["steel_beams"] >= 3
 
@@ -845,7 +852,7 @@ def test_exe_region_errors(tmp_path, mutation, key, values):
     assert not out.exists()
 
 
-def test_exe_resume_without_checkpoint(tmp_path):
+def test_exe_resume_without_checkpoint(tmp_path, tdem_cli):
     """A run of this scene killed before its first checkpoint, or before it made its folder,
     resumes from the start: the result is a fresh run's, tdem's stale files go, the user's
     stay."""
@@ -853,13 +860,13 @@ def test_exe_resume_without_checkpoint(tmp_path):
     out = _populated_out(tmp_path)
     rc, stdout, stderr = run_tdem(["run", scene, "-o", out, "--resume"])
     assert rc == 0 and error_lines(stderr) == [], stderr
-    fresh = tmp_path / "fresh"
-    assert run_tdem(["run", scene, "-o", fresh])[0] == 0
+    fresh = tmp_path / "fresh"                 # the reference: a plain run, in this process
+    run_scene(load_scene(scene), fresh)
     assert (out / "curve.csv").read_bytes() == (fresh / "curve.csv").read_bytes()
     assert not (out / "snapshots" / "snapshot_0000001.npz").exists()
     assert (out / "renders" / "crack.png").read_bytes() == b"old"
     missing = tmp_path / "never"           # killed before it made its folder
-    rc, stdout, stderr = run_tdem(["run", scene, "-o", missing, "--resume"])
+    rc, stdout, stderr = tdem_cli(["run", scene, "-o", missing, "--resume"])
     assert rc == 0 and (missing / "curve.csv").read_bytes() == (fresh / "curve.csv").read_bytes()
 
 
