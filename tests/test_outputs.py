@@ -138,14 +138,15 @@ def test_default_scene_runs_whole(default_run):
     assert list((out / "renders").glob("*.png"))
 
 
-def test_default_scene_can_be_run_again(default_run):
+def test_default_scene_can_be_run_again(default_run, tdem_cli):
     """`tdem` a second time in the same folder (the README's first command, repeated): exit 0,
-    the finished run reported again and every file left as it was."""
+    the finished run reported again and every file left as it was (the first `tdem` is the
+    executable, this one runs in this process)."""
     out, stdout = default_run
     before = {p: p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()}
-    r = subprocess.run(TDEM, cwd=out.parent.parent, env=ENV, capture_output=True, text=True)
-    assert r.returncode == 0, r.stderr
-    assert json_line(r.stdout) == json_line(stdout)
+    rc, again, stderr = tdem_cli([], out.parent.parent)
+    assert rc == 0, stderr
+    assert json_line(again) == json_line(stdout)
     assert {p: p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()} == before
 
 
@@ -209,31 +210,32 @@ def homogenize_scene(tmp_path: Path, concrete: dict, cells, randomness: float, s
     return write_scene(tmp_path, data, f"hom_{seed}_{randomness}.toml")
 
 
-def tdem_json(args: list[str], cwd: Path) -> dict:
-    r = subprocess.run(TDEM + args, cwd=cwd, env=ENV, capture_output=True, text=True)
-    assert r.returncode == 0, r.stderr
-    return json_line(r.stdout)
+def tdem_json(tdem_cli, args: list[str], cwd: Path) -> dict:
+    """The JSON line of `tdem ARGS`, run in this process (conftest's tdem_cli), exit 0."""
+    rc, stdout, stderr = tdem_cli(args, cwd)
+    assert rc == 0, stderr
+    return json_line(stdout)
 
 
-def test_tdem_run_of_a_homogenize_scene_is_the_closed_form(tmp_path):
+def test_tdem_run_of_a_homogenize_scene_is_the_closed_form(tmp_path, tdem_cli):
     """`tdem run` of a regular 12 x 12 lattice in homogenize mode: E_x = E_y = E_b = 40 GPa and
     nu = 0 (the x-beams carry the stretch alone), to 1e-9, in stdout and summary.json."""
     path = homogenize_scene(tmp_path, {"E_b": 40e9, "alpha": 0.85, "eps_cr": 1e-4, "theta_cr": 1e-3},
                             (12, 12), 0.0, 1)
-    printed = tdem_json(["run", str(path), "-o", str(tmp_path / "o")], tmp_path)
+    printed = tdem_json(tdem_cli, ["run", str(path), "-o", str(tmp_path / "o")], tmp_path)
     summary = json.loads((tmp_path / "o" / "summary.json").read_text())
     assert printed["E_x"] == summary["E_x"] == pytest.approx(40e9, rel=1e-9)
     assert summary["E_y"] == pytest.approx(40e9, rel=1e-9)
     assert abs(summary["nu_x"]) < 1e-9 and summary["stop_reason"] == "homogenized"
 
 
-def test_homogenize_run_writes_the_contract_fields_and_empty_tables(tmp_path):
+def test_homogenize_run_writes_the_contract_fields_and_empty_tables(tmp_path, tdem_cli):
     """A homogenize run has no event: summary.json still holds every field INTERFACE.md lists
     (the event ones as for a run without events, the solves' residual), and curve.csv and
     cracks.csv hold their headers only."""
     path = homogenize_scene(tmp_path, {"E_b": 40e9, "alpha": 0.85, "eps_cr": 1e-4, "theta_cr": 1e-3},
                             (10, 10), 1.0, 3)
-    tdem_json(["run", str(path), "-o", str(tmp_path / "o")], tmp_path)
+    tdem_json(tdem_cli, ["run", str(path), "-o", str(tmp_path / "o")], tmp_path)
     s = json.loads((tmp_path / "o" / "summary.json").read_text())
     for key in ("scene", "dim", "particles", "beams", "dofs", "events", "stop_reason", "peak_force",
                 "displacement_at_peak", "max_residual", "refactorizations", "wall_seconds",
@@ -246,7 +248,7 @@ def test_homogenize_run_writes_the_contract_fields_and_empty_tables(tmp_path):
     assert len((tmp_path / "o" / "cracks.csv").read_text().splitlines()) == 1
 
 
-def test_homogenize_run_writes_its_state_as_event_0(tmp_path):
+def test_homogenize_run_writes_its_state_as_event_0(tmp_path, tdem_cli):
     """A homogenize run writes what INTERFACE.md lists for `tdem run`: lattice.npz, the snapshot
     of event 0 (the tension test along x, every beam intact), its particles' VTU in tdem.pvd, the
     crack pictures (no curve.png: there is no curve), and `tdem render` reads it. On the regular
@@ -259,7 +261,7 @@ def test_homogenize_run_writes_its_state_as_event_0(tmp_path):
     path = homogenize_scene(tmp_path, {"E_b": 40e9, "alpha": 0.85, "eps_cr": 1e-4, "theta_cr": 1e-3},
                             (12, 12), 0.0, 1)
     out = tmp_path / "o"
-    tdem_json(["run", str(path), "-o", str(out)], tmp_path)
+    tdem_json(tdem_cli, ["run", str(path), "-o", str(out)], tmp_path)
     snap = read_npz(out / "snapshots" / "snapshot_0000000.npz")
     assert int(snap["event"]) == 0 and not snap["beam_state"].any() and (snap["broken_event"] == -1).all()
     pvd = (out / "tdem.pvd").read_text()
@@ -282,12 +284,11 @@ def test_homogenize_run_writes_its_state_as_event_0(tmp_path):
                        capture_output=True, text=True)
     assert r.returncode == 0 and (tmp_path / "h.png").stat().st_size > 1000, r.stderr
     assert "Warning" not in r.stderr
-    r = subprocess.run(TDEM + ["render", str(out), "--event", "0", "-o", str(tmp_path / "h0.png")],
-                       cwd=tmp_path, env=ENV, capture_output=True, text=True)
-    assert r.returncode == 0 and (tmp_path / "h0.png").read_bytes() == (tmp_path / "h.png").read_bytes(), r.stderr
+    rc, _, stderr = tdem_cli(["render", str(out), "--event", "0", "-o", str(tmp_path / "h0.png")], tmp_path)
+    assert rc == 0 and (tmp_path / "h0.png").read_bytes() == (tmp_path / "h.png").read_bytes(), stderr
     doc = tomllib.loads(path.read_text()) | {"output": {"vtu": False, "render": False}}
     quiet = write_scene(tmp_path, doc, "quiet.toml")
-    tdem_json(["run", str(quiet), "-o", str(tmp_path / "q")], tmp_path)
+    tdem_json(tdem_cli, ["run", str(quiet), "-o", str(tmp_path / "q")], tmp_path)
     assert not (tmp_path / "q" / "vtu").exists() and not (tmp_path / "q" / "renders").exists()
     assert not (tmp_path / "q" / "tdem.pvd").exists() and (tmp_path / "q" / "lattice.npz").is_file()
 
@@ -332,17 +333,17 @@ def test_calibrate_prints_json_alone_with_the_seeds_scatter(tmp_path):
     assert 0 < cal["E"]["sd"] < 0.1 * 30e9 and 0 < cal["nu"]["sd"] < 0.1
 
 
-def test_tdem_calibrate_then_run_meets_the_target(tmp_path):
+def test_tdem_calibrate_then_run_meets_the_target(tmp_path, tdem_cli):
     """`tdem calibrate` for E = 30 GPa, nu = 0.18 on 12 x 12 cells (seed 2), then `tdem run` of
     the same unit box as a homogenize scene with the E_b and alpha it printed: the axes' mean E
     and nu are the targets (1e-3)."""
-    cal = tdem_json(["calibrate", "--dim", "2", "--E", "30e9", "--nu", "0.18", "--cells", "12",
+    cal = tdem_json(tdem_cli, ["calibrate", "--dim", "2", "--E", "30e9", "--nu", "0.18", "--cells", "12",
                      "--seed", "2"], tmp_path)
     assert cal["E"]["mean"] == pytest.approx(30e9, rel=1e-3)
     assert cal["nu"]["mean"] == pytest.approx(0.18, abs=1e-3)
     concrete = {"E_b": cal["E_b"], "alpha": cal["alpha"], "eps_cr": 1e-4, "theta_cr": 1e-3}
     path = homogenize_scene(tmp_path, concrete, (12, 12), 1.0, 2)
-    tdem_json(["run", str(path), "-o", str(tmp_path / "o")], tmp_path)
+    tdem_json(tdem_cli, ["run", str(path), "-o", str(tmp_path / "o")], tmp_path)
     s = json.loads((tmp_path / "o" / "summary.json").read_text())
     assert (s["E_x"] + s["E_y"]) / 2 == pytest.approx(30e9, rel=1e-3)
     assert (s["nu_x"] + s["nu_y"]) / 2 == pytest.approx(0.18, abs=1e-3)
