@@ -12,6 +12,8 @@ import pytest
 from tdem import io
 from tdem.cracks import crack_table
 from tdem.results import crack_history
+from tdem.run import run_scene
+from tdem.scene import load_scene
 from tdem.errors import TdemError
 from tdem.plots import envelope, first_cracks, plot_crack_openings, plot_curve, read_cracks
 from tdem.render import (CRACK_CMAP, box_edges, crack_figure, figure_image, nice_length,
@@ -105,12 +107,12 @@ def tdem(*args: str) -> subprocess.CompletedProcess:
 
 
 def make_run(folder: Path, text: str) -> Path:
+    """`tdem run` of the scene ``text``, in this process (the library call the command makes)."""
     folder.mkdir(parents=True, exist_ok=True)
     scene = folder / "scene.toml"
     scene.write_text(text)
     out = folder / "out"
-    done = tdem("run", str(scene), "-o", str(out))
-    assert done.returncode == 0, done.stderr
+    run_scene(load_scene(scene), out)
     return out
 
 
@@ -196,14 +198,16 @@ def test_event_that_is_not_a_snapshot_is_a_user_error(run2d):
         render_image(run2d, event=7)
 
 
-def test_cli_render_event_and_bad_event(run2d, tmp_path):
+def test_cli_render_event_and_bad_event(run2d, tmp_path, tdem_cli):
+    """`tdem render --event` (in this process) prints the picture it wrote; the executable
+    refuses an event without a snapshot with exit 2 and one line."""
     k = snapshot_events(run2d)[1]
-    done = tdem("render", str(run2d), "--event", str(k))
-    assert done.returncode == 0, done.stderr
+    rc, stdout, stderr = tdem_cli(["render", str(run2d), "--event", str(k)])
+    assert rc == 0, stderr
     png = run2d / "renders" / f"cracks_{k}.png"
-    assert done.stdout.split() == [str(png)] and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert stdout.split() == [str(png)] and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     target = tmp_path / "pic.png"
-    assert tdem("render", str(run2d), "--event", str(k), "-o", str(target)).returncode == 0
+    assert tdem_cli(["render", str(run2d), "--event", str(k), "-o", str(target)])[0] == 0
     assert target.is_file()
     bad = tdem("render", str(run2d), "--event", str(k + 1))
     assert bad.returncode == 2
