@@ -15,6 +15,7 @@ import pytest
 from helpers import assert_same_run, plate, scene, write_scene
 from tdem.io import read_curve
 from tdem.run import run_scene
+from tdem.scene import load_scene
 
 TDEM = [sys.executable, "-m", "tdem.cli"]
 
@@ -62,13 +63,15 @@ def test_resume_is_byte_identical(tmp_path, tol):
     assert_same_run(tmp_path / "full", tmp_path / "part")
 
 
-def test_resume_after_sigkill(tmp_path):
+def test_resume_after_sigkill(tmp_path, tdem_cli):
+    """`tdem run` killed (SIGKILL, a real process) after its first checkpoint, then resumed
+    (`tdem run --resume`, in this process): the curve of the run never stopped (also in this
+    process)."""
     data = plate((64, 32), max_events=400)
     data["output"]["every"] = 5
     path = write_scene(tmp_path, data)
     env = dict(os.environ, CI="1")
-    subprocess.run(TDEM + ["run", str(path), "-o", str(tmp_path / "full")], check=True, env=env,
-                   capture_output=True)
+    run_scene(load_scene(path), tmp_path / "full")
     proc = subprocess.Popen(TDEM + ["run", str(path), "-o", str(tmp_path / "killed")], env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     ck = tmp_path / "killed" / "checkpoint.npz"
@@ -81,9 +84,8 @@ def test_resume_after_sigkill(tmp_path):
     partial = read_curve(tmp_path / "killed" / "curve.csv")
     full = read_curve(tmp_path / "full" / "curve.csv")
     assert 0 < len(partial) < len(full)               # it was really interrupted
-    r = subprocess.run(TDEM + ["run", str(path), "-o", str(tmp_path / "killed"), "--resume"],
-                       env=env, capture_output=True, text=True)
-    assert r.returncode == 0, r.stderr
+    rc, _, stderr = tdem_cli(["run", str(path), "-o", str(tmp_path / "killed"), "--resume"])
+    assert rc == 0, stderr
     assert (tmp_path / "full/curve.csv").read_bytes() == (tmp_path / "killed/curve.csv").read_bytes()
 
 
