@@ -32,12 +32,22 @@ def _scene_file(folder: Path, seed: int = 1) -> Path:
 
 
 @pytest.fixture(scope="module")
-def swept(tmp_path_factory):
+def cluster():
+    """The address of a 2-worker LocalCluster made as `tdem sweep --workers 2` makes its own
+    (sweep._client), shared by this module's in-process sweeps: each of them would otherwise
+    start its workers, and Taichi in each, again. The sweeps that test a cluster of their own
+    (a killed client, a killed worker) run `tdem sweep --workers 2` in a process of their own."""
+    with sweep._client(2, None) as client:
+        yield client.scheduler.address
+
+
+@pytest.fixture(scope="module")
+def swept(tmp_path_factory, cluster):
     """One sweep of 3 seeds on a 2-worker LocalCluster, and 3 plain runs of the scene files
     with ``seed = s`` written out, for reference."""
     tmp = tmp_path_factory.mktemp("sweep")
     scene = _scene_file(tmp)
-    res = sweep.run_sweep(scene, SEEDS, tmp / "out", workers=2, progress=False)
+    res = sweep.run_sweep(scene, SEEDS, tmp / "out", scheduler=cluster, progress=False)
     for s in SEEDS:
         run_scene(load_scene(_scene_file(tmp, s)), tmp / "plain" / f"seed-{s}")
     return scene, res, tmp
@@ -140,7 +150,7 @@ def _wait_for_checkpoint(proc: subprocess.Popen, out: Path, timeout: float = 60.
         time.sleep(0.005)
 
 
-def test_client_killed_then_rerun_gives_the_same_sweep(swept):
+def test_client_killed_then_rerun_gives_the_same_sweep(swept, cluster):
     """SIGKILL of the sweep's client mid-run: its workers go too, the rerun resumes and ends with
     the sweep.csv and curves of the uninterrupted sweep."""
     scene, _, tmp = swept
@@ -153,7 +163,7 @@ def test_client_killed_then_rerun_gives_the_same_sweep(swept):
     assert len(list(out.glob("seed-*/summary.json"))) < 3      # it was interrupted
     psutil.wait_procs(workers, timeout=20)
     assert not [w for w in workers if w.is_running() and w.status() != psutil.STATUS_ZOMBIE]
-    res = sweep.run_sweep(scene, SEEDS, out, workers=2, progress=False)
+    res = sweep.run_sweep(scene, SEEDS, out, scheduler=cluster, progress=False)
     assert res.failed == {}
     assert _untimed(out / "sweep.csv") == _untimed(tmp / "out" / "sweep.csv")
     for s in SEEDS:
@@ -190,10 +200,10 @@ def _fails_for_seed_2(scene_path, digest, seed, out, arch):
     return _run_seed(scene_path, "0" * 64 if seed == 2 else digest, seed, out, arch)
 
 
-def test_a_failing_seed_is_reported_and_the_others_go_on(swept, capsys, monkeypatch):
+def test_a_failing_seed_is_reported_and_the_others_go_on(swept, cluster, capsys, monkeypatch):
     scene, _, tmp = swept
     monkeypatch.setattr(sweep, "run_seed", _fails_for_seed_2)
-    code = cli.main(["sweep", str(scene), "--seeds", "1,2", "--workers", "1",
+    code = cli.main(["sweep", str(scene), "--seeds", "1,2", "--scheduler", cluster,
                      "-o", str(tmp / "failing")])
     err = capsys.readouterr().err.splitlines()
     assert code == 2                    # the input changed under the sweep: bad input, not a crash
@@ -211,10 +221,10 @@ def _numerical_failure_for_seed_2(scene_path, digest, seed, out, arch):
     return _run_seed(scene_path, digest, seed, out, arch)
 
 
-def test_a_seed_failing_inside_tdem_exits_1(swept, capsys, monkeypatch):
+def test_a_seed_failing_inside_tdem_exits_1(swept, cluster, capsys, monkeypatch):
     scene, _, tmp = swept
     monkeypatch.setattr(sweep, "run_seed", _numerical_failure_for_seed_2)
-    code = cli.main(["sweep", str(scene), "--seeds", "1,2", "--workers", "1",
+    code = cli.main(["sweep", str(scene), "--seeds", "1,2", "--scheduler", cluster,
                      "-o", str(tmp / "numerical")])
     assert code == 1
     assert capsys.readouterr().err.splitlines() == ["error: seed 2: numerical failure: a stand-in"]
