@@ -38,6 +38,7 @@ def tdem_cli(monkeypatch, capfd):
     def run(argv, cwd=None):
         if cwd is not None:
             monkeypatch.chdir(cwd)
+        monkeypatch.setattr(sys, "argv", ["tdem", *map(str, argv)])   # what tdem writes of its command
         capfd.readouterr()
         handler = logging.StreamHandler(sys.stderr)
         handler.setLevel(logging.WARNING)

@@ -113,13 +113,14 @@ def test_calibration_round_trip_on_held_out_seeds():
     assert np.mean([k["peak_stress"] for _, k in res]) == pytest.approx(20e6, rel=0.10)
 
 
-def test_calibrate_writes_a_concrete_table_a_scene_accepts(tmp_path):
+def test_calibrate_writes_a_concrete_table_a_scene_accepts(tmp_path, tdem_cli):
+    """`tdem calibrate --ft --fc -o FILE` (in this process): the table it writes is the one it
+    prints, and a scene reads it."""
     out = tmp_path / "concrete.toml"
-    p = subprocess.run(TDEM + ["calibrate", "--dim", "2", "--E", "32e9", "--nu", "0.2", "--ft", "2.6e6",
-                               "--fc", "15e6", "--cells", "6", "--seeds", "1", "-o", str(out)],
-                       capture_output=True, text=True, timeout=300)
-    assert p.returncode == 0, p.stderr
-    printed = json.loads(p.stdout.strip().splitlines()[-1])
+    rc, stdout, stderr = tdem_cli(["calibrate", "--dim", "2", "--E", "32e9", "--nu", "0.2", "--ft", "2.6e6",
+                                   "--fc", "15e6", "--cells", "6", "--seeds", "1", "-o", str(out)])
+    assert rc == 0, stderr
+    printed = json.loads(stdout.strip().splitlines()[-1])
     assert printed["f_t"]["mean"] == pytest.approx(2.6e6, rel=1e-6)
     doc = prism()
     del doc["concrete"]
