@@ -20,6 +20,8 @@
  * Every function returns 0 on success, TDEM_BAD_ARG for an argument it refuses (checked
  * before CHOLMOD sees it), or CHOLMOD's status (negative: an error, positive: a warning such
  * as CHOLMOD_NOT_POSDEF). Built by tools/setup.sh. */
+#define _GNU_SOURCE
+#include <fcntl.h>
 #include <math.h>
 #include <pthread.h>
 #include <sched.h>
@@ -47,6 +49,7 @@ typedef struct {
     struct backplan *plan;   /* the two-thread back solve's split of the etree, or NULL */
     int planned;             /* plan made (or found not worth making) for the current pattern */
     int serial_back;         /* 1: the back solve on one thread whatever the plan */
+    int any_load;            /* 1: the second thread even when no core is free for it */
 } tdem_chol;
 
 #define RANK_MAX 8
@@ -70,12 +73,54 @@ static int status(tdem_chol *h) { return h->cm.status == CHOLMOD_OK ? 0 : h->cm.
 #define BACK_PARALLEL_MIN 2000000L  /* entries of L from which the back solve takes two threads */
 #endif
 
-/* Wait for cond: spin a while, then yield the core (the other thread may need it). */
-#define SPIN_UNTIL(cond) do { \
+/* Waits between the two threads. The caller's thread (A) never waits for the second (B) except
+ * for one unit of work that B has claimed and is doing: whatever B has not claimed when A gets to
+ * it, A does itself (work is claimed by compare-and-swap on a counter). B waits for A's progress
+ * with a spin, then yields its core, and gives up after WAIT_GIVE_UP_NS without progress (A then
+ * does B's share): so on oversubscribed cores, where either thread may wait a time slice for the
+ * scheduler, an update or a back solve costs at most what one thread costs, plus one unit. */
+#define WAIT_GIVE_UP_NS 5000000L     /* 5 ms */
+
+static long now_ns(void)
+{
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return (long) t.tv_sec * 1000000000L + t.tv_nsec;
+}
+
+/* Spin-then-yield until cond; with give_up, return 0 once WAIT_GIVE_UP_NS pass without it. */
+#define WAIT_FOR(cond, give_up, ok) do { \
+        long t0_ = 0; \
+        (ok) = 1; \
         for (int spin_ = 0; !(cond); spin_++) { \
-            if (spin_ < 4000) __builtin_ia32_pause(); else sched_yield(); \
+            if (spin_ < 2000) { __builtin_ia32_pause(); continue; } \
+            sched_yield(); \
+            if (!(give_up)) continue; \
+            if (t0_ == 0) t0_ = now_ns(); \
+            else if (now_ns() - t0_ > WAIT_GIVE_UP_NS) { (ok) = 0; break; } \
         } \
     } while (0)
+
+static inline int load_acq(const int *v) { return __atomic_load_n(v, __ATOMIC_ACQUIRE); }
+static inline void store_rel(int *v, int x) { __atomic_store_n(v, x, __ATOMIC_RELEASE); }
+static inline int claim_one(int *next, int k)      /* B: unit k, if A has not taken it */
+{
+    return __atomic_compare_exchange_n(next, &k, k + 1, 0, __ATOMIC_ACQ_REL, __ATOMIC_ACQUIRE);
+}
+static int claim_rest(int *next, int end)         /* A: every unit from the returned one on */
+{
+    int k = load_acq(next);
+    while (k < end &&
+           !__atomic_compare_exchange_n(next, &k, end, 0, __ATOMIC_ACQ_REL, __ATOMIC_ACQUIRE)) {}
+    return k;
+}
+
+/* One column of a shared path: its place in L, B's first row position s (rows >= the split
+ * row R), and the pivot's scalars that the rows need. */
+struct pcol {
+    int j, p, len, s;
+    double g[8], wj[8], xo, xn;
+};
 
 struct backplan {
     int *runs_a, *runs_b;    /* each thread's runs: their last (head) column, from the last */
@@ -87,20 +132,23 @@ struct backplan {
     pthread_t thread;
     pthread_mutex_t mu;
     pthread_cond_t cv;
-    int job, quit;           /* job: a solve to do (set by A, cleared by B when done) */
+    int job, quit;           /* job: 1 a back solve, 2 a path; set by A only while B is idle (0),
+                              * cleared by B when it leaves the job */
+    /* the job's units: B's runs (back solve) or B's rows of the path's columns (path); next: the
+     * first unit not yet claimed, done: the units finished by B, in order */
+    int next, done, units;
     const cholmod_factor *L;
     double *z;
-    volatile int progress;   /* A has finished every one of its columns >= progress */
-    volatile int b_done;
-    /* the one-pass update's long columns, shared row by row (job 2): A publishes a column's
-     * scalars and the rows [q0, q1) that are B's, then bumps pseq; B does them, then sets
-     * pdone = pseq; end: no more columns on this path */
-    volatile int pseq, pdone;
-    struct { int q0, q1, end; double g[8], wj[8], xo, xn; } col;
-    int ncol;
+    int progress;            /* back solve: A has finished every one of its columns >= progress */
+    /* the one-pass update's path (job 2): A publishes column k's scalars in q[k], then sets
+     * pub = k + 1; B does the rows >= R of the columns below the split */
+    struct pcol *q;
+    int qcap, pub, ncol;
     double *Lx, *w;
     const int *Li;
-    long shared;             /* path columns shared so far (a count for the tests) */
+    long split;              /* paths split between the threads (whoever did B's share) */
+    long shared;             /* path columns whose rows B did */
+    long busy;               /* jobs not given to B because it was still leaving the last one */
 };
 
 /* The run CHOLMOD's ldl_dltsolve_1 takes at column j (1, 2 or 3 columns: j, j-1, j-2). */
@@ -165,15 +213,23 @@ static inline void back_run(const int *Lp, const int *Li, const int *Lnz, const 
     }
 }
 
+/* B's side of a back solve: its runs in order, each claimed once A has done the column it
+ * waits for; it leaves when A has taken the rest or A made no progress for WAIT_GIVE_UP_NS. */
 static void back_b(struct backplan *pl)
 {
     const cholmod_factor *L = pl->L;
     const int *Lp = L->p, *Li = L->i, *Lnz = L->nz;
     const double *Lx = L->x;
-    for (int k = 0; k < pl->nb; k++) {
-        int j = pl->runs_b[k], w = pl->wait_b[k];
-        if (w >= 0) SPIN_UNTIL(__atomic_load_n(&pl->progress, __ATOMIC_ACQUIRE) <= w);
+    for (int k = load_acq(&pl->next); k < pl->units; k = load_acq(&pl->next)) {
+        int w = pl->wait_b[k], ok;
+        if (w >= 0) {
+            WAIT_FOR(load_acq(&pl->progress) <= w || load_acq(&pl->next) != k, 1, ok);
+            if (!ok) return;
+        }
+        if (!claim_one(&pl->next, k)) return;
+        int j = pl->runs_b[k];
         back_run(Lp, Li, Lnz, Lx, pl->z, j, pl->size[j]);
+        store_rel(&pl->done, k + 1);
     }
 }
 
@@ -186,14 +242,71 @@ static void *back_worker(void *arg)
     for (;;) {
         while (!pl->job && !pl->quit) pthread_cond_wait(&pl->cv, &pl->mu);
         if (pl->quit) break;
+        int job = pl->job;
         pthread_mutex_unlock(&pl->mu);
-        if (pl->job == 2) path_b(pl); else back_b(pl);
+        if (job == 2) path_b(pl); else back_b(pl);
         pthread_mutex_lock(&pl->mu);
         pl->job = 0;
-        __atomic_store_n(&pl->b_done, 1, __ATOMIC_RELEASE);
     }
     pthread_mutex_unlock(&pl->mu);
     return NULL;
+}
+
+/* Whether a core is free for a second thread now: fewer runnable threads on the machine (the
+ * kernel's count in /proc/loadavg, this one included) than cores this process may use. Where
+ * none is, the second thread would only wait for the scheduler; where the count cannot be read,
+ * a core is taken as free (the bounded waits still hold). */
+static int core_free(void)
+{
+    static int cores = 0;
+    if (cores == 0) {
+        cpu_set_t set;
+        cores = sched_getaffinity(0, sizeof set, &set) == 0 ? CPU_COUNT(&set) : 1;
+    }
+    if (cores < 2) return 0;
+    char buf[256];
+    int fd = open("/proc/loadavg", O_RDONLY | O_CLOEXEC);
+    if (fd < 0) return 1;
+    ssize_t got = read(fd, buf, sizeof buf - 1);
+    close(fd);
+    if (got <= 0) return 1;
+    buf[got] = 0;
+    char *s = buf;                           /* "0.52 0.58 0.59 2/311 12345": the 4th field */
+    for (int f = 0; f < 3 && s; f++) { s = strchr(s, ' '); if (s) s++; }
+    if (s == NULL) return 1;
+    return atoi(s) < cores;
+}
+
+/* Give B a job of ``units`` units (the job's other fields set by the caller beforehand only
+ * matter once B takes it). Returns 0, and gives nothing, where no core is free for B (unless
+ * any_load) or while B is still leaving its last job (not yet scheduled since): the caller then
+ * does all the work itself. */
+static int dispatch(struct backplan *pl, int job, int units, int any_load)
+{
+    if (!any_load && !core_free()) return 0;
+    pthread_mutex_lock(&pl->mu);
+    int idle = pl->job == 0;
+    if (idle) {
+        pl->next = pl->done = pl->pub = 0;
+        pl->units = units;
+        pl->job = job;
+        pthread_cond_signal(&pl->cv);
+    } else {
+        pl->busy++;
+    }
+    pthread_mutex_unlock(&pl->mu);
+    return idle;
+}
+
+/* A, its own share done: the units before ``end`` that B has not claimed, once B has finished
+ * those it claimed; returns the first unit that is A's (``end`` if B did them all). */
+static int take_rest(struct backplan *pl, int end)
+{
+    int k = claim_rest(&pl->next, end), ok;
+    WAIT_FOR(load_acq(&pl->done) >= k, 0, ok);
+    (void) ok;
+    pl->done = end;          /* A's from k on: B waits on nothing before end any more */
+    return k;
 }
 
 static void plan_free(tdem_chol *h)
@@ -216,6 +329,7 @@ static void plan_free(tdem_chol *h)
     free(pl->runs_b);
     free(pl->wait_b);
     free(pl->size);
+    free(pl->q);
     free(pl);
     h->plan = NULL;
 }
@@ -364,18 +478,17 @@ static void back_solve(tdem_chol *h, const double *x, double *z)
     }
     pl->L = L;
     pl->z = z;
-    __atomic_store_n(&pl->progress, n, __ATOMIC_RELAXED);
-    __atomic_store_n(&pl->b_done, 0, __ATOMIC_RELAXED);
-    pthread_mutex_lock(&pl->mu);
-    pl->job = 1;
-    pthread_cond_signal(&pl->cv);
-    pthread_mutex_unlock(&pl->mu);
+    pl->progress = n;
+    int given = dispatch(pl, 1, pl->nb, h->any_load);
     for (int k = 0; k < pl->na; k++) {
         int j = pl->runs_a[k], g = pl->size[j];
         back_run(Lp, Li, Lnz, Lx, z, j, g);
-        __atomic_store_n(&pl->progress, j - g + 1, __ATOMIC_RELEASE);
+        if (given) store_rel(&pl->progress, j - g + 1);
     }
-    SPIN_UNTIL(__atomic_load_n(&pl->b_done, __ATOMIC_ACQUIRE));
+    for (int k = given ? take_rest(pl, pl->nb) : 0; k < pl->nb; k++) {
+        int j = pl->runs_b[k];
+        back_run(Lp, Li, Lnz, Lx, z, j, pl->size[j]);
+    }
 }
 
 static void free_numeric(tdem_chol *h)
@@ -566,88 +679,184 @@ static inline __attribute__((always_inline)) void path_rows(
     }
 }
 
-#define PATH_SPLIT_MIN 1024      /* rows of a path column from which B takes half of them */
+/* A path is shared between the threads from this many entries of L on its columns. */
+#ifndef PATH_PARALLEL_MIN
+#define PATH_PARALLEL_MIN 200000L
+#endif
 
-/* B's side of a path: each published column's rows [q0, q1), until the path's end. */
-static void path_b(struct backplan *pl)
+static inline __attribute__((always_inline)) void rows_of(
+    const struct pcol *c, int q0, int ncol, const int *Li, double *Lx, double *w)
 {
-    int seen = 0;
-    for (;;) {
-        SPIN_UNTIL(__atomic_load_n(&pl->pseq, __ATOMIC_ACQUIRE) != seen);
-        seen = pl->pseq;
-        if (pl->col.end) break;
-        const double *g = pl->col.g, *wj = pl->col.wj;
-        double xo = pl->col.xo, xn = pl->col.xn;
-        switch (pl->ncol) {
-            case 1: path_rows(pl->col.q0, pl->col.q1, 1, pl->Li, pl->Lx, pl->w, wj, g, xo, xn); break;
-            case 3: path_rows(pl->col.q0, pl->col.q1, 3, pl->Li, pl->Lx, pl->w, wj, g, xo, xn); break;
-            case 6: path_rows(pl->col.q0, pl->col.q1, 6, pl->Li, pl->Lx, pl->w, wj, g, xo, xn); break;
-            default: path_rows(pl->col.q0, pl->col.q1, pl->ncol, pl->Li, pl->Lx, pl->w, wj, g, xo, xn);
-        }
-        __atomic_store_n(&pl->pdone, seen, __ATOMIC_RELEASE);
+    switch (ncol) {     /* constant ncol: the loops over r unroll */
+        case 1: path_rows(q0, c->p + c->len, 1, Li, Lx, w, c->wj, c->g, c->xo, c->xn); break;
+        case 3: path_rows(q0, c->p + c->len, 3, Li, Lx, w, c->wj, c->g, c->xo, c->xn); break;
+        case 6: path_rows(q0, c->p + c->len, 6, Li, Lx, w, c->wj, c->g, c->xo, c->xn); break;
+        default: path_rows(q0, c->p + c->len, ncol, Li, Lx, w, c->wj, c->g, c->xo, c->xn);
     }
 }
 
-/* One path for ncol columns (inlined with a constant ncol, so that the loops over r unroll).
- * sorted: every column's rows are in increasing order, so the parent is the first row below
- * the diagonal (else the smallest, found on the way). pl: the worker thread to share the
- * long columns with (sorted factors only), or NULL. */
-static inline __attribute__((always_inline)) int onepass_path(
-    int j, int n, int ncol, double sigma, int sorted, const int *Lp, const int *Li,
-    const int *Lnz, double *Lx, double *x, double *w, struct backplan *pl)
+/* B's side of a path: the rows >= R of each column below the split, in column order, each
+ * column claimed once A has published its pivot. */
+static void path_b(struct backplan *pl)
 {
-    double alpha[RANK_MAX] = {0}, g[RANK_MAX] = {0}, wj[RANK_MAX] = {0};
-    for (int r = 0; r < ncol; r++) alpha[r] = 1.0;
-    int bad = 0, seq = 0, woken = 0;
+    for (int k = load_acq(&pl->next); k < pl->units; k = load_acq(&pl->next)) {
+        int ok;
+        WAIT_FOR(load_acq(&pl->pub) > k || load_acq(&pl->next) != k, 1, ok);
+        if (!ok || !claim_one(&pl->next, k)) return;
+        rows_of(&pl->q[k], pl->q[k].s, pl->ncol, pl->Li, pl->Lx, pl->w);
+        __atomic_fetch_add(&pl->shared, 1, __ATOMIC_RELAXED);
+        store_rel(&pl->done, k + 1);
+    }
+}
+
+/* The first position in [lo, hi) (rows in increasing order) whose row is >= r. */
+static int lower_row(const int *Li, int lo, int hi, int r)
+{
+    while (lo < hi) {
+        int mid = lo + (hi - lo) / 2;
+        if (Li[mid] < r) lo = mid + 1; else hi = mid;
+    }
+    return lo;
+}
+
+/* Where to split the columns q[0..m) of a path (their entries: work): B takes the rows >= R =
+ * q[K].j of the columns below K while A does the rest of them; the columns from K on (every row
+ * of a path column is a later column of the path: its ancestors in the etree) are split again
+ * the same way, or done by A alone. The K with the earliest estimated finish, max(A's rows, B's
+ * rows) + half the rest (split again), the row counts estimated on at most 256 of the columns
+ * below K; 0 when that saves under 15 %. */
+static int path_split(const struct pcol *q, int m, const int *Li, long work)
+{
+    long best_t = work - work * 15 / 100, prefix = 0;
+    int best_k = 0, k = 0;
+    for (int f = 16; f < 64; f++) {          /* candidates: the prefix at f / 64 of the work */
+        while (k < m - 1 && prefix < work / 64 * f) prefix += q[k++].len;
+        if (k <= 0 || k >= m) continue;
+        int r = q[k].j, stride = k / 256 + 1;
+        long ta = 0, tb = 0;
+        for (int c = 0; c < k; c += stride) {
+            int s = lower_row(Li, q[c].p + 1, q[c].p + q[c].len, r);
+            ta += s - q[c].p;                /* the diagonal (pivot) and the rows below R */
+            tb += q[c].p + q[c].len - s;
+        }
+        long rest = work - prefix;
+        long t = (ta > tb ? ta : tb) * stride + (rest >= PATH_PARALLEL_MIN / 2 ? rest / 2 : rest);
+        if (t < best_t) { best_t = t; best_k = k; }
+    }
+    return best_k;
+}
+
+/* The path from column j for ncol columns, on this thread, carrying the steps' alpha (inlined
+ * with a constant ncol, so that the loops over r unroll). sorted: every column's rows are in
+ * increasing order, so the parent is the first row below the diagonal (else the smallest,
+ * found on the way). */
+static inline __attribute__((always_inline)) int serial_path(
+    int j, int n, int ncol, double sigma, int sorted, const int *Lp, const int *Li,
+    const int *Lnz, double *Lx, double *x, double *w, double *alpha)
+{
+    double g[RANK_MAX] = {0}, wj[RANK_MAX] = {0};
+    int bad = 0;
     while (j >= 0) {
         int p = Lp[j], len = Lnz[j];
         double xo, xn;
         bad |= pivot(j, ncol, sigma, Lp, Lx, x, w, alpha, g, wj, &xo, &xn);
         int next = n;
-        if (pl != NULL && len - 1 >= PATH_SPLIT_MIN) {
-            if (!woken) {                    /* the first long column: wake B */
-                woken = 1;
-                pl->ncol = ncol;
-                pl->Li = Li;
-                pl->Lx = Lx;
-                pl->w = w;
-                pl->col.end = 0;
-                __atomic_store_n(&pl->pseq, 0, __ATOMIC_RELAXED);
-                __atomic_store_n(&pl->pdone, 0, __ATOMIC_RELAXED);
-                __atomic_store_n(&pl->b_done, 0, __ATOMIC_RELAXED);
-                pthread_mutex_lock(&pl->mu);
-                pl->job = 2;
-                pthread_cond_signal(&pl->cv);
-                pthread_mutex_unlock(&pl->mu);
-            }
-            int mid = p + 1 + (len - 1) / 2;
-            pl->shared++;
-            for (int r = 0; r < ncol; r++) { pl->col.g[r] = g[r]; pl->col.wj[r] = wj[r]; }
-            pl->col.xo = xo;
-            pl->col.xn = xn;
-            pl->col.q0 = mid;
-            pl->col.q1 = p + len;
-            __atomic_store_n(&pl->pseq, ++seq, __ATOMIC_RELEASE);
-            path_rows(p + 1, mid, ncol, Li, Lx, w, wj, g, xo, xn);
-            SPIN_UNTIL(__atomic_load_n(&pl->pdone, __ATOMIC_ACQUIRE) == seq);
-            next = Li[p + 1];                /* sorted */
-        } else {
-            for (int q = p + 1; q < p + len; q++) {
-                int i = Li[q];
-                double *wi = w + (size_t) i * RANK_MAX;
-                STEP(q, wj, g, xo, xn);
-                if (i < next) next = i;
-            }
-            if (sorted) next = len > 1 ? Li[p + 1] : n;
+        for (int q = p + 1; q < p + len; q++) {
+            int i = Li[q];
+            double *wi = w + (size_t) i * RANK_MAX;
+            STEP(q, wj, g, xo, xn);
+            if (i < next) next = i;
         }
+        if (sorted) next = len > 1 ? Li[p + 1] : n;
         j = next < n ? next : -1;
     }
-    if (woken) {
-        pl->col.end = 1;
-        __atomic_store_n(&pl->pseq, ++seq, __ATOMIC_RELEASE);
-        SPIN_UNTIL(__atomic_load_n(&pl->b_done, __ATOMIC_ACQUIRE));
-    }
     return bad;
+}
+
+/* The head of a shared path, on A with B where B is idle: levels of columns [k0, K), each split
+ * at R = q[K].j (path_split): A pivots each column, publishes it, does its rows < R, then, the
+ * level's columns published, the shares B has not claimed. B claims column k's rows >= R once
+ * A has published it (so a level's shares wait for the level before it). Each row of each column
+ * gets the same arithmetic in the same column order as on one thread, so the result is bitwise
+ * the serial one whoever does which rows. Returns the first column of the tail (A alone). */
+static inline __attribute__((always_inline)) int shared_head(
+    struct backplan *pl, int m, long work, int ncol, double sigma, const int *Lp,
+    const int *Li, double *Lx, double *x, double *w, double *alpha, int *bad)
+{
+    struct pcol *q = pl->q;
+    int ends[32], levels = 0;
+    for (int k0 = 0; levels < 32 && work >= PATH_PARALLEL_MIN; levels++) {
+        int K = path_split(q + k0, m - k0, Li, work);
+        if (K == 0) break;
+        K += k0;
+        for (int k = k0; k < K; k++) {
+            q[k].s = lower_row(Li, q[k].p + 1, q[k].p + q[k].len, q[K].j);
+            work -= q[k].len;
+        }
+        ends[levels] = k0 = K;
+    }
+    if (levels == 0) return 0;
+    pl->split++;
+    pl->ncol = ncol;
+    pl->Li = Li;
+    pl->Lx = Lx;
+    pl->w = w;
+    int given = dispatch(pl, 2, ends[levels - 1], 1);    /* a core was free */
+    for (int l = 0, k0 = 0; l < levels; k0 = ends[l++]) {
+        for (int k = k0; k < ends[l]; k++) {
+            struct pcol *c = &q[k];
+            *bad |= pivot(c->j, ncol, sigma, Lp, Lx, x, w, alpha, c->g, c->wj, &c->xo, &c->xn);
+            if (given) store_rel(&pl->pub, k + 1);
+            path_rows(c->p + 1, given ? c->s : c->p + c->len, ncol, Li, Lx, w, c->wj, c->g,
+                      c->xo, c->xn);
+        }
+        if (given)
+            for (int k = take_rest(pl, ends[l]); k < ends[l]; k++)
+                rows_of(&q[k], q[k].s, ncol, Li, Lx, w);
+    }
+    return ends[levels - 1];
+}
+
+/* The path's columns in q (grown as needed); returns their count, or -1 out of memory. */
+static int walk_path(struct backplan *pl, int j, const int *Lp, const int *Li, const int *Lnz,
+                     long *work)
+{
+    int m = 0;
+    *work = 0;
+    for (;;) {
+        if (m == pl->qcap) {
+            int cap = pl->qcap ? 2 * pl->qcap : 1024;
+            struct pcol *q = realloc(pl->q, (size_t) cap * sizeof *q);
+            if (q == NULL) return -1;
+            pl->q = q;
+            pl->qcap = cap;
+        }
+        int len = Lnz[j];
+        pl->q[m].j = j;
+        pl->q[m].p = Lp[j];
+        pl->q[m++].len = len;
+        *work += len;
+        if (len <= 1) return m;
+        j = Li[Lp[j] + 1];                   /* sorted: the parent */
+    }
+}
+
+/* One path for ncol columns from column j. pl: the second thread (sorted factors only), or
+ * NULL: the path on this thread alone. */
+static inline __attribute__((always_inline)) int onepass_path(
+    int j, int n, int ncol, double sigma, int sorted, const int *Lp, const int *Li,
+    const int *Lnz, double *Lx, double *x, double *w, struct backplan *pl, int any_load)
+{
+    double alpha[RANK_MAX] = {0};
+    for (int r = 0; r < ncol; r++) alpha[r] = 1.0;
+    int bad = 0;
+    long work;
+    int m = pl != NULL && (any_load || core_free()) ? walk_path(pl, j, Lp, Li, Lnz, &work) : -1;
+    if (m > 1 && work >= PATH_PARALLEL_MIN) {
+        int K = shared_head(pl, m, work, ncol, sigma, Lp, Li, Lx, x, w, alpha, &bad);
+        if (K > 0) j = pl->q[K].j;           /* the tail, on this thread */
+    }
+    return bad | serial_path(j, n, ncol, sigma, sorted, Lp, Li, Lnz, Lx, x, w, alpha);
 }
 
 /* Whether every column of the simplicial L has its rows in increasing order. */
@@ -693,19 +902,22 @@ static int onepass(tdem_chol *h, double sigma, int nrows, const int *prow, const
     struct backplan *pl = h->plan;           /* the back solve's thread, where it runs */
     if (pl == NULL || h->serial_back || !sorted || !pl->started || pl->pid != getpid()) pl = NULL;
     switch (ncol) {     /* the ranks of beams (3 in 2D, 6 in 3D), secant steps and pins */
-        case 1: bad = onepass_path(j, n, 1, sigma, sorted, Lp, Li, Lnz, Lx, x, w, pl); break;
-        case 3: bad = onepass_path(j, n, 3, sigma, sorted, Lp, Li, Lnz, Lx, x, w, pl); break;
-        case 6: bad = onepass_path(j, n, 6, sigma, sorted, Lp, Li, Lnz, Lx, x, w, pl); break;
-        default: bad = onepass_path(j, n, ncol, sigma, sorted, Lp, Li, Lnz, Lx, x, w, pl); break;
+        case 1: bad = onepass_path(j, n, 1, sigma, sorted, Lp, Li, Lnz, Lx, x, w, pl, h->any_load); break;
+        case 3: bad = onepass_path(j, n, 3, sigma, sorted, Lp, Li, Lnz, Lx, x, w, pl, h->any_load); break;
+        case 6: bad = onepass_path(j, n, 6, sigma, sorted, Lp, Li, Lnz, Lx, x, w, pl, h->any_load); break;
+        default: bad = onepass_path(j, n, ncol, sigma, sorted, Lp, Li, Lnz, Lx, x, w, pl, h->any_load); break;
     }
     return bad ? CHOLMOD_NOT_POSDEF : 0;
 }
 
-/* The back solve's threads: 2 (default) where the plan splits it, 1 always serial. */
-int tdem_back_threads(tdem_chol *h, int threads)
+/* The solver's threads: 1, always serial; 2 (default), the second thread where the plan splits
+ * the work and a core is free for it (any_load 1: whether or not a core is free). */
+int tdem_back_threads(tdem_chol *h, int threads, int any_load)
 {
-    if (h == NULL || (threads != 1 && threads != 2)) return TDEM_BAD_ARG;
+    if (h == NULL || (threads != 1 && threads != 2) || (any_load != 0 && any_load != 1))
+        return TDEM_BAD_ARG;
     h->serial_back = threads == 1;
+    h->any_load = any_load;
     return 0;
 }
 
@@ -875,8 +1087,9 @@ int tdem_forward(tdem_chol *h, double *out)
 /* Facts about the factor: 0 n, 1 nnz(L) (simplicial) or its supernodal size, 2 is_super,
  * 3 is_ll, 4 minor (the column where a factorization failed; n if it did not), 5 the updates
  * done by the one pass, 6 those done by CHOLMOD, 7 the threads of the last back solve (0: none
- * since the pattern last changed), 8 the path columns the one pass shared with the second
- * thread since then. */
+ * since the pattern last changed), and since then: 8 the one-pass paths split between the two
+ * threads, 9 the path columns whose share the second thread did, 10 the jobs not given to the
+ * second thread because it had not yet left its last one. */
 long tdem_info(tdem_chol *h, int what)
 {
     if (h == NULL || h->L == NULL) return -1;
@@ -890,7 +1103,9 @@ long tdem_info(tdem_chol *h, int what)
         case 5: return h->calls[0];
         case 6: return h->calls[1];
         case 7: return h->planned ? (h->plan != NULL && !h->serial_back ? 2 : 1) : 0;
-        case 8: return h->plan != NULL ? h->plan->shared : 0;
+        case 8: return h->plan != NULL ? h->plan->split : 0;
+        case 9: return h->plan != NULL ? __atomic_load_n(&h->plan->shared, __ATOMIC_RELAXED) : 0;
+        case 10: return h->plan != NULL ? h->plan->busy : 0;
         default: return -1;
     }
 }

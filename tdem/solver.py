@@ -29,8 +29,9 @@ from .errors import NumericalError
 log = logging.getLogger(__name__)
 
 SHIM = Path(__file__).with_name("_cholmod.so")
-# "1" in the environment: every factor's back solve and one-pass update on one thread (the sweep
-# sets it for its workers where they fill the cores; the results are bitwise the same)
+# In the environment, "1": every factor's back solve and one-pass update on one thread (the sweep
+# sets it for its workers where they fill the cores); "2": the second thread whatever the load;
+# unset: the second thread where a core is free for it. The results are bitwise the same.
 SOLVER_THREADS_VAR = "TDEM_SOLVER_THREADS"
 BAD_ARG = -100                 # the shim refused an argument before CHOLMOD saw it
 NOT_POSDEF, DSMALL = 1, 2      # CHOLMOD's warnings
@@ -64,7 +65,7 @@ def _declare(lib: ctypes.CDLL) -> ctypes.CDLL:
     lib.tdem_back.argtypes = [p, p]
     lib.tdem_back_cholmod.argtypes = [p, p]
     lib.tdem_back_into.argtypes = [p, p, ctypes.c_long, p, ctypes.POINTER(ctypes.c_int)]
-    lib.tdem_back_threads.argtypes = [p, i]
+    lib.tdem_back_threads.argtypes = [p, i, i]
     lib.tdem_forward.argtypes = [p, p]
     lib.tdem_method.argtypes = [p, i]
     lib.tdem_info.restype = ctypes.c_long
@@ -128,8 +129,9 @@ class Factor:
         self._failed = False
         self.method = method
         self._check(self._lib.tdem_method(self._h, self.METHODS.index(method)), "method")
-        if os.environ.get(SOLVER_THREADS_VAR) == "1":
-            self.back_threads(1)
+        setting = os.environ.get(SOLVER_THREADS_VAR)
+        if setting in ("1", "2"):
+            self.back_threads(int(setting), any_load=setting == "2")
         self.refactor(k_ff)
         if rhs is not None:
             self.track(rhs)
@@ -256,24 +258,31 @@ class Factor:
         """The tracked forward solution x = L^-1 P rhs (permuted ordering), a copy."""
         return self._tracked_out(self._lib.tdem_forward, "forward copy")
 
-    def back_threads(self, threads: int) -> None:
+    def back_threads(self, threads: int, any_load: bool = False) -> None:
         """At most this many threads (1 or 2) for the back solve of ``solution()`` and the long
-        columns of one-pass updates; 2 by default (used where L has BACK_PARALLEL_MIN entries
-        and the split pays). Bitwise the same result either way."""
+        paths of one-pass updates; 2 by default, used where L has BACK_PARALLEL_MIN entries (a
+        path PATH_PARALLEL_MIN), the split pays and a core is free for the second thread (fewer
+        runnable threads on the machine than cores), or whatever the load with ``any_load``.
+        The first thread never waits on the second for more than one claimed unit of work: it
+        does itself whatever the second has not claimed. Bitwise the same result either way."""
         if threads not in (1, 2):
             raise ValueError(f"back solve threads: 1 or 2, got {threads!r}")
-        self._check(self._lib.tdem_back_threads(self._handle(), threads), "back threads")
+        self._check(self._lib.tdem_back_threads(self._handle(), threads, int(any_load)),
+                    "back threads")
 
     def info(self) -> dict[str, int]:
         """n, the entries stored for L, whether it is supernodal and whether LL' (else LDL'),
         how many updates the one pass and CHOLMOD did, and the threads of the back solve
         (``back_threads``: 2 from BACK_PARALLEL_MIN entries of L where the split helps, 1 else,
-        0 before the first back solve since the pattern of L last changed), and the columns of
-        one-pass updates shared with the back solve's second thread since then
-        (``shared_columns``: those of PATH_SPLIT_MIN rows or more, once that thread runs)."""
+        0 before the first back solve since the pattern of L last changed), and since then: the
+        one-pass paths split between the two threads (``split_paths``: those of PATH_PARALLEL_MIN
+        entries or more where the split pays, once that thread runs), the path columns whose
+        share the second thread did (``helper_columns``; the first thread does whatever the
+        second has not claimed in time, so this depends on the scheduler) and the jobs not given
+        to the second thread because it was still leaving its last one (``helper_busy``)."""
         h = self._handle()
         names = ("n", "l_entries", "is_super", "is_ll", "minor", "onepass_updates",
-                 "cholmod_updates", "back_threads", "shared_columns")
+                 "cholmod_updates", "back_threads", "split_paths", "helper_columns", "helper_busy")
         return {k: int(self._lib.tdem_info(h, w)) for w, k in enumerate(names) if k != "minor"}
 
     def _rank_update(self, rows: np.ndarray, c: np.ndarray, delta: np.ndarray | None,

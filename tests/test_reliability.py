@@ -9,6 +9,7 @@ from __future__ import annotations
 import errno
 import fcntl
 import json
+import re
 import os
 import shutil
 import subprocess
@@ -368,9 +369,11 @@ def test_too_big_for_memory_is_refused_with_the_estimate(tdem_main, tmp_path):
 # ---- 8. a run whose results become meaningless stops and says so
 def test_runaway_run_stops_with_a_clear_reason(tdem_cli, tmp_path):
     """tie2d at (50, 5) without its stop_displacement: once the concrete has cracked through, the
-    next event would need 2e6 m. The run stops before it, the files up to it stand; nothing is
-    wrong inside tdem (the bar carries the load, nothing is left to break within small
-    strains), so it exits 0 with one warning line."""
+    next event would need millions of metres (1 over a round-off-sized strain: the exact number
+    is the machine's, not the scene's). The run stops before it, the files up to it stand;
+    nothing is wrong inside tdem (the bar carries the load, nothing is left to break within
+    small strains), so it exits 0 with one warning line naming that displacement and the limit,
+    10 % of the 1 m tie."""
     text = (ROOT / "scenes" / "tie2d.toml").read_text().replace("cells = [100, 10]",
                                                                 "cells = [50, 5]")
     text = "\n".join(ln for ln in text.splitlines() if not ln.startswith("stop_displacement"))
@@ -380,8 +383,14 @@ def test_runaway_run_stops_with_a_clear_reason(tdem_cli, tmp_path):
     rc, stdout, stderr = tdem_cli(["run", scene_path, "-o", out])
     assert rc == 0
     lines = error_lines(stderr)
-    assert len(lines) == 1 and lines[0].startswith("warning: ") and "2.01e+06 m" in lines[0], stderr
+    assert len(lines) == 1 and lines[0].startswith("warning: "), stderr
+    found = re.search(r"event (\d+) needs a displacement of ([0-9.e+-]+) m, .*\(limit ([0-9.e+-]+) m\)",
+                      lines[0])
+    assert found, lines[0]
+    assert float(found.group(3)) == pytest.approx(0.1)
+    assert float(found.group(2)) > 1e3 * float(found.group(3))       # far beyond: not a small step
     summary = json.loads((out / "summary.json").read_text())
+    assert int(found.group(1)) == summary["events"] + 1               # the event it refused
     assert summary["stop_reason"] == "displacement_limit"
     curve = io.read_curve(out / "curve.csv")
     assert len(curve) == summary["events"] > 100 and np.all(np.isfinite(curve))

@@ -324,20 +324,41 @@ def test_the_back_solve_is_cholmods_bitwise(data, threads):
         u = f.solution()
         assert np.array_equal(u, f.solution_by_cholmod())
         assert f.info()["back_threads"] == threads
-    ref = Factor(pred.current_k_ff()).solve(onepass._rhs)
-    assert np.linalg.norm(onepass.solution() - ref) / np.linalg.norm(ref) < 1e-10
+    _assert_backward_stable(pred.current_k_ff(), onepass, updates=len(beams))
+
+
+def _assert_backward_stable(k, f, updates: int) -> None:
+    """The downdated factor's solution u of K u = b against K itself (no machine's round-off):
+    its normwise backward error |b - K u| / (|K|_1 |u| + |b|) within 8 eps, whatever the number
+    of updates (measured: 0.05 eps after 198 downdates in 3D); and its distance from a fresh
+    factorization's within what backward errors allow, kappa (eta_u + eta_fresh), kappa(K)
+    estimated by Lanczos on K and on K^-1."""
+    b, eps = f._rhs, np.finfo(float).eps
+    fresh = Factor(k)
+    u, ref = f.solution(), fresh.solve(b)
+    norm_k = spla.norm(k, 1)
+
+    def eta(x):
+        return np.linalg.norm(b - k @ x) / (norm_k * np.linalg.norm(x) + np.linalg.norm(b))
+    assert eta(u) < 8 * eps, (eta(u) / eps, updates)
+    lmax = spla.eigsh(k, k=1, which="LM", tol=1e-3, return_eigenvectors=False)[0]
+    inv = spla.LinearOperator(k.shape, matvec=fresh.solve, dtype=float)
+    kappa = lmax * spla.eigsh(inv, k=1, which="LM", tol=1e-3, return_eigenvectors=False)[0]
+    assert np.linalg.norm(u - ref) / np.linalg.norm(ref) <= 2 * kappa * (eta(u) + eta(ref))
 
 
 def test_the_shared_one_pass_is_the_serial_one_bitwise():
-    """On a 3D lattice large enough for the second thread, the one pass shares its long path
-    columns with it by rows: after the same downdates, forward and unit solutions are bitwise
-    those of a factor kept on one thread, and within 1e-9 of CHOLMOD's own updates (which
-    round differently: 5e-11 here)."""
-    pred = Predictor(*_setup(bar3d((16, 12, 12))))     # its top columns have 1024 rows and more
+    """On a 3D lattice large enough for the second thread, the one pass splits its long paths
+    between the threads by rows (the second thread's share, whatever of it it claims in time):
+    after the same downdates, forward and unit solutions are bitwise those of a factor kept on
+    one thread, and within 1e-9 of CHOLMOD's own updates (which round differently: 5e-11
+    here). The second thread is used whatever the load here, so the split is exercised."""
+    pred = Predictor(*_setup(bar3d((16, 12, 12))))     # its paths hold 2e5 entries and more
     k = pred.current_k_ff()
     two, one = Factor(k, rhs=pred.rhs.copy()), Factor(k, rhs=pred.rhs.copy())
     ref = Factor(k, rhs=pred.rhs.copy(), method="cholmod")
     one.back_threads(1)
+    two.back_threads(2, any_load=True)
     for f in (two, one, ref):
         f.solution()                                      # starts the second thread of ``two``
     beams = np.arange(0, pred.model.lattice.beam_count, 150)
@@ -347,7 +368,7 @@ def test_the_shared_one_pass_is_the_serial_one_bitwise():
         for f in (two, one, ref):
             f.downdate(rows, c, delta)
     assert two.info()["back_threads"] == 2 and one.info()["back_threads"] == 1
-    assert two.info()["shared_columns"] > 0 and one.info()["shared_columns"] == 0
+    assert two.info()["split_paths"] > len(beams) // 2 and one.info()["split_paths"] == 0
     assert np.array_equal(two.forward(), one.forward())
     u = two.solution()
     assert np.array_equal(u, one.solution())
