@@ -129,6 +129,7 @@ class Factor:
         self._failed = False
         self.method = method
         self._check(self._lib.tdem_method(self._h, self.METHODS.index(method)), "method")
+        self.threads = (2, False)      # back_threads' arguments: what the factor uses now
         setting = os.environ.get(SOLVER_THREADS_VAR)
         if setting in ("1", "2"):
             self.back_threads(int(setting), any_load=setting == "2")
@@ -269,6 +270,7 @@ class Factor:
             raise ValueError(f"back solve threads: 1 or 2, got {threads!r}")
         self._check(self._lib.tdem_back_threads(self._handle(), threads, int(any_load)),
                     "back threads")
+        self.threads = (threads, bool(any_load))
 
     def info(self) -> dict[str, int]:
         """n, the entries stored for L, whether it is supernodal and whether LL' (else LDL'),

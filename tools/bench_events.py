@@ -169,12 +169,13 @@ class Bench:
         self.stopped = "disconnected" if ev.disconnected else None
         f = pred.factor
         order = (1, 2) if len(self.events) % 2 else (2, 1)     # alternated: no cache bias
+        setting = f.threads                          # what the run's own events use
         for threads in order:                        # the event's back solve, alone, both ways
-            f.back_threads(threads)
+            f.back_threads(threads, any_load=threads == 2)
             t = T()
             f.solution()
             row[f"back{threads}"] = T() - t
-        f.back_threads(2)
+        f.back_threads(*setting)
         self._follow(pred.ops[self.done_ops:])
         self.done_ops = len(pred.ops)
 

@@ -72,6 +72,7 @@ def solver_child(case: str) -> None:
     k = pred.current_k_ff()
     f = {1: Factor(k, rhs=pred.rhs.copy()), 2: Factor(k, rhs=pred.rhs.copy())}
     f[1].back_threads(1)
+    f[2].back_threads(2, any_load=True)
     for x in f.values():
         x.solution()                                   # the split, and the second thread
     down = {1: [], 2: []}
@@ -91,7 +92,7 @@ def solver_child(case: str) -> None:
             back[t].append(time.perf_counter() - t0)
     info = f[2].info()
     print(json.dumps({"particles": pipe.lattice.particle_count, "l_entries": info["l_entries"],
-                      "threads": info["back_threads"], "shared": info["shared_columns"],
+                      "threads": info["back_threads"], "shared": info["split_paths"],
                       "down1": statistics.median(down[1]), "down2": statistics.median(down[2]),
                       "back1": statistics.median(back[1]), "back2": statistics.median(back[2]),
                       "bitwise": bool(np.array_equal(f[1].forward(), f[2].forward()) and
@@ -184,12 +185,13 @@ def write_doc(rows: list[dict], repeat: int, load0, solver: list[dict]) -> None:
         "`cholmod_solve2`'s; from 2e6 entries of L a second thread takes whole subtrees of the "
         "elimination tree that hang off its heavy path, chosen by a simulated schedule (each "
         "subtree starts once the first thread has done its parent), where that saves 10 % or "
-        "more. The one-pass update hands that thread half the rows of each path column of 1024 "
-        "rows or more (one row's arithmetic is the same on either thread). Two factors of the "
-        "same K_ff, one held to one thread (`Factor.back_threads(1)`), take the same 40 beam "
-        "downdates in alternating order, then 21 back solves each (medians, ms; one process a "
-        "lattice):", "",
-        "| lattice | particles | entries of L | back solve threads | long columns shared | "
+        "more. The one-pass update splits each path of 2e5 entries or more by rows in levels "
+        "(one row's arithmetic is the same on either thread; section \"The solver's second "
+        "thread on busy cores\"). Two factors of the same K_ff, one held to one thread "
+        "(`Factor.back_threads(1)`), the other given its second thread whatever the load, take "
+        "the same 40 beam downdates in alternating order, then 21 back solves each (medians, ms; "
+        "one process a lattice):", "",
+        "| lattice | particles | entries of L | back solve threads | paths split | "
         "downdate: 1 thread | 2 threads | back solve: 1 thread | 2 threads | bitwise |",
         "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|",
         *[f"| {r['case']} | {r['particles']} | {r['l_entries']:.3g} | {r['threads']} | "
