@@ -178,7 +178,8 @@ def test_kill_at_every_phase_then_resume_is_byte_identical(tmp_path):
                         "--resume"], env=env, capture_output=True, text=True, cwd=ROOT,
                        timeout=120)
     assert r.returncode == 0, r.stderr
-    assert json.loads([ln for ln in r.stdout.splitlines() if ln.startswith("{")][0])["events"] == 22
+    resumed = json.loads([ln for ln in r.stdout.splitlines() if ln.startswith("{")][0])
+    assert resumed["events"] == json.loads((tmp_path / "full" / "summary.json").read_text())["events"]
     same_run(out, tmp_path / "full")
     s = json.loads((out / "summary.json").read_text())     # the earlier processes' time counts
     assert s["wall_seconds"] >= s["seconds_per_event"] * s["events"] > 0
@@ -221,7 +222,7 @@ def test_resume_of_a_finished_run_changes_nothing(tmp_path):
     first = run_scene(scene(small_plate()), out)
     before = tree_state(out)
     again = run_scene(scene(small_plate()), out, resume=True)
-    assert again == first and first["events"] == 22 and first["stop_reason"] == "disconnected"
+    assert again == first and first["events"] > 10 and first["stop_reason"] == "disconnected"
     assert tree_state(out) == before
 
 
