@@ -1,4 +1,4 @@
-"""The layout of the code (issue 10 targets): the tdem import graph (lazy imports included) has no
+"""The layout of the code: the tdem import graph (lazy imports included) has no
 cycle and never goes from a lower pipeline stage to a higher one; tests import the library, never
 a tool; tools do not import the tests' helpers; functions stay small."""
 from __future__ import annotations

@@ -116,7 +116,7 @@ def test_the_tie_strip_against_the_transformed_section_and_eurocode_2(strips):
     """Mean of seeds 1 and 2. Pre-cracking stiffness against (E_c A_c + (E_s - E_c) A_s) / L_n
     (measured +2.5 / -0.1 %): within 4 %. First cracking (envelope before the first 20 % drop)
     against f_t (A_c + (n - 1) A_s) = 2.6 MPa x (0.07 + 5.25 x 8.04e-4) m^2 = 193.0 kN
-    (measured -6.2 / -6.0 %): within 10 %, the issue's target.
+    (measured -6.2 / -6.0 %): within 10 %, the target.
     At 1.0 per mille: 3 and 4 cracks, mean spacing 0.393 / 0.328 m inside EC2's band s_r,max / 1.7
     = 0.239 to s_r,max = 0.407 m (rho_eff = 0.0201, c = 40 mm, phi 16); largest width 0.545 /
     0.433 mm against w_k = 0.429 / 0.422 mm at the state's steel stress: within 30 %."""

@@ -1,4 +1,4 @@
-"""Structural cases on the reduced scenes (issue 5): the Mivelaz tie piece and the coarse Pera beam.
+"""Structural cases on the reduced scenes: the Mivelaz tie piece and the coarse Pera beam.
 
 Physics, each with its tolerance and the value measured when the test was written (no golden
 values of the implementation: tools/check_identical.py guards the behaviour of refactors). The
@@ -6,7 +6,7 @@ reference formulas and crack measures are tdem.references and tdem.metrics, the 
 tools/run_structural.py (the validation tool) uses, so the tests and docs/validation.md cannot
 drift apart.
 
-Two expectations of the issue fail with the steel-beam rule of MODEL.md section 6 (link =
+Two expectations of structural engineering fail with the steel-beam rule of MODEL.md section 6 (link =
 "replace": a steel beam replaces the concrete link of the bar particles instead of adding to it);
 they are kept as strict xfails so that a change of the rule shows up here. With link = "parallel"
 the tie meets its 5 % (test_parallel_tie_precracking_stiffness_is_the_transformed_section); the
@@ -65,7 +65,7 @@ def test_tie_precracking_stiffness_is_the_reinforced_lattice_modulus(tie):
                    "the concrete link of the bar particles (2 of 5 layers here); measured -37 %; "
                    "link = \"parallel\" meets it (test above, docs/validation.md)")
 def test_tie_precracking_stiffness_vs_transformed_section(tie):
-    """Issue 5's expectation: (E_c A_c + (E_s - E_c) A_s) / L within 10 %."""
+    """The expectation: (E_c A_c + (E_s - E_c) A_s) / L within 10 %."""
     c = tie["curve"]
     k_tr = references.transformed_axial_stiffness(tie["E_c"], tie["A_c"], tie["E_s"], tie["A_s"], tie["L_n"])
     assert c[0, 3] / c[0, 2] == pytest.approx(k_tr, rel=0.10)
@@ -176,7 +176,7 @@ def test_beam_plain_lattice_bends_as_a_timoshenko_beam(beam):
                    "of the bar particles (2 of 3 particles of the top and bottom layers on this "
                    "mesh); measured -38 % (full mesh: -5 %)")
 def test_beam_reinforced_stiffness_vs_transformed_section(beam):
-    """Issue 5's expectation for the reduced mesh: within 20 % of beam theory, bars included."""
+    """The expectation for the reduced mesh: within 20 % of beam theory, bars included."""
     c = beam["curve"]
     sec = variants.beam_section(beam["scene"], beam["E_c"], beam["nu"])
     assert c[0, 3] / c[0, 2] == pytest.approx(sec.stiffness(beam["span"]), rel=0.20)
