@@ -22,9 +22,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from tdem import members, references  # noqa: E402
+from tdem import io, members, references  # noqa: E402
 from tdem.backend import init_taichi  # noqa: E402
 from tdem.report import render, replace_section  # noqa: E402
+from tdem.results import read_curve, read_lattice, snapshot_files  # noqa: E402
 from tdem.run import prepare, run_scene  # noqa: E402
 from tdem.scene import parse_scene  # noqa: E402
 
@@ -65,13 +66,16 @@ def main() -> int:
     hand_plate = references.flexural_load(A_S, F_Y, D, B, F_C, SPAN - PLATE)
     with tempfile.TemporaryDirectory() as tmp:
         rows = [(n, run(n, Path(tmp))) for n in ("default", "pins", "clamped", "flat load")]
+        out = Path(tmp) / "default"
+        last = io.read_npz(snapshot_files(out)[max(snapshot_files(out))])
+        first, _ = members.first_yields(read_curve(out), read_lattice(out), last["broken_event"], 0.2)
         shutil.copyfile(Path(tmp) / "default" / "renders" / "cracks_final.png", ROOT / "docs" / "default_cracks.png")
     sc = parse_scene(variant("default"), SCENE)
     p = prepare(sc)
     pk = members.peak_state(p, sc.analysis.max_events, sc.analysis.stop_force_drop)
     parts = [members.moment_partition(p.lattice, p.model.ei, pk["peak"], x) for x in CUTS]
     text = render(ROOT / "tools" / "templates" / "default_member.md", rows=rows, parts=parts, hand=hand,
-                  hand_plate=hand_plate, A_S=A_S, F_Y=F_Y, F_C=F_C, B=B, D=D,
+                  hand_plate=hand_plate, first_yield=first["bottom bar"], A_S=A_S, F_Y=F_Y, F_C=F_C, B=B, D=D,
                   cmd=".venv/bin/python tools/default_member.py", wall=time.perf_counter() - t0)
     replace_section(ROOT / "docs" / "validation.md", text, "default")
     print(text)

@@ -106,9 +106,14 @@ def main() -> int:
     seeds = over_seeds(parse_seeds(args.seeds) if args.seeds else [], res["designed stirrups"])
     parts = deflection_parts(jobs[2][1], jobs[2][2], hands["designed stirrups"]["span"])
     test_14 = float(np.interp(14e-3, *zip(*references.PERA_TEST)))     # the test, interpolated
+    # SSNL119's load at 1 mm on the transformed section of the as-built beam: its bottom fibre
+    from tdem.variants import beam_section
+    p_1mm = references.ssnl119_load(1e-3)
+    sec = beam_section(load_scene(jobs[0][1]), E_C, NU_C)
+    fibre_1mm = p_1mm * hands["minimum stirrups"]["span"] / 4 * sec.centroid / sec.inertia
     text = render(ROOT / "tools" / "templates" / "pera_beam.md", res=res, hand=hands, info=info, zip=zip, ref_test_14=test_14, seeds=seeds,
                   figs={k: v.relative_to(ROOT / "docs") for k, v in figs.items()}, E_C=E_C, F_C=F_C, F_T=F_T,
-                  ssnl119_14=references.ssnl119_load(14e-3), parts=parts,
+                  ssnl119_14=references.ssnl119_load(14e-3), parts=parts, p_1mm=p_1mm, fibre_1mm=fibre_1mm,
                   machine=machine_line(machine(ROOT)), cmd="nice .venv/bin/python tools/pera_beam.py",
                   wall=time.perf_counter() - t0)
     replace_section(ROOT / "docs" / "validation.md", text, "pera-beam")
