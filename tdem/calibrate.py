@@ -1,6 +1,11 @@
 """Identification (MODEL.md section 7): alpha from nu by a 1D root find, then E_b by scaling."""
 from __future__ import annotations
 
+import os
+import stat
+import tomllib
+from pathlib import Path
+
 import numpy as np
 from scipy.optimize import brentq
 
@@ -194,8 +199,16 @@ def _measured(prism: _Prism, c: Concrete, events: int, h: float, n: int, seeds: 
                        "compression": _stats([k["events"] for k in compression])}}
 
 
+# The first line of every file `tdem calibrate -o` writes (the command that wrote it follows): with
+# a TOML body of one [concrete] table, what makes a file an earlier calibrate output that -o may
+# replace without --overwrite.
+OUTPUT_HEADER = "# tdem calibrate"
+MAX_OUTPUT_BYTES = 64 * 1024       # a calibrate output is under 1 kB; a larger file is something else
+
+
 def concrete_toml(result: dict, source: str) -> str:
-    """One complete [concrete] table for a scene, with where the numbers come from."""
+    """One complete [concrete] table for a scene, with where the numbers come from: ``source``
+    is the command line, ``tdem calibrate ...`` (the first line, OUTPUT_HEADER and its flags)."""
     keys = ("E_b", "alpha", "eps_cr", "theta_cr", "nu_b")
     lines = [f"# {source}",
              f"# measured: E {result['E']['mean']:.4g} Pa, nu {result['nu']['mean']:.4g}, "
@@ -204,3 +217,24 @@ def concrete_toml(result: dict, source: str) -> str:
              f"{result['cell']} m, {result.get('seconds', 0.0):.0f} s)",
              "[concrete]"] + [f"{k} = {float(result[k])!r}" for k in keys]
     return "\n".join(lines) + "\n"
+
+
+def is_calibrate_output(path: str | Path) -> bool:
+    """Whether ``path`` is a regular file that `tdem calibrate -o` wrote: its first line starts
+    with OUTPUT_HEADER and it holds one [concrete] table and nothing else. Links, devices, FIFOs
+    and large files are not (nothing but a regular file is opened)."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
+    except OSError:
+        return False
+    try:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode) or info.st_size > MAX_OUTPUT_BYTES:
+            return False
+        text = os.read(fd, MAX_OUTPUT_BYTES + 1).decode("utf-8")
+        return (text.startswith(OUTPUT_HEADER + " ")
+                and set(tomllib.loads(text)) == {"concrete"})
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return False
+    finally:
+        os.close(fd)

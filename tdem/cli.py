@@ -8,6 +8,8 @@ import logging
 import math
 import os
 import re
+import shlex
+import stat
 import sys
 import time
 from importlib import resources
@@ -87,6 +89,8 @@ def parser() -> argparse.ArgumentParser:
     c.add_argument("--seed", type=int, help="one seed for the E and nu sample instead of 1..N")
     c.add_argument("--seeds", type=_positive_int, default=3, help="samples (seeds 1..N)")
     c.add_argument("-o", "--out", help="write the [concrete] table to this TOML file")
+    c.add_argument("--overwrite", action="store_true",
+                   help="let -o replace a file that is not an earlier calibrate output")
     c.add_argument("--arch", choices=("cpu", "gpu"), default="cpu")
     d = sub.add_parser("render", help="picture of a run's crack pattern")
     d.add_argument("out")
@@ -112,7 +116,10 @@ def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")   # stdout holds tdem's JSON only
     try:
         logging.basicConfig(level=_log_level(), format="%(levelname)s %(name)s: %(message)s")
-        return _dispatch(parser().parse_args(argv) if argv else None)
+        args = parser().parse_args(argv) if argv else None
+        if args is not None:
+            args.argv = list(argv)          # the command a calibrate output records
+        return _dispatch(args)
     except TdemError as exc:
         sys.stderr.write(f"error: {exc}\n")
         return 2
@@ -269,12 +276,37 @@ def _numbers(value) -> list[float]:
 
 
 def _calibration_out(args) -> Path | None:
-    """The -o file, checked before any work: its folder exists and is writable, it is no folder."""
+    """The -o file, checked before any work and again before the write: a new file in an
+    existing writable folder, an earlier calibrate output (tdem.calibrate.is_calibrate_output),
+    or with --overwrite any regular file; never a symbolic link (not even with --overwrite), a
+    folder, a device, a FIFO or a socket. The write itself is atomic (a temporary file in the
+    same folder, then os.replace), so the entry is replaced, never written through."""
     if args.out is None:
         return None
+    from .calibrate import is_calibrate_output
+    if not args.out or "\0" in args.out:
+        raise TdemError("command line", "-o", "must name a file", args.out)
     out = Path(args.out)
-    if not args.out or out.is_dir():
+    try:
+        mode = os.lstat(out).st_mode
+    except FileNotFoundError:
+        mode = None
+    except NotADirectoryError:
+        raise TdemError("command line", "-o", "folder does not exist (a part of the path is "
+                        "a file)", str(out.parent)) from None
+    except OSError as exc:
+        raise TdemError("command line", "-o", f"unusable path ({exc.strerror})", args.out) from None
+    if mode is not None and stat.S_ISLNK(mode):
+        raise TdemError("command line", "-o", "is a symbolic link: calibrate neither writes "
+                        "through nor replaces links (name the file itself)", args.out)
+    if mode is not None and stat.S_ISDIR(mode):
         raise TdemError("command line", "-o", "must name a file, not a folder", args.out)
+    if mode is not None and not stat.S_ISREG(mode):
+        raise TdemError("command line", "-o", "is not a regular file (a device, FIFO or "
+                        "socket): calibrate writes regular files only", args.out)
+    if mode is not None and not args.overwrite and not is_calibrate_output(out):
+        raise TdemError("command line", "-o", "exists and is not an earlier tdem calibrate "
+                        "output: replace it with --overwrite", args.out)
     if not out.parent.is_dir():
         raise TdemError("command line", "-o", "folder does not exist", str(out.parent))
     if not os.access(out.parent, os.W_OK | os.X_OK):
@@ -313,8 +345,9 @@ def _calibrate_strength(args, out: Path | None) -> int:
     result["seconds"] = time.perf_counter() - t0
     _check_fitted(result, args.E)
     if out is not None:
+        out = _calibration_out(args)        # the file may have changed during the fit
         try:
-            io.atomic_write(out, concrete_toml(result, "tdem " + " ".join(sys.argv[1:])))
+            io.atomic_write(out, concrete_toml(result, "tdem " + shlex.join(args.argv)))
         except OSError as exc:
             raise _unwritable(exc, out) from None
     print(json.dumps(result))

@@ -1,0 +1,141 @@
+"""Inputs that try to break tdem: each one exits 2 with one line naming the file or flag, the key
+and the value (shared/INTERFACE.md, "Errors"), writes nothing, or is made to work.
+
+Most cases call ``tdem.cli.main`` in this process; a subprocess only where the exit status of
+the real executable, or a resource limit of its own, is what is tested.
+"""
+from __future__ import annotations
+
+import os
+import stat
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from helpers import plate, toml_text
+from tdem import cli
+
+ROOT = Path(__file__).resolve().parents[1]
+_EXE = ROOT / ".venv" / "bin" / "tdem"
+TDEM = [str(_EXE)] if _EXE.exists() else [sys.executable, "-m", "tdem.cli"]
+CALIBRATE = ["calibrate", "--dim", "2", "--E", "30e9", "--nu", "0.2", "--ft", "3e6", "--fc", "3e7",
+             "--cells", "4", "--seeds", "1"]
+
+
+def main(argv, capfd) -> tuple[int, str, str]:
+    """cli.main in this process: (exit status, stdout, stderr)."""
+    capfd.readouterr()
+    try:
+        rc = cli.main([str(a) for a in argv])
+    except SystemExit as exc:
+        rc = exc.code
+    out, err = capfd.readouterr()
+    return rc, out, err
+
+
+def one_error(rc: int, err: str, *fragments: str) -> str:
+    """Exit status 2 and exactly one ``error:`` line on stderr holding every fragment."""
+    lines = [ln for ln in err.splitlines() if ln.strip() and not ln.startswith("[Taichi]")]
+    assert rc == 2, f"exit status {rc}, want 2\n{err}"
+    assert len(lines) == 1 and lines[0].startswith("error: "), err
+    assert "Traceback" not in err
+    for f in fragments:
+        assert f in lines[0], f"{f!r} not in {lines[0]!r}"
+    return lines[0]
+
+
+def run_exe(argv, timeout=120, **kwargs) -> subprocess.CompletedProcess:
+    env = {k: v for k, v in os.environ.items() if k not in ("TDEM_DEBUG", "TDEM_LOG")}
+    env["CI"] = "1"
+    return subprocess.run(TDEM + [str(a) for a in argv], capture_output=True, text=True, cwd=ROOT,
+                          env=env, timeout=timeout, **kwargs)
+
+
+def plate_scene(folder: Path, name: str = "plate.toml", **changes) -> Path:
+    data = plate(cells=(8, 4))
+    data["analysis"]["max_events"] = 5
+    data["output"] = {"every": 4, "vtu": False, "render": False}
+    data.update(changes)
+    path = folder / name
+    path.write_text(toml_text(data))
+    return path
+
+
+# ----------------------------------------------------------------------------- calibrate -o
+def _fifo(path: Path) -> Path:
+    os.mkfifo(path)
+    return path
+
+
+def _device(path: Path) -> Path:
+    """A character device like /dev/null (1, 3), made in the test's folder (root only)."""
+    try:
+        os.mknod(path, stat.S_IFCHR | 0o666, os.makedev(1, 3))
+    except (PermissionError, AttributeError):
+        pytest.skip("making a device node needs root")
+    return path
+
+
+def _link(path: Path) -> Path:
+    (path.parent / "target.toml").write_text("# the link's target\n")
+    path.symlink_to("target.toml")
+    return path
+
+
+def _users_file(path: Path) -> Path:
+    path.write_text('name = "my scene"\n[concrete]\nE_b = 1e9\n')
+    return path
+
+
+@pytest.mark.parametrize("make, flags, message", [
+    (_users_file, [], "exists and is not an earlier tdem calibrate output: replace it with --overwrite"),
+    (_link, [], "is a symbolic link"),
+    (_link, ["--overwrite"], "is a symbolic link"),
+    (_fifo, ["--overwrite"], "is not a regular file"),
+    (_device, ["--overwrite"], "is not a regular file"),
+], ids=["users-file", "symlink", "symlink-overwrite", "fifo", "device"])
+def test_calibrate_out_refuses_what_is_not_its_own_output(tmp_path, capfd, make, flags, message):
+    """-o never replaces a file it did not write (unless --overwrite), never a link, never
+    anything but a regular file: one line, exit 2, before any work, everything left as it was."""
+    target = make(tmp_path / "concrete.toml")
+    before = {p.name: (os.lstat(p).st_mode, p.read_bytes() if p.is_file() and not p.is_symlink()
+                       else None) for p in tmp_path.iterdir()}
+    rc, out, err = main(CALIBRATE + ["-o", target, *flags], capfd)
+    one_error(rc, err, "command line: -o: ", message, f"got '{target}'")
+    assert out == ""
+    after = {p.name: (os.lstat(p).st_mode, p.read_bytes() if p.is_file() and not p.is_symlink()
+                      else None) for p in tmp_path.iterdir()}
+    assert after == before
+
+
+@pytest.mark.parametrize("path, message", [
+    ("missing/concrete.toml", "folder does not exist"),
+    ("a_file/concrete.toml", "folder does not exist"),
+])
+def test_calibrate_out_in_a_missing_folder(tmp_path, capfd, monkeypatch, path, message):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "a_file").write_text("")
+    rc, out, err = main(CALIBRATE + ["-o", path], capfd)
+    one_error(rc, err, "command line: -o: ", message, path.split("/")[0])
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file"]
+
+
+def test_calibrate_out_replaces_its_own_output_atomically(tmp_path, capfd):
+    """An earlier calibrate output is replaced without --overwrite, a user's file with it; the
+    file is replaced (a hard link to the old one keeps the old bytes), no temporary file stays."""
+    out = tmp_path / "concrete.toml"
+    rc, _, err = main(CALIBRATE + ["-o", out], capfd)
+    assert rc == 0, err
+    first = out.read_text()
+    assert first.startswith("# tdem calibrate --dim 2 ") and "\n[concrete]\n" in first
+    os.link(out, tmp_path / "old.toml")
+    rc, _, err = main(CALIBRATE[:-1] + ["2", "-o", out], capfd)          # seeds 1..2
+    assert rc == 0, err
+    assert (tmp_path / "old.toml").read_text() == first != out.read_text()
+    _users_file(tmp_path / "mine.toml")
+    rc, _, err = main(CALIBRATE + ["-o", tmp_path / "mine.toml", "--overwrite"], capfd)
+    assert rc == 0, err
+    assert (tmp_path / "mine.toml").read_text().startswith("# tdem calibrate ")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["concrete.toml", "mine.toml", "old.toml"]
