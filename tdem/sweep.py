@@ -294,12 +294,7 @@ def _client(workers: int | None, scheduler: str | None):
     if not log.isEnabledFor(logging.INFO):      # the in-process scheduler's INFO lines
         logging.getLogger("distributed").setLevel(logging.WARNING)
     if scheduler is not None:
-        try:
-            client = Client(scheduler, timeout=CONNECT_TIMEOUT)
-        except (OSError, TimeoutError, ValueError) as exc:
-            raise TdemError("command line", "--scheduler", f"no dask scheduler answers "
-                            f"({type(exc).__name__})", scheduler) from None
-        with client:
+        with _connect(scheduler) as client:
             if not client.scheduler_info().get("workers"):
                 log.warning("the scheduler at %s has no workers yet: the seeds wait for them",
                             scheduler)
@@ -314,6 +309,58 @@ def _client(workers: int | None, scheduler: str | None):
                                dashboard_address=None, silence_logs=logging.ERROR)
     with cluster, Client(cluster) as client:
         yield client
+
+
+def _connect(scheduler: str):
+    """A Client of the dask scheduler at ``scheduler``, within CONNECT_TIMEOUT seconds, or a
+    TdemError naming --scheduler and the address (exit 2).
+
+    dask's connect bounds the TCP connection but not the handshake after it: a port that
+    accepts connections and does not speak dask's protocol (an HTTP server) would keep it
+    waiting for ever. The handshake is tried first, in a thread of its own with its own event
+    loop, bounded by CONNECT_TIMEOUT; then the Client connects with that timeout."""
+    from distributed import Client
+    from distributed.comm import parse_address
+    from distributed.security import Security
+    args = Security().get_connection_args("client")
+    try:
+        scheme = parse_address(scheduler)[0]
+    except (ValueError, TypeError) as exc:
+        raise _unreachable(scheduler, f"not a dask address ({one_line(exc)})") from None
+    if scheme == "tls" and args.get("ssl_context") is None:
+        raise _unreachable(scheduler, "the tls scheme needs certificates, and dask's "
+                           "distributed.comm.tls configuration names none")
+    timeout = CONNECT_TIMEOUT
+    try:
+        _handshake(scheduler, timeout, args)
+        return Client(scheduler, timeout=timeout)
+    except (OSError, TimeoutError) as exc:
+        raise _unreachable(scheduler, f"no dask scheduler answers within {timeout:g} s "
+                           f"({type(exc).__name__}: nothing listens there, or what listens "
+                           "does not speak dask's protocol)") from None
+    except Exception as exc:  # noqa: BLE001 - a scheme dask cannot use here (ucx without ucxx)
+        raise _unreachable(scheduler, f"dask cannot connect ({type(exc).__name__}: "
+                           f"{one_line(exc)})") from None
+
+
+def _handshake(address: str, timeout: float, connection_args: dict) -> None:
+    """Open and close one dask comm to ``address``, handshake included, within ``timeout`` s
+    (TimeoutError beyond)."""
+    import asyncio
+    from concurrent.futures import ThreadPoolExecutor
+    from distributed.comm import connect
+
+    async def probe():
+        comm = await asyncio.wait_for(connect(address, timeout=timeout, **connection_args),
+                                      timeout)
+        await comm.close()
+
+    with ThreadPoolExecutor(1, thread_name_prefix="tdem-connect") as pool:
+        pool.submit(asyncio.run, probe()).result()
+
+
+def _unreachable(scheduler: str, message: str) -> TdemError:
+    return TdemError("command line", "--scheduler", message, scheduler)
 
 
 def _spawn_environ(workers: int = 1) -> dict:

@@ -139,3 +139,61 @@ def test_calibrate_out_replaces_its_own_output_atomically(tmp_path, capfd):
     assert rc == 0, err
     assert (tmp_path / "mine.toml").read_text().startswith("# tdem calibrate ")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["concrete.toml", "mine.toml", "old.toml"]
+
+
+# ----------------------------------------------------------------------------- sweep --scheduler
+@pytest.fixture
+def http_port():
+    """A plain HTTP server on a free port of 127.0.0.1: it accepts TCP connections and waits
+    for a request line that dask's handshake never sends."""
+    import http.server
+    import threading
+
+    class Quiet(http.server.BaseHTTPRequestHandler):
+        def log_message(self, *args):         # stderr holds tdem's line only
+            pass
+
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Quiet)
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    yield server.server_address[1]
+    server.shutdown()
+    server.server_close()
+
+
+def _sweep_in_thread(argv, capfd, limit: float) -> tuple[int, str]:
+    """cli.main in a daemon thread, so that a hang fails the test instead of stopping it."""
+    import threading
+    result = {}
+    thread = threading.Thread(target=lambda: result.update(rc=cli.main(argv)), daemon=True)
+    capfd.readouterr()
+    thread.start()
+    thread.join(limit)
+    assert not thread.is_alive(), f"tdem {' '.join(argv)} still waits after {limit} s"
+    return result["rc"], capfd.readouterr().err
+
+
+def test_sweep_scheduler_that_does_not_speak_dask(tmp_path, capfd, monkeypatch, http_port):
+    from tdem import sweep
+    monkeypatch.setattr(sweep, "CONNECT_TIMEOUT", 1.0)
+    address = f"tcp://127.0.0.1:{http_port}"
+    out = tmp_path / "out"
+    argv = ["sweep", str(plate_scene(tmp_path)), "--seeds", "1-2", "--scheduler", address,
+            "-o", str(out)]
+    rc, err = _sweep_in_thread(argv, capfd, 20.0)
+    one_error(rc, err, "command line: --scheduler: no dask scheduler answers within 1 s",
+              f"got '{address}'")
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("address, message", [
+    ("tls://127.0.0.1:1", "the tls scheme needs certificates"),
+    ("ucx://127.0.0.1:1", "dask cannot connect"),
+    ("nope://127.0.0.1:1", "unknown address scheme"),
+])
+def test_sweep_scheduler_scheme_dask_cannot_use(tmp_path, capfd, address, message):
+    out = tmp_path / "out"
+    rc, _, err = main(["sweep", plate_scene(tmp_path), "--seeds", "1-2", "--scheduler", address,
+                       "-o", out], capfd)
+    one_error(rc, err, "command line: --scheduler: ", message, f"got '{address}'")
+    assert not out.exists()
