@@ -132,7 +132,7 @@ def _check(out: Path, scene_name: str, mode: str, locked: bool) -> str:
     if pid is not None:
         raise _busy(out, pid)
     if not out.exists():
-        _check_creatable(out)
+        check_creatable(out)
     state = folder_state(out)
     if state == "foreign":
         raise TdemError(str(out), "-o", "not empty and not a tdem run folder (no "
@@ -149,8 +149,9 @@ def _check(out: Path, scene_name: str, mode: str, locked: bool) -> str:
     return state
 
 
-def _check_creatable(out: Path) -> None:
-    """A missing ``out`` must have a writable folder as its nearest existing ancestor."""
+def check_creatable(out: Path) -> None:
+    """A missing ``out`` must have a writable folder as its nearest existing ancestor (a path
+    under a regular file is refused here too)."""
     parent = out.absolute().parent
     while not parent.exists() and not parent.is_symlink():
         parent = parent.parent

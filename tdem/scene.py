@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import TdemError
+from .errors import TdemError, one_line
 
 SEED_MAX = 2**63 - 1          # numpy's seed sequences take any int; checkpoints store an int64
 
@@ -374,7 +374,10 @@ def input_file(r: _Reader, name: str, scene_path: Path, allow_external: bool) ->
     if rel == "" or "\0" in rel:
         r.fail(name, "must be a file name", rel)
     base = scene_path.parent.resolve()
-    file = (base / rel).resolve()
+    try:
+        file = (base / rel).resolve()
+    except (OSError, RuntimeError) as exc:        # a loop of symbolic links, a name too long
+        r.fail(name, f"cannot resolve the path ({one_line(exc)})", rel)
     if not allow_external and not file.is_relative_to(base):
         r.fail(name, "must name a file inside the scene's folder (tdem run "
                "--allow-external-files lifts this)", rel)

@@ -242,8 +242,19 @@ def max_workers() -> int:
 
 
 def _check_out(out: Path, scene: Scene) -> None:
-    """``out`` must be missing, empty, or a sweep folder of this very scene file."""
-    if out.exists() and not out.is_dir():
+    """``out`` must be missing (with a writable folder to make it in), empty, or a sweep
+    folder of this very scene file."""
+    try:
+        _check_folder(out, scene)
+    except (OSError, ValueError) as exc:          # a NUL byte, a name too long, no access
+        raise TdemError(str(out), "-o", f"unusable output path ({exc})", str(out)) from None
+
+
+def _check_folder(out: Path, scene: Scene) -> None:
+    if not out.exists():
+        outdir.check_creatable(out)
+        return
+    if not out.is_dir():
         raise TdemError(str(out), "OUT", "not a folder", str(out))
     record = out / DIGEST
     if record.is_file():
@@ -259,8 +270,13 @@ def _claim(out: Path, scene: Scene) -> Iterator[None]:
     """Own ``out`` for the sweep: create it, lock it (flock), record the scene file and its
     digest (tdem.scene: its content and the files it reads, the seed apart)."""
     record = out / "scene.toml"
-    out.mkdir(parents=True, exist_ok=True)
-    with open(out / ".sweep.lock", "a") as lock:
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        lock = open(out / ".sweep.lock", "a")
+    except OSError as exc:                        # /proc, a read-only file system, ...
+        raise TdemError(str(out), "-o", f"cannot create the sweep folder ({exc.strerror})",
+                        str(out)) from None
+    with lock:
         try:
             fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:

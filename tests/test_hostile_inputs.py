@@ -197,3 +197,39 @@ def test_sweep_scheduler_scheme_dask_cannot_use(tmp_path, capfd, address, messag
                        "-o", out], capfd)
     one_error(rc, err, "command line: --scheduler: ", message, f"got '{address}'")
     assert not out.exists()
+
+
+# ----------------------------------------------------------------------------- paths
+@pytest.mark.parametrize("out, message", [
+    ("a_file/sub", "cannot create the output folder"),
+    ("/proc/self/tdem-sweep", "cannot create the output folder"),
+], ids=["under-a-file", "proc"])
+def test_sweep_out_that_cannot_be_made(tmp_path, capfd, monkeypatch, out, message):
+    """Refused before a cluster starts, with -o and the path."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "a_file").write_text("")
+    rc, _, err = main(["sweep", plate_scene(tmp_path), "--seeds", "1-2", "-o", out], capfd)
+    one_error(rc, err, f"{out}: -o: {message}", f"got '{out}'")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file", "plate.toml"]
+
+
+def test_sweep_out_on_a_file_system_that_refuses_it(tmp_path, capfd):
+    """/proc passes the access test for root, then refuses the folder: still exit 2."""
+    if not os.access("/proc", os.W_OK):
+        pytest.skip("/proc is refused by the access test already")
+    rc, _, err = main(["sweep", plate_scene(tmp_path), "--seeds", "1", "--workers", "1",
+                       "-o", "/proc/tdem-sweep"], capfd)
+    one_error(rc, err, "/proc/tdem-sweep: -o: cannot create the sweep folder")
+
+
+def test_mesh_path_in_a_loop_of_links(tmp_path, capfd):
+    (tmp_path / "a.stl").symlink_to("b.stl")
+    (tmp_path / "b.stl").symlink_to("a.stl")
+    data = plate(cells=(4, 2))
+    data.update(dim=3, geometry={"mesh": "a.stl"}, lattice={"cells": [4, 2, 2]},
+                support=[{"region": "x_min", "fix": ["ux", "uy", "uz"]}])
+    scene = tmp_path / "mesh.toml"
+    scene.write_text(toml_text(data))
+    rc, _, err = main(["run", scene, "-o", tmp_path / "out"], capfd)
+    one_error(rc, err, f"{scene}: geometry.mesh: cannot resolve the path", "got 'a.stl'")
+    assert not (tmp_path / "out").exists()
