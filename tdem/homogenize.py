@@ -46,7 +46,7 @@ def tension_test(model: Model, solid: Solid, axis: int, k=None) -> tuple[float, 
     k_ff = k[dm.free][:, dm.free]
     rhs = -(k[dm.free][:, dm.fixed] @ dm.pattern[dm.fixed])
     u_f = Factor(k_ff.tocsc()).solve(rhs)
-    residual = float(np.linalg.norm(k_ff @ u_f - rhs) / np.linalg.norm(rhs))
+    residual = _relative_residual(k_ff, u_f, rhs)
     u = dm.scatter(u_f)
     reaction = (k @ u.ravel()).reshape(-1, nd)
     force = reaction[last, axis].sum()
@@ -60,6 +60,15 @@ def tension_test(model: Model, solid: Solid, axis: int, k=None) -> tuple[float, 
         eps_b = (u[hi, b].mean() - u[lo, b].mean()) / span
         nus.append(-eps_b / eps_axial)
     return float(force / area / eps_axial), float(np.mean(nus)), residual, u
+
+
+def _relative_residual(k_ff, u_f: np.ndarray, rhs: np.ndarray) -> float:
+    """||K_ff u_f - b|| / ||b||; ||K_ff u_f|| where b = 0: no free dof is loaded when every beam
+    between the two imposed layers is axial (a regular grid two layers deep along the axis),
+    and the free dofs stay at rest."""
+    norm = float(np.linalg.norm(rhs))
+    error = float(np.linalg.norm(k_ff @ u_f - rhs))
+    return error / norm if norm > 0 else error
 
 
 def homogenize(model: Model, solid: Solid, fields: list | None = None) -> dict:

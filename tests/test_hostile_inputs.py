@@ -233,3 +233,27 @@ def test_mesh_path_in_a_loop_of_links(tmp_path, capfd):
     rc, _, err = main(["run", scene, "-o", tmp_path / "out"], capfd)
     one_error(rc, err, f"{scene}: geometry.mesh: cannot resolve the path", "got 'a.stl'")
     assert not (tmp_path / "out").exists()
+
+
+# ----------------------------------------------------------------------------- small lattices
+@pytest.mark.filterwarnings("error::RuntimeWarning")
+@pytest.mark.parametrize("cells, randomness", [([2, 2], 0.0), ([2, 3], 0.0), ([2, 2], 1.0)])
+def test_homogenize_two_cells_deep(tmp_path, capfd, cells, randomness):
+    """Two grid layers along an axis of a regular grid: every beam between them is axial, no
+    free dof is loaded (a zero right-hand side, once a 0 / 0 residual and exit 1). The grid's
+    modulus is E_b with nu = 0; the random 2 x 2 lattice runs too."""
+    import json
+    data = {"name": "small", "dim": 2, "geometry": {"box": [0.1, 0.1]},
+            "lattice": {"cells": cells, "randomness": randomness},
+            "concrete": {"E_b": 40e9, "alpha": 0.85, "eps_cr": 1.2e-4, "theta_cr": 8e-4},
+            "analysis": {"kind": "homogenize"}, "output": {"render": False}}
+    scene = tmp_path / "small.toml"
+    scene.write_text(toml_text(data))
+    rc, _, err = main(["run", scene, "-o", tmp_path / "out"], capfd)
+    assert rc == 0, err
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["max_residual"] < 1e-10
+    if randomness == 0.0:
+        for a in "xy":
+            assert summary[f"E_{a}"] == pytest.approx(40e9, rel=1e-12)
+            assert summary[f"nu_{a}"] == pytest.approx(0.0, abs=1e-12)
