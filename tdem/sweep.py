@@ -317,14 +317,33 @@ def _client(workers: int | None, scheduler: str | None):
             yield client
         return
     k = workers or os.cpu_count() or 1
-    with dask.config.set({"distributed.nanny.pre-spawn-environ": _spawn_environ(k)}), \
-            warnings.catch_warnings():
-        # its HTTP server moves to a free port when 8787 is taken (another sweep): no news
-        warnings.filterwarnings("ignore", message="Port .* is already in use", category=UserWarning)
-        cluster = LocalCluster(n_workers=k, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.ERROR)
-    with cluster, Client(cluster) as client:
-        yield client
+    with _quiet_distributed():
+        with dask.config.set({"distributed.nanny.pre-spawn-environ": _spawn_environ(k)}), \
+                warnings.catch_warnings():
+            # its HTTP server moves to a free port when 8787 is taken (another sweep): no news
+            warnings.filterwarnings("ignore", message="Port .* is already in use",
+                                    category=UserWarning)
+            cluster = LocalCluster(n_workers=k, threads_per_worker=1, processes=True,
+                                   dashboard_address=None, silence_logs=logging.ERROR)
+        with cluster, Client(cluster) as client:
+            yield client
+
+
+@contextlib.contextmanager
+def _quiet_distributed() -> Iterator[None]:
+    """distributed's loggers at ERROR while a LocalCluster lives, its start and close included
+    (unless tdem's own log shows INFO): their warnings, such as a worker process that is slow to
+    stop on a loaded machine and is killed, are no news to a sweep, whose own lines report each
+    seed that fails. LocalCluster's ``silence_logs`` quiets only handlers of the "distributed"
+    logger, which it has none of once the command line has configured logging. Errors show."""
+    logger = logging.getLogger("distributed")
+    level = logger.level
+    if not log.isEnabledFor(logging.INFO):
+        logger.setLevel(logging.ERROR)
+    try:
+        yield
+    finally:
+        logger.setLevel(level)
 
 
 def _connect(scheduler: str):

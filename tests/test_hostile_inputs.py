@@ -257,3 +257,27 @@ def test_homogenize_two_cells_deep(tmp_path, capfd, cells, randomness):
         for a in "xy":
             assert summary[f"E_{a}"] == pytest.approx(40e9, rel=1e-12)
             assert summary[f"nu_{a}"] == pytest.approx(0.0, abs=1e-12)
+
+
+# ----------------------------------------------------------------------------- sweep logging
+def test_local_cluster_keeps_distributed_warnings_off(monkeypatch):
+    """While the sweep's LocalCluster lives, up to each nanny's close (where a worker slow to
+    stop is killed with a WARNING), distributed logs errors only; its level is restored after it."""
+    import logging
+
+    import distributed.nanny
+    from tdem import sweep
+    nanny = logging.getLogger("distributed.nanny")
+    at_close = []
+    close = distributed.nanny.Nanny.close
+
+    async def recording_close(self, *args, **kwargs):
+        at_close.append((nanny.isEnabledFor(logging.WARNING), nanny.isEnabledFor(logging.ERROR)))
+        return await close(self, *args, **kwargs)
+
+    monkeypatch.setattr(distributed.nanny.Nanny, "close", recording_close)
+    with sweep._client(1, None) as client:
+        assert client.submit(sum, [1, 2]).result() == 3
+        assert not nanny.isEnabledFor(logging.WARNING) and nanny.isEnabledFor(logging.ERROR)
+    assert at_close and set(at_close) == {(False, True)}
+    assert nanny.isEnabledFor(logging.WARNING)                       # restored
