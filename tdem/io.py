@@ -93,9 +93,12 @@ def read_curve(path: Path) -> np.ndarray:
 
 
 def write_vtu_particles(path: Path, lat, u: np.ndarray, beam_state: np.ndarray,
-                        beam_p: np.ndarray, extra: dict | None = None) -> None:
+                        beam_p: np.ndarray, extra: dict | None = None,
+                        beam_fields: dict | None = None) -> None:
     """Nuclei (vertex cells, displacement and rotation) and beams (line cells: kind, broken, P).
-    ``extra``: more displacement fields (name: (N, dofs per particle)), written as point data."""
+    ``extra``: more vector fields per particle (name: (N, nd), the first d components written
+    as point data); ``beam_fields``: more cell data per beam (name: (B,)), 0 on the vertex
+    cells (docs/outputs.md lists the fields a run writes)."""
     import meshio
     d = lat.dim
     pts = np.zeros((lat.particle_count, 3))
@@ -115,6 +118,8 @@ def write_vtu_particles(path: Path, lat, u: np.ndarray, beam_state: np.ndarray,
         "broken": [zeros_n.astype(np.int32), (beam_state == BeamState.BROKEN).astype(np.int32)],
         "P": [zeros_n, np.asarray(beam_p, dtype=np.float64)],
     }
+    for name, field in (beam_fields or {}).items():
+        cell_data[name] = [zeros_n, np.asarray(field, dtype=np.float64)]
     point_data = {"displacement": disp, "rotation": rot}
     for name, field in (extra or {}).items():
         point_data[name] = np.zeros((n, 3))

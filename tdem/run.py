@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import io, outdir
+from . import forces, io, outdir, record
 from .assembly import DofMap, check_supports, scene_dofmap
 from .beams import breaking_index
 from .cracks import crack_table, cracks_csv
@@ -138,6 +138,7 @@ def _homogenize(pipe: Pipeline, out: Path, arch: str, t0: float) -> dict:
     io.atomic_write(out / "cracks.csv", cracks_csv(np.zeros((0, 12))))
     io.write_json(out / "summary.json", summary)      # a non-finite result stops here, before the state
     _homogenized_state(pipe, out, fields)
+    record.write_scene_record(out, pipe.scene)
     if pipe.scene.output.render:
         from .render import render_run
         render_run(out)
@@ -163,8 +164,10 @@ def _homogenized_state(pipe: Pipeline, out: Path, fields: list[np.ndarray]) -> N
     eps = axial_strain(u, nodes, lat.beam_normal, lat.beam_length)
     dth = np.linalg.norm(u[nodes[:, 1], rot] - u[nodes[:, 0], rot], axis=1)
     extra = {f"displacement_{a}": f for a, f in zip("yz", fields[1:])}
+    sec = forces.sections(model, state)
     io.write_vtu_particles(out / "vtu" / "particles_0000000.vtu", lat, u, state,
-                           breaking_index(eps, dth, model.inv_eps_cr, model.inv_theta_cr), extra)
+                           breaking_index(eps, dth, model.inv_eps_cr, model.inv_theta_cr), extra,
+                           beam_fields(pipe, sec, u))
     io.write_pvd(out / "tdem.pvd", [(0, 0, "vtu/particles_0000000.vtu")])    # no crack: no cracks VTU
 
 
@@ -234,6 +237,9 @@ class FractureRun:
         self.stop_detail = ""
         self.displacement_limit = DISPLACEMENT_LIMIT * float(np.max(pipe.solid.size))
         self.local_failure: dict | None = None
+        self.refused = None               # an event the predictor took but the run did not record
+        self.regions = reaction_regions(pipe)
+        self.reactions: dict[int, list] = {}   # snapshot event -> its reactions.csv rows
 
     def run(self, resume: bool, t0: float) -> dict:
         scene, a = self.pipe.scene, self.pipe.scene.analysis
@@ -294,8 +300,10 @@ class FractureRun:
         if ev.displacement > self.displacement_limit and self.rows and target is not None \
                 and ev.displacement >= target:
             self.stop_reason = "displacement"     # the target comes before that event
+            self.refused = ev
             return None
         if ev.displacement > self.displacement_limit:
+            self.refused = ev
             self.stop_reason = "displacement_limit"
             self.stop_detail = (f"event {ev.index} needs a displacement of {ev.displacement:.3g} m, "
                                 f"beyond {100 * DISPLACEMENT_LIMIT:g} % of the specimen size "
@@ -392,10 +400,15 @@ class FractureRun:
         io.write_npz(self.out / "snapshots" / f"snapshot_{tag}.npz", event=ev.index,
                      load_factor=ev.load_factor, u1=ev.u1, beam_state=state,
                      broken_event=self.broken_event, pinned=pred.pinned)
+        sec = self._sections(pred, ev, state)
+        nodal = forces.nodal_forces(lat, sec, u)
+        self._reactions(ev, nodal)
         if self.pipe.scene.output.vtu:
             eps, dth = ev.eps * ev.load_factor, ev.dth * ev.load_factor
             p = breaking_index(eps, dth, self.pipe.model.inv_eps_cr, self.pipe.model.inv_theta_cr)
-            io.write_vtu_particles(self.out / "vtu" / f"particles_{tag}.vtu", lat, u, state, p)
+            io.write_vtu_particles(self.out / "vtu" / f"particles_{tag}.vtu", lat, u, state, p,
+                                   {"reaction": self._held_forces(nodal)},
+                                   beam_fields(self.pipe, sec, u))
             if len(broken):             # no facet: no cracks VTU (meshio reads none without cells)
                 io.write_vtu_cracks(self.out / "vtu" / f"cracks_{tag}.vtu", lat, broken, opening, ids)
             broke = self.broken_event[self.broken_event > 0]
@@ -409,6 +422,35 @@ class FractureRun:
 
     def _snapshot_events(self) -> list[int]:
         return self.snapshots + ([self.final[0]] if self.final else [])
+
+    def _sections(self, pred, ev, state: np.ndarray) -> forces.Sections:
+        """The sections the event's unit solution was solved with: the predictor's, less the
+        secant or saw-tooth step the event (or an event taken after it but not recorded) made."""
+        model = self.pipe.model
+        stage = pred.yield_stage.copy() if model.yield_strain is not None else None
+        tooth = pred.tooth.copy() if model.soften is not None else None
+        later = self.refused is not None and self.refused.index > ev.index
+        for e in (ev, self.refused) if later else (ev,):
+            if e.yielded and stage is not None:
+                stage[e.beam] -= 1
+            if e.softened and tooth is not None:
+                tooth[e.beam] -= 1
+        contact = pred.contact if self.pipe.scene.analysis.contact != "none" else None
+        return forces.sections(model, state, stage, tooth, contact)
+
+    def _held_forces(self, nodal: np.ndarray) -> np.ndarray:
+        """(N, nd) K u on the held dofs (the reactions), 0 on the free ones."""
+        held = self.pipe.dofmap.constrained.reshape(nodal.shape)
+        return np.where(held, nodal, 0.0)
+
+    def _reactions(self, ev, nodal: np.ndarray) -> None:
+        """reactions.csv with this snapshot's rows (the file holds the listed snapshots only)."""
+        self.reactions[ev.index] = forces.reaction_rows(ev.index, ev.load_factor, self.regions, nodal)
+        self._write_reactions()
+
+    def _write_reactions(self) -> None:
+        rows = [r for k in self._snapshot_events() for r in self.reactions.get(k, [])]
+        io.atomic_write(self.out / REACTIONS, forces.reactions_csv(rows))
 
     def _drop_stale_snapshots(self) -> None:
         keep = {f"{k:07d}" for k in self._snapshot_events()}
@@ -459,6 +501,11 @@ class FractureRun:
         if not self._stopped(pred):
             self.final = None               # the run goes on: its last stop was only max_events
         self._drop_stale_snapshots()
+        keep = set(self._snapshot_events())
+        path = self.out / REACTIONS
+        for row in (forces.read_reactions(path) if path.is_file() else []):
+            if row[0] in keep:
+                self.reactions.setdefault(row[0], []).append(row)
 
     def _restored_seconds(self) -> tuple[float, float]:
         """(loop, wall) time of the earlier processes: in the marker while the run is open, else
@@ -509,11 +556,55 @@ class FractureRun:
         rows = np.concatenate(rows) if rows else np.zeros((0, 12))
         io.atomic_write(self.out / "cracks.csv", cracks_csv(rows))
         io.write_json(self.out / "summary.json", summary)
+        self._write_reactions()
+        record.write_scene_record(self.out, self.pipe.scene)
         outdir.remove_renders(self.out)             # pictures of an earlier write-out
         if self.pipe.scene.output.render and self._snapshot_events():
             from .render import render_run
             render_run(self.out)
         outdir.write_marker(self.out, self.pipe.scene.name, finished=True)
+
+
+REACTIONS = "reactions.csv"
+
+
+def reaction_regions(pipe: Pipeline) -> list[tuple[str, str, np.ndarray, np.ndarray]]:
+    """(name, role, particles, held components (nd,) bool) of the regions whose reactions
+    reactions.csv lists: each [[support]] (its ``fix``) and [[load]] (its displacement's
+    components) in scene order ("support[0]", ...); a uniaxial test's held and driven faces
+    ("x_min", "x_max") and, with frictionless platens, its pinned particle ("pin")."""
+    from .scene import DOF_NAMES
+    scene, lat = pipe.scene, pipe.lattice
+    names = DOF_NAMES[lat.dim]
+
+    def comps(keys) -> np.ndarray:
+        return np.isin(names, list(keys))
+
+    if pipe.uniaxial is not None:
+        setup, dm = pipe.uniaxial, pipe.uniaxial.dofmap
+        held = dm.constrained.reshape(-1, dm.nd)
+        axis = "xyz"[setup.axis]
+        faces = np.concatenate([setup.first, setup.last])
+        out = [(f"{axis}_min", "support", setup.first, held[setup.first].any(axis=0)),
+               (f"{axis}_max", "load", setup.last, held[setup.last].any(axis=0))]
+        pins = np.setdiff1d(np.flatnonzero(held.any(axis=1)), faces)
+        if len(pins):
+            out.append(("pin", "support", pins, held[pins].any(axis=0)))
+        return out
+    out = [(f"support[{i}]", "support", region_particles(s.region, lat.points, lat.cell_index),
+            comps(s.fix)) for i, s in enumerate(scene.supports)]
+    return out + [(f"load[{i}]", "load", region_particles(x.region, lat.points, lat.cell_index),
+                   comps(k for k, _ in x.displacement)) for i, x in enumerate(scene.loads)]
+
+
+def beam_fields(pipe: Pipeline, sec: forces.Sections, u: np.ndarray) -> dict[str, np.ndarray]:
+    """The per-beam cell data of the particles VTU beyond kind, broken and P: N, V, M, M_i,
+    M_j (T in 3D) in N and N m, and steel_stress (Pa, steel beams; 0 elsewhere)."""
+    lat = pipe.lattice
+    out = forces.beam_forces(lat, sec, u)
+    area = np.array([np.pi * b.diameter ** 2 / 4.0 for b in pipe.scene.rebars])
+    out["steel_stress"] = forces.steel_stress(lat, out["N"], area)
+    return out
 
 
 LOCAL_SHARE = 0.1   # a cut-off part below this share of the particles is a local failure
