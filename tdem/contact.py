@@ -1,4 +1,4 @@
-"""Compression across closed cracks (MODEL.md section 9, ``[analysis] contact = "axial"``).
+"""Compression across closed cracks (docs/model.md, section 9, ``[analysis] contact = "axial"``).
 
 A broken beam whose particles come back together, axial gap g = (u_j - u_i) . n < 0, carries its
 axial stiffness EA/l again, in compression only. The unit problem (imposed dofs at the unit

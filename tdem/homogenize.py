@@ -1,4 +1,5 @@
-"""Virtual uniaxial tension along each axis of a box: the lattice's E and nu (INTERFACE.md)."""
+"""Virtual uniaxial tension along each axis of a box: the lattice's E and nu (``kind =
+"homogenize"``, docs/user-guide.md)."""
 from __future__ import annotations
 
 import numpy as np

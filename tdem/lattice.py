@@ -494,7 +494,7 @@ def is_closed(polyline: np.ndarray) -> bool:
 def classify_beams(bars, file, lat: Lattice, chains) -> Lattice:
     """Steel beams between consecutive particles of a bar, interface beams around them.
 
-    ``link = "replace"`` (MODEL.md section 6): the facet's beam between two consecutive bar
+    ``link = "replace"`` (docs/model.md, section 6): the facet's beam between two consecutive bar
     particles becomes the steel beam. ``link = "parallel"``: that beam stays a concrete link (an
     interface beam) and a steel beam without a facet is appended between the same particles, so
     the bar adds its stiffness to the concrete's instead of taking the place of a concrete link.

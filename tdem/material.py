@@ -1,6 +1,6 @@
-"""Virtual strength tests of a box (INTERFACE.md "Material tests"): uniaxial tension or compression
-along one axis, with frictionless or fixed platens; peak stress, strain at peak, E, nu and the
-fracture energy from the saw-tooth curve."""
+"""Virtual strength tests of a box (``kind = "uniaxial"``, docs/user-guide.md): uniaxial tension or
+compression along one axis, with frictionless or fixed platens; peak stress, strain at peak, E, nu
+and the fracture energy from the saw-tooth curve."""
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
@@ -14,7 +14,7 @@ from .model import Model
 from .solver import Factor
 
 # The validation protocol of the material (docs/validation.md, "Material"): the paper's printed
-# parameters (MODEL.md section 8: Table 1 in 2D, the Mivelaz tie in 3D), the cell sizes of the
+# parameters (docs/model.md, section 8: Table 1 in 2D, the Mivelaz tie in 3D), the cell sizes of the
 # calibrated tables of scenes/concrete/, and the seeds `tdem calibrate --seeds 3` did not use.
 PAPER_CONCRETE = {2: dict(E_b=40e9, alpha=0.85, eps_cr=1.2e-4, theta_cr=8.0e-4, nu_b=0.2),
                   3: dict(E_b=47e9, alpha=0.74, eps_cr=1.2e-4, theta_cr=8.0e-4, nu_b=0.2)}

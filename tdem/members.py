@@ -263,7 +263,7 @@ def moment_partition(lat, ei: np.ndarray, peak: dict, x: float) -> dict:
 def plain_cracking(scene_path: Path, seed: int, out: Path) -> dict:
     """First cracking force (N) of a tie's concrete alone, with the scene's supports and load:
     "plain" (no bars, the lattice as drawn) and "remeshed" (the bar nuclei moved onto the bars,
-    no steel: MODEL.md section 6's remeshing alone), each to a 50 % force drop."""
+    no steel: the remeshing of docs/model.md, section 6, alone), each to a 50 % force drop."""
     from .run import run_scene
     from .variants import parse, scene_data
     res = {}

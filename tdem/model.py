@@ -50,7 +50,7 @@ class Model:
 
 def build_model(lat: Lattice, concrete, rebars=(), plates=(), file: str = "scene",
                 chain_beta: float = 1.0) -> Model:
-    """Concrete sections from the facets (MODEL.md section 2), steel and interface beams
+    """Concrete sections from the facets (docs/model.md, section 2), steel and interface beams
     (section 6), bearing plates (section 9: beams with both ends in a plate are elastic, E_plate
     in place of E_b on the same section, and never break). Bars with ``link = "composite"``:
     the concrete link beside each steel beam keeps (chain_beta - A_s / A_f) of its section, the
@@ -145,7 +145,7 @@ def plate_beams(lat: Lattice, plate, file: str = "scene") -> np.ndarray:
 # ---------------------------------------------------------------- the saw-tooth softening law
 
 def tooth_strain(stage: np.ndarray, ratio: np.ndarray) -> np.ndarray:
-    """eps_i / eps_cr of the saw-tooth softening (Rots' sequentially linear law, MODEL.md 9): at
+    """eps_i / eps_cr of the saw-tooth softening (Rots' sequentially linear law, docs/model.md): at
     stage i the beam has 2^-i of its stiffness and breaks again where that secant meets the
     linear softening line from (eps_cr, f_t) to (r eps_cr, 0): r / (2^-i (r - 1) + 1)."""
     return ratio / (2.0 ** -np.asarray(stage, dtype=np.float64) * (ratio - 1.0) + 1.0)

@@ -34,7 +34,7 @@ class IllConditioned(NumericalError):
 
 def _first(a_val: float, a_idx: int, b_val: float, b_idx: int) -> bool:
     """Whether candidate a comes first: the smaller load factor, ties within TIE_TOL relative
-    to the smaller beam index (MODEL.md section 4)."""
+    to the smaller beam index (docs/model.md, section 4)."""
     if abs(a_val - b_val) <= TIE_TOL * max(abs(a_val), abs(b_val)):
         return a_idx < b_idx
     return a_val < b_val
@@ -73,7 +73,7 @@ class EventState:
     timers: dict = field(default_factory=lambda: defaultdict(float))   # seconds per phase
 
     def checkpoint(self) -> dict[str, np.ndarray]:
-        """The state as plain arrays (the checkpoint.npz entries of INTERFACE.md)."""
+        """The state as plain arrays (the checkpoint.npz entries of docs/user-guide.md)."""
         return {"events": self.events, "beam_state": self.beam_state,
                 "labels": self.labels.astype(np.int32),
                 "rhs": self.rhs, "ops": np.array(self.ops, dtype=np.int64).reshape(-1, 2),

@@ -25,7 +25,7 @@ from .variants import (beam_section, elastic_stiffness, lattice_tensile_strength
                        modulus_x, parallel_steel_modulus, plain_variant, remeshed_variant,
                        steel_area, support_span)
 
-F_T = 2.6e6                      # Mivelaz concrete tensile strength (MODEL.md section 8), Pa
+F_T = 2.6e6                      # Mivelaz concrete tensile strength (docs/model.md, section 8), Pa
 F_CK = 39e6                      # Mivelaz f_c, used for the beam's EC2 shear scale (none given)
 
 

@@ -108,7 +108,8 @@ def plain_variant(path: Path, box=None, cells=None, kind="homogenize", rebars=Fa
 
 def remeshed_variant(path: Path):
     """The scene's homogenize variant with its bar nuclei moved but no steel (steel = false:
-    MODEL.md section 6's remeshing alone): the modulus of the member's own concrete lattice."""
+    the remeshing of docs/model.md, section 6, alone): the modulus of the member's own concrete
+    lattice."""
     d = scene_data(path)
     for bar in d.get("rebar", []):
         bar["steel"] = False

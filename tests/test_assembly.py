@@ -1,4 +1,5 @@
-"""Global stiffness (MODEL.md section 2): symmetry, semi-definiteness, rigid-body null space."""
+"""Global stiffness (docs/model.md, section 2): symmetry, semi-definiteness, rigid-body null
+space."""
 import dataclasses
 
 import numpy as np
@@ -77,7 +78,7 @@ def test_rigid_modes_about_any_centre(dim):
 
 @pytest.mark.parametrize("dim", [2, 3])
 def test_element_rank_and_sum(dim):
-    """Each element matrix has rank 3 (2D) / 6 (3D) — the rank of the downdate in MODEL.md
+    """Each element matrix has rank 3 (2D) / 6 (3D) — the rank of the downdate in docs/model.md,
     section 4 — and K is their sum: assembling disjoint halves adds up to the whole."""
     model = make_model(dim, 5 if dim == 2 else 3, seed=2)
     ke = element_stack(model)

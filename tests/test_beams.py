@@ -1,4 +1,4 @@
-"""Beam physics against answers known in advance (MODEL.md sections 2 and 3).
+"""Beam physics against answers known in advance (docs/model.md, sections 2 and 3).
 
 - element_matrices against the textbook local Euler-Bernoulli matrices rotated to the global frame;
 - single-beam closed forms (axial EA/l, cantilever P l^3/3EI and P l^2/2EI, torsion GJ/l);
@@ -199,7 +199,7 @@ def test_torsion_3d():
 
 @pytest.mark.parametrize("dim", [2, 3])
 def test_sections_from_facets(dim):
-    """MODEL.md section 2: 2D A = h t, I = alpha t h^3 / 12, no torsion; 3D A = facet area,
+    """docs/model.md, section 2: 2D A = h t, I = alpha t h^3 / 12, no torsion; 3D A = facet area,
     I = alpha A^2 / (4 pi), GJ = E_b / (2 (1 + nu_b)) (I_y + I_z); all times E_b (1e-14)."""
     rng = np.random.default_rng(1)
     pts, idx = seed_nuclei(np.zeros(dim), np.ones(dim), (5,) * dim, 1.0, rng)
@@ -259,7 +259,7 @@ def test_forces_kernel_rigid_motion_is_free(model):
 
 
 def reference_critical(model, u, broken, inverse_p):
-    """numpy version of MODEL.md section 3."""
+    """numpy version of docs/model.md, section 3."""
     lat = model.lattice
     i, j = lat.beam_nodes[:, 0], lat.beam_nodes[:, 1]
     dim = lat.dim

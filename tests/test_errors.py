@@ -1,4 +1,4 @@
-"""The Errors contract (shared/INTERFACE.md): bad input -> exit status 2, exactly one stderr line
+"""The Errors contract (docs/user-guide.md): bad input -> exit status 2, exactly one stderr line
 ``error: FILE: KEY: ... VALUE``, no traceback, nothing written in OUT.
 
 Most cases call ``tdem.cli.main`` in-process: every one of them must be rejected before

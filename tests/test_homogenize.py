@@ -1,4 +1,4 @@
-"""Virtual tension tests (MODEL.md section 7): isotropy, E proportional to E_b, nu independent
+"""Virtual tension tests (docs/model.md, section 7): isotropy, E proportional to E_b, nu independent
 of E_b, mesh independence within the seed scatter, calibration round trip.
 
 Reference values seen when these tests were written (unit box, randomness 1, seeds 0-5):
@@ -97,7 +97,7 @@ def test_mesh_independence(dim, coarse, fine):
 
     Seen: 2D 33.00 GPa (sd 0.16) vs 32.78, nu 0.178 (sd 0.004) vs 0.182: 1.4 and 1.1 sd;
     3D 35.67 GPa (sd 0.45) vs 34.72, nu 0.134 (sd 0.004) vs 0.141: 2.1 and 1.7 sd (3D E still
-    falls with size below the 15 particles per unit length of MODEL.md section 7).
+    falls with size below the 15 particles per unit length of docs/model.md, section 7).
     """
     runs = [measure(dim, coarse, s) for s in range(8)]
     e_c = np.array([r[0] for r in runs])

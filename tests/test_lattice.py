@@ -1,4 +1,4 @@
-"""Voronoi lattice (MODEL.md section 1): volumes, regular grid, facet geometry, seeding."""
+"""Voronoi lattice (docs/model.md, section 1): volumes, regular grid, facet geometry, seeding."""
 import dataclasses
 import time
 

@@ -133,13 +133,13 @@ def test_the_tie_strip_against_the_transformed_section_and_eurocode_2(strips):
 
 
 def test_the_tie_strips_bar_layers_follow_the_steel(strips):
-    """Bars without slip (MODEL.md section 6: the bar's particles are concrete particles): at 1.0
-    per mille the two outer layers of the strip, whose particles are on bars (96-100 %), have no
+    """Bars without slip (docs/model.md, section 6: the bar's particles are concrete particles): at
+    1.0 per mille the two outer layers of the strip, whose particles are on bars (96-100 %), have no
     cell whose mean axial strain is below 2.7 eps_cr (measured smallest 7.0 / 6.5 and 3.5 / 2.8
-    eps_cr), while the middle layer, with no bar particle, keeps cells below eps_cr (0.49 and
-    -2.3): the concrete on the bars is cracked in every cell. Of the beams within 25.8 degrees of
-    the axis (|cos| >= 0.9) 92 / 91 % are broken (within 0.05), of those more than 72.5 degrees
-    off it (|cos| < 0.3) 4 / 9 % (under 0.15)."""
+    eps_cr), while the middle layer, with no bar particle, keeps cells below eps_cr (0.49 and -2.3):
+    the concrete on the bars is cracked in every cell. Of the beams within 25.8 degrees of the axis
+    (|cos| >= 0.9) 92 / 91 % are broken (within 0.05), of those more than 72.5 degrees off it
+    (|cos| < 0.3) 4 / 9 % (under 0.15)."""
     for s in strips:
         layers = s["bond"]["layers"]
         assert [round(layer["bar"], 1) for layer in layers] in ([1.0, 0.2, 0.0, 0.2, 1.0], [1.0, 0.2, 0.0, 0.1, 1.0])

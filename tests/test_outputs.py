@@ -230,7 +230,7 @@ def test_tdem_run_of_a_homogenize_scene_is_the_closed_form(tmp_path, tdem_cli):
 
 
 def test_homogenize_run_writes_the_contract_fields_and_empty_tables(tmp_path, tdem_cli):
-    """A homogenize run has no event: summary.json still holds every field INTERFACE.md lists
+    """A homogenize run has no event: summary.json still holds every field docs/user-guide.md lists
     (the event ones as for a run without events, the solves' residual), and curve.csv and
     cracks.csv hold their headers only."""
     path = homogenize_scene(tmp_path, {"E_b": 40e9, "alpha": 0.85, "eps_cr": 1e-4, "theta_cr": 1e-3},
@@ -249,13 +249,13 @@ def test_homogenize_run_writes_the_contract_fields_and_empty_tables(tmp_path, td
 
 
 def test_homogenize_run_writes_its_state_as_event_0(tmp_path, tdem_cli):
-    """A homogenize run writes what INTERFACE.md lists for `tdem run`: lattice.npz, the snapshot
-    of event 0 (the tension test along x, every beam intact), its particles' VTU in tdem.pvd, the
-    crack pictures (no curve.png: there is no curve), and `tdem render` reads it. On the regular
-    12 x 12 grid (nu = 0) the x test is u_x = STRAIN (x - x_first) / (x_last - x_first), u_y = 0,
-    and the y test (displacement_y) the same along y, to 1e-12; the x beams' P is (eps / eps_cr)^2
-    with eps = 1e-4 / (11 / 12): 1.190, the y beams' below 1e-12 (round-off). Without vtu and
-    render: no VTU, no pictures."""
+    """A homogenize run writes what docs/user-guide.md lists for `tdem run`: lattice.npz, the
+    snapshot of event 0 (the tension test along x, every beam intact), its particles' VTU in
+    tdem.pvd, the crack pictures (no curve.png: there is no curve), and `tdem render` reads it. On
+    the regular 12 x 12 grid (nu = 0) the x test is u_x = STRAIN (x - x_first) / (x_last - x_first),
+    u_y = 0, and the y test (displacement_y) the same along y, to 1e-12; the x beams' P is (eps /
+    eps_cr)^2 with eps = 1e-4 / (11 / 12): 1.190, the y beams' below 1e-12 (round-off). Without vtu
+    and render: no VTU, no pictures."""
     import tomllib
     from tdem.homogenize import STRAIN
     path = homogenize_scene(tmp_path, {"E_b": 40e9, "alpha": 0.85, "eps_cr": 1e-4, "theta_cr": 1e-3},

@@ -156,7 +156,7 @@ def test_remeshing_changes_e_by_less_than_one_percent(dim):
 
 def test_gaps_in_a_bar_chain_are_filled_on_the_bar():
     """Neighbouring bars closer than a cell steal cells from each other; nuclei added on the bar
-    link the chains again (MODEL.md section 6: consecutive particles must share a facet)."""
+    link the chains again (docs/model.md, section 6: consecutive particles must share a facet)."""
     bars = [[[0.0, y], [1.0, y]] for y in (0.45, 0.5, 0.55)]       # 0.05 apart, cells 1/16
     p = prepare(scene(block(2, [16, 16], bars=bars)))
     lat = p.lattice

@@ -6,11 +6,12 @@ reference formulas and crack measures are tdem.references and tdem.metrics, the 
 tools/run_structural.py (the validation tool) uses, so the tests and docs/validation.md cannot
 drift apart.
 
-Two expectations of structural engineering fail with the steel-beam rule of MODEL.md section 6 (link =
-"replace": a steel beam replaces the concrete link of the bar particles instead of adding to it);
-they are kept as strict xfails so that a change of the rule shows up here. With link = "parallel"
-the tie meets its 5 % (test_parallel_tie_precracking_stiffness_is_the_transformed_section); the
-reduced beam does not (+29 %, docs/model.md), so its xfail has no parallel counterpart.
+Two expectations of structural engineering fail with the steel-beam rule of docs/model.md, section 6
+(link = "replace": a steel beam replaces the concrete link of the bar particles instead of adding to
+it); they are kept as strict xfails so that a change of the rule shows up here. With
+link = "parallel" the tie meets its 5 % (test_parallel_tie_precracking_stiffness_is_the_
+transformed_section); the reduced beam does not (+29 %, docs/model.md), so its xfail has no
+parallel counterpart.
 """
 from __future__ import annotations
 
@@ -61,9 +62,9 @@ def test_tie_precracking_stiffness_is_the_reinforced_lattice_modulus(tie):
     assert k0 == pytest.approx(tie["E_comp"] * tie["A_c"] / tie["L_n"], rel=0.02)
 
 
-@pytest.mark.xfail(strict=True, reason="MODEL.md section 6 (link = \"replace\"): steel beams replace "
-                   "the concrete link of the bar particles (2 of 5 layers here); measured -37 %; "
-                   "link = \"parallel\" meets it (test above, docs/validation.md)")
+@pytest.mark.xfail(strict=True, reason="docs/model.md, section 6 (link = \"replace\"): steel beams "
+                   "replace the concrete link of the bar particles (2 of 5 layers here); measured "
+                   "-37 %; link = \"parallel\" meets it (test above, docs/validation.md)")
 def test_tie_precracking_stiffness_vs_transformed_section(tie):
     """The expectation: (E_c A_c + (E_s - E_c) A_s) / L within 10 %."""
     c = tie["curve"]
@@ -172,9 +173,9 @@ def test_beam_plain_lattice_bends_as_a_timoshenko_beam(beam):
     assert beam["k0_plain"] == pytest.approx(sec.stiffness(beam["span"]), rel=0.20)
 
 
-@pytest.mark.xfail(strict=True, reason="MODEL.md section 6: steel beams replace the concrete link "
-                   "of the bar particles (2 of 3 particles of the top and bottom layers on this "
-                   "mesh); measured -38 % (full mesh: -5 %)")
+@pytest.mark.xfail(strict=True, reason="docs/model.md, section 6: steel beams replace the concrete "
+                   "link of the bar particles (2 of 3 particles of the top and bottom layers on "
+                   "this mesh); measured -38 % (full mesh: -5 %)")
 def test_beam_reinforced_stiffness_vs_transformed_section(beam):
     """The expectation for the reduced mesh: within 20 % of beam theory, bars included."""
     c = beam["curve"]

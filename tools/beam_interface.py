@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""Effect of the bars' interface rotation threshold on the full Pera beam (MODEL.md section 8:
+"""Effect of the bars' interface rotation threshold on the full Pera beam (docs/model.md, section 8:
 "Interface theta_cr for the rebars is not given in the paper: expose it, default to theta_cr,
 and report its effect").
 

@@ -12,7 +12,7 @@ tools/templates/structural*.md.
 
 Finished runs in ``out/structural/<scene>/`` are reused when their checkpoint belongs to the same
 scene file (``--rerun`` forces fresh runs); an interrupted run is continued with ``--resume``
-(identical to an uninterrupted one, INTERFACE.md). ``--tie-max-events``/``--beam-max-events``
+(identical to an uninterrupted one, docs/user-guide.md). ``--tie-max-events``/``--beam-max-events``
 cap the runs (the caps used are written into the docs).
 """
 from __future__ import annotations

@@ -6,7 +6,7 @@ at a few seeds.
 
 Variants (the scene's concrete, supports and load in every one):
 - plain: no bars, the lattice as drawn;
-- remeshed: the bar nuclei moved onto the bars (MODEL.md section 6), no steel;
+- remeshed: the bar nuclei moved onto the bars (docs/model.md, section 6), no steel;
 - composite, steel E -> 0: the member rule's chain links (beta and A_s taken out), steel of 1 MPa;
 - parallel: the steel beam beside an uncorrected chain link;
 - composite: the member rule, as the scene runs.
@@ -185,7 +185,7 @@ def write_doc(res: list[dict], args, wall: float, date: str) -> None:
         f"solution the most strained of them is at {peak_txt} times the mean strain. They are most of the first "
         "broken beams, and a break in one chain loads the parallel chains beside it at the same "
         "section: the crack runs across the bar layers soon after the first break. So the "
-        "remeshing that MODEL.md section 6 prescribes lowers the cracking strain, and the "
+        "remeshing that the model prescribes (docs/model.md, section 6) lowers the cracking strain, and the "
         "composite rule, which restores the stiffness (the k0 column), turns that into a lower "
         "force: it does not restore the reserve. "
         "Making every chain link of a bar the same section (its series mean, tried by hand on seed "
