@@ -17,6 +17,10 @@ from .model import build_model
 from .scene import Concrete, LatticeSpec
 
 ALPHA_RANGE = (0.02, 5.0)
+MAX_SEEDS = 1000                 # specimens of one fit (--seeds)
+# Memory of one specimen's lattice per cell (a 128^2 lattice 6 MB, a 15^3 one 4.6 MB: 380 and
+# 1,400 bytes per cell), held for every seed during the fit
+SAMPLE_BYTES_PER_CELL = {2: 0.5e3, 3: 2e3}
 
 
 class _Sample:

@@ -229,7 +229,8 @@ def _sweep(args) -> int:
 
 def _calibrate(args) -> int:
     from .calibrate import calibrate
-    from .scene import MODULUS, available_memory, memory_estimate
+    from .calibrate import MAX_SEEDS
+    from .scene import MODULUS
     if not (math.isfinite(args.E) and args.E > 0):
         raise TdemError("command line", "--E", "must be finite and > 0", args.E)
     if not MODULUS[0] <= args.E <= MODULUS[1]:
@@ -237,6 +238,10 @@ def _calibrate(args) -> int:
                         args.E)
     if args.seed is not None and args.seed < 0:
         raise TdemError("command line", "--seed", "must be >= 0", args.seed)
+    if args.seeds > MAX_SEEDS:
+        raise TdemError("command line", "--seeds", f"must be at most {MAX_SEEDS} (one virtual "
+                        "specimen each, all held in memory and tested at every step of the fit)",
+                        args.seeds)
     if not -1 < args.nu < 0.5:
         raise TdemError("command line", "--nu", "must be in (-1, 0.5)", args.nu)
     if (args.ft is None) != (args.fc is None):
@@ -255,15 +260,26 @@ def _calibrate(args) -> int:
         raise TdemError("command line", "--cells", "must be >= 2 (a virtual specimen needs two "
                         "grid layers per axis)", cells)
     seeds = [args.seed] if args.seed is not None else list(range(1, args.seeds + 1))
-    need, have = memory_estimate(args.dim, min(cells, 10**7) ** args.dim), available_memory()
-    if need > have:
-        raise TdemError("command line", "--cells", f"{cells}^{args.dim} cells need about "
-                        f"{need / 1e9:.3g} GB of memory, {have / 1e9:.3g} GB are available", cells)
+    _check_calibration_memory(args.dim, min(cells, 10**7) ** args.dim, len(seeds), "--cells",
+                              f"{cells}^{args.dim} cells", cells)
     init_taichi(args.arch)
     result = calibrate(args.dim, args.E, args.nu, cells, seeds)
     _check_fitted(result, args.E)
     print(json.dumps(result))
     return 0
+
+
+def _check_calibration_memory(dim: int, cells: int, seeds: int, flag: str, what: str,
+                              value) -> None:
+    """The fit holds one specimen of ``cells`` cells per seed (tdem.calibrate.SAMPLE_BYTES_PER_CELL)
+    and tests one at a time (a run's memory_estimate): refused with the estimate beyond the
+    memory limit (tdem.scene.memory_shortfall)."""
+    from .calibrate import SAMPLE_BYTES_PER_CELL
+    from .scene import memory_estimate, memory_shortfall
+    need = memory_estimate(dim, cells) + seeds * SAMPLE_BYTES_PER_CELL[dim] * float(cells)
+    short = memory_shortfall(need)
+    if short:
+        raise TdemError("command line", flag, f"{what} and {seeds} seeds need {short}", value)
 
 
 def _numbers(value) -> list[float]:
@@ -337,6 +353,11 @@ def _calibrate_strength(args, out: Path | None) -> int:
     if args.seed is not None:
         raise TdemError("command line", "--seed", "the strength fit runs on seeds 1..N: give --seeds",
                         args.seed)
+    from .calibrate import STRENGTH_CELLS
+    n = args.cells or STRENGTH_CELLS[args.dim]
+    _check_calibration_memory(args.dim, 2 * n ** args.dim, args.seeds, "--cells" if args.cells
+                              else "--seeds", f"a prism of 2 x {n}^{args.dim} cells",
+                              args.cells or args.seeds)
     init_taichi(args.arch)
     h = args.cell if args.cell is not None else 0.01
     t0 = time.perf_counter()

@@ -64,6 +64,10 @@ class Solid:
 QUERY_BLOCK = 1000              # points per trimesh query: its ray and nearest-point tests hold
                                 # (points x candidate faces) arrays, 24 GB at once for 27,000
                                 # points on a 20,480-face sphere
+# Memory of the mesh queries per face of the mesh, in blocks of QUERY_BLOCK points: the peak
+# resident size of the lattice of 4,000 nuclei in 1,280-, 5,120- and 20,480-face spheres grew by
+# 120, 95 and 79 kB per face
+BYTES_PER_FACE = 100e3
 
 
 def _in_blocks(query, points: np.ndarray, dtype=float, width: int | None = None) -> np.ndarray:
@@ -139,11 +143,26 @@ def make_solid(scene: Scene) -> Solid:
         box = np.asarray(geo.box, dtype=np.float64)
         return Solid(scene.dim, np.zeros(scene.dim), box)
     lo, hi, mesh = _mesh_bounds(load_mesh(scene.path, geo.mesh))
+    _check_mesh_memory(scene, len(mesh.faces))
     if not np.all((LENGTH[0] <= hi - lo) & (hi - lo <= LENGTH[1])):
         raise TdemError(scene.path, "geometry.mesh", f"the solid's bounding box edges must be in "
                         f"[{LENGTH[0]:g}, {LENGTH[1]:g}] m", (hi - lo).tolist())
     check_points_inside(scene.path, (*scene.supports, *scene.loads, *scene.plates), lo, hi)
     return Solid(3, lo, hi, mesh)
+
+
+def _check_mesh_memory(scene: Scene, faces: int) -> None:
+    """A mesh whose queries need more memory than the process has (BYTES_PER_FACE; the larger
+    of that and the run's own estimate) is refused before any query."""
+    import math
+    from .scene import BASE_BYTES, memory_estimate, memory_shortfall
+    need = max(memory_estimate(3, math.prod(scene.lattice.cells)),
+               BASE_BYTES + BYTES_PER_FACE * faces)
+    short = memory_shortfall(need)
+    if short:
+        raise TdemError(scene.path, "geometry.mesh", f"a mesh of {faces} faces: its queries need "
+                        f"{short}; decimate it to fewer faces (trimesh's "
+                        "simplify_quadric_decimation, MeshLab or Blender)", str(scene.geometry.mesh))
 
 
 def load_mesh(scene_path: Path, mesh_path: Path):

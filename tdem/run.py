@@ -121,6 +121,10 @@ def run_scene(scene: Scene, out: Path, resume: bool = False, max_events: int | N
             if not resume and (isinstance(exc, TdemError) or scene.analysis.kind == "homogenize"):
                 held.abandon()                      # found before any result: leave nothing
             raise
+        except Exception:                           # an internal failure (MemoryError, ...):
+            if not resume and outdir.folder_state(out) == "started":
+                held.abandon()                      # no checkpoint to resume: the same command
+            raise                                   # can be run again; else --resume continues
 
 
 def _homogenize(pipe: Pipeline, out: Path, arch: str, t0: float) -> dict:

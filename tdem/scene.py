@@ -6,6 +6,7 @@ import json
 import math
 import os
 import re
+import resource
 import stat
 import tomllib
 from dataclasses import dataclass, field, replace
@@ -37,6 +38,13 @@ DISPLACEMENT = (1e-12, 1.0)          # m: |imposed displacement| (or 0)
 # docs/reliability.md gives the command) and the interpreter's base.
 BYTES_PER_CELL = {2: 12e3, 3: 140e3}
 BASE_BYTES = 0.4e9
+# The address space a run holds beyond the memory it uses (Taichi's 1 GiB memory pool, the
+# libraries' mappings, the threads' stacks): VmPeak less VmHWM of 2D plate runs of 32 to 22,500
+# cells on 2 cores, 1.9 to 2.05 GB. RLIMIT_AS is compared with the estimate plus this.
+VIRTUAL_BYTES = 2.1e9
+CGROUP_ROOT = Path("/sys/fs/cgroup")         # cgroup v2 (memory.max) or v1 (memory/...) mount
+PROC_CGROUP = Path("/proc/self/cgroup")      # this process's groups
+NO_LIMIT = 2.0**60                           # cgroup v1 writes "no limit" as about 2^63
 
 
 @dataclass(frozen=True)
@@ -410,10 +418,9 @@ def _lattice(r: _Reader, dim: int) -> LatticeSpec:
     if len(cells) != dim or not all(isinstance(c, int) and not isinstance(c, bool) and c >= 1
                                     for c in cells):
         r.fail("cells", f"must be a list of {dim} integers >= 1", cells)
-    need, have = memory_estimate(dim, math.prod(cells)), available_memory()
-    if need > have:
-        r.fail("cells", f"a run needs about {need / 1e9:.3g} GB of memory, "
-               f"{have / 1e9:.3g} GB are available", cells)
+    short = memory_shortfall(memory_estimate(dim, math.prod(cells)))
+    if short:
+        r.fail("cells", f"a run needs {short}", cells)
     randomness = r.get("randomness", float, 1.0, lambda v: 0 <= v <= 1, "must be in [0, 1]")
     r.finish()
     return LatticeSpec(tuple(cells), randomness)
@@ -424,8 +431,36 @@ def memory_estimate(dim: int, cells: int) -> float:
     return BASE_BYTES + BYTES_PER_CELL[dim] * float(cells)
 
 
+def memory_shortfall(need: float) -> str | None:
+    """Why ``need`` bytes (an estimate such as ``memory_estimate``) do not fit this process: the
+    estimate, the limit and which limit it is, as the end of a message (``a run needs ...``);
+    None when they fit. The limits: the smallest of MemAvailable and each cgroup's memory limit
+    less its use (``memory_limit``), and RLIMIT_AS for the estimate plus VIRTUAL_BYTES."""
+    have, what = memory_limit()
+    if need > have:
+        return f"about {need / 1e9:.3g} GB of memory, {have / 1e9:.3g} GB are available ({what})"
+    soft = resource.getrlimit(resource.RLIMIT_AS)[0]
+    if soft != resource.RLIM_INFINITY and need + VIRTUAL_BYTES > soft:
+        return (f"about {(need + VIRTUAL_BYTES) / 1e9:.3g} GB of address space, "
+                f"{soft / 1e9:.3g} GB are allowed (RLIMIT_AS, ulimit -v)")
+    return None
+
+
 def available_memory() -> float:
-    """Bytes of memory available to a new process (MemAvailable of /proc/meminfo)."""
+    """Bytes of memory available to a new process: ``memory_limit``'s."""
+    return memory_limit()[0]
+
+
+def memory_limit() -> tuple[float, str]:
+    """(bytes, which limit) of the memory this process may still use: the smallest of
+    MemAvailable (/proc/meminfo) and, for each cgroup memory limit on the process (v2
+    memory.max, v1 memory.limit_in_bytes; at the mount's root and in the process's own group),
+    the limit less the group's use that is not reclaimable page cache."""
+    limits = [(_mem_available(), "MemAvailable")] + _cgroup_headroom()
+    return min(limits, key=lambda x: x[0])
+
+
+def _mem_available() -> float:
     try:
         with open("/proc/meminfo") as fh:
             for line in fh:
@@ -434,6 +469,64 @@ def available_memory() -> float:
     except OSError:
         pass
     return float(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+
+
+# (folder under CGROUP_ROOT, limit, use, reclaimable entry of memory.stat) of cgroup v2 and v1
+_CGROUP_FILES = (("", "memory.max", "memory.current", "inactive_file"),
+                 ("memory", "memory.limit_in_bytes", "memory.usage_in_bytes", "total_inactive_file"))
+
+
+def _cgroup_headroom() -> list[tuple[float, str]]:
+    """(limit less use, the limit's file) of every memory cgroup limit found; 'max' (v2) and
+    about 2^63 (v1) mean none."""
+    out, seen = [], set()
+    for folder in _cgroup_folders():
+        for sub, limit_name, use_name, cache_name in _CGROUP_FILES:
+            path = CGROUP_ROOT / sub / folder / limit_name
+            limit = _read_number(path)
+            if limit is None or limit >= NO_LIMIT or path in seen:
+                continue
+            seen.add(path)
+            use = (_read_number(path.parent / use_name) or 0.0) - _stat_entry(
+                path.parent / "memory.stat", cache_name)
+            out.append((limit - max(use, 0.0), f"the cgroup memory limit, {path}"))
+    return out
+
+
+def _cgroup_folders() -> list[str]:
+    """"" (the mount's root) and this process's group paths from /proc/self/cgroup (v2's
+    ``0::/path``, v1's ``N:memory:/path``), relative."""
+    folders = [""]
+    try:
+        lines = PROC_CGROUP.read_text().splitlines()
+    except OSError:
+        return folders
+    for line in lines:
+        parts = line.split(":", 2)
+        if len(parts) == 3 and (parts[1] == "" or "memory" in parts[1].split(",")):
+            rel = parts[2].strip().lstrip("/")
+            if rel and ".." not in rel.split("/"):
+                folders.append(rel)
+    return folders
+
+
+def _read_number(path: Path) -> float | None:
+    try:
+        text = path.read_text().strip()
+    except (OSError, UnicodeDecodeError):
+        return None
+    return float(text) if text.isdigit() else None
+
+
+def _stat_entry(path: Path, name: str) -> float:
+    try:
+        for line in path.read_text().splitlines():
+            key, _, value = line.partition(" ")
+            if key == name and value.strip().isdigit():
+                return float(value)
+    except (OSError, UnicodeDecodeError):
+        pass
+    return 0.0
 
 
 def load_concrete(path: str | Path) -> Concrete:

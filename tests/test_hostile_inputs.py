@@ -281,3 +281,119 @@ def test_local_cluster_keeps_distributed_warnings_off(monkeypatch):
         assert not nanny.isEnabledFor(logging.WARNING) and nanny.isEnabledFor(logging.ERROR)
     assert at_close and set(at_close) == {(False, True)}
     assert nanny.isEnabledFor(logging.WARNING)                       # restored
+
+
+# ----------------------------------------------------------------------------- memory
+def _fake_cgroup(root: Path, monkeypatch, v2: bool, limit: str, use: int, cache: int) -> Path:
+    """A cgroup mount at ``root`` with one memory limit; /proc/self/cgroup naming no group."""
+    from tdem import scene
+    folder = root if v2 else root / "memory"
+    folder.mkdir(parents=True, exist_ok=True)
+    names = ("memory.max", "memory.current", "inactive_file") if v2 else \
+        ("memory.limit_in_bytes", "memory.usage_in_bytes", "total_inactive_file")
+    (folder / names[0]).write_text(limit + "\n")
+    (folder / names[1]).write_text(f"{use}\n")
+    (folder / "memory.stat").write_text(f"anon 1\n{names[2]} {cache}\n")
+    (root / "self-cgroup").write_text("0::/\n")
+    monkeypatch.setattr(scene, "CGROUP_ROOT", root)
+    monkeypatch.setattr(scene, "PROC_CGROUP", root / "self-cgroup")
+    return folder / names[0]
+
+
+@pytest.mark.parametrize("v2", [True, False], ids=["v2", "v1"])
+def test_run_over_the_cgroup_memory_limit(tmp_path, capfd, monkeypatch, v2):
+    """The limit less the group's use (page cache apart) is the memory left: 1 GB - (0.6 - 0.1)
+    GB; a 100 x 100 run needs 0.4 GB + 10,000 x 12 kB. Refused before anything is written."""
+    limit = _fake_cgroup(tmp_path / "cg", monkeypatch, v2, str(10**9), 6 * 10**8, 10**8)
+    scene = plate_scene(tmp_path, lattice={"cells": [100, 100], "randomness": 1.0})
+    rc, _, err = main(["run", scene, "-o", tmp_path / "out"], capfd)
+    one_error(rc, err, f"{scene}: lattice.cells: a run needs about 0.52 GB of memory, 0.5 GB are "
+              f"available (the cgroup memory limit, {limit})", "got [100, 100]")
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("v2, limit", [(True, "max"), (False, str(2**63 - 4096))], ids=["v2", "v1"])
+def test_cgroup_without_a_memory_limit(tmp_path, monkeypatch, v2, limit):
+    from tdem import scene
+    _fake_cgroup(tmp_path / "cg", monkeypatch, v2, limit, 6 * 10**8, 0)
+    assert scene._cgroup_headroom() == []
+    assert scene.memory_limit()[1] == "MemAvailable"
+
+
+def test_run_over_rlimit_as_is_refused_up_front(tmp_path):
+    """Under `ulimit -v` (RLIMIT_AS) of 1.5 GB: Taichi's 1 GiB memory pool alone does not fit
+    beside the process (once exit 1 from ti.init): refused with the address space estimate."""
+    import resource
+    scene = plate_scene(tmp_path)
+
+    def limit():
+        resource.setrlimit(resource.RLIMIT_AS, (1_500_000_000, resource.RLIM_INFINITY))
+
+    p = run_exe(["run", scene, "-o", tmp_path / "out"], preexec_fn=limit)
+    one_error(p.returncode, p.stderr, f"{scene}: lattice.cells: a run needs about 2.5",
+              "GB of address space, 1.5 GB are allowed (RLIMIT_AS, ulimit -v)")
+    assert not (tmp_path / "out").exists()
+
+
+def test_mesh_too_large_for_memory_is_refused_before_its_queries(tmp_path, capfd, monkeypatch):
+    """The mesh queries' memory grows with the face count (geometry.BYTES_PER_FACE): a mesh
+    beyond the limit is refused once loaded, before any query, naming the face count."""
+    import trimesh
+
+    from tdem import geometry, scene
+    box = trimesh.creation.box(extents=[0.2, 0.1, 0.1])
+    box.apply_translation([0.1, 0.05, 0.05])
+    box.export(tmp_path / "box.stl")
+    data = plate(cells=(4, 2))
+    data.update(dim=3, geometry={"mesh": "box.stl"}, lattice={"cells": [4, 2, 2]},
+                support=[{"region": "x_min", "fix": ["ux", "uy", "uz"]}])
+    path = tmp_path / "mesh.toml"
+    path.write_text(toml_text(data))
+    monkeypatch.setattr(scene, "memory_limit", lambda: (1e9, "MemAvailable"))
+    monkeypatch.setattr(geometry, "BYTES_PER_FACE", 1e8)         # 12 faces: 0.4 + 1.2 GB
+    rc, _, err = main(["run", path, "-o", tmp_path / "out"], capfd)
+    one_error(rc, err, f"{path}: geometry.mesh: a mesh of 12 faces: its queries need about 1.6 GB "
+              "of memory, 1 GB are available (MemAvailable); decimate it", "box.stl")
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("where", ["before the first checkpoint", "in the write-out"])
+def test_internal_failure_leaves_a_folder_that_can_be_retried(tmp_path, capfd, monkeypatch, where):
+    """A run that fails inside (here a MemoryError) leaves no marker and no lock where it had
+    nothing to resume (the same command runs again), a resumable folder otherwise."""
+    from tdem import outdir
+    from tdem.run import FractureRun
+    scene, out = plate_scene(tmp_path), tmp_path / "out"
+
+    def fail(*args, **kwargs):
+        raise MemoryError("stand-in")
+
+    monkeypatch.setattr(FractureRun, "run" if where.startswith("before") else "_finish", fail)
+    rc, _, err = main(["run", scene, "-o", out], capfd)
+    assert rc == 1 and err.startswith("error: internal failure: MemoryError: stand-in"), err
+    monkeypatch.undo()
+    if where.startswith("before"):
+        assert not out.exists()
+        rc, _, err = main(["run", scene, "-o", out], capfd)
+    else:
+        assert outdir.folder_state(out) == "resumable" and outdir.holder(out) is None
+        rc, _, err = main(["run", scene, "-o", out, "--resume"], capfd)
+    assert rc == 0, err
+    assert outdir.folder_state(out) == "finished"
+
+
+@pytest.mark.parametrize("argv, flag, message", [
+    (["--seeds", "1000000000"], "--seeds", "must be at most 1000"),
+    (["--ft", "3e6", "--fc", "3e7", "--seeds", "1000000000"], "--seeds", "must be at most 1000"),
+    (["--ft", "3e6", "--fc", "3e7", "--cells", "64", "--seeds", "1000", "--dim", "3"], "--cells",
+     "a prism of 2 x 64^3 cells and 1000 seeds need about"),
+    (["--cells", "60", "--seeds", "1000", "--dim", "3"], "--cells",
+     "60^3 cells and 1000 seeds need about"),
+], ids=["seeds", "strength-seeds", "strength-memory", "memory-with-seeds"])
+def test_calibrate_seed_count_and_memory(capfd, monkeypatch, argv, flag, message):
+    """At most 1,000 specimens, and the memory of all of them (each seed's lattice is held
+    through the fit) within the limit; refused before any lattice is built."""
+    from tdem import scene
+    monkeypatch.setattr(scene, "memory_limit", lambda: (64e9, "MemAvailable"))
+    rc, _, err = main(["calibrate", "--dim", "2", "--E", "30e9", "--nu", "0.2", *argv], capfd)
+    one_error(rc, err, f"command line: {flag}: {message}")
