@@ -576,7 +576,10 @@ int tdem_factorize(tdem_chol *h, int n, const int *ap, const int *ai, const doub
 int tdem_track(tdem_chol *h, const double *b)
 {
     if (h == NULL || h->L == NULL || b == NULL) return TDEM_BAD_ARG;
-    cholmod_change_factor(CHOLMOD_REAL, 0, 0, 0, 0, h->L, &h->cm);
+    /* packed: CHOLMOD's unpacked conversion leaves room after each column for fill-in that the
+     * one pass never needs (a fifth of L's memory on a 3D lattice); CHOLMOD's own updates that
+     * do need new entries reallocate the column */
+    cholmod_change_factor(CHOLMOD_REAL, 0, 0, 1, 0, h->L, &h->cm);
     h->sorted = -1;
     if (h->cm.status < CHOLMOD_OK) return h->cm.status;
     cholmod_dense bv = view(h->n, b);
