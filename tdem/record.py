@@ -104,9 +104,15 @@ def region_of(spec: dict):
                   tuple(spec.get("hi", ())), tuple(spec.get("point", ())), spec.get("key", ""))
 
 
+def axis_index(record: dict) -> int:
+    """The axis of a uniaxial test (0, 1, 2; scene.json holds the index)."""
+    axis = record["analysis"]["axis"]
+    return "xyz".index(axis) if isinstance(axis, str) else int(axis)
+
+
 def uniaxial_faces(record: dict) -> tuple[str, str]:
     """(held, driven) face names of a uniaxial test: the first and last layer along its axis."""
-    axis = record["analysis"]["axis"]
+    axis = "xyz"[axis_index(record)]
     return f"{axis}_min", f"{axis}_max"
 
 
@@ -150,7 +156,7 @@ def load_direction(record: dict | None, dim: int) -> np.ndarray | None:
     a = record["analysis"]
     v = np.zeros(dim)
     if a["kind"] == "uniaxial":
-        v["xyz".index(a["axis"])] = 1.0 if a["mode"] == "tension" else -1.0
+        v[axis_index(record)] = 1.0 if a["mode"] == "tension" else -1.0
         return v
     if a["kind"] != "fracture" or not record["loads"]:
         return None
@@ -221,7 +227,7 @@ def uniaxial_geometry(record: dict | None, lat, lo, hi) -> tuple[float, float] |
     times the thickness in 2D); None for any other run."""
     if record is None or record["analysis"]["kind"] != "uniaxial":
         return None
-    axis = "xyz".index(record["analysis"]["axis"])
+    axis = axis_index(record)
     layer = lat.cell_index[:, axis]
     first, last = np.flatnonzero(layer == layer.min()), np.flatnonzero(layer == layer.max())
     length = float(lat.points[last, axis].mean() - lat.points[first, axis].mean())
