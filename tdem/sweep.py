@@ -16,6 +16,16 @@ So a rerun of the same command, a task rescheduled after its worker died, and a 
 was killed all end in the same files. The tasks run in persistent single-threaded worker
 processes (Taichi is initialised once per worker); tools/bench_sweep.py measured this against a
 ``tdem run`` subprocess per task (docs/sweep-benchmark.md).
+
+Thread settings: ``OUT/seed-<s>/`` is byte-identical to ``tdem run`` of the scene with
+``seed = s`` run with the BLAS thread variables (THREAD_VARS: OMP_NUM_THREADS, MKL_NUM_THREADS,
+OPENBLAS_NUM_THREADS) of the worker that ran the seed. CHOLMOD's factor depends in its last bits
+on the BLAS thread count, and a run takes the count its environment gives. A LocalCluster's
+workers (no ``--scheduler``) get the caller's values, dask's limits left out
+(``_spawn_environ``): a seed equals ``tdem run`` in the same shell. Workers of ``dask worker``
+and dask-jobqueue get dask's ``distributed.nanny.pre-spawn-environ``, which sets all three to 1
+over the shell's values: a seed equals ``OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
+OPENBLAS_NUM_THREADS=1 tdem run``. TDEM_SOLVER_THREADS changes no bit.
 """
 from __future__ import annotations
 

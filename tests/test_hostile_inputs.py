@@ -397,3 +397,40 @@ def test_calibrate_seed_count_and_memory(capfd, monkeypatch, argv, flag, message
     monkeypatch.setattr(scene, "memory_limit", lambda: (64e9, "MemAvailable"))
     rc, _, err = main(["calibrate", "--dim", "2", "--E", "30e9", "--nu", "0.2", *argv], capfd)
     one_error(rc, err, f"command line: {flag}: {message}")
+
+
+# ----------------------------------------------------------------------------- sweep threads
+def test_sweep_seed_equals_tdem_run_with_the_workers_thread_variables(tmp_path, monkeypatch):
+    """The rule of tdem.sweep: a seed's folder is what `tdem run` writes with the BLAS thread
+    variables of the worker that ran it. Workers started with dask's own environment (OMP,
+    MKL and OPENBLAS_NUM_THREADS = 1, as `dask worker` starts them) give what `tdem run` gives
+    with those three set to 1. A 40 x 20 plate: large enough for its factor's last bits to
+    depend on the BLAS thread count on a machine with more than one core."""
+    import json
+
+    import dask
+    import distributed  # noqa: F401 - registers its configuration
+    from tdem import sweep
+    stock = dict(dask.config.get("distributed.nanny.pre-spawn-environ"))
+    assert {v: str(stock.get(v)) for v in sweep.THREAD_VARS} == dict.fromkeys(sweep.THREAD_VARS, "1")
+    monkeypatch.setattr(sweep, "_spawn_environ", lambda workers=1: stock)
+    data = plate(cells=(40, 20))
+    data["analysis"]["max_events"] = 6
+    data["output"] = {"every": 3, "vtu": False, "render": False}
+    scene = tmp_path / "plate.toml"
+    scene.write_text(toml_text(data))
+    res = sweep.run_sweep(scene, [data["seed"]], tmp_path / "sweep", workers=1, progress=False)
+    assert res.failed == {}
+    env = {k: v for k, v in os.environ.items() if k not in ("TDEM_DEBUG", "TDEM_LOG")}
+    env.update({"CI": "1", **dict.fromkeys(sweep.THREAD_VARS, "1")})
+    plain = tmp_path / "plain"
+    p = subprocess.run(TDEM + ["run", str(scene), "-o", str(plain)], capture_output=True,
+                       text=True, cwd=ROOT, env=env, timeout=120)
+    assert p.returncode == 0, p.stderr
+    seed = sweep.seed_dir(tmp_path / "sweep", data["seed"])
+    for name in ("curve.csv", "cracks.csv", "lattice.npz"):
+        assert (seed / name).read_bytes() == (plain / name).read_bytes(), name
+    got, want = (json.loads((f / "summary.json").read_text()) for f in (seed, plain))
+    for key in sweep.TIMING_FIELDS:
+        got.pop(key), want.pop(key)
+    assert got == want and got["events"] == 6
