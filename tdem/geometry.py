@@ -162,7 +162,8 @@ def _check_mesh_memory(scene: Scene, faces: int) -> None:
     if short:
         raise TdemError(scene.path, "geometry.mesh", f"a mesh of {faces} faces: its queries need "
                         f"{short}; decimate it to fewer faces (trimesh's "
-                        "simplify_quadric_decimation, MeshLab or Blender)", str(scene.geometry.mesh))
+                        "simplify_quadric_decimation, MeshLab or Blender)",
+                        str(scene.geometry.mesh))
 
 
 def load_mesh(scene_path: Path, mesh_path: Path):

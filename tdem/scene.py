@@ -472,8 +472,9 @@ def _mem_available() -> float:
 
 
 # (folder under CGROUP_ROOT, limit, use, reclaimable entry of memory.stat) of cgroup v2 and v1
-_CGROUP_FILES = (("", "memory.max", "memory.current", "inactive_file"),
-                 ("memory", "memory.limit_in_bytes", "memory.usage_in_bytes", "total_inactive_file"))
+_CGROUP_FILES = (
+    ("", "memory.max", "memory.current", "inactive_file"),
+    ("memory", "memory.limit_in_bytes", "memory.usage_in_bytes", "total_inactive_file"))
 
 
 def _cgroup_headroom() -> list[tuple[float, str]]:

@@ -412,7 +412,7 @@ def test_sweep_seed_equals_tdem_run_with_the_workers_thread_variables(tmp_path, 
     import distributed  # noqa: F401 - registers its configuration
     from tdem import sweep
     stock = dict(dask.config.get("distributed.nanny.pre-spawn-environ"))
-    assert {v: str(stock.get(v)) for v in sweep.THREAD_VARS} == dict.fromkeys(sweep.THREAD_VARS, "1")
+    assert all(str(stock.get(v)) == "1" for v in sweep.THREAD_VARS)
     monkeypatch.setattr(sweep, "_spawn_environ", lambda workers=1: stock)
     data = plate(cells=(40, 20))
     data["analysis"]["max_events"] = 6
