@@ -37,7 +37,7 @@ PAPER = {
         "nu_x": [.203, .203, .201, .202], "nu_y": [.202, .203, .202, .202],
         "nu_z": [.203, .203, .202, .202]},
 }
-# Calibration targets: 2D E = 32 GPa (the issue's `tdem calibrate --dim 2 --E 32e9 --nu 0.206`;
+# Calibration targets: 2D E = 32 GPa (`tdem calibrate --dim 2 --E 32e9 --nu 0.206`;
 # the mean of Table 1's E_x/E_y is 31.85), 3D E = 29.9 GPa (Table 2's E_x, E_z), nu from the tables.
 TARGET = {2: (32e9, 0.206), 3: (29.9e9, 0.203)}
 

@@ -24,7 +24,7 @@ def write_scene(tmp_path: Path, data: dict, name: str = "scene.toml") -> Path:
 
 
 def punch_beam() -> dict:
-    """The former default scene, as a scene dict: a 1.0 x 0.2 m beam (0.1 m thick,
+    """A beam punched out under its load, as a scene dict: a 1.0 x 0.2 m beam (0.1 m thick,
     100 x 20 cells, the paper's concrete), one elastic 12 mm bar 30 mm above the soffit, supports
     on the first and last 30 mm of the bottom layer, driven on one top layer over 100 mm without
     a plate. A 50-particle block holding every loaded particle is punched out after 512 events

@@ -4,6 +4,7 @@ a tool; tools do not import the tests' helpers; functions stay small."""
 from __future__ import annotations
 
 import ast
+import re
 import statistics
 from pathlib import Path
 
@@ -101,3 +102,46 @@ def function_lengths(folder: Path) -> list[int]:
 def test_median_function_length():
     """The library's median function is at most 10 lines."""
     assert statistics.median(function_lengths(ROOT / "tdem")) <= 10
+
+
+# Words that tell how the code was made rather than what it is: issue numbers, the numbered
+# stops of a piece of work, code review, what came before a change.
+HISTORY = re.compile(r"""\bissues?\s+\#?[0-9]+
+    |\b(?:this|that|previous|next|first|second|third|fourth|fifth|sixth|seventh|eighth|ninth
+       |tenth|eleventh|twelfth)\s+stop(?:'s)?\b
+    |\breviewers?\b
+    |\bbefore\s+this\s+(?:issue|stop|change)\b
+    |\bcampaigns?\b
+    |\bthe\s+(?:\w+\s+)?issue's\b
+    |\bprevious\s+(?:version|session|stop|path)\b""", re.I | re.X)
+TEXT_SUFFIXES = {".md", ".py", ".toml", ".c", ".sh", ".txt", ".cfg", ".json"}
+# Pending: files other work is editing; their hits are to be reworded there, then removed here.
+PENDING = {"tests/test_reliability.py", "tdem/_cholmod.c", "tdem/solver.py", "tdem/cli.py",
+           "tdem/calibrate.py", "tdem/sweep.py", "tdem/outdir.py", "tdem/scene.py", "tdem/run.py",
+           "tdem/plots.py", "tdem/render.py", "tdem/figures.py", "tdem/io.py", "tdem/results.py",
+           "docs/reliability.md", "docs/scale-out.md", "docs/outputs.md",
+           "tools/bench_contention.py", "tools/reproducibility.py", "tools/setup.sh",
+           "requirements.txt", "tests/test_hostile_inputs.py", "tests/test_solver.py",
+           "tests/test_render.py"}
+
+
+def documented_files() -> list[Path]:
+    """README.md and the text files of docs/, scenes/, tdem/, tools/ and tests/."""
+    files = [ROOT / "README.md"]
+    for folder in ("docs", "scenes", "tdem", "tools", "tests"):
+        files += [p for p in sorted((ROOT / folder).rglob("*"))
+                  if p.is_file() and p.suffix in TEXT_SUFFIXES and "__pycache__" not in p.parts]
+    return files
+
+
+def test_no_file_tells_how_the_code_was_made():
+    """Docs, comments and messages describe the software as it is, not its development."""
+    hits = []
+    for p in documented_files():
+        rel = p.relative_to(ROOT).as_posix()
+        if rel in PENDING:
+            continue
+        for n, line in enumerate(p.read_text(errors="replace").splitlines(), 1):
+            if HISTORY.search(line):
+                hits.append(f"{rel}:{n}: {line.strip()}")
+    assert hits == []

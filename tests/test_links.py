@@ -74,7 +74,7 @@ def test_composite_chain_links_keep_beta_minus_the_bar_area():
 def test_the_correction_gives_the_remeshed_concrete_the_plain_modulus(plain_modulus):
     """Without its steel, the tie's remeshed concrete with the chain links at beta (the bar
     area left in) is as stiff along x as the plain lattice, to the secant iteration's 1e-4:
-    remeshing alone no longer changes E."""
+    remeshing alone does not change E."""
     scene = small_tie("composite")
     pipe = prepare(scene)
     lat = pipe.lattice

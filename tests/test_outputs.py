@@ -183,7 +183,7 @@ def test_vtu_files_read_back(default_run):
 
 
 def test_resume_after_a_fragment_pin_is_byte_identical(tmp_path):
-    """The old default beam (tests/helpers.punch_beam) detaches (and pins) a fragment at event
+    """The punch beam (tests/helpers.punch_beam) detaches (and pins) a fragment at event
     149: stopped at 160 and resumed, it equals the run never stopped, to the byte, through 200:
     curve, cracks, and every array of its snapshots (the pinned particles among them) and of
     its checkpoint."""

@@ -52,9 +52,10 @@ def _default_doc() -> dict:
 
 
 def test_a_plate_on_one_layer_keeps_every_loaded_particle_attached_through_peak():
-    """The old default beam is driven on one top layer. Without a plate a block holding every loaded
-    particle is punched out (the run stops 'disconnected'); with a plate over that layer and the
-    one below, every loaded particle stays in the live part through the peak and to the stop."""
+    """The punch beam (tests/helpers.punch_beam) is driven on one top layer. Without a plate a block
+    holding every loaded particle is punched out (the run stops 'disconnected'); with a plate over
+    that layer and the one below, every loaded particle stays in the live part through the peak and
+    to the stop."""
     def run(plate):
         doc = _default_doc()
         if plate:
@@ -86,7 +87,7 @@ def test_bad_plates_are_refused(plate, key):
 
 
 def test_the_punch_out_is_reported_as_a_local_failure_at_the_load(tmp_path):
-    """The old default beam without a plate: the 50-particle block cut out under the load is a
+    """The punch beam without a plate: the 50-particle block cut out under the load is a
     local failure of load[0], not a member failure; a plate broken through in tension is."""
     from helpers import plate as tension_plate
     from tdem.run import run_scene
@@ -101,7 +102,7 @@ def test_the_punch_out_is_reported_as_a_local_failure_at_the_load(tmp_path):
 
 
 def test_a_local_failure_survives_a_resume(tmp_path):
-    """Stopped at event 300 and resumed: the old default beam still ends in its local failure, with
+    """Stopped at event 300 and resumed: the punch beam still ends in its local failure, with
     the same region and curve as the uninterrupted run."""
     from tdem.run import run_scene
     doc = _default_doc()

@@ -1,5 +1,5 @@
 """The connectivity check after a break (`Predictor._side`, a bidirectional breadth-first search
-over intact beams) against its per-edge form of the sixth stop, side by side on the same states.
+over intact beams) against a per-edge form of the same search, side by side on the same states.
 
     .venv/bin/python tools/bench_connectivity.py [--cells 64] [--events 220]
 
@@ -23,8 +23,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def per_edge(pred, a: int, b: int):
-    """The sixth stop's form: one numpy scalar test per incident beam, against the enum (the
-    same search driver, tdem.prediction.split_side)."""
+    """The per-edge form: one numpy scalar test per incident beam, against the enum (the same
+    search driver, tdem.prediction.split_side)."""
     from tdem.prediction import BROKEN, split_side
     ptr, inc, nodes, state = pred.kernels.ptr, pred.kernels.incident, \
         pred.model.lattice.beam_nodes, pred.beam_state
@@ -80,20 +80,20 @@ def main() -> int:
     print(line)
     from tdem.report import machine, machine_line, replace_section
     text = "\n".join([
-        "## The connectivity check after a break (seventh stop)", "",
+        "## The connectivity check after a break", "",
         f"`.venv/bin/python tools/bench_connectivity.py --cells {args.cells} --events {args.events}` "
         f"({time.strftime('%Y-%m-%d %H:%M')}). {machine_line(machine(ROOT))}", "",
         "After each break `Predictor._side` searches, from both ends of the broken beam, whether "
-        "they are still linked, growing the smaller side. Its loop over a particle's beams was "
-        "one numpy scalar test per beam, against an IntEnum: numpy then asks the enum for its "
-        "array protocol on every test: a profile of a cracked 2D plate counted 1.7 million enum "
-        "attribute lookups in 200 events (cProfile inflates such calls; the times below are "
-        "without it). It now filters a particle's "
-        "beams in one array operation and compares with a plain int, in the same order (the same "
-        "searches, the same results: the tool checks every event, and the 28 shipped scenes are "
-        "bitwise identical); since the eighth stop the particle at the other end of each of its "
-        "beams comes from a table made once (`BeamKernels.other`), one slice and one mask a "
-        "particle. Both forms timed on the same states after each event:", "",
+        "they are still linked, growing the smaller side. A loop over a particle's beams with one "
+        "numpy scalar test per beam, against an IntEnum (the *per-edge* form), makes numpy ask "
+        "the enum for its array protocol on every test: a profile of a cracked 2D plate counted "
+        "1.7 million enum attribute lookups in 200 events (cProfile inflates such calls; the "
+        "times below are without it). `Predictor._side` filters a particle's beams in one array "
+        "operation and compares with a plain int, in the same order (the same searches, the same "
+        "results: the tool checks every event, and the shipped scenes are bitwise identical "
+        "either way), and takes the particle at the other end of each of its beams from a table "
+        "made once (`BeamKernels.other`): one slice and one mask a particle. Both forms timed on "
+        "the same states after each event:", "",
         f"- {line}."])
     replace_section(ROOT / "docs/performance.md", text, "connectivity")
     return 0

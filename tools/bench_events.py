@@ -8,7 +8,7 @@ the plot docs/event_scaling.png.
     .venv/bin/python tools/bench_events.py --growth   # also 2D 32^2 and 3D 8^3 to 16^3
     .venv/bin/python tools/bench_events.py --quick    # smoke run on small lattices (out/bench/)
 
-The protocol is PROTOCOL below (it is written into the report too): events and the old and new
+The protocol is PROTOCOL below (it is written into the report too): events and the bare and fused
 floors alternate one by one on the very same beams, as ratios in one run.
 """
 from __future__ import annotations
@@ -36,15 +36,16 @@ PROTOCOL = (
     "Protocol: one process; per lattice one Predictor and two mirror factors of the same K_ff. "
     "After each event (`Predictor.step()`: tdem's one-pass downdate carries the forward "
     "solve, then the back solve alone) the mirrors take the very beams the event broke "
-    "(`Predictor.beam_term`), timed: *old floor* (the floor before issue 15), the bare CHOLMOD "
-    "downdate `downdate(rows, C)` of an untracked factor plus one full solve `solve(rhs)`; *new "
-    "floor* (issue 15's fused path), CHOLMOD's fused `cholmod_updown_solve` "
+    "(`Predictor.beam_term`), timed: *bare floor*, CHOLMOD's bare downdate "
+    "`downdate(rows, C)` of an untracked factor plus one full solve `solve(rhs)` (an event with "
+    "CHOLMOD alone and no tracked right-hand side); *fused floor*, CHOLMOD's fused "
+    "`cholmod_updown_solve` "
     "(`Factor(..., method=\"cholmod\").downdate(rows, C, delta)` of a tracked factor) plus "
     "CHOLMOD's back solve (`solution_by_cholmod()`: cholmod_solve2, CHOLMOD_DLt, one thread; the "
     "event's own back solve is the shim's, bitwise the same, on two threads where L is large). "
     "So events and both floors alternate one by one on identical beams and the shared machine's "
     "noise hits them alike.")
-TARGET_OLD, TARGET_NEW = 0.75, 1.15      # issue 15: 3D event / old floor, 2D event / new floor
+TARGET_OLD, TARGET_NEW = 0.75, 1.15      # targets: 3D event / bare floor, 2D event / fused floor
 T, CPU = time.perf_counter, time.process_time      # wall; CPU of every thread of the process
 
 
@@ -118,7 +119,7 @@ def box_spec(cells, box) -> dict:
 
 # --------------------------------------------------------------------------- measurement
 class Bench:
-    """One lattice: a Predictor and its two mirror factors (old floor, new floor)."""
+    """One lattice: a Predictor and its two mirror factors (bare floor, fused floor)."""
 
     def __init__(self, spec: dict):
         from tdem.prediction import Predictor
@@ -235,8 +236,8 @@ def measure(spec: dict, events: int, log) -> dict:
              refactorizations=b.pred.refactorizations, max_residual=b.pred.max_residual,
              ratio_old=s["event_total"] / s["old_total"], ratio_new=s["event_total"] / s["new_total"],
              cpu_old=s["event_cpu"] / s["old_cpu"], cpu_new=s["event_cpu"] / s["new_cpu"])
-    log(f"  event {ms(s['event_total'])} ms, old floor {ms(s['old_total'])} ms, new floor "
-        f"{ms(s['new_total'])} ms: event / old {s['ratio_old']:.2f}, event / new {s['ratio_new']:.2f}")
+    log(f"  event {ms(s['event_total'])} ms, bare floor {ms(s['old_total'])} ms, fused floor "
+        f"{ms(s['new_total'])} ms: event / bare {s['ratio_old']:.2f}, event / fused {s['ratio_new']:.2f}")
     return s
 
 
@@ -254,7 +255,7 @@ def describe(s: dict) -> str:
 
 
 def verdict(s: dict) -> str:
-    key, target, name = ("old", TARGET_OLD, "old") if s["dim"] == 3 else ("new", TARGET_NEW, "new")
+    key, target, name = ("old", TARGET_OLD, "bare") if s["dim"] == 3 else ("new", TARGET_NEW, "fused")
     wall, cpu = s[f"ratio_{key}"], s[f"cpu_{key}"]
     return f"event / {name} floor {wall:.2f} (target <= {target}: " \
            f"{'met' if wall <= target else 'missed'}; in CPU time {cpu:.2f})"
@@ -264,12 +265,12 @@ def report(res: list[dict], data: dict, cmd: str) -> str:
     lines = [f"Written by `{cmd}` ({data['date']}, {data['wall'] / 60:.1f} min).", "",
              machine_line(data["machine"]), "", PROTOCOL, "",
              "Times are medians over the events after the first (which compiles the Taichi "
-             "kernels); ratios are of medians. Targets (issue 15): 3D event <= "
-             f"{TARGET_OLD} x old floor; 2D event <= {TARGET_NEW} x new floor.", "",
+             "kernels); ratios are of medians. Targets: 3D event <= "
+             f"{TARGET_OLD} x bare floor; 2D event <= {TARGET_NEW} x fused floor.", "",
              "| lattice | particles | free dofs | events | first event (s) | factor (s) | kernels "
-             "| downdate | solve | connectivity | bookkeeping | **event** | old floor: downdate + "
-             "solve | new floor: downdate + back solve | **event / old floor** | **event / new "
-             "floor** | CPU: event / old, / new floor | back solve: 1 thread, 2 threads | mirror "
+             "| downdate | solve | connectivity | bookkeeping | **event** | bare floor: downdate + "
+             "solve | fused floor: downdate + back solve | **event / bare floor** | **event / fused "
+             "floor** | CPU: event / bare, / fused floor | back solve: 1 thread, 2 threads | mirror "
              "rel. diff |",
              "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for s in res:
@@ -289,7 +290,7 @@ def report(res: list[dict], data: dict, cmd: str) -> str:
               "event, the predictor's back solve `solution()` timed again alone with one thread "
               "and with two, in alternating order (`Factor.back_threads`; bitwise the same "
               "result; the event itself "
-              "uses two where L is large enough). *Mirror rel. diff*: the new-floor mirror's "
+              "uses two where L is large enough). *Mirror rel. diff*: the fused-floor mirror's "
               "unit solution against the predictor's after the last event (same beams broken).",
               "", "Reading:"]
     lines += [f"- {describe(s)}: {verdict(s)}; overhead above the event's own downdate + solve: "
@@ -309,8 +310,8 @@ def plot(res: list[dict], path: Path) -> None:
     for dim, c in ((2, "tab:blue"), (3, "tab:orange")):
         rows = sorted((s for s in res if s["dim"] == dim), key=lambda s: s["free_dofs"])
         n = [s["free_dofs"] for s in rows]
-        for key, mark, label in (("event_total", "o-", "event"), ("old_total", "^--", "old floor"),
-                                 ("new_total", "v:", "new floor")):
+        for key, mark, label in (("event_total", "o-", "event"), ("old_total", "^--", "bare floor"),
+                                 ("new_total", "v:", "fused floor")):
             if rows:
                 ax.loglog(n, [s[key] for s in rows], mark, color=c, label=f"{dim}D {label}")
     ax.set_xlabel("free dofs")

@@ -9,8 +9,7 @@ Writes the "## Lattice" section of docs/performance.md (only that section is rep
 Per size, repeated (median of --reps), interleaved so that machine noise hits every variant
 alike: tessellate (mirroring, Qhull Voronoi, facet geometry, beams, volumes);
 scipy.spatial.Delaunay on the points tessellate gives Qhull (nuclei + mirror images) and on the
-nuclei alone; a phase split of tessellate. At the largest size a cProfile of tessellate. (The
-prototype of a faster _facet_geometry this tool once timed is tdem.lattice's own since issue 10.)
+nuclei alone; a phase split of tessellate. At the largest size a cProfile of tessellate.
 """
 from __future__ import annotations
 

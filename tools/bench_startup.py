@@ -151,7 +151,7 @@ def write_doc(walls, cpus, stages: str, load: float, tasks) -> None:
         "`init_taichi` (a sweep's worker; the test suite's session is the same), wall time of "
         "each task and its *start* (the task less its event loop: scene, lattice, factorization "
         "and outputs; the first launches fall in the loop, so the first task's compilation is in "
-        "its wall time only; issue 15's item 2 asks for a start under 0.3 s once warm):", "",
+        "its wall time only; the target is a start under 0.3 s once warm):", "",
         "| task | wall (s) | start (s) | events |", "|---:|---:|---:|---:|",
         *[f"| {k}{' (compiles)' if k == 1 else ''} | {w:.3f} | {st:.3f} | {e} |"
           for k, (w, st, e) in enumerate(tasks, 1)],

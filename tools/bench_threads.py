@@ -161,7 +161,7 @@ def write_doc(rows: list[dict], repeat: int, load0, solver: list[dict]) -> None:
                      f"{dft['setup']:.3f} | {lim['peak']:.3f} | {dft['peak']:.3f} | "
                      f"{dft['peak'] / lim['peak']:.2f} | {'yes' if r['same_peak'] else '**no**'} |")
     text = "\n".join([
-        "## Threads: numpy's and scipy's BLAS, CHOLMOD's, the solver's own (issue 15)",
+        "## Threads: numpy's and scipy's BLAS, CHOLMOD's, the solver's own",
         "",
         f"Written by `.venv/bin/python tools/bench_threads.py` ({time.strftime('%Y-%m-%d %H:%M')}; "
         f"load average at start {load0[0]:.1f}, {load0[1]:.1f}, {load0[2]:.1f}). "

@@ -1,4 +1,4 @@
-"""Behaviour guard for refactors: run every shipped scene and compare file digests to a manifest.
+"""Behaviour guard: run every shipped scene and compare file digests to a manifest.
 
 Each scene of scenes/ and tdem/scenes/ runs in one process (one ti.init, CPU, float64) into a
 temporary folder; fracture scenes stop after ``--max-events`` events (default 150, so the whole
@@ -7,17 +7,10 @@ manifest holds, per scene, the sha256 of curve.csv and cracks.csv, of every arra
 and lattice .npz files (the zip containers carry timestamps), of the VTU files, and the
 physical fields of summary.json (timings dropped).
 
-The first manifest was made from the code at commit 7fcbeeb (before issue 10's refactors); every
-refactor commit of issue 10 was checked against it. After issues 10, 11 and 13 and the material
-work were merged, every shipped scene still gave the same curve.csv, cracks.csv, VTU files,
-snapshot arrays and summary fields; only checkpoint.npz had changed (issue 11 added the stop
-reason, the final snapshot and the seed, and took the loop time out) and the material scenes were
-new, so the manifest was made again at that merge (bf6beb3 and its follow-ups). Made again in the
-tenth stop after checking every difference against the code before it (d11e09c, kept trees
-compared file by file): the homogenize scenes' new files (their state as event 0), cracks.csv's
-opening_mean capped at opening_max on the rows where round-off put it above (at most 2e-16
-relative; every other column identical), the checkpoints that hold those rows, and
-material_tension_2d's fracture_energy (the break-through's energy now counted).
+The manifest holds those digests for the code as it is. A change meant to keep every output
+leaves them all equal; a change meant to alter some output is checked difference by difference
+(``--keep`` a tree of outputs before and after it, ``--diff`` them) and then rewrites the
+manifest with ``--write``.
 
     python tools/check_identical.py --write     # make tools/identical_manifest.json
     python tools/check_identical.py             # compare; exit 1 and list what differs
@@ -58,7 +51,7 @@ def npz_digest(path: Path) -> str:
         for name in sorted(z.files):
             a = z[name]
             if path.name == "checkpoint.npz" and name == "stats" and len(a) == 5:
-                a = a[:-1]             # before issue 11 the last entry was the loop's wall time
+                a = a[:-1]             # a fifth entry, the loop's wall time, is not compared
             h.update(name.encode() + str(a.dtype).encode() + str(a.shape).encode() + a.tobytes())
         return h.hexdigest()
 

@@ -118,7 +118,7 @@ def main() -> int:
         print(f"{label}: in the event {1e3 * t_in:.3f} ms, hot {1e3 * t_hot:.3f} ms", flush=True)
     info = machine(ROOT)
     text = "\n".join([
-        "## Where a small 2D event's time goes (issue 15, item 2)", "",
+        "## Where a small 2D event's time goes", "",
         f"`.venv/bin/python tools/profile_event.py --cells {args.cells} --events {args.events}` "
         f"({info['date']}). {machine_line(info)}", "",
         f"2D {args.cells} x {args.cells} plate in tension ({pred.model.lattice.particle_count} "
@@ -133,7 +133,7 @@ def main() -> int:
         f"{sum(b for _, _, b in rows_out[3:]):.3f} ms hot: in the event each "
         "numpy call finds its code and data out of the caches (the back solve and the downdate "
         "stream megabytes of L between two calls), and costs 10 to 40 us whatever its size. The back solve itself streams all of L and is no slower in "
-        "the event. What is left above the new floor at this size is the kernel's loop and "
+        "the event. What is left above the fused floor at this size is the kernel's loop and "
         "these calls; none of them is a large share, so no single change takes the event to "
         "1.15 x the floor."])
     replace_section(ROOT / "docs/performance.md", text, "event-pieces")

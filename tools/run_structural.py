@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""Structural validation of tdem: the Mivelaz tie and the Pera three-point bending beam (issue 5).
+"""Structural validation of tdem: the Mivelaz tie and the Pera three-point bending beam.
 
 Runs the full scenes (``tdem run``, in parallel, niced; tdem.batch), measures them against
 engineering references (tdem.structural: transformed section, Eurocode 2, beam theory, code_aster

@@ -158,7 +158,7 @@ def write_doc(res: list[dict], args, wall: float, date: str) -> None:
                     f"{100 * m['chain_share']:.0f} % ({100 * m['chain_all']:.0f} %) |")
     seeds = ", ".join(str(s) for s in args.seeds)
     text = "\n".join([
-        "## Where the tie's first cracking force goes (issue 14)",
+        "## Where the tie's first cracking force goes",
         "",
         f"`nice .venv/bin/python tools/tie_first_cracking.py --seeds {' '.join(map(str, args.seeds))}` "
         f"({date}, {wall:.0f} s with {args.workers} workers). "
