@@ -111,14 +111,21 @@ def curve_title(out: Path) -> str:
 
 def plot_curve(out: str | Path, png: Path | None = None, x: str = "displacement",
                x_scale: float | None = None, x_label: str | None = None) -> Path:
-    """The curve of a run as a PNG: the saw-tooth path through every event (thin), the
+    """:func:`curve_figure` written as a PNG (atomically); default ``OUT/renders/curve.png``."""
+    out = Path(out)
+    fig = curve_figure(out, x, x_scale, x_label)
+    return save_png(fig, Path(png) if png is not None else out / "renders" / "curve.png")
+
+
+def curve_figure(out: str | Path, x: str = "displacement", x_scale: float | None = None,
+                 x_label: str | None = None):
+    """The curve of a run as a Figure: the saw-tooth path through every event (thin), the
     load-carrying envelope (thick, :func:`carrying_envelope`), marks at the first cracking, the
     first yield and the peak (with their values in the legend), the stop reason in the title.
 
     Parameters
     ----------
     out : run folder.
-    png : picture path; default ``OUT/renders/curve.png``.
     x : abscissa column of curve.csv: "displacement", "load_factor" or "event".
     x_scale : factor on the abscissa column (and x_label its label) instead of the default
         (:func:`curve_scales`: mm, or per mille strain for a uniaxial test); the ordinate is
@@ -153,7 +160,7 @@ def plot_curve(out: str | Path, png: Path | None = None, x: str = "displacement"
     ax.grid(alpha=0.3)
     ax.legend(loc="best", fontsize=8)
     ax.set_title(curve_title(out), fontsize=9)
-    return save_png(fig, Path(png) if png is not None else out / "renders" / "curve.png")
+    return fig
 
 
 def first_cracks(out: str | Path, count: int) -> list[int]:

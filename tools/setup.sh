@@ -1,12 +1,13 @@
 #!/usr/bin/env bash
 # Set up tdem on a fresh Debian 12 machine (idempotent): Debian's SuiteSparse and OpenBLAS,
-# the CHOLMOD shim tdem/_cholmod.so (gcc), then a virtual environment .venv with the pinned
-# Python packages and tdem installed editable.
+# chromium (the browser the report tests open pages in), the CHOLMOD shim tdem/_cholmod.so
+# (gcc), then a virtual environment .venv with the pinned Python packages and tdem installed
+# editable.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 need=()
-for pkg in gcc libsuitesparse-dev libopenblas0-pthread; do
+for pkg in gcc libsuitesparse-dev libopenblas0-pthread chromium; do
   dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed" || need+=("$pkg")
 done
 if [ ${#need[@]} -gt 0 ]; then
