@@ -240,7 +240,7 @@ def test_mesh_path_in_a_loop_of_links(tmp_path, capfd):
 @pytest.mark.parametrize("cells, randomness", [([2, 2], 0.0), ([2, 3], 0.0), ([2, 2], 1.0)])
 def test_homogenize_two_cells_deep(tmp_path, capfd, cells, randomness):
     """Two grid layers along an axis of a regular grid: every beam between them is axial, no
-    free dof is loaded (a zero right-hand side, once a 0 / 0 residual and exit 1). The grid's
+    free dof is loaded (a zero right-hand side, whose solve is exact at rest). The grid's
     modulus is E_b with nu = 0; the random 2 x 2 lattice runs too."""
     import json
     data = {"name": "small", "dim": 2, "geometry": {"box": [0.1, 0.1]},
@@ -321,8 +321,8 @@ def test_cgroup_without_a_memory_limit(tmp_path, monkeypatch, v2, limit):
 
 
 def test_run_over_rlimit_as_is_refused_up_front(tmp_path):
-    """Under `ulimit -v` (RLIMIT_AS) of 1.5 GB: Taichi's 1 GiB memory pool alone does not fit
-    beside the process (once exit 1 from ti.init): refused with the address space estimate."""
+    """Under `ulimit -v` (RLIMIT_AS) of 1.5 GB, Taichi's 1 GiB memory pool does not fit beside
+    the process: refused before ti.init, with the address space estimate."""
     import resource
     scene = plate_scene(tmp_path)
 
