@@ -16,9 +16,9 @@ from tdem.run import run_scene
 from tdem.scene import load_scene
 from tdem.errors import TdemError
 from tdem.plots import envelope, first_cracks, plot_crack_openings, plot_curve, read_cracks
-from tdem.render import (CRACK_CMAP, box_edges, crack_figure, figure_image, nice_length,
-                         opening_norm, render_image, render_run, show, snapshot_events,
-                         stage_events, to_pixels, view_axes)
+from tdem.render import (CRACK_CMAP, box_edges, crack_figure, figure_image, load_view, nice_length,
+                         opening_norm, opening_scale, render_image, render_run, run_openings,
+                         section_segments, show, snapshot_events, stage_events, to_pixels, view_axes)
 
 CONCRETE = """
 [concrete]
@@ -313,9 +313,74 @@ def test_3d_render_of_an_elongated_prism_has_y_up(run3d):
 
 
 def test_run_with_render_true_writes_pictures(run3d):
+    """A 3D run's renders: the stage pictures, the curve and the interactive view."""
     names = {p.name for p in (run3d / "renders").iterdir()}
     stages = {f"cracks_{k}.png" for k in stage_events(snapshot_events(run3d))}
-    assert names == {"cracks_final.png", "curve.png"} | stages
+    assert names == {"cracks_final.png", "curve.png", "cracks_3d.html"} | stages
+
+
+def test_3d_views_side_section_plan_on_one_scale(run3d):
+    """Three views (side, mid-depth section, plan), one colour scale for every snapshot: from
+    the 25th percentile of the run's openings to the largest, in micrometres below 0.1 mm."""
+    events = snapshot_events(run3d)
+    views = [load_view(run3d, k) for k in events]
+    assert len({v.scale for v in views}) == 1
+    pooled = run_openings(run3d)
+    scale = views[0].scale
+    assert scale == opening_scale(pooled)
+    assert scale.lo == pytest.approx(np.percentile(pooled[pooled > 0], 25))
+    assert scale.hi == pytest.approx(pooled.max()) and not scale.clipped
+    assert scale.unit == ("\u00b5m" if scale.hi < 1e-4 else "mm")
+    fig, ax, _ = crack_figure(run3d)
+    titles = [a.get_title(loc="left") for a in fig.axes if a.get_title(loc="left")]
+    assert [t.split()[0] for t in titles] == ["side", "section", "plan"]
+    assert titles[1].startswith("section z = 0.05 m")
+
+
+def test_3d_views_draw_supports_and_loads(run3d):
+    """BOX is held on its x_min layer and pulled on its x_max layer: hatched boxes in the
+    support and load colours at the two ends of the side view, and a load arrow beyond x_max."""
+    from matplotlib.colors import to_rgb
+    fig, ax, view = crack_figure(run3d)
+    assert {r[1] for r in view.regions} == {"support", "load"} and view.load_dir.tolist() == [1, 0, 0]
+    img = figure_image(fig)[:, :, :3].astype(int)
+
+    def near(colour, x):
+        rgb = (np.array(to_rgb(colour)) * 255).astype(int)
+        cols = [to_pixels(fig, ax, np.array([[x, y, 0.05]]))[0] for y in (0.02, 0.05, 0.08)]
+        return any((np.abs(patch(img, px, 6) - rgb).max(axis=1) < 40).any() for px in cols)
+
+    assert near("#1b7a3a", 0.01) and near("#c0392b", 0.39) and not near("#1b7a3a", 0.39)
+    assert near("#c0392b", 0.43)                       # the arrow, outside the specimen
+
+
+def test_section_cuts_a_facet_along_a_segment():
+    square = np.array([[0.5, 0, 0], [0.5, 1, 0], [0.5, 1, 1], [0.5, 0, 1]], float)
+    segs, which = section_segments([square, square + [0, 0, 2]], 2, 0.5)
+    assert which.tolist() == [0]
+    np.testing.assert_allclose(sorted(segs[0].tolist()), [[0.5, 0, 0.5], [0.5, 1, 0.5]])
+
+
+def test_opening_scale_hand_examples():
+    even = np.linspace(1e-6, 4e-5, 100)
+    s = opening_scale(even)
+    assert s.lo == pytest.approx(np.percentile(even, 25)) and s.hi == pytest.approx(4e-5)
+    assert s.unit == "\u00b5m" and s.factor == 1e6 and not s.clipped
+    spiky = np.append(np.linspace(1e-5, 2e-4, 300), [5e-3])
+    s = opening_scale(spiky)
+    assert s.clipped and s.hi == pytest.approx(np.percentile(spiky, 99)) and s.unit == "mm"
+
+
+def test_interactive_view_steps_through_the_snapshots(run3d, run2d):
+    """cracks_3d.html: plotly's JavaScript embedded (no network), one frame per snapshot; a 2D
+    run has none."""
+    from tdem.interactive import crack_html
+    text = (run3d / "renders" / "cracks_3d.html").read_text()
+    assert "<script src=\"http" not in text and len(text) > 1_000_000
+    compact = text.replace(" ", "")
+    assert all(f'"name":"{k}"' in compact for k in snapshot_events(run3d))
+    with pytest.raises(TdemError, match="3D runs"):
+        crack_html(run2d)
 
 
 def test_box_edges():
@@ -335,8 +400,15 @@ def test_envelope_hand_example():
 
 
 def test_plot_curve_writes_png(run2d, tmp_path):
+    """Force (kN from 1 kN, MN from 1 MN) against the imposed displacement in mm; the title
+    gives the stop reason in words."""
+    from tdem.plots import curve_figure
     path = plot_curve(run2d)
     assert path == run2d / "renders" / "curve.png" and path.read_bytes()[:4] == b"\x89PNG"
+    ax = curve_figure(run2d).axes[0]
+    unit = "kN" if io.read_curve(run2d / "curve.csv")[:, 3].max() >= 1e3 else "N"
+    assert (ax.get_xlabel(), ax.get_ylabel()) == ("imposed displacement (mm)", f"force ({unit})")
+    assert ax.get_title() == "rplate: reached the event limit (60 events)"
     strain = plot_curve(run2d, tmp_path / "strain.png", x_scale=1 / 0.2, x_label="strain")
     assert strain.is_file()
     with pytest.raises(TdemError, match="must be one of"):
@@ -365,3 +437,74 @@ def test_plot_crack_openings(run2d):
     assert h["opening_max"][-1] == pytest.approx(last[last[:, 1] == ids[0], 5][0])
     with pytest.raises(TdemError, match="no crack with this id"):
         plot_crack_openings(run2d, [123456])
+
+
+def test_carrying_envelope_rises_then_falls():
+    """Up to the peak the records, after it the events no later event exceeds."""
+    from tdem.plots import carrying_envelope
+    f = np.array([1.0, 3.0, 2.0, 5.0, 4.0, 2.0, 3.0, 1.0])
+    env = carrying_envelope(f)
+    assert env.tolist() == [0, 1, 3, 4, 6, 7]
+    assert f[env].tolist() == [1, 3, 5, 4, 3, 1]          # falls after the peak, ends at the stop
+    assert carrying_envelope(np.zeros(0)).tolist() == []
+
+
+def test_saw_tooth_path_drops_at_each_event():
+    """Up the secant to (1, 10), down at x = 1 to the next secant (8 / 2 x 1 = 4), up to (2, 8)."""
+    from tdem.plots import saw_tooth
+    x, y = saw_tooth(np.array([1.0, 2.0]), np.array([10.0, 8.0]))
+    assert x.tolist() == [0, 1, 1, 2] and y.tolist() == [0, 10, 4, 8]
+
+
+def test_milestones_are_the_first_concrete_and_steel_events():
+    from types import SimpleNamespace
+    from tdem.record import milestones
+    lat = SimpleNamespace(beam_count=3, beam_kind=np.array([0, 1, 2], np.int8))
+    curve = np.array([[1, 1, 1, 5, 2], [2, 1, 1, 7, 0], [3, 1, 1, 9, 1], [4, 1, 1, 6, 0]], float)
+    assert milestones(curve, lat) == {"first_cracking": 1, "first_yield": 2, "peak": 2}
+
+
+UNIAXIAL = """name = "uni2d"
+dim = 2
+seed = 4
+
+[geometry]
+box = [0.2, 0.1]
+thickness = 0.1
+
+[lattice]
+cells = [20, 10]
+
+[analysis]
+kind = "uniaxial"
+axis = "x"
+mode = "tension"
+max_events = 30
+
+[output]
+every = 10
+vtu = false
+render = true
+""" + CONCRETE
+
+
+def test_uniaxial_curve_is_stress_against_strain(tmp_path):
+    """A strength test's curve: MPa (|force| / loaded face area) against per mille (displacement
+    / distance between the held and driven layers); its peak mark is summary.json's
+    peak_stress, and the run wrote the picture."""
+    import json
+    from tdem.plots import curve_figure, curve_scales
+    out = make_run(tmp_path, UNIAXIAL)
+    lat = io.load_lattice(out)
+    first, last = (np.flatnonzero(lat.cell_index[:, 0] == k) for k in (0, 19))
+    length = lat.points[last, 0].mean() - lat.points[first, 0].mean()
+    curve = io.read_curve(out / "curve.csv")
+    fx, xl, fy, yl, xu, yu = curve_scales(out, curve)
+    assert fx == pytest.approx(1e3 / length) and fy == pytest.approx(1e-6 / (0.1 * 0.1))
+    assert (xl, yl, yu) == ("strain (\u2030)", "stress (MPa)", "MPa")
+    summary = json.loads((out / "summary.json").read_text())
+    assert curve[:, 3].max() * fy == pytest.approx(summary["peak_stress"] / 1e6)
+    ax = curve_figure(out).axes[0]
+    peak = [t.get_text() for t in ax.get_legend().get_texts() if t.get_text().startswith("peak")]
+    assert peak == [f"peak: {summary['peak_stress'] / 1e6:.4g} MPa at {1e3 * summary['strain_at_peak']:.3g} \u2030"]
+    assert (out / "renders" / "curve.png").is_file()
