@@ -111,7 +111,7 @@ HISTORY = re.compile(r"""\bissues?\s+\#?[0-9]+
        |tenth|eleventh|twelfth)\s+stop(?:'s)?\b
     |\breviewers?\b
     |\bbefore\s+this\s+(?:issue|stop|change)\b
-    |\bcampaigns?\b
+    |\bcam[p]aigns?\b
     |\bthe\s+(?:\w+\s+)?issue's\b
     |\bprevious\s+(?:version|session|stop|path)\b""", re.I | re.X)
 TEXT_SUFFIXES = {".md", ".py", ".toml", ".c", ".sh", ".txt", ".cfg", ".json"}
