@@ -1,0 +1,202 @@
+"""tdem report (tdem.report_page): the page of a finished run, its hand values, bad input; the
+page and the interactive 3D view opened in a headless browser (chromium), which must draw them
+and report no JavaScript error."""
+from __future__ import annotations
+
+import base64
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tdem import references
+from tdem.errors import TdemError
+from tdem.report_page import main, write_report
+from tdem.run import run_scene
+from tdem.scene import load_scene
+
+# a small beam in three-point bending with a calibrated concrete (its calibrate header kept)
+BEAM = """name = "report-beam"
+dim = 2
+seed = 1
+
+[geometry]
+box = [0.4, 0.1]
+thickness = 0.05
+
+[lattice]
+cells = [40, 10]
+
+[[rebar]]
+points = [[0.0, 0.02], [0.4, 0.02]]
+diameter = 0.008
+f_y = 500e6
+
+[[support]]
+region = { point = [0.02, 0.0] }
+fix = ["ux", "uy"]
+
+[[support]]
+region = { point = [0.38, 0.0] }
+fix = ["uy"]
+
+[[load]]
+region = { point = [0.2, 0.1] }
+displacement = { uy = -1.0e-4 }
+
+[analysis]
+max_events = 60
+
+[output]
+every = 20
+vtu = false
+render = false
+
+# tdem calibrate --dim 2 --cell 0.01 --E 32e9 --nu 0.2 --ft 2.6e6 --fc 39e6 --seeds 3 -o mivelaz_2d.toml
+# measured: E 3.2e+10 Pa, nu 0.2, f_t 2.6e+06 Pa, f_c 3.9e+07 Pa, G_F 21.32 J/m^2 (mean of 3 seeds, cell 0.01 m, 36 s)
+[concrete]
+E_b = 39773562695.866264
+alpha = 0.7599653427403685
+eps_cr = 9.866825521105612e-05
+theta_cr = 0.011160061588942168
+nu_b = 0.2
+"""
+
+PRISM = """name = "report-prism"
+dim = 3
+seed = 1
+
+[geometry]
+box = [0.4, 0.1, 0.1]
+
+[lattice]
+cells = [16, 4, 4]
+
+[concrete]
+E_b = 40e9
+alpha = 0.85
+eps_cr = 1.2e-4
+theta_cr = 8.0e-4
+
+[[support]]
+region = "x_min"
+fix = ["ux"]
+
+[[support]]
+region = { point = [0.0, 0.0, 0.0] }
+fix = ["ux", "uy", "uz", "rx", "ry", "rz"]
+
+[[load]]
+region = "x_max"
+displacement = { ux = 1.0e-5 }
+
+[analysis]
+max_events = 40
+
+[output]
+every = 20
+vtu = false
+render = true
+"""
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+needs_chromium = pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed (tools/setup.sh "
+                                    "installs it: apt-get install chromium)")
+
+
+def make_run(folder: Path, text: str) -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "scene.toml").write_text(text)
+    out = folder / "out"
+    run_scene(load_scene(folder / "scene.toml"), out)
+    return out
+
+
+@pytest.fixture(scope="module")
+def beam(tmp_path_factory) -> Path:
+    return make_run(tmp_path_factory.mktemp("beam"), BEAM)
+
+
+@pytest.fixture(scope="module")
+def prism(tmp_path_factory) -> Path:
+    return make_run(tmp_path_factory.mktemp("prism"), PRISM)
+
+
+def browser(url: str, *args: str, budget_ms: int = 4000) -> subprocess.CompletedProcess:
+    """Headless chromium on ``url`` with its console messages on stderr."""
+    cmd = [CHROMIUM, "--headless", "--disable-gpu", "--no-sandbox", "--enable-logging=stderr",
+           "--v=0", f"--virtual-time-budget={budget_ms}", *args, url]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+
+
+def console_errors(stderr: str) -> list[str]:
+    """The page's console messages that are errors (chromium logs them as CONSOLE lines)."""
+    return [line for line in stderr.splitlines() if ":CONSOLE" in line and
+            re.search(r"Uncaught|Error|error", line)]
+
+
+def test_report_holds_the_scene_concrete_results_and_pictures(beam):
+    path = write_report(beam)
+    assert path == beam / "report.html"
+    text = path.read_text()
+    for needle in ("report-beam", "40 \u00d7 10", "Calibrated by", "--ft 2.6e6", "at the cell size 0.01 m",
+                   "E_b", "first cracking", "Stop:", "reached the event limit (60 events)",
+                   "flexural load", "Reactions", "support[0]"):
+        assert needle in text, needle
+    images = re.findall(r'src="data:image/png;base64,([^"]+)"', text)
+    assert len(images) >= 2                      # the curve and a crack map at least
+    assert all(base64.b64decode(b)[:8] == b"\x89PNG\r\n\x1a\n" for b in images)
+    assert not re.search(r'(src|href)="(https?:|//)', text)     # nothing fetched from elsewhere
+
+
+def test_report_flexural_hand_value_is_the_references(beam):
+    """4 A_s f_y (d - a/2) / L for the bar (8 mm at 20 mm), b = 50 mm, L = 0.36 m between the
+    supports' particles, f_c the calibration target."""
+    from tdem.report_page import hand_values, read_run
+    rows = {r[0]: r for r in hand_values(read_run(beam))}
+    lat = read_run(beam).lat
+    xs = [lat.points[np.argmin(np.sum((lat.points - p) ** 2, axis=1)), 0] for p in ([0.02, 0.0], [0.38, 0.0])]
+    want = references.flexural_load(np.pi * 0.008 ** 2 / 4, 500e6, 0.08, 0.05, 39e6, xs[1] - xs[0])
+    assert rows["flexural load (bars yield)"][1] == f"{want / 1e3:.4g} kN"
+    assert {"stiffness before cracking", "cracking load"} <= set(rows)
+
+
+def test_report_of_a_folder_that_is_no_finished_run_is_refused(tmp_path, beam, capsys):
+    with pytest.raises(TdemError, match="not a finished tdem run folder"):
+        write_report(tmp_path / "missing")
+    (tmp_path / "empty").mkdir()
+    assert main([str(tmp_path / "empty")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: ") and "not a finished tdem run folder" in err[0]
+    target = tmp_path / "page.html"
+    assert main([str(beam), "-o", str(target)]) == 0
+    assert capsys.readouterr().out.strip() == str(target) and target.is_file()
+    assert main([str(beam), "-o", str(tmp_path)]) == 2
+
+
+@needs_chromium
+def test_report_opens_in_a_browser(beam, tmp_path):
+    """The page renders (a screenshot with drawn pixels) and logs no JavaScript error."""
+    import matplotlib.image as mpimg
+    page = write_report(beam, tmp_path / "report.html")
+    shot = tmp_path / "report.png"
+    res = browser(page.as_uri(), f"--screenshot={shot}", "--window-size=1200,1600", budget_ms=2000)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert console_errors(res.stderr) == []
+    img = mpimg.imread(shot)
+    assert img.shape[:2] == (1600, 1200) and (img[:, :, :3] < 0.5).mean() > 0.01   # text and tables
+
+
+@needs_chromium
+def test_interactive_view_draws_in_a_browser(prism):
+    """renders/cracks_3d.html offline: after load the DOM holds plotly's plot (its WebGL
+    container and its SVG layers) and the console no error."""
+    page = prism / "renders" / "cracks_3d.html"
+    res = browser(page.as_uri(), "--dump-dom", budget_ms=5000)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert console_errors(res.stderr) == []
+    assert 'class="plot-container' in res.stdout and 'class="gl-container"' in res.stdout
+    assert 'class="main-svg"' in res.stdout and "slider" in res.stdout
