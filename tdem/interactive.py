@@ -159,3 +159,14 @@ def write_crack_html(out: str | Path, dest: str | Path | None = None) -> Path:
     path = Path(dest) if dest is not None else out / "renders" / HTML_NAME
     io.atomic_write(path, crack_html(out))
     return path
+
+
+def write_run_view(out: str | Path) -> list[Path]:
+    """What a 3D run writes at its end: [``OUT/renders/cracks_3d.html``], or [] (with a
+    warning) where plotly is not installed."""
+    try:
+        import plotly  # noqa: F401
+    except ImportError as exc:
+        log.warning("no interactive view (%s): install plotly (requirements.txt)", exc)
+        return []
+    return [write_crack_html(out)]

@@ -593,8 +593,7 @@ def render_run(out: str | Path, event: int | None = None, png: Path | None = Non
     """Write crack pictures of a run; returns the written paths.
 
     With no ``event``: ``OUT/renders/cracks_final.png``, ``cracks_<event>.png`` for the snapshots
-    nearest to 1/3, 2/3 and the end of the run, ``curve.png`` (tdem.plots.plot_curve) and, for a
-    3D run, ``cracks_3d.html`` (the interactive view, tdem.interactive). With an
+    nearest to 1/3, 2/3 and the end of the run, and ``curve.png`` (tdem.plots.plot_curve). With an
     ``event``: that snapshot only, to ``cracks_<event>.png``. ``png`` sets the path of the single
     picture (the event's, or the final one). Files are written atomically.
     """
@@ -614,20 +613,8 @@ def render_run(out: str | Path, event: int | None = None, png: Path | None = Non
             paths.append(renders / name)
     if (out / "curve.csv").is_file() and len(io.read_curve(out / "curve.csv")):   # homogenize: no curve
         paths.append(plot_curve(out))
-    if scale is not None:
-        paths += interactive_view(out)
     log.info("wrote %d pictures to %s", len(paths), renders)
     return paths
-
-
-def interactive_view(out: Path) -> list[Path]:
-    """``OUT/renders/cracks_3d.html`` (tdem.interactive), or nothing where plotly is missing."""
-    try:
-        from .interactive import write_crack_html
-        return [write_crack_html(out)]
-    except ImportError as exc:
-        log.warning("no interactive view (%s): install plotly (requirements.txt)", exc)
-        return []
 
 
 def has_display() -> bool:

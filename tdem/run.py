@@ -566,6 +566,9 @@ class FractureRun:
         if self.pipe.scene.output.render and self._snapshot_events():
             from .render import render_run
             render_run(self.out)
+            if self.pipe.lattice.dim == 3:
+                from .interactive import write_run_view
+                write_run_view(self.out)
         outdir.write_marker(self.out, self.pipe.scene.name, finished=True)
 
 

@@ -18,7 +18,7 @@ STAGES = {
     "io": 3, "outdir": 3, "material": 3,
     "run": 4, "results": 4, "metrics": 4, "references": 4, "variants": 4, "figures": 4,
     "plots": 4, "render": 4, "report": 4, "structural": 4, "structural_figures": 4, "members": 4,
-    "peer": 4,
+    "peer": 4, "forces": 4, "record": 4, "interactive": 4, "report_page": 4,
     "sweep": 5, "batch": 5, "knobs": 5, "knob_figures": 5, "tables": 5, "cli": 5, "__init__": 5,
 }
 
