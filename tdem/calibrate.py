@@ -1,4 +1,4 @@
-"""Identification (MODEL.md section 7): alpha from nu by a 1D root find, then E_b by scaling."""
+"""Identification (docs/model.md, section 7): alpha from nu by a 1D root find, then E_b by scaling."""
 from __future__ import annotations
 
 import os
@@ -131,7 +131,7 @@ def _fit_elastic(prism: _Prism, e_target: float, nu_target: float) -> tuple[floa
 
 def calibrate_strength(dim: int, e_target: float, nu_target: float, ft: float, fc: float,
                        h: float, n: int | None = None, seeds: int = 3, progress=None) -> dict:
-    """All four parameters from E, nu, f_t and f_c at cell size h (m), MODEL.md section 7.
+    """All four parameters from E, nu, f_t and f_c at cell size h (m), docs/model.md, section 7.
 
     alpha from nu and E_b from E (homogenization of the prism); then the exact invariance of the
     criterion, P(s eps_cr, s theta_cr) giving every critical load factor times s, leaves one root

@@ -1,4 +1,4 @@
-"""Output folders (INTERFACE.md): which folders a run may write into, the marker that makes a
+"""Output folders (docs/user-guide.md, "The run folder"): which folders a run may write into, the marker that makes a
 folder a tdem run folder, the lock that keeps a second run out, and --overwrite.
 
 A run writes only into a missing or empty folder, into a folder holding an earlier tdem run of

@@ -1,7 +1,7 @@
 """A finished run folder, read back: summary, curve, envelope, cracks, snapshots, lattice; two
 folders of one scene compared.
 
-Everything a report needs from ``tdem run`` OUT (INTERFACE.md) without re-running anything.
+Everything a report needs from ``tdem run`` OUT (docs/user-guide.md, "Output files") without re-running anything.
 """
 from __future__ import annotations
 

@@ -103,7 +103,7 @@ class Rebar:
     key: str
     f_y: float | None = None  # yield stress (Pa): bilinear steel; None: elastic
     E_h: float = 0.0          # hardening modulus after yield (Pa)
-    link: str = "replace"     # "replace" (MODEL.md section 6), "parallel" (concrete link kept) or
+    link: str = "replace"     # "replace" (docs/model.md, section 6), "parallel" (concrete link kept) or
     #                           "composite" (kept, less the bar's area, remeshing corrected)
     source: Path | None = None   # the path file the points were read from, if any
 

@@ -532,7 +532,7 @@ def _summary_events(folder: Path) -> int:
 # ------------------------------------------------------------------ sweep files
 def sweep_rows(out: Path, seeds: Sequence[int], kind: str) -> list[dict]:
     """One row per seed with a summary.json: seed, its scalar fields (timings included, as
-    INTERFACE.md asks: they are the only columns that differ between a sweep and its rerun),
+    the user guide promises: they are the only columns that differ between a sweep and its rerun),
     cracks."""
     rows = []
     for s in seeds:

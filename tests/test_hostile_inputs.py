@@ -1,5 +1,5 @@
 """Inputs that try to break tdem: each one exits 2 with one line naming the file or flag, the key
-and the value (shared/INTERFACE.md, "Errors"), writes nothing, or is made to work.
+and the value (docs/user-guide.md, "Exit status and errors"), writes nothing, or is made to work.
 
 Most cases call ``tdem.cli.main`` in this process; a subprocess only where the exit status of
 the real executable, or a resource limit of its own, is what is tested.

@@ -1,8 +1,9 @@
-"""Runs that never destroy or corrupt data (issue 11), in the style of test_errors.py: a bad input
+"""Runs that never destroy or corrupt data, in the style of test_errors.py: a bad input
 exits 2 with one bounded line naming file, key and value and writes nothing; a fault (SIGKILL,
 a damaged or foreign file, a second run) leaves the same bytes as an uninterrupted run.
 
-The numbers in comments refer to the defects of issue 11. docs/reliability.md counts the cases.
+The numbers in the section comments are the defect classes of docs/reliability.md's table of
+the cases in the suite.
 """
 from __future__ import annotations
 
