@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,6 +17,8 @@ from tdem.lattice import KIND_INTERFACE, KIND_STEEL
 from tdem.prediction import Predictor
 from tdem.run import prepare, run_scene
 from tdem.scene import load_scene
+
+SCENES = Path(__file__).resolve().parents[1] / "scenes"
 
 
 def block(dim=2, cells=None, bars=(), **extra) -> dict:
@@ -191,7 +194,7 @@ def test_unlinked_consecutive_bar_particles_are_an_error(monkeypatch):
 @pytest.fixture(scope="module")
 def tie_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("tie")
-    s = load_scene("scenes/tie2d.toml")
+    s = load_scene(SCENES / "tie2d.toml")
     return s, run_scene(s, out), read_curve(out / "curve.csv")
 
 
@@ -215,7 +218,7 @@ def test_parallel_tie_cracks_the_concrete_across_the_bar_while_the_steel_holds(t
     of a crack crosses the bar), the steel beams beside them never break, the ParaView files and
     the render are written (the steel beams have no facet polygon), and the tie still stiffens
     towards E_s A_s / L once cracked."""
-    s = load_scene("scenes/tie2d.toml")
+    s = load_scene(SCENES / "tie2d.toml")
     s = replace(s, rebars=tuple(replace(b, link="parallel") for b in s.rebars),
                 output=replace(s.output, every=200))
     summary = run_scene(s, tmp_path)
@@ -237,7 +240,7 @@ def test_parallel_tie_cracks_the_concrete_across_the_bar_while_the_steel_holds(t
 def test_parallel_tie_resumes_byte_identical(tmp_path):
     """The appended steel beams are rebuilt identically on --resume: an interrupted parallel run
     ends with the curve and cracks of an uninterrupted one."""
-    s = load_scene("scenes/tie2d.toml")
+    s = load_scene(SCENES / "tie2d.toml")
     s = replace(s, rebars=tuple(replace(b, link="parallel") for b in s.rebars),
                 analysis=replace(s.analysis, max_events=120),
                 output=replace(s.output, every=25, vtu=False, render=False))
@@ -259,7 +262,7 @@ def test_drift_after_1000_events_of_a_real_run():
     one to 1e-9, or at least as well as two fresh ones agree with each other, and so must the
     next critical beam and load factor.
     """
-    s = load_scene("scenes/tie2d.toml")
+    s = load_scene(SCENES / "tie2d.toml")
     p = prepare(s)
     pred = Predictor(p.model, p.dofmap)
     for _ in range(1000):
@@ -284,7 +287,7 @@ def test_drift_after_1000_events_of_a_real_run():
 
 
 def test_pullout_peak_falls_with_the_interface_threshold(tmp_path):
-    base = load_scene("scenes/pullout2d.toml")
+    base = load_scene(SCENES / "pullout2d.toml")
     base = replace(base, lattice=replace(base.lattice, cells=(36, 24)))
     peaks = []
     for th in (2e-4, 4e-4, 8e-4):
