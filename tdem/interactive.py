@@ -108,6 +108,14 @@ def _static_traces(out: Path, lat, lo, hi, bars) -> list:
     return traces
 
 
+def camera_eye(size: np.ndarray) -> np.ndarray:
+    """The first camera position: in front of the x-y face, a little above and to the right,
+    farther back for a compact specimen than for a slender one (the scene scaled to its longest
+    side; its second side sets how much room it takes)."""
+    second = float(np.sort(np.asarray(size, float))[-2] / np.max(size))
+    return np.array([0.25, 0.4, 0.9]) * (1.0 + 1.2 * second)
+
+
 def crack_html(out: str | Path) -> str:
     """The HTML text of the interactive view of a finished 3D run (TdemError otherwise)."""
     import plotly.graph_objects as go
@@ -140,8 +148,9 @@ def crack_html(out: str | Path) -> str:
     play = dict(frame=dict(duration=700, redraw=True), fromcurrent=True, transition=dict(duration=0))
     fig.update_layout(
         title=dict(text=heading(events[-1])),
-        scene=dict(aspectmode="data", xaxis_title="x (m)", yaxis_title="y (m)", zaxis_title="z (m)",
-                   camera=dict(up=dict(x=0, y=1, z=0), eye=dict(x=0.3, y=0.6, z=2.0))),
+        scene=dict(aspectmode="manual", aspectratio=dict(zip("xyz", (hi - lo) / float(np.max(hi - lo)))),
+                   xaxis_title="x (m)", yaxis_title="y (m)", zaxis_title="z (m)",
+                   camera=dict(up=dict(x=0, y=1, z=0), eye=dict(zip("xyz", camera_eye(hi - lo))))),
         sliders=[dict(active=len(events) - 1, steps=steps, currentvalue=dict(prefix="event "),
                       pad=dict(t=30))],
         updatemenus=[dict(type="buttons", direction="left", x=0.0, y=0.0, xanchor="left", yanchor="top",
