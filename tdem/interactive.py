@@ -20,6 +20,7 @@ log = logging.getLogger(__name__)
 
 HTML_NAME = "cracks_3d.html"
 MAX_FRAMES = 40            # snapshots in the view: evenly picked (the last one always) beyond this
+TRIANGLE_BUDGET = 1_500_000   # triangles over all frames: fewer frames for a run with many facets
 ROLE_COLOURS = {"support": "#1b7a3a", "load": "#c0392b", "plate": "#7f7f7f"}
 
 
@@ -67,13 +68,14 @@ def _facet_traces(lat, snap: dict, scale) -> list:
         sel = beams[(opening < scale.lo * scale.factor) == grey]
         op = opening[(opening < scale.lo * scale.factor) == grey]
         v, t, owner = triangles(lat, sel)
+        v, t = v.astype(np.float32), t.astype(np.int32)          # half the bytes of the page
         common = dict(x=v[:, 0], y=v[:, 1], z=v[:, 2], i=t[:, 0], j=t[:, 1], k=t[:, 2],
                       flatshading=True, showscale=not grey, showlegend=False)
         if grey:
             traces.append(go.Mesh3d(**common, color="rgb(190,190,190)", opacity=0.35,
                                     name="below the scale", hoverinfo="skip"))
         else:
-            traces.append(go.Mesh3d(**common, intensity=op[owner], intensitymode="cell",
+            traces.append(go.Mesh3d(**common, intensity=op[owner].astype(np.float32), intensitymode="cell",
                                     colorscale=_colorscale(), cmin=scale.lo * scale.factor,
                                     cmax=scale.hi * scale.factor, name="crack opening",
                                     colorbar=dict(title=dict(text=f"opening ({scale.unit})")),
@@ -131,7 +133,10 @@ def crack_html(out: str | Path) -> str:
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
     scale = run_scale(out)
     files = snapshot_files(out)
-    events = frame_events(snapshot_events(out))
+    last = io.read_npz(files[max(files)])["beam_state"] == BeamState.BROKEN
+    ptr = lat.facet_ptr
+    per_frame = int(np.sum(np.maximum(ptr[1:] - ptr[:-1] - 2, 0)[last])) or 1
+    events = frame_events(snapshot_events(out), int(np.clip(TRIANGLE_BUDGET // per_frame, 2, MAX_FRAMES)))
     static = _static_traces(out, lat, lo, hi, bars)
     name = _scene_name(out)
 
