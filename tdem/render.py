@@ -130,9 +130,18 @@ def run_openings(out: str | Path) -> np.ndarray:
     return np.concatenate(pooled)
 
 
+_SCALES: dict = {}        # run_scale of a run folder, by its snapshot files' names, sizes, times
+
+
 def run_scale(out: str | Path) -> OpeningScale:
-    """The colour scale of all of a run's 3D crack pictures (:func:`opening_scale`)."""
-    return opening_scale(run_openings(out))
+    """The colour scale of all of a run's 3D crack pictures (:func:`opening_scale`), computed
+    once per state of the run's snapshot files."""
+    stamp = tuple((f.name, f.stat().st_size, f.stat().st_mtime_ns) for f in snapshot_files(out).values())
+    key = (str(Path(out).resolve()), stamp)
+    if key not in _SCALES:
+        _SCALES.clear()
+        _SCALES[key] = opening_scale(run_openings(out))
+    return _SCALES[key]
 
 
 # ----------------------------------------------------------------------------- reading a run
