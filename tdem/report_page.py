@@ -245,11 +245,29 @@ def crack_maps(run: Run) -> str:
         elif ev < run.events[-1]:
             picks.append((f"at the peak (event {at})" if ev == at else
                           f"before the peak (snapshot at event {ev}; the peak is event {at})", ev))
+    service = service_snapshot(run)
+    if service is not None:
+        picks.insert(0, service)
     picks.append((f"at the end (event {run.events[-1]})", run.events[-1]))
     for name, ev in picks:
         fig, _ = view_figure(load_view(run.out, ev, scale))
         parts.append(f"<h3>Cracks {html.escape(name)}</h3>" + png_tag(png_bytes(fig), f"cracks {name}"))
     return "\n".join(parts)
+
+
+def service_snapshot(run: Run) -> tuple[str, int] | None:
+    """(title, event) of the snapshot before the peak whose force is nearest the scene's
+    ``output.service_force``; None without one (or without a snapshot before the peak)."""
+    target = ((run.record or {}).get("output") or {}).get("service_force")
+    peak = run.marks.get("peak")
+    if not target or peak is None:
+        return None
+    force_at = dict(zip(run.curve[:, 0].astype(int).tolist(), run.curve[:, 3].tolist()))
+    before = [e for e in run.events if e <= int(run.curve[peak, 0]) and e in force_at]
+    if not before:
+        return None
+    ev = min(before, key=lambda e: (abs(force_at[e] - target), e))
+    return (f"near the service load {force(target)} (snapshot at event {ev}, force {force(force_at[ev])})", ev)
 
 
 def crack_table(run: Run) -> str:
@@ -292,6 +310,8 @@ def reaction_table(run: Run) -> str:
 
 # ----------------------------------------------------------------------------- hand values
 def _flags(run: Run) -> dict:
+    """The concrete's targets: the calibrate command's flags (E, nu, ft, fc, ...), else the
+    scene's ``output.E_c`` and ``output.f_ct`` where it gives them."""
     src = (run.record or {}).get("concrete_source") or {}
     out = {}
     for k, v in (src.get("flags") or {}).items():
@@ -299,6 +319,10 @@ def _flags(run: Run) -> dict:
             out[k] = float(v)
         except ValueError:
             pass
+    given = (run.record or {}).get("output") or {}
+    for key, flag in (("E_c", "E"), ("f_ct", "ft")):
+        if given.get(key) and flag not in out:
+            out[flag] = float(given[key])
     return out
 
 
@@ -372,9 +396,9 @@ def hand_values(run: Run) -> list[tuple[str, str, str, str]]:
             out.append(("flexural load (bars yield)", force(p), force(run.summary["peak_force"]) + " (peak)",
                         f"4 A_s f_y (d - a/2) / L, a = A_s f_y / (0.85 f_c b); A_s = {a_s * 1e6:.4g} mm\u00b2, "
                         f"d = {d * 1e3:.4g} mm, b = {width * 1e3:.4g} mm, L = {span:.4g} m"))
-        if "E" in f and "nu" in f:
-            sec = ref.Section(width, h, f["E"], f["nu"], e_s, layers)
-            if k0:
+        if "E" in f:
+            sec = ref.Section(width, h, f["E"], f.get("nu", 0.2), e_s, layers)   # nu: shear term only
+            if k0 and "nu" in f:
                 out.append(("stiffness before cracking", f"{sec.stiffness(span) / 1e6:.4g} kN/mm",
                             f"{k0 / 1e6:.4g} kN/mm", "transformed section, bending L\u00b3/48EI and shear in series"))
             if "ft" in f and crack is not None:

@@ -200,3 +200,19 @@ def test_interactive_view_draws_in_a_browser(prism):
     assert console_errors(res.stderr) == []
     assert 'class="plot-container' in res.stdout and 'class="gl-container"' in res.stdout
     assert 'class="main-svg"' in res.stdout and "slider" in res.stdout
+
+
+def test_report_maps_the_cracks_near_the_service_force(beam, tmp_path):
+    """With output.service_force in scene.json, a crack map at the snapshot before the peak
+    whose force is nearest it comes first."""
+    import json
+    from tdem.io import read_curve
+    copy = tmp_path / "run"
+    shutil.copytree(beam, copy)
+    rec = json.loads((copy / "scene.json").read_text())
+    curve = read_curve(copy / "curve.csv")
+    target = float(curve[curve[:, 0] == 20, 3][0])            # the force of the first snapshot
+    rec["output"]["service_force"] = target
+    (copy / "scene.json").write_text(json.dumps(rec))
+    titles = re.findall(r"<h3>([^<]*)</h3>", write_report(copy).read_text())
+    assert titles[0].startswith("Cracks near the service load") and "snapshot at event 20," in titles[0]
