@@ -1,6 +1,6 @@
 """The process's start-up: Taichi in float64 on the CPU or a GPU, and numpy's and scipy's own
-BLAS limited to one thread. The command line and the sweep's workers call it; nothing else in the
-library calls ``ti.init``."""
+BLAS limited to one thread. The command line, the sweep's workers and the Python API
+(``tdem.run``, through ``ensure_taichi``) call it; nothing else in the library calls ``ti.init``."""
 from __future__ import annotations
 
 import contextlib
@@ -58,3 +58,17 @@ def _quiet_init(ti, backend) -> None:
     with contextlib.redirect_stdout(banner):
         ti.init(arch=backend, default_fp=ti.f64, log_level=ti.ERROR)
     log.info("taichi %s: %s", ".".join(map(str, ti.__version__)), banner.getvalue().strip())
+
+
+def taichi_started() -> bool:
+    """Whether this process has initialised Taichi (``ti.init``), without importing it."""
+    import sys
+    ti = sys.modules.get("taichi")
+    return ti is not None and ti.lang.impl.get_runtime().prog is not None
+
+
+def ensure_taichi(arch: str = "cpu") -> None:
+    """``init_taichi(arch)`` unless Taichi is running already (then its arch stays): the
+    Python API's start-up on first use."""
+    if not taichi_started():
+        init_taichi(arch)

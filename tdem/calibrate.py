@@ -42,15 +42,24 @@ class _Sample:
         return np.array(out)
 
 
-def calibrate(dim: int, e_target: float, nu_target: float, cells: int, seeds: list[int]) -> dict:
+def _tell(progress, text: str) -> None:
+    if progress is not None:
+        progress(text)
+
+
+def calibrate(dim: int, e_target: float, nu_target: float, cells: int, seeds: list[int],
+              progress=None) -> dict:
     """E_b and alpha that give (e_target, nu_target) as the mean over the seeds' cells^dim unit
-    samples; E and nu measured with them (mean and sample sd over the seeds)."""
+    samples; E and nu measured with them (mean and sample sd over the seeds). ``progress``:
+    called with one line of text after each virtual test."""
     sample = _Sample(dim, cells, list(seeds))
     e_b0 = 1e9
     nu_of = {}
 
     def f(alpha):
         nu_of[alpha] = sample.measure(e_b0, alpha).mean(axis=0)
+        _tell(progress, f"elastic fit: alpha = {alpha:.5g}: nu = {nu_of[alpha][1]:.4f} "
+                        f"(target {nu_target:g})")
         return nu_of[alpha][1] - nu_target
 
     lo, hi = ALPHA_RANGE
@@ -108,7 +117,8 @@ def _stats(values) -> dict:
     return {"mean": float(v.mean()), "sd": float(v.std(ddof=1)) if len(v) > 1 else None}   # as sweep.json
 
 
-def _fit_elastic(prism: _Prism, e_target: float, nu_target: float) -> tuple[float, float]:
+def _fit_elastic(prism: _Prism, e_target: float, nu_target: float,
+                 progress=None) -> tuple[float, float]:
     """alpha from nu (root find), then E_b by scaling: the intact prisms in tension along x with
     frictionless platens, the test that then measures E and nu (mean over the seeds)."""
     from .material import elastic_constants, uniaxial_setup
@@ -118,7 +128,9 @@ def _fit_elastic(prism: _Prism, e_target: float, nu_target: float) -> tuple[floa
         c = Concrete(E_b=e_b0, alpha=alpha, eps_cr=1.0, theta_cr=1.0, nu_b=0.2)
         en = [elastic_constants(m, uniaxial_setup(m, solid, 0, "tension", "frictionless"))
               for m, solid in ((build_model(lat, c), solid) for solid, lat in prism.samples)]
-        return tuple(np.mean(en, axis=0))
+        got = tuple(np.mean(en, axis=0))
+        _tell(progress, f"elastic fit: alpha = {alpha:.5g}: nu = {got[1]:.4f} (target {nu_target:g})")
+        return got
 
     lo, hi = ALPHA_RANGE
     nu_lo, nu_hi = measure(lo)[1], measure(hi)[1]
@@ -139,7 +151,8 @@ def calibrate_strength(dim: int, e_target: float, nu_target: float, ft: float, f
     """
     n = n or STRENGTH_CELLS[dim]
     prism = _Prism(dim, n, h, list(range(1, seeds + 1)))
-    e_b, alpha = _fit_elastic(prism, e_target, nu_target)
+    e_b, alpha = _fit_elastic(prism, e_target, nu_target, progress)
+    _tell(progress, f"elastic fit done: alpha = {alpha:.5g}, E_b = {e_b / 1e9:.5g} GPa")
     events = STRENGTH_EVENTS[dim]
     eps0 = 1e-4
     cache: dict[float, tuple[float, float]] = {}
@@ -150,8 +163,10 @@ def calibrate_strength(dim: int, e_target: float, nu_target: float, ft: float, f
             res = prism.tests(c, events)
             cache[r] = (float(np.mean([t["peak_stress"] for t, _ in res])),
                         float(np.mean([k["peak_stress"] for _, k in res])))
-            if progress is not None:
-                progress(r, cache[r])
+            t, c = cache[r]
+            _tell(progress, f"strength test {len(cache)}: theta_cr / eps_cr = {r:.4g}: f_t "
+                            f"{t / 1e6:.4g} MPa, f_c {c / 1e6:.4g} MPa, f_c / f_t {c / t:.4g} "
+                            f"(target {fc / ft:.4g})")
         return cache[r]
 
     target = fc / ft
@@ -164,6 +179,8 @@ def calibrate_strength(dim: int, e_target: float, nu_target: float, ft: float, f
     r = float(np.exp(brentq(excess, lo, hi, xtol=1e-3)))
     s = ft / strengths(r)[0]
     fitted = Concrete(E_b=e_b, alpha=alpha, eps_cr=s * eps0, theta_cr=s * r * eps0, nu_b=0.2)
+    _tell(progress, f"strength fit done: eps_cr = {fitted.eps_cr:.4g}, theta_cr = "
+                    f"{fitted.theta_cr:.4g}; final tests with the fitted values")
     return _measured(prism, fitted, events, h, n, seeds)
 
 

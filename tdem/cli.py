@@ -61,6 +61,9 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--arch", choices=("cpu", "gpu"), default="cpu")
     r.add_argument("--max-events", type=_positive_int)
     r.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.npz")
+    r.add_argument("--service-force", type=_number, metavar="N",
+                   help="crack widths and the EC2 / MC2010 checks at the event nearest this "
+                        "force (N) before the peak (output.service_force)")
     w = sub.add_parser("sweep", help="run a scene once per seed on dask.distributed")
     w.add_argument("scene")
     w.add_argument("--seeds", required=True, help="A-B (inclusive) or A,B,C")
@@ -144,7 +147,8 @@ def _dispatch(args) -> int:
             return _run_default(load_scene(path))
     if args.command == "run":
         scene = load_scene(args.scene, allow_external=args.allow_external_files)
-        return _run(scene, args.out, args.arch, args.max_events, args.resume, args.overwrite)
+        return _run(scene, args.out, args.arch, args.max_events, args.resume, args.overwrite,
+                    args.service_force)
     if args.command == "sweep":
         return _sweep(args)
     if args.command == "calibrate":
@@ -167,9 +171,12 @@ def _run_default(scene) -> int:
     return _run(scene, None, "cpu", None, state in ("resumable", "finished"), state == "started")
 
 
-def _run(scene, out, arch, max_events, resume, overwrite=False) -> int:
+def _run(scene, out, arch, max_events, resume, overwrite=False, service_force=None) -> int:
     from . import outdir
-    from .run import FAILED_STOPS, default_out, run_scene
+    from .run import FAILED_STOPS, default_out, end_text, run_scene, unwritable
+    from .scene import with_service_force
+    if service_force is not None:
+        scene = with_service_force(scene, service_force)
     if resume and overwrite:
         raise TdemError("command line", "--overwrite", "give either --resume or --overwrite",
                         has_value=False)
@@ -180,14 +187,14 @@ def _run(scene, out, arch, max_events, resume, overwrite=False) -> int:
     init_taichi(arch)
     try:
         summary = run_scene(scene, out, resume=resume, max_events=max_events, arch=arch,
-                            overwrite=overwrite)
+                            overwrite=overwrite, progress="auto")
     except OSError as exc:                 # the output folder cannot be written (disk full, ...)
-        raise TdemError(exc.filename or str(out), "", f"cannot write ({exc.strerror or exc}); "
-                        "free the space or fix the folder, then resume with --resume",
-                        has_value=False) from None
+        raise unwritable(exc, out) from None
     keys = ("scene", "particles", "beams", "events", "stop_reason", "peak_force", "peak_stress",
             "E_x", "nu_x")
     print(json.dumps({k: summary[k] for k in keys if k in summary}))
+    if "events" in summary and summary.get("stop_reason") != "homogenized":
+        print(f"{summary['scene']}: {end_text(summary)}")
     print(f"results in {out}/")
     if summary.get("stop_reason") == "displacement_limit":
         sys.stderr.write(f"warning: {one_line(out)}: the run ended after event {summary['events']}: "
@@ -204,7 +211,7 @@ def _run(scene, out, arch, max_events, resume, overwrite=False) -> int:
 
 def _sweep(args) -> int:
     from .scene import load_scene
-    from .sweep import parse_seeds, run_sweep
+    from .sweep import parse_seeds, run_sweep, seed_list, stats_lines, sweep_stats
     seeds = parse_seeds(args.seeds)
     if args.out == "":
         raise TdemError("command line", "-o", "must name a folder", args.out)
@@ -220,7 +227,15 @@ def _sweep(args) -> int:
         return 2
     for seed in sorted(res.failed):
         sys.stderr.write(f"error: seed {seed}: {res.failed[seed]}\n")
-    print(json.dumps({"seeds": len(seeds), "finished": len(res.rows), "failed": sorted(res.failed)}))
+    counted = [r["seed"] for r in res.rows]
+    print(json.dumps({"seeds": len(seeds), "finished": len([s for s in seeds if s in counted]),
+                      "failed": sorted(res.failed), "skipped": list(res.skipped),
+                      "counted": counted}))
+    if counted:
+        kind = load_scene(args.scene).analysis.kind
+        print(f"statistics over the {len(counted)} finished seeds in {out}: {seed_list(counted)}")
+        for line in stats_lines(sweep_stats(res.rows), kind):
+            print(f"  {line}")
     print(f"results in {out}/")
     if res.failed:                     # bad input only (seeds whose regions select nothing): 2
         return 2 if set(res.failed) <= res.bad_input else 1
@@ -263,7 +278,7 @@ def _calibrate(args) -> int:
     _check_calibration_memory(args.dim, min(cells, 10**7) ** args.dim, len(seeds), "--cells",
                               f"{cells}^{args.dim} cells", cells)
     init_taichi(args.arch)
-    result = calibrate(args.dim, args.E, args.nu, cells, seeds)
+    result = calibrate(args.dim, args.E, args.nu, cells, seeds, _calibration_progress())
     _check_fitted(result, args.E)
     print(json.dumps(result))
     return 0
@@ -376,15 +391,24 @@ def _calibrate_strength(args, out: Path | None) -> int:
 
 
 def _calibration_progress():
-    """A tqdm bar over the strength evaluations (one per threshold ratio), on a terminal only."""
-    if os.environ.get("CI") or not sys.stderr.isatty():
+    """calibrate's progress (tdem.run.progress_style): on a terminal a tqdm bar over the virtual
+    tests with the latest one's result, otherwise one line on stderr per test with the
+    seconds since the start; nothing with CI set."""
+    from .run import progress_style
+    style, t0 = progress_style("auto"), time.perf_counter()
+    if style is None:
         return None
+    if style == "lines":
+        def line(text: str) -> None:
+            sys.stderr.write(f"calibrate: {text} ({time.perf_counter() - t0:.0f} s)\n")
+            sys.stderr.flush()
+        return line
     from tqdm import tqdm
-    bar = tqdm(unit="eval", desc="strength tests", dynamic_ncols=True, file=sys.stderr)
+    bar = tqdm(unit="test", desc="calibrate", dynamic_ncols=True, file=sys.stderr)
 
-    def report(r, strengths):
+    def report(text: str) -> None:
         bar.update(1)
-        bar.set_postfix(ratio=f"{r:.4g}", f_t=f"{strengths[0]:.4g}", f_c=f"{strengths[1]:.4g}")
+        bar.set_postfix_str(text)
     return report
 
 

@@ -390,3 +390,71 @@ def tie_stage(lat, u: np.ndarray, eps_ref_max: float) -> dict:
     return {"n": n, "s_mean": s_mean, "s_max": s_max,
             "w_mean": float(ws.mean()) if n else 0.0, "w_max": float(ws.max()) if n else 0.0,
             "x": np.sort(xs), "spacings": np.diff(np.sort(xs))}
+
+
+# ---------------------------------------------------------------- serviceability (docs/engineering.md)
+def bar_stress(bar, strain: np.ndarray) -> np.ndarray:
+    """Stress (Pa) of a bar at axial strains: E eps, bilinear beyond f_y (E_h after it)."""
+    sigma = bar.E * np.asarray(strain, float)
+    if bar.f_y is None:
+        return sigma
+    eps_y = bar.f_y / bar.E
+    over = np.abs(strain) > eps_y
+    return np.where(over, np.sign(strain) * (bar.f_y + bar.E_h * (np.abs(strain) - eps_y)), sigma)
+
+
+def steel_stress_of_bars(scene, lat, u: np.ndarray, bars) -> float:
+    """The largest tensile stress (Pa) in the steel beams of ``bars`` (rebar indices) at u."""
+    top = 0.0
+    for k in bars:
+        sel = np.flatnonzero((lat.beam_kind == KIND_STEEL) & (lat.beam_bar == k))
+        if len(sel):
+            eps = axial_strain(u, lat.beam_nodes[sel], lat.beam_normal[sel], lat.beam_length[sel])
+            top = max(top, float(bar_stress(scene.rebars[k], eps).max()))
+    return top
+
+
+def tension_reinforcement(scene, frame, e_c: float) -> dict | None:
+    """The bars EC2 7.3.4 counts, from the tension face (frame.faces[0] where both faces are in
+    tension): the longitudinal bars in the tension half give d (their area-weighted distance
+    from the compression face); in bending the cracked section's neutral axis x
+    (tdem.references.Section.cracked: all longitudinal bars, elastic steel); h_c,ef; the bars
+    within h_c,ef of the face give A_s, rho_eff = A_s / (b h_c,ef), phi_eq (EC2 7.12) and the
+    cover c (face to the nearest bar's surface). None without longitudinal bars in the
+    tension half."""
+    from .cracks import longitudinal_bars
+    from .references import Section, ec2_effective_height, ec2_equivalent_diameter
+    face, h = frame.faces[0], frame.h
+    bars = [(k, abs(y - face)) for k, y in longitudinal_bars(scene, frame.axis, frame.depth, frame.band)]
+    half = [(k, z) for k, z in bars if z <= h / 2]
+    if not half:
+        return None
+    area = {k: np.pi * scene.rebars[k].diameter ** 2 / 4 for k, _ in bars}
+    d = h - sum(area[k] * z for k, z in half) / sum(area[k] for k, _ in half)
+    x = None
+    if frame.bending:
+        e_s = scene.rebars[half[0][0]].E
+        x = Section(frame.width, h, e_c, 0.2, e_s, tuple((z, area[k]) for k, z in bars)).cracked()[0]
+    h_ef = ec2_effective_height(h, d, x)
+    inside = [(k, z) for k, z in half if z <= h_ef] or [min(half, key=lambda b: b[1])]
+    a_s = sum(area[k] for k, _ in inside)
+    return {"bars": [k for k, _ in inside], "d": d, "x": x, "h_c_ef": h_ef, "A_s": a_s,
+            "rho_eff": a_s / (frame.width * h_ef),
+            "phi": ec2_equivalent_diameter([scene.rebars[k].diameter for k, _ in inside]),
+            "cover": min(z - scene.rebars[k].diameter / 2 for k, z in inside)}
+
+
+def code_checks(scene, frame, lat, u: np.ndarray, f_ct: float, e_c: float) -> dict | None:
+    """EC2 s_r,max and w_k, MC2010 2 l_s,max and w_d at the state u (m), with sigma_s the
+    largest tensile stress of the tension bars there (the stress at a crack) and the section
+    values of ``tension_reinforcement``; None without tension bars."""
+    from .references import code_crack_widths
+    steel = tension_reinforcement(scene, frame, e_c)
+    if steel is None:
+        return None
+    e_s = scene.rebars[steel["bars"][0]].E
+    sigma = steel_stress_of_bars(scene, lat, u, steel["bars"])
+    widths = code_crack_widths(sigma, steel["cover"], steel["phi"], f_ct, steel["rho_eff"],
+                               e_s / e_c, e_s, frame.bending)
+    steel.pop("bars")
+    return {"sigma_s": sigma, **steel, "f_ct": f_ct, "E_c": e_c, "E_s": e_s, **widths}

@@ -30,7 +30,7 @@ MARKER = ".tdem-run.json"
 LOCK = ".tdem.lock"
 CHECKPOINT = "checkpoint.npz"
 OWN_FILES = ("summary.json", "curve.csv", "cracks.csv", CHECKPOINT, "lattice.npz", "tdem.pvd",
-             MARKER)
+             MARKER, "reactions.csv", "scene.json", "crack_widths.csv", "crack_stages.csv")
 # the names tdem writes in its folders, as regular expressions (a user's own files beside them,
 # cracks_mine.png or extra.vtu, are never removed)
 OWN_FOLDERS = {"snapshots": (r"snapshot_[0-9]{7}\.npz",),

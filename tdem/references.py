@@ -75,6 +75,31 @@ def mc2010_crack_width(sigma_s, cover: float, phi: float, f_ct: float, rho_eff: 
     return mc2010_crack_spacing(cover, phi, rho_eff) * np.maximum(strain, 0.0)
 
 
+def ec2_effective_height(h: float, d: float, x: float | None = None) -> float:
+    """Eurocode 2 7.3.2 (3): h_c,ef = min(2.5 (h - d), (h - x) / 3, h / 2) (m); without x (a
+    member in tension) min(2.5 (h - d), h / 2)."""
+    cap = h / 2.0 if x is None else min(h / 2.0, (h - x) / 3.0)
+    return min(2.5 * (h - d), cap)
+
+
+def ec2_equivalent_diameter(diameters) -> float:
+    """Eurocode 2 (7.12): phi_eq = sum phi^2 / sum phi over the bars (m)."""
+    phi = np.asarray(diameters, float)
+    return float(np.sum(phi * phi) / np.sum(phi))
+
+
+def code_crack_widths(sigma_s: float, cover: float, phi: float, f_ct: float, rho_eff: float,
+                      alpha_e: float, e_s: float, bending: bool) -> dict:
+    """Eurocode 2 s_r,max (7.11, k2 = 0.5 in bending, 1.0 in tension) and w_k = s_r,max
+    (eps_sm - eps_cm) (7.8); Model Code 2010 2 l_s,max and w_d (7.6-3): m."""
+    k2 = 0.5 if bending else 1.0
+    s_r_max = ec2_crack_spacing(cover, phi, rho_eff, k2=k2)
+    strain = float(ec2_strain_difference(sigma_s, f_ct, rho_eff, alpha_e, e_s))
+    return {"ec2_k2": k2, "ec2_s_r_max": s_r_max, "ec2_w_k": s_r_max * strain,
+            "mc2010_s_r_max": mc2010_crack_spacing(cover, phi, rho_eff),
+            "mc2010_w_d": float(mc2010_crack_width(sigma_s, cover, phi, f_ct, rho_eff, alpha_e, e_s))}
+
+
 @dataclass(frozen=True)
 class Section:
     """Transformed rectangular section b x h with bar layers ((y from the bottom face, area), ...)."""

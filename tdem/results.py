@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -146,3 +147,75 @@ def crack_history(out_dir: str | Path, crack: int | None = None, beams=None):
         res["opening_max"].append(float(op.max()) if len(sel) else 0.0)
         res["facets"].append(len(sel))
     return {k: np.asarray(v) for k, v in res.items()}
+
+
+# ---------------------------------------------------------------- a run as named arrays (tdem.load)
+CURVE_COLUMNS = ("event", "load_factor", "displacement", "force", "beam")
+INTEGER_COLUMNS = {"event", "beam", "crack", "facets", "engineering", "service", "cracks",
+                   "one_facet_cracks", "engineering_cracks"}
+
+
+def read_table(path: Path) -> np.ndarray:
+    """A CSV file tdem writes (a header, then numbers) as a numpy structured array: one field
+    a column, named as in the header, counts as int64 and the rest float64."""
+    path = Path(path)
+    try:
+        lines = path.read_text().splitlines()
+        names = lines[0].split(",")
+        values = np.loadtxt(lines[1:], delimiter=",", ndmin=2).reshape(-1, len(names))
+    except (OSError, IndexError, ValueError) as exc:
+        raise TdemError(str(path), "", f"damaged run file ({type(exc).__name__})",
+                        has_value=False) from None
+    dtype = [(n, np.int64 if n in INTEGER_COLUMNS else np.float64) for n in names]
+    table = np.zeros(len(values), dtype=dtype)
+    for k, n in enumerate(names):
+        table[n] = values[:, k]
+    return table
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """A finished run folder read back (``tdem.run`` and ``tdem.load`` return it).
+
+    summary: summary.json as a dict; curve, cracks, crack_widths, crack_stages: the CSV files
+    as numpy structured arrays (``run.curve["force"]``: N; columns and units in
+    docs/user-guide.md and docs/engineering.md; crack_widths and crack_stages are empty for a
+    run written before tdem measured them); scene: scene.json (None when the folder has none).
+    """
+
+    out: Path
+    summary: dict
+    curve: np.ndarray
+    cracks: np.ndarray
+    crack_widths: np.ndarray
+    crack_stages: np.ndarray
+    scene: dict | None
+
+    def __repr__(self) -> str:
+        s = self.summary
+        return (f"RunResult({str(self.out)!r}: scene {s.get('scene')!r}, {s.get('events')} events, "
+                f"stop {s.get('stop_reason')!r}, peak_force {s.get('peak_force')!r} N)")
+
+
+def _measures(out: Path, name: str, columns: tuple[str, ...]) -> np.ndarray:
+    path = out / name
+    if path.is_file():
+        return read_table(path)
+    return np.zeros(0, dtype=[(c, np.int64 if c in INTEGER_COLUMNS else np.float64) for c in columns])
+
+
+def load_run(out: str | Path) -> RunResult:
+    """The finished run in ``out`` (TdemError naming the folder otherwise)."""
+    from .cracks import STAGE_COLUMNS, WIDTH_COLUMNS
+    from .record import read_scene_record
+    out = Path(out)
+    if outdir.folder_state(out) != "finished":
+        raise TdemError(str(out), "", "not a finished tdem run folder", has_value=False)
+    try:
+        summary = json.loads((out / "summary.json").read_text())
+    except (OSError, ValueError) as exc:
+        raise TdemError(str(out / "summary.json"), "", f"damaged run file ({type(exc).__name__})",
+                        has_value=False) from None
+    return RunResult(out, summary, read_table(out / "curve.csv"), read_table(out / "cracks.csv"),
+                     _measures(out, "crack_widths.csv", WIDTH_COLUMNS),
+                     _measures(out, "crack_stages.csv", STAGE_COLUMNS), read_scene_record(out))

@@ -4,8 +4,10 @@ from __future__ import annotations
 import json
 import logging
 import os
+import re
 import sys
 import time
+import types
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -14,7 +16,9 @@ import numpy as np
 from . import forces, io, outdir, record
 from .assembly import DofMap, check_supports, scene_dofmap
 from .beams import breaking_index
-from .cracks import crack_table, cracks_csv
+from .cracks import INTEGER_STAGE_COLUMNS, INTEGER_WIDTH_COLUMNS, STAGE_COLUMNS, WIDTH_COLUMNS, \
+    crack_stage, crack_widths, cracks_csv, measures_csv, member_frame
+from .cracks import crack_table
 from .errors import NumericalError, TdemError
 from .geometry import Solid, make_solid, region_particles
 from .lattice import BeamKind, Lattice, build_lattice
@@ -86,15 +90,21 @@ TERMINAL_STOPS = ("disconnected", "local_failure", "force_drop", "displacement",
                   "no_breakable_beam", "ill_conditioned", "displacement_limit")
 FAILED_STOPS = ("ill_conditioned",)     # exit 1; "displacement_limit" is the run's natural end
 DISPLACEMENT_LIMIT = 0.1        # of the specimen's largest size: beyond, small strains are moot
+UNCRACKED = 0.8                 # a peak at this share of the initial secant stiffness is uncracked
 
 
 def run_scene(scene: Scene, out: Path, resume: bool = False, max_events: int | None = None,
-              arch: str = "cpu", overwrite: bool = False) -> dict:
+              arch: str = "cpu", overwrite: bool = False, progress: str | None = None,
+              keep_partial: bool = True) -> dict:
     """Run a scene into ``out``; returns the summary written to out/summary.json.
 
     ``out`` must be missing or empty, or hold an earlier tdem run (of this scene with
     ``resume``, of any scene with ``overwrite``; see tdem.outdir). ``resume`` of a finished
-    run changes nothing and returns its summary.
+    run changes nothing and returns its summary. ``progress``: None (silent), "auto" (a bar on
+    a terminal, else a line every output.every events; silent with CI set), "bar" or "lines"
+    (``make_progress``). ``keep_partial`` False: a new run that fails, however it fails,
+    leaves nothing of its own in ``out`` (no checkpoint to resume), so that the same call can be
+    made again.
     """
     out = Path(out)
     if resume and overwrite:
@@ -116,15 +126,24 @@ def run_scene(scene: Scene, out: Path, resume: bool = False, max_events: int | N
         try:
             if scene.analysis.kind == "homogenize":
                 return _homogenize(pipe, out, arch, t0)
-            return FractureRun(pipe, out, arch, max_events).run(resume, t0)
+            return FractureRun(pipe, out, arch, max_events, progress).run(resume, t0)
         except (TdemError, NumericalError) as exc:
-            if not resume and (isinstance(exc, TdemError) or scene.analysis.kind == "homogenize"):
+            if not resume and (isinstance(exc, TdemError) or scene.analysis.kind == "homogenize"
+                               or not keep_partial):
                 held.abandon()                      # found before any result: leave nothing
             raise
-        except Exception:                           # an internal failure (MemoryError, ...):
-            if not resume and outdir.folder_state(out) == "started":
+        except BaseException as exc:                # an internal failure (MemoryError, ...):
+            started = outdir.folder_state(out) == "started"
+            if not resume and (started and isinstance(exc, Exception) or not keep_partial):
                 held.abandon()                      # no checkpoint to resume: the same command
             raise                                   # can be run again; else --resume continues
+
+
+def unwritable(exc: OSError, out: Path) -> TdemError:
+    """The user error of an output folder that cannot be written (disk full, ...)."""
+    return TdemError(exc.filename or str(out), "", f"cannot write ({exc.strerror or exc}); "
+                     "free the space or fix the folder, then resume with --resume",
+                     has_value=False)
 
 
 def _homogenize(pipe: Pipeline, out: Path, arch: str, t0: float) -> dict:
@@ -140,6 +159,7 @@ def _homogenize(pipe: Pipeline, out: Path, arch: str, t0: float) -> dict:
         "wall_seconds": time.perf_counter() - t0, "seconds_per_event": 0.0} | result
     io.atomic_write(out / "curve.csv", io.curve_text(np.zeros((0, 5))))
     io.atomic_write(out / "cracks.csv", cracks_csv(np.zeros((0, 12))))
+    write_measures(out, np.zeros((0, len(WIDTH_COLUMNS))), np.zeros((0, len(STAGE_COLUMNS))))
     io.write_json(out / "summary.json", summary)      # a non-finite result stops here, before the state
     _homogenized_state(pipe, out, fields)
     record.write_scene_record(out, pipe.scene)
@@ -213,21 +233,162 @@ def _base_summary(pipe: Pipeline, arch: str) -> dict:
             "interface_beams": int(np.sum(lat.beam_kind == BeamKind.INTERFACE))}
 
 
-def _progress(total: int):
-    quiet = os.environ.get("CI") or not sys.stderr.isatty()
-    if quiet:
+# ----------------------------------------------------------------------------- progress
+def force_text(newtons: float) -> str:
+    """A force in engineering units: kN below 1 MN, MN from it, 4 significant digits."""
+    if abs(newtons) >= 1e6:
+        return f"{newtons / 1e6:.4g} MN"
+    return f"{newtons / 1e3:.4g} kN"
+
+
+def length_text(metres: float) -> str:
+    """A displacement or width in mm, 4 significant digits."""
+    return f"{metres * 1e3:.4g} mm"
+
+
+def progress_style(mode: str | None, stream=None) -> str | None:
+    """"bar", "lines" or None for a ``progress`` argument: "auto" is a bar on a terminal and
+    lines otherwise (a pipe, a log file), nothing with the CI environment variable set."""
+    stream = stream or sys.stderr
+    if mode in (None, False) or mode == "auto" and os.environ.get("CI"):
         return None
-    from tqdm import tqdm
-    return tqdm(total=total, unit="ev", dynamic_ncols=True, file=sys.stderr)
+    if mode == "auto":
+        return "bar" if stream.isatty() else "lines"
+    if mode not in ("bar", "lines"):
+        raise TdemError("tdem.run", "progress", 'must be None, "auto", "bar" or "lines"', mode)
+    return mode
+
+
+class Progress:
+    """A run's progress on stderr: a tqdm bar over its target (stop_displacement when set,
+    the largest displacement so far against it; else max_events), or one line every
+    output.every events: event, load factor, force (kN), displacement (mm), broken beams,
+    events per second; a last line when it ends."""
+
+    def __init__(self, scene: Scene, max_events: int, style: str, stream=None):
+        self.name, self.every, self.max_events = scene.name, scene.output.every, max_events
+        self.target = scene.analysis.stop_displacement
+        self.style, self.stream, self.bar = style, stream or sys.stderr, None
+        self.t0 = self.t_last = time.perf_counter()
+        self.e0 = self.e_last = 0
+        self.reach = 0.0
+
+    def start(self, events: int, rows: list) -> None:
+        self.e0 = self.e_last = events
+        self.reach = max((r[2] for r in rows), default=0.0)
+        if self.style == "bar":
+            from tqdm import tqdm
+            total, unit = (self.target * 1e3, "mm") if self.target else (self.max_events, "ev")
+            self.bar = tqdm(total=total, unit=unit, dynamic_ncols=True, file=self.stream,
+                            desc=self.name, bar_format="{l_bar}{bar}| {n:.4g}/{total:.4g} "
+                            "{unit} [{elapsed}<{remaining}{postfix}]")
+            self.bar.update(self._done(events))
+
+    def _done(self, events: int) -> float:
+        return min(self.reach / self.target, 1.0) * self.target * 1e3 if self.target else events
+
+    def event(self, ev, broken_event: np.ndarray) -> None:
+        self.reach = max(self.reach, ev.displacement)
+        if self.bar is not None:
+            self.bar.update(self._done(ev.index) - self.bar.n)
+            if self.bar.n == self.bar.total or time.perf_counter() - self.t_last > 0.5:
+                self.t_last = time.perf_counter()
+                self.bar.set_postfix_str(f"event {ev.index}, {force_text(ev.force)}, "
+                                         f"{int(np.count_nonzero(broken_event > 0))} broken")
+        elif ev.index % self.every == 0:
+            now = time.perf_counter()
+            rate = (ev.index - self.e_last) / max(now - self.t_last, 1e-9)
+            self.t_last, self.e_last = now, ev.index
+            self._line(f"event {ev.index}, load factor {ev.load_factor:.5g}, force "
+                       f"{force_text(ev.force)}, displacement {length_text(ev.displacement)}, "
+                       f"{int(np.count_nonzero(broken_event > 0))} broken beams, "
+                       f"{rate:.4g} events/s")
+
+    def _line(self, text: str) -> None:
+        self.stream.write(f"{self.name}: {text}\n")
+        self.stream.flush()
+
+    def close(self, summary: dict | None) -> None:
+        """The bar closed; in lines, the end of the run in engineering units."""
+        if self.bar is not None:
+            self.bar.close()
+            return
+        if summary is not None:
+            rate = (summary["events"] - self.e0) / max(time.perf_counter() - self.t0, 1e-9)
+            self._line(f"done: {end_text(summary)}, {rate:.4g} events/s")
+
+
+def end_text(summary: dict) -> str:
+    """A finished run in words and engineering units: events, stop, peak and its displacement."""
+    text = f"{summary['events']} events, stop {summary['stop_reason']}"
+    if "peak_stress" in summary:
+        return text + f", peak stress {summary['peak_stress'] / 1e6:.4g} MPa at strain " \
+            f"{summary['strain_at_peak'] * 1e3:.4g} per mille"
+    return text + f", peak {force_text(summary['peak_force'])} at " \
+        f"{length_text(summary['displacement_at_peak'])}"
+
+
+def make_progress(mode: str | None, scene: Scene, max_events: int) -> Progress | None:
+    style = progress_style(mode)
+    return Progress(scene, max_events, style) if style else None
+
+
+class ServiceTracker:
+    """The event nearest a service force before the peak, followed as the run goes: ``best``
+    among the events up to the peak so far, ``after`` among those after it (they become
+    eligible when a later event sets a new peak). Each is (event, load factor, displacement,
+    force, u1 copy) or None; ties go to the earlier event."""
+
+    def __init__(self, force: float):
+        self.force = force
+        self.best = self.after = None
+
+    def _nearer(self, a, b):
+        if a is None or b is None:
+            return a if b is None else b
+        return b if abs(b[3] - self.force) < abs(a[3] - self.force) else a
+
+    def update(self, ev, new_peak: bool) -> None:
+        mine = (ev.index, ev.load_factor, ev.displacement, ev.force, None)
+        if new_peak:
+            chosen = self._nearer(self._nearer(self.best, self.after), mine)
+            self.best, self.after = chosen, None
+        else:
+            chosen = self.after = self._nearer(self.after, mine)
+        if chosen is mine:            # the only candidate whose state is kept: copy it
+            kept = (*mine[:4], ev.u1.copy())
+            if new_peak:
+                self.best = kept
+            else:
+                self.after = kept
+
+    def arrays(self, shape: tuple) -> dict[str, np.ndarray]:
+        """The checkpoint's service_* members (event -1 for no candidate)."""
+        both = (self.best, self.after)
+        return {"service_events": np.array([c[0] if c else -1 for c in both], dtype=np.int64),
+                "service_values": np.array([c[1:4] if c else (0.0, 0.0, 0.0) for c in both],
+                                           dtype=np.float64),
+                "service_u1": np.stack([c[4] if c else np.zeros(shape) for c in both])}
+
+    def restore(self, ck: dict) -> None:
+        got = [None if e < 0 else (int(e), *map(float, v), u.copy()) for e, v, u in
+               zip(ck["service_events"], ck["service_values"], ck["service_u1"])]
+        self.best, self.after = got
 
 
 class FractureRun:
     """One fracture run: the Predictor plus records, snapshots, checkpoints and stop rules."""
 
-    def __init__(self, pipe: Pipeline, out: Path, arch: str, max_events: int | None):
+    def __init__(self, pipe: Pipeline, out: Path, arch: str, max_events: int | None,
+                 progress: str | None = None):
         self.pipe, self.out, self.arch = pipe, Path(out), arch
         a = pipe.scene.analysis
         self.max_events = max_events if max_events is not None else a.max_events
+        self.progress = make_progress(progress, pipe.scene, self.max_events)
+        self.reinforced = any(bar.steel for bar in pipe.scene.rebars)
+        self.frame = member_frame(pipe.scene, pipe.solid.lo, pipe.solid.hi)
+        force = pipe.scene.output.service_force
+        self.service = ServiceTracker(force) if force is not None else None
         self.rows: list[list[float]] = []
         self.broken_event = np.full(pipe.lattice.beam_count, -1, dtype=np.int64)
         self.snapshots: list[int] = []
@@ -256,17 +417,19 @@ class FractureRun:
                             [b.points for b in scene.rebars], self.pipe.solid.lo, self.pipe.solid.hi)
         outdir.write_marker(self.out, scene.name, loop_seconds=self.loop_seconds,
                             wall_seconds=self._wall())
-        bar = _progress(self.max_events)
-        if bar is not None:
-            bar.update(pred.events)
-        self._loop(pred, bar)
-        if bar is not None:
-            bar.close()
-        summary = self._summary(pred, self._wall())
-        self._finish(summary)
+        if self.progress is not None:
+            self.progress.start(pred.events, self.rows)
+        summary = None
+        try:
+            self._loop(pred)
+            summary = self._summary(pred, self._wall())
+            self._finish(summary)
+        finally:
+            if self.progress is not None:
+                self.progress.close(summary)
         return summary
 
-    def _loop(self, pred, bar) -> None:
+    def _loop(self, pred) -> None:
         """Events until a stop rule holds; a checkpoint at every periodic snapshot and at the end."""
         every = self.pipe.scene.output.every
         done, last = self._stopped(pred), None
@@ -285,9 +448,8 @@ class FractureRun:
                 t_loop = time.perf_counter()
                 self._checkpoint(pred)
             last = ev
-            if bar is not None:
-                bar.update(1)
-                bar.set_postfix(lam=f"{ev.load_factor:.4g}", F=f"{ev.force:.4g}", refresh=False)
+            if self.progress is not None:
+                self.progress.event(ev, self.broken_event)
         self.loop_seconds += time.perf_counter() - t_loop
 
     def _step(self, pred):
@@ -346,8 +508,11 @@ class FractureRun:
             self.broken_event[ev.beams] = ev.index
         else:
             self.broken_event[ev.beams[:-1]] = ev.index
-        if ev.force > self.peak[0]:
+        new_peak = ev.force > self.peak[0]
+        if new_peak:
             self.peak = (ev.force, ev.displacement)
+        if self.service is not None:
+            self.service.update(ev, new_peak)
 
     def _stiff(self, ev) -> bool:
         """Whether the event's force over its displacement is that of a specimen, not of a
@@ -376,12 +541,22 @@ class FractureRun:
         return self.stop_reason != ""
 
     def _force_dropped(self, ev) -> bool:
-        """Below stop_force_drop x the peak: the event's force, or for a strength test the
-        post-peak envelope (the largest force of the last ENVELOPE_WINDOW events)."""
+        """Below stop_force_drop x the peak (docs/engineering.md, "Force-drop stop"): the
+        event's force; for a strength test, and for a member with steel bars while its peak is
+        that of the uncracked member (``_uncracked_peak``), the envelope, the largest force of
+        the last ENVELOPE_WINDOW events, so that a first crack whose force the bars take up
+        again does not end the run."""
         drop = self.pipe.scene.analysis.stop_force_drop
-        if self.pipe.uniaxial is None:
+        envelope = self.pipe.uniaxial is not None or self.reinforced and self._uncracked_peak()
+        if not envelope:
             return ev.force < drop * self.peak[0]
         return envelope_fell([r[3] for r in self.rows[-ENVELOPE_WINDOW:]], self.peak[0], drop)
+
+    def _uncracked_peak(self) -> bool:
+        """Whether the peak so far came with the member uncracked: its secant stiffness F / d
+        at least UNCRACKED x that of the first event (the intact member's)."""
+        first, (force, disp) = self.rows[0], self.peak
+        return disp > 0 and first[2] > 0 and force / disp >= UNCRACKED * first[3] / first[2]
 
     # -------------------------------------------------------------- snapshots
     def _snapshot(self, pred, ev, periodic: bool) -> None:
@@ -478,9 +653,13 @@ class FractureRun:
             snapshots=np.array(self.snapshots, dtype=np.int64),
             crack_rows=np.concatenate(self.crack_rows) if self.crack_rows else np.zeros((0, 12)),
             final_event=final_event, final_rows=final_rows,
-            local_failure=json.dumps(self.local_failure or {}, sort_keys=True))
+            local_failure=json.dumps(self.local_failure or {}, sort_keys=True),
+            **(self.service.arrays(self._u_shape()) if self.service is not None else {}))
         outdir.write_marker(self.out, self.pipe.scene.name, loop_seconds=self.loop_seconds,
                             wall_seconds=self._wall())
+
+    def _u_shape(self) -> tuple[int, int]:
+        return (self.pipe.lattice.particle_count, self.pipe.model.dofs_per_particle)
 
     def _wall(self) -> float:
         """The run's wall time so far: this process's and, after a resume, the earlier ones'
@@ -501,6 +680,8 @@ class FractureRun:
         _, _, peak_f, peak_d = ck["stats"].tolist()
         self.peak = (peak_f, peak_d)
         self.loop_seconds, self.wall_before = self._restored_seconds()
+        if self.service is not None:
+            self.service.restore(ck)
         pred.restore(ck)
         if not self._stopped(pred):
             self.final = None               # the run goes on: its last stop was only max_events
@@ -552,13 +733,70 @@ class FractureRun:
         if self.pipe.uniaxial is not None:
             e, nu = elastic_constants(self.pipe.model, self.pipe.uniaxial)
             s.update(strength_summary(np.array(self.rows), self.pipe.uniaxial, e, nu, self.stop_reason))
-        return s
+        return s | self._crack_measures()
+
+    # -------------------------------------------------------------- crack measures
+    def _crack_measures(self) -> dict:
+        """crack_widths.csv and crack_stages.csv rows (kept for _finish) at every snapshot and
+        at the service event; the summary's crack keys (docs/engineering.md)."""
+        lat, widths, stages = self.pipe.lattice, [], []
+        points = {k: self._snapshot_state(k) for k in self._snapshot_events()}
+        best = self.service.best if self.service is not None else None
+        if best is not None and best[0] not in points:
+            before = np.flatnonzero((self.broken_event > 0) & (self.broken_event < best[0]))
+            points[best[0]] = (best[1] * best[4], before, best[1], best[2], best[3])
+        for k in sorted(points):
+            u, broken, lf, disp, force = points[k]
+            w = crack_widths(lat, self.frame, u, broken, self.broken_event, k, force)
+            widths.append(w)
+            stages.append(crack_stage(w, k, lf, disp, force, best is not None and k == best[0]))
+        self.measures = (np.concatenate(widths) if widths else np.zeros((0, len(WIDTH_COLUMNS))),
+                         np.array(stages, dtype=np.float64).reshape(-1, len(STAGE_COLUMNS)))
+        out = final_crack_keys(stages[-1] if stages else None)    # the last event's snapshot
+        if best is not None:
+            out["service"] = self._service_summary(points[best[0]][0], stages, best)
+        return out
+
+    def _snapshot_state(self, k: int) -> tuple:
+        """(u, broken beams, load factor, displacement, force) of the snapshot of event k."""
+        snap = io.read_npz(self.out / "snapshots" / f"snapshot_{k:07d}.npz")
+        row = self.rows[k - 1]
+        lf = float(snap["load_factor"])
+        return lf * snap["u1"], np.flatnonzero(snap["beam_state"] == BROKEN), lf, row[2], row[3]
+
+    def _service_summary(self, u: np.ndarray, stages: list, best: tuple) -> dict:
+        """summary.json's ``service``: the event nearest output.service_force up to the peak,
+        its cracks (tension-face widths w_max, w_mean; bar-level ones; spacing) and, with
+        tension bars, EC2's s_r,max and w_k and MC2010's 2 l_s,max and w_d
+        (tdem.metrics.code_checks), with the concrete values they used and where from."""
+        from .metrics import code_checks
+        row = next(r for r in stages if r[0] == best[0])
+        c = dict(zip(STAGE_COLUMNS, row))
+        out = {"requested_force": self.service.force, "event": best[0], "force": best[3],
+               "displacement": best[2], "load_factor": best[1],
+               "beyond_peak": self.service.force > self.peak[0],
+               "engineering_cracks": int(c["engineering_cracks"]), "cracks": int(c["cracks"]),
+               "w_max": c["w_face_max_m"], "w_mean": c["w_face_mean_m"],
+               "w_bar_max": c["w_bar_max_m"], "w_bar_mean": c["w_bar_mean_m"],
+               "s_rm": c["s_rm_m"], "s_max": c["s_max_m"]}
+        f_ct, e_c, source = code_concrete(self.pipe.scene)
+        checks = code_checks(self.pipe.scene, self.frame, self.pipe.lattice, u, f_ct, e_c) \
+            if f_ct is not None else None
+        note = None if checks is not None else "no longitudinal bar in the tension half" \
+            if f_ct is not None else "needs output.f_ct and output.E_c (or a [concrete] " \
+            "table written by tdem calibrate)"
+        keys = ("ec2_w_k", "ec2_s_r_max", "mc2010_w_d", "mc2010_s_r_max")
+        out |= {k: None for k in keys} | (checks or {}) | {"concrete_source": source}
+        if note:
+            out["code_note"] = note
+        return _finite_or_none(out)
 
     def _finish(self, summary: dict) -> None:
         io.atomic_write(self.out / "curve.csv", io.curve_text(np.array(self.rows).reshape(-1, 5)))
         rows = self.crack_rows + ([self.final[1]] if self.final else [])
         rows = np.concatenate(rows) if rows else np.zeros((0, 12))
         io.atomic_write(self.out / "cracks.csv", cracks_csv(rows))
+        write_measures(self.out, *self.measures)
         io.write_json(self.out / "summary.json", summary)
         self._write_reactions()
         record.write_scene_record(self.out, self.pipe.scene)
@@ -573,6 +811,52 @@ class FractureRun:
 
 
 REACTIONS = "reactions.csv"
+WIDTHS, STAGES = "crack_widths.csv", "crack_stages.csv"
+
+
+def write_measures(out: Path, widths: np.ndarray, stages: np.ndarray) -> None:
+    """OUT/crack_widths.csv and OUT/crack_stages.csv (docs/engineering.md)."""
+    io.atomic_write(Path(out) / WIDTHS, measures_csv(widths, WIDTH_COLUMNS, INTEGER_WIDTH_COLUMNS))
+    io.atomic_write(Path(out) / STAGES, measures_csv(stages, STAGE_COLUMNS, INTEGER_STAGE_COLUMNS))
+
+
+def _finite_or_none(values: dict) -> dict:
+    """The dict with its non-finite floats as None (JSON null)."""
+    return {k: None if isinstance(v, float) and not np.isfinite(v) else v for k, v in values.items()}
+
+
+def final_crack_keys(stage: list | None) -> dict:
+    """The summary's crack keys at the last recorded point: engineering_cracks, crack_spacing
+    (mean spacing of neighbouring engineering cracks, m), crack_width_face_max and
+    crack_width_bar_max (m; null where no engineering crack reaches the band)."""
+    c = dict(zip(STAGE_COLUMNS, stage)) if stage is not None else {}
+    return _finite_or_none({"engineering_cracks": int(c.get("engineering_cracks", 0)),
+                            "crack_spacing": c.get("s_rm_m", np.nan),
+                            "crack_width_face_max": c.get("w_face_max_m", np.nan),
+                            "crack_width_bar_max": c.get("w_bar_max_m", np.nan)})
+
+
+def code_concrete(scene: Scene) -> tuple[float | None, float | None, str | None]:
+    """(f_ct, E_c, where from) for the code checks: output.f_ct and output.E_c, else the values
+    tdem calibrate measured, from the ``# measured:`` line it writes above its [concrete]
+    table in the scene file (record.calibrate_source); (None, None, None) without either."""
+    o = scene.output
+    if o.f_ct is not None and o.E_c is not None:
+        return o.f_ct, o.E_c, "output"
+    from .record import calibrate_source
+    try:
+        source = calibrate_source(Path(scene.path).read_text())
+    except (OSError, UnicodeDecodeError):
+        source = None
+    got = {}
+    for key, name in (("E", "E_c"), ("f_t", "f_ct")):
+        m = re.search(rf"(?:^|, ){key} ([0-9.eE+-]+) Pa", source["measured"]) if source else None
+        got[name] = float(m[1]) if m else None
+    f_ct = o.f_ct if o.f_ct is not None else got["f_ct"]
+    e_c = o.E_c if o.E_c is not None else got["E_c"]
+    if f_ct is None or e_c is None:
+        return None, None, None
+    return f_ct, e_c, "output" if (o.f_ct, o.E_c) == (f_ct, e_c) else "calibrate"
 
 
 def reaction_regions(pipe: Pipeline) -> list[tuple[str, str, np.ndarray, np.ndarray]]:
@@ -649,7 +933,16 @@ def checkpoint_layout(pipe: Pipeline) -> dict[str, tuple[str, tuple]]:
             "pin_ptr": ("i8", (None,)), "pin_parts": ("i8", (None,)), "stats": ("f8", (4,)),
             "counts": ("i8", (2,)), "snapshots": ("i8", (None,)), "crack_rows": ("f8", (None, 12)),
             "final_event": ("i8", ()), "final_rows": ("f8", (None, 12)),
-            "local_failure": ("U", ())}
+            "local_failure": ("U", ())} | service_layout(pipe)
+
+
+def service_layout(pipe: Pipeline) -> dict[str, tuple[str, tuple]]:
+    """The checkpoint members of a scene with output.service_force (ServiceTracker.arrays)."""
+    if pipe.scene.output.service_force is None:
+        return {}
+    n, nd = pipe.lattice.particle_count, pipe.model.dofs_per_particle
+    return {"service_events": ("i8", (2,)), "service_values": ("f8", (2, 3)),
+            "service_u1": ("f8", (2, n, nd))}
 
 
 def _local_failure_of(ck: dict, path: Path) -> dict | None:
@@ -721,3 +1014,15 @@ def _check_indices(ck: dict, path: Path, pipe: Pipeline) -> None:
         if not ok:
             raise TdemError(str(path), key, "corrupt checkpoint: values out of range",
                             has_value=False)
+
+
+class _RunModule(types.ModuleType):
+    """``tdem.run`` is this module and, called, the Python API's ``tdem.run(scene, out=...)``
+    (tdem/__init__.py): the import system binds a loaded submodule over the package's
+    function of the same name, so the module passes the call on."""
+
+    def __call__(self, *args, **kwargs):
+        return sys.modules[__package__]._run(*args, **kwargs)
+
+
+sys.modules[__name__].__class__ = _RunModule

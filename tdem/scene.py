@@ -150,6 +150,9 @@ class Output:
     every: int
     vtu: bool
     render: bool
+    service_force: float | None = None   # N: crack widths and the code checks at this force
+    f_ct: float | None = None            # Pa: the concrete's tensile strength for the code checks
+    E_c: float | None = None             # Pa: the concrete's modulus for the code checks
 
 
 @dataclass(frozen=True)
@@ -770,11 +773,33 @@ def _check_uniaxial_cells(file: str, analysis: Analysis, lattice: LatticeSpec) -
                         "every lateral axis", cells)
 
 
+FORCE = (1e-3, 1e12)                 # N: a service force
+TENSILE_STRENGTH = (1e3, 1e9)        # Pa: f_ct for the code checks (as calibrate's --ft)
+
+
 def _output(r: _Reader) -> Output:
     o = Output(r.get("every", int, 50, lambda v: v >= 1, "must be >= 1"),
-               r.get("vtu", bool, True), r.get("render", bool, True))
+               r.get("vtu", bool, True), r.get("render", bool, True),
+               r.quantity("service_force", FORCE, "N", None),
+               r.quantity("f_ct", TENSILE_STRENGTH, "Pa", None),
+               r.quantity("E_c", MODULUS, "Pa", None))
+    for name in ("f_ct", "E_c"):
+        if name in r.table and o.service_force is None:
+            r.fail(name, "needs service_force (the force of the code checks it enters)",
+                   r.table[name])
     r.finish()
     return o
+
+
+def with_service_force(scene: Scene, force: float, file: str = "command line",
+                       key: str = "--service-force") -> Scene:
+    """The scene with output.service_force = force (checked as the scene key is); its digest
+    then covers the force, so that a run resumes only with the force it started with."""
+    lo, hi = FORCE
+    if not (math.isfinite(force) and lo <= force <= hi):
+        raise TdemError(file, key, f"must be a force in [{lo:g}, {hi:g}] N", force)
+    digest = hashlib.sha256(f"{scene.digest}\0service_force={force!r}".encode()).hexdigest()
+    return replace(scene, output=replace(scene.output, service_force=float(force)), digest=digest)
 
 
 def _check_inside(file, geometry: Geometry, rebars, supports, loads, dim):

@@ -4,9 +4,12 @@ Layout of a sweep folder ``OUT``::
 
     OUT/scene.toml        the scene file's bytes (a rerun must name the same scene)
     OUT/seed-<s>/         what ``tdem run`` writes for the scene with ``seed = s``
-    OUT/sweep.csv         one row per finished seed: ``seed``, every scalar field of its
-                          summary.json, and ``cracks`` for fracture runs
-    OUT/sweep.json        per numeric column: mean, sd (sample, ddof = 1), min, max, n
+    OUT/sweep.csv         one row per finished seed folder in OUT (the seeds of this command
+                          and those an earlier sweep of the same scene finished there):
+                          ``seed``, every scalar field of its summary.json, and ``cracks``
+                          (every macro-crack of cracks.csv) for fracture runs
+    OUT/sweep.json        per numeric column of sweep.csv: mean, sd (sample, ddof = 1), min,
+                          max, n
     OUT/sweep.png         distributions of the fields that matter for the scene's kind
 
 Each seed is a dask task that decides for itself what to do with its folder: nothing when
@@ -58,12 +61,24 @@ DIGEST = ".sweep-digest"                                  # the swept scene's di
 TIMING_FIELDS = ("wall_seconds", "seconds_per_event", "timers")   # differ between identical runs
 THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
 CONNECT_TIMEOUT = 5.0                                     # s, for --scheduler
-PLOT_FIELDS = {"fracture": ("peak_force", "cracks", "peak_stress", "strain_at_peak", "E", "nu",
-                            "fracture_energy"),
+PLOT_FIELDS = {"fracture": ("peak_force", "engineering_cracks", "crack_spacing", "peak_stress",
+                            "strain_at_peak", "E", "nu", "fracture_energy"),
                "homogenize": ("E_x", "E_y", "E_z", "nu_x", "nu_y", "nu_z"),
                "uniaxial": ("peak_stress", "strain_at_peak", "E", "nu", "fracture_energy",
                             "cracks")}
-UNITS = {"peak_force": "N", "E": "Pa", "peak_stress": "Pa", "fracture_energy": "J/m^2"}
+UNITS = {"peak_force": "N", "E": "Pa", "peak_stress": "Pa", "fracture_energy": "J/m^2",
+         "crack_spacing": "m"}
+# field -> (scale, unit) of the statistics the command prints: engineering units
+PRINT_UNITS = {"peak_force": (1e-3, "kN"), "displacement_at_peak": (1e3, "mm"),
+               "peak_stress": (1e-6, "MPa"), "strain_at_peak": (1e3, "per mille"),
+               "E": (1e-9, "GPa"), "E_x": (1e-9, "GPa"), "E_y": (1e-9, "GPa"),
+               "E_z": (1e-9, "GPa"), "fracture_energy": (1.0, "J/m^2"),
+               "crack_spacing": (1e3, "mm"), "crack_width_face_max": (1e3, "mm"),
+               "crack_width_bar_max": (1e3, "mm")}
+PRINT_FIELDS = {"fracture": ("peak_force", "displacement_at_peak", "events", "engineering_cracks",
+                             "crack_spacing", "crack_width_face_max"),
+                "homogenize": ("E_x", "E_y", "E_z", "nu_x", "nu_y", "nu_z"),
+                "uniaxial": ("peak_stress", "strain_at_peak", "E", "nu", "fracture_energy")}
 _TEMP = re.compile(r"^\..+\.[a-z0-9_]{8}$")          # io.atomic_write's mkstemp names
 _RUN_LOCK = threading.Lock()                          # one tdem run per worker process at a time
 _TAICHI: list[str] = []                               # the arch this process initialised
@@ -72,13 +87,15 @@ MAX_SEEDS = 100_000                                   # one sweep's folders and 
 
 @dataclasses.dataclass(frozen=True)
 class SweepResult:
-    """What a sweep produced: rows of sweep.csv (seed order), the seeds that failed and, of
-    those, the ones refused for bad input (an exit-2 error of `tdem run`)."""
+    """What a sweep produced: rows of sweep.csv (seed order: every finished seed folder of the
+    sweep folder), the seeds that failed and, of those, the ones refused for bad input (an
+    exit-2 error of `tdem run`), and the requested seeds that were finished already."""
     rows: list[dict]
     failed: dict[int, str]
     out: Path
     bad_input: frozenset[int] = frozenset()
     refused: bool = False           # every seed of a new sweep refused: nothing left, exit 2
+    skipped: tuple[int, ...] = ()
 
 
 # ------------------------------------------------------------------ arguments
@@ -208,12 +225,21 @@ def run_sweep(scene_path: str | Path, seeds: Sequence[int], out: str | Path,
     out = Path(out)
     _check_out(out, scene)                      # before the cluster: nothing written on a refusal
     todo = [s for s in seeds if outdir.folder_state(seed_dir(out, s)) != "finished"]
+    skipped = tuple(s for s in seeds if s not in todo)
+    style = _want_bar(progress)
+    start = f"sweep: {len(seeds)} seeds, {len(todo)} to run" + (
+        f"; finished already, skipped: {seed_list(skipped)}" if skipped else "")
     if not todo:                                # a finished sweep: no cluster needed
         with _claim(out, scene):
-            return SweepResult(finish_sweep(str(out), list(seeds), scene.analysis.kind), {}, out)
+            if style:
+                _say(start)
+            rows = finish_sweep(str(out), list(seeds), scene.analysis.kind)
+            return SweepResult(rows, {}, out, skipped=skipped)
     fresh = not out.exists() or not any(out.iterdir())
     with _client(workers, scheduler) as client, _claim(out, scene):
-        failed, bad = _execute(client, task or run_seed, scene, todo, out, arch, _want_bar(progress))
+        if style:
+            _say(start)
+        failed, bad = _execute(client, task or run_seed, scene, todo, out, arch, style)
         refused = fresh and bool(failed) and set(failed) == set(bad) == set(todo)
         # on a worker, which has matplotlib imported already; no finished seed: the files of an
         # earlier sweep in the folder stay as they are
@@ -222,12 +248,37 @@ def run_sweep(scene_path: str | Path, seeds: Sequence[int], out: str | Path,
             finish_sweep, str(out.resolve()), list(seeds), scene.analysis.kind, pure=False).result()
     if refused:                                 # bad input for every seed: leave nothing
         _unclaim(out)
-    return SweepResult(rows, failed, out, frozenset(bad), refused)
+    return SweepResult(rows, failed, out, frozenset(bad), refused, skipped)
+
+
+def seed_list(seeds) -> str:
+    """Seeds as ranges: 1-6, 9."""
+    seeds, parts = sorted(seeds), []
+    for s in seeds:
+        if parts and s == parts[-1][1] + 1:
+            parts[-1][1] = s
+        else:
+            parts.append([s, s])
+    return ", ".join(f"{a}-{b}" if b > a + 1 else f"{a}, {b}" if b > a else f"{a}" for a, b in parts)
+
+
+def _say(text: str) -> None:
+    sys.stderr.write(text + "\n")
+    sys.stderr.flush()
+
+
+def folder_seeds(out: Path) -> list[int]:
+    """The seeds of the seed-<s> folders in a sweep folder, ascending."""
+    found = (re.fullmatch(r"seed-([0-9]+)", p.name) for p in Path(out).glob("seed-*"))
+    return sorted(int(m[1]) for m in found if m and int(m[1]) <= SEED_MAX)
 
 
 def finish_sweep(out: str, seeds: list[int], kind: str) -> list[dict]:
-    """The task that writes sweep.csv, sweep.json and sweep.png from the seeds' folders."""
-    rows = sweep_rows(Path(out), seeds, kind)
+    """The task that writes sweep.csv, sweep.json and sweep.png from the seeds' folders: every
+    finished seed folder of ``out``, ``seeds`` (this command's) and those an earlier sweep of
+    the same scene left there (the folder's scene digest guarantees the scene)."""
+    every = sorted(set(seeds) | set(folder_seeds(Path(out))))
+    rows = sweep_rows(Path(out), every, kind)
     write_sweep(Path(out), rows, kind)
     return rows
 
@@ -423,14 +474,18 @@ def _spawn_environ(workers: int = 1) -> dict:
     return env
 
 
-def _want_bar(progress: bool | None) -> bool:
+def _want_bar(progress: bool | str | None) -> str | bool:
+    """The sweep's progress: "bar" on a terminal, "lines" otherwise (a pipe, a log file),
+    False with CI set; ``progress`` True is a bar, False nothing, "bar" or "lines" as named."""
     if progress is not None:
-        return progress
-    return not os.environ.get("CI") and sys.stderr.isatty()
+        return "bar" if progress is True else progress
+    if os.environ.get("CI"):
+        return False
+    return "bar" if sys.stderr.isatty() else "lines"
 
 
 def _execute(client, task: Callable, scene: Scene, seeds: list[int], out: Path, arch: str,
-             bar: bool) -> tuple[dict[int, str], list[int]]:
+             bar: str | bool) -> tuple[dict[int, str], list[int]]:
     """Submit one task per seed, follow them to the end; returns ({seed: error line}, the
     failed seeds refused for bad input)."""
     futures = {client.submit(task, str(Path(scene.path).resolve()), scene.digest, s,
@@ -438,7 +493,7 @@ def _execute(client, task: Callable, scene: Scene, seeds: list[int], out: Path, 
                              key=f"tdem-seed-{s}-{os.urandom(4).hex()}"): s for s in seeds}
     failed: dict[int, str] = {}
     bad: list[int] = []
-    with _Progress(out, seeds, bar) as prog:
+    with _Progress(out, seeds, bar, scene.output.every) as prog:
         for fut, seed in _as_completed(futures, prog.poll_seconds):
             if fut is None:
                 prog.refresh()
@@ -448,7 +503,7 @@ def _execute(client, task: Callable, scene: Scene, seeds: list[int], out: Path, 
                 failed[seed] = result["error"]
                 if result.get("bad_input"):
                     bad.append(seed)
-            prog.done(seed)
+            prog.done(seed, result.get("error"))
     return failed, bad
 
 
@@ -475,17 +530,20 @@ def _outcome(fut, seed: int) -> dict:
 
 
 class _Progress:
-    """One tqdm bar over the sweep: seeds done, events per second, ETA. Events are read from the
-    seeds' checkpoints (their ``events`` entry) while they run, so the rate moves between seeds."""
+    """The sweep's progress: one tqdm bar (seeds done, events per second, ETA), or in "lines"
+    one line on stderr per finished seed and one whenever the seeds have recorded ``every``
+    more events. Events are read from the seeds' checkpoints (their ``events`` entry) while
+    they run, so the rate moves between seeds."""
 
-    def __init__(self, out: Path, seeds: list[int], show: bool):
-        self.out, self.running = out, set(seeds)
-        self.finished_events, self.bar = 0, None
-        self.poll_seconds = 1.0 if show else None
-        if show:
+    def __init__(self, out: Path, seeds: list[int], show: bool | str, every: int = 50):
+        self.out, self.running, self.total = out, set(seeds), len(seeds)
+        self.finished_events, self.bar, self.every = 0, None, every
+        self.lines = show == "lines"
+        self.poll_seconds = (2.0 if self.lines else 1.0) if show else None
+        self.start = self.last = self._events() if show else 0
+        self.t0 = time.perf_counter()
+        if show and not self.lines:
             from tqdm import tqdm
-            self.start = self._events()
-            self.t0 = time.perf_counter()
             self.bar = tqdm(total=len(seeds), unit="seed", dynamic_ncols=True, file=sys.stderr)
 
     def _events(self) -> int:
@@ -493,17 +551,30 @@ class _Progress:
         return self.finished_events + sum(_checkpoint_events(seed_dir(self.out, s))
                                           for s in self.running)
 
+    def _rate(self, events: int) -> float:
+        return (events - self.start) / max(time.perf_counter() - self.t0, 1e-9)
+
     def refresh(self) -> None:
         if self.bar is not None:
-            rate = (self._events() - self.start) / max(time.perf_counter() - self.t0, 1e-9)
-            self.bar.set_postfix_str(f"{rate:.3g} ev/s", refresh=False)
+            self.bar.set_postfix_str(f"{self._rate(self._events()):.3g} ev/s", refresh=False)
             self.bar.refresh()
+        elif self.lines and (events := self._events()) >= self.last + self.every:
+            self.last = events
+            _say(f"sweep: {self.total - len(self.running)} of {self.total} seeds done, "
+                 f"{events - self.start} events, {self._rate(events):.4g} events/s")
 
-    def done(self, seed: int) -> None:
+    def done(self, seed: int, error: str | None = None) -> None:
+        if self.bar is None and not self.lines:
+            return
+        self.running.discard(seed)
+        self.finished_events += _summary_events(seed_dir(self.out, seed))
+        if self.lines:
+            _say(f"sweep: seed {seed} " + (f"failed ({self.total - len(self.running)} of "
+                                           f"{self.total})" if error else
+                                           f"finished: {_seed_text(seed_dir(self.out, seed))} "
+                                           f"({self.total - len(self.running)} of {self.total})"))
+        self.refresh()
         if self.bar is not None:
-            self.running.discard(seed)
-            self.finished_events += _summary_events(seed_dir(self.out, seed))
-            self.refresh()
             self.bar.update(1)
 
     def __enter__(self):
@@ -512,6 +583,15 @@ class _Progress:
     def __exit__(self, *exc):
         if self.bar is not None:
             self.bar.close()
+
+
+def _seed_text(folder: Path) -> str:
+    """A finished seed in engineering units (tdem.run.end_text)."""
+    from .run import end_text
+    try:
+        return end_text(json.loads((folder / "summary.json").read_text()))
+    except (OSError, KeyError, ValueError, TypeError):
+        return "no summary"
 
 
 def _checkpoint_events(folder: Path) -> int:
@@ -604,6 +684,22 @@ def write_sweep(out: Path, rows: list[dict], kind: str) -> None:
     io.atomic_write(out / "sweep.json", json.dumps(sweep_stats(rows), indent=2,
                                                    allow_nan=False) + "\n")
     io.atomic_write(out / "sweep.png", sweep_png(rows, kind))
+
+
+def stats_lines(stats: dict, kind: str) -> list[str]:
+    """The statistics a sweep prints, in engineering units (PRINT_UNITS), 4 significant digits:
+    ``peak_force: mean 31.38 kN, sd 0.8123 kN, 30.2 to 32.5 kN (n = 6)``."""
+    lines = []
+    for field in PRINT_FIELDS.get(kind, ()):
+        st = stats.get(field)
+        if st is None:
+            continue
+        scale, unit = PRINT_UNITS.get(field, (1.0, ""))
+        u = f" {unit}" if unit else ""
+        sd = "" if st["sd"] is None else f", sd {st['sd'] * scale:.4g}{u}"
+        lines.append(f"{field}: mean {st['mean'] * scale:.4g}{u}{sd}, {st['min'] * scale:.4g} to "
+                     f"{st['max'] * scale:.4g}{u} (n = {st['n']})")
+    return lines
 
 
 def plot_fields(rows: list[dict], kind: str) -> list[str]:

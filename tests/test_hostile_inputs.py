@@ -24,6 +24,12 @@ CALIBRATE = ["calibrate", "--dim", "2", "--E", "30e9", "--nu", "0.2", "--ft", "3
              "--cells", "4", "--seeds", "1"]
 
 
+@pytest.fixture(autouse=True)
+def _quiet_progress(monkeypatch):
+    """The command line as the executable's tests run it: CI set, so no progress output."""
+    monkeypatch.setenv("CI", "1")
+
+
 def main(argv, capfd) -> tuple[int, str, str]:
     """cli.main in this process: (exit status, stdout, stderr)."""
     capfd.readouterr()

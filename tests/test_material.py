@@ -3,6 +3,7 @@ theta_cr from f_t and f_c (tdem calibrate --ft --fc)."""
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from dataclasses import replace
@@ -141,7 +142,7 @@ def test_calibrate_writes_a_concrete_table_a_scene_accepts(tmp_path, tdem_cli):
 def test_calibrate_rejects_bad_strength_flags(argv, flag, tmp_path):
     p = subprocess.run(TDEM + ["calibrate", "--dim", "2", "--E", "32e9", "--nu", "0.2", "--cells", "4",
                                "--seeds", "1", "-o", str(tmp_path / "c.toml")] + argv,
-                       capture_output=True, text=True, timeout=300)
+                       capture_output=True, text=True, timeout=300, env=dict(os.environ, CI="1"))
     lines = [ln for ln in p.stderr.splitlines() if not ln.startswith("[Taichi]")]
     assert p.returncode == 2 and len(lines) == 1 and flag in lines[0], p.stderr
     assert not (tmp_path / "c.toml").exists()

@@ -201,6 +201,7 @@ def _fails_for_seed_2(scene_path, digest, seed, out, arch):
 
 
 def test_a_failing_seed_is_reported_and_the_others_go_on(swept, cluster, capsys, monkeypatch):
+    monkeypatch.setenv("CI", "1")              # no progress lines
     scene, _, tmp = swept
     monkeypatch.setattr(sweep, "run_seed", _fails_for_seed_2)
     code = cli.main(["sweep", str(scene), "--seeds", "1,2", "--scheduler", cluster,
@@ -222,6 +223,7 @@ def _numerical_failure_for_seed_2(scene_path, digest, seed, out, arch):
 
 
 def test_a_seed_failing_inside_tdem_exits_1(swept, cluster, capsys, monkeypatch):
+    monkeypatch.setenv("CI", "1")              # no progress lines
     scene, _, tmp = swept
     monkeypatch.setattr(sweep, "run_seed", _numerical_failure_for_seed_2)
     code = cli.main(["sweep", str(scene), "--seeds", "1,2", "--scheduler", cluster,
