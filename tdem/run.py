@@ -333,6 +333,25 @@ def make_progress(mode: str | None, scene: Scene, max_events: int) -> Progress |
     return Progress(scene, max_events, style) if style else None
 
 
+def uncracked_peak(rows: list, peak: tuple[float, float]) -> bool:
+    """Whether the peak so far (force, displacement) came with the member uncracked: its secant
+    stiffness F / d at least UNCRACKED x that of the first event (the intact member's)."""
+    first, (force, disp) = rows[0], peak
+    return disp > 0 and first[2] > 0 and force / disp >= UNCRACKED * first[3] / first[2]
+
+
+def force_dropped(rows: list, peak: tuple[float, float], drop: float, strength_test: bool,
+                  reinforced: bool) -> bool:
+    """The force-drop stop after the last of ``rows`` (curve rows, the last the event just
+    recorded; docs/engineering.md, "Force-drop stop"): the event's force below ``drop`` x the
+    peak; for a strength test, and for a member with steel bars while its peak is that of the
+    uncracked member, the envelope instead, the largest force of the last ENVELOPE_WINDOW
+    events, so that a first crack whose force the bars take up again does not end the run."""
+    if not strength_test and not (reinforced and uncracked_peak(rows, peak)):
+        return rows[-1][3] < drop * peak[0]
+    return envelope_fell([r[3] for r in rows[-ENVELOPE_WINDOW:]], peak[0], drop)
+
+
 class ServiceTracker:
     """The event nearest a service force before the peak, followed as the run goes: ``best``
     among the events up to the peak so far, ``after`` among those after it (they become
@@ -541,22 +560,9 @@ class FractureRun:
         return self.stop_reason != ""
 
     def _force_dropped(self, ev) -> bool:
-        """Below stop_force_drop x the peak (docs/engineering.md, "Force-drop stop"): the
-        event's force; for a strength test, and for a member with steel bars while its peak is
-        that of the uncracked member (``_uncracked_peak``), the envelope, the largest force of
-        the last ENVELOPE_WINDOW events, so that a first crack whose force the bars take up
-        again does not end the run."""
-        drop = self.pipe.scene.analysis.stop_force_drop
-        envelope = self.pipe.uniaxial is not None or self.reinforced and self._uncracked_peak()
-        if not envelope:
-            return ev.force < drop * self.peak[0]
-        return envelope_fell([r[3] for r in self.rows[-ENVELOPE_WINDOW:]], self.peak[0], drop)
-
-    def _uncracked_peak(self) -> bool:
-        """Whether the peak so far came with the member uncracked: its secant stiffness F / d
-        at least UNCRACKED x that of the first event (the intact member's)."""
-        first, (force, disp) = self.rows[0], self.peak
-        return disp > 0 and first[2] > 0 and force / disp >= UNCRACKED * first[3] / first[2]
+        """Below stop_force_drop x the peak (``force_dropped``)."""
+        return force_dropped(self.rows, self.peak, self.pipe.scene.analysis.stop_force_drop,
+                             self.pipe.uniaxial is not None, self.reinforced)
 
     # -------------------------------------------------------------- snapshots
     def _snapshot(self, pred, ev, periodic: bool) -> None:

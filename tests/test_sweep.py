@@ -297,3 +297,40 @@ def test_missing_scene_exit_2(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.startswith(f"error: {missing}: cannot read scene file") and err.count("\n") == 1
     assert not (tmp_path / "o").exists()
+
+
+def test_a_sweep_with_other_seeds_keeps_every_finished_seed(swept, cluster, tmp_path, capsys,
+                                                            monkeypatch):
+    """A copy of the 3-seed sweep folder swept again with --seeds 1,4: seed 1 is skipped as
+    finished, seed 4 runs, and sweep.csv and sweep.json count seeds 1-4 (every finished seed
+    folder of the sweep); stderr (not a terminal) says which seed it skipped and what each
+    seed gave, stdout the seeds counted and the statistics in engineering units."""
+    import shutil
+    scene, _, tmp = swept
+    out = tmp_path / "more"
+    shutil.copytree(tmp / "out", out)
+    monkeypatch.delenv("CI", raising=False)
+    assert cli.main(["sweep", str(scene), "--seeds", "1,4", "--scheduler", cluster,
+                     "-o", str(out)]) == 0
+    stdout, err = capsys.readouterr()
+    with open(out / "sweep.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [r["seed"] for r in rows] == ["1", "2", "3", "4"]
+    assert json.loads((out / "sweep.json").read_text())["peak_force"]["n"] == 4
+    lines = err.splitlines()
+    assert lines[0] == "sweep: 2 seeds, 1 to run; finished already, skipped: 1"
+    seed4 = json.loads((out / "seed-4" / "summary.json").read_text())
+    assert (f"sweep: seed 4 finished: {seed4['events']} events, stop {seed4['stop_reason']}, "
+            f"peak {seed4['peak_force'] / 1e3:.4g} kN") in "\n".join(lines)
+    printed = stdout.splitlines()
+    head = json.loads(printed[0])
+    assert head["skipped"] == [1] and head["counted"] == [1, 2, 3, 4] and head["finished"] == 2
+    assert printed[1] == f"statistics over the 4 finished seeds in {out}: 1-4"
+    peaks = np.array([float(r["peak_force"]) for r in rows]) / 1e3
+    assert printed[2] == (f"  peak_force: mean {peaks.mean():.4g} kN, sd {peaks.std(ddof=1):.4g} kN, "
+                          f"{peaks.min():.4g} to {peaks.max():.4g} kN (n = 4)")
+
+
+def test_seed_list_writes_ranges():
+    assert sweep.seed_list([9, 1, 2, 3, 5, 6]) == "1-3, 5, 6, 9"
+    assert sweep.seed_list([4]) == "4"
