@@ -271,7 +271,7 @@ class Progress:
         self.style, self.stream, self.bar = style, stream or sys.stderr, None
         self.t0 = self.t_last = time.perf_counter()
         self.e0 = self.e_last = 0
-        self.reach = 0.0
+        self.reach, self.last = 0.0, None
 
     def start(self, events: int, rows: list) -> None:
         self.e0 = self.e_last = events
@@ -282,19 +282,22 @@ class Progress:
             self.bar = tqdm(total=total, unit=unit, dynamic_ncols=True, file=self.stream,
                             desc=self.name, bar_format="{l_bar}{bar}| {n:.4g}/{total:.4g} "
                             "{unit} [{elapsed}<{remaining}{postfix}]")
-            self.bar.update(self._done(events))
+            self.bar.n = self._done(events)
+            self.bar.update(0)
 
     def _done(self, events: int) -> float:
-        return min(self.reach / self.target, 1.0) * self.target * 1e3 if self.target else events
+        """The bar's count: mm reached (to 1 um) against stop_displacement, or events."""
+        return round(min(self.reach, self.target) * 1e3, 3) if self.target else events
 
     def event(self, ev, broken_event: np.ndarray) -> None:
         self.reach = max(self.reach, ev.displacement)
         if self.bar is not None:
-            self.bar.update(self._done(ev.index) - self.bar.n)
+            self.bar.n = self._done(ev.index)         # set, not summed: a clean count
+            self.bar.update(0)
+            self.last = (ev, broken_event)
             if self.bar.n == self.bar.total or time.perf_counter() - self.t_last > 0.5:
                 self.t_last = time.perf_counter()
-                self.bar.set_postfix_str(f"event {ev.index}, {force_text(ev.force)}, "
-                                         f"{int(np.count_nonzero(broken_event > 0))} broken")
+                self._postfix(ev, broken_event)
         elif ev.index % self.every == 0:
             now = time.perf_counter()
             rate = (ev.index - self.e_last) / max(now - self.t_last, 1e-9)
@@ -304,6 +307,10 @@ class Progress:
                        f"{int(np.count_nonzero(broken_event > 0))} broken beams, "
                        f"{rate:.4g} events/s")
 
+    def _postfix(self, ev, broken_event: np.ndarray, refresh: bool = True) -> None:
+        self.bar.set_postfix_str(f"event {ev.index}, {force_text(ev.force)}, "
+                                 f"{int(np.count_nonzero(broken_event > 0))} broken", refresh)
+
     def _line(self, text: str) -> None:
         self.stream.write(f"{self.name}: {text}\n")
         self.stream.flush()
@@ -311,6 +318,8 @@ class Progress:
     def close(self, summary: dict | None) -> None:
         """The bar closed; in lines, the end of the run in engineering units."""
         if self.bar is not None:
+            if self.last is not None:
+                self._postfix(*self.last, refresh=False)
             self.bar.close()
             return
         if summary is not None:
