@@ -162,7 +162,8 @@ def read_table(path: Path) -> np.ndarray:
     try:
         lines = path.read_text().splitlines()
         names = lines[0].split(",")
-        values = np.loadtxt(lines[1:], delimiter=",", ndmin=2).reshape(-1, len(names))
+        values = np.loadtxt(lines[1:], delimiter=",", ndmin=2).reshape(-1, len(names)) \
+            if any(x.strip() for x in lines[1:]) else np.zeros((0, len(names)))
     except (OSError, IndexError, ValueError) as exc:
         raise TdemError(str(path), "", f"damaged run file ({type(exc).__name__})",
                         has_value=False) from None

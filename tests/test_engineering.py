@@ -433,3 +433,17 @@ def test_a_failed_call_can_be_made_again(tmp_path, monkeypatch):
     assert not (tmp_path / "o").exists()
     monkeypatch.undo()
     assert tdem.run(data, out=tmp_path / "o", progress=None).summary["events"] == 12
+
+
+def test_a_homogenize_run_loads_with_empty_tables(tmp_path):
+    """A homogenize run has no event: its curve, cracks and crack tables are empty named
+    arrays (their headers only in the files)."""
+    data = {"name": "hom", "dim": 2, "geometry": {"box": [1.0, 1.0], "thickness": 1.0},
+            "lattice": {"cells": [6, 6]}, "analysis": {"kind": "homogenize"},
+            "concrete": {"E_b": 40e9, "alpha": 0.85, "eps_cr": 1e-4, "theta_cr": 1e-3},
+            "output": {"render": False, "vtu": False}}
+    got = tdem.run(data, out=tmp_path / "o", progress=None)
+    assert got.summary["stop_reason"] == "homogenized" and "E_x" in got.summary
+    assert [len(t) for t in (got.curve, got.cracks, got.crack_widths, got.crack_stages)] == [0] * 4
+    assert got.crack_widths.dtype.names == COLUMNS
+    assert (tmp_path / "o" / "crack_stages.csv").read_text() == ",".join(cracks.STAGE_COLUMNS) + "\n"
