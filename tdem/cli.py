@@ -3,6 +3,7 @@ in the sweep's workers and in tests/conftest.py, nowhere else."""
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import logging
 import math
@@ -278,7 +279,8 @@ def _calibrate(args) -> int:
     _check_calibration_memory(args.dim, min(cells, 10**7) ** args.dim, len(seeds), "--cells",
                               f"{cells}^{args.dim} cells", cells)
     init_taichi(args.arch)
-    result = calibrate(args.dim, args.E, args.nu, cells, seeds, _calibration_progress())
+    with _calibration_progress() as progress:
+        result = calibrate(args.dim, args.E, args.nu, cells, seeds, progress)
     _check_fitted(result, args.E)
     print(json.dumps(result))
     return 0
@@ -376,8 +378,9 @@ def _calibrate_strength(args, out: Path | None) -> int:
     init_taichi(args.arch)
     h = args.cell if args.cell is not None else 0.01
     t0 = time.perf_counter()
-    result = calibrate_strength(args.dim, args.E, args.nu, args.ft, args.fc, h, args.cells,
-                                args.seeds, _calibration_progress())
+    with _calibration_progress() as progress:
+        result = calibrate_strength(args.dim, args.E, args.nu, args.ft, args.fc, h, args.cells,
+                                    args.seeds, progress)
     result["seconds"] = time.perf_counter() - t0
     _check_fitted(result, args.E)
     if out is not None:
@@ -390,26 +393,25 @@ def _calibrate_strength(args, out: Path | None) -> int:
     return 0
 
 
+@contextlib.contextmanager
 def _calibration_progress():
     """calibrate's progress (tdem.run.progress_style): on a terminal a tqdm bar over the virtual
     tests with the latest one's result, otherwise one line on stderr per test with the
-    seconds since the start; nothing with CI set."""
+    seconds since the start; None with CI set. The bar is closed when the fit ends."""
     from .run import progress_style
     style, t0 = progress_style("auto"), time.perf_counter()
-    if style is None:
-        return None
-    if style == "lines":
+    if style != "bar":
         def line(text: str) -> None:
             sys.stderr.write(f"calibrate: {text} ({time.perf_counter() - t0:.0f} s)\n")
             sys.stderr.flush()
-        return line
+        yield line if style == "lines" else None
+        return
     from tqdm import tqdm
-    bar = tqdm(unit="test", desc="calibrate", dynamic_ncols=True, file=sys.stderr)
-
-    def report(text: str) -> None:
-        bar.update(1)
-        bar.set_postfix_str(text)
-    return report
+    with tqdm(unit="test", desc="calibrate", dynamic_ncols=True, file=sys.stderr) as bar:
+        def report(text: str) -> None:
+            bar.update(1)
+            bar.set_postfix_str(text)
+        yield report
 
 
 def _unwritable(exc: OSError, path: Path) -> TdemError:
