@@ -100,6 +100,9 @@ def parser() -> argparse.ArgumentParser:
     d.add_argument("out")
     d.add_argument("--event", type=_event)
     d.add_argument("-o", "--output", dest="png")
+    rp = sub.add_parser("report", help="one self-contained HTML page of a finished run")
+    rp.add_argument("out", metavar="OUT")
+    rp.add_argument("-o", "--output", help="the page (default OUT/report.html)")
     return p
 
 
@@ -156,7 +159,11 @@ def _dispatch(args) -> int:
         return _calibrate(args)
     if args.command == "render":
         return _render(args)
-    parser().error("give a command: run, sweep, calibrate or render")
+    if args.command == "report":
+        from .report_page import write_report
+        print(write_report(Path(args.out), Path(args.output) if args.output else None))
+        return 0
+    parser().error("give a command: run, sweep, calibrate, render or report")
     return 2
 
 

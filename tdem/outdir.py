@@ -30,12 +30,13 @@ MARKER = ".tdem-run.json"
 LOCK = ".tdem.lock"
 CHECKPOINT = "checkpoint.npz"
 OWN_FILES = ("summary.json", "curve.csv", "cracks.csv", CHECKPOINT, "lattice.npz", "tdem.pvd",
-             MARKER, "reactions.csv", "scene.json", "crack_widths.csv", "crack_stages.csv")
+             MARKER, "reactions.csv", "scene.json", "crack_widths.csv", "crack_stages.csv",
+             "report.html")
 # the names tdem writes in its folders, as regular expressions (a user's own files beside them,
 # cracks_mine.png or extra.vtu, are never removed)
 OWN_FOLDERS = {"snapshots": (r"snapshot_[0-9]{7}\.npz",),
                "vtu": (r"particles_[0-9]{7}\.vtu", r"cracks_[0-9]{7}\.vtu"),
-               "renders": (r"cracks_(?:[0-9]+|final)\.png", r"curve\.png")}
+               "renders": (r"cracks_(?:[0-9]+|final)\.png", r"curve\.png", r"cracks_3d\.html")}
 TEMP_SUFFIX = r"\.[a-z0-9_]{8}"          # tempfile.mkstemp's random part (io.atomic_write)
 MODES = ("new", "resume", "overwrite")
 STATES = ("missing", "empty", "foreign", "started", "resumable", "finished")
