@@ -378,7 +378,7 @@ def _client(workers: int | None, scheduler: str | None):
             yield client
         return
     k = workers or os.cpu_count() or 1
-    with _quiet_distributed():
+    with _quiet_distributed(), _environ_kept():
         with dask.config.set({"distributed.nanny.pre-spawn-environ": _spawn_environ(k)}), \
                 warnings.catch_warnings():
             # its HTTP server moves to a free port when 8787 is taken (another sweep): no news
@@ -388,6 +388,24 @@ def _client(workers: int | None, scheduler: str | None):
                                    dashboard_address=None, silence_logs=logging.ERROR)
         with cluster, Client(cluster) as client:
             yield client
+
+
+@contextlib.contextmanager
+def _environ_kept() -> Iterator[None]:
+    """This process's environment as it was, once the cluster is gone: a Nanny writes the
+    workers' variables (dask's ``pre-spawn-environ``: OMP_NUM_THREADS=1 and the like, or
+    TDEM_SOLVER_THREADS) into ``os.environ`` of the process that starts them, so every later
+    subprocess of the caller (a ``tdem run`` it starts, with other BLAS threads and so other
+    last bits) would inherit them."""
+    saved = dict(os.environ)
+    try:
+        yield
+    finally:
+        for key in set(os.environ) - set(saved):
+            del os.environ[key]
+        for key, value in saved.items():
+            if os.environ.get(key) != value:
+                os.environ[key] = value
 
 
 @contextlib.contextmanager

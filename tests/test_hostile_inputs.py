@@ -410,8 +410,10 @@ def test_sweep_seed_equals_tdem_run_with_the_workers_thread_variables(tmp_path, 
     """The rule of tdem.sweep: a seed's folder is what `tdem run` writes with the BLAS thread
     variables of the worker that ran it. Workers started with dask's own environment (OMP,
     MKL and OPENBLAS_NUM_THREADS = 1, as `dask worker` starts them) give what `tdem run` gives
-    with those three set to 1. A 40 x 20 plate: large enough for its factor's last bits to
-    depend on the BLAS thread count on a machine with more than one core."""
+    with those three set to 1, and the sweep leaves the caller's environment as it was (dask's
+    Nanny writes the workers' variables into it). A 40 x 20 plate: large enough for its
+    factor's last bits to depend on the BLAS thread count on a machine with more than one
+    core."""
     import json
 
     import dask
@@ -425,8 +427,10 @@ def test_sweep_seed_equals_tdem_run_with_the_workers_thread_variables(tmp_path, 
     data["output"] = {"every": 3, "vtu": False, "render": False}
     scene = tmp_path / "plate.toml"
     scene.write_text(toml_text(data))
+    before = dict(os.environ)
     res = sweep.run_sweep(scene, [data["seed"]], tmp_path / "sweep", workers=1, progress=False)
     assert res.failed == {}
+    assert dict(os.environ) == before           # the workers' variables stay theirs
     env = {k: v for k, v in os.environ.items() if k not in ("TDEM_DEBUG", "TDEM_LOG")}
     env.update({"CI": "1", **dict.fromkeys(sweep.THREAD_VARS, "1")})
     plain = tmp_path / "plain"
