@@ -21,7 +21,9 @@
  * before CHOLMOD sees it), or CHOLMOD's status (negative: an error, positive: a warning such
  * as CHOLMOD_NOT_POSDEF). Built by tools/setup.sh. */
 #define _GNU_SOURCE
+#include <dirent.h>
 #include <fcntl.h>
+#include <stdio.h>
 #include <math.h>
 #include <pthread.h>
 #include <sched.h>
@@ -76,8 +78,8 @@ static int status(tdem_chol *h) { return h->cm.status == CHOLMOD_OK ? 0 : h->cm.
 /* Waits between the two threads. The caller's thread (A) never waits for the second (B) except
  * for one unit of work that B has claimed and is doing: whatever B has not claimed when A gets to
  * it, A does itself (work is claimed by compare-and-swap on a counter). B waits for A's progress
- * with a spin, then yields its core, and gives up after WAIT_GIVE_UP_NS without progress (A then
- * does B's share): so on oversubscribed cores, where either thread may wait a time slice for the
+ * with a spin, then yields its core, and gives up once A has made no progress for WAIT_GIVE_UP_NS
+ * (A then does B's share): so on oversubscribed cores, where either thread may wait a time slice for the
  * scheduler, an update or a back solve costs at most what one thread costs, plus one unit. */
 #define WAIT_GIVE_UP_NS 5000000L     /* 5 ms */
 
@@ -88,14 +90,18 @@ static long now_ns(void)
     return (long) t.tv_sec * 1000000000L + t.tv_nsec;
 }
 
-/* Spin-then-yield until cond; with give_up, return 0 once WAIT_GIVE_UP_NS pass without it. */
-#define WAIT_FOR(cond, give_up, ok) do { \
+/* Spin-then-yield until cond; with give_up, return 0 once WAIT_GIVE_UP_NS pass without cond
+ * and without any change of ``watch`` (the other thread's progress). */
+#define WAIT_FOR(cond, watch, give_up, ok) do { \
         long t0_ = 0; \
+        int seen_ = (watch); \
         (ok) = 1; \
         for (int spin_ = 0; !(cond); spin_++) { \
             if (spin_ < 2000) { __builtin_ia32_pause(); continue; } \
             sched_yield(); \
             if (!(give_up)) continue; \
+            int now_ = (watch); \
+            if (now_ != seen_) { seen_ = now_; t0_ = 0; continue; } \
             if (t0_ == 0) t0_ = now_ns(); \
             else if (now_ns() - t0_ > WAIT_GIVE_UP_NS) { (ok) = 0; break; } \
         } \
@@ -149,6 +155,7 @@ struct backplan {
     long split;              /* paths split between the threads (whoever did B's share) */
     long shared;             /* path columns whose rows B did */
     long busy;               /* jobs not given to B because it was still leaving the last one */
+    long loaded;             /* jobs not given to B because no core was free for it */
 };
 
 /* The run CHOLMOD's ldl_dltsolve_1 takes at column j (1, 2 or 3 columns: j, j-1, j-2). */
@@ -223,7 +230,7 @@ static void back_b(struct backplan *pl)
     for (int k = load_acq(&pl->next); k < pl->units; k = load_acq(&pl->next)) {
         int w = pl->wait_b[k], ok;
         if (w >= 0) {
-            WAIT_FOR(load_acq(&pl->progress) <= w || load_acq(&pl->next) != k, 1, ok);
+            WAIT_FOR(load_acq(&pl->progress) <= w || load_acq(&pl->next) != k, load_acq(&pl->progress), 1, ok);
             if (!ok) return;
         }
         if (!claim_one(&pl->next, k)) return;
@@ -252,10 +259,51 @@ static void *back_worker(void *arg)
     return NULL;
 }
 
-/* Whether a core is free for a second thread now: fewer runnable threads on the machine (the
- * kernel's count in /proc/loadavg, this one included) than cores this process may use. Where
- * none is, the second thread would only wait for the scheduler; where the count cannot be read,
- * a core is taken as free (the bounded waits still hold). */
+/* The first number of the 4th field of /proc/loadavg: the machine's runnable threads now. */
+static int runnable_now(void)
+{
+    char buf[256];
+    int fd = open("/proc/loadavg", O_RDONLY | O_CLOEXEC);
+    if (fd < 0) return -1;
+    ssize_t got = read(fd, buf, sizeof buf - 1);
+    close(fd);
+    if (got <= 0) return -1;
+    buf[got] = 0;
+    char *s = buf;                           /* "0.52 0.58 0.59 2/311 12345" */
+    for (int f = 0; f < 3 && s; f++) { s = strchr(s, ' '); if (s) s++; }
+    return s ? atoi(s) : -1;
+}
+
+/* This process's threads that are runnable now (state R in /proc/self/task/<tid>/stat). */
+static int own_runnable(void)
+{
+    DIR *dir = opendir("/proc/self/task");
+    if (dir == NULL) return 1;
+    int count = 0;
+    for (struct dirent *e; (e = readdir(dir)) != NULL; ) {
+        if (e->d_name[0] == '.') continue;
+        char path[300], buf[512];
+        snprintf(path, sizeof path, "/proc/self/task/%s/stat", e->d_name);
+        int fd = open(path, O_RDONLY | O_CLOEXEC);
+        if (fd < 0) continue;
+        ssize_t got = read(fd, buf, sizeof buf - 1);
+        close(fd);
+        if (got <= 0) continue;
+        buf[got] = 0;
+        char *close_paren = strrchr(buf, ')');  /* "tid (comm) S ...": comm may hold spaces */
+        if (close_paren && close_paren[1] == ' ' && close_paren[2] == 'R') count++;
+    }
+    closedir(dir);
+    return count;
+}
+
+/* Whether a core is free for a second thread now: fewer runnable threads of other processes
+ * (the kernel's count in /proc/loadavg less this process's own, which are about to wait, such
+ * as Taichi's pool after a kernel) than cores this process may use. The count is a snapshot:
+ * a thread that is waking or falling asleep may be counted, so one other thread is tolerated
+ * (on 2 cores, a second busy process turns the second thread off). Where no core is free, the
+ * second thread would only wait for the scheduler; where the counts cannot be read, a core is
+ * taken as free (the bounded waits still hold). */
 static int core_free(void)
 {
     static int cores = 0;
@@ -264,17 +312,17 @@ static int core_free(void)
         cores = sched_getaffinity(0, sizeof set, &set) == 0 ? CPU_COUNT(&set) : 1;
     }
     if (cores < 2) return 0;
-    char buf[256];
-    int fd = open("/proc/loadavg", O_RDONLY | O_CLOEXEC);
-    if (fd < 0) return 1;
-    ssize_t got = read(fd, buf, sizeof buf - 1);
-    close(fd);
-    if (got <= 0) return 1;
-    buf[got] = 0;
-    char *s = buf;                           /* "0.52 0.58 0.59 2/311 12345": the 4th field */
-    for (int f = 0; f < 3 && s; f++) { s = strchr(s, ' '); if (s) s++; }
-    if (s == NULL) return 1;
-    return atoi(s) < cores;
+    int all = runnable_now();
+    if (all < 0 || all < cores) return 1;    /* this thread among them: one core left */
+    return all - own_runnable() < cores;
+}
+
+/* For the tests and benchmarks: core_free() now, and the two counts it reads. */
+int tdem_core_free(int *all, int *own)
+{
+    if (all) *all = runnable_now();
+    if (own) *own = own_runnable();
+    return core_free();
 }
 
 /* Give B a job of ``units`` units (the job's other fields set by the caller beforehand only
@@ -283,7 +331,10 @@ static int core_free(void)
  * does all the work itself. */
 static int dispatch(struct backplan *pl, int job, int units, int any_load)
 {
-    if (!any_load && !core_free()) return 0;
+    if (!any_load && !core_free()) {
+        pl->loaded++;
+        return 0;
+    }
     pthread_mutex_lock(&pl->mu);
     int idle = pl->job == 0;
     if (idle) {
@@ -303,7 +354,7 @@ static int dispatch(struct backplan *pl, int job, int units, int any_load)
 static int take_rest(struct backplan *pl, int end)
 {
     int k = claim_rest(&pl->next, end), ok;
-    WAIT_FOR(load_acq(&pl->done) >= k, 0, ok);
+    WAIT_FOR(load_acq(&pl->done) >= k, 0, 0, ok);
     (void) ok;
     pl->done = end;          /* A's from k on: B waits on nothing before end any more */
     return k;
@@ -704,7 +755,7 @@ static void path_b(struct backplan *pl)
 {
     for (int k = load_acq(&pl->next); k < pl->units; k = load_acq(&pl->next)) {
         int ok;
-        WAIT_FOR(load_acq(&pl->pub) > k || load_acq(&pl->next) != k, 1, ok);
+        WAIT_FOR(load_acq(&pl->pub) > k || load_acq(&pl->next) != k, load_acq(&pl->pub), 1, ok);
         if (!ok || !claim_one(&pl->next, k)) return;
         rows_of(&pl->q[k], pl->q[k].s, pl->ncol, pl->Li, pl->Lx, pl->w);
         __atomic_fetch_add(&pl->shared, 1, __ATOMIC_RELAXED);
@@ -854,7 +905,9 @@ static inline __attribute__((always_inline)) int onepass_path(
     for (int r = 0; r < ncol; r++) alpha[r] = 1.0;
     int bad = 0;
     long work;
-    int m = pl != NULL && (any_load || core_free()) ? walk_path(pl, j, Lp, Li, Lnz, &work) : -1;
+    int free = pl != NULL && (any_load || core_free());
+    if (pl != NULL && !free) pl->loaded++;
+    int m = free ? walk_path(pl, j, Lp, Li, Lnz, &work) : -1;
     if (m > 1 && work >= PATH_PARALLEL_MIN) {
         int K = shared_head(pl, m, work, ncol, sigma, Lp, Li, Lx, x, w, alpha, &bad);
         if (K > 0) j = pl->q[K].j;           /* the tail, on this thread */
@@ -1092,7 +1145,8 @@ int tdem_forward(tdem_chol *h, double *out)
  * done by the one pass, 6 those done by CHOLMOD, 7 the threads of the last back solve (0: none
  * since the pattern last changed), and since then: 8 the one-pass paths split between the two
  * threads, 9 the path columns whose share the second thread did, 10 the jobs not given to the
- * second thread because it had not yet left its last one. */
+ * second thread because it had not yet left its last one, 11 those not given to it because no
+ * core was free for it. */
 long tdem_info(tdem_chol *h, int what)
 {
     if (h == NULL || h->L == NULL) return -1;
@@ -1109,6 +1163,7 @@ long tdem_info(tdem_chol *h, int what)
         case 8: return h->plan != NULL ? h->plan->split : 0;
         case 9: return h->plan != NULL ? __atomic_load_n(&h->plan->shared, __ATOMIC_RELAXED) : 0;
         case 10: return h->plan != NULL ? h->plan->busy : 0;
+        case 11: return h->plan != NULL ? h->plan->loaded : 0;
         default: return -1;
     }
 }

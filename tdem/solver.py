@@ -281,10 +281,12 @@ class Factor:
         entries or more where the split pays, once that thread runs), the path columns whose
         share the second thread did (``helper_columns``; the first thread does whatever the
         second has not claimed in time, so this depends on the scheduler) and the jobs not given
-        to the second thread because it was still leaving its last one (``helper_busy``)."""
+        to the second thread because it was still leaving its last one (``helper_busy``) or
+        because no core was free for it (``helper_loaded``)."""
         h = self._handle()
         names = ("n", "l_entries", "is_super", "is_ll", "minor", "onepass_updates",
-                 "cholmod_updates", "back_threads", "split_paths", "helper_columns", "helper_busy")
+                 "cholmod_updates", "back_threads", "split_paths", "helper_columns", "helper_busy",
+                 "helper_loaded")
         return {k: int(self._lib.tdem_info(h, w)) for w, k in enumerate(names) if k != "minor"}
 
     def _rank_update(self, rows: np.ndarray, c: np.ndarray, delta: np.ndarray | None,
