@@ -52,7 +52,7 @@ def child(cells: int, events: int, loads: list[int]) -> None:
         busy = [subprocess.Popen([sys.executable, "-c", BUSY]) for _ in range(load)]
         try:
             time.sleep(1.0 if load else 0.0)
-            loadavg = os.getloadavg()[0]
+            runnable = []
             times = {k: [] for k in names}
             cpu = {k: [] for k in names}
             for i in range(events * len(names)):
@@ -63,6 +63,7 @@ def child(cells: int, events: int, loads: list[int]) -> None:
                 else:
                     os.environ[SOLVER_THREADS_VAR] = value
                 pred.factor.back_threads(1 if value == "1" else 2, any_load=value == "2")
+                runnable.append(int(Path("/proc/loadavg").read_text().split()[3].split("/")[0]))
                 t, c = time.perf_counter(), time.process_time()
                 pred.step()
                 times[name].append(time.perf_counter() - t)
@@ -72,7 +73,7 @@ def child(cells: int, events: int, loads: list[int]) -> None:
                 p.kill()
                 p.wait()
         info = pred.factor.info()
-        print(json.dumps({"load": load, "loadavg": loadavg, "dofs": pred.factor.n,
+        print(json.dumps({"load": load, "runnable": statistics.median(runnable), "dofs": pred.factor.n,
                           "particles": pipe.lattice.particle_count,
                           "l_entries": info["l_entries"],
                           "median": {k: statistics.median(v) for k, v in times.items()},
@@ -84,13 +85,13 @@ def write_doc(rows: list[dict], args) -> None:
     sys.path.insert(0, str(ROOT))
     from tdem.report import machine, machine_line, replace_section
     r0 = rows[0]
-    table = ["| busy processes | load average | one thread (ms) | default (ms) | any load (ms) | "
+    table = ["| busy processes | runnable threads | one thread (ms) | default (ms) | any load (ms) | "
              "**default / one** | any load / one | CPU a default event (ms) |",
              "|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
         m, q = r["median"], r["quartiles"]
         cell = lambda k: f"{1e3 * m[k]:.0f} ({1e3 * q[k][0]:.0f}-{1e3 * q[k][1]:.0f})"  # noqa: E731
-        table.append(f"| {r['load']} | {r['loadavg']:.1f} | {cell('one')} | {cell('default')} | "
+        table.append(f"| {r['load']} | {r['runnable']:g} | {cell('one')} | {cell('default')} | "
                      f"{cell('any load')} | **{m['default'] / m['one']:.2f}** | "
                      f"{m['any load'] / m['one']:.2f} | {1e3 * r['cpu']['default']:.0f} |")
     text = "\n".join([
@@ -104,7 +105,8 @@ def write_doc(rows: list[dict], args) -> None:
         f"{r0['dofs']} free dofs, {r0['l_entries']:.3g} entries of L), {args.events} events per "
         "setting and load, the three settings alternating event by event, so that each load hits "
         "them alike. *Busy processes*: pure-Python loops started beside it (on 2 cores, 4 is two "
-        "per core). *one*: `TDEM_SOLVER_THREADS=1`; *default*: the variable unset; *any load*: "
+        "per core); *runnable threads*: the machine's, before each event (/proc/loadavg), median. "
+        "*one*: `TDEM_SOLVER_THREADS=1`; *default*: the variable unset; *any load*: "
         "`TDEM_SOLVER_THREADS=2`. Median ms an event (quartiles in brackets).",
         "", *table, "",
         "How the second thread is used: the back solve's second thread takes whole subtrees of "
@@ -114,9 +116,10 @@ def write_doc(rows: list[dict], args) -> None:
         "the columns from R, split again. The first thread never waits for the second except "
         "for one unit of work that the second has claimed and is doing: whatever it has not "
         "claimed when the first gets there (compare-and-swap on a counter), the first does "
-        "itself; the second gives up after 5 ms without progress. And the second thread is "
-        "given work only where a core is free for it: fewer runnable threads on the machine "
-        "(the kernel's count in /proc/loadavg) than cores the process may use. Every row gets "
+        "itself; the second gives up once the first has made no progress for 5 ms. And the "
+        "second thread is given work only where a core is free for it: fewer runnable threads "
+        "of other processes (the kernel's count in /proc/loadavg less this process's own) than "
+        "cores the process may use. Every row gets "
         "the same arithmetic in the same order on either thread, so all three settings give "
         "bitwise the same results (tests/test_solver.py)."])
     replace_section(ROOT / "docs/performance.md", text, "contention")
@@ -140,7 +143,7 @@ def main(argv: list[str] | None = None) -> int:
     for line in proc.stdout:
         rows.append(json.loads(line))
         r = rows[-1]
-        print(f"{r['load']} busy (load {r['loadavg']:.1f}): " + ", ".join(
+        print(f"{r['load']} busy ({r['runnable']:g} runnable): " + ", ".join(
             f"{k} {1e3 * v:.0f} ms" for k, v in r["median"].items()) +
             f"; default / one {r['median']['default'] / r['median']['one']:.2f}", flush=True)
     if proc.wait() != 0:
