@@ -735,7 +735,7 @@ static inline __attribute__((always_inline)) void path_rows(
 
 /* A path is shared between the threads from this many entries of L on its columns. */
 #ifndef PATH_PARALLEL_MIN
-#define PATH_PARALLEL_MIN 200000L
+#define PATH_PARALLEL_MIN 1000000L
 #endif
 
 static inline __attribute__((always_inline)) void rows_of(
@@ -905,6 +905,8 @@ static inline __attribute__((always_inline)) int onepass_path(
     for (int r = 0; r < ncol; r++) alpha[r] = 1.0;
     int bad = 0;
     long work;
+    /* no path of a factor this small holds PATH_PARALLEL_MIN entries: not even walked */
+    if (pl != NULL && (long) Lp[n - 1] + Lnz[n - 1] < 4 * PATH_PARALLEL_MIN) pl = NULL;
     int free = pl != NULL && (any_load || core_free());
     if (pl != NULL && !free) pl->loaded++;
     int m = free ? walk_path(pl, j, Lp, Li, Lnz, &work) : -1;

@@ -353,7 +353,7 @@ def test_the_shared_one_pass_is_the_serial_one_bitwise():
     after the same downdates, forward and unit solutions are bitwise those of a factor kept on
     one thread, and within 1e-9 of CHOLMOD's own updates (which round differently: 5e-11
     here). The second thread is used whatever the load here, so the split is exercised."""
-    pred = Predictor(*_setup(bar3d((16, 12, 12))))     # its paths hold 2e5 entries and more
+    pred = Predictor(*_setup(bar3d((16, 12, 12))))     # many of its paths hold 1e6 entries and more
     k = pred.current_k_ff()
     two, one = Factor(k, rhs=pred.rhs.copy()), Factor(k, rhs=pred.rhs.copy())
     ref = Factor(k, rhs=pred.rhs.copy(), method="cholmod")

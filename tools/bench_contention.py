@@ -110,7 +110,7 @@ def write_doc(rows: list[dict], args) -> None:
         "`TDEM_SOLVER_THREADS=2`. Median ms an event (quartiles in brackets).",
         "", *table, "",
         "How the second thread is used: the back solve's second thread takes whole subtrees of "
-        "the elimination tree, and the one-pass update splits each long path (2e5 entries of L "
+        "the elimination tree, and the one-pass update splits each long path (1e6 entries of L "
         "or more) in levels: below a split row R the second thread does the rows >= R of each "
         "column while the first does the pivots and the rows < R, then the first goes on with "
         "the columns from R, split again. The first thread never waits for the second except "

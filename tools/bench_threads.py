@@ -185,7 +185,7 @@ def write_doc(rows: list[dict], repeat: int, load0, solver: list[dict]) -> None:
         "`cholmod_solve2`'s; from 2e6 entries of L a second thread takes whole subtrees of the "
         "elimination tree that hang off its heavy path, chosen by a simulated schedule (each "
         "subtree starts once the first thread has done its parent), where that saves 10 % or "
-        "more. The one-pass update splits each path of 2e5 entries or more by rows in levels "
+        "more. The one-pass update splits each path of 1e6 entries or more by rows in levels "
         "(one row's arithmetic is the same on either thread; section \"The solver's second "
         "thread on busy cores\"). Two factors of the same K_ff, one held to one thread "
         "(`Factor.back_threads(1)`), the other given its second thread whatever the load, take "
