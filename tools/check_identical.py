@@ -10,7 +10,10 @@ physical fields of summary.json (timings dropped).
 The manifest holds those digests for the code as it is. A change meant to keep every output
 leaves them all equal; a change meant to alter some output is checked difference by difference
 (``--keep`` a tree of outputs before and after it, ``--diff`` them) and then rewrites the
-manifest with ``--write``.
+manifest with ``--write``. The digests are one machine's: the manifest records its CPU and its
+OpenBLAS kernel path (``OPENBLAS_CORETYPE``), and on another the last bits differ within the
+bands of docs/reliability.md, so there two code versions are compared with ``--keep`` and
+``--diff`` instead.
 
     python tools/check_identical.py --write     # make tools/identical_manifest.json
     python tools/check_identical.py             # compare; exit 1 and list what differs
@@ -25,6 +28,7 @@ import argparse
 import dataclasses
 import hashlib
 import json
+import os
 import sys
 import tempfile
 from pathlib import Path
@@ -118,6 +122,7 @@ def main() -> int:
         print("\n".join(lines))
         return 0 if ok else 1
     from tdem.backend import init_taichi
+    from tdem.report import machine
     init_taichi("cpu")
     paths = [q for q in scene_paths() if not args.only or q.stem in args.only]
     with tempfile.TemporaryDirectory() as tmp:
@@ -125,8 +130,11 @@ def main() -> int:
         for q in paths:
             new[q.stem] = run_one(q, args.max_events, args.keep or Path(tmp))
             print(f"ran {q.relative_to(ROOT)}", flush=True)
+    cpu = machine()["model"]
     if args.write:
-        MANIFEST.write_text(json.dumps({"max_events": args.max_events, "scenes": new}, indent=1) + "\n")
+        MANIFEST.write_text(json.dumps({"max_events": args.max_events, "cpu": cpu,
+                                        "openblas_coretype": os.environ.get("OPENBLAS_CORETYPE"),
+                                        "scenes": new}, indent=1) + "\n")
         print(f"wrote {MANIFEST.relative_to(ROOT)}")
         return 0
     ref = json.loads(MANIFEST.read_text())
@@ -135,6 +143,12 @@ def main() -> int:
         return 2
     bad = compare({k: v for k, v in ref["scenes"].items() if k in new}, new)
     print("\n".join(bad) if bad else f"identical: {len(new)} scenes")
+    made_on = (ref.get("cpu"), ref.get("openblas_coretype"))
+    if bad and made_on != (cpu, os.environ.get("OPENBLAS_CORETYPE")):
+        print(f"the manifest was made on {made_on[0]} (OPENBLAS_CORETYPE={made_on[1]}), this is "
+              f"{cpu} (OPENBLAS_CORETYPE={os.environ.get('OPENBLAS_CORETYPE')}): another CPU or "
+              "BLAS kernel path gives other last bits (docs/reliability.md); compare two code "
+              "versions on this machine with --keep and --diff", file=sys.stderr)
     return 1 if bad else 0
 
 
