@@ -2,6 +2,8 @@
 break at an imposed dof, and the binding's refusals of misuse."""
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -389,3 +391,31 @@ def test_one_solver_thread_where_the_environment_asks(monkeypatch):
     cores = os.cpu_count() or 1
     assert _spawn_environ(cores).get(SOLVER_THREADS_VAR) == ("1" if cores > 1 else None)
     assert SOLVER_THREADS_VAR not in _spawn_environ(1) or cores < 2
+
+
+def test_no_core_is_free_for_the_second_thread_beside_busy_processes():
+    """The second thread is given work only where a core is free for it: with two busy processes
+    a core beside this one, the shim sees none free within 3 s; its counts parse (this thread is
+    among this process's runnable ones)."""
+    import ctypes
+    import os
+    import time
+    lib = shim()
+    lib.tdem_core_free.argtypes = [ctypes.POINTER(ctypes.c_int)] * 2
+    every, own = ctypes.c_int(), ctypes.c_int()
+    lib.tdem_core_free(ctypes.byref(every), ctypes.byref(own))
+    assert own.value >= 1 and every.value >= 1
+    cores = len(os.sched_getaffinity(0))
+    if cores < 2:
+        pytest.skip("one core: never a second thread")
+    busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2 * cores)]
+    try:
+        deadline, free = time.time() + 3.0, 1
+        while time.time() < deadline and free:
+            free = lib.tdem_core_free(None, None)
+            time.sleep(0.05)
+        assert free == 0
+    finally:
+        for p in busy:
+            p.kill()
+            p.wait()
