@@ -10,7 +10,7 @@ import numpy as np
 from tdem.io import read_npz
 from tdem.io import scene_toml as toml_text  # noqa: F401 - the tests' name for it
 from tdem.scene import parse_scene
-from tdem.variants import CONCRETE, bar3d, plate  # noqa: F401 (the tests' scene builders)
+from tdem.studies.variants import CONCRETE, bar3d, plate  # noqa: F401 (the tests' scene builders)
 
 
 def scene(data: dict, path: str = "test.toml"):

@@ -30,7 +30,7 @@ from tdem.metrics import compare, drift, finite_run
 from tdem.results import read_run
 from tdem.run import run_scene
 from tdem.scene import load_scene
-from tdem.variants import knob, quiet
+from tdem.studies.variants import knob, quiet
 
 ROOT = Path(__file__).resolve().parents[1]
 TEST_CELLS = (50, 5)              # tie2d at half density (docs/speed-vs-error.md: tie2d-test)

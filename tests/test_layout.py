@@ -1,6 +1,7 @@
 """The layout of the code: the tdem import graph (lazy imports included) has no
-cycle and never goes from a lower pipeline stage to a higher one; tests import the library, never
-a tool; tools do not import the tests' helpers; functions stay small."""
+cycle and never goes from a lower pipeline stage to a higher one; the studies (tdem/studies) are a
+floor above the engine, and no engine module imports them; tests import the library, never a
+tool; tools do not import the tests' helpers; functions stay small."""
 from __future__ import annotations
 
 import ast
@@ -16,36 +17,73 @@ STAGES = {
     "beams": 2, "model": 2, "assembly": 2,
     "kernels": 3, "solver": 3, "prediction": 3, "contact": 3, "cracks": 3, "homogenize": 3, "calibrate": 3,
     "io": 3, "outdir": 3, "material": 3,
-    "run": 4, "results": 4, "metrics": 4, "references": 4, "variants": 4, "figures": 4,
-    "plots": 4, "render": 4, "report": 4, "structural": 4, "structural_figures": 4, "members": 4,
-    "peer": 4, "forces": 4, "record": 4, "interactive": 4, "report_page": 4,
-    "sweep": 5, "batch": 5, "knobs": 5, "knob_figures": 5, "tables": 5, "cli": 5, "__init__": 5,
+    "run": 4, "results": 4, "metrics": 4, "references": 4, "figures": 4,
+    "plots": 4, "render": 4, "forces": 4, "record": 4, "interactive": 4, "report_page": 4,
+    "sweep": 5, "cli": 5, "__init__": 5,
 }
+# the studies: above every engine stage (they drive the engine; it never imports them)
+STUDIES = {
+    "__init__": 6, "variants": 6, "report": 6, "structural": 6, "structural_figures": 6,
+    "members": 6, "peer": 6,
+    "batch": 7, "knobs": 7, "knob_figures": 7, "tables": 7,
+}
+STAGES.update({f"studies.{name}": stage for name, stage in STUDIES.items()})
+
+
+def _module_key(parts: list[str]) -> str | None:
+    """'x' for tdem.x, 'studies.x' for tdem.studies.x, 'studies' for the package itself."""
+    if len(parts) < 2 or parts[0] != "tdem":
+        return None
+    if parts[1] == "studies":
+        return "studies." + parts[2] if len(parts) > 2 else "studies"
+    return parts[1]
+
+
+def _targets(node: ast.ImportFrom, package: list[str]) -> list[list[str]]:
+    """The dotted module paths an ImportFrom reaches (a name of a package counts as a module)."""
+    base = package[:len(package) - node.level + 1] if node.level else []
+    full = base + (node.module.split(".") if node.module else [])
+    if full in (["tdem"], ["tdem", "studies"]):
+        return [full + [a.name] for a in node.names]
+    return [full]
 
 
 def tdem_imports(path: Path) -> set[str]:
-    """tdem modules a file imports, at any depth (function-level imports too)."""
+    """tdem modules a file imports, at any depth (function-level imports too), as STAGES keys."""
+    package = ["tdem", "studies"] if path.parent.name == "studies" else ["tdem"]
     out = set()
     for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.ImportFrom):
-            mod = node.module or ""
-            if node.level == 1:                            # from .x import y / from . import x
-                out.update([mod.split(".")[0]] if mod else [a.name for a in node.names])
-            elif mod == "tdem":
-                out.update(a.name for a in node.names)
-            elif mod.startswith("tdem."):
-                out.add(mod.split(".")[1])
+            found = _targets(node, package)
         elif isinstance(node, ast.Import):
-            out.update(a.name.split(".")[1] for a in node.names if a.name.startswith("tdem."))
+            found = [a.name.split(".") for a in node.names]
+        else:
+            continue
+        out.update(k for k in map(_module_key, found) if k)
     return out
 
 
+def _key(path: Path) -> str:
+    return f"studies.{path.stem}" if path.parent.name == "studies" else path.stem
+
+
+def modules() -> list[Path]:
+    return sorted((ROOT / "tdem").glob("*.py")) + sorted((ROOT / "tdem" / "studies").glob("*.py"))
+
+
 def graph() -> dict[str, set[str]]:
-    return {p.stem: tdem_imports(p) & set(STAGES) for p in sorted((ROOT / "tdem").glob("*.py"))}
+    return {_key(p): tdem_imports(p) & set(STAGES) for p in modules()}
 
 
 def test_every_module_has_a_stage():
     assert set(graph()) == set(STAGES)
+
+
+def test_the_engine_never_imports_the_studies():
+    """No module of tdem/ outside tdem/studies imports tdem.studies or one of its modules."""
+    bad = {p.name: sorted(k for k in tdem_imports(p) if k.startswith("studies"))
+           for p in sorted((ROOT / "tdem").glob("*.py"))}
+    assert {name: deps for name, deps in bad.items() if deps} == {}
 
 
 def test_no_import_from_a_lower_stage_to_a_higher_one():
@@ -92,7 +130,7 @@ def test_tests_import_no_tool_and_tools_no_test_helper():
 def function_lengths(folder: Path) -> list[int]:
     """Lines of every function and method (def line to last line, docstring included)."""
     out = []
-    for p in folder.glob("*.py"):
+    for p in folder.rglob("*.py"):
         for node in ast.walk(ast.parse(p.read_text())):
             if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
                 out.append(node.end_lineno - node.lineno + 1)

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 import tdem
-from tdem import members, metrics, references, variants
+from tdem import metrics, references
+from tdem.studies import members, variants
 from tdem.geometry import region_particles
 from tdem.lattice import KIND_STEEL
 from tdem.results import read_lattice
@@ -26,7 +27,7 @@ E_C, NU_C, F_C = 32e9, 0.2, 39e6        # scenes/concrete/mivelaz_2d.toml, measu
 
 @pytest.fixture(scope="module")
 def default_member():
-    """The default scene's event loop to its own stop (tdem.members.peak_state) and its pins."""
+    """The default scene's event loop to its own stop (tdem.studies.members.peak_state) and its pins."""
     sc = load_scene(DEFAULT)
     p = prepare(sc)
     pins = [p.lattice.points[region_particles(s.region, p.lattice.points, p.lattice.cell_index)][0]
@@ -209,8 +210,8 @@ def test_the_pera_beams_hand_values_against_a_hand_calculation():
     P_y = 4 M_y / L = 218.55 kN; EC2 V_Rc = 0.18 k (100 rho f_ck)^(1/3) b d with k = 1.6537,
     rho = 0.017185: 115.04 kN, so 230.08 kN of central load; I_tr = 2.4188e-3 m^4 (n = 5.366),
     L^3 / (48 E I) = 2.8318e-8 m/N, L / (4 (5/6) G A) = 9.595e-10 m/N: k = 34.16 kN/mm."""
-    from tdem.members import beam_hand_values
-    from tdem.variants import horizontal_bars
+    from tdem.studies.members import beam_hand_values
+    from tdem.studies.variants import horizontal_bars
     sc = load_scene(PERA)
     bars = horizontal_bars(sc)
     assert [y for y, _ in bars] == [0.032, 0.468]
@@ -222,7 +223,7 @@ def test_the_pera_beams_hand_values_against_a_hand_calculation():
 
 
 def test_deflection_parts_of_the_uncracked_default_beam(tmp_path):
-    """tdem.members.deflection_parts at the default scene's first event (intact, elastic): the
+    """tdem.studies.members.deflection_parts at the default scene's first event (intact, elastic): the
     deflection is beam theory's bending + shear of the transformed section within 4 % (measured
     -2.0 %), and the plane sections' fitted rotations give 92.5 % of its bending part (within
     3 points: the fit over a random lattice's particles, near the plates too, undercounts the

@@ -1,4 +1,4 @@
-"""The peer's bonds (tdem.peer): a linearized BPM rotational bond with kr = EA/l, ks = 12 EI/l^3,
+"""The peer's bonds (tdem.studies.peer): a linearized BPM rotational bond with kr = EA/l, ks = 12 EI/l^3,
 kb = EI/l, kt = GJ/l is the Euler-Bernoulli beam; the scaled masses bound the highest frequency."""
 import dataclasses
 
@@ -10,7 +10,7 @@ from tdem.beams import element_matrices
 from tdem.geometry import Solid
 from tdem.lattice import seed_nuclei, tessellate
 from tdem.model import build_model
-from tdem.peer import bpm_bonds, bpm_element_matrices, path_work, scaled_masses
+from tdem.studies.peer import bpm_bonds, bpm_element_matrices, path_work, scaled_masses
 from tdem.scene import Concrete
 
 CONCRETE = Concrete(E_b=40e9, alpha=0.85, eps_cr=1.2e-4, theta_cr=8e-4, nu_b=0.2)

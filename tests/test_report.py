@@ -1,6 +1,7 @@
-"""tdem.report (templates, doc sections, machine lines) and the small pieces the report tools
-take from the library (tdem.knobs formats, tdem.tables numbers, tdem.structural references,
-tdem.variants.bar_variant_file, tdem.batch), against values worked by hand."""
+"""tdem.studies.report (templates, doc sections, machine lines) and the small pieces the report
+tools take from the studies (tdem.studies.knobs formats, tdem.studies.tables numbers,
+tdem.studies.structural references, tdem.studies.variants.bar_variant_file, tdem.studies.batch),
+against values worked by hand."""
 import math
 from types import SimpleNamespace
 
@@ -8,8 +9,8 @@ import jinja2
 import numpy as np
 import pytest
 
-from tdem import batch, knobs, report, structural, tables
-from tdem.variants import bar_variant_file
+from tdem.studies import batch, knobs, report, structural, tables
+from tdem.studies.variants import bar_variant_file
 
 
 def test_pct_is_signed_with_one_decimal():

@@ -65,8 +65,8 @@ def test_a_bare_bar_follows_the_bilinear_curve_within_the_secant_tolerance(tmp_p
     first, last = pipe.lattice.points[[0, -1], 0]
     assert curve[-1, 3] / A_S == pytest.approx(bilinear(curve[-1, 2] / (last - first)), rel=YIELD_TOL)
     assert s["max_residual"] < 1e-10
-    # every event is a secant step, and tdem.members tells them from breaks
-    from tdem.members import yield_events
+    # every event is a secant step, and tdem.studies.members tells them from breaks
+    from tdem.studies.members import yield_events
     never = np.full(pipe.lattice.beam_count, -1)
     assert len(yield_events(curve, pipe.lattice, never)) == len(curve)
     assert len(yield_events(curve, pipe.lattice, np.where(never < 0, 1, 0))) == len(curve) - 1

@@ -21,7 +21,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tdem import metrics, references, variants
+from tdem import metrics, references
+from tdem.studies import variants
 from tdem.io import load_lattice, read_curve
 from tdem.lattice import KIND_STEEL
 from tdem.results import snapshots

@@ -26,12 +26,12 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from tdem import report  # noqa: E402
-from tdem.batch import ensure_runs  # noqa: E402
+from tdem.studies import report  # noqa: E402
+from tdem.studies.batch import ensure_runs  # noqa: E402
 from tdem.scene import load_scene  # noqa: E402
-from tdem.structural import interface_breaks  # noqa: E402
-from tdem.structural_figures import fig_interface  # noqa: E402
-from tdem.variants import bar_variant_file  # noqa: E402
+from tdem.studies.structural import interface_breaks  # noqa: E402
+from tdem.studies.structural_figures import fig_interface  # noqa: E402
+from tdem.studies.variants import bar_variant_file  # noqa: E402
 
 BASE = ROOT / "out/structural"
 BEAM_SCENE = ROOT / "scenes/pera_3pb.toml"

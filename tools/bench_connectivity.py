@@ -3,7 +3,7 @@ over intact beams) against a per-edge form of the same search, side by side on t
 
     .venv/bin/python tools/bench_connectivity.py [--cells 64] [--events 220]
 
-A 2D plate in tension (tdem.variants.plate) runs ``--events`` events; after each one, both
+A 2D plate in tension (tdem.studies.variants.plate) runs ``--events`` events; after each one, both
 searches run on the pair of particles of the beam it broke (the state the event left), timed,
 and must agree. Prints medians and means over the events after the first 20, where cracks
 have formed and the searches go far, and writes the "connectivity" section of
@@ -47,7 +47,7 @@ def main() -> int:
     init_taichi("cpu")
     from tdem.prediction import Predictor
     from tdem.run import prepare
-    from tdem.variants import parse, plate
+    from tdem.studies.variants import parse, plate
     pipe = prepare(parse(plate((args.cells, args.cells), max_events=10 ** 6),
                          ROOT / "out/bench/connectivity.toml"))
     pred = Predictor(pipe.model, pipe.dofmap)
@@ -78,7 +78,7 @@ def main() -> int:
             f"event (with the search) median {ms(event, statistics.median):.3f} ms, mean "
             f"{ms(event, statistics.mean):.3f} ms; same results")
     print(line)
-    from tdem.report import machine, machine_line, replace_section
+    from tdem.studies.report import machine, machine_line, replace_section
     text = "\n".join([
         "## The connectivity check after a break", "",
         f"`.venv/bin/python tools/bench_connectivity.py --cells {args.cells} --events {args.events}` "

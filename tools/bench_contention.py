@@ -41,7 +41,7 @@ def child(cells: int, events: int, loads: list[int]) -> None:
     from tdem.prediction import Predictor
     from tdem.run import prepare
     from tdem.solver import SOLVER_THREADS_VAR
-    from tdem.variants import parse
+    from tdem.studies.variants import parse
     pipe = prepare(parse(peer.scene("box", cells), ROOT / "out/bench/contention.toml",
                          digest="peer"))
     model = dataclasses.replace(pipe.model, inv_theta_cr=np.zeros_like(pipe.model.inv_theta_cr))
@@ -83,7 +83,7 @@ def child(cells: int, events: int, loads: list[int]) -> None:
 
 def write_doc(rows: list[dict], args) -> None:
     sys.path.insert(0, str(ROOT))
-    from tdem.report import machine, machine_line, replace_section
+    from tdem.studies.report import machine, machine_line, replace_section
     r0 = rows[0]
     table = ["| busy processes | runnable threads | one thread (ms) | default (ms) | any load (ms) | "
              "**default / one** | any load / one | CPU a default event (ms) |",

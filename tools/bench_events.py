@@ -25,7 +25,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
-from tdem.report import machine, machine_line  # noqa: E402
+from tdem.studies.report import machine, machine_line  # noqa: E402
 
 PHASES = ("kernels", "downdate", "solve", "connectivity", "refactor")
 SECTIONS = ("Event loop", "Lattice", "Structural scenes")
@@ -102,16 +102,16 @@ def write_section(doc: Path, title: str, body: str) -> None:
 
 # --------------------------------------------------------------------------- lattices
 def plate_spec(n: int) -> dict:
-    """1 m x 1 m plate, n x n cells, tension along x (tdem.variants.plate supports and load)."""
-    from tdem.variants import plate
+    """1 m x 1 m plate, n x n cells, tension along x (tdem.studies.variants.plate supports and load)."""
+    from tdem.studies.variants import plate
     d = plate(cells=(n, n), seed=1)
     d["geometry"]["box"] = [1.0, 1.0]
     return d
 
 
 def box_spec(cells, box) -> dict:
-    """3D box in tension along x (tdem.variants.bar3d supports and load)."""
-    from tdem.variants import bar3d
+    """3D box in tension along x (tdem.studies.variants.bar3d supports and load)."""
+    from tdem.studies.variants import bar3d
     d = bar3d(cells=tuple(cells))
     d["geometry"]["box"] = [float(b) for b in box]
     return d
@@ -124,7 +124,7 @@ class Bench:
     def __init__(self, spec: dict):
         from tdem.prediction import Predictor
         from tdem.run import prepare
-        from tdem.variants import parse
+        from tdem.studies.variants import parse
         t = T()
         pipe = prepare(parse(spec, Path("test.toml"), digest="test"))
         self.t_build = T() - t

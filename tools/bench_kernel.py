@@ -26,7 +26,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tools"))
 
 from bench_events import Bench, box_spec, plate_spec  # noqa: E402
-from tdem.report import machine, machine_line, render, replace_section  # noqa: E402
+from tdem.studies.report import machine, machine_line, render, replace_section  # noqa: E402
 
 T = time.perf_counter
 REPEAT = 30

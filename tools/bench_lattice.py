@@ -28,7 +28,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from tdem import lattice as L, report  # noqa: E402
+from tdem import lattice as L  # noqa: E402
+from tdem.studies import report  # noqa: E402
 from tdem.geometry import Solid  # noqa: E402
 
 T = time.perf_counter

@@ -3,7 +3,7 @@
 
     .venv/bin/python tools/bench_peer.py [--only 2D-28 ...] [--render] [--resume] [--setup]
 
-tdem builds each lattice; its beams become LAMMPS bpm/rotational bonds (tdem.peer) at theta_cr ->
+tdem builds each lattice; its beams become LAMMPS bpm/rotational bonds (tdem.studies.peer) at theta_cr ->
 infinity. LAMMPS runs in its own venv (.peer-venv, pinned, made on first use or by --setup),
 never a dependency of tdem; this file is also its worker (--worker: numpy and lammps only).
 Writes the "peer" section of docs/performance.md; raw results in out/peer/results.json. A run
@@ -167,8 +167,8 @@ if __name__ == "__main__" and "--worker" in sys.argv:
 # --------------------------------------------------------------------------- tdem's side
 def scene(kind: str, n: int) -> dict:
     """The scene dict of a case: 2D n x n plate (1 m), 3D n^3 box (1 m), or scenes/tie2d.toml;
-    tension along x (tdem.variants supports and load), theta_cr = 1 rad (its largest value)."""
-    from tdem.variants import bar3d, plate, scene_data
+    tension along x (tdem.studies.variants supports and load), theta_cr = 1 rad (its largest value)."""
+    from tdem.studies.variants import bar3d, plate, scene_data
     if kind == "tie":
         d = scene_data(ROOT / "scenes/tie2d.toml")
     else:
@@ -181,8 +181,8 @@ def scene(kind: str, n: int) -> dict:
 
 
 def peer_input(pipe, model, first, npz: Path, u_end: float) -> None:
-    """What the worker needs (tdem.peer's bonds and masses, the constraint groups) as npz."""
-    from tdem.peer import bpm_bonds, scaled_masses
+    """What the worker needs (tdem.studies.peer's bonds and masses, the constraint groups) as npz."""
+    from tdem.studies.peer import bpm_bonds, scaled_masses
     lat, dm = pipe.lattice, pipe.dofmap
     dim, nd = lat.dim, dm.nd
     con = dm.constrained.reshape(-1, nd)
@@ -230,10 +230,10 @@ def tdem_side(name: str, log) -> dict:
     scene from the shell (theta_cr = 1 rad); each the median of 3 where one takes under 10 s."""
     import dataclasses
     from tdem.io import scene_toml
-    from tdem.peer import path_work
+    from tdem.studies.peer import path_work
     from tdem.prediction import Predictor
     from tdem.run import prepare
-    from tdem.variants import parse
+    from tdem.studies.variants import parse
     kind, n = CASES[name]
     folder = OUT / name
     folder.mkdir(parents=True, exist_ok=True)
@@ -341,7 +341,7 @@ def size_fit(cases: list[dict], sums: list[dict]) -> dict:
 
 
 def render_doc(cache, names, cmd: str) -> str:
-    from tdem.report import machine_line, render, replace_section
+    from tdem.studies.report import machine_line, render, replace_section
     cases = [cache.data[f"{n}/case"] for n in names if f"{n}/case" in cache.data]
     sums = [summary(c) for c in cases]
     runs: dict[str, list[str]] = {}                 # date of a case's run -> its cases
@@ -370,7 +370,7 @@ def main(argv=None) -> int:
         if args.setup:
             return 0
     sys.path.insert(0, str(ROOT))
-    from tdem.report import JsonCache, machine
+    from tdem.studies.report import JsonCache, machine
     cache = JsonCache(OUT / "results.json")
     names = args.only or list(CASES)
     if not args.render:

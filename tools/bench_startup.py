@@ -3,7 +3,7 @@ and where it goes.
 
     .venv/bin/python tools/bench_startup.py [--repeat 5]
 
-Runs `tdem run` on the plate (tdem.variants.plate, 20 x 10 cells, 200 events at most, no VTU or
+Runs `tdem run` on the plate (tdem.studies.variants.plate, 20 x 10 cells, 200 events at most, no VTU or
 pictures) once to warm the cache, then ``--repeat`` times, and prints the wall time (min and
 median) and the CPU time (user + sys of the child) of each whole process; then, in one more
 fresh process, the CPU time (time.process_time, all threads) of its stages: import taichi,
@@ -88,7 +88,7 @@ def worker_tasks(scene: Path, out: Path, repeat: int) -> list[tuple[float, float
 
 def write_scene(folder: Path) -> Path:
     from tdem.io import scene_toml
-    from tdem.variants import plate
+    from tdem.studies.variants import plate
     path = folder / "plate20x10.toml"
     path.write_text(scene_toml(plate(cells=(20, 10))))
     return path
@@ -134,7 +134,7 @@ def main() -> int:
 def write_doc(walls, cpus, stages: str, load: float, tasks) -> None:
     """The "startup" section of docs/performance.md: the runs, the stage table, the tasks."""
     sys.path.insert(0, str(ROOT))
-    from tdem.report import machine, machine_line, replace_section
+    from tdem.studies.report import machine, machine_line, replace_section
     rows = [part.rsplit(" ", 2) for part in stages.split("; ")]
     text = "\n".join([
         f"`.venv/bin/python tools/bench_startup.py` ({time.strftime('%Y-%m-%d %H:%M')}, load "

@@ -28,7 +28,7 @@ ROOT = Path(__file__).resolve().parent.parent
 PY = sys.executable
 sys.path.insert(0, str(ROOT))
 
-from tdem.report import render  # noqa: E402
+from tdem.studies.report import render  # noqa: E402
 
 
 def seed_file(scene: Path, seed: int, folder: Path) -> Path:

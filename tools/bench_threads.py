@@ -42,7 +42,7 @@ def child(case: str, setting: str) -> None:
     import bench_peer as peer
     from tdem.prediction import Predictor
     from tdem.run import prepare
-    from tdem.variants import parse
+    from tdem.studies.variants import parse
     kind, n = peer.CASES[case]
     pipe = prepare(parse(peer.scene(kind, n), ROOT / "out/bench/threads.toml", digest="peer"))
     model = dataclasses.replace(pipe.model, inv_theta_cr=np.zeros_like(pipe.model.inv_theta_cr))
@@ -65,7 +65,7 @@ def solver_child(case: str) -> None:
     from tdem.prediction import BROKEN, Predictor
     from tdem.run import prepare
     from tdem.solver import Factor
-    from tdem.variants import parse
+    from tdem.studies.variants import parse
     kind, n = peer.CASES[case]
     pipe = prepare(parse(peer.scene(kind, n), ROOT / "out/bench/threads.toml", digest="peer"))
     pred = Predictor(pipe.model, pipe.dofmap)
@@ -151,7 +151,7 @@ def main() -> int:
 
 def write_doc(rows: list[dict], repeat: int, load0, solver: list[dict]) -> None:
     sys.path.insert(0, str(ROOT))
-    from tdem.report import machine, machine_line, replace_section
+    from tdem.studies.report import machine, machine_line, replace_section
     table = ["| lattice | particles | events to the peak | set-up, limited (s) | set-up, default (s) | "
              "to the peak, limited (s) | to the peak, default (s) | default / limited | same peak |",
              "|---|---:|---:|---:|---:|---:|---:|---:|---|"]

@@ -122,7 +122,7 @@ def main() -> int:
         print("\n".join(lines))
         return 0 if ok else 1
     from tdem.backend import init_taichi
-    from tdem.report import machine
+    from tdem.studies.report import machine
     init_taichi("cpu")
     paths = [q for q in scene_paths() if not args.only or q.stem in args.only]
     with tempfile.TemporaryDirectory() as tmp:

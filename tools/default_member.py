@@ -22,9 +22,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from tdem import io, members, references  # noqa: E402
+from tdem import io, references  # noqa: E402
+from tdem.studies import members  # noqa: E402
 from tdem.backend import init_taichi  # noqa: E402
-from tdem.report import render, replace_section  # noqa: E402
+from tdem.studies.report import render, replace_section  # noqa: E402
 from tdem.results import read_curve, read_lattice, snapshot_files  # noqa: E402
 from tdem.run import prepare, run_scene  # noqa: E402
 from tdem.scene import parse_scene  # noqa: E402

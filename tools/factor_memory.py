@@ -31,7 +31,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from tdem.report import machine, machine_line, render, replace_section  # noqa: E402
+from tdem.studies.report import machine, machine_line, render, replace_section  # noqa: E402
 
 GIB = 1024 ** 3
 EVENTS = 20          # events timed at each size (after the first factorization)

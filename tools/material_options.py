@@ -27,7 +27,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 from tdem.calibrate import STRENGTH_DROP as DROP  # noqa: E402
 from tdem.material import CALIBRATED_CELL as CELL, HELD_OUT_SEEDS as HELD_OUT, PAPER_CONCRETE  # noqa: E402
-from tdem.report import JsonCache  # noqa: E402
+from tdem.studies.report import JsonCache  # noqa: E402
 
 TOOL = "nice -n 10 .venv/bin/python tools/material_options.py"
 CONCRETES = ("paper", "mivelaz", "c30")
@@ -82,7 +82,7 @@ def bench_row(name: str, events: int) -> dict:
     from tdem.contact import make_predictor
     from tdem.run import prepare
     from tdem.scene import parse_scene
-    from tdem.variants import bar3d, plate
+    from tdem.studies.variants import bar3d, plate
     cells, box = BENCH[name]
     d = plate(cells=cells, seed=1, max_events=10**6) if len(cells) == 2 else bar3d(cells=cells, max_events=10**6)
     d["geometry"]["box"] = list(box)
@@ -115,7 +115,7 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="2D, one seed, no document")
     args = ap.parse_args()
     from tdem.backend import init_taichi
-    from tdem.report import machine, machine_line, render, replace_section
+    from tdem.studies.report import machine, machine_line, render, replace_section
     init_taichi("cpu")
     info = machine(ROOT)
     cache = JsonCache(ROOT / "out/material_options" / ("quick.json" if args.quick else "results.json"))

@@ -9,7 +9,7 @@ docs/validation.md (tools/templates/pera_beam.md) and docs/figures/pera_beam_*.p
         # these seeds (tdem sweep into out/members/pera-designed-sweep, two at a time): +40 min
 
 Finished runs in out/members/ are reused (their scene digest is checked); the analysis is
-tdem.members.beam_member, the figures tdem.structural_figures.
+tdem.studies.members.beam_member, the figures tdem.studies.structural_figures.
 """
 from __future__ import annotations
 
@@ -23,14 +23,15 @@ sys.path.insert(0, str(ROOT))
 
 import numpy as np  # noqa: E402
 
-from tdem import members, references  # noqa: E402
-from tdem.batch import ensure_runs  # noqa: E402
-from tdem.report import machine, machine_line, render, replace_section  # noqa: E402
+from tdem import references  # noqa: E402
+from tdem.studies import members  # noqa: E402
+from tdem.studies.batch import ensure_runs  # noqa: E402
+from tdem.studies.report import machine, machine_line, render, replace_section  # noqa: E402
 from tdem.results import read_curve, read_lattice, snapshot_files  # noqa: E402
 from tdem.scene import load_scene  # noqa: E402
-from tdem.structural_figures import fig_crack_views, fig_member_curves  # noqa: E402
+from tdem.studies.structural_figures import fig_crack_views, fig_member_curves  # noqa: E402
 from tdem.sweep import parse_seeds, run_sweep  # noqa: E402
-from tdem.variants import support_span  # noqa: E402
+from tdem.studies.variants import support_span  # noqa: E402
 
 E_C, NU_C, F_C = 37.272e9, 0.2, 40.963e6        # SSNL119's concrete (astest/ssnl119a.comm)
 F_T = 3.06e6                                     # its tensile strength (the same file)
@@ -53,7 +54,7 @@ def stages(out: Path, curve_u, events, targets) -> list[int]:
 
 def over_seeds(numbers: list[int], first: dict) -> list[dict]:
     """The designed-stirrup beam at more seeds (a tdem sweep, finished seeds reused): per seed,
-    tdem.members.beam_member; seed 1 is the main run's ``first``."""
+    tdem.studies.members.beam_member; seed 1 is the main run's ``first``."""
     if not numbers:
         return []
     scene_path = ROOT / "scenes" / "pera_beam_designed_stirrups.toml"
@@ -66,9 +67,9 @@ def over_seeds(numbers: list[int], first: dict) -> list[dict]:
 
 
 def deflection_parts(scene_path: Path, out: Path, span: float) -> list[dict]:
-    """tdem.members.deflection_parts of a run at 6, 10 and 14 mm, with EC2's bending (7.4.3,
+    """tdem.studies.members.deflection_parts of a run at 6, 10 and 14 mm, with EC2's bending (7.4.3,
     with and without tension stiffening) and the elastic shear term at each snapshot's force."""
-    from tdem.variants import beam_section
+    from tdem.studies.variants import beam_section
     scene = load_scene(scene_path)
     sec = beam_section(scene, E_C, NU_C)
     rows = members.deflection_parts(out, scene, (6e-3, 10e-3, 14e-3))
@@ -107,7 +108,7 @@ def main() -> int:
     parts = deflection_parts(jobs[2][1], jobs[2][2], hands["designed stirrups"]["span"])
     test_14 = float(np.interp(14e-3, *zip(*references.PERA_TEST)))     # the test, interpolated
     # SSNL119's load at 1 mm on the transformed section of the as-built beam: its bottom fibre
-    from tdem.variants import beam_section
+    from tdem.studies.variants import beam_section
     p_1mm = references.ssnl119_load(1e-3)
     sec = beam_section(load_scene(jobs[0][1]), E_C, NU_C)
     fibre_1mm = p_1mm * hands["minimum stirrups"]["span"] / 4 * sec.centroid / sec.inertia

@@ -76,7 +76,7 @@ def main() -> int:
     init_taichi("cpu")
     from bench_events import Bench, plate_spec
     from tdem import prediction
-    from tdem.report import machine, machine_line, replace_section
+    from tdem.studies.report import machine, machine_line, replace_section
     originals = {(p, a): getattr(owner(p), a) for _, p, a in PIECES}
     pred = Bench(plate_spec(args.cells)).pred
     for _ in range(3):

@@ -67,7 +67,7 @@ def child(stems: list[str]) -> None:
     from tdem.backend import init_taichi
     from tdem.run import run_scene
     from tdem.scene import parse_scene
-    from tdem.variants import scene_data
+    from tdem.studies.variants import scene_data
     init_taichi("cpu")
     for stem in stems:
         path = scene_path(stem)
@@ -105,7 +105,7 @@ def rel(a, b) -> float:
 
 def write_doc(results: dict, stems: list[str], wall: float, load0) -> None:
     sys.path.insert(0, str(ROOT))
-    from tdem.report import machine, machine_line, replace_section
+    from tdem.studies.report import machine, machine_line, replace_section
     base = results["default"]
     others = {n: r for n, r in results.items() if n != "default" and "error" not in r}
     failed = {n: r["error"] for n, r in results.items() if "error" in r}

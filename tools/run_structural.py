@@ -1,9 +1,9 @@
 #!/usr/bin/env python
 """Structural validation of tdem: the Mivelaz tie and the Pera three-point bending beam.
 
-Runs the full scenes (``tdem run``, in parallel, niced; tdem.batch), measures them against
-engineering references (tdem.structural: transformed section, Eurocode 2, beam theory, code_aster
-SSNL119), draws the figures into ``docs/figures/`` (tdem.structural_figures) and rewrites the
+Runs the full scenes (``tdem run``, in parallel, niced; tdem.studies.batch), measures them against
+engineering references (tdem.studies.structural: transformed section, Eurocode 2, beam theory, code_aster
+SSNL119), draws the figures into ``docs/figures/`` (tdem.studies.structural_figures) and rewrites the
 marked "structural" sections of ``docs/validation.md`` and ``docs/performance.md`` from
 tools/templates/structural*.md.
 
@@ -30,11 +30,12 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from tdem import references, report, structural, structural_figures as sf  # noqa: E402
-from tdem.batch import ensure_runs  # noqa: E402
+from tdem import references  # noqa: E402
+from tdem.studies import report, structural, structural_figures as sf  # noqa: E402
+from tdem.studies.batch import ensure_runs  # noqa: E402
 from tdem.metrics import THROUGH_FRACTION  # noqa: E402
 from tdem.scene import load_scene  # noqa: E402
-from tdem.variants import bar_variant_file  # noqa: E402
+from tdem.studies.variants import bar_variant_file  # noqa: E402
 
 TEMPLATES = ROOT / "tools" / "templates"
 TIE_SCENE, TIE_SMALL = ROOT / "scenes/mivelaz_tie.toml", ROOT / "scenes/mivelaz_tie_small.toml"
@@ -58,7 +59,7 @@ def jobs_of(args, base: Path) -> list[tuple]:
 
 
 def analyses(jobs: list[tuple], work: Path) -> dict:
-    """{name: results} of tdem.structural for the three runs."""
+    """{name: results} of tdem.studies.structural for the three runs."""
     out = {}
     for name, scene, run, _ in jobs:
         print(f"{name}: analysis", flush=True)
@@ -108,7 +109,7 @@ def main(argv=None) -> int:
     args = parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s", stream=sys.stdout)
     logging.getLogger("tdem").setLevel(logging.WARNING)
-    logging.getLogger("tdem.batch").setLevel(logging.INFO)
+    logging.getLogger("tdem.studies.batch").setLevel(logging.INFO)
     t_start = time.perf_counter()
     os.nice(10)
     base = ROOT / ("out/structural-quick" if args.quick else "out/structural")

@@ -14,8 +14,8 @@ inverse-P), refactorization policy (residual_tol, refactor_every; against refact
 batched breaking (batch_tolerance). Every ratio of wall times is measured in the same process,
 runs interleaved, the minimum over repeats kept (the machine is shared).
 
-The study is tdem.knobs, its error metrics tdem.metrics (tests/test_knobs.py uses the same
-definitions), its figures tdem.knob_figures; the report is tools/templates/speed_vs_error.md.
+The study is tdem.studies.knobs, its error metrics tdem.metrics (tests/test_knobs.py uses the same
+definitions), its figures tdem.studies.knob_figures; the report is tools/templates/speed_vs_error.md.
 """
 from __future__ import annotations
 
@@ -32,7 +32,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from tdem import knob_figures, knobs, report as reports  # noqa: E402
+from tdem.studies import knob_figures, knobs, report as reports  # noqa: E402
 from tdem.metrics import GRID  # noqa: E402
 
 

@@ -1,6 +1,6 @@
 """Why the Mivelaz tie member's cracks are too wide: its bars have no slip. Reads the seeds of
 tools/tie_cracks.py (out/tie-sweep/, run that first) at 1 per mille and, layer by layer through
-the thickness, how far every cell's concrete is stretched (tdem.members.tie_bond), then runs the
+the thickness, how far every cell's concrete is stretched (tdem.studies.members.tie_bond), then runs the
 scene with contact on closed cracks (`analysis.contact = "axial"`, out/tie-contact/) and with
 smaller interface rotation thresholds (out/tie-interface-<factor>/) on a few seeds to 1.04 per
 mille with `tdem sweep`, beside the same seeds without; writes the "tie-bond"
@@ -21,8 +21,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from tdem import members, metrics  # noqa: E402
-from tdem.report import machine, machine_line, render, replace_section  # noqa: E402
+from tdem import metrics  # noqa: E402
+from tdem.studies import members  # noqa: E402
+from tdem.studies.report import machine, machine_line, render, replace_section  # noqa: E402
 from tdem.results import read_summary  # noqa: E402
 from tdem.scene import load_scene  # noqa: E402
 from tdem.sweep import parse_seeds, run_sweep  # noqa: E402

@@ -6,7 +6,7 @@ docs/figures/tie_spacing_hist.png.
 
     nice .venv/bin/python tools/tie_cracks.py --seeds 1-5 --workers 2   # about 40 min, 2 shared cores
 
-A rerun skips the finished seeds (the sweep's own rule). The analysis is tdem.members.
+A rerun skips the finished seeds (the sweep's own rule). The analysis is tdem.studies.members.
 """
 from __future__ import annotations
 
@@ -18,13 +18,13 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from tdem import members  # noqa: E402
+from tdem.studies import members  # noqa: E402
 from tdem.backend import init_taichi  # noqa: E402
-from tdem.report import render, replace_section  # noqa: E402
+from tdem.studies.report import render, replace_section  # noqa: E402
 from tdem.results import read_summary  # noqa: E402
 from tdem.scene import load_scene  # noqa: E402
 from tdem.sweep import parse_seeds, run_sweep  # noqa: E402
-from tdem.variants import snapshot_variant  # noqa: E402
+from tdem.studies.variants import snapshot_variant  # noqa: E402
 
 SCENE, FIG = ROOT / "scenes" / "mivelaz_tie_member.toml", ROOT / "docs" / "figures" / "tie_spacing_hist.png"
 E_C, F_T = 32e9, 2.6e6          # scenes/concrete/mivelaz_3d.toml, as measured by tdem calibrate

@@ -10,7 +10,7 @@ pictures (the same physics, byte for byte); finished runs in out/members/ are re
 seeds of the fine mesh run with `tdem sweep` of the scene stopped at 5.2 mm (1.04 per mille: the
 same events as the full scene up to there), into out/members/tie-fine-sweep/; the coarse mesh's
 seeds are tools/tie_cracks.py's (out/tie-sweep/, run that first). The crack measures are
-tdem.members.tie_seed, as for the tie over seeds.
+tdem.studies.members.tie_seed, as for the tie over seeds.
 """
 from __future__ import annotations
 
@@ -22,13 +22,14 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from tdem import members, metrics  # noqa: E402
-from tdem.batch import ensure_runs  # noqa: E402
-from tdem.report import machine, machine_line, render, replace_section  # noqa: E402
+from tdem import metrics  # noqa: E402
+from tdem.studies import members  # noqa: E402
+from tdem.studies.batch import ensure_runs  # noqa: E402
+from tdem.studies.report import machine, machine_line, render, replace_section  # noqa: E402
 from tdem.results import read_summary  # noqa: E402
 from tdem.scene import load_scene  # noqa: E402
 from tdem.sweep import parse_seeds, run_sweep  # noqa: E402
-from tdem.variants import snapshot_variant  # noqa: E402
+from tdem.studies.variants import snapshot_variant  # noqa: E402
 
 E_C, F_T = 32e9, 2.6e6          # scenes/concrete/mivelaz_3d.toml, as measured by tdem calibrate
 OUT = ROOT / "out" / "members"

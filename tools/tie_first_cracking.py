@@ -12,7 +12,7 @@ Variants (the scene's concrete, supports and load in every one):
 - composite: the member rule, as the scene runs.
 
 Each run stops at a 30 % force drop; first cracking is the envelope before the first 20 % drop
-(tdem.members.first_cracking), k0 the first event's F / u. Writes the "tie-first-cracking"
+(tdem.studies.members.first_cracking), k0 the first event's F / u. Writes the "tie-first-cracking"
 section of docs/validation.md; the runs' numbers are kept in out/tie-first-cracking/results.json,
 from which ``--render`` writes the section again.
 """
@@ -46,12 +46,12 @@ def _init() -> None:
 def one(variant: str, seed: int) -> dict:
     """Run one variant to its first macroscopic crack; its numbers."""
     from tdem.io import read_curve
-    from tdem.members import first_cracking
+    from tdem.studies.members import first_cracking
     from tdem.metrics import first_jump
     from tdem.model import composite_chain_links
     from tdem.results import read_lattice
     from tdem.run import run_scene
-    from tdem.variants import parse, scene_data
+    from tdem.studies.variants import parse, scene_data
     d = scene_data(SCENE)
     d["seed"] = seed
     if variant == "plain":
@@ -91,7 +91,7 @@ def chain_peak_strain(d: dict, chain: np.ndarray) -> float:
         return float("nan")
     from tdem.prediction import Predictor
     from tdem.run import prepare
-    from tdem.variants import parse
+    from tdem.studies.variants import parse
     pipe = prepare(parse(d, SCENE))
     pred = Predictor(pipe.model, pipe.dofmap, pipe.scene.analysis)
     u, ev = pred._solve()
@@ -128,8 +128,8 @@ def main() -> int:
 
 def write_doc(res: list[dict], args, wall: float, date: str) -> None:
     sys.path.insert(0, str(ROOT))
-    from tdem.members import tie_references
-    from tdem.report import machine, machine_line, replace_section
+    from tdem.studies.members import tie_references
+    from tdem.studies.report import machine, machine_line, replace_section
     from tdem.scene import load_scene
     scene = load_scene(SCENE)
     ref = tie_references(scene, 32e9, 2.6e6)

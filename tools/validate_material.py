@@ -26,7 +26,7 @@ sys.path.insert(0, str(ROOT))
 
 from tdem.calibrate import STRENGTH_DROP as DROP  # noqa: E402
 from tdem.material import CALIBRATED_CELL as CELL, HELD_OUT_SEEDS as HELD_OUT, PAPER_CONCRETE  # noqa: E402
-from tdem.report import JsonCache as Cache, render, replace_section  # noqa: E402
+from tdem.studies.report import JsonCache as Cache, render, replace_section  # noqa: E402
 TOOL = "nice -n 10 .venv/bin/python tools/validate_material.py"
 TARGETS = {"mivelaz": (32e9, 0.2, 2.6e6, 39e6), "c30": (33e9, 0.2, 2.9e6, 38e6)}
 PRISM = {2: (40, 20), 3: (16, 8, 8)}          # the calibration prism (tdem.calibrate._Prism)

@@ -32,11 +32,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from tdem import report, tables  # noqa: E402
-from tdem.tables import PAPER, TARGET  # noqa: E402
+from tdem.studies import report, tables  # noqa: E402
+from tdem.studies.tables import PAPER, TARGET  # noqa: E402
 
 TOOL = "nice -n 10 .venv/bin/python tools/validate_tables.py"
-log = logging.getLogger("tdem.tables").info
+log = logging.getLogger("tdem.studies.tables").info
 
 
 def main(argv=None) -> int:
@@ -51,7 +51,7 @@ def main(argv=None) -> int:
     logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="[%(asctime)s] %(message)s",
                         datefmt="%H:%M:%S")
     logging.getLogger("tdem").setLevel(logging.WARNING)
-    logging.getLogger("tdem.tables").setLevel(logging.INFO)
+    logging.getLogger("tdem.studies.tables").setLevel(logging.INFO)
     if args.seeds < 2:
         ap.error("--seeds must be at least 2 (an sd is reported)")
     t_start = time.perf_counter()

@@ -11,8 +11,8 @@ import threading
 import time
 from pathlib import Path
 
-from .io import read_npz
-from .scene import load_scene
+from ..io import read_npz
+from ..scene import load_scene
 
 log = logging.getLogger(__name__)
 

@@ -1,4 +1,4 @@
-"""Figures of the speed-against-error study (tdem.knobs): errors against cost per knob."""
+"""Figures of the speed-against-error study (tdem.studies.knobs): errors against cost per knob."""
 from __future__ import annotations
 
 import math

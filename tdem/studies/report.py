@@ -12,7 +12,7 @@ from pathlib import Path
 import jinja2
 import numpy as np
 
-from . import io
+from .. import io
 
 
 def _lscpu() -> dict:

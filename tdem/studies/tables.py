@@ -15,10 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .calibrate import ALPHA_RANGE, calibrate
-from .errors import TdemError
-from .io import scene_toml
-from .sweep import run_sweep
+from ..calibrate import ALPHA_RANGE, calibrate
+from ..errors import TdemError
+from ..io import scene_toml
+from ..sweep import run_sweep
 
 log = logging.getLogger(__name__)
 

@@ -2,7 +2,7 @@
 the Pera three-point bending beam (docs/validation.md, tools/run_structural.py).
 
 Each analysis reads a finished run folder, builds the reference variants of its scene
-(tdem.variants: plain lattice, homogenized moduli, a virtual tension prism) and returns a dict of
+(tdem.studies.variants: plain lattice, homogenized moduli, a virtual tension prism) and returns a dict of
 plain numbers, the input of the report template and of the figures (tdem.figures).
 """
 from __future__ import annotations
@@ -14,13 +14,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .io import load_lattice
-from .lattice import KIND_INTERFACE, KIND_STEEL
-from .metrics import axial_cracks, first_jump, steel_stress, through_cracks, track_cracks
-from .references import (SSNL119, ec2_crack_spacing, ec2_shear_resistance, ec2_strain_difference,
+from ..io import load_lattice
+from ..lattice import KIND_INTERFACE, KIND_STEEL
+from ..metrics import axial_cracks, first_jump, steel_stress, through_cracks, track_cracks
+from ..references import (SSNL119, ec2_crack_spacing, ec2_shear_resistance, ec2_strain_difference,
                          transformed_axial_stiffness)
-from .results import read_cracks, read_curve, snapshots
-from .scene import load_scene
+from ..results import read_cracks, read_curve, snapshots
+from ..scene import load_scene
 from .variants import (beam_section, elastic_stiffness, lattice_tensile_strength, layer_length,
                        modulus_x, parallel_steel_modulus, plain_variant, remeshed_variant,
                        steel_area, support_span)

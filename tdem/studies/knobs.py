@@ -15,11 +15,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .homogenize import homogenize
-from .metrics import compare, curve_envelope as envelope, drift, envelope_l2, finite_run, peak_load, rel, work
-from .results import read_run
-from .run import prepare, run_scene
-from .scene import load_scene
+from ..homogenize import homogenize
+from ..metrics import compare, curve_envelope as envelope, drift, envelope_l2, finite_run, peak_load, rel, work
+from ..results import read_run
+from ..run import prepare, run_scene
+from ..scene import load_scene
 from .variants import bar3d, knob, parse, plate, quiet, scale_load
 
 DELTAS = (1e-4, 1e-3, 1e-2, 5e-2)                   # 1e-4: a probe below the asked set

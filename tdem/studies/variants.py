@@ -11,15 +11,15 @@ from pathlib import Path
 
 import numpy as np
 
-from .homogenize import uniaxial
-from .io import read_curve
-from .lattice import KIND_STEEL
-from .model import build_model
-from .prediction import Predictor
-from .references import Section
-from .run import prepare, run_scene
-from .scene import parse_scene
-from .geometry import region_particles
+from ..homogenize import uniaxial
+from ..io import read_curve
+from ..lattice import KIND_STEEL
+from ..model import build_model
+from ..prediction import Predictor
+from ..references import Section
+from ..run import prepare, run_scene
+from ..scene import parse_scene
+from ..geometry import region_particles
 
 
 CONCRETE = {"E_b": 40e9, "alpha": 0.85, "eps_cr": 1.2e-4, "theta_cr": 8.0e-4}
@@ -63,7 +63,7 @@ def scene_data(path: Path) -> dict:
 def snapshot_variant(src: Path, dst: Path, every: int) -> Path:
     """Write ``dst``: the scene file ``src`` with snapshots every ``every`` events and no VTU or
     renders (the same physics, so the same curve), unless ``dst`` already holds exactly that."""
-    from .io import scene_toml
+    from ..io import scene_toml
     d = tomllib.loads(Path(src).read_text())
     d["output"] = {"every": every, "vtu": False, "render": False}
     dst = Path(dst)

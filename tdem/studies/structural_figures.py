@@ -1,4 +1,4 @@
-"""Figures of the structural cases (tdem.structural): the tie's force-strain curve and crack
+"""Figures of the structural cases (tdem.studies.structural): the tie's force-strain curve and crack
 openings, the beam's load-deflection curve and crack openings, broken facets of snapshots seen
 along an axis."""
 from __future__ import annotations
@@ -10,11 +10,11 @@ from matplotlib.cm import ScalarMappable
 from matplotlib.collections import LineCollection, PolyCollection
 from matplotlib.colors import Normalize
 
-from .figures import agg_figure, save_png
-from .metrics import envelope
-from .references import PERA_TEST, SSNL119, ec2_strain_difference
-from .render import CRACK_CMAP, load_view
-from .results import crack_history, read_curve
+from ..figures import agg_figure, save_png
+from ..metrics import envelope
+from ..references import PERA_TEST, SSNL119, ec2_strain_difference
+from ..render import CRACK_CMAP, load_view
+from ..results import crack_history, read_curve
 from .structural import F_T
 
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .assembly import assemble
-from .model import Model
+from ..assembly import assemble
+from ..model import Model
 
 
 def bpm_bonds(model: Model) -> dict[str, np.ndarray]:

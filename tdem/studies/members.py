@@ -12,10 +12,10 @@ from pathlib import Path
 
 import numpy as np
 
-from . import io, metrics, references
-from .figures import agg_figure, save_png
-from .model import BeamState
-from .results import read_curve, read_lattice, snapshot_files
+from .. import io, metrics, references
+from ..figures import agg_figure, save_png
+from ..model import BeamState
+from ..results import read_curve, read_lattice, snapshot_files
 
 STRAINS = (0.5e-3, 1.0e-3, 1.5e-3)        # mean strains of the tie's stages
 OFF_AXIS = 45.0                           # degrees: a broken beam "off the axis"
@@ -92,7 +92,7 @@ def tension_stiffening(ref: dict, force: float, strain: float) -> float:
 def bar_share_before_cracking(curve: np.ndarray, lat) -> tuple[float, float]:
     """Share of the beams broken up to the first jump that touch a bar particle, and the share
     of all breakable (not steel) beams that do."""
-    from .lattice import KIND_STEEL
+    from ..lattice import KIND_STEEL
     touch = (lat.particle_bar[lat.beam_nodes] >= 0).any(axis=1)
     early = curve[: metrics.first_jump(curve[:, 3]) + 1, 4].astype(int)
     return float(touch[early].mean()), float(touch[lat.beam_kind != KIND_STEEL].mean())
@@ -190,7 +190,7 @@ def layer_strains(lat, u: np.ndarray, eps_cr: float, across: int = 2) -> list[di
 def broken_by_angle(lat, broken: np.ndarray, bounds=(0.0, 0.3, 0.6, 0.9, 1.0)) -> list[dict]:
     """Shares of the breakable (not steel) beams broken, by |cos| of their angle to x in the bins
     ``bounds`` (the last bin closed)."""
-    from .lattice import KIND_STEEL
+    from ..lattice import KIND_STEEL
     c = np.abs(lat.beam_normal[:, 0])
     breakable = lat.beam_kind != KIND_STEEL
     hit = np.zeros(len(c), bool)
@@ -205,7 +205,7 @@ def broken_by_angle(lat, broken: np.ndarray, bounds=(0.0, 0.3, 0.6, 0.9, 1.0)) -
 def tie_bond(out: str | Path, ref: dict, eps_cr: float, strain: float = 1.0e-3) -> dict:
     """Where a tie's concrete has cracked at the snapshot nearest ``strain``: layer_strains across
     z, broken_by_angle, and the share of the breakable beams broken."""
-    from .lattice import KIND_STEEL
+    from ..lattice import KIND_STEEL
     out = Path(out)
     curve, lat, files = read_curve(out), read_lattice(out), snapshot_files(out)
     ev = snapshot_near(curve, files, strain, ref["L"])
@@ -224,7 +224,7 @@ def peak_state(pipe, max_events: int, drop: float) -> dict:
     its peak (or ``max_events``), keeping the first event's (force, displacement) and, at the
     peak event, u = lambda u1 with the beams alive and the EA (secants included) it was solved
     with; the count of steel beams that took a secant step."""
-    from .prediction import Predictor
+    from ..prediction import Predictor
     pred = Predictor(pipe.model, pipe.dofmap)
     first, peak = None, None
     while pred.events < max_events:
@@ -245,7 +245,7 @@ def moment_partition(lat, ei: np.ndarray, peak: dict, x: float) -> dict:
     the centroid of the concrete compression, sagging positive) and the shares of it carried by
     the steel, the concrete beams in tension and those in compression; steel force (N) and the
     lever arm from the compression centroid to the bar (m)."""
-    from .lattice import KIND_STEEL
+    from ..lattice import KIND_STEEL
     cut = metrics.cut_beams(lat, x, peak["alive"])
     n = metrics.axial_forces(lat, peak["ea"], peak["u"], cut)
     steel = lat.beam_kind[cut] == KIND_STEEL
@@ -264,7 +264,7 @@ def plain_cracking(scene_path: Path, seed: int, out: Path) -> dict:
     """First cracking force (N) of a tie's concrete alone, with the scene's supports and load:
     "plain" (no bars, the lattice as drawn) and "remeshed" (the bar nuclei moved onto the bars,
     no steel: the remeshing of docs/model.md, section 6, alone), each to a 50 % force drop."""
-    from .run import run_scene
+    from ..run import run_scene
     from .variants import parse, scene_data
     res = {}
     for name in ("plain", "remeshed"):
@@ -313,7 +313,7 @@ def deflection_parts(out: Path, scene, near: tuple, envelope: float = 0.95) -> l
     rotation, cracks included), integrated from each of the first two supports to the load,
     the mean of the two halves. The rest ("rest") is the shear and local deformation that plane
     sections leave out."""
-    from .geometry import region_particles
+    from ..geometry import region_particles
     lat, curve = read_lattice(out), read_curve(out)
     sup = [region_particles(s.region, lat.points, lat.cell_index) for s in scene.supports[:2]]
     x_sup = sorted(float(lat.points[p, 0].mean()) for p in sup)
@@ -356,7 +356,7 @@ def _ec2_deflection_values(sec, span: float, f_t: float, at: float, d: float) ->
 def yield_events(curve: np.ndarray, lat, broken_event: np.ndarray) -> np.ndarray:
     """Rows of ``curve`` that are secant steps of the steel (the event's beam is a steel beam
     that the event did not break)."""
-    from .lattice import KIND_STEEL
+    from ..lattice import KIND_STEEL
     beams, events = curve[:, 4].astype(int), curve[:, 0].astype(int)
     return np.flatnonzero((lat.beam_kind[beams] == KIND_STEEL) & (broken_event[beams] != events))
 
