@@ -699,7 +699,7 @@ class FractureRun:
             self.service.restore(ck)
         pred.restore(ck)
         if not self._stopped(pred):
-            self.final = None               # the run goes on: its last stop was only max_events
+            self.final = None               # the run goes on: it had ended only at max_events
         self._drop_stale_snapshots()
         keep = set(self._snapshot_events())
         path = self.out / REACTIONS
