@@ -424,12 +424,13 @@ def tension_reinforcement(scene, frame, e_c: float) -> dict | None:
     tension half."""
     from .cracks import longitudinal_bars
     from .references import Section, ec2_effective_height, ec2_equivalent_diameter
+    from .scene import bar_area
     face, h = frame.faces[0], frame.h
     bars = [(k, abs(y - face)) for k, y in longitudinal_bars(scene, frame.axis, frame.depth, frame.band)]
     half = [(k, z) for k, z in bars if z <= h / 2]
     if not half:
         return None
-    area = {k: np.pi * scene.rebars[k].diameter ** 2 / 4 for k, _ in bars}
+    area = {k: bar_area(scene.rebars[k].diameter) for k, _ in bars}
     d = h - sum(area[k] * z for k, z in half) / sum(area[k] for k, _ in half)
     x = None
     if frame.bending:

@@ -9,6 +9,7 @@ import numpy as np
 from .errors import TdemError
 from .geometry import region_particles
 from .lattice import KIND_INTERFACE, KIND_STEEL, Lattice
+from .scene import bar_area
 
 NU_STEEL = 0.3
 
@@ -70,7 +71,7 @@ def build_model(lat: Lattice, concrete, rebars=(), plates=(), file: str = "scene
     inv_theta = np.full(lat.beam_count, 1.0 / concrete.theta_cr)
     for b, bar in enumerate(rebars):
         steel = (lat.beam_kind == KIND_STEEL) & (lat.beam_bar == b)
-        a_s, i_s = np.pi * bar.diameter**2 / 4.0, np.pi * bar.diameter**4 / 64.0
+        a_s, i_s = bar_area(bar.diameter), np.pi * bar.diameter**4 / 64.0
         ea = np.where(steel, bar.E * a_s, ea)
         ei = np.where(steel, bar.E * i_s, ei)
         gj = np.where(steel, bar.E / (2.0 * (1.0 + NU_STEEL)) * 2.0 * i_s if lat.dim == 3 else 0.0, gj)
@@ -87,7 +88,7 @@ def build_model(lat: Lattice, concrete, rebars=(), plates=(), file: str = "scene
     for b, bar in enumerate(rebars):
         if bar.link == "composite":
             chain = composite_chain_links(lat, b)
-            a_s = np.pi * bar.diameter**2 / 4.0
+            a_s = bar_area(bar.diameter)
             scale[chain] = np.maximum(chain_beta - a_s / lat.beam_facet[chain], 0.0)
     ea, ei, gj = ea * scale, ei * scale, gj * scale
     for plate in plates:

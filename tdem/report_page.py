@@ -354,6 +354,7 @@ def hand_values(run: Run) -> list[tuple[str, str, str, str]]:
     a beam in bending with bars (flexural, cracking load, stiffness), a tie (transformed axial
     stiffness, cracking force), a strength test (its calibration targets)."""
     from . import references as ref
+    from .scene import bar_area
     rec, c = run.record, run.curve
     if rec is None or not len(c):
         return []
@@ -381,14 +382,14 @@ def hand_values(run: Run) -> list[tuple[str, str, str, str]]:
     pull = any(k == "ux" and v > 0 for ld in loads for k, v in ld["displacement"])
     bars = _longitudinal(rec, 0, float(size[0]))
     e_s = bars[0]["E"] if bars else 200e9
-    layers = tuple((float(np.asarray(b["points"])[0, 1] - run.lo[1]), math.pi * b["diameter"] ** 2 / 4)
+    layers = tuple((float(np.asarray(b["points"])[0, 1] - run.lo[1]), bar_area(b["diameter"]))
                    for b in bars)
     xs = _support_x(run)
     if down and len(xs) >= 2 and bars:
         span = max(xs) - min(xs)
         tension = [b for b, (y, _) in zip(bars, layers) if y < h / 2]
-        a_s = sum(math.pi * b["diameter"] ** 2 / 4 for b in tension)
-        d = h - sum(math.pi * b["diameter"] ** 2 / 4 * (np.asarray(b["points"])[0, 1] - run.lo[1])
+        a_s = sum(bar_area(b["diameter"]) for b in tension)
+        d = h - sum(bar_area(b["diameter"]) * (np.asarray(b["points"])[0, 1] - run.lo[1])
                     for b in tension) / a_s if a_s else None
         f_y = min((b["f_y"] for b in tension if b.get("f_y")), default=None)
         if f_y and "fc" in f and d:
@@ -407,7 +408,7 @@ def hand_values(run: Run) -> list[tuple[str, str, str, str]]:
                             "4 f_t I_tr / (y_bottom L)"))
     elif pull and bars and "E" in f:
         a_c = h * width
-        a_s = sum(math.pi * b["diameter"] ** 2 / 4 for b in bars)
+        a_s = sum(bar_area(b["diameter"]) for b in bars)
         k = ref.transformed_axial_stiffness(f["E"], a_c, e_s, a_s, float(size[0]))
         if k0:
             out.append(("axial stiffness before cracking", f"{k / 1e6:.4g} kN/mm", f"{k0 / 1e6:.4g} kN/mm",

@@ -27,7 +27,7 @@ from .material import ENVELOPE_WINDOW, UniaxialSetup, elastic_constants, envelop
 from .model import Model, build_model
 from .contact import OP_CONTACT_OFF, OP_CONTACT_ON, OP_GROUP, OP_SPRING_ON, make_predictor
 from .prediction import BROKEN, OP_BREAK, OP_PIN, OP_REFACTOR, OP_SOFTEN, OP_YIELD, IllConditioned, Predictor
-from .scene import Scene
+from .scene import Scene, bar_area
 
 log = logging.getLogger(__name__)
 
@@ -908,7 +908,7 @@ def beam_fields(pipe: Pipeline, sec: forces.Sections, u: np.ndarray) -> dict[str
     M_j (T in 3D) in N and N m, and steel_stress (Pa, steel beams; 0 elsewhere)."""
     lat = pipe.lattice
     out = forces.beam_forces(lat, sec, u)
-    area = np.array([np.pi * b.diameter ** 2 / 4.0 for b in pipe.scene.rebars])
+    area = np.array([bar_area(b.diameter) for b in pipe.scene.rebars])
     out["steel_stress"] = forces.steel_stress(lat, out["N"], area)
     return out
 

@@ -93,6 +93,11 @@ class Concrete:
 LINKS = ("replace", "parallel", "composite")
 
 
+def bar_area(diameter: float) -> float:
+    """The cross-section area of a round bar of the given diameter (m^2): pi d^2 / 4."""
+    return math.pi * diameter ** 2 / 4
+
+
 @dataclass(frozen=True)
 class Rebar:
     points: np.ndarray = field(repr=False)   # (M, dim) polyline vertices, m

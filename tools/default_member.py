@@ -11,7 +11,6 @@ plate (a plate that cannot rotate), "flat load" drives the whole top layer of th
 from __future__ import annotations
 
 import argparse
-import math
 import shutil
 import sys
 import tempfile
@@ -28,11 +27,11 @@ from tdem.backend import init_taichi  # noqa: E402
 from tdem.studies.report import render, replace_section  # noqa: E402
 from tdem.results import read_curve, read_lattice, snapshot_files  # noqa: E402
 from tdem.run import prepare, run_scene  # noqa: E402
-from tdem.scene import parse_scene  # noqa: E402
+from tdem.scene import bar_area, parse_scene  # noqa: E402
 
 SCENE = ROOT / "tdem" / "scenes" / "default.toml"
 B, D, SPAN, PLATE, F_C, F_Y = 0.1, 0.17, 0.96, 0.10, 39e6, 500e6   # the scene's header
-A_S = math.pi * 0.010 ** 2 / 4
+A_S = bar_area(0.010)
 CUTS = (0.445, 0.5)                                      # just outside the load plate; mid-span
 
 

@@ -16,6 +16,7 @@ from .. import io, metrics, references
 from ..figures import agg_figure, save_png
 from ..model import BeamState
 from ..results import read_curve, read_lattice, snapshot_files
+from ..scene import bar_area
 
 STRAINS = (0.5e-3, 1.0e-3, 1.5e-3)        # mean strains of the tie's stages
 OFF_AXIS = 45.0                           # degrees: a broken beam "off the axis"
@@ -29,7 +30,7 @@ def tie_references(scene, e_c: float, f_t: float) -> dict:
     length, width, thick = scene.geometry.box
     phi = scene.rebars[0].diameter
     z_bar = float(min(b.points[0][2] for b in scene.rebars))
-    a_s = sum(math.pi * b.diameter ** 2 / 4 for b in scene.rebars)
+    a_s = sum(bar_area(b.diameter) for b in scene.rebars)
     cover, e_s = z_bar - phi / 2, scene.rebars[0].E
     rho = a_s / (2 * min(2.5 * z_bar, thick / 2) * width)
     s_rmax = references.ec2_crack_spacing(cover, phi, rho)

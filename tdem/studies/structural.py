@@ -20,7 +20,7 @@ from ..metrics import axial_cracks, first_jump, steel_stress, through_cracks, tr
 from ..references import (SSNL119, ec2_crack_spacing, ec2_shear_resistance, ec2_strain_difference,
                          transformed_axial_stiffness)
 from ..results import read_cracks, read_curve, snapshots
-from ..scene import load_scene
+from ..scene import bar_area, load_scene
 from .variants import (beam_section, elastic_stiffness, lattice_tensile_strength, layer_length,
                        modulus_x, parallel_steel_modulus, plain_variant, remeshed_variant,
                        steel_area, support_span)
@@ -210,7 +210,7 @@ def beam_curve(res: dict, out: Path, scene, c: np.ndarray) -> None:
     res["stop_force_drop"] = scene.analysis.stop_force_drop
     h = res["h"]
     d_eff = h - min(bar.points[0][1] for bar in scene.rebars)
-    a_sl = sum(np.pi * bar.diameter ** 2 / 4 for bar in scene.rebars if bar.points[0][1] < h / 2)
+    a_sl = sum(bar_area(bar.diameter) for bar in scene.rebars if bar.points[0][1] < h / 2)
     res["f_ck"] = F_CK
     res["V_Rd_c"] = ec2_shear_resistance(res["b"], d_eff, a_sl, F_CK)
     res["k0"] = float(f[0] / u[0])
@@ -340,7 +340,7 @@ def cracked_section(res: dict, bar_y: float = 0.032, phi: float = 0.032) -> dict
     sigma_s = (P L / 4) / (A_s z), z = 0.9 d, at SSNL119's 14 and 26.8 mm loads (two bars)."""
     (d1, p1), (d2, p2), (d3, p3) = SSNL119
     z = 0.9 * (res["h"] - bar_y)
-    a_s = 2 * np.pi * phi ** 2 / 4
+    a_s = 2 * bar_area(phi)
     return {"ref_peak": float(np.interp(res["u_peak"], [0.0, d1, d2, d3], [0.0, p1, p2, p3])),
             "z": z, "sigma": [p * res["span"] / 4 / (a_s * z) for p in (p2, p3)]}
 

@@ -18,7 +18,7 @@ from ..model import build_model
 from ..prediction import Predictor
 from ..references import Section
 from ..run import prepare, run_scene
-from ..scene import parse_scene
+from ..scene import bar_area, parse_scene
 from ..geometry import region_particles
 
 
@@ -160,7 +160,7 @@ def elastic_stiffness(scene) -> float:
 
 
 def steel_area(scene) -> float:
-    return float(sum(np.pi * b.diameter ** 2 / 4 for b in scene.rebars))
+    return float(sum(bar_area(b.diameter) for b in scene.rebars))
 
 
 def layer_length(lat) -> float:
@@ -184,7 +184,7 @@ def horizontal_bars(scene) -> tuple:
         p = np.asarray(bar.points, float)
         if np.allclose(p[:, 1:], p[0, 1:]):
             y = round(float(p[0, 1]), 9)
-            layers[y] = layers.get(y, 0.0) + np.pi * bar.diameter ** 2 / 4
+            layers[y] = layers.get(y, 0.0) + bar_area(bar.diameter)
     return tuple(sorted(layers.items()))
 
 
