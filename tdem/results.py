@@ -20,8 +20,16 @@ from .model import BeamState
 
 
 def read_summary(out: str | Path) -> dict:
-    """summary.json of a run folder."""
-    return json.loads((Path(out) / "summary.json").read_text())
+    """OUT/summary.json; a missing or damaged one is a TdemError naming it."""
+    path = Path(out) / "summary.json"
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise TdemError(str(path), "", f"damaged run file ({type(exc).__name__})",
+                        has_value=False) from None
+    if not isinstance(data, dict):
+        raise TdemError(str(path), "", "damaged run file (not a JSON object)", has_value=False)
+    return data
 
 
 def read_curve(out: str | Path) -> np.ndarray:

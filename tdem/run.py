@@ -27,6 +27,7 @@ from .material import ENVELOPE_WINDOW, UniaxialSetup, elastic_constants, envelop
 from .model import Model, build_model
 from .contact import OP_CONTACT_OFF, OP_CONTACT_ON, OP_GROUP, OP_SPRING_ON, make_predictor
 from .prediction import BROKEN, OP_BREAK, OP_PIN, OP_REFACTOR, OP_SOFTEN, OP_YIELD, IllConditioned, Predictor
+from .results import read_summary
 from .scene import Scene, bar_area
 
 log = logging.getLogger(__name__)
@@ -193,19 +194,6 @@ def _homogenized_state(pipe: Pipeline, out: Path, fields: list[np.ndarray]) -> N
                            breaking_index(eps, dth, model.inv_eps_cr, model.inv_theta_cr), extra,
                            beam_fields(pipe, sec, u))
     io.write_pvd(out / "tdem.pvd", [(0, 0, "vtu/particles_0000000.vtu")])    # no crack: no cracks VTU
-
-
-def read_summary(out: Path) -> dict:
-    """OUT/summary.json; a missing or damaged one is a TdemError naming it."""
-    path = Path(out) / "summary.json"
-    try:
-        data = json.loads(path.read_text())
-    except (OSError, ValueError) as exc:
-        raise TdemError(str(path), "", f"damaged run file ({type(exc).__name__})",
-                        has_value=False) from None
-    if not isinstance(data, dict):
-        raise TdemError(str(path), "", "damaged run file (not a JSON object)", has_value=False)
-    return data
 
 
 def finished_summary(out: Path, scene: Scene, max_events: int | None) -> dict | None:
