@@ -18,6 +18,7 @@ from .beams import secant_ratio, yield_switch_strain
 from .errors import NumericalError, TdemError
 from .kernels import BeamKernels
 from .model import BeamState, Model, tooth_strain
+from .scene import SOLVER_DEFAULTS
 from .solver import Factor, low_rank_factor
 
 log = logging.getLogger(__name__)
@@ -108,7 +109,7 @@ class Event:
     dth: np.ndarray | None = field(default=None, repr=False)   # (B,) per unit load factor
 
 
-KNOBS = {"criterion": "exact", "residual_tol": 1e-10, "refactor_every": 0, "batch_tolerance": 0.0}
+KNOBS = dict(SOLVER_DEFAULTS)   # the scene's defaults (tdem.scene.SOLVER_DEFAULTS)
 # (contact.make_predictor also takes contact = "none" | "axial")
 
 

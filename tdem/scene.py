@@ -713,6 +713,8 @@ def _load(r: _Reader, dim: int) -> Load:
 
 
 KINDS = ("fracture", "homogenize", "uniaxial")
+# the solver knobs of [analysis] a scene may leave out, and their values then (tdem.prediction.KNOBS)
+SOLVER_DEFAULTS = {"criterion": "exact", "residual_tol": 1e-10, "refactor_every": 0, "batch_tolerance": 0.0}
 
 
 def _analysis(r: _Reader) -> Analysis:
@@ -724,12 +726,14 @@ def _analysis(r: _Reader) -> Analysis:
         stop_force_drop=r.get("stop_force_drop", float, None, lambda v: 0 < v < 1, "must be in (0, 1)"),
         stop_displacement=r.get("stop_displacement", float, None, lambda v: 0 < v <= LENGTH[1],
                                 f"must be in (0, {LENGTH[1]:g}] m"),
-        criterion=r.get("criterion", str, "exact", lambda v: v in ("exact", "inverse-P"),
+        criterion=r.get("criterion", str, SOLVER_DEFAULTS["criterion"], lambda v: v in ("exact", "inverse-P"),
                         'must be "exact" or "inverse-P"'),
-        residual_tol=r.get("residual_tol", float, 1e-10, lambda v: 0 < v <= 1e-6,
+        residual_tol=r.get("residual_tol", float, SOLVER_DEFAULTS["residual_tol"], lambda v: 0 < v <= 1e-6,
                            "must be in (0, 1e-6]"),
-        refactor_every=r.get("refactor_every", int, 0, lambda v: v >= 0, "must be >= 0"),
-        batch_tolerance=r.get("batch_tolerance", float, 0.0, lambda v: 0 <= v < 1, "must be in [0, 1)"),
+        refactor_every=r.get("refactor_every", int, SOLVER_DEFAULTS["refactor_every"], lambda v: v >= 0,
+                              "must be >= 0"),
+        batch_tolerance=r.get("batch_tolerance", float, SOLVER_DEFAULTS["batch_tolerance"],
+                              lambda v: 0 <= v < 1, "must be in [0, 1)"),
         contact=r.get("contact", str, "none", lambda v: v in ("none", "axial") and
                       (v == "none" or kind != "homogenize"),
                       'must be "none" or "axial" (and "none" for kind = "homogenize")'),

@@ -8,7 +8,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from .knobs import DELTAS
+from .knobs import DEFAULT_TOL, DELTAS
 
 
 def _fig(w, h):
@@ -137,13 +137,13 @@ def fig_refactor(R: dict, figdir: Path) -> Path:
         ax = fig.add_subplot(1, len(ref), i + 1)
         same = [v for v, d in res["variants"].items() if d["same_as_default"]]
         for v, d in res["variants"].items():
-            if v in same and v != "tol=1e-10":
+            if v in same and v != DEFAULT_TOL:
                 continue
-            label = f"{', '.join(same)} (the same run)" if v == "tol=1e-10" and len(same) > 1 else v
+            label = f"{', '.join(same)} (the same run)" if v == DEFAULT_TOL and len(same) > 1 else v
             err = max(d["lambda_max_rel"], d["envelope_l2"], d["u1_rel"] if math.isfinite(d["u1_rel"]) else 0)
             ax.plot(max(err, 1e-17), 1 / d["speedup_wall"], "o", ms=4)
             ax.annotate(label, (max(err, 1e-17), 1 / d["speedup_wall"]), textcoords="offset points",
-                        xytext=(3, 3 if v != "tol=1e-10" else -9), fontsize=6)
+                        xytext=(3, 3 if v != DEFAULT_TOL else -9), fontsize=6)
         ax.axhline(1.0, color="0.5", lw=0.5)
         ax.set_xscale("log")
         ax.set_xlabel("drift error vs refactor_every = 1 (max of lambda, u1, envelope)")

@@ -19,12 +19,13 @@ from ..homogenize import homogenize
 from ..metrics import compare, curve_envelope as envelope, drift, envelope_l2, finite_run, peak_load, rel, work
 from ..results import read_run
 from ..run import prepare, run_scene
-from ..scene import load_scene
+from ..scene import SOLVER_DEFAULTS, load_scene
 from .variants import bar3d, knob, parse, plate, quiet, scale_load
 
 DELTAS = (1e-4, 1e-3, 1e-2, 5e-2)                   # 1e-4: a probe below the asked set
 TOLS = (1e-6, 1e-8, 1e-10, 1e-12, 1e-13, 1e-14)     # 1e-13, 1e-14: probes below the range
 EVERY = (100, 10)
+DEFAULT_TOL = f"tol={SOLVER_DEFAULTS['residual_tol']:g}"   # the run at the scene default
 # crack counting: a macro-crack counts when its area projected on the cross-section (normal x),
 # area * |n_x| from cracks.csv, is at least this fraction of the cross-section
 CRACK_FRACTION = {"plate2d": 0.5, "tie2d": 0.5, "tie2d-test": 0.5, "mivelaz-tie-small": 0.5,
@@ -238,7 +239,7 @@ def refactor_study(base: Path, cases: dict, quick: bool, log) -> dict:
         variants.update({f"every={n}": knob(sc, refactor_every=n) for n in EVERY})
         runs = timed(variants, base / name, 2 if name == "tie2d-test" else 1, CRACK_FRACTION[name], log)
         ref = runs["every=1"]
-        default = runs["tol=1e-10"]
+        default = runs[DEFAULT_TOL]
         res = {"particles": ref["summary"]["particles"], "cells": list(sc.lattice.cells),
                "ref": {"wall": ref["wall"], "events": ref["summary"]["events"],
                        "refactorizations": ref["summary"]["refactorizations"],
@@ -356,7 +357,7 @@ def conclusions(R: dict) -> dict:
                                                             d["peak"]) < 0.01}
         # the cheapest: fewest refactorizations (the default first among equals); wall times
         # of identical runs differ only by noise
-        fastest = min(good, key=lambda v: (good[v]["refactorizations"], v != "tol=1e-10")) if good else None
+        fastest = min(good, key=lambda v: (good[v]["refactorizations"], v != DEFAULT_TOL)) if good else None
         c["refactor"][s] = {"ok": sorted(good), "fastest": fastest,
                             "speedup": good[fastest]["speedup_wall"] if fastest else None}
     return c
