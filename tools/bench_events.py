@@ -25,13 +25,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
-from tdem.studies.report import machine, machine_line  # noqa: E402
+from tdem.studies.report import machine, machine_line, replace_titled_section  # noqa: E402
 
 PHASES = ("kernels", "downdate", "solve", "connectivity", "refactor")
-SECTIONS = ("Event loop", "Lattice", "Structural scenes")
-PLACEHOLDER = {"Event loop": "(filled by tools/bench_events.py)",
-               "Lattice": "(filled by tools/bench_lattice.py)",
-               "Structural scenes": "(filled by tools/run_structural.py)"}
 PROTOCOL = (
     "Protocol: one process; per lattice one Predictor and two mirror factors of the same K_ff. "
     "After each event (`Predictor.step()`: tdem's one-pass downdate carries the forward "
@@ -47,57 +43,6 @@ PROTOCOL = (
     "noise hits them alike.")
 TARGET_OLD, TARGET_NEW = 0.75, 1.15      # targets: 3D event / bare floor, 2D event / fused floor
 T, CPU = time.perf_counter, time.process_time      # wall; CPU of every thread of the process
-
-
-# --------------------------------------------------------------------------- shared helpers
-def write_section(doc: Path, title: str, body: str) -> None:
-    """Replace (or add) the section "## title" of doc, keeping everything else verbatim.
-
-    A section runs from its header to the next "## " header or "<!-- " marker line, so blocks
-    that other tools keep between HTML markers (tools/run_structural.py writes its section
-    between <!-- structural:begin --> and <!-- structural:end -->) are never touched. Missing
-    sections of SECTIONS get their placeholder line, in order; "Structural scenes" counts as
-    present when its header (any suffix) or its marker block is there.
-    """
-    doc = Path(doc)
-    text = doc.read_text() if doc.exists() else (
-        "# Performance\n\nMeasured by the tools in `tools/`; each section names the command that "
-        "rewrites it.\n")
-    lines = text.splitlines(keepends=True)
-    if lines and not lines[-1].endswith("\n"):
-        lines[-1] += "\n"
-
-    def header(name: str) -> int | None:
-        for k, line in enumerate(lines):
-            if line.rstrip("\n") == f"## {name}" or (
-                    name == "Structural scenes" and (line.startswith("## Structural scenes")
-                                                     or line.startswith("<!-- structural:begin"))):
-                return k
-        return None
-
-    def block(name: str, content: str) -> list[str]:
-        return [f"## {name}\n", "\n", *(content.strip() + "\n").splitlines(keepends=True), "\n"]
-
-    for i, name in enumerate(SECTIONS):
-        content = body if name == title else PLACEHOLDER[name]
-        k = header(name)
-        if k is None:                       # insert before the first later section present
-            later = [header(n) for n in SECTIONS[i + 1:]]
-            later = [x for x in later if x is not None]
-            at = min(later) if later else len(lines)
-            if at == len(lines) and lines and lines[-1].strip():
-                lines.append("\n")
-                at = len(lines)
-            lines[at:at] = block(name, content)
-        elif name == title:
-            end = next((j for j in range(k + 1, len(lines))
-                        if lines[j].startswith("## ") or lines[j].startswith("<!-- ")), len(lines))
-            lines[k:end] = block(name, content)
-    out = "".join(lines).rstrip("\n") + "\n"
-    doc.parent.mkdir(parents=True, exist_ok=True)
-    tmp = doc.with_suffix(doc.suffix + ".tmp")
-    tmp.write_text(out)
-    os.replace(tmp, doc)
 
 
 # --------------------------------------------------------------------------- lattices
@@ -362,7 +307,7 @@ def main(argv=None) -> int:
     flags = "".join(f" --{k}" for k in ("quick", "growth") if getattr(args, k))
     flags += f" --events {args.events}" if args.events != 20 else ""
     body = report(res, data, ".venv/bin/python tools/bench_events.py" + flags)
-    write_section(doc, "Event loop", body)
+    replace_titled_section(doc, "Event loop", body)
     print(body)
     return 0
 
