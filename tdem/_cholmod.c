@@ -31,6 +31,14 @@
 #include <string.h>
 #include <unistd.h>
 #include <cholmod.h>
+#if defined(__x86_64__) || defined(__i386__)
+#include <immintrin.h>
+#define TDEM_X86 1
+#define cpu_relax() __builtin_ia32_pause()
+#else
+#define TDEM_X86 0
+#define cpu_relax() ((void) 0)
+#endif
 
 #define TDEM_BAD_ARG (-100)
 #define NOT_APPLIED (-200)      /* the one pass does not apply: CHOLMOD does the update */
@@ -52,9 +60,14 @@ typedef struct {
     int planned;             /* plan made (or found not worth making) for the current pattern */
     int serial_back;         /* 1: the back solve on one thread whatever the plan */
     int any_load;            /* 1: the second thread even when no core is free for it */
+    int simd;                /* onepass row loops: 0 scalar, 1 AVX2 (where the CPU has it) */
+    double *wm;              /* batched onepass workspace: n x 8 GROUPS_MAX, zero between calls */
+    void *wm_base;           /* its allocation (wm aligned to 64 bytes in it) */
+    int groups;              /* groups per batched pass, 1 to GROUPS_MAX (1: one by one) */
 } tdem_chol;
 
 #define RANK_MAX 8
+#define GROUPS_MAX 8             /* updates (groups of columns of C) in one batched pass */
 
 static int status(tdem_chol *h) { return h->cm.status == CHOLMOD_OK ? 0 : h->cm.status; }
 
@@ -97,7 +110,7 @@ static long now_ns(void)
         int seen_ = (watch); \
         (ok) = 1; \
         for (int spin_ = 0; !(cond); spin_++) { \
-            if (spin_ < 2000) { __builtin_ia32_pause(); continue; } \
+            if (spin_ < 2000) { cpu_relax(); continue; } \
             sched_yield(); \
             if (!(give_up)) continue; \
             int now_ = (watch); \
@@ -149,7 +162,7 @@ struct backplan {
     /* the one-pass update's path (job 2): A publishes column k's scalars in q[k], then sets
      * pub = k + 1; B does the rows >= R of the columns below the split */
     struct pcol *q;
-    int qcap, pub, ncol;
+    int qcap, pub, ncol, simd;
     double *Lx, *w;
     const int *Li;
     long split;              /* paths split between the threads (whoever did B's share) */
@@ -241,6 +254,7 @@ static void back_b(struct backplan *pl)
 }
 
 static void path_b(struct backplan *pl);
+static int simd_supported(void);
 
 static void *back_worker(void *arg)
 {
@@ -553,6 +567,9 @@ static void free_numeric(tdem_chol *h)
     cholmod_free_dense(&h->e, &h->cm);
     free(h->iperm);
     free(h->w);
+    free(h->wm_base);
+    h->wm = NULL;
+    h->wm_base = NULL;
     free(h->mark);
     plan_free(h);
     h->iperm = NULL;
@@ -570,6 +587,8 @@ tdem_chol *tdem_new(void)
     cholmod_start(&h->cm);
     h->cm.print = 0;         /* errors come back as status codes, never printed */
     h->sorted = -1;
+    h->simd = simd_supported();
+    h->groups = GROUPS_MAX;
     return h;
 }
 
@@ -686,12 +705,12 @@ static int check_rows(tdem_chol *h, int nrows, const int *rows)
 
 /* The diagonal of path column j: d_j, the g_r of the k steps, w_j saved and cleared, and x_j
  * (xo old, returned xn new). */
-static inline __attribute__((always_inline)) int pivot(
-    int j, int ncol, double sigma, const int *Lp, double *Lx, double *x, double *w,
+static inline __attribute__((always_inline)) int pivot_at(
+    int j, int ncol, double sigma, const int *Lp, double *Lx, double *x, double *wr,
     double *alpha, double *g, double *wj, double *xo, double *xn)
 {
     int bad = 0;
-    double d = Lx[Lp[j]], *wr = w + (size_t) j * RANK_MAX;
+    double d = Lx[Lp[j]];
 #pragma GCC unroll 8
     for (int r = 0; r < ncol; r++) {
         double pj = wr[r], an = alpha[r] + sigma * pj * pj / d;
@@ -712,6 +731,14 @@ static inline __attribute__((always_inline)) int pivot(
     return bad;
 }
 
+/* The pivot of a single update (workspace rows of RANK_MAX doubles). */
+static inline __attribute__((always_inline)) int pivot(
+    int j, int ncol, double sigma, const int *Lp, double *Lx, double *x, double *w,
+    double *alpha, double *g, double *wj, double *xo, double *xn)
+{
+    return pivot_at(j, ncol, sigma, Lp, Lx, x, w + (size_t) j * RANK_MAX, alpha, g, wj, xo, xn);
+}
+
 /* Entry q of path column j (row i): the k steps on l_ij and w_i, and its share of acc_i. */
 #define STEP(q, wj, g, xo, xn) do { \
         double l = Lx[q], lo = l; \
@@ -723,7 +750,7 @@ static inline __attribute__((always_inline)) int pivot(
 
 /* Rows [q0, q1) of a path column: the k steps (STEP) for each; rows are distinct, so two
  * threads can share a column by rows with the same arithmetic per row. */
-static inline __attribute__((always_inline)) void path_rows(
+static inline __attribute__((always_inline)) void scalar_rows(
     int q0, int q1, int ncol, const int *Li, double *Lx, double *w, const double *wj,
     const double *g, double xo, double xn)
 {
@@ -733,19 +760,185 @@ static inline __attribute__((always_inline)) void path_rows(
     }
 }
 
+/* ---- the same row loop in SIMD: 4 rows of a column at once (AVX2), lane t doing row t with
+ * the scalar loop's very operations in the very same order (a multiply, then an add or a
+ * subtract: no fused multiply-add, and the file is built with -ffp-contract=off), so the
+ * factor is bitwise the scalar one. The 4 rows' workspace lines (w_i and acc_i: 8 doubles,
+ * each at its own place) are transposed into 8 vectors of 4 rows by 128-bit loads and
+ * unpacks, and back. Chosen at run time (``tdem_simd``): any x86-64 runs the shim, and a
+ * CPU without AVX2 (or another architecture) takes the scalar loop. */
+
+/* One group's columns on a path column (the batched pass has one per beam): its place in the
+ * workspace row (off), its rank k, the pivot's scalars. */
+struct act {
+    int off, k;
+    double wj[RANK_MAX], g[RANK_MAX], xo, xn;
+};
+
+#if TDEM_X86
+#define AVX2_FN __attribute__((target("avx2")))
+#define LOAD_PAIR(s, A, B) do { \
+        __m256d ac_ = _mm256_insertf128_pd(_mm256_castpd128_pd256(_mm_load_pd(p0 + (s))), \
+                                           _mm_load_pd(p2 + (s)), 1); \
+        __m256d bd_ = _mm256_insertf128_pd(_mm256_castpd128_pd256(_mm_load_pd(p1 + (s))), \
+                                           _mm_load_pd(p3 + (s)), 1); \
+        (A) = _mm256_unpacklo_pd(ac_, bd_); \
+        (B) = _mm256_unpackhi_pd(ac_, bd_); \
+    } while (0)
+#define STORE_PAIR(s, A, B) do { \
+        __m256d ac_ = _mm256_unpacklo_pd((A), (B)), bd_ = _mm256_unpackhi_pd((A), (B)); \
+        _mm_store_pd(p0 + (s), _mm256_castpd256_pd128(ac_)); \
+        _mm_store_pd(p2 + (s), _mm256_extractf128_pd(ac_, 1)); \
+        _mm_store_pd(p1 + (s), _mm256_castpd256_pd128(bd_)); \
+        _mm_store_pd(p3 + (s), _mm256_extractf128_pd(bd_, 1)); \
+    } while (0)
+
+/* One group's k steps on 4 rows (their lines p0-p3 at the group's offset), l in L; returns the
+ * new l. The slot pairs that hold w (and the pair of acc, slot 7) are loaded and stored. */
+static inline __attribute__((always_inline, target("avx2"))) __m256d block4(
+    __m256d L, int k, double *p0, double *p1, double *p2, double *p3, const double *wj,
+    const double *g, double xo, double xn)
+{
+    __m256d W[RANK_MAX];
+    for (int r = 0; r < RANK_MAX; r++) W[r] = _mm256_setzero_pd();   /* (for the compiler) */
+    int pairs = (k + 1) / 2;
+#pragma GCC unroll 4
+    for (int s = 0; s < pairs; s++) LOAD_PAIR(2 * s, W[2 * s], W[2 * s + 1]);
+    if (pairs < RANK_MAX / 2) LOAD_PAIR(RANK_MAX - 2, W[RANK_MAX - 2], W[RANK_MAX - 1]);
+    __m256d lo = L;
+#pragma GCC unroll 8
+    for (int r = 0; r < k; r++) {
+        W[r] = _mm256_sub_pd(W[r], _mm256_mul_pd(_mm256_set1_pd(wj[r]), L));
+        L = _mm256_add_pd(L, _mm256_mul_pd(_mm256_set1_pd(g[r]), W[r]));
+    }
+    W[ACC] = _mm256_add_pd(W[ACC], _mm256_sub_pd(_mm256_mul_pd(lo, _mm256_set1_pd(xo)),
+                                                 _mm256_mul_pd(L, _mm256_set1_pd(xn))));
+#pragma GCC unroll 4
+    for (int s = 0; s < pairs; s++) STORE_PAIR(2 * s, W[2 * s], W[2 * s + 1]);
+    if (pairs < RANK_MAX / 2) STORE_PAIR(RANK_MAX - 2, W[RANK_MAX - 2], W[RANK_MAX - 1]);
+    return L;
+}
+
+/* One group (rank k, constant where inlined) on rows [q0, q1) of rows ``stride`` doubles
+ * apart: 4 rows at a time, the rest by the scalar step. */
+static inline __attribute__((always_inline, target("avx2"))) void avx2_rows_k(
+    int q0, int q1, int k, const int *Li, double *Lx, double *w, int stride, const double *wj,
+    const double *g, double xo, double xn)
+{
+    int q = q0;
+    for (; q + 4 <= q1; q += 4) {
+        double *p0 = w + (size_t) Li[q] * stride, *p1 = w + (size_t) Li[q + 1] * stride;
+        double *p2 = w + (size_t) Li[q + 2] * stride, *p3 = w + (size_t) Li[q + 3] * stride;
+        __m256d L = _mm256_loadu_pd(Lx + q);
+        L = block4(L, k, p0, p1, p2, p3, wj, g, xo, xn);
+        _mm256_storeu_pd(Lx + q, L);
+    }
+    int ncol = k;
+    for (; q < q1; q++) {
+        double *wi = w + (size_t) Li[q] * stride;
+        STEP(q, wj, g, xo, xn);
+    }
+}
+
+AVX2_FN static void avx2_rows(int q0, int q1, int k, const int *Li, double *Lx, double *w,
+                              int stride, const double *wj, const double *g, double xo,
+                              double xn)
+{
+    switch (k) {        /* constant k: the loops over r unroll */
+        case 1: avx2_rows_k(q0, q1, 1, Li, Lx, w, stride, wj, g, xo, xn); break;
+        case 3: avx2_rows_k(q0, q1, 3, Li, Lx, w, stride, wj, g, xo, xn); break;
+        case 6: avx2_rows_k(q0, q1, 6, Li, Lx, w, stride, wj, g, xo, xn); break;
+        default: avx2_rows_k(q0, q1, k, Li, Lx, w, stride, wj, g, xo, xn);
+    }
+}
+
+/* Several groups on rows [q0, q1) (the batched pass): each group's steps in turn on each
+ * row, l carried from one group to the next, as sequential single updates would do them. */
+AVX2_FN static void avx2_rows_many(int q0, int q1, int na, const struct act *a, const int *Li,
+                                   double *Lx, double *w, int stride)
+{
+    int q = q0;
+    for (; q + 4 <= q1; q += 4) {
+        double *r0 = w + (size_t) Li[q] * stride, *r1 = w + (size_t) Li[q + 1] * stride;
+        double *r2 = w + (size_t) Li[q + 2] * stride, *r3 = w + (size_t) Li[q + 3] * stride;
+        __m256d L = _mm256_loadu_pd(Lx + q);
+        for (int t = 0; t < na; t++) {
+            const struct act *c = a + t;
+            int o = c->off;
+            switch (c->k) {
+                case 6: L = block4(L, 6, r0 + o, r1 + o, r2 + o, r3 + o, c->wj, c->g, c->xo, c->xn); break;
+                case 3: L = block4(L, 3, r0 + o, r1 + o, r2 + o, r3 + o, c->wj, c->g, c->xo, c->xn); break;
+                default: L = block4(L, c->k, r0 + o, r1 + o, r2 + o, r3 + o, c->wj, c->g, c->xo, c->xn);
+            }
+        }
+        _mm256_storeu_pd(Lx + q, L);
+    }
+    for (; q < q1; q++) {
+        double *row = w + (size_t) Li[q] * stride;
+        for (int t = 0; t < na; t++) {
+            const struct act *c = a + t;
+            double *wi = row + c->off;
+            int ncol = c->k;
+            STEP(q, c->wj, c->g, c->xo, c->xn);
+        }
+    }
+}
+
+/* Whether this CPU runs the AVX2 loops. */
+static int simd_supported(void)
+{
+    __builtin_cpu_init();
+    return __builtin_cpu_supports("avx2") ? 1 : 0;
+}
+#else
+static int simd_supported(void) { return 0; }
+#endif
+
+/* The scalar loop of the batched pass (avx2_rows_many's arithmetic, one row at a time). */
+#define STEP_K(K) do { const int ncol = (K); STEP(q, c->wj, c->g, c->xo, c->xn); } while (0)
+static void scalar_rows_many(int q0, int q1, int na, const struct act *a, const int *Li,
+                             double *Lx, double *w, int stride)
+{
+    for (int q = q0; q < q1; q++) {
+        double *row = w + (size_t) Li[q] * stride;
+        for (int t = 0; t < na; t++) {
+            const struct act *c = a + t;
+            double *wi = row + c->off;
+            switch (c->k) {     /* constant ncol: the loops over r unroll */
+                case 6: STEP_K(6); break;
+                case 3: STEP_K(3); break;
+                default: STEP_K(c->k);
+            }
+        }
+    }
+}
+
+/* Rows [q0, q1) of a path column, by the SIMD loop where simd (bitwise the scalar one). */
+static inline __attribute__((always_inline)) void path_rows(
+    int q0, int q1, int ncol, const int *Li, double *Lx, double *w, const double *wj,
+    const double *g, double xo, double xn, int simd)
+{
+#if TDEM_X86
+    if (simd) { avx2_rows(q0, q1, ncol, Li, Lx, w, RANK_MAX, wj, g, xo, xn); return; }
+#else
+    (void) simd;
+#endif
+    scalar_rows(q0, q1, ncol, Li, Lx, w, wj, g, xo, xn);
+}
+
 /* A path is shared between the threads from this many entries of L on its columns. */
 #ifndef PATH_PARALLEL_MIN
 #define PATH_PARALLEL_MIN 1000000L
 #endif
 
 static inline __attribute__((always_inline)) void rows_of(
-    const struct pcol *c, int q0, int ncol, const int *Li, double *Lx, double *w)
+    const struct pcol *c, int q0, int ncol, const int *Li, double *Lx, double *w, int simd)
 {
     switch (ncol) {     /* constant ncol: the loops over r unroll */
-        case 1: path_rows(q0, c->p + c->len, 1, Li, Lx, w, c->wj, c->g, c->xo, c->xn); break;
-        case 3: path_rows(q0, c->p + c->len, 3, Li, Lx, w, c->wj, c->g, c->xo, c->xn); break;
-        case 6: path_rows(q0, c->p + c->len, 6, Li, Lx, w, c->wj, c->g, c->xo, c->xn); break;
-        default: path_rows(q0, c->p + c->len, ncol, Li, Lx, w, c->wj, c->g, c->xo, c->xn);
+        case 1: path_rows(q0, c->p + c->len, 1, Li, Lx, w, c->wj, c->g, c->xo, c->xn, simd); break;
+        case 3: path_rows(q0, c->p + c->len, 3, Li, Lx, w, c->wj, c->g, c->xo, c->xn, simd); break;
+        case 6: path_rows(q0, c->p + c->len, 6, Li, Lx, w, c->wj, c->g, c->xo, c->xn, simd); break;
+        default: path_rows(q0, c->p + c->len, ncol, Li, Lx, w, c->wj, c->g, c->xo, c->xn, simd);
     }
 }
 
@@ -757,7 +950,7 @@ static void path_b(struct backplan *pl)
         int ok;
         WAIT_FOR(load_acq(&pl->pub) > k || load_acq(&pl->next) != k, load_acq(&pl->pub), 1, ok);
         if (!ok || !claim_one(&pl->next, k)) return;
-        rows_of(&pl->q[k], pl->q[k].s, pl->ncol, pl->Li, pl->Lx, pl->w);
+        rows_of(&pl->q[k], pl->q[k].s, pl->ncol, pl->Li, pl->Lx, pl->w, pl->simd);
         __atomic_fetch_add(&pl->shared, 1, __ATOMIC_RELAXED);
         store_rel(&pl->done, k + 1);
     }
@@ -806,7 +999,7 @@ static int path_split(const struct pcol *q, int m, const int *Li, long work)
  * found on the way). */
 static inline __attribute__((always_inline)) int serial_path(
     int j, int n, int ncol, double sigma, int sorted, const int *Lp, const int *Li,
-    const int *Lnz, double *Lx, double *x, double *w, double *alpha)
+    const int *Lnz, double *Lx, double *x, double *w, double *alpha, int simd)
 {
     double g[RANK_MAX] = {0}, wj[RANK_MAX] = {0};
     int bad = 0;
@@ -814,6 +1007,11 @@ static inline __attribute__((always_inline)) int serial_path(
         int p = Lp[j], len = Lnz[j];
         double xo, xn;
         bad |= pivot(j, ncol, sigma, Lp, Lx, x, w, alpha, g, wj, &xo, &xn);
+        if (sorted) {
+            path_rows(p + 1, p + len, ncol, Li, Lx, w, wj, g, xo, xn, simd);
+            j = len > 1 ? Li[p + 1] : -1;
+            continue;
+        }
         int next = n;
         for (int q = p + 1; q < p + len; q++) {
             int i = Li[q];
@@ -835,7 +1033,7 @@ static inline __attribute__((always_inline)) int serial_path(
  * the serial one whoever does which rows. Returns the first column of the tail (A alone). */
 static inline __attribute__((always_inline)) int shared_head(
     struct backplan *pl, int m, long work, int ncol, double sigma, const int *Lp,
-    const int *Li, double *Lx, double *x, double *w, double *alpha, int *bad)
+    const int *Li, double *Lx, double *x, double *w, double *alpha, int *bad, int simd)
 {
     struct pcol *q = pl->q;
     int ends[32], levels = 0;
@@ -855,6 +1053,7 @@ static inline __attribute__((always_inline)) int shared_head(
     pl->Li = Li;
     pl->Lx = Lx;
     pl->w = w;
+    pl->simd = simd;
     int given = dispatch(pl, 2, ends[levels - 1], 1);    /* a core was free */
     for (int l = 0, k0 = 0; l < levels; k0 = ends[l++]) {
         for (int k = k0; k < ends[l]; k++) {
@@ -862,11 +1061,11 @@ static inline __attribute__((always_inline)) int shared_head(
             *bad |= pivot(c->j, ncol, sigma, Lp, Lx, x, w, alpha, c->g, c->wj, &c->xo, &c->xn);
             if (given) store_rel(&pl->pub, k + 1);
             path_rows(c->p + 1, given ? c->s : c->p + c->len, ncol, Li, Lx, w, c->wj, c->g,
-                      c->xo, c->xn);
+                      c->xo, c->xn, simd);
         }
         if (given)
             for (int k = take_rest(pl, ends[l]); k < ends[l]; k++)
-                rows_of(&q[k], q[k].s, ncol, Li, Lx, w);
+                rows_of(&q[k], q[k].s, ncol, Li, Lx, w, simd);
     }
     return ends[levels - 1];
 }
@@ -899,7 +1098,8 @@ static int walk_path(struct backplan *pl, int j, const int *Lp, const int *Li, c
  * NULL: the path on this thread alone. */
 static inline __attribute__((always_inline)) int onepass_path(
     int j, int n, int ncol, double sigma, int sorted, const int *Lp, const int *Li,
-    const int *Lnz, double *Lx, double *x, double *w, struct backplan *pl, int any_load)
+    const int *Lnz, double *Lx, double *x, double *w, struct backplan *pl, int any_load,
+    int simd)
 {
     double alpha[RANK_MAX] = {0};
     for (int r = 0; r < ncol; r++) alpha[r] = 1.0;
@@ -911,10 +1111,10 @@ static inline __attribute__((always_inline)) int onepass_path(
     if (pl != NULL && !free) pl->loaded++;
     int m = free ? walk_path(pl, j, Lp, Li, Lnz, &work) : -1;
     if (m > 1 && work >= PATH_PARALLEL_MIN) {
-        int K = shared_head(pl, m, work, ncol, sigma, Lp, Li, Lx, x, w, alpha, &bad);
+        int K = shared_head(pl, m, work, ncol, sigma, Lp, Li, Lx, x, w, alpha, &bad, simd);
         if (K > 0) j = pl->q[K].j;           /* the tail, on this thread */
     }
-    return bad | serial_path(j, n, ncol, sigma, sorted, Lp, Li, Lnz, Lx, x, w, alpha);
+    return bad | serial_path(j, n, ncol, sigma, sorted, Lp, Li, Lnz, Lx, x, w, alpha, simd);
 }
 
 /* Whether every column of the simplicial L has its rows in increasing order. */
@@ -960,10 +1160,104 @@ static int onepass(tdem_chol *h, double sigma, int nrows, const int *prow, const
     struct backplan *pl = h->plan;           /* the back solve's thread, where it runs */
     if (pl == NULL || h->serial_back || !sorted || !pl->started || pl->pid != getpid()) pl = NULL;
     switch (ncol) {     /* the ranks of beams (3 in 2D, 6 in 3D), secant steps and pins */
-        case 1: bad = onepass_path(j, n, 1, sigma, sorted, Lp, Li, Lnz, Lx, x, w, pl, h->any_load); break;
-        case 3: bad = onepass_path(j, n, 3, sigma, sorted, Lp, Li, Lnz, Lx, x, w, pl, h->any_load); break;
-        case 6: bad = onepass_path(j, n, 6, sigma, sorted, Lp, Li, Lnz, Lx, x, w, pl, h->any_load); break;
-        default: bad = onepass_path(j, n, ncol, sigma, sorted, Lp, Li, Lnz, Lx, x, w, pl, h->any_load); break;
+        case 1: bad = onepass_path(j, n, 1, sigma, sorted, Lp, Li, Lnz, Lx, x, w, pl, h->any_load, h->simd); break;
+        case 3: bad = onepass_path(j, n, 3, sigma, sorted, Lp, Li, Lnz, Lx, x, w, pl, h->any_load, h->simd); break;
+        case 6: bad = onepass_path(j, n, 6, sigma, sorted, Lp, Li, Lnz, Lx, x, w, pl, h->any_load, h->simd); break;
+        default: bad = onepass_path(j, n, ncol, sigma, sorted, Lp, Li, Lnz, Lx, x, w, pl, h->any_load, h->simd); break;
+    }
+    return bad ? CHOLMOD_NOT_POSDEF : 0;
+}
+
+/* The batched one pass: ``groups`` updates (each C_g, nrows[g] x ncol[g], on its rows; the
+ * arrays of all groups one after another) in passes of up to GROUPS_MAX groups, each pass one
+ * walk over the union of the groups' paths. Row i of the workspace holds each group's 8 doubles
+ * (w and acc, as in a single update) one after another. At each union column, the groups whose
+ * own path holds it (from their first column, parent by parent) take their pivots in turn, and
+ * on each row each of them takes its steps in turn, l going from one group to the next: per
+ * entry of L, per pivot and per entry of x, the very operations of the single updates done
+ * one after another, so the factor and x are bitwise theirs (the other groups' steps never
+ * touch a group's w or acc). Returns NOT_APPLIED where the one pass does not apply to all
+ * groups (the caller then does them one by one), else as onepass. */
+static int onepass_many(tdem_chol *h, double sigma, int groups, const int *nrows,
+                        const int *rows, const int *ncol, const double *c, const double *db)
+{
+    cholmod_factor *L = h->L;
+    if (h->method != 0 || L->is_super || L->is_ll || L->xtype != CHOLMOD_REAL ||
+        L->itype != CHOLMOD_INT || L->dtype != CHOLMOD_DOUBLE)
+        return NOT_APPLIED;
+    int n = h->n;
+    if (h->sorted < 0) h->sorted = columns_sorted(L);
+    if (!h->sorted) return NOT_APPLIED;
+    for (int g = 0; g < groups; g++)
+        if (nrows[g] > 64 || ncol[g] > RANK_MAX - 1) return NOT_APPLIED;
+    if (h->mark == NULL) {
+        h->mark = calloc((size_t) n, sizeof(int));
+        h->stamp = 0;
+        if (h->mark == NULL) return NOT_APPLIED;
+    }
+    if (h->wm == NULL) {
+        size_t bytes = (size_t) n * RANK_MAX * GROUPS_MAX * sizeof(double) + 64;
+        h->wm_base = calloc(bytes, 1);       /* pages only touched where the paths go */
+        if (h->wm_base == NULL) return NOT_APPLIED;
+        h->wm = (double *) (((size_t) h->wm_base + 63) / 64 * 64);
+    }
+    const int *Lp = L->p, *Li = L->i, *Lnz = L->nz;
+    double *Lx = L->x, *x = h->x->x, *w = h->wm;
+    /* every group's rows in the pattern of its first column (onepass's check, all before any
+     * change: the one pass adds no entry, so the pattern stays the same throughout) */
+    for (int g = 0, ro = 0; g < groups; ro += nrows[g++]) {
+        int j = n;
+        for (int k = 0; k < nrows[g]; k++) if (h->iperm[rows[ro + k]] < j) j = h->iperm[rows[ro + k]];
+        if (++h->stamp == 0x7fffffff) { memset(h->mark, 0, (size_t) n * sizeof(int)); h->stamp = 1; }
+        for (int q = Lp[j]; q < Lp[j] + Lnz[j]; q++) h->mark[Li[q]] = h->stamp;
+        for (int k = 0; k < nrows[g]; k++) if (h->mark[h->iperm[rows[ro + k]]] != h->stamp) return NOT_APPLIED;
+    }
+    int bad = 0;
+    for (int g0 = 0, ro0 = 0, co0 = 0; g0 < groups; ) {
+        int G = groups - g0 < h->groups ? groups - g0 : h->groups, stride = RANK_MAX * G;
+        int cur[GROUPS_MAX];
+        double alpha[GROUPS_MAX][RANK_MAX];
+        struct act a[GROUPS_MAX];
+        for (int t = 0, ro = ro0, co = co0; t < G; t++) {
+            int g = g0 + t, m = nrows[g], k = ncol[g];
+            cur[t] = n;
+            for (int i = 0; i < m; i++) {
+                int pr = h->iperm[rows[ro + i]];
+                double *wk = w + (size_t) pr * stride + RANK_MAX * t;
+                for (int r = 0; r < k; r++) wk[r] = c[co + (size_t) r * m + i];
+                if (db != NULL) wk[ACC] += db[ro + i];
+                if (pr < cur[t]) cur[t] = pr;
+            }
+            for (int r = 0; r < RANK_MAX; r++) alpha[t][r] = 1.0;
+            ro += m;
+            co += m * k;
+        }
+        for (;;) {
+            int j = n, na = 0;
+            for (int t = 0; t < G; t++) if (cur[t] < j) j = cur[t];
+            if (j >= n) break;
+            int p = Lp[j], len = Lnz[j];
+            for (int t = 0; t < G; t++) {
+                if (cur[t] != j) continue;
+                struct act *e = a + na++;
+                e->off = RANK_MAX * t;
+                e->k = ncol[g0 + t];
+                bad |= pivot_at(j, e->k, sigma, Lp, Lx, x, w + (size_t) j * stride + e->off,
+                                alpha[t], e->g, e->wj, &e->xo, &e->xn);
+            }
+#if TDEM_X86
+            if (h->simd) avx2_rows_many(p + 1, p + len, na, a, Li, Lx, w, stride);
+            else
+#endif
+                scalar_rows_many(p + 1, p + len, na, a, Li, Lx, w, stride);
+            int parent = len > 1 ? Li[p + 1] : n;
+            for (int t = 0; t < G; t++) if (cur[t] == j) cur[t] = parent;
+        }
+        for (int t = 0; t < G; t++) {
+            ro0 += nrows[g0 + t];
+            co0 += nrows[g0 + t] * ncol[g0 + t];
+        }
+        g0 += G;
     }
     return bad ? CHOLMOD_NOT_POSDEF : 0;
 }
@@ -976,6 +1270,24 @@ int tdem_back_threads(tdem_chol *h, int threads, int any_load)
         return TDEM_BAD_ARG;
     h->serial_back = threads == 1;
     h->any_load = any_load;
+    return 0;
+}
+
+/* The one pass's row loops: 0 scalar, 1 SIMD (AVX2) where the CPU has it (the default); both
+ * give bitwise the same factor. Returns the level now used. */
+int tdem_simd(tdem_chol *h, int level)
+{
+    if (h == NULL || (level != 0 && level != 1)) return TDEM_BAD_ARG;
+    h->simd = level && simd_supported();
+    return h->simd;
+}
+
+/* At most this many groups (1 to GROUPS_MAX, the default) in one pass of tdem_updown_many;
+ * 1: every group on its own (bitwise the same). */
+int tdem_batch_groups(tdem_chol *h, int groups)
+{
+    if (h == NULL || groups < 1 || groups > GROUPS_MAX) return TDEM_BAD_ARG;
+    h->groups = groups;
     return 0;
 }
 
@@ -1036,6 +1348,40 @@ int tdem_updown(tdem_chol *h, int update, int nrows, const int *rows, int ncol, 
     cholmod_free_sparse(&cs, &h->cm);
     free(order);
     return status(h);
+}
+
+/* ``groups`` updates (update 1) or downdates (0) in turn, A +/- C_g C_g' for g = 0, 1, ...:
+ * group g has nrows[g] distinct rows and ncol[g] columns; rows (original ordering), c (each
+ * C_g column-major) and db (the change of b on the group's rows, or NULL for no change of b in
+ * any group) hold the groups one after another. Bitwise the same as tdem_updown for each group
+ * in turn; where the one pass applies to every group (a tracked factor whose updates need no
+ * new entries), done by the batched one pass (onepass_many), else one by one. Returns as
+ * tdem_updown (the first failure, or the first warning). */
+int tdem_updown_many(tdem_chol *h, int update, int groups, const int *nrows, const int *rows,
+                     const int *ncol, const double *c, const double *db)
+{
+    if (h == NULL || h->L == NULL || groups <= 0 || nrows == NULL || rows == NULL ||
+        ncol == NULL || c == NULL)
+        return TDEM_BAD_ARG;
+    for (int g = 0, ro = 0; g < groups; ro += nrows[g++]) {
+        if (nrows[g] <= 0 || ncol[g] <= 0) return TDEM_BAD_ARG;
+        if (!check_rows(h, nrows[g], rows + ro)) return TDEM_BAD_ARG;
+    }
+    if (groups > 1 && h->groups > 1 && h->x != NULL) {
+        int done = onepass_many(h, update ? 1.0 : -1.0, groups, nrows, rows, ncol, c, db);
+        if (done != NOT_APPLIED) {
+            h->calls[0] += groups;
+            return done;
+        }
+    }
+    int warn = 0;
+    for (int g = 0, ro = 0, co = 0; g < groups; ro += nrows[g], co += nrows[g] * ncol[g], g++) {
+        int code = tdem_updown(h, update, nrows[g], rows + ro, ncol[g], c + co,
+                               db != NULL ? db + ro : NULL);
+        if (code < 0 || code == CHOLMOD_NOT_POSDEF) return code;
+        if (code != 0 && warn == 0) warn = code;
+    }
+    return warn;
 }
 
 /* out = A^-1 b (the full solve: forward, diagonal, back). */
@@ -1148,7 +1494,7 @@ int tdem_forward(tdem_chol *h, double *out)
  * since the pattern last changed), and since then: 8 the one-pass paths split between the two
  * threads, 9 the path columns whose share the second thread did, 10 the jobs not given to the
  * second thread because it had not yet left its last one, 11 those not given to it because no
- * core was free for it. */
+ * core was free for it; 12 the one pass's row loops (0 scalar, 1 AVX2). */
 long tdem_info(tdem_chol *h, int what)
 {
     if (h == NULL || h->L == NULL) return -1;
@@ -1166,6 +1512,7 @@ long tdem_info(tdem_chol *h, int what)
         case 9: return h->plan != NULL ? __atomic_load_n(&h->plan->shared, __ATOMIC_RELAXED) : 0;
         case 10: return h->plan != NULL ? h->plan->busy : 0;
         case 11: return h->plan != NULL ? h->plan->loaded : 0;
+        case 12: return h->simd;
         default: return -1;
     }
 }

@@ -313,7 +313,10 @@ class Predictor:
         """Add the forces of closed cracks to ev.forces (none here: contact.ContactPredictor)."""
 
     def _tracked_factor(self) -> Factor:
-        """The factor, tracking the state's rhs array (again, if that array was replaced)."""
+        """The factor, tracking the state's rhs array (again, if that array was replaced), with
+        a batch's breaks so far downdated."""
+        if self._deferred:
+            self._flush(go_on=True)
         if not self.factor.tracks(self.rhs):
             self.factor.track(self.rhs)
         return self.factor
@@ -357,11 +360,13 @@ class Predictor:
         beams = self._batch(lam, val, idx)
         ev = Event(self.events, val, val * self.pattern_scale, val * force1, idx, beams, u,
                    eps=evaluation.eps, dth=evaluation.dth)
+        self._deferred = [] if len(beams) > 1 else None     # a batch: its breaks in one pass
         for e in beams:
             if self.remove(int(e)):
                 ev.disconnected, ev.cut = True, self.cut
                 ev.beams = beams[: int(np.flatnonzero(beams == e)[0]) + 1]
                 break
+        self._flush()
         return ev
 
     def _yield_candidate(self, eps1: np.ndarray) -> tuple[float, int]:
@@ -425,9 +430,23 @@ class Predictor:
             if delta is not None:
                 self.rhs[rows] += delta
             return
+        if self._deferred is not None:
+            self._deferred.append((rows, c, delta))
+            return
         t = perf_counter()
         self._tracked_factor().downdate(rows, c, delta)
         self.timers["downdate"] += perf_counter() - t
+
+    # the breaks of a batch, downdated at its end (or before any other change of the factor)
+    # in one pass over their paths, bitwise as one after another (Factor.downdate_many)
+    _deferred: list | None = None
+
+    def _flush(self, go_on: bool = False) -> None:
+        terms, self._deferred = self._deferred, [] if go_on else None
+        if terms:
+            t = perf_counter()
+            self._tracked_factor().downdate_many(terms)
+            self.timers["downdate"] += perf_counter() - t
 
     def _batch(self, lam: np.ndarray, val: float, idx: int) -> np.ndarray:
         if self.batch_tolerance <= 0:
@@ -494,6 +513,8 @@ class Predictor:
 
     def _pin(self, parts: np.ndarray) -> None:
         """Hold a part's free rigid motions by an isostatic set of springs (_register_pin)."""
+        if self._deferred:
+            self._flush(go_on=True)
         self.factor.update(*self._register_pin(parts))
         self.ops.append((OP_PIN, len(self.pins) - 1))
         log.info("part of %d particles left with a free rigid motion: pinned", len(parts))

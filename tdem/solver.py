@@ -12,7 +12,10 @@ simplicial L D L' (``method="onepass"``), which reads and writes each column of 
 path once and carries x in the same pass; CHOLMOD's ``cholmod_updown_solve`` reads those columns
 twice more for x. The one pass is CHOLMOD's own method (Gill, Golub, Murray and Saunders' C1) and
 runs only where the update needs no new entries of L; otherwise, and with
-``method="cholmod"``, CHOLMOD does the update.
+``method="cholmod"``, CHOLMOD does the update. Its row loop runs in SIMD (AVX2, four rows at a
+time) where the CPU has it, bitwise the scalar loop (``Factor.simd``); several updates in turn
+(``downdate_many``: the beams of a batch) go in one pass over the union of their paths,
+bitwise the same as one after another.
 """
 from __future__ import annotations
 
@@ -61,6 +64,9 @@ def _declare(lib: ctypes.CDLL) -> ctypes.CDLL:
     lib.tdem_factorize.argtypes = [p, i, p, p, p]
     lib.tdem_track.argtypes = [p, p]
     lib.tdem_updown.argtypes = [p, i, i, p, i, p, p]
+    lib.tdem_updown_many.argtypes = [p, i, i, p, p, p, p, p]
+    lib.tdem_simd.argtypes = [p, i]
+    lib.tdem_batch_groups.argtypes = [p, i]
     lib.tdem_solve.argtypes = [p, p, p]
     lib.tdem_back.argtypes = [p, p]
     lib.tdem_back_cholmod.argtypes = [p, p]
@@ -272,6 +278,19 @@ class Factor:
                     "back threads")
         self.threads = (threads, bool(any_load))
 
+    def simd(self, on: bool = True) -> bool:
+        """The one pass's row loop in SIMD (AVX2, the default where the CPU has it) or scalar
+        (``on`` False); bitwise the same factor and forward solution either way. Returns whether
+        the SIMD loop is used now."""
+        return bool(self._lib.tdem_simd(self._handle(), int(bool(on))))
+
+    def batch_groups(self, groups: int) -> None:
+        """At most ``groups`` (1-8, 8 by default) updates of ``downdate_many`` in one pass over
+        their paths; 1: one after another. Bitwise the same factor either way."""
+        if groups not in range(1, 9):
+            raise ValueError(f"updates per batched pass: 1 to 8, got {groups!r}")
+        self._check(self._lib.tdem_batch_groups(self._handle(), groups), "batch groups")
+
     def info(self) -> dict[str, int]:
         """n, the entries stored for L, whether it is supernodal and whether LL' (else LDL'),
         how many updates the one pass and CHOLMOD did, and the threads of the back solve
@@ -282,11 +301,12 @@ class Factor:
         share the second thread did (``helper_columns``; the first thread does whatever the
         second has not claimed in time, so this depends on the scheduler) and the jobs not given
         to the second thread because it was still leaving its last one (``helper_busy``) or
-        because no core was free for it (``helper_loaded``)."""
+        because no core was free for it (``helper_loaded``); and the one pass's row loop
+        (``simd``: 1 AVX2, 0 scalar)."""
         h = self._handle()
         names = ("n", "l_entries", "is_super", "is_ll", "minor", "onepass_updates",
                  "cholmod_updates", "back_threads", "split_paths", "helper_columns", "helper_busy",
-                 "helper_loaded")
+                 "helper_loaded", "simd")
         return {k: int(self._lib.tdem_info(h, w)) for w, k in enumerate(names) if k != "minor"}
 
     def _rank_update(self, rows: np.ndarray, c: np.ndarray, delta: np.ndarray | None,
@@ -320,3 +340,57 @@ class Factor:
     def update(self, rows: np.ndarray, c: np.ndarray, delta: np.ndarray | None = None) -> None:
         """K <- K + C C^T (see ``_rank_update``)."""
         self._rank_update(rows, c, delta, update=True)
+
+    def _rank_updates(self, terms: list, update: bool) -> None:
+        """K <- K +/- C_g C_g^T for each (rows, C, delta) of ``terms`` in turn (as
+        ``_rank_update``), in the shim's batched one pass where it applies to them all (one
+        walk over the union of their paths), else one by one: bitwise the same either way."""
+        terms = [(np.ascontiguousarray(r, dtype=np.int64), np.asarray(c, dtype=np.float64), d)
+                 for r, c, d in terms]
+        for rows, c, delta in terms:
+            if rows.ndim != 1 or c.ndim != 2 or c.shape[0] != len(rows):
+                raise ValueError(f"update of rows {rows.shape} with C {c.shape}: C needs one row per row")
+            srt = np.sort(rows)
+            if len(rows) and (srt[0] < 0 or srt[-1] >= self.n or np.any(srt[1:] == srt[:-1])):
+                raise ValueError(f"update rows must be distinct and in [0, {self.n}), got {rows.tolist()}")
+            if delta is not None and self._rhs is None:
+                raise ValueError("a change of the right-hand side needs a tracked rhs (track)")
+        terms = [(rows, c, None if delta is None else
+                  _vector(delta, len(rows), "change of the right-hand side"))
+                 for rows, c, delta in terms]
+        for rows, c, delta in terms:
+            if delta is not None:
+                self._rhs[rows] += delta
+        kept = [t for t in terms if len(t[0]) and t[1].shape[1]]
+        if not kept:
+            return
+        if len(kept) == 1:
+            rows, c, delta = kept[0]
+            self._check(self._lib.tdem_updown(
+                self._handle(), int(update), len(rows), _ptr(rows.astype(np.int32)), c.shape[1],
+                _ptr(np.asfortranarray(c)), None if delta is None else _ptr(delta)),
+                "update" if update else "downdate")
+            self.updates += 1
+            return
+        nrows = np.array([len(r) for r, _, _ in kept], dtype=np.int32)
+        ncol = np.array([c.shape[1] for _, c, _ in kept], dtype=np.int32)
+        rows = np.concatenate([r for r, _, _ in kept]).astype(np.int32)
+        cs = np.concatenate([c.ravel(order="F") for _, c, _ in kept])
+        db = None
+        if any(d is not None for _, _, d in kept):
+            db = np.concatenate([d if d is not None else np.zeros(len(r)) for r, _, d in kept])
+        code = self._lib.tdem_updown_many(self._handle(), int(update), len(kept), _ptr(nrows),
+                                          _ptr(rows), _ptr(ncol), _ptr(cs),
+                                          None if db is None else _ptr(db))
+        self._check(code, "update" if update else "downdate")
+        self.updates += len(kept)
+
+    def downdate_many(self, terms: list) -> None:
+        """K <- K - C C^T for each (rows, C, delta) of ``terms`` in turn, in one batched pass
+        (see ``_rank_updates``): bitwise ``downdate(rows, C, delta)`` for each in turn."""
+        self._rank_updates(terms, update=False)
+
+    def update_many(self, terms: list) -> None:
+        """K <- K + C C^T for each (rows, C, delta) of ``terms`` in turn (``downdate_many``'s
+        counterpart)."""
+        self._rank_updates(terms, update=True)

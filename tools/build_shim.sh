@@ -5,6 +5,6 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 so=tdem/_cholmod.so
 if [ ! -f "$so" ] || [ tdem/_cholmod.c -nt "$so" ]; then
-  gcc -O3 -fPIC -shared -Wall -pthread -I/usr/include/suitesparse -o "$so.tmp" tdem/_cholmod.c -lcholmod
+  gcc -O3 -ffp-contract=off -fPIC -shared -Wall -pthread -I/usr/include/suitesparse -o "$so.tmp" tdem/_cholmod.c -lcholmod
   mv "$so.tmp" "$so"
 fi
