@@ -60,7 +60,7 @@ typedef struct {
     int planned;             /* plan made (or found not worth making) for the current pattern */
     int serial_back;         /* 1: the back solve on one thread whatever the plan */
     int any_load;            /* 1: the second thread even when no core is free for it */
-    int simd;                /* onepass row loops: 0 scalar, 1 AVX2 (where the CPU has it) */
+    int simd;                /* onepass row loops: 0 scalar, 1 AVX2, 2 AVX-512 (as the CPU has) */
     double *wm;              /* batched onepass workspace: n x 8 GROUPS_MAX, zero between calls */
     void *wm_base;           /* its allocation (wm aligned to 64 bytes in it) */
     int groups;              /* groups per batched pass, 1 to GROUPS_MAX (1: one by one) */
@@ -884,10 +884,110 @@ AVX2_FN static void avx2_rows_many(int q0, int q1, int na, const struct act *a, 
     }
 }
 
-/* Whether this CPU runs the AVX2 loops. */
+/* ---- the same in AVX-512: 8 rows at once, their lines gathered by 128-bit pieces as above;
+ * the rows past the last group of 8 by the AVX2 loop and the scalar step. */
+#define AVX512_FN __attribute__((target("avx2,avx512f,avx512dq")))
+#define LOAD_PAIR8(s, A, B) do { \
+        __m512d ev_ = _mm512_castpd128_pd512(_mm_load_pd(p[0] + (s))); \
+        __m512d od_ = _mm512_castpd128_pd512(_mm_load_pd(p[1] + (s))); \
+        ev_ = _mm512_insertf64x2(ev_, _mm_load_pd(p[2] + (s)), 1); \
+        od_ = _mm512_insertf64x2(od_, _mm_load_pd(p[3] + (s)), 1); \
+        ev_ = _mm512_insertf64x2(ev_, _mm_load_pd(p[4] + (s)), 2); \
+        od_ = _mm512_insertf64x2(od_, _mm_load_pd(p[5] + (s)), 2); \
+        ev_ = _mm512_insertf64x2(ev_, _mm_load_pd(p[6] + (s)), 3); \
+        od_ = _mm512_insertf64x2(od_, _mm_load_pd(p[7] + (s)), 3); \
+        (A) = _mm512_unpacklo_pd(ev_, od_); \
+        (B) = _mm512_unpackhi_pd(ev_, od_); \
+    } while (0)
+#define STORE_PAIR8(s, A, B) do { \
+        __m512d ev_ = _mm512_unpacklo_pd((A), (B)), od_ = _mm512_unpackhi_pd((A), (B)); \
+        _mm_store_pd(p[0] + (s), _mm512_castpd512_pd128(ev_)); \
+        _mm_store_pd(p[1] + (s), _mm512_castpd512_pd128(od_)); \
+        _mm_store_pd(p[2] + (s), _mm512_extractf64x2_pd(ev_, 1)); \
+        _mm_store_pd(p[3] + (s), _mm512_extractf64x2_pd(od_, 1)); \
+        _mm_store_pd(p[4] + (s), _mm512_extractf64x2_pd(ev_, 2)); \
+        _mm_store_pd(p[5] + (s), _mm512_extractf64x2_pd(od_, 2)); \
+        _mm_store_pd(p[6] + (s), _mm512_extractf64x2_pd(ev_, 3)); \
+        _mm_store_pd(p[7] + (s), _mm512_extractf64x2_pd(od_, 3)); \
+    } while (0)
+
+static inline __attribute__((always_inline, target("avx2,avx512f,avx512dq"))) __m512d block8(
+    __m512d L, int k, double *const *p, const double *wj, const double *g, double xo, double xn)
+{
+    __m512d W[RANK_MAX];
+    for (int r = 0; r < RANK_MAX; r++) W[r] = _mm512_setzero_pd();   /* (for the compiler) */
+    int pairs = (k + 1) / 2;
+#pragma GCC unroll 4
+    for (int s = 0; s < pairs; s++) LOAD_PAIR8(2 * s, W[2 * s], W[2 * s + 1]);
+    if (pairs < RANK_MAX / 2) LOAD_PAIR8(RANK_MAX - 2, W[RANK_MAX - 2], W[RANK_MAX - 1]);
+    __m512d lo = L;
+#pragma GCC unroll 8
+    for (int r = 0; r < k; r++) {
+        W[r] = _mm512_sub_pd(W[r], _mm512_mul_pd(_mm512_set1_pd(wj[r]), L));
+        L = _mm512_add_pd(L, _mm512_mul_pd(_mm512_set1_pd(g[r]), W[r]));
+    }
+    W[ACC] = _mm512_add_pd(W[ACC], _mm512_sub_pd(_mm512_mul_pd(lo, _mm512_set1_pd(xo)),
+                                                 _mm512_mul_pd(L, _mm512_set1_pd(xn))));
+#pragma GCC unroll 4
+    for (int s = 0; s < pairs; s++) STORE_PAIR8(2 * s, W[2 * s], W[2 * s + 1]);
+    if (pairs < RANK_MAX / 2) STORE_PAIR8(RANK_MAX - 2, W[RANK_MAX - 2], W[RANK_MAX - 1]);
+    return L;
+}
+
+static inline __attribute__((always_inline, target("avx2,avx512f,avx512dq"))) void avx512_rows_k(
+    int q0, int q1, int k, const int *Li, double *Lx, double *w, int stride, const double *wj,
+    const double *g, double xo, double xn)
+{
+    int q = q0;
+    for (; q + 8 <= q1; q += 8) {
+        double *p[8];
+        for (int t = 0; t < 8; t++) p[t] = w + (size_t) Li[q + t] * stride;
+        __m512d L = _mm512_loadu_pd(Lx + q);
+        L = block8(L, k, p, wj, g, xo, xn);
+        _mm512_storeu_pd(Lx + q, L);
+    }
+    avx2_rows_k(q, q1, k, Li, Lx, w, stride, wj, g, xo, xn);
+}
+
+AVX512_FN static void avx512_rows(int q0, int q1, int k, const int *Li, double *Lx, double *w,
+                                  int stride, const double *wj, const double *g, double xo,
+                                  double xn)
+{
+    switch (k) {        /* constant k: the loops over r unroll */
+        case 1: avx512_rows_k(q0, q1, 1, Li, Lx, w, stride, wj, g, xo, xn); break;
+        case 3: avx512_rows_k(q0, q1, 3, Li, Lx, w, stride, wj, g, xo, xn); break;
+        case 6: avx512_rows_k(q0, q1, 6, Li, Lx, w, stride, wj, g, xo, xn); break;
+        default: avx512_rows_k(q0, q1, k, Li, Lx, w, stride, wj, g, xo, xn);
+    }
+}
+
+AVX512_FN static void avx512_rows_many(int q0, int q1, int na, const struct act *a,
+                                       const int *Li, double *Lx, double *w, int stride)
+{
+    int q = q0;
+    for (; q + 8 <= q1; q += 8) {
+        double *row[8], *p[8];
+        for (int t = 0; t < 8; t++) row[t] = w + (size_t) Li[q + t] * stride;
+        __m512d L = _mm512_loadu_pd(Lx + q);
+        for (int t = 0; t < na; t++) {
+            const struct act *c = a + t;
+            for (int u = 0; u < 8; u++) p[u] = row[u] + c->off;
+            switch (c->k) {
+                case 6: L = block8(L, 6, p, c->wj, c->g, c->xo, c->xn); break;
+                case 3: L = block8(L, 3, p, c->wj, c->g, c->xo, c->xn); break;
+                default: L = block8(L, c->k, p, c->wj, c->g, c->xo, c->xn);
+            }
+        }
+        _mm512_storeu_pd(Lx + q, L);
+    }
+    avx2_rows_many(q, q1, na, a, Li, Lx, w, stride);
+}
+
+/* The row loops this CPU runs: 2 AVX-512 (F and DQ), 1 AVX2, 0 scalar only. */
 static int simd_supported(void)
 {
     __builtin_cpu_init();
+    if (__builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq")) return 2;
     return __builtin_cpu_supports("avx2") ? 1 : 0;
 }
 #else
@@ -919,7 +1019,8 @@ static inline __attribute__((always_inline)) void path_rows(
     const double *g, double xo, double xn, int simd)
 {
 #if TDEM_X86
-    if (simd) { avx2_rows(q0, q1, ncol, Li, Lx, w, RANK_MAX, wj, g, xo, xn); return; }
+    if (simd == 2) { avx512_rows(q0, q1, ncol, Li, Lx, w, RANK_MAX, wj, g, xo, xn); return; }
+    if (simd == 1) { avx2_rows(q0, q1, ncol, Li, Lx, w, RANK_MAX, wj, g, xo, xn); return; }
 #else
     (void) simd;
 #endif
@@ -1246,7 +1347,8 @@ static int onepass_many(tdem_chol *h, double sigma, int groups, const int *nrows
                                 alpha[t], e->g, e->wj, &e->xo, &e->xn);
             }
 #if TDEM_X86
-            if (h->simd) avx2_rows_many(p + 1, p + len, na, a, Li, Lx, w, stride);
+            if (h->simd == 2) avx512_rows_many(p + 1, p + len, na, a, Li, Lx, w, stride);
+            else if (h->simd == 1) avx2_rows_many(p + 1, p + len, na, a, Li, Lx, w, stride);
             else
 #endif
                 scalar_rows_many(p + 1, p + len, na, a, Li, Lx, w, stride);
@@ -1273,12 +1375,14 @@ int tdem_back_threads(tdem_chol *h, int threads, int any_load)
     return 0;
 }
 
-/* The one pass's row loops: 0 scalar, 1 SIMD (AVX2) where the CPU has it (the default); both
- * give bitwise the same factor. Returns the level now used. */
+/* The one pass's row loops: 0 scalar, 1 AVX2, 2 AVX-512, each where the CPU has it (the
+ * default: the widest it has); all give bitwise the same factor. Returns the level now used
+ * (the asked one, or the widest below it that the CPU has). */
 int tdem_simd(tdem_chol *h, int level)
 {
-    if (h == NULL || (level != 0 && level != 1)) return TDEM_BAD_ARG;
-    h->simd = level && simd_supported();
+    if (h == NULL || level < 0 || level > 2) return TDEM_BAD_ARG;
+    int best = simd_supported();
+    h->simd = level < best ? level : best;
     return h->simd;
 }
 
@@ -1494,7 +1598,7 @@ int tdem_forward(tdem_chol *h, double *out)
  * since the pattern last changed), and since then: 8 the one-pass paths split between the two
  * threads, 9 the path columns whose share the second thread did, 10 the jobs not given to the
  * second thread because it had not yet left its last one, 11 those not given to it because no
- * core was free for it; 12 the one pass's row loops (0 scalar, 1 AVX2). */
+ * core was free for it; 12 the one pass's row loops (0 scalar, 1 AVX2, 2 AVX-512). */
 long tdem_info(tdem_chol *h, int what)
 {
     if (h == NULL || h->L == NULL) return -1;

@@ -13,7 +13,7 @@ path once and carries x in the same pass; CHOLMOD's ``cholmod_updown_solve`` rea
 twice more for x. The one pass is CHOLMOD's own method (Gill, Golub, Murray and Saunders' C1) and
 runs only where the update needs no new entries of L; otherwise, and with
 ``method="cholmod"``, CHOLMOD does the update. Its row loop runs in SIMD (AVX2, four rows at a
-time) where the CPU has it, bitwise the scalar loop (``Factor.simd``); several updates in turn
+time, or AVX-512, eight) where the CPU has it, bitwise the scalar loop (``Factor.simd``); several updates in turn
 (``downdate_many``: the beams of a batch) go in one pass over the union of their paths,
 bitwise the same as one after another.
 """
@@ -278,11 +278,15 @@ class Factor:
                     "back threads")
         self.threads = (threads, bool(any_load))
 
-    def simd(self, on: bool = True) -> bool:
-        """The one pass's row loop in SIMD (AVX2, the default where the CPU has it) or scalar
-        (``on`` False); bitwise the same factor and forward solution either way. Returns whether
-        the SIMD loop is used now."""
-        return bool(self._lib.tdem_simd(self._handle(), int(bool(on))))
+    SIMD_LEVELS = ("scalar", "AVX2", "AVX-512")
+
+    def simd(self, level: int = 2) -> int:
+        """The one pass's row loop: 0 scalar, 1 AVX2 (4 rows at once), 2 AVX-512 (8 rows), or
+        the widest below ``level`` that the CPU has (by default the widest it has); bitwise the
+        same factor and forward solution at every level. Returns the level now used."""
+        if level not in (0, 1, 2):
+            raise ValueError(f"SIMD level: 0 (scalar), 1 (AVX2) or 2 (AVX-512), got {level!r}")
+        return int(self._lib.tdem_simd(self._handle(), level))
 
     def batch_groups(self, groups: int) -> None:
         """At most ``groups`` (1-8, 8 by default) updates of ``downdate_many`` in one pass over
@@ -302,17 +306,16 @@ class Factor:
         second has not claimed in time, so this depends on the scheduler) and the jobs not given
         to the second thread because it was still leaving its last one (``helper_busy``) or
         because no core was free for it (``helper_loaded``); and the one pass's row loop
-        (``simd``: 1 AVX2, 0 scalar)."""
+        (``simd``: 0 scalar, 1 AVX2, 2 AVX-512)."""
         h = self._handle()
         names = ("n", "l_entries", "is_super", "is_ll", "minor", "onepass_updates",
                  "cholmod_updates", "back_threads", "split_paths", "helper_columns", "helper_busy",
                  "helper_loaded", "simd")
         return {k: int(self._lib.tdem_info(h, w)) for w, k in enumerate(names) if k != "minor"}
 
-    def _rank_update(self, rows: np.ndarray, c: np.ndarray, delta: np.ndarray | None,
-                     update: bool) -> None:
-        """K <- K +/- C C^T with C (m, r) on the distinct free rows ``rows`` (m,) (original
-        ordering); ``delta`` (m,): the change of the tracked rhs on those rows, or None."""
+    def _checked(self, rows: np.ndarray, c: np.ndarray, delta: np.ndarray | None) -> tuple:
+        """(rows, C, delta) of an update as int64, float64 and float64 (or None) arrays, or a
+        ValueError before anything changes (see ``_rank_update``)."""
         rows = np.ascontiguousarray(rows, dtype=np.int64)
         c = np.asarray(c, dtype=np.float64)
         if rows.ndim != 1 or c.ndim != 2 or c.shape[0] != len(rows):
@@ -324,6 +327,14 @@ class Factor:
             if self._rhs is None:
                 raise ValueError("a change of the right-hand side needs a tracked rhs (track)")
             delta = _vector(delta, len(rows), "change of the right-hand side")
+        return rows, c, delta
+
+    def _rank_update(self, rows: np.ndarray, c: np.ndarray, delta: np.ndarray | None,
+                     update: bool) -> None:
+        """K <- K +/- C C^T with C (m, r) on the distinct free rows ``rows`` (m,) (original
+        ordering); ``delta`` (m,): the change of the tracked rhs on those rows, or None."""
+        rows, c, delta = self._checked(rows, c, delta)
+        if delta is not None:
             self._rhs[rows] += delta
         if len(rows) == 0 or c.shape[1] == 0:
             return
@@ -333,44 +344,17 @@ class Factor:
         self._check(code, "update" if update else "downdate")
         self.updates += 1
 
-    def downdate(self, rows: np.ndarray, c: np.ndarray, delta: np.ndarray | None = None) -> None:
-        """K <- K - C C^T (see ``_rank_update``)."""
-        self._rank_update(rows, c, delta, update=False)
-
-    def update(self, rows: np.ndarray, c: np.ndarray, delta: np.ndarray | None = None) -> None:
-        """K <- K + C C^T (see ``_rank_update``)."""
-        self._rank_update(rows, c, delta, update=True)
-
     def _rank_updates(self, terms: list, update: bool) -> None:
         """K <- K +/- C_g C_g^T for each (rows, C, delta) of ``terms`` in turn (as
-        ``_rank_update``), in the shim's batched one pass where it applies to them all (one
-        walk over the union of their paths), else one by one: bitwise the same either way."""
-        terms = [(np.ascontiguousarray(r, dtype=np.int64), np.asarray(c, dtype=np.float64), d)
-                 for r, c, d in terms]
-        for rows, c, delta in terms:
-            if rows.ndim != 1 or c.ndim != 2 or c.shape[0] != len(rows):
-                raise ValueError(f"update of rows {rows.shape} with C {c.shape}: C needs one row per row")
-            srt = np.sort(rows)
-            if len(rows) and (srt[0] < 0 or srt[-1] >= self.n or np.any(srt[1:] == srt[:-1])):
-                raise ValueError(f"update rows must be distinct and in [0, {self.n}), got {rows.tolist()}")
-            if delta is not None and self._rhs is None:
-                raise ValueError("a change of the right-hand side needs a tracked rhs (track)")
-        terms = [(rows, c, None if delta is None else
-                  _vector(delta, len(rows), "change of the right-hand side"))
-                 for rows, c, delta in terms]
-        for rows, c, delta in terms:
+        ``_rank_update``; all checked before any is done), in the shim's batched one pass where
+        it applies to them all (one walk over the union of their paths), else one by one:
+        bitwise the same either way."""
+        terms = [self._checked(*term) for term in terms]
+        for rows, _, delta in terms:
             if delta is not None:
                 self._rhs[rows] += delta
         kept = [t for t in terms if len(t[0]) and t[1].shape[1]]
         if not kept:
-            return
-        if len(kept) == 1:
-            rows, c, delta = kept[0]
-            self._check(self._lib.tdem_updown(
-                self._handle(), int(update), len(rows), _ptr(rows.astype(np.int32)), c.shape[1],
-                _ptr(np.asfortranarray(c)), None if delta is None else _ptr(delta)),
-                "update" if update else "downdate")
-            self.updates += 1
             return
         nrows = np.array([len(r) for r, _, _ in kept], dtype=np.int32)
         ncol = np.array([c.shape[1] for _, c, _ in kept], dtype=np.int32)
@@ -378,12 +362,20 @@ class Factor:
         cs = np.concatenate([c.ravel(order="F") for _, c, _ in kept])
         db = None
         if any(d is not None for _, _, d in kept):
-            db = np.concatenate([d if d is not None else np.zeros(len(r)) for r, _, d in kept])
+            db = np.concatenate([np.zeros(len(r)) if d is None else d for r, _, d in kept])
         code = self._lib.tdem_updown_many(self._handle(), int(update), len(kept), _ptr(nrows),
                                           _ptr(rows), _ptr(ncol), _ptr(cs),
                                           None if db is None else _ptr(db))
         self._check(code, "update" if update else "downdate")
         self.updates += len(kept)
+
+    def downdate(self, rows: np.ndarray, c: np.ndarray, delta: np.ndarray | None = None) -> None:
+        """K <- K - C C^T (see ``_rank_update``)."""
+        self._rank_update(rows, c, delta, update=False)
+
+    def update(self, rows: np.ndarray, c: np.ndarray, delta: np.ndarray | None = None) -> None:
+        """K <- K + C C^T (see ``_rank_update``)."""
+        self._rank_update(rows, c, delta, update=True)
 
     def downdate_many(self, terms: list) -> None:
         """K <- K - C C^T for each (rows, C, delta) of ``terms`` in turn, in one batched pass

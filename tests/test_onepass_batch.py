@@ -48,32 +48,36 @@ def _same(a: Factor, b: Factor) -> None:
 
 
 @pytest.fixture(scope="module")
-def avx2():
-    f = Factor(spd(8))
-    if not f.simd(True):
+def levels() -> list[int]:
+    """The SIMD levels this CPU runs besides the scalar loop (1 AVX2, 2 AVX-512)."""
+    best = Factor(spd(8)).simd()
+    if best == 0:
         pytest.skip("this CPU has no AVX2: only the scalar loop runs here")
-    return True
+    return list(range(1, best + 1))
 
 
 @pytest.mark.parametrize("data, every", [(plate((40, 20)), 9), (bar3d((8, 6, 6)), 23)],
                          ids=["2D-rank-3", "3D-rank-6"])
-def test_the_simd_row_loop_is_the_scalar_one_bitwise(avx2, data, every):
-    """The same beams downdated by the AVX2 row loop and by the scalar one (Factor.simd): the
-    same forward solution and unit solution, bit for bit (no fused multiply-add, the same
-    operations in the same order per row), and a backward-stable solution."""
+def test_the_simd_row_loop_is_the_scalar_one_bitwise(levels, data, every):
+    """The same beams downdated by the AVX2 (and AVX-512) row loop and by the scalar one
+    (Factor.simd): the same forward solution and unit solution, bit for bit (no fused
+    multiply-add, the same operations in the same order per row), and a backward-stable
+    solution."""
     pred = _predictor(data)
-    vec, sca = _factors(pred.current_k_ff(), pred.rhs, 2)
-    assert vec.info()["simd"] == 1 and sca.simd(False) is False and sca.info()["simd"] == 0
+    sca, *vec = _factors(pred.current_k_ff(), pred.rhs, 1 + len(levels))
+    assert sca.simd(0) == 0 and sca.info()["simd"] == 0
+    assert [f.simd(level) for f, level in zip(vec, levels)] == levels
     terms = _beam_terms(pred, every)
     for rows, c, delta in terms:
-        vec.downdate(rows, c, delta)
-        sca.downdate(rows, c, delta)
-    assert vec.info()["onepass_updates"] == sca.info()["onepass_updates"] == len(terms)
-    _same(vec, sca)
-    _assert_backward_stable(pred.current_k_ff(), vec, updates=len(terms))
+        for f in [sca] + vec:
+            f.downdate(rows, c, delta)
+    for f in vec:
+        assert f.info()["onepass_updates"] == len(terms)
+        _same(f, sca)
+    _assert_backward_stable(pred.current_k_ff(), vec[-1], updates=len(terms))
 
 
-def test_every_rank_takes_the_same_bits_in_simd(avx2):
+def test_every_rank_takes_the_same_bits_in_simd(levels):
     """Ranks 1 to 7 (the unrolled 1, 3, 6 and the generic loop), updates and downdates, on a
     dense SPD matrix (every row in every pattern: the one pass takes them all; columns of every
     length, the rows past the last group of 4 by the scalar step): SIMD and scalar factors
@@ -84,20 +88,23 @@ def test_every_rank_takes_the_same_bits_in_simd(avx2):
     kd = m @ m.T + n * np.eye(n)
     k = sp.csc_matrix(kd)
     b = rng.normal(size=n)
-    vec, sca = _factors(k, b, 2)
-    sca.simd(False)
+    sca, *vecs = _factors(k, b, 1 + len(levels))
+    sca.simd(0)
+    for f, level in zip(vecs, levels):
+        f.simd(level)
     for step in range(40):
         rows = np.sort(rng.choice(n, size=int(rng.integers(2, 12)), replace=False))
         c = 0.2 * rng.normal(size=(len(rows), 1 + step % 7))
         delta = rng.normal(size=len(rows))
         up = step % 3 != 2
-        for f in (vec, sca):
+        for f in [sca] + vecs:
             (f.update if up else f.downdate)(rows, c, delta)
         kd[np.ix_(rows, rows)] += (1 if up else -1) * c @ c.T
-    assert vec.info()["onepass_updates"] == 40          # all in the pattern: the one pass
-    _same(vec, sca)
-    ref = np.linalg.solve(kd, vec._rhs)
-    assert np.linalg.norm(vec.solution() - ref) / np.linalg.norm(ref) < 1e-12
+    for f in vecs:
+        assert f.info()["onepass_updates"] == 40          # all in the pattern: the one pass
+        _same(f, sca)
+    ref = np.linalg.solve(kd, sca._rhs)
+    assert np.linalg.norm(sca.solution() - ref) / np.linalg.norm(ref) < 1e-12
 
 
 @pytest.mark.parametrize("data, every, groups", [(plate((40, 20)), 7, 8), (bar3d((8, 6, 6)), 17, 8),
@@ -107,13 +114,13 @@ def test_a_batched_downdate_is_the_one_after_another_bitwise(data, every, groups
     """Beams downdated in batches of 1 to 11 (downdate_many: one pass over the union of their
     paths, at most ``groups`` beams a pass) and one after another (downdate): the same rhs,
     forward solution and unit solution, bit for bit (each group's operations per entry of L and
-    of x in the same order; the bound is 0), with the SIMD loop and with the scalar one; and the
+    of x in the same order; the bound is 0), with each SIMD loop and with the scalar one; and the
     batched factor's solution is backward-stable against the downdated K itself."""
     pred = _predictor(data)
-    one, many, many_scalar = _factors(pred.current_k_ff(), pred.rhs, 3)
-    many.batch_groups(groups)
-    many_scalar.batch_groups(groups)
-    many_scalar.simd(False)
+    one, many, many_avx2, many_scalar = _factors(pred.current_k_ff(), pred.rhs, 4)
+    for f, level in ((many, 2), (many_avx2, 1), (many_scalar, 0)):
+        f.batch_groups(groups)
+        f.simd(level)
     terms = _beam_terms(pred, every)
     for rows, c, delta in terms:
         one.downdate(rows, c, delta)
@@ -121,11 +128,11 @@ def test_a_batched_downdate_is_the_one_after_another_bitwise(data, every, groups
     start, batches = 0, 0
     while start < len(terms):
         batch = terms[start:start + int(sizes[batches])]
-        many.downdate_many(batch)
-        many_scalar.downdate_many(batch)
+        for f in (many, many_avx2, many_scalar):
+            f.downdate_many(batch)
         start, batches = start + len(batch), batches + 1
     assert batches < len(terms) // 3
-    for f in (many, many_scalar):
+    for f in (many, many_avx2, many_scalar):
         assert f.updates == len(terms) and f.info()["onepass_updates"] == len(terms)
         _same(f, one)
     _assert_backward_stable(pred.current_k_ff(), many, updates=len(terms))
