@@ -63,7 +63,8 @@ typedef struct {
     int simd;                /* onepass row loops: 0 scalar, 1 AVX2, 2 AVX-512 (as the CPU has) */
     double *wm;              /* batched onepass workspace: n x 8 GROUPS_MAX, zero between calls */
     void *wm_base;           /* its allocation (wm aligned to 64 bytes in it) */
-    int groups;              /* groups per batched pass, 1 to GROUPS_MAX (1: one by one) */
+    int groups;              /* groups per batched pass, 1 to GROUPS_MAX (1, the default: one
+                              * by one; see tdem_batch_groups) */
 } tdem_chol;
 
 #define RANK_MAX 8
@@ -588,7 +589,7 @@ tdem_chol *tdem_new(void)
     h->cm.print = 0;         /* errors come back as status codes, never printed */
     h->sorted = -1;
     h->simd = simd_supported();
-    h->groups = GROUPS_MAX;
+    h->groups = 1;
     return h;
 }
 
@@ -1386,8 +1387,11 @@ int tdem_simd(tdem_chol *h, int level)
     return h->simd;
 }
 
-/* At most this many groups (1 to GROUPS_MAX, the default) in one pass of tdem_updown_many;
- * 1: every group on its own (bitwise the same). */
+/* At most this many groups (1 to GROUPS_MAX) in one pass of tdem_updown_many; 1 (the
+ * default): every group on its own, bitwise the same. The batched pass reads and writes each
+ * shared column of L once, but holds every group's workspace line of each row on the path at
+ * once (G times one update's); on the 3D lattices measured here (docs/performance.md) that
+ * costs more than it saves, from 2 groups on. */
 int tdem_batch_groups(tdem_chol *h, int groups)
 {
     if (h == NULL || groups < 1 || groups > GROUPS_MAX) return TDEM_BAD_ARG;

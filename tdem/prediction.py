@@ -438,7 +438,7 @@ class Predictor:
         self.timers["downdate"] += perf_counter() - t
 
     # the breaks of a batch, downdated at its end (or before any other change of the factor)
-    # in one pass over their paths, bitwise as one after another (Factor.downdate_many)
+    # in one call, bitwise as one after another (Factor.downdate_many)
     _deferred: list | None = None
 
     def _flush(self, go_on: bool = False) -> None:

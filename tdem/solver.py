@@ -14,8 +14,8 @@ twice more for x. The one pass is CHOLMOD's own method (Gill, Golub, Murray and 
 runs only where the update needs no new entries of L; otherwise, and with
 ``method="cholmod"``, CHOLMOD does the update. Its row loop runs in SIMD (AVX2, four rows at a
 time, or AVX-512, eight) where the CPU has it, bitwise the scalar loop (``Factor.simd``); several updates in turn
-(``downdate_many``: the beams of a batch) go in one pass over the union of their paths,
-bitwise the same as one after another.
+(``downdate_many``: the beams of a batch) go one after another in one call, or in one pass
+over the union of their paths (``Factor.batch_groups``), bitwise the same either way.
 """
 from __future__ import annotations
 
@@ -289,8 +289,9 @@ class Factor:
         return int(self._lib.tdem_simd(self._handle(), level))
 
     def batch_groups(self, groups: int) -> None:
-        """At most ``groups`` (1-8, 8 by default) updates of ``downdate_many`` in one pass over
-        their paths; 1: one after another. Bitwise the same factor either way."""
+        """At most ``groups`` (1-8) updates of ``downdate_many`` in one pass over the union of
+        their paths; 1 (the default): one after another, which was the faster on the 3D
+        lattices measured (docs/performance.md). Bitwise the same factor either way."""
         if groups not in range(1, 9):
             raise ValueError(f"updates per batched pass: 1 to 8, got {groups!r}")
         self._check(self._lib.tdem_batch_groups(self._handle(), groups), "batch groups")

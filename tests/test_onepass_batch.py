@@ -162,16 +162,19 @@ def test_a_batch_the_one_pass_cannot_take_goes_one_by_one():
 
 
 def test_the_event_loop_batch_is_the_beams_one_after_another():
-    """The event loop with batch_tolerance: each event's beams go in one batched pass, and a
-    beam whose removal frees a part (a pin, an update of the factor) is taken in its place in
-    the order: events, broken beams, pins, rhs and forward solution bitwise those of the same
-    run downdating each beam on its own."""
+    """The event loop with batch_tolerance: each event's beams go in one call (here in one
+    batched pass), and a beam whose removal frees a part (a pin, an update of the factor) is
+    taken in its place in the order: events, broken beams, pins, rhs and forward solution
+    bitwise those of the same run downdating each beam on its own (Factor.downdate)."""
     data = plate((12, 6))
 
     def run(batched: bool):
         pred = _predictor(data, batch_tolerance=0.2)
-        if not batched:
-            pred.factor.batch_groups(1)
+        f = pred.factor
+        if batched:
+            f.batch_groups(8)
+        else:
+            f.downdate_many = lambda terms: [f.downdate(*term) for term in terms]
         beams = [tuple(pred.step().beams) for _ in range(6)]
         # a batch by hand that isolates a particle: its last beam pins it before its downdate
         lat = pred.model.lattice

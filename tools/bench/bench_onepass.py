@@ -44,8 +44,9 @@ PROTOCOL_PEAK = (
     "included) to the event of the largest force, the run going on until the force falls below "
     f"{DROP} x its peak; exact loop (`batch_tolerance = 0`) and batched (`batch_tolerance = "
     f"{BATCH}`: every beam within {BATCH:.0%} of the critical load factor breaks in the same "
-    "event), the batch's beams in one pass over their paths (passes of up to 8 beams, the "
-    "default) and one after another (`Factor.batch_groups(1)`, bitwise the same factor); the "
+    "event), the batch's beams one after another in one call (`Factor.downdate_many`, the "
+    "default) and in one pass over the union of their paths (`Factor.batch_groups(8)`: passes "
+    "of up to 8 beams; bitwise the same factor); the "
     "runs alternate, repeated. Times are the process's CPU time (`time.process_time`, the "
     "Taichi kernels' threads included) and wall time.")
 
@@ -161,7 +162,7 @@ def to_peak(pipe, tol: float, groups: int) -> dict:
 
 def peaks(pipe, repeats: int, log) -> list[dict]:
     runs = []
-    variants = [(0.0, 8), (BATCH, 8), (BATCH, 1)]
+    variants = [(0.0, 1), (BATCH, 1), (BATCH, 8)]
     for rep in range(repeats):
         for tol, groups in variants[rep % 3:] + variants[:rep % 3]:
             r = to_peak(pipe, tol, groups)
@@ -247,8 +248,8 @@ def peak_table(runs: list[dict]) -> list[str]:
     base = np.median([r["cpu"] for r in exact])
     base_loop = np.median([r["cpu"] - r["cpu_setup"] for r in exact])
     verdicts = []
-    for tol, groups, name in ((0.0, 8, "exact loop"), (BATCH, 8, f"batch {BATCH}, one pass per batch"),
-                              (BATCH, 1, f"batch {BATCH}, beams one after another")):
+    for tol, groups, name in ((0.0, 1, "exact loop"), (BATCH, 1, f"batch {BATCH} (beams one after another, the default)"),
+                              (BATCH, 8, f"batch {BATCH}, one pass per batch (up to 8 beams)")):
         rs = [r for r in runs if r["tol"] == tol and r["groups"] == groups]
         cpu = [r["cpu"] for r in rs]
         loop = [r["cpu"] - r["cpu_setup"] for r in rs]
@@ -261,7 +262,7 @@ def peak_table(runs: list[dict]) -> list[str]:
             verdicts.append(f"{name}: {base / np.median(cpu):.2f}x the exact loop's CPU time to "
                             f"the peak with set-up, {base_loop / np.median(loop):.2f}x without, "
                             f"peak {err:+.2%}")
-    batched = [r for r in runs if r["tol"] and r["groups"] == 8]
+    batched = [r for r in runs if r["tol"] and r["groups"] == 1]
     ok = base / np.median([r["cpu"] for r in batched]) >= TARGET_SPEEDUP and \
         abs(batched[0]["force"] - ref) <= TARGET_PEAK * ref
     return out + ["", f"Target: batched at least {TARGET_SPEEDUP:g}x faster to the peak, within "
@@ -279,8 +280,10 @@ def report(data: dict, cmd: str) -> str:
              "run time; eight or four rows of a path column at once, each lane doing the scalar "
              "loop's multiplies and adds in its order, no fused multiply-add: bitwise the scalar "
              "factor). A "
-             "batch's beams go in one pass over the union of their paths (each beam's steps on "
-             "its own path columns, in turn on each row: bitwise the beams one after another).",
+             "batch's beams go to the factor in one call (`Factor.downdate_many`), one after "
+             "another, or in one pass over the union of their paths (`Factor.batch_groups`: "
+             "each beam's steps on its own path columns, in turn on each row, bitwise the beams "
+             "one after another).",
              "", PROTOCOL_EVENTS, ""] + event_table(data["events"]) + [
              "", PROTOCOL_PEAK, "", f"{data['repeats']} repeats; medians (range):", ""] + \
         peak_table(data["peaks"])
