@@ -32,12 +32,16 @@
 #include <unistd.h>
 #include <cholmod.h>
 #if defined(__x86_64__) || defined(__i386__)
-#include <immintrin.h>
-#define TDEM_X86 1
 #define cpu_relax() __builtin_ia32_pause()
 #else
-#define TDEM_X86 0
 #define cpu_relax() ((void) 0)
+#endif
+/* the SIMD row loops: x86 only (-DTDEM_NO_SIMD: the scalar loop alone, as elsewhere) */
+#if (defined(__x86_64__) || defined(__i386__)) && !defined(TDEM_NO_SIMD)
+#include <immintrin.h>
+#define TDEM_X86 1
+#else
+#define TDEM_X86 0
 #endif
 
 #define TDEM_BAD_ARG (-100)

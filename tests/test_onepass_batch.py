@@ -52,7 +52,7 @@ def levels() -> list[int]:
     """The SIMD levels this CPU runs besides the scalar loop (1 AVX2, 2 AVX-512)."""
     best = Factor(spd(8)).simd()
     if best == 0:
-        pytest.skip("this CPU has no AVX2: only the scalar loop runs here")
+        pytest.skip("no SIMD row loop here (a CPU without AVX2, or a build without it)")
     return list(range(1, best + 1))
 
 
