@@ -261,9 +261,9 @@ def _f64(a: np.ndarray) -> np.ndarray:
 
 class BeamKernels:
     """The per-event kernels bound to one model's arrays, packed for the event kernel
-    (int32/float64, contiguous; see event_kernel). ``normal``, ``length``, ``ea``, ``ei``,
-    ``gj``, ``inv_eps`` and ``inv_theta`` are views of the packed array: writing into them (or
-    assigning to them) changes what the kernel sees."""
+    (int32/float64, contiguous; see event_kernel). ``props`` holds the model's sections and
+    thresholds (``normal``, ``length``, ``ea``, ``ei``, ``gj``, ``inv_eps`` and ``inv_theta`` are
+    views of it); the event loop passes its own copy, the event state's, to ``evaluate``."""
 
     def __init__(self, model):
         lat = model.lattice
@@ -314,16 +314,20 @@ class BeamKernels:
         return self.props[:, :self.dim]
 
     def evaluate(self, u: np.ndarray, state: np.ndarray, inverse_p: bool,
-                 rel_tol: float = 1e-12) -> Evaluation:
+                 rel_tol: float = 1e-12, props: np.ndarray | None = None) -> Evaluation:
         """One launch per event: f = K u (N, nd), per beam eps, dth, lam (B,) and the minimum
         (lambda_min, beam), returned as fresh arrays (also kept as the attributes of the same
         names, the latest call's).
 
-        u: (N, nd) unit solution; state: (B,) int32, 0 for an intact beam.
+        u: (N, nd) unit solution; state: (B,) int32, 0 for an intact beam; props: the current
+        sections and thresholds, (B, dim + 6) like ``self.props`` (the model's, by default).
         """
+        props = self.props if props is None else props
         if u.shape != (len(self.ptr) - 1, self.nd) or state.dtype != np.int32 or \
-                state.shape != (len(self.props),):
-            raise ValueError(f"u must be (N, {self.nd}) and state int32, got {u.shape}, {state.dtype}")
+                state.shape != (len(self.props),) or props.shape != self.props.shape or \
+                props.dtype != np.float64 or not props.flags.c_contiguous:
+            raise ValueError(f"u must be (N, {self.nd}), state int32 and props like the model's, got "
+                             f"{u.shape}, {state.dtype}, {props.shape}")
         out = np.empty_like(u)
         b = len(state)
         res = np.empty(3 * b + self._nc + RES_TAIL)
@@ -332,7 +336,7 @@ class BeamKernels:
         serial = self.serial if self.serial is not None else len(self._timings) % 2 == 1
         t = time.perf_counter()
         launch(event_kernel(self.dim, serial, bool(inverse_p)),
-               (_f64(u), self.topo, self.props, state, res, self._ends, out))
+               (_f64(u), self.topo, props, state, res, self._ends, out))
         if self.serial is None:
             self._timed(serial, time.perf_counter() - t)
         val, idx = float(res[-2]), int(res[-1])

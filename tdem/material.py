@@ -146,12 +146,12 @@ def run_strength(model: Model, solid: Solid, axis: int, mode: str, platens: str 
     and its ``timers`` (seconds per phase)."""
     from time import perf_counter
 
-    from .contact import make_predictor
+    from .prediction import Predictor
     setup = uniaxial_setup(model, solid, axis, mode, platens)
-    pred = make_predictor(model, setup.dofmap, criterion=criterion, contact=contact)
+    pred = Predictor(model, setup.dofmap, criterion=criterion, contact=contact)
     rows, forces, peak, reason = [], [], 0.0, "max_events"
     t0 = perf_counter()
-    while pred.events < max_events:
+    while pred.state.events < max_events:
         try:
             ev = pred.step()
         except StopIteration:
@@ -171,4 +171,4 @@ def run_strength(model: Model, solid: Solid, axis: int, mode: str, platens: str 
     e, nu = elastic_constants(model, setup)
     return strength_summary(rows, setup, e, nu, reason) | {"events": len(rows), "stop_reason": reason,
                                                    "rows": rows, "seconds": seconds,
-                                                   "timers": dict(pred.timers)}
+                                                   "timers": dict(pred.state.timers)}

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import logging
 from collections import defaultdict
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, is_dataclass, replace
 from time import perf_counter
 
 import numpy as np
@@ -14,17 +14,17 @@ from scipy.sparse.csgraph import connected_components
 
 from .assembly import DofMap, assemble, beam_dofs, element_stack, free_mode_basis, free_rigid_modes, \
     rigid_modes
-from .beams import secant_ratio, yield_switch_strain
+from . import laws
 from .errors import NumericalError, TdemError
-from .kernels import BeamKernels
-from .model import BeamState, Model, tooth_strain
+from .kernels import P_EA, P_EI, P_GJ, P_INV_EPS, P_INV_THETA, BeamKernels
+from .laws import OP_BREAK, OP_PIN, OP_REFACTOR  # noqa: F401 - OP_BREAK: the tools' name for it
+from .model import BeamState, Model
 from .scene import SOLVER_DEFAULTS
 from .solver import Factor, low_rank_factor
 
 log = logging.getLogger(__name__)
 
 TIE_TOL = 1e-12
-OP_BREAK, OP_PIN, OP_REFACTOR, OP_YIELD, OP_SOFTEN = 0, 1, 2, 3, 9
 BROKEN, FRAGMENT = BeamState.BROKEN, BeamState.FRAGMENT
 RESIDUAL_LIMIT = 1e-6            # a fresh factorization's residual beyond it: results meaningless
 
@@ -47,34 +47,63 @@ def _norm(x: np.ndarray) -> float:
     return float(np.sqrt(np.einsum("i,i", x, x)))
 
 
-@dataclass
 class EventState:
-    """Everything an event changes, with shapes fixed when the Predictor is built: beam states
-    (B,), pinned particles and component labels (N,), the free right-hand side (F,), the live
-    components, the pinned fragments, the op log that replays the factor, counters, timers."""
+    """Everything an event changes, in one object passed explicitly: beam states (B,), pinned
+    particles and component labels (N,), the free right-hand side (F,), the live components,
+    the pinned fragments, the current sections and thresholds of every beam (``props``, the
+    event kernel's packed (B, dim + 6) array: what secant and saw-tooth steps change), the op
+    log that replays the factor, counters, timers, and the arrays each law adds (``add``: read
+    as attributes, e.g. ``state.yield_stage``)."""
 
-    beam_state: np.ndarray                  # (B,) int32 BeamState
-    pinned: np.ndarray                      # (N,) bool: inside a pinned fragment
-    labels: np.ndarray                      # (N,) connected-component label
-    rhs: np.ndarray                         # (F,) free right-hand side of the unit pattern
-    live: set                               # labels of loaded, supported, held components
-    pin_dof: np.ndarray                     # (F,) bool: free dofs holding a pin's spring
-    yield_stage: np.ndarray                 # (B,) secant steps taken by each steel beam
-    tooth: np.ndarray | None = None         # (B,) saw-tooth stages taken by each concrete beam
-    contact: np.ndarray | None = None       # (B,) bool: broken beam carrying compression (contact.py)
-    spring_dof: np.ndarray | None = None    # (F,) bool: free dofs holding a mechanism spring (contact.py)
-    pins: list = field(default_factory=list)     # particle sets whose rigid modes are pinned
-    pin_rows: list = field(default_factory=list)  # the free dofs of each pin's springs
-    ops: list = field(default_factory=list)      # (kind, beam or pin number), OP_*
-    events: int = 0
-    max_residual: float = 0.0
-    residual_floor: float = 0.0
-    refactorizations: int = 0
-    since_refactor: int = 0
-    timers: dict = field(default_factory=lambda: defaultdict(float))   # seconds per phase
+    def __init__(self, beam_state, pinned, labels, rhs, live, pin_dof, props, dim):
+        self.beam_state: np.ndarray = beam_state     # (B,) int32 BeamState
+        self.pinned: np.ndarray = pinned             # (N,) bool: inside a pinned fragment
+        self.labels: np.ndarray = labels             # (N,) connected-component label
+        self.rhs: np.ndarray = rhs                   # (F,) free right-hand side of the unit pattern
+        self.live: set = live                        # labels of loaded, supported, held components
+        self.pin_dof: np.ndarray = pin_dof           # (F,) bool: free dofs holding a pin's spring
+        self.props: np.ndarray = props               # (B, dim + 6) the kernels' per-beam array
+        self.dim = dim
+        self.pins: list = []                         # particle sets whose rigid modes are pinned
+        self.pin_rows: list = []                     # the free dofs of each pin's springs
+        self.ops: list = []                          # (op code, argument): the replay log
+        self.events = 0
+        self.max_residual = 0.0
+        self.residual_floor = 0.0
+        self.refactorizations = 0
+        self.since_refactor = 0
+        self.timers = defaultdict(float)             # seconds per phase
+        self.law_arrays: dict[str, np.ndarray] = {}
+
+    def add(self, name: str, array: np.ndarray) -> None:
+        """A law's state array, readable as ``state.<name>``."""
+        if name in self.law_arrays or name in self.__dict__:
+            raise ValueError(f"event state already has {name!r}")
+        self.law_arrays[name] = array
+
+    def __getattr__(self, name: str):
+        arrays = self.__dict__.get("law_arrays", {})
+        if name in arrays:
+            return arrays[name]
+        raise AttributeError(name)
+
+    def _column(k):
+        def get(self):
+            return self.props[:, self.dim + k]
+
+        def put(self, values):
+            self.props[:, self.dim + k] = values
+        return property(get, put)
+
+    # the current sections and thresholds: views of ``props`` (writing into them is what the
+    # kernels see and what a refactorization assembles)
+    ea, ei, gj = _column(P_EA), _column(P_EI), _column(P_GJ)
+    inv_eps, inv_theta = _column(P_INV_EPS), _column(P_INV_THETA)
+    del _column
 
     def checkpoint(self) -> dict[str, np.ndarray]:
-        """The state as plain arrays (the checkpoint.npz entries of docs/user-guide.md)."""
+        """The state as plain arrays (the checkpoint.npz entries of docs/user-guide.md); law
+        arrays and sections are rebuilt by replaying ``ops``."""
         return {"events": self.events, "beam_state": self.beam_state,
                 "labels": self.labels.astype(np.int32),
                 "rhs": self.rhs, "ops": np.array(self.ops, dtype=np.int64).reshape(-1, 2),
@@ -83,11 +112,6 @@ class EventState:
                 "pin_parts": np.concatenate(self.pins).astype(np.int64) if self.pins else
                 np.zeros(0, dtype=np.int64),
                 "counts": np.array([self.refactorizations, self.since_refactor], dtype=np.int64)}
-
-
-STATE_FIELDS = ("beam_state", "pinned", "labels", "rhs", "live", "pin_dof", "yield_stage",
-                "tooth", "contact", "spring_dof", "pins", "pin_rows", "ops", "events",
-                "max_residual", "residual_floor", "refactorizations", "since_refactor", "timers")
 
 
 @dataclass
@@ -101,16 +125,26 @@ class Event:
     beam: int                    # the critical beam (the first of a batch)
     beams: np.ndarray = field(repr=False)   # every beam broken by this event
     u1: np.ndarray = field(repr=False)      # (N, nd) unit solution at this point
+    kind: str = ""               # the name of the law whose event it is (tdem.laws)
     disconnected: bool = False
     cut: np.ndarray | None = field(default=None, repr=False)   # the smaller part of that last split
-    yielded: bool = False        # a secant step of steel beam ``beam`` (nothing broken)
-    softened: bool = False       # a saw-tooth step of concrete beam ``beam`` (nothing broken)
     eps: np.ndarray | None = field(default=None, repr=False)   # (B,) per unit load factor
     dth: np.ndarray | None = field(default=None, repr=False)   # (B,) per unit load factor
+    lam: np.ndarray | None = field(default=None, repr=False)   # (B,) critical factors of the criterion
 
 
 KNOBS = dict(SOLVER_DEFAULTS)   # the scene's defaults (tdem.scene.SOLVER_DEFAULTS)
-# (contact.make_predictor also takes contact = "none" | "axial")
+
+
+def settings(analysis=None, **knobs) -> dict:
+    """The loop's settings, which the laws read too: every field of the analysis table (KNOBS'
+    defaults without one), then ``knobs`` over them."""
+    kn = dict(KNOBS)
+    if analysis is not None:
+        names = [f.name for f in fields(analysis)] if is_dataclass(analysis) else list(KNOBS)
+        kn.update((k, getattr(analysis, k)) for k in names if hasattr(analysis, k))
+    kn.update(knobs)
+    return kn
 
 
 def split_side(a: int, b: int, neighbours) -> np.ndarray | None:
@@ -136,22 +170,21 @@ def split_side(a: int, b: int, neighbours) -> np.ndarray | None:
 
 
 class Predictor:
-    """The event loop over a frozen Model and DofMap; everything it changes is ``self.state``
-    (an EventState, whose fields are also readable and settable as attributes of the Predictor).
+    """The event loop over a frozen Model and DofMap. Everything it changes is ``self.state``
+    (an EventState); every material law is a module of tdem.laws, asked for its next event.
 
     Parameters
     ----------
     analysis : the scene's Analysis (criterion "exact" or "inverse-P"; residual_tol:
         refactorize when ||K u - f|| / ||f|| exceeds it; refactor_every: also every N events,
         0 never; batch_tolerance: break every beam with lambda <= lambda_min (1 + delta) in one
-        event). None: the defaults of KNOBS.
+        event; and the laws' own keys). None: the defaults of KNOBS.
     file : the scene file, named by the errors.
-    knobs : any of KNOBS, overriding the analysis.
+    knobs : any of KNOBS (or a law's key, e.g. ``contact``), overriding the analysis.
     """
 
     def __init__(self, model: Model, dofmap: DofMap, analysis=None, file: str = "scene", **knobs):
-        kn = {k: getattr(analysis, k) if analysis is not None else v for k, v in KNOBS.items()}
-        kn.update(knobs)
+        self.settings = kn = settings(analysis, **knobs)
         self.model, self.dofmap, self.file = model, dofmap, file
         self.inverse_p = kn["criterion"] == "inverse-P"
         self.residual_tol, self.refactor_every = kn["residual_tol"], kn["refactor_every"]
@@ -174,15 +207,11 @@ class Predictor:
         self.factor = Factor(k_ff, rhs=self.state.rhs)   # tracked: the fused forward solve
         self.pattern_scale = float(np.abs(dofmap.pattern).max()) or 1.0
         self.cut: np.ndarray | None = None        # the smaller part of a split that stopped the run
-        self.yielding = (np.flatnonzero(np.isfinite(model.yield_strain))
-                         if model.yield_strain is not None else np.zeros(0, dtype=np.int64))
-        if len(self.yielding):
-            self.kernels.ea = self.kernels.ea.copy()      # the secant EA of each steel beam
-        self.softening = model.soften is not None
-        if self.softening:                                # each beam's saw-tooth stage
-            k = self.kernels
-            k.ea, k.ei, k.gj = k.ea.copy(), k.ei.copy(), k.gj.copy()
-            k.inv_eps, k.inv_theta = k.inv_eps.copy(), k.inv_theta.copy()
+        self.cached = None          # (u, Evaluation) a law settled for the next event, or None
+        self.last_eval = None       # the Evaluation of the latest solve
+        self.fragments = self       # what breaks a beam and holds cut-off parts (a law may take it)
+        self.laws = [cls(self) for cls in laws.wanted_laws(model, kn)]
+        self._ops = {code: law for law in self.laws for code in law.ops}
 
     def _initial_state(self) -> EventState:
         lat, dm = self.model.lattice, self.dofmap
@@ -192,9 +221,11 @@ class Predictor:
         return EventState(np.zeros(lat.beam_count, dtype=np.int32),
                           np.zeros(lat.particle_count, dtype=bool), labels,
                           -(self._k_fc @ dm.pattern[dm.fixed]), live,
-                          np.zeros(len(dm.free), dtype=bool), np.zeros(lat.beam_count, dtype=np.int64),
-                          np.zeros(lat.beam_count, dtype=np.int64),
-                          np.zeros(lat.beam_count, dtype=bool), np.zeros(len(dm.free), dtype=bool))
+                          np.zeros(len(dm.free), dtype=bool), self.kernels.props.copy(), self.model.dim)
+
+    def law(self, name: str):
+        """The scene's law of that name, or None."""
+        return next((law for law in self.laws if law.name == name), None)
 
     # ------------------------------------------------------------------ connectivity
     def _graph(self, active: np.ndarray) -> sp.csr_matrix:
@@ -215,7 +246,7 @@ class Predictor:
         return labels
 
     def _free_modes(self, parts: np.ndarray, held: np.ndarray | None = None) -> int:
-        held = self._held(parts) if held is None else held
+        held = self.fragments.held(parts) if held is None else held
         return free_rigid_modes(self.model.lattice.points[parts], self.model.dim, held)
 
     def _constrained(self, parts: np.ndarray) -> np.ndarray:
@@ -223,11 +254,11 @@ class Predictor:
         nd = self.dofmap.nd
         return self.dofmap.constrained[(parts[:, None] * nd + np.arange(nd)).ravel()]
 
-    def _held(self, parts: np.ndarray) -> np.ndarray:
+    def held(self, parts: np.ndarray) -> np.ndarray:
         """(len(parts) nd,) bool: dofs held by a support, a load or an earlier pin's spring."""
         nd = self.dofmap.nd
         loc = self.free_index[(parts[:, None] * nd + np.arange(nd)).ravel()]
-        return self._constrained(parts) | ((loc >= 0) & self.pin_dof[np.maximum(loc, 0)])
+        return self._constrained(parts) | ((loc >= 0) & self.state.pin_dof[np.maximum(loc, 0)])
 
     def _loaded(self, parts: np.ndarray) -> bool:
         return bool(np.any(self.dofmap.pattern.reshape(-1, self.dofmap.nd)[parts] != 0))
@@ -248,10 +279,10 @@ class Predictor:
     def _supported(self, parts: np.ndarray) -> bool:
         return bool(np.any(np.isin(parts, self.dofmap.support_particles)))
 
-    def _side(self, a: int, b: int) -> np.ndarray | None:
+    def side(self, a: int, b: int) -> np.ndarray | None:
         """After a removal: None if a and b are still linked, else the smaller side's particles
         (``split_side`` over the intact beams)."""
-        k, state = self.kernels, self.beam_state
+        k, state = self.kernels, self.state.beam_state
         ptr, inc, other = k.ptr_list, k.incident, k.other
         broken = int(BROKEN)          # a plain int: comparing with the enum costs numpy lookups
 
@@ -263,148 +294,136 @@ class Predictor:
     # ------------------------------------------------------------------ one event
     def solve(self) -> tuple[np.ndarray, np.ndarray]:
         """Unit solution u1 (N, nd) and its internal forces, refactorizing on drift."""
-        u, ev = self._solve()
+        u, ev = self.solve_drift()
         return u, ev.forces
 
-    def _solve(self):
-        """(u1, its Evaluation), refactorizing on drift."""
-        if self.refactor_every and self.since_refactor >= self.refactor_every:
+    def solve_drift(self):
+        """(u1, its Evaluation): a law's settled solution if it left one, else a solve,
+        refactorizing on drift."""
+        if self.cached is not None:
+            (u, ev), self.cached = self.cached, None
+        else:
+            u, ev = self.fresh_solve()
+        self.last_eval = ev
+        return u, ev
+
+    def fresh_solve(self):
+        """(u1, its Evaluation) of the factor, refactorizing on drift."""
+        st = self.state
+        if self.refactor_every and st.since_refactor >= self.refactor_every:
             self.refactor()
         u, ev, res = self._solve_once()
-        if res > max(self.residual_tol, 2.0 * self.residual_floor):
+        if res > max(self.residual_tol, 2.0 * st.residual_floor):
             log.info("residual %.3g above tolerance: refactorizing", res)
             self.refactor()
             u, ev, res = self._solve_once()
             if res > RESIDUAL_LIMIT:
-                self.max_residual = max(self.max_residual, res)
+                st.max_residual = max(st.max_residual, res)
                 raise IllConditioned(f"residual {res:.3g} after a fresh factorization at event "
-                                     f"{self.events + 1} (limit {RESIDUAL_LIMIT:g})")
+                                     f"{st.events + 1} (limit {RESIDUAL_LIMIT:g})")
             if res > self.residual_tol:
                 log.warning("residual %.3g after a fresh factorization exceeds the tolerance %.3g: "
                             "taken as the floor of this system", res, self.residual_tol)
-                self.residual_floor = res
-        self.max_residual = max(self.max_residual, res)
+                st.residual_floor = res
+        st.max_residual = max(st.max_residual, res)
         return u, ev
 
     def _solve_once(self):
+        st = self.state
         t = perf_counter()
         u = self.dofmap.pattern.copy()           # the imposed unit values; the solve fills the rest
-        if self._tracked_factor().solution_into(u, self._free32):
-            raise NumericalError(f"non-finite displacement at event {self.events + 1}")
-        self.timers["solve"] += perf_counter() - t
+        if self.tracked_factor().solution_into(u, self._free32):
+            raise NumericalError(f"non-finite displacement at event {st.events + 1}")
+        st.timers["solve"] += perf_counter() - t
         u = u.reshape(-1, self.dofmap.nd)
         t = perf_counter()
-        ev = self.kernels.evaluate(u, self.beam_state, self.inverse_p, TIE_TOL)
-        self._add_contact_forces(ev)
-        self.timers["kernels"] += perf_counter() - t
-        return u, ev, self._residual(ev.forces, u)
+        ev = self.evaluate(u)
+        st.timers["kernels"] += perf_counter() - t
+        return u, ev, self.residual(ev.forces, u)
 
-    def _residual(self, forces: np.ndarray, u: np.ndarray) -> float:
+    def evaluate(self, u: np.ndarray):
+        """The kernels' Evaluation of a unit solution u (N, nd) on the current state, with the
+        laws' own forces added."""
+        ev = self.kernels.evaluate(u, self.state.beam_state, self.inverse_p, TIE_TOL, self.state.props)
+        for law in self.laws:
+            law.add_forces(self, ev)
+        return ev
+
+    def residual(self, forces: np.ndarray, u: np.ndarray) -> float:
         """|f_free + pin forces| / |rhs|: the drift monitor's residual of the unit solution u
         (N, nd)."""
-        norm = _norm(self.rhs) or 1.0
+        norm = _norm(self.state.rhs) or 1.0
         f = forces.ravel()
-        if self._has_pin_forces():
+        if self.fragments.has_pin_forces():
             u_free = u.ravel()[self.dofmap.free]
-            return _norm(f[self.dofmap.free] + self._pin_forces(u_free)) / norm
+            return _norm(f[self.dofmap.free] + self.fragments.pin_forces(u_free)) / norm
         return float(np.sqrt(np.einsum("i,i,i", f, f, self._free_mask))) / norm
 
-    def _add_contact_forces(self, ev) -> None:
-        """Add the forces of closed cracks to ev.forces (none here: contact.ContactPredictor)."""
-
-    def _tracked_factor(self) -> Factor:
+    def tracked_factor(self) -> Factor:
         """The factor, tracking the state's rhs array (again, if that array was replaced)."""
-        if not self.factor.tracks(self.rhs):
-            self.factor.track(self.rhs)
+        if not self.factor.tracks(self.state.rhs):
+            self.factor.track(self.state.rhs)
         return self.factor
 
-    def _has_pin_forces(self) -> bool:
-        """Whether _pin_forces can be nonzero (pins of fragments)."""
-        return bool(self.pins)
+    def has_pin_forces(self) -> bool:
+        """Whether pin_forces can be nonzero (pins of fragments)."""
+        return bool(self.state.pins)
 
-    def _pin_forces(self, u_free: np.ndarray) -> np.ndarray:
+    def pin_forces(self, u_free: np.ndarray) -> np.ndarray:
         out = np.zeros_like(u_free)
-        if not self.pins:
+        if not self.state.pins:
             return out
-        for rows, c in self._pin_terms():
+        for rows, c in self.pin_terms():
             out[rows] += c @ (c.T @ u_free[rows])
         return out
 
     def step(self) -> Event:
-        """Solve, find the critical beam(s), record, remove them (or take the secant step of a
-        yielding steel beam). Returns the recorded Event."""
-        u, evaluation = self._solve()
-        f, lam = evaluation.forces, evaluation.lam
-        val, idx = evaluation.minimum
-        y_val, y_idx = self._yield_candidate(evaluation.eps)
-        if idx < 0 and y_idx < 0:
+        """Solve, ask every law for its next event, take the first (the smaller load factor,
+        ties to the smaller item, then to the earlier law), record it and let its law take
+        its step. Returns the recorded Event."""
+        u, evaluation = self.solve_drift()
+        best, val, idx = None, np.inf, -1
+        for law in self.laws:
+            c_val, c_idx = law.candidate(self, evaluation)
+            if c_idx >= 0 and (idx < 0 or _first(c_val, c_idx, val, idx)):
+                best, val, idx = law, c_val, c_idx
+        if best is None:
             raise StopIteration("no breakable beam left")
-        self.events += 1
-        self.since_refactor += 1
+        st = self.state
+        st.events += 1
+        st.since_refactor += 1
         fixed = self.dofmap.fixed
-        force1 = float(np.sum(f.ravel()[fixed] * self.dofmap.pattern[fixed])) / self.pattern_scale
-        if y_idx >= 0 and (idx < 0 or _first(y_val, y_idx, val, idx)):
-            ev = Event(self.events, y_val, y_val * self.pattern_scale, y_val * force1, y_idx,
-                       np.zeros(0, dtype=np.int64), u, yielded=True, eps=evaluation.eps,
-                       dth=evaluation.dth)
-            self.yield_step(y_idx)
-            return ev
-        if self.softening and self.tooth[idx] < self.model.teeth:
-            self.soften_step(idx)
-            return Event(self.events, val, val * self.pattern_scale, val * force1, idx,
-                         np.zeros(0, dtype=np.int64), u, softened=True, eps=evaluation.eps,
-                         dth=evaluation.dth)
-        beams = self._batch(lam, val, idx)
-        ev = Event(self.events, val, val * self.pattern_scale, val * force1, idx, beams, u,
-                   eps=evaluation.eps, dth=evaluation.dth)
-        for e in beams:
-            if self.remove(int(e)):
-                ev.disconnected, ev.cut = True, self.cut
-                ev.beams = beams[: int(np.flatnonzero(beams == e)[0]) + 1]
-                break
+        force1 = float(np.sum(evaluation.forces.ravel()[fixed] * self.dofmap.pattern[fixed])) / \
+            self.pattern_scale
+        ev = Event(st.events, val, val * self.pattern_scale, val * force1, idx,
+                   np.zeros(0, dtype=np.int64), u, kind=best.name, eps=evaluation.eps,
+                   dth=evaluation.dth, lam=evaluation.lam)
+        best.take(self, idx, ev)
+        for law in self.laws:
+            law.after_step(self, ev)
         return ev
 
-    def _yield_candidate(self, eps1: np.ndarray) -> tuple[float, int]:
-        """(lambda, beam) of the next secant step of a yielding steel beam: |eps| reaching the
-        switch strain of its stage (tension or compression); (inf, -1) when none can."""
-        if not len(self.yielding):
-            return np.inf, -1
-        b = self.yielding
-        eps = np.abs(eps1[b])
-        target = yield_switch_strain(self.yield_stage[b], self.model.yield_strain[b])
-        lam = np.divide(target, eps, out=np.full(len(b), np.inf), where=eps > 0)
-        k = int(np.argmin(lam))
-        if not np.isfinite(lam[k]):
-            return np.inf, -1
-        ties = np.flatnonzero(lam <= lam[k] * (1.0 + TIE_TOL))
-        return float(lam[k]), int(b[ties].min())
+    def batch(self, lam: np.ndarray, val: float, idx: int) -> np.ndarray:
+        """The beams one break event removes: the critical one, or with batch_tolerance every
+        beam within it of the minimum, by load factor then index."""
+        if self.batch_tolerance <= 0:
+            return np.array([idx])
+        cand = np.flatnonzero(lam <= val * (1.0 + self.batch_tolerance))
+        order = np.lexsort((cand, lam[cand]))
+        return cand[order]
 
-    def yield_step(self, e: int, numeric: bool = True) -> None:
-        """Steel beam e takes its next secant: EA from s_k to s_(k+1) times its elastic EA, a
-        rank-1 downdate of the axial part (EA/l) a a^T, a = (-n, +n) on the translations
-        (``numeric`` False: the state only, for a replay before a refactorization)."""
-        m, k = self.model, int(self.yield_stage[e])
-        ratios = secant_ratio(np.array([k, k + 1]), m.yield_strain[e], m.hardening[e])
-        d_ea = m.ea[e] * (ratios[0] - ratios[1])
-        self.yield_stage[e] = k + 1
-        self.kernels.ea[e] = m.ea[e] * ratios[1]
-        self.ops.append((OP_YIELD, e))
-        self._downdate_axial(e, d_ea, numeric)
+    def break_beams(self, beams: np.ndarray, event) -> None:
+        """Break the event's beams in order; a break after which nothing loaded is supported
+        ends the list there (the event is marked disconnected)."""
+        event.beams = beams
+        for e in beams:
+            if self.fragments.remove(int(e)):
+                event.disconnected, event.cut = True, self.cut
+                event.beams = beams[: int(np.flatnonzero(beams == e)[0]) + 1]
+                break
 
-    def soften_step(self, e: int, numeric: bool = True) -> None:
-        """Concrete beam e takes its next saw-tooth: half its stiffness goes (a partial rank-3/6
-        downdate of the element matrix) and its thresholds follow the softening line
-        (beams.tooth_strain); ``numeric`` False: the state only, for a replay."""
-        m, i = self.model, int(self.tooth[e])
-        self._downdate(e, numeric, 2.0 ** -(i + 1))
-        self.tooth[e] = i + 1
-        k, drop = self.kernels, 2.0 ** -(i + 1)
-        k.ea[e], k.ei[e], k.gj[e] = m.ea[e] * drop, m.ei[e] * drop, m.gj[e] * drop
-        ratio = 1.0 / float(tooth_strain(np.array([i + 1]), np.array([m.soften[e]]))[0])
-        k.inv_eps[e], k.inv_theta[e] = m.inv_eps_cr[e] * ratio, m.inv_theta_cr[e] * ratio
-        self.ops.append((OP_SOFTEN, e))
-
-    def _downdate_axial(self, e: int, d_ea: float, numeric: bool = True) -> None:
+    def downdate_axial(self, e: int, d_ea: float, numeric: bool = True) -> None:
+        """K <- K - (d_ea / l) a a^T of beam e, a = (-n, +n) on its translations."""
         dofs = beam_dofs(self.model, np.array([e]))[0]
         nd, dim = self.dofmap.nd, self.model.dim
         a = np.zeros(2 * nd)
@@ -414,27 +433,20 @@ class Predictor:
         loc = self.free_index[dofs]
         free, fixed = loc >= 0, loc < 0
         delta = a[free] * (a[fixed] @ self.dofmap.pattern[dofs[fixed]]) if np.any(fixed) else None
-        self._apply_downdate(loc[free], a[free][:, None], delta, numeric)
+        self.apply_downdate(loc[free], a[free][:, None], delta, numeric)
 
-    def _apply_downdate(self, rows: np.ndarray, c: np.ndarray, delta: np.ndarray | None,
-                        numeric: bool) -> None:
+    def apply_downdate(self, rows: np.ndarray, c: np.ndarray, delta: np.ndarray | None,
+                       numeric: bool) -> None:
         """K <- K - C C^T on the free rows, the rhs changed by ``delta`` (a break or a secant
         step touching an imposed dof) in the same CHOLMOD pass; ``numeric`` False: the rhs only
         (a replay before its last refactorization)."""
         if not numeric:
             if delta is not None:
-                self.rhs[rows] += delta
+                self.state.rhs[rows] += delta
             return
         t = perf_counter()
-        self._tracked_factor().downdate(rows, c, delta)
-        self.timers["downdate"] += perf_counter() - t
-
-    def _batch(self, lam: np.ndarray, val: float, idx: int) -> np.ndarray:
-        if self.batch_tolerance <= 0:
-            return np.array([idx])
-        cand = np.flatnonzero(lam <= val * (1.0 + self.batch_tolerance))
-        order = np.lexsort((cand, lam[cand]))
-        return cand[order]
+        self.tracked_factor().downdate(rows, c, delta)
+        self.state.timers["downdate"] += perf_counter() - t
 
     def remove(self, e: int) -> bool:
         """Break beam e. Returns True when no part of the lattice is left that is loaded and
@@ -444,30 +456,31 @@ class Predictor:
         A removal that splits a component pins each new part that its constraints do not hold
         against every rigid motion (_pin: isostatic springs that carry no force).
         """
+        st = self.state
         i, j = (int(x) for x in self.model.lattice.beam_nodes[e])
-        self.beam_state[e] = BROKEN
+        st.beam_state[e] = BROKEN
         t = perf_counter()
-        side = self._side(i, j)
-        self.timers["connectivity"] += perf_counter() - t
+        side = self.side(i, j)
+        st.timers["connectivity"] += perf_counter() - t
         if side is not None:
-            old = self.labels[i]
-            rest = np.flatnonzero(self.labels == old)
+            old = st.labels[i]
+            rest = np.flatnonzero(st.labels == old)
             rest = rest[~np.isin(rest, side)]
             free = [self._free_modes(part) for part in (side, rest)]
             live = [self._carries_load(part) for part in (side, rest)]
-            if not any(live) and self.live == {old}:
-                self.beam_state[e] = 0
+            if not any(live) and st.live == {old}:
+                st.beam_state[e] = 0
                 self.cut = side
                 return True
-            new = self.labels.max() + 1
-            self.labels[side] = new
-            self.live.discard(old)
-            self.live.update(lab for lab, ok in zip((new, old), live) if ok)
+            new = st.labels.max() + 1
+            st.labels[side] = new
+            st.live.discard(old)
+            st.live.update(lab for lab, ok in zip((new, old), live) if ok)
             for part, f in zip((side, rest), free):
                 if f:
                     self._pin(part)
-        self._downdate(e)
-        self.ops.append((OP_BREAK, e))
+        self.downdate_beam(e)
+        st.ops.append((OP_BREAK, e))
         return False
 
     def beam_term(self, e: int, numeric: bool = True, share: float | None = None) -> tuple:
@@ -485,37 +498,40 @@ class Predictor:
         delta = ke[np.ix_(free, fixed)] @ self.dofmap.pattern[dofs[fixed]]
         return loc[free], (c[free] if numeric else None), delta
 
-    def _downdate(self, e: int, numeric: bool = True, share: float | None = None) -> None:
-        self._apply_downdate(*self.beam_term(e, numeric, share), numeric)
+    def downdate_beam(self, e: int, numeric: bool = True, share: float | None = None) -> None:
+        self.apply_downdate(*self.beam_term(e, numeric, share), numeric)
 
     def _left(self, e: int) -> float:
-        """The share of its element matrix beam e still has (saw-tooth stages halve it)."""
-        return 2.0 ** -int(self.tooth[e]) if self.softening else 1.0
+        """The share of its element matrix beam e still has (its stiffness now over its
+        elastic one: saw-tooth stages halve it; 0 for a beam without stiffness)."""
+        ea = self.model.ea[e]
+        return float(self.state.ea[e] / ea) if ea and self.state.ea[e] != ea else 1.0
 
     def _pin(self, parts: np.ndarray) -> None:
         """Hold a part's free rigid motions by an isostatic set of springs (_register_pin)."""
         self.factor.update(*self._register_pin(parts))
-        self.ops.append((OP_PIN, len(self.pins) - 1))
+        self.state.ops.append((OP_PIN, len(self.state.pins) - 1))
         log.info("part of %d particles left with a free rigid motion: pinned", len(parts))
 
     def _register_pin(self, parts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Record a pin and return its springs (rows, C). A part that is not both loaded and
         supported is a fragment: it carries no load, its beams are set aside (never critical)
         and its particles are marked pinned."""
-        rows = self._pin_rows(parts)
-        self.pins.append(parts)
-        self.pin_rows.append(rows)
-        self.pin_dof[rows] = True
+        st = self.state
+        rows = self.pin_rows(parts)
+        st.pins.append(parts)
+        st.pin_rows.append(rows)
+        st.pin_dof[rows] = True
         if not self._carries_load(parts):
             lat = self.model.lattice
-            self.pinned[parts] = True
+            st.pinned[parts] = True
             members = np.zeros(lat.particle_count, dtype=bool)
             members[parts] = True
             inner = members[lat.beam_nodes[:, 0]] & members[lat.beam_nodes[:, 1]]
-            self.beam_state[inner & (self.beam_state == BeamState.INTACT)] = FRAGMENT
-        return rows, self._springs(len(rows))
+            st.beam_state[inner & (st.beam_state == BeamState.INTACT)] = FRAGMENT
+        return rows, self.springs(len(rows))
 
-    def _pin_rows(self, parts: np.ndarray) -> np.ndarray:
+    def pin_rows(self, parts: np.ndarray) -> np.ndarray:
         """f free dofs of the part whose springs hold exactly its f free rigid motions (held by
         neither a constraint nor an earlier spring): an isostatic set, the rows of the free modes
         picked by a QR with column pivoting. Imposed displacements do no work on a free rigid
@@ -525,42 +541,50 @@ class Predictor:
         dofs = (parts[:, None] * nd + np.arange(nd)).ravel()
         loc = self.free_index[dofs]
         basis = free_mode_basis(self.model.lattice.points[parts], self.model.dim,
-                                self._held(parts))[loc >= 0]
+                                self.fragments.held(parts))[loc >= 0]
         _, _, piv = scipy.linalg.qr(basis.T, mode="economic", pivoting=True)
         return np.sort(loc[loc >= 0][piv[: basis.shape[1]]])
 
-    def _springs(self, count: int) -> np.ndarray:
+    def springs(self, count: int) -> np.ndarray:
         return np.eye(count) * np.sqrt(self.pin_stiffness)
 
-    def _pin_terms(self):
-        return [(rows, self._springs(len(rows))) for rows in self.pin_rows]
+    def pin_terms(self):
+        return [(rows, self.springs(len(rows))) for rows in self.state.pin_rows]
 
     def current_k_ff(self) -> sp.csc_matrix:
-        """K_ff of the current state (intact and fragment beams plus the pins), assembled fresh."""
-        k = self.kernels
-        model = self.model if not (len(self.yielding) or self.softening) else \
-            replace(self.model, ea=k.ea, ei=k.ei, gj=k.gj)
-        k = assemble(model, self.beam_state != BROKEN)
+        """K_ff of the current state (intact and fragment beams with their current sections,
+        the pins, the laws' own terms), assembled fresh."""
+        st = self.state
+        model = replace(self.model, ea=st.ea, ei=st.ei, gj=st.gj)
+        k = assemble(model, st.beam_state != BROKEN)
         k_ff = k[self.dofmap.free][:, self.dofmap.free]
         n = k_ff.shape[0]
-        for rows, c in self._pin_terms():
+        terms = list(self.fragments.pin_terms())
+        for law in self.laws:
+            terms += law.k_terms(self)
+        for rows, c in terms:
             r = np.repeat(rows, len(rows))
             col = np.tile(rows, len(rows))
             k_ff = k_ff + sp.csc_matrix(((c @ c.T).ravel(), (r, col)), shape=(n, n))
         return sp.csc_matrix(k_ff)
 
     def refactor(self) -> None:
+        st = self.state
         t = perf_counter()
         self.factor.refactor(self.current_k_ff())
-        self.timers["refactor"] += perf_counter() - t
-        self.refactorizations += 1
-        self.since_refactor = 0
-        self.ops.append((OP_REFACTOR, self.events))
+        st.timers["refactor"] += perf_counter() - t
+        st.refactorizations += 1
+        st.since_refactor = 0
+        st.ops.append((OP_REFACTOR, st.events))
 
     # ------------------------------------------------------------------ checkpoints
     def checkpoint(self) -> dict[str, np.ndarray]:
-        """The event state as arrays for checkpoint.npz (EventState.checkpoint)."""
-        return self.state.checkpoint()
+        """The event state as arrays for checkpoint.npz (EventState.checkpoint), with the laws'
+        own members."""
+        out = self.state.checkpoint()
+        for law in self.laws:
+            out |= law.checkpoint()
+        return out
 
     def restore(self, ck: dict) -> None:
         """Back to a checkpointed state, bitwise: the factor replayed from the op log, then every
@@ -580,6 +604,8 @@ class Predictor:
         st.events = int(ck["events"])
         st.max_residual, st.residual_floor = (float(x) for x in ck["stats"][:2])
         st.refactorizations, st.since_refactor = (int(x) for x in ck["counts"])
+        for law in self.laws:
+            law.restore(ck)
 
     def replay(self, ops: list, pins: list[np.ndarray]) -> None:
         """Rebuild the factor of a checkpointed state bitwise: the same refactorization, then the
@@ -589,32 +615,22 @@ class Predictor:
         k = 0
         while k < len(ops):
             k = self._replay_op(ops, k, k > last, k == last, pins)
-        self.ops = [tuple(o) for o in ops]
+        self.state.ops = [tuple(o) for o in ops]
 
     def _replay_op(self, ops: list, k: int, numeric: bool, refactor: bool, pins: list) -> int:
         """Replay op k of the log; returns the index of the next op."""
         kind, arg = ops[k]
+        if kind in self._ops:
+            return self._ops[kind].replay(self, ops, k, numeric)
         if kind == OP_BREAK:
-            self.beam_state[arg] = BROKEN
-            self._downdate(arg, numeric)
+            self.state.beam_state[arg] = BROKEN
+            self.downdate_beam(arg, numeric)
         elif kind == OP_PIN:
             nxt = next(a for kk, a in ops[k:] if kk == OP_BREAK)
-            self.beam_state[nxt] = BROKEN
+            self.state.beam_state[nxt] = BROKEN
             term = self._register_pin(pins[arg])
             if numeric:
                 self.factor.update(*term)
-        elif kind == OP_YIELD:
-            self.yield_step(arg, numeric)
-        elif kind == OP_SOFTEN:
-            self.soften_step(arg, numeric)
         elif refactor:
             self.factor.refactor(self.current_k_ff())
         return k + 1
-
-def _forward(name: str) -> property:
-    return property(lambda self: getattr(self.state, name),
-                    lambda self, value: setattr(self.state, name, value))
-
-
-for _name in STATE_FIELDS:
-    setattr(Predictor, _name, _forward(_name))

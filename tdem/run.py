@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import forces, io, outdir, record
+from . import checkpoint, forces, io, outdir, record
 from .assembly import DofMap, check_supports, scene_dofmap
 from .beams import breaking_index
 from .cracks import INTEGER_STAGE_COLUMNS, INTEGER_WIDTH_COLUMNS, STAGE_COLUMNS, WIDTH_COLUMNS, \
@@ -25,8 +25,7 @@ from .lattice import BeamKind, Lattice, build_lattice
 from .material import ENVELOPE_WINDOW, UniaxialSetup, elastic_constants, envelope_fell, \
     strength_summary, uniaxial_setup
 from .model import Model, build_model
-from .contact import OP_CONTACT_OFF, OP_CONTACT_ON, OP_GROUP, OP_SPRING_ON, make_predictor
-from .prediction import BROKEN, OP_BREAK, OP_PIN, OP_REFACTOR, OP_SOFTEN, OP_YIELD, IllConditioned, Predictor
+from .prediction import BROKEN, IllConditioned, Predictor
 from .results import read_summary
 from .scene import Scene, bar_area
 
@@ -122,7 +121,7 @@ def run_scene(scene: Scene, out: Path, resume: bool = False, max_events: int | N
     pipe = prepare(scene)
     if resume and scene.analysis.kind != "homogenize":   # a corrupt checkpoint changes nothing
         path = out / outdir.CHECKPOINT
-        check_checkpoint(io.read_npz(path), path, pipe)
+        checkpoint.check(io.read_npz(path), path, pipe, TERMINAL_STOPS)
     with outdir.claim(out, scene.name, mode) as held:
         try:
             if scene.analysis.kind == "homogenize":
@@ -203,7 +202,7 @@ def finished_summary(out: Path, scene: Scene, max_events: int | None) -> dict | 
     if scene.analysis.kind != "homogenize":
         path = Path(out) / outdir.CHECKPOINT
         ck = io.read_npz(path)
-        _check_origin(ck, path, scene)
+        checkpoint.check_origin(ck, path, scene)
         limit = max_events if max_events is not None else scene.analysis.max_events
         if str(ck["stop_reason"]) not in TERMINAL_STOPS and int(ck["events"]) < limit:
             return None
@@ -425,7 +424,7 @@ class FractureRun:
     def run(self, resume: bool, t0: float) -> dict:
         scene, a = self.pipe.scene, self.pipe.scene.analysis
         self.t0 = t0
-        pred = make_predictor(self.pipe.model, self.pipe.dofmap, a, str(scene.path))
+        pred = Predictor(self.pipe.model, self.pipe.dofmap, a, str(scene.path))
         if resume:
             self._restore(pred)
         else:
@@ -434,7 +433,7 @@ class FractureRun:
         outdir.write_marker(self.out, scene.name, loop_seconds=self.loop_seconds,
                             wall_seconds=self._wall())
         if self.progress is not None:
-            self.progress.start(pred.events, self.rows)
+            self.progress.start(pred.state.events, self.rows)
         summary = None
         try:
             self._loop(pred)
@@ -553,7 +552,7 @@ class FractureRun:
             return True
         if self.stop_reason in TERMINAL_STOPS:
             return True
-        self.stop_reason = "max_events" if pred.events >= self.max_events else ""
+        self.stop_reason = "max_events" if pred.state.events >= self.max_events else ""
         return self.stop_reason != ""
 
     def _force_dropped(self, ev) -> bool:
@@ -566,7 +565,7 @@ class FractureRun:
         """Snapshot files at a recorded point. Only periodic ones enter the checkpointed history,
         so that a run stopped early and resumed lists the same snapshots as one never stopped."""
         lat = self.pipe.lattice
-        state = pred.beam_state.copy()
+        state = pred.state.beam_state.copy()
         before = (self.broken_event > 0) & (self.broken_event < ev.index)
         state[(state == BROKEN) & ~before] = 0
         broken = np.flatnonzero(before)
@@ -581,7 +580,7 @@ class FractureRun:
         tag = f"{ev.index:07d}"
         io.write_npz(self.out / "snapshots" / f"snapshot_{tag}.npz", event=ev.index,
                      load_factor=ev.load_factor, u1=ev.u1, beam_state=state,
-                     broken_event=self.broken_event, pinned=pred.pinned)
+                     broken_event=self.broken_event, pinned=pred.state.pinned)
         sec = self._sections(pred, ev, state)
         nodal = forces.nodal_forces(lat, sec, u)
         self._reactions(ev, nodal)
@@ -609,15 +608,15 @@ class FractureRun:
         """The sections the event's unit solution was solved with: the predictor's, less the
         secant or saw-tooth step the event (or an event taken after it but not recorded) made."""
         model = self.pipe.model
-        stage = pred.yield_stage.copy() if model.yield_strain is not None else None
-        tooth = pred.tooth.copy() if model.soften is not None else None
+        stage = pred.state.yield_stage.copy() if model.yield_strain is not None else None
+        tooth = pred.state.tooth.copy() if model.soften is not None else None
         later = self.refused is not None and self.refused.index > ev.index
         for e in (ev, self.refused) if later else (ev,):
-            if e.yielded and stage is not None:
+            if e.kind == "steel" and stage is not None:
                 stage[e.beam] -= 1
-            if e.softened and tooth is not None:
+            if e.kind == "sawtooth" and tooth is not None:
                 tooth[e.beam] -= 1
-        contact = pred.contact if self.pipe.scene.analysis.contact != "none" else None
+        contact = pred.state.contact if self.pipe.scene.analysis.contact != "none" else None
         return forces.sections(model, state, stage, tooth, contact)
 
     def _held_forces(self, nodal: np.ndarray) -> np.ndarray:
@@ -652,7 +651,7 @@ class FractureRun:
             self.out / outdir.CHECKPOINT, digest=self.pipe.scene.digest, seed=self.pipe.scene.seed,
             stop_reason=self.stop_reason, stop_detail=self.stop_detail, **pred.checkpoint(),
             rows=np.array(self.rows, dtype=np.float64).reshape(-1, 5), broken_event=self.broken_event,
-            stats=np.array([pred.max_residual, pred.residual_floor, self.peak[0], self.peak[1]]),
+            stats=np.array([pred.state.max_residual, pred.state.residual_floor, self.peak[0], self.peak[1]]),
             snapshots=np.array(self.snapshots, dtype=np.int64),
             crack_rows=np.concatenate(self.crack_rows) if self.crack_rows else np.zeros((0, 12)),
             final_event=final_event, final_rows=final_rows,
@@ -672,13 +671,13 @@ class FractureRun:
     def _restore(self, pred) -> None:
         path = self.out / outdir.CHECKPOINT
         ck = io.read_npz(path)
-        check_checkpoint(ck, path, self.pipe)
+        checkpoint.check(ck, path, self.pipe, TERMINAL_STOPS)
         self.rows = ck["rows"].tolist()
         self.broken_event = ck["broken_event"].copy()
         self.snapshots = ck["snapshots"].tolist()
         self.crack_rows = [ck["crack_rows"]]
         self.stop_reason, self.stop_detail = str(ck["stop_reason"]), str(ck["stop_detail"])
-        self.local_failure = _local_failure_of(ck, path)
+        self.local_failure = checkpoint.local_failure_of(ck, path)
         self.final = (int(ck["final_event"]), ck["final_rows"]) if int(ck["final_event"]) else None
         _, _, peak_f, peak_d = ck["stats"].tolist()
         self.peak = (peak_f, peak_d)
@@ -714,25 +713,20 @@ class FractureRun:
         broken = int(np.sum(self.broken_event > 0))
         s.update({"events": len(self.rows), "broken_beams": broken, "stop_reason": self.stop_reason,
                   "peak_force": self.peak[0], "displacement_at_peak": self.peak[1],
-                  "max_residual": pred.max_residual, "refactorizations": pred.refactorizations,
+                  "max_residual": pred.state.max_residual, "refactorizations": pred.state.refactorizations,
                   "residual_tol": self.pipe.scene.analysis.residual_tol,
-                  "residual_floor": pred.residual_floor,
-                  "fragments": len(pred.pins), "criterion": self.pipe.scene.analysis.criterion,
+                  "residual_floor": pred.state.residual_floor,
+                  "fragments": len(pred.state.pins), "criterion": self.pipe.scene.analysis.criterion,
                   "batch_tolerance": self.pipe.scene.analysis.batch_tolerance,
                   "wall_seconds": wall,
                   "seconds_per_event": self.loop_seconds / len(self.rows) if self.rows else 0.0,
-                  "timers": dict(sorted(pred.timers.items()))})
+                  "timers": dict(sorted(pred.state.timers.items()))})
         if self.stop_detail:
             s["stop_detail"] = self.stop_detail
         if self.local_failure:
             s["local_failure"] = self.local_failure
-        if self.pipe.model.yield_strain is not None:
-            s["steel_yielded"] = int(np.sum(pred.yield_stage > 0))
-        if self.pipe.model.soften is not None:
-            s["softened_beams"] = int(np.sum(pred.tooth > 0))
-        if self.pipe.scene.analysis.contact != "none":
-            s.update({"contact": self.pipe.scene.analysis.contact, "contacts": int(np.sum(pred.contact)),
-                      "contact_settle_steps": pred.settle_steps, "spring_share": pred.spring_share})
+        for law in pred.laws:
+            s.update(law.summary())
         if self.pipe.uniaxial is not None:
             e, nu = elastic_constants(self.pipe.model, self.pipe.uniaxial)
             s.update(strength_summary(np.array(self.rows), self.pipe.uniaxial, e, nu, self.stop_reason))
@@ -921,102 +915,6 @@ def local_failure(pipe: Pipeline, cut: np.ndarray | None) -> dict | None:
 def replay(pred: Predictor, ops: list, pins: list[np.ndarray]) -> None:
     """Rebuild the factor of a checkpointed state bitwise (Predictor.replay)."""
     pred.replay(ops, pins)
-
-
-# ----------------------------------------------------------------------------- checkpoint checks
-def checkpoint_layout(pipe: Pipeline) -> dict[str, tuple[str, tuple]]:
-    """Member -> (dtype: kind and size, or kind only for strings; shape, None: any length) of
-    a checkpoint of this scene."""
-    lat = pipe.lattice
-    b, n, f = lat.beam_count, lat.particle_count, len(pipe.dofmap.free)
-    return {"digest": ("U", ()), "seed": ("i8", ()), "events": ("i8", ()),
-            "stop_reason": ("U", ()), "stop_detail": ("U", ()), "rows": ("f8", (None, 5)),
-            "broken_event": ("i8", (b,)), "beam_state": ("i4", (b,)), "labels": ("i4", (n,)),
-            "rhs": ("f8", (f,)), "ops": ("i8", (None, 2)), "live": ("i8", (None,)),
-            "pin_ptr": ("i8", (None,)), "pin_parts": ("i8", (None,)), "stats": ("f8", (4,)),
-            "counts": ("i8", (2,)), "snapshots": ("i8", (None,)), "crack_rows": ("f8", (None, 12)),
-            "final_event": ("i8", ()), "final_rows": ("f8", (None, 12)),
-            "local_failure": ("U", ())} | service_layout(pipe)
-
-
-def service_layout(pipe: Pipeline) -> dict[str, tuple[str, tuple]]:
-    """The checkpoint members of a scene with output.service_force (ServiceTracker.arrays)."""
-    if pipe.scene.output.service_force is None:
-        return {}
-    n, nd = pipe.lattice.particle_count, pipe.model.dofs_per_particle
-    return {"service_events": ("i8", (2,)), "service_values": ("f8", (2, 3)),
-            "service_u1": ("f8", (2, n, nd))}
-
-
-def _local_failure_of(ck: dict, path: Path) -> dict | None:
-    """The checkpoint's local failure ({} in the file for none)."""
-    try:
-        value = json.loads(str(ck["local_failure"]))
-    except ValueError:
-        raise TdemError(str(path), "local_failure", "corrupt checkpoint: not JSON", has_value=False) from None
-    if not isinstance(value, dict) or (value and set(value) != {"region", "particles"}):
-        raise TdemError(str(path), "local_failure", "corrupt checkpoint: not a local failure",
-                        has_value=False)
-    return value or None
-
-
-def _check_origin(ck: dict, path: Path, scene: Scene) -> None:
-    for key in ("digest", "seed", "stop_reason", "events"):
-        if key not in ck:
-            raise TdemError(str(path), key, "corrupt checkpoint: member missing", has_value=False)
-    if str(ck["digest"]) != scene.digest or int(ck["seed"]) != scene.seed:
-        raise TdemError(str(path.parent), "--resume", "the checkpoint belongs to another scene "
-                        "(the scene file, a file it reads, or its seed changed)", str(path))
-
-
-def check_checkpoint(ck: dict, path: Path, pipe: Pipeline) -> None:
-    """A checkpoint must come from this scene and hold arrays of the kinds and shapes the scene
-    gives, with indices in range: anything else is a corrupt checkpoint (TdemError, exit 2)."""
-    _check_origin(ck, path, pipe.scene)
-    for key, (kind, shape) in checkpoint_layout(pipe).items():
-        a = ck.get(key)
-        if a is None:
-            raise TdemError(str(path), key, "corrupt checkpoint: member missing", has_value=False)
-        fits = len(a.shape) == len(shape) and all(w is None or w == h for w, h in zip(shape, a.shape))
-        if (a.dtype.kind if kind == "U" else a.dtype.str[1:]) != kind or not fits:
-            raise TdemError(str(path), key, f"corrupt checkpoint: want {kind} {shape}",
-                            f"{a.dtype} {a.shape}")
-        if kind == "f8" and not np.all(np.isfinite(a)):
-            raise TdemError(str(path), key, "corrupt checkpoint: non-finite values", has_value=False)
-    _check_indices(ck, path, pipe)
-
-
-def _check_indices(ck: dict, path: Path, pipe: Pipeline) -> None:
-    lat = pipe.lattice
-    events, ops, ptr = int(ck["events"]), ck["ops"], ck["pin_ptr"]
-    pins = len(ptr) - 1
-    beam_ops = (OP_BREAK, OP_YIELD, OP_CONTACT_ON, OP_CONTACT_OFF, OP_SOFTEN)
-    arg_limit = np.select([np.isin(ops[:, 0], beam_ops), (ops[:, 0] == OP_SPRING_ON),
-                           ops[:, 0] == OP_GROUP], [lat.beam_count, len(pipe.dofmap.free), len(ops)], pins)
-    yielding = pipe.model.yield_strain if pipe.model.yield_strain is not None else \
-        np.full(lat.beam_count, np.inf)
-    yields = ops[ops[:, 0] == OP_YIELD, 1]
-    checks = {
-        "events": len(ck["rows"]) in (events, events - 1) and 0 <= events,
-        "ops": bool(np.all(np.isin(ops[:, 0], (OP_BREAK, OP_PIN, OP_REFACTOR, *beam_ops[1:], OP_SPRING_ON,
-                                               OP_GROUP))) and
-                    np.all(np.isfinite(yielding[np.clip(yields, 0, lat.beam_count - 1)])) and
-                    np.all((ops[:, 0] == OP_REFACTOR) | ((ops[:, 1] >= 0) & (ops[:, 1] < arg_limit)))),
-        "pin_ptr": pins >= 0 and ptr[0] == 0 and bool(np.all(np.diff(ptr) >= 0)) and
-                   ptr[-1] == len(ck["pin_parts"]),
-        "pin_parts": bool(np.all((ck["pin_parts"] >= 0) & (ck["pin_parts"] < lat.particle_count))),
-        "beam_state": bool(np.all(np.isin(ck["beam_state"], (0, 1, 2)))),
-        "broken_event": bool(np.all((ck["broken_event"] >= -1) & (ck["broken_event"] <= events))),
-        "labels": bool(np.all((ck["labels"] >= 0))),
-        "snapshots": bool(np.all(np.diff(ck["snapshots"]) > 0) and
-                          np.all((ck["snapshots"] > 0) & (ck["snapshots"] <= events))),
-        "final_event": 0 <= int(ck["final_event"]) <= events,
-        "stop_reason": str(ck["stop_reason"]) in TERMINAL_STOPS + ("max_events", ""),
-    }
-    for key, ok in checks.items():
-        if not ok:
-            raise TdemError(str(path), key, "corrupt checkpoint: values out of range",
-                            has_value=False)
 
 
 class _RunModule(types.ModuleType):

@@ -147,7 +147,7 @@ class Analysis:
     axis: int = 0                  # uniaxial: the loaded axis (0, 1, 2 for x, y, z)
     mode: str = "tension"          # uniaxial: "tension" or "compression"
     platens: str = "frictionless"  # uniaxial: "frictionless" or "fixed"
-    contact: str = "none"          # "axial": closed cracks carry compression (contact.py)
+    contact: str = "none"          # "axial": closed cracks carry compression (laws/contact.py)
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,7 @@ import scipy.sparse.linalg as spla
 
 from helpers import CONCRETE, assert_same_run, scene
 from tdem.assembly import assemble, beam_dofs
-from tdem.contact import ContactPredictor, exact_line_search, make_predictor
+from tdem.laws.contact import exact_line_search
 from tdem.errors import TdemError
 from tdem.material import run_strength
 from tdem.prediction import BROKEN, Predictor
@@ -25,15 +25,15 @@ def prism(mode="compression", cells=(20, 10), **analysis) -> dict:
             "output": {"every": 1000, "vtu": False, "render": False}}
 
 
-def contact_predictor(data) -> ContactPredictor:
+def contact_predictor(data) -> Predictor:
     p = prepare(scene(data))
-    return make_predictor(p.model, p.dofmap, p.scene.analysis)
+    return Predictor(p.model, p.dofmap, p.scene.analysis)
 
 
 def axial_beam(pred, sign: float) -> int:
     """An interior beam along x whose unit strain has the given sign."""
     lat = pred.model.lattice
-    u, ev = pred._solve()
+    u, ev = pred.solve_drift()
     mid = np.abs(lat.points[lat.beam_nodes].mean(axis=1) - lat.points.mean(axis=0)).max(axis=1)
     ok = (np.abs(lat.beam_normal[:, 0]) > 0.95) & (sign * ev.eps > 0)
     return int(np.flatnonzero(ok)[np.argmin(mid[ok])])
@@ -58,8 +58,8 @@ def reference_solution(pred, broken: int, axial: bool) -> np.ndarray:
 
 
 def settled(pred) -> np.ndarray:
-    pred._settle()
-    u, _ = pred._solve()
+    pred.law("contact")._settle()
+    u, _ = pred.solve_drift()
     return u.ravel()[pred.dofmap.free]
 
 
@@ -68,7 +68,7 @@ def test_a_closed_crack_carries_exactly_the_axial_stiffness_again():
     e = axial_beam(pred, -1.0)
     pred.remove(e)
     u = settled(pred)
-    assert pred.contact[e] and pred.beam_state[e] == BROKEN
+    assert pred.state.contact[e] and pred.state.beam_state[e] == BROKEN
     ref = reference_solution(pred, e, axial=True)
     assert np.max(np.abs(u - ref)) <= 1e-10 * np.max(np.abs(ref))
     no_contact = reference_solution(pred, e, axial=False)
@@ -80,7 +80,7 @@ def test_an_opening_crack_carries_nothing():
     e = axial_beam(pred, +1.0)
     pred.remove(e)
     u = settled(pred)
-    assert not pred.contact.any()
+    assert not pred.state.contact.any()
     ref = reference_solution(pred, e, axial=False)
     assert np.max(np.abs(u - ref)) <= 1e-10 * np.max(np.abs(ref))
 
@@ -89,17 +89,17 @@ def test_the_contact_set_is_the_same_from_above_and_from_below():
     pred = contact_predictor(prism())
     for _ in range(250):
         pred.step()
-    best = pred.contact.copy()
+    best = pred.state.contact.copy()
     u_best = settled(pred)
-    broken = np.flatnonzero(pred.beam_state == BROKEN)
+    broken = np.flatnonzero(pred.state.beam_state == BROKEN)
     assert 0 < best.sum() < len(broken)
     for start in (broken[~best[broken]], None):      # every broken beam closed, then every one open
         if start is not None:
-            pred._change(on=start)
+            pred.law("contact")._change(on=start)
         else:
-            pred._change(off=np.flatnonzero(pred.contact))
+            pred.law("contact")._change(off=np.flatnonzero(pred.state.contact))
         u = settled(pred)
-        np.testing.assert_array_equal(pred.contact, best)
+        np.testing.assert_array_equal(pred.state.contact, best)
         assert np.max(np.abs(u - u_best)) <= 1e-9 * np.max(np.abs(u_best))
 
 
@@ -118,9 +118,9 @@ def test_contact_runs_stay_exact_against_a_fresh_factorization():
     pred = contact_predictor(prism())
     for _ in range(300):
         pred.step()
-    assert pred.contact.sum() > 0 and pred.max_residual < 1e-8
+    assert pred.state.contact.sum() > 0 and pred.state.max_residual < 1e-8
     u = settled(pred)
-    fresh = spla.spsolve(pred.current_k_ff().tocsc(), pred.rhs)
+    fresh = spla.spsolve(pred.current_k_ff().tocsc(), pred.state.rhs)
     assert np.max(np.abs(u - fresh)) <= 1e-9 * np.max(np.abs(fresh))
 
 
@@ -153,7 +153,8 @@ def test_resume_with_contact_is_byte_identical(tmp_path):
 
 def test_contact_off_is_the_plain_predictor():
     p = prepare(scene(prism(contact="none")))
-    assert type(make_predictor(p.model, p.dofmap, p.scene.analysis)) is Predictor
+    pred = Predictor(p.model, p.dofmap, p.scene.analysis)
+    assert [law.name for law in pred.laws] == ["strain"] and pred.fragments is pred
 
 
 @pytest.mark.parametrize("kind, value", [("uniaxial", "friction"), ("uniaxial", 1), ("homogenize", "axial")])

@@ -15,9 +15,12 @@ STAGES = {
     "errors": 0, "scene": 0, "backend": 0,
     "geometry": 1, "lattice": 1,
     "beams": 2, "model": 2, "assembly": 2,
-    "kernels": 3, "solver": 3, "prediction": 3, "contact": 3, "cracks": 3, "homogenize": 3, "calibrate": 3,
+    "kernels": 3, "solver": 3, "cracks": 3, "homogenize": 3, "calibrate": 3,
+    # the laws of the event loop (tdem/laws): below the loop that asks them
+    "laws.base": 3, "laws.__init__": 3, "laws.strain": 3, "laws.sawtooth": 3, "laws.steel": 3, "laws.contact": 3,
+    "prediction": 3,
     "io": 3, "outdir": 3, "material": 3,
-    "run": 4, "results": 4, "metrics": 4, "references": 4, "figures": 4,
+    "run": 4, "checkpoint": 4, "results": 4, "metrics": 4, "references": 4, "figures": 4,
     "plots": 4, "render": 4, "forces": 4, "record": 4, "interactive": 4, "report_page": 4,
     "sweep": 5, "cli": 5, "__init__": 5,
 }
@@ -30,27 +33,36 @@ STUDIES = {
 STAGES.update({f"studies.{name}": stage for name, stage in STUDIES.items()})
 
 
+SUBPACKAGES = ("studies", "laws")
+
+
 def _module_key(parts: list[str]) -> str | None:
-    """'x' for tdem.x, 'studies.x' for tdem.studies.x, 'studies' for the package itself."""
+    """'x' for tdem.x, 'studies.x' for tdem.studies.x, 'studies' for the package itself (and
+    'laws.x', 'laws.__init__' for tdem.laws)."""
     if len(parts) < 2 or parts[0] != "tdem":
         return None
     if parts[1] == "studies":
         return "studies." + parts[2] if len(parts) > 2 else "studies"
+    if parts[1] == "laws":
+        return "laws." + parts[2] if len(parts) > 2 else "laws.__init__"
     return parts[1]
 
 
 def _targets(node: ast.ImportFrom, package: list[str]) -> list[list[str]]:
-    """The dotted module paths an ImportFrom reaches (a name of a package counts as a module)."""
+    """The dotted module paths an ImportFrom reaches (a name of a package counts as a module,
+    unless it is a name the package itself defines: the laws' base class, their codes)."""
     base = package[:len(package) - node.level + 1] if node.level else []
     full = base + (node.module.split(".") if node.module else [])
-    if full in (["tdem"], ["tdem", "studies"]):
-        return [full + [a.name] for a in node.names]
+    if full in (["tdem"], ["tdem", "studies"], ["tdem", "laws"]):
+        subs = {p.stem for p in (ROOT / Path(*full)).glob("*.py")}
+        names = [a.name for a in node.names]
+        return [full + [n] if n in subs else full for n in names]
     return [full]
 
 
 def tdem_imports(path: Path) -> set[str]:
     """tdem modules a file imports, at any depth (function-level imports too), as STAGES keys."""
-    package = ["tdem", "studies"] if path.parent.name == "studies" else ["tdem"]
+    package = ["tdem", path.parent.name] if path.parent.name in SUBPACKAGES else ["tdem"]
     out = set()
     for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.ImportFrom):
@@ -64,11 +76,12 @@ def tdem_imports(path: Path) -> set[str]:
 
 
 def _key(path: Path) -> str:
-    return f"studies.{path.stem}" if path.parent.name == "studies" else path.stem
+    return f"{path.parent.name}.{path.stem}" if path.parent.name in SUBPACKAGES else path.stem
 
 
 def modules() -> list[Path]:
-    return sorted((ROOT / "tdem").glob("*.py")) + sorted((ROOT / "tdem" / "studies").glob("*.py"))
+    return sorted((ROOT / "tdem").glob("*.py")) + [p for sub in SUBPACKAGES
+                                                   for p in sorted((ROOT / "tdem" / sub).glob("*.py"))]
 
 
 def graph() -> dict[str, set[str]]:
@@ -176,3 +189,15 @@ def test_no_file_tells_how_the_code_was_made():
             if HISTORY.search(line):
                 hits.append(f"{rel}:{n}: {line.strip()}")
     assert hits == []
+
+
+def test_the_event_loop_names_no_law():
+    """The event loop asks the registered laws; no law's name, op code or state is spelled in
+    its code (docstrings and comments aside)."""
+    tree = ast.parse((ROOT / "tdem" / "prediction.py").read_text())
+    names = {n.id for n in ast.walk(tree) if isinstance(n, ast.Name)} | \
+        {n.attr for n in ast.walk(tree) if isinstance(n, ast.Attribute)} | \
+        {n.value for n in ast.walk(tree) if isinstance(n, ast.Constant) and isinstance(n.value, str)
+         and len(n.value) < 40}
+    words = ("yield", "tooth", "soften", "sawtooth", "steel", "contact", "spring_dof")
+    assert sorted(n for n in names if any(w in n.lower() for w in words)) == []

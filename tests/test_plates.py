@@ -63,9 +63,9 @@ def test_a_plate_on_one_layer_keeps_every_loaded_particle_attached_through_peak(
         p = prepare(parse_scene(doc, Path("default.toml")))
         pred = Predictor(p.model, p.dofmap)
         loaded, detached = p.dofmap.load_particles, False
-        while pred.events < 1500:
+        while pred.state.events < 1500:
             ev = pred.step()
-            detached |= ev.disconnected or not set(pred.labels[loaded]) <= pred.live
+            detached |= ev.disconnected or not set(pred.state.labels[loaded]) <= pred.state.live
             if ev.disconnected or ev.displacement >= 2e-3:
                 break
         return detached, ev.disconnected

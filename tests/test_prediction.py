@@ -25,7 +25,7 @@ def predictor(data, **kw) -> Predictor:
 
 def fresh_solution(pred: Predictor) -> np.ndarray:
     """Solution of the current reduced system by a fresh sparse LU (independent of CHOLMOD)."""
-    return spla.spsolve(pred.current_k_ff().tocsc(), pred.rhs)
+    return spla.spsolve(pred.current_k_ff().tocsc(), pred.state.rhs)
 
 
 def interior_particle(pred: Predictor) -> int:
@@ -40,7 +40,7 @@ def test_isolated_particle_leaves_the_system():
     beams = np.flatnonzero(np.any(pred.model.lattice.beam_nodes == p, axis=1))
     for e in beams:
         assert pred.remove(int(e)) is False
-    assert pred.pinned[p] and len(pred.pins) == 1
+    assert pred.state.pinned[p] and len(pred.state.pins) == 1
     u, f = pred.solve()
     assert np.all(np.isfinite(u))
     # it stays put: zero up to the rounding of the downdates that cut it loose
@@ -48,7 +48,7 @@ def test_isolated_particle_leaves_the_system():
     ref = fresh_solution(pred)
     got = u.ravel()[pred.dofmap.free]
     assert np.linalg.norm(got - ref) / np.linalg.norm(ref) < 1e-10
-    assert pred.max_residual < 1e-10
+    assert pred.state.max_residual < 1e-10
 
 
 def test_a_cut_off_block_keeps_its_broken_beams_broken():
@@ -69,15 +69,15 @@ def test_a_cut_off_block_keeps_its_broken_beams_broken():
     assert len(block) == 4 and len(inner) == 4 and len(ties) == 6
     removed = [int(inner[0])] + [int(e) for e in ties]
     assert not any(pred.remove(e) for e in removed)
-    assert len(pred.pins) == 1 and np.array_equal(np.flatnonzero(pred.pinned), block)
-    assert np.all(pred.beam_state[removed] == BROKEN)
-    assert np.all(pred.beam_state[inner[1:]] == FRAGMENT)
-    assert np.count_nonzero(pred.beam_state) == len(removed) + 3
+    assert len(pred.state.pins) == 1 and np.array_equal(np.flatnonzero(pred.state.pinned), block)
+    assert np.all(pred.state.beam_state[removed] == BROKEN)
+    assert np.all(pred.state.beam_state[inner[1:]] == FRAGMENT)
+    assert np.count_nonzero(pred.state.beam_state) == len(removed) + 3
     keep = np.ones(lat.beam_count, dtype=bool)
     keep[removed] = False
     free = pred.dofmap.free
     want = assemble(pred.model, keep)[free][:, free].toarray()
-    for rows, c in pred._pin_terms():
+    for rows, c in pred.pin_terms():
         want[np.ix_(rows, rows)] += c @ c.T
     np.testing.assert_allclose(pred.current_k_ff().toarray(), want, rtol=0, atol=1e-9 * np.abs(want).max())
 
@@ -91,7 +91,7 @@ def test_split_specimen_stops_disconnected(dim):
     crossing = np.flatnonzero((x[lat.beam_nodes[:, 0]] < mid) != (x[lat.beam_nodes[:, 1]] < mid))
     results = [pred.remove(int(e)) for e in crossing]
     assert results[-1] is True and not any(results[:-1])
-    assert pred.beam_state[crossing[-1]] == 0       # the factor was left untouched
+    assert pred.state.beam_state[crossing[-1]] == 0       # the factor was left untouched
     u, _ = pred.solve()
     assert np.all(np.isfinite(u))
 
@@ -125,7 +125,7 @@ def test_regular_grid_is_deterministic_and_takes_the_smallest_index():
     assert runs[0] == runs[1]
     pred = predictor(plate((10, 5), randomness=0.0))
     u, _ = pred.solve()
-    lam = pred.kernels.critical(u, pred.beam_state, False).copy()
+    lam = pred.kernels.critical(u, pred.state.beam_state, False).copy()
     ties = np.flatnonzero(lam <= lam.min() * (1 + 1e-12))
     assert len(ties) > 1                             # the regular grid has massive ties
     assert pred.step().beam == ties.min()
@@ -140,9 +140,9 @@ def test_stiffness_contrast_keeps_the_residual_small():
     for _ in range(40):
         if pred.step().disconnected:
             break
-    assert pred.max_residual < 1e-10
-    got = pred.factor.solve(pred.rhs)            # residual against the assembled matrix too
-    res = np.linalg.norm(pred.current_k_ff() @ got - pred.rhs) / np.linalg.norm(pred.rhs)
+    assert pred.state.max_residual < 1e-10
+    got = pred.factor.solve(pred.state.rhs)            # residual against the assembled matrix too
+    res = np.linalg.norm(pred.current_k_ff() @ got - pred.state.rhs) / np.linalg.norm(pred.state.rhs)
     assert res < 1e-10
 
 
@@ -165,14 +165,14 @@ def test_drift_after_random_downdates():
     done = 0
     for e in order:
         if pred.remove(int(e)):
-            pred.beam_state[e] = 0
+            pred.state.beam_state[e] = 0
             continue
         done += 1
         if done == 300:
             break
     assert done == 300 and pred.factor.updates >= 290
-    ref = cholesky(pred.current_k_ff())(pred.rhs)
-    got = pred.factor.solve(pred.rhs)
+    ref = cholesky(pred.current_k_ff())(pred.state.rhs)
+    got = pred.factor.solve(pred.state.rhs)
     assert np.linalg.norm(got - ref) / np.linalg.norm(ref) < 1e-9
 
 
@@ -188,7 +188,7 @@ def test_refactor_every_n_events():
     pred = predictor(plate((16, 8)), refactor_every=5)
     for _ in range(21):
         pred.step()
-    assert pred.refactorizations == 4
+    assert pred.state.refactorizations == 4
 
 
 def test_exact_criterion_is_scale_free_inverse_p_is_not():
@@ -231,13 +231,13 @@ def test_criteria_agree_for_pure_rotation_and_follow_the_formula():
 def test_batched_breaking_breaks_every_beam_within_the_tolerance():
     pred = predictor(plate((16, 8)), batch_tolerance=5e-2)
     u, _ = pred.solve()
-    lam = pred.kernels.critical(u, pred.beam_state, False).copy()
+    lam = pred.kernels.critical(u, pred.state.beam_state, False).copy()
     expect = np.flatnonzero(lam <= lam.min() * 1.05)
     assert len(expect) > 2
     ev = pred.step()
     assert not ev.disconnected
     assert sorted(ev.beams.tolist()) == sorted(expect.tolist())
-    assert np.all(pred.beam_state[expect] == BROKEN)
+    assert np.all(pred.state.beam_state[expect] == BROKEN)
 
 
 def test_cutting_off_the_last_lateral_support_pins_the_body_isostatically():
@@ -250,16 +250,16 @@ def test_cutting_off_the_last_lateral_support_pins_the_body_isostatically():
         np.sum(pred.model.lattice.points[pred.dofmap.support_particles] ** 2, axis=1))])
     beams = np.flatnonzero(np.any(pred.model.lattice.beam_nodes == corner, axis=1))
     assert not any(pred.remove(int(e)) for e in beams)
-    body = [r for parts, (r, _) in zip(pred.pins, pred._pin_terms()) if len(parts) > 1]
+    body = [r for parts, (r, _) in zip(pred.state.pins, pred.pin_terms()) if len(parts) > 1]
     assert len(body) == 1 and len(body[0]) == 1    # one spring holds the body's y translation
-    u = pred.factor.solve(pred.rhs)
-    keep = np.setdiff1d(np.arange(len(pred.rhs)), body[0])
+    u = pred.factor.solve(pred.state.rhs)
+    keep = np.setdiff1d(np.arange(len(pred.state.rhs)), body[0])
     k = pred.current_k_ff()[keep][:, keep]
-    ref = spla.spsolve(k.tocsc(), pred.rhs[keep])  # the pinned dof held at 0 instead
+    ref = spla.spsolve(k.tocsc(), pred.state.rhs[keep])  # the pinned dof held at 0 instead
     assert abs(u[body[0][0]]) < 1e-12 * np.abs(u).max()
     assert np.allclose(u[keep], ref, rtol=0, atol=1e-10 * np.abs(ref).max())
     pred.step()
-    assert pred.max_residual < 1e-10
+    assert pred.state.max_residual < 1e-10
 
 
 @pytest.mark.parametrize("data", [plate((12, 6)), bar3d((6, 3, 3))], ids=["2d", "3d"])
@@ -276,9 +276,9 @@ def test_a_loaded_particle_cut_free_keeps_the_run_exact(data):
     assert not any(pred.remove(int(e)) for e in beams)
     u, f = pred.solve()
     nd = pred.dofmap.nd
-    assert pred.max_residual < 1e-10
+    assert pred.state.max_residual < 1e-10
     assert np.allclose(u[p, 1:], 0.0, atol=1e-14) and u[p, 0] == pred.dofmap.pattern[p * nd]
     assert np.allclose(f[p], 0.0, atol=1e-9 * np.abs(f).max())
     for _ in range(5):
         pred.step()
-    assert pred.max_residual < 1e-10
+    assert pred.state.max_residual < 1e-10

@@ -267,23 +267,23 @@ def test_drift_after_1000_events_of_a_real_run():
     pred = Predictor(p.model, p.dofmap)
     for _ in range(1000):
         pred.step()
-    assert pred.refactorizations == 0 and pred.factor.updates == 1000 + len(pred.pins)
+    assert pred.state.refactorizations == 0 and pred.factor.updates == 1000 + len(pred.state.pins)
     k = pred.current_k_ff()
-    ref = cholesky(k)(pred.rhs)
-    natural = cholesky(k, ordering_method="natural")(pred.rhs)
+    ref = cholesky(k)(pred.state.rhs)
+    natural = cholesky(k, ordering_method="natural")(pred.state.rhs)
     got = pred.factor.solution()
     rel = lambda x, y: np.linalg.norm(x - y) / np.linalg.norm(y)  # noqa: E731
     assert rel(got, ref) < max(1e-9, rel(natural, ref))          # measured 7.6e-9 (natural 7.2e-8)
-    assert rel(got, pred.factor.solve(pred.rhs)) < max(1e-9, rel(natural, ref))   # 1.0e-9
+    assert rel(got, pred.factor.solve(pred.state.rhs)) < max(1e-9, rel(natural, ref))   # 1.0e-9
     lams = []
     for u_free in (got, ref, natural):
         u = p.dofmap.scatter(u_free)
-        lam = pred.kernels.critical(u, pred.beam_state, False)
+        lam = pred.kernels.critical(u, pred.state.beam_state, False)
         lams.append(pred.kernels.argmin(lam))
     (l_got, b_got), (l_ref, b_ref), (l_nat, _) = lams
     assert b_got == b_ref
     assert abs(l_got - l_ref) <= max(1e-9 * l_ref, 2 * abs(l_nat - l_ref))
-    assert pred.max_residual < 1e-10
+    assert pred.state.max_residual < 1e-10
 
 
 def test_pullout_peak_falls_with_the_interface_threshold(tmp_path):

@@ -408,7 +408,7 @@ def test_ill_conditioned_run_stops_with_a_clear_reason(tdem_cli, tmp_path, monke
 
     def drifting(self):
         u, f, res = original(self)
-        return u, f, (0.03 if self.events >= 5 else res)
+        return u, f, (0.03 if self.state.events >= 5 else res)
     monkeypatch.setattr(prediction.Predictor, "_solve_once", drifting)
     scene_path = write_scene(tmp_path, scene_doc(setv("analysis.max_events", 20)))
     rc, stdout, stderr = tdem_cli(["run", scene_path, "-o", tmp_path / "out"])

@@ -46,7 +46,7 @@ def test_one_beam_follows_its_teeth_and_dissipates_g_f_over_its_section():
             ev = pred.step()
         except StopIteration:
             break
-        rows.append((ev.displacement, ev.force, ev.softened))
+        rows.append((ev.displacement, ev.force, ev.kind == "sawtooth"))
         if ev.disconnected:
             break
     d, f, soft = (np.array(c) for c in zip(*rows))
@@ -87,7 +87,7 @@ def test_a_tooth_takes_the_same_share_of_ea_ei_and_gj_in_3d(displacement):
     rows = []
     while True:
         ev = pred.step()
-        rows.append((ev.displacement, ev.force, ev.softened))
+        rows.append((ev.displacement, ev.force, ev.kind == "sawtooth"))
         if ev.disconnected:
             break
     d, f, soft = (np.array(c) for c in zip(*rows))

@@ -67,10 +67,10 @@ def test_one_pass_matches_cholmod_on_a_lattice():
     cholmod_updown_solve give the same unit solution, and a fresh factorization agrees."""
     pred = Predictor(*_setup(plate((40, 20))))
     k = pred.current_k_ff()
-    f1, f2 = (Factor(k, rhs=pred.rhs.copy(), method=m) for m in Factor.METHODS)
+    f1, f2 = (Factor(k, rhs=pred.state.rhs.copy(), method=m) for m in Factor.METHODS)
     beams = np.arange(0, pred.model.lattice.beam_count, 25)
     for e in beams:
-        pred.beam_state[e] = BROKEN
+        pred.state.beam_state[e] = BROKEN
         rows, c, delta = pred.beam_term(int(e))
         f1.downdate(rows, c, delta)
         f2.downdate(rows, c, delta)
@@ -102,13 +102,13 @@ def test_break_at_an_imposed_dof_updates_the_rhs(dim):
     dm, lat = pred.dofmap, pred.model.lattice
     loaded = np.isin(lat.beam_nodes, dm.load_particles)
     beams = np.flatnonzero(loaded.any(axis=1) & ~loaded.all(axis=1))[:3]
-    rhs0 = pred.rhs.copy()
+    rhs0 = pred.state.rhs.copy()
     for e in beams:
         assert pred.remove(int(e)) is False
-    k = assemble(pred.model, pred.beam_state != BROKEN)
+    k = assemble(pred.model, pred.state.beam_state != BROKEN)
     fresh = -(k[dm.free][:, dm.fixed] @ dm.pattern[dm.fixed])
-    assert np.abs(pred.rhs - rhs0).max() > 1e-3 * np.abs(rhs0).max()     # b did change
-    assert np.abs(pred.rhs - fresh).max() <= 1e-12 * np.abs(fresh).max()
+    assert np.abs(pred.state.rhs - rhs0).max() > 1e-3 * np.abs(rhs0).max()     # b did change
+    assert np.abs(pred.state.rhs - fresh).max() <= 1e-12 * np.abs(fresh).max()
     ref = spla.spsolve(pred.current_k_ff().tocsc(), fresh)
     got = pred.factor.solution()
     assert np.linalg.norm(got - ref) / np.linalg.norm(ref) < 1e-10
@@ -203,7 +203,7 @@ def test_a_non_finite_solution_stops_the_event_loop():
     kernels see it."""
     pred = Predictor(*_setup(plate((10, 5))))
     pred.step()
-    rhs = pred.rhs.copy()
+    rhs = pred.state.rhs.copy()
     rhs[len(rhs) // 2] = np.nan
     pred.factor.track(rhs)
     pred.state.rhs = rhs
@@ -249,12 +249,12 @@ def test_restore_replays_the_fused_factor_bitwise(caplog):
         pred.remove(int(e))              # b changes before the refactorizations below
     for _ in range(24):
         pred.step()
-    assert pred.refactorizations >= 3
-    ck = dict(pred.checkpoint(), stats=np.array([pred.max_residual, pred.residual_floor]))
+    assert pred.state.refactorizations >= 3
+    ck = dict(pred.checkpoint(), stats=np.array([pred.state.max_residual, pred.state.residual_floor]))
     again = Predictor(model, dofmap, refactor_every=7)
     again.restore(ck)
     assert "differs from the checkpoint" not in caplog.text
-    assert np.array_equal(again.rhs, pred.rhs)
+    assert np.array_equal(again.state.rhs, pred.state.rhs)
     assert np.array_equal(again.factor.forward(), pred.factor.forward())
     assert np.array_equal(again.factor.solution(), pred.factor.solution())
     assert again.step().beam == pred.step().beam
@@ -267,15 +267,15 @@ def test_a_replaced_rhs_array_is_tracked_again():
     pred = Predictor(*_setup(plate((12, 6))))
     dm, lat = pred.dofmap, pred.model.lattice
     pred.step()
-    old = pred.rhs
-    pred.rhs = old.copy()
+    old = pred.state.rhs
+    pred.state.rhs = old.copy()
     loaded = np.isin(lat.beam_nodes, dm.load_particles)
     e = int(np.flatnonzero(loaded.any(axis=1) & ~loaded.all(axis=1))[0])
     assert pred.remove(e) is False
-    assert pred.factor.tracks(pred.rhs) and not np.array_equal(pred.rhs, old)
-    k = assemble(pred.model, pred.beam_state != BROKEN)
+    assert pred.factor.tracks(pred.state.rhs) and not np.array_equal(pred.state.rhs, old)
+    k = assemble(pred.model, pred.state.beam_state != BROKEN)
     fresh = -(k[dm.free][:, dm.fixed] @ dm.pattern[dm.fixed])
-    assert np.abs(pred.rhs - fresh).max() <= 1e-12 * np.abs(fresh).max()
+    assert np.abs(pred.state.rhs - fresh).max() <= 1e-12 * np.abs(fresh).max()
     u, _ = pred.solve()
     ref = spla.spsolve(pred.current_k_ff().tocsc(), fresh)
     got = u.ravel()[dm.free]
@@ -307,15 +307,15 @@ def test_the_back_solve_is_cholmods_bitwise(data, threads):
     cholmod_solve2's CHOLMOD_DLt gives, fresh, after one-pass downdates (same pattern, same
     split) and after CHOLMOD's updates (the split is made again for the new pattern)."""
     pred = Predictor(*_setup(data))
-    onepass = Factor(pred.current_k_ff(), rhs=pred.rhs.copy())
-    by_cholmod = Factor(pred.current_k_ff(), rhs=pred.rhs.copy(), method="cholmod")
+    onepass = Factor(pred.current_k_ff(), rhs=pred.state.rhs.copy())
+    by_cholmod = Factor(pred.current_k_ff(), rhs=pred.state.rhs.copy(), method="cholmod")
     for f in (onepass, by_cholmod):
         assert f.info()["back_threads"] == 0                 # no back solve yet
         assert np.array_equal(f.solution(), f.solution_by_cholmod())
         assert f.info()["back_threads"] == threads
     beams = np.arange(0, pred.model.lattice.beam_count, 40)
     for e in beams:
-        pred.beam_state[e] = BROKEN
+        pred.state.beam_state[e] = BROKEN
         rows, c, delta = pred.beam_term(int(e))
         for f in (onepass, by_cholmod):
             f.downdate(rows, c, delta)
@@ -357,15 +357,15 @@ def test_the_shared_one_pass_is_the_serial_one_bitwise():
     here). The second thread is used whatever the load here, so the split is exercised."""
     pred = Predictor(*_setup(bar3d((16, 12, 12))))     # many of its paths hold 1e6 entries and more
     k = pred.current_k_ff()
-    two, one = Factor(k, rhs=pred.rhs.copy()), Factor(k, rhs=pred.rhs.copy())
-    ref = Factor(k, rhs=pred.rhs.copy(), method="cholmod")
+    two, one = Factor(k, rhs=pred.state.rhs.copy()), Factor(k, rhs=pred.state.rhs.copy())
+    ref = Factor(k, rhs=pred.state.rhs.copy(), method="cholmod")
     one.back_threads(1)
     two.back_threads(2, any_load=True)
     for f in (two, one, ref):
         f.solution()                                      # starts the second thread of ``two``
     beams = np.arange(0, pred.model.lattice.beam_count, 150)
     for e in beams:
-        pred.beam_state[e] = BROKEN
+        pred.state.beam_state[e] = BROKEN
         rows, c, delta = pred.beam_term(int(e))
         for f in (two, one, ref):
             f.downdate(rows, c, delta)
@@ -385,7 +385,7 @@ def test_one_solver_thread_where_the_environment_asks(monkeypatch):
     import os
     pred = Predictor(*_setup(bar3d((12, 10, 10))))
     monkeypatch.setenv(SOLVER_THREADS_VAR, "1")
-    f = Factor(pred.current_k_ff(), rhs=pred.rhs.copy())
+    f = Factor(pred.current_k_ff(), rhs=pred.state.rhs.copy())
     f.solution()
     assert f.info()["back_threads"] == 1
     cores = os.cpu_count() or 1

@@ -114,9 +114,9 @@ def test_a_bar_in_compression_yields_at_minus_f_y_and_hardens_with_e_h():
     eps_y = F_Y / E_S
     first = True
     while True:
-        stage = pred.yield_stage.copy()
+        stage = pred.state.yield_stage.copy()
         ev = pred.step()
-        assert ev.yielded
+        assert ev.kind == "steel"
         eps = ev.eps * ev.load_factor                  # (B,) each steel beam's strain
         assert np.all(eps < 0)
         sigma = ev.force / A_S                         # |F| / A_s: the force is the reaction's work
@@ -133,4 +133,4 @@ def test_a_bar_in_compression_yields_at_minus_f_y_and_hardens_with_e_h():
     # saturated: far below the elastic line, on the hardening one
     assert sigma < 0.4 * E_S * -eps.max()
     assert sigma == pytest.approx(F_Y + E_H * (-eps.mean() - eps_y), rel=YIELD_TOL)
-    assert np.all(pred.yield_stage > 0)
+    assert np.all(pred.state.yield_stage > 0)

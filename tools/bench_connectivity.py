@@ -27,7 +27,7 @@ def per_edge(pred, a: int, b: int):
     search driver, tdem.prediction.split_side)."""
     from tdem.prediction import BROKEN, split_side
     ptr, inc, nodes, state = pred.kernels.ptr, pred.kernels.incident, \
-        pred.model.lattice.beam_nodes, pred.beam_state
+        pred.model.lattice.beam_nodes, pred.state.beam_state
 
     def neighbours(p):
         for e in inc[ptr[p]:ptr[p + 1]]:
@@ -62,7 +62,7 @@ def main() -> int:
         event.append(time.perf_counter() - t)
         a, b = (int(x) for x in nodes[ev.beam])
         t = time.perf_counter()
-        r_new = pred._side(a, b)
+        r_new = pred.side(a, b)
         new.append(time.perf_counter() - t)
         t = time.perf_counter()
         r_old = per_edge(pred, a, b)

@@ -92,7 +92,7 @@ class Bench:
         t = T()
         self.f_old = Factor(k)
         t_factor = T() - t
-        self.rhs = self.pred.rhs.copy()
+        self.rhs = self.pred.state.rhs.copy()
         self.rhs_old = self.rhs.copy()
         self.f_new = Factor(k, rhs=self.rhs, method="cholmod")
         return t_factor
@@ -100,7 +100,7 @@ class Bench:
     def step(self) -> None:
         """One event, then the same beams on the mirrors."""
         pred = self.pred
-        before = {p: pred.timers.get(p, 0.0) for p in PHASES}
+        before = {p: pred.state.timers.get(p, 0.0) for p in PHASES}
         t, c = T(), CPU()
         try:
             ev = pred.step()
@@ -108,7 +108,7 @@ class Bench:
             self.stopped = "no breakable beam"
             return
         wall, cpu = T() - t, CPU() - c
-        row = {p: pred.timers.get(p, 0.0) - before[p] for p in PHASES}
+        row = {p: pred.state.timers.get(p, 0.0) - before[p] for p in PHASES}
         row["total"], row["bookkeeping"] = wall, wall - sum(row.values())
         row["cpu"] = cpu
         self.events.append(row)
@@ -122,8 +122,8 @@ class Bench:
             f.solution()
             row[f"back{threads}"] = T() - t
         f.back_threads(*setting)
-        self._follow(pred.ops[self.done_ops:])
-        self.done_ops = len(pred.ops)
+        self._follow(pred.state.ops[self.done_ops:])
+        self.done_ops = len(pred.state.ops)
 
     def _follow(self, ops: list) -> None:
         from tdem.prediction import OP_BREAK
@@ -178,7 +178,7 @@ def measure(spec: dict, events: int, log) -> dict:
     check = b.pred.factor.solution()
     s["mirror_rel_diff"] = float(np.linalg.norm(b.f_new.solution_by_cholmod() - check) / np.linalg.norm(check))
     s.update(events=len(b.events), stopped=b.stopped, t_factor=b.t_factor, wall=T() - t0,
-             refactorizations=b.pred.refactorizations, max_residual=b.pred.max_residual,
+             refactorizations=b.pred.state.refactorizations, max_residual=b.pred.state.max_residual,
              ratio_old=s["event_total"] / s["old_total"], ratio_new=s["event_total"] / s["new_total"],
              cpu_old=s["event_cpu"] / s["old_cpu"], cpu_new=s["event_cpu"] / s["new_cpu"])
     log(f"  event {ms(s['event_total'])} ms, bare floor {ms(s['old_total'])} ms, fused floor "

@@ -99,11 +99,11 @@ def lattice_row(label: str, make, args) -> dict:
     for rep in range(REPEAT):
         for serial in (True, False):
             k.serial = serial
-            hot[serial].append(_time(lambda: k.evaluate(u, pred.beam_state, pred.inverse_p)))
+            hot[serial].append(_time(lambda: k.evaluate(u, pred.state.beam_state, pred.inverse_p)))
             pred.factor.solution()
-            cold[serial].append(_time(lambda: k.evaluate(u, pred.beam_state, pred.inverse_p)))
+            cold[serial].append(_time(lambda: k.evaluate(u, pred.state.beam_state, pred.inverse_p)))
             if rep == 0:
-                ev = k.evaluate(u, pred.beam_state, pred.inverse_p)
+                ev = k.evaluate(u, pred.state.beam_state, pred.inverse_p)
                 results[serial] = ([a.copy() for a in ev[:4]], ev.minimum)
     same = all(np.array_equal(a, c) for a, c in zip(results[True][0], results[False][0]))
     row |= {"hot_serial": ms(hot[True]), "hot_parallel": ms(hot[False]),

@@ -70,7 +70,7 @@ def solver_child(case: str) -> None:
     pipe = prepare(parse(peer.scene(kind, n), ROOT / "out/bench/threads.toml", digest="peer"))
     pred = Predictor(pipe.model, pipe.dofmap)
     k = pred.current_k_ff()
-    f = {1: Factor(k, rhs=pred.rhs.copy()), 2: Factor(k, rhs=pred.rhs.copy())}
+    f = {1: Factor(k, rhs=pred.state.rhs.copy()), 2: Factor(k, rhs=pred.state.rhs.copy())}
     f[1].back_threads(1)
     f[2].back_threads(2, any_load=True)
     for x in f.values():
@@ -78,7 +78,7 @@ def solver_child(case: str) -> None:
     down = {1: [], 2: []}
     beams = np.linspace(0, pipe.lattice.beam_count - 1, 40).astype(int)
     for i, e in enumerate(beams):
-        pred.beam_state[e] = BROKEN
+        pred.state.beam_state[e] = BROKEN
         rows, c, delta = pred.beam_term(int(e))
         for t in ((1, 2) if i % 2 else (2, 1)):
             t0 = time.perf_counter()

@@ -79,7 +79,7 @@ def contact_row(cache: JsonCache, name: str, dim: int, quick: bool) -> dict:
 def bench_row(name: str, events: int) -> dict:
     """Contact off and on, 10 events each in turn, on one of bench_events' lattices in tension:
     (time per event on - off) / the floor (downdate + solve) of the run without contact."""
-    from tdem.contact import make_predictor
+    from tdem.prediction import Predictor
     from tdem.run import prepare
     from tdem.scene import parse_scene
     from tdem.studies.variants import bar3d, plate
@@ -87,7 +87,7 @@ def bench_row(name: str, events: int) -> dict:
     d = plate(cells=cells, seed=1, max_events=10**6) if len(cells) == 2 else bar3d(cells=cells, max_events=10**6)
     d["geometry"]["box"] = list(box)
     p = prepare(parse_scene(d, ROOT / "bench.toml"))
-    preds = {k: make_predictor(p.model, p.dofmap, contact=k) for k in ("none", "axial")}
+    preds = {k: Predictor(p.model, p.dofmap, contact=k) for k in ("none", "axial")}
     seconds = {k: 0.0 for k in preds}
     for pred in preds.values():       # the first event of each (kernel compilation) is not timed
         pred.step()

@@ -91,24 +91,24 @@ def main() -> int:
     for (p, a), f in originals.items():
         setattr(owner(p), a, f)
     # the same calls, hot, on the state the loop left (an intact beam for the break's pieces)
-    e = int(np.flatnonzero(pred.beam_state == 0)[len(pred.beam_state) // 2])
+    e = int(np.flatnonzero(pred.state.beam_state == 0)[len(pred.state.beam_state) // 2])
     i, j = (int(x) for x in pred.model.lattice.beam_nodes[e])
     u = pred.dofmap.pattern.copy()
     pred.factor.solution_into(u, pred._free32)
     u = u.reshape(-1, pred.dofmap.nd)
     k = pred.kernels
-    ev = k.evaluate(u, pred.beam_state, pred.inverse_p, prediction.TIE_TOL)
+    ev = k.evaluate(u, pred.state.beam_state, pred.inverse_p, prediction.TIE_TOL)
     rows, c, delta = pred.beam_term(e)
     by = {a: label for label, _, a in PIECES}
     calls = {
         by["solution_into"]: lambda: pred.factor.solution_into(pred.dofmap.pattern.copy(),
                                                                pred._free32),
-        by["evaluate"]: lambda: k.evaluate(u, pred.beam_state, pred.inverse_p, prediction.TIE_TOL),
+        by["evaluate"]: lambda: k.evaluate(u, pred.state.beam_state, pred.inverse_p, prediction.TIE_TOL),
         # a downdate and the update that undoes it: half of the pair is one downdate
         by["downdate"]: lambda: (pred.factor.downdate(rows, c), pred.factor.update(rows, c)),
         by["beam_term"]: lambda: pred.beam_term(e),
-        by["_side"]: lambda: pred._side(i, j),
-        by["_residual"]: lambda: pred._residual(ev.forces, u),
+        by["_side"]: lambda: pred.side(i, j),
+        by["_residual"]: lambda: pred.residual(ev.forces, u),
     }
     rows_out = []
     for label, *_ in PIECES:

@@ -94,7 +94,7 @@ def chain_peak_strain(d: dict, chain: np.ndarray) -> float:
     from tdem.studies.variants import parse
     pipe = prepare(parse(d, SCENE))
     pred = Predictor(pipe.model, pipe.dofmap, pipe.scene.analysis)
-    u, ev = pred._solve()
+    u, ev = pred.solve_drift()
     mean = pipe.dofmap.pattern.max() / pipe.scene.geometry.box[0]
     return float(np.max(np.asarray(ev.eps)[chain]) / mean)
 

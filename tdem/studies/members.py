@@ -228,8 +228,8 @@ def peak_state(pipe, max_events: int, drop: float) -> dict:
     from ..prediction import Predictor
     pred = Predictor(pipe.model, pipe.dofmap)
     first, peak = None, None
-    while pred.events < max_events:
-        ea, alive = pred.kernels.ea.copy(), pred.beam_state != BeamState.BROKEN
+    while pred.state.events < max_events:
+        ea, alive = pred.kernels.ea.copy(), pred.state.beam_state != BeamState.BROKEN
         ev = pred.step()
         first = first or (ev.force, ev.displacement)
         if peak is None or ev.force > peak["force"]:
@@ -237,8 +237,8 @@ def peak_state(pipe, max_events: int, drop: float) -> dict:
                     "u": ev.load_factor * ev.u1, "ea": ea, "alive": alive}
         if ev.force < drop * peak["force"]:
             break
-    return {"first": first, "peak": peak, "events": pred.events,
-            "yielded": int(np.count_nonzero(pred.yield_stage))}
+    return {"first": first, "peak": peak, "events": pred.state.events,
+            "yielded": int(np.count_nonzero(pred.state.yield_stage))}
 
 
 def moment_partition(lat, ei: np.ndarray, peak: dict, x: float) -> dict:

@@ -1,0 +1,68 @@
+"""Bilinear steel (``[[rebar]] f_y``, ``E_h``): a steel beam follows its stress-strain curve by
+secant steps (tdem.beams.secant_ratio). A step comes when the beam's |axial strain| reaches the
+switch strain of its stage (tension or compression); it lowers the beam's EA to the next secant,
+a rank-1 downdate of the axial part of its element matrix."""
+from __future__ import annotations
+
+import numpy as np
+
+from ..beams import secant_ratio, yield_switch_strain
+from .base import Law, register
+
+OP_YIELD = 3
+TIE_TOL = 1e-12
+
+
+@register
+class Steel(Law):
+    name = "steel"
+    ops = {OP_YIELD: "steel secant step"}
+    beam_ops = (OP_YIELD,)
+
+    @classmethod
+    def wanted(cls, model, analysis) -> bool:
+        return model.yield_strain is not None and bool(np.isfinite(model.yield_strain).any())
+
+    def __init__(self, pred) -> None:
+        super().__init__(pred)
+        self.beams = np.flatnonzero(np.isfinite(pred.model.yield_strain))
+        pred.state.add("yield_stage", np.zeros(pred.model.lattice.beam_count, dtype=np.int64))
+
+    def summary(self) -> dict:
+        return {"steel_yielded": int(np.sum(self.pred.state.yield_stage > 0))}
+
+    def candidate(self, pred, ev) -> tuple[float, int]:
+        b = self.beams
+        eps = np.abs(ev.eps[b])
+        target = yield_switch_strain(pred.state.yield_stage[b], pred.model.yield_strain[b])
+        lam = np.divide(target, eps, out=np.full(len(b), np.inf), where=eps > 0)
+        k = int(np.argmin(lam))
+        if not np.isfinite(lam[k]):
+            return np.inf, -1
+        ties = np.flatnonzero(lam <= lam[k] * (1.0 + TIE_TOL))
+        return float(lam[k]), int(b[ties].min())
+
+    def take(self, pred, item: int, event) -> None:
+        self.step(pred, item, True)
+
+    def replay(self, pred, ops: list, k: int, numeric: bool) -> int:
+        self.step(pred, ops[k][1], numeric)
+        return k + 1
+
+    @staticmethod
+    def step(pred, e: int, numeric: bool) -> None:
+        """Steel beam e takes its next secant: EA from s_k to s_(k+1) times its elastic EA."""
+        m, st = pred.model, pred.state
+        k = int(st.yield_stage[e])
+        ratios = secant_ratio(np.array([k, k + 1]), m.yield_strain[e], m.hardening[e])
+        d_ea = m.ea[e] * (ratios[0] - ratios[1])
+        st.yield_stage[e] = k + 1
+        st.ea[e] = m.ea[e] * ratios[1]
+        st.ops.append((OP_YIELD, e))
+        pred.downdate_axial(e, d_ea, numeric)
+
+    @classmethod
+    def check_ops(cls, model, ops: np.ndarray) -> bool:
+        """Only yielding steel beams take secant steps."""
+        beams = np.clip(ops[ops[:, 0] == OP_YIELD, 1], 0, len(model.yield_strain) - 1)
+        return bool(np.all(np.isfinite(model.yield_strain[beams])))
