@@ -28,7 +28,7 @@ def _beam_terms(pred: Predictor, every: int) -> list:
     beams = np.unique(np.r_[np.arange(0, lat.beam_count, every), edge])
     terms = []
     for e in beams:
-        pred.beam_state[e] = BROKEN
+        pred.state.beam_state[e] = BROKEN
         terms.append(pred.beam_term(int(e)))
     assert sum(t[2] is not None for t in terms) >= 4           # some change the rhs
     return terms
@@ -64,7 +64,7 @@ def test_the_simd_row_loop_is_the_scalar_one_bitwise(levels, data, every):
     multiply-add, the same operations in the same order per row), and a backward-stable
     solution."""
     pred = _predictor(data)
-    sca, *vec = _factors(pred.current_k_ff(), pred.rhs, 1 + len(levels))
+    sca, *vec = _factors(pred.current_k_ff(), pred.state.rhs, 1 + len(levels))
     assert sca.simd(0) == 0 and sca.info()["simd"] == 0
     assert [f.simd(level) for f, level in zip(vec, levels)] == levels
     terms = _beam_terms(pred, every)
@@ -117,7 +117,7 @@ def test_a_batched_downdate_is_the_one_after_another_bitwise(data, every, groups
     of x in the same order; the bound is 0), with each SIMD loop and with the scalar one; and the
     batched factor's solution is backward-stable against the downdated K itself."""
     pred = _predictor(data)
-    one, many, many_avx2, many_scalar = _factors(pred.current_k_ff(), pred.rhs, 4)
+    one, many, many_avx2, many_scalar = _factors(pred.current_k_ff(), pred.state.rhs, 4)
     for f, level in ((many, 2), (many_avx2, 1), (many_scalar, 0)):
         f.batch_groups(groups)
         f.simd(level)
@@ -179,7 +179,7 @@ def test_the_event_loop_batch_is_the_beams_one_after_another():
         # a batch by hand that isolates a particle: its last beam pins it before its downdate
         lat = pred.model.lattice
         centre = np.argmin(np.sum((lat.points - lat.points.mean(axis=0)) ** 2, axis=1))
-        ring = np.flatnonzero(np.any(lat.beam_nodes == centre, axis=1) & (pred.beam_state == 0))
+        ring = np.flatnonzero(np.any(lat.beam_nodes == centre, axis=1) & (pred.state.beam_state == 0))
         pred._deferred = []
         assert not any(pred.remove(int(e)) for e in ring)
         pred._flush()
@@ -188,6 +188,6 @@ def test_the_event_loop_batch_is_the_beams_one_after_another():
 
     (a, beams_a), (b, beams_b) = run(True), run(False)
     assert beams_a == beams_b and max(len(x) for x in beams_a) >= 2
-    assert len(a.pins) == len(b.pins) >= 1 and a.ops == b.ops
+    assert len(a.state.pins) == len(b.state.pins) >= 1 and a.state.ops == b.state.ops
     assert a.factor.info()["onepass_updates"] == b.factor.info()["onepass_updates"]
     _same(a.factor, b.factor)

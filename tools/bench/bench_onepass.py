@@ -102,10 +102,10 @@ def per_event(pipe, events: int, log) -> dict:
     from tdem.solver import Factor
     pred = Predictor(pipe.model, pipe.dofmap)
     k = pred.current_k_ff()
-    mirrors = {name: Factor(k, rhs=pred.rhs.copy()) for name in Factor.SIMD_LEVELS}
+    mirrors = {name: Factor(k, rhs=pred.state.rhs.copy()) for name in Factor.SIMD_LEVELS}
     mirrors["bare"] = Factor(k)
     levels = [mirrors[name].simd(level) for level, name in enumerate(Factor.SIMD_LEVELS)]
-    rhs = pred.rhs.copy()
+    rhs = pred.state.rhs.copy()
     rows, done = [], 0
     pred.step()                                    # compiles the Taichi kernels: not timed
     for turn in range(events + 1):
@@ -113,8 +113,8 @@ def per_event(pipe, events: int, log) -> dict:
             t, c = T(), CPU()
             ev = pred.step()
             wall, cpu = T() - t, CPU() - c
-        ops = pred.ops[done:]
-        done = len(pred.ops)
+        ops = pred.state.ops[done:]
+        done = len(pred.state.ops)
         if any(kind != OP_BREAK for kind, _ in ops):
             raise RuntimeError("a pin or refactorization in the timed events: take fewer events")
         row = mirror_step(mirrors, [pred.beam_term(e) for _, e in ops], rhs, turn)
@@ -157,7 +157,7 @@ def to_peak(pipe, tol: float, groups: int) -> dict:
         if ev.disconnected or ev.force < DROP * peak["force"]:
             break
     return dict(peak, tol=tol, groups=groups, t_setup=t_setup, cpu_setup=cpu_setup,
-                events_run=events, downdate=pred.timers["downdate"], solve=pred.timers["solve"])
+                events_run=events, downdate=pred.state.timers["downdate"], solve=pred.state.timers["solve"])
 
 
 def peaks(pipe, repeats: int, log) -> list[dict]:
