@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tdem.solver import SOLVER_THREADS_VAR
+from tdem.solver import SOLVER_THREADS_VAR, Factor
 from tdem.studies.report import machine, machine_line, replace_titled_section
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -29,12 +29,13 @@ DROP, BATCH = 0.7, 0.01          # a run stops below DROP x its peak; the batch 
 TARGET_EVENT, TARGET_SPEEDUP, TARGET_PEAK = 0.8, 2.0, 0.01
 T, CPU, TCPU = time.perf_counter, time.process_time, time.thread_time
 PROTOCOL_EVENTS = (
-    "Per-event protocol: one Predictor (the exact loop) and four mirror factors of the same "
-    "K_ff; after each event the mirrors take the very beams it broke (`Predictor.beam_term`), "
-    "in an order that rotates from event to event: tdem's one pass with its AVX-512, its AVX2 "
-    "and its scalar row loop (`Factor.simd`, three tracked factors, bitwise the same), and "
-    "CHOLMOD's bare downdate (`cholmod_updown` of an untracked factor); then the SIMD mirror's "
-    "back solve (`solution()`, the scalar mirror's: the same factor) and the bare mirror's full solve (`solve(rhs)`). *Event* = one "
+    "Per-event protocol: one Predictor (the exact loop) and two mirror factors of the same "
+    "K_ff; after each event the mirrors take the very beams it broke (`Predictor.beam_term`): "
+    "the tracked mirror by tdem's one pass with each of its row loops in turn, AVX-512, AVX2 "
+    "and scalar (`Factor.simd`; in an order that rotates from event to event, each downdate but "
+    "the last undone by the update), the bare mirror by CHOLMOD's bare downdate "
+    "(`cholmod_updown` of an untracked factor); then the tracked mirror's back solve "
+    "(`solution()`) and the bare mirror's full solve (`solve(rhs)`). *Event* = one "
     "pass + back solve, *bare floor* = CHOLMOD's bare downdate + full solve (an event with "
     "CHOLMOD alone). Times are this thread's CPU time (`time.thread_time`: the machine is "
     "shared, and its other jobs do not inflate it); ratios are per event, then their median "
@@ -76,35 +77,41 @@ def timed(fn) -> float:
 
 
 def mirror_step(mirrors: dict, terms: list, rhs: np.ndarray, turn: int) -> dict:
-    """The event's beams on each mirror (rotating order), then the back and the full solve."""
+    """The event's beams on the tracked mirror at each SIMD level (rotating order; undone by
+    the update after each but the last) and on the bare one, then the back and full solves."""
     row = {}
-    names = list(mirrors)
-    for name in names[turn % len(names):] + names[:turn % len(names)]:
-        f = mirrors[name]
-        if name == "bare":
-            def go():
-                for rows, c, delta in terms:
-                    f.downdate(rows, c)
-                    if delta is not None:
-                        rhs[rows] += delta
-        else:
-            def go():
-                for rows, c, delta in terms:
-                    f.downdate(rows, c, delta)
+    f, bare = mirrors["tracked"], mirrors["bare"]
+    levels = list(enumerate(Factor.SIMD_LEVELS))
+    order = levels[turn % 3:] + levels[:turn % 3]
+    for k, (level, name) in enumerate(order):
+        f.simd(level)
+
+        def go():
+            for rows, c, delta in terms:
+                f.downdate(rows, c, delta)
         row[name] = timed(go)
-    row["back"] = timed(mirrors["scalar"].solution)
-    row["full"] = timed(lambda: mirrors["bare"].solve(rhs))
+        if k < len(order) - 1:
+            for rows, c, delta in terms:
+                f.update(rows, c, None if delta is None else -delta)
+
+    def go_bare():
+        for rows, c, delta in terms:
+            bare.downdate(rows, c)
+            if delta is not None:
+                rhs[rows] += delta
+    row["bare"] = timed(go_bare)
+    f.simd()
+    row["back"] = timed(f.solution)
+    row["full"] = timed(lambda: bare.solve(rhs))
     return row
 
 
 def per_event(pipe, events: int, log) -> dict:
     from tdem.prediction import OP_BREAK, Predictor
-    from tdem.solver import Factor
     pred = Predictor(pipe.model, pipe.dofmap)
     k = pred.current_k_ff()
-    mirrors = {name: Factor(k, rhs=pred.state.rhs.copy()) for name in Factor.SIMD_LEVELS}
-    mirrors["bare"] = Factor(k)
-    levels = [mirrors[name].simd(level) for level, name in enumerate(Factor.SIMD_LEVELS)]
+    mirrors = {"tracked": Factor(k, rhs=pred.state.rhs.copy()), "bare": Factor(k)}
+    levels = [mirrors["tracked"].simd(level) for level in range(3)]
     rhs = pred.state.rhs.copy()
     rows, done = [], 0
     pred.step()                                    # compiles the Taichi kernels: not timed
@@ -121,16 +128,13 @@ def per_event(pipe, events: int, log) -> dict:
         if turn:
             row.update(event_wall=wall, event_cpu=cpu, beams=len(ev.beams))
             rows.append(row)
-    f = mirrors["scalar"]
-    same = all(np.array_equal(f.forward(), mirrors[name].forward()) and
-               np.array_equal(f.solution(), mirrors[name].solution()) for name in Factor.SIMD_LEVELS)
+    f = mirrors["tracked"]
     u, ref = pred.factor.solution(), mirrors["bare"].solve(rhs)
-    out = {"rows": rows, "levels": levels, "bitwise": bool(same), "n": k.shape[0],
-           "l_entries": f.info()["l_entries"], "mirror_rel_diff":
-           float(np.linalg.norm(u - ref) / np.linalg.norm(ref))}
+    out = {"rows": rows, "levels": levels, "n": k.shape[0], "l_entries": f.info()["l_entries"],
+           "mirror_rel_diff": float(np.linalg.norm(u - ref) / np.linalg.norm(ref))}
     log(f"  {len(rows)} events: AVX-512 {ms(med(rows, 'AVX-512'))} ms, AVX2 {ms(med(rows, 'AVX2'))} ms, "
-        f"scalar {ms(med(rows, 'scalar'))} ms, "
-        f"bare {ms(med(rows, 'bare'))} ms, back {ms(med(rows, 'back'))} ms, full {ms(med(rows, 'full'))} ms")
+        f"scalar {ms(med(rows, 'scalar'))} ms, bare {ms(med(rows, 'bare'))} ms, back "
+        f"{ms(med(rows, 'back'))} ms, full {ms(med(rows, 'full'))} ms")
     return out
 
 
@@ -232,8 +236,8 @@ def event_table(ev: dict) -> list[str]:
         f"{quart(ratio('AVX-512', 'bare'))} | **{quart(event['AVX-512'])}** | "
         f"{quart(event['AVX2'])} | {quart(event['scalar'])} |", "",
         f"Target: event <= {TARGET_EVENT} x bare floor on one thread ({best}, the default here): "
-        f"{verdict}. The three mirrors end bitwise equal: {'yes' if ev['bitwise'] else 'NO'} "
-        f"(forward and unit solution); row loops in use: {used}. The whole event "
+        f"{verdict} (the three row loops give bitwise the same factor: "
+        f"tests/test_onepass_batch.py); row loops in use: {used}. The whole event "
         f"(`Predictor.step()`, the Taichi kernels included): median {ms(med(rows, 'event_cpu'))} "
         f"ms CPU, {ms(med(rows, 'event_wall'))} ms wall; its unit solution against the bare "
         f"mirror's: relative difference {ev['mirror_rel_diff']:.0e}."]
