@@ -17,6 +17,13 @@
  * needs no new entries in L (the rows of C lie in the pattern of the path's first column),
  * else CHOLMOD does it. tdem_method(h, 1) makes every update CHOLMOD's.
  *
+ * The one pass's row loop runs in SIMD where the CPU has it (AVX-512: 8 rows of a path column
+ * at once, AVX2: 4; chosen at run time, tdem_simd), each lane doing the scalar loop's very
+ * multiplies and adds in its order (no fused multiply-add: built with -ffp-contract=off), so the
+ * factor is bitwise the scalar loop's. tdem_updown_many takes several updates in turn (the
+ * beams of a batch), one by one or in one pass over the union of their paths
+ * (tdem_batch_groups), bitwise the same either way.
+ *
  * Every function returns 0 on success, TDEM_BAD_ARG for an argument it refuses (checked
  * before CHOLMOD sees it), or CHOLMOD's status (negative: an error, positive: a warning such
  * as CHOLMOD_NOT_POSDEF). Built by tools/setup.sh. */
