@@ -899,32 +899,34 @@ AVX2_FN static void avx2_rows_many(int q0, int q1, int na, const struct act *a, 
 /* ---- the same in AVX-512: 8 rows at once, their lines gathered by 128-bit pieces as above;
  * the rows past the last group of 8 by the AVX2 loop and the scalar step. */
 #define AVX512_FN __attribute__((target("avx2,avx512f,avx512dq")))
+#define P8(u) (base + ix[u])
 #define LOAD_PAIR8(s, A, B) do { \
-        __m512d ev_ = _mm512_castpd128_pd512(_mm_load_pd(p[0] + (s))); \
-        __m512d od_ = _mm512_castpd128_pd512(_mm_load_pd(p[1] + (s))); \
-        ev_ = _mm512_insertf64x2(ev_, _mm_load_pd(p[2] + (s)), 1); \
-        od_ = _mm512_insertf64x2(od_, _mm_load_pd(p[3] + (s)), 1); \
-        ev_ = _mm512_insertf64x2(ev_, _mm_load_pd(p[4] + (s)), 2); \
-        od_ = _mm512_insertf64x2(od_, _mm_load_pd(p[5] + (s)), 2); \
-        ev_ = _mm512_insertf64x2(ev_, _mm_load_pd(p[6] + (s)), 3); \
-        od_ = _mm512_insertf64x2(od_, _mm_load_pd(p[7] + (s)), 3); \
+        __m512d ev_ = _mm512_castpd128_pd512(_mm_load_pd(P8(0) + (s))); \
+        __m512d od_ = _mm512_castpd128_pd512(_mm_load_pd(P8(1) + (s))); \
+        ev_ = _mm512_insertf64x2(ev_, _mm_load_pd(P8(2) + (s)), 1); \
+        od_ = _mm512_insertf64x2(od_, _mm_load_pd(P8(3) + (s)), 1); \
+        ev_ = _mm512_insertf64x2(ev_, _mm_load_pd(P8(4) + (s)), 2); \
+        od_ = _mm512_insertf64x2(od_, _mm_load_pd(P8(5) + (s)), 2); \
+        ev_ = _mm512_insertf64x2(ev_, _mm_load_pd(P8(6) + (s)), 3); \
+        od_ = _mm512_insertf64x2(od_, _mm_load_pd(P8(7) + (s)), 3); \
         (A) = _mm512_unpacklo_pd(ev_, od_); \
         (B) = _mm512_unpackhi_pd(ev_, od_); \
     } while (0)
 #define STORE_PAIR8(s, A, B) do { \
         __m512d ev_ = _mm512_unpacklo_pd((A), (B)), od_ = _mm512_unpackhi_pd((A), (B)); \
-        _mm_store_pd(p[0] + (s), _mm512_castpd512_pd128(ev_)); \
-        _mm_store_pd(p[1] + (s), _mm512_castpd512_pd128(od_)); \
-        _mm_store_pd(p[2] + (s), _mm512_extractf64x2_pd(ev_, 1)); \
-        _mm_store_pd(p[3] + (s), _mm512_extractf64x2_pd(od_, 1)); \
-        _mm_store_pd(p[4] + (s), _mm512_extractf64x2_pd(ev_, 2)); \
-        _mm_store_pd(p[5] + (s), _mm512_extractf64x2_pd(od_, 2)); \
-        _mm_store_pd(p[6] + (s), _mm512_extractf64x2_pd(ev_, 3)); \
-        _mm_store_pd(p[7] + (s), _mm512_extractf64x2_pd(od_, 3)); \
+        _mm_store_pd(P8(0) + (s), _mm512_castpd512_pd128(ev_)); \
+        _mm_store_pd(P8(1) + (s), _mm512_castpd512_pd128(od_)); \
+        _mm_store_pd(P8(2) + (s), _mm512_extractf64x2_pd(ev_, 1)); \
+        _mm_store_pd(P8(3) + (s), _mm512_extractf64x2_pd(od_, 1)); \
+        _mm_store_pd(P8(4) + (s), _mm512_extractf64x2_pd(ev_, 2)); \
+        _mm_store_pd(P8(5) + (s), _mm512_extractf64x2_pd(od_, 2)); \
+        _mm_store_pd(P8(6) + (s), _mm512_extractf64x2_pd(ev_, 3)); \
+        _mm_store_pd(P8(7) + (s), _mm512_extractf64x2_pd(od_, 3)); \
     } while (0)
 
 static inline __attribute__((always_inline, target("avx2,avx512f,avx512dq"))) __m512d block8(
-    __m512d L, int k, double *const *p, const double *wj, const double *g, double xo, double xn)
+    __m512d L, int k, double *base, const size_t *ix, const double *wj, const double *g,
+    double xo, double xn)
 {
     __m512d W[RANK_MAX];
     for (int r = 0; r < RANK_MAX; r++) W[r] = _mm512_setzero_pd();   /* (for the compiler) */
@@ -952,10 +954,10 @@ static inline __attribute__((always_inline, target("avx2,avx512f,avx512dq"))) vo
 {
     int q = q0;
     for (; q + 8 <= q1; q += 8) {
-        double *p[8];
-        for (int t = 0; t < 8; t++) p[t] = w + (size_t) Li[q + t] * stride;
+        size_t ix[8];
+        for (int t = 0; t < 8; t++) ix[t] = (size_t) Li[q + t] * stride;
         __m512d L = _mm512_loadu_pd(Lx + q);
-        L = block8(L, k, p, wj, g, xo, xn);
+        L = block8(L, k, w, ix, wj, g, xo, xn);
         _mm512_storeu_pd(Lx + q, L);
     }
     avx2_rows_k(q, q1, k, Li, Lx, w, stride, wj, g, xo, xn);
@@ -978,21 +980,55 @@ AVX512_FN static void avx512_rows_many(int q0, int q1, int na, const struct act 
 {
     int q = q0;
     for (; q + 8 <= q1; q += 8) {
-        double *row[8], *p[8];
-        for (int t = 0; t < 8; t++) row[t] = w + (size_t) Li[q + t] * stride;
+        size_t ix[8];
+        for (int t = 0; t < 8; t++) ix[t] = (size_t) Li[q + t] * stride;
         __m512d L = _mm512_loadu_pd(Lx + q);
         for (int t = 0; t < na; t++) {
             const struct act *c = a + t;
-            for (int u = 0; u < 8; u++) p[u] = row[u] + c->off;
             switch (c->k) {
-                case 6: L = block8(L, 6, p, c->wj, c->g, c->xo, c->xn); break;
-                case 3: L = block8(L, 3, p, c->wj, c->g, c->xo, c->xn); break;
-                default: L = block8(L, c->k, p, c->wj, c->g, c->xo, c->xn);
+                case 6: L = block8(L, 6, w + c->off, ix, c->wj, c->g, c->xo, c->xn); break;
+                case 3: L = block8(L, 3, w + c->off, ix, c->wj, c->g, c->xo, c->xn); break;
+                default: L = block8(L, c->k, w + c->off, ix, c->wj, c->g, c->xo, c->xn);
             }
         }
         _mm512_storeu_pd(Lx + q, L);
     }
     avx2_rows_many(q, q1, na, a, Li, Lx, w, stride);
+}
+
+/* Two groups of rank k (constant where inlined) on rows [q0, q1): avx512_rows_many's
+ * arithmetic with both groups' scalars in registers. */
+static inline __attribute__((always_inline, target("avx2,avx512f,avx512dq"))) void avx512_two_k(
+    int q0, int q1, int k, const struct act *a, const int *Li, double *Lx, double *w, int stride)
+{
+    int q = q0;
+    double *w0 = w + a[0].off, *w1 = w + a[1].off;
+    for (; q + 8 <= q1; q += 8) {
+        size_t ix[8];
+        for (int t = 0; t < 8; t++) ix[t] = (size_t) Li[q + t] * stride;
+        __m512d L = _mm512_loadu_pd(Lx + q);
+        L = block8(L, k, w0, ix, a[0].wj, a[0].g, a[0].xo, a[0].xn);
+        L = block8(L, k, w1, ix, a[1].wj, a[1].g, a[1].xo, a[1].xn);
+        _mm512_storeu_pd(Lx + q, L);
+    }
+    avx2_rows_many(q, q1, 2, a, Li, Lx, w, stride);
+}
+
+/* The batched pass's rows at one path column: the single-group loop where one group is
+ * active there, two groups of the same rank 6 or 3 unrolled, else the general loop. */
+AVX512_FN static void avx512_rows_active(int q0, int q1, int na, const struct act *a,
+                                         const int *Li, double *Lx, double *w, int stride)
+{
+    if (na == 1) {
+        avx512_rows(q0, q1, a[0].k, Li, Lx, w + a[0].off, stride, a[0].wj, a[0].g, a[0].xo,
+                    a[0].xn);
+    } else if (na == 2 && a[0].k == 6 && a[1].k == 6) {
+        avx512_two_k(q0, q1, 6, a, Li, Lx, w, stride);
+    } else if (na == 2 && a[0].k == 3 && a[1].k == 3) {
+        avx512_two_k(q0, q1, 3, a, Li, Lx, w, stride);
+    } else {
+        avx512_rows_many(q0, q1, na, a, Li, Lx, w, stride);
+    }
 }
 
 /* The row loops this CPU runs: 2 AVX-512 (F and DQ), 1 AVX2, 0 scalar only. */
@@ -1359,7 +1395,10 @@ static int onepass_many(tdem_chol *h, double sigma, int groups, const int *nrows
                                 alpha[t], e->g, e->wj, &e->xo, &e->xn);
             }
 #if TDEM_X86
-            if (h->simd == 2) avx512_rows_many(p + 1, p + len, na, a, Li, Lx, w, stride);
+            if (h->simd == 2) avx512_rows_active(p + 1, p + len, na, a, Li, Lx, w, stride);
+            else if (h->simd == 1 && na == 1)
+                avx2_rows(p + 1, p + len, a[0].k, Li, Lx, w + a[0].off, stride, a[0].wj, a[0].g,
+                          a[0].xo, a[0].xn);
             else if (h->simd == 1) avx2_rows_many(p + 1, p + len, na, a, Li, Lx, w, stride);
             else
 #endif

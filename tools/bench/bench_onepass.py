@@ -38,8 +38,8 @@ PROTOCOL_EVENTS = (
     "(`solution()`) and the bare mirror's full solve (`solve(rhs)`). *Event* = one "
     "pass + back solve, *bare floor* = CHOLMOD's bare downdate + full solve (an event with "
     "CHOLMOD alone). Times are this thread's CPU time (`time.thread_time`: the machine is "
-    "shared, and its other jobs do not inflate it); ratios are per event, then their median "
-    "and quartiles over the events.")
+    "shared, and its other jobs inflate CPU time far less than wall time); ratios are per "
+    "event, then their median and quartiles over the events.")
 PROTOCOL_PEAK = (
     "Time-to-peak protocol: the same lattice run from the Predictor's set-up (the factorization "
     "included) to the event of the largest force, the run going on until the force falls below "
@@ -271,7 +271,14 @@ def peak_table(runs: list[dict]) -> list[str]:
         abs(batched[0]["force"] - ref) <= TARGET_PEAK * ref
     return out + ["", f"Target: batched at least {TARGET_SPEEDUP:g}x faster to the peak, within "
                   f"{TARGET_PEAK:.0%}: {'met' if ok else 'missed'} with set-up ("
-                  + "; ".join(verdicts) + ")."]
+                  + "; ".join(verdicts) + ").", "",
+                  "Reading: the batched runs break about as many beams as the exact loop but "
+                  "solve far fewer times, so the set-up (the factorization, the same in every "
+                  "run) and the beams' downdates are what is left of their time. The pass over "
+                  "the union of a batch's paths reads and writes each shared column of L once, "
+                  "but holds the workspace lines of all its beams at each row at once (8 times "
+                  "one update's with 8 beams), and each entry still takes every beam's steps "
+                  "in turn; where it is the slower here, the default is one after another."]
 
 
 def report(data: dict, cmd: str) -> str:
