@@ -267,6 +267,8 @@ def peak_table(runs: list[dict]) -> list[str]:
                             f"the peak with set-up, {base_loop / np.median(loop):.2f}x without, "
                             f"peak {err:+.2%}")
     batched = [r for r in runs if r["tol"] and r["groups"] == 1]
+    slower = np.median([r["cpu"] for r in runs if r["tol"] and r["groups"] == 8]) > \
+        np.median([r["cpu"] for r in batched])
     ok = base / np.median([r["cpu"] for r in batched]) >= TARGET_SPEEDUP and \
         abs(batched[0]["force"] - ref) <= TARGET_PEAK * ref
     return out + ["", f"Target: batched at least {TARGET_SPEEDUP:g}x faster to the peak, within "
@@ -278,7 +280,8 @@ def peak_table(runs: list[dict]) -> list[str]:
                   "the union of a batch's paths reads and writes each shared column of L once, "
                   "but holds the workspace lines of all its beams at each row at once (8 times "
                   "one update's with 8 beams), and each entry still takes every beam's steps "
-                  "in turn; where it is the slower here, the default is one after another."]
+                  "in turn: here it is the " + ("slower" if slower else "faster") + " of the two "
+                  "(the default is one after another)."]
 
 
 def report(data: dict, cmd: str) -> str:
