@@ -776,8 +776,8 @@ static inline __attribute__((always_inline)) void scalar_rows(
  * the scalar loop's very operations in the very same order (a multiply, then an add or a
  * subtract: no fused multiply-add, and the file is built with -ffp-contract=off), so the
  * factor is bitwise the scalar one. The 4 rows' workspace lines (w_i and acc_i: 8 doubles,
- * each at its own place) are transposed into 8 vectors of 4 rows by 128-bit loads and
- * unpacks, and back. Chosen at run time (``tdem_simd``): any x86-64 runs the shim, and a
+ * 64 bytes, each at its own place) are loaded whole and transposed in registers into 8
+ * vectors of 4 rows (two 4 x 4 transposes), and back. Chosen at run time (``tdem_simd``): any x86-64 runs the shim, and a
  * CPU without AVX2 (or another architecture) takes the scalar loop. */
 
 /* One group's columns on a path column (the batched pass has one per beam): its place in the
@@ -789,34 +789,31 @@ struct act {
 
 #if TDEM_X86
 #define AVX2_FN __attribute__((target("avx2")))
-#define LOAD_PAIR(s, A, B) do { \
-        __m256d ac_ = _mm256_insertf128_pd(_mm256_castpd128_pd256(_mm_load_pd(p0 + (s))), \
-                                           _mm_load_pd(p2 + (s)), 1); \
-        __m256d bd_ = _mm256_insertf128_pd(_mm256_castpd128_pd256(_mm_load_pd(p1 + (s))), \
-                                           _mm_load_pd(p3 + (s)), 1); \
-        (A) = _mm256_unpacklo_pd(ac_, bd_); \
-        (B) = _mm256_unpackhi_pd(ac_, bd_); \
-    } while (0)
-#define STORE_PAIR(s, A, B) do { \
-        __m256d ac_ = _mm256_unpacklo_pd((A), (B)), bd_ = _mm256_unpackhi_pd((A), (B)); \
-        _mm_store_pd(p0 + (s), _mm256_castpd256_pd128(ac_)); \
-        _mm_store_pd(p2 + (s), _mm256_extractf128_pd(ac_, 1)); \
-        _mm_store_pd(p1 + (s), _mm256_castpd256_pd128(bd_)); \
-        _mm_store_pd(p3 + (s), _mm256_extractf128_pd(bd_, 1)); \
-    } while (0)
+/* v[0..4) as the rows of a 4 x 4 matrix, transposed in place (its own inverse). */
+static inline __attribute__((always_inline, target("avx2"))) void transpose4(__m256d *v)
+{
+    __m256d t0 = _mm256_unpacklo_pd(v[0], v[1]), t1 = _mm256_unpackhi_pd(v[0], v[1]);
+    __m256d t2 = _mm256_unpacklo_pd(v[2], v[3]), t3 = _mm256_unpackhi_pd(v[2], v[3]);
+    v[0] = _mm256_permute2f128_pd(t0, t2, 0x20);
+    v[1] = _mm256_permute2f128_pd(t1, t3, 0x20);
+    v[2] = _mm256_permute2f128_pd(t0, t2, 0x31);
+    v[3] = _mm256_permute2f128_pd(t1, t3, 0x31);
+}
 
 /* One group's k steps on 4 rows (their lines p0-p3 at the group's offset), l in L; returns the
- * new l. The slot pairs that hold w (and the pair of acc, slot 7) are loaded and stored. */
+ * new l. */
 static inline __attribute__((always_inline, target("avx2"))) __m256d block4(
     __m256d L, int k, double *p0, double *p1, double *p2, double *p3, const double *wj,
     const double *g, double xo, double xn)
 {
     __m256d W[RANK_MAX];
-    for (int r = 0; r < RANK_MAX; r++) W[r] = _mm256_setzero_pd();   /* (for the compiler) */
-    int pairs = (k + 1) / 2;
-#pragma GCC unroll 4
-    for (int s = 0; s < pairs; s++) LOAD_PAIR(2 * s, W[2 * s], W[2 * s + 1]);
-    if (pairs < RANK_MAX / 2) LOAD_PAIR(RANK_MAX - 2, W[RANK_MAX - 2], W[RANK_MAX - 1]);
+    double *p[4] = {p0, p1, p2, p3};
+    for (int u = 0; u < 4; u++) {               /* the 4 rows' lines, in two halves */
+        W[u] = _mm256_load_pd(p[u]);
+        W[4 + u] = _mm256_load_pd(p[u] + 4);
+    }
+    transpose4(W);                              /* W[s]: slot s of each row */
+    transpose4(W + 4);
     __m256d lo = L;
 #pragma GCC unroll 8
     for (int r = 0; r < k; r++) {
@@ -825,9 +822,12 @@ static inline __attribute__((always_inline, target("avx2"))) __m256d block4(
     }
     W[ACC] = _mm256_add_pd(W[ACC], _mm256_sub_pd(_mm256_mul_pd(lo, _mm256_set1_pd(xo)),
                                                  _mm256_mul_pd(L, _mm256_set1_pd(xn))));
-#pragma GCC unroll 4
-    for (int s = 0; s < pairs; s++) STORE_PAIR(2 * s, W[2 * s], W[2 * s + 1]);
-    if (pairs < RANK_MAX / 2) STORE_PAIR(RANK_MAX - 2, W[RANK_MAX - 2], W[RANK_MAX - 1]);
+    transpose4(W);
+    transpose4(W + 4);
+    for (int u = 0; u < 4; u++) {
+        _mm256_store_pd(p[u], W[u]);
+        _mm256_store_pd(p[u] + 4, W[4 + u]);
+    }
     return L;
 }
 
@@ -896,44 +896,45 @@ AVX2_FN static void avx2_rows_many(int q0, int q1, int na, const struct act *a, 
     }
 }
 
-/* ---- the same in AVX-512: 8 rows at once, their lines gathered by 128-bit pieces as above;
- * the rows past the last group of 8 by the AVX2 loop and the scalar step. */
+/* ---- the same in AVX-512: 8 rows at once, their 8 lines (64 bytes each) loaded whole and
+ * transposed in registers (8 x 8), and back; the rows past the last group of 8 by the AVX2
+ * loop and the scalar step. */
 #define AVX512_FN __attribute__((target("avx2,avx512f,avx512dq")))
 #define P8(u) (base + ix[u])
-#define LOAD_PAIR8(s, A, B) do { \
-        __m512d ev_ = _mm512_castpd128_pd512(_mm_load_pd(P8(0) + (s))); \
-        __m512d od_ = _mm512_castpd128_pd512(_mm_load_pd(P8(1) + (s))); \
-        ev_ = _mm512_insertf64x2(ev_, _mm_load_pd(P8(2) + (s)), 1); \
-        od_ = _mm512_insertf64x2(od_, _mm_load_pd(P8(3) + (s)), 1); \
-        ev_ = _mm512_insertf64x2(ev_, _mm_load_pd(P8(4) + (s)), 2); \
-        od_ = _mm512_insertf64x2(od_, _mm_load_pd(P8(5) + (s)), 2); \
-        ev_ = _mm512_insertf64x2(ev_, _mm_load_pd(P8(6) + (s)), 3); \
-        od_ = _mm512_insertf64x2(od_, _mm_load_pd(P8(7) + (s)), 3); \
-        (A) = _mm512_unpacklo_pd(ev_, od_); \
-        (B) = _mm512_unpackhi_pd(ev_, od_); \
-    } while (0)
-#define STORE_PAIR8(s, A, B) do { \
-        __m512d ev_ = _mm512_unpacklo_pd((A), (B)), od_ = _mm512_unpackhi_pd((A), (B)); \
-        _mm_store_pd(P8(0) + (s), _mm512_castpd512_pd128(ev_)); \
-        _mm_store_pd(P8(1) + (s), _mm512_castpd512_pd128(od_)); \
-        _mm_store_pd(P8(2) + (s), _mm512_extractf64x2_pd(ev_, 1)); \
-        _mm_store_pd(P8(3) + (s), _mm512_extractf64x2_pd(od_, 1)); \
-        _mm_store_pd(P8(4) + (s), _mm512_extractf64x2_pd(ev_, 2)); \
-        _mm_store_pd(P8(5) + (s), _mm512_extractf64x2_pd(od_, 2)); \
-        _mm_store_pd(P8(6) + (s), _mm512_extractf64x2_pd(ev_, 3)); \
-        _mm_store_pd(P8(7) + (s), _mm512_extractf64x2_pd(od_, 3)); \
-    } while (0)
+
+/* v[0..8) as the rows of an 8 x 8 matrix, transposed in place (its own inverse). */
+static inline __attribute__((always_inline, target("avx2,avx512f,avx512dq"))) void transpose8(
+    __m512d *v)
+{
+    __m512d t[8], u[8];
+    for (int i = 0; i < 4; i++) {
+        t[2 * i] = _mm512_unpacklo_pd(v[2 * i], v[2 * i + 1]);
+        t[2 * i + 1] = _mm512_unpackhi_pd(v[2 * i], v[2 * i + 1]);
+    }
+    for (int h = 0; h < 2; h++) {       /* rows 4h..4h+3 */
+        __m512d *tt = t + 4 * h, *uu = u + 4 * h;
+        uu[0] = _mm512_shuffle_f64x2(tt[0], tt[2], 0x88);
+        uu[1] = _mm512_shuffle_f64x2(tt[0], tt[2], 0xDD);
+        uu[2] = _mm512_shuffle_f64x2(tt[1], tt[3], 0x88);
+        uu[3] = _mm512_shuffle_f64x2(tt[1], tt[3], 0xDD);
+    }
+    v[0] = _mm512_shuffle_f64x2(u[0], u[4], 0x88);
+    v[4] = _mm512_shuffle_f64x2(u[0], u[4], 0xDD);
+    v[2] = _mm512_shuffle_f64x2(u[1], u[5], 0x88);
+    v[6] = _mm512_shuffle_f64x2(u[1], u[5], 0xDD);
+    v[1] = _mm512_shuffle_f64x2(u[2], u[6], 0x88);
+    v[5] = _mm512_shuffle_f64x2(u[2], u[6], 0xDD);
+    v[3] = _mm512_shuffle_f64x2(u[3], u[7], 0x88);
+    v[7] = _mm512_shuffle_f64x2(u[3], u[7], 0xDD);
+}
 
 static inline __attribute__((always_inline, target("avx2,avx512f,avx512dq"))) __m512d block8(
     __m512d L, int k, double *base, const size_t *ix, const double *wj, const double *g,
     double xo, double xn)
 {
     __m512d W[RANK_MAX];
-    for (int r = 0; r < RANK_MAX; r++) W[r] = _mm512_setzero_pd();   /* (for the compiler) */
-    int pairs = (k + 1) / 2;
-#pragma GCC unroll 4
-    for (int s = 0; s < pairs; s++) LOAD_PAIR8(2 * s, W[2 * s], W[2 * s + 1]);
-    if (pairs < RANK_MAX / 2) LOAD_PAIR8(RANK_MAX - 2, W[RANK_MAX - 2], W[RANK_MAX - 1]);
+    for (int u = 0; u < 8; u++) W[u] = _mm512_load_pd(P8(u));    /* the 8 rows' lines */
+    transpose8(W);                                                /* W[s]: slot s of each */
     __m512d lo = L;
 #pragma GCC unroll 8
     for (int r = 0; r < k; r++) {
@@ -942,9 +943,8 @@ static inline __attribute__((always_inline, target("avx2,avx512f,avx512dq"))) __
     }
     W[ACC] = _mm512_add_pd(W[ACC], _mm512_sub_pd(_mm512_mul_pd(lo, _mm512_set1_pd(xo)),
                                                  _mm512_mul_pd(L, _mm512_set1_pd(xn))));
-#pragma GCC unroll 4
-    for (int s = 0; s < pairs; s++) STORE_PAIR8(2 * s, W[2 * s], W[2 * s + 1]);
-    if (pairs < RANK_MAX / 2) STORE_PAIR8(RANK_MAX - 2, W[RANK_MAX - 2], W[RANK_MAX - 1]);
+    transpose8(W);
+    for (int u = 0; u < 8; u++) _mm512_store_pd(P8(u), W[u]);
     return L;
 }
 
