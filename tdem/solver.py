@@ -12,10 +12,11 @@ simplicial L D L' (``method="onepass"``), which reads and writes each column of 
 path once and carries x in the same pass; CHOLMOD's ``cholmod_updown_solve`` reads those columns
 twice more for x. The one pass is CHOLMOD's own method (Gill, Golub, Murray and Saunders' C1) and
 runs only where the update needs no new entries of L; otherwise, and with
-``method="cholmod"``, CHOLMOD does the update. Its row loop runs in SIMD (AVX2, four rows at a
-time, or AVX-512, eight) where the CPU has it, bitwise the scalar loop (``Factor.simd``); several updates in turn
-(``downdate_many``: the beams of a batch) go one after another in one call, or in one pass
-over the union of their paths (``Factor.batch_groups``), bitwise the same either way.
+``method="cholmod"``, CHOLMOD does the update. Its row loop runs in SIMD (AVX2, four rows at
+a time, or AVX-512, eight) where the CPU has it, bitwise the scalar loop (``Factor.simd``).
+Several updates in turn (``downdate_many``: the beams of a batch) go to the shim in one call,
+one after another or in passes over the union of their paths (``Factor.batch_groups``),
+bitwise the same either way.
 """
 from __future__ import annotations
 
@@ -347,9 +348,9 @@ class Factor:
 
     def _rank_updates(self, terms: list, update: bool) -> None:
         """K <- K +/- C_g C_g^T for each (rows, C, delta) of ``terms`` in turn (as
-        ``_rank_update``; all checked before any is done), in the shim's batched one pass where
-        it applies to them all (one walk over the union of their paths), else one by one:
-        bitwise the same either way."""
+        ``_rank_update``; all checked before any is done), in one call of the shim: one by one,
+        or with ``batch_groups`` above 1 in passes over the union of their paths where the one
+        pass applies to them all; bitwise the same either way."""
         terms = [self._checked(*term) for term in terms]
         for rows, _, delta in terms:
             if delta is not None:
@@ -379,8 +380,8 @@ class Factor:
         self._rank_update(rows, c, delta, update=True)
 
     def downdate_many(self, terms: list) -> None:
-        """K <- K - C C^T for each (rows, C, delta) of ``terms`` in turn, in one batched pass
-        (see ``_rank_updates``): bitwise ``downdate(rows, C, delta)`` for each in turn."""
+        """K <- K - C C^T for each (rows, C, delta) of ``terms`` in turn, in one call (see
+        ``_rank_updates``): bitwise ``downdate(rows, C, delta)`` for each in turn."""
         self._rank_updates(terms, update=False)
 
     def update_many(self, terms: list) -> None:
