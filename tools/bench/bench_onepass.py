@@ -263,9 +263,9 @@ def peak_table(runs: list[dict]) -> list[str]:
                    f"{spread([r['wall'] for r in rs])} | {spread(loop)} | "
                    f"{spread([base / c for c in cpu])} | {spread([base_loop / c for c in loop])} |")
         if tol:
-            verdicts.append(f"{name}: {base / np.median(cpu):.2f}x the exact loop's CPU time to "
-                            f"the peak with set-up, {base_loop / np.median(loop):.2f}x without, "
-                            f"peak {err:+.2%}")
+            verdicts.append(f"{name}: {np.median([base / c for c in cpu]):.2f}x the exact loop's "
+                            f"CPU time to the peak with set-up, "
+                            f"{np.median([base_loop / c for c in loop]):.2f}x without, peak {err:+.2%}")
     batched = [r for r in runs if r["tol"] and r["groups"] == 1]
     slower = np.median([r["cpu"] for r in runs if r["tol"] and r["groups"] == 8]) > \
         np.median([r["cpu"] for r in batched])
@@ -311,9 +311,15 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=2, help="runs of each time-to-peak variant")
     ap.add_argument("--doc", type=Path, help="markdown file (default docs/performance.md; "
                     "out/bench/performance_quick.md with --quick)")
+    ap.add_argument("--report", type=Path, help="write the section again from a saved "
+                    "out/bench/bench_onepass.json (no run)")
     args = ap.parse_args(argv)
     os.environ[SOLVER_THREADS_VAR] = "1"
     doc = args.doc or ROOT / ("out/bench/performance_quick.md" if args.quick else "docs/performance.md")
+    if args.report:
+        data = json.loads(args.report.read_text())
+        replace_titled_section(doc, TITLE, report(data, data["command"]))
+        return 0
     from tdem.backend import init_taichi
     init_taichi("cpu")
     t0, info = T(), machine(ROOT)
@@ -327,15 +333,16 @@ def main(argv=None) -> int:
     log(f"3D {n}^3: {pipe.lattice.particle_count} particles")
     events = per_event(pipe, 6 if args.quick else args.events, log)
     runs = peaks(pipe, 1 if args.quick else args.repeats, log)
-    data = {"machine": info, "n": n, "particles": pipe.lattice.particle_count, "events": events,
-            "peaks": runs, "repeats": 1 if args.quick else args.repeats, "wall": T() - t0,
-            "date": time.strftime("%Y-%m-%d %H:%M")}
-    (ROOT / "out/bench").mkdir(parents=True, exist_ok=True)
-    (ROOT / "out/bench/bench_onepass.json").write_text(json.dumps(data, indent=1, default=float))
     flags = " --quick" if args.quick else ""
     flags += f" --events {args.events}" if args.events != 20 and not args.quick else ""
     flags += f" --repeats {args.repeats}" if args.repeats != 2 and not args.quick else ""
-    body = report(data, "PYTHONPATH=. .venv/bin/python tools/bench/bench_onepass.py" + flags)
+    data = {"machine": info, "n": n, "particles": pipe.lattice.particle_count, "events": events,
+            "peaks": runs, "repeats": 1 if args.quick else args.repeats, "wall": T() - t0,
+            "date": time.strftime("%Y-%m-%d %H:%M"),
+            "command": "PYTHONPATH=. .venv/bin/python tools/bench/bench_onepass.py" + flags}
+    (ROOT / "out/bench").mkdir(parents=True, exist_ok=True)
+    (ROOT / "out/bench/bench_onepass.json").write_text(json.dumps(data, indent=1, default=float))
+    body = report(data, data["command"])
     doc.parent.mkdir(parents=True, exist_ok=True)
     replace_titled_section(doc, TITLE, body)
     print(body)
