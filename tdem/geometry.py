@@ -1,4 +1,5 @@
-"""Solids (boxes and watertight trimesh solids), named particle regions, rebar polylines."""
+"""Solids (boxes, 2D polygon outlines and watertight trimesh solids), named particle regions,
+rebar polylines."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -7,17 +8,31 @@ from pathlib import Path
 import numpy as np
 
 from .errors import TdemError
+from .outline import (polygon_area, polygon_closest, polygon_contains, polygon_convex,  # noqa: F401
+                      polygon_perimeter, polygon_self_intersection)
 from .scene import LENGTH, Region, Scene, check_points_inside
 
 
 @dataclass(frozen=True)
 class Solid:
-    """The domain: an axis-aligned box [lo, hi], or a watertight trimesh solid."""
+    """The domain: an axis-aligned box [lo, hi], a 2D polygon outline (its bounding box [lo, hi]),
+    or a watertight trimesh solid (its bounding box [lo, hi])."""
 
     dim: int
     lo: np.ndarray
     hi: np.ndarray
     mesh: object = field(default=None, repr=False)   # trimesh.Trimesh or None
+    outline: np.ndarray | None = field(default=None, repr=False)   # (V, 2) counter-clockwise
+
+    @property
+    def is_box(self) -> bool:
+        return self.mesh is None and self.outline is None
+
+    @property
+    def is_convex(self) -> bool:
+        if self.mesh is not None:
+            return bool(self.mesh.is_convex)
+        return self.outline is None or polygon_convex(self.outline)
 
     @property
     def size(self) -> np.ndarray:
@@ -25,13 +40,27 @@ class Solid:
 
     @property
     def volume(self) -> float:
+        if self.outline is not None:
+            return polygon_area(self.outline)
         return float(self.mesh.volume) if self.mesh is not None else float(np.prod(self.size))
 
     def contains(self, points: np.ndarray) -> np.ndarray:
-        """(M, d) points -> (M,) bool: inside the solid (boundary included for boxes)."""
+        """(M, d) points -> (M,) bool: inside the solid (boundary included for boxes and
+        outlines, to 1e-12 of the outline's size)."""
+        if self.outline is not None:
+            return polygon_contains(self.outline, points)
         if self.mesh is None:
             return np.all((points >= self.lo) & (points <= self.hi), axis=1)
         return _in_blocks(self.mesh.contains, points, dtype=bool)
+
+    def signed_distance(self, points: np.ndarray) -> np.ndarray:
+        """(M,) distance of each point to the surface (or outline), positive inside (trimesh's
+        sign convention); only for a mesh or an outline."""
+        if self.outline is not None:
+            _, dist = polygon_closest(self.outline, points)
+            return np.where(polygon_contains(self.outline, points), dist, -dist)
+        from trimesh.proximity import signed_distance
+        return signed_distance(self.mesh, points)
 
     def mirror(self, points: np.ndarray, reach: float) -> tuple[np.ndarray, np.ndarray]:
         """Mirror images of the nuclei lying within ``reach`` of the boundary.
@@ -41,6 +70,8 @@ class Solid:
         is mirrored across its closest surface point and across every face plane near it whose
         foot lies on a face (``_plane_images``): a flat-faced solid is clipped as a box is.
         """
+        if self.outline is not None:
+            return _outline_images(self.outline, points, reach, float(np.max(self.size)))
         if self.mesh is None:
             images, owners = [], []
             for axis in range(self.dim):
@@ -137,8 +168,14 @@ def _distinct_images(images: np.ndarray, owners: np.ndarray, size: float) -> tup
 
 
 def make_solid(scene: Scene) -> Solid:
-    """Build the scene's solid; a mesh file must load with trimesh and be watertight."""
+    """Build the scene's solid; a mesh file must load with trimesh and be watertight; an outline
+    (checked by the scene parser) is its own bounding box's solid."""
     geo = scene.geometry
+    if geo.polygon is not None:
+        outline = np.asarray(geo.polygon, dtype=np.float64)
+        lo, hi = outline.min(axis=0), outline.max(axis=0)
+        check_points_inside(scene.path, (*scene.supports, *scene.loads, *scene.plates), lo, hi)
+        return Solid(2, lo, hi, outline=outline)
     if geo.mesh is None:
         box = np.asarray(geo.box, dtype=np.float64)
         return Solid(scene.dim, np.zeros(scene.dim), box)
@@ -231,3 +268,41 @@ def polyline_point(polyline: np.ndarray, s: np.ndarray) -> np.ndarray:
     k = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(seg_len) - 1)
     t = (s - cum[k]) / seg_len[k]
     return polyline[k] + t[:, None] * (polyline[k + 1] - polyline[k])
+
+
+# --------------------------------------------------------------------------- 2D outlines
+def _outline_images(outline: np.ndarray, points: np.ndarray, reach: float, size: float
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Mirror images of the nuclei across the outline, ordered by edge, then by nucleus.
+
+    A convex outline is the intersection of its edges' half-planes: each nucleus is mirrored
+    across every edge line within ``reach``, and the cells are clipped to the outline exactly
+    (an image never cuts a cell inside the outline: a point inside is at least as close to the
+    image's nucleus as to the image), as a box's are; a rectangle gives the box's lattice. A
+    non-convex outline is clipped as a mesh solid is: across every edge line within ``reach``
+    whose foot lies on that edge, then across each nucleus's closest outline point (a
+    re-entrant corner, where no edge's foot need lie); repeats dropped."""
+    a = outline
+    seg = np.roll(outline, -1, axis=0) - outline
+    length = np.linalg.norm(seg, axis=1)
+    normal = np.column_stack([seg[:, 1], -seg[:, 0]]) / length[:, None]     # outward (ccw)
+    images, owners = [], []
+    tol = np.inf if polygon_convex(outline) else 1e-9
+    for k in range(len(outline)):
+        s = (points[:, 0] - a[k, 0]) * normal[k, 0] + (points[:, 1] - a[k, 1]) * normal[k, 1]
+        t = ((points[:, 0] - a[k, 0]) * seg[k, 0] + (points[:, 1] - a[k, 1]) * seg[k, 1]) / length[k] ** 2
+        near = np.flatnonzero((s < 0) & (s > -reach) & (t >= -tol) & (t <= 1 + tol))
+        foot = points[near] - s[near, None] * normal[k]
+        images.append(2.0 * foot - points[near])
+        owners.append(near)
+    if np.isfinite(tol):
+        closest, dist = polygon_closest(outline, points)
+        near = np.flatnonzero((dist < reach) & (dist > 0))
+        images.append(2.0 * closest[near] - points[near])
+        owners.append(near)
+    images, owners = np.concatenate(images), np.concatenate(owners)
+    if np.isfinite(tol) and len(images):     # an image in the material (across a notch
+        _, dist = polygon_closest(outline, images)   # narrower than the reach) is no boundary
+        keep = ~polygon_contains(outline, images) | (dist <= 1e-9 * size)
+        images, owners = images[keep], owners[keep]
+    return _distinct_images(images, owners, size)

@@ -76,7 +76,7 @@ def homogenize(model: Model, solid: Solid, fields: list | None = None) -> dict:
     """E_x, E_y (, E_z) in Pa and nu_x, nu_y (, nu_z) of a box lattice, and the largest
     relative residual of the solves (``max_residual``). ``fields``, if given, receives each
     test's displacement (N, dofs per particle), along x first."""
-    if solid.mesh is not None:
+    if not solid.is_box:
         raise TdemError("scene", "analysis.kind", "homogenize needs a box geometry", "homogenize")
     k = assemble(model)
     out, residuals = {}, []

@@ -92,7 +92,7 @@ def build_lattice(spec: LatticeSpec, solid: Solid, bars: tuple = (), *, seed: in
     Parameters
     ----------
     spec : cells and randomness of the grid of nuclei.
-    solid : the domain (box or trimesh solid).
+    solid : the domain (box, 2D outline or trimesh solid).
     bars : the scene's Rebar objects (polyline, diameter, link ...), in scene order.
     seed : seed of the nuclei's random offsets.
     thickness : plate thickness in 2D (m); ignored in 3D.
@@ -101,7 +101,7 @@ def build_lattice(spec: LatticeSpec, solid: Solid, bars: tuple = (), *, seed: in
     rng = np.random.default_rng(seed)
     points, cell_index = seed_nuclei(solid.lo, solid.size, spec.cells, spec.randomness, rng)
     h = solid.size / np.asarray(spec.cells)
-    if solid.mesh is not None:
+    if not solid.is_box:
         inside = solid.contains(points)
         points, cell_index = points[inside], cell_index[inside]
     if len(points) < 2:
@@ -237,21 +237,21 @@ def tessellate(points: np.ndarray, solid: Solid, h: np.ndarray, thickness: float
 
 def across_gaps(solid: Solid, points: np.ndarray, vor: Voronoi, geo: dict, inner: np.ndarray
                 ) -> np.ndarray:
-    """(len(geo["ridge"]),) bool: the facets between two nuclei of a non-convex mesh solid whose
+    """(len(geo["ridge"]),) bool: the facets between two nuclei of a non-convex mesh solid or 2D
+    outline whose
     beam's midpoint lies outside the solid (beyond 1e-6 of its size): beams across a notch or
     between two separate parts, which the mirror images do not cut. A box, and any convex
     solid, has none (the midpoint of two points inside lies inside)."""
     ridge = geo["ridge"]
     out = np.zeros(len(ridge), dtype=bool)
-    if solid.mesh is None or solid.mesh.is_convex:
+    if solid.is_box or solid.is_convex:
         return out
     cand = np.flatnonzero(inner[ridge])
     mid = points[vor.ridge_points[ridge[cand]]].mean(axis=1)
     outside = np.flatnonzero(~solid.contains(mid))
     if len(outside):
-        from trimesh.proximity import signed_distance
         tol = 1e-6 * float(np.max(solid.size))
-        out[cand[outside[signed_distance(solid.mesh, mid[outside]) < -tol]]] = True
+        out[cand[outside[solid.signed_distance(mid[outside]) < -tol]]] = True
     return out
 
 
@@ -471,7 +471,7 @@ def snap_rebars(bars, file, solid: Solid, points, cell_index, h):
 
 
 def _check_bar_inside(file, solid: Solid, bar):
-    if solid.mesh is None:
+    if solid.is_box:
         return
     if bar.diameter >= float(np.min(solid.size)):
         raise TdemError(file, bar.key + ".diameter", f"must be smaller than the solid's smallest "
@@ -480,9 +480,8 @@ def _check_bar_inside(file, solid: Solid, bar):
     samples = np.concatenate([a + s * (b - a) for a, b in zip(bar.points[:-1], bar.points[1:])])
     out = samples[~solid.contains(samples)]
     if len(out):    # on the surface (a bar to an end face) counts as inside, as for a box
-        from trimesh.proximity import signed_distance
         tol = 1e-9 * float(np.max(solid.size))
-        if np.any(signed_distance(solid.mesh, out) < -tol):
+        if np.any(solid.signed_distance(out) < -tol):
             raise TdemError(file, bar.key + ".points", "rebar leaves the solid", bar.points.tolist())
 
 

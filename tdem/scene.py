@@ -71,6 +71,7 @@ class Geometry:
     box: tuple[float, ...] | None
     mesh: Path | None
     thickness: float
+    polygon: tuple[tuple[float, float], ...] | None = None   # 2D outline, counter-clockwise, m
 
 
 @dataclass(frozen=True)
@@ -370,6 +371,9 @@ def _check_homogenize(file: str, geometry: Geometry, lattice: LatticeSpec) -> No
     if geometry.mesh is not None:
         raise TdemError(file, "geometry.mesh", 'kind = "homogenize" needs a box geometry',
                         str(geometry.mesh))
+    if geometry.polygon is not None:
+        raise TdemError(file, "geometry.polygon", 'kind = "homogenize" needs a box geometry',
+                        [list(p) for p in geometry.polygon])
     if min(lattice.cells) < 2:
         raise TdemError(file, "lattice.cells", 'kind = "homogenize" needs at least 2 cells on '
                         "every axis", list(lattice.cells))
@@ -403,8 +407,12 @@ def input_file(r: _Reader, name: str, scene_path: Path, allow_external: bool) ->
 
 
 def _geometry(r: _Reader, dim: int, path: Path, allow_external: bool = False) -> Geometry:
-    box = mesh = None
-    if "mesh" in r.table:
+    box = mesh = polygon = None
+    if "polygon" in r.table:
+        if "box" in r.table or "mesh" in r.table:
+            r.fail("polygon", "give one of box, mesh and polygon", r.table["polygon"])
+        polygon = _polygon(r, dim)
+    elif "mesh" in r.table:
         if dim != 3:
             r.fail("mesh", "a mesh solid needs dim = 3", r.table["mesh"])
         if "box" in r.table:
@@ -418,7 +426,42 @@ def _geometry(r: _Reader, dim: int, path: Path, allow_external: bool = False) ->
     if dim == 3 and "thickness" in r.table:
         r.fail("thickness", "thickness is for dim = 2 only", thickness)
     r.finish()
-    return Geometry(box, mesh, thickness)
+    return Geometry(box, mesh, thickness, polygon)
+
+
+MAX_POLYGON_VERTICES = 20_000
+
+
+def _polygon(r: _Reader, dim: int) -> tuple[tuple[float, float], ...]:
+    """A 2D outline: 3 to MAX_POLYGON_VERTICES points [x, y], closed (a last point repeating
+    the first is dropped), counter-clockwise (positive signed area), not self-intersecting,
+    consecutive points distinct, bounding box edges within LENGTH."""
+    from .outline import polygon_area, polygon_self_intersection
+    raw = r.get("polygon", list)
+    if dim != 2:
+        r.fail("polygon", "an outline needs dim = 2 (a 3D solid is a mesh)", raw)
+    ok = all(isinstance(p, list) and len(p) == 2 and all(map(_number, p)) for p in raw)
+    pts = np.asarray(raw, dtype=np.float64) if ok and raw else np.zeros((0, 2))
+    if not ok or not np.all(np.isfinite(pts)):
+        r.fail("polygon", "must be a list of points [x, y] (numbers, m)", raw)
+    if len(pts) > 1 and np.array_equal(pts[0], pts[-1]):
+        pts = pts[:-1]
+    if not 3 <= len(pts) <= MAX_POLYGON_VERTICES:
+        r.fail("polygon", f"must have 3 to {MAX_POLYGON_VERTICES} distinct vertices", raw)
+    edges = np.linalg.norm(np.roll(pts, -1, axis=0) - pts, axis=1)
+    if np.any(edges <= 1e-12 * float(np.max(np.ptp(pts, axis=0)))):
+        r.fail("polygon", "consecutive vertices must differ", raw)
+    lo, hi = LENGTH
+    span = np.ptp(pts, axis=0)
+    if not np.all((lo <= span) & (span <= hi)):
+        r.fail("polygon", f"its bounding box edges must be in [{lo:g}, {hi:g}] m", span.tolist())
+    crossing = polygon_self_intersection(pts)
+    if crossing is not None:
+        i, j = crossing
+        r.fail("polygon", f"must not intersect itself (edges {i} and {j} meet)", raw)
+    if polygon_area(pts) <= 0:
+        r.fail("polygon", "must run counter-clockwise (positive signed area)", raw)
+    return tuple((float(x), float(y)) for x, y in pts)
 
 
 def _lattice(r: _Reader, dim: int) -> LatticeSpec:
@@ -766,8 +809,10 @@ def _check_uniaxial(top: _Reader, analysis: Analysis, dim: int) -> None:
                      has_value=False)
     if analysis.axis >= dim:
         raise TdemError(top.file, "analysis.axis", f"must be an axis of a {dim}D box", "xyz"[analysis.axis])
-    if "geometry" in top.table and "mesh" in top.table["geometry"]:
-        raise TdemError(top.file, "geometry.mesh", 'kind = "uniaxial" needs a box', top.table["geometry"]["mesh"])
+    for name in ("mesh", "polygon"):
+        if "geometry" in top.table and name in top.table["geometry"]:
+            raise TdemError(top.file, f"geometry.{name}", 'kind = "uniaxial" needs a box',
+                            top.table["geometry"][name])
 
 
 def _check_uniaxial_cells(file: str, analysis: Analysis, lattice: LatticeSpec) -> None:

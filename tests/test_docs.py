@@ -35,6 +35,7 @@ VARIANTS = {
                  "analysis": {"kind": "uniaxial"}},
     "bar path": {**BASE, "rebar": [{"path": "missing.dxf", "diameter": 0.01}]},
     "mesh": {**BASE, "dim": 3, "geometry": {"mesh": "missing.stl"}},
+    "polygon": {**BASE, "geometry": {"polygon": [[0, 0], [0.2, 0], [0.2, 0.1], [0, 0.1]]}},
 }
 
 
