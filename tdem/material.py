@@ -1,6 +1,7 @@
 """Virtual strength tests of a box (``kind = "uniaxial"``, docs/user-guide.md): uniaxial tension or
-compression along one axis, with frictionless or fixed platens; peak stress, strain at peak, E, nu
-and the fracture energy from the saw-tooth curve."""
+compression along one axis, with frictionless platens, fixed ones (full lateral restraint) or
+platens with Coulomb friction (tdem.platens); peak stress, strain at peak, E, nu and the fracture
+energy from the saw-tooth curve."""
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
@@ -23,7 +24,7 @@ HELD_OUT_SEEDS = (4, 5, 6)
 
 AXES = "xyz"
 MODES = ("tension", "compression")
-PLATENS = ("frictionless", "fixed")
+PLATENS = ("frictionless", "fixed", "friction")
 STRAIN = 1e-4        # unit imposed strain: the problem is linear, the load factor scales it
 ENVELOPE_WINDOW = 25  # events: the post-peak envelope is the largest force of the last ones
 
@@ -44,7 +45,9 @@ def uniaxial_setup(model: Model, solid: Solid, axis: int, mode: str, platens: st
     """The dof map of a uniaxial test: the first grid layer normal to ``axis`` held, the last
     displaced by +-STRAIN x the box length; frictionless platens leave the layers free laterally
     and pin the particle nearest the centre against the remaining rigid motions, fixed platens
-    hold the lateral displacements of both layers."""
+    hold the lateral displacements of both layers (full lateral restraint). Platens with friction
+    hold the layers along the axis only: their lateral springs and friction forces are the event
+    loop's (tdem.platens.FrictionPredictor), and they hold every rigid motion (no pin)."""
     lat = model.lattice
     dim, nd = lat.dim, model.dofs_per_particle
     first, last = axis_layers(lat, axis)
@@ -53,6 +56,8 @@ def uniaxial_setup(model: Model, solid: Solid, axis: int, mode: str, platens: st
     cons = [(first, axis, 0.0, "platen"), (last, axis, delta, "platen")]
     if platens == "fixed":
         cons += [(layer, b, 0.0, "platen") for layer in (first, last) for b in lateral]
+    elif platens == "friction":
+        pass                        # the platens' lateral springs hold every rigid motion
     else:
         centre = int(np.argmin(np.sum((lat.points - (solid.lo + solid.hi) / 2) ** 2, axis=1)))
         cons += [(np.array([centre]), b, 0.0, "pin") for b in lateral]
@@ -66,16 +71,22 @@ def uniaxial_setup(model: Model, solid: Solid, axis: int, mode: str, platens: st
     return UniaxialSetup(axis, first, last, length, area, dofmap)
 
 
-def elastic_constants(model: Model, setup: UniaxialSetup) -> tuple[float, float]:
-    """(E, nu) of the intact box under the test's own boundary conditions.
+def elastic_constants(model: Model, setup: UniaxialSetup, friction: float | None = None
+                      ) -> tuple[float, float]:
+    """(E, nu) of the intact box under the test's own boundary conditions (with ``friction``:
+    platens with that coefficient, the settled stick/slip set of the intact box).
 
     E = (reaction / area) / (|imposed displacement| / length); nu = mean over the lateral axes
     of -eps_lateral / eps_axial, eps_lateral from the mean displacements of the lateral layers.
     """
     lat, dm = model.lattice, setup.dofmap
     k = assemble(model)
-    rhs = -(k[dm.free][:, dm.fixed] @ dm.pattern[dm.fixed])
-    u = dm.scatter(Factor(k[dm.free][:, dm.free].tocsc()).solve(rhs))
+    if friction is not None:
+        from .platens import FrictionPredictor
+        u, _ = FrictionPredictor(model, dm, setup=setup, mu=friction).solve()
+    else:
+        rhs = -(k[dm.free][:, dm.fixed] @ dm.pattern[dm.fixed])
+        u = dm.scatter(Factor(k[dm.free][:, dm.free].tocsc()).solve(rhs))
     reaction = (k @ u.ravel()).reshape(-1, dm.nd)
     delta = float(dm.pattern.reshape(-1, dm.nd)[setup.last[0], setup.axis])
     eps_axial = delta / setup.length
@@ -139,16 +150,23 @@ def strength_summary(rows: np.ndarray, setup: UniaxialSetup, e: float, nu: float
 
 def run_strength(model: Model, solid: Solid, axis: int, mode: str, platens: str = "frictionless",
                  max_events: int = 4000, drop: float = 0.3, criterion: str = "exact",
-                 contact: str = "none") -> dict:
+                 contact: str = "none", friction: float | None = None) -> dict:
     """A strength test in memory (no files): events until the post-peak envelope falls below
     ``drop`` x the peak, the box breaks through, or ``max_events``. Returns the strength summary
     plus ``events``, ``stop_reason``, the curve ``rows`` (K, 5), the event loop's ``seconds``
-    and its ``timers`` (seconds per phase)."""
+    and its ``timers`` (seconds per phase). ``friction``: the coefficient of platens =
+    "friction" (required with them)."""
     from time import perf_counter
 
     from .contact import make_predictor
     setup = uniaxial_setup(model, solid, axis, mode, platens)
-    pred = make_predictor(model, setup.dofmap, criterion=criterion, contact=contact)
+    if platens == "friction":
+        from .platens import FrictionPredictor
+        if friction is None or contact != "none":
+            raise ValueError('platens = "friction" needs a friction coefficient and contact "none"')
+        pred = FrictionPredictor(model, setup.dofmap, setup=setup, mu=friction, criterion=criterion)
+    else:
+        pred = make_predictor(model, setup.dofmap, criterion=criterion, contact=contact)
     rows, forces, peak, reason = [], [], 0.0, "max_events"
     t0 = perf_counter()
     while pred.events < max_events:
@@ -168,7 +186,7 @@ def run_strength(model: Model, solid: Solid, axis: int, mode: str, platens: str 
             break
     seconds = perf_counter() - t0
     rows = np.array(rows, float).reshape(-1, 5)
-    e, nu = elastic_constants(model, setup)
+    e, nu = elastic_constants(model, setup, friction if platens == "friction" else None)
     return strength_summary(rows, setup, e, nu, reason) | {"events": len(rows), "stop_reason": reason,
                                                    "rows": rows, "seconds": seconds,
                                                    "timers": dict(pred.timers)}

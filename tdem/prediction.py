@@ -171,7 +171,7 @@ class Predictor:
         diag = k_ff.diagonal()
         self.pin_stiffness = float(np.median(diag)) if len(diag) else 1.0
         self.state = self._initial_state()
-        self.factor = Factor(k_ff, rhs=self.state.rhs)   # tracked: the fused forward solve
+        self.factor = Factor(self._first_k_ff(k_ff), rhs=self.state.rhs)   # tracked: the fused forward solve
         self.pattern_scale = float(np.abs(dofmap.pattern).max()) or 1.0
         self.cut: np.ndarray | None = None        # the smaller part of a split that stopped the run
         self.yielding = (np.flatnonzero(np.isfinite(model.yield_strain))
@@ -183,6 +183,10 @@ class Predictor:
             k = self.kernels
             k.ea, k.ei, k.gj = k.ea.copy(), k.ei.copy(), k.gj.copy()
             k.inv_eps, k.inv_theta = k.inv_eps.copy(), k.inv_theta.copy()
+
+    def _first_k_ff(self, k_ff: sp.spmatrix) -> sp.spmatrix:
+        """The matrix of the first factorization: K_ff (a subclass adds its springs)."""
+        return k_ff
 
     def _initial_state(self) -> EventState:
         lat, dm = self.model.lattice, self.dofmap

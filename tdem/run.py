@@ -25,7 +25,8 @@ from .lattice import BeamKind, Lattice, build_lattice
 from .material import ENVELOPE_WINDOW, UniaxialSetup, elastic_constants, envelope_fell, \
     strength_summary, uniaxial_setup
 from .model import Model, build_model
-from .contact import OP_CONTACT_OFF, OP_CONTACT_ON, OP_GROUP, OP_SPRING_ON, make_predictor
+from .contact import OP_CONTACT_OFF, OP_CONTACT_ON, OP_GROUP, OP_SPRING_ON
+from .platens import OP_SLIP, OP_STICK, platen_predictor
 from .prediction import BROKEN, OP_BREAK, OP_PIN, OP_REFACTOR, OP_SOFTEN, OP_YIELD, IllConditioned, Predictor
 from .results import read_summary
 from .scene import Scene, bar_area
@@ -425,7 +426,8 @@ class FractureRun:
     def run(self, resume: bool, t0: float) -> dict:
         scene, a = self.pipe.scene, self.pipe.scene.analysis
         self.t0 = t0
-        pred = make_predictor(self.pipe.model, self.pipe.dofmap, a, str(scene.path))
+        pred = platen_predictor(self.pipe.model, self.pipe.dofmap, a, str(scene.path),
+                                self.pipe.uniaxial)
         if resume:
             self._restore(pred)
         else:
@@ -733,8 +735,13 @@ class FractureRun:
         if self.pipe.scene.analysis.contact != "none":
             s.update({"contact": self.pipe.scene.analysis.contact, "contacts": int(np.sum(pred.contact)),
                       "contact_settle_steps": pred.settle_steps, "spring_share": pred.spring_share})
+        if self.pipe.scene.analysis.platens == "friction":
+            s.update({"friction": self.pipe.scene.analysis.friction,
+                      "platen_slipping": int(np.sum(pred.slip)),
+                      "platen_particles": int(len(pred.slip)), "platen_changes": pred.slip_changes})
         if self.pipe.uniaxial is not None:
-            e, nu = elastic_constants(self.pipe.model, self.pipe.uniaxial)
+            e, nu = elastic_constants(self.pipe.model, self.pipe.uniaxial,
+                                      self.pipe.scene.analysis.friction)
             s.update(strength_summary(np.array(self.rows), self.pipe.uniaxial, e, nu, self.stop_reason))
         return s | self._crack_measures()
 
@@ -936,7 +943,16 @@ def checkpoint_layout(pipe: Pipeline) -> dict[str, tuple[str, tuple]]:
             "pin_ptr": ("i8", (None,)), "pin_parts": ("i8", (None,)), "stats": ("f8", (4,)),
             "counts": ("i8", (2,)), "snapshots": ("i8", (None,)), "crack_rows": ("f8", (None, 12)),
             "final_event": ("i8", ()), "final_rows": ("f8", (None, 12)),
-            "local_failure": ("U", ())} | service_layout(pipe)
+            "local_failure": ("U", ())} | service_layout(pipe) | friction_layout(pipe)
+
+
+def friction_layout(pipe: Pipeline) -> dict[str, tuple[str, tuple]]:
+    """The checkpoint members of platens with friction (FrictionPredictor.checkpoint)."""
+    if pipe.uniaxial is None or pipe.scene.analysis.platens != "friction":
+        return {}
+    p = len(pipe.uniaxial.first) + len(pipe.uniaxial.last)
+    return {"friction_slip": ("i1", (p,)), "friction_dir": ("f8", (p, pipe.lattice.dim - 1)),
+            "friction_changes": ("i8", ())}
 
 
 def service_layout(pipe: Pipeline) -> dict[str, tuple[str, tuple]]:
@@ -991,15 +1007,17 @@ def _check_indices(ck: dict, path: Path, pipe: Pipeline) -> None:
     events, ops, ptr = int(ck["events"]), ck["ops"], ck["pin_ptr"]
     pins = len(ptr) - 1
     beam_ops = (OP_BREAK, OP_YIELD, OP_CONTACT_ON, OP_CONTACT_OFF, OP_SOFTEN)
+    platen = len(pipe.uniaxial.first) + len(pipe.uniaxial.last) if pipe.uniaxial is not None else 0
     arg_limit = np.select([np.isin(ops[:, 0], beam_ops), (ops[:, 0] == OP_SPRING_ON),
-                           ops[:, 0] == OP_GROUP], [lat.beam_count, len(pipe.dofmap.free), len(ops)], pins)
+                           ops[:, 0] == OP_GROUP, np.isin(ops[:, 0], (OP_SLIP, OP_STICK))],
+                          [lat.beam_count, len(pipe.dofmap.free), len(ops), platen], pins)
     yielding = pipe.model.yield_strain if pipe.model.yield_strain is not None else \
         np.full(lat.beam_count, np.inf)
     yields = ops[ops[:, 0] == OP_YIELD, 1]
     checks = {
         "events": len(ck["rows"]) in (events, events - 1) and 0 <= events,
         "ops": bool(np.all(np.isin(ops[:, 0], (OP_BREAK, OP_PIN, OP_REFACTOR, *beam_ops[1:], OP_SPRING_ON,
-                                               OP_GROUP))) and
+                                               OP_GROUP, OP_SLIP, OP_STICK))) and
                     np.all(np.isfinite(yielding[np.clip(yields, 0, lat.beam_count - 1)])) and
                     np.all((ops[:, 0] == OP_REFACTOR) | ((ops[:, 1] >= 0) & (ops[:, 1] < arg_limit)))),
         "pin_ptr": pins >= 0 and ptr[0] == 0 and bool(np.all(np.diff(ptr) >= 0)) and

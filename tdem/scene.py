@@ -147,7 +147,8 @@ class Analysis:
     batch_tolerance: float
     axis: int = 0                  # uniaxial: the loaded axis (0, 1, 2 for x, y, z)
     mode: str = "tension"          # uniaxial: "tension" or "compression"
-    platens: str = "frictionless"  # uniaxial: "frictionless" or "fixed"
+    platens: str = "frictionless"  # uniaxial: "frictionless", "fixed" or "friction"
+    friction: float | None = None  # uniaxial, platens = "friction": the Coulomb coefficient
     contact: str = "none"          # "axial": closed cracks carry compression (contact.py)
 
 
@@ -782,23 +783,46 @@ def _analysis(r: _Reader) -> Analysis:
                       'must be "none" or "axial" (and "none" for kind = "homogenize")'),
         **_uniaxial_keys(r, kind),
     )
+    if a.platens == "friction" and a.contact != "none":
+        r.fail("contact", 'platens = "friction" runs with contact = "none"', a.contact)
     r.finish()
     return a
 
 
 def _uniaxial_keys(r: _Reader, kind: str) -> dict:
-    """axis, mode and platens: keys of kind = "uniaxial" only."""
+    """axis, mode, platens and friction: keys of kind = "uniaxial" only."""
     if kind != "uniaxial":
-        for name in ("axis", "mode", "platens"):
+        for name in ("axis", "mode", "platens", "friction"):
             if name in r.table:
                 r.fail(name, 'is a key of kind = "uniaxial" only', r.table[name])
         return {}
     axis = r.get("axis", str, "x", lambda v: v in ("x", "y", "z"), 'must be "x", "y" or "z"')
-    return {"axis": "xyz".index(axis),
-            "mode": r.get("mode", str, "tension", lambda v: v in ("tension", "compression"),
-                          'must be "tension" or "compression"'),
-            "platens": r.get("platens", str, "frictionless", lambda v: v in ("frictionless", "fixed"),
-                             'must be "frictionless" or "fixed"')}
+    out = {"axis": "xyz".index(axis),
+           "mode": r.get("mode", str, "tension", lambda v: v in ("tension", "compression"),
+                         'must be "tension" or "compression"'),
+           "platens": r.get("platens", str, "frictionless", lambda v: v in PLATENS,
+                            "must be " + ", ".join(f'"{v}"' for v in PLATENS))}
+    out["friction"] = _friction(r, out["platens"], out["mode"])
+    return out
+
+
+PLATENS = ("frictionless", "fixed", "friction")
+FRICTION = (0.0, 5.0)                # the Coulomb coefficient of platens = "friction": (0, 5]
+
+
+def _friction(r: _Reader, platens: str, mode: str) -> float | None:
+    """``friction``: required with platens = "friction" (compression only), refused otherwise."""
+    if platens != "friction":
+        if "friction" in r.table:
+            r.fail("friction", 'needs platens = "friction"', r.table["friction"])
+        return None
+    if mode != "compression":
+        r.fail("platens", 'platens with friction are for mode = "compression" (a tension test '
+               "glues its platens)", platens)
+    if "friction" not in r.table:
+        r.fail("friction", 'platens = "friction" needs the friction coefficient', has_value=False)
+    lo, hi = FRICTION
+    return r.get("friction", float, None, lambda v: lo < v <= hi, f"must be in ({lo:g}, {hi:g}]")
 
 
 def _check_uniaxial(top: _Reader, analysis: Analysis, dim: int) -> None:

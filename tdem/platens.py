@@ -1,0 +1,268 @@
+"""Platens with Coulomb friction for uniaxial compression tests (``[analysis] platens =
+"friction"``, ``friction = MU``; docs/model.md, "Platens").
+
+Each particle of the held and the driven layer is held along the axis as with the other
+platens, and against the platen laterally by a stiff spring (STICK_SHARE x the median diagonal
+stiffness of those dofs: stick). A particle slips when the spring's lateral force exceeds mu times its normal
+reaction, |F_t| > mu |R_n|; its spring is then taken out of the factor (a rank-(dim - 1)
+downdate) but for a weak one (SLIP_SHARE x the median diagonal: so that no rigid motion is ever
+free and no pin is needed, a force of that relative order) and replaced by the friction force
+-mu |R_n| d on its lateral dofs, d the direction of its lateral displacement. Both R_n and F_t of the unit solution scale with the load factor
+(imposed displacements x lambda, friction forces x lambda), so the stick/slip set is a property
+of the unit solution alone, as the contact set of closed cracks is (tdem/contact.py): each
+event's critical load factor stays the exact root of the criterion for the settled set.
+
+The friction law is holonomic (a deformation theory): the set is that of the current state under
+proportional loading, not the history of slips; a slipping particle keeps the direction of the
+stick force it slipped under (in 3D too) and sticks again when its lateral displacement turns
+against that direction.
+
+Settling, at the start of every event (``FrictionPredictor._solve``): for a fixed set, the
+friction forces depend on the normal reactions, which depend on the friction forces: a
+fixed point (one extra solve and one force evaluation per step, Anderson-accelerated) to
+FIXED_TOL; then every stick
+particle beyond its cone slips and every slipping particle whose displacement reversed sticks
+again, each change one up/downdate of the factor logged in the op log (OP_SLIP, OP_STICK: the
+replay of a checkpoint repeats them bitwise), until no particle changes.
+"""
+from __future__ import annotations
+
+import logging
+from time import perf_counter
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+from .errors import NumericalError, TdemError
+from .prediction import Predictor
+
+log = logging.getLogger(__name__)
+
+OP_SLIP, OP_STICK = 20, 21      # op codes: a platen particle starts to slip / sticks again
+STICK_SHARE = 1e4               # stick springs' stiffness, x the median diagonal of K_ff on
+                                # the platen particles' lateral dofs
+SLIP_SHARE = 1e-6               # the weak spring a slipping particle keeps (no rigid motion is free)
+SLIP_TOL = 1e-9                 # |F_t| beyond mu |R_n| (1 + SLIP_TOL) slips
+FIXED_TOL = 1e-11               # the fixed point's relative change of the friction forces (the
+                                # solves' round-off with the stiff springs is about 1e-13)
+FIXED_LIMIT = 200               # fixed-point steps per solve
+ANDERSON = 30                   # iterates Anderson's method combines
+SETTLE_LIMIT = 500              # set changes per event
+ONE_AT_A_TIME = 50              # after this many rounds, change only the worst particle a round
+
+
+class FrictionPredictor(Predictor):
+    """The event loop of a uniaxial test between platens with friction (module docstring).
+
+    ``setup``: the test's UniaxialSetup (frictionless dof map: the layers held along the axis,
+    the centre particle pinned); ``mu``: the friction coefficient. The slip set ``slip`` (P,)
+    and the slip directions ``slip_dir`` (P, dim - 1) of the platen particles P (the held
+    layer, then the driven one) are part of the checkpoint (``checkpoint``)."""
+
+    def __init__(self, model, dofmap, analysis=None, file: str = "scene", *, setup, mu: float,
+                 **knobs):
+        self.mu, self.axis = float(mu), setup.axis
+        nd, dim = dofmap.nd, model.dim
+        self.platen = np.concatenate([setup.first, setup.last]).astype(np.int64)
+        self.lateral = np.array([b for b in range(dim) if b != setup.axis])
+        self._platen_dofs = (self.platen[:, None] * nd + self.lateral[None, :]).ravel()
+        self.rows = dofmap.free_index[self._platen_dofs].reshape(len(self.platen), dim - 1)
+        if np.any(self.rows < 0):
+            raise TdemError(file, "analysis.platens", "a platen particle's lateral dof is imposed",
+                            "friction")
+        self.slip = np.zeros(len(self.platen), dtype=bool)
+        self.slip_dir = np.zeros((len(self.platen), dim - 1))
+        self.slip_changes = 0                  # set changes over the run (summary)
+        self._load = np.zeros(len(dofmap.free))     # the friction forces of the last solve
+        super().__init__(model, dofmap, analysis, file, **knobs)
+
+    def _first_k_ff(self, k_ff):
+        """K_ff with every platen particle's stick springs (all stick at the start)."""
+        rows = self.rows.ravel()
+        base = float(np.median(k_ff.diagonal()[rows]))   # lateral translations' stiffness
+        self.stick_k, self.slip_k = STICK_SHARE * base, SLIP_SHARE * base
+        return sp.csc_matrix(k_ff + sp.csc_matrix((np.full(len(rows), self.stick_k), (rows, rows)),
+                                                  shape=k_ff.shape))
+
+    # ------------------------------------------------------------------ springs
+    def _initial_components(self) -> np.ndarray:
+        """As Predictor's, the platens' lateral springs holding their particles' lateral dofs."""
+        count, labels = connected_components(self._graph(np.ones(self.model.lattice.beam_count, bool)),
+                                             directed=False)
+        held = self._with_springs(self._constrained)
+        for c in range(count):
+            parts = np.flatnonzero(labels == c)
+            if self._free_modes(parts, held(parts)):
+                raise TdemError(self.file, "support", "a part of the lattice is not held against "
+                                "rigid motion by the platens", f"{len(parts)} particles")
+        return labels
+
+    def _with_springs(self, held_of):
+        nd = self.dofmap.nd
+        spring = np.zeros(self.dofmap.total, dtype=bool)
+        spring[self._platen_dofs] = True
+        return lambda parts: held_of(parts) | spring[(parts[:, None] * nd + np.arange(nd)).ravel()]
+
+    def _held(self, parts: np.ndarray) -> np.ndarray:
+        """Dofs held by a support, a load, a pin's spring or a platen's spring (always there:
+        stiff while the particle sticks, weak while it slips)."""
+        return self._with_springs(super()._held)(parts)
+
+    def _spring_term(self, k: np.ndarray, stiffness: float) -> tuple[np.ndarray, np.ndarray]:
+        rows = self.rows[k].ravel()
+        order = np.argsort(rows)
+        return rows[order], np.eye(len(rows)) * np.sqrt(stiffness)
+
+    def _spring_k(self) -> np.ndarray:
+        """(P, dim - 1) the platen springs' stiffness on each lateral row."""
+        k = np.where(self.slip, self.slip_k, self.stick_k)
+        return np.repeat(k[:, None], len(self.lateral), axis=1)
+
+    def _has_pin_forces(self) -> bool:
+        return True
+
+    def _pin_forces(self, u_free: np.ndarray) -> np.ndarray:
+        """Pins, platen springs, less the friction forces (equilibrium: f_free + this = 0)."""
+        out = super()._pin_forces(u_free) - self._load
+        out[self.rows.ravel()] += self._spring_k().ravel() * u_free[self.rows.ravel()]
+        return out
+
+    def current_k_ff(self) -> sp.csc_matrix:
+        k = super().current_k_ff()
+        rows = self.rows.ravel()
+        add = sp.csc_matrix((self._spring_k().ravel(), (rows, rows)), shape=k.shape)
+        return sp.csc_matrix(k + add)
+
+    def _flip(self, kind: int, k: int, numeric: bool = True, log_op: bool = True) -> None:
+        """Particle k of the platens starts to slip (its stiff spring out but a weak one) or
+        sticks again (the stiff one back)."""
+        self.slip[k] = kind == OP_SLIP
+        if log_op:
+            self.ops.append((kind, int(k)))
+        if not numeric:
+            return
+        t = perf_counter()
+        factor = self._tracked_factor()
+        term = self._spring_term(np.array([k]), self.stick_k - self.slip_k)
+        (factor.downdate if kind == OP_SLIP else factor.update)(*term)
+        self.timers["downdate"] += perf_counter() - t
+
+    # ------------------------------------------------------------------ solves
+    def _solve_once(self):
+        """The unit solution of the current set with its friction forces settled: the magnitudes
+        m = mu |R_n(u(m))| of the slipping particles, a fixed point of a piecewise-linear map,
+        found by Anderson acceleration (for a linear map the GMRES iterates: it converges where
+        the plain iteration's contraction, mu times the coupling of a particle's lateral load to
+        the normal reactions, exceeds one, as at a particle nearly cut off)."""
+        t = perf_counter()
+        ub = self.dofmap.pattern.copy()
+        if self._tracked_factor().solution_into(ub, self._free32):
+            raise NumericalError(f"non-finite displacement at event {self.events + 1}")
+        self.timers["solve"] += perf_counter() - t
+        ub = ub.reshape(-1, self.dofmap.nd)
+        u, ev = ub, self._evaluate(ub)
+        s = np.flatnonzero(self.slip)
+        self._load = np.zeros(len(self.dofmap.free))
+        if not len(s):
+            return u, ev, self._residual(ev.forces, u)
+        d = self.slip_dir[s]
+        x = self.mu * np.abs(ev.forces[self.platen[s], self.axis])
+        xs, gs = [], []
+        for _ in range(FIXED_LIMIT):
+            load = np.zeros(len(self.dofmap.free))
+            load[self.rows[s].ravel()] = (-x[:, None] * d).ravel()
+            t = perf_counter()
+            ut = self.factor.solve(load)
+            self.timers["solve"] += perf_counter() - t
+            u = ub + self.dofmap.scatter(ut, 0.0)
+            ev = self._evaluate(u)
+            self._load = load
+            g = self.mu * np.abs(ev.forces[self.platen[s], self.axis])
+            if np.max(np.abs(g - x)) <= FIXED_TOL * max(float(np.max(g)), 1e-300):
+                return u, ev, self._residual(ev.forces, u)
+            xs, gs = (xs + [x])[-ANDERSON:], (gs + [g])[-ANDERSON:]
+            x = self._anderson(xs, gs)
+        raise NumericalError(f"the platens' friction forces did not settle in {FIXED_LIMIT} "
+                             f"steps at event {self.events + 1}")
+
+    @staticmethod
+    def _anderson(xs: list, gs: list) -> np.ndarray:
+        """The next iterate of Anderson's method (type II) from the iterates xs and their images
+        gs: g_k less the combination of the images' differences that best cancels the residual
+        f_k = g_k - x_k by the residuals' differences (least squares)."""
+        f = [g - x for x, g in zip(xs, gs)]
+        if len(f) == 1:
+            return gs[-1]
+        df = np.column_stack([b - a for a, b in zip(f[:-1], f[1:])])
+        dg = np.column_stack([b - a for a, b in zip(gs[:-1], gs[1:])])
+        gamma = np.linalg.lstsq(df, f[-1], rcond=None)[0]
+        return np.maximum(gs[-1] - dg @ gamma, 0.0)
+
+    def _evaluate(self, u: np.ndarray):
+        t = perf_counter()
+        ev = self.kernels.evaluate(u, self.beam_state, self.inverse_p, 1e-12)
+        self.timers["kernels"] += perf_counter() - t
+        return ev
+
+    def _solve(self):
+        """The unit solution with the stick/slip set settled (module docstring)."""
+        for round_ in range(SETTLE_LIMIT):
+            u, ev = super()._solve()
+            slip, stick = self._violations(u, ev)
+            if not len(slip) and not len(stick):
+                return u, ev
+            if round_ >= ONE_AT_A_TIME:        # no cycling: the worst first, one at a time
+                slip, stick = (slip[:1], stick[:0]) if len(slip) else (slip, stick[:1])
+            for k in stick:
+                self._flip(OP_STICK, int(k))
+            for k in slip:
+                self._flip(OP_SLIP, int(k))
+            self.slip_changes += len(slip) + len(stick)
+        raise NumericalError(f"the platens' stick/slip set did not settle in {SETTLE_LIMIT} rounds "
+                             f"at event {self.events + 1}")
+
+    def _violations(self, u: np.ndarray, ev) -> tuple[np.ndarray, np.ndarray]:
+        """(stick particles beyond their cone, worst first; slipping particles whose lateral
+        displacement turned against their slip direction)."""
+        lat = u[self.platen][:, self.lateral]
+        rn = np.abs(ev.forces[self.platen, self.axis])
+        ft = self.stick_k * np.linalg.norm(lat, axis=1)
+        over = ~self.slip & (ft > self.mu * rn * (1.0 + SLIP_TOL))
+        excess = ft - self.mu * rn
+        slip = np.flatnonzero(over)
+        slip = slip[np.lexsort((slip, -excess[slip]))]
+        back = self.slip & (np.sum(lat * self.slip_dir, axis=1) < 0)
+        stick = np.flatnonzero(back)
+        for k in slip:
+            self.slip_dir[k] = lat[k] / np.linalg.norm(lat[k])
+        return slip, stick
+
+    # ------------------------------------------------------------------ checkpoints
+    def checkpoint(self) -> dict[str, np.ndarray]:
+        return super().checkpoint() | {"friction_slip": self.slip.astype(np.int8),
+                                       "friction_dir": self.slip_dir.copy(),
+                                       "friction_changes": np.int64(self.slip_changes)}
+
+    def restore(self, ck: dict) -> None:
+        super().restore(ck)
+        self.slip[:] = ck["friction_slip"].astype(bool)
+        self.slip_dir[:] = ck["friction_dir"]
+        self.slip_changes = int(ck["friction_changes"])
+
+    def _replay_op(self, ops: list, k: int, numeric: bool, refactor: bool, pins: list) -> int:
+        kind, arg = ops[k]
+        if kind in (OP_SLIP, OP_STICK):
+            self._flip(kind, arg, numeric, log_op=False)
+            return k + 1
+        return super()._replay_op(ops, k, numeric, refactor, pins)
+
+
+def platen_predictor(model, dofmap, analysis=None, file: str = "scene", setup=None, **knobs):
+    """The event loop a uniaxial scene asks for: FrictionPredictor with ``platens = "friction"``,
+    else contact.make_predictor's."""
+    from .contact import make_predictor
+    if analysis is not None and getattr(analysis, "platens", "") == "friction":
+        return FrictionPredictor(model, dofmap, analysis, file, setup=setup, mu=analysis.friction,
+                                 **knobs)
+    return make_predictor(model, dofmap, analysis, file, **knobs)
