@@ -95,15 +95,24 @@ class _Prism:
         cells = (2 * n,) + (n,) * (dim - 1)
         self.samples = [prism_sample(dim, cells, h, seed) for seed in seeds]
 
-    def tests(self, concrete: Concrete, events: int) -> list[tuple[dict, dict]]:
-        """(tension, compression) strength summaries per seed, frictionless platens along x."""
+    def tests(self, concrete: Concrete, events: int, drops: dict | None = None,
+              modes: tuple[str, ...] = ("tension", "compression")) -> list[tuple[dict, ...]]:
+        """(tension, compression) strength summaries per seed, frictionless platens along x,
+        each test stopped at ``drops[mode]`` (default STRENGTH_DROP) of its peak; ``modes``:
+        the tests to run (in that order)."""
         from .material import run_strength
+        drops = drops or STRENGTH_DROP
         out = []
         for solid, lat in self.samples:
-            model = build_model(lat, concrete)
+            model = build_model(lat, concrete, file="calibrate")
             out.append(tuple(run_strength(model, solid, 0, mode, "frictionless", events,
-                                          STRENGTH_DROP[mode]) for mode in ("tension", "compression")))
+                                          drops[mode]) for mode in modes))
         return out
+
+    def brittle_energy(self, e_b: float, eps_cr: float) -> float:
+        """The largest energy per facet area a brittle concrete beam of the prisms dissipates,
+        E_b eps_cr^2 l / 2 (the least saw-tooth G_F: tdem.model.softening_ratio)."""
+        return max(float(e_b * eps_cr ** 2 * lat.beam_length.max() / 2) for _, lat in self.samples)
 
 
 def prism_sample(dim: int, cells: tuple[int, ...], h: float, seed: int) -> tuple[Solid, object]:
@@ -141,56 +150,169 @@ def _fit_elastic(prism: _Prism, e_target: float, nu_target: float,
     return float(e_target * e_b0 / measure(alpha)[0]), float(alpha)
 
 
+# The fracture energy fit (--GF): its tension tests run to separation (the envelope below 2 % of
+# the peak: the energy they dissipate is the whole curve's), each with up to GF_EVENTS_FACTOR x
+# the strength fit's events (every softening beam takes one event a tooth); the ratio and energy
+# fits alternate up to GF_ROUNDS times, until the energy of the ratio fit's tests is within
+# GF_TOL of the target.
+GF_DROP = 0.02
+GF_EVENTS_FACTOR = 10
+GF_ROUNDS = 3
+GF_TOL = 0.03
+GF_SPAN = 1e4                    # G_F searched from the least (brittle) beam energy to this x it
+GF_RATIO_STEP, GF_RATIO_SPAN = 2.0, 8.0   # the ratio's refit: from the last r by factors of 2, within 8x
+FAILURES = ("strain", "traction")
+
+
+class _StrengthFit:
+    """The virtual tests of the strength fit at unit scale eps_cr = EPS0: f_t, f_c and the
+    tension tests' fracture energy (means over the seeds) of r = theta_cr / eps_cr and the
+    saw-tooth's G_F (None: brittle), cached."""
+
+    EPS0 = 1e-4
+
+    def __init__(self, prism: _Prism, e_b: float, alpha: float, events: int, drops: dict,
+                 ft: float, fc: float, progress=None):
+        self.prism, self.e_b, self.alpha, self.events, self.drops = prism, e_b, alpha, events, drops
+        self.ft, self.fc, self.progress = ft, fc, progress
+        self.cache: dict[tuple, tuple[float, float, float]] = {}
+        self.energy_cache: dict[tuple, tuple[float, float]] = {}
+
+    def concrete(self, r: float, g: float | None, s: float = 1.0) -> Concrete:
+        return Concrete(E_b=self.e_b, alpha=self.alpha, eps_cr=s * self.EPS0,
+                        theta_cr=s * r * self.EPS0, nu_b=0.2,
+                        G_F=None if g is None else s * s * g)
+
+    def strengths(self, r: float, g: float | None = None) -> tuple[float, float, float]:
+        """(f_t, f_c, fracture energy of the tension tests) at unit scale."""
+        key = (r, g)
+        if key not in self.cache:
+            res = self.prism.tests(self.concrete(r, g), self.events, self.drops)
+            self.cache[key] = tuple(float(np.mean([x[k]["peak_stress" if i < 2 else "fracture_energy"]
+                                                   for x in res]))
+                                    for i, k in ((0, 0), (1, 1), (2, 0)))
+            t, c, w = self.cache[key]
+            _tell(self.progress, f"strength test {len(self.cache)}: theta_cr / eps_cr = {r:.4g}"
+                                 + (f", G_F {g:.4g} J/m^2" if g is not None else "") +
+                                 f": f_t {t / 1e6:.4g} MPa, f_c {c / 1e6:.4g} MPa, f_c / f_t "
+                                 f"{c / t:.4g} (target {self.fc / self.ft:.4g})")
+        return self.cache[key]
+
+    def tension(self, r: float, g: float) -> tuple[float, float]:
+        """(f_t, fracture energy) of the tension tests alone (the energy fit's)."""
+        key = (r, g)
+        if key in self.cache:
+            return self.cache[key][0], self.cache[key][2]
+        if key not in self.energy_cache:
+            res = self.prism.tests(self.concrete(r, g), self.events, self.drops, ("tension",))
+            self.energy_cache[key] = (float(np.mean([x[0]["peak_stress"] for x in res])),
+                                      float(np.mean([x[0]["fracture_energy"] for x in res])))
+            t, w = self.energy_cache[key]
+            _tell(self.progress, f"tension test {len(self.energy_cache)}: G_F {g:.4g} J/m^2: "
+                                 f"f_t {t / 1e6:.4g} MPa, dissipated {w:.4g} J/m^2 (at f_t's "
+                                 f"scale {w * (self.ft / t) ** 2:.4g})")
+        return self.energy_cache[key]
+
+    def ratio(self, g: float | None, start: float = RATIO_START, step: float = RATIO_STEP,
+              span: tuple = RATIO_RANGE) -> float:
+        """r whose f_c / f_t is the target (Brent's method on log r, bracketed within span)."""
+        def excess(log_r):
+            t, c, _ = self.strengths(float(np.exp(log_r)), g)
+            return c / t - self.fc / self.ft
+        lo, hi = _bracket(excess, self.ft, self.fc, start, step, span)
+        return float(np.exp(brentq(excess, lo, hi, xtol=1e-3)))
+
+    def energy(self, r: float, gf: float) -> float:
+        """The saw-tooth G_F (unit scale) whose tension tests dissipate gf at the scale that
+        gives f_t: W / f_t^2 = gf / ft^2 (the scale s multiplies f_t by s and W by s^2), by
+        Brent's method on log G_F, bracketed from the least G_F upward by factors of 4."""
+        target = gf / self.ft ** 2
+        least = 1.001 * self.prism.brittle_energy(self.e_b, self.EPS0)
+
+        def excess(log_g):
+            t, w = self.tension(r, float(np.exp(log_g)))
+            return w / t ** 2 - target
+
+        a = np.log(least)
+        fa = excess(a)
+        if fa > 0:
+            t, w = self.tension(r, least)
+            raise TdemError("command line", "--GF", "out of reach: at this cell size the lattice "
+                            f"dissipates at least {w * (self.ft / t) ** 2:.4g} J/m^2 in tension "
+                            "(its brittle beams' energy grows with the cell: a finer --cell "
+                            "lowers it)", gf)
+        while True:
+            b = min(a + np.log(4.0), np.log(least * GF_SPAN))
+            fb = excess(b)
+            if fb >= 0:
+                return float(np.exp(brentq(excess, a, b, xtol=1e-2)))
+            if b >= np.log(least * GF_SPAN):
+                t, w = self.tension(r, float(np.exp(b)))
+                raise TdemError("command line", "--GF", f"out of reach: this lattice dissipates at "
+                                f"most {w * (self.ft / t) ** 2:.4g} J/m^2 in tension (G_F "
+                                f"{GF_SPAN:g} x the least)", gf)
+            a, fa = b, fb
+
+
 def calibrate_strength(dim: int, e_target: float, nu_target: float, ft: float, fc: float,
-                       h: float, n: int | None = None, seeds: int = 3, progress=None) -> dict:
-    """All four parameters from E, nu, f_t and f_c at cell size h (m), docs/model.md, section 7.
+                       h: float, n: int | None = None, seeds: int = 3, progress=None,
+                       gf: float | None = None) -> dict:
+    """All four parameters from E, nu, f_t and f_c at cell size h (m), docs/model.md, section 7;
+    with ``gf`` (J/m^2) also the saw-tooth's G_F, so that the tension tests dissipate gf.
 
     alpha from nu and E_b from E (homogenization of the prism); then the exact invariance of the
     criterion, P(s eps_cr, s theta_cr) giving every critical load factor times s, leaves one root
-    find on the ratio r = theta_cr / eps_cr for f_c / f_t, and eps_cr = s eps_cr0 for f_t.
+    find on the ratio r = theta_cr / eps_cr for f_c / f_t, and eps_cr = s eps_cr0 for f_t. The
+    saw-tooth keeps that invariance when G_F scales with s^2 (each beam's ductility
+    G_F / (E_b eps_cr^2 l / 2) stays): its G_F is then one root find on W / f_t^2 = gf / f_t^2
+    (W the tension tests' dissipated energy), alternated with the ratio's root find (the
+    saw-tooth changes f_c / f_t) until the energy is within GF_TOL.
     """
     n = n or STRENGTH_CELLS[dim]
     prism = _Prism(dim, n, h, list(range(1, seeds + 1)))
     e_b, alpha = _fit_elastic(prism, e_target, nu_target, progress)
     _tell(progress, f"elastic fit done: alpha = {alpha:.5g}, E_b = {e_b / 1e9:.5g} GPa")
-    events = STRENGTH_EVENTS[dim]
-    eps0 = 1e-4
-    cache: dict[float, tuple[float, float]] = {}
-
-    def strengths(r):
-        if r not in cache:
-            c = Concrete(E_b=e_b, alpha=alpha, eps_cr=eps0, theta_cr=r * eps0, nu_b=0.2)
-            res = prism.tests(c, events)
-            cache[r] = (float(np.mean([t["peak_stress"] for t, _ in res])),
-                        float(np.mean([k["peak_stress"] for _, k in res])))
-            t, c = cache[r]
-            _tell(progress, f"strength test {len(cache)}: theta_cr / eps_cr = {r:.4g}: f_t "
-                            f"{t / 1e6:.4g} MPa, f_c {c / 1e6:.4g} MPa, f_c / f_t {c / t:.4g} "
-                            f"(target {fc / ft:.4g})")
-        return cache[r]
-
-    target = fc / ft
-
-    def excess(log_r):
-        t, c = strengths(float(np.exp(log_r)))
-        return c / t - target
-
-    lo, hi = _bracket(excess, ft, fc)
-    r = float(np.exp(brentq(excess, lo, hi, xtol=1e-3)))
-    s = ft / strengths(r)[0]
-    fitted = Concrete(E_b=e_b, alpha=alpha, eps_cr=s * eps0, theta_cr=s * r * eps0, nu_b=0.2)
+    events = STRENGTH_EVENTS[dim] * (GF_EVENTS_FACTOR if gf is not None else 1)
+    drops = STRENGTH_DROP if gf is None else {**STRENGTH_DROP, "tension": GF_DROP}
+    fit = _StrengthFit(prism, e_b, alpha, events, drops, ft, fc, progress)
+    r, g, warnings = fit.ratio(None), None, []
+    for k in range(GF_ROUNDS if gf is not None else 0):
+        g = fit.energy(r, gf)
+        _tell(progress, f"energy fit {k + 1}: G_F = {g:.4g} J/m^2 at unit scale; the ratio again")
+        try:
+            r = fit.ratio(g, start=r, step=GF_RATIO_STEP, span=(r / GF_RATIO_SPAN, r * GF_RATIO_SPAN))
+        except TdemError as exc:      # the saw-tooth caps f_c / f_t: keep r, say what f_c is
+            t, c, _ = fit.strengths(r, g)
+            warnings.append(f"--fc: with the saw-tooth of --GF {gf:g} J/m^2 this lattice gives "
+                            f"f_c / f_t of {c / t:.3g} (target {fc / ft:.3g}) and f_c hardly "
+                            f"follows theta_cr ({exc.message}); the table keeps the brittle fit's "
+                            "theta_cr / eps_cr, and f_c is what `measured` says")
+            break
+        t, _, w = fit.strengths(r, g)
+        if abs(w / t ** 2 * ft ** 2 / gf - 1.0) <= GF_TOL:
+            break
+    s = ft / fit.strengths(r, g)[0]
+    fitted = fit.concrete(r, g, s)
     _tell(progress, f"strength fit done: eps_cr = {fitted.eps_cr:.4g}, theta_cr = "
-                    f"{fitted.theta_cr:.4g}; final tests with the fitted values")
-    return _measured(prism, fitted, events, h, n, seeds)
+                    f"{fitted.theta_cr:.4g}" + (f", G_F = {fitted.G_F:.4g} J/m^2" if g else "") +
+                    "; final tests with the fitted values")
+    out = _measured(prism, fitted, events, h, n, seeds, drops)
+    if gf is not None:
+        out["G_F"], out["G_F_target"] = fitted.G_F, gf
+    if warnings:
+        out["warnings"] = warnings
+    return out
 
 
-def _bracket(excess, ft: float, fc: float) -> tuple[float, float]:
-    """log r bracketing the root of excess, grown from RATIO_START by RATIO_STEP within
-    RATIO_RANGE; a target outside the reachable range is an exit-2 error naming --fc."""
-    a = np.log(RATIO_START)
+def _bracket(excess, ft: float, fc: float, start: float = RATIO_START,
+             step_factor: float = RATIO_STEP, span: tuple = RATIO_RANGE) -> tuple[float, float]:
+    """log r bracketing the root of excess, grown from ``start`` by ``step_factor`` (RATIO_START,
+    RATIO_STEP) within ``span`` (RATIO_RANGE); a target outside the reachable range is an exit-2
+    error naming --fc."""
+    a = np.log(start)
     fa = excess(a)
-    step = np.log(RATIO_STEP) * (1.0 if fa < 0 else -1.0)
-    bounds = np.log(RATIO_RANGE)
+    step = np.log(step_factor) * (1.0 if fa < 0 else -1.0)
+    bounds = np.log(span)
     while True:
         b = float(np.clip(a + step, *bounds))
         fb = excess(b)
@@ -201,16 +323,18 @@ def _bracket(excess, ft: float, fc: float) -> tuple[float, float]:
             side = "at most" if step > 0 else "at least"
             raise TdemError("command line", "--fc", f"out of reach: with f_t = {ft:.4g} Pa this model "
                             f"gives f_c {side} {reach:.4g} Pa (theta_cr / eps_cr = "
-                            f"{np.exp(b):.4g}, the end of {list(RATIO_RANGE)})", fc)
+                            f"{np.exp(b):.4g}, the end of {[float(f'{x:.4g}') for x in span]})", fc)
         a, fa = b, fb
 
 
-def _measured(prism: _Prism, c: Concrete, events: int, h: float, n: int, seeds: int) -> dict:
-    """The fitted values with E, nu, f_t, f_c and G_F measured with them (mean, sd over seeds)."""
-    res = prism.tests(c, events)
+def _measured(prism: _Prism, c: Concrete, events: int, h: float, n: int, seeds: int,
+              drops: dict | None = None) -> dict:
+    """The fitted values with E, nu, f_t, f_c and G_F measured with them (mean, sd over seeds),
+    the criterion ("strain": the paper's) and, where it is tested at every step, the seconds."""
+    res = prism.tests(c, events, drops)
     tension = [t for t, _ in res]
     compression = [k for _, k in res]
-    return {"dim": prism.dim, "cell": h, "cells": n, "seeds": seeds,
+    return {"dim": prism.dim, "cell": h, "cells": n, "seeds": seeds, "failure": "strain",
             "E_b": c.E_b, "alpha": c.alpha, "eps_cr": c.eps_cr, "theta_cr": c.theta_cr, "nu_b": c.nu_b,
             "E": _stats([t["E"] for t in tension]), "nu": _stats([t["nu"] for t in tension]),
             "f_t": _stats([t["peak_stress"] for t in tension]),
@@ -218,6 +342,62 @@ def _measured(prism: _Prism, c: Concrete, events: int, h: float, n: int, seeds: 
             "fracture_energy": _stats([t["fracture_energy"] for t in tension]),
             "events": {"tension": _stats([t["events"] for t in tension]),
                        "compression": _stats([k["events"] for k in compression])}}
+
+
+# ---------------------------------------------------------------- the command's fit and guards
+RATIO_BAND = (6.0, 20.0)      # f_c / f_t of normal concretes (MC2010: about 8-16 from C12 to C90)
+SPREAD_LIMIT = 0.15           # the seeds' sd of f_c over its mean beyond which the fit warns
+TRACTION_KEYS = ("sigma_t", "cohesion", "mu", "sigma_c")   # the facet law's keys of a table
+
+
+def fit(dim: int, e_target: float, nu_target: float, ft: float, fc: float, h: float,
+        n: int | None = None, seeds: int = 3, progress=None, gf: float | None = None,
+        failure: str = "strain") -> dict:
+    """``tdem calibrate --ft --fc``'s fit: calibrate_strength for the paper's criterion
+    (``failure = "strain"``), the facet law's identification (tdem.traction.identify) for
+    "traction"; ``gf``: also the saw-tooth's G_F (the paper's criterion only here)."""
+    if failure == "traction":
+        identify = traction_identify()
+        if gf is not None:
+            raise TdemError("command line", "--GF", 'the fracture energy fit is for --failure '
+                            'strain in this build', gf)
+        return identify(dim, e_target, nu_target, ft, fc, h, n, seeds, progress)
+    return calibrate_strength(dim, e_target, nu_target, ft, fc, h, n, seeds, progress, gf)
+
+
+def traction_identify():
+    """tdem.traction.identify (the facet law's strengths from f_t and f_c), or an exit-2 error
+    when this build has no facet law."""
+    try:
+        from .traction import identify
+    except ImportError:
+        raise TdemError("command line", "--failure", "the facet-traction criterion is not "
+                        "available in this build", "traction") from None
+    return identify
+
+
+def ratio_warning(ft: float, fc: float) -> str | None:
+    """A warning when f_c / f_t lies outside RATIO_BAND: the lattice fits it, but no normal
+    concrete has it (a typing error, or units)."""
+    lo, hi = RATIO_BAND
+    if lo <= fc / ft <= hi:
+        return None
+    return (f"--fc / --ft = {fc / ft:.3g} is outside {lo:g}-{hi:g}, the ratio of normal concretes "
+            "(check the values and their units, Pa)")
+
+
+def spread_warning(result: dict) -> str | None:
+    """A warning when the seeds' sd of f_c exceeds SPREAD_LIMIT of its mean: the fitted values
+    then depend on the seeds (more --seeds, or a larger prism, --cells)."""
+    f_c = result.get("f_c", {})
+    if not f_c.get("sd") or not f_c.get("mean"):
+        return None
+    spread = f_c["sd"] / f_c["mean"]
+    if spread <= SPREAD_LIMIT:
+        return None
+    return (f"the seeds' f_c scatter by {100 * spread:.0f} % (sd over mean, more than "
+            f"{100 * SPREAD_LIMIT:.0f} %): the fit depends on the seeds; give more --seeds or a "
+            "larger prism (--cells)")
 
 
 # The first line of every file `tdem calibrate -o` writes (the command that wrote it follows): with
@@ -230,13 +410,17 @@ MAX_OUTPUT_BYTES = 64 * 1024       # a calibrate output is under 1 kB; a larger 
 def concrete_toml(result: dict, source: str) -> str:
     """One complete [concrete] table for a scene, with where the numbers come from: ``source``
     is the command line, ``tdem calibrate ...`` (the first line, OUTPUT_HEADER and its flags)."""
-    keys = ("E_b", "alpha", "eps_cr", "theta_cr", "nu_b")
+    keys = ("E_b", "alpha", "eps_cr", "theta_cr", "nu_b") + (("G_F",) if result.get("G_F") else ())
     lines = [f"# {source}",
              f"# measured: E {result['E']['mean']:.4g} Pa, nu {result['nu']['mean']:.4g}, "
              f"f_t {result['f_t']['mean']:.4g} Pa, f_c {result['f_c']['mean']:.4g} Pa, "
              f"G_F {result['fracture_energy']['mean']:.4g} J/m^2 (mean of {result['seeds']} seeds, cell "
              f"{result['cell']} m, {result.get('seconds', 0.0):.0f} s)",
              "[concrete]"] + [f"{k} = {float(result[k])!r}" for k in keys]
+    lines += [f'failure = "{result.get("failure", "strain")}"']
+    lines += [f"{k} = {float(result[k])!r}" for k in TRACTION_KEYS if k in result]
+    lines += [f"rings = {int(result['rings'])}"] if "rings" in result else []
+    lines += [f"cell = {float(result['cell'])!r}   # m: the grid cell size the table holds for"]
     return "\n".join(lines) + "\n"
 
 

@@ -90,6 +90,11 @@ def parser() -> argparse.ArgumentParser:
                            "20 in 2D, 8 in 3D)")
     size.add_argument("--cell", type=_number, help="grid cell size of the scene (m; with --ft/--fc, "
                                                    "default 0.01 and the prism's default n)")
+    c.add_argument("--GF", type=_number, dest="GF", help="fracture energy (J/m^2, with --ft/--fc): "
+                   "also fit concrete.G_F so that the tension tests dissipate it at this cell size "
+                   "(MC2010: 73 f_cm^0.18, f_cm in MPa)")
+    c.add_argument("--failure", choices=("strain", "traction"), default="strain",
+                   help="the failure criterion the table is for (with --ft/--fc)")
     c.add_argument("--seed", type=int, help="one seed for the E and nu sample instead of 1..N")
     c.add_argument("--seeds", type=_positive_int, default=3, help="samples (seeds 1..N)")
     c.add_argument("-o", "--out", help="write the [concrete] table to this TOML file")
@@ -273,6 +278,10 @@ def _calibrate(args) -> int:
     if args.cell is not None and not (math.isfinite(args.cell) and 1e-4 <= args.cell <= 10):
         raise TdemError("command line", "--cell", "must be a cell size in [1e-4, 10] m", args.cell)
     out = _calibration_out(args)
+    if args.ft is None and (args.GF is not None or args.failure != "strain"):
+        flag = "--GF" if args.GF is not None else "--failure"
+        raise TdemError("command line", flag, "needs --ft and --fc (the strength fit)",
+                        args.GF if args.GF is not None else args.failure)
     if args.ft is not None:
         return _calibrate_strength(args, out)
     if out is not None:
@@ -367,11 +376,15 @@ def _check_fitted(result: dict, e_target: float) -> None:
 
 
 def _calibrate_strength(args, out: Path | None) -> int:
-    from .calibrate import calibrate_strength, concrete_toml
+    from .calibrate import concrete_toml, fit, ratio_warning, spread_warning, traction_identify
     from . import io
     for flag, value in (("--ft", args.ft), ("--fc", args.fc)):
         if not (math.isfinite(value) and 1e3 <= value <= 1e9):
             raise TdemError("command line", flag, "must be a strength in [1e3, 1e9] Pa", value)
+    if args.GF is not None and not (math.isfinite(args.GF) and 1.0 <= args.GF <= 1e4):
+        raise TdemError("command line", "--GF", "must be a fracture energy in [1, 1e4] J/m^2", args.GF)
+    if args.failure == "traction":
+        traction_identify()                 # refused before any work when the build has none
     if args.cells is not None and not 2 <= args.cells <= 64:
         raise TdemError("command line", "--cells", "must be in [2, 64] for a strength prism", args.cells)
     if args.seed is not None:
@@ -382,14 +395,17 @@ def _calibrate_strength(args, out: Path | None) -> int:
     _check_calibration_memory(args.dim, 2 * n ** args.dim, args.seeds, "--cells" if args.cells
                               else "--seeds", f"a prism of 2 x {n}^{args.dim} cells",
                               args.cells or args.seeds)
+    _warn(ratio_warning(args.ft, args.fc))
     init_taichi(args.arch)
     h = args.cell if args.cell is not None else 0.01
     t0 = time.perf_counter()
     with _calibration_progress() as progress:
-        result = calibrate_strength(args.dim, args.E, args.nu, args.ft, args.fc, h, args.cells,
-                                    args.seeds, progress)
+        result = fit(args.dim, args.E, args.nu, args.ft, args.fc, h, args.cells, args.seeds,
+                     progress, args.GF, args.failure)
     result["seconds"] = time.perf_counter() - t0
     _check_fitted(result, args.E)
+    for text in result.get("warnings", []) + [spread_warning(result)]:
+        _warn(text)
     if out is not None:
         out = _calibration_out(args)        # the file may have changed during the fit
         try:
@@ -398,6 +414,13 @@ def _calibrate_strength(args, out: Path | None) -> int:
             raise _unwritable(exc, out) from None
     print(json.dumps(result))
     return 0
+
+
+def _warn(text: str | None) -> None:
+    """One line ``warning: ...`` on stderr (calibrate's guards)."""
+    if text:
+        sys.stderr.write(f"warning: {text}\n")
+        sys.stderr.flush()
 
 
 @contextlib.contextmanager

@@ -2,6 +2,7 @@
 rebar polylines."""
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -11,6 +12,8 @@ from .errors import TdemError
 from .outline import (polygon_area, polygon_closest, polygon_contains, polygon_convex,  # noqa: F401
                       polygon_perimeter, polygon_self_intersection)
 from .scene import LENGTH, Region, Scene, check_points_inside
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -169,7 +172,31 @@ def _distinct_images(images: np.ndarray, owners: np.ndarray, size: float) -> tup
 
 def make_solid(scene: Scene) -> Solid:
     """Build the scene's solid; a mesh file must load with trimesh and be watertight; an outline
-    (checked by the scene parser) is its own bounding box's solid."""
+    (checked by the scene parser) is its own bounding box's solid. A warning when the scene's
+    cells differ from its calibrated concrete table's ``cell`` (check_table_cell)."""
+    solid = _make_solid(scene)
+    check_table_cell(scene, solid)
+    return solid
+
+
+def check_table_cell(scene: Scene, solid: Solid) -> float | None:
+    """The ratio of the scene's mean grid cell size to its [concrete] table's ``cell`` (None
+    without one), logged as a warning beyond CELL_FACTOR either way: the strengths and the
+    fracture energy of a calibrated table hold at the cell size it was fitted at."""
+    from .scene import CELL_FACTOR
+    cell = scene.concrete.cell
+    if cell is None:
+        return None
+    h = float(np.mean(solid.size / np.asarray(scene.lattice.cells, dtype=float)))
+    ratio = h / cell
+    if max(ratio, 1.0 / ratio) > CELL_FACTOR:
+        log.warning("%s: lattice.cells: cells of %.4g m, %.3g x the %.4g m the [concrete] table was "
+                    "calibrated at (strengths and fracture energy hold at that size; recalibrate "
+                    "with tdem calibrate --cell %.4g)", scene.path, h, ratio, cell, h)
+    return ratio
+
+
+def _make_solid(scene: Scene) -> Solid:
     geo = scene.geometry
     if geo.polygon is not None:
         outline = np.asarray(geo.polygon, dtype=np.float64)

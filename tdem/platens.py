@@ -23,7 +23,12 @@ fixed point (one extra solve and one force evaluation per step, Anderson-acceler
 FIXED_TOL; then every stick
 particle beyond its cone slips and every slipping particle whose displacement reversed sticks
 again, each change one up/downdate of the factor logged in the op log (OP_SLIP, OP_STICK: the
-replay of a checkpoint repeats them bitwise), until no particle changes.
+replay of a checkpoint repeats them bitwise), until no particle changes. All violations change
+at once, until a particle has changed FLIP_LIMIT times (the rounds cycle) or ONE_AT_A_TIME rounds
+passed; then one a round, the worst first, and a particle that changes FLIP_LIMIT times more sits
+at its cone's edge (stuck its force is just beyond the cone, slipping its friction just reverses
+it, each through the other particles' reactions): it stays stuck for that settle
+(``held_at_edge`` counts them).
 """
 from __future__ import annotations
 
@@ -50,6 +55,8 @@ FIXED_LIMIT = 200               # fixed-point steps per solve
 ANDERSON = 30                   # iterates Anderson's method combines
 SETTLE_LIMIT = 500              # set changes per event
 ONE_AT_A_TIME = 50              # after this many rounds, change only the worst particle a round
+FLIP_LIMIT = 4                  # changes of one particle that make the rounds one at a time, and
+                                # then that leave it stuck
 
 
 class FrictionPredictor(Predictor):
@@ -74,6 +81,7 @@ class FrictionPredictor(Predictor):
         self.slip = np.zeros(len(self.platen), dtype=bool)
         self.slip_dir = np.zeros((len(self.platen), dim - 1))
         self.slip_changes = 0                  # set changes over the run (summary)
+        self.held_at_edge = 0                  # most particles one settle kept stuck at their cone
         self._load = np.zeros(len(dofmap.free))     # the friction forces of the last solve
         super().__init__(model, dofmap, analysis, file, **knobs)
 
@@ -207,17 +215,26 @@ class FrictionPredictor(Predictor):
 
     def _solve(self):
         """The unit solution with the stick/slip set settled (module docstring)."""
+        flips = np.zeros(len(self.platen), dtype=np.int64)    # changes per particle
+        single = False                 # one change a round (after the simultaneous rounds cycled)
         for round_ in range(SETTLE_LIMIT):
             u, ev = super()._solve()
             slip, stick = self._violations(u, ev)
+            if single:                 # cycling at its cone's edge: a particle stays stuck
+                slip = slip[flips[slip] < FLIP_LIMIT]
             if not len(slip) and not len(stick):
+                self.held_at_edge = max(self.held_at_edge, int(np.sum(flips >= FLIP_LIMIT)) if single else 0)
                 return u, ev
-            if round_ >= ONE_AT_A_TIME:        # no cycling: the worst first, one at a time
+            if not single and (round_ >= ONE_AT_A_TIME or np.any(flips >= FLIP_LIMIT)):
+                single, flips[:] = True, 0
+            if single:                 # the worst first, one at a time
                 slip, stick = (slip[:1], stick[:0]) if len(slip) else (slip, stick[:1])
             for k in stick:
                 self._flip(OP_STICK, int(k))
             for k in slip:
                 self._flip(OP_SLIP, int(k))
+            flips[slip] += 1
+            flips[stick] += 1
             self.slip_changes += len(slip) + len(stick)
         raise NumericalError(f"the platens' stick/slip set did not settle in {SETTLE_LIMIT} rounds "
                              f"at event {self.events + 1}")
@@ -242,13 +259,14 @@ class FrictionPredictor(Predictor):
     def checkpoint(self) -> dict[str, np.ndarray]:
         return super().checkpoint() | {"friction_slip": self.slip.astype(np.int8),
                                        "friction_dir": self.slip_dir.copy(),
-                                       "friction_changes": np.int64(self.slip_changes)}
+                                       "friction_changes": np.array([self.slip_changes,
+                                                                     self.held_at_edge], np.int64)}
 
     def restore(self, ck: dict) -> None:
         super().restore(ck)
         self.slip[:] = ck["friction_slip"].astype(bool)
         self.slip_dir[:] = ck["friction_dir"]
-        self.slip_changes = int(ck["friction_changes"])
+        self.slip_changes, self.held_at_edge = (int(x) for x in ck["friction_changes"])
 
     def _replay_op(self, ops: list, k: int, numeric: bool, refactor: bool, pins: list) -> int:
         kind, arg = ops[k]

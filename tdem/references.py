@@ -201,3 +201,17 @@ def flexural_load(a_s: float, f_y: float, d: float, b: float, f_c: float, span: 
     a = A_s f_y / (0.85 f_c b), M_y = A_s f_y (d - a/2), P = 4 M_y / span."""
     a = a_s * f_y / (0.85 * f_c * b)
     return 4.0 * a_s * f_y * (d - a / 2.0) / span
+
+
+# Eurocode 2, Table 3.1: (f_ck, f_ck,cube) of the normal strength classes C12/15 to C50/60, MPa
+EC2_STRENGTH_CLASSES = ((12, 15), (16, 20), (20, 25), (25, 30), (30, 37), (35, 45), (40, 50),
+                        (45, 55), (50, 60))
+# the cube (150 mm) to cylinder (150 x 300 mm) strength ratio over C20/25 to C50/60: (min, max)
+CUBE_TO_CYLINDER = (min(c / f for f, c in EC2_STRENGTH_CLASSES[2:]),
+                    max(c / f for f, c in EC2_STRENGTH_CLASSES[2:]))
+
+
+def mc2010_fracture_energy(f_cm: float) -> float:
+    """fib Model Code 2010, eq. 5.1-9: G_F = 73 f_cm^0.18 (J/m^2, f_cm in Pa, read in MPa): the
+    fracture energy of a normal concrete of mean compressive strength f_cm."""
+    return float(73.0 * (f_cm / 1e6) ** 0.18)

@@ -738,7 +738,8 @@ class FractureRun:
         if self.pipe.scene.analysis.platens == "friction":
             s.update({"friction": self.pipe.scene.analysis.friction,
                       "platen_slipping": int(np.sum(pred.slip)),
-                      "platen_particles": int(len(pred.slip)), "platen_changes": pred.slip_changes})
+                      "platen_particles": int(len(pred.slip)), "platen_changes": pred.slip_changes,
+                      "platen_held_at_edge": pred.held_at_edge})
         if self.pipe.uniaxial is not None:
             e, nu = elastic_constants(self.pipe.model, self.pipe.uniaxial,
                                       self.pipe.scene.analysis.friction)
@@ -952,7 +953,7 @@ def friction_layout(pipe: Pipeline) -> dict[str, tuple[str, tuple]]:
         return {}
     p = len(pipe.uniaxial.first) + len(pipe.uniaxial.last)
     return {"friction_slip": ("i1", (p,)), "friction_dir": ("f8", (p, pipe.lattice.dim - 1)),
-            "friction_changes": ("i8", ())}
+            "friction_changes": ("i8", (2,))}
 
 
 def service_layout(pipe: Pipeline) -> dict[str, tuple[str, tuple]]:

@@ -89,6 +89,7 @@ class Concrete:
     nu_b: float
     G_F: float | None = None       # J/m^2: saw-tooth softening of the concrete beams (regularized)
     teeth: int = 0                 # its teeth before a beam breaks, each halving the stiffness (0: the fewest that hold G_F)
+    cell: float | None = None      # m: the grid cell size a calibrated table holds for (tdem calibrate)
 
 
 LINKS = ("replace", "parallel", "composite")
@@ -597,8 +598,20 @@ def _concrete(r: _Reader) -> Concrete:
                  r.get("teeth", int, 0, lambda v: 1 <= v <= 20, "must be in [1, 20]"))
     if "teeth" in r.table and c.G_F is None:
         r.fail("teeth", "needs G_F (the saw-tooth softening it shapes)", r.table["teeth"])
+    c = _calibrated_cell(r, c)
     r.finish()
     return c
+
+
+CELL_FACTOR = 1.5        # a scene's cells this far from its table's `cell` get a warning
+
+
+def _calibrated_cell(r: _Reader, c: Concrete) -> Concrete:
+    """``cell`` (the cell size a calibrated table holds for) and ``failure``: in this build the
+    paper's criterion only, "strain"."""
+    r.get("failure", str, "strain", lambda v: v == "strain",
+          'must be "strain" (the paper\'s criterion: the only one in this build)')
+    return replace(c, cell=r.quantity("cell", LENGTH, "m", None))
 
 
 def _number(v) -> bool:

@@ -370,7 +370,9 @@ def test_calibrate_lines(capsys, monkeypatch):
                    "--fc", "15e6", "--cells", "4", "--seeds", "1"])
     out, err = capsys.readouterr()
     assert rc == 0
-    lines = err.splitlines()
+    lines = [x for x in err.splitlines() if not x.startswith("warning: ")]
+    warned = [x for x in err.splitlines() if x.startswith("warning: ")]
+    assert warned[0].startswith("warning: --fc / --ft = 5.77 is outside 6-20")   # 15 / 2.6
     assert all(x.startswith("calibrate: ") and re.search(r"\(\d+ s\)$", x) for x in lines)
     assert any("elastic fit done: alpha = " in x for x in lines)
     tests = [x for x in lines if re.match(r"calibrate: strength test \d+: theta_cr / eps_cr = ", x)]

@@ -143,7 +143,7 @@ def test_calibrate_rejects_bad_strength_flags(argv, flag, tmp_path):
     p = subprocess.run(TDEM + ["calibrate", "--dim", "2", "--E", "32e9", "--nu", "0.2", "--cells", "4",
                                "--seeds", "1", "-o", str(tmp_path / "c.toml")] + argv,
                        capture_output=True, text=True, timeout=300, env=dict(os.environ, CI="1"))
-    lines = [ln for ln in p.stderr.splitlines() if not ln.startswith("[Taichi]")]
+    lines = [ln for ln in p.stderr.splitlines() if not ln.startswith(("[Taichi]", "warning:"))]
     assert p.returncode == 2 and len(lines) == 1 and flag in lines[0], p.stderr
     assert not (tmp_path / "c.toml").exists()
 

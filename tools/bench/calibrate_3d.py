@@ -1,0 +1,94 @@
+#!/usr/bin/env python
+"""What the 3D strength fit costs at the shipped cell size (33 mm) against its prism size, and
+what a smaller prism costs in accuracy.
+
+    nice -n 10 .venv/bin/python tools/bench/calibrate_3d.py [--cells 6] [--seeds 3]
+
+Fits the C30/37 targets (E 33 GPa, nu 0.2, f_t 2.9 MPa, f_c 38 MPa: scenes/concrete/c30_3d.toml's)
+with `tdem calibrate`'s fit (tdem.calibrate.calibrate_strength) on the (2n, n, n) prism, timing
+it (wall and this process's CPU seconds: on a busy machine the CPU seconds are what a quiet one
+would take, the fit being one thread), then tests the fitted table on the held-out seeds
+(tdem.material.HELD_OUT_SEEDS) of the default 16 x 8 x 8 prism, beside the shipped table (fitted
+on that prism). Writes the section "Calibration cost in 3D" of docs/performance.md; results
+cached in out/bench_calibrate_3d/results.json.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from tdem.backend import init_taichi
+from tdem.calibrate import STRENGTH_CELLS, STRENGTH_DROP, calibrate_strength, prism_sample
+from tdem.material import CALIBRATED_CELL, HELD_OUT_SEEDS, run_strength
+from tdem.model import build_model
+from tdem.scene import Concrete, load_concrete
+from tdem.studies.report import JsonCache, replace_titled_section
+
+ROOT = Path(__file__).resolve().parents[2]
+DOC = ROOT / "docs" / "performance.md"
+TITLE = "Calibration cost in 3D"
+TOOL = "nice -n 10 .venv/bin/python tools/bench/calibrate_3d.py"
+TARGET = dict(E=33e9, nu=0.2, ft=2.9e6, fc=38e6)
+
+
+def fit(n: int, seeds: int) -> dict:
+    t, c = time.perf_counter(), time.process_time()
+    r = calibrate_strength(3, TARGET["E"], TARGET["nu"], TARGET["ft"], TARGET["fc"],
+                           CALIBRATED_CELL[3], n, seeds)
+    return r | {"wall": time.perf_counter() - t, "cpu": time.process_time() - c}
+
+
+def held_out(concrete: dict) -> dict:
+    """E, nu, f_t, f_c of a table on the held-out seeds of the default prism."""
+    c = Concrete(**{k: concrete[k] for k in ("E_b", "alpha", "eps_cr", "theta_cr", "nu_b")})
+    n = STRENGTH_CELLS[3]
+    out = {"E": [], "nu": [], "f_t": [], "f_c": []}
+    for seed in HELD_OUT_SEEDS:
+        solid, lat = prism_sample(3, (2 * n, n, n), CALIBRATED_CELL[3], seed)
+        m = build_model(lat, c)
+        t = run_strength(m, solid, 0, "tension", "frictionless", 8000, STRENGTH_DROP["tension"])
+        k = run_strength(m, solid, 0, "compression", "frictionless", 8000, STRENGTH_DROP["compression"])
+        for key, v in (("E", t["E"]), ("nu", t["nu"]), ("f_t", t["peak_stress"]), ("f_c", k["peak_stress"])):
+            out[key].append(v)
+    return {k: [float(np.mean(v)), float(np.std(v, ddof=1))] for k, v in out.items()}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cells", type=int, nargs="+", default=[6])
+    ap.add_argument("--seeds", type=int, default=3)
+    args = ap.parse_args()
+    init_taichi("cpu")
+    cache = JsonCache(ROOT / "out" / "bench_calibrate_3d" / "results.json")
+    shipped = load_concrete(ROOT / "scenes" / "concrete" / "c30_3d.toml")
+    rows = [("shipped c30_3d.toml", STRENGTH_CELLS[3], None,
+             cache.get("held-shipped", lambda: held_out(shipped.__dict__)))]
+    for n in args.cells:
+        r = cache.get(f"fit-{n}-{args.seeds}", lambda: fit(n, args.seeds))
+        rows.append((f"fit on 2n x n x n, n = {n}", n, r, cache.get(f"held-{n}-{args.seeds}",
+                                                                     lambda: held_out(r))))
+    table = ["| table | n | CPU s / seed | wall s / seed | E (GPa) | nu | f_t (MPa) | f_c (MPa) |",
+             "|---|---|---|---|---|---|---|---|"]
+    for name, n, r, h in rows:
+        cost = (f"{r['cpu'] / args.seeds:.0f} | {r['wall'] / args.seeds:.0f}" if r else "- | -")
+        table.append(f"| {name} | {n} | {cost} | {h['E'][0] / 1e9:.2f} +- {h['E'][1] / 1e9:.2f} | "
+                     f"{h['nu'][0]:.3f} +- {h['nu'][1]:.3f} | {h['f_t'][0] / 1e6:.2f} +- {h['f_t'][1] / 1e6:.2f} | "
+                     f"{h['f_c'][0] / 1e6:.2f} +- {h['f_c'][1] / 1e6:.2f} |")
+    body = "\n".join([
+        f"Regenerate: `{TOOL} --cells {' '.join(map(str, args.cells))} --seeds {args.seeds}` "
+        f"(CPU: {os.uname().machine}, {os.cpu_count()} cores shared with other work: the CPU "
+        "seconds are this process's, what a quiet machine's wall time would be for a one-thread "
+        "fit). The C30/37 targets, E 33 GPa, nu 0.2, f_t 2.9 MPa, f_c 38 MPa at 33 mm cells; each "
+        f"table tested on the held-out seeds {', '.join(map(str, HELD_OUT_SEEDS))} of the default "
+        f"{2 * STRENGTH_CELLS[3]} x {STRENGTH_CELLS[3]} x {STRENGTH_CELLS[3]} prism (mean +- sd).",
+        "", *table])
+    replace_titled_section(DOC, TITLE, body)
+    print("\n".join(table))
+
+
+if __name__ == "__main__":
+    main()

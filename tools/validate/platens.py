@@ -1,0 +1,106 @@
+#!/usr/bin/env python
+"""Platens with friction: a 150 mm cube in compression against the uniaxial prism.
+
+    nice -n 10 .venv/bin/python tools/validate/platens.py [--dims 2 3] [--seeds 4 5 6]
+
+The concrete is scenes/concrete/c30_{2d,3d}.toml (calibrated at the cells of
+tdem.material.CALIBRATED_CELL). On the seeds the fit did not use (tdem.material.HELD_OUT_SEEDS),
+the calibration prism (2n x n [x n] cells, frictionless platens, compression to 80 % of the
+peak on the envelope: the test that fixed f_c) and a 150 mm cube (cells of about the calibration
+size) between frictionless platens, platens with friction 0.1 and 0.2, and fixed platens. The
+reference: EC2 Table 3.1 gives the cube strength about 1.2-1.25 times the cylinder's for normal
+concrete (tdem.references.CUBE_TO_CYLINDER), the uniaxial prism standing for the cylinder.
+Writes the section "Platens with friction: the cube against the prism" of docs/validation.md;
+results cached in out/validate_platens/results.json.
+"""
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+from tdem.backend import init_taichi
+from tdem.calibrate import STRENGTH_DROP, prism_sample
+from tdem.material import CALIBRATED_CELL, HELD_OUT_SEEDS, run_strength
+from tdem.model import build_model
+from tdem.references import CUBE_TO_CYLINDER
+from tdem.scene import load_concrete
+from tdem.studies.report import JsonCache, replace_titled_section
+
+ROOT = Path(__file__).resolve().parents[2]
+DOC = ROOT / "docs" / "validation.md"
+TITLE = "Platens with friction: the cube against the prism"
+TOOL = "nice -n 10 .venv/bin/python tools/validate/platens.py"
+PRISM = {2: (40, 20), 3: (16, 8, 8)}           # the calibration prism
+CUBE = 0.15                                     # m
+CUBE_CELLS = {2: 15, 3: 5}                      # 10 mm and 30 mm cells
+CASES = (("frictionless", None), ("friction", 0.1), ("friction", 0.2), ("fixed", None))
+
+
+def strength(dim: int, seed: int, cells, h: float, platens: str, mu) -> dict:
+    concrete = load_concrete(ROOT / "scenes" / "concrete" / f"c30_{dim}d.toml")
+    solid, lat = prism_sample(dim, tuple(cells), h, seed)
+    t = time.perf_counter()
+    r = run_strength(build_model(lat, concrete), solid, 0, "compression", platens, 8000,
+                     STRENGTH_DROP["compression"], friction=mu)
+    return {"peak": r["peak_stress"], "events": r["events"], "seconds": time.perf_counter() - t,
+            "loop": r["seconds"]}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--dims", type=int, nargs="+", default=[2, 3])
+    ap.add_argument("--seeds", type=int, nargs="+", default=list(HELD_OUT_SEEDS))
+    args = ap.parse_args()
+    init_taichi("cpu")
+    cache = JsonCache(ROOT / "out" / "validate_platens" / "results.json")
+    rows = []
+    for dim in args.dims:
+        h = CALIBRATED_CELL[dim]
+        n = CUBE_CELLS[dim]
+        prism = {s: cache.get(f"{dim}-prism-{s}", lambda: strength(dim, s, PRISM[dim], h,
+                                                                   "frictionless", None))
+                 for s in args.seeds}
+        for platens, mu in CASES:
+            res = {s: cache.get(f"{dim}-cube-{platens}-{mu}-{s}",
+                                lambda: strength(dim, s, (n,) * dim, CUBE / n, platens, mu))
+                   for s in args.seeds}
+            ratio = np.array([res[s]["peak"] / prism[s]["peak"] for s in args.seeds])
+            events = np.mean([res[s]["events"] for s in args.seeds])
+            per_event = np.mean([res[s]["loop"] / max(res[s]["events"], 1) for s in args.seeds])
+            rows.append((dim, platens if mu is None else f"friction {mu:g}",
+                         np.mean([res[s]["peak"] for s in args.seeds]) / 1e6, ratio.mean(),
+                         ratio.std(ddof=1) if len(ratio) > 1 else float("nan"), events, per_event))
+        rows.append((dim, "prism (frictionless)", np.mean([p["peak"] for p in prism.values()]) / 1e6,
+                     1.0, 0.0, np.mean([p["events"] for p in prism.values()]),
+                     np.mean([p["loop"] / max(p["events"], 1) for p in prism.values()])))
+    lo, hi = CUBE_TO_CYLINDER
+    table = ["| dim | platens | cube strength (MPa) | cube / prism (mean) | sd | events | s / event |",
+             "|---|---|---|---|---|---|---|"]
+    for dim, name, mpa, ratio, sd, events, per in rows:
+        table.append(f"| {dim}D | {name} | {mpa:.1f} | {ratio:.3f} | {sd:.3f} | {events:.0f} | "
+                     f"{per * 1e3:.2f} ms |")
+    body = "\n".join([
+        f"Regenerate: `{TOOL}`. The concrete of scenes/concrete/c30_2d.toml and c30_3d.toml, "
+        f"the paper's criterion (`failure = \"strain\"`), seeds {', '.join(map(str, args.seeds))} "
+        "(not used by the fit). The cube is 150 mm "
+        f"({', '.join(f'{CUBE_CELLS[d]}^{d} cells in {d}D' for d in args.dims)}); the prism is the "
+        "calibration prism (2n x n [x n] cells at the calibration cell size, frictionless platens); "
+        "each ratio is the cube's peak stress over the prism's of the same seed. EC2 Table 3.1 "
+        f"puts a normal concrete's cube strength (C20/25 to C50/60) at {lo:.2f}-{hi:.2f} times its cylinder "
+        "strength; the target band of a platen with friction 0.1-0.2 is [1.1, 1.35]. s / event: "
+        "the event loop's wall time over its events (AMD EPYC, 2 cores shared).",
+        "", *table, "",
+        "The friction platens bring the cube down from the fixed platens' full restraint, but "
+        "under the paper's criterion a confined lattice stays far stronger than concrete (the "
+        "criterion on beam stretch and rotation has no shear-compression branch): the ratio is "
+        "outside the band with any platen that restrains the faces; the friction platens are the "
+        "boundary condition a laboratory applies, the remaining gap is the failure criterion's."])
+    replace_titled_section(DOC, TITLE, body)
+    print("\n".join(table))
+
+
+if __name__ == "__main__":
+    main()
