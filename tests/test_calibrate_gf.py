@@ -1,0 +1,138 @@
+"""calibrate's fracture energy fit (--GF), the criterion flag (--failure), the table's `cell` and
+its warning, and calibrate's guards (f_c / f_t band, the seeds' spread)."""
+from __future__ import annotations
+
+import logging
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from helpers import scene, write_scene
+from tdem.calibrate import (RATIO_BAND, SPREAD_LIMIT, calibrate_strength, concrete_toml,
+                            prism_sample, ratio_warning, spread_warning)
+from tdem.errors import TdemError
+from tdem.geometry import check_table_cell, make_solid
+from tdem.material import run_strength
+from tdem.model import build_model
+from tdem.references import mc2010_fracture_energy
+from tdem.scene import CELL_FACTOR, Concrete, load_concrete, load_scene
+
+BASE = Concrete(E_b=40e9, alpha=0.76, eps_cr=1e-4, theta_cr=8e-3, nu_b=0.2)
+
+
+def test_the_saw_tooth_keeps_the_scale_invariance_the_fit_uses():
+    """eps_cr, theta_cr x s with G_F x s^2 (s = 2: exact in binary): the same events, f_t x s,
+    the dissipated energy x s^2, to round-off."""
+    solid, lat = prism_sample(2, (16, 8), 0.01, 3)
+    a = replace(BASE, G_F=8.0)
+    b = replace(BASE, eps_cr=2 * BASE.eps_cr, theta_cr=2 * BASE.theta_cr, G_F=32.0)
+    ra = run_strength(build_model(lat, a), solid, 0, "tension", "frictionless", 5000, 0.02)
+    rb = run_strength(build_model(lat, b), solid, 0, "tension", "frictionless", 5000, 0.02)
+    assert ra["events"] == rb["events"] > 50
+    np.testing.assert_array_equal(ra["rows"][:, 4], rb["rows"][:, 4])
+    assert rb["peak_stress"] == pytest.approx(2 * ra["peak_stress"], rel=1e-12)
+    assert rb["fracture_energy"] == pytest.approx(4 * ra["fracture_energy"], rel=1e-9)
+
+
+def test_a_fracture_energy_below_the_brittle_lattice_is_out_of_reach():
+    with pytest.raises(TdemError) as err:
+        calibrate_strength(2, 32e9, 0.2, 2.6e6, 30e6, 0.01, n=5, seeds=1, gf=1.0)
+    assert err.value.key == "--GF" and "dissipates at least" in err.value.message
+
+
+def test_the_energy_fit_meets_its_target_on_its_own_tests():
+    """A small fit (10 x 5 cells, one seed): G_F written, the tension test with the fitted table
+    dissipating the target within the fit's tolerance on its own seed (chaos of the post-peak
+    path aside: the re-run at the fitted scale is a new floating-point path, 15 %)."""
+    gf = 60.0
+    r = calibrate_strength(2, 32e9, 0.2, 2.6e6, 20e6, 0.01, n=5, seeds=1, gf=gf)
+    assert r["G_F"] > 0 and r["G_F_target"] == gf and r["failure"] == "strain"
+    assert r["f_t"]["mean"] == pytest.approx(2.6e6, rel=0.05)
+    assert r["fracture_energy"]["mean"] == pytest.approx(gf, rel=0.15)
+
+
+def test_the_table_carries_failure_g_f_and_cell(tmp_path):
+    result = {"E_b": 40e9, "alpha": 0.8, "eps_cr": 1e-4, "theta_cr": 8e-3, "nu_b": 0.2, "G_F": 20.0,
+              "failure": "strain", "cell": 0.01, "seeds": 3, "seconds": 1.0,
+              **{k: {"mean": 1.0} for k in ("E", "nu", "f_t", "f_c", "fracture_energy")}}
+    path = tmp_path / "c.toml"
+    path.write_text(concrete_toml(result, "tdem calibrate --GF 140"))
+    c = load_concrete(path)
+    assert (c.G_F, c.cell) == (20.0, 0.01)
+    assert 'failure = "strain"' in path.read_text()
+
+
+def plate_scene(cells, cell=None) -> dict:
+    concrete = {"E_b": 40e9, "alpha": 0.85, "eps_cr": 1.2e-4, "theta_cr": 8e-4}
+    if cell is not None:
+        concrete["cell"] = cell
+    return {"name": "p", "dim": 2, "geometry": {"box": [0.2, 0.1], "thickness": 0.1},
+            "lattice": {"cells": list(cells)}, "concrete": concrete,
+            "support": [{"region": "x_min", "fix": ["ux", "uy"]}],
+            "load": [{"region": "x_max", "displacement": {"ux": 1e-5}}]}
+
+
+def test_a_scene_whose_cells_differ_from_its_table_gets_a_warning(caplog):
+    with caplog.at_level(logging.WARNING, logger="tdem.geometry"):
+        s = scene(plate_scene((20, 10), cell=0.01))
+        assert check_table_cell(s, make_solid(s)) == pytest.approx(1.0)
+        assert not caplog.records
+        s = scene(plate_scene((10, 5), cell=0.01))              # 20 mm cells: 2 x
+        make_solid(s)
+    assert len(caplog.records) == 1 and "2 x the 0.01 m" in caplog.records[0].getMessage()
+    assert 2.0 > CELL_FACTOR
+    s = scene(plate_scene((10, 5)))                              # no cell: no check
+    assert check_table_cell(s, make_solid(s)) is None
+
+
+@pytest.mark.parametrize("value, message", [
+    (0.0, "concrete.cell: must be > 0"), ("a", "concrete.cell: must be a number"),
+])
+def test_the_cell_key_is_checked(value, message):
+    with pytest.raises(TdemError, match=message):
+        scene(plate_scene((20, 10), cell=value))
+
+
+def test_failure_other_than_strain_is_refused_in_this_build():
+    doc = plate_scene((20, 10))
+    doc["concrete"]["failure"] = "traction"
+    with pytest.raises(TdemError, match='concrete.failure: must be "strain"'):
+        scene(doc)
+
+
+def test_the_guards():
+    lo, hi = RATIO_BAND
+    assert ratio_warning(2.9e6, 38e6) is None
+    assert ratio_warning(1e6, 100e6).startswith("--fc / --ft = 100 is outside 6-20")
+    assert ratio_warning(1e6, (lo - 0.5) * 1e6) is not None and ratio_warning(1e6, hi * 1e6) is None
+    assert spread_warning({"f_c": {"mean": 1.0, "sd": 0.1}}) is None
+    assert "scatter by 20 %" in spread_warning({"f_c": {"mean": 1.0, "sd": SPREAD_LIMIT + 0.05}})
+    assert spread_warning({"f_c": {"mean": 1.0, "sd": None}}) is None
+
+
+def test_mc2010_fracture_energy():
+    # fib Model Code 2010 eq. 5.1-9: 73 f_cm^0.18, f_cm = 38 MPa (C30/37): 140.5 J/m^2
+    assert mc2010_fracture_energy(38e6) == pytest.approx(73.0 * 38.0 ** 0.18, rel=1e-12)
+    assert 140.0 < mc2010_fracture_energy(38e6) < 141.0
+
+
+@pytest.mark.parametrize("argv, flag, message", [
+    (["--GF", "140"], "--GF", "needs --ft and --fc"),
+    (["--failure", "traction"], "--failure", "needs --ft and --fc"),
+    (["--ft", "2.6e6", "--fc", "3e7", "--GF", "0.5"], "--GF", "must be a fracture energy in [1, 1e4]"),
+    (["--ft", "2.6e6", "--fc", "3e7", "--failure", "traction"], "--failure",
+     "the facet-traction criterion is not available in this build"),
+])
+def test_calibrate_flags_are_checked_before_any_work(argv, flag, message, tdem_cli, tmp_path,
+                                                     monkeypatch):
+    import importlib.util
+    if "traction" in argv and importlib.util.find_spec("tdem.traction") is not None:
+        pytest.skip("this build has the facet law")
+    monkeypatch.setattr("tdem.calibrate.calibrate_strength",
+                        lambda *a, **k: pytest.fail("the fit started"))
+    rc, out, err = tdem_cli(["calibrate", "--dim", "2", "--E", "32e9", "--nu", "0.2",
+                             "--cells", "4", "-o", tmp_path / "c.toml", *argv])
+    assert rc == 2 and out == "" and err.count("\n") == 1
+    assert err.startswith(f"error: command line: {flag}: {message}")
+    assert not (tmp_path / "c.toml").exists()
