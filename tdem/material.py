@@ -83,7 +83,8 @@ def elastic_constants(model: Model, setup: UniaxialSetup, friction: float | None
     k = assemble(model)
     if friction is not None:
         from .platens import FrictionPredictor
-        u, _ = FrictionPredictor(model, dm, setup=setup, mu=friction).solve()
+        u, _ = FrictionPredictor(model, dm, platens="friction", friction=friction,
+                                 axis=setup.axis).solve()
     else:
         rhs = -(k[dm.free][:, dm.fixed] @ dm.pattern[dm.fixed])
         u = dm.scatter(Factor(k[dm.free][:, dm.free].tocsc()).solve(rhs))
@@ -158,18 +159,19 @@ def run_strength(model: Model, solid: Solid, axis: int, mode: str, platens: str 
     "friction" (required with them)."""
     from time import perf_counter
 
-    from .contact import make_predictor
+    from .prediction import Predictor
     setup = uniaxial_setup(model, solid, axis, mode, platens)
     if platens == "friction":
         from .platens import FrictionPredictor
         if friction is None or contact != "none":
             raise ValueError('platens = "friction" needs a friction coefficient and contact "none"')
-        pred = FrictionPredictor(model, setup.dofmap, setup=setup, mu=friction, criterion=criterion)
+        pred = FrictionPredictor(model, setup.dofmap, criterion=criterion, platens="friction",
+                                 friction=friction, axis=axis)
     else:
-        pred = make_predictor(model, setup.dofmap, criterion=criterion, contact=contact)
+        pred = Predictor(model, setup.dofmap, criterion=criterion, contact=contact)
     rows, forces, peak, reason = [], [], 0.0, "max_events"
     t0 = perf_counter()
-    while pred.events < max_events:
+    while pred.state.events < max_events:
         try:
             ev = pred.step()
         except StopIteration:
@@ -189,4 +191,4 @@ def run_strength(model: Model, solid: Solid, axis: int, mode: str, platens: str 
     e, nu = elastic_constants(model, setup, friction if platens == "friction" else None)
     return strength_summary(rows, setup, e, nu, reason) | {"events": len(rows), "stop_reason": reason,
                                                    "rows": rows, "seconds": seconds,
-                                                   "timers": dict(pred.timers)}
+                                                   "timers": dict(pred.state.timers)}

@@ -40,11 +40,11 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from .errors import NumericalError, TdemError
+from .laws.friction import OP_SLIP, OP_STICK
 from .prediction import Predictor
 
 log = logging.getLogger(__name__)
 
-OP_SLIP, OP_STICK = 20, 21      # op codes: a platen particle starts to slip / sticks again
 STICK_SHARE = 1e4               # stick springs' stiffness, x the median diagonal of K_ff on
                                 # the platen particles' lateral dofs
 SLIP_SHARE = 1e-6               # the weak spring a slipping particle keeps (no rigid motion is free)
@@ -59,35 +59,50 @@ FLIP_LIMIT = 4                  # changes of one particle that make the rounds o
                                 # then that leave it stuck
 
 
+def predictor(model, dofmap, analysis=None, file: str = "scene", **knobs) -> Predictor:
+    """The event loop a scene asks for: FrictionPredictor with ``platens = "friction"``, else
+    tdem.prediction.Predictor."""
+    platens = knobs.get("platens", getattr(analysis, "platens", "frictionless"))
+    cls = FrictionPredictor if platens == "friction" else Predictor
+    return cls(model, dofmap, analysis, file, **knobs)
+
+
 class FrictionPredictor(Predictor):
     """The event loop of a uniaxial test between platens with friction (module docstring).
 
-    ``setup``: the test's UniaxialSetup (frictionless dof map: the layers held along the axis,
-    the centre particle pinned); ``mu``: the friction coefficient. The slip set ``slip`` (P,)
-    and the slip directions ``slip_dir`` (P, dim - 1) of the platen particles P (the held
-    layer, then the driven one) are part of the checkpoint (``checkpoint``)."""
+    The settings (the analysis table, or knobs) give ``axis`` and ``friction`` (mu); the dof map
+    is the uniaxial test's with friction (tdem.material.uniaxial_setup: the held layer its
+    supports, the driven layer its loads, along the axis only). The slip set ``slip`` (P,) and
+    the slip directions ``slip_dir`` (P, dim - 1) of the platen particles P (the held layer,
+    then the driven one) are replayed from the op log and checkpointed by the law
+    tdem.laws.friction."""
 
-    def __init__(self, model, dofmap, analysis=None, file: str = "scene", *, setup, mu: float,
-                 **knobs):
-        self.mu, self.axis = float(mu), setup.axis
+    def __init__(self, model, dofmap, analysis=None, file: str = "scene", **knobs):
+        from .prediction import settings
+        kn = settings(analysis, **knobs)
+        if kn.get("friction") is None:
+            raise TdemError(file, "analysis.friction", 'platens = "friction" needs the friction '
+                            "coefficient", has_value=False)
+        self.mu, self.axis = float(kn["friction"]), int(kn.get("axis", 0))
         nd, dim = dofmap.nd, model.dim
-        self.platen = np.concatenate([setup.first, setup.last]).astype(np.int64)
-        self.lateral = np.array([b for b in range(dim) if b != setup.axis])
+        self.platen = np.concatenate([dofmap.support_particles, dofmap.load_particles]).astype(np.int64)
+        self.lateral = np.array([b for b in range(dim) if b != self.axis])
         self._platen_dofs = (self.platen[:, None] * nd + self.lateral[None, :]).ravel()
-        self.rows = dofmap.free_index[self._platen_dofs].reshape(len(self.platen), dim - 1)
-        if np.any(self.rows < 0):
+        self.platen_rows = dofmap.free_index[self._platen_dofs].reshape(len(self.platen), dim - 1)
+        if np.any(self.platen_rows < 0):
             raise TdemError(file, "analysis.platens", "a platen particle's lateral dof is imposed",
                             "friction")
+        self.platen_of_row = {int(r): k for k, r in enumerate(self.platen_rows[:, 0])}
         self.slip = np.zeros(len(self.platen), dtype=bool)
         self.slip_dir = np.zeros((len(self.platen), dim - 1))
         self.slip_changes = 0                  # set changes over the run (summary)
         self.held_at_edge = 0                  # most particles one settle kept stuck at their cone
         self._load = np.zeros(len(dofmap.free))     # the friction forces of the last solve
-        super().__init__(model, dofmap, analysis, file, **knobs)
+        super().__init__(model, dofmap, analysis, file, **(knobs | {"platens": "friction"}))
 
     def _first_k_ff(self, k_ff):
         """K_ff with every platen particle's stick springs (all stick at the start)."""
-        rows = self.rows.ravel()
+        rows = self.platen_rows.ravel()
         base = float(np.median(k_ff.diagonal()[rows]))   # lateral translations' stiffness
         self.stick_k, self.slip_k = STICK_SHARE * base, SLIP_SHARE * base
         return sp.csc_matrix(k_ff + sp.csc_matrix((np.full(len(rows), self.stick_k), (rows, rows)),
@@ -112,49 +127,45 @@ class FrictionPredictor(Predictor):
         spring[self._platen_dofs] = True
         return lambda parts: held_of(parts) | spring[(parts[:, None] * nd + np.arange(nd)).ravel()]
 
-    def _held(self, parts: np.ndarray) -> np.ndarray:
+    def held(self, parts: np.ndarray) -> np.ndarray:
         """Dofs held by a support, a load, a pin's spring or a platen's spring (always there:
         stiff while the particle sticks, weak while it slips)."""
-        return self._with_springs(super()._held)(parts)
+        return self._with_springs(super().held)(parts)
 
     def _spring_term(self, k: np.ndarray, stiffness: float) -> tuple[np.ndarray, np.ndarray]:
-        rows = self.rows[k].ravel()
+        rows = self.platen_rows[k].ravel()
         order = np.argsort(rows)
         return rows[order], np.eye(len(rows)) * np.sqrt(stiffness)
 
-    def _spring_k(self) -> np.ndarray:
+    def platen_spring_k(self) -> np.ndarray:
         """(P, dim - 1) the platen springs' stiffness on each lateral row."""
         k = np.where(self.slip, self.slip_k, self.stick_k)
         return np.repeat(k[:, None], len(self.lateral), axis=1)
 
-    def _has_pin_forces(self) -> bool:
+    def has_pin_forces(self) -> bool:
         return True
 
-    def _pin_forces(self, u_free: np.ndarray) -> np.ndarray:
+    def pin_forces(self, u_free: np.ndarray) -> np.ndarray:
         """Pins, platen springs, less the friction forces (equilibrium: f_free + this = 0)."""
-        out = super()._pin_forces(u_free) - self._load
-        out[self.rows.ravel()] += self._spring_k().ravel() * u_free[self.rows.ravel()]
+        out = super().pin_forces(u_free) - self._load
+        rows = self.platen_rows.ravel()
+        out[rows] += self.platen_spring_k().ravel() * u_free[rows]
         return out
 
-    def current_k_ff(self) -> sp.csc_matrix:
-        k = super().current_k_ff()
-        rows = self.rows.ravel()
-        add = sp.csc_matrix((self._spring_k().ravel(), (rows, rows)), shape=k.shape)
-        return sp.csc_matrix(k + add)
-
-    def _flip(self, kind: int, k: int, numeric: bool = True, log_op: bool = True) -> None:
+    def platen_flip(self, kind: int, k: int, numeric: bool = True, log_op: bool = True) -> None:
         """Particle k of the platens starts to slip (its stiff spring out but a weak one) or
-        sticks again (the stiff one back)."""
+        sticks again (the stiff one back); logged with its first lateral dof's free row."""
+        st = self.state
         self.slip[k] = kind == OP_SLIP
         if log_op:
-            self.ops.append((kind, int(k)))
+            st.ops.append((kind, int(self.platen_rows[k, 0])))
         if not numeric:
             return
         t = perf_counter()
-        factor = self._tracked_factor()
+        factor = self.tracked_factor()
         term = self._spring_term(np.array([k]), self.stick_k - self.slip_k)
         (factor.downdate if kind == OP_SLIP else factor.update)(*term)
-        self.timers["downdate"] += perf_counter() - t
+        st.timers["downdate"] += perf_counter() - t
 
     # ------------------------------------------------------------------ solves
     def _solve_once(self):
@@ -165,34 +176,34 @@ class FrictionPredictor(Predictor):
         the normal reactions, exceeds one, as at a particle nearly cut off)."""
         t = perf_counter()
         ub = self.dofmap.pattern.copy()
-        if self._tracked_factor().solution_into(ub, self._free32):
-            raise NumericalError(f"non-finite displacement at event {self.events + 1}")
-        self.timers["solve"] += perf_counter() - t
+        if self.tracked_factor().solution_into(ub, self._free32):
+            raise NumericalError(f"non-finite displacement at event {self.state.events + 1}")
+        self.state.timers["solve"] += perf_counter() - t
         ub = ub.reshape(-1, self.dofmap.nd)
         u, ev = ub, self._evaluate(ub)
         s = np.flatnonzero(self.slip)
         self._load = np.zeros(len(self.dofmap.free))
         if not len(s):
-            return u, ev, self._residual(ev.forces, u)
+            return u, ev, self.residual(ev.forces, u)
         d = self.slip_dir[s]
         x = self.mu * np.abs(ev.forces[self.platen[s], self.axis])
         xs, gs = [], []
         for _ in range(FIXED_LIMIT):
             load = np.zeros(len(self.dofmap.free))
-            load[self.rows[s].ravel()] = (-x[:, None] * d).ravel()
+            load[self.platen_rows[s].ravel()] = (-x[:, None] * d).ravel()
             t = perf_counter()
             ut = self.factor.solve(load)
-            self.timers["solve"] += perf_counter() - t
+            self.state.timers["solve"] += perf_counter() - t
             u = ub + self.dofmap.scatter(ut, 0.0)
             ev = self._evaluate(u)
             self._load = load
             g = self.mu * np.abs(ev.forces[self.platen[s], self.axis])
             if np.max(np.abs(g - x)) <= FIXED_TOL * max(float(np.max(g)), 1e-300):
-                return u, ev, self._residual(ev.forces, u)
+                return u, ev, self.residual(ev.forces, u)
             xs, gs = (xs + [x])[-ANDERSON:], (gs + [g])[-ANDERSON:]
             x = self._anderson(xs, gs)
         raise NumericalError(f"the platens' friction forces did not settle in {FIXED_LIMIT} "
-                             f"steps at event {self.events + 1}")
+                             f"steps at event {self.state.events + 1}")
 
     @staticmethod
     def _anderson(xs: list, gs: list) -> np.ndarray:
@@ -209,16 +220,16 @@ class FrictionPredictor(Predictor):
 
     def _evaluate(self, u: np.ndarray):
         t = perf_counter()
-        ev = self.kernels.evaluate(u, self.beam_state, self.inverse_p, 1e-12)
-        self.timers["kernels"] += perf_counter() - t
+        ev = self.evaluate(u)
+        self.state.timers["kernels"] += perf_counter() - t
         return ev
 
-    def _solve(self):
+    def fresh_solve(self):
         """The unit solution with the stick/slip set settled (module docstring)."""
         flips = np.zeros(len(self.platen), dtype=np.int64)    # changes per particle
         single = False                 # one change a round (after the simultaneous rounds cycled)
         for round_ in range(SETTLE_LIMIT):
-            u, ev = super()._solve()
+            u, ev = super().fresh_solve()
             slip, stick = self._violations(u, ev)
             if single:                 # cycling at its cone's edge: a particle stays stuck
                 slip = slip[flips[slip] < FLIP_LIMIT]
@@ -230,14 +241,14 @@ class FrictionPredictor(Predictor):
             if single:                 # the worst first, one at a time
                 slip, stick = (slip[:1], stick[:0]) if len(slip) else (slip, stick[:1])
             for k in stick:
-                self._flip(OP_STICK, int(k))
+                self.platen_flip(OP_STICK, int(k))
             for k in slip:
-                self._flip(OP_SLIP, int(k))
+                self.platen_flip(OP_SLIP, int(k))
             flips[slip] += 1
             flips[stick] += 1
             self.slip_changes += len(slip) + len(stick)
         raise NumericalError(f"the platens' stick/slip set did not settle in {SETTLE_LIMIT} rounds "
-                             f"at event {self.events + 1}")
+                             f"at event {self.state.events + 1}")
 
     def _violations(self, u: np.ndarray, ev) -> tuple[np.ndarray, np.ndarray]:
         """(stick particles beyond their cone, worst first; slipping particles whose lateral
@@ -254,33 +265,3 @@ class FrictionPredictor(Predictor):
         for k in slip:
             self.slip_dir[k] = lat[k] / np.linalg.norm(lat[k])
         return slip, stick
-
-    # ------------------------------------------------------------------ checkpoints
-    def checkpoint(self) -> dict[str, np.ndarray]:
-        return super().checkpoint() | {"friction_slip": self.slip.astype(np.int8),
-                                       "friction_dir": self.slip_dir.copy(),
-                                       "friction_changes": np.array([self.slip_changes,
-                                                                     self.held_at_edge], np.int64)}
-
-    def restore(self, ck: dict) -> None:
-        super().restore(ck)
-        self.slip[:] = ck["friction_slip"].astype(bool)
-        self.slip_dir[:] = ck["friction_dir"]
-        self.slip_changes, self.held_at_edge = (int(x) for x in ck["friction_changes"])
-
-    def _replay_op(self, ops: list, k: int, numeric: bool, refactor: bool, pins: list) -> int:
-        kind, arg = ops[k]
-        if kind in (OP_SLIP, OP_STICK):
-            self._flip(kind, arg, numeric, log_op=False)
-            return k + 1
-        return super()._replay_op(ops, k, numeric, refactor, pins)
-
-
-def platen_predictor(model, dofmap, analysis=None, file: str = "scene", setup=None, **knobs):
-    """The event loop a uniaxial scene asks for: FrictionPredictor with ``platens = "friction"``,
-    else contact.make_predictor's."""
-    from .contact import make_predictor
-    if analysis is not None and getattr(analysis, "platens", "") == "friction":
-        return FrictionPredictor(model, dofmap, analysis, file, setup=setup, mu=analysis.friction,
-                                 **knobs)
-    return make_predictor(model, dofmap, analysis, file, **knobs)

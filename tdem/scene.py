@@ -150,7 +150,7 @@ class Analysis:
     mode: str = "tension"          # uniaxial: "tension" or "compression"
     platens: str = "frictionless"  # uniaxial: "frictionless", "fixed" or "friction"
     friction: float | None = None  # uniaxial, platens = "friction": the Coulomb coefficient
-    contact: str = "none"          # "axial": closed cracks carry compression (contact.py)
+    contact: str = "none"          # "axial": closed cracks carry compression (laws/contact.py)
 
 
 @dataclass(frozen=True)

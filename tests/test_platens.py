@@ -9,7 +9,7 @@ import scipy.sparse.linalg as spla
 from helpers import CONCRETE, assert_same_run, scene
 from tdem.errors import TdemError
 from tdem.material import elastic_constants, run_strength, uniaxial_setup
-from tdem.platens import OP_SLIP, FrictionPredictor, platen_predictor
+from tdem.platens import OP_SLIP, FrictionPredictor, predictor as platen_predictor
 from tdem.run import prepare, run_scene
 
 
@@ -29,7 +29,7 @@ def cube(dim=2, cells=None, **analysis) -> dict:
 
 def predictor(doc) -> FrictionPredictor:
     p = prepare(scene(doc))
-    return platen_predictor(p.model, p.dofmap, p.scene.analysis, "scene", p.uniaxial)
+    return platen_predictor(p.model, p.dofmap, p.scene.analysis, "scene")
 
 
 @pytest.mark.parametrize("dim", [2, 3])
@@ -59,7 +59,7 @@ def test_a_settled_state_meets_coulomb_on_every_platen_particle(dim):
     pred = predictor(cube(dim))
     for _ in range(20):
         pred.step()
-    u, ev = pred._solve()
+    u, ev = pred.solve_drift()
     lat_ = pred.lateral
     rn = np.abs(ev.forces[pred.platen, pred.axis])
     ft = ev.forces[pred.platen][:, lat_]               # f = K u: what the beams exert
@@ -78,9 +78,9 @@ def test_friction_runs_stay_exact_against_a_fresh_solve():
     pred = predictor(cube())
     for _ in range(60):
         pred.step()
-    assert any(op == OP_SLIP for op, _ in pred.ops) and pred.max_residual < 1e-8
-    u, _ = pred._solve()
-    fresh = spla.spsolve(pred.current_k_ff().tocsc(), pred.rhs + pred._load)
+    assert any(op == OP_SLIP for op, _ in pred.state.ops) and pred.state.max_residual < 1e-8
+    u, _ = pred.solve_drift()
+    fresh = spla.spsolve(pred.current_k_ff().tocsc(), pred.state.rhs + pred._load)
     got = u.ravel()[pred.dofmap.free]
     assert np.max(np.abs(got - fresh)) <= 1e-8 * np.max(np.abs(fresh))
 
