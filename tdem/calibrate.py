@@ -160,6 +160,7 @@ GF_EVENTS_FACTOR = 10
 GF_ROUNDS = 3
 GF_TOL = 0.03
 GF_SPAN = 1e4                    # G_F searched from the least (brittle) beam energy to this x it
+GF_INNER = 3                     # G_F tested inside the energy fit's bracket, besides its ends
 GF_RATIO_STEP, GF_RATIO_SPAN = 2.0, 8.0   # the ratio's refit: from the last r by factors of 2, within 8x
 FAILURES = ("strain", "traction")
 
@@ -224,8 +225,12 @@ class _StrengthFit:
 
     def energy(self, r: float, gf: float) -> float:
         """The saw-tooth G_F (unit scale) whose tension tests dissipate gf at the scale that
-        gives f_t: W / f_t^2 = gf / ft^2 (the scale s multiplies f_t by s and W by s^2), by
-        Brent's method on log G_F, bracketed from the least G_F upward by factors of 4."""
+        gives f_t: W / f_t^2 = gf / ft^2 (the scale s multiplies f_t by s and W by s^2). The
+        energy of a softening lattice is a noisy function of G_F (a small change moves the
+        post-peak path: one seed's energy jumps by half), so no root find on it: bracketed from
+        the least G_F upward by factors of 4, the bracket's ends and GF_INNER points between are
+        tested and log(W / f_t^2) is fitted by a line in log G_F (least squares over the
+        points and seeds' means), solved for the target within the bracket."""
         target = gf / self.ft ** 2
         least = 1.001 * self.prism.brittle_energy(self.e_b, self.EPS0)
 
@@ -245,13 +250,29 @@ class _StrengthFit:
             b = min(a + np.log(4.0), np.log(least * GF_SPAN))
             fb = excess(b)
             if fb >= 0:
-                return float(np.exp(brentq(excess, a, b, xtol=1e-2)))
+                return self._energy_line(r, a, b, target)
             if b >= np.log(least * GF_SPAN):
                 t, w = self.tension(r, float(np.exp(b)))
                 raise TdemError("command line", "--GF", f"out of reach: this lattice dissipates at "
                                 f"most {w * (self.ft / t) ** 2:.4g} J/m^2 in tension (G_F "
                                 f"{GF_SPAN:g} x the least)", gf)
             a, fa = b, fb
+
+
+    def _energy_line(self, r: float, a: float, b: float, target: float) -> float:
+        """G_F on the line through log(W / f_t^2) against log G_F on [a, b] (logs) at the target;
+        the tested point nearest the target where the line does not rise."""
+        x = a + (b - a) * np.arange(GF_INNER + 2) / (GF_INNER + 1)
+        y = np.array([np.log(w / t ** 2) for t, w in (self.tension(r, float(np.exp(v))) for v in x)])
+        slope, icpt = np.polyfit(x, y, 1)
+        if slope > 0:
+            best = float(np.clip((np.log(target) - icpt) / slope, a, b))
+        else:
+            best = float(x[np.argmin(np.abs(y - np.log(target)))])
+        _tell(self.progress, f"energy line: log(W / f_t^2) = {icpt:.4g} + {slope:.4g} log G_F over "
+                             f"{len(x)} G_F from {np.exp(a):.4g} to {np.exp(b):.4g} J/m^2: G_F "
+                             f"{np.exp(best):.4g} J/m^2")
+        return float(np.exp(best))
 
 
 def calibrate_strength(dim: int, e_target: float, nu_target: float, ft: float, fc: float,

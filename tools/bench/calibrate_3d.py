@@ -33,6 +33,7 @@ DOC = ROOT / "docs" / "performance.md"
 TITLE = "Calibration cost in 3D"
 TOOL = "nice -n 10 .venv/bin/python tools/bench/calibrate_3d.py"
 TARGET = dict(E=33e9, nu=0.2, ft=2.9e6, fc=38e6)
+REFERENCE_N = 8          # the 16 x 8 x 8 prism the shipped tables of scenes/concrete/ were fitted on
 
 
 def fit(n: int, seeds: int) -> dict:
@@ -45,7 +46,7 @@ def fit(n: int, seeds: int) -> dict:
 def held_out(concrete: dict) -> dict:
     """E, nu, f_t, f_c of a table on the held-out seeds of the default prism."""
     c = Concrete(**{k: concrete[k] for k in ("E_b", "alpha", "eps_cr", "theta_cr", "nu_b")})
-    n = STRENGTH_CELLS[3]
+    n = REFERENCE_N
     out = {"E": [], "nu": [], "f_t": [], "f_c": []}
     for seed in HELD_OUT_SEEDS:
         solid, lat = prism_sample(3, (2 * n, n, n), CALIBRATED_CELL[3], seed)
@@ -65,7 +66,7 @@ def main() -> None:
     init_taichi("cpu")
     cache = JsonCache(ROOT / "out" / "bench_calibrate_3d" / "results.json")
     shipped = load_concrete(ROOT / "scenes" / "concrete" / "c30_3d.toml")
-    rows = [("shipped c30_3d.toml", STRENGTH_CELLS[3], None,
+    rows = [("shipped c30_3d.toml", REFERENCE_N, None,
              cache.get("held-shipped", lambda: held_out(shipped.__dict__)))]
     for n in args.cells:
         r = cache.get(f"fit-{n}-{args.seeds}", lambda: fit(n, args.seeds))
@@ -84,7 +85,8 @@ def main() -> None:
         "seconds are this process's, what a quiet machine's wall time would be for a one-thread "
         "fit). The C30/37 targets, E 33 GPa, nu 0.2, f_t 2.9 MPa, f_c 38 MPa at 33 mm cells; each "
         f"table tested on the held-out seeds {', '.join(map(str, HELD_OUT_SEEDS))} of the default "
-        f"{2 * STRENGTH_CELLS[3]} x {STRENGTH_CELLS[3]} x {STRENGTH_CELLS[3]} prism (mean +- sd).",
+        f"{2 * REFERENCE_N} x {REFERENCE_N} x {REFERENCE_N} prism the shipped tables were fitted on "
+        f"(mean +- sd); `tdem calibrate --dim 3` fits on n = {STRENGTH_CELLS[3]} by default.",
         "", *table])
     replace_titled_section(DOC, TITLE, body)
     print("\n".join(table))
