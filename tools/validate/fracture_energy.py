@@ -8,7 +8,7 @@ The C30/37 targets of scenes/concrete/c30_2d.toml (E 33 GPa, nu 0.2, f_t 2.9 MPa
 the calibration cell size (tdem.material.CALIBRATED_CELL), with the fracture energy fib Model
 Code 2010 gives for f_cm = 38 MPa (tdem.references.mc2010_fracture_energy) as --GF. The fit
 (tdem.calibrate.calibrate_strength with gf, seeds 1..N on the default prism) is then tested on
-the held-out seeds (tdem.material.HELD_OUT_SEEDS) of the same prism: tension to separation (the
+the held-out seeds (tdem.material.HELD_OUT_SEEDS; with --seeds N above 3, N + 1 to N + 3) of the same prism: tension to separation (the
 energy dissipated), compression to 80 % of the peak; beside it the brittle table fitted without
 --GF (scenes/concrete/c30_2d.toml) on the same seeds, for the cost (events, s / event). Writes the
 section "Fracture energy identified" of docs/validation.md; results cached in
@@ -46,12 +46,17 @@ def fit(dim: int, seeds: int, gf: float) -> dict:
     return r | {"seconds": time.perf_counter() - t}
 
 
-def held_out(dim: int, table: dict) -> dict:
+def held_seeds(count: int) -> tuple[int, ...]:
+    """The three seeds a fit on seeds 1..count did not use."""
+    return tuple(range(count + 1, count + 4)) if count > 3 else HELD_OUT_SEEDS
+
+
+def held_out(dim: int, table: dict, seeds=HELD_OUT_SEEDS) -> dict:
     c = Concrete(**{k: table.get(k) for k in KEYS})
     n = STRENGTH_CELLS[dim]
     events = STRENGTH_EVENTS[dim] * GF_EVENTS_FACTOR
     rows = []
-    for seed in HELD_OUT_SEEDS:
+    for seed in seeds:
         solid, lat = prism_sample(dim, (2 * n,) + (n,) * (dim - 1), CALIBRATED_CELL[dim], seed)
         m = build_model(lat, c)
         t = run_strength(m, solid, 0, "tension", "frictionless", events, GF_DROP)
@@ -72,37 +77,43 @@ def main() -> None:
     dim = args.dim
     gf = mc2010_fracture_energy(TARGET["fc"])
     cache = JsonCache(ROOT / "out" / "validate_fracture_energy" / "results.json")
-    fitted = cache.get(f"fit-{dim}-{args.seeds}", lambda: fit(dim, args.seeds, gf))
+    cache.get(f"fit-{dim}-{args.seeds}", lambda: fit(dim, args.seeds, gf))
     brittle = load_concrete(ROOT / "scenes" / "concrete" / f"c30_{dim}d.toml")
-    rows = {"--GF": cache.get(f"held-{dim}-{args.seeds}", lambda: held_out(dim, fitted)),
-            "brittle": cache.get(f"held-brittle-{dim}", lambda: held_out(
-                dim, {k: getattr(brittle, k) for k in KEYS}))}
+    fits = sorted(int(k.rsplit("-", 1)[1]) for k in cache.data if k.startswith(f"fit-{dim}-"))
     n = STRENGTH_CELLS[dim]
-    table = ["| table | G_F dissipated (J/m^2) | / target | f_t (MPa) | f_c (MPa) | events tension + compression | s / event |",
-             "|---|---|---|---|---|---|---|"]
-    for name, h in rows.items():
-        table.append(f"| {name} | {h['W'][0]:.1f} +- {h['W'][1]:.1f} | {h['W'][0] / gf:.2f} | "
-                     f"{h['f_t'][0] / 1e6:.2f} +- {h['f_t'][1] / 1e6:.2f} | {h['f_c'][0] / 1e6:.2f} +- "
-                     f"{h['f_c'][1] / 1e6:.2f} | {h['events_t'][0]:.0f} + {h['events_c'][0]:.0f} | "
-                     f"{h['s_event'][0] * 1e3:.2f} ms |")
-    seeds = rows["--GF"]["W_seeds"]
+    table = ["| table | fit seeds | held-out seeds | G_F dissipated (J/m^2) | / target | per seed | "
+             "f_t (MPa) | f_c (MPa) | events tension + compression | s / event |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    notes = []
+    for count in fits:
+        fitted = cache.data[f"fit-{dim}-{count}"]
+        held = held_seeds(count)
+        rows = {"--GF": cache.get(f"held-{dim}-{count}", lambda: held_out(dim, fitted, held)),
+                "brittle": cache.get(f"held-brittle-{dim}-{held[0]}", lambda: held_out(
+                    dim, {k: getattr(brittle, k) for k in KEYS}, held))}
+        for name, h in rows.items():
+            table.append(f"| {name} | {'1-%d' % count if name == '--GF' else '-'} | "
+                         f"{', '.join(map(str, held))} | {h['W'][0]:.1f} +- {h['W'][1]:.1f} | "
+                         f"{h['W'][0] / gf:.2f} | {', '.join(f'{w:.0f}' for w in h['W_seeds'])} | "
+                         f"{h['f_t'][0] / 1e6:.2f} +- {h['f_t'][1] / 1e6:.2f} | {h['f_c'][0] / 1e6:.2f} +- "
+                         f"{h['f_c'][1] / 1e6:.2f} | {h['events_t'][0]:.0f} + {h['events_c'][0]:.0f} | "
+                         f"{h['s_event'][0] * 1e3:.2f} ms |")
+        notes.append(f"Fit on seeds 1-{count} ({fitted['seconds']:.0f} s): G_F = {fitted['G_F']:.4g} "
+                     f"J/m^2 per facet, eps_cr = {fitted['eps_cr']:.4g}, theta_cr = "
+                     f"{fitted['theta_cr']:.4g}; on its own seeds it dissipated "
+                     f"{fitted['fracture_energy']['mean']:.1f} +- {fitted['fracture_energy']['sd']:.1f} "
+                     f"J/m^2 with f_c {fitted['f_c']['mean'] / 1e6:.1f} MPa. "
+                     + (" ".join(fitted.get("warnings", [])) or "It met f_c / f_t with the saw-tooth."))
     body = "\n".join([
-        f"Regenerate: `{TOOL} --dim {dim} --seeds {args.seeds}`. The C30/37 targets (E 33 GPa, nu "
+        f"Regenerate: `{TOOL} --dim {dim} --seeds N` for N = {', '.join(map(str, fits))} (each "
+        "adds its fit to the cached others). The C30/37 targets (E 33 GPa, nu "
         f"0.2, f_t 2.9 MPa, f_c 38 MPa) and MC2010's G_F = 73 f_cm^0.18 = {gf:.1f} J/m^2 for "
-        f"f_cm = 38 MPa, {dim}D, {CALIBRATED_CELL[dim] * 1e3:g} mm cells, the fit on seeds 1-"
-        f"{args.seeds} of the {2 * n} x {n}{' x %d' % n if dim == 3 else ''} prism "
-        f"({fitted['seconds']:.0f} s), tested on the held-out seeds "
-        f"{', '.join(map(str, HELD_OUT_SEEDS))} (mean +- sd); `brittle` is "
-        f"scenes/concrete/c30_{dim}d.toml (no --GF) on the same seeds, tension also to separation. "
-        f"The fitted table: G_F = {fitted['G_F']:.4g} J/m^2 per facet, eps_cr = "
-        f"{fitted['eps_cr']:.4g}, theta_cr = {fitted['theta_cr']:.4g}; on its own seeds it "
-        f"dissipated {fitted['fracture_energy']['mean']:.1f} J/m^2 with f_c "
-        f"{fitted['f_c']['mean'] / 1e6:.1f} MPa. s / event: the event loop's wall time over its "
-        "events (AMD EPYC, 2 cores shared).",
-        "", *table, "",
-        f"The held-out seeds' energies: {', '.join(f'{w:.0f}' for w in seeds)} J/m^2. "
-        + ("; ".join(fitted.get("warnings", [])) or "The fit met f_c / f_t with the saw-tooth."),
-        ])
+        f"f_cm = 38 MPa, {dim}D, {CALIBRATED_CELL[dim] * 1e3:g} mm cells, the {2 * n} x "
+        f"{n}{' x %d' % n if dim == 3 else ''} prism; each fit tested on three seeds it did not "
+        f"use (mean +- sd); `brittle` is scenes/concrete/c30_{dim}d.toml (no --GF) on the same "
+        "seeds, its tension also run to separation. s / event: the event loop's wall time over "
+        "its events (AMD EPYC, 2 cores shared).",
+        "", *table, "", *notes])
     replace_titled_section(DOC, TITLE, body)
     print("\n".join(table))
 
