@@ -80,6 +80,9 @@ def calibrate(dim: int, e_target: float, nu_target: float, cells: int, seeds: li
 # ---------------------------------------------------------------- strengths (eps_cr, theta_cr)
 RATIO_RANGE = (0.25, 4000.0)     # theta_cr / eps_cr searched
 RATIO_START, RATIO_STEP = 10.0, 4.0   # the bracket grows from 10 by factors of 4
+# The strength fit's own start: near the ratios the calibrated tables hold (theta_cr / eps_cr of
+# scenes/concrete/: 86-113 in 2D, 173-196 in 3D), growing by factors of 2: 2-3 tests fewer
+RATIO_FIRST, RATIO_FIRST_STEP = {2: 80.0, 3: 120.0}, 2.0
 STRENGTH_CELLS = {2: 20, 3: 8}   # cells across the default strength prism (2n x n (x n))
 # stop once the envelope falls below this fraction of the peak: tension runs on (its fracture
 # energy is reported), compression only needs its peak
@@ -296,7 +299,7 @@ def calibrate_strength(dim: int, e_target: float, nu_target: float, ft: float, f
     events = STRENGTH_EVENTS[dim] * (GF_EVENTS_FACTOR if gf is not None else 1)
     drops = STRENGTH_DROP if gf is None else {**STRENGTH_DROP, "tension": GF_DROP}
     fit = _StrengthFit(prism, e_b, alpha, events, drops, ft, fc, progress)
-    r, g, warnings = fit.ratio(None), None, []
+    r, g, warnings = fit.ratio(None, RATIO_FIRST[dim], RATIO_FIRST_STEP), None, []
     for k in range(GF_ROUNDS if gf is not None else 0):
         g = fit.energy(r, gf)
         _tell(progress, f"energy fit {k + 1}: G_F = {g:.4g} J/m^2 at unit scale; the ratio again")

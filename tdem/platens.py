@@ -28,7 +28,8 @@ at once, until a particle has changed FLIP_LIMIT times (the rounds cycle) or ONE
 passed; then one a round, the worst first, and a particle that changes FLIP_LIMIT times more sits
 at its cone's edge (stuck its force is just beyond the cone, slipping its friction just reverses
 it, each through the other particles' reactions): it stays stuck for that settle
-(``held_at_edge`` counts them).
+(``held_at_edge`` counts them, with the particles whose friction forces found no fixed point in
+FIXED_LIMIT steps, which lock: stuck for that settle).
 """
 from __future__ import annotations
 
@@ -57,6 +58,16 @@ SETTLE_LIMIT = 500              # set changes per event
 ONE_AT_A_TIME = 50              # after this many rounds, change only the worst particle a round
 FLIP_LIMIT = 4                  # changes of one particle that make the rounds one at a time, and
                                 # then that leave it stuck
+
+
+class _Locked(Exception):
+    """The friction forces' fixed point did not settle: the slipping platen particle whose
+    magnitude moved most in the last step (its friction feeds its own normal reaction, a
+    self-locking wedge) sticks for the rest of the settle."""
+
+    def __init__(self, particle: int):
+        super().__init__(particle)
+        self.particle = particle
 
 
 def predictor(model, dofmap, analysis=None, file: str = "scene", **knobs) -> Predictor:
@@ -202,8 +213,7 @@ class FrictionPredictor(Predictor):
                 return u, ev, self.residual(ev.forces, u)
             xs, gs = (xs + [x])[-ANDERSON:], (gs + [g])[-ANDERSON:]
             x = self._anderson(xs, gs)
-        raise NumericalError(f"the platens' friction forces did not settle in {FIXED_LIMIT} "
-                             f"steps at event {self.state.events + 1}")
+        raise _Locked(int(s[np.argmax(np.abs(g - x))]))
 
     @staticmethod
     def _anderson(xs: list, gs: list) -> np.ndarray:
@@ -227,14 +237,23 @@ class FrictionPredictor(Predictor):
     def fresh_solve(self):
         """The unit solution with the stick/slip set settled (module docstring)."""
         flips = np.zeros(len(self.platen), dtype=np.int64)    # changes per particle
+        locked = np.zeros(len(self.platen), dtype=bool)        # stuck for this settle
         single = False                 # one change a round (after the simultaneous rounds cycled)
         for round_ in range(SETTLE_LIMIT):
-            u, ev = super().fresh_solve()
+            try:
+                u, ev = super().fresh_solve()
+            except _Locked as exc:     # its friction feeds its own normal reaction: it locks
+                locked[exc.particle] = True
+                self.platen_flip(OP_STICK, exc.particle)
+                self.slip_changes += 1
+                continue
             slip, stick = self._violations(u, ev)
+            slip = slip[~locked[slip]]
             if single:                 # cycling at its cone's edge: a particle stays stuck
                 slip = slip[flips[slip] < FLIP_LIMIT]
             if not len(slip) and not len(stick):
-                self.held_at_edge = max(self.held_at_edge, int(np.sum(flips >= FLIP_LIMIT)) if single else 0)
+                edge = (flips >= FLIP_LIMIT) if single else np.zeros_like(locked)
+                self.held_at_edge = max(self.held_at_edge, int(np.sum(edge | locked)))
                 return u, ev
             if not single and (round_ >= ONE_AT_A_TIME or np.any(flips >= FLIP_LIMIT)):
                 single, flips[:] = True, 0

@@ -43,6 +43,19 @@ def fit(n: int, seeds: int) -> dict:
     return r | {"wall": time.perf_counter() - t, "cpu": time.process_time() - c}
 
 
+def evaluation(n: int) -> dict:
+    """One step of the strength fit on one seed: a tension and a compression test of the
+    (2n, n, n) prism (seed 1) with the shipped table, their CPU and wall seconds and events."""
+    concrete = load_concrete(ROOT / "scenes" / "concrete" / "c30_3d.toml")
+    solid, lat = prism_sample(3, (2 * n, n, n), CALIBRATED_CELL[3], 1)
+    m = build_model(lat, concrete)
+    t0, c0 = time.perf_counter(), time.process_time()
+    rt = run_strength(m, solid, 0, "tension", "frictionless", 8000, STRENGTH_DROP["tension"])
+    rc = run_strength(m, solid, 0, "compression", "frictionless", 8000, STRENGTH_DROP["compression"])
+    return dict(cpu=time.process_time() - c0, wall=time.perf_counter() - t0, ev_t=rt["events"],
+                ev_c=rc["events"], ft=rt["peak_stress"], fc=rc["peak_stress"])
+
+
 def held_out(concrete: dict) -> dict:
     """E, nu, f_t, f_c of a table on the held-out seeds of the default prism."""
     c = Concrete(**{k: concrete[k] for k in ("E_b", "alpha", "eps_cr", "theta_cr", "nu_b")})
@@ -62,6 +75,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cells", type=int, nargs="+", default=[6])
     ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--steps", type=int, nargs="+", default=[6, 7, 8], help="prism sizes n timed")
     args = ap.parse_args()
     init_taichi("cpu")
     cache = JsonCache(ROOT / "out" / "bench_calibrate_3d" / "results.json")
@@ -79,6 +93,12 @@ def main() -> None:
         table.append(f"| {name} | {n} | {cost} | {h['E'][0] / 1e9:.2f} +- {h['E'][1] / 1e9:.2f} | "
                      f"{h['nu'][0]:.3f} +- {h['nu'][1]:.3f} | {h['f_t'][0] / 1e6:.2f} +- {h['f_t'][1] / 1e6:.2f} | "
                      f"{h['f_c'][0] / 1e6:.2f} +- {h['f_c'][1] / 1e6:.2f} |")
+    steps = ["| n | prism cells | CPU s (tension + compression) | events tension + compression | "
+             "f_t (MPa) | f_c (MPa) |", "|---|---|---|---|---|---|"]
+    for n in args.steps:
+        e = cache.get(f"eval-{n}", lambda: evaluation(n))
+        steps.append(f"| {n} | {2 * n} x {n} x {n} | {e['cpu']:.1f} | {e['ev_t']} + {e['ev_c']} | "
+                     f"{e['ft'] / 1e6:.2f} | {e['fc'] / 1e6:.2f} |")
     body = "\n".join([
         f"Regenerate: `{TOOL} --cells {' '.join(map(str, args.cells))} --seeds {args.seeds}` "
         f"(CPU: {os.uname().machine}, {os.cpu_count()} cores shared with other work: the CPU "
@@ -87,7 +107,11 @@ def main() -> None:
         f"table tested on the held-out seeds {', '.join(map(str, HELD_OUT_SEEDS))} of the default "
         f"{2 * REFERENCE_N} x {REFERENCE_N} x {REFERENCE_N} prism the shipped tables were fitted on "
         f"(mean +- sd); `tdem calibrate --dim 3` fits on n = {STRENGTH_CELLS[3]} by default.",
-        "", *table])
+        "", *table, "",
+        "One step of the fit (a tension and a compression test of one seed, the shipped table, "
+        "seed 1) against the prism size; a fit takes about 10 such steps a seed (Brent's "
+        "method on theta_cr / eps_cr, then the final tests) besides the elastic fit:",
+        "", *steps])
     replace_titled_section(DOC, TITLE, body)
     print("\n".join(table))
 
