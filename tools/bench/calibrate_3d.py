@@ -22,7 +22,8 @@ from pathlib import Path
 import numpy as np
 
 from tdem.backend import init_taichi
-from tdem.calibrate import STRENGTH_CELLS, STRENGTH_DROP, calibrate_strength, prism_sample
+from tdem.calibrate import (RATIO_FIRST, RATIO_FIRST_STEP, STRENGTH_CELLS, STRENGTH_DROP,
+                            calibrate_strength, prism_sample)
 from tdem.material import CALIBRATED_CELL, HELD_OUT_SEEDS, run_strength
 from tdem.model import build_model
 from tdem.scene import Concrete, load_concrete
@@ -54,6 +55,25 @@ def evaluation(n: int) -> dict:
     rc = run_strength(m, solid, 0, "compression", "frictionless", 8000, STRENGTH_DROP["compression"])
     return dict(cpu=time.process_time() - c0, wall=time.perf_counter() - t0, ev_t=rt["events"],
                 ev_c=rc["events"], ft=rt["peak_stress"], fc=rc["peak_stress"])
+
+
+def step_count(bracket: str, n: int = 5) -> dict:
+    """Strength tests of a one-seed fit on the (2n, n, n) prism with the fit's bracket start
+    (``new``: tdem.calibrate.RATIO_FIRST, factors of RATIO_FIRST_STEP) or the former one
+    (``old``: 10, factors of 4), and the fitted ratio."""
+    import tdem.calibrate as cal
+    first, step = cal.RATIO_FIRST, cal.RATIO_FIRST_STEP
+    if bracket == "old":
+        cal.RATIO_FIRST, cal.RATIO_FIRST_STEP = {2: 10.0, 3: 10.0}, 4.0
+    try:
+        lines = []
+        c0 = time.process_time()
+        r = cal.calibrate_strength(3, TARGET["E"], TARGET["nu"], TARGET["ft"], TARGET["fc"],
+                                   CALIBRATED_CELL[3], n, 1, lines.append)
+    finally:
+        cal.RATIO_FIRST, cal.RATIO_FIRST_STEP = first, step
+    return {"tests": sum("strength test" in x for x in lines), "cpu": time.process_time() - c0,
+            "ratio": r["theta_cr"] / r["eps_cr"], "f_c": r["f_c"]["mean"]}
 
 
 def held_out(concrete: dict) -> dict:
@@ -99,6 +119,7 @@ def main() -> None:
         e = cache.get(f"eval-{n}", lambda: evaluation(n))
         steps.append(f"| {n} | {2 * n} x {n} x {n} | {e['cpu']:.1f} | {e['ev_t']} + {e['ev_c']} | "
                      f"{e['ft'] / 1e6:.2f} | {e['fc'] / 1e6:.2f} |")
+    counts = {b: cache.get(f"count-{b}-5", lambda: step_count(b)) for b in ("old", "new")}
     body = "\n".join([
         f"Regenerate: `{TOOL} --cells {' '.join(map(str, args.cells))} --seeds {args.seeds}` "
         f"(CPU: {os.uname().machine}, {os.cpu_count()} cores shared with other work: the CPU "
@@ -111,7 +132,17 @@ def main() -> None:
         "One step of the fit (a tension and a compression test of one seed, the shipped table, "
         "seed 1) against the prism size; a fit takes about 10 such steps a seed (Brent's "
         "method on theta_cr / eps_cr, then the final tests) besides the elastic fit:",
-        "", *steps])
+        "", *steps, "",
+        "Strength tests of a one-seed fit (10 x 5 x 5 prism) with the bracket's start: from 10 by "
+        f"factors of 4 (before) {counts['old']['tests']} (theta_cr / eps_cr "
+        f"{counts['old']['ratio']:.1f}), from {RATIO_FIRST[3]:g} by factors of {RATIO_FIRST_STEP:g} "
+        f"(now) {counts['new']['tests']} ({counts['new']['ratio']:.1f}). With the final tests, a fit "
+        f"on the default 16 x 8 x 8 prism then takes about {counts['new']['tests'] + 1} steps of "
+        f"{cache.data['eval-8']['cpu']:.0f} CPU s a seed, "
+        f"{(counts['new']['tests'] + 1) * cache.data['eval-8']['cpu'] / 60:.1f} min besides the "
+        f"elastic fit (before: {(counts['old']['tests'] + 1) * cache.data['eval-8']['cpu'] / 60:.1f} "
+        "min); a 12 x 6 x 6 prism would take a fifth of that but its f_c misses the 16 x 8 x 8 "
+        "prism's by the table above."])
     replace_titled_section(DOC, TITLE, body)
     print("\n".join(table))
 
