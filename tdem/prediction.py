@@ -204,7 +204,7 @@ class Predictor:
         diag = k_ff.diagonal()
         self.pin_stiffness = float(np.median(diag)) if len(diag) else 1.0
         self.state = self._initial_state()
-        self.factor = Factor(k_ff, rhs=self.state.rhs)   # tracked: the fused forward solve
+        self.factor = Factor(self._first_k_ff(k_ff), rhs=self.state.rhs)   # tracked: the fused forward solve
         self.pattern_scale = float(np.abs(dofmap.pattern).max()) or 1.0
         self.cut: np.ndarray | None = None        # the smaller part of a split that stopped the run
         self.cached = None          # (u, Evaluation) a law settled for the next event, or None
@@ -212,6 +212,10 @@ class Predictor:
         self.fragments = self       # what breaks a beam and holds cut-off parts (a law may take it)
         self.laws = [cls(self) for cls in laws.wanted_laws(model, kn)]
         self._ops = {code: law for law in self.laws for code in law.ops}
+
+    def _first_k_ff(self, k_ff: sp.spmatrix) -> sp.spmatrix:
+        """The matrix of the first factorization: K_ff (a subclass adds its springs)."""
+        return k_ff
 
     def _initial_state(self) -> EventState:
         lat, dm = self.model.lattice, self.dofmap

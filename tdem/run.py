@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import checkpoint, forces, io, outdir, record
+from . import checkpoint, forces, io, outdir, platens, record
 from .assembly import DofMap, check_supports, scene_dofmap
 from .beams import breaking_index
 from .cracks import INTEGER_STAGE_COLUMNS, INTEGER_WIDTH_COLUMNS, STAGE_COLUMNS, WIDTH_COLUMNS, \
@@ -424,7 +424,7 @@ class FractureRun:
     def run(self, resume: bool, t0: float) -> dict:
         scene, a = self.pipe.scene, self.pipe.scene.analysis
         self.t0 = t0
-        pred = Predictor(self.pipe.model, self.pipe.dofmap, a, str(scene.path))
+        pred = platens.predictor(self.pipe.model, self.pipe.dofmap, a, str(scene.path))
         if resume:
             self._restore(pred)
         else:
@@ -728,7 +728,8 @@ class FractureRun:
         for law in pred.laws:
             s.update(law.summary())
         if self.pipe.uniaxial is not None:
-            e, nu = elastic_constants(self.pipe.model, self.pipe.uniaxial)
+            e, nu = elastic_constants(self.pipe.model, self.pipe.uniaxial,
+                                      self.pipe.scene.analysis.friction)
             s.update(strength_summary(np.array(self.rows), self.pipe.uniaxial, e, nu, self.stop_reason))
         return s | self._crack_measures()
 

@@ -71,6 +71,7 @@ class Geometry:
     box: tuple[float, ...] | None
     mesh: Path | None
     thickness: float
+    polygon: tuple[tuple[float, float], ...] | None = None   # 2D outline, counter-clockwise, m
 
 
 @dataclass(frozen=True)
@@ -88,6 +89,7 @@ class Concrete:
     nu_b: float
     G_F: float | None = None       # J/m^2: saw-tooth softening of the concrete beams (regularized)
     teeth: int = 0                 # its teeth before a beam breaks, each halving the stiffness (0: the fewest that hold G_F)
+    cell: float | None = None      # m: the grid cell size a calibrated table holds for (tdem calibrate)
 
 
 LINKS = ("replace", "parallel", "composite")
@@ -146,7 +148,8 @@ class Analysis:
     batch_tolerance: float
     axis: int = 0                  # uniaxial: the loaded axis (0, 1, 2 for x, y, z)
     mode: str = "tension"          # uniaxial: "tension" or "compression"
-    platens: str = "frictionless"  # uniaxial: "frictionless" or "fixed"
+    platens: str = "frictionless"  # uniaxial: "frictionless", "fixed" or "friction"
+    friction: float | None = None  # uniaxial, platens = "friction": the Coulomb coefficient
     contact: str = "none"          # "axial": closed cracks carry compression (laws/contact.py)
 
 
@@ -370,6 +373,9 @@ def _check_homogenize(file: str, geometry: Geometry, lattice: LatticeSpec) -> No
     if geometry.mesh is not None:
         raise TdemError(file, "geometry.mesh", 'kind = "homogenize" needs a box geometry',
                         str(geometry.mesh))
+    if geometry.polygon is not None:
+        raise TdemError(file, "geometry.polygon", 'kind = "homogenize" needs a box geometry',
+                        [list(p) for p in geometry.polygon])
     if min(lattice.cells) < 2:
         raise TdemError(file, "lattice.cells", 'kind = "homogenize" needs at least 2 cells on '
                         "every axis", list(lattice.cells))
@@ -403,8 +409,12 @@ def input_file(r: _Reader, name: str, scene_path: Path, allow_external: bool) ->
 
 
 def _geometry(r: _Reader, dim: int, path: Path, allow_external: bool = False) -> Geometry:
-    box = mesh = None
-    if "mesh" in r.table:
+    box = mesh = polygon = None
+    if "polygon" in r.table:
+        if "box" in r.table or "mesh" in r.table:
+            r.fail("polygon", "give one of box, mesh and polygon", r.table["polygon"])
+        polygon = _polygon(r, dim)
+    elif "mesh" in r.table:
         if dim != 3:
             r.fail("mesh", "a mesh solid needs dim = 3", r.table["mesh"])
         if "box" in r.table:
@@ -418,7 +428,42 @@ def _geometry(r: _Reader, dim: int, path: Path, allow_external: bool = False) ->
     if dim == 3 and "thickness" in r.table:
         r.fail("thickness", "thickness is for dim = 2 only", thickness)
     r.finish()
-    return Geometry(box, mesh, thickness)
+    return Geometry(box, mesh, thickness, polygon)
+
+
+MAX_POLYGON_VERTICES = 20_000
+
+
+def _polygon(r: _Reader, dim: int) -> tuple[tuple[float, float], ...]:
+    """A 2D outline: 3 to MAX_POLYGON_VERTICES points [x, y], closed (a last point repeating
+    the first is dropped), counter-clockwise (positive signed area), not self-intersecting,
+    consecutive points distinct, bounding box edges within LENGTH."""
+    from .outline import polygon_area, polygon_self_intersection
+    raw = r.get("polygon", list)
+    if dim != 2:
+        r.fail("polygon", "an outline needs dim = 2 (a 3D solid is a mesh)", raw)
+    ok = all(isinstance(p, list) and len(p) == 2 and all(map(_number, p)) for p in raw)
+    pts = np.asarray(raw, dtype=np.float64) if ok and raw else np.zeros((0, 2))
+    if not ok or not np.all(np.isfinite(pts)):
+        r.fail("polygon", "must be a list of points [x, y] (numbers, m)", raw)
+    if len(pts) > 1 and np.array_equal(pts[0], pts[-1]):
+        pts = pts[:-1]
+    if not 3 <= len(pts) <= MAX_POLYGON_VERTICES:
+        r.fail("polygon", f"must have 3 to {MAX_POLYGON_VERTICES} distinct vertices", raw)
+    edges = np.linalg.norm(np.roll(pts, -1, axis=0) - pts, axis=1)
+    if np.any(edges <= 1e-12 * float(np.max(np.ptp(pts, axis=0)))):
+        r.fail("polygon", "consecutive vertices must differ", raw)
+    lo, hi = LENGTH
+    span = np.ptp(pts, axis=0)
+    if not np.all((lo <= span) & (span <= hi)):
+        r.fail("polygon", f"its bounding box edges must be in [{lo:g}, {hi:g}] m", span.tolist())
+    crossing = polygon_self_intersection(pts)
+    if crossing is not None:
+        i, j = crossing
+        r.fail("polygon", f"must not intersect itself (edges {i} and {j} meet)", raw)
+    if polygon_area(pts) <= 0:
+        r.fail("polygon", "must run counter-clockwise (positive signed area)", raw)
+    return tuple((float(x), float(y)) for x, y in pts)
 
 
 def _lattice(r: _Reader, dim: int) -> LatticeSpec:
@@ -553,8 +598,20 @@ def _concrete(r: _Reader) -> Concrete:
                  r.get("teeth", int, 0, lambda v: 1 <= v <= 20, "must be in [1, 20]"))
     if "teeth" in r.table and c.G_F is None:
         r.fail("teeth", "needs G_F (the saw-tooth softening it shapes)", r.table["teeth"])
+    c = _calibrated_cell(r, c)
     r.finish()
     return c
+
+
+CELL_FACTOR = 1.5        # a scene's cells this far from its table's `cell` get a warning
+
+
+def _calibrated_cell(r: _Reader, c: Concrete) -> Concrete:
+    """``cell`` (the cell size a calibrated table holds for) and ``failure``: in this build the
+    paper's criterion only, "strain"."""
+    r.get("failure", str, "strain", lambda v: v == "strain",
+          'must be "strain" (the paper\'s criterion: the only one in this build)')
+    return replace(c, cell=r.quantity("cell", LENGTH, "m", None))
 
 
 def _number(v) -> bool:
@@ -739,23 +796,46 @@ def _analysis(r: _Reader) -> Analysis:
                       'must be "none" or "axial" (and "none" for kind = "homogenize")'),
         **_uniaxial_keys(r, kind),
     )
+    if a.platens == "friction" and a.contact != "none":
+        r.fail("contact", 'platens = "friction" runs with contact = "none"', a.contact)
     r.finish()
     return a
 
 
 def _uniaxial_keys(r: _Reader, kind: str) -> dict:
-    """axis, mode and platens: keys of kind = "uniaxial" only."""
+    """axis, mode, platens and friction: keys of kind = "uniaxial" only."""
     if kind != "uniaxial":
-        for name in ("axis", "mode", "platens"):
+        for name in ("axis", "mode", "platens", "friction"):
             if name in r.table:
                 r.fail(name, 'is a key of kind = "uniaxial" only', r.table[name])
         return {}
     axis = r.get("axis", str, "x", lambda v: v in ("x", "y", "z"), 'must be "x", "y" or "z"')
-    return {"axis": "xyz".index(axis),
-            "mode": r.get("mode", str, "tension", lambda v: v in ("tension", "compression"),
-                          'must be "tension" or "compression"'),
-            "platens": r.get("platens", str, "frictionless", lambda v: v in ("frictionless", "fixed"),
-                             'must be "frictionless" or "fixed"')}
+    out = {"axis": "xyz".index(axis),
+           "mode": r.get("mode", str, "tension", lambda v: v in ("tension", "compression"),
+                         'must be "tension" or "compression"'),
+           "platens": r.get("platens", str, "frictionless", lambda v: v in PLATENS,
+                            "must be " + ", ".join(f'"{v}"' for v in PLATENS))}
+    out["friction"] = _friction(r, out["platens"], out["mode"])
+    return out
+
+
+PLATENS = ("frictionless", "fixed", "friction")
+FRICTION = (0.0, 5.0)                # the Coulomb coefficient of platens = "friction": (0, 5]
+
+
+def _friction(r: _Reader, platens: str, mode: str) -> float | None:
+    """``friction``: required with platens = "friction" (compression only), refused otherwise."""
+    if platens != "friction":
+        if "friction" in r.table:
+            r.fail("friction", 'needs platens = "friction"', r.table["friction"])
+        return None
+    if mode != "compression":
+        r.fail("platens", 'platens with friction are for mode = "compression" (a tension test '
+               "glues its platens)", platens)
+    if "friction" not in r.table:
+        r.fail("friction", 'platens = "friction" needs the friction coefficient', has_value=False)
+    lo, hi = FRICTION
+    return r.get("friction", float, None, lambda v: lo < v <= hi, f"must be in ({lo:g}, {hi:g}]")
 
 
 def _check_uniaxial(top: _Reader, analysis: Analysis, dim: int) -> None:
@@ -766,8 +846,10 @@ def _check_uniaxial(top: _Reader, analysis: Analysis, dim: int) -> None:
                      has_value=False)
     if analysis.axis >= dim:
         raise TdemError(top.file, "analysis.axis", f"must be an axis of a {dim}D box", "xyz"[analysis.axis])
-    if "geometry" in top.table and "mesh" in top.table["geometry"]:
-        raise TdemError(top.file, "geometry.mesh", 'kind = "uniaxial" needs a box', top.table["geometry"]["mesh"])
+    for name in ("mesh", "polygon"):
+        if "geometry" in top.table and name in top.table["geometry"]:
+            raise TdemError(top.file, f"geometry.{name}", 'kind = "uniaxial" needs a box',
+                            top.table["geometry"][name])
 
 
 def _check_uniaxial_cells(file: str, analysis: Analysis, lattice: LatticeSpec) -> None:

@@ -33,8 +33,12 @@ VARIANTS = {
     "fracture": BASE,
     "uniaxial": {**{k: v for k, v in BASE.items() if k not in ("support", "load")},
                  "analysis": {"kind": "uniaxial"}},
+    "friction": {**{k: v for k, v in BASE.items() if k not in ("support", "load")},
+                 "analysis": {"kind": "uniaxial", "mode": "compression", "platens": "friction",
+                              "friction": 0.1}},
     "bar path": {**BASE, "rebar": [{"path": "missing.dxf", "diameter": 0.01}]},
     "mesh": {**BASE, "dim": 3, "geometry": {"mesh": "missing.stl"}},
+    "polygon": {**BASE, "geometry": {"polygon": [[0, 0], [0.2, 0], [0.2, 0.1], [0, 0.1]]}},
 }
 
 

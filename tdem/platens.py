@@ -1,0 +1,286 @@
+"""Platens with Coulomb friction for uniaxial compression tests (``[analysis] platens =
+"friction"``, ``friction = MU``; docs/model.md, "Platens").
+
+Each particle of the held and the driven layer is held along the axis as with the other
+platens, and against the platen laterally by a stiff spring (STICK_SHARE x the median diagonal
+stiffness of those dofs: stick). A particle slips when the spring's lateral force exceeds mu times its normal
+reaction, |F_t| > mu |R_n|; its spring is then taken out of the factor (a rank-(dim - 1)
+downdate) but for a weak one (SLIP_SHARE x the median diagonal: so that no rigid motion is ever
+free and no pin is needed, a force of that relative order) and replaced by the friction force
+-mu |R_n| d on its lateral dofs, d the direction of its lateral displacement. Both R_n and F_t of the unit solution scale with the load factor
+(imposed displacements x lambda, friction forces x lambda), so the stick/slip set is a property
+of the unit solution alone, as the contact set of closed cracks is (tdem/contact.py): each
+event's critical load factor stays the exact root of the criterion for the settled set.
+
+The friction law is holonomic (a deformation theory): the set is that of the current state under
+proportional loading, not the history of slips; a slipping particle keeps the direction of the
+stick force it slipped under (in 3D too) and sticks again when its lateral displacement turns
+against that direction.
+
+Settling, at the start of every event (``FrictionPredictor._solve``): for a fixed set, the
+friction forces depend on the normal reactions, which depend on the friction forces: a
+fixed point (one extra solve and one force evaluation per step, Anderson-accelerated) to
+FIXED_TOL; then every stick
+particle beyond its cone slips and every slipping particle whose displacement reversed sticks
+again, each change one up/downdate of the factor logged in the op log (OP_SLIP, OP_STICK: the
+replay of a checkpoint repeats them bitwise), until no particle changes. All violations change
+at once, until a particle has changed FLIP_LIMIT times (the rounds cycle) or ONE_AT_A_TIME rounds
+passed; then one a round, the worst first, and a particle that changes FLIP_LIMIT times more sits
+at its cone's edge (stuck its force is just beyond the cone, slipping its friction just reverses
+it, each through the other particles' reactions): it stays stuck for that settle
+(``held_at_edge`` counts them, with the particles whose friction forces found no fixed point in
+FIXED_LIMIT steps, which lock: stuck for that settle).
+"""
+from __future__ import annotations
+
+import logging
+from time import perf_counter
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+from .errors import NumericalError, TdemError
+from .laws.friction import OP_SLIP, OP_STICK
+from .prediction import Predictor
+
+log = logging.getLogger(__name__)
+
+STICK_SHARE = 1e4               # stick springs' stiffness, x the median diagonal of K_ff on
+                                # the platen particles' lateral dofs
+SLIP_SHARE = 1e-6               # the weak spring a slipping particle keeps (no rigid motion is free)
+SLIP_TOL = 1e-9                 # |F_t| beyond mu |R_n| (1 + SLIP_TOL) slips
+FIXED_TOL = 1e-11               # the fixed point's relative change of the friction forces (the
+                                # solves' round-off with the stiff springs is about 1e-13)
+FIXED_LIMIT = 200               # fixed-point steps per solve
+ANDERSON = 30                   # iterates Anderson's method combines
+SETTLE_LIMIT = 500              # set changes per event
+ONE_AT_A_TIME = 50              # after this many rounds, change only the worst particle a round
+FLIP_LIMIT = 4                  # changes of one particle that make the rounds one at a time, and
+                                # then that leave it stuck
+
+
+class _Locked(Exception):
+    """The friction forces' fixed point did not settle: the slipping platen particle whose
+    magnitude moved most in the last step (its friction feeds its own normal reaction, a
+    self-locking wedge) sticks for the rest of the settle."""
+
+    def __init__(self, particle: int):
+        super().__init__(particle)
+        self.particle = particle
+
+
+def predictor(model, dofmap, analysis=None, file: str = "scene", **knobs) -> Predictor:
+    """The event loop a scene asks for: FrictionPredictor with ``platens = "friction"``, else
+    tdem.prediction.Predictor."""
+    platens = knobs.get("platens", getattr(analysis, "platens", "frictionless"))
+    cls = FrictionPredictor if platens == "friction" else Predictor
+    return cls(model, dofmap, analysis, file, **knobs)
+
+
+class FrictionPredictor(Predictor):
+    """The event loop of a uniaxial test between platens with friction (module docstring).
+
+    The settings (the analysis table, or knobs) give ``axis`` and ``friction`` (mu); the dof map
+    is the uniaxial test's with friction (tdem.material.uniaxial_setup: the held layer its
+    supports, the driven layer its loads, along the axis only). The slip set ``slip`` (P,) and
+    the slip directions ``slip_dir`` (P, dim - 1) of the platen particles P (the held layer,
+    then the driven one) are replayed from the op log and checkpointed by the law
+    tdem.laws.friction."""
+
+    def __init__(self, model, dofmap, analysis=None, file: str = "scene", **knobs):
+        from .prediction import settings
+        kn = settings(analysis, **knobs)
+        if kn.get("friction") is None:
+            raise TdemError(file, "analysis.friction", 'platens = "friction" needs the friction '
+                            "coefficient", has_value=False)
+        self.mu, self.axis = float(kn["friction"]), int(kn.get("axis", 0))
+        nd, dim = dofmap.nd, model.dim
+        self.platen = np.concatenate([dofmap.support_particles, dofmap.load_particles]).astype(np.int64)
+        self.lateral = np.array([b for b in range(dim) if b != self.axis])
+        self._platen_dofs = (self.platen[:, None] * nd + self.lateral[None, :]).ravel()
+        self.platen_rows = dofmap.free_index[self._platen_dofs].reshape(len(self.platen), dim - 1)
+        if np.any(self.platen_rows < 0):
+            raise TdemError(file, "analysis.platens", "a platen particle's lateral dof is imposed",
+                            "friction")
+        self.platen_of_row = {int(r): k for k, r in enumerate(self.platen_rows[:, 0])}
+        self.slip = np.zeros(len(self.platen), dtype=bool)
+        self.slip_dir = np.zeros((len(self.platen), dim - 1))
+        self.slip_changes = 0                  # set changes over the run (summary)
+        self.held_at_edge = 0                  # most particles one settle kept stuck at their cone
+        self._load = np.zeros(len(dofmap.free))     # the friction forces of the last solve
+        super().__init__(model, dofmap, analysis, file, **(knobs | {"platens": "friction"}))
+
+    def _first_k_ff(self, k_ff):
+        """K_ff with every platen particle's stick springs (all stick at the start)."""
+        rows = self.platen_rows.ravel()
+        base = float(np.median(k_ff.diagonal()[rows]))   # lateral translations' stiffness
+        self.stick_k, self.slip_k = STICK_SHARE * base, SLIP_SHARE * base
+        return sp.csc_matrix(k_ff + sp.csc_matrix((np.full(len(rows), self.stick_k), (rows, rows)),
+                                                  shape=k_ff.shape))
+
+    # ------------------------------------------------------------------ springs
+    def _initial_components(self) -> np.ndarray:
+        """As Predictor's, the platens' lateral springs holding their particles' lateral dofs."""
+        count, labels = connected_components(self._graph(np.ones(self.model.lattice.beam_count, bool)),
+                                             directed=False)
+        held = self._with_springs(self._constrained)
+        for c in range(count):
+            parts = np.flatnonzero(labels == c)
+            if self._free_modes(parts, held(parts)):
+                raise TdemError(self.file, "support", "a part of the lattice is not held against "
+                                "rigid motion by the platens", f"{len(parts)} particles")
+        return labels
+
+    def _with_springs(self, held_of):
+        nd = self.dofmap.nd
+        spring = np.zeros(self.dofmap.total, dtype=bool)
+        spring[self._platen_dofs] = True
+        return lambda parts: held_of(parts) | spring[(parts[:, None] * nd + np.arange(nd)).ravel()]
+
+    def held(self, parts: np.ndarray) -> np.ndarray:
+        """Dofs held by a support, a load, a pin's spring or a platen's spring (always there:
+        stiff while the particle sticks, weak while it slips)."""
+        return self._with_springs(super().held)(parts)
+
+    def _spring_term(self, k: np.ndarray, stiffness: float) -> tuple[np.ndarray, np.ndarray]:
+        rows = self.platen_rows[k].ravel()
+        order = np.argsort(rows)
+        return rows[order], np.eye(len(rows)) * np.sqrt(stiffness)
+
+    def platen_spring_k(self) -> np.ndarray:
+        """(P, dim - 1) the platen springs' stiffness on each lateral row."""
+        k = np.where(self.slip, self.slip_k, self.stick_k)
+        return np.repeat(k[:, None], len(self.lateral), axis=1)
+
+    def has_pin_forces(self) -> bool:
+        return True
+
+    def pin_forces(self, u_free: np.ndarray) -> np.ndarray:
+        """Pins, platen springs, less the friction forces (equilibrium: f_free + this = 0)."""
+        out = super().pin_forces(u_free) - self._load
+        rows = self.platen_rows.ravel()
+        out[rows] += self.platen_spring_k().ravel() * u_free[rows]
+        return out
+
+    def platen_flip(self, kind: int, k: int, numeric: bool = True, log_op: bool = True) -> None:
+        """Particle k of the platens starts to slip (its stiff spring out but a weak one) or
+        sticks again (the stiff one back); logged with its first lateral dof's free row."""
+        st = self.state
+        self.slip[k] = kind == OP_SLIP
+        if log_op:
+            st.ops.append((kind, int(self.platen_rows[k, 0])))
+        if not numeric:
+            return
+        t = perf_counter()
+        factor = self.tracked_factor()
+        term = self._spring_term(np.array([k]), self.stick_k - self.slip_k)
+        (factor.downdate if kind == OP_SLIP else factor.update)(*term)
+        st.timers["downdate"] += perf_counter() - t
+
+    # ------------------------------------------------------------------ solves
+    def _solve_once(self):
+        """The unit solution of the current set with its friction forces settled: the magnitudes
+        m = mu |R_n(u(m))| of the slipping particles, a fixed point of a piecewise-linear map,
+        found by Anderson acceleration (for a linear map the GMRES iterates: it converges where
+        the plain iteration's contraction, mu times the coupling of a particle's lateral load to
+        the normal reactions, exceeds one, as at a particle nearly cut off)."""
+        t = perf_counter()
+        ub = self.dofmap.pattern.copy()
+        if self.tracked_factor().solution_into(ub, self._free32):
+            raise NumericalError(f"non-finite displacement at event {self.state.events + 1}")
+        self.state.timers["solve"] += perf_counter() - t
+        ub = ub.reshape(-1, self.dofmap.nd)
+        u, ev = ub, self._evaluate(ub)
+        s = np.flatnonzero(self.slip)
+        self._load = np.zeros(len(self.dofmap.free))
+        if not len(s):
+            return u, ev, self.residual(ev.forces, u)
+        d = self.slip_dir[s]
+        x = self.mu * np.abs(ev.forces[self.platen[s], self.axis])
+        xs, gs = [], []
+        for _ in range(FIXED_LIMIT):
+            load = np.zeros(len(self.dofmap.free))
+            load[self.platen_rows[s].ravel()] = (-x[:, None] * d).ravel()
+            t = perf_counter()
+            ut = self.factor.solve(load)
+            self.state.timers["solve"] += perf_counter() - t
+            u = ub + self.dofmap.scatter(ut, 0.0)
+            ev = self._evaluate(u)
+            self._load = load
+            g = self.mu * np.abs(ev.forces[self.platen[s], self.axis])
+            if np.max(np.abs(g - x)) <= FIXED_TOL * max(float(np.max(g)), 1e-300):
+                return u, ev, self.residual(ev.forces, u)
+            xs, gs = (xs + [x])[-ANDERSON:], (gs + [g])[-ANDERSON:]
+            x = self._anderson(xs, gs)
+        raise _Locked(int(s[np.argmax(np.abs(g - x))]))
+
+    @staticmethod
+    def _anderson(xs: list, gs: list) -> np.ndarray:
+        """The next iterate of Anderson's method (type II) from the iterates xs and their images
+        gs: g_k less the combination of the images' differences that best cancels the residual
+        f_k = g_k - x_k by the residuals' differences (least squares)."""
+        f = [g - x for x, g in zip(xs, gs)]
+        if len(f) == 1:
+            return gs[-1]
+        df = np.column_stack([b - a for a, b in zip(f[:-1], f[1:])])
+        dg = np.column_stack([b - a for a, b in zip(gs[:-1], gs[1:])])
+        gamma = np.linalg.lstsq(df, f[-1], rcond=None)[0]
+        return np.maximum(gs[-1] - dg @ gamma, 0.0)
+
+    def _evaluate(self, u: np.ndarray):
+        t = perf_counter()
+        ev = self.evaluate(u)
+        self.state.timers["kernels"] += perf_counter() - t
+        return ev
+
+    def fresh_solve(self):
+        """The unit solution with the stick/slip set settled (module docstring)."""
+        flips = np.zeros(len(self.platen), dtype=np.int64)    # changes per particle
+        locked = np.zeros(len(self.platen), dtype=bool)        # stuck for this settle
+        single = False                 # one change a round (after the simultaneous rounds cycled)
+        for round_ in range(SETTLE_LIMIT):
+            try:
+                u, ev = super().fresh_solve()
+            except _Locked as exc:     # its friction feeds its own normal reaction: it locks
+                locked[exc.particle] = True
+                self.platen_flip(OP_STICK, exc.particle)
+                self.slip_changes += 1
+                continue
+            slip, stick = self._violations(u, ev)
+            slip = slip[~locked[slip]]
+            if single:                 # cycling at its cone's edge: a particle stays stuck
+                slip = slip[flips[slip] < FLIP_LIMIT]
+            if not len(slip) and not len(stick):
+                edge = (flips >= FLIP_LIMIT) if single else np.zeros_like(locked)
+                self.held_at_edge = max(self.held_at_edge, int(np.sum(edge | locked)))
+                return u, ev
+            if not single and (round_ >= ONE_AT_A_TIME or np.any(flips >= FLIP_LIMIT)):
+                single, flips[:] = True, 0
+            if single:                 # the worst first, one at a time
+                slip, stick = (slip[:1], stick[:0]) if len(slip) else (slip, stick[:1])
+            for k in stick:
+                self.platen_flip(OP_STICK, int(k))
+            for k in slip:
+                self.platen_flip(OP_SLIP, int(k))
+            flips[slip] += 1
+            flips[stick] += 1
+            self.slip_changes += len(slip) + len(stick)
+        raise NumericalError(f"the platens' stick/slip set did not settle in {SETTLE_LIMIT} rounds "
+                             f"at event {self.state.events + 1}")
+
+    def _violations(self, u: np.ndarray, ev) -> tuple[np.ndarray, np.ndarray]:
+        """(stick particles beyond their cone, worst first; slipping particles whose lateral
+        displacement turned against their slip direction)."""
+        lat = u[self.platen][:, self.lateral]
+        rn = np.abs(ev.forces[self.platen, self.axis])
+        ft = self.stick_k * np.linalg.norm(lat, axis=1)
+        over = ~self.slip & (ft > self.mu * rn * (1.0 + SLIP_TOL))
+        excess = ft - self.mu * rn
+        slip = np.flatnonzero(over)
+        slip = slip[np.lexsort((slip, -excess[slip]))]
+        back = self.slip & (np.sum(lat * self.slip_dir, axis=1) < 0)
+        stick = np.flatnonzero(back)
+        for k in slip:
+            self.slip_dir[k] = lat[k] / np.linalg.norm(lat[k])
+        return slip, stick
