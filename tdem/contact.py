@@ -84,6 +84,11 @@ def make_predictor(model, dofmap, analysis=None, file: str = "scene", **knobs) -
     """The event loop a scene asks for: ContactPredictor with ``contact = "axial"``, else Predictor."""
     mode = knobs.pop("contact", getattr(analysis, "contact", "none"))
     cls = ContactPredictor if mode == "axial" else Predictor
+    if getattr(model, "traction", None) is not None:
+        from .traction import predictor_class
+        if mode == "axial":
+            raise TdemError(file, "analysis.contact", 'is not available with failure = "traction"', mode)
+        cls = predictor_class(cls)
     return cls(model, dofmap, analysis, file, **knobs)
 
 

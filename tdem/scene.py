@@ -88,6 +88,12 @@ class Concrete:
     nu_b: float
     G_F: float | None = None       # J/m^2: saw-tooth softening of the concrete beams (regularized)
     teeth: int = 0                 # its teeth before a beam breaks, each halving the stiffness (0: the fewest that hold G_F)
+    failure: str = "strain"        # "strain" (the paper's criterion) or "traction" (tdem.traction)
+    sigma_t: float | None = None   # Pa: the facet law's tensile cut-off (None: its default)
+    cohesion: float | None = None  # Pa: its cohesion
+    mu: float | None = None        # its friction coefficient
+    sigma_c: float | None = None   # Pa: its compressive cap
+    rings: int | None = None       # rings of neighbours its particle stresses are averaged over
 
 
 LINKS = ("replace", "parallel", "composite")
@@ -553,8 +559,26 @@ def _concrete(r: _Reader) -> Concrete:
                  r.get("teeth", int, 0, lambda v: 1 <= v <= 20, "must be in [1, 20]"))
     if "teeth" in r.table and c.G_F is None:
         r.fail("teeth", "needs G_F (the saw-tooth softening it shapes)", r.table["teeth"])
+    c = _failure(r, c)
     r.finish()
     return c
+
+
+def _failure(r: _Reader, c: Concrete) -> Concrete:
+    """The failure criterion's keys of [concrete] (tdem.traction; docs/user-guide.md)."""
+    failure = r.get("failure", str, "strain", lambda v: v in ("strain", "traction"),
+                    'must be "strain" or "traction"')
+    if failure == "strain":
+        for name in ("sigma_t", "cohesion", "mu", "sigma_c", "rings"):
+            if name in r.table:
+                r.fail(name, 'needs failure = "traction" (a key of the facet law)', r.table[name])
+        return c
+    return replace(c, failure=failure,
+                   sigma_t=r.get("sigma_t", float, None, lambda v: 1e3 <= v <= 1e9, "must be in [1e3, 1e9] Pa"),
+                   cohesion=r.get("cohesion", float, None, lambda v: 1e3 <= v <= 1e10, "must be in [1e3, 1e10] Pa"),
+                   mu=r.get("mu", float, None, lambda v: 0.0 <= v <= 2.0, "must be in [0, 2]"),
+                   sigma_c=r.get("sigma_c", float, None, lambda v: 1e3 <= v <= 1e10, "must be in [1e3, 1e10] Pa"),
+                   rings=r.get("rings", int, None, lambda v: 0 <= v <= 3, "must be in [0, 3]"))
 
 
 def _number(v) -> bool:

@@ -1,0 +1,239 @@
+"""The facet-traction failure criterion (``[concrete] failure = "traction"``, docs/model.md).
+
+Per particle a stress tensor from the beam forces (Love-Weber), averaged over ``rings`` rings of
+neighbours; per beam the facet's normal traction sigma_N and shear traction tau from the mean of
+its two particles' averaged stresses. Every step is linear in the displacements u, so under
+u = lambda u1 the tractions are lambda (sigma_N1, tau1) and the critical load factor of a beam
+is a closed form: the smallest lambda > 0 at which lambda (sigma_N1, tau1) meets one branch of
+
+    tension cut-off      sigma_N <= sigma_t
+    cohesive-frictional  tau <= c - mu sigma_N
+    compressive cap      -sigma_N <= sigma_c
+
+(sigma_t, c = ``cohesion``, mu, sigma_c in [concrete]). A beam the criterion breaks goes through
+the same break (and saw-tooth stages, its strengths following the softening line) as under the
+strain criterion; steel, plate and interface beams keep their own rules.
+"""
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+import taichi as ti
+
+from .kernels import f64_1, f64_2, i32_1
+from .lattice import KIND_CONCRETE, KIND_STEEL
+
+# Defaults of the law's keys, relative to the beam's tensile stress at break E_b eps_cr
+# (docs/user-guide.md): sigma_t = E_b eps_cr, sigma_c = CAP_RATIO sigma_t, mu = FRICTION and the
+# cohesion that puts the uniaxial compressive strength of the cohesive-frictional branch on the
+# cap's (cap_cohesion).
+CAP_RATIO = 13.0
+FRICTION = 0.5
+RINGS = 2
+TRACTION_KEYS = ("sigma_t", "cohesion", "mu", "sigma_c", "rings")
+
+
+@dataclass(frozen=True)
+class TractionLaw:
+    """The facet law's strengths (Pa), its friction coefficient and the averaging rings."""
+
+    sigma_t: float
+    cohesion: float
+    mu: float
+    sigma_c: float
+    rings: int = RINGS
+
+
+def cap_cohesion(sigma_c: float, mu: float) -> float:
+    """The cohesion c at which the cohesive-frictional branch alone gives the uniaxial
+    compressive strength sigma_c (Mohr-Coulomb: f_c = 2 c / (sqrt(1 + mu^2) - mu)), so that both
+    parts of the surface reach it together: c = sigma_c (sqrt(1 + mu^2) - mu) / 2."""
+    return sigma_c * (np.sqrt(1.0 + mu * mu) - mu) / 2.0
+
+
+def law_of(concrete) -> TractionLaw:
+    """The law of a parsed [concrete] table, its defaults filled in from E_b eps_cr."""
+    base = concrete.E_b * concrete.eps_cr
+    st = concrete.sigma_t if concrete.sigma_t is not None else base
+    mu = concrete.mu if concrete.mu is not None else FRICTION
+    sc = concrete.sigma_c if concrete.sigma_c is not None else CAP_RATIO * st
+    return TractionLaw(st, concrete.cohesion if concrete.cohesion is not None else cap_cohesion(sc, mu),
+                       mu, sc, concrete.rings if concrete.rings is not None else RINGS)
+
+
+# ------------------------------------------------------------------ the critical load factor
+def critical_traction(sn, tau, inv_t, inv_c, mu, inv_cap):
+    """Load factor at which lambda (sn, tau) first meets the surface (inf when never).
+
+    Arguments per beam: the unit tractions sn, tau >= 0, and 1/sigma_t, 1/c, mu, 1/sigma_c
+    (a zero inverse turns a branch off). Tension: sigma_t / sn for sn > 0; cohesive-frictional:
+    c / (tau + mu sn) for tau + mu sn > 0; cap: sigma_c / (-sn) for sn < 0. Written as
+    reciprocals with arithmetic and abs only (<x>+ = (x + |x|) / 2), the same code on numpy
+    arrays and as a Taichi function (critical_traction_ti): lambda = 1 / max(a_t, a_s, a_c).
+    """
+    a_t = 0.5 * (sn + abs(sn)) * inv_t
+    s = tau + mu * sn
+    a_s = 0.5 * (s + abs(s)) * inv_c
+    a_c = 0.5 * (abs(sn) - sn) * inv_cap
+    return a_t, a_s, a_c
+
+
+critical_traction_ti = ti.func(critical_traction)
+
+
+@ti.kernel
+def _lambda_kernel(sn: f64_1, tau: f64_1, coef: f64_2, active: i32_1, lam: f64_1):
+    ti.loop_config(serialize=True)
+    for e in range(sn.shape[0]):
+        out = ti.math.inf
+        if active[e] != 0:
+            a_t, a_s, a_c = critical_traction_ti(sn[e], tau[e], coef[e, 0], coef[e, 1],
+                                                 coef[e, 2], coef[e, 3])
+            a = ti.max(a_t, ti.max(a_s, a_c))
+            if a > 0.0:
+                out = 1.0 / a
+        lam[e] = out
+
+
+def traction_factors(sn: np.ndarray, tau: np.ndarray, coef: np.ndarray, active: np.ndarray) -> np.ndarray:
+    """(B,) critical load factors of the law (a Taichi loop over beams), inf where not active;
+    coef (B, 4): 1/sigma_t, 1/c, mu, 1/sigma_c of each beam."""
+    lam = np.empty(len(sn))
+    _lambda_kernel(np.ascontiguousarray(sn, np.float64), np.ascontiguousarray(tau, np.float64),
+                   np.ascontiguousarray(coef, np.float64), np.ascontiguousarray(active, np.int32), lam)
+    return lam
+
+
+def traction_factors_np(sn, tau, coef, active) -> np.ndarray:
+    """The numpy form of traction_factors (its reference in the tests)."""
+    a = np.max(np.stack(critical_traction(sn, tau, coef[:, 0], coef[:, 1], coef[:, 2], coef[:, 3])), axis=0)
+    lam = np.divide(1.0, a, out=np.full(len(sn), np.inf), where=a > 0)
+    return np.where(active, lam, np.inf)
+
+
+def softening_stress(stage: np.ndarray, ratio: np.ndarray) -> np.ndarray:
+    """sigma_i / f of a saw-tooth stage i on the softening line from (eps_cr, f) to
+    (r eps_cr, 0): 2^-i eps_i / eps_cr (model.tooth_strain)."""
+    from .model import tooth_strain
+    return 2.0 ** -np.asarray(stage, np.float64) * tooth_strain(stage, ratio)
+
+
+# ------------------------------------------------------------------ facet tractions
+class FacetStress:
+    """The linear map u -> (sigma_N, tau) of every beam's facet, for a model's lattice.
+
+    Per beam e (i -> j) with force f_e that it exerts on i (the translational rows of -K_e u_e),
+    its share of the particles' Love-Weber sums is W_e = (l / 2) sym(f_e (x) n) (the contact at
+    the beam's midpoint; the same for j). A particle's stress is the sum of W over its beams
+    divided by its volume; the averaged stress of particle p is sum of W over the particles
+    within ``rings`` links of p divided by the sum of their volumes (a fixed operator on the
+    intact lattice's graph). Steel beams take no part in the concrete's stress.
+    """
+
+    def __init__(self, model, ke: np.ndarray, rings: int):
+        lat = model.lattice
+        self.dim, self.nd = lat.dim, model.dofs_per_particle
+        n, b = lat.particle_count, lat.beam_count
+        self.nodes = lat.beam_nodes
+        self.normal = lat.beam_normal
+        self.half = 0.5 * lat.beam_length
+        self.concrete = lat.beam_kind != KIND_STEEL
+        self.rows = np.ascontiguousarray(ke[:, :self.dim, :])          # (B, dim, 2 nd)
+        ends = np.concatenate([self.nodes[:, 0], self.nodes[:, 1]])
+        beams = np.concatenate([np.arange(b)] * 2)
+        self.incidence = sp.csr_matrix((np.ones(2 * b), (ends, beams)), shape=(n, b))
+        cb = np.flatnonzero(self.concrete)
+        adj = sp.csr_matrix((np.ones(2 * len(cb)), (np.concatenate([self.nodes[cb, 0], self.nodes[cb, 1]]),
+                                                     np.concatenate([self.nodes[cb, 1], self.nodes[cb, 0]]))),
+                            shape=(n, n))
+        reach = sp.identity(n, format="csr")
+        step = (adj + sp.identity(n, format="csr")).astype(bool).astype(np.float64)
+        for _ in range(rings):
+            reach = (reach @ step).astype(bool).astype(np.float64)
+        self.reach = sp.csr_matrix(reach)
+        self.inv_volume = 1.0 / (self.reach @ lat.particle_volume)
+
+    def stress(self, u: np.ndarray, carrying: np.ndarray, share: np.ndarray | None = None) -> np.ndarray:
+        """(N, dim, dim) averaged particle stresses of displacements u (N, nd); ``carrying``:
+        (B,) bool beams whose forces count, ``share`` their element matrices' share left."""
+        ue = np.concatenate([u[self.nodes[:, 0]], u[self.nodes[:, 1]]], axis=1)
+        f = -np.einsum("bkl,bl->bk", self.rows, ue)
+        w = np.where(carrying & self.concrete, self.half, 0.0)
+        if share is not None:
+            w = w * share
+        m = (w[:, None] * f)[:, :, None] * self.normal[:, None, :]
+        m = 0.5 * (m + m.transpose(0, 2, 1))
+        per = self.incidence @ m.reshape(len(m), -1)
+        return ((self.reach @ per) * self.inv_volume[:, None]).reshape(-1, self.dim, self.dim)
+
+    def tractions(self, u: np.ndarray, carrying: np.ndarray, share: np.ndarray | None = None
+                  ) -> tuple[np.ndarray, np.ndarray]:
+        """(sigma_N, tau) (B,) of every facet from the mean of its particles' averaged stresses."""
+        s = self.stress(u, carrying, share)
+        se = 0.5 * (s[self.nodes[:, 0]] + s[self.nodes[:, 1]])
+        t = np.einsum("bkl,bl->bk", se, self.normal)
+        sn = np.einsum("bk,bk->b", t, self.normal)
+        shear = t - sn[:, None] * self.normal
+        return sn, np.sqrt(np.einsum("bk,bk->b", shear, shear))
+
+
+def traction_beams(model) -> np.ndarray:
+    """(B,) bool: the beams the facet law governs (concrete beams that can break)."""
+    lat = model.lattice
+    return (lat.beam_kind == KIND_CONCRETE) & (model.inv_eps_cr > 0)
+
+
+# ------------------------------------------------------------------ the event loop's hook
+class TractionMixin:
+    """Put before Predictor in a class's bases: the critical load factors of the beams the law
+    governs come from the facet law, the others' from their own rules; ties go to the smallest
+    beam index within the Predictor's TIE_TOL, as everywhere."""
+
+    def __init__(self, model, dofmap, analysis=None, file: str = "scene", **knobs):
+        super().__init__(model, dofmap, analysis, file, **knobs)
+        law = model.traction
+        self.law = law
+        self.facet = FacetStress(model, self.ke, law.rings)
+        self.governed = traction_beams(model)
+        b = model.lattice.beam_count
+        self._coef = np.zeros((b, 4))
+        self._coef[:, 0], self._coef[:, 1] = 1.0 / law.sigma_t, 1.0 / law.cohesion
+        self._coef[:, 2], self._coef[:, 3] = law.mu, 1.0 / law.sigma_c
+
+    def _solve(self):
+        u, ev = super()._solve()
+        return u, self.with_traction(u, ev)
+
+    def strength_scale(self) -> np.ndarray:
+        """(B,) each beam's strengths relative to the intact ones (the saw-tooth stage)."""
+        if not self.softening:
+            return np.ones(len(self.governed))
+        return softening_stress(self.tooth, np.maximum(self.model.soften, 1.0))
+
+    def with_traction(self, u: np.ndarray, ev):
+        from .prediction import BROKEN, TIE_TOL
+        state = self.beam_state
+        share = 2.0 ** -self.tooth.astype(np.float64) if self.softening else None
+        sn, tau = self.facet.tractions(u, state != BROKEN, share)
+        coef = self._coef
+        if self.softening:
+            scale = self.strength_scale()
+            coef = coef.copy()
+            coef[:, 0] /= scale
+            coef[:, 1] /= scale
+            coef[:, 3] /= scale
+        active = self.governed & (state == 0)
+        lam = np.array(ev.lam)
+        lam[self.governed] = traction_factors(sn, tau, coef, active)[self.governed]
+        m = float(lam.min()) if len(lam) else np.inf
+        if np.isfinite(m):
+            minimum = (m, int(np.flatnonzero(lam <= m * (1.0 + TIE_TOL))[0]))
+        else:
+            minimum = (np.inf, -1)
+        self.sigma_n, self.tau = sn, tau
+        return ev._replace(lam=lam, minimum=minimum)
+
+
+def predictor_class(base):
+    """The event loop class of ``base`` (Predictor or a subclass) under the facet law."""
+    return type("Traction" + base.__name__, (TractionMixin, base), {})

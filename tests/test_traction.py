@@ -1,0 +1,176 @@
+"""The facet-traction criterion (tdem.traction): its closed-form critical load factors against a
+brute-force search in lambda, the Taichi loop against its numpy form, the linearity of the facet
+tractions, a uniaxial closed form on the regular lattice, and its scene keys."""
+import numpy as np
+import pytest
+
+from tdem.assembly import element_stack, make_dofmap
+from tdem.calibrate import prism_sample
+from tdem.contact import make_predictor
+from tdem.lattice import build_lattice
+from tdem.material import uniaxial_setup
+from tdem.geometry import Solid
+from tdem.model import build_model
+from tdem.scene import Concrete, LatticeSpec
+from tdem.traction import (FacetStress, law_of, softening_stress, traction_factors,
+                           traction_factors_np)
+
+from helpers import write_scene
+
+CONCRETE = Concrete(E_b=40e9, alpha=0.76, eps_cr=1e-4, theta_cr=1e-2, nu_b=0.2, failure="traction",
+                    sigma_t=3e6, cohesion=9e6, mu=0.5, sigma_c=30e6, rings=2)
+
+
+def violated(lam, sn, tau, st, c, mu, sc):
+    """Whether the tractions lam (sn, tau) lie outside the surface, its inequalities as written."""
+    return (lam * sn > st) | (lam * tau > c - mu * lam * sn) | (-lam * sn > sc)
+
+
+def brute_force(sn, tau, st, c, mu, sc, top=1e3):
+    """The first lambda in (0, top] outside the surface: a scan on a log grid, then bisection."""
+    grid = np.geomspace(1e-6, top, 4000)
+    out = violated(grid, sn, tau, st, c, mu, sc)
+    if not out.any():
+        return np.inf
+    k = int(np.argmax(out))
+    lo, hi = (grid[k - 1] if k else 0.0), grid[k]
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if violated(mid, sn, tau, st, c, mu, sc) else (mid, hi)
+    return hi
+
+
+def test_closed_form_meets_the_brute_force_search():
+    """Every branch and the corners between them: random unit tractions and strengths."""
+    rng = np.random.default_rng(7)
+    n = 400
+    sn, tau = rng.normal(size=n), np.abs(rng.normal(size=n))
+    sn[:20], tau[20:40] = 0.0, 0.0                      # pure shear, pure normal
+    coef = np.column_stack([1 / rng.uniform(0.5, 2, n), 1 / rng.uniform(1, 5, n),
+                            rng.uniform(0, 1.2, n), 1 / rng.uniform(5, 20, n)])
+    lam = traction_factors(sn, tau, coef, np.ones(n, np.int32))
+    for k in range(n):
+        ref = brute_force(sn[k], tau[k], 1 / coef[k, 0], 1 / coef[k, 1], coef[k, 2], 1 / coef[k, 3])
+        assert lam[k] == pytest.approx(ref, rel=1e-9), k
+        # on the surface at lambda, inside just below it
+        assert violated(lam[k] * (1 + 1e-9), sn[k], tau[k], 1 / coef[k, 0], 1 / coef[k, 1], coef[k, 2], 1 / coef[k, 3])
+        assert not violated(lam[k] * (1 - 1e-9), sn[k], tau[k], 1 / coef[k, 0], 1 / coef[k, 1], coef[k, 2], 1 / coef[k, 3])
+
+
+def test_taichi_loop_equals_numpy_form_bitwise():
+    rng = np.random.default_rng(3)
+    n = 1000
+    sn, tau = rng.normal(size=n), np.abs(rng.normal(size=n))
+    coef = np.column_stack([rng.uniform(0.1, 2, n), rng.uniform(0.1, 1, n), rng.uniform(0, 1, n),
+                            rng.uniform(0, 0.1, n)])
+    coef[:10] = 0.0                                      # a beam no branch can reach: inf
+    active = rng.uniform(size=n) < 0.8
+    a = traction_factors(sn, tau, coef, active.astype(np.int32))
+    b = traction_factors_np(sn, tau, coef, active)
+    assert np.array_equal(a, b)
+    assert np.all(np.isinf(a[:10])) and np.all(np.isinf(a[~active]))
+
+
+def test_defaults_follow_the_beams_tensile_stress():
+    c = Concrete(E_b=40e9, alpha=0.76, eps_cr=1e-4, theta_cr=1e-2, nu_b=0.2, failure="traction")
+    law = law_of(c)
+    assert law.sigma_t == pytest.approx(4e6, rel=1e-15)
+    assert law.sigma_c == pytest.approx(13 * 4e6, rel=1e-15)
+    assert law.cohesion == pytest.approx(law.sigma_c * (np.sqrt(1 + 0.25) - 0.5) / 2, rel=1e-15)
+    assert law.mu == 0.5 and law.rings == 2
+
+
+def test_softening_line_stress():
+    """Stage 0 carries f; stage i lies on the line from (1, 1) to (r, 0) in (eps/eps_cr, sigma/f)."""
+    r = np.array([3.0, 3.0, 3.0])
+    s = softening_stress(np.array([0, 1, 2]), r)
+    from tdem.model import tooth_strain
+    e = tooth_strain(np.array([0, 1, 2]), r)
+    assert s[0] == 1.0
+    assert np.allclose(s, (r - e) / (r - 1), rtol=1e-14)
+
+
+def _predictor(dim=2, cells=(12, 6), mode="tension", concrete=CONCRETE, randomness=1.0, seed=2):
+    h = 0.01
+    solid = Solid(dim, np.zeros(dim), np.array(cells, float) * h)
+    lat = build_lattice(LatticeSpec(tuple(cells), randomness), solid, seed=seed, file="t")
+    model = build_model(lat, concrete)
+    setup = uniaxial_setup(model, solid, 0, mode, "frictionless")
+    return make_predictor(model, setup.dofmap), setup
+
+
+@pytest.mark.parametrize("dim,cells", [(2, (12, 6)), (3, (6, 3, 3))])
+def test_event_factor_is_exact_on_a_lattice(dim, cells):
+    """Tractions are linear in u; at the event's lambda the critical beam is on the surface and
+    no intact governed beam outside it; a bisection on the whole lattice finds the same lambda."""
+    pred, _ = _predictor(dim, cells)
+    u, ev = pred._solve()
+    lam, beam = ev.minimum
+    sn, tau = pred.facet.tractions(u, pred.beam_state == 0)
+    sn2, tau2 = pred.facet.tractions(2.5 * u, pred.beam_state == 0)
+    assert np.allclose(sn2, 2.5 * sn, rtol=1e-12, atol=1e-12 * np.abs(sn).max())
+    assert np.allclose(tau2, 2.5 * tau, rtol=1e-12, atol=1e-12 * np.abs(tau).max())
+    law = pred.law
+    g = pred.governed
+
+    def any_out(x):
+        return bool(np.any(violated(x, sn[g], tau[g], law.sigma_t, law.cohesion, law.mu, law.sigma_c)))
+    lo, hi = 0.0, 10 * lam
+    assert any_out(hi)
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if any_out(mid) else (mid, hi)
+    assert lam == pytest.approx(hi, rel=1e-10)
+    assert violated(lam * (1 + 1e-9), sn[beam], tau[beam], law.sigma_t, law.cohesion, law.mu, law.sigma_c)
+
+
+@pytest.mark.parametrize("mode,strength", [("tension", "sigma_t"), ("compression", "sigma_c")])
+def test_regular_lattice_uniaxial_closed_form(mode, strength):
+    """On the regular grid (randomness 0) a uniaxial stress sigma gives every interior particle
+    the Love-Weber stress sigma exactly: the first event is at sigma = sigma_t in tension and
+    sigma = sigma_c in compression (the facets across the load carry sigma_N = sigma, tau = 0)."""
+    pred, setup = _predictor(2, (12, 6), mode, randomness=0.0)
+    ev = pred.step()
+    stress = ev.force / setup.area
+    assert stress == pytest.approx(getattr(pred.law, strength), rel=1e-9)
+    assert pred.sigma_n[ev.beam] * ev.load_factor == pytest.approx(
+        (1 if mode == "tension" else -1) * getattr(pred.law, strength), rel=1e-12)
+
+
+def test_strain_criterion_is_untouched():
+    """failure = "strain" builds no facet law: the Predictor the paper's scenes have."""
+    from dataclasses import replace
+    from tdem.prediction import Predictor
+    pred, _ = _predictor(concrete=replace(CONCRETE, failure="strain"))
+    assert type(pred) is Predictor and pred.model.traction is None
+
+
+BASE = {"name": "t", "dim": 2, "seed": 1, "geometry": {"box": [0.2, 0.1]},
+        "lattice": {"cells": [20, 10]},
+        "concrete": {"E_b": 40e9, "alpha": 0.85, "eps_cr": 1.2e-4, "theta_cr": 8.0e-4},
+        "support": [{"region": "x_min", "fix": ["ux", "uy"]}],
+        "load": [{"region": "x_max", "displacement": {"ux": 1e-5}}],
+        "analysis": {"max_events": 5}}
+
+
+@pytest.mark.parametrize("extra,key,value", [
+    ({"failure": "tractio"}, "concrete.failure", "tractio"),
+    ({"sigma_t": 3e6}, "concrete.sigma_t", "3000000.0"),
+    ({"failure": "traction", "mu": 5.0}, "concrete.mu", "5.0"),
+    ({"failure": "traction", "sigma_c": -1.0}, "concrete.sigma_c", "-1.0"),
+    ({"failure": "traction", "rings": 9}, "concrete.rings", "9"),
+    ({"failure": "traction", "cohesion": "big"}, "concrete.cohesion", "big"),
+])
+def test_bad_keys_exit_2_with_one_line(tdem_cli, tmp_path, extra, key, value):
+    data = {**BASE, "concrete": {**BASE["concrete"], **extra}}
+    path = write_scene(tmp_path, data)
+    rc, stdout, stderr = tdem_cli(["run", path, "-o", tmp_path / "out"])
+    lines = stderr.strip().splitlines()
+    assert rc == 2 and len(lines) == 1, stderr
+    assert lines[0].startswith(f"error: {path}: {key}: ") and value in lines[0], lines[0]
+
+
+def test_a_traction_scene_runs(tdem_cli, tmp_path):
+    data = {**BASE, "concrete": {**BASE["concrete"], "failure": "traction"}}
+    rc, stdout, stderr = tdem_cli(["run", write_scene(tmp_path, data), "-o", tmp_path / "out"])
+    assert rc == 0, stderr

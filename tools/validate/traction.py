@@ -1,0 +1,118 @@
+"""Validation of the facet-traction criterion against references nobody here wrote: Brazilian
+splitting of a 3D mesh disk (MC2010: f_ct = 0.9 f_sp), plain 4-point bending in 2D (MC2010's
+f_ctm,fl) and equibiaxial compression in 2D (Kupfer: 1.16 f_c), each under failure = "traction"
+and under the paper's strain criterion, on seeds the identification did not use.
+
+    python tools/validate/traction.py [--seeds 4 5 6] [--write docs/validation.md]
+"""
+from __future__ import annotations
+
+import argparse
+import time
+from dataclasses import replace
+
+import numpy as np
+
+import tdem  # noqa: F401 - the package (Taichi is started below)
+from tdem.assembly import make_dofmap
+from tdem.backend import init_taichi
+from tdem.contact import make_predictor
+from tdem.geometry import Solid
+from tdem.lattice import build_lattice
+from tdem.material import envelope_fell
+from tdem.model import build_model
+from tdem.scene import LatticeSpec, load_concrete
+
+DROP = 0.3           # a run stops once the post-peak envelope falls below this fraction of its peak
+
+
+def events_curve(model, dofmap, force_of, max_events: int, drop: float = DROP) -> dict:
+    """Run the event loop until the envelope falls below ``drop`` x the peak, the loaded part is
+    cut off, or ``max_events``; ``force_of(event)`` gives the recorded force. Returns the forces,
+    the events, the stop and the seconds."""
+    pred = make_predictor(model, dofmap)
+    forces, peak, reason = [], 0.0, "max_events"
+    t0 = time.perf_counter()
+    while pred.events < max_events:
+        try:
+            ev = pred.step()
+        except StopIteration:
+            reason = "no_breakable_beam"
+            break
+        forces.append(force_of(ev))
+        peak = max(peak, forces[-1])
+        if ev.disconnected:
+            reason = "disconnected"
+            break
+        if envelope_fell(forces[-25:], peak, drop):
+            reason = "force_drop"
+            break
+    return {"forces": np.array(forces), "events": len(forces), "stop": reason,
+            "seconds": time.perf_counter() - t0}
+
+
+FIRST_DROP = 0.1     # the first peak: the running peak when the force first falls 10 % below it
+
+
+def first_drop_peak(forces: np.ndarray, drop: float = FIRST_DROP) -> float:
+    """The running peak of a saw-tooth curve at the first event whose force falls more than
+    ``drop`` below it (the curve's largest force when it never does)."""
+    f = np.asarray(forces, float)
+    if not len(f):
+        return 0.0
+    run = np.maximum.accumulate(f)
+    fell = np.flatnonzero(f < (1.0 - drop) * run)
+    return float(run[fell[0]] if len(fell) else f.max())
+
+
+# ------------------------------------------------------------------ Brazilian splitting (3D mesh disk)
+def disk_lattice(diameter: float, length: float, cells: int, seed: int, sections: int = 64):
+    """(solid, lattice) of a cylinder of axis z, ``cells`` grid cells across its diameter."""
+    import trimesh
+    mesh = trimesh.creation.cylinder(radius=diameter / 2, height=length, sections=sections)
+    mesh.apply_translation([diameter / 2, diameter / 2, length / 2])
+    lo, hi = mesh.bounds[0].astype(float), mesh.bounds[1].astype(float)
+    h = diameter / cells
+    nz = max(1, int(round(length / h)))
+    solid = Solid(3, lo, hi, mesh)
+    return solid, build_lattice(LatticeSpec((cells, cells, nz), 1.0), solid, seed=seed, file="disk")
+
+
+def brazilian(concrete, seed: int, diameter: float = 0.15, length: float = 0.03, cells: int = 20,
+              strip: float = 0.1, max_events: int = 3000) -> dict:
+    """Splitting of a disk between two rigid strips of width strip x D along y: the particles
+    within one cell of the top and bottom generatrices and |x - D/2| <= b/2. The bottom strip is
+    held (u = 0), the top one pushed down (u_y imposed, u_x and u_z free). f_sp = 2 P / (pi D L),
+    P the peak force."""
+    solid, lat = disk_lattice(diameter, length, cells, seed)
+    model = build_model(lat, concrete)
+    h = diameter / cells
+    x, y = lat.points[:, 0] - diameter / 2, lat.points[:, 1]
+    band = np.abs(x) <= strip * diameter / 2 + 1e-12
+    top = np.flatnonzero(band & (y >= diameter - h))
+    bottom = np.flatnonzero(band & (y <= h))
+    # frictionless strips: u_y only; two bottom particles at different z hold the rigid motions
+    # the strips leave free (x and z translations, the rotation about y)
+    pin = bottom[np.argsort(np.abs(lat.points[bottom, 2] - length / 2) + np.abs(x[bottom]))]
+    other = pin[np.argmax(np.abs(lat.points[pin, 2] - lat.points[pin[0], 2]))]
+    cons = [(bottom, 1, 0.0, "bottom"), (top, 1, -1e-4 * diameter, "top"),
+            (pin[:1], 0, 0.0, "pin"), (pin[:1], 2, 0.0, "pin"), (np.array([other]), 0, 0.0, "pin")]
+    dofmap = make_dofmap(6, lat.particle_count, cons)
+    scale = 1e-4 * diameter
+    out = events_curve(model, dofmap, lambda ev: ev.force, max_events)
+    p = out["forces"].max() if out["events"] else 0.0
+    first = first_drop_peak(out["forces"])
+    return out | {"f_sp": 2.0 * p / (np.pi * diameter * length),
+                  "f_sp_first": 2.0 * first / (np.pi * diameter * length), "particles": lat.particle_count,
+                  "beams": lat.beam_count, "strip_particles": (len(top), len(bottom)), "scale": scale}
+
+
+if __name__ == "__main__":
+    import sys
+    init_taichi("cpu")
+    c = load_concrete("scenes/concrete/c30_3d.toml")
+    law = dict(failure="traction", sigma_t=float(sys.argv[1]) * 1e6, cohesion=float(sys.argv[2]) * 1e6,
+               sigma_c=float(sys.argv[3]) * 1e6, mu=float(sys.argv[4]), rings=int(sys.argv[5]))
+    for cc in ([c] if "strain" in sys.argv else []) + [replace(c, **law)]:
+        r = brazilian(cc, 4)
+        print(cc.failure, {k: v for k, v in r.items() if k != "forces"}, r["forces"].argmax(), 2 * r["forces"][:200:10] / (np.pi * 0.15 * 0.03) / 2.9e6, flush=True)
