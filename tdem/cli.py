@@ -95,6 +95,8 @@ def parser() -> argparse.ArgumentParser:
     c.add_argument("-o", "--out", help="write the [concrete] table to this TOML file")
     c.add_argument("--overwrite", action="store_true",
                    help="let -o replace a file that is not an earlier calibrate output")
+    c.add_argument("--failure", choices=("strain", "traction"), default="strain",
+                   help="the failure criterion whose strengths --ft/--fc fit (tdem.traction)")
     c.add_argument("--arch", choices=("cpu", "gpu"), default="cpu")
     d = sub.add_parser("render", help="picture of a run's crack pattern")
     d.add_argument("out")
@@ -270,6 +272,8 @@ def _calibrate(args) -> int:
     if (args.ft is None) != (args.fc is None):
         flag = "--fc" if args.fc is None else "--ft"
         raise TdemError("command line", flag, "--ft and --fc go together", None, has_value=False)
+    if args.failure == "traction" and args.ft is None:
+        raise TdemError("command line", "--failure", "the facet law is fitted to --ft and --fc", args.failure)
     if args.cell is not None and not (math.isfinite(args.cell) and 1e-4 <= args.cell <= 10):
         raise TdemError("command line", "--cell", "must be a cell size in [1e-4, 10] m", args.cell)
     out = _calibration_out(args)
@@ -385,6 +389,8 @@ def _calibrate_strength(args, out: Path | None) -> int:
     init_taichi(args.arch)
     h = args.cell if args.cell is not None else 0.01
     t0 = time.perf_counter()
+    if args.failure == "traction":          # the facet law's own identification
+        from .traction import concrete_toml, identify as calibrate_strength
     with _calibration_progress() as progress:
         result = calibrate_strength(args.dim, args.E, args.nu, args.ft, args.fc, h, args.cells,
                                     args.seeds, progress)

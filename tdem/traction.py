@@ -125,9 +125,10 @@ class FacetStress:
     Per beam e (i -> j) with force f_e that it exerts on i (the translational rows of -K_e u_e),
     its share of the particles' Love-Weber sums is W_e = (l / 2) sym(f_e (x) n) (the contact at
     the beam's midpoint; the same for j). A particle's stress is the sum of W over its beams
-    divided by its volume; the averaged stress of particle p is sum of W over the particles
-    within ``rings`` links of p divided by the sum of their volumes (a fixed operator on the
-    intact lattice's graph). Steel beams take no part in the concrete's stress.
+    divided by its volume; the averaged stress of particle p is the sum of V sigma = W over the
+    walks of ``rings`` steps from p along the intact concrete beams divided by the same sum of
+    volumes (smooth): fixed within an event, so linear in u, and cut by every crack. Steel
+    beams take no part in the concrete's stress.
     """
 
     def __init__(self, model, ke: np.ndarray, rings: int):
@@ -139,23 +140,25 @@ class FacetStress:
         self.half = 0.5 * lat.beam_length
         self.concrete = lat.beam_kind != KIND_STEEL
         self.rows = np.ascontiguousarray(ke[:, :self.dim, :])          # (B, dim, 2 nd)
-        ends = np.concatenate([self.nodes[:, 0], self.nodes[:, 1]])
-        beams = np.concatenate([np.arange(b)] * 2)
-        self.incidence = sp.csr_matrix((np.ones(2 * b), (ends, beams)), shape=(n, b))
-        cb = np.flatnonzero(self.concrete)
-        adj = sp.csr_matrix((np.ones(2 * len(cb)), (np.concatenate([self.nodes[cb, 0], self.nodes[cb, 1]]),
-                                                     np.concatenate([self.nodes[cb, 1], self.nodes[cb, 0]]))),
-                            shape=(n, n))
-        reach = sp.identity(n, format="csr")
-        step = (adj + sp.identity(n, format="csr")).astype(bool).astype(np.float64)
-        for _ in range(rings):
-            reach = (reach @ step).astype(bool).astype(np.float64)
-        self.reach = sp.csr_matrix(reach)
-        self.inv_volume = 1.0 / (self.reach @ lat.particle_volume)
+        self.rings, self.volume = rings, lat.particle_volume
+        self.to_first = sp.csr_matrix((np.ones(b), (self.nodes[:, 0], np.arange(b))), shape=(n, b))
+        self.to_second = sp.csr_matrix((np.ones(b), (self.nodes[:, 1], np.arange(b))), shape=(n, b))
+        self.incidence = self.to_first + self.to_second
 
-    def stress(self, u: np.ndarray, carrying: np.ndarray, share: np.ndarray | None = None) -> np.ndarray:
+    def smooth(self, x: np.ndarray, linked: np.ndarray) -> np.ndarray:
+        """(A + I)^rings x for per-particle rows x (N, k), A the adjacency of the ``linked``
+        beams (B,) bool: each particle's sum over the walks of ``rings`` steps (a step along a
+        linked beam or a stay) that start at it."""
+        w = linked.astype(np.float64)[:, None]
+        for _ in range(self.rings):
+            x = x + self.to_first @ (w * x[self.nodes[:, 1]]) + self.to_second @ (w * x[self.nodes[:, 0]])
+        return x
+
+    def stress(self, u: np.ndarray, carrying: np.ndarray, share: np.ndarray | None = None,
+               linked: np.ndarray | None = None) -> np.ndarray:
         """(N, dim, dim) averaged particle stresses of displacements u (N, nd); ``carrying``:
-        (B,) bool beams whose forces count, ``share`` their element matrices' share left."""
+        (B,) bool beams whose forces count, ``share`` their element matrices' share left,
+        ``linked`` the beams the averaging walks along (default ``carrying``)."""
         ue = np.concatenate([u[self.nodes[:, 0]], u[self.nodes[:, 1]]], axis=1)
         f = -np.einsum("bkl,bl->bk", self.rows, ue)
         w = np.where(carrying & self.concrete, self.half, 0.0)
@@ -163,13 +166,15 @@ class FacetStress:
             w = w * share
         m = (w[:, None] * f)[:, :, None] * self.normal[:, None, :]
         m = 0.5 * (m + m.transpose(0, 2, 1))
-        per = self.incidence @ m.reshape(len(m), -1)
-        return ((self.reach @ per) * self.inv_volume[:, None]).reshape(-1, self.dim, self.dim)
+        per = np.column_stack([self.incidence @ m.reshape(len(m), -1), self.volume])
+        linked = (carrying if linked is None else linked) & self.concrete
+        avg = self.smooth(per, linked)
+        return (avg[:, :-1] / avg[:, -1:]).reshape(-1, self.dim, self.dim)
 
-    def tractions(self, u: np.ndarray, carrying: np.ndarray, share: np.ndarray | None = None
-                  ) -> tuple[np.ndarray, np.ndarray]:
+    def tractions(self, u: np.ndarray, carrying: np.ndarray, share: np.ndarray | None = None,
+                  linked: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(sigma_N, tau) (B,) of every facet from the mean of its particles' averaged stresses."""
-        s = self.stress(u, carrying, share)
+        s = self.stress(u, carrying, share, linked)
         se = 0.5 * (s[self.nodes[:, 0]] + s[self.nodes[:, 1]])
         t = np.einsum("bkl,bl->bk", se, self.normal)
         sn = np.einsum("bk,bk->b", t, self.normal)
@@ -214,7 +219,7 @@ class TractionMixin:
         from .prediction import BROKEN, TIE_TOL
         state = self.beam_state
         share = 2.0 ** -self.tooth.astype(np.float64) if self.softening else None
-        sn, tau = self.facet.tractions(u, state != BROKEN, share)
+        sn, tau = self.facet.tractions(u, state != BROKEN, share, state == 0)
         coef = self._coef
         if self.softening:
             scale = self.strength_scale()
@@ -237,3 +242,90 @@ class TractionMixin:
 def predictor_class(base):
     """The event loop class of ``base`` (Predictor or a subclass) under the facet law."""
     return type("Traction" + base.__name__, (TractionMixin, base), {})
+
+
+# ------------------------------------------------------------------ identification
+CAP_RANGE = (2.0, 400.0)        # sigma_c / sigma_t searched
+CAP_START, CAP_STEP = CAP_RATIO, 1.6
+
+
+def identify(dim: int, e_target: float, nu_target: float, ft: float, fc: float, h: float,
+             n: int | None = None, seeds: int = 3, progress=None) -> dict:
+    """The facet law's strengths from f_t and f_c on the virtual prisms of tdem.calibrate
+    (``tdem calibrate ... --failure traction``), with mu = FRICTION, RINGS rings and the
+    cohesion cap_cohesion(sigma_c, mu) held.
+
+    alpha and E_b as for the strain criterion (calibrate._fit_elastic). Every branch of the
+    surface is homogeneous of degree one in the strengths: scaling sigma_t, c, sigma_c by s
+    scales every critical load factor, hence f_t and f_c, by s. That leaves one root find on
+    k = sigma_c / sigma_t for f_c / f_t, then sigma_t = s sigma_t0 for f_t (as calibrate_strength
+    does with theta_cr / eps_cr). The validation tests (splitting, bending, biaxial) are not used.
+    """
+    from dataclasses import replace
+
+    from scipy.optimize import brentq
+
+    from .calibrate import (STRENGTH_CELLS, STRENGTH_EVENTS, TdemError, _fit_elastic, _measured,
+                            _Prism, _tell)
+    from .scene import Concrete
+    n = n or STRENGTH_CELLS[dim]
+    prism = _Prism(dim, n, h, list(range(1, seeds + 1)))
+    e_b, alpha = _fit_elastic(prism, e_target, nu_target, progress)
+    _tell(progress, f"elastic fit done: alpha = {alpha:.5g}, E_b = {e_b / 1e9:.5g} GPa")
+    events = STRENGTH_EVENTS[dim]
+    st0 = 1e6
+    cache: dict[float, tuple[float, float]] = {}
+
+    def concrete(k: float, s: float = 1.0) -> Concrete:
+        sc = k * st0 * s
+        return Concrete(E_b=e_b, alpha=alpha, eps_cr=st0 * s / e_b, theta_cr=sc / e_b, nu_b=0.2,
+                        failure="traction", sigma_t=st0 * s, cohesion=cap_cohesion(sc, FRICTION),
+                        mu=FRICTION, sigma_c=sc, rings=RINGS)
+
+    def strengths(k: float) -> tuple[float, float]:
+        if k not in cache:
+            res = prism.tests(concrete(k), events)
+            cache[k] = (float(np.mean([t["peak_stress"] for t, _ in res])),
+                        float(np.mean([c["peak_stress"] for _, c in res])))
+            t, c = cache[k]
+            _tell(progress, f"strength test {len(cache)}: sigma_c / sigma_t = {k:.4g}: f_t "
+                            f"{t / 1e6:.4g} MPa, f_c {c / 1e6:.4g} MPa, f_c / f_t {c / t:.4g} "
+                            f"(target {fc / ft:.4g})")
+        return cache[k]
+
+    def excess(log_k: float) -> float:
+        t, c = strengths(float(np.exp(log_k)))
+        return c / t - fc / ft
+
+    a, fa = np.log(CAP_START), excess(np.log(CAP_START))
+    step = np.log(CAP_STEP) * (1.0 if fa < 0 else -1.0)
+    bounds = np.log(CAP_RANGE)
+    while True:
+        b = float(np.clip(a + step, *bounds))
+        fb = excess(b)
+        if fa * fb <= 0:
+            break
+        if b in bounds:
+            reach = (fb + fc / ft) * ft
+            raise TdemError("command line", "--fc", f"out of reach of the facet law: with f_t = "
+                            f"{ft:.4g} Pa it gives f_c {'at most' if step > 0 else 'at least'} "
+                            f"{reach:.4g} Pa (sigma_c / sigma_t = {np.exp(b):.4g}, the end of "
+                            f"{list(CAP_RANGE)})", fc)
+        a, fa = b, fb
+    lo, hi = sorted((a, b))
+    k = float(np.exp(brentq(excess, lo, hi, xtol=1e-3)))
+    s = ft / strengths(k)[0]
+    fitted = concrete(k, s)
+    _tell(progress, f"strength fit done: sigma_t = {fitted.sigma_t:.4g} Pa, sigma_c = "
+                    f"{fitted.sigma_c:.4g} Pa; final tests with the fitted values")
+    out = _measured(prism, fitted, events, h, n, seeds)
+    return out | {"failure": "traction", "sigma_t": fitted.sigma_t, "cohesion": fitted.cohesion,
+                  "mu": fitted.mu, "sigma_c": fitted.sigma_c, "rings": fitted.rings}
+
+
+def concrete_toml(result: dict, source: str) -> str:
+    """calibrate.concrete_toml's table with the facet law's keys after it."""
+    from .calibrate import concrete_toml as strain_toml
+    text = strain_toml(result, source)
+    keys = [f'failure = "traction"'] + [f"{k} = {float(result[k])!r}" for k in ("sigma_t", "cohesion", "mu", "sigma_c")]
+    return text + "\n".join(keys + [f"rings = {int(result['rings'])}"]) + "\n"

@@ -26,12 +26,16 @@ from tdem.scene import LatticeSpec, load_concrete
 DROP = 0.3           # a run stops once the post-peak envelope falls below this fraction of its peak
 
 
-def events_curve(model, dofmap, force_of, max_events: int, drop: float = DROP) -> dict:
+def events_curve(model, dofmap, force_of, max_events: int, drop: float = DROP, watch=None,
+                 cut: float = 1.0) -> dict:
     """Run the event loop until the envelope falls below ``drop`` x the peak, the loaded part is
-    cut off, or ``max_events``; ``force_of(event)`` gives the recorded force. Returns the forces,
-    the events, the stop and the seconds."""
+    cut off, or ``max_events``; ``force_of(event)`` gives the recorded force. ``watch``: (B,)
+    weights of the beams of a ligament; the run also stops once the broken ones hold ``cut`` of
+    their sum (the ligament is split). Returns the forces, the events, the stop, the seconds
+    and the broken share of the ligament after each event."""
     pred = make_predictor(model, dofmap)
-    forces, peak, reason = [], 0.0, "max_events"
+    forces, peak, reason, split = [], 0.0, "max_events", []
+    total = float(watch.sum()) if watch is not None else 0.0
     t0 = time.perf_counter()
     while pred.events < max_events:
         try:
@@ -41,6 +45,11 @@ def events_curve(model, dofmap, force_of, max_events: int, drop: float = DROP) -
             break
         forces.append(force_of(ev))
         peak = max(peak, forces[-1])
+        if watch is not None:
+            split.append(float(watch[pred.beam_state != 0].sum()) / total)
+            if split[-1] >= cut:
+                reason = "split"
+                break
         if ev.disconnected:
             reason = "disconnected"
             break
@@ -48,9 +57,10 @@ def events_curve(model, dofmap, force_of, max_events: int, drop: float = DROP) -
             reason = "force_drop"
             break
     return {"forces": np.array(forces), "events": len(forces), "stop": reason,
-            "seconds": time.perf_counter() - t0}
+            "seconds": time.perf_counter() - t0, "split": np.array(split)}
 
 
+SPLIT = 0.9          # a disk is split once its ligament's broken beams hold this share of its facets
 FIRST_DROP = 0.1     # the first peak: the running peak when the force first falls 10 % below it
 
 
@@ -99,7 +109,12 @@ def brazilian(concrete, seed: int, diameter: float = 0.15, length: float = 0.03,
             (pin[:1], 0, 0.0, "pin"), (pin[:1], 2, 0.0, "pin"), (np.array([other]), 0, 0.0, "pin")]
     dofmap = make_dofmap(6, lat.particle_count, cons)
     scale = 1e-4 * diameter
-    out = events_curve(model, dofmap, lambda ev: ev.force, max_events)
+    # the ligament: the beams across the loading plane x = D/2 away from the strips' zones
+    a, b = lat.points[lat.beam_nodes[:, 0], 0], lat.points[lat.beam_nodes[:, 1], 0]
+    mid = 0.5 * (lat.points[lat.beam_nodes[:, 0], 1] + lat.points[lat.beam_nodes[:, 1], 1])
+    across = ((a - diameter / 2) * (b - diameter / 2) < 0) & (np.abs(mid - diameter / 2) < diameter / 2 - 2 * h)
+    watch = np.where(across, lat.beam_facet * np.abs(lat.beam_normal[:, 0]), 0.0)
+    out = events_curve(model, dofmap, lambda ev: ev.force, max_events, watch=watch, cut=SPLIT)
     p = out["forces"].max() if out["events"] else 0.0
     first = first_drop_peak(out["forces"])
     return out | {"f_sp": 2.0 * p / (np.pi * diameter * length),
