@@ -201,3 +201,20 @@ def flexural_load(a_s: float, f_y: float, d: float, b: float, f_c: float, span: 
     a = A_s f_y / (0.85 f_c b), M_y = A_s f_y (d - a/2), P = 4 M_y / span."""
     a = a_s * f_y / (0.85 * f_c * b)
     return 4.0 * a_s * f_y * (d - a / 2.0) / span
+
+
+# ---------------------------------------------------------------- concrete under other stress states
+EC2_SPLIT = 0.9          # Eurocode 2, 3.1.2 (8): f_ct = 0.9 f_ct,sp (splitting tensile strength)
+KUPFER_EQUIBIAXIAL = 1.16   # Kupfer, Hilsdorf and Rusch (1969): sigma_1 = sigma_2 at 1.16 f_c
+
+
+def mc2010_flexural_strength(f_ctm: float, h: float) -> float:
+    """fib Model Code 2010 (5.1-8): f_ctm,fl = f_ctm (1 + 0.06 h_b^0.7) / (0.06 h_b^0.7), h_b the
+    beam's depth in mm (h in m), Pa."""
+    a = 0.06 * (1e3 * h) ** 0.7
+    return float(f_ctm * (1.0 + a) / a)
+
+
+def splitting_strength(f_ct: float) -> float:
+    """The splitting tensile strength f_ct,sp = f_ct / 0.9 (EC2 3.1.2 (8)), Pa."""
+    return f_ct / EC2_SPLIT

@@ -140,3 +140,12 @@ def test_ec2_deflection_is_the_integrated_curvature(beta):
             assert got == pytest.approx(p * sum(sec.flexibility(span)), rel=1e-12)
         assert sec.ec2_load(span, got, f_ct, beta) == pytest.approx(p, rel=1e-9)
     assert sec.ec2_load(span, 14e-3, f_ct, 1.0) > sec.ec2_load(span, 14e-3, f_ct, 0.0)
+
+
+def test_mc2010_flexural_strength_by_hand():
+    """0.06 x 100^0.7 = 1.50713: 2.50713 / 1.50713 = 1.66351; 400 mm: 0.06 x 400^0.7 = 3.97740,
+    4.97740 / 3.97740 = 1.25142."""
+    from tdem.references import mc2010_flexural_strength, splitting_strength
+    assert mc2010_flexural_strength(1.0, 0.1) == pytest.approx(1.66351, rel=1e-5)
+    assert mc2010_flexural_strength(2.0, 0.4) == pytest.approx(2 * 1.25142, rel=1e-5)
+    assert splitting_strength(0.9) == pytest.approx(1.0, rel=1e-15)

@@ -174,3 +174,28 @@ def test_a_traction_scene_runs(tdem_cli, tmp_path):
     data = {**BASE, "concrete": {**BASE["concrete"], "failure": "traction"}}
     rc, stdout, stderr = tdem_cli(["run", write_scene(tmp_path, data), "-o", tmp_path / "out"])
     assert rc == 0, stderr
+
+
+def test_calibrate_fits_the_facet_law(tdem_cli, tmp_path):
+    """`tdem calibrate --failure traction`: f_t and f_c met on the prism it fitted (one seed,
+    4 cells: the fit's own specimen, so the scaling makes f_t exact), and a table the scene
+    parser reads back with the law's keys."""
+    import json
+    from tdem.scene import load_concrete
+    out = tmp_path / "c.toml"
+    rc, stdout, stderr = tdem_cli(["calibrate", "--dim", "2", "--E", "32e9", "--nu", "0.2", "--ft", "2.6e6",
+                                   "--fc", "30e6", "--cells", "4", "--seeds", "1", "--failure", "traction",
+                                   "-o", out])
+    assert rc == 0, stderr
+    got = json.loads(stdout.splitlines()[-1])
+    assert got["f_t"]["mean"] == pytest.approx(2.6e6, rel=1e-6)
+    assert got["f_c"]["mean"] == pytest.approx(30e6, rel=0.02)
+    c = load_concrete(out)
+    assert c.failure == "traction" and c.sigma_t == got["sigma_t"] and c.sigma_c == got["sigma_c"]
+    assert c.cohesion == pytest.approx(c.sigma_c * (np.sqrt(1 + c.mu ** 2) - c.mu) / 2, rel=1e-12)
+
+
+def test_calibrate_failure_needs_strengths(tdem_cli):
+    rc, stdout, stderr = tdem_cli(["calibrate", "--dim", "2", "--E", "32e9", "--nu", "0.2",
+                                   "--failure", "traction"])
+    assert rc == 2 and stderr.strip().startswith("error: command line: --failure: ")

@@ -122,6 +122,68 @@ def brazilian(concrete, seed: int, diameter: float = 0.15, length: float = 0.03,
                   "beams": lat.beam_count, "strip_particles": (len(top), len(bottom)), "scale": scale}
 
 
+# ------------------------------------------------------------------ plain 4-point bending (2D)
+def box_lattice(size, cells, seed: int, thickness: float):
+    solid = Solid(len(size), np.zeros(len(size)), np.array(size, float))
+    return solid, build_lattice(LatticeSpec(tuple(cells), 1.0), solid, seed=seed, thickness=thickness,
+                                file="box")
+
+
+def near(lat, x: float, y: float, half: float, layer: np.ndarray) -> np.ndarray:
+    """The particles of ``layer`` within ``half`` of x (at least the nearest one)."""
+    d = np.abs(lat.points[layer, 0] - x)
+    got = layer[d <= half]
+    return got if len(got) else layer[[int(np.argmin(d))]]
+
+
+def bending(concrete, seed: int, depth: float, cell: float = 0.01, thickness: float = 0.1,
+            max_events: int = 4000) -> dict:
+    """A plain beam of depth h in 4-point bending: span 3 h, loads at its thirds, 0.1 h beyond
+    the supports; supports and loads on the particles of the bottom and top layers within h / 20
+    of their points (u_y; one support particle also u_x). MOR = 3 P / (t h), P the peak total
+    load (the moment P h / 2 between the loads over W = t h^2 / 6)."""
+    from tdem.homogenize import axis_layers
+    length = 3.2 * depth
+    cells = (int(round(length / cell)), int(round(depth / cell)))
+    solid, lat = box_lattice((length, depth), cells, seed, thickness)
+    model = build_model(lat, concrete)
+    bottom, top = axis_layers(lat, 1)
+    half = depth / 20
+    s1, s2 = near(lat, 0.1 * depth, 0, half, bottom), near(lat, 3.1 * depth, 0, half, bottom)
+    l1, l2 = near(lat, 1.1 * depth, depth, half, top), near(lat, 2.1 * depth, depth, half, top)
+    delta = -1e-4 * depth
+    cons = [(np.concatenate([s1, s2]), 1, 0.0, "support"), (s1[:1], 0, 0.0, "support"),
+            (np.concatenate([l1, l2]), 1, delta, "load")]
+    dofmap = make_dofmap(3, lat.particle_count, cons)
+    out = events_curve(model, dofmap, lambda ev: ev.force, max_events, drop=0.7)
+    p = out["forces"].max() if out["events"] else 0.0
+    return out | {"MOR": 3.0 * p / (thickness * depth), "particles": lat.particle_count}
+
+
+# ------------------------------------------------------------------ equibiaxial compression (2D)
+def biaxial(concrete, seed: int, side: float = 0.1, cell: float = 0.01, thickness: float = 0.1,
+            both: bool = True, max_events: int = 4000) -> dict:
+    """A square of side a between frictionless platens: the x_min (and y_min) layers held
+    normally, the x_max (and y_max) layers pushed in by the same displacement; ``both`` False
+    is the uniaxial test of the same square. Peak stress = peak force / (platens a t)."""
+    from tdem.homogenize import axis_layers
+    n = int(round(side / cell))
+    solid, lat = box_lattice((side, side), (n, n), seed, thickness)
+    model = build_model(lat, concrete)
+    delta = -1e-4 * side
+    cons = []
+    for axis in (0, 1) if both else (0,):
+        lo, hi = axis_layers(lat, axis)
+        cons += [(lo, axis, 0.0, "platen"), (hi, axis, delta, "platen")]
+    if not both:
+        centre = int(np.argmin(np.sum((lat.points - side / 2) ** 2, axis=1)))
+        cons.append((np.array([centre]), 1, 0.0, "pin"))
+    dofmap = make_dofmap(3, lat.particle_count, cons)
+    out = events_curve(model, dofmap, lambda ev: ev.force, max_events, drop=0.8)
+    p = out["forces"].max() if out["events"] else 0.0
+    return out | {"peak_stress": p / ((2 if both else 1) * side * thickness), "particles": lat.particle_count}
+
+
 if __name__ == "__main__":
     import sys
     init_taichi("cpu")
