@@ -61,20 +61,6 @@ def events_curve(model, dofmap, force_of, max_events: int, drop: float = DROP, w
 
 
 SPLIT = 0.9          # a disk is split once its ligament's broken beams hold this share of its facets
-FIRST_DROP = 0.1     # the first peak: the running peak when the force first falls 10 % below it
-
-
-def first_drop_peak(forces: np.ndarray, drop: float = FIRST_DROP) -> float:
-    """The running peak of a saw-tooth curve at the first event whose force falls more than
-    ``drop`` below it (the curve's largest force when it never does)."""
-    f = np.asarray(forces, float)
-    if not len(f):
-        return 0.0
-    run = np.maximum.accumulate(f)
-    fell = np.flatnonzero(f < (1.0 - drop) * run)
-    return float(run[fell[0]] if len(fell) else f.max())
-
-
 # ------------------------------------------------------------------ Brazilian splitting (3D mesh disk)
 def disk_lattice(diameter: float, length: float, cells: int, seed: int, sections: int = 64):
     """(solid, lattice) of a cylinder of axis z, ``cells`` grid cells across its diameter."""
@@ -90,10 +76,11 @@ def disk_lattice(diameter: float, length: float, cells: int, seed: int, sections
 
 def brazilian(concrete, seed: int, diameter: float = 0.15, length: float = 0.03, cells: int = 20,
               strip: float = 0.1, max_events: int = 3000) -> dict:
-    """Splitting of a disk between two rigid strips of width strip x D along y: the particles
-    within one cell of the top and bottom generatrices and |x - D/2| <= b/2. The bottom strip is
-    held (u = 0), the top one pushed down (u_y imposed, u_x and u_z free). f_sp = 2 P / (pi D L),
-    P the peak force."""
+    """Splitting of a disk between two rigid frictionless strips of width strip x D along y: the
+    particles within one cell of the top and bottom generatrices and |x - D/2| <= b/2, u_y held
+    at the bottom and imposed at the top. The run stops at the split (SPLIT of the ligament's
+    facets broken), a 70 % fall of the envelope or max_events. f_sp = 2 P / (pi D L), P the
+    largest force before the stop."""
     solid, lat = disk_lattice(diameter, length, cells, seed)
     model = build_model(lat, concrete)
     h = diameter / cells
@@ -116,9 +103,7 @@ def brazilian(concrete, seed: int, diameter: float = 0.15, length: float = 0.03,
     watch = np.where(across, lat.beam_facet * np.abs(lat.beam_normal[:, 0]), 0.0)
     out = events_curve(model, dofmap, lambda ev: ev.force, max_events, watch=watch, cut=SPLIT)
     p = out["forces"].max() if out["events"] else 0.0
-    first = first_drop_peak(out["forces"])
-    return out | {"f_sp": 2.0 * p / (np.pi * diameter * length),
-                  "f_sp_first": 2.0 * first / (np.pi * diameter * length), "particles": lat.particle_count,
+    return out | {"f_sp": 2.0 * p / (np.pi * diameter * length), "particles": lat.particle_count,
                   "beams": lat.beam_count, "strip_particles": (len(top), len(bottom)), "scale": scale}
 
 
@@ -184,12 +169,126 @@ def biaxial(concrete, seed: int, side: float = 0.1, cell: float = 0.01, thicknes
     return out | {"peak_stress": p / ((2 if both else 1) * side * thickness), "particles": lat.particle_count}
 
 
-if __name__ == "__main__":
-    import sys
+# ------------------------------------------------------------------ the validation rows
+TABLES = {("strain", 2): "scenes/concrete/c30_2d.toml", ("strain", 3): "scenes/concrete/c30_3d.toml",
+          ("traction", 2): "scenes/concrete/c30_2d_traction.toml",
+          ("traction", 3): "scenes/concrete/c30_3d_traction.toml"}
+F_T, F_C = 2.9e6, 38e6       # the tables' targets (their first lines: the calibrate commands)
+DEPTHS = (0.1, 0.2, 0.4)
+TITLE = "Facet-traction criterion: splitting, bending and biaxial compression"
+
+
+def _stats(values) -> tuple[float, float]:
+    v = np.asarray(values, float)
+    return float(v.mean()), float(v.std(ddof=1)) if len(v) > 1 else float("nan")
+
+
+def _cost(runs: list[dict]) -> str:
+    events = [r["events"] for r in runs]
+    secs = sum(r["seconds"] for r in runs) / max(1, sum(events))
+    return f"{np.mean(events):.0f} | {1e3 * secs:.1f}"
+
+
+def measure(seeds, cache, cases=("disk", "bending", "biaxial")) -> dict:
+    """Every run of the validation, kept in ``cache`` (a JsonCache) by case, criterion and seed."""
+    out = {}
+    for failure in ("strain", "traction"):
+        c2, c3 = load_concrete(TABLES[failure, 2]), load_concrete(TABLES[failure, 3])
+        for seed in seeds:
+            def keep(r, *names):
+                return {k: (float(r[k]) if k not in ("stop",) else r[k]) for k in names}
+            if "disk" in cases:
+                out[failure, "disk", seed] = cache.get(f"{failure}/disk/{seed}", lambda: keep(
+                    brazilian(c3, seed), "f_sp", "events", "seconds", "stop", "particles"))
+            if "bending" in cases:
+                for h in DEPTHS:
+                    out[failure, f"bending{h}", seed] = cache.get(f"{failure}/bending/{h}/{seed}", lambda: keep(
+                        bending(c2, seed, h), "MOR", "events", "seconds", "stop", "particles"))
+            if "biaxial" in cases:
+                for both in (False, True):
+                    name = "biaxial" if both else "uniaxial"
+                    out[failure, name, seed] = cache.get(f"{failure}/{name}/{seed}", lambda: keep(
+                        biaxial(c2, seed, both=both), "peak_stress", "events", "seconds", "stop", "particles"))
+    return out
+
+
+def section(res: dict, seeds, command: str) -> str:
+    from tdem.references import KUPFER_EQUIBIAXIAL, mc2010_flexural_strength, splitting_strength
+    from platform import processor
+    seeds = list(seeds)
+    rows = ["| test | reference | criterion | tdem (mean, sd over seeds) | gap | events | ms/event |",
+            "|---|---|---|---|---|---|---|"]
+
+    def runs(failure, case):
+        return [res[failure, case, s] for s in seeds if (failure, case, s) in res]
+    ref_sp = splitting_strength(F_T) / F_T
+    for failure in ("strain", "traction"):
+        r = runs(failure, "disk")
+        if r:
+            m, sd = _stats([x["f_sp"] / F_T for x in r])
+            split = sum(x["stop"] == "split" for x in r)
+            rows.append(f"| Brazilian splitting, 3D disk, f_sp / f_t | EC2 1 / 0.9 = {ref_sp:.3f}; target [1.0, 1.25] "
+                        f"| {failure} | {m:.3f} (sd {sd:.3f}); split in {split} of {len(r)} | {100 * (m / ref_sp - 1):+.0f} % "
+                        f"| {_cost(r)} |")
+    for failure in ("strain", "traction"):
+        mors = {}
+        for h in DEPTHS:
+            r = runs(failure, f"bending{h}")
+            if not r:
+                continue
+            ref = mc2010_flexural_strength(F_T, h) / F_T
+            m, sd = _stats([x["MOR"] / F_T for x in r])
+            mors[h] = m
+            rows.append(f"| 4-point bending h = {1e3 * h:.0f} mm, MOR / f_t | MC2010 f_ctm,fl: {ref:.3f} | {failure} "
+                        f"| {m:.3f} (sd {sd:.3f}) | {100 * (m / ref - 1):+.0f} % | {_cost(r)} |")
+        if len(mors) == len(DEPTHS):
+            got = mors[DEPTHS[0]] / mors[DEPTHS[-1]]
+            ref = mc2010_flexural_strength(1.0, DEPTHS[0]) / mc2010_flexural_strength(1.0, DEPTHS[-1])
+            rows.append(f"| MOR(100 mm) / MOR(400 mm) | MC2010: {ref:.3f} | {failure} | {got:.3f} | "
+                        f"{100 * (got / ref - 1):+.0f} % | | |")
+    for failure in ("strain", "traction"):
+        b, u = runs(failure, "biaxial"), runs(failure, "uniaxial")
+        if b and u:
+            ratio = [x["peak_stress"] / y["peak_stress"] for x, y in zip(b, u)]
+            m, sd = _stats(ratio)
+            rows.append(f"| equibiaxial / uniaxial compression, 2D square | Kupfer {KUPFER_EQUIBIAXIAL:.2f} | {failure} "
+                        f"| {m:.3f} (sd {sd:.3f}); uniaxial {np.mean([y['peak_stress'] for y in u]) / 1e6:.1f} MPa "
+                        f"| {100 * (m / KUPFER_EQUIBIAXIAL - 1):+.0f} % | {_cost(b)} |")
+    head = f"""Regenerate: `{command}` (results kept in `docs/figures/traction_runs.json`; delete it to
+run again). Concrete: the C30 tables of `scenes/concrete/` fitted to f_t = {F_T / 1e6:.1f} MPa and
+f_c = {F_C / 1e6:.0f} MPa (`c30_2d.toml`, `c30_3d.toml` for the strain criterion; `c30_2d_traction.toml`,
+`c30_3d_traction.toml` by `tdem calibrate ... --failure traction`, their first lines the commands),
+on seeds 1 to 3; these runs use seeds {", ".join(map(str, seeds))}, which no fit used. Splitting: a
+disk of D = 150 mm, L = 30 mm, 20 cells across (7.5 mm, the 3D tables' prisms scaled: stresses do
+not depend on the cell size), rigid frictionless strips b / D = 0.1 (u_y imposed on the particles
+within one cell of the generatrices); f_sp = 2 P / (pi D L) with P the largest force before the
+ligament (the beams across the loading plane away from the strips' zones) is 90 % broken, the
+split (after it the halves stand as struts on the strips, which hold them in tension too). Bending:
+2D, 10 mm cells, 0.1 m thick, span 3 h, loads at the thirds, stopped at a 30 % fall of the
+envelope. Biaxial: a 100 mm square, 10 mm cells, frictionless platens, against the uniaxial test of
+the same square. Events and ms/event: means per run (CPU: {processor() or "x86_64"}, 2 cores shared
+with other work: times are indicative, both criteria measured in the same session).
+"""
+    return head + "\n" + "\n".join(rows) + "\n"
+
+
+def main(argv=None) -> int:
+    from pathlib import Path
+    from tdem.studies.report import JsonCache, replace_titled_section
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, nargs="+", default=[4, 5, 6])
+    ap.add_argument("--cases", nargs="+", default=["disk", "bending", "biaxial"])
+    ap.add_argument("--cache", default="docs/figures/traction_runs.json")
+    ap.add_argument("--write", help="write the section into this markdown file")
+    args = ap.parse_args(argv)
     init_taichi("cpu")
-    c = load_concrete("scenes/concrete/c30_3d.toml")
-    law = dict(failure="traction", sigma_t=float(sys.argv[1]) * 1e6, cohesion=float(sys.argv[2]) * 1e6,
-               sigma_c=float(sys.argv[3]) * 1e6, mu=float(sys.argv[4]), rings=int(sys.argv[5]))
-    for cc in ([c] if "strain" in sys.argv else []) + [replace(c, **law)]:
-        r = brazilian(cc, 4)
-        print(cc.failure, {k: v for k, v in r.items() if k != "forces"}, r["forces"].argmax(), 2 * r["forces"][:200:10] / (np.pi * 0.15 * 0.03) / 2.9e6, flush=True)
+    res = measure(args.seeds, JsonCache(Path(args.cache)), args.cases)
+    text = section(res, args.seeds, "python tools/validate/traction.py --write docs/validation.md")
+    print(text)
+    if args.write:
+        replace_titled_section(Path(args.write), TITLE, text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
