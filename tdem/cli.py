@@ -390,7 +390,7 @@ def _calibrate_strength(args, out: Path | None) -> int:
     h = args.cell if args.cell is not None else 0.01
     t0 = time.perf_counter()
     if args.failure == "traction":          # the facet law's own identification
-        from .traction import concrete_toml, identify as calibrate_strength
+        from .traction_fit import concrete_toml, identify as calibrate_strength
     with _calibration_progress() as progress:
         result = calibrate_strength(args.dim, args.E, args.nu, args.ft, args.fc, h, args.cells,
                                     args.seeds, progress)

@@ -39,7 +39,7 @@ class Model:
     hardening: np.ndarray | None = None      # (B,) E_h / E_s
     soften: np.ndarray | None = None         # (B,) saw-tooth r = eps_u / eps_cr (0: brittle)
     teeth: int = 0                           # the saw-tooth's teeth (concrete.teeth)
-    traction: object = None                  # tdem.traction.TractionLaw under failure = "traction"
+    traction: object = None                  # tdem.facet_law.TractionLaw under failure = "traction"
 
     @property
     def dim(self) -> int:
@@ -102,7 +102,7 @@ def build_model(lat: Lattice, concrete, rebars=(), plates=(), file: str = "scene
     soften, teeth = (None, 0) if concrete.G_F is None else softening_ratio(lat, concrete, inv_eps, file)
     traction = None
     if getattr(concrete, "failure", "strain") == "traction":
-        from .traction import law_of
+        from .facet_law import law_of
         traction = law_of(concrete)
     return Model(lat, ea, ei, gj, inv_eps, inv_theta, eps_y if yielding else None,
                  hard if yielding else None, soften, teeth, traction)

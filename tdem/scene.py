@@ -568,17 +568,17 @@ def _failure(r: _Reader, c: Concrete) -> Concrete:
     """The failure criterion's keys of [concrete] (tdem.traction; docs/user-guide.md)."""
     failure = r.get("failure", str, "strain", lambda v: v in ("strain", "traction"),
                     'must be "strain" or "traction"')
+    law = dict(sigma_t=r.get("sigma_t", float, None, lambda v: 1e3 <= v <= 1e9, "must be in [1e3, 1e9] Pa"),
+               cohesion=r.get("cohesion", float, None, lambda v: 1e3 <= v <= 1e10, "must be in [1e3, 1e10] Pa"),
+               mu=r.get("mu", float, None, lambda v: 0.0 <= v <= 2.0, "must be in [0, 2]"),
+               sigma_c=r.get("sigma_c", float, None, lambda v: 1e3 <= v <= 1e10, "must be in [1e3, 1e10] Pa"),
+               rings=r.get("rings", int, None, lambda v: 0 <= v <= 3, "must be in [0, 3]"))
     if failure == "strain":
-        for name in ("sigma_t", "cohesion", "mu", "sigma_c", "rings"):
+        for name in law:
             if name in r.table:
                 r.fail(name, 'needs failure = "traction" (a key of the facet law)', r.table[name])
         return c
-    return replace(c, failure=failure,
-                   sigma_t=r.get("sigma_t", float, None, lambda v: 1e3 <= v <= 1e9, "must be in [1e3, 1e9] Pa"),
-                   cohesion=r.get("cohesion", float, None, lambda v: 1e3 <= v <= 1e10, "must be in [1e3, 1e10] Pa"),
-                   mu=r.get("mu", float, None, lambda v: 0.0 <= v <= 2.0, "must be in [0, 2]"),
-                   sigma_c=r.get("sigma_c", float, None, lambda v: 1e3 <= v <= 1e10, "must be in [1e3, 1e10] Pa"),
-                   rings=r.get("rings", int, None, lambda v: 0 <= v <= 3, "must be in [0, 3]"))
+    return replace(c, failure=failure, **law)
 
 
 def _number(v) -> bool:

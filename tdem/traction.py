@@ -20,56 +20,22 @@ import numpy as np
 import scipy.sparse as sp
 import taichi as ti
 
+from .facet_law import CAP_RATIO, FRICTION, RINGS, TractionLaw, cap_cohesion, law_of  # noqa: F401
 from .kernels import f64_1, f64_2, i32_1
 from .lattice import KIND_CONCRETE, KIND_STEEL
-
-# Defaults of the law's keys, relative to the beam's tensile stress at break E_b eps_cr
-# (docs/user-guide.md): sigma_t = E_b eps_cr, sigma_c = CAP_RATIO sigma_t, mu = FRICTION and the
-# cohesion that puts the uniaxial compressive strength of the cohesive-frictional branch on the
-# cap's (cap_cohesion).
-CAP_RATIO = 13.0
-FRICTION = 0.5
-RINGS = 2
-TRACTION_KEYS = ("sigma_t", "cohesion", "mu", "sigma_c", "rings")
-
-
-@dataclass(frozen=True)
-class TractionLaw:
-    """The facet law's strengths (Pa), its friction coefficient and the averaging rings."""
-
-    sigma_t: float
-    cohesion: float
-    mu: float
-    sigma_c: float
-    rings: int = RINGS
-
-
-def cap_cohesion(sigma_c: float, mu: float) -> float:
-    """The cohesion c at which the cohesive-frictional branch alone gives the uniaxial
-    compressive strength sigma_c (Mohr-Coulomb: f_c = 2 c / (sqrt(1 + mu^2) - mu)), so that both
-    parts of the surface reach it together: c = sigma_c (sqrt(1 + mu^2) - mu) / 2."""
-    return sigma_c * (np.sqrt(1.0 + mu * mu) - mu) / 2.0
-
-
-def law_of(concrete) -> TractionLaw:
-    """The law of a parsed [concrete] table, its defaults filled in from E_b eps_cr."""
-    base = concrete.E_b * concrete.eps_cr
-    st = concrete.sigma_t if concrete.sigma_t is not None else base
-    mu = concrete.mu if concrete.mu is not None else FRICTION
-    sc = concrete.sigma_c if concrete.sigma_c is not None else CAP_RATIO * st
-    return TractionLaw(st, concrete.cohesion if concrete.cohesion is not None else cap_cohesion(sc, mu),
-                       mu, sc, concrete.rings if concrete.rings is not None else RINGS)
 
 
 # ------------------------------------------------------------------ the critical load factor
 def critical_traction(sn, tau, inv_t, inv_c, mu, inv_cap):
-    """Load factor at which lambda (sn, tau) first meets the surface (inf when never).
+    """The three branches' terms (a_t, a_s, a_c) of a beam's critical load factor
+    lambda = 1 / max(a_t, a_s, a_c), the smallest lambda > 0 at which lambda (sn, tau) meets the
+    surface (inf when all three vanish).
 
     Arguments per beam: the unit tractions sn, tau >= 0, and 1/sigma_t, 1/c, mu, 1/sigma_c
     (a zero inverse turns a branch off). Tension: sigma_t / sn for sn > 0; cohesive-frictional:
     c / (tau + mu sn) for tau + mu sn > 0; cap: sigma_c / (-sn) for sn < 0. Written as
     reciprocals with arithmetic and abs only (<x>+ = (x + |x|) / 2), the same code on numpy
-    arrays and as a Taichi function (critical_traction_ti): lambda = 1 / max(a_t, a_s, a_c).
+    arrays and as a Taichi function (critical_traction_ti).
     """
     a_t = 0.5 * (sn + abs(sn)) * inv_t
     s = tau + mu * sn
@@ -242,90 +208,3 @@ class TractionMixin:
 def predictor_class(base):
     """The event loop class of ``base`` (Predictor or a subclass) under the facet law."""
     return type("Traction" + base.__name__, (TractionMixin, base), {})
-
-
-# ------------------------------------------------------------------ identification
-CAP_RANGE = (2.0, 400.0)        # sigma_c / sigma_t searched
-CAP_START, CAP_STEP = CAP_RATIO, 1.6
-
-
-def identify(dim: int, e_target: float, nu_target: float, ft: float, fc: float, h: float,
-             n: int | None = None, seeds: int = 3, progress=None) -> dict:
-    """The facet law's strengths from f_t and f_c on the virtual prisms of tdem.calibrate
-    (``tdem calibrate ... --failure traction``), with mu = FRICTION, RINGS rings and the
-    cohesion cap_cohesion(sigma_c, mu) held.
-
-    alpha and E_b as for the strain criterion (calibrate._fit_elastic). Every branch of the
-    surface is homogeneous of degree one in the strengths: scaling sigma_t, c, sigma_c by s
-    scales every critical load factor, hence f_t and f_c, by s. That leaves one root find on
-    k = sigma_c / sigma_t for f_c / f_t, then sigma_t = s sigma_t0 for f_t (as calibrate_strength
-    does with theta_cr / eps_cr). The validation tests (splitting, bending, biaxial) are not used.
-    """
-    from dataclasses import replace
-
-    from scipy.optimize import brentq
-
-    from .calibrate import (STRENGTH_CELLS, STRENGTH_EVENTS, TdemError, _fit_elastic, _measured,
-                            _Prism, _tell)
-    from .scene import Concrete
-    n = n or STRENGTH_CELLS[dim]
-    prism = _Prism(dim, n, h, list(range(1, seeds + 1)))
-    e_b, alpha = _fit_elastic(prism, e_target, nu_target, progress)
-    _tell(progress, f"elastic fit done: alpha = {alpha:.5g}, E_b = {e_b / 1e9:.5g} GPa")
-    events = STRENGTH_EVENTS[dim]
-    st0 = 1e6
-    cache: dict[float, tuple[float, float]] = {}
-
-    def concrete(k: float, s: float = 1.0) -> Concrete:
-        sc = k * st0 * s
-        return Concrete(E_b=e_b, alpha=alpha, eps_cr=st0 * s / e_b, theta_cr=sc / e_b, nu_b=0.2,
-                        failure="traction", sigma_t=st0 * s, cohesion=cap_cohesion(sc, FRICTION),
-                        mu=FRICTION, sigma_c=sc, rings=RINGS)
-
-    def strengths(k: float) -> tuple[float, float]:
-        if k not in cache:
-            res = prism.tests(concrete(k), events)
-            cache[k] = (float(np.mean([t["peak_stress"] for t, _ in res])),
-                        float(np.mean([c["peak_stress"] for _, c in res])))
-            t, c = cache[k]
-            _tell(progress, f"strength test {len(cache)}: sigma_c / sigma_t = {k:.4g}: f_t "
-                            f"{t / 1e6:.4g} MPa, f_c {c / 1e6:.4g} MPa, f_c / f_t {c / t:.4g} "
-                            f"(target {fc / ft:.4g})")
-        return cache[k]
-
-    def excess(log_k: float) -> float:
-        t, c = strengths(float(np.exp(log_k)))
-        return c / t - fc / ft
-
-    a, fa = np.log(CAP_START), excess(np.log(CAP_START))
-    step = np.log(CAP_STEP) * (1.0 if fa < 0 else -1.0)
-    bounds = np.log(CAP_RANGE)
-    while True:
-        b = float(np.clip(a + step, *bounds))
-        fb = excess(b)
-        if fa * fb <= 0:
-            break
-        if b in bounds:
-            reach = (fb + fc / ft) * ft
-            raise TdemError("command line", "--fc", f"out of reach of the facet law: with f_t = "
-                            f"{ft:.4g} Pa it gives f_c {'at most' if step > 0 else 'at least'} "
-                            f"{reach:.4g} Pa (sigma_c / sigma_t = {np.exp(b):.4g}, the end of "
-                            f"{list(CAP_RANGE)})", fc)
-        a, fa = b, fb
-    lo, hi = sorted((a, b))
-    k = float(np.exp(brentq(excess, lo, hi, xtol=1e-3)))
-    s = ft / strengths(k)[0]
-    fitted = concrete(k, s)
-    _tell(progress, f"strength fit done: sigma_t = {fitted.sigma_t:.4g} Pa, sigma_c = "
-                    f"{fitted.sigma_c:.4g} Pa; final tests with the fitted values")
-    out = _measured(prism, fitted, events, h, n, seeds)
-    return out | {"failure": "traction", "sigma_t": fitted.sigma_t, "cohesion": fitted.cohesion,
-                  "mu": fitted.mu, "sigma_c": fitted.sigma_c, "rings": fitted.rings}
-
-
-def concrete_toml(result: dict, source: str) -> str:
-    """calibrate.concrete_toml's table with the facet law's keys after it."""
-    from .calibrate import concrete_toml as strain_toml
-    text = strain_toml(result, source)
-    keys = [f'failure = "traction"'] + [f"{k} = {float(result[k])!r}" for k in ("sigma_t", "cohesion", "mu", "sigma_c")]
-    return text + "\n".join(keys + [f"rings = {int(result['rings'])}"]) + "\n"

@@ -14,7 +14,7 @@ ROOT = Path(__file__).resolve().parents[1]
 STAGES = {
     "errors": 0, "scene": 0, "backend": 0,
     "geometry": 1, "lattice": 1,
-    "beams": 2, "model": 2, "assembly": 2,
+    "beams": 2, "model": 2, "assembly": 2, "facet_law": 2, "traction": 3, "traction_fit": 4,
     "kernels": 3, "solver": 3, "prediction": 3, "contact": 3, "cracks": 3, "homogenize": 3, "calibrate": 3,
     "io": 3, "outdir": 3, "material": 3,
     "run": 4, "results": 4, "metrics": 4, "references": 4, "figures": 4,

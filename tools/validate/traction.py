@@ -193,7 +193,8 @@ def measure(seeds, cache, cases=("disk", "bending", "biaxial")) -> dict:
     """Every run of the validation, kept in ``cache`` (a JsonCache) by case, criterion and seed."""
     out = {}
     for failure in ("strain", "traction"):
-        c2, c3 = load_concrete(TABLES[failure, 2]), load_concrete(TABLES[failure, 3])
+        c2 = load_concrete(TABLES[failure, 2]) if {"bending", "biaxial"} & set(cases) else None
+        c3 = load_concrete(TABLES[failure, 3]) if "disk" in cases else None
         for seed in seeds:
             def keep(r, *names):
                 return {k: (float(r[k]) if k not in ("stop",) else r[k]) for k in names}
