@@ -15,10 +15,10 @@ CAP_START, CAP_STEP = CAP_RATIO, 1.6
 
 
 def identify(dim: int, e_target: float, nu_target: float, ft: float, fc: float, h: float,
-             n: int | None = None, seeds: int = 3, progress=None) -> dict:
+             n: int | None = None, seeds: int = 3, progress=None, rings: int = RINGS) -> dict:
     """The facet law's strengths from f_t and f_c on the virtual prisms of tdem.calibrate
-    (``tdem calibrate ... --failure traction``), with mu = FRICTION, RINGS rings and the
-    cohesion cap_cohesion(sigma_c, mu) held.
+    (``tdem calibrate ... --failure traction``), with mu = FRICTION, ``rings`` and the cohesion
+    cap_cohesion(sigma_c, mu) held.
 
     alpha and E_b as for the strain criterion (calibrate._fit_elastic). Every branch of the
     surface is homogeneous of degree one in the strengths: scaling sigma_t, c, sigma_c by s
@@ -38,7 +38,7 @@ def identify(dim: int, e_target: float, nu_target: float, ft: float, fc: float, 
         sc = k * st0 * s
         return Concrete(E_b=e_b, alpha=alpha, eps_cr=st0 * s / e_b, theta_cr=sc / e_b, nu_b=0.2,
                         failure="traction", sigma_t=st0 * s, cohesion=cap_cohesion(sc, FRICTION),
-                        mu=FRICTION, sigma_c=sc, rings=RINGS)
+                        mu=FRICTION, sigma_c=sc, rings=rings)
 
     def strengths(k: float) -> tuple[float, float]:
         if k not in cache:

@@ -189,9 +189,29 @@ def _cost(runs: list[dict]) -> str:
     return f"{np.mean(events):.0f} | {1e3 * secs:.1f}"
 
 
+def ring_table(rings: int, cache) -> object:
+    """The 2D C30 concrete fitted under the facet law with ``rings`` (tdem.traction_fit.identify,
+    seeds 1 to 3 as the tables), kept in ``cache``."""
+    from tdem.scene import Concrete
+    from tdem.traction_fit import identify
+    r = cache.get(f"fit/2d/rings{rings}", lambda: {k: v for k, v in identify(
+        2, 33e9, 0.2, F_T, F_C, 0.01, rings=rings).items() if not isinstance(v, dict)})
+    return Concrete(E_b=r["E_b"], alpha=r["alpha"], eps_cr=r["eps_cr"], theta_cr=r["theta_cr"],
+                    nu_b=r["nu_b"], failure="traction", sigma_t=r["sigma_t"], cohesion=r["cohesion"],
+                    mu=r["mu"], sigma_c=r["sigma_c"], rings=int(r["rings"]))
+
+
 def measure(seeds, cache, cases=("disk", "bending", "biaxial")) -> dict:
     """Every run of the validation, kept in ``cache`` (a JsonCache) by case, criterion and seed."""
     out = {}
+    if "rings" in cases:
+        for rings in (0, 1):
+            c = ring_table(rings, cache)
+            for seed in seeds:
+                for h in DEPTHS:
+                    out[f"traction, rings = {rings}", f"bending{h}", seed] = cache.get(
+                        f"rings{rings}/bending/{h}/{seed}", lambda: {k: (v if k == "stop" else float(v))
+                        for k, v in bending(c, seed, h).items() if k in ("MOR", "events", "seconds", "stop")})
     for failure in ("strain", "traction"):
         c2 = load_concrete(TABLES[failure, 2]) if {"bending", "biaxial"} & set(cases) else None
         c3 = load_concrete(TABLES[failure, 3]) if "disk" in cases else None
@@ -231,7 +251,7 @@ def section(res: dict, seeds, command: str) -> str:
             rows.append(f"| Brazilian splitting, 3D disk, f_sp / f_t | EC2 1 / 0.9 = {ref_sp:.3f}; target [1.0, 1.25] "
                         f"| {failure} | {m:.3f} (sd {sd:.3f}); split in {split} of {len(r)} | {100 * (m / ref_sp - 1):+.0f} % "
                         f"| {_cost(r)} |")
-    for failure in ("strain", "traction"):
+    for failure in ("strain", "traction", "traction, rings = 1", "traction, rings = 0"):
         mors = {}
         for h in DEPTHS:
             r = runs(failure, f"bending{h}")
@@ -267,7 +287,8 @@ ligament (the beams across the loading plane away from the strips' zones) is 90 
 split (after it the halves stand as struts on the strips, which hold them in tension too). Bending:
 2D, 10 mm cells, 0.1 m thick, span 3 h, loads at the thirds, stopped at a 30 % fall of the
 envelope. Biaxial: a 100 mm square, 10 mm cells, frictionless platens, against the uniaxial test of
-the same square. Events and ms/event: means per run (CPU: {processor() or "x86_64"}, 2 cores shared
+the same square. Rows "rings = 1" and "rings = 0": the facet law fitted again the same way with
+that averaging (tdem.traction_fit.identify, seeds 1 to 3). Events and ms/event: means per run (CPU: {processor() or "x86_64"}, 2 cores shared
 with other work: times are indicative, both criteria measured in the same session).
 """
     return head + "\n" + "\n".join(rows) + "\n"
@@ -278,7 +299,7 @@ def main(argv=None) -> int:
     from tdem.studies.report import JsonCache, replace_titled_section
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, nargs="+", default=[4, 5, 6])
-    ap.add_argument("--cases", nargs="+", default=["disk", "bending", "biaxial"])
+    ap.add_argument("--cases", nargs="+", default=["disk", "bending", "biaxial", "rings"])
     ap.add_argument("--cache", default="docs/figures/traction_runs.json")
     ap.add_argument("--write", help="write the section into this markdown file")
     args = ap.parse_args(argv)
