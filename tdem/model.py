@@ -42,6 +42,11 @@ class Model:
     traction: object = None                  # tdem.facet_law.TractionLaw under failure = "traction"
 
     @property
+    def failure(self) -> str:
+        """The concrete beams' failure criterion: "strain" (the paper's) or "traction"."""
+        return "strain" if self.traction is None else "traction"
+
+    @property
     def dim(self) -> int:
         return self.lattice.dim
 

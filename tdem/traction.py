@@ -10,9 +10,9 @@ is a closed form: the smallest lambda > 0 at which lambda (sigma_N1, tau1) meets
     cohesive-frictional  tau <= c - mu sigma_N
     compressive cap      -sigma_N <= sigma_c
 
-(sigma_t, c = ``cohesion``, mu, sigma_c in [concrete]). A beam the criterion breaks goes through
-the same break (and saw-tooth stages, its strengths following the softening line) as under the
-strain criterion; steel, plate and interface beams keep their own rules.
+(sigma_t, c = ``cohesion``, mu, sigma_c in [concrete]). This module holds the law's element
+physics (the per-beam factors, a Taichi loop, and the facet tractions); tdem.laws.traction runs it
+in the event loop, tdem.traction_fit identifies it.
 """
 from dataclasses import dataclass
 
@@ -152,59 +152,3 @@ def traction_beams(model) -> np.ndarray:
     """(B,) bool: the beams the facet law governs (concrete beams that can break)."""
     lat = model.lattice
     return (lat.beam_kind == KIND_CONCRETE) & (model.inv_eps_cr > 0)
-
-
-# ------------------------------------------------------------------ the event loop's hook
-class TractionMixin:
-    """Put before Predictor in a class's bases: the critical load factors of the beams the law
-    governs come from the facet law, the others' from their own rules; ties go to the smallest
-    beam index within the Predictor's TIE_TOL, as everywhere."""
-
-    def __init__(self, model, dofmap, analysis=None, file: str = "scene", **knobs):
-        super().__init__(model, dofmap, analysis, file, **knobs)
-        law = model.traction
-        self.law = law
-        self.facet = FacetStress(model, self.ke, law.rings)
-        self.governed = traction_beams(model)
-        b = model.lattice.beam_count
-        self._coef = np.zeros((b, 4))
-        self._coef[:, 0], self._coef[:, 1] = 1.0 / law.sigma_t, 1.0 / law.cohesion
-        self._coef[:, 2], self._coef[:, 3] = law.mu, 1.0 / law.sigma_c
-
-    def _solve(self):
-        u, ev = super()._solve()
-        return u, self.with_traction(u, ev)
-
-    def strength_scale(self) -> np.ndarray:
-        """(B,) each beam's strengths relative to the intact ones (the saw-tooth stage)."""
-        if not self.softening:
-            return np.ones(len(self.governed))
-        return softening_stress(self.tooth, np.maximum(self.model.soften, 1.0))
-
-    def with_traction(self, u: np.ndarray, ev):
-        from .prediction import BROKEN, TIE_TOL
-        state = self.beam_state
-        share = 2.0 ** -self.tooth.astype(np.float64) if self.softening else None
-        sn, tau = self.facet.tractions(u, state != BROKEN, share, state == 0)
-        coef = self._coef
-        if self.softening:
-            scale = self.strength_scale()
-            coef = coef.copy()
-            coef[:, 0] /= scale
-            coef[:, 1] /= scale
-            coef[:, 3] /= scale
-        active = self.governed & (state == 0)
-        lam = np.array(ev.lam)
-        lam[self.governed] = traction_factors(sn, tau, coef, active)[self.governed]
-        m = float(lam.min()) if len(lam) else np.inf
-        if np.isfinite(m):
-            minimum = (m, int(np.flatnonzero(lam <= m * (1.0 + TIE_TOL))[0]))
-        else:
-            minimum = (np.inf, -1)
-        self.sigma_n, self.tau = sn, tau
-        return ev._replace(lam=lam, minimum=minimum)
-
-
-def predictor_class(base):
-    """The event loop class of ``base`` (Predictor or a subclass) under the facet law."""
-    return type("Traction" + base.__name__, (TractionMixin, base), {})

@@ -6,11 +6,11 @@ import pytest
 
 from tdem.assembly import element_stack, make_dofmap
 from tdem.calibrate import prism_sample
-from tdem.contact import make_predictor
 from tdem.lattice import build_lattice
 from tdem.material import uniaxial_setup
 from tdem.geometry import Solid
 from tdem.model import build_model
+from tdem.prediction import Predictor
 from tdem.scene import Concrete, LatticeSpec
 from tdem.traction import (FacetStress, law_of, softening_stress, traction_factors,
                            traction_factors_np)
@@ -96,7 +96,7 @@ def _predictor(dim=2, cells=(12, 6), mode="tension", concrete=CONCRETE, randomne
     lat = build_lattice(LatticeSpec(tuple(cells), randomness), solid, seed=seed, file="t")
     model = build_model(lat, concrete)
     setup = uniaxial_setup(model, solid, 0, mode, "frictionless")
-    return make_predictor(model, setup.dofmap), setup
+    return Predictor(model, setup.dofmap), setup
 
 
 @pytest.mark.parametrize("dim,cells", [(2, (12, 6)), (3, (6, 3, 3))])
@@ -104,14 +104,15 @@ def test_event_factor_is_exact_on_a_lattice(dim, cells):
     """Tractions are linear in u; at the event's lambda the critical beam is on the surface and
     no intact governed beam outside it; a bisection on the whole lattice finds the same lambda."""
     pred, _ = _predictor(dim, cells)
-    u, ev = pred._solve()
+    u, ev = pred.solve_drift()
     lam, beam = ev.minimum
-    sn, tau = pred.facet.tractions(u, pred.beam_state == 0)
-    sn2, tau2 = pred.facet.tractions(2.5 * u, pred.beam_state == 0)
+    tr = pred.law("traction")
+    intact = pred.state.beam_state == 0
+    sn, tau = tr.facet.tractions(u, intact)
+    sn2, tau2 = tr.facet.tractions(2.5 * u, intact)
     assert np.allclose(sn2, 2.5 * sn, rtol=1e-12, atol=1e-12 * np.abs(sn).max())
     assert np.allclose(tau2, 2.5 * tau, rtol=1e-12, atol=1e-12 * np.abs(tau).max())
-    law = pred.law
-    g = pred.governed
+    law, g = tr.law, tr.governed
 
     def any_out(x):
         return bool(np.any(violated(x, sn[g], tau[g], law.sigma_t, law.cohesion, law.mu, law.sigma_c)))
@@ -131,18 +132,22 @@ def test_regular_lattice_uniaxial_closed_form(mode, strength):
     sigma = sigma_c in compression (the facets across the load carry sigma_N = sigma, tau = 0)."""
     pred, setup = _predictor(2, (12, 6), mode, randomness=0.0)
     ev = pred.step()
+    tr = pred.law("traction")
     stress = ev.force / setup.area
-    assert stress == pytest.approx(getattr(pred.law, strength), rel=1e-9)
-    assert pred.sigma_n[ev.beam] * ev.load_factor == pytest.approx(
-        (1 if mode == "tension" else -1) * getattr(pred.law, strength), rel=1e-12)
+    assert ev.kind == "traction"
+    assert stress == pytest.approx(getattr(tr.law, strength), rel=1e-9)
+    assert tr.sigma_n[ev.beam] * ev.load_factor == pytest.approx(
+        (1 if mode == "tension" else -1) * getattr(tr.law, strength), rel=1e-12)
 
 
 def test_strain_criterion_is_untouched():
-    """failure = "strain" builds no facet law: the Predictor the paper's scenes have."""
+    """failure = "strain" builds no facet law: the laws the paper's scenes have; "traction"
+    replaces the strain law."""
     from dataclasses import replace
-    from tdem.prediction import Predictor
     pred, _ = _predictor(concrete=replace(CONCRETE, failure="strain"))
-    assert type(pred) is Predictor and pred.model.traction is None
+    assert [law.name for law in pred.laws] == ["strain"] and pred.model.traction is None
+    pred, _ = _predictor()
+    assert [law.name for law in pred.laws] == ["traction"] and pred.model.failure == "traction"
 
 
 BASE = {"name": "t", "dim": 2, "seed": 1, "geometry": {"box": [0.2, 0.1]},
@@ -199,3 +204,29 @@ def test_calibrate_failure_needs_strengths(tdem_cli):
     rc, stdout, stderr = tdem_cli(["calibrate", "--dim", "2", "--E", "32e9", "--nu", "0.2",
                                    "--failure", "traction"])
     assert rc == 2 and stderr.strip().startswith("error: command line: --failure: ")
+
+
+def test_saw_tooth_under_the_facet_law_resumes_bitwise(tmp_path):
+    """With G_F the saw-tooth law takes the facet law's beam while it has teeth left (events of
+    both kinds), the strengths follow the softening line, and a run cut short and resumed is the
+    uninterrupted run's, file for file."""
+    from helpers import assert_same_run, plate, scene
+    from tdem.run import run_scene
+    data = plate(cells=(12, 6), max_events=24)
+    data["concrete"] = {**data["concrete"], "failure": "traction", "G_F": 60.0}
+    data["output"]["every"] = 4
+    full = run_scene(scene(data), tmp_path / "full")
+    run_scene(scene(data), tmp_path / "part", max_events=9)
+    resumed = run_scene(scene(data), tmp_path / "part", resume=True)
+    assert full["events"] == resumed["events"] == 24
+    ops = np.load(tmp_path / "part" / "checkpoint.npz")["ops"][:, 0].tolist()
+    assert ops.count(9) > 0 and ops.count(0) > 0          # saw-tooth steps and breaks
+    assert_same_run(tmp_path / "full", tmp_path / "part")
+
+
+def test_contact_is_refused_with_the_facet_law(tdem_cli, tmp_path):
+    data = {**BASE, "concrete": {**BASE["concrete"], "failure": "traction"},
+            "analysis": {**BASE["analysis"], "contact": "axial"}}
+    path = write_scene(tmp_path, data)
+    rc, stdout, stderr = tdem_cli(["run", path, "-o", tmp_path / "out"])
+    assert rc == 2 and stderr.strip().splitlines()[0].startswith(f"error: {path}: analysis.contact: ")

@@ -16,11 +16,11 @@ import numpy as np
 import tdem  # noqa: F401 - the package (Taichi is started below)
 from tdem.assembly import make_dofmap
 from tdem.backend import init_taichi
-from tdem.contact import make_predictor
 from tdem.geometry import Solid
 from tdem.lattice import build_lattice
 from tdem.material import envelope_fell
 from tdem.model import build_model
+from tdem.prediction import Predictor
 from tdem.scene import LatticeSpec, load_concrete
 
 DROP = 0.3           # a run stops once the post-peak envelope falls below this fraction of its peak
@@ -33,11 +33,11 @@ def events_curve(model, dofmap, force_of, max_events: int, drop: float = DROP, w
     weights of the beams of a ligament; the run also stops once the broken ones hold ``cut`` of
     their sum (the ligament is split). Returns the forces, the events, the stop, the seconds
     and the broken share of the ligament after each event."""
-    pred = make_predictor(model, dofmap)
+    pred = Predictor(model, dofmap)
     forces, peak, reason, split = [], 0.0, "max_events", []
     total = float(watch.sum()) if watch is not None else 0.0
     t0 = time.perf_counter()
-    while pred.events < max_events:
+    while pred.state.events < max_events:
         try:
             ev = pred.step()
         except StopIteration:
@@ -46,7 +46,7 @@ def events_curve(model, dofmap, force_of, max_events: int, drop: float = DROP, w
         forces.append(force_of(ev))
         peak = max(peak, forces[-1])
         if watch is not None:
-            split.append(float(watch[pred.beam_state != 0].sum()) / total)
+            split.append(float(watch[pred.state.beam_state != 0].sum()) / total)
             if split[-1] >= cut:
                 reason = "split"
                 break
