@@ -189,13 +189,41 @@ def _cost(runs: list[dict]) -> str:
     return f"{np.mean(events):.0f} | {1e3 * secs:.1f}"
 
 
-def ring_table(rings: int, cache) -> object:
-    """The 2D C30 concrete fitted under the facet law with ``rings`` (tdem.traction_fit.identify,
-    seeds 1 to 3 as the tables), kept in ``cache``."""
+class SharedCache:
+    """A JsonCache that several runs of this tool may fill at once: each new result is written
+    into the file as it is then (read again just before), so no run drops another's."""
+
+    def __init__(self, path):
+        from pathlib import Path
+        self.path = Path(path)
+
+    def _read(self) -> dict:
+        import json
+        return json.loads(self.path.read_text()) if self.path.is_file() else {}
+
+    def get(self, key: str, fn):
+        import json
+        from tdem import io
+        data = self._read()
+        if key not in data:
+            value = fn()
+            data = self._read()
+            data[key] = value
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            io.atomic_write(self.path, json.dumps(data, indent=1, sort_keys=True).encode())
+        return data[key]
+
+
+def ring_table(rings: int, cache, dim: int = 2) -> object:
+    """The C30 concrete fitted under the facet law with ``rings`` (tdem.traction_fit.identify,
+    seeds 1 to 3 as the tables; 3D on the 12 x 6 x 6 prism of c30_3d_traction.toml), kept in
+    ``cache``."""
     from tdem.scene import Concrete
     from tdem.traction_fit import identify
-    r = cache.get(f"fit/2d/rings{rings}", lambda: {k: v for k, v in identify(
-        2, 33e9, 0.2, F_T, F_C, 0.01, rings=rings).items() if not isinstance(v, dict)})
+    key = f"fit/2d/rings{rings}" if dim == 2 else f"fit/3d/rings{rings}"
+    r = cache.get(key, lambda: {k: v for k, v in identify(
+        dim, 33e9, 0.2, F_T, F_C, 0.01, n=None if dim == 2 else 6, rings=rings).items()
+        if not isinstance(v, dict)})
     return Concrete(E_b=r["E_b"], alpha=r["alpha"], eps_cr=r["eps_cr"], theta_cr=r["theta_cr"],
                     nu_b=r["nu_b"], failure="traction", sigma_t=r["sigma_t"], cohesion=r["cohesion"],
                     mu=r["mu"], sigma_c=r["sigma_c"], rings=int(r["rings"]))
@@ -204,6 +232,12 @@ def ring_table(rings: int, cache) -> object:
 def measure(seeds, cache, cases=("disk", "bending", "biaxial")) -> dict:
     """Every run of the validation, kept in ``cache`` (a JsonCache) by case, criterion and seed."""
     out = {}
+    if "disk_rings" in cases:
+        c = ring_table(0, cache, 3)
+        for seed in seeds:
+            out["traction, rings = 0", "disk", seed] = cache.get(f"rings0/disk/{seed}", lambda: {
+                k: (v if k == "stop" else float(v)) for k, v in brazilian(c, seed).items()
+                if k in ("f_sp", "events", "seconds", "stop", "particles")})
     if "rings" in cases:
         for rings in (0, 1):
             c = ring_table(rings, cache)
@@ -243,7 +277,7 @@ def section(res: dict, seeds, command: str) -> str:
     def runs(failure, case):
         return [res[failure, case, s] for s in seeds if (failure, case, s) in res]
     ref_sp = splitting_strength(F_T) / F_T
-    for failure in ("strain", "traction"):
+    for failure in ("strain", "traction", "traction, rings = 0"):
         r = runs(failure, "disk")
         if r:
             m, sd = _stats([x["f_sp"] / F_T for x in r])
@@ -296,15 +330,15 @@ with other work: times are indicative, both criteria measured in the same sessio
 
 def main(argv=None) -> int:
     from pathlib import Path
-    from tdem.studies.report import JsonCache, replace_titled_section
+    from tdem.studies.report import replace_titled_section
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, nargs="+", default=[4, 5, 6])
-    ap.add_argument("--cases", nargs="+", default=["disk", "bending", "biaxial", "rings"])
+    ap.add_argument("--cases", nargs="+", default=["disk", "bending", "biaxial", "rings", "disk_rings"])
     ap.add_argument("--cache", default="docs/figures/traction_runs.json")
     ap.add_argument("--write", help="write the section into this markdown file")
     args = ap.parse_args(argv)
     init_taichi("cpu")
-    res = measure(args.seeds, JsonCache(Path(args.cache)), args.cases)
+    res = measure(args.seeds, SharedCache(Path(args.cache)), args.cases)
     text = section(res, args.seeds, "python tools/validate/traction.py --write docs/validation.md")
     print(text)
     if args.write:
