@@ -26,16 +26,13 @@ from tdem.scene import LatticeSpec, load_concrete
 DROP = 0.3           # a run stops once the post-peak envelope falls below this fraction of its peak
 
 
-def events_curve(model, dofmap, force_of, max_events: int, drop: float = DROP, watch=None,
-                 cut: float = 1.0) -> dict:
+def events_curve(model, dofmap, force_of, max_events: int, drop: float = DROP, split=None) -> dict:
     """Run the event loop until the envelope falls below ``drop`` x the peak, the loaded part is
-    cut off, or ``max_events``; ``force_of(event)`` gives the recorded force. ``watch``: (B,)
-    weights of the beams of a ligament; the run also stops once the broken ones hold ``cut`` of
-    their sum (the ligament is split). Returns the forces, the events, the stop, the seconds
-    and the broken share of the ligament after each event."""
+    cut off, or ``max_events``; ``force_of(event)`` gives the recorded force. ``split``: a
+    function of the beam states, true once the specimen is split (the run stops there too).
+    Returns the forces, the events, the stop and the seconds."""
     pred = Predictor(model, dofmap)
-    forces, peak, reason, split = [], 0.0, "max_events", []
-    total = float(watch.sum()) if watch is not None else 0.0
+    forces, peak, reason = [], 0.0, "max_events"
     t0 = time.perf_counter()
     while pred.state.events < max_events:
         try:
@@ -45,11 +42,9 @@ def events_curve(model, dofmap, force_of, max_events: int, drop: float = DROP, w
             break
         forces.append(force_of(ev))
         peak = max(peak, forces[-1])
-        if watch is not None:
-            split.append(float(watch[pred.state.beam_state != 0].sum()) / total)
-            if split[-1] >= cut:
-                reason = "split"
-                break
+        if split is not None and ev.beams.size and split(pred.state.beam_state):
+            reason = "split"
+            break
         if ev.disconnected:
             reason = "disconnected"
             break
@@ -57,10 +52,9 @@ def events_curve(model, dofmap, force_of, max_events: int, drop: float = DROP, w
             reason = "force_drop"
             break
     return {"forces": np.array(forces), "events": len(forces), "stop": reason,
-            "seconds": time.perf_counter() - t0, "split": np.array(split)}
+            "seconds": time.perf_counter() - t0}
 
 
-SPLIT = 0.9          # a disk is split once its ligament's broken beams hold this share of its facets
 # ------------------------------------------------------------------ Brazilian splitting (3D mesh disk)
 def disk_lattice(diameter: float, length: float, cells: int, seed: int, sections: int = 64):
     """(solid, lattice) of a cylinder of axis z, ``cells`` grid cells across its diameter."""
@@ -78,8 +72,8 @@ def brazilian(concrete, seed: int, diameter: float = 0.15, length: float = 0.03,
               strip: float = 0.1, max_events: int = 3000) -> dict:
     """Splitting of a disk between two rigid frictionless strips of width strip x D along y: the
     particles within one cell of the top and bottom generatrices and |x - D/2| <= b/2, u_y held
-    at the bottom and imposed at the top. The run stops at the split (SPLIT of the ligament's
-    facets broken), a 70 % fall of the envelope or max_events. f_sp = 2 P / (pi D L), P the
+    at the bottom and imposed at the top. The run stops at the split (``split`` below), a 70 %
+    fall of the envelope or max_events. f_sp = 2 P / (pi D L), P the
     largest force before the stop."""
     solid, lat = disk_lattice(diameter, length, cells, seed)
     model = build_model(lat, concrete)
@@ -96,12 +90,23 @@ def brazilian(concrete, seed: int, diameter: float = 0.15, length: float = 0.03,
             (pin[:1], 0, 0.0, "pin"), (pin[:1], 2, 0.0, "pin"), (np.array([other]), 0, 0.0, "pin")]
     dofmap = make_dofmap(6, lat.particle_count, cons)
     scale = 1e-4 * diameter
-    # the ligament: the beams across the loading plane x = D/2 away from the strips' zones
-    a, b = lat.points[lat.beam_nodes[:, 0], 0], lat.points[lat.beam_nodes[:, 1], 0]
-    mid = 0.5 * (lat.points[lat.beam_nodes[:, 0], 1] + lat.points[lat.beam_nodes[:, 1], 1])
-    across = ((a - diameter / 2) * (b - diameter / 2) < 0) & (np.abs(mid - diameter / 2) < diameter / 2 - 2 * h)
-    watch = np.where(across, lat.beam_facet * np.abs(lat.beam_normal[:, 0]), 0.0)
-    out = events_curve(model, dofmap, lambda ev: ev.force, max_events, watch=watch, cut=SPLIT)
+    # split: within the band away from the strips' zones (|y - D/2| < D/2 - 2 h), the particles
+    # beyond D/6 left of the loading plane no longer linked to those beyond D/6 right of it
+    band = np.abs(y - diameter / 2) < diameter / 2 - 2 * h
+    left, right = np.flatnonzero(band & (x < -diameter / 6)), np.flatnonzero(band & (x > diameter / 6))
+    inner = band[lat.beam_nodes[:, 0]] & band[lat.beam_nodes[:, 1]]
+
+    def split(state) -> bool:
+        from scipy.sparse import csr_matrix
+        from scipy.sparse.csgraph import connected_components
+        keep = inner & (state == 0)
+        nodes = lat.beam_nodes[keep]
+        n = lat.particle_count
+        _, labels = connected_components(csr_matrix((np.ones(len(nodes)), (nodes[:, 0], nodes[:, 1])),
+                                                    shape=(n, n)), directed=False)
+        return not np.intersect1d(labels[left], labels[right]).size
+
+    out = events_curve(model, dofmap, lambda ev: ev.force, max_events, split=split)
     p = out["forces"].max() if out["events"] else 0.0
     return out | {"f_sp": 2.0 * p / (np.pi * diameter * length), "particles": lat.particle_count,
                   "beams": lat.beam_count, "strip_particles": (len(top), len(bottom)), "scale": scale}
@@ -317,8 +322,10 @@ on seeds 1 to 3; these runs use seeds {", ".join(map(str, seeds))}, which no fit
 disk of D = 150 mm, L = 30 mm, 20 cells across (7.5 mm, the 3D tables' prisms scaled: stresses do
 not depend on the cell size), rigid frictionless strips b / D = 0.1 (u_y imposed on the particles
 within one cell of the generatrices); f_sp = 2 P / (pi D L) with P the largest force before the
-ligament (the beams across the loading plane away from the strips' zones) is 90 % broken, the
-split (after it the halves stand as struts on the strips, which hold them in tension too). Bending:
+split: within the band |y - D/2| < D/2 - 2 cells (away from the strips' zones) the particles more
+than D/6 left of the loading plane are no longer linked to those more than D/6 right of it (after
+it the halves stand as struts on the strips, which hold them in tension too); a run that does not
+split stops at a 70 % fall of the envelope or 3,000 events. Bending:
 2D, 10 mm cells, 0.1 m thick, span 3 h, loads at the thirds, stopped at a 30 % fall of the
 envelope. Biaxial: a 100 mm square, 10 mm cells, frictionless platens, against the uniaxial test of
 the same square. Rows "rings = 1" and "rings = 0": the facet law fitted again the same way with
