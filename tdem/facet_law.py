@@ -11,7 +11,7 @@ import numpy as np
 # cap's (cap_cohesion).
 CAP_RATIO = 13.0
 FRICTION = 0.5
-RINGS = 2
+RINGS = 0
 
 
 @dataclass(frozen=True)

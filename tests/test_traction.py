@@ -77,7 +77,7 @@ def test_defaults_follow_the_beams_tensile_stress():
     assert law.sigma_t == pytest.approx(4e6, rel=1e-15)
     assert law.sigma_c == pytest.approx(13 * 4e6, rel=1e-15)
     assert law.cohesion == pytest.approx(law.sigma_c * (np.sqrt(1 + 0.25) - 0.5) / 2, rel=1e-15)
-    assert law.mu == 0.5 and law.rings == 2
+    assert law.mu == 0.5 and law.rings == 0
 
 
 def test_softening_line_stress():
@@ -91,6 +91,7 @@ def test_softening_line_stress():
 
 
 def _predictor(dim=2, cells=(12, 6), mode="tension", concrete=CONCRETE, randomness=1.0, seed=2):
+    """The event loop of a uniaxial test of a (2n x n) box under the facet law."""
     h = 0.01
     solid = Solid(dim, np.zeros(dim), np.array(cells, float) * h)
     lat = build_lattice(LatticeSpec(tuple(cells), randomness), solid, seed=seed, file="t")
@@ -99,11 +100,12 @@ def _predictor(dim=2, cells=(12, 6), mode="tension", concrete=CONCRETE, randomne
     return Predictor(model, setup.dofmap), setup
 
 
-@pytest.mark.parametrize("dim,cells", [(2, (12, 6)), (3, (6, 3, 3))])
-def test_event_factor_is_exact_on_a_lattice(dim, cells):
+@pytest.mark.parametrize("dim,cells,rings", [(2, (12, 6), 2), (2, (12, 6), 0), (3, (6, 3, 3), 2)])
+def test_event_factor_is_exact_on_a_lattice(dim, cells, rings):
     """Tractions are linear in u; at the event's lambda the critical beam is on the surface and
     no intact governed beam outside it; a bisection on the whole lattice finds the same lambda."""
-    pred, _ = _predictor(dim, cells)
+    from dataclasses import replace
+    pred, _ = _predictor(dim, cells, concrete=replace(CONCRETE, rings=rings))
     u, ev = pred.solve_drift()
     lam, beam = ev.minimum
     tr = pred.law("traction")
@@ -125,12 +127,14 @@ def test_event_factor_is_exact_on_a_lattice(dim, cells):
     assert violated(lam * (1 + 1e-9), sn[beam], tau[beam], law.sigma_t, law.cohesion, law.mu, law.sigma_c)
 
 
-@pytest.mark.parametrize("mode,strength", [("tension", "sigma_t"), ("compression", "sigma_c")])
-def test_regular_lattice_uniaxial_closed_form(mode, strength):
+@pytest.mark.parametrize("mode,strength,rings", [("tension", "sigma_t", 2), ("compression", "sigma_c", 2),
+                                                 ("tension", "sigma_t", 0)])
+def test_regular_lattice_uniaxial_closed_form(mode, strength, rings):
     """On the regular grid (randomness 0) a uniaxial stress sigma gives every interior particle
     the Love-Weber stress sigma exactly: the first event is at sigma = sigma_t in tension and
     sigma = sigma_c in compression (the facets across the load carry sigma_N = sigma, tau = 0)."""
-    pred, setup = _predictor(2, (12, 6), mode, randomness=0.0)
+    from dataclasses import replace
+    pred, setup = _predictor(2, (12, 6), mode, concrete=replace(CONCRETE, rings=rings), randomness=0.0)
     ev = pred.step()
     tr = pred.law("traction")
     stress = ev.force / setup.area

@@ -24,6 +24,7 @@ from tdem.prediction import Predictor
 from tdem.scene import LatticeSpec, load_concrete
 
 DROP = 0.3           # a run stops once the post-peak envelope falls below this fraction of its peak
+SPLIT = 0.9          # a disk is split once broken facets cross this share of its ligament's cells
 
 
 def events_curve(model, dofmap, force_of, max_events: int, drop: float = DROP, split=None) -> dict:
@@ -90,21 +91,19 @@ def brazilian(concrete, seed: int, diameter: float = 0.15, length: float = 0.03,
             (pin[:1], 0, 0.0, "pin"), (pin[:1], 2, 0.0, "pin"), (np.array([other]), 0, 0.0, "pin")]
     dofmap = make_dofmap(6, lat.particle_count, cons)
     scale = 1e-4 * diameter
-    # split: within the band away from the strips' zones (|y - D/2| < D/2 - 2 h), the particles
-    # beyond D/6 left of the loading plane no longer linked to those beyond D/6 right of it
-    band = np.abs(y - diameter / 2) < diameter / 2 - 2 * h
-    left, right = np.flatnonzero(band & (x < -diameter / 6)), np.flatnonzero(band & (x > diameter / 6))
-    inner = band[lat.beam_nodes[:, 0]] & band[lat.beam_nodes[:, 1]]
+    # split: the ligament, cells of one grid cell in (y, z) over the band |y - D/2| < D/2 - 2 h
+    # (away from the strips' zones), crossed by broken facets facing x (|n_x| > 0.5) whose
+    # centroids lie within D/6 of the loading plane, over SPLIT of its cells
+    cy, cz = lat.beam_centroid[:, 1], lat.beam_centroid[:, 2]
+    facing = (np.abs(lat.beam_normal[:, 0]) > 0.5) & (np.abs(lat.beam_centroid[:, 0] - diameter / 2) < diameter / 6)
+    inband = facing & (np.abs(cy - diameter / 2) < diameter / 2 - 2 * h)
+    nz = max(1, int(round(length / h)))
+    cell = np.floor((cy - 2 * h) / h).astype(np.int64) * nz + np.clip(np.floor(cz / (length / nz)), 0, nz - 1).astype(np.int64)
+    cells = np.unique(cell[inband])
 
     def split(state) -> bool:
-        from scipy.sparse import csr_matrix
-        from scipy.sparse.csgraph import connected_components
-        keep = inner & (state == 0)
-        nodes = lat.beam_nodes[keep]
-        n = lat.particle_count
-        _, labels = connected_components(csr_matrix((np.ones(len(nodes)), (nodes[:, 0], nodes[:, 1])),
-                                                    shape=(n, n)), directed=False)
-        return not np.intersect1d(labels[left], labels[right]).size
+        hit = np.unique(cell[inband & (state != 0)])
+        return len(hit) >= SPLIT * len(cells)
 
     out = events_curve(model, dofmap, lambda ev: ev.force, max_events, split=split)
     p = out["forces"].max() if out["events"] else 0.0
@@ -237,20 +236,19 @@ def ring_table(rings: int, cache, dim: int = 2) -> object:
 def measure(seeds, cache, cases=("disk", "bending", "biaxial")) -> dict:
     """Every run of the validation, kept in ``cache`` (a JsonCache) by case, criterion and seed."""
     out = {}
-    if "disk_rings" in cases:
-        c = ring_table(0, cache, 3)
-        for seed in seeds:
-            out["traction, rings = 0", "disk", seed] = cache.get(f"rings0/disk/{seed}", lambda: {
-                k: (v if k == "stop" else float(v)) for k, v in brazilian(c, seed).items()
-                if k in ("f_sp", "events", "seconds", "stop", "particles")})
-    if "rings" in cases:
-        for rings in (0, 1):
+    if "rings" in cases:                 # the facet law with 1 and 2 rings of averaging
+        for rings in (1, 2):
             c = ring_table(rings, cache)
             for seed in seeds:
                 for h in DEPTHS:
                     out[f"traction, rings = {rings}", f"bending{h}", seed] = cache.get(
                         f"rings{rings}/bending/{h}/{seed}", lambda: {k: (v if k == "stop" else float(v))
                         for k, v in bending(c, seed, h).items() if k in ("MOR", "events", "seconds", "stop")})
+        c = ring_table(2, cache, 3)
+        for seed in seeds:
+            out["traction, rings = 2", "disk", seed] = cache.get(f"rings2/disk/{seed}", lambda: {
+                k: (v if k == "stop" else float(v)) for k, v in brazilian(c, seed).items()
+                if k in ("f_sp", "events", "seconds", "stop", "particles")})
     for failure in ("strain", "traction"):
         c2 = load_concrete(TABLES[failure, 2]) if {"bending", "biaxial"} & set(cases) else None
         c3 = load_concrete(TABLES[failure, 3]) if "disk" in cases else None
@@ -282,7 +280,7 @@ def section(res: dict, seeds, command: str) -> str:
     def runs(failure, case):
         return [res[failure, case, s] for s in seeds if (failure, case, s) in res]
     ref_sp = splitting_strength(F_T) / F_T
-    for failure in ("strain", "traction", "traction, rings = 0"):
+    for failure in ("strain", "traction", "traction, rings = 2"):
         r = runs(failure, "disk")
         if r:
             m, sd = _stats([x["f_sp"] / F_T for x in r])
@@ -290,7 +288,7 @@ def section(res: dict, seeds, command: str) -> str:
             rows.append(f"| Brazilian splitting, 3D disk, f_sp / f_t | EC2 1 / 0.9 = {ref_sp:.3f}; target [1.0, 1.25] "
                         f"| {failure} | {m:.3f} (sd {sd:.3f}); split in {split} of {len(r)} | {100 * (m / ref_sp - 1):+.0f} % "
                         f"| {_cost(r)} |")
-    for failure in ("strain", "traction", "traction, rings = 1", "traction, rings = 0"):
+    for failure in ("strain", "traction", "traction, rings = 1", "traction, rings = 2"):
         mors = {}
         for h in DEPTHS:
             r = runs(failure, f"bending{h}")
@@ -322,14 +320,15 @@ on seeds 1 to 3; these runs use seeds {", ".join(map(str, seeds))}, which no fit
 disk of D = 150 mm, L = 30 mm, 20 cells across (7.5 mm, the 3D tables' prisms scaled: stresses do
 not depend on the cell size), rigid frictionless strips b / D = 0.1 (u_y imposed on the particles
 within one cell of the generatrices); f_sp = 2 P / (pi D L) with P the largest force before the
-split: within the band |y - D/2| < D/2 - 2 cells (away from the strips' zones) the particles more
-than D/6 left of the loading plane are no longer linked to those more than D/6 right of it (after
-it the halves stand as struts on the strips, which hold them in tension too); a run that does not
+split: broken facets facing x within D/6 of the loading plane cross 90 % of the ligament (its
+cells of one grid cell in y and z, away from the strips' zones: |y - D/2| < D/2 - 2 cells); after
+it the halves stand as struts on the strips, which hold them in tension too. A run that does not
 split stops at a 70 % fall of the envelope or 3,000 events. Bending:
 2D, 10 mm cells, 0.1 m thick, span 3 h, loads at the thirds, stopped at a 30 % fall of the
 envelope. Biaxial: a 100 mm square, 10 mm cells, frictionless platens, against the uniaxial test of
-the same square. Rows "rings = 1" and "rings = 0": the facet law fitted again the same way with
-that averaging (tdem.traction_fit.identify, seeds 1 to 3). Events and ms/event: means per run (CPU: {processor() or "x86_64"}, 2 cores shared
+the same square. "traction" is the law's default, the particles' own stresses (`rings = 0`);
+rows "rings = 1" and "rings = 2": the law fitted again the same way with that averaging
+(tdem.traction_fit.identify, seeds 1 to 3, the tables' prisms). Events and ms/event: means per run (CPU: {processor() or "x86_64"}, 2 cores shared
 with other work: times are indicative, both criteria measured in the same session).
 """
     return head + "\n" + "\n".join(rows) + "\n"
@@ -340,7 +339,7 @@ def main(argv=None) -> int:
     from tdem.studies.report import replace_titled_section
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, nargs="+", default=[4, 5, 6])
-    ap.add_argument("--cases", nargs="+", default=["disk", "bending", "biaxial", "rings", "disk_rings"])
+    ap.add_argument("--cases", nargs="+", default=["disk", "bending", "biaxial", "rings"])
     ap.add_argument("--cache", default="docs/figures/traction_runs.json")
     ap.add_argument("--write", help="write the section into this markdown file")
     args = ap.parse_args(argv)
