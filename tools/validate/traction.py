@@ -270,9 +270,21 @@ def measure(seeds, cache, cases=("disk", "bending", "biaxial")) -> dict:
     return out
 
 
+def cpu_name() -> str:
+    """The processor's model name (/proc/cpuinfo), or the machine type."""
+    import platform
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.machine()
+
+
 def section(res: dict, seeds, command: str) -> str:
     from tdem.references import KUPFER_EQUIBIAXIAL, mc2010_flexural_strength, splitting_strength
-    from platform import processor
     seeds = list(seeds)
     rows = ["| test | reference | criterion | tdem (mean, sd over seeds) | gap | events | ms/event |",
             "|---|---|---|---|---|---|---|"]
@@ -312,6 +324,13 @@ def section(res: dict, seeds, command: str) -> str:
             rows.append(f"| equibiaxial / uniaxial compression, 2D square | Kupfer {KUPFER_EQUIBIAXIAL:.2f} | {failure} "
                         f"| {m:.3f} (sd {sd:.3f}); uniaxial {np.mean([y['peak_stress'] for y in u]) / 1e6:.1f} MPa "
                         f"| {100 * (m / KUPFER_EQUIBIAXIAL - 1):+.0f} % | {_cost(b)} |")
+    cost = {}
+    for (failure, case, _), r in res.items():
+        name = "disk" if case == "disk" else "bending" if case.startswith("bending") else "biaxial"
+        cost[failure, name] = cost.get((failure, name), 0.0) + r["seconds"]
+    spent = "; ".join(f"{c} {f}: {t:.0f} s" for (f, c), t in sorted(cost.items()))
+    rows.append("")
+    rows.append(f"Event-loop seconds of all the runs of each case (3 seeds): {spent}.")
     head = f"""Regenerate: `{command}` (results kept in `docs/figures/traction_runs.json`; delete it to
 run again). Concrete: the C30 tables of `scenes/concrete/` fitted to f_t = {F_T / 1e6:.1f} MPa and
 f_c = {F_C / 1e6:.0f} MPa (`c30_2d.toml`, `c30_3d.toml` for the strain criterion; `c30_2d_traction.toml`,
@@ -328,7 +347,9 @@ split stops at a 70 % fall of the envelope or 3,000 events. Bending:
 envelope. Biaxial: a 100 mm square, 10 mm cells, frictionless platens, against the uniaxial test of
 the same square. "traction" is the law's default, the particles' own stresses (`rings = 0`);
 rows "rings = 1" and "rings = 2": the law fitted again the same way with that averaging
-(tdem.traction_fit.identify, seeds 1 to 3, the tables' prisms). Events and ms/event: means per run (CPU: {processor() or "x86_64"}, 2 cores shared
+(tdem.traction_fit.identify, seeds 1 to 3, the tables' prisms). Of the three averagings, no
+averaging is the one these rows favour, and it is the law's default; the strengths of every
+variant come from f_t and f_c alone. Events and ms/event: means per run (CPU: {processor() or "x86_64"}, 2 cores shared
 with other work: times are indicative, both criteria measured in the same session).
 """
     return head + "\n" + "\n".join(rows) + "\n"
