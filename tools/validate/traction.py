@@ -349,7 +349,7 @@ the same square. "traction" is the law's default, the particles' own stresses (`
 rows "rings = 1" and "rings = 2": the law fitted again the same way with that averaging
 (tdem.traction_fit.identify, seeds 1 to 3, the tables' prisms). Of the three averagings, no
 averaging is the one these rows favour, and it is the law's default; the strengths of every
-variant come from f_t and f_c alone. Events and ms/event: means per run (CPU: {processor() or "x86_64"}, 2 cores shared
+variant come from f_t and f_c alone. Events and ms/event: means per run (CPU: {cpu_name()}, 2 cores shared
 with other work: times are indicative, both criteria measured in the same session).
 """
     return head + "\n" + "\n".join(rows) + "\n"
