@@ -14,13 +14,10 @@ is a closed form: the smallest lambda > 0 at which lambda (sigma_N1, tau1) meets
 physics (the per-beam factors, a Taichi loop, and the facet tractions); tdem.laws.traction runs it
 in the event loop, tdem.traction_fit identifies it.
 """
-from dataclasses import dataclass
-
 import numpy as np
 import scipy.sparse as sp
 import taichi as ti
 
-from .facet_law import CAP_RATIO, FRICTION, RINGS, TractionLaw, cap_cohesion, law_of  # noqa: F401
 from .kernels import f64_1, f64_2, i32_1
 from .lattice import KIND_CONCRETE, KIND_STEEL
 

@@ -4,16 +4,14 @@ tractions, a uniaxial closed form on the regular lattice, and its scene keys."""
 import numpy as np
 import pytest
 
-from tdem.assembly import element_stack, make_dofmap
-from tdem.calibrate import prism_sample
 from tdem.lattice import build_lattice
 from tdem.material import uniaxial_setup
 from tdem.geometry import Solid
 from tdem.model import build_model
 from tdem.prediction import Predictor
 from tdem.scene import Concrete, LatticeSpec
-from tdem.traction import (FacetStress, law_of, softening_stress, traction_factors,
-                           traction_factors_np)
+from tdem.facet_law import law_of
+from tdem.traction import softening_stress, traction_factors, traction_factors_np
 
 from helpers import write_scene
 
