@@ -24,8 +24,8 @@ from .lattice import KIND_CONCRETE, KIND_STEEL
 
 # ------------------------------------------------------------------ the critical load factor
 def critical_traction(sn, tau, inv_t, inv_c, mu, inv_cap):
-    """The three branches' terms (a_t, a_s, a_c) of a beam's critical load factor
-    lambda = 1 / max(a_t, a_s, a_c), the smallest lambda > 0 at which lambda (sn, tau) meets the
+    """The terms (a_t, a_s, a_c) of the three branches in the critical load factor of a beam,
+    1 / max(a_t, a_s, a_c): the smallest factor > 0 at which it times (sn, tau) meets the
     surface (inf when all three vanish).
 
     Arguments per beam: the unit tractions sn, tau >= 0, and 1/sigma_t, 1/c, mu, 1/sigma_c
