@@ -24,9 +24,11 @@ CALIBRATE_HEADER = "# tdem calibrate"
 
 # ----------------------------------------------------------------------------- writing
 def _plain(value):
-    """A scene value as JSON: dataclasses as dicts, arrays and tuples as lists, paths by name."""
+    """A scene value as JSON: dataclasses as dicts (without the fields marked omit_default
+    while at their defaults: tdem.scene.OMIT_DEFAULT), arrays and tuples as lists, paths by name."""
     if dataclasses.is_dataclass(value):
-        return {f.name: _plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+        return {f.name: _plain(getattr(value, f.name)) for f in dataclasses.fields(value)
+                if not (f.metadata.get("omit_default") and getattr(value, f.name) == f.default)}
     if isinstance(value, np.ndarray):
         return value.tolist()
     if isinstance(value, (tuple, list)):

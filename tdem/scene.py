@@ -79,6 +79,9 @@ class LatticeSpec:
     randomness: float
 
 
+OMIT_DEFAULT = {"omit_default": True}   # a field scene.json leaves out while it has its default
+
+
 @dataclass(frozen=True)
 class Concrete:
     E_b: float
@@ -88,12 +91,15 @@ class Concrete:
     nu_b: float
     G_F: float | None = None       # J/m^2: saw-tooth softening of the concrete beams (regularized)
     teeth: int = 0                 # its teeth before a beam breaks, each halving the stiffness (0: the fewest that hold G_F)
-    failure: str = "strain"        # "strain" (the paper's criterion) or "traction" (tdem.traction)
-    sigma_t: float | None = None   # Pa: the facet law's tensile cut-off (None: its default)
-    cohesion: float | None = None  # Pa: its cohesion
-    mu: float | None = None        # its friction coefficient
-    sigma_c: float | None = None   # Pa: its compressive cap
-    rings: int | None = None       # rings of neighbours its particle stresses are averaged over
+    # the failure criterion: "strain" (the paper's) or "traction" (tdem.traction) and the facet
+    # law's keys (None: their defaults, tdem.facet_law); left out of scene.json while at their
+    # defaults (OMIT_DEFAULT), so that a scene without them records what it did before them
+    failure: str = field(default="strain", metadata=OMIT_DEFAULT)
+    sigma_t: float | None = field(default=None, metadata=OMIT_DEFAULT)    # Pa: tensile cut-off
+    cohesion: float | None = field(default=None, metadata=OMIT_DEFAULT)   # Pa
+    mu: float | None = field(default=None, metadata=OMIT_DEFAULT)         # friction coefficient
+    sigma_c: float | None = field(default=None, metadata=OMIT_DEFAULT)    # Pa: compressive cap
+    rings: int | None = field(default=None, metadata=OMIT_DEFAULT)        # averaging rings
 
 
 LINKS = ("replace", "parallel", "composite")
