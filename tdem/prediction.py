@@ -351,6 +351,8 @@ class Predictor:
         ev = self.kernels.evaluate(u, self.state.beam_state, self.inverse_p, TIE_TOL, self.state.props)
         for law in self.laws:
             law.add_forces(self, ev)
+        for law in self.laws:
+            ev = law.revise(self, u, ev)
         return ev
 
     def residual(self, forces: np.ndarray, u: np.ndarray) -> float:

@@ -215,3 +215,20 @@ def mc2010_fracture_energy(f_cm: float) -> float:
     """fib Model Code 2010, eq. 5.1-9: G_F = 73 f_cm^0.18 (J/m^2, f_cm in Pa, read in MPa): the
     fracture energy of a normal concrete of mean compressive strength f_cm."""
     return float(73.0 * (f_cm / 1e6) ** 0.18)
+
+
+# ---------------------------------------------------------------- concrete under other stress states
+EC2_SPLIT = 0.9          # Eurocode 2, 3.1.2 (8): f_ct = 0.9 f_ct,sp (splitting tensile strength)
+KUPFER_EQUIBIAXIAL = 1.16   # Kupfer, Hilsdorf and Rusch (1969): sigma_1 = sigma_2 at 1.16 f_c
+
+
+def mc2010_flexural_strength(f_ctm: float, h: float) -> float:
+    """fib Model Code 2010 (5.1-8): f_ctm,fl = f_ctm (1 + 0.06 h_b^0.7) / (0.06 h_b^0.7), h_b the
+    beam's depth in mm (h in m), Pa."""
+    a = 0.06 * (1e3 * h) ** 0.7
+    return float(f_ctm * (1.0 + a) / a)
+
+
+def splitting_strength(f_ct: float) -> float:
+    """The splitting tensile strength f_ct,sp = f_ct / 0.9 (EC2 3.1.2 (8)), Pa."""
+    return f_ct / EC2_SPLIT

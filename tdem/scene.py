@@ -80,6 +80,9 @@ class LatticeSpec:
     randomness: float
 
 
+OMIT_DEFAULT = {"omit_default": True}   # a field scene.json leaves out while it has its default
+
+
 @dataclass(frozen=True)
 class Concrete:
     E_b: float
@@ -89,7 +92,16 @@ class Concrete:
     nu_b: float
     G_F: float | None = None       # J/m^2: saw-tooth softening of the concrete beams (regularized)
     teeth: int = 0                 # its teeth before a beam breaks, each halving the stiffness (0: the fewest that hold G_F)
-    cell: float | None = None      # m: the grid cell size a calibrated table holds for (tdem calibrate)
+    # the failure criterion: "strain" (the paper's) or "traction" (tdem.traction) and the facet
+    # law's keys (None: their defaults, tdem.facet_law); left out of scene.json while at their
+    # defaults (OMIT_DEFAULT), so that a scene without them records what it did before them
+    failure: str = field(default="strain", metadata=OMIT_DEFAULT)
+    sigma_t: float | None = field(default=None, metadata=OMIT_DEFAULT)    # Pa: tensile cut-off
+    cohesion: float | None = field(default=None, metadata=OMIT_DEFAULT)   # Pa
+    mu: float | None = field(default=None, metadata=OMIT_DEFAULT)         # friction coefficient
+    sigma_c: float | None = field(default=None, metadata=OMIT_DEFAULT)    # Pa: compressive cap
+    rings: int | None = field(default=None, metadata=OMIT_DEFAULT)        # averaging rings
+    cell: float | None = field(default=None, metadata=OMIT_DEFAULT)   # m: the grid cell size a calibrated table holds for
 
 
 LINKS = ("replace", "parallel", "composite")
@@ -598,6 +610,7 @@ def _concrete(r: _Reader) -> Concrete:
                  r.get("teeth", int, 0, lambda v: 1 <= v <= 20, "must be in [1, 20]"))
     if "teeth" in r.table and c.G_F is None:
         r.fail("teeth", "needs G_F (the saw-tooth softening it shapes)", r.table["teeth"])
+    c = _failure(r, c)
     c = _calibrated_cell(r, c)
     r.finish()
     return c
@@ -607,11 +620,25 @@ CELL_FACTOR = 1.5        # a scene's cells this far from its table's `cell` get 
 
 
 def _calibrated_cell(r: _Reader, c: Concrete) -> Concrete:
-    """``cell`` (the cell size a calibrated table holds for) and ``failure``: in this build the
-    paper's criterion only, "strain"."""
-    r.get("failure", str, "strain", lambda v: v == "strain",
-          'must be "strain" (the paper\'s criterion: the only one in this build)')
+    """``cell``: the cell size a calibrated table holds for."""
     return replace(c, cell=r.quantity("cell", LENGTH, "m", None))
+
+
+def _failure(r: _Reader, c: Concrete) -> Concrete:
+    """The failure criterion's keys of [concrete] (tdem.traction; docs/user-guide.md)."""
+    failure = r.get("failure", str, "strain", lambda v: v in ("strain", "traction"),
+                    'must be "strain" or "traction"')
+    law = dict(sigma_t=r.get("sigma_t", float, None, lambda v: 1e3 <= v <= 1e9, "must be in [1e3, 1e9] Pa"),
+               cohesion=r.get("cohesion", float, None, lambda v: 1e3 <= v <= 1e10, "must be in [1e3, 1e10] Pa"),
+               mu=r.get("mu", float, None, lambda v: 0.0 <= v <= 2.0, "must be in [0, 2]"),
+               sigma_c=r.get("sigma_c", float, None, lambda v: 1e3 <= v <= 1e10, "must be in [1e3, 1e10] Pa"),
+               rings=r.get("rings", int, None, lambda v: 0 <= v <= 3, "must be in [0, 3]"))
+    if failure == "strain":
+        for name in law:
+            if name in r.table:
+                r.fail(name, 'needs failure = "traction" (a key of the facet law)', r.table[name])
+        return c
+    return replace(c, failure=failure, **law)
 
 
 def _number(v) -> bool:

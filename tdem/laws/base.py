@@ -54,6 +54,12 @@ class Law:
     def add_forces(self, pred, ev) -> None:
         """Add the law's own forces to ev.forces (K u of terms the kernels do not hold)."""
 
+    def revise(self, pred, u, ev):
+        """The Evaluation of the unit solution u with the law's own critical factors in place of
+        the kernels' (a failure criterion other than the strain's: ``lam`` and ``minimum``);
+        after every law's add_forces. Most laws return ``ev`` as it is."""
+        return ev
+
     def k_terms(self, pred) -> list:
         """(rows, C) pairs: the law's terms C C^T of the current K_ff that the beams do not hold."""
         return []
