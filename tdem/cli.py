@@ -100,8 +100,6 @@ def parser() -> argparse.ArgumentParser:
     c.add_argument("-o", "--out", help="write the [concrete] table to this TOML file")
     c.add_argument("--overwrite", action="store_true",
                    help="let -o replace a file that is not an earlier calibrate output")
-    c.add_argument("--failure", choices=("strain", "traction"), default="strain",
-                   help="the failure criterion whose strengths --ft/--fc fit (tdem.traction)")
     c.add_argument("--arch", choices=("cpu", "gpu"), default="cpu")
     d = sub.add_parser("render", help="picture of a run's crack pattern")
     d.add_argument("out")
@@ -403,8 +401,6 @@ def _calibrate_strength(args, out: Path | None) -> int:
     init_taichi(args.arch)
     h = args.cell if args.cell is not None else 0.01
     t0 = time.perf_counter()
-    if args.failure == "traction":          # the facet law's own identification
-        from .traction_fit import concrete_toml, identify as calibrate_strength
     with _calibration_progress() as progress:
         result = fit(args.dim, args.E, args.nu, args.ft, args.fc, h, args.cells, args.seeds,
                      progress, args.GF, args.failure)
