@@ -375,29 +375,12 @@ TRACTION_KEYS = ("sigma_t", "cohesion", "mu", "sigma_c")   # the facet law's key
 
 
 def fit(dim: int, e_target: float, nu_target: float, ft: float, fc: float, h: float,
-        n: int | None = None, seeds: int = 3, progress=None, gf: float | None = None,
-        failure: str = "strain") -> dict:
-    """``tdem calibrate --ft --fc``'s fit: calibrate_strength for the paper's criterion
-    (``failure = "strain"``), the facet law's identification (tdem.traction_fit.identify) for
-    "traction"; ``gf``: also the saw-tooth's G_F (the paper's criterion only here)."""
-    if failure == "traction":
-        identify = traction_identify()
-        if gf is not None:
-            raise TdemError("command line", "--GF", 'the fracture energy fit is for --failure '
-                            'strain in this build', gf)
-        return {**identify(dim, e_target, nu_target, ft, fc, h, n, seeds, progress), "failure": "traction"}
-    return calibrate_strength(dim, e_target, nu_target, ft, fc, h, n, seeds, progress, gf)
-
-
-def traction_identify():
-    """tdem.traction_fit.identify (the facet law's strengths from f_t and f_c), or an exit-2 error
-    when this build has no facet law."""
-    try:
-        from .traction_fit import identify
-    except ImportError:
-        raise TdemError("command line", "--failure", "the facet-traction criterion is not "
-                        "available in this build", "traction") from None
-    return identify
+        n: int | None = None, seeds: int = 3, progress=None, gf: float | None = None) -> dict:
+    """``tdem calibrate --ft --fc``'s fit for the paper's criterion (``failure = "strain"``):
+    calibrate_strength, with ``gf`` also the saw-tooth's G_F (the facet law's identification is
+    tdem.traction_fit.identify)."""
+    return {**calibrate_strength(dim, e_target, nu_target, ft, fc, h, n, seeds, progress, gf),
+            "failure": "strain"}
 
 
 def ratio_warning(ft: float, fc: float) -> str | None:

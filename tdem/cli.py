@@ -275,8 +275,6 @@ def _calibrate(args) -> int:
     if (args.ft is None) != (args.fc is None):
         flag = "--fc" if args.fc is None else "--ft"
         raise TdemError("command line", flag, "--ft and --fc go together", None, has_value=False)
-    if args.failure == "traction" and args.ft is None:
-        raise TdemError("command line", "--failure", "the facet law is fitted to --ft and --fc", args.failure)
     if args.cell is not None and not (math.isfinite(args.cell) and 1e-4 <= args.cell <= 10):
         raise TdemError("command line", "--cell", "must be a cell size in [1e-4, 10] m", args.cell)
     out = _calibration_out(args)
@@ -378,15 +376,16 @@ def _check_fitted(result: dict, e_target: float) -> None:
 
 
 def _calibrate_strength(args, out: Path | None) -> int:
-    from .calibrate import concrete_toml, fit, ratio_warning, spread_warning, traction_identify
+    from .calibrate import concrete_toml, fit, ratio_warning, spread_warning
     from . import io
     for flag, value in (("--ft", args.ft), ("--fc", args.fc)):
         if not (math.isfinite(value) and 1e3 <= value <= 1e9):
             raise TdemError("command line", flag, "must be a strength in [1e3, 1e9] Pa", value)
     if args.GF is not None and not (math.isfinite(args.GF) and 1.0 <= args.GF <= 1e4):
         raise TdemError("command line", "--GF", "must be a fracture energy in [1, 1e4] J/m^2", args.GF)
-    if args.failure == "traction":
-        traction_identify()                 # refused before any work when the build has none
+    if args.failure == "traction" and args.GF is not None:
+        raise TdemError("command line", "--GF", "the fracture energy fit is for --failure strain "
+                        "(the paper's criterion)", args.GF)
     if args.cells is not None and not 2 <= args.cells <= 64:
         raise TdemError("command line", "--cells", "must be in [2, 64] for a strength prism", args.cells)
     if args.seed is not None:
@@ -402,8 +401,13 @@ def _calibrate_strength(args, out: Path | None) -> int:
     h = args.cell if args.cell is not None else 0.01
     t0 = time.perf_counter()
     with _calibration_progress() as progress:
-        result = fit(args.dim, args.E, args.nu, args.ft, args.fc, h, args.cells, args.seeds,
-                     progress, args.GF, args.failure)
+        if args.failure == "traction":      # the facet law's strengths from f_t and f_c
+            from .traction_fit import identify
+            result = {**identify(args.dim, args.E, args.nu, args.ft, args.fc, h, args.cells,
+                                 args.seeds, progress), "failure": "traction"}
+        else:
+            result = fit(args.dim, args.E, args.nu, args.ft, args.fc, h, args.cells, args.seeds,
+                         progress, args.GF)
     result["seconds"] = time.perf_counter() - t0
     _check_fitted(result, args.E)
     for text in result.get("warnings", []) + [spread_warning(result)]:

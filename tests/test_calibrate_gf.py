@@ -94,10 +94,10 @@ def test_the_cell_key_is_checked(value, message):
         scene(plate_scene((20, 10), cell=value))
 
 
-def test_failure_other_than_strain_is_refused_in_this_build():
+def test_an_unknown_failure_criterion_is_refused():
     doc = plate_scene((20, 10))
-    doc["concrete"]["failure"] = "traction"
-    with pytest.raises(TdemError, match='concrete.failure: must be "strain"'):
+    doc["concrete"]["failure"] = "rankine"
+    with pytest.raises(TdemError, match='concrete.failure: must be "strain" or "traction"'):
         scene(doc)
 
 
@@ -121,16 +121,14 @@ def test_mc2010_fracture_energy():
     (["--GF", "140"], "--GF", "needs --ft and --fc"),
     (["--failure", "traction"], "--failure", "needs --ft and --fc"),
     (["--ft", "2.6e6", "--fc", "3e7", "--GF", "0.5"], "--GF", "must be a fracture energy in [1, 1e4]"),
-    (["--ft", "2.6e6", "--fc", "3e7", "--failure", "traction"], "--failure",
-     "the facet-traction criterion is not available in this build"),
+    (["--ft", "2.6e6", "--fc", "3e7", "--failure", "traction", "--GF", "140"], "--GF",
+     "the fracture energy fit is for --failure strain"),
 ])
 def test_calibrate_flags_are_checked_before_any_work(argv, flag, message, tdem_cli, tmp_path,
                                                      monkeypatch):
-    import importlib.util
-    if "traction" in argv and importlib.util.find_spec("tdem.traction") is not None:
-        pytest.skip("this build has the facet law")
     monkeypatch.setattr("tdem.calibrate.calibrate_strength",
                         lambda *a, **k: pytest.fail("the fit started"))
+    monkeypatch.setattr("tdem.traction_fit.identify", lambda *a, **k: pytest.fail("the fit started"))
     rc, out, err = tdem_cli(["calibrate", "--dim", "2", "--E", "32e9", "--nu", "0.2",
                              "--cells", "4", "-o", tmp_path / "c.toml", *argv])
     assert rc == 2 and out == "" and err.count("\n") == 1
