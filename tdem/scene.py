@@ -66,12 +66,15 @@ class Region:
         return f"point {list(self.point)}"
 
 
+OMIT_DEFAULT = {"omit_default": True}   # a field scene.json leaves out while it has its default
+
+
 @dataclass(frozen=True)
 class Geometry:
     box: tuple[float, ...] | None
     mesh: Path | None
     thickness: float
-    polygon: tuple[tuple[float, float], ...] | None = None   # 2D outline, counter-clockwise, m
+    polygon: tuple[tuple[float, float], ...] | None = field(default=None, metadata=OMIT_DEFAULT)   # 2D outline, counter-clockwise, m
 
 
 @dataclass(frozen=True)
@@ -80,7 +83,6 @@ class LatticeSpec:
     randomness: float
 
 
-OMIT_DEFAULT = {"omit_default": True}   # a field scene.json leaves out while it has its default
 
 
 @dataclass(frozen=True)
@@ -161,7 +163,7 @@ class Analysis:
     axis: int = 0                  # uniaxial: the loaded axis (0, 1, 2 for x, y, z)
     mode: str = "tension"          # uniaxial: "tension" or "compression"
     platens: str = "frictionless"  # uniaxial: "frictionless", "fixed" or "friction"
-    friction: float | None = None  # uniaxial, platens = "friction": the Coulomb coefficient
+    friction: float | None = field(default=None, metadata=OMIT_DEFAULT)  # uniaxial, platens = "friction": the Coulomb coefficient
     contact: str = "none"          # "axial": closed cracks carry compression (laws/contact.py)
 
 
