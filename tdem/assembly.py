@@ -93,7 +93,10 @@ def _nonempty(scene, region, parts):
 def element_stack(model: Model) -> np.ndarray:
     """Element matrices of every beam (B, 2 nd, 2 nd)."""
     lat = model.lattice
-    return element_matrices(lat.dim, lat.beam_normal, lat.beam_length, model.ea, model.ei, model.gj)
+    ke = element_matrices(lat.dim, lat.beam_normal, lat.beam_length, model.ea, model.ei, model.gj)
+    if model.bond is not None:                      # zero-length bond links (tdem.bond)
+        ke[model.bond.beams] = model.bond.element_matrices(lat.dim)
+    return ke
 
 
 def beam_dofs(model: Model, beams: np.ndarray) -> np.ndarray:

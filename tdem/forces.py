@@ -39,10 +39,12 @@ class Sections:
     ei: np.ndarray
     gj: np.ndarray
     contact_ea: np.ndarray          # (B,) EA of broken beams in contact, 0 elsewhere
+    bond: object = None             # tdem.bond.BondLinks at the state's secants (bond = "slip"), or None
 
 
 def sections(model, beam_state: np.ndarray, yield_stage: np.ndarray | None = None,
-             tooth: np.ndarray | None = None, contact: np.ndarray | None = None) -> Sections:
+             tooth: np.ndarray | None = None, contact: np.ndarray | None = None,
+             bond_stage: np.ndarray | None = None) -> Sections:
     """The sections of a state: elastic, less the secant steps of yielding steel
     (beams.secant_ratio at ``yield_stage``) and the halvings of saw-tooth concrete (2^-tooth),
     zero where ``beam_state`` is BROKEN (unless ``contact`` says the closed crack carries
@@ -59,7 +61,18 @@ def sections(model, beam_state: np.ndarray, yield_stage: np.ndarray | None = Non
     closed = broken & (contact if contact is not None else False)
     contact_ea = np.where(closed, model.ea, 0.0)
     ea, ei, gj = (np.where(broken, 0.0, a) for a in (ea, ei, gj))
-    return Sections(ea, ei, gj, contact_ea)
+    bond = None
+    if model.bond is not None:      # the bond links at their secant stages (stage 0 when not given)
+        stage = bond_stage if bond_stage is not None else np.zeros(model.bond.count, dtype=np.int64)
+        bond = model.bond.with_axial(model.bond.axial(stage))
+    return Sections(ea, ei, gj, contact_ea, bond)
+
+
+def bond_link_forces(lat, sec: Sections, u: np.ndarray) -> np.ndarray | None:
+    """(L, nd) the force and moment of each bond link on its steel node (tdem.bond), or None."""
+    if sec.bond is None:
+        return None
+    return sec.bond.forces(u, lat.beam_nodes[sec.bond.beams])
 
 
 def end_forces(dim: int, normal, length, ea, ei, gj, u: np.ndarray, nodes: np.ndarray):
@@ -109,6 +122,9 @@ def beam_forces(lat, sec: Sections, u: np.ndarray) -> dict[str, np.ndarray]:
                                     sec.gj, u, lat.beam_nodes)
     n = lat.beam_normal
     axial = np.einsum("ij,ij->i", f_j, n) + contact_forces(lat, sec.contact_ea, u)
+    link = bond_link_forces(lat, sec, u)
+    if link is not None:            # a bond link's N: its force along the bar on the steel node
+        axial[sec.bond.beams] = -np.einsum("ij,ij->i", link[:, :lat.dim], sec.bond.tangent)
     if lat.dim == 2:
         t = np.column_stack([-n[:, 1], n[:, 0]])
         shear = np.einsum("ij,ij->i", f_j, t)
@@ -153,6 +169,10 @@ def nodal_forces(lat, sec: Sections, u: np.ndarray) -> np.ndarray:
         for k in range(3):
             out[:, 3 + k] = np.bincount(i, m_i[:, k], lat.particle_count) + \
                 np.bincount(j, m_j[:, k], lat.particle_count)
+    link = bond_link_forces(lat, sec, u)
+    if link is not None:            # the bond links' springs: K u on their ends
+        np.add.at(out, lat.beam_nodes[sec.bond.beams, 1], -link)
+        np.add.at(out, lat.beam_nodes[sec.bond.beams, 0], link)
     return out
 
 

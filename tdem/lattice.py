@@ -29,9 +29,11 @@ class BeamKind(IntEnum):
     CONCRETE = 0
     STEEL = 1            # a rebar segment; never breaks
     INTERFACE = 2        # a concrete link touching a bar particle (its own theta_cr)
+    BOND = 3             # bond = "slip": a bar particle's zero-length link to its steel node (tdem.bond)
 
 
 KIND_CONCRETE, KIND_STEEL, KIND_INTERFACE = BeamKind.CONCRETE, BeamKind.STEEL, BeamKind.INTERFACE
+KIND_BOND = BeamKind.BOND
 
 
 @dataclass(frozen=True)
@@ -126,6 +128,8 @@ def build_lattice(spec: LatticeSpec, solid: Solid, bars: tuple = (), *, seed: in
     lat = _with_arrays(lat, cell_index=cell_index, particle_bar=particle_bar)
     if chains:
         lat = classify_beams(bars, file, lat, chains)
+        from .bond import with_steel_nodes
+        lat = with_steel_nodes(bars, lat, chains)
     return lat
 
 

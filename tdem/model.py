@@ -8,7 +8,7 @@ import numpy as np
 
 from .errors import TdemError
 from .geometry import region_particles
-from .lattice import KIND_INTERFACE, KIND_STEEL, Lattice
+from .lattice import KIND_BOND, KIND_INTERFACE, KIND_STEEL, Lattice
 from .scene import bar_area
 
 NU_STEEL = 0.3
@@ -39,6 +39,7 @@ class Model:
     hardening: np.ndarray | None = None      # (B,) E_h / E_s
     soften: np.ndarray | None = None         # (B,) saw-tooth r = eps_u / eps_cr (0: brittle)
     teeth: int = 0                           # the saw-tooth's teeth (concrete.teeth)
+    bond: object = None                      # tdem.bond.BondLinks of bars with bond = "slip", else None
 
     @property
     def dim(self) -> int:
@@ -98,9 +99,15 @@ def build_model(lat: Lattice, concrete, rebars=(), plates=(), file: str = "scene
         inv_eps = np.where(inside, 0.0, inv_eps)
         inv_theta = np.where(inside, 0.0, inv_theta)
     yielding = np.isfinite(eps_y).any()
+    bond = None
+    if np.any(lat.beam_kind == KIND_BOND):          # springs of their own (tdem.bond), never broken
+        from .bond import build_bond_links
+        link = lat.beam_kind == KIND_BOND
+        ea, ei, gj, inv_eps, inv_theta = (np.where(link, 0.0, a) for a in (ea, ei, gj, inv_eps, inv_theta))
+        bond = build_bond_links(lat, rebars)
     soften, teeth = (None, 0) if concrete.G_F is None else softening_ratio(lat, concrete, inv_eps, file)
     return Model(lat, ea, ei, gj, inv_eps, inv_theta, eps_y if yielding else None,
-                 hard if yielding else None, soften, teeth)
+                 hard if yielding else None, soften, teeth, bond)
 
 
 def softening_ratio(lat: Lattice, concrete, inv_eps: np.ndarray, file: str = "scene") -> tuple[np.ndarray, int]:
@@ -126,9 +133,13 @@ def composite_chain_links(lat: Lattice, bar: int) -> np.ndarray:
     """(B,) bool: the concrete links of bar ``bar`` that have a steel beam beside them (the
     links between consecutive bar particles under link = "parallel" or "composite")."""
     n = lat.particle_count
-    code = lat.beam_nodes[:, 0].astype(np.int64) * n + lat.beam_nodes[:, 1]
+    nodes = lat.beam_nodes
+    if np.any(lat.beam_kind == KIND_BOND):          # steel between steel nodes: their particles'
+        from .bond import steel_hosts
+        nodes = np.sort(steel_hosts(lat)[nodes], axis=1)
+    code = nodes[:, 0].astype(np.int64) * n + nodes[:, 1]
     steel = (lat.beam_kind == KIND_STEEL) & (lat.beam_bar == bar)
-    return (lat.beam_kind != KIND_STEEL) & np.isin(code, code[steel])
+    return (lat.beam_kind != KIND_STEEL) & (lat.beam_kind != KIND_BOND) & np.isin(code, code[steel])
 
 
 def plate_beams(lat: Lattice, plate, file: str = "scene") -> np.ndarray:

@@ -25,6 +25,7 @@ log = logging.getLogger(__name__)
 
 TIE_TOL = 1e-12
 OP_BREAK, OP_PIN, OP_REFACTOR, OP_YIELD, OP_SOFTEN = 0, 1, 2, 3, 9
+OP_BOND = 10                     # a bond link's secant step (tdem.bond)
 BROKEN, FRAGMENT = BeamState.BROKEN, BeamState.FRAGMENT
 RESIDUAL_LIMIT = 1e-6            # a fresh factorization's residual beyond it: results meaningless
 
@@ -63,6 +64,7 @@ class EventState:
     tooth: np.ndarray | None = None         # (B,) saw-tooth stages taken by each concrete beam
     contact: np.ndarray | None = None       # (B,) bool: broken beam carrying compression (contact.py)
     spring_dof: np.ndarray | None = None    # (F,) bool: free dofs holding a mechanism spring (contact.py)
+    bond_stage: np.ndarray | None = None    # (L,) secant steps taken by each bond link (tdem.bond)
     pins: list = field(default_factory=list)     # particle sets whose rigid modes are pinned
     pin_rows: list = field(default_factory=list)  # the free dofs of each pin's springs
     ops: list = field(default_factory=list)      # (kind, beam or pin number), OP_*
@@ -86,7 +88,7 @@ class EventState:
 
 
 STATE_FIELDS = ("beam_state", "pinned", "labels", "rhs", "live", "pin_dof", "yield_stage",
-                "tooth", "contact", "spring_dof", "pins", "pin_rows", "ops", "events",
+                "tooth", "contact", "spring_dof", "bond_stage", "pins", "pin_rows", "ops", "events",
                 "max_residual", "residual_floor", "refactorizations", "since_refactor", "timers")
 
 
@@ -105,6 +107,7 @@ class Event:
     cut: np.ndarray | None = field(default=None, repr=False)   # the smaller part of that last split
     yielded: bool = False        # a secant step of steel beam ``beam`` (nothing broken)
     softened: bool = False       # a saw-tooth step of concrete beam ``beam`` (nothing broken)
+    slipped: bool = False        # a secant step of bond link ``beam`` (nothing broken; tdem.bond)
     eps: np.ndarray | None = field(default=None, repr=False)   # (B,) per unit load factor
     dth: np.ndarray | None = field(default=None, repr=False)   # (B,) per unit load factor
 
@@ -183,18 +186,26 @@ class Predictor:
             k = self.kernels
             k.ea, k.ei, k.gj = k.ea.copy(), k.ei.copy(), k.gj.copy()
             k.inv_eps, k.inv_theta = k.inv_eps.copy(), k.inv_theta.copy()
+        self.bond = model.bond                            # bond links (tdem.bond) or None
+        if self.bond is not None:
+            self.bond_k = self.bond.current().copy()      # each link's secant axial stiffness
+            self._bond_link = np.full(model.lattice.beam_count, -1)
+            self._bond_link[self.bond.beams] = np.arange(self.bond.count)
+            self._bond_nodes = model.lattice.beam_nodes[self.bond.beams]
 
     def _initial_state(self) -> EventState:
         lat, dm = self.model.lattice, self.dofmap
         labels = self._initial_components()
         live = {int(c) for c in np.unique(labels[dm.load_particles])
                 if self._carries_load(np.flatnonzero(labels == c))}
+        bond = self.model.bond
         return EventState(np.zeros(lat.beam_count, dtype=np.int32),
                           np.zeros(lat.particle_count, dtype=bool), labels,
                           -(self._k_fc @ dm.pattern[dm.fixed]), live,
                           np.zeros(len(dm.free), dtype=bool), np.zeros(lat.beam_count, dtype=np.int64),
                           np.zeros(lat.beam_count, dtype=np.int64),
-                          np.zeros(lat.beam_count, dtype=bool), np.zeros(len(dm.free), dtype=bool))
+                          np.zeros(lat.beam_count, dtype=bool), np.zeros(len(dm.free), dtype=bool),
+                          np.zeros(bond.count, dtype=np.int64) if bond is not None else None)
 
     # ------------------------------------------------------------------ connectivity
     def _graph(self, active: np.ndarray) -> sp.csr_matrix:
@@ -296,6 +307,8 @@ class Predictor:
         t = perf_counter()
         ev = self.kernels.evaluate(u, self.beam_state, self.inverse_p, TIE_TOL)
         self._add_contact_forces(ev)
+        if self.bond is not None:
+            self._add_bond_forces(ev, u)
         self.timers["kernels"] += perf_counter() - t
         return u, ev, self._residual(ev.forces, u)
 
@@ -311,6 +324,13 @@ class Predictor:
 
     def _add_contact_forces(self, ev) -> None:
         """Add the forces of closed cracks to ev.forces (none here: contact.ContactPredictor)."""
+
+    def _add_bond_forces(self, ev, u: np.ndarray) -> None:
+        """Add the bond links' forces (zero-length springs, tdem.bond; the kernels give them none)
+        to ev.forces."""
+        f = self.bond.forces(u, self._bond_nodes, self.bond_k)
+        np.add.at(ev.forces, self._bond_nodes[:, 1], -f)        # K u: minus the link's pull
+        np.add.at(ev.forces, self._bond_nodes[:, 0], f)
 
     def _tracked_factor(self) -> Factor:
         """The factor, tracking the state's rhs array (again, if that array was replaced)."""
@@ -337,12 +357,20 @@ class Predictor:
         f, lam = evaluation.forces, evaluation.lam
         val, idx = evaluation.minimum
         y_val, y_idx = self._yield_candidate(evaluation.eps)
-        if idx < 0 and y_idx < 0:
+        s_val, s_idx = self._bond_candidate(evaluation.eps)
+        if idx < 0 and y_idx < 0 and s_idx < 0:
             raise StopIteration("no breakable beam left")
         self.events += 1
         self.since_refactor += 1
         fixed = self.dofmap.fixed
         force1 = float(np.sum(f.ravel()[fixed] * self.dofmap.pattern[fixed])) / self.pattern_scale
+        if s_idx >= 0 and (idx < 0 or _first(s_val, s_idx, val, idx)) and \
+                (y_idx < 0 or _first(s_val, s_idx, y_val, y_idx)):
+            ev = Event(self.events, s_val, s_val * self.pattern_scale, s_val * force1, s_idx,
+                       np.zeros(0, dtype=np.int64), u, slipped=True, eps=evaluation.eps,
+                       dth=evaluation.dth)
+            self.bond_step(s_idx)
+            return ev
         if y_idx >= 0 and (idx < 0 or _first(y_val, y_idx, val, idx)):
             ev = Event(self.events, y_val, y_val * self.pattern_scale, y_val * force1, y_idx,
                        np.zeros(0, dtype=np.int64), u, yielded=True, eps=evaluation.eps,
@@ -378,6 +406,46 @@ class Predictor:
             return np.inf, -1
         ties = np.flatnonzero(lam <= lam[k] * (1.0 + TIE_TOL))
         return float(lam[k]), int(b[ties].min())
+
+    def _bond_candidate(self, eps1: np.ndarray) -> tuple[float, int]:
+        """(lambda, beam) of the next secant step of a bond link: its slip |eps l| (the kernels'
+        strain of a bond link is its slip over the bar length it carries) reaching the slip of
+        its stage's breakpoint; (inf, -1) when none can."""
+        if self.bond is None:
+            return np.inf, -1
+        b = self.bond
+        slip = np.abs(eps1[b.beams]) * b.length
+        lam = np.divide(b.target(self.bond_stage), slip, out=np.full(b.count, np.inf), where=slip > 0)
+        k = int(np.argmin(lam))
+        if not np.isfinite(lam[k]):
+            return np.inf, -1
+        ties = np.flatnonzero(lam <= lam[k] * (1.0 + TIE_TOL))
+        return float(lam[k]), int(b.beams[ties].min())
+
+    def bond_step(self, e: int, numeric: bool = True) -> None:
+        """Bond link (beam) e takes its next secant: axial stiffness from stage k's to stage
+        k + 1's, a rank-1 downdate dk a a^T, a = (-t, +t) on the translations (``numeric``
+        False: the state only, for a replay before a refactorization)."""
+        link = int(self._bond_link[e])
+        self.bond_stage[link] += 1
+        new = self.bond.axial_of(link, int(self.bond_stage[link]))
+        d_k = self.bond_k[link] - new
+        self.bond_k[link] = new
+        self.ops.append((OP_BOND, e))
+        nd, dim = self.dofmap.nd, self.model.dim
+        a = np.zeros(2 * nd)
+        t = self.bond.tangent[link]
+        a[:dim], a[nd:nd + dim] = -t, t
+        a *= np.sqrt(d_k)
+        self._downdate_vector(e, a, numeric)
+
+    def _downdate_vector(self, e: int, a: np.ndarray, numeric: bool = True) -> None:
+        """K <- K - a a^T on beam e's end dofs (a: (2 nd,)), the rhs changed where they are imposed."""
+        dofs = beam_dofs(self.model, np.array([e]))[0]
+        loc = self.free_index[dofs]
+        free, fixed = loc >= 0, loc < 0
+        delta = a[free] * (a[fixed] @ self.dofmap.pattern[dofs[fixed]]) if np.any(fixed) else None
+        self._apply_downdate(loc[free], a[free][:, None], delta, numeric)
 
     def yield_step(self, e: int, numeric: bool = True) -> None:
         """Steel beam e takes its next secant: EA from s_k to s_(k+1) times its elastic EA, a
@@ -540,6 +608,8 @@ class Predictor:
         k = self.kernels
         model = self.model if not (len(self.yielding) or self.softening) else \
             replace(self.model, ea=k.ea, ei=k.ei, gj=k.gj)
+        if self.bond is not None:
+            model = replace(model, bond=self.bond.with_axial(self.bond_k))
         k = assemble(model, self.beam_state != BROKEN)
         k_ff = k[self.dofmap.free][:, self.dofmap.free]
         n = k_ff.shape[0]
@@ -607,6 +677,8 @@ class Predictor:
             self.yield_step(arg, numeric)
         elif kind == OP_SOFTEN:
             self.soften_step(arg, numeric)
+        elif kind == OP_BOND:
+            self.bond_step(arg, numeric)
         elif refactor:
             self.factor.refactor(self.current_k_ff())
         return k + 1

@@ -201,3 +201,60 @@ def flexural_load(a_s: float, f_y: float, d: float, b: float, f_c: float, span: 
     a = A_s f_y / (0.85 f_c b), M_y = A_s f_y (d - a/2), P = 4 M_y / span."""
     a = a_s * f_y / (0.85 * f_c * b)
     return 4.0 * a_s * f_y * (d - a / 2.0) / span
+
+
+# ---------------------------------------------------------------- bond of ribbed bars (MC2010 6.1.1)
+MC2010_BOND_ALPHA = 0.4           # Table 6.1-1, every column
+MC2010_BOND_RESIDUAL = 0.4        # tau_bf / tau_bmax: pull-out, and splitting with stirrups
+MC2010_BOND_S = {"good": (1.0e-3, 2.0e-3), "other": (1.8e-3, 3.6e-3)}   # pull-out s1, s2 (m)
+MC2010_ETA2 = {"good": 1.0, "other": 0.7}
+
+
+def mc2010_bond_strength_pullout(f_cm: float, condition: str = "good") -> float:
+    """Model Code 2010 Table 6.1-1, pull-out: tau_bmax = 2.5 sqrt(f_cm) in good bond conditions,
+    1.25 sqrt(f_cm) in all others (f_cm and tau in Pa, the formula in MPa)."""
+    return (2.5 if condition == "good" else 1.25) * np.sqrt(f_cm / 1e6) * 1e6
+
+
+def mc2010_bond_strength_splitting(f_cm: float, phi: float, c_min: float, c_max: float,
+                                   condition: str = "good", k_m_k_tr: float = 0.0) -> float:
+    """Model Code 2010 (6.1-5): tau_bu,split = eta_2 6.5 (f_cm / 25)^0.25 (25 / phi)^0.2
+    ((c_min / phi)^0.33 (c_max / c_min)^0.1 + k_m K_tr), f_cm in MPa, phi in mm, eta_2 1.0
+    in good bond conditions, 0.7 in others (SI in and out: Pa, m)."""
+    eta = MC2010_ETA2[condition]
+    return float(eta * 6.5 * (f_cm / 25e6) ** 0.25 * (25e-3 / phi) ** 0.2
+                 * ((c_min / phi) ** 0.33 * (c_max / c_min) ** 0.1 + k_m_k_tr) * 1e6)
+
+
+def mc2010_bond_parameters(f_cm: float, phi: float, failure: str = "pull-out",
+                           condition: str = "good", confinement: str = "unconfined",
+                           c_clear: float | None = None, c_min: float | None = None,
+                           c_max: float | None = None, k_m_k_tr: float = 0.0) -> dict:
+    """The parameters of Model Code 2010's bond stress-slip law (6.1-1 to 6.1-4, Table 6.1-1) for
+    ribbed bars, elastic steel: {"tau_max", "s1", "s2", "s3", "alpha", "tau_f"} (Pa, m).
+
+    pull-out: tau_max from ``mc2010_bond_strength_pullout``, s1 = 1.0 / 1.8 mm, s2 = 2.0 / 3.6 mm
+    (good / other), s3 = c_clear (the clear distance between the ribs), tau_f = 0.4 tau_max;
+    splitting: tau_max = tau_bu,split (6.1-5), s1 = s2 = the slip at which the pull-out curve
+    reaches it, s1,PO (tau_bu,split / tau_bmax,PO)^(1/alpha); s3 = 1.2 s1 and tau_f = 0
+    unconfined, s3 = 0.5 c_clear and tau_f = 0.4 tau_max with stirrups; alpha = 0.4."""
+    s1_po, s2_po = MC2010_BOND_S[condition]
+    tau_po = mc2010_bond_strength_pullout(f_cm, condition)
+    if failure == "pull-out":
+        return {"tau_max": tau_po, "s1": s1_po, "s2": s2_po, "s3": c_clear,
+                "alpha": MC2010_BOND_ALPHA, "tau_f": MC2010_BOND_RESIDUAL * tau_po}
+    tau = mc2010_bond_strength_splitting(f_cm, phi, c_min, c_max, condition, k_m_k_tr)
+    s1 = s1_po * (tau / tau_po) ** (1.0 / MC2010_BOND_ALPHA)
+    confined = confinement == "stirrups"
+    return {"tau_max": tau, "s1": s1, "s2": s1, "s3": 0.5 * c_clear if confined else 1.2 * s1,
+            "alpha": MC2010_BOND_ALPHA, "tau_f": MC2010_BOND_RESIDUAL * tau if confined else 0.0}
+
+
+def mc2010_bond_stress(s, tau_max: float, s1: float, s2: float, s3: float, alpha: float,
+                       tau_f: float):
+    """Model Code 2010 (6.1-1 to 6.1-4): the bond stress (Pa) at slip |s| (m): tau_max (s/s1)^alpha
+    up to s1, tau_max to s2, linear to tau_f at s3, tau_f beyond."""
+    s = np.abs(np.asarray(s, float))
+    rise = tau_max * (np.minimum(s, s1) / s1) ** alpha
+    fall = tau_max - (tau_max - tau_f) * (s - s2) / (s3 - s2) if s3 > s2 else np.full_like(s, tau_f)
+    return np.where(s <= s1, rise, np.where(s <= s2, tau_max, np.where(s <= s3, fall, tau_f)))

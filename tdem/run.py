@@ -611,14 +611,17 @@ class FractureRun:
         model = self.pipe.model
         stage = pred.yield_stage.copy() if model.yield_strain is not None else None
         tooth = pred.tooth.copy() if model.soften is not None else None
+        slip = pred.bond_stage.copy() if model.bond is not None else None
         later = self.refused is not None and self.refused.index > ev.index
         for e in (ev, self.refused) if later else (ev,):
             if e.yielded and stage is not None:
                 stage[e.beam] -= 1
             if e.softened and tooth is not None:
                 tooth[e.beam] -= 1
+            if e.slipped and slip is not None:
+                slip[pred._bond_link[e.beam]] -= 1
         contact = pred.contact if self.pipe.scene.analysis.contact != "none" else None
-        return forces.sections(model, state, stage, tooth, contact)
+        return forces.sections(model, state, stage, tooth, contact, slip)
 
     def _held_forces(self, nodal: np.ndarray) -> np.ndarray:
         """(N, nd) K u on the held dofs (the reactions), 0 on the free ones."""
@@ -730,6 +733,9 @@ class FractureRun:
             s["steel_yielded"] = int(np.sum(pred.yield_stage > 0))
         if self.pipe.model.soften is not None:
             s["softened_beams"] = int(np.sum(pred.tooth > 0))
+        if self.pipe.model.bond is not None:
+            s["bond_links"] = int(pred.bond.count)
+            s["bond_steps"] = int(np.sum(pred.bond_stage))
         if self.pipe.scene.analysis.contact != "none":
             s.update({"contact": self.pipe.scene.analysis.contact, "contacts": int(np.sum(pred.contact)),
                       "contact_settle_steps": pred.settle_steps, "spring_share": pred.spring_share})

@@ -91,6 +91,9 @@ class Concrete:
 
 
 LINKS = ("replace", "parallel", "composite")
+BONDS = ("rigid", "slip")
+BOND_STRESS = (1e3, 1e9)             # Pa: bond_f_cm, bond_tau_max
+SLIP = (1e-9, 1.0)                   # m: bond_s0 ... bond_s3, bond_c_clear, bond_c_min, bond_c_max
 
 
 def bar_area(diameter: float) -> float:
@@ -111,6 +114,8 @@ class Rebar:
     link: str = "replace"     # "replace" (docs/model.md, section 6), "parallel" (concrete link kept) or
     #                           "composite" (kept, less the bar's area, remeshing corrected)
     source: Path | None = None   # the path file the points were read from, if any
+    bond: str = "rigid"       # "rigid" (the paper's) or "slip" (steel nodes, MC2010 bond law: tdem.bond)
+    bond_law: tuple = ()      # bond = "slip": the law's (name, value) pairs (tdem.bond.BondLaw)
 
 
 @dataclass(frozen=True)
@@ -590,7 +595,14 @@ def _rebar(r: _Reader, dim: int, concrete: Concrete, path: Path,
                 r.quantity("f_y", YIELD_STRESS, "Pa", None),
                 r.get("E_h", float, 0.0, lambda v: v >= 0, "must be >= 0"),
                 r.get("link", str, "replace", lambda v: v in LINKS,
-                      "must be " + " or ".join(f'"{v}"' for v in LINKS)), source)
+                      "must be " + " or ".join(f'"{v}"' for v in LINKS)), source,
+                r.get("bond", str, "rigid", lambda v: v in BONDS, 'must be "rigid" or "slip"'))
+    if bar.bond == "slip":
+        bar = replace(bar, bond_law=_bond_law(r, bar))
+    else:
+        extra = sorted(k for k in r.table if k.startswith("bond_"))
+        if extra:
+            r.fail(extra[0], 'needs bond = "slip"', r.table[extra[0]])
     if bar.E_h >= bar.E:
         r.fail("E_h", "must be below the bar's E", bar.E_h)
     if bar.f_y is None and "E_h" in r.table:
@@ -601,6 +613,53 @@ def _rebar(r: _Reader, dim: int, concrete: Concrete, path: Path,
         r.fail("f_y", "a bar without steel (steel = false) cannot yield", bar.f_y)
     r.finish()
     return bar
+
+
+def _bond_law(r: _Reader, bar: Rebar) -> tuple:
+    """The (name, value) pairs of a bar's bond law (tdem.bond.BondLaw): Model Code 2010's
+    parameters from bond_f_cm and the bar (tdem.references.mc2010_bond_parameters), each
+    overridable (docs/user-guide.md, [[rebar]])."""
+    from .bond import BOND_S0, BOND_TOL
+    from .references import mc2010_bond_parameters
+    if not bar.steel:
+        r.fail("bond", 'bond = "slip" needs steel = true', "slip")
+    if bar.link == "replace":
+        r.fail("bond", 'bond = "slip" needs link = "parallel" or "composite" (the concrete link '
+               'between the bar particles stays; the steel joins the steel nodes)', "slip")
+    phi = bar.diameter
+    failure = r.get("bond_failure", str, "pull-out", lambda v: v in ("pull-out", "splitting"),
+                    'must be "pull-out" or "splitting"')
+    condition = r.get("bond_condition", str, "good", lambda v: v in ("good", "other"),
+                      'must be "good" or "other"')
+    confinement = r.get("bond_confinement", str, "unconfined", lambda v: v in ("unconfined", "stirrups"),
+                        'must be "unconfined" or "stirrups"')
+    f_cm = r.quantity("bond_f_cm", BOND_STRESS, "Pa")
+    c_clear = r.quantity("bond_c_clear", SLIP, "m", 0.6 * phi)
+    need = failure == "splitting"
+    c_min = r.quantity("bond_c_min", SLIP, "m", ... if need else None)
+    c_max = r.quantity("bond_c_max", SLIP, "m", ... if need else None)
+    k_tr = r.get("bond_k_tr", float, 0.0, lambda v: 0 <= v <= 1, "must be in [0, 1]")
+    for name in ("bond_c_min", "bond_c_max", "bond_k_tr"):
+        if not need and name in r.table:
+            r.fail(name, 'needs bond_failure = "splitting"', r.table[name])
+    if need and c_max < c_min:
+        r.fail("bond_c_max", f"must be >= bond_c_min ({c_min:g} m)", c_max)
+    law = mc2010_bond_parameters(f_cm, phi, failure, condition, confinement, c_clear, c_min, c_max, k_tr)
+    law["tau_max"] = r.quantity("bond_tau_max", BOND_STRESS, "Pa", law["tau_max"])
+    for name in ("s1", "s2", "s3"):
+        law[name] = r.quantity("bond_" + name, SLIP, "m", law[name])
+    law["alpha"] = r.get("bond_alpha", float, law["alpha"], lambda v: 0 < v <= 1, "must be in (0, 1]")
+    law["tau_f"] = r.get("bond_tau_f", float, law["tau_f"], lambda v: v >= 0, "must be >= 0")
+    law["s0"] = r.quantity("bond_s0", SLIP, "m", BOND_S0 * law["s1"])
+    law["tol"] = r.get("bond_tol", float, BOND_TOL, lambda v: 0.001 <= v <= 0.5, "must be in [0.001, 0.5]")
+    if law["tau_f"] > law["tau_max"]:
+        r.fail("bond_tau_f", f"must be <= bond_tau_max ({law['tau_max']:g} Pa)", law["tau_f"])
+    for lo, hi in (("s0", "s1"), ("s1", "s2"), ("s2", "s3")):
+        if law[hi] < law[lo] or (lo == "s0" and law[hi] == law[lo]):
+            r.fail("bond_" + hi, f"must be {'>' if lo == 's0' else '>='} bond_{lo} ({law[lo]:g} m)", law[hi])
+    if law["s3"] == law["s2"] and law["tau_f"] != law["tau_max"]:
+        r.fail("bond_s3", f"must be > bond_s2 ({law['s2']:g} m) unless bond_tau_f = bond_tau_max", law["s3"])
+    return tuple(sorted((k, float(v)) for k, v in law.items()))
 
 
 def _load_path(r: _Reader, file: Path, dim: int) -> np.ndarray:
