@@ -26,7 +26,8 @@ from .material import ENVELOPE_WINDOW, UniaxialSetup, elastic_constants, envelop
     strength_summary, uniaxial_setup
 from .model import Model, build_model
 from .contact import OP_CONTACT_OFF, OP_CONTACT_ON, OP_GROUP, OP_SPRING_ON, make_predictor
-from .prediction import BROKEN, OP_BREAK, OP_PIN, OP_REFACTOR, OP_SOFTEN, OP_YIELD, IllConditioned, Predictor
+from .prediction import BROKEN, OP_BOND, OP_BREAK, OP_PIN, OP_REFACTOR, OP_SOFTEN, OP_YIELD, IllConditioned, \
+    Predictor
 from .results import read_summary
 from .scene import Scene, bar_area
 
@@ -996,7 +997,7 @@ def _check_indices(ck: dict, path: Path, pipe: Pipeline) -> None:
     lat = pipe.lattice
     events, ops, ptr = int(ck["events"]), ck["ops"], ck["pin_ptr"]
     pins = len(ptr) - 1
-    beam_ops = (OP_BREAK, OP_YIELD, OP_CONTACT_ON, OP_CONTACT_OFF, OP_SOFTEN)
+    beam_ops = (OP_BREAK, OP_YIELD, OP_CONTACT_ON, OP_CONTACT_OFF, OP_SOFTEN, OP_BOND)
     arg_limit = np.select([np.isin(ops[:, 0], beam_ops), (ops[:, 0] == OP_SPRING_ON),
                            ops[:, 0] == OP_GROUP], [lat.beam_count, len(pipe.dofmap.free), len(ops)], pins)
     yielding = pipe.model.yield_strain if pipe.model.yield_strain is not None else \
