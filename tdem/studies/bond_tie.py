@@ -1,0 +1,63 @@
+"""The Mivelaz tie under rigid bond and under bond slip (``[[rebar]] bond = "slip"``), seed by
+seed, against Eurocode 2: the crack measures of a finished run folder at one mean strain.
+
+Plain numpy on what tdem.results reads; the references are tdem.references (through
+tdem.studies.members.tie_references), the cracks tdem.metrics.axial_cracks.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .. import io, metrics
+from ..bond import steel_nodes
+from ..results import read_curve, read_lattice, read_summary, snapshot_files
+from . import members
+
+WIDTHS = (0.05e-3, 0.10e-3)        # crack count thresholds (m)
+
+
+def intact_share(lat, u: np.ndarray, eps_cr: float) -> float:
+    """The share of intact concrete between the cracks: over every layer of grid cells through
+    the thickness (z) and every gap between neighbouring cell columns along x, the share of gaps
+    whose axial strain (the difference of the columns' mean ux over that of their mean nuclei x,
+    concrete particles only: steel nodes left out) stays below ``eps_cr``."""
+    conc = ~steel_nodes(lat)
+    layer, col = lat.cell_index[:, 2], lat.cell_index[:, 0]
+    below, total = 0, 0
+    for k in np.unique(layer[conc]):
+        m = conc & (layer == k)
+        ks = np.unique(col[m])
+        ux = np.array([u[m & (col == i), 0].mean() for i in ks])
+        xs = np.array([lat.points[m & (col == i), 0].mean() for i in ks])
+        strain = np.diff(ux) / np.diff(xs)
+        below += int(np.sum(strain < eps_cr))
+        total += len(strain)
+    return below / total
+
+
+def tie_seed(out: str | Path, ref: dict, strain: float, eps_cr: float) -> dict:
+    """One seed's run folder at the snapshot nearest ``strain``: first cracking (N), cracks,
+    mean spacing (m), w_max and EC2's w_k (m), k_t (tdem.studies.members.tie_seed), the share of
+    intact concrete (``intact_share``), the crack counts at the widths of ``WIDTHS``, and the
+    run's events and seconds per event."""
+    out = Path(out)
+    seed = members.tie_seed(out, ref, (strain,))
+    st = seed["stages"][0]
+    curve, lat, files = read_curve(out), read_lattice(out), snapshot_files(out)
+    snap = io.read_npz(files[members.snapshot_near(curve, files, strain, ref["L"])])
+    u = float(snap["load_factor"]) * snap["u1"]
+    counts = [len(metrics.axial_cracks(lat, u, ref["f_t"] / ref["E_c"], w_min=w, merge_gaps=2)[0])
+              for w in WIDTHS]
+    summary = read_summary(out)
+    return {"F_cr": seed["F_cr"], "strain": st["strain"], "n": st["n"], "s_mean": st["s_mean"],
+            "w_max": st["w_max"], "w_k": st["w_k"], "ratio": st["w_max"] / st["w_k"], "k_t": st["k_t"],
+            "intact": intact_share(lat, u, eps_cr), "n_05": counts[0], "n_10": counts[1],
+            "events": summary["events"], "per_event": summary["seconds_per_event"],
+            "wall": summary["wall_seconds"], "particles": summary["particles"], "dofs": summary["dofs"]}
+
+
+def over_seeds(rows: list[dict]) -> dict:
+    """(mean, sample sd) over the seeds of every field of ``tie_seed``."""
+    return {k: metrics.mean_sd([r[k] for r in rows]) for k in rows[0]}

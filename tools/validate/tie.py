@@ -1,0 +1,144 @@
+"""The Mivelaz tie at 15 particles per metre (scenes/mivelaz_tie_fine.toml) under rigid bond and
+under bond slip (``[[rebar]] bond = "slip"``, MC2010's tau(s), good bond, pull-out, f_cm 39 MPa),
+over seeds with `tdem sweep`, to 1.0 per mille, against Eurocode 2; writes the "tie-slip" section
+of docs/validation.md.
+
+    PYTHONPATH=. nice .venv/bin/python tools/validate/tie.py --seeds 1-5
+
+Both variants are the fine scene stopped at 5.2 mm (1.04 per mille; its events up to there are
+the full scene's), the slip one with ``bond = "slip"`` and ``bond_f_cm = 39e6`` added to every bar:
+out/tie-bond/tie_rigid.toml and tie_slip.toml, swept into out/tie-bond/rigid/ and slip/ (a rerun
+skips the finished seeds). ``--no-run`` reads the finished seeds only.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from tdem.scene import load_scene
+from tdem.studies import bond_tie, members
+from tdem.studies.report import machine, machine_line, replace_section
+from tdem.sweep import parse_seeds, run_sweep
+
+ROOT = Path.cwd()
+E_C, F_T = 32e9, 2.6e6          # scenes/concrete/mivelaz_3d.toml, as measured by tdem calibrate
+F_CM = "39e6"                   # Pa: Mivelaz's concrete (scenes/mivelaz_tie.toml), as the scenes write it
+FINE = ROOT / "scenes" / "mivelaz_tie_fine.toml"
+OUT = ROOT / "out" / "tie-bond"
+STOP, STOP_TO_1 = "stop_displacement = 0.0075\n", "stop_displacement = 0.0052\n"
+NAME = 'name = "mivelaz-tie-fine"'
+LINK = 'link = "composite"\n'
+STRAIN = 1.0e-3
+TARGETS = {"s_mean": (0.8, 1.2), "ratio": (0.75, 1.25), "k_t": (0.45, 0.75), "F_cr": (0.93, 1.07)}
+
+
+def variant(bond: str) -> Path:
+    """The fine scene stopped at 5.2 mm, named tie-fine-<bond>, with bond slip on every bar for
+    ``bond`` = "slip": out/tie-bond/tie_<bond>.toml."""
+    text = FINE.read_text()
+    assert text.count(STOP) == 1 and text.count(NAME) == 1 and text.count(LINK) == 24, f"{FINE}: changed"
+    text = text.replace(STOP, STOP_TO_1).replace(NAME, f'name = "tie-fine-{bond}"')
+    if bond == "slip":
+        text = text.replace(LINK, LINK + f'bond = "slip"\nbond_f_cm = {F_CM}\n')
+    dst = OUT / f"tie_{bond}.toml"
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    if not dst.is_file() or dst.read_text() != text:
+        dst.write_text(text)
+    return dst
+
+
+def fmt(ms: tuple, scale: float = 1.0, digits: int = 3) -> str:
+    m, s = ms
+    return f"{m * scale:.{digits}f} ± {s * scale:.{digits}f}" if s == s else f"{m * scale:.{digits}f}"
+
+
+def verdict(key: str, ms: tuple, ref: float) -> str:
+    lo, hi = TARGETS[key]
+    return "yes" if lo * ref <= ms[0] <= hi * ref else "no"
+
+
+def table(stats: dict, ref: dict, seeds: dict) -> str:
+    rows = [("seeds", {b: ", ".join(map(str, seeds[b])) for b in stats}, "", None),
+            ("mean crack spacing (m)", {b: fmt(stats[b]["s_mean"]) for b in stats},
+             f"EC2 s_rm = s_r,max / 1.7 = {ref['s_rm']:.3f}, within 20 %", ("s_mean", ref["s_rm"])),
+            ("w_max / w_k", {b: fmt(stats[b]["ratio"], digits=2) for b in stats}, "0.75 to 1.25", ("ratio", 1.0)),
+            ("largest width w_max (mm)", {b: fmt(stats[b]["w_max"], 1e3) for b in stats}, "", None),
+            ("EC2 w_k (mm)", {b: fmt(stats[b]["w_k"], 1e3) for b in stats}, "", None),
+            ("k_t", {b: fmt(stats[b]["k_t"], digits=2) for b in stats}, "0.45 to 0.75 (EC2: 0.6 short-term)",
+             ("k_t", 1.0)),
+            ("first cracking (kN)", {b: fmt(stats[b]["F_cr"], 1e-3, 0) for b in stats},
+             f"f_t (A_c + (n - 1) A_s) = {ref['F_tr'] / 1e3:.0f}, within 7 %", ("F_cr", ref["F_tr"])),
+            ("cracks (tdem.metrics.tie_stage)", {b: fmt(stats[b]["n"], digits=1) for b in stats}, "", None),
+            ("cracks wider than 0.05 mm", {b: fmt(stats[b]["n_05"], digits=1) for b in stats}, "", None),
+            ("cracks wider than 0.10 mm", {b: fmt(stats[b]["n_10"], digits=1) for b in stats}, "", None),
+            ("intact concrete between cracks", {b: fmt(stats[b]["intact"], 100, 1) + " %" for b in stats}, "", None),
+            ("mean strain of the snapshot (per mille)", {b: fmt(stats[b]["strain"], 1e3, 3) for b in stats}, "", None),
+            ("particles (with steel nodes) / dofs", {b: f"{stats[b]['particles'][0]:.0f} / {stats[b]['dofs'][0]:.0f}"
+                                                     for b in stats}, "", None),
+            ("events to 1.04 per mille", {b: fmt(stats[b]["events"], digits=0) for b in stats}, "", None),
+            ("seconds per event", {b: fmt(stats[b]["per_event"], digits=3) for b in stats}, "", None)]
+    names = list(stats)
+    out = ["| quantity | " + " | ".join(f"{b} bond" for b in names) + " | target | met (" +
+           ", ".join(names) + ") |", "|---|" + "---:|" * len(names) + "---|---|"]
+    for label, vals, target, check in rows:
+        met = ", ".join(verdict(check[0], stats[b][check[0]], check[1]) for b in names) if check else ""
+        out.append(f"| {label} | " + " | ".join(vals[b] for b in names) + f" | {target} | {met} |")
+    return "\n".join(out)
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--seeds", default="1-5", help="seeds of both variants (tdem sweep)")
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--no-run", action="store_true", help="read the finished seeds only")
+    args = p.parse_args()
+    t0 = time.perf_counter()
+    info = machine(ROOT)
+    numbers = parse_seeds(args.seeds)
+    ref = members.tie_references(load_scene(FINE), E_C, F_T)
+    eps_cr = load_scene(FINE).concrete.eps_cr
+    stats, seeds = {}, {}
+    for bond in ("rigid", "slip"):
+        scene = variant(bond)
+        if not args.no_run:
+            res = run_sweep(scene, numbers, OUT / bond, workers=args.workers)
+            if res.failed:
+                raise SystemExit(f"error: {bond}: seeds failed: {res.failed}")
+        done = [n for n in numbers if (OUT / bond / f"seed-{n}" / "summary.json").is_file()]
+        if not done:
+            raise SystemExit(f"error: {bond}: no finished seed in {OUT / bond}")
+        seeds[bond] = done
+        stats[bond] = bond_tie.over_seeds([bond_tie.tie_seed(OUT / bond / f"seed-{n}", ref, STRAIN, eps_cr)
+                                           for n in done])
+    cmd = f"PYTHONPATH=. nice .venv/bin/python tools/validate/tie.py --seeds {args.seeds}"
+    text = "\n".join([
+        "## The tie under bond slip: rigid and MC2010 bond side by side",
+        "",
+        "`scenes/mivelaz_tie_fine.toml` (75 x 15 x 6 cells, 15 particles per metre, composite bars, the "
+        "calibrated Mivelaz concrete: E_c 32 GPa, f_t 2.6 MPa) stopped at 5.2 mm, once as it is (rigid bond, "
+        "the paper's) and once with `bond = \"slip\"` on every bar (MC2010's tau(s), good bond, pull-out, "
+        f"f_cm = {float(F_CM) / 1e6:g} MPa: tau_max = 2.5 sqrt(f_cm), s1 = 1 mm, s2 = 2 mm, s3 = 0.6 phi, "
+        "tau_f = 0.4 tau_max; docs/model.md, \"Bond slip\"), with `tdem sweep`. At the snapshot nearest "
+        f"{STRAIN * 1e3:.1f} per mille (snapshots every 100 events): cracks, spacing and widths by "
+        "`tdem.studies.members.tie_seed` (`axial_cracks`, concrete particles off the bars, maxima more than "
+        "two gaps apart never merged), crack counts over width thresholds, and the share of intact concrete: "
+        "the gaps between neighbouring cell columns, layer by layer through the thickness, whose axial "
+        f"strain stays below the beams' eps_cr = {eps_cr * 1e6:.1f}e-6 (`tdem.studies.bond_tie.intact_share`). "
+        f"References (tdem.references): EC2 s_r,max = {ref['s_rmax']:.3f} m, s_rm = {ref['s_rm']:.3f} m, "
+        f"w_k at each snapshot's steel stress, first cracking f_t (A_c + (n - 1) A_s) = {ref['F_tr'] / 1e3:.0f} kN. "
+        "Mean ± sample sd over the seeds.",
+        "",
+        f"`{cmd}` (this invocation {time.perf_counter() - t0:.0f} s; finished seeds are skipped). "
+        + machine_line(info),
+        "",
+        table(stats, ref, seeds),
+        ""])
+    replace_section(ROOT / "docs" / "validation.md", text, "tie-slip")
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
