@@ -12,8 +12,8 @@ as the engine carries yielding steel: at stage k a link has the secant through (
 and when its slip |(u_steel - u_concrete) . t| reaches s_k it takes the next one, a rank-1
 downdate of K along t, at the exact load factor s_k / |slip per unit load factor|.
 
-Plain numpy; the lattice surgery (``with_steel_nodes``), the per-link arrays (``BondLinks``), the
-law and its discretisation (``BondLaw``), the link matrices and forces.
+Plain numpy: the per-link arrays (``BondLinks``), the law and its discretisation (``BondLaw``),
+the link matrices and forces; the lattice surgery is tdem.lattice.add_steel_nodes.
 """
 from __future__ import annotations
 
@@ -22,9 +22,8 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from .references import mc2010_bond_stress
+from .scene import BOND_TOL
 
-BOND_TOL = 0.15          # default largest relative stress error of a secant against tau(s)
-BOND_S0 = 0.01           # default first secant slip, as a share of s1
 RESIDUAL_REACH = 10.0    # breakpoints of the residual branch go on to this many times s3
 
 
@@ -146,10 +145,6 @@ class BondLinks:
         return out
 
 
-def slip_bars(bars) -> list[int]:
-    return [b for b, bar in enumerate(bars) if bar.steel and getattr(bar, "bond", "rigid") == "slip"]
-
-
 def bar_law(bar) -> BondLaw:
     """The bond law of a [[rebar]] with bond = "slip" (its parsed parameters)."""
     return BondLaw(**dict(bar.bond_law))
@@ -173,67 +168,6 @@ def steel_nodes(lat) -> np.ndarray:
     return out
 
 
-def with_steel_nodes(bars, lat, chains):
-    """The lattice with a steel node beside every particle of each slipping bar's chain: the
-    node at the particle's place (same grid cell, no volume, ``particle_bar`` the bar), the
-    bar's steel beams moved onto the nodes, and a bond link (kind BOND, no facet, normal the
-    bar's tangent, length the bar length it carries) from each particle to its node, appended
-    after every other beam."""
-    from .geometry import polyline_closest, polyline_point
-    from .lattice import KIND_BOND, KIND_STEEL, _with_arrays, is_closed
-    n0 = lat.particle_count
-    nodes = lat.beam_nodes.copy()
-    new_pts, new_cells, new_bar, links, tangents, lengths, bars_of = [], [], [], [], [], [], []
-    count = n0
-    for b in slip_bars(bars):
-        bar, chain = bars[b], np.asarray(chains[b])
-        ids = count + np.arange(len(chain))
-        count += len(chain)
-        node_of = np.full(n0, -1)
-        node_of[chain] = ids
-        steel = np.flatnonzero((lat.beam_kind == KIND_STEEL) & (lat.beam_bar == b))
-        nodes[steel] = np.sort(node_of[lat.beam_nodes[steel]], axis=1)
-        _, s = polyline_closest(lat.points[chain], bar.points)
-        total = float(np.sum(np.linalg.norm(np.diff(bar.points, axis=0), axis=1)))
-        eps = 1e-6 * total
-        t = polyline_point(bar.points, np.minimum(s + eps, total)) - polyline_point(bar.points, np.maximum(s - eps, 0.0))
-        tangents.append(t / np.linalg.norm(t, axis=1)[:, None])
-        if is_closed(bar.points):
-            prev, nxt = np.roll(s, 1), np.roll(s, -1)
-            prev[0] -= total
-            nxt[-1] += total
-            lengths.append((nxt - prev) / 2)
-        else:
-            mid = (s[1:] + s[:-1]) / 2
-            lengths.append(np.concatenate([mid, [total]]) - np.concatenate([[0.0], mid]))
-        new_pts.append(lat.points[chain])
-        new_cells.append(lat.cell_index[chain])
-        new_bar.append(np.full(len(chain), b))
-        links.append(np.stack([chain, ids], axis=1))
-        bars_of.append(np.full(len(chain), b))
-    if not links:
-        return lat
-    links, tangent, length = np.vstack(links), np.vstack(tangents), np.concatenate(lengths)
-    m = len(links)
-    lat = _with_arrays(
-        lat, points=np.vstack([lat.points, *new_pts]), cell_index=np.vstack([lat.cell_index, *new_cells]),
-        particle_volume=np.concatenate([lat.particle_volume, np.zeros(count - n0)]),
-        particle_bar=np.concatenate([lat.particle_bar, *new_bar]))
-    moved = np.flatnonzero(np.any(nodes != lat.beam_nodes, axis=1))
-    delta = lat.points[nodes[moved, 1]] - lat.points[nodes[moved, 0]]
-    normal = lat.beam_normal.copy()
-    normal[moved] = delta / np.linalg.norm(delta, axis=1)[:, None]
-    return _with_arrays(
-        lat, beam_nodes=np.vstack([nodes, links]).astype(np.int64),
-        beam_length=np.concatenate([lat.beam_length, length]),
-        beam_normal=np.vstack([normal, tangent]),
-        beam_facet=np.concatenate([lat.beam_facet, np.zeros(m)]),
-        beam_centroid=np.vstack([lat.beam_centroid, lat.points[links[:, 0]]]),
-        beam_kind=np.concatenate([lat.beam_kind, np.full(m, KIND_BOND, dtype=np.int8)]),
-        beam_bar=np.concatenate([lat.beam_bar, np.concatenate(bars_of)]),
-        facet_ptr=np.concatenate([lat.facet_ptr, np.full(m, lat.facet_ptr[-1])]))
-
-
 def build_bond_links(lat, bars) -> BondLinks | None:
     """The BondLinks of a lattice's bond beams (None when it has none): per slipping bar its law,
     contact areas pi phi l, k_n = E_s pi l (a steel layer one diameter thick over the contact
@@ -242,6 +176,7 @@ def build_bond_links(lat, bars) -> BondLinks | None:
     beams = np.flatnonzero(lat.beam_kind == KIND_BOND)
     if not len(beams):
         return None
+    from .lattice import slip_bars
     which = slip_bars(bars)
     laws = [bar_law(bars[b]) for b in which]
     tables = [(law.breakpoints(), law.secants()) for law in laws]

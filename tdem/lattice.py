@@ -128,8 +128,7 @@ def build_lattice(spec: LatticeSpec, solid: Solid, bars: tuple = (), *, seed: in
     lat = _with_arrays(lat, cell_index=cell_index, particle_bar=particle_bar)
     if chains:
         lat = classify_beams(bars, file, lat, chains)
-        from .bond import with_steel_nodes
-        lat = with_steel_nodes(bars, lat, chains)
+        lat = add_steel_nodes(bars, lat, chains)
     return lat
 
 
@@ -549,3 +548,68 @@ def _append_steel(lat: Lattice, nodes: np.ndarray, bar: np.ndarray) -> Lattice:
         beam_kind=np.concatenate([lat.beam_kind, np.full(n, KIND_STEEL, dtype=np.int8)]),
         beam_bar=np.concatenate([lat.beam_bar, bar]),
         facet_ptr=np.concatenate([lat.facet_ptr, np.full(n, lat.facet_ptr[-1])]))
+
+
+# --------------------------------------------------------------------------- bond slip (tdem.bond)
+def slip_bars(bars) -> list[int]:
+    """The indices of the steel bars with bond = "slip"."""
+    return [b for b, bar in enumerate(bars) if bar.steel and bar.bond == "slip"]
+
+
+def add_steel_nodes(bars, lat: Lattice, chains) -> Lattice:
+    """The lattice with a steel node beside every particle of each slipping bar's chain: the
+    node at the particle's place (same grid cell, no volume, ``particle_bar`` the bar), the
+    bar's steel beams moved onto the nodes, and a bond link (kind BOND, no facet, normal the
+    bar's tangent, length the bar length it carries) from each particle to its node, appended
+    after every other beam."""
+    n0 = lat.particle_count
+    nodes = lat.beam_nodes.copy()
+    new_pts, new_cells, new_bar, links, tangents, lengths, bars_of = [], [], [], [], [], [], []
+    count = n0
+    for b in slip_bars(bars):
+        bar, chain = bars[b], np.asarray(chains[b])
+        ids = count + np.arange(len(chain))
+        count += len(chain)
+        node_of = np.full(n0, -1)
+        node_of[chain] = ids
+        steel = np.flatnonzero((lat.beam_kind == KIND_STEEL) & (lat.beam_bar == b))
+        nodes[steel] = np.sort(node_of[lat.beam_nodes[steel]], axis=1)
+        _, s = polyline_closest(lat.points[chain], bar.points)
+        total = float(np.sum(np.linalg.norm(np.diff(bar.points, axis=0), axis=1)))
+        eps = 1e-6 * total
+        t = polyline_point(bar.points, np.minimum(s + eps, total)) - polyline_point(bar.points, np.maximum(s - eps, 0.0))
+        tangents.append(t / np.linalg.norm(t, axis=1)[:, None])
+        if is_closed(bar.points):
+            prev, nxt = np.roll(s, 1), np.roll(s, -1)
+            prev[0] -= total
+            nxt[-1] += total
+            lengths.append((nxt - prev) / 2)
+        else:
+            mid = (s[1:] + s[:-1]) / 2
+            lengths.append(np.concatenate([mid, [total]]) - np.concatenate([[0.0], mid]))
+        new_pts.append(lat.points[chain])
+        new_cells.append(lat.cell_index[chain])
+        new_bar.append(np.full(len(chain), b))
+        links.append(np.stack([chain, ids], axis=1))
+        bars_of.append(np.full(len(chain), b))
+    if not links:
+        return lat
+    links, tangent, length = np.vstack(links), np.vstack(tangents), np.concatenate(lengths)
+    m = len(links)
+    lat = _with_arrays(
+        lat, points=np.vstack([lat.points, *new_pts]), cell_index=np.vstack([lat.cell_index, *new_cells]),
+        particle_volume=np.concatenate([lat.particle_volume, np.zeros(count - n0)]),
+        particle_bar=np.concatenate([lat.particle_bar, *new_bar]))
+    moved = np.flatnonzero(np.any(nodes != lat.beam_nodes, axis=1))
+    delta = lat.points[nodes[moved, 1]] - lat.points[nodes[moved, 0]]
+    normal = lat.beam_normal.copy()
+    normal[moved] = delta / np.linalg.norm(delta, axis=1)[:, None]
+    return _with_arrays(
+        lat, beam_nodes=np.vstack([nodes, links]).astype(np.int64),
+        beam_length=np.concatenate([lat.beam_length, length]),
+        beam_normal=np.vstack([normal, tangent]),
+        beam_facet=np.concatenate([lat.beam_facet, np.zeros(m)]),
+        beam_centroid=np.vstack([lat.beam_centroid, lat.points[links[:, 0]]]),
+        beam_kind=np.concatenate([lat.beam_kind, np.full(m, KIND_BOND, dtype=np.int8)]),
+        beam_bar=np.concatenate([lat.beam_bar, np.concatenate(bars_of)]),
+        facet_ptr=np.concatenate([lat.facet_ptr, np.full(m, lat.facet_ptr[-1])]))

@@ -94,6 +94,9 @@ LINKS = ("replace", "parallel", "composite")
 BONDS = ("rigid", "slip")
 BOND_STRESS = (1e3, 1e9)             # Pa: bond_f_cm, bond_tau_max
 SLIP = (1e-9, 1.0)                   # m: bond_s0 ... bond_s3, bond_c_clear, bond_c_min, bond_c_max
+BOND_TOL = 0.15                      # default bond_tol: a secant's largest stress error (tdem.bond)
+BOND_S0 = 0.01                       # default bond_s0, as a share of s1
+BOND_C_CLEAR = 0.6                   # default bond_c_clear, as a share of the diameter
 
 
 def bar_area(diameter: float) -> float:
@@ -619,7 +622,6 @@ def _bond_law(r: _Reader, bar: Rebar) -> tuple:
     """The (name, value) pairs of a bar's bond law (tdem.bond.BondLaw): Model Code 2010's
     parameters from bond_f_cm and the bar (tdem.references.mc2010_bond_parameters), each
     overridable (docs/user-guide.md, [[rebar]])."""
-    from .bond import BOND_S0, BOND_TOL
     from .references import mc2010_bond_parameters
     if not bar.steel:
         r.fail("bond", 'bond = "slip" needs steel = true', "slip")
@@ -634,7 +636,7 @@ def _bond_law(r: _Reader, bar: Rebar) -> tuple:
     confinement = r.get("bond_confinement", str, "unconfined", lambda v: v in ("unconfined", "stirrups"),
                         'must be "unconfined" or "stirrups"')
     f_cm = r.quantity("bond_f_cm", BOND_STRESS, "Pa")
-    c_clear = r.quantity("bond_c_clear", SLIP, "m", 0.6 * phi)
+    c_clear = r.quantity("bond_c_clear", SLIP, "m", BOND_C_CLEAR * phi)
     need = failure == "splitting"
     c_min = r.quantity("bond_c_min", SLIP, "m", ... if need else None)
     c_max = r.quantity("bond_c_max", SLIP, "m", ... if need else None)

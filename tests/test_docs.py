@@ -35,6 +35,8 @@ VARIANTS = {
                  "analysis": {"kind": "uniaxial"}},
     "bar path": {**BASE, "rebar": [{"path": "missing.dxf", "diameter": 0.01}]},
     "mesh": {**BASE, "dim": 3, "geometry": {"mesh": "missing.stl"}},
+    "bond slip": {**BASE, "rebar": [{**BASE["rebar"][0], "link": "composite", "bond": "slip",
+                                     "bond_f_cm": 30e6}]},
 }
 
 
@@ -48,7 +50,7 @@ def guide_keys() -> set[str]:
         elif cells[0] == "key":
             in_keys = True
         elif in_keys and not set(cells[0]) <= set("-: "):
-            keys.update(re.findall(r"`([A-Za-z_.]+)`", cells[0]))
+            keys.update(re.findall(r"`([A-Za-z_.][A-Za-z0-9_.]*)`", cells[0]))
     return keys
 
 

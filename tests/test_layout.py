@@ -12,19 +12,19 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 # scene -> lattice -> model -> events -> results (run.py writes the outputs: results) -> cli
 STAGES = {
-    "errors": 0, "scene": 0, "backend": 0,
+    "errors": 0, "scene": 0, "backend": 0, "references": 0,
     "geometry": 1, "lattice": 1,
-    "beams": 2, "model": 2, "assembly": 2,
+    "beams": 2, "model": 2, "assembly": 2, "bond": 2,
     "kernels": 3, "solver": 3, "prediction": 3, "contact": 3, "cracks": 3, "homogenize": 3, "calibrate": 3,
     "io": 3, "outdir": 3, "material": 3,
-    "run": 4, "results": 4, "metrics": 4, "references": 4, "figures": 4,
+    "run": 4, "results": 4, "metrics": 4, "figures": 4,
     "plots": 4, "render": 4, "forces": 4, "record": 4, "interactive": 4, "report_page": 4,
     "sweep": 5, "cli": 5, "__init__": 5,
 }
 # the studies: above every engine stage (they drive the engine; it never imports them)
 STUDIES = {
     "__init__": 6, "variants": 6, "report": 6, "structural": 6, "structural_figures": 6,
-    "members": 6, "peer": 6,
+    "members": 6, "peer": 6, "bond_tie": 6,
     "batch": 7, "knobs": 7, "knob_figures": 7, "tables": 7,
 }
 STAGES.update({f"studies.{name}": stage for name, stage in STUDIES.items()})
