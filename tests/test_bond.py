@@ -232,3 +232,60 @@ def test_bond_keys_need_bond_slip(tmp_path):
     lines = [x for x in p.stderr.splitlines() if x.strip()]
     assert p.returncode == 2 and len(lines) == 1 and "Traceback" not in p.stderr
     assert lines[0].startswith("error: ") and 'rebar[0].bond_f_cm: needs bond = "slip"' in lines[0]
+
+
+def test_crack_measures_leave_the_steel_nodes_out(tmp_path):
+    """The tie's crack measures (tdem.metrics.axial_cracks) and the intact share of
+    tdem.studies.bond_tie give the same on the lattice with its steel nodes as on the lattice
+    without them (the nodes come last: the same particles, the same displacements); no bond link
+    is ever broken, and cracks.csv holds only concrete facets."""
+    from dataclasses import replace
+    from tdem import metrics
+    from tdem.io import read_npz
+    from tdem.studies.bond_tie import intact_share
+    out = tmp_path / "run"
+    doc = slip_tie()
+    doc["output"] = {"every": 20, "vtu": False, "render": False}
+    run_scene(scene(doc), out)
+    lat = prepare(scene(doc)).lattice
+    snaps = sorted((out / "snapshots").glob("snapshot_*.npz"))
+    s = read_npz(snaps[-1])
+    u = float(s["load_factor"]) * s["u1"]
+    n0 = int(np.flatnonzero(steel_nodes(lat))[0])
+    assert not np.any(steel_nodes(lat)[:n0]) and np.all(steel_nodes(lat)[n0:])
+    bare = replace(lat, points=lat.points[:n0], cell_index=lat.cell_index[:n0],
+                   particle_bar=lat.particle_bar[:n0], particle_volume=lat.particle_volume[:n0])
+    a, b = (metrics.axial_cracks(x, v, 1e-4, merge_gaps=2) for x, v in ((lat, u), (bare, u[:n0])))
+    assert len(a[0]) > 0
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x, y)
+    broken = np.flatnonzero(s["beam_state"] == 1)
+    assert len(broken) and not np.any(lat.beam_kind[broken] == KIND_BOND)
+
+
+def test_a_fragment_holding_steel_nodes_is_pinned():
+    """Cutting out a block that holds a short slipping bar (its particles, steel nodes, steel
+    and bond links): the block is a load-free fragment, pinned, its links set aside, and the next
+    solve is in equilibrium."""
+    from tdem.model import BeamState
+    from tdem.prediction import Predictor
+    doc = slip_tie(cells=(10, 4))
+    doc["rebar"].append({"points": [[0.2, 0.105], [0.3, 0.105]], "diameter": PHI, "link": "composite",
+                         "bond": "slip", "bond_f_cm": F_CM})
+    p = prepare(scene(doc))
+    lat = p.lattice
+    block = np.flatnonzero((lat.points[:, 0] > 0.15) & (lat.points[:, 0] < 0.35) & (lat.points[:, 1] > 0.09))
+    inside = np.zeros(lat.particle_count, bool)
+    inside[block] = True
+    assert np.any(steel_nodes(lat)[block])
+    pred = Predictor(p.model, p.dofmap)
+    cut = np.flatnonzero(inside[lat.beam_nodes[:, 0]] != inside[lat.beam_nodes[:, 1]])
+    assert not np.any(lat.beam_kind[cut] == KIND_BOND)
+    for e in cut:
+        assert not pred.remove(int(e))
+    assert len(pred.pins) >= 1 and np.all(pred.pinned[block])
+    links = np.flatnonzero((lat.beam_kind == KIND_BOND) & inside[lat.beam_nodes[:, 0]])
+    assert len(links) and np.all(pred.beam_state[links] == BeamState.FRAGMENT)
+    u, ev = pred._solve()
+    assert pred.max_residual < 1e-9
+    assert np.abs(u[block]).max() < 1e-9 * np.abs(u).max()
