@@ -178,12 +178,18 @@ def test_bond_slip_resume_is_byte_identical(tmp_path):
     assert_same_run(full, part)
 
 
-def test_outputs_of_a_slip_run(tmp_path):
+@pytest.fixture(scope="module")
+def slip_run(tmp_path_factory):
+    """The small slip tie run once, with VTU and renders: (its folder, its summary)."""
+    out = tmp_path_factory.mktemp("slip") / "run"
+    return out, run_scene(scene(slip_tie()), out)
+
+
+def test_outputs_of_a_slip_run(slip_run):
     """VTU (a vertex per particle and steel node, a line per beam and link), renders, cracks,
     reactions: written, and the reactions balance (the x_max load against the x_min support)."""
     from tdem.io import read_npz
-    s = run_scene(scene(slip_tie()), tmp_path / "run")
-    out = tmp_path / "run"
+    out, s = slip_run
     assert s["events"] > 50 and s["bond_links"] > 0 and s["bond_steps"] > 0
     import meshio
     vtus = sorted((out / "vtu").glob("particles_*.vtu"))
@@ -234,7 +240,7 @@ def test_bond_keys_need_bond_slip(tmp_path):
     assert lines[0].startswith("error: ") and 'rebar[0].bond_f_cm: needs bond = "slip"' in lines[0]
 
 
-def test_crack_measures_leave_the_steel_nodes_out(tmp_path):
+def test_crack_measures_leave_the_steel_nodes_out(slip_run):
     """The tie's crack measures (tdem.metrics.axial_cracks) and the intact share of
     tdem.studies.bond_tie give the same on the lattice with its steel nodes as on the lattice
     without them (the nodes come last: the same particles, the same displacements); no bond link
@@ -243,11 +249,8 @@ def test_crack_measures_leave_the_steel_nodes_out(tmp_path):
     from tdem import metrics
     from tdem.io import read_npz
     from tdem.studies.bond_tie import intact_share
-    out = tmp_path / "run"
-    doc = slip_tie()
-    doc["output"] = {"every": 20, "vtu": False, "render": False}
-    run_scene(scene(doc), out)
-    lat = prepare(scene(doc)).lattice
+    out = slip_run[0]
+    lat = prepare(scene(slip_tie())).lattice
     snaps = sorted((out / "snapshots").glob("snapshot_*.npz"))
     s = read_npz(snaps[-1])
     u = float(s["load_factor"]) * s["u1"]
