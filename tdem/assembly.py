@@ -94,8 +94,8 @@ def element_stack(model: Model) -> np.ndarray:
     """Element matrices of every beam (B, 2 nd, 2 nd)."""
     lat = model.lattice
     ke = element_matrices(lat.dim, lat.beam_normal, lat.beam_length, model.ea, model.ei, model.gj)
-    if model.bond is not None:                      # zero-length bond links (tdem.bond)
-        ke[model.bond.beams] = model.bond.element_matrices(lat.dim)
+    if model.bond is not None:                      # zero-length bond links: their other springs (tdem.bond)
+        ke[model.bond.beams] += model.bond.element_matrices(lat.dim)
     return ke
 
 

@@ -8,16 +8,21 @@ node at the same place; the bar's steel beams join the steel nodes, and a bond l
 steel node to its particle: a spring of zero length, stiff across the bar (translations normal
 to it, rotations) and, along its tangent t, the secant of the bond law times the link's contact
 area pi phi l (l: the length of bar it carries, half-way to its neighbours). The law is carried
-as the engine carries yielding steel: at stage k a link has the secant through (s_k, tau(s_k)),
-and when its slip |(u_steel - u_concrete) . t| reaches s_k it takes the next one, a rank-1
-downdate of K along t, at the exact load factor s_k / |slip per unit load factor|.
+as the engine carries yielding steel (tdem.laws.bond): at stage k a link has the secant through
+(s_k, tau(s_k)), and when its slip |(u_steel - u_concrete) . t| reaches s_k it takes the next
+one, a rank-1 downdate of K along t, at the exact load factor s_k / |slip per unit load factor|.
+
+The link is a beam of the lattice of length l and normal t whose EA is its axial secant times l:
+the beams' element matrix (EI = GJ = 0) is then exactly its axial spring, and the event state's
+sections carry its stage as they carry a steel beam's. The springs across the bar and on the
+rotations are the link's own (``BondLinks.element_matrices``, ``BondLinks.forces``).
 
 Plain numpy: the per-link arrays (``BondLinks``), the law and its discretisation (``BondLaw``),
 the link matrices and forces; the lattice surgery is tdem.lattice.add_steel_nodes.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -79,7 +84,8 @@ class BondLinks:
 
     ``slips[r, k]``: the slip at which a link of law r at stage k takes the next secant (inf at
     its last stage and beyond); ``secants[r, k]``: tau(s_k) / s_k of stage k (the last one
-    repeated after it). A link's axial stiffness at stage k is ``area * secants[law, k]`` (N/m).
+    repeated after it). A link's axial stiffness at stage k is ``area * secants[law, k]`` (N/m),
+    its beam's EA that times its length.
     """
 
     beams: np.ndarray         # (L,) beam index of each link (particle i, steel node j)
@@ -91,7 +97,6 @@ class BondLinks:
     k_rot: np.ndarray         # (L,) N m / rad, the rotations
     slips: np.ndarray = field(repr=False)     # (R, K)
     secants: np.ndarray = field(repr=False)   # (R, K)
-    k_axial: np.ndarray | None = field(default=None, repr=False)   # (L,) current; None: stage 0
 
     @property
     def count(self) -> int:
@@ -111,36 +116,32 @@ class BondLinks:
         k = np.minimum(stage, self.slips.shape[1] - 1)
         return self.slips[self.law, k]
 
-    def current(self) -> np.ndarray:
-        return self.k_axial if self.k_axial is not None else self.axial(np.zeros(self.count, dtype=np.int64))
-
-    def with_axial(self, k_axial: np.ndarray) -> "BondLinks":
-        return replace(self, k_axial=k_axial)
+    def axial_ea(self, stage: np.ndarray) -> np.ndarray:
+        """(L,) the EA of each link's beam at ``stage``: its axial stiffness times its length (N)."""
+        return self.axial(stage) * self.length
 
     def element_matrices(self, dim: int) -> np.ndarray:
-        """(L, 2 nd, 2 nd): [[S, -S], [-S, S]] with S = k_a t t^T + k_n (I - t t^T) on the
-        translations and k_r I on the rotations (a spring of zero length: no rigid motion
-        strains it)."""
+        """(L, 2 nd, 2 nd): the springs besides the axial one, [[S, -S], [-S, S]] with
+        S = k_n (I - t t^T) on the translations and k_r I on the rotations (a spring of zero
+        length: no rigid motion strains it)."""
         nd = 3 if dim == 2 else 6
         t = self.tangent
         tt = t[:, :, None] * t[:, None, :]
         s = np.zeros((self.count, nd, nd))
-        ka = self.current()[:, None, None]
-        s[:, :dim, :dim] = ka * tt + self.k_normal[:, None, None] * (np.eye(dim)[None] - tt)
+        s[:, :dim, :dim] = self.k_normal[:, None, None] * (np.eye(dim)[None] - tt)
         r = np.arange(dim, nd)
         s[:, r, r] = self.k_rot[:, None]
         return np.block([[s, -s], [-s, s]])
 
-    def forces(self, u: np.ndarray, nodes: np.ndarray, k_axial: np.ndarray | None = None):
-        """(L, nd) the force and moment each link applies to its steel node (its particle gets
-        the opposite), for displacements u (N, nd); ``nodes`` (L, 2) its particle and node."""
+    def forces(self, u: np.ndarray, nodes: np.ndarray) -> np.ndarray:
+        """(L, nd) the force and moment the springs of ``element_matrices`` apply to each steel
+        node (its particle gets the opposite), for displacements u (N, nd); ``nodes`` (L, 2) the
+        links' particle and node. The axial force is the beam's (its EA)."""
         dim = self.tangent.shape[1]
-        ka = self.current() if k_axial is None else k_axial
         d = u[nodes[:, 1]] - u[nodes[:, 0]]
         along = np.einsum("ij,ij->i", d[:, :dim], self.tangent)
         out = np.empty_like(d)
-        out[:, :dim] = -(ka * along)[:, None] * self.tangent \
-            - self.k_normal[:, None] * (d[:, :dim] - along[:, None] * self.tangent)
+        out[:, :dim] = -self.k_normal[:, None] * (d[:, :dim] - along[:, None] * self.tangent)
         out[:, dim:] = -self.k_rot[:, None] * d[:, dim:]
         return out
 

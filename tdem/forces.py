@@ -39,7 +39,7 @@ class Sections:
     ei: np.ndarray
     gj: np.ndarray
     contact_ea: np.ndarray          # (B,) EA of broken beams in contact, 0 elsewhere
-    bond: object = None             # tdem.bond.BondLinks at the state's secants (bond = "slip"), or None
+    bond: object = None             # tdem.bond.BondLinks (bond = "slip": their springs across the bar), or None
 
 
 def sections(model, beam_state: np.ndarray, yield_stage: np.ndarray | None = None,
@@ -57,19 +57,19 @@ def sections(model, beam_state: np.ndarray, yield_stage: np.ndarray | None = Non
     if model.soften is not None and tooth is not None:
         share = 2.0 ** -np.asarray(tooth, dtype=np.float64)
         ea, ei, gj = ea * share, ei * share, gj * share
+    if model.bond is not None:      # a bond link's EA: its axial secant at its stage (stage 0 when not given)
+        stage = bond_stage if bond_stage is not None else np.zeros(model.bond.count, dtype=np.int64)
+        ea[model.bond.beams] = model.bond.axial_ea(stage)
     broken = beam_state == BeamState.BROKEN
     closed = broken & (contact if contact is not None else False)
     contact_ea = np.where(closed, model.ea, 0.0)
     ea, ei, gj = (np.where(broken, 0.0, a) for a in (ea, ei, gj))
-    bond = None
-    if model.bond is not None:      # the bond links at their secant stages (stage 0 when not given)
-        stage = bond_stage if bond_stage is not None else np.zeros(model.bond.count, dtype=np.int64)
-        bond = model.bond.with_axial(model.bond.axial(stage))
-    return Sections(ea, ei, gj, contact_ea, bond)
+    return Sections(ea, ei, gj, contact_ea, model.bond)
 
 
 def bond_link_forces(lat, sec: Sections, u: np.ndarray) -> np.ndarray | None:
-    """(L, nd) the force and moment of each bond link on its steel node (tdem.bond), or None."""
+    """(L, nd) the force and moment of each bond link's springs across the bar and on the
+    rotations on its steel node (tdem.bond; the axial one is its beam's), or None."""
     if sec.bond is None:
         return None
     return sec.bond.forces(u, lat.beam_nodes[sec.bond.beams])
@@ -122,9 +122,6 @@ def beam_forces(lat, sec: Sections, u: np.ndarray) -> dict[str, np.ndarray]:
                                     sec.gj, u, lat.beam_nodes)
     n = lat.beam_normal
     axial = np.einsum("ij,ij->i", f_j, n) + contact_forces(lat, sec.contact_ea, u)
-    link = bond_link_forces(lat, sec, u)
-    if link is not None:            # a bond link's N: its force along the bar on the steel node
-        axial[sec.bond.beams] = -np.einsum("ij,ij->i", link[:, :lat.dim], sec.bond.tangent)
     if lat.dim == 2:
         t = np.column_stack([-n[:, 1], n[:, 0]])
         shear = np.einsum("ij,ij->i", f_j, t)
@@ -170,7 +167,7 @@ def nodal_forces(lat, sec: Sections, u: np.ndarray) -> np.ndarray:
             out[:, 3 + k] = np.bincount(i, m_i[:, k], lat.particle_count) + \
                 np.bincount(j, m_j[:, k], lat.particle_count)
     link = bond_link_forces(lat, sec, u)
-    if link is not None:            # the bond links' springs: K u on their ends
+    if link is not None:            # the bond links' other springs: K u on their ends
         np.add.at(out, lat.beam_nodes[sec.bond.beams, 1], -link)
         np.add.at(out, lat.beam_nodes[sec.bond.beams, 0], link)
     return out

@@ -105,6 +105,7 @@ def build_model(lat: Lattice, concrete, rebars=(), plates=(), file: str = "scene
         link = lat.beam_kind == KIND_BOND
         ea, ei, gj, inv_eps, inv_theta = (np.where(link, 0.0, a) for a in (ea, ei, gj, inv_eps, inv_theta))
         bond = build_bond_links(lat, rebars)
+        ea[bond.beams] = bond.axial_ea(np.zeros(bond.count, dtype=np.int64))   # the axial secant, stage 0
     soften, teeth = (None, 0) if concrete.G_F is None else softening_ratio(lat, concrete, inv_eps, file)
     return Model(lat, ea, ei, gj, inv_eps, inv_theta, eps_y if yielding else None,
                  hard if yielding else None, soften, teeth, bond)

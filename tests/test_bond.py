@@ -74,7 +74,7 @@ def two_node(length=0.05):
     links = BondLinks(np.array([0]), np.array([0]), t[None], one * length, one * area, one * 1e9,
                       one * 1e5, np.append(s[:-1], np.inf)[None], k[None])
     z = np.zeros(1)
-    model = Model(lat, z, z, z, z, z, bond=links)
+    model = Model(lat, links.axial_ea(np.zeros(1, dtype=np.int64)), z, z, z, z, bond=links)
     cons = [(np.array([0]), c, 0.0, "support") for c in range(6)]
     cons += [(np.array([1]), 0, 1.0, "load")]
     return model, make_dofmap(6, 2, cons), b, area
@@ -91,10 +91,10 @@ def test_a_bond_link_follows_mc2010_at_its_secant_points():
     s = b.breakpoints()
     for k in range(len(s) - 1):
         ev = pred.step()
-        assert ev.slipped and ev.beam == 0
+        assert ev.kind == "bond" and ev.beam == 0
         assert ev.load_factor == pytest.approx(s[k], rel=1e-12)
         assert ev.force == pytest.approx(area * float(b.tau(s[k])), rel=1e-12)
-        sec = forces.sections(model, pred.beam_state, bond_stage=pred.bond_stage - 1)
+        sec = forces.sections(model, pred.state.beam_state, bond_stage=pred.state.bond_stage - 1)
         nodal = forces.nodal_forces(model.lattice, sec, ev.load_factor * ev.u1)
         assert float(nodal[1, :3] @ model.bond.tangent[0]) == pytest.approx(ev.force, rel=1e-12)
     with pytest.raises(StopIteration):
@@ -147,10 +147,10 @@ def test_the_slip_candidate_is_exact_against_a_brute_force_search():
     nodes = p.lattice.beam_nodes[b.beams]
     seen = 0
     for _ in range(60):
-        u, ev = pred._solve()
-        lam, beam = pred._bond_candidate(ev.eps)
+        u, ev = pred.solve_drift()
+        lam, beam = pred.law("bond").candidate(pred, ev)
         slip = np.abs(np.einsum("ij,ij->i", u[nodes[:, 1], :2] - u[nodes[:, 0], :2], b.tangent))
-        target = b.target(pred.bond_stage)
+        target = b.target(pred.state.bond_stage)
         reached = lambda x: np.any(x * slip >= target)          # noqa: E731
         lo, hi = 0.0, 1.0
         while not reached(hi):
@@ -162,7 +162,7 @@ def test_the_slip_candidate_is_exact_against_a_brute_force_search():
         first = np.flatnonzero(hi * slip >= target * (1 - 1e-12))
         assert beam == b.beams[first].min()
         event = pred.step()
-        seen += event.slipped
+        seen += event.kind == "bond"
     assert seen >= 10
 
 
@@ -286,9 +286,9 @@ def test_a_fragment_holding_steel_nodes_is_pinned():
     assert not np.any(lat.beam_kind[cut] == KIND_BOND)
     for e in cut:
         assert not pred.remove(int(e))
-    assert len(pred.pins) >= 1 and np.all(pred.pinned[block])
+    assert len(pred.state.pins) >= 1 and np.all(pred.state.pinned[block])
     links = np.flatnonzero((lat.beam_kind == KIND_BOND) & inside[lat.beam_nodes[:, 0]])
-    assert len(links) and np.all(pred.beam_state[links] == BeamState.FRAGMENT)
-    u, ev = pred._solve()
-    assert pred.max_residual < 1e-9
+    assert len(links) and np.all(pred.state.beam_state[links] == BeamState.FRAGMENT)
+    u, ev = pred.solve_drift()
+    assert pred.state.max_residual < 1e-9
     assert np.abs(u[block]).max() < 1e-9 * np.abs(u).max()
