@@ -4,11 +4,14 @@ over seeds with `tdem sweep`, to 1.0 per mille, against Eurocode 2; writes the "
 of docs/validation.md.
 
     PYTHONPATH=. nice .venv/bin/python tools/validate/tie.py --seeds 1-5
+    PYTHONPATH=. nice .venv/bin/python tools/validate/tie.py --seeds 1-3 --length 1.25
 
-Both variants are the fine scene stopped at 5.2 mm (1.04 per mille; its events up to there are
+Both variants are the fine scene stopped at 1.04 per mille (5.2 mm; its events up to there are
 the full scene's), the slip one with ``bond = "slip"`` and ``bond_f_cm = 39e6`` added to every bar:
 out/tie-bond/tie_rigid.toml and tie_slip.toml, swept into out/tie-bond/rigid/ and slip/ (a rerun
-skips the finished seeds). ``--no-run`` reads the finished seeds only.
+skips the finished seeds). ``--length L``: a piece of the tie L long (its bars and box cut to L,
+15 particles per metre kept, snapshots every 50 events), into out/tie-bond/<L>m/. ``--no-run``
+reads the finished seeds only.
 """
 from __future__ import annotations
 
@@ -34,15 +37,32 @@ STRAIN = 1.0e-3
 TARGETS = {"s_mean": (0.8, 1.2), "ratio": (0.75, 1.25), "k_t": (0.45, 0.75), "F_cr": (0.93, 1.07)}
 
 
-def variant(bond: str) -> Path:
+def variant(bond: str, length: float | None = None) -> Path:
     """The fine scene stopped at 5.2 mm, named tie-fine-<bond>, with bond slip on every bar for
-    ``bond`` = "slip": out/tie-bond/tie_<bond>.toml."""
+    ``bond`` = "slip": out/tie-bond/tie_<bond>.toml; with ``length``, a piece of it that long
+    (box, bars and cells along x cut, the stop at the same mean strain, snapshots every 50
+    events): out/tie-bond/<length>m/tie_<bond>.toml."""
     text = FINE.read_text()
     assert text.count(STOP) == 1 and text.count(NAME) == 1 and text.count(LINK) == 24, f"{FINE}: changed"
     text = text.replace(STOP, STOP_TO_1).replace(NAME, f'name = "tie-fine-{bond}"')
     if bond == "slip":
         text = text.replace(LINK, LINK + f'bond = "slip"\nbond_f_cm = {F_CM}\n')
-    dst = OUT / f"tie_{bond}.toml"
+    folder = OUT
+    if length is not None:
+        import tomllib
+        from tdem.io import scene_toml
+        d = tomllib.loads(text)
+        full = d["geometry"]["box"][0]
+        d["geometry"]["box"][0] = length
+        d["lattice"]["cells"][0] = round(d["lattice"]["cells"][0] * length / full)
+        for bar in d["rebar"]:
+            bar["points"][-1][0] = length
+        d["analysis"]["stop_displacement"] *= length / full
+        d["output"]["every"] = 50
+        d["name"] = f"tie-{length:g}m-{bond}"
+        text = scene_toml(d)
+        folder = OUT / f"{length:g}m"
+    dst = folder / f"tie_{bond}.toml"
     dst.parent.mkdir(parents=True, exist_ok=True)
     if not dst.is_file() or dst.read_text() != text:
         dst.write_text(text)
@@ -93,35 +113,42 @@ def main() -> int:
     p.add_argument("--seeds", default="1-5", help="seeds of both variants (tdem sweep)")
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--no-run", action="store_true", help="read the finished seeds only")
+    p.add_argument("--length", type=float, default=None, help="a piece of the tie this long (m)")
     args = p.parse_args()
     t0 = time.perf_counter()
     info = machine(ROOT)
     numbers = parse_seeds(args.seeds)
-    ref = members.tie_references(load_scene(FINE), E_C, F_T)
+    ref = members.tie_references(load_scene(variant("rigid", args.length)), E_C, F_T)
     eps_cr = load_scene(FINE).concrete.eps_cr
     stats, seeds = {}, {}
     for bond in ("rigid", "slip"):
-        scene = variant(bond)
+        scene = variant(bond, args.length)
+        out = scene.parent / bond
         if not args.no_run:
-            res = run_sweep(scene, numbers, OUT / bond, workers=args.workers)
+            res = run_sweep(scene, numbers, out, workers=args.workers)
             if res.failed:
                 raise SystemExit(f"error: {bond}: seeds failed: {res.failed}")
-        done = [n for n in numbers if (OUT / bond / f"seed-{n}" / "summary.json").is_file()]
+        done = [n for n in numbers if (out / f"seed-{n}" / "summary.json").is_file()]
         if not done:
-            raise SystemExit(f"error: {bond}: no finished seed in {OUT / bond}")
+            raise SystemExit(f"error: {bond}: no finished seed in {out}")
         seeds[bond] = done
-        stats[bond] = bond_tie.over_seeds([bond_tie.tie_seed(OUT / bond / f"seed-{n}", ref, STRAIN, eps_cr)
+        stats[bond] = bond_tie.over_seeds([bond_tie.tie_seed(out / f"seed-{n}", ref, STRAIN, eps_cr)
                                            for n in done])
-    cmd = f"PYTHONPATH=. nice .venv/bin/python tools/validate/tie.py --seeds {args.seeds}"
+    piece = f" --length {args.length:g}" if args.length is not None else ""
+    cmd = f"PYTHONPATH=. nice .venv/bin/python tools/validate/tie.py --seeds {args.seeds}{piece}"
+    length = load_scene(variant("rigid", args.length)).geometry.box[0]
+    cells = load_scene(variant("rigid", args.length)).lattice.cells
     text = "\n".join([
-        "## The tie under bond slip: rigid and MC2010 bond side by side",
+        "## The tie under bond slip: rigid and MC2010 bond side by side" + (f" ({args.length:g} m piece)" if piece else ""),
         "",
-        "`scenes/mivelaz_tie_fine.toml` (75 x 15 x 6 cells, 15 particles per metre, composite bars, the "
-        "calibrated Mivelaz concrete: E_c 32 GPa, f_t 2.6 MPa) stopped at 5.2 mm, once as it is (rigid bond, "
+        "`scenes/mivelaz_tie_fine.toml` (composite bars, the calibrated Mivelaz concrete: E_c 32 GPa, "
+        f"f_t 2.6 MPa){' as a piece' if args.length is not None else ''} {length:g} m long "
+        f"({' x '.join(map(str, cells))} cells, {cells[0] / length:g} particles per metre) stopped at "
+        "1.04 per mille, once as it is (rigid bond, "
         "the paper's) and once with `bond = \"slip\"` on every bar (MC2010's tau(s), good bond, pull-out, "
         f"f_cm = {float(F_CM) / 1e6:g} MPa: tau_max = 2.5 sqrt(f_cm), s1 = 1 mm, s2 = 2 mm, s3 = 0.6 phi, "
         "tau_f = 0.4 tau_max; docs/model.md, \"Bond slip\"), with `tdem sweep`. At the snapshot nearest "
-        f"{STRAIN * 1e3:.1f} per mille (snapshots every 100 events): cracks, spacing and widths by "
+        f"{STRAIN * 1e3:.1f} per mille: cracks, spacing and widths by "
         "`tdem.studies.members.tie_seed` (`axial_cracks`, concrete particles off the bars, maxima more than "
         "two gaps apart never merged), crack counts over width thresholds, and the share of intact concrete: "
         "the gaps between neighbouring cell columns, layer by layer through the thickness, whose axial "
@@ -135,7 +162,7 @@ def main() -> int:
         "",
         table(stats, ref, seeds),
         ""])
-    replace_section(ROOT / "docs" / "validation.md", text, "tie-slip")
+    replace_section(ROOT / "docs" / "validation.md", text, "tie-slip" + (f"-{args.length:g}m" if piece else ""))
     print(text)
     return 0
 
