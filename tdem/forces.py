@@ -39,10 +39,12 @@ class Sections:
     ei: np.ndarray
     gj: np.ndarray
     contact_ea: np.ndarray          # (B,) EA of broken beams in contact, 0 elsewhere
+    bond: object = None             # tdem.bond.BondLinks (bond = "slip": their springs across the bar), or None
 
 
 def sections(model, beam_state: np.ndarray, yield_stage: np.ndarray | None = None,
-             tooth: np.ndarray | None = None, contact: np.ndarray | None = None) -> Sections:
+             tooth: np.ndarray | None = None, contact: np.ndarray | None = None,
+             bond_stage: np.ndarray | None = None) -> Sections:
     """The sections of a state: elastic, less the secant steps of yielding steel
     (beams.secant_ratio at ``yield_stage``) and the halvings of saw-tooth concrete (2^-tooth),
     zero where ``beam_state`` is BROKEN (unless ``contact`` says the closed crack carries
@@ -55,11 +57,22 @@ def sections(model, beam_state: np.ndarray, yield_stage: np.ndarray | None = Non
     if model.soften is not None and tooth is not None:
         share = 2.0 ** -np.asarray(tooth, dtype=np.float64)
         ea, ei, gj = ea * share, ei * share, gj * share
+    if model.bond is not None:      # a bond link's EA: its axial secant at its stage (stage 0 when not given)
+        stage = bond_stage if bond_stage is not None else np.zeros(model.bond.count, dtype=np.int64)
+        ea[model.bond.beams] = model.bond.axial_ea(stage)
     broken = beam_state == BeamState.BROKEN
     closed = broken & (contact if contact is not None else False)
     contact_ea = np.where(closed, model.ea, 0.0)
     ea, ei, gj = (np.where(broken, 0.0, a) for a in (ea, ei, gj))
-    return Sections(ea, ei, gj, contact_ea)
+    return Sections(ea, ei, gj, contact_ea, model.bond)
+
+
+def bond_link_forces(lat, sec: Sections, u: np.ndarray) -> np.ndarray | None:
+    """(L, nd) the force and moment of each bond link's springs across the bar and on the
+    rotations on its steel node (tdem.bond; the axial one is its beam's), or None."""
+    if sec.bond is None:
+        return None
+    return sec.bond.forces(u, lat.beam_nodes[sec.bond.beams])
 
 
 def end_forces(dim: int, normal, length, ea, ei, gj, u: np.ndarray, nodes: np.ndarray):
@@ -153,6 +166,10 @@ def nodal_forces(lat, sec: Sections, u: np.ndarray) -> np.ndarray:
         for k in range(3):
             out[:, 3 + k] = np.bincount(i, m_i[:, k], lat.particle_count) + \
                 np.bincount(j, m_j[:, k], lat.particle_count)
+    link = bond_link_forces(lat, sec, u)
+    if link is not None:            # the bond links' other springs: K u on their ends
+        np.add.at(out, lat.beam_nodes[sec.bond.beams, 1], -link)
+        np.add.at(out, lat.beam_nodes[sec.bond.beams, 0], link)
     return out
 
 

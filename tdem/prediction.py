@@ -349,6 +349,7 @@ class Predictor:
         """The kernels' Evaluation of a unit solution u (N, nd) on the current state, with the
         laws' own forces added."""
         ev = self.kernels.evaluate(u, self.state.beam_state, self.inverse_p, TIE_TOL, self.state.props)
+        self.evaluated_u = u                # what a law's add_forces may read (tdem.laws.bond)
         for law in self.laws:
             law.add_forces(self, ev)
         for law in self.laws:

@@ -610,14 +610,17 @@ class FractureRun:
         model = self.pipe.model
         stage = pred.state.yield_stage.copy() if model.yield_strain is not None else None
         tooth = pred.state.tooth.copy() if model.soften is not None else None
+        slip = pred.state.bond_stage.copy() if model.bond is not None else None
         later = self.refused is not None and self.refused.index > ev.index
         for e in (ev, self.refused) if later else (ev,):
             if e.kind == "steel" and stage is not None:
                 stage[e.beam] -= 1
             if e.kind == "sawtooth" and tooth is not None:
                 tooth[e.beam] -= 1
+            if e.kind == "bond" and slip is not None:
+                slip[pred.law("bond").link_of[e.beam]] -= 1
         contact = pred.state.contact if self.pipe.scene.analysis.contact != "none" else None
-        return forces.sections(model, state, stage, tooth, contact)
+        return forces.sections(model, state, stage, tooth, contact, slip)
 
     def _held_forces(self, nodal: np.ndarray) -> np.ndarray:
         """(N, nd) K u on the held dofs (the reactions), 0 on the free ones."""

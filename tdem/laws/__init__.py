@@ -14,4 +14,4 @@ from __future__ import annotations
 
 from .base import (CORE_OPS, OP_BREAK, OP_PIN, OP_REFACTOR, REGISTRY, Law, arg_limits, op_codes,  # noqa: F401
                    register, unregister, wanted_laws)
-from . import sawtooth, strain, steel, contact, friction, traction  # noqa: E402,F401,I001  - the shipped laws register themselves, in this order
+from . import sawtooth, strain, steel, contact, friction, traction, bond  # noqa: E402,F401,I001  - the shipped laws register themselves, in this order
