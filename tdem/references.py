@@ -18,6 +18,13 @@ SSNL119 = ((1.0e-3, 35e3), (14.0e-3, 221e3), (26.8e-3, 242e3))
 # val_exp): (mid-span deflection m, central load N), the first point the test's zero offset
 PERA_TEST = ((-0.3185e-3, 0.0), (3.44555e-3, 59.156e3), (5.1896e-3, 80.512e3), (6.93354e-3, 99.728e3),
              (11.0627e-3, 139.448e3), (15.8988e-3, 179.168e3), (18.7009e-3, 199.88e3), (49.4508e-3, 235.36e3))
+# The Pera beam as built (m): code_aster's documentation of SSNL119, V6.02.119 (2002 text, figure
+# 1.1: 5.4 m long, 5.0 m between the supports, HA8 stirrups every 100 mm, 20 mm cover, the HA32
+# axes 44 mm from the soffit and the sides); the top HA8 where astest/ssnl119a.comm's fibres put
+# them (32 mm below the top, 34 mm from the sides); plate widths are the scenes' own choice
+PERA_BEAM = {"length": 5.4, "span": 5.0, "height": 0.5, "width": 0.2, "support": 0.2,
+             "bottom_y": 0.044, "bottom_z": 0.044, "top_y": 0.468, "top_z": 0.034,
+             "stirrup_spacing": 0.1, "stirrup_phi": 0.008, "support_plate": 0.1, "load_plate": 0.2}
 
 
 def transformed_axial_stiffness(e_c: float, a_c: float, e_s: float, a_s: float,
@@ -190,6 +197,15 @@ class Section:
 def ssnl119_load(deflection: float) -> float | None:
     """SSNL119's total load at a mid-span deflection, linear between its points (None outside)."""
     d, p = (np.array(v) for v in zip(*SSNL119))
+    if not d[0] <= deflection <= d[-1]:
+        return None
+    return float(np.interp(deflection, d, p))
+
+
+def pera_test_load(deflection: float) -> float | None:
+    """Pera's measured central load at a mid-span deflection (PERA_TEST as stored, its zero offset
+    included), linear between the points (None outside them)."""
+    d, p = (np.array(v) for v in zip(*PERA_TEST))
     if not d[0] <= deflection <= d[-1]:
         return None
     return float(np.interp(deflection, d, p))
