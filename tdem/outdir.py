@@ -31,7 +31,7 @@ LOCK = ".tdem.lock"
 CHECKPOINT = "checkpoint.npz"
 OWN_FILES = ("summary.json", "curve.csv", "cracks.csv", CHECKPOINT, "lattice.npz", "tdem.pvd",
              MARKER, "reactions.csv", "scene.json", "crack_widths.csv", "crack_stages.csv",
-             "report.html")
+             "report.html", "crack_cover.csv", "crack_cover_stages.csv")
 # the names tdem writes in its folders, as regular expressions (a user's own files beside them,
 # cracks_mine.png or extra.vtu, are never removed)
 OWN_FOLDERS = {"snapshots": (r"snapshot_[0-9]{7}\.npz",),

@@ -217,3 +217,14 @@ def flexural_load(a_s: float, f_y: float, d: float, b: float, f_c: float, span: 
     a = A_s f_y / (0.85 f_c b), M_y = A_s f_y (d - a/2), P = 4 M_y / span."""
     a = a_s * f_y / (0.85 * f_c * b)
     return 4.0 * a_s * f_y * (d - a / 2.0) / span
+
+
+def ec2_block_load(a_s: float, f_y: float, d: float, b: float, f_c: float, span: float,
+                   alpha_cc: float = 1.0) -> float:
+    """Central load at which a simply supported rectangular section reaches its yield moment
+    with Eurocode 2's rectangular stress block (3.1.7 (3), f_ck <= 50 MPa: lambda = 0.8,
+    eta = 1), the steel at f_y (N): x = A_s f_y / (lambda eta alpha_cc f_c b),
+    M = A_s f_y (d - lambda x / 2), P = 4 M / span; alpha_cc = 1 with mean strengths. Pass
+    span = L - c for the moment at the edge of a load plate of width c."""
+    x = a_s * f_y / (0.8 * alpha_cc * f_c * b)
+    return 4.0 * a_s * f_y * (d - 0.4 * x) / span

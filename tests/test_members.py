@@ -204,22 +204,25 @@ PERA = Path(__file__).resolve().parents[1] / "scenes" / "pera_beam.toml"
 
 
 def test_the_pera_beams_hand_values_against_a_hand_calculation():
-    """scenes/pera_beam.toml's section on SSNL119's materials (E_c 37.272 GPa, f_c 40.963 MPa,
-    f_y 400 MPa), span 4.967 m, worked by hand: the stirrups are not bars along x; A_s = 2 phi32
-    = 1608.5 mm^2, a = A_s f_y / (0.85 f_c b) = 92.39 mm, M_y = A_s f_y (d - a/2) = 271.39 kN m,
-    P_y = 4 M_y / L = 218.55 kN; EC2 V_Rc = 0.18 k (100 rho f_ck)^(1/3) b d with k = 1.6537,
-    rho = 0.017185: 115.04 kN, so 230.08 kN of central load; I_tr = 2.4188e-3 m^4 (n = 5.366),
-    L^3 / (48 E I) = 2.8318e-8 m/N, L / (4 (5/6) G A) = 9.595e-10 m/N: k = 34.16 kN/mm."""
+    """scenes/pera_beam.toml, the beam as built (bottom bars 44 mm above the soffit), on SSNL119's
+    materials (E_c 37.272 GPa, f_c 40.963 MPa, f_y 400 MPa), span 5.0 m, worked by hand: the
+    stirrups are not bars along x; A_s = 2 phi32 = 1608.5 mm^2, d = 0.456 m,
+    a = A_s f_y / (0.85 f_c b) = 92.39 mm, M_y = A_s f_y (d - a/2) = 263.67 kN m,
+    P_y = 4 M_y / L = 210.93 kN; EC2 V_Rc = 0.18 k (100 rho f_ck)^(1/3) b d with k = 1.6623,
+    rho = 0.017637: 113.65 kN, so 227.30 kN of central load; I_tr = 2.3852e-3 m^4 (n = 5.366,
+    centroid 237.4 mm up), L^3 / (48 E I) = 2.9293e-8 m/N, L / (4 (5/6) G A) = 9.659e-10 m/N:
+    k = 33.05 kN/mm."""
     from tdem.studies.members import beam_hand_values
     from tdem.studies.variants import horizontal_bars
     sc = load_scene(PERA)
     bars = horizontal_bars(sc)
-    assert [y for y, _ in bars] == [0.032, 0.468]
+    assert [y for y, _ in bars] == [0.044, 0.468]
     assert bars[0][1] == pytest.approx(1608.5e-6, rel=1e-4) and bars[1][1] == pytest.approx(100.53e-6, rel=1e-4)
-    h = beam_hand_values(sc, 4.967, 37.272e9, 0.2, 40.963e6)
-    assert h["P_y"] == pytest.approx(218.55e3, rel=1e-3)
-    assert h["P_Rc"] == pytest.approx(230.1e3, rel=1e-3)
-    assert h["k_theory"] == pytest.approx(34.16e6, rel=1e-3)
+    assert sum(1 for b in sc.rebars if b.points[0][0] == b.points[-1][0]) == 52     # stirrups every 0.1 m
+    h = beam_hand_values(sc, 5.0, 37.272e9, 0.2, 40.963e6)
+    assert h["P_y"] == pytest.approx(210.93e3, rel=1e-4)
+    assert h["P_Rc"] == pytest.approx(227.30e3, rel=1e-4)
+    assert h["k_theory"] == pytest.approx(33.05e6, rel=1e-3)
 
 
 def test_deflection_parts_of_the_uncracked_default_beam(tmp_path):

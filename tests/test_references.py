@@ -140,3 +140,16 @@ def test_ec2_deflection_is_the_integrated_curvature(beta):
             assert got == pytest.approx(p * sum(sec.flexibility(span)), rel=1e-12)
         assert sec.ec2_load(span, got, f_ct, beta) == pytest.approx(p, rel=1e-9)
     assert sec.ec2_load(span, 14e-3, f_ct, 1.0) > sec.ec2_load(span, 14e-3, f_ct, 0.0)
+
+
+def test_ec2_block_and_pera_test_against_hand_values():
+    """EC2's block (lambda 0.8, eta 1, alpha_cc 1) on the default beam's section, phi 10 at
+    f_y 500 MPa, d 0.17 m, b 0.1 m, f_c 39 MPa, moment at the edge of a 0.1 m plate on a 0.96 m
+    span, by hand: x = A_s f_y / (0.8 f_c b) = 12.587 mm, M = A_s f_y (d - 0.4 x) = 6478.2 N m,
+    P = 4 M / 0.86 = 30.131 kN. Pera's test at 14 mm between its points (11.0627 mm,
+    139.448 kN) and (15.8988 mm, 179.168 kN): 163.573 kN; None past its last point."""
+    from tdem.references import PERA_TEST, ec2_block_load, pera_test_load
+    a_s = np.pi * 0.005 ** 2
+    assert ec2_block_load(a_s, 500e6, 0.17, 0.1, 39e6, 0.86) == pytest.approx(30131.0, rel=1e-4)
+    assert pera_test_load(14e-3) == pytest.approx(163573.0, rel=1e-5)
+    assert pera_test_load(PERA_TEST[-1][0] + 1e-3) is None

@@ -53,11 +53,15 @@ def first_cracking(curve: np.ndarray) -> float:
     return float(curve[: metrics.first_jump(curve[:, 3]), 3].max())
 
 
-def tie_stage_at(lat, curve: np.ndarray, files: dict, strain: float, ref: dict) -> dict:
+def tie_stage_at(lat, curve: np.ndarray, files: dict, strain: float, ref: dict, cover=None) -> dict:
     """The tie's cracks at the snapshot whose mean strain (displacement / L) is nearest to
     ``strain``: tdem.metrics.tie_stage, the envelope's force at that displacement, the share of
     the broken beams more than 45 degrees off the axis, and the code widths at the steel stress
-    of that state (the snapshot's own force: its widths and its force belong together)."""
+    of that state (the snapshot's own force: its widths and its force belong together). With
+    ``cover`` (a (frame, zones) pair of tdem.crack_cover), also the cracks' widths in the bars'
+    cover zones, no width threshold: the cracks crossing the bars ("n_cover", both faces
+    counted), their mean spacing ("s_cover", m), the largest and mean width ("w_cover_max",
+    "w_cover_mean", m)."""
     disp = dict(zip(curve[:, 0].astype(int).tolist(), curve[:, 2].tolist()))
     force = dict(zip(curve[:, 0].astype(int).tolist(), curve[:, 3].tolist()))
     ev = snapshot_near(curve, files, strain, ref["L"])
@@ -72,7 +76,31 @@ def tie_stage_at(lat, curve: np.ndarray, files: dict, strain: float, ref: dict) 
             "deps_ec2": float(references.ec2_strain_difference(force[ev] / ref["A_s"], ref["f_t"],
                                                                ref["rho_eff"], ref["alpha_e"], ref["E_s"])),
             "envelope": float(np.interp(disp[ev], x_env, f_env)), "w_k": w_k, "w_d": w_d,
-            "broken": len(broken), "off_axis": metrics.off_axis_share(lat.beam_normal[broken], 0, OFF_AXIS)}
+            "broken": len(broken), "off_axis": metrics.off_axis_share(lat.beam_normal[broken], 0, OFF_AXIS),
+            **(_cover_stage(lat, cover, u, broken, s["broken_event"], ev, force[ev]) if cover else {})}
+
+
+def _cover_stage(lat, cover, u, broken, broken_event, ev, force) -> dict:
+    """tie_stage_at's cover-zone keys: the stage rows of tdem.crack_cover over the zones."""
+    from ..crack_cover import cover_stage, cover_widths
+    frame, zones = cover
+    st = np.array(cover_stage(cover_widths(lat, frame, zones, u, broken, broken_event, ev, force), ev, force,
+                              [z.face for z in zones]))
+    n = st[:, 3]
+    w = [r[4] for r in st if r[3] > 0]
+    return {"n_cover": float(n.mean()), "s_cover": float(np.nanmean(st[:, 7])) if np.isfinite(st[:, 7]).any() else math.nan,
+            "w_cover_max": float(max(w)) if w else math.nan,
+            "w_cover_mean": float(np.average([r[5] for r in st if r[3] > 0], weights=[r[3] for r in st if r[3] > 0]))
+            if w else math.nan}
+
+
+def cover_of(out: str | Path, scene, e_c: float):
+    """(frame, zones) of a run folder for tie_stage_at's ``cover``."""
+    from ..crack_cover import cover_zones
+    from ..cracks import member_frame
+    lo, hi, _ = io.load_domain(Path(out))
+    frame = member_frame(scene, lo, hi)
+    return frame, cover_zones(scene, frame, e_c)
 
 
 def snapshot_near(curve: np.ndarray, files: dict, strain: float, length: float) -> int:
@@ -99,14 +127,16 @@ def bar_share_before_cracking(curve: np.ndarray, lat) -> tuple[float, float]:
     return float(touch[early].mean()), float(touch[lat.beam_kind != KIND_STEEL].mean())
 
 
-def tie_seed(out: str | Path, ref: dict, strains=STRAINS) -> dict:
+def tie_seed(out: str | Path, ref: dict, strains=STRAINS, scene=None) -> dict:
     """One seed's run folder: first cracking force (N), the share of the beams broken before it
-    that touch a bar (and of all beams), and the stages at ``strains``."""
+    that touch a bar (and of all beams), and the stages at ``strains`` (with ``scene``, their
+    cover-zone widths too: tie_stage_at)."""
     out = Path(out)
     curve, lat, files = read_curve(out), read_lattice(out), snapshot_files(out)
+    cover = cover_of(out, scene, ref["E_c"]) if scene is not None else None
     return {"F_cr": first_cracking(curve), "k0": float(curve[0, 3] / curve[0, 2]),
             "bar_share": bar_share_before_cracking(curve, lat),
-            "stages": [tie_stage_at(lat, curve, files, e, ref) for e in strains]}
+            "stages": [tie_stage_at(lat, curve, files, e, ref, cover) for e in strains]}
 
 
 def over_seeds(seeds: list[dict], stage: int, key: str) -> tuple[float, float]:
@@ -134,11 +164,14 @@ def spacing_histogram(seeds: list[dict], ref: dict, stage: int, png: Path, cell:
 
 
 STAGE_KEYS = ("strain", "envelope", "n", "s_mean", "s_max", "w_mean", "w_max", "w_k", "w_d", "off_axis")
+COVER_KEYS = ("n_cover", "s_cover", "w_cover_max", "w_cover_mean")
 
 
 def stage_stats(seeds: list[dict]) -> list[dict]:
-    """Per stage, the (mean, sample sd) over seeds of each of ``STAGE_KEYS``."""
-    return [{k: over_seeds(seeds, i, k) for k in STAGE_KEYS} for i in range(len(seeds[0]["stages"]))]
+    """Per stage, the (mean, sample sd) over seeds of each of ``STAGE_KEYS`` (and of
+    ``COVER_KEYS`` where the stages have them)."""
+    keys = STAGE_KEYS + (COVER_KEYS if "n_cover" in seeds[0]["stages"][0] else ())
+    return [{k: over_seeds(seeds, i, k) for k in keys} for i in range(len(seeds[0]["stages"]))]
 
 
 def _mean(values) -> float:
@@ -149,14 +182,16 @@ def tie_mechanisms(seeds: list[dict], plain: list[dict], stage: int = 1) -> dict
     """Means over the seeds that explain first cracking and the largest width at ``stage``:
     first cracking force of the plain and remeshed lattices (N, ``plain_cracking``), of the
     tie ((mean, sd), N), shares of the beams touching a bar (before the first jump, of all),
-    k_t and mean spacing (m), w_max / w_mean, w_max / w_k and strain / (eps_sm - eps_cm)."""
+    k_t and mean spacing (m), w_max / w_mean, w_max / w_k and strain / (eps_sm - eps_cm); with
+    the stages' cover-zone widths, "wk_cover": the largest of them over w_k."""
     at = [s["stages"][stage] for s in seeds]
     return {"plain": _mean([p["plain"] for p in plain]), "remeshed": _mean([p["remeshed"] for p in plain]),
             "F_cr": metrics.mean_sd([s["F_cr"] for s in seeds]),
             "early": _mean([s["bar_share"][0] for s in seeds]), "share": _mean([s["bar_share"][1] for s in seeds]),
             "k_t": over_seeds(seeds, stage, "k_t")[0], "s_mean": over_seeds(seeds, stage, "s_mean")[0],
             "ratio": _mean([m["w_max"] / m["w_mean"] for m in at]), "wk": _mean([m["w_max"] / m["w_k"] for m in at]),
-            "de": _mean([m["strain"] / m["deps_ec2"] for m in at])}
+            "de": _mean([m["strain"] / m["deps_ec2"] for m in at]),
+            **({"wk_cover": _mean([m["w_cover_max"] / m["w_k"] for m in at])} if "w_cover_max" in at[0] else {})}
 
 
 def run_stats(summaries: list[dict]) -> dict:

@@ -1,0 +1,334 @@
+"""The Pera beam as built against Pera's test and code_aster SSNL119, and the default beam against
+Eurocode 2, over seeds; writes the "pera-beam" section of docs/validation.md and
+docs/figures/pera_member_*.png.
+
+    nice .venv/bin/python tools/validate/pera_member.py                  # bond = "rigid"
+    nice .venv/bin/python tools/validate/pera_member.py --bond rigid,slip  # both, side by side
+
+Runs (tdem sweep of scenes/pera_beam_member.toml and tdem/scenes/default.toml, seeds 1-3 by
+default, into out/validate/; finished seeds are reused) and analysis: the envelope of the
+saw-tooth at 1, 5, 10, 14, 20 mm against tdem.references.pera_test_load and SSNL119; the first
+yield of a bottom bar (tdem.studies.members.first_yields); crushing: concrete beams in the top
+quarter of the depth that break while shortened (their axial jump at the last snapshot before
+they break is negative); the cracks at 0.5 P_y (P_y: tdem.references.flexural_load) with their
+widths in the bars' cover zone (tdem.crack_cover) and the share of the bottom bars' length
+along which a bond beam is broken. The default beam: the deflection at the bottom bar's first
+yield against EC2's interpolation (Section.ec2_deflection) at the same force, the peak against
+EC2's stress block with the moment at the load plate's edge (tdem.references.ec2_block_load).
+"""
+from __future__ import annotations
+
+import argparse
+import time
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from tdem import io, metrics, references
+from tdem.crack_cover import run_cover
+from tdem.lattice import KIND_INTERFACE, KIND_STEEL, axial_jump
+from tdem.model import BeamState
+from tdem.results import read_curve, read_lattice, read_summary, snapshot_files
+from tdem.scene import bar_area, load_scene
+from tdem.studies import members
+from tdem.studies.report import machine, machine_line, replace_section
+from tdem.studies.structural_figures import fig_crack_views
+from tdem.studies.variants import beam_section, support_span
+from tdem.sweep import parse_seeds, run_sweep
+
+ROOT = Path(__file__).resolve().parents[2]
+PERA = ROOT / "scenes" / "pera_beam_member.toml"
+DEFAULT = ROOT / "tdem" / "scenes" / "default.toml"
+OUT = ROOT / "out" / "validate"
+FIGS = ROOT / "docs" / "figures"
+E_C, NU_C, F_C, F_T = 37.272e9, 0.2, 40.963e6, 3.05778e6   # SSNL119 (astest/ssnl119a.comm)
+AT = (1e-3, 5e-3, 10e-3, 14e-3, 20e-3)
+SSNL119_AT = {d: p for d, p in references.SSNL119}
+# the default beam (tdem/scenes/default.toml's header): the calibrated Mivelaz 2D concrete
+D_E_C, D_NU_C, D_F_C, D_F_T, D_PLATE = 32e9, 0.2, 39e6, 2.6e6, 0.10
+
+
+def scene_for(src: Path, bond: str) -> Path:
+    """The scene file of a bond law: the shipped one for "rigid", else a copy with every bar's
+    ``bond`` set, under out/validate/."""
+    if bond == "rigid":
+        return src
+    d = tomllib.loads(src.read_text())
+    for bar in d["rebar"]:
+        bar["bond"] = bond
+    d["name"] = f"{d['name']}-{bond}"
+    path = OUT / f"{src.stem}_{bond}.toml"
+    io.atomic_write(path, io.scene_toml(d))
+    return path
+
+
+def sweep(src: Path, bond: str, seeds: list[int], workers: int) -> tuple[Path, object]:
+    path = scene_for(src, bond)
+    out = OUT / f"{src.stem}-{bond}"
+    res = run_sweep(path, seeds, out, workers=workers)
+    if res.failed:
+        raise SystemExit(f"error: {path}: seeds failed: {res.failed}")
+    return out, load_scene(path)
+
+
+def snapshot_at_force(curve: np.ndarray, files: dict, force: float) -> int:
+    """The last snapshot at or before the first event whose force reaches ``force``."""
+    hit = np.flatnonzero(curve[:, 3] >= force)
+    ev = int(curve[hit[0], 0]) if len(hit) else int(curve[-1, 0])
+    return max([e for e in files if e <= ev] or [min(files)])
+
+
+def compression_breaks(out: Path, lat, curve, h: float) -> np.ndarray:
+    """Deflection reached (running maximum, m) when each concrete beam in the top quarter of the
+    depth broke while shortened (axial jump < 0 at the last snapshot before its event), sorted."""
+    files = snapshot_files(out)
+    last = io.read_npz(files[max(files)])
+    be = last["broken_event"]
+    top = (lat.beam_kind != KIND_STEEL) & (lat.beam_centroid[:, 1] > 0.75 * h) & (be > 0)
+    beams = np.flatnonzero(top)
+    reach = dict(zip(curve[:, 0].astype(int).tolist(), np.maximum.accumulate(curve[:, 2]).tolist()))
+    events = np.array(sorted(files))
+    found = []
+    for k in range(len(events)):
+        lo = events[k - 1] if k else 0
+        sel = beams[(be[beams] > lo) & (be[beams] <= events[k])]
+        if not len(sel):
+            continue
+        if k == 0:
+            found += [reach[int(e)] for e in be[sel]]       # before the first snapshot: no state
+            continue
+        s = io.read_npz(files[int(lo)])
+        u = float(s["load_factor"]) * s["u1"]
+        short = axial_jump(u, lat.beam_nodes[sel], lat.beam_normal[sel]) < 0
+        found += [reach[int(e)] for e in be[sel][short]]
+    return np.sort(np.array(found))
+
+
+def bond_band(lat, broken: np.ndarray, bars: list[int], x0: float, x1: float) -> float:
+    """Share of the grid columns between x0 and x1 in which a bond beam (an interface beam) of
+    the bars ``bars`` is broken."""
+    m = np.zeros(lat.beam_count, bool)
+    m[broken] = True
+    sel = m & (lat.beam_kind == KIND_INTERFACE) & np.isin(lat.beam_bar, bars)
+    cx = float(lat.spacing[0])
+    cols = np.unique(np.floor(lat.beam_centroid[sel, 0] / cx).astype(int))
+    lo, hi = int(np.floor(x0 / cx)), int(np.floor(x1 / cx))
+    return float(np.sum((cols >= lo) & (cols <= hi)) / (hi - lo + 1))
+
+
+def pera_seed(out: Path, scene, hand: dict) -> dict:
+    curve, lat, files = read_curve(out), read_lattice(out), snapshot_files(out)
+    h = scene.geometry.box[1]
+    x_env, f_env = metrics.curve_envelope(curve)
+    last = io.read_npz(files[max(files)])
+    first, steps = members.first_yields(curve, lat, last["broken_event"], h)
+    crush = compression_breaks(out, lat, curve, h)
+    y = first.get("bottom bar")
+    ev = snapshot_at_force(curve, files, 0.5 * hand["P_y"])
+    s = io.read_npz(files[ev])
+    broken = np.flatnonzero(s["beam_state"] == BeamState.BROKEN)
+    bottom = [k for k, b in enumerate(scene.rebars) if np.allclose(np.asarray(b.points)[:, 1], b.points[0][1])
+              and b.points[0][1] < h / 2]
+    a = references.PERA_BEAM["support"]
+    rows, stages = run_cover(out, scene, E_C, events=[ev])
+    st = stages[0] if len(stages) else [np.nan] * 9
+    peak = int(np.argmax(curve[:, 3]))
+    return {"env": {d: float(np.interp(d, x_env, f_env)) if d <= x_env[-1] else None for d in AT},
+            "u_end": float(x_env[-1]), "peak": float(f_env[-1]), "u_peak": float(curve[peak, 2]),
+            "yield_u": y["u"] if y else None, "yield_force": y["force"] if y else None,
+            "stirrup_u": first["stirrup"]["u"] if "stirrup" in first else None,
+            "crush_first": float(crush[0]) if len(crush) else None,
+            "crush_after_yield": int(np.sum(crush > y["u"])) if y else 0,
+            "crush_before_yield": int(np.sum(crush <= y["u"])) if y else len(crush),
+            "half_event": ev, "half_force": float(curve[curve[:, 0] == ev, 3][0]),
+            "band": bond_band(lat, broken, bottom, a, scene.geometry.box[0] - a),
+            "crossing": int(st[3]), "w_max": float(st[4]), "w_mean": float(st[5]), "s_mean": float(st[7]),
+            "summary": read_summary(out), "events": int(curve[-1, 0])}
+
+
+def default_seed(out: Path, scene) -> dict:
+    curve, lat, files = read_curve(out), read_lattice(out), snapshot_files(out)
+    h, b = scene.geometry.box[1], scene.geometry.thickness
+    last = io.read_npz(files[max(files)])
+    first, _ = members.first_yields(curve, lat, last["broken_event"], h)
+    span = support_span(scene, lat)
+    bar = scene.rebars[0]
+    a_s, y_s = bar_area(bar.diameter), float(bar.points[0][1])
+    sec = references.Section(b, h, D_E_C, D_NU_C, bar.E, ((y_s, a_s),))
+    y = first["bottom bar"]
+    x_env, f_env = metrics.curve_envelope(curve)
+    ev = snapshot_at_force(curve, files, y["force"])
+    rows, stages = run_cover(out, scene, D_E_C, events=[ev])
+    return {"yield_u": y["u"], "yield_force": y["force"],
+            "ec2_u": sec.ec2_deflection(span, y["force"], D_F_T, 1.0),
+            "bare_u": sec.ec2_deflection(span, y["force"], D_F_T, 0.0),
+            "peak": float(f_env[-1]),
+            "block": references.ec2_block_load(a_s, bar.f_y, h - y_s, b, D_F_C, span - D_PLATE),
+            "span": span, "crossing": int(stages[0][3]) if len(stages) else 0,
+            "w_max": float(stages[0][4]) if len(stages) else np.nan,
+            "s_mean": float(stages[0][7]) if len(stages) else np.nan,
+            "summary": read_summary(out), "events": int(curve[-1, 0])}
+
+
+def ms(values, scale=1.0, spec=".1f") -> str:
+    v = [x * scale for x in values if x is not None and np.isfinite(x)]
+    if not v:
+        return "not reached"
+    m, sd = metrics.mean_sd(v)
+    tail = "" if len(v) == len(values) else f" ({len(v)} of {len(values)} seeds)"
+    return f"{m:{spec}} ± {sd:{spec}}{tail}" if len(v) > 1 else f"{m:{spec}}{tail}"
+
+
+def pct_ms(values, ref: float) -> str:
+    v = [x / ref - 1 for x in values if x is not None]
+    if not v:
+        return ""
+    m, sd = metrics.mean_sd(v)
+    return f"{100 * m:+.1f} ± {100 * sd:.1f} %" if len(v) > 1 else f"{100 * m:+.1f} %"
+
+
+def pera_text(res: dict, hand: dict, seeds: list[int], scene) -> list[str]:
+    bonds = list(res)
+    lines = ["| deflection | Pera's test | SSNL119 | " + " | ".join(f"lattice, bond {b} (kN) | vs test | vs SSNL119" for b in bonds) + " |",
+             "|---:|---:|---:|" + "---:|---:|---:|" * len(bonds)]
+    for d in AT:
+        test, ssnl = references.pera_test_load(d), SSNL119_AT.get(d)
+        cells = [f"{d * 1e3:.0f} mm", f"{test / 1e3:.1f} kN", f"{ssnl / 1e3:.0f} kN" if ssnl else "-"]
+        for b in bonds:
+            v = [r["env"][d] for r in res[b]]
+            cells += [ms(v, 1e-3), pct_ms(v, test), pct_ms(v, ssnl) if ssnl else ""]
+        lines.append("| " + " | ".join(cells) + " |")
+    lines += ["", "| quantity | " + " | ".join(f"bond {b}" for b in bonds) + " |", "|---|" + "---|" * len(bonds)]
+
+    def row(name, f):
+        lines.append(f"| {name} | " + " | ".join(f(res[b]) for b in bonds) + " |")
+    row("first yield of a bottom bar: deflection (mm)", lambda r: ms([x["yield_u"] for x in r], 1e3, ".2f"))
+    row("the force of that event (kN)", lambda r: ms([x["yield_force"] for x in r], 1e-3))
+    row("first yield of a stirrup: deflection (mm)", lambda r: ms([x["stirrup_u"] for x in r], 1e3, ".2f"))
+    row("top-quarter concrete beams broken while shortened: before / after the first yield",
+        lambda r: ", ".join(f"{x['crush_before_yield']} / {x['crush_after_yield']}" for x in r))
+    row("peak of the envelope (kN)", lambda r: ms([x["peak"] for x in r], 1e-3))
+    row("deflection at the peak (mm)", lambda r: ms([x["u_peak"] for x in r], 1e3))
+    row("largest deflection (mm), stop", lambda r: ", ".join(f"{x['u_end'] * 1e3:.1f} `{x['summary']['stop_reason']}`" for x in r))
+    row(f"at 0.5 P_y ({0.5 * hand['P_y'] / 1e3:.0f} kN): cracks crossing the bottom bars' cover zone",
+        lambda r: ms([x["crossing"] for x in r], 1, ".1f"))
+    row("their mean spacing (mm)", lambda r: ms([x["s_mean"] for x in r], 1e3, ".0f"))
+    row("their largest cover-zone width w (mm)", lambda r: ms([x["w_max"] for x in r], 1e3, ".3f"))
+    row("their mean w (mm)", lambda r: ms([x["w_mean"] for x in r], 1e3, ".3f"))
+    row("share of the bottom bars' length with a broken bond beam", lambda r: ms([x["band"] for x in r], 1, ".2f"))
+    row("events; wall time of a run (s)", lambda r: ms([x["events"] for x in r], 1, ".0f") + "; "
+        + ms([x["summary"]["wall_seconds"] for x in r], 1, ".0f"))
+    return lines
+
+
+def default_text(res: dict) -> list[str]:
+    bonds = list(res)
+    lines = ["| quantity | reference | " + " | ".join(f"bond {b}" for b in bonds) + " |", "|---|---:|" + "---:|" * len(bonds)]
+    r0 = res[bonds[0]][0]
+    lines.append("| deflection at the bottom bar's first yield (mm) | EC2 7.4.3 (zeta) at the same force | "
+                 + " | ".join(ms([x["yield_u"] for x in res[b]], 1e3, ".2f") for b in bonds) + " |")
+    lines.append("| EC2's deflection at that force (mm): with tension stiffening, bare cracked section | | "
+                 + " | ".join(ms([x["ec2_u"] for x in res[b]], 1e3, ".2f") + ", " + ms([x["bare_u"] for x in res[b]], 1e3, ".2f") for b in bonds) + " |")
+    lines.append("| lattice against EC2 (zeta) | within 20 % | "
+                 + " | ".join(pct_ms([x["yield_u"] / x["ec2_u"] * 1.0 for x in res[b]], 1.0) for b in bonds) + " |")
+    lines.append("| the force at first yield (kN) | | " + " | ".join(ms([x["yield_force"] for x in res[b]], 1e-3, ".2f") for b in bonds) + " |")
+    lines.append(f"| peak of the envelope (kN) | EC2 block, moment at the plate edge: {r0['block'] / 1e3:.2f} kN | "
+                 + " | ".join(ms([x["peak"] for x in res[b]], 1e-3, ".2f") for b in bonds) + " |")
+    lines.append("| peak against the EC2 block | within 10 % | " + " | ".join(pct_ms([x["peak"] for x in res[b]], r0["block"]) for b in bonds) + " |")
+    lines.append("| at first yield: cracks crossing the bar's cover zone; mean spacing (mm); largest w (mm) | | "
+                 + " | ".join(ms([x["crossing"] for x in res[b]], 1, ".1f") + "; " + ms([x["s_mean"] for x in res[b]], 1e3, ".0f")
+                              + "; " + ms([x["w_max"] for x in res[b]], 1e3, ".3f") for b in bonds) + " |")
+    lines.append("| events; wall time of a run (s) | | " + " | ".join(
+        ms([x["events"] for x in res[b]], 1, ".0f") + "; " + ms([x["summary"]["wall_seconds"] for x in res[b]], 1, ".1f") for b in bonds) + " |")
+    return lines
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--seeds", default="1,2,3")
+    p.add_argument("--bond", default="rigid", help="bond laws, comma-separated: rigid, slip")
+    p.add_argument("--workers", type=int, default=2)
+    args = p.parse_args()
+    seeds, bonds = parse_seeds(args.seeds), args.bond.split(",")
+    t0 = time.perf_counter()
+    pera, dflt, hand = {}, {}, None
+    for bond in bonds:
+        out, scene = sweep(DEFAULT, bond, seeds, args.workers)
+        dflt[bond] = [default_seed(out / f"seed-{k}", scene) for k in seeds]
+        out, scene = sweep(PERA, bond, seeds, args.workers)
+        lat = read_lattice(out / f"seed-{seeds[0]}")
+        span = support_span(scene, lat)
+        hand = members.beam_hand_values(scene, span, E_C, NU_C, F_C, F_T)
+        pera[bond] = [pera_seed(out / f"seed-{k}", scene, hand) for k in seeds]
+        first = pera[bond][0]
+        FIGS.mkdir(parents=True, exist_ok=True)
+        fig_crack_views(out / f"seed-{seeds[0]}", [first["half_event"]], FIGS / f"pera_member_{bond}_half_yield.png",
+                        title=f"Pera beam as built, bond {bond}, seed {seeds[0]}: cracks at 0.5 P_y")
+    sec = beam_section(scene, E_C, NU_C)
+    (y_s, a_s) = sec.bars[0]
+    b, h = scene.geometry.box[2], scene.geometry.box[1]
+    block = references.ec2_block_load(a_s, 400e6, h - y_s, b, F_C, span - references.PERA_BEAM["load_plate"])
+    cmd = "nice .venv/bin/python tools/validate/pera_member.py" + (f" --bond {args.bond}" if args.bond != "rigid" else "")
+    text = [
+        "## The Pera beam as built, against Pera's test and code_aster SSNL119",
+        "",
+        "**The beam as built** (`tdem.references.PERA_BEAM`; the scenes are written by "
+        "`.venv/bin/python tools/dev/pera_scenes.py`): code_aster's documentation of SSNL119 "
+        "(V6.02.119, the 2002 text, figure 1.1) draws a beam 5.4 m long on supports 5.0 m apart, "
+        "0.5 x 0.2 m, 2 HA32 with their axes 44 mm above the soffit and 44 mm from the sides "
+        "(20 mm cover, the HA8 stirrup, the half bar), 2 HA8 at the top and HA8 stirrups every "
+        "100 mm. Its command file (`astest/ssnl119a.comm`, a multifibre beam with Mazars' law) "
+        "has the materials: concrete E 37.272 GPa, nu 0.2, f_t 3.058 MPa, f_c 40.963 MPa; steel "
+        "E 200 GPa, f_y 400 MPa, hardening 3.28 GPa; its fibres put all four bars 32 mm from the "
+        "top or bottom face and 34 mm from the sides and leave the stirrups out. SSNL119 below is "
+        "that file's result (total load 2 x its reaction: 35 kN at 1 mm, 221 kN at 14 mm, 242 kN "
+        "at 26.8 mm), not the 2002 text's La Borderie model (f_t 3.9 MPa). Pera's test is the "
+        "record code_aster keeps beside it (`astest/ssnl119b.py`, `val_exp`: central load "
+        "against mid-span deflection, its first point 0 kN at -0.32 mm, the record's zero "
+        "offset, left as stored), interpolated linearly (`tdem.references.pera_test_load`; "
+        "between 18.7 and 49.5 mm the record has no point).",
+        "",
+        f"`scenes/pera_beam_member.toml` is that beam at 50 mm cells (108 x 10 x 4), the size these "
+        f"runs over seeds use; `scenes/pera_beam.toml` is the same beam at the paper's 33 mm cells "
+        f"and `scenes/pera_beam_no_stirrups.toml` the same without stirrups (not run here). The lattice's strengths do not "
+        f"depend on the cell size (section \"Fracture energy against the cell size\"), so the "
+        f"33 mm C30/37 calibration mapped onto SSNL119's concrete serves both.",
+        "",
+        f"Runs: `{cmd}` (`tdem sweep` of each scene, seeds {', '.join(map(str, seeds))}, "
+        f"{args.workers} workers; {(time.perf_counter() - t0) / 60:.1f} min for this invocation, "
+        f"runs already finished reused). {machine_line(machine(ROOT))}",
+        "",
+        f"Hand values: span {span:.3f} m between the pins; 4 M_y / L = {hand['P_y'] / 1e3:.1f} kN (the "
+        f"bottom bars at f_y, a 0.85 f_c block), EC2's block with the moment at the load plate's "
+        f"edge {block / 1e3:.1f} kN; transformed section {hand['k_theory'] / 1e6:.1f} kN/mm. "
+        "Mean ± sd over the seeds of the envelope (the running maximum of the saw-tooth's force):",
+        "",
+        *pera_text(pera, hand, seeds, scene),
+        "",
+        "Crushing is read from the broken beams: a concrete beam in the top quarter of the depth that "
+        "breaks while shortened (its axial jump negative at the last snapshot before it breaks). "
+        "The cracks' widths are the cover-zone widths of docs/engineering.md (section "
+        "\"Crack width in the cover zone\"); a crack crosses the bars when it separates at least "
+        "half of the cover zone.",
+        "",
+        *[f"![Pera beam, bond {b}, cracks at 0.5 P_y](figures/pera_member_{b}_half_yield.png)\n" for b in bonds],
+        "### The default beam against EC2",
+        "",
+        f"`tdem/scenes/default.toml` over the same seeds (`tdem sweep`, the same command): EC2's "
+        f"deflection (7.4.3, `tdem.references.Section.ec2_deflection`: the curvature interpolated "
+        f"between the uncracked and the cracked section, zeta = 1 - (M_cr / M)^2, f_ct 2.6 MPa, "
+        f"E_c 32 GPa, elastic steel, plus the elastic shear term) at the force of the bar's first "
+        f"yield; the peak against EC2's rectangular block (lambda 0.8, eta 1, alpha_cc 1, f_c "
+        f"39 MPa) with the moment at the load plate's edge, 4 M_y / (L - c), c = 0.1 m, span "
+        f"{dflt[bonds[0]][0]['span']:.3f} m.",
+        "",
+        *default_text(dflt),
+    ]
+    replace_section(ROOT / "docs" / "validation.md", "\n".join(text), "pera-beam")
+    print("\n".join(text))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
