@@ -19,6 +19,7 @@ STAGES = {
     "io": 3, "outdir": 3, "material": 3,
     "run": 4, "results": 4, "metrics": 4, "references": 4, "figures": 4,
     "plots": 4, "render": 4, "forces": 4, "record": 4, "interactive": 4, "report_page": 4,
+    "crack_cover": 4,
     "sweep": 5, "cli": 5, "__init__": 5,
 }
 # the studies: above every engine stage (they drive the engine; it never imports them)

@@ -43,7 +43,7 @@ def main() -> int:
         return print(f"error: seeds failed: {res.failed}", file=sys.stderr) or 1
     ref = members.tie_references(load_scene(scene_path), E_C, F_T)
     dirs = [Path(args.out) / f"seed-{n}" for n in numbers]
-    seeds = [members.tie_seed(d, ref) for d in dirs]
+    seeds = [members.tie_seed(d, ref, scene=load_scene(scene_path)) for d in dirs]
     members.spacing_histogram(seeds, ref, 2, FIG, ref["L"] / 60)
     summaries = [read_summary(d) for d in dirs]
     init_taichi("cpu")

@@ -131,7 +131,7 @@ def main() -> int:
         "pera_beam_no_stirrups": scene("pera-beam-no-stirrups", "The Pera beam as built without its stirrups.",
                                        (162, 15, 6), False, 0.0275, 500),
         "pera_beam_member": scene("pera-beam-member", "The Pera beam as built at 50 mm cells: the size the validation"
-                                  " runs over seeds use (tools/validate/pera_member.py).", (108, 10, 4), True, 0.05, 200),
+                                  " runs over seeds use (tools/validate/pera_member.py).", (108, 10, 4), True, 0.03, 200),
     }
     for stem, text in out.items():
         (ROOT / "scenes" / f"{stem}.toml").write_text(text)

@@ -27,7 +27,7 @@ import numpy as np
 
 from tdem import io, metrics, references
 from tdem.crack_cover import run_cover
-from tdem.lattice import KIND_INTERFACE, KIND_STEEL, axial_jump
+from tdem.lattice import KIND_CONCRETE, KIND_INTERFACE, KIND_STEEL, axial_jump
 from tdem.model import BeamState
 from tdem.results import read_curve, read_lattice, read_summary, snapshot_files
 from tdem.scene import bar_area, load_scene
@@ -43,7 +43,7 @@ DEFAULT = ROOT / "tdem" / "scenes" / "default.toml"
 OUT = ROOT / "out" / "validate"
 FIGS = ROOT / "docs" / "figures"
 E_C, NU_C, F_C, F_T = 37.272e9, 0.2, 40.963e6, 3.05778e6   # SSNL119 (astest/ssnl119a.comm)
-AT = (1e-3, 5e-3, 10e-3, 14e-3, 20e-3)
+AT = (1e-3, 5e-3, 10e-3, 14e-3, 20e-3, 26.8e-3)      # and SSNL119's last point
 SSNL119_AT = {d: p for d, p in references.SSNL119}
 # the default beam (tdem/scenes/default.toml's header): the calibrated Mivelaz 2D concrete
 D_E_C, D_NU_C, D_F_C, D_F_T, D_PLATE = 32e9, 0.2, 39e6, 2.6e6, 0.10
@@ -80,12 +80,12 @@ def snapshot_at_force(curve: np.ndarray, files: dict, force: float) -> int:
 
 
 def compression_breaks(out: Path, lat, curve, h: float) -> np.ndarray:
-    """Deflection reached (running maximum, m) when each concrete beam in the top quarter of the
-    depth broke while shortened (axial jump < 0 at the last snapshot before its event), sorted."""
+    """Deflection reached (running maximum, m) when each concrete beam (not a bond beam) in the
+    top quarter of the depth broke while shortened (axial jump < 0 at the last snapshot before its event), sorted."""
     files = snapshot_files(out)
     last = io.read_npz(files[max(files)])
     be = last["broken_event"]
-    top = (lat.beam_kind != KIND_STEEL) & (lat.beam_centroid[:, 1] > 0.75 * h) & (be > 0)
+    top = (lat.beam_kind == KIND_CONCRETE) & (lat.beam_centroid[:, 1] > 0.75 * h) & (be > 0)
     beams = np.flatnonzero(top)
     reach = dict(zip(curve[:, 0].astype(int).tolist(), np.maximum.accumulate(curve[:, 2]).tolist()))
     events = np.array(sorted(files))
@@ -141,6 +141,7 @@ def pera_seed(out: Path, scene, hand: dict) -> dict:
             "crush_first": float(crush[0]) if len(crush) else None,
             "crush_after_yield": int(np.sum(crush > y["u"])) if y else 0,
             "crush_before_yield": int(np.sum(crush <= y["u"])) if y else len(crush),
+            "crush_yield_u": float(crush[crush > y["u"]][0]) if y and np.any(crush > y["u"]) else None,
             "half_event": ev, "half_force": float(curve[curve[:, 0] == ev, 3][0]),
             "band": bond_band(lat, broken, bottom, a, scene.geometry.box[0] - a),
             "crossing": int(st[3]), "w_max": float(st[4]), "w_mean": float(st[5]), "s_mean": float(st[7]),
@@ -156,13 +157,14 @@ def default_seed(out: Path, scene) -> dict:
     bar = scene.rebars[0]
     a_s, y_s = bar_area(bar.diameter), float(bar.points[0][1])
     sec = references.Section(b, h, D_E_C, D_NU_C, bar.E, ((y_s, a_s),))
-    y = first["bottom bar"]
+    y = first.get("bottom bar")
     x_env, f_env = metrics.curve_envelope(curve)
-    ev = snapshot_at_force(curve, files, y["force"])
+    ev = snapshot_at_force(curve, files, y["force"] if y else float(f_env[-1]))
     rows, stages = run_cover(out, scene, D_E_C, events=[ev])
-    return {"yield_u": y["u"], "yield_force": y["force"],
-            "ec2_u": sec.ec2_deflection(span, y["force"], D_F_T, 1.0),
-            "bare_u": sec.ec2_deflection(span, y["force"], D_F_T, 0.0),
+    return {"yield_u": y["u"] if y else None, "yield_force": y["force"] if y else None,
+            "ec2_u": sec.ec2_deflection(span, y["force"], D_F_T, 1.0) if y else None,
+            "bare_u": sec.ec2_deflection(span, y["force"], D_F_T, 0.0) if y else None,
+            "stop": read_summary(out)["stop_reason"], "u_peak": float(curve[int(np.argmax(curve[:, 3])), 2]),
             "peak": float(f_env[-1]),
             "block": references.ec2_block_load(a_s, bar.f_y, h - y_s, b, D_F_C, span - D_PLATE),
             "span": span, "crossing": int(stages[0][3]) if len(stages) else 0,
@@ -194,7 +196,7 @@ def pera_text(res: dict, hand: dict, seeds: list[int], scene) -> list[str]:
              "|---:|---:|---:|" + "---:|---:|---:|" * len(bonds)]
     for d in AT:
         test, ssnl = references.pera_test_load(d), SSNL119_AT.get(d)
-        cells = [f"{d * 1e3:.0f} mm", f"{test / 1e3:.1f} kN", f"{ssnl / 1e3:.0f} kN" if ssnl else "-"]
+        cells = [f"{d * 1e3:.1f} mm" if d > 0.021 else f"{d * 1e3:.0f} mm", f"{test / 1e3:.1f} kN", f"{ssnl / 1e3:.0f} kN" if ssnl else "-"]
         for b in bonds:
             v = [r["env"][d] for r in res[b]]
             cells += [ms(v, 1e-3), pct_ms(v, test), pct_ms(v, ssnl) if ssnl else ""]
@@ -206,8 +208,9 @@ def pera_text(res: dict, hand: dict, seeds: list[int], scene) -> list[str]:
     row("first yield of a bottom bar: deflection (mm)", lambda r: ms([x["yield_u"] for x in r], 1e3, ".2f"))
     row("the force of that event (kN)", lambda r: ms([x["yield_force"] for x in r], 1e-3))
     row("first yield of a stirrup: deflection (mm)", lambda r: ms([x["stirrup_u"] for x in r], 1e3, ".2f"))
-    row("top-quarter concrete beams broken while shortened: before / after the first yield",
+    row("crushing: concrete beams of the top quarter broken while shortened, before / after the first yield (per seed)",
         lambda r: ", ".join(f"{x['crush_before_yield']} / {x['crush_after_yield']}" for x in r))
+    row("first of them after the first yield: deflection (mm)", lambda r: ms([x["crush_yield_u"] for x in r], 1e3, ".1f"))
     row("peak of the envelope (kN)", lambda r: ms([x["peak"] for x in r], 1e-3))
     row("deflection at the peak (mm)", lambda r: ms([x["u_peak"] for x in r], 1e3))
     row("largest deflection (mm), stop", lambda r: ", ".join(f"{x['u_end'] * 1e3:.1f} `{x['summary']['stop_reason']}`" for x in r))
@@ -231,10 +234,12 @@ def default_text(res: dict) -> list[str]:
     lines.append("| EC2's deflection at that force (mm): with tension stiffening, bare cracked section | | "
                  + " | ".join(ms([x["ec2_u"] for x in res[b]], 1e3, ".2f") + ", " + ms([x["bare_u"] for x in res[b]], 1e3, ".2f") for b in bonds) + " |")
     lines.append("| lattice against EC2 (zeta) | within 20 % | "
-                 + " | ".join(pct_ms([x["yield_u"] / x["ec2_u"] * 1.0 for x in res[b]], 1.0) for b in bonds) + " |")
+                 + " | ".join(pct_ms([x["yield_u"] / x["ec2_u"] if x["yield_u"] else None for x in res[b]], 1.0) for b in bonds) + " |")
     lines.append("| the force at first yield (kN) | | " + " | ".join(ms([x["yield_force"] for x in res[b]], 1e-3, ".2f") for b in bonds) + " |")
     lines.append(f"| peak of the envelope (kN) | EC2 block, moment at the plate edge: {r0['block'] / 1e3:.2f} kN | "
                  + " | ".join(ms([x["peak"] for x in res[b]], 1e-3, ".2f") for b in bonds) + " |")
+    lines.append("| per seed: peak (kN) at deflection (mm), stop | | " + " | ".join(", ".join(
+        f"{x['peak'] / 1e3:.1f} at {x['u_peak'] * 1e3:.1f} `{x['stop']}`" for x in res[b]) for b in bonds) + " |")
     lines.append("| peak against the EC2 block | within 10 % | " + " | ".join(pct_ms([x["peak"] for x in res[b]], r0["block"]) for b in bonds) + " |")
     lines.append("| at first yield: cracks crossing the bar's cover zone; mean spacing (mm); largest w (mm) | | "
                  + " | ".join(ms([x["crossing"] for x in res[b]], 1, ".1f") + "; " + ms([x["s_mean"] for x in res[b]], 1e3, ".0f")
