@@ -18,6 +18,10 @@ SSNL119 = ((1.0e-3, 35e3), (14.0e-3, 221e3), (26.8e-3, 242e3))
 # val_exp): (mid-span deflection m, central load N), the first point the test's zero offset
 PERA_TEST = ((-0.3185e-3, 0.0), (3.44555e-3, 59.156e3), (5.1896e-3, 80.512e3), (6.93354e-3, 99.728e3),
              (11.0627e-3, 139.448e3), (15.8988e-3, 179.168e3), (18.7009e-3, 199.88e3), (49.4508e-3, 235.36e3))
+# The same record's strain of the tension steel (third column of val_exp): (deflection m, strain)
+PERA_TEST_STEEL_STRAIN = ((-0.3185e-3, 0.0), (3.44555e-3, 4.3175e-4), (5.1896e-3, 4.1754e-4),
+                          (6.93354e-3, 8.3099e-4), (11.0627e-3, 1.2757e-3), (15.8988e-3, 2.0344e-3),
+                          (18.7009e-3, 2.5815e-3), (49.4508e-3, 2.12e-2))
 # The Pera beam as built (m): code_aster's documentation of SSNL119, V6.02.119 (2002 text, figure
 # 1.1: 5.4 m long, 5.0 m between the supports, HA8 stirrups every 100 mm, 20 mm cover, the HA32
 # axes 44 mm from the soffit and the sides); the top HA8 where astest/ssnl119a.comm's fibres put
@@ -209,6 +213,14 @@ def pera_test_load(deflection: float) -> float | None:
     if not d[0] <= deflection <= d[-1]:
         return None
     return float(np.interp(deflection, d, p))
+
+
+def pera_test_yield_deflection(eps_y: float) -> float:
+    """The mid-span deflection (m) at which Pera's tension steel reaches the strain ``eps_y``
+    (PERA_TEST_STEEL_STRAIN, linear between the points past its last decrease)."""
+    d, e = (np.array(v) for v in zip(*PERA_TEST_STEEL_STRAIN))
+    k = int(np.flatnonzero(e >= eps_y)[0])
+    return float(d[k - 1] + (eps_y - e[k - 1]) / (e[k] - e[k - 1]) * (d[k] - d[k - 1]))
 
 
 def flexural_load(a_s: float, f_y: float, d: float, b: float, f_c: float, span: float) -> float:

@@ -153,3 +153,10 @@ def test_ec2_block_and_pera_test_against_hand_values():
     assert ec2_block_load(a_s, 500e6, 0.17, 0.1, 39e6, 0.86) == pytest.approx(30131.0, rel=1e-4)
     assert pera_test_load(14e-3) == pytest.approx(163573.0, rel=1e-5)
     assert pera_test_load(PERA_TEST[-1][0] + 1e-3) is None
+
+
+def test_pera_test_yield_deflection_by_hand():
+    """Pera's tension steel reaches f_y / E = 2.0e-3 between (11.0627 mm, 1.2757e-3) and
+    (15.8988 mm, 2.0344e-3): 11.0627 + (2.0 - 1.2757) / (2.0344 - 1.2757) x 4.8361 = 15.6795 mm."""
+    from tdem.references import pera_test_yield_deflection
+    assert pera_test_yield_deflection(400e6 / 200e9) == pytest.approx(15.6795e-3, rel=1e-4)

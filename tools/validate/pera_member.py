@@ -47,25 +47,38 @@ AT = (1e-3, 5e-3, 10e-3, 14e-3, 20e-3, 26.8e-3)      # and SSNL119's last point
 SSNL119_AT = {d: p for d, p in references.SSNL119}
 # the default beam (tdem/scenes/default.toml's header): the calibrated Mivelaz 2D concrete
 D_E_C, D_NU_C, D_F_C, D_F_T, D_PLATE = 32e9, 0.2, 39e6, 2.6e6, 0.10
+DROP = 0.01
 
 
 def scene_for(src: Path, bond: str) -> Path:
-    """The scene file of a bond law: the shipped one for "rigid", else a copy with every bar's
-    ``bond`` set, under out/validate/."""
-    if bond == "rigid":
+    """The scene file of a bond law, under out/validate/: the shipped Pera scene for "rigid",
+    else a copy with every bar's ``bond`` set (with "slip", Model Code 2010's law at the
+    concrete's f_cm, its defaults otherwise: pull-out, good bond). The default scene runs with
+    its force-drop stop at 1 % (DROP) under either law: its 20 % stop ends some seeds at a
+    cracking tooth, before the bar yields."""
+    if bond == "rigid" and src == PERA:
         return src
     d = tomllib.loads(src.read_text())
     for bar in d["rebar"]:
-        bar["bond"] = bond
+        if bond != "rigid":
+            bar["bond"] = bond
+        if bond == "slip":
+            bar["bond_f_cm"] = F_C if src == PERA else D_F_C
+    if src == DEFAULT:
+        d["analysis"]["stop_force_drop"] = DROP
     d["name"] = f"{d['name']}-{bond}"
-    path = OUT / f"{src.stem}_{bond}.toml"
+    path = OUT / f"{folder(src, bond)}.toml"
     io.atomic_write(path, io.scene_toml(d))
     return path
 
 
+def folder(src: Path, bond: str) -> str:
+    return f"{src.stem}-{bond}" + ("-drop1" if src == DEFAULT else "")
+
+
 def sweep(src: Path, bond: str, seeds: list[int], workers: int) -> tuple[Path, object]:
     path = scene_for(src, bond)
-    out = OUT / f"{src.stem}-{bond}"
+    out = OUT / folder(src, bond)
     res = run_sweep(path, seeds, out, workers=workers)
     if res.failed:
         raise SystemExit(f"error: {path}: seeds failed: {res.failed}")
@@ -145,7 +158,7 @@ def pera_seed(out: Path, scene, hand: dict) -> dict:
             "half_event": ev, "half_force": float(curve[curve[:, 0] == ev, 3][0]),
             "band": bond_band(lat, broken, bottom, a, scene.geometry.box[0] - a),
             "crossing": int(st[3]), "w_max": float(st[4]), "w_mean": float(st[5]), "s_mean": float(st[7]),
-            "summary": read_summary(out), "events": int(curve[-1, 0])}
+            "k0": float(curve[0, 3] / curve[0, 2]), "summary": read_summary(out), "events": int(curve[-1, 0])}
 
 
 def default_seed(out: Path, scene) -> dict:
@@ -207,6 +220,8 @@ def pera_text(res: dict, hand: dict, seeds: list[int], scene) -> list[str]:
         lines.append(f"| {name} | " + " | ".join(f(res[b]) for b in bonds) + " |")
     row("first yield of a bottom bar: deflection (mm)", lambda r: ms([x["yield_u"] for x in r], 1e3, ".2f"))
     row("the force of that event (kN)", lambda r: ms([x["yield_force"] for x in r], 1e-3))
+    row(f"Pera's tension steel reaches f_y / E_s = 2.0e-3 at (mm, `tdem.references.pera_test_yield_deflection`)",
+        lambda r: f"{1e3 * references.pera_test_yield_deflection(400e6 / 200e9):.2f}")
     row("first yield of a stirrup: deflection (mm)", lambda r: ms([x["stirrup_u"] for x in r], 1e3, ".2f"))
     row("crushing: concrete beams of the top quarter broken while shortened, before / after the first yield (per seed)",
         lambda r: ", ".join(f"{x['crush_before_yield']} / {x['crush_after_yield']}" for x in r))
@@ -246,6 +261,48 @@ def default_text(res: dict) -> list[str]:
                               + "; " + ms([x["w_max"] for x in res[b]], 1e3, ".3f") for b in bonds) + " |")
     lines.append("| events; wall time of a run (s) | | " + " | ".join(
         ms([x["events"] for x in res[b]], 1, ".0f") + "; " + ms([x["summary"]["wall_seconds"] for x in res[b]], 1, ".1f") for b in bonds) + " |")
+    return lines
+
+
+def verdict(values, lo: float, hi: float) -> str:
+    v = [x for x in values if x is not None and np.isfinite(x)]
+    if not v:
+        return "not reached"
+    m = float(np.mean(v))
+    return "met" if lo <= m <= hi else "missed"
+
+
+def targets_text(pera: dict, dflt: dict, hand: dict) -> list[str]:
+    """The targets of the Pera beam and the default beam, per bond law: what was measured (means
+    over the seeds) and whether it meets them."""
+    lines = ["| target | bond | measured (mean over the seeds) | verdict |", "|---|---|---|---|"]
+    for b, runs in pera.items():
+        rel = {d: [r["env"][d] / references.pera_test_load(d) - 1 if r["env"][d] else None for r in runs] for d in AT[:5]}
+        worst = [max((abs(x) for x in v if x is not None), default=np.nan) for v in rel.values()]
+        means = [float(np.mean([x for x in v if x is not None])) if any(x is not None for x in v) else np.nan
+                 for v in rel.values()]
+        text = " / ".join(f"{100 * m:+.1f} %" for m in means)
+        ok = "met" if all(np.isfinite(worst)) and max(abs(m) for m in means) <= 0.10 else "missed"
+        lines.append(f"| Pera beam: envelope within 10 % of Pera's test at 1, 5, 10, 14, 20 mm | {b} | {text} | {ok} |")
+        k0 = [r["k0"] / hand["k_theory"] - 1 for r in runs]
+        lines.append(f"| Pera beam: pre-cracking stiffness within 5 % of the transformed section | {b} | "
+                     f"{100 * np.mean(k0):+.1f} % | {verdict(k0, -0.05, 0.05)} |")
+        y = [r["yield_u"] for r in runs]
+        c = [r["crush_yield_u"] for r in runs]
+        mode = "bottom bars yield" + (f" at {1e3 * np.mean([v for v in y if v]):.1f} mm" if any(y) else " nowhere") + \
+            (f"; top-quarter concrete breaks in compression after it from {1e3 * np.mean([v for v in c if v]):.1f} mm"
+             if any(c) else "; no concrete breaks in compression after it")
+        lines.append(f"| Pera beam: failure by yield of the bars, then crushing | {b} | {mode}; stop "
+                     f"{', '.join(sorted({r['summary']['stop_reason'] for r in runs}))} | see the text |")
+    for b, runs in dflt.items():
+        r = [x["yield_u"] / x["ec2_u"] - 1 if x["yield_u"] else None for x in runs]
+        v = [x for x in r if x is not None]
+        lines.append(f"| default beam: deflection at first yield within 20 % of EC2 (zeta) | {b} | "
+                     f"{100 * np.mean(v):+.1f} % ({len(v)} of {len(runs)} seeds yield) | {verdict(v, -0.2, 0.2)} |" if v else
+                     f"| default beam: deflection at first yield within 20 % of EC2 (zeta) | {b} | no seed yields | missed |")
+        pk = [x["peak"] / x["block"] - 1 for x in runs]
+        lines.append(f"| default beam: peak within 10 % of the EC2 block, moment at the plate edge | {b} | "
+                     f"{100 * np.mean(pk):+.1f} % (per seed {', '.join(f'{100 * x:+.1f}' for x in pk)} %) | {verdict(pk, -0.1, 0.1)} |")
     return lines
 
 
@@ -329,6 +386,10 @@ def main() -> int:
         f"{dflt[bonds[0]][0]['span']:.3f} m.",
         "",
         *default_text(dflt),
+        "",
+        "### Against the targets",
+        "",
+        *targets_text(pera, dflt, hand),
     ]
     replace_section(ROOT / "docs" / "validation.md", "\n".join(text), "pera-beam")
     print("\n".join(text))
