@@ -130,6 +130,16 @@ def bond_band(lat, broken: np.ndarray, bars: list[int], x0: float, x1: float) ->
     return float(np.sum((cols >= lo) & (cols <= hi)) / (hi - lo + 1))
 
 
+def ec2_spacing(out: Path, scene, e_c: float) -> float:
+    """EC2's s_r,max (7.11, k2 = 0.5 in bending) of a run's member section: cover, bar and
+    rho_eff of tdem.metrics.tension_reinforcement (m)."""
+    from tdem.cracks import member_frame
+    from tdem.metrics import tension_reinforcement
+    lo, hi, _ = io.load_domain(out)
+    st = tension_reinforcement(scene, member_frame(scene, lo, hi), e_c)
+    return references.ec2_crack_spacing(st["cover"], st["phi"], st["rho_eff"], k2=0.5)
+
+
 def pera_seed(out: Path, scene, hand: dict) -> dict:
     curve, lat, files = read_curve(out), read_lattice(out), snapshot_files(out)
     h = scene.geometry.box[1]
@@ -306,6 +316,44 @@ def targets_text(pera: dict, dflt: dict, hand: dict) -> list[str]:
     return lines
 
 
+def reading(pera: dict, dflt: dict, hand: dict) -> list[str]:
+    """What the rows say, from the numbers."""
+    out = []
+    test_y = references.pera_test_yield_deflection(400e6 / 200e9)
+    for b, runs in pera.items():
+        rel = [np.mean([r["env"][d] / references.pera_test_load(d) - 1 for r in runs if r["env"][d]]) for d in AT[1:5]]
+        s14 = np.mean([r["env"][14e-3] / 221e3 - 1 for r in runs if r["env"][14e-3]])
+        y = [r["yield_u"] for r in runs if r["yield_u"]]
+        out.append(
+            f"- **Bond {b}, cracked, before yield**: the envelope is {100 * min(rel):+.0f} to {100 * max(rel):+.0f} % "
+            f"from Pera's test at 5 to 20 mm and {100 * s14:+.1f} % from SSNL119 at 14 mm: it lies between the test "
+            f"and the multifibre beam, nearer the latter. "
+            + (f"The bottom bars yield at {1e3 * np.mean(y):.1f} mm, where Pera's tension steel reaches "
+               f"f_y / E_s at {1e3 * test_y:.1f} mm ({100 * (np.mean(y) / test_y - 1):+.0f} %): the lattice carries "
+               f"more load at the same deflection but its steel strains about as the test's did."
+               if y else "No bottom bar yields."))
+        out.append(
+            f"- **Bond {b}, the bond band**: at 0.5 P_y a bond beam is broken along "
+            f"{100 * np.mean([r['band'] for r in runs]):.0f} % of the bottom bars' length between the supports, "
+            f"and {np.mean([r['crossing'] for r in runs]):.0f} cracks cross the bars' cover zone "
+            f"(mean spacing {1e3 * np.nanmean([r['s_mean'] for r in runs]):.0f} mm, EC2's s_r,max at this section "
+            f"{1e3 * hand['s_rmax']:.0f} mm).")
+    out.append(
+        "- **At 1 mm** the test record has no point between its zero offset (-0.32 mm) and 3.4 mm, so its 1 mm "
+        "value is a straight line between them, not a measurement; the lattice's 1 mm load is the transformed "
+        "section's (the targets table counts it as measured).")
+    for b, runs in dflt.items():
+        v = [x["yield_u"] / x["ec2_u"] - 1 for x in runs if x["yield_u"]]
+        w = [x["yield_u"] / x["bare_u"] - 1 for x in runs if x["yield_u"]]
+        if v:
+            out.append(f"- **Default beam, bond {b}**: at the bar's first yield the lattice's deflection is {100 * np.mean(v):+.0f} % "
+                       f"from EC2's interpolation and {100 * np.mean(w):+.0f} % from the bare cracked section, "
+                       f"which has no tension stiffening at all: its cracked zone is softer than any plane-section "
+                       f"state, with {np.mean([x['crossing'] for x in runs]):.0f} cracks crossing the bar's cover zone "
+                       f"{1e3 * np.nanmean([x['s_mean'] for x in runs]):.0f} mm apart at first yield.")
+    return out
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seeds", default="1,2,3")
@@ -322,6 +370,7 @@ def main() -> int:
         lat = read_lattice(out / f"seed-{seeds[0]}")
         span = support_span(scene, lat)
         hand = members.beam_hand_values(scene, span, E_C, NU_C, F_C, F_T)
+        hand["s_rmax"] = ec2_spacing(out / f"seed-{seeds[0]}", scene, E_C)
         pera[bond] = [pera_seed(out / f"seed-{k}", scene, hand) for k in seeds]
         first = pera[bond][0]
         FIGS.mkdir(parents=True, exist_ok=True)
@@ -386,6 +435,10 @@ def main() -> int:
         f"{dflt[bonds[0]][0]['span']:.3f} m.",
         "",
         *default_text(dflt),
+        "",
+        "### What the rows say",
+        "",
+        *reading(pera, dflt, hand),
         "",
         "### Against the targets",
         "",
