@@ -26,7 +26,8 @@ from .material import ENVELOPE_WINDOW, UniaxialSetup, elastic_constants, envelop
     strength_summary, uniaxial_setup
 from .model import Model, build_model
 from .contact import OP_CONTACT_OFF, OP_CONTACT_ON, OP_GROUP, OP_SPRING_ON, make_predictor
-from .prediction import BROKEN, OP_BREAK, OP_PIN, OP_REFACTOR, OP_SOFTEN, OP_YIELD, IllConditioned, Predictor
+from .prediction import BROKEN, OP_BOND, OP_BREAK, OP_PIN, OP_REFACTOR, OP_SOFTEN, OP_YIELD, IllConditioned, \
+    Predictor
 from .results import read_summary
 from .scene import Scene, bar_area
 
@@ -611,14 +612,17 @@ class FractureRun:
         model = self.pipe.model
         stage = pred.yield_stage.copy() if model.yield_strain is not None else None
         tooth = pred.tooth.copy() if model.soften is not None else None
+        slip = pred.bond_stage.copy() if model.bond is not None else None
         later = self.refused is not None and self.refused.index > ev.index
         for e in (ev, self.refused) if later else (ev,):
             if e.yielded and stage is not None:
                 stage[e.beam] -= 1
             if e.softened and tooth is not None:
                 tooth[e.beam] -= 1
+            if e.slipped and slip is not None:
+                slip[pred._bond_link[e.beam]] -= 1
         contact = pred.contact if self.pipe.scene.analysis.contact != "none" else None
-        return forces.sections(model, state, stage, tooth, contact)
+        return forces.sections(model, state, stage, tooth, contact, slip)
 
     def _held_forces(self, nodal: np.ndarray) -> np.ndarray:
         """(N, nd) K u on the held dofs (the reactions), 0 on the free ones."""
@@ -730,6 +734,9 @@ class FractureRun:
             s["steel_yielded"] = int(np.sum(pred.yield_stage > 0))
         if self.pipe.model.soften is not None:
             s["softened_beams"] = int(np.sum(pred.tooth > 0))
+        if self.pipe.model.bond is not None:
+            s["bond_links"] = int(pred.bond.count)
+            s["bond_steps"] = int(np.sum(pred.bond_stage))
         if self.pipe.scene.analysis.contact != "none":
             s.update({"contact": self.pipe.scene.analysis.contact, "contacts": int(np.sum(pred.contact)),
                       "contact_settle_steps": pred.settle_steps, "spring_share": pred.spring_share})
@@ -990,7 +997,7 @@ def _check_indices(ck: dict, path: Path, pipe: Pipeline) -> None:
     lat = pipe.lattice
     events, ops, ptr = int(ck["events"]), ck["ops"], ck["pin_ptr"]
     pins = len(ptr) - 1
-    beam_ops = (OP_BREAK, OP_YIELD, OP_CONTACT_ON, OP_CONTACT_OFF, OP_SOFTEN)
+    beam_ops = (OP_BREAK, OP_YIELD, OP_CONTACT_ON, OP_CONTACT_OFF, OP_SOFTEN, OP_BOND)
     arg_limit = np.select([np.isin(ops[:, 0], beam_ops), (ops[:, 0] == OP_SPRING_ON),
                            ops[:, 0] == OP_GROUP], [lat.beam_count, len(pipe.dofmap.free), len(ops)], pins)
     yielding = pipe.model.yield_strain if pipe.model.yield_strain is not None else \
