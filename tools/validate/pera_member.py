@@ -354,6 +354,26 @@ def reading(pera: dict, dflt: dict, hand: dict) -> list[str]:
     return out
 
 
+def fig_curves(outs: dict, seeds: list[int], hand: dict, png: Path) -> Path:
+    """The envelopes of every seed and bond law against Pera's test and SSNL119."""
+    from tdem.figures import agg_figure, save_png
+    fig = agg_figure((7.5, 4.2))
+    ax = fig.add_subplot()
+    for (bond, out), col in zip(outs.items(), ("tab:blue", "tab:red", "tab:green")):
+        for k in seeds:
+            x, f = metrics.curve_envelope(read_curve(out / f"seed-{k}"))
+            ax.plot(1e3 * x, 1e-3 * f, color=col, lw=0.9, label=f"lattice, bond {bond}" if k == seeds[0] else None)
+    d, p = zip(*references.PERA_TEST)
+    ax.plot(1e3 * np.array(d), 1e-3 * np.array(p), "ko-", ms=4, label="Pera's test (astest/ssnl119b.py)")
+    d, p = zip(*references.SSNL119)
+    ax.plot(1e3 * np.array(d), 1e-3 * np.array(p), "s--", color="0.4", ms=5, label="SSNL119 (astest/ssnl119a.comm)")
+    ax.axhline(1e-3 * hand["P_y"], color="0.6", lw=0.7, ls=":", label="4 M_y / L")
+    ax.set(xlim=(0, 32), ylim=(0, None), xlabel="mid-span deflection (mm)", ylabel="central load (kN)",
+           title=f"Pera beam as built: envelopes of seeds {', '.join(map(str, seeds))}")
+    ax.legend(fontsize=8, loc="lower right")
+    return save_png(fig, png)
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seeds", default="1,2,3")
@@ -362,11 +382,12 @@ def main() -> int:
     args = p.parse_args()
     seeds, bonds = parse_seeds(args.seeds), args.bond.split(",")
     t0 = time.perf_counter()
-    pera, dflt, hand = {}, {}, None
+    pera, dflt, hand, outs = {}, {}, None, {}
     for bond in bonds:
         out, scene = sweep(DEFAULT, bond, seeds, args.workers)
         dflt[bond] = [default_seed(out / f"seed-{k}", scene) for k in seeds]
         out, scene = sweep(PERA, bond, seeds, args.workers)
+        outs[bond] = out
         lat = read_lattice(out / f"seed-{seeds[0]}")
         span = support_span(scene, lat)
         hand = members.beam_hand_values(scene, span, E_C, NU_C, F_C, F_T)
@@ -376,6 +397,7 @@ def main() -> int:
         FIGS.mkdir(parents=True, exist_ok=True)
         fig_crack_views(out / f"seed-{seeds[0]}", [first["half_event"]], FIGS / f"pera_member_{bond}_half_yield.png",
                         title=f"Pera beam as built, bond {bond}, seed {seeds[0]}: cracks at 0.5 P_y")
+    fig_curves(outs, seeds, hand, FIGS / "pera_member_curves.png")
     sec = beam_section(scene, E_C, NU_C)
     (y_s, a_s) = sec.bars[0]
     b, h = scene.geometry.box[2], scene.geometry.box[1]
@@ -422,6 +444,8 @@ def main() -> int:
         "The cracks' widths are the cover-zone widths of docs/engineering.md (section "
         "\"Crack width in the cover zone\"); a crack crosses the bars when it separates at least "
         "half of the cover zone.",
+        "",
+        "![Pera beam as built: envelopes against the test and SSNL119](figures/pera_member_curves.png)",
         "",
         *[f"![Pera beam, bond {b}, cracks at 0.5 P_y](figures/pera_member_{b}_half_yield.png)\n" for b in bonds],
         "### The default beam against EC2",
