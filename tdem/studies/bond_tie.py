@@ -37,13 +37,14 @@ def intact_share(lat, u: np.ndarray, eps_cr: float) -> float:
     return below / total
 
 
-def tie_seed(out: str | Path, ref: dict, strain: float, eps_cr: float) -> dict:
+def tie_seed(out: str | Path, ref: dict, strain: float, eps_cr: float, scene=None) -> dict:
     """One seed's run folder at the snapshot nearest ``strain``: first cracking (N), cracks,
     mean spacing (m), w_max and EC2's w_k (m), k_t (tdem.studies.members.tie_seed), the share of
     intact concrete (``intact_share``), the crack counts at the widths of ``WIDTHS``, and the
-    run's events and seconds per event."""
+    run's events and seconds per event; with ``scene``, the cracks' widths in the bars' cover
+    zone too (tdem.crack_cover: "w_cover", "ratio_cover" = w_cover / w_k, "n_cover", "s_cover")."""
     out = Path(out)
-    seed = members.tie_seed(out, ref, (strain,))
+    seed = members.tie_seed(out, ref, (strain,), scene=scene)
     st = seed["stages"][0]
     curve, lat, files = read_curve(out), read_lattice(out), snapshot_files(out)
     snap = io.read_npz(files[members.snapshot_near(curve, files, strain, ref["L"])])
@@ -55,7 +56,9 @@ def tie_seed(out: str | Path, ref: dict, strain: float, eps_cr: float) -> dict:
             "w_max": st["w_max"], "w_k": st["w_k"], "ratio": st["w_max"] / st["w_k"], "k_t": st["k_t"],
             "intact": intact_share(lat, u, eps_cr), "n_05": counts[0], "n_10": counts[1],
             "events": summary["events"], "per_event": summary["seconds_per_event"],
-            "wall": summary["wall_seconds"], "particles": summary["particles"], "dofs": summary["dofs"]}
+            "wall": summary["wall_seconds"], "particles": summary["particles"], "dofs": summary["dofs"],
+            **({"w_cover": st["w_cover_max"], "ratio_cover": st["w_cover_max"] / st["w_k"], "n_cover": st["n_cover"],
+                "s_cover": st["s_cover"]} if "w_cover_max" in st else {})}
 
 
 def over_seeds(rows: list[dict]) -> dict:

@@ -31,7 +31,8 @@ STOP, STOP_TO_1 = "stop_displacement = 0.0075\n", "stop_displacement = 0.0052\n"
 NAME = 'name = "mivelaz-tie-fine"'
 LINK = 'link = "composite"\n'
 STRAIN = 1.0e-3
-TARGETS = {"s_mean": (0.8, 1.2), "ratio": (0.75, 1.25), "k_t": (0.45, 0.75), "F_cr": (0.93, 1.07)}
+TARGETS = {"s_mean": (0.8, 1.2), "ratio": (0.75, 1.25), "ratio_cover": (0.75, 1.25), "k_t": (0.45, 0.75),
+           "F_cr": (0.93, 1.07)}
 
 
 def variant(bond: str) -> Path:
@@ -65,6 +66,12 @@ def table(stats: dict, ref: dict, seeds: dict) -> str:
              f"EC2 s_rm = s_r,max / 1.7 = {ref['s_rm']:.3f}, within 20 %", ("s_mean", ref["s_rm"])),
             ("w_max / w_k", {b: fmt(stats[b]["ratio"], digits=2) for b in stats}, "0.75 to 1.25", ("ratio", 1.0)),
             ("largest width w_max (mm)", {b: fmt(stats[b]["w_max"], 1e3) for b in stats}, "", None),
+            ("largest cover-zone width (mm, tdem.crack_cover: no width threshold)",
+             {b: fmt(stats[b]["w_cover"], 1e3) for b in stats}, "", None),
+            ("cover-zone width / w_k", {b: fmt(stats[b]["ratio_cover"], digits=2) for b in stats}, "0.75 to 1.25",
+             ("ratio_cover", 1.0)),
+            ("cracks crossing the bars' cover zone (per face); their mean spacing (m)",
+             {b: fmt(stats[b]["n_cover"], digits=1) + "; " + fmt(stats[b]["s_cover"]) for b in stats}, "", None),
             ("EC2 w_k (mm)", {b: fmt(stats[b]["w_k"], 1e3) for b in stats}, "", None),
             ("k_t", {b: fmt(stats[b]["k_t"], digits=2) for b in stats}, "0.45 to 0.75 (EC2: 0.6 short-term)",
              ("k_t", 1.0)),
@@ -110,7 +117,8 @@ def main() -> int:
         if not done:
             raise SystemExit(f"error: {bond}: no finished seed in {OUT / bond}")
         seeds[bond] = done
-        stats[bond] = bond_tie.over_seeds([bond_tie.tie_seed(OUT / bond / f"seed-{n}", ref, STRAIN, eps_cr)
+        stats[bond] = bond_tie.over_seeds([bond_tie.tie_seed(OUT / bond / f"seed-{n}", ref, STRAIN, eps_cr,
+                                                             load_scene(scene))
                                            for n in done])
     cmd = f"PYTHONPATH=. nice .venv/bin/python tools/validate/tie.py --seeds {args.seeds}"
     text = "\n".join([
