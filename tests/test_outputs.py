@@ -351,10 +351,12 @@ def test_tdem_calibrate_then_run_meets_the_target(tmp_path, tdem_cli):
 
 # ------------------------------------------------------------------ every shipped scene
 SHIPPED = sorted((ROOT / "scenes").glob("*.toml")) + [ROOT / "tdem" / "scenes" / "default.toml"]
-# Large lattices run at half the cells along each axis (the physics is unchanged); pera_3pb keeps
-# its length resolution, which its bearing boxes (33 mm) need.
+# Large lattices run at half the cells along each axis (the physics is unchanged); the Pera beams
+# keep their length resolution and their cells across the width, which their bearing boxes (one
+# cell layer) and their stirrups' columns (clear of the bars' cells) need.
 MAX_CELLS = 3000
-REDUCED = {"pera_3pb": (150, 8, 3)}
+REDUCED = {"pera_3pb": (150, 8, 3), "pera_beam": (162, 8, 3), "pera_beam_no_stirrups": (162, 8, 3),
+           "pera_beam_member": (108, 8, 4)}
 
 
 def small(sc):
