@@ -261,11 +261,12 @@ def default_text(res: dict) -> list[str]:
     lines.append("| lattice against EC2 (zeta) | within 20 % | "
                  + " | ".join(pct_ms([x["yield_u"] / x["ec2_u"] if x["yield_u"] else None for x in res[b]], 1.0) for b in bonds) + " |")
     lines.append("| the force at first yield (kN) | | " + " | ".join(ms([x["yield_force"] for x in res[b]], 1e-3, ".2f") for b in bonds) + " |")
-    lines.append(f"| peak of the envelope (kN) | EC2 block, moment at the plate edge: {r0['block'] / 1e3:.2f} kN | "
+    lines.append(f"| peak of the envelope (kN) | EC2 block, moment at the plate edge: {r0['block'] / 1e3:.2f} kN (seed 1's span) | "
                  + " | ".join(ms([x["peak"] for x in res[b]], 1e-3, ".2f") for b in bonds) + " |")
     lines.append("| per seed: peak (kN) at deflection (mm), stop | | " + " | ".join(", ".join(
         f"{x['peak'] / 1e3:.1f} at {x['u_peak'] * 1e3:.1f} `{x['stop']}`" for x in res[b]) for b in bonds) + " |")
-    lines.append("| peak against the EC2 block | within 10 % | " + " | ".join(pct_ms([x["peak"] for x in res[b]], r0["block"]) for b in bonds) + " |")
+    lines.append("| peak against the EC2 block (each seed's span) | within 10 % | "
+                 + " | ".join(pct_ms([x["peak"] / x["block"] for x in res[b]], 1.0) for b in bonds) + " |")
     lines.append("| at first yield: cracks crossing the bar's cover zone; mean spacing (mm); largest w (mm) | | "
                  + " | ".join(ms([x["crossing"] for x in res[b]], 1, ".1f") + "; " + ms([x["s_mean"] for x in res[b]], 1e3, ".0f")
                               + "; " + ms([x["w_max"] for x in res[b]], 1e3, ".3f") for b in bonds) + " |")
@@ -338,10 +339,14 @@ def reading(pera: dict, dflt: dict, hand: dict) -> list[str]:
             f"and {np.mean([r['crossing'] for r in runs]):.0f} cracks cross the bars' cover zone "
             f"(mean spacing {1e3 * np.nanmean([r['s_mean'] for r in runs]):.0f} mm, EC2's s_r,max at this section "
             f"{1e3 * hand['s_rmax']:.0f} mm).")
+    first = next(iter(pera.values()))
     out.append(
         "- **At 1 mm** the test record has no point between its zero offset (-0.32 mm) and 3.4 mm, so its 1 mm "
-        "value is a straight line between them, not a measurement; the lattice's 1 mm load is the transformed "
-        "section's (the targets table counts it as measured).")
+        "value is a straight line between them, not a measurement (its slope, "
+        f"{1e-6 * references.PERA_TEST[1][1] / (references.PERA_TEST[1][0] - references.PERA_TEST[0][0]):.1f} kN/mm, "
+        f"is half the transformed section's {1e-6 * hand['k_theory']:.1f} kN/mm); the lattice carries "
+        f"{1e-3 * np.mean([r['env'][1e-3] for r in first]):.1f} kN there, near the uncracked section's "
+        f"{1e-6 * hand['k_theory']:.1f} kN (the targets table counts the point as measured).")
     for b, runs in dflt.items():
         v = [x["yield_u"] / x["ec2_u"] - 1 for x in runs if x["yield_u"]]
         w = [x["yield_u"] / x["bare_u"] - 1 for x in runs if x["yield_u"]]
@@ -351,6 +356,20 @@ def reading(pera: dict, dflt: dict, hand: dict) -> list[str]:
                        f"which has no tension stiffening at all: its cracked zone is softer than any plane-section "
                        f"state, with {np.mean([x['crossing'] for x in runs]):.0f} cracks crossing the bar's cover zone "
                        f"{1e3 * np.nanmean([x['s_mean'] for x in runs]):.0f} mm apart at first yield.")
+    if "rigid" in pera and "slip" in pera:
+        env = {b: {d: np.mean([r["env"][d] for r in pera[b] if r["env"][d]]) for d in AT[:5]} for b in ("rigid", "slip")}
+        diff = [env["slip"][d] / env["rigid"][d] - 1 for d in AT[:5]]
+        cr = {b: np.mean([x["crossing"] for x in dflt[b]]) for b in ("rigid", "slip")}
+        sp = {b: np.nanmean([x["s_mean"] for x in dflt[b]]) for b in ("rigid", "slip")}
+        out.append(
+            f"- **Slip against rigid bond**: the Pera envelope moves by {100 * min(diff):+.1f} to {100 * max(diff):+.1f} % "
+            f"(MC2010's pull-out law in good bond, tau_max = 2.5 sqrt(f_cm) = {2.5 * np.sqrt(F_C / 1e6):.1f} MPa, "
+            f"hardly slips before the bars yield), the cracks crossing its bars at 0.5 P_y go from "
+            f"{np.mean([r['crossing'] for r in pera['rigid']]):.0f} to {np.mean([r['crossing'] for r in pera['slip']]):.0f}; "
+            f"in the default beam the comb of small cracks along the bar goes: {cr['rigid']:.0f} cracks crossing the "
+            f"bar's cover zone at first yield, {1e3 * sp['rigid']:.0f} mm apart, become {cr['slip']:.0f}, "
+            f"{1e3 * sp['slip']:.0f} mm apart. The broken concrete links along the bars remain under slip "
+            f"(they are the concrete's own links around the bar particles, which slip does not replace).")
     return out
 
 
