@@ -303,8 +303,10 @@ def targets_text(pera: dict, dflt: dict, hand: dict) -> list[str]:
         mode = "bottom bars yield" + (f" at {1e3 * np.mean([v for v in y if v]):.1f} mm" if any(y) else " nowhere") + \
             (f"; top-quarter concrete breaks in compression after it from {1e3 * np.mean([v for v in c if v]):.1f} mm"
              if any(c) else "; no concrete breaks in compression after it")
+        stops = sorted({r["summary"]["stop_reason"] for r in runs})
         lines.append(f"| Pera beam: failure by yield of the bars, then crushing | {b} | {mode}; stop "
-                     f"{', '.join(sorted({r['summary']['stop_reason'] for r in runs}))} | see the text |")
+                     f"{', '.join(stops)} at {1e3 * np.mean([r['u_end'] for r in runs]):.0f} mm, the force still rising | "
+                     + ("yield shown, crushing begun, no collapse by the stop" if any(y) and any(c) else "missed") + " |")
     for b, runs in dflt.items():
         r = [x["yield_u"] / x["ec2_u"] - 1 if x["yield_u"] else None for x in runs]
         v = [x for x in r if x is not None]
@@ -340,6 +342,14 @@ def reading(pera: dict, dflt: dict, hand: dict) -> list[str]:
             f"(mean spacing {1e3 * np.nanmean([r['s_mean'] for r in runs]):.0f} mm, EC2's s_r,max at this section "
             f"{1e3 * hand['s_rmax']:.0f} mm).")
     first = next(iter(pera.values()))
+    out.append(
+        "- **Failure**: under either bond the bottom bars yield first and the concrete of the compression zone "
+        "then begins to break while shortened (the crushing rows), but the runs stop at "
+        f"{1e3 * np.mean([r['u_end'] for r in first]):.0f} mm (past SSNL119's last point, 26.8 mm) with the force "
+        "still rising on the steel's hardening: crushing is not reached within the runs, nor the test's last point (235 kN at 49.5 mm); "
+        "the envelope is then "
+        f"{100 * (np.mean([r['peak'] for r in first]) / references.pera_test_load(np.mean([r['u_end'] for r in first])) - 1):+.0f} % "
+        "from the test's straight line between 18.7 and 49.5 mm.")
     out.append(
         "- **At 1 mm** the test record has no point between its zero offset (-0.32 mm) and 3.4 mm, so its 1 mm "
         "value is a straight line between them, not a measurement (its slope, "
@@ -453,7 +463,11 @@ def main() -> int:
         "",
         f"Runs: `{cmd}` (`tdem sweep` of each scene, seeds {', '.join(map(str, seeds))}, "
         f"{args.workers} workers; {(time.perf_counter() - t0) / 60:.1f} min for this invocation, "
-        f"runs already finished reused). {machine_line(machine(ROOT))}",
+        f"runs already finished reused). {machine_line(machine(ROOT))} Bond slip: the same scenes with every "
+        f"bar's `bond = \"slip\"` and `bond_f_cm` the concrete's f_cm (Model Code 2010's law, its defaults: "
+        f"pull-out, good bond), written to out/validate/; the default scene runs with its force-drop stop at "
+        f"{100 * DROP:.0f} % under both laws (at 20 % one seed of three stops at a cracking tooth, 26 kN at 1.7 mm, "
+        f"before its bar yields).",
         "",
         f"Hand values: span {span:.3f} m between the pins; 4 M_y / L = {hand['P_y'] / 1e3:.1f} kN (the "
         f"bottom bars at f_y, a 0.85 f_c block), EC2's block with the moment at the load plate's "
