@@ -466,8 +466,7 @@ def main() -> int:
         f"runs already finished reused). {machine_line(machine(ROOT))} Bond slip: the same scenes with every "
         f"bar's `bond = \"slip\"` and `bond_f_cm` the concrete's f_cm (Model Code 2010's law, its defaults: "
         f"pull-out, good bond), written to out/validate/; the default scene runs with its force-drop stop at "
-        f"{100 * DROP:.0f} % under both laws (at 20 % one seed of three stops at a cracking tooth, 26 kN at 1.7 mm, "
-        f"before its bar yields).",
+        f"{100 * DROP:.0f} % under both laws (at its 20 % a seed can stop at a cracking tooth before its bar yields).",
         "",
         f"Hand values: span {span:.3f} m between the pins; 4 M_y / L = {hand['P_y'] / 1e3:.1f} kN (the "
         f"bottom bars at f_y, a 0.85 f_c block), EC2's block with the moment at the load plate's "
