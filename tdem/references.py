@@ -18,6 +18,17 @@ SSNL119 = ((1.0e-3, 35e3), (14.0e-3, 221e3), (26.8e-3, 242e3))
 # val_exp): (mid-span deflection m, central load N), the first point the test's zero offset
 PERA_TEST = ((-0.3185e-3, 0.0), (3.44555e-3, 59.156e3), (5.1896e-3, 80.512e3), (6.93354e-3, 99.728e3),
              (11.0627e-3, 139.448e3), (15.8988e-3, 179.168e3), (18.7009e-3, 199.88e3), (49.4508e-3, 235.36e3))
+# The same record's strain of the tension steel (third column of val_exp): (deflection m, strain)
+PERA_TEST_STEEL_STRAIN = ((-0.3185e-3, 0.0), (3.44555e-3, 4.3175e-4), (5.1896e-3, 4.1754e-4),
+                          (6.93354e-3, 8.3099e-4), (11.0627e-3, 1.2757e-3), (15.8988e-3, 2.0344e-3),
+                          (18.7009e-3, 2.5815e-3), (49.4508e-3, 2.12e-2))
+# The Pera beam as built (m): code_aster's documentation of SSNL119, V6.02.119 (2002 text, figure
+# 1.1: 5.4 m long, 5.0 m between the supports, HA8 stirrups every 100 mm, 20 mm cover, the HA32
+# axes 44 mm from the soffit and the sides); the top HA8 where astest/ssnl119a.comm's fibres put
+# them (32 mm below the top, 34 mm from the sides); plate widths are the scenes' own choice
+PERA_BEAM = {"length": 5.4, "span": 5.0, "height": 0.5, "width": 0.2, "support": 0.2,
+             "bottom_y": 0.044, "bottom_z": 0.044, "top_y": 0.468, "top_z": 0.034,
+             "stirrup_spacing": 0.1, "stirrup_phi": 0.008, "support_plate": 0.1, "load_plate": 0.2}
 
 
 def transformed_axial_stiffness(e_c: float, a_c: float, e_s: float, a_s: float,
@@ -195,6 +206,23 @@ def ssnl119_load(deflection: float) -> float | None:
     return float(np.interp(deflection, d, p))
 
 
+def pera_test_load(deflection: float) -> float | None:
+    """Pera's measured central load at a mid-span deflection (PERA_TEST as stored, its zero offset
+    included), linear between the points (None outside them)."""
+    d, p = (np.array(v) for v in zip(*PERA_TEST))
+    if not d[0] <= deflection <= d[-1]:
+        return None
+    return float(np.interp(deflection, d, p))
+
+
+def pera_test_yield_deflection(eps_y: float) -> float:
+    """The mid-span deflection (m) at which Pera's tension steel reaches the strain ``eps_y``
+    (PERA_TEST_STEEL_STRAIN, linear between the points past its last decrease)."""
+    d, e = (np.array(v) for v in zip(*PERA_TEST_STEEL_STRAIN))
+    k = int(np.flatnonzero(e >= eps_y)[0])
+    return float(d[k - 1] + (eps_y - e[k - 1]) / (e[k] - e[k - 1]) * (d[k] - d[k - 1]))
+
+
 def flexural_load(a_s: float, f_y: float, d: float, b: float, f_c: float, span: float) -> float:
     """Central load at which a simply supported rectangular section of width b reaches its
     yield moment, the concrete in compression as a rectangular block (N):
@@ -232,6 +260,17 @@ def mc2010_flexural_strength(f_ctm: float, h: float) -> float:
 def splitting_strength(f_ct: float) -> float:
     """The splitting tensile strength f_ct,sp = f_ct / 0.9 (EC2 3.1.2 (8)), Pa."""
     return f_ct / EC2_SPLIT
+
+
+def ec2_block_load(a_s: float, f_y: float, d: float, b: float, f_c: float, span: float,
+                   alpha_cc: float = 1.0) -> float:
+    """Central load at which a simply supported rectangular section reaches its yield moment
+    with Eurocode 2's rectangular stress block (3.1.7 (3), f_ck <= 50 MPa: lambda = 0.8,
+    eta = 1), the steel at f_y (N): x = A_s f_y / (lambda eta alpha_cc f_c b),
+    M = A_s f_y (d - lambda x / 2), P = 4 M / span; alpha_cc = 1 with mean strengths. Pass
+    span = L - c for the moment at the edge of a load plate of width c."""
+    x = a_s * f_y / (0.8 * alpha_cc * f_c * b)
+    return 4.0 * a_s * f_y * (d - 0.4 * x) / span
 
 
 # ---------------------------------------------------------------- bond of ribbed bars (MC2010 6.1.1)
