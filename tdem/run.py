@@ -29,6 +29,7 @@ from .contact import OP_CONTACT_OFF, OP_CONTACT_ON, OP_GROUP, OP_SPRING_ON, make
 from .prediction import BROKEN, OP_BREAK, OP_PIN, OP_REFACTOR, OP_SOFTEN, OP_YIELD, IllConditioned, Predictor
 from .results import read_summary
 from .scene import Scene, bar_area
+from .writer import OrderedWriter
 
 log = logging.getLogger(__name__)
 
@@ -421,6 +422,7 @@ class FractureRun:
         self.refused = None               # an event the predictor took but the run did not record
         self.regions = reaction_regions(pipe)
         self.reactions: dict[int, list] = {}   # snapshot event -> its reactions.csv rows
+        self.writer: OrderedWriter | None = None  # the loop's file writes, in order (tdem.writer)
 
     def run(self, resume: bool, t0: float) -> dict:
         scene, a = self.pipe.scene, self.pipe.scene.analysis
@@ -437,7 +439,13 @@ class FractureRun:
             self.progress.start(pred.events, self.rows)
         summary = None
         try:
-            self._loop(pred)
+            self.writer = OrderedWriter()     # the loop's files, written beside it, in order
+            try:
+                self._loop(pred)
+                self.writer.flush()           # raises a failed write's error
+            finally:
+                self.writer.close()           # the writes given so far done: a consistent folder
+                self.writer = None            # the final files are written at once, in order
             summary = self._summary(pred, self._wall())
             self._finish(summary)
         finally:
@@ -579,20 +587,21 @@ class FractureRun:
         else:
             self.final = (ev.index, rows)
         tag = f"{ev.index:07d}"
-        io.write_npz(self.out / "snapshots" / f"snapshot_{tag}.npz", event=ev.index,
-                     load_factor=ev.load_factor, u1=ev.u1, beam_state=state,
-                     broken_event=self.broken_event, pinned=pred.pinned)
+        write = self._write
+        write(io.write_npz, self.out / "snapshots" / f"snapshot_{tag}.npz", event=ev.index,
+              load_factor=ev.load_factor, u1=ev.u1.copy(), beam_state=state,
+              broken_event=self.broken_event.copy(), pinned=pred.pinned.copy())
         sec = self._sections(pred, ev, state)
         nodal = forces.nodal_forces(lat, sec, u)
         self._reactions(ev, nodal)
         if self.pipe.scene.output.vtu:
             eps, dth = ev.eps * ev.load_factor, ev.dth * ev.load_factor
             p = breaking_index(eps, dth, self.pipe.model.inv_eps_cr, self.pipe.model.inv_theta_cr)
-            io.write_vtu_particles(self.out / "vtu" / f"particles_{tag}.vtu", lat, u, state, p,
-                                   {"reaction": self._held_forces(nodal)},
-                                   beam_fields(self.pipe, sec, u))
+            write(io.write_vtu_particles, self.out / "vtu" / f"particles_{tag}.vtu", lat, u, state,
+                  p, {"reaction": self._held_forces(nodal)}, beam_fields(self.pipe, sec, u))
             if len(broken):             # no facet: no cracks VTU (meshio reads none without cells)
-                io.write_vtu_cracks(self.out / "vtu" / f"cracks_{tag}.vtu", lat, broken, opening, ids)
+                write(io.write_vtu_cracks, self.out / "vtu" / f"cracks_{tag}.vtu", lat, broken,
+                      opening, ids)
             broke = self.broken_event[self.broken_event > 0]
             first = int(broke.min()) if len(broke) else None     # snapshots after it have cracks
             entries = []
@@ -600,7 +609,15 @@ class FractureRun:
                 entries.append((k, 0, f"vtu/particles_{k:07d}.vtu"))
                 if first is not None and k > first:
                     entries.append((k, 1, f"vtu/cracks_{k:07d}.vtu"))
-            io.write_pvd(self.out / "tdem.pvd", entries)
+            write(io.write_pvd, self.out / "tdem.pvd", entries)
+
+    def _write(self, fn, *args, **kwargs) -> None:
+        """``fn(*args, **kwargs)``, a file write of the loop, on the run's writer thread (in the
+        order given: tdem.writer) or, outside ``run``, at once. The arguments must be copies."""
+        if self.writer is not None:
+            self.writer.submit(fn, *args, **kwargs)
+        else:
+            fn(*args, **kwargs)
 
     def _snapshot_events(self) -> list[int]:
         return self.snapshots + ([self.final[0]] if self.final else [])
@@ -632,7 +649,7 @@ class FractureRun:
 
     def _write_reactions(self) -> None:
         rows = [r for k in self._snapshot_events() for r in self.reactions.get(k, [])]
-        io.atomic_write(self.out / REACTIONS, forces.reactions_csv(rows))
+        self._write(io.atomic_write, self.out / REACTIONS, forces.reactions_csv(rows))
 
     def _drop_stale_snapshots(self) -> None:
         keep = {f"{k:07d}" for k in self._snapshot_events()}
@@ -646,20 +663,24 @@ class FractureRun:
     def _checkpoint(self, pred) -> None:
         """curve.csv, then checkpoint.npz (each atomic), then the marker with the loop time (the
         one thing that differs between runs, kept out of the checkpoint)."""
-        io.atomic_write(self.out / "curve.csv", io.curve_text(np.array(self.rows).reshape(-1, 5)))
+        write = self._write
+        write(_write_curve, self.out / "curve.csv", np.array(self.rows).reshape(-1, 5))
         final_event, final_rows = self.final if self.final else (0, np.zeros((0, 12)))
-        io.write_npz(
+        state = {k: np.array(v, copy=True) for k, v in pred.checkpoint().items()}
+        write(
+            io.write_npz,
             self.out / outdir.CHECKPOINT, digest=self.pipe.scene.digest, seed=self.pipe.scene.seed,
-            stop_reason=self.stop_reason, stop_detail=self.stop_detail, **pred.checkpoint(),
-            rows=np.array(self.rows, dtype=np.float64).reshape(-1, 5), broken_event=self.broken_event,
+            stop_reason=self.stop_reason, stop_detail=self.stop_detail, **state,
+            rows=np.array(self.rows, dtype=np.float64).reshape(-1, 5),
+            broken_event=self.broken_event.copy(),
             stats=np.array([pred.max_residual, pred.residual_floor, self.peak[0], self.peak[1]]),
             snapshots=np.array(self.snapshots, dtype=np.int64),
             crack_rows=np.concatenate(self.crack_rows) if self.crack_rows else np.zeros((0, 12)),
             final_event=final_event, final_rows=final_rows,
             local_failure=json.dumps(self.local_failure or {}, sort_keys=True),
             **(self.service.arrays(self._u_shape()) if self.service is not None else {}))
-        outdir.write_marker(self.out, self.pipe.scene.name, loop_seconds=self.loop_seconds,
-                            wall_seconds=self._wall())
+        write(outdir.write_marker, self.out, self.pipe.scene.name, loop_seconds=self.loop_seconds,
+              wall_seconds=self._wall())
 
     def _u_shape(self) -> tuple[int, int]:
         return (self.pipe.lattice.particle_count, self.pipe.model.dofs_per_particle)
@@ -814,6 +835,10 @@ class FractureRun:
 
 
 REACTIONS = "reactions.csv"
+
+
+def _write_curve(path: Path, rows: np.ndarray) -> None:
+    io.atomic_write(path, io.curve_text(rows))
 WIDTHS, STAGES = "crack_widths.csv", "crack_stages.csv"
 
 

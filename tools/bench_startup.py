@@ -1,7 +1,7 @@
 """Whole-process cost of a small `tdem run` (a 2D 20 x 10 plate) with a warm Taichi offline cache,
 and where it goes.
 
-    .venv/bin/python tools/bench_startup.py [--repeat 5]
+    .venv/bin/python tools/bench_startup.py [--repeat 5] [--peer-repeat 7]
 
 Runs `tdem run` on the plate (tdem.studies.variants.plate, 20 x 10 cells, 200 events at most, no VTU or
 pictures) once to warm the cache, then ``--repeat`` times, and prints the wall time (min and
@@ -13,12 +13,24 @@ shared machine the wall time is longer. Then, in one more process that has calle
 (a sweep's worker, or the test suite's session), the same plate as ``--repeat`` + 1 sweep tasks
 (``tdem.sweep.run_seed``, seeds 1, 2, ...; the first compiles the kernels of that process): the
 wall time of each task, and its start (the task's wall time less its event loop, from its
-summary.json: wall_seconds - events x seconds_per_event). Writes the "startup" section of
-docs/performance.md (between its markers; the text around it is the doc's own).
+summary.json: wall_seconds - events x seconds_per_event).
+
+Then the default scene (`tdem`: tdem/scenes/default.toml), ``--repeat`` runs in one process with
+the loop's file writes on the writer thread (tdem.writer, what `tdem run` does) and as many with
+them inline, alternating: the event loop's wall time split into the Taichi kernel launches
+(``tdem.kernels.launch``), CHOLMOD (the shim's back solve and rank updates) and the rest, the
+Python around the solver (the predictor's own Python, the records, the snapshots' arrays and,
+inline, their files). And, where tools/bench_peer.py has run its case 2D-28 (out/peer/, the
+784-particle plate, with the peer's venv), the whole `tdem run` process of that case against
+the whole LAMMPS worker process at the first loading rate within 2 % of tdem's peak, alternated
+``--peer-repeat`` times, each process's CPU time (user + sys of that child alone, os.wait4).
+Writes the "startup" section of docs/performance.md (between its markers; the text around it
+is the doc's own).
 """
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import statistics
 import subprocess
@@ -76,6 +88,99 @@ for seed in range(1, REPEAT + 2):
 """
 
 
+LOOP_SPLIT = r"""
+import functools, json, sys, tempfile, time
+from pathlib import Path
+from tdem.backend import init_taichi
+init_taichi("cpu")
+import tdem.run
+from tdem import kernels, solver, writer
+from tdem.scene import load_scene
+R = sys.modules["tdem.run"]
+T = time.perf_counter
+acc = {}
+def wrap(obj, name, label):
+    f = getattr(obj, name)
+    @functools.wraps(f)
+    def timed(*a, **k):
+        t = T()
+        try:
+            return f(*a, **k)
+        finally:
+            acc[label] = acc.get(label, 0.0) + T() - t
+    setattr(obj, name, timed)
+wrap(kernels, "launch", "taichi")
+wrap(solver.Factor, "solution_into", "cholmod")
+wrap(solver.Factor, "_rank_update", "cholmod")
+wrap(R.FractureRun, "_snapshot", "snapshots")
+wrap(R.FractureRun, "_checkpoint", "checkpoints")
+wrap(R.FractureRun, "_loop", "loop")
+scene = load_scene(SCENE)
+with tempfile.TemporaryDirectory() as tmp:
+    R.run_scene(scene, Path(tmp) / "warm")                 # compiles; not counted
+    for k in range(2 * REPEAT):
+        writer.THREADED = None if k % 2 == 0 else False
+        acc.clear()
+        R.run_scene(scene, Path(tmp) / f"run{k}")
+        s = json.loads((Path(tmp) / f"run{k}" / "summary.json").read_text())
+        print("split " + json.dumps({"threaded": k % 2 == 0, "events": s["events"], **acc}))
+"""
+
+
+def loop_split(repeat: int) -> list[dict]:
+    """The default scene's loop split, ``repeat`` runs each way (writer thread, inline)."""
+    from importlib import resources
+    scene = resources.files("tdem") / "scenes" / "default.toml"
+    code = LOOP_SPLIT.replace("SCENE", repr(str(scene))).replace("REPEAT", str(repeat))
+    lines = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True,
+                           text=True, cwd=ROOT).stdout.splitlines()
+    rows = [json.loads(line[6:]) for line in lines if line.startswith("split ")]
+    for r in rows:                      # the loop as the run times it: without its checkpoints
+        r["loop"] -= r.get("checkpoints", 0.0)
+        r["python"] = r["loop"] - r["taichi"] - r["cholmod"]
+    return rows
+
+
+def child_cpu(cmd: list[str], env: dict | None = None) -> tuple[float, float]:
+    """(wall, CPU) of one child process: user + sys of that child alone (os.wait4)."""
+    t = time.perf_counter()
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+    _, status, usage = os.wait4(proc.pid, 0)
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    if proc.returncode:
+        raise SystemExit(f"{' '.join(cmd)}: exit {proc.returncode}")
+    return time.perf_counter() - t, usage.ru_utime + usage.ru_stime
+
+
+def peer_side_by_side(tdem: str, repeat: int, case: str = "2D-28") -> dict | None:
+    """`tdem run` of the peer's case against the LAMMPS worker at the first rate within 2 %, the
+    two whole processes alternated ``repeat`` times; None where bench_peer.py has not run it."""
+    cache, peer = ROOT / "out/peer/results.json", ROOT / ".peer-venv/bin/python"
+    if not cache.is_file() or not peer.exists():
+        return None
+    data = json.loads(cache.read_text())
+    c = data.get(f"{case}/case")
+    if c is None:
+        return None
+    ok = [r for r in c["runs"] if abs(r["error"]) <= 0.02]
+    if not ok:
+        return None
+    folder, periods = ROOT / "out/peer" / case, ok[0]["periods"]
+    env = dict(os.environ, LD_LIBRARY_PATH=str(ROOT / ".peer-venv/lib"), OMP_NUM_THREADS="1")
+    lammps = [str(peer), str(ROOT / "tools/bench_peer.py"), "--worker", str(folder / "peer.npz"),
+              str(periods), str(folder / "startup-lammps.json")]
+    with tempfile.TemporaryDirectory() as tmp:
+        run = [tdem, "run", str(folder / "scene.toml"), "-o", str(Path(tmp) / "run"), "--overwrite"]
+        child_cpu(run)
+        child_cpu(lammps, env)                                 # both warm
+        pairs = [(child_cpu(run), child_cpu(lammps, env)) for _ in range(repeat)]
+    t_cpu = [a[1] for a, _ in pairs]
+    l_cpu = [b[1] for _, b in pairs]
+    return {"case": case, "particles": c["particles"], "periods": periods, "error": ok[0]["error"],
+            "tdem_cpu": t_cpu, "lammps_cpu": l_cpu, "tdem_wall": [a[0] for a, _ in pairs],
+            "lammps_wall": [b[0] for _, b in pairs], "ratios": [a / b for a, b in zip(t_cpu, l_cpu)]}
+
+
 def worker_tasks(scene: Path, out: Path, repeat: int) -> list[tuple[float, float, int]]:
     """(wall, start, events) of repeat + 1 sweep tasks of the scene in one initialised process."""
     code = WORKER.replace("SCENE", repr(str(scene))).replace("OUT", repr(str(out))).replace(
@@ -109,6 +214,7 @@ def one_run(tdem: str, scene: Path, out: Path) -> tuple[float, float]:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--peer-repeat", type=int, default=7)
     args = ap.parse_args()
     tdem = str(Path(sys.executable).with_name("tdem"))
     with tempfile.TemporaryDirectory() as tmp:
@@ -127,13 +233,71 @@ def main() -> int:
         tasks = worker_tasks(scene, Path(tmp) / "sweep", args.repeat)
         print("sweep tasks in one worker (wall, start, events): " +
               ", ".join(f"{w:.3f} s, {st:.3f} s, {e}" for w, st, e in tasks))
-    write_doc(walls, cpus, stages, load, tasks)
+    split = loop_split(args.repeat)
+    for r in split:
+        print(f"default scene, writer {'thread' if r['threaded'] else 'inline'}: loop {r['loop']:.3f} s, "
+              f"python {r['python'] / r['loop']:.1%}")
+    peer = peer_side_by_side(tdem, args.peer_repeat)
+    if peer:
+        print(f"2D-28 whole process CPU: tdem {statistics.median(peer['tdem_cpu']):.3f} s, LAMMPS "
+              f"{statistics.median(peer['lammps_cpu']):.3f} s")
+    write_doc(walls, cpus, stages, load, tasks, split, peer)
     return 0
 
 
-def write_doc(walls, cpus, stages: str, load: float, tasks) -> None:
-    """The "startup" section of docs/performance.md: the runs, the stage table, the tasks."""
-    sys.path.insert(0, str(ROOT))
+def split_lines(split: list[dict]) -> list[str]:
+    """The default scene's loop split: medians of each way, and the share of the Python."""
+    if not split:
+        return []
+    med = {}
+    for way in (True, False):
+        rows = [r for r in split if r["threaded"] == way]
+        med[way] = {k: statistics.median(r[k] for r in rows) for k in
+                    ("loop", "taichi", "cholmod", "python", "snapshots")}
+        med[way]["share"] = [r["python"] / r["loop"] for r in rows]
+        med[way]["n"], med[way]["events"] = len(rows), rows[0]["events"]
+    out = ["", f"**The default scene's event loop** (`tdem`, {med[True]['events']} events; "
+           f"{med[True]['n']} runs each way in one process after a first one that compiles, the "
+           "two ways alternating; medians, s): the loop's wall time (without its checkpoints, as "
+           "the run's summary times it) split into the Taichi kernel launches "
+           "(`tdem.kernels.launch`), CHOLMOD (the shim's back solve and rank updates) and the "
+           "rest, *the Python around the solver* (the predictor's own Python, the records and "
+           "stop rules, the snapshots' arrays and, inline, their files). *Writer thread*: the "
+           "snapshot and checkpoint files written on `tdem.writer`'s thread, in order, as "
+           "`tdem run` does; *inline*: written by the loop itself.", "",
+           "| files | loop | Taichi kernel | CHOLMOD | snapshots in the loop | **Python around "
+           "the solver** | its share of the loop (min - max) |", "|---|---:|---:|---:|---:|---:|---|"]
+    for way, name in ((True, "writer thread"), (False, "inline")):
+        m = med[way]
+        out.append(f"| {name} | {m['loop']:.3f} | {m['taichi']:.3f} | {m['cholmod']:.3f} | "
+                   f"{m['snapshots']:.3f} | {m['python']:.3f} | **{m['python'] / m['loop']:.0%}** "
+                   f"({min(m['share']):.0%} - {max(m['share']):.0%}) |")
+    return out
+
+
+def peer_lines(peer: dict | None) -> list[str]:
+    if not peer:
+        return ["", "The whole process against the peer: not measured (run "
+                "`.venv/bin/python tools/bench_peer.py --only 2D-28` first)."]
+    t, l, r = (statistics.median(peer[k]) for k in ("tdem_cpu", "lammps_cpu", "ratios"))
+    return ["", f"**The whole process against the peer** ({peer['case']}, {peer['particles']} "
+            "particles, tools/bench_peer.py's case: its scene, and the LAMMPS worker at the first "
+            f"rate within 2 % of tdem's peak, P = {peer['periods']:g}, {peer['error']:+.1%}): "
+            f"`tdem run` and the LAMMPS process alternated {len(peer['ratios'])} times after one "
+            "warm-up each, CPU time of each process (user + sys, every thread), s:", "",
+            "| process | CPU median | min - max | wall median |", "|---|---:|---|---:|",
+            f"| `tdem run` | {t:.3f} | {min(peer['tdem_cpu']):.3f} - {max(peer['tdem_cpu']):.3f} | "
+            f"{statistics.median(peer['tdem_wall']):.3f} |",
+            f"| LAMMPS worker | {l:.3f} | {min(peer['lammps_cpu']):.3f} - "
+            f"{max(peer['lammps_cpu']):.3f} | {statistics.median(peer['lammps_wall']):.3f} |", "",
+            f"tdem / LAMMPS in CPU time: **{t / l:.2f}** (ratio of medians; pair by pair "
+            f"{min(peer['ratios']):.2f} - {max(peer['ratios']):.2f}, median {r:.2f}; target: at "
+            "most 0.8)."]
+
+
+def write_doc(walls, cpus, stages: str, load: float, tasks, split=(), peer=None) -> None:
+    """The "startup" section of docs/performance.md: the runs, the stage table, the tasks, the
+    default scene's loop split and the whole process against the peer."""
     from tdem.studies.report import machine, machine_line, replace_section
     rows = [part.rsplit(" ", 2) for part in stages.split("; ")]
     text = "\n".join([
@@ -157,7 +321,8 @@ def write_doc(walls, cpus, stages: str, load: float, tasks) -> None:
           for k, (w, st, e) in enumerate(tasks, 1)],
         "", f"Warm tasks (2 to {len(tasks)}): start min {min(t[1] for t in tasks[1:]):.3f} s, "
         f"median {statistics.median(t[1] for t in tasks[1:]):.3f} s; whole task median "
-        f"{statistics.median(t[0] for t in tasks[1:]):.3f} s."])
+        f"{statistics.median(t[0] for t in tasks[1:]):.3f} s.",
+        *split_lines(list(split)), *peer_lines(peer)])
     replace_section(ROOT / "docs/performance.md", text, "startup")
 
 
