@@ -16,7 +16,7 @@ STAGES = {
     "geometry": 1, "lattice": 1,
     "beams": 2, "model": 2, "assembly": 2,
     "kernels": 3, "solver": 3, "prediction": 3, "contact": 3, "cracks": 3, "homogenize": 3, "calibrate": 3,
-    "io": 3, "outdir": 3, "material": 3,
+    "io": 3, "outdir": 3, "material": 3, "writer": 3,
     "run": 4, "results": 4, "metrics": 4, "references": 4, "figures": 4,
     "plots": 4, "render": 4, "forces": 4, "record": 4, "interactive": 4, "report_page": 4,
     "sweep": 5, "cli": 5, "__init__": 5,
