@@ -38,13 +38,16 @@ def test_replace_section_keeps_the_rest(tmp_path):
 
 
 def test_replace_titled_section(tmp_path):
-    """The section runs to the next "## " header; a missing one is added at the end."""
+    """The section runs to the next "# " or "## " header; a missing one is added at the end."""
     doc = tmp_path / "p.md"
     doc.write_text("# P\n\n## A\nold a\n\n## B\nb\n")
     report.replace_titled_section(doc, "A", "new a")
     assert doc.read_text() == "# P\n\n## A\n\nnew a\n\n## B\nb\n"
     report.replace_titled_section(doc, "C", "c")
     assert doc.read_text() == "# P\n\n## A\n\nnew a\n\n## B\nb\n\n## C\n\nc\n"
+    doc.write_text("# P\n\n## A\nold a\n### A.1\nkept in A\n# Q\n\n## B\nb\n")
+    report.replace_titled_section(doc, "A", "new a")        # a "# " header ends it too
+    assert doc.read_text() == "# P\n\n## A\n\nnew a\n\n# Q\n\n## B\nb\n"
 
 
 def test_machine_lines():

@@ -135,8 +135,8 @@ def replace_section(path: Path, text: str, tag: str) -> None:
 
 
 def replace_titled_section(path: Path, title: str, body: str) -> None:
-    """Rewrite the section ``## title`` of ``path`` (up to the next ``## `` header or ``<!-- ``
-    marker line), or add it at the end; the rest stays as it is."""
+    """Rewrite the section ``## title`` of ``path`` (up to the next ``# `` or ``## `` header or
+    ``<!-- `` marker line), or add it at the end; the rest stays as it is."""
     path = Path(path)
     lines = (path.read_text() if path.is_file() else "").splitlines(keepends=True)
     block = [f"## {title}\n", "\n", *(body.strip() + "\n").splitlines(keepends=True), "\n"]
@@ -144,7 +144,7 @@ def replace_titled_section(path: Path, title: str, body: str) -> None:
     if k is None:
         lines += (["\n"] if lines and lines[-1].strip() else []) + block
     else:
-        end = next((j for j in range(k + 1, len(lines)) if lines[j].startswith(("## ", "<!-- "))), len(lines))
+        end = next((j for j in range(k + 1, len(lines)) if lines[j].startswith(("# ", "## ", "<!-- "))), len(lines))
         lines[k:end] = block
     io.atomic_write(path, ("".join(lines).rstrip("\n") + "\n").encode())
 
