@@ -595,13 +595,8 @@ class FractureRun:
         nodal = forces.nodal_forces(lat, sec, u)
         self._reactions(ev, nodal)
         if self.pipe.scene.output.vtu:
-            eps, dth = ev.eps * ev.load_factor, ev.dth * ev.load_factor
-            p = breaking_index(eps, dth, self.pipe.model.inv_eps_cr, self.pipe.model.inv_theta_cr)
-            write(io.write_vtu_particles, self.out / "vtu" / f"particles_{tag}.vtu", lat, u, state,
-                  p, {"reaction": self._held_forces(nodal)}, beam_fields(self.pipe, sec, u))
-            if len(broken):             # no facet: no cracks VTU (meshio reads none without cells)
-                write(io.write_vtu_cracks, self.out / "vtu" / f"cracks_{tag}.vtu", lat, broken,
-                      opening, ids)
+            write(write_vtu_snapshot, self.out / "vtu", tag, self.pipe, u, state,
+                  ev.eps * ev.load_factor, ev.dth * ev.load_factor, sec, nodal, broken, opening, ids)
             broke = self.broken_event[self.broken_event > 0]
             first = int(broke.min()) if len(broke) else None     # snapshots after it have cracks
             entries = []
@@ -637,10 +632,6 @@ class FractureRun:
         contact = pred.contact if self.pipe.scene.analysis.contact != "none" else None
         return forces.sections(model, state, stage, tooth, contact)
 
-    def _held_forces(self, nodal: np.ndarray) -> np.ndarray:
-        """(N, nd) K u on the held dofs (the reactions), 0 on the free ones."""
-        held = self.pipe.dofmap.constrained.reshape(nodal.shape)
-        return np.where(held, nodal, 0.0)
 
     def _reactions(self, ev, nodal: np.ndarray) -> None:
         """reactions.csv with this snapshot's rows (the file holds the listed snapshots only)."""
@@ -835,6 +826,21 @@ class FractureRun:
 
 
 REACTIONS = "reactions.csv"
+
+
+def write_vtu_snapshot(folder: Path, tag: str, pipe: Pipeline, u: np.ndarray, state: np.ndarray,
+                       eps: np.ndarray, dth: np.ndarray, sec: forces.Sections, nodal: np.ndarray,
+                       broken: np.ndarray, opening: np.ndarray, ids: np.ndarray) -> None:
+    """A snapshot's VTU files: the particles and beams (P from the event's strains eps and
+    rotation jumps dth at its load factor; the reactions, K u on the held dofs; the beams'
+    section forces) and, once a beam is broken, the cracks' facets."""
+    lat = pipe.lattice
+    p = breaking_index(eps, dth, pipe.model.inv_eps_cr, pipe.model.inv_theta_cr)
+    held = np.where(pipe.dofmap.constrained.reshape(nodal.shape), nodal, 0.0)
+    io.write_vtu_particles(folder / f"particles_{tag}.vtu", lat, u, state, p, {"reaction": held},
+                           beam_fields(pipe, sec, u))
+    if len(broken):                 # no facet: no cracks VTU (meshio reads none without cells)
+        io.write_vtu_cracks(folder / f"cracks_{tag}.vtu", lat, broken, opening, ids)
 
 
 def _write_curve(path: Path, rows: np.ndarray) -> None:

@@ -20,17 +20,25 @@ import threading
 from collections import deque
 
 THREADED: bool | None = None    # the default of OrderedWriter(threaded=): None, a thread where
-                                # the machine has more than one core; False: every write inline
+                                # the process may use more than one core; False: every write inline
+
+def _cores() -> int:
+    """The cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
 
 class OrderedWriter:
-    """Jobs ``fn(*args)`` run in order on one thread (inline where the machine has one core).
+    """Jobs ``fn(*args)`` run in order on one thread (inline where the process has one core).
 
     ``limit``: at most this many jobs queued or running; ``submit`` waits for room (a slow disk
     then holds the loop back instead of piling snapshots up in memory)."""
 
     def __init__(self, limit: int = 16, threaded: bool | None = None):
         threaded = THREADED if threaded is None else threaded
-        self.threaded = (os.cpu_count() or 1) > 1 if threaded is None else threaded
+        self.threaded = _cores() > 1 if threaded is None else threaded
         self.limit = limit
         self._jobs: deque = deque()
         self._busy = False                  # a job is running

@@ -97,17 +97,18 @@ import tdem.run
 from tdem import kernels, solver, writer
 from tdem.scene import load_scene
 R = sys.modules["tdem.run"]
-T = time.perf_counter
+T, C = time.perf_counter, time.thread_time
 acc = {}
 def wrap(obj, name, label):
     f = getattr(obj, name)
     @functools.wraps(f)
     def timed(*a, **k):
-        t = T()
+        t, c = T(), C()
         try:
             return f(*a, **k)
         finally:
             acc[label] = acc.get(label, 0.0) + T() - t
+            acc[label + "_cpu"] = acc.get(label + "_cpu", 0.0) + C() - c
     setattr(obj, name, timed)
 wrap(kernels, "launch", "taichi")
 wrap(solver.Factor, "solution_into", "cholmod")
@@ -136,8 +137,9 @@ def loop_split(repeat: int) -> list[dict]:
                            text=True, cwd=ROOT).stdout.splitlines()
     rows = [json.loads(line[6:]) for line in lines if line.startswith("split ")]
     for r in rows:                      # the loop as the run times it: without its checkpoints
-        r["loop"] -= r.get("checkpoints", 0.0)
-        r["python"] = r["loop"] - r["taichi"] - r["cholmod"]
+        for x in ("", "_cpu"):
+            r["loop" + x] -= r.get("checkpoints" + x, 0.0)
+            r["python" + x] = r["loop" + x] - r["taichi" + x] - r["cholmod" + x]
     return rows
 
 
@@ -236,7 +238,8 @@ def main() -> int:
     split = loop_split(args.repeat)
     for r in split:
         print(f"default scene, writer {'thread' if r['threaded'] else 'inline'}: loop {r['loop']:.3f} s, "
-              f"python {r['python'] / r['loop']:.1%}")
+              f"python {r['python'] / r['loop']:.1%}; loop's thread CPU {r['loop_cpu']:.3f} s, "
+              f"python {r['python_cpu'] / r['loop_cpu']:.1%}")
     peer = peer_side_by_side(tdem, args.peer_repeat)
     if peer:
         print(f"2D-28 whole process CPU: tdem {statistics.median(peer['tdem_cpu']):.3f} s, LAMMPS "
@@ -250,11 +253,12 @@ def split_lines(split: list[dict]) -> list[str]:
     if not split:
         return []
     med = {}
+    keys = ("loop", "taichi", "cholmod", "python", "snapshots")
     for way in (True, False):
         rows = [r for r in split if r["threaded"] == way]
-        med[way] = {k: statistics.median(r[k] for r in rows) for k in
-                    ("loop", "taichi", "cholmod", "python", "snapshots")}
+        med[way] = {k: statistics.median(r[k] for r in rows) for k in keys + tuple(k + "_cpu" for k in keys)}
         med[way]["share"] = [r["python"] / r["loop"] for r in rows]
+        med[way]["share_cpu"] = [r["python_cpu"] / r["loop_cpu"] for r in rows]
         med[way]["n"], med[way]["events"] = len(rows), rows[0]["events"]
     out = ["", f"**The default scene's event loop** (`tdem`, {med[True]['events']} events; "
            f"{med[True]['n']} runs each way in one process after a first one that compiles, the "
@@ -264,14 +268,20 @@ def split_lines(split: list[dict]) -> list[str]:
            "rest, *the Python around the solver* (the predictor's own Python, the records and "
            "stop rules, the snapshots' arrays and, inline, their files). *Writer thread*: the "
            "snapshot and checkpoint files written on `tdem.writer`'s thread, in order, as "
-           "`tdem run` does; *inline*: written by the loop itself.", "",
-           "| files | loop | Taichi kernel | CHOLMOD | snapshots in the loop | **Python around "
-           "the solver** | its share of the loop (min - max) |", "|---|---:|---:|---:|---:|---:|---|"]
+           "`tdem run` does; *inline*: written by the loop itself. Each piece in wall time and in "
+           "the CPU time of the loop's own thread (`time.thread_time`: what the other jobs of a "
+           "shared machine do not inflate; the writer thread's work is not in it).", "",
+           "| files | time | loop | Taichi kernel | CHOLMOD | snapshots in the loop | **Python "
+           "around the solver** | its share of the loop (min - max) |",
+           "|---|---|---:|---:|---:|---:|---:|---|"]
     for way, name in ((True, "writer thread"), (False, "inline")):
         m = med[way]
-        out.append(f"| {name} | {m['loop']:.3f} | {m['taichi']:.3f} | {m['cholmod']:.3f} | "
-                   f"{m['snapshots']:.3f} | {m['python']:.3f} | **{m['python'] / m['loop']:.0%}** "
-                   f"({min(m['share']):.0%} - {max(m['share']):.0%}) |")
+        for x, what in (("", "wall"), ("_cpu", "CPU of the loop's thread")):
+            share = m["share" + x]
+            out.append(f"| {name} | {what} | {m['loop' + x]:.3f} | {m['taichi' + x]:.3f} | "
+                       f"{m['cholmod' + x]:.3f} | {m['snapshots' + x]:.3f} | {m['python' + x]:.3f} | "
+                       f"**{m['python' + x] / m['loop' + x]:.0%}** ({min(share):.0%} - "
+                       f"{max(share):.0%}) |")
     return out
 
 

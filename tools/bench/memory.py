@@ -191,16 +191,20 @@ def main() -> int:
     store = ROOT / "out/bench/memory.json"
     if args.rows:
         rows = json.loads(args.rows.read_text())
+        sizes = sorted({(r["dim"], r["cells"]) for r in rows})
+        cmd = (".venv/bin/python tools/bench/memory.py --cells2 " +
+               " ".join(str(n) for d, n in sizes if d == 2) + " --cells3 " +
+               " ".join(str(n) for d, n in sizes if d == 3) + f" --events {rows[0]['events']}")
     else:
         rows = []
+        store.parent.mkdir(parents=True, exist_ok=True)
         for dim, sizes in ((2, args.cells2), (3, args.cells3)):
             for n in sizes:
                 if memory_estimate(dim, n ** dim) > args.limit_gib * 2 ** 30:
                     print(f"{dim}D n={n}: skipped (estimate above {args.limit_gib:g} GiB)")
                     continue
                 rows.append(measure(dim, n, args.events))
-        store.parent.mkdir(parents=True, exist_ok=True)
-        store.write_text(json.dumps(rows, indent=1))
+                store.write_text(json.dumps(rows, indent=1))      # kept as they come
     body = text(rows, cmd, time.perf_counter() - t0)
     replace_titled_section(args.doc, TITLE, body)
     print(body)
