@@ -6,8 +6,8 @@ and where it goes.
 Runs `tdem run` on the plate (tdem.studies.variants.plate, 20 x 10 cells, 200 events at most, no VTU or
 pictures) once to warm the cache, then ``--repeat`` times, and prints the wall time (min and
 median) and the CPU time (user + sys of the child) of each whole process; then, in one more
-fresh process, the CPU time (time.process_time, all threads) of its stages: import taichi,
-init_taichi (ti.init and the BLAS limit), import tdem.run, scene -> Predictor, the first kernel
+fresh process, the CPU time (time.process_time, all threads) of its stages: import numpy,
+import scipy.sparse and scipy.spatial, import taichi, init_taichi (ti.init and the BLAS limit), import tdem.run, scene -> Predictor, the first kernel
 launch (the kernels come from the offline cache), a second launch. CPU time is what a quiet machine's wall time would be; on a
 shared machine the wall time is longer. Then, in one more process that has called init_taichi
 (a sweep's worker, or the test suite's session), the same plate as ``--repeat`` + 1 sweep tasks
@@ -45,6 +45,10 @@ STAGES = r"""
 import time
 c = time.process_time
 t = [c()]
+import numpy
+t.append(c())
+import scipy.sparse, scipy.spatial
+t.append(c())
 import taichi as ti
 t.append(c())
 from tdem.backend import init_taichi
@@ -62,8 +66,8 @@ pred.kernels.evaluate(u, pred.beam_state, False)
 t.append(c())
 pred.kernels.evaluate(u, pred.beam_state, False)
 t.append(c())
-names = ("import taichi", "init_taichi", "import tdem.run", "scene -> Predictor", "first launch",
-         "second launch")
+names = ("import numpy", "import scipy.sparse, scipy.spatial", "import taichi", "init_taichi",
+         "import tdem.run", "scene -> Predictor", "first launch", "second launch")
 print("; ".join(f"{n} {b - a:.3f} s" for n, a, b in zip(names, t, t[1:])))
 """
 
@@ -240,7 +244,11 @@ def main() -> int:
         print(f"default scene, writer {'thread' if r['threaded'] else 'inline'}: loop {r['loop']:.3f} s, "
               f"python {r['python'] / r['loop']:.1%}; loop's thread CPU {r['loop_cpu']:.3f} s, "
               f"python {r['python_cpu'] / r['loop_cpu']:.1%}")
+    bare = statistics.median(child_cpu([sys.executable, "-c", "pass"])[1] for _ in range(5))
     peer = peer_side_by_side(tdem, args.peer_repeat)
+    if peer:
+        peer["python_cpu"] = bare
+        peer["stages"] = stages
     if peer:
         print(f"2D-28 whole process CPU: tdem {statistics.median(peer['tdem_cpu']):.3f} s, LAMMPS "
               f"{statistics.median(peer['lammps_cpu']):.3f} s")
@@ -302,7 +310,26 @@ def peer_lines(peer: dict | None) -> list[str]:
             f"{max(peer['lammps_cpu']):.3f} | {statistics.median(peer['lammps_wall']):.3f} |", "",
             f"tdem / LAMMPS in CPU time: **{t / l:.2f}** (ratio of medians; pair by pair "
             f"{min(peer['ratios']):.2f} - {max(peer['ratios']):.2f}, median {r:.2f}; target: at "
-            "most 0.8)."]
+            "most 0.8)."] + floor_lines(peer, l)
+
+
+def floor_lines(peer: dict, lammps: float) -> list[str]:
+    """What a tdem process pays before it builds anything, against the LAMMPS process."""
+    if "stages" not in peer:
+        return []
+    stages = {name: float(sec) for name, sec, _ in
+              (part.rsplit(" ", 2) for part in peer["stages"].split("; "))}
+    before = ("import numpy", "import scipy.sparse, scipy.spatial", "import taichi", "init_taichi",
+              "import tdem.run")
+    floor = peer["python_cpu"] + sum(stages[k] for k in before)
+    return ["", f"Before tdem reads the scene a process has paid, in CPU time: Python itself "
+            f"{peer['python_cpu']:.3f} s (`python -c pass`) and the stages of the table above up "
+            f"to `import tdem.run`, {floor - peer['python_cpu']:.3f} s, so {floor:.3f} s in all, "
+            f"**{floor / lammps:.2f} x the whole LAMMPS process**; the first launch "
+            f"(Taichi building the event kernel) adds {stages['first launch']:.3f} s. "
+            + ("The 0.8 x target is below that floor: it needs a process without Taichi or "
+               "without scipy's modules, not a faster tdem." if floor > 0.8 * lammps else
+               "The floor leaves room under the 0.8 x target.")]
 
 
 def write_doc(walls, cpus, stages: str, load: float, tasks, split=(), peer=None) -> None:
