@@ -129,6 +129,39 @@ with tempfile.TemporaryDirectory() as tmp:
         R.run_scene(scene, Path(tmp) / f"run{k}")
         s = json.loads((Path(tmp) / f"run{k}" / "summary.json").read_text())
         print("split " + json.dumps({"threaded": k % 2 == 0, "events": s["events"], **acc}))
+    # one more run, writer thread, with the Python pieces timed too (inclusive, loop thread CPU)
+    from tdem import prediction, laws
+    from tdem.laws import steel, strain
+    pieces = [(prediction.Predictor, "step"), (prediction.Predictor, "_solve_once"),
+              (prediction.Predictor, "residual"), (prediction.Predictor, "remove"),
+              (prediction.Predictor, "beam_term"), (prediction.Predictor, "downdate_axial"),
+              (prediction.Predictor, "apply_downdate"), (steel.Steel, "candidate"),
+              (steel.Steel, "step"), (strain.Strain, "candidate"), (kernels.BeamKernels, "evaluate"),
+              (R.FractureRun, "_record"), (R.FractureRun, "_stopped")]
+    calls = {}
+    for owner, name in pieces:
+        if hasattr(owner, name):
+            label = f"{owner.__name__}.{name}"
+            f = getattr(owner, name)
+            if isinstance(owner.__dict__.get(name), staticmethod):
+                continue
+            def make(f, label):
+                @functools.wraps(f)
+                def timed(*a, **k):
+                    c = C()
+                    try:
+                        return f(*a, **k)
+                    finally:
+                        acc[label] = acc.get(label, 0.0) + C() - c
+                        calls[label] = calls.get(label, 0) + 1
+                return timed
+            setattr(owner, name, make(f, label))
+    writer.THREADED = None
+    acc.clear()
+    R.run_scene(scene, Path(tmp) / "pieces")
+    print("pieces " + json.dumps({"cpu": {k: v for k, v in acc.items() if "." in k},
+                                  "calls": calls, "loop_cpu": acc["loop_cpu"] -
+                                  acc.get("checkpoints_cpu", 0.0)}))
 """
 
 
@@ -140,10 +173,13 @@ def loop_split(repeat: int) -> list[dict]:
     lines = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True,
                            text=True, cwd=ROOT).stdout.splitlines()
     rows = [json.loads(line[6:]) for line in lines if line.startswith("split ")]
+    pieces = [json.loads(line[7:]) for line in lines if line.startswith("pieces ")]
     for r in rows:                      # the loop as the run times it: without its checkpoints
         for x in ("", "_cpu"):
             r["loop" + x] -= r.get("checkpoints" + x, 0.0)
             r["python" + x] = r["loop" + x] - r["taichi" + x] - r["cholmod" + x]
+    if pieces:
+        rows.append({"pieces": pieces[0]})
     return rows
 
 
@@ -240,7 +276,7 @@ def main() -> int:
         print("sweep tasks in one worker (wall, start, events): " +
               ", ".join(f"{w:.3f} s, {st:.3f} s, {e}" for w, st, e in tasks))
     split = loop_split(args.repeat)
-    for r in split:
+    for r in (r for r in split if "pieces" not in r):
         print(f"default scene, writer {'thread' if r['threaded'] else 'inline'}: loop {r['loop']:.3f} s, "
               f"python {r['python'] / r['loop']:.1%}; loop's thread CPU {r['loop_cpu']:.3f} s, "
               f"python {r['python_cpu'] / r['loop_cpu']:.1%}")
@@ -258,6 +294,8 @@ def main() -> int:
 
 def split_lines(split: list[dict]) -> list[str]:
     """The default scene's loop split: medians of each way, and the share of the Python."""
+    pieces = next((r["pieces"] for r in split if "pieces" in r), None)
+    split = [r for r in split if "pieces" not in r]
     if not split:
         return []
     med = {}
@@ -290,6 +328,17 @@ def split_lines(split: list[dict]) -> list[str]:
                        f"{m['cholmod' + x]:.3f} | {m['snapshots' + x]:.3f} | {m['python' + x]:.3f} | "
                        f"**{m['python' + x] / m['loop' + x]:.0%}** ({min(share):.0%} - "
                        f"{max(share):.0%}) |")
+    if pieces:
+        out += ["", "Where the loop thread's CPU goes, in one more run (writer thread) with these "
+                "methods timed too (inclusive: a method's time holds the calls it makes, so the "
+                "rows nest; the Taichi launch and the CHOLMOD calls are inside `_solve_once`, "
+                "`remove` and `apply_downdate`; a timer costs about 1 us a call):", "",
+                "| method | calls | CPU (s) | per call (us) | share of the loop |",
+                "|---|---:|---:|---:|---:|"]
+        loop = pieces["loop_cpu"]
+        for name, sec in sorted(pieces["cpu"].items(), key=lambda kv: -kv[1]):
+            n = pieces["calls"][name]
+            out.append(f"| `{name}` | {n} | {sec:.3f} | {sec / n * 1e6:.1f} | {sec / loop:.0%} |")
     return out
 
 
