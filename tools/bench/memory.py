@@ -55,7 +55,7 @@ def peak_mib() -> float:
 def one(dim: int, n: int, events: int) -> dict:
     """Measure one size in this process (a fresh one: ru_maxrss is the process's peak)."""
     t0 = time.perf_counter()
-    import tdem.run  # noqa: F401 - the module, whose make_predictor is wrapped below
+    import tdem.run  # noqa: F401 - the module, whose Predictor is wrapped below
     from tdem.backend import init_taichi
     init_taichi("cpu")
     floor = peak_mib()
@@ -63,14 +63,14 @@ def one(dim: int, n: int, events: int) -> dict:
     from tdem.scene import memory_estimate
     from tdem.studies.variants import parse
     held = {}
-    make = run_module.make_predictor
+    make = run_module.Predictor
 
     def keep(*args, **kwargs):                 # the run's predictor, to read its factor's size
         held["pred"] = make(*args, **kwargs)
         held["info"] = held["pred"].factor.info()
         return held["pred"]
 
-    run_module.make_predictor = keep
+    run_module.Predictor = keep
     with tempfile.TemporaryDirectory() as tmp:
         data = scene(dim, n, events)
         t = time.perf_counter()
