@@ -1,0 +1,170 @@
+#!/usr/bin/env python
+"""The whole quasi-static history against the peer, in CPU time on one thread: the tie2d scene
+to 1 per mille (its 1 mm over 1 m), tdem's event loop against LAMMPS BPM at slower and slower
+loading until LAMMPS's work is within 2 % of tdem's.
+
+    TDEM_SOLVER_THREADS=1 .venv/bin/python tools/bench/peer_history.py [--slowest 16]
+
+The set-up is tools/bench_peer.py's (imported from its file): the same lattice, bonds, masses,
+supports, damping and two-rate loading, rotation never breaking (theta_cr -> infinity on both
+sides). tdem: its Predictor in this process from its set-up (the first factorization) to the
+last event before 1 mm, CPU time of the process (every thread; the solver held to one by
+TDEM_SOLVER_THREADS=1, the event kernel serial at this size), the median of three; its work is
+the area under the saw-tooth path to 1 mm (tdem.studies.peer.path_work). LAMMPS: the worker of
+tools/bench_peer.py in its own venv, serial (one MPI rank, OMP_NUM_THREADS=1), at P = 0.5, 1, 2,
+... periods per u_1 up to ``--slowest``, each the CPU time of that whole process (user + sys,
+os.wait4) and of its loop alone (the worker's own timers are wall: the process's CPU is what is
+compared); its work is the area under its force to 1 mm. A run past ``--wall`` seconds is cut
+there (then it has not reached 1 mm). Writes the "The whole history: tie2d" section of
+docs/performance.md.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import importlib.util
+import json
+import os
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+TITLE = "The whole history: tie2d"
+TOL = 0.02
+
+
+def bench_peer():
+    spec = importlib.util.spec_from_file_location("bench_peer", ROOT / "tools/bench_peer.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def tdem_history(bp, folder: Path) -> dict:
+    """tdem's whole history in this process (median of 3 by CPU time) and the peer's input."""
+    from tdem.prediction import Predictor
+    from tdem.run import prepare
+    from tdem.studies.peer import path_work
+    from tdem.studies.variants import parse
+    folder.mkdir(parents=True, exist_ok=True)
+    d = bp.scene("tie", 0)
+    u_end = float(d["analysis"]["stop_displacement"])
+    pipe = prepare(parse(d, folder / "scene.toml", digest="peer"))
+    model = dataclasses.replace(pipe.model, inv_theta_cr=np.zeros_like(pipe.model.inv_theta_cr))
+    Predictor(model, pipe.dofmap).step()                  # compiles the kernels: not counted
+    runs = []
+    for k in range(3):
+        c = time.process_time()
+        r = bp.tdem_loop(pipe, model, u_end, folder / "peer.npz" if k == 0 else None)
+        r["cpu"] = time.process_time() - c
+        runs.append(r)
+    cpu = sorted(r["cpu"] for r in runs)
+    curve = np.array(runs[0]["curve"])
+    return {"particles": pipe.lattice.particle_count, "beams": pipe.lattice.beam_count,
+            "events": len(curve), "u_end": u_end, "cpu": cpu[1], "cpus": cpu,
+            "wall": statistics.median(r["t_loop"] for r in runs),
+            "work": path_work(curve[:, 0], curve[:, 1], u_end)}
+
+
+def lammps_history(folder: Path, periods: float, wall: float) -> dict:
+    """One LAMMPS worker process to 1 mm; its CPU time from os.wait4."""
+    peer = ROOT / ".peer-venv/bin/python"
+    out = folder / f"history-{periods:g}.json"
+    env = dict(os.environ, LD_LIBRARY_PATH=str(ROOT / ".peer-venv/lib"), OMP_NUM_THREADS="1")
+    t = time.perf_counter()
+    proc = subprocess.Popen([str(peer), str(ROOT / "tools/bench_peer.py"), "--worker",
+                             str(folder / "peer.npz"), str(periods), str(out)], env=env)
+    try:
+        _, status, usage = os.wait4(proc.pid, 0)
+    except KeyboardInterrupt:
+        proc.kill()
+        raise
+    if os.waitstatus_to_exitcode(status):
+        raise SystemExit(f"LAMMPS worker at P = {periods:g} failed")
+    r = json.loads(out.read_text())
+    return {"periods": periods, "cpu": usage.ru_utime + usage.ru_stime,
+            "wall": time.perf_counter() - t, "work": r["work"], "u": r["u"], "steps": r["steps"],
+            "t_loop": r["t_loop"], "timed_out": r["timed_out"], "bonds_end": r["bonds_end"],
+            "bonds": r["bonds"]}
+
+
+def text(res: dict, runs: list[dict], cmd: str, seconds: float) -> str:
+    from tdem.studies.report import machine, machine_line
+    t = res
+    lines = [f"Written by `{cmd}` ({time.strftime('%Y-%m-%d %H:%M')}, {seconds / 60:.1f} min). "
+             f"{machine_line(machine(ROOT))}", "",
+             f"scenes/tie2d.toml ({t['particles']} particles, {t['beams']} beams) to "
+             f"{t['u_end'] * 1e3:g} mm over 1 m, rotation never breaking on either side "
+             "(tools/bench_peer.py's set-up: the same lattice, bonds, scaled masses, damping and "
+             "two-rate loading). *tdem*: its Predictor from its set-up to the last event before "
+             f"{t['u_end'] * 1e3:g} mm, {t['events']} events, CPU time of the process with one "
+             f"solver thread (median of 3: {', '.join(f'{c:.3f}' for c in t['cpus'])} s); its "
+             "work is the area under the saw-tooth path. *LAMMPS*: the whole worker process, "
+             "serial, CPU time (user + sys); its work the area under its force to the same "
+             "displacement.", "",
+             "| P (periods per u_1) | LAMMPS steps | reached 1 per mille | LAMMPS work / tdem's | "
+             "bonds broken | LAMMPS CPU (s) | LAMMPS / tdem CPU |",
+             "|---:|---:|---|---:|---:|---:|---:|",
+             f"| tdem | {t['events']} events | yes | 1 | {t['events'] - 1} | {t['cpu']:.3f} | 1 |"]
+    for r in runs:
+        lines.append(f"| {r['periods']:g} | {r['steps']} | {'no (cut)' if r['timed_out'] else 'yes'} | "
+                     f"{r['work'] / t['work'] - 1:+.1%} | {r['bonds'] - r['bonds_end']} | "
+                     f"{r['cpu']:.2f} | {r['cpu'] / t['cpu']:.0f} |")
+    ok = [r for r in runs if abs(r["work"] / t["work"] - 1) <= TOL and not r["timed_out"]]
+    tried = ", ".join(f"{r['periods']:g}" for r in runs)
+    if ok:
+        r = ok[0]
+        lines += ["", f"Within 2 % of tdem's work: P = {r['periods']:g}, **LAMMPS / tdem = "
+                  f"{r['cpu'] / t['cpu']:.0f}x** in CPU time ({r['cpu']:.2f} s against "
+                  f"{t['cpu']:.3f} s; the ladder up to it {sum(x['cpu'] for x in runs[:runs.index(r) + 1]):.1f} s)."]
+    else:
+        best = min(runs, key=lambda r: abs(r["work"] / t["work"] - 1))
+        lines += ["", f"**Not reached**: no rate tried (P = {tried}) brings LAMMPS's work within "
+                  f"2 % of tdem's; the closest, P = {best['periods']:g}, is "
+                  f"{best['work'] / t['work'] - 1:+.1%} at {best['cpu'] / t['cpu']:.0f}x tdem's CPU "
+                  "time (the error does not shrink with P: an unstable crack's energy goes into "
+                  "motion that breaks bonds tdem's quasi-static sequence keeps)."]
+    return "\n".join(lines)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--slowest", type=float, default=16.0)
+    ap.add_argument("--wall", type=float, default=600.0, help="seconds a LAMMPS run may take")
+    ap.add_argument("--doc", type=Path, default=ROOT / "docs/performance.md")
+    args = ap.parse_args()
+    t0 = time.perf_counter()
+    bp = bench_peer()
+    bp.WALL = args.wall
+    if not (ROOT / ".peer-venv/bin/python").exists():
+        bp.setup()
+    from tdem.backend import init_taichi
+    from tdem.studies.report import replace_titled_section
+    init_taichi("cpu")
+    folder = ROOT / "out/peer/tie2d-history"
+    res = tdem_history(bp, folder)
+    print(f"tdem: {res['events']} events, work {res['work']:.6g}, CPU {res['cpu']:.3f} s", flush=True)
+    runs = []
+    for p in (p for p in bp.PERIODS if p <= args.slowest):
+        r = lammps_history(folder, p, args.wall)
+        runs.append(r)
+        print(f"LAMMPS P = {p:g}: work {r['work'] / res['work'] - 1:+.2%}, CPU {r['cpu']:.2f} s",
+              flush=True)
+        if abs(r["work"] / res["work"] - 1) <= TOL or r["timed_out"]:
+            break
+    (folder / "results.json").write_text(json.dumps({"tdem": res, "lammps": runs}, indent=1))
+    cmd = ("TDEM_SOLVER_THREADS=1 .venv/bin/python tools/bench/peer_history.py --slowest "
+           f"{args.slowest:g}")
+    body = text(res, runs, cmd, time.perf_counter() - t0)
+    replace_titled_section(args.doc, TITLE, body)
+    print(body)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
