@@ -137,8 +137,20 @@ def main() -> int:
     ap.add_argument("--slowest", type=float, default=16.0)
     ap.add_argument("--wall", type=float, default=600.0, help="seconds a LAMMPS run may take")
     ap.add_argument("--doc", type=Path, default=ROOT / "docs/performance.md")
+    ap.add_argument("--render", action="store_true",
+                    help="write the section from the last run's results.json, run nothing")
     args = ap.parse_args()
     t0 = time.perf_counter()
+    folder = ROOT / "out/peer/tie2d-history"
+    cmd = ("TDEM_SOLVER_THREADS=1 .venv/bin/python tools/bench/peer_history.py --slowest "
+           f"{args.slowest:g}")
+    if args.render:
+        from tdem.studies.report import replace_titled_section
+        saved = json.loads((folder / "results.json").read_text())
+        body = text(saved["tdem"], saved["lammps"], cmd, saved.get("seconds", 0.0))
+        replace_titled_section(args.doc, TITLE, body)
+        print(body)
+        return 0
     bp = bench_peer()
     bp.WALL = args.wall
     if not (ROOT / ".peer-venv/bin/python").exists():
@@ -146,7 +158,6 @@ def main() -> int:
     from tdem.backend import init_taichi
     from tdem.studies.report import replace_titled_section
     init_taichi("cpu")
-    folder = ROOT / "out/peer/tie2d-history"
     res = tdem_history(bp, folder)
     print(f"tdem: {res['events']} events, work {res['work']:.6g}, CPU {res['cpu']:.3f} s", flush=True)
     runs = []
@@ -157,10 +168,10 @@ def main() -> int:
               flush=True)
         if abs(r["work"] / res["work"] - 1) <= TOL or r["timed_out"]:
             break
-    (folder / "results.json").write_text(json.dumps({"tdem": res, "lammps": runs}, indent=1))
-    cmd = ("TDEM_SOLVER_THREADS=1 .venv/bin/python tools/bench/peer_history.py --slowest "
-           f"{args.slowest:g}")
-    body = text(res, runs, cmd, time.perf_counter() - t0)
+    seconds = time.perf_counter() - t0
+    (folder / "results.json").write_text(json.dumps({"tdem": res, "lammps": runs,
+                                                     "seconds": seconds}, indent=1))
+    body = text(res, runs, cmd, seconds)
     replace_titled_section(args.doc, TITLE, body)
     print(body)
     return 0
