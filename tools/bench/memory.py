@@ -141,15 +141,24 @@ def text(rows: list[dict], cmd: str, seconds: float) -> str:
              "`ti.init` (what every run pays); *estimate*: what the scene parser assumes "
              "(`tdem.scene.memory_estimate`, a run above the memory available is refused).", "",
              "| dim | cells | particles | beams | free dofs | entries of L | peak RSS (MiB) | "
-             "floor (MiB) | peak / particle (kB) | estimate (MiB) | run (s) |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+             "floor (MiB) | peak / particle (kB) | estimate (MiB) | peak / estimate | run (s) |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in sorted(rows, key=lambda r: (r["dim"], r["particles"])):
         cells = f"{r['cells']}^{r['dim']}"
         lines.append(f"| {r['dim']}D | {cells} | {r['particles']} | {r['beams']} | {r['dofs']} | "
                      f"{r['l_entries']:.3g} | {r['peak_MiB']:.0f} | {r['floor_MiB']:.0f} | "
                      f"{r['peak_MiB'] * 2 ** 20 / r['particles'] / 1e3:.1f} | "
-                     f"{r['estimate_MiB']:.0f} | {r['t_run']:.1f} |")
+                     f"{r['estimate_MiB']:.0f} | {r['peak_MiB'] / r['estimate_MiB']:.2f} | "
+                     f"{r['t_run']:.1f} |")
     lines.append("")
+    for dim in (2, 3):
+        over = [r for r in rows if r["dim"] == dim and r["peak_MiB"] > r["estimate_MiB"]]
+        if over:
+            r = min(over, key=lambda r: r["particles"])
+            lines.append(f"- {dim}D: the scene parser's estimate is below the measured peak from "
+                         f"{r['cells']}^{dim} ({r['particles']} particles) on: from there the check "
+                         "that refuses a run too large for the memory available lets through "
+                         "some that need more than it assumes.")
     for dim in (2, 3):
         f = fit(rows, dim)
         if f is None:
@@ -160,7 +169,8 @@ def text(rows: list[dict], cmd: str, seconds: float) -> str:
         lines.append(f"- {dim}D: peak RSS = {f['floor']:.0f} MiB + {f['a']:.3g} N^{f['b']:.3f} "
                      f"MiB (fitted on the {f['sizes']} largest sizes"
                      + (f", largest log residual {f['max_resid']:.3f}" if f["sizes"] > 2 else "")
-                     + f"). {at}; this machine's {here:.1f} GB: N = {here_n:.3g}.")
+                     + f"). {at}; this machine's {here:.1f} GB ({here * GB / 2 ** 30:.1f} GiB): "
+                     f"N = {here_n:.3g}.")
     lines += ["", "The fit is the range's own exponent: in 3D the factor's fill (nested dissection, "
               "nnz(L) ~ N^(4/3) asymptotically, more on the way there) dominates from a few "
               "thousand particles on, in 2D the lattice's arrays and the factor (nnz(L) ~ N log N) "
