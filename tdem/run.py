@@ -457,11 +457,15 @@ class FractureRun:
         every = self.pipe.scene.output.every
         done, last = self._stopped(pred), None
         t_loop = time.perf_counter()
+        written_by = None                   # the event by which the last checkpoint is on disk
         while not done:
             ev = self._step(pred)
             if ev is None:                  # stopped without a valid new event
                 self._close(pred, last)
                 break
+            if written_by is not None and ev.index >= written_by:
+                self.writer.flush()         # a checkpoint is on disk half way to the next one
+                written_by = None
             self._record(ev)
             done = self._stopped(pred, ev)
             periodic = ev.index % every == 0
@@ -470,6 +474,8 @@ class FractureRun:
                 self.loop_seconds += time.perf_counter() - t_loop
                 t_loop = time.perf_counter()
                 self._checkpoint(pred)
+                if self.writer is not None:
+                    written_by = ev.index + max(1, every // 2)
             last = ev
             if self.progress is not None:
                 self.progress.event(ev, self.broken_event)

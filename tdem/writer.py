@@ -10,7 +10,8 @@ What is on disk at any moment is what the same writes done in the loop itself wo
 at some earlier moment: the jobs run in order, each file is written atomically, and after a
 failed job none of the later ones runs (its exception is raised in the caller's thread at the
 next ``submit`` or ``flush``). So a run killed at any point leaves a checkpoint only with the
-snapshot files before it, and ``--resume`` works as before. Every job's arguments must be the
+snapshot files before it, and ``--resume`` works as before (the run's loop waits for a
+checkpoint's files half way to the next snapshot: tdem.run). Every job's arguments must be the
 caller's own copies (arrays the loop changes later are copied before they are given).
 """
 from __future__ import annotations
