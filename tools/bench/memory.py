@@ -128,10 +128,12 @@ def machine_memory_gb() -> float:
     return int(kib) * 1024 / GB
 
 
-def text(rows: list[dict], cmd: str, seconds: float) -> str:
+def text(rows: list[dict], cmd: str) -> str:
     from tdem.studies.report import machine, machine_line
     here = machine_memory_gb()
-    lines = [f"Written by `{cmd}` ({time.strftime('%Y-%m-%d %H:%M')}, {seconds / 60:.1f} min). "
+    seconds = sum(r["t_process"] for r in rows)        # the runs' own time, rerun or not
+    lines = [f"Written by `{cmd}` ({time.strftime('%Y-%m-%d %H:%M')}; the runs took "
+             f"{seconds / 60:.1f} min of wall time, each in a process of its own). "
              f"{machine_line(machine(ROOT))}", "",
              "Each size in a fresh process: a 2D n x n plate or a 3D n^3 cube (1 m, one nucleus a "
              "cell, randomness 1, seed 1) pulled along x, run through `tdem.run` as `tdem run` "
@@ -195,7 +197,6 @@ def main() -> int:
         return 0
     from tdem.scene import memory_estimate
     from tdem.studies.report import replace_titled_section
-    t0 = time.perf_counter()
     cmd = (".venv/bin/python tools/bench/memory.py --cells2 " + " ".join(map(str, args.cells2)) +
            " --cells3 " + " ".join(map(str, args.cells3)) + f" --events {args.events}")
     store = ROOT / "out/bench/memory.json"
@@ -215,7 +216,7 @@ def main() -> int:
                     continue
                 rows.append(measure(dim, n, args.events))
                 store.write_text(json.dumps(rows, indent=1))      # kept as they come
-    body = text(rows, cmd, time.perf_counter() - t0)
+    body = text(rows, cmd)
     replace_titled_section(args.doc, TITLE, body)
     print(body)
     return 0
