@@ -25,8 +25,9 @@ CALIBRATE_HEADER = "# tdem calibrate"
 # ----------------------------------------------------------------------------- writing
 def _plain(value):
     """A scene value as JSON: dataclasses as dicts, arrays and tuples as lists, paths by name."""
-    if dataclasses.is_dataclass(value):
-        return {f.name: _plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    if dataclasses.is_dataclass(value):       # a field marked "unless default" only when set
+        return {f.name: _plain(getattr(value, f.name)) for f in dataclasses.fields(value)
+                if f.metadata.get("record") != "unless default" or getattr(value, f.name) != f.default}
     if isinstance(value, np.ndarray):
         return value.tolist()
     if isinstance(value, (tuple, list)):

@@ -117,8 +117,10 @@ class Rebar:
     link: str = "replace"     # "replace" (docs/model.md, section 6), "parallel" (concrete link kept) or
     #                           "composite" (kept, less the bar's area, remeshing corrected)
     source: Path | None = None   # the path file the points were read from, if any
-    bond: str = "rigid"       # "rigid" (the paper's) or "slip" (steel nodes, MC2010 bond law: tdem.bond)
-    bond_law: tuple = ()      # bond = "slip": the law's (name, value) pairs (tdem.bond.BondLaw)
+    # "rigid" (the paper's) or "slip" (steel nodes, MC2010 bond law: tdem.bond); scene.json
+    # records both only for a slipping bar (a rigid bar's record stays the paper's)
+    bond: str = field(default="rigid", metadata={"record": "unless default"})
+    bond_law: tuple = field(default=(), metadata={"record": "unless default"})   # its (name, value) pairs
 
 
 @dataclass(frozen=True)
