@@ -230,7 +230,7 @@ def tessellate(points: np.ndarray, solid: Solid, h: np.ndarray, thickness: float
     """Voronoi cells of ``points`` clipped to the solid by mirroring; facets vectorized.
 
     The stages (qhull_points, voronoi, used_ridges, _facet_geometry, lattice_of) are public so
-    that a benchmark can time each of them (tools/bench_lattice.py)."""
+    that a benchmark can time each of them (tools/bench/bench_lattice.py)."""
     vor = voronoi(qhull_points(points, solid, h))
     inner, border, ridges = used_ridges(vor, len(points))
     geo = _facet_geometry(vor, ridges, points.shape[1])

@@ -17,7 +17,7 @@ its write-out finished (tdem.outdir.folder_state), ``--resume`` when a checkpoin
 ``--overwrite`` of a run killed before its first checkpoint, a fresh run otherwise.
 So a rerun of the same command, a task rescheduled after its worker died, and a sweep whose client
 was killed all end in the same files. The tasks run in persistent single-threaded worker
-processes (Taichi is initialised once per worker); tools/bench_sweep.py measured this against a
+processes (Taichi is initialised once per worker); tools/bench/bench_sweep.py measured this against a
 ``tdem run`` subprocess per task (docs/sweep-benchmark.md).
 
 Thread settings: ``OUT/seed-<s>/`` is byte-identical to ``tdem run`` of the scene with
@@ -214,7 +214,7 @@ def run_sweep(scene_path: str | Path, seeds: Sequence[int], out: str | Path,
     scheduler : address of an existing dask scheduler instead (``tcp://host:8786``).
     progress : one bar over the sweep; default: only when stderr is a terminal and not in CI.
     task : the function each seed runs on a worker, by default :func:`run_seed`
-        (tools/bench_sweep.py passes a variant).
+        (tools/bench/bench_sweep.py passes a variant).
 
     Returns
     -------

@@ -9,7 +9,7 @@ tight extreme (4 refactorizations, then a floor of 1.6e-13 is taken). Checked: n
 final solution; max_residual below the residual tolerance in force; the curve against the exact
 run within the error the report measured on this very case, times a safety margin.
 
-The error metrics are the report's (tdem.metrics, used by tools/speed_vs_error.py): peak = envelope at the stop
+The error metrics are the report's (tdem.metrics, used by tools/bench/speed_vs_error.py): peak = envelope at the stop
 displacement, envelope L2 = relative L2 of the running-max envelope on a common displacement grid,
 work = external work along the saw-tooth path to the stop, Jaccard of the broken-beam sets at the
 stop displacement.

@@ -137,11 +137,21 @@ def _imported_names(path: Path) -> set[str]:
 
 
 def test_tests_import_no_tool_and_tools_no_test_helper():
-    tools = {p.stem for p in (ROOT / "tools").glob("*.py")}
+    tools = {p.stem for p in (ROOT / "tools").rglob("*.py")} | {"tools"}
     for p in (ROOT / "tests").glob("*.py"):
         assert not (_imported_names(p) & tools), p.name
-    for p in (ROOT / "tools").glob("*.py"):
+    for p in (ROOT / "tools").rglob("*.py"):
         assert not (_imported_names(p) & {"helpers", "conftest", "tests"}), p.name
+
+
+def test_tools_are_grouped_and_edit_no_import_path():
+    """Tools live in tools/bench (benchmarks), tools/validate (validation runs) or tools/dev
+    (the behaviour guard, fault injection, figures), beside the set-up scripts; none edits
+    sys.path (they import the installed package, and their own folder's modules)."""
+    assert sorted(p.name for p in (ROOT / "tools").glob("*.py")) == []
+    for p in (ROOT / "tools").rglob("*.py"):
+        assert p.parent.name in ("bench", "validate", "dev"), p
+        assert "sys.path" not in p.read_text(), p
 
 
 def function_lengths(folder: Path) -> list[int]:

@@ -1,9 +1,9 @@
 """Structural cases on the reduced scenes: the Mivelaz tie piece and the coarse Pera beam.
 
 Physics, each with its tolerance and the value measured when the test was written (no golden
-values of the implementation: tools/check_identical.py guards the behaviour of refactors). The
+values of the implementation: tools/dev/check_identical.py guards the behaviour of refactors). The
 reference formulas and crack measures are tdem.references and tdem.metrics, the ones
-tools/run_structural.py (the validation tool) uses, so the tests and docs/validation.md cannot
+tools/validate/run_structural.py (the validation tool) uses, so the tests and docs/validation.md cannot
 drift apart.
 
 Two expectations of structural engineering fail with the steel-beam rule of docs/model.md, section 6

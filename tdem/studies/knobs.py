@@ -1,5 +1,5 @@
 """The speed-against-error study of tdem's knobs (docs/speed-vs-error.md,
-tools/speed_vs_error.py): lattice density against a fine reference, batched breaking and the
+tools/bench/speed_vs_error.py): lattice density against a fine reference, batched breaking and the
 inverse-P criterion against exact runs, the refactorization policy against a fresh factorization
 at every event; seed and material yardsticks; and the verdicts (the settings that keep every
 error under 1 %). Every wall-time ratio is measured in one process, runs interleaved, the

@@ -1,4 +1,4 @@
-"""A lattice as a bonded-particle model for explicit peers (LAMMPS BPM, tools/bench_peer.py):
+"""A lattice as a bonded-particle model for explicit peers (LAMMPS BPM, tools/bench/bench_peer.py):
 the bond stiffnesses and strengths of the beams, and the scaled masses of an explicit run."""
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """The structural cases measured against engineering references: the Mivelaz tie in tension and
-the Pera three-point bending beam (docs/validation.md, tools/run_structural.py).
+the Pera three-point bending beam (docs/validation.md, tools/validate/run_structural.py).
 
 Each analysis reads a finished run folder, builds the reference variants of its scene
 (tdem.studies.variants: plain lattice, homogenized moduli, a virtual tension prism) and returns a dict of

@@ -1,5 +1,5 @@
 """The paper's Tables 1 and 2 (remeshing around rebars) and the E/nu calibration over seeds
-(docs/validation.md, tools/validate_tables.py): the paper's figures, a cached runner of the
+(docs/validation.md, tools/validate/validate_tables.py): the paper's figures, a cached runner of the
 homogenizations (one ``tdem sweep`` per variant scene) and calibrations, and the numbers the
 section quotes (means and sds over the seeds, paired changes against the reference mesh)."""
 from __future__ import annotations

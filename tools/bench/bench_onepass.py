@@ -4,8 +4,8 @@
 Writes the section "The one pass in SIMD, batched downdates" of docs/performance.md (only that
 section is replaced); the raw numbers go to out/bench/bench_onepass.json.
 
-    PYTHONPATH=. .venv/bin/python tools/bench/bench_onepass.py           # 3D 20^3 (about 15 min)
-    PYTHONPATH=. .venv/bin/python tools/bench/bench_onepass.py --quick   # 3D 10^3 smoke run (out/bench/)
+    .venv/bin/python tools/bench/bench_onepass.py           # 3D 20^3 (about 15 min)
+    .venv/bin/python tools/bench/bench_onepass.py --quick   # 3D 10^3 smoke run (out/bench/)
 
 Everything runs on one solver thread (TDEM_SOLVER_THREADS=1, set here). PROTOCOL_EVENTS and
 PROTOCOL_PEAK below say what is measured; they are written into the report too.
@@ -54,7 +54,7 @@ PROTOCOL_PEAK = (
 
 # --------------------------------------------------------------------------- lattice
 def spec(n: int) -> dict:
-    """The 3D n^3 box (1 m) in tension along x, theta_cr = 1 rad (tools/bench_peer.py's case)."""
+    """The 3D n^3 box (1 m) in tension along x, theta_cr = 1 rad (tools/bench/bench_peer.py's case)."""
     from tdem.studies.variants import bar3d
     d = bar3d(cells=(n, n, n))
     d["geometry"]["box"] = [1.0, 1.0, 1.0]
@@ -339,7 +339,7 @@ def main(argv=None) -> int:
     data = {"machine": info, "n": n, "particles": pipe.lattice.particle_count, "events": events,
             "peaks": runs, "repeats": 1 if args.quick else args.repeats, "wall": T() - t0,
             "date": time.strftime("%Y-%m-%d %H:%M"),
-            "command": "PYTHONPATH=. .venv/bin/python tools/bench/bench_onepass.py" + flags}
+            "command": ".venv/bin/python tools/bench/bench_onepass.py" + flags}
     (ROOT / "out/bench").mkdir(parents=True, exist_ok=True)
     (ROOT / "out/bench/bench_onepass.json").write_text(json.dumps(data, indent=1, default=float))
     body = report(data, data["command"])

@@ -5,13 +5,13 @@ loading until LAMMPS's work is within 2 % of tdem's.
 
     TDEM_SOLVER_THREADS=1 .venv/bin/python tools/bench/peer_history.py [--slowest 16]
 
-The set-up is tools/bench_peer.py's (imported from its file): the same lattice, bonds, masses,
+The set-up is tools/bench/bench_peer.py's (imported from its file): the same lattice, bonds, masses,
 supports, damping and two-rate loading, rotation never breaking (theta_cr -> infinity on both
 sides). tdem: its Predictor in this process from its set-up (the first factorization) to the
 last event before 1 mm, CPU time of the process (every thread; the solver held to one by
 TDEM_SOLVER_THREADS=1, the event kernel serial at this size), the median of three; its work is
 the area under the saw-tooth path to 1 mm (tdem.studies.peer.path_work). LAMMPS: the worker of
-tools/bench_peer.py in its own venv, serial (one MPI rank, OMP_NUM_THREADS=1), at P = 0.5, 1, 2,
+tools/bench/bench_peer.py in its own venv, serial (one MPI rank, OMP_NUM_THREADS=1), at P = 0.5, 1, 2,
 ... periods per u_1 up to ``--slowest``, each the CPU time of that whole process (user + sys,
 os.wait4) and of its loop alone (the worker's own timers are wall: the process's CPU is what is
 compared); its work is the area under its force to 1 mm. A run past ``--wall`` seconds is cut
@@ -39,7 +39,7 @@ TOL = 0.02
 
 
 def bench_peer():
-    spec = importlib.util.spec_from_file_location("bench_peer", ROOT / "tools/bench_peer.py")
+    spec = importlib.util.spec_from_file_location("bench_peer", ROOT / "tools/bench/bench_peer.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod
@@ -77,7 +77,7 @@ def lammps_history(folder: Path, periods: float, wall: float) -> dict:
     out = folder / f"history-{periods:g}.json"
     env = dict(os.environ, LD_LIBRARY_PATH=str(ROOT / ".peer-venv/lib"), OMP_NUM_THREADS="1")
     t = time.perf_counter()
-    proc = subprocess.Popen([str(peer), str(ROOT / "tools/bench_peer.py"), "--worker",
+    proc = subprocess.Popen([str(peer), str(ROOT / "tools/bench/bench_peer.py"), "--worker",
                              str(folder / "peer.npz"), str(periods), str(out)], env=env)
     try:
         _, status, usage = os.wait4(proc.pid, 0)
@@ -100,7 +100,7 @@ def text(res: dict, runs: list[dict], cmd: str, seconds: float) -> str:
              f"{machine_line(machine(ROOT))}", "",
              f"scenes/tie2d.toml ({t['particles']} particles, {t['beams']} beams) to "
              f"{t['u_end'] * 1e3:g} mm over 1 m, rotation never breaking on either side "
-             "(tools/bench_peer.py's set-up: the same lattice, bonds, scaled masses, damping and "
+             "(tools/bench/bench_peer.py's set-up: the same lattice, bonds, scaled masses, damping and "
              "two-rate loading). *tdem*: its Predictor from its set-up to the last event before "
              f"{t['u_end'] * 1e3:g} mm, {t['events']} events, CPU time of the process with one "
              f"solver thread (median of 3: {', '.join(f'{c:.3f}' for c in t['cpus'])} s); its "

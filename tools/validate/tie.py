@@ -3,8 +3,8 @@ under bond slip (``[[rebar]] bond = "slip"``, MC2010's tau(s), good bond, pull-o
 over seeds with `tdem sweep`, to 1.0 per mille, against Eurocode 2; writes the "tie-slip" section
 of docs/validation.md.
 
-    PYTHONPATH=. nice .venv/bin/python tools/validate/tie.py --seeds 1-5
-    PYTHONPATH=. nice .venv/bin/python tools/validate/tie.py --seeds 1-3 --length 1.25
+    nice .venv/bin/python tools/validate/tie.py --seeds 1-5
+    nice .venv/bin/python tools/validate/tie.py --seeds 1-3 --length 1.25
 
 Both variants are the fine scene stopped at 1.04 per mille (5.2 mm; its events up to there are
 the full scene's), the slip one with ``bond = "slip"`` and ``bond_f_cm = 39e6`` added to every bar:
@@ -143,7 +143,7 @@ def main() -> int:
                                                              load_scene(scene))
                                            for n in done])
     piece = f" --length {args.length:g}" if args.length is not None else ""
-    cmd = f"PYTHONPATH=. nice .venv/bin/python tools/validate/tie.py --seeds {args.seeds}{piece}"
+    cmd = f"nice .venv/bin/python tools/validate/tie.py --seeds {args.seeds}{piece}"
     length = load_scene(variant("rigid", args.length)).geometry.box[0]
     cells = load_scene(variant("rigid", args.length)).lattice.cells
     text = "\n".join([

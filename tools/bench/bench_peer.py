@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """tdem against a peer, side by side: LAMMPS's BPM package (explicit bonded particles).
 
-    .venv/bin/python tools/bench_peer.py [--only 2D-28 ...] [--render] [--resume] [--setup]
+    .venv/bin/python tools/bench/bench_peer.py [--only 2D-28 ...] [--render] [--resume] [--setup]
 
 tdem builds each lattice; its beams become LAMMPS bpm/rotational bonds (tdem.studies.peer) at theta_cr ->
 infinity. LAMMPS runs in its own venv (.peer-venv, pinned, made on first use or by --setup),
@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 PEER = ROOT / ".peer-venv"
 PINS = ["lammps[mpi]==2025.7.22.4.0", "numpy==2.2.6"]
 OUT = ROOT / "out/peer"
@@ -369,7 +369,6 @@ def main(argv=None) -> int:
         setup()
         if args.setup:
             return 0
-    sys.path.insert(0, str(ROOT))
     from tdem.studies.report import JsonCache, machine
     cache = JsonCache(OUT / "results.json")
     names = args.only or list(CASES)
@@ -386,7 +385,7 @@ def main(argv=None) -> int:
             cache.data.pop(f"{n}/case", None)
             cache.data[f"{n}/date"] = time.strftime("%Y-%m-%d %H:%M")
             cache.get(f"{n}/case", lambda: case(cache, n, log))
-    print(render_doc(cache, list(CASES), ".venv/bin/python tools/bench_peer.py"))
+    print(render_doc(cache, list(CASES), ".venv/bin/python tools/bench/bench_peer.py"))
     return 0
 
 

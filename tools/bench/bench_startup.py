@@ -1,7 +1,7 @@
 """Whole-process cost of a small `tdem run` (a 2D 20 x 10 plate) with a warm Taichi offline cache,
 and where it goes.
 
-    .venv/bin/python tools/bench_startup.py [--repeat 5] [--peer-repeat 7]
+    .venv/bin/python tools/bench/bench_startup.py [--repeat 5] [--peer-repeat 7]
 
 Runs `tdem run` on the plate (tdem.studies.variants.plate, 20 x 10 cells, 200 events at most, no VTU or
 pictures) once to warm the cache, then ``--repeat`` times, and prints the wall time (min and
@@ -20,7 +20,7 @@ the loop's file writes on the writer thread (tdem.writer, what `tdem run` does) 
 them inline, alternating: the event loop's wall time split into the Taichi kernel launches
 (``tdem.kernels.launch``), CHOLMOD (the shim's back solve and rank updates) and the rest, the
 Python around the solver (the predictor's own Python, the records, the snapshots' arrays and,
-inline, their files). And, where tools/bench_peer.py has run its case 2D-28 (out/peer/, the
+inline, their files). And, where tools/bench/bench_peer.py has run its case 2D-28 (out/peer/, the
 784-particle plate, with the peer's venv), the whole `tdem run` process of that case against
 the whole LAMMPS worker process at the first loading rate within 2 % of tdem's peak, alternated
 ``--peer-repeat`` times, each process's CPU time (user + sys of that child alone, os.wait4).
@@ -39,7 +39,7 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 STAGES = r"""
 import time
@@ -209,7 +209,7 @@ def peer_side_by_side(tdem: str, repeat: int, case: str = "2D-28") -> dict | Non
         return None
     folder, periods = ROOT / "out/peer" / case, ok[0]["periods"]
     env = dict(os.environ, LD_LIBRARY_PATH=str(ROOT / ".peer-venv/lib"), OMP_NUM_THREADS="1")
-    lammps = [str(peer), str(ROOT / "tools/bench_peer.py"), "--worker", str(folder / "peer.npz"),
+    lammps = [str(peer), str(ROOT / "tools/bench/bench_peer.py"), "--worker", str(folder / "peer.npz"),
               str(periods), str(folder / "startup-lammps.json")]
     with tempfile.TemporaryDirectory() as tmp:
         run = [tdem, "run", str(folder / "scene.toml"), "-o", str(Path(tmp) / "run"), "--overwrite"]
@@ -345,10 +345,10 @@ def split_lines(split: list[dict]) -> list[str]:
 def peer_lines(peer: dict | None) -> list[str]:
     if not peer:
         return ["", "The whole process against the peer: not measured (run "
-                "`.venv/bin/python tools/bench_peer.py --only 2D-28` first)."]
+                "`.venv/bin/python tools/bench/bench_peer.py --only 2D-28` first)."]
     t, l, r = (statistics.median(peer[k]) for k in ("tdem_cpu", "lammps_cpu", "ratios"))
     return ["", f"**The whole process against the peer** ({peer['case']}, {peer['particles']} "
-            "particles, tools/bench_peer.py's case: its scene, and the LAMMPS worker at the first "
+            "particles, tools/bench/bench_peer.py's case: its scene, and the LAMMPS worker at the first "
             f"rate within 2 % of tdem's peak, P = {peer['periods']:g}, {peer['error']:+.1%}): "
             f"`tdem run` and the LAMMPS process alternated {len(peer['ratios'])} times after one "
             "warm-up each, CPU time of each process (user + sys, every thread), s:", "",
@@ -387,7 +387,7 @@ def write_doc(walls, cpus, stages: str, load: float, tasks, split=(), peer=None)
     from tdem.studies.report import machine, machine_line, replace_section
     rows = [part.rsplit(" ", 2) for part in stages.split("; ")]
     text = "\n".join([
-        f"`.venv/bin/python tools/bench_startup.py` ({time.strftime('%Y-%m-%d %H:%M')}, load "
+        f"`.venv/bin/python tools/bench/bench_startup.py` ({time.strftime('%Y-%m-%d %H:%M')}, load "
         f"average {load:.1f} at the end). {machine_line(machine(ROOT))}",
         "",
         f"A whole `tdem run` of the 2D 20 x 10 plate with a warm offline cache, {len(walls)} runs: "

@@ -1,6 +1,6 @@
 """Memory and time of the CHOLMOD factor L of K_ff for 3D lattices of growing size.
 
-    .venv/bin/python tools/factor_memory.py [--cells 14 20 26]
+    .venv/bin/python tools/bench/factor_memory.py [--cells 14 20 26]
 
 For each n, a fresh process builds a plain concrete cube of n x n x n cells (one nucleus a cell,
 randomness 1, clamped at x_min, pulled at x_max), assembles K_ff, factorizes it with CHOLMOD as
@@ -28,8 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+ROOT = Path(__file__).resolve().parents[2]
 
 from tdem.studies.report import machine, machine_line, render, replace_section  # noqa: E402
 
@@ -145,7 +144,7 @@ def main() -> None:
     if args.one:
         print(json.dumps(one(args.one)))
         return
-    cmd = ".venv/bin/python tools/factor_memory.py --cells " + " ".join(map(str, args.cells))
+    cmd = ".venv/bin/python tools/bench/factor_memory.py --cells " + " ".join(map(str, args.cells))
     if args.rows:
         rows = [json.loads(x) for x in open(args.rows) if x.startswith("{")]
         cmd = cmd.split(" --cells")[0] + " --cells " + " ".join(str(r["cells"]) for r in rows)

@@ -5,8 +5,8 @@ one line is changed there, the tests that should catch it run against that copy 
 at it, so ``import tdem`` and ``python -m tdem.cli`` take the mutated package), and the line is
 put back. Prints a Markdown table (docs/test-audit.md holds the last one).
 
-    python tools/mutants.py            # all mutants
-    python tools/mutants.py 1 4        # some of them, by number
+    python tools/dev/mutants.py            # all mutants
+    python tools/dev/mutants.py 1 4        # some of them, by number
 """
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ import time
 from io import BytesIO
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 # (what the audit found, file, old line text, new line text, pytest arguments)
 MUTANTS = [

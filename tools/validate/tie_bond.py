@@ -1,12 +1,12 @@
 """Why the Mivelaz tie member's cracks are too wide: its bars have no slip. Reads the seeds of
-tools/tie_cracks.py (out/tie-sweep/, run that first) at 1 per mille and, layer by layer through
+tools/validate/tie_cracks.py (out/tie-sweep/, run that first) at 1 per mille and, layer by layer through
 the thickness, how far every cell's concrete is stretched (tdem.studies.members.tie_bond), then runs the
 scene with contact on closed cracks (`analysis.contact = "axial"`, out/tie-contact/) and with
 smaller interface rotation thresholds (out/tie-interface-<factor>/) on a few seeds to 1.04 per
 mille with `tdem sweep`, beside the same seeds without; writes the "tie-bond"
 section of docs/validation.md (tools/templates/tie_bond.md).
 
-    nice .venv/bin/python tools/tie_bond.py --seeds 1-10 --contact-seeds 1-4   # about 30 min
+    nice .venv/bin/python tools/validate/tie_bond.py --seeds 1-10 --contact-seeds 1-4   # about 30 min
 
 A rerun skips the finished seeds (the sweep's own rule).
 """
@@ -18,8 +18,7 @@ import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+ROOT = Path(__file__).resolve().parents[2]
 
 from tdem import metrics  # noqa: E402
 from tdem.studies import members  # noqa: E402
@@ -29,14 +28,14 @@ from tdem.scene import load_scene  # noqa: E402
 from tdem.sweep import parse_seeds, run_sweep  # noqa: E402
 
 E_C, F_T = 32e9, 2.6e6          # scenes/concrete/mivelaz_3d.toml, as measured by tdem calibrate
-SCENE = ROOT / "out" / "tie_member_cracks.toml"      # tools/tie_cracks.py's variant (every 50 events)
+SCENE = ROOT / "out" / "tie_member_cracks.toml"      # tools/validate/tie_cracks.py's variant (every 50 events)
 STOP, STOP_TO_1 = "stop_displacement = 0.0075\n", "stop_displacement = 0.0052\n"
 NAME = 'name = "mivelaz-tie-member"'
 LINK = 'link = "composite"\n'
 
 
 def variant(tag: str, analysis: str = "", rebar: str = "") -> Path:
-    """tools/tie_cracks.py's scene stopped at 5.2 mm (its events up to there unchanged), with
+    """tools/validate/tie_cracks.py's scene stopped at 5.2 mm (its events up to there unchanged), with
     ``analysis`` lines added to [analysis] and ``rebar`` lines to every [[rebar]]: out/tie_<tag>.toml."""
     text = SCENE.read_text()
     assert text.count(STOP) == 1 and text.count(NAME) == 1 and text.count(LINK) == 24, f"{SCENE}: changed"
@@ -85,7 +84,7 @@ def main() -> int:
     dirs = [ROOT / "out" / "tie-sweep" / f"seed-{n}" for n in numbers]
     missing = [str(d) for d in dirs if not (d / "summary.json").is_file()]
     if missing:
-        return print(f"error: run tools/tie_cracks.py first (missing {missing})", file=sys.stderr) or 1
+        return print(f"error: run tools/validate/tie_cracks.py first (missing {missing})", file=sys.stderr) or 1
     scene = load_scene(SCENE)
     ref = members.tie_references(scene, E_C, F_T)
     eps_cr = scene.concrete.eps_cr
@@ -106,7 +105,7 @@ def main() -> int:
                      "off": summary(per_seed([ROOT / "out" / "tie-sweep" / f"seed-{n}" for n in seeds], ref))})
         runs += [read_summary(d) for d in done]
     every = summary(per_seed(dirs, ref))
-    cmd = (f"nice .venv/bin/python tools/tie_bond.py --seeds {args.seeds} --contact-seeds {args.contact_seeds} "
+    cmd = (f"nice .venv/bin/python tools/validate/tie_bond.py --seeds {args.seeds} --contact-seeds {args.contact_seeds} "
            f"--interface-seeds {args.interface_seeds} --interface-factors {args.interface_factors}")
     text = render(ROOT / "tools" / "templates" / "tie_bond.md", ref=ref, eps_cr=eps_cr, numbers=numbers,
                   bond=bond, layers=layers, angles=angles, broken=metrics.mean_sd([b["broken"] for b in bond]),

@@ -2,7 +2,7 @@
 (scenes/mivelaz_tie_member.toml) to its first macroscopic crack, with its bars drawn five ways,
 at a few seeds.
 
-    nice .venv/bin/python tools/tie_first_cracking.py [--seeds 1 2 3] [--workers 2] [--render]
+    nice .venv/bin/python tools/validate/tie_first_cracking.py [--seeds 1 2 3] [--workers 2] [--render]
 
 Variants (the scene's concrete, supports and load in every one):
 - plain: no bars, the lattice as drawn;
@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SCENE = ROOT / "scenes/mivelaz_tie_member.toml"
 OUT = ROOT / "out/tie-first-cracking"
 VARIANTS = ("plain", "remeshed", "composite-soft", "parallel", "composite")
@@ -38,7 +38,6 @@ EARLY = 60                      # the first broken beams whose kind is counted
 
 
 def _init() -> None:
-    sys.path.insert(0, str(ROOT))
     from tdem.backend import init_taichi
     init_taichi("cpu")
 
@@ -127,7 +126,6 @@ def main() -> int:
 
 
 def write_doc(res: list[dict], args, wall: float, date: str) -> None:
-    sys.path.insert(0, str(ROOT))
     from tdem.studies.members import tie_references
     from tdem.studies.report import machine, machine_line, replace_section
     from tdem.scene import load_scene
@@ -160,7 +158,7 @@ def write_doc(res: list[dict], args, wall: float, date: str) -> None:
     text = "\n".join([
         "## Where the tie's first cracking force goes",
         "",
-        f"`nice .venv/bin/python tools/tie_first_cracking.py --seeds {' '.join(map(str, args.seeds))}` "
+        f"`nice .venv/bin/python tools/validate/tie_first_cracking.py --seeds {' '.join(map(str, args.seeds))}` "
         f"({date}, {wall:.0f} s with {args.workers} workers). "
         f"{machine_line(machine(ROOT))}",
         "",

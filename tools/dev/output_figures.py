@@ -2,7 +2,7 @@
 strength test's stress-strain curve, the reduced Pera beam's 3D crack views and (with chromium)
 screenshots of a report page and of the interactive 3D view.
 
-    .venv/bin/python tools/output_figures.py          # about 10 s on 2 shared cores
+    .venv/bin/python tools/dev/output_figures.py          # about 10 s on 2 shared cores
 
 Writes docs/figures/outputs_*.png; the runs go to a temporary folder.
 """
@@ -16,8 +16,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+ROOT = Path(__file__).resolve().parents[2]
 
 from tdem.backend import init_taichi  # noqa: E402
 from tdem.report_page import write_report  # noqa: E402

@@ -15,10 +15,10 @@ OpenBLAS kernel path (``OPENBLAS_CORETYPE``), and on another the last bits diffe
 bands of docs/reliability.md, so there two code versions are compared with ``--keep`` and
 ``--diff`` instead.
 
-    python tools/check_identical.py --write     # make tools/identical_manifest.json
-    python tools/check_identical.py             # compare; exit 1 and list what differs
-    python tools/check_identical.py --keep DIR  # also keep every scene's outputs in DIR/<stem>
-    python tools/check_identical.py --diff OLD NEW  # two --keep trees (two code versions): per scene,
+    python tools/dev/check_identical.py --write     # make tools/dev/identical_manifest.json
+    python tools/dev/check_identical.py             # compare; exit 1 and list what differs
+    python tools/dev/check_identical.py --keep DIR  # also keep every scene's outputs in DIR/<stem>
+    python tools/dev/check_identical.py --diff OLD NEW  # two --keep trees (two code versions): per scene,
         # same events and beams, same broken beams, largest relative difference of the load factor,
         # displacement and force (tdem.results.compare_runs); a markdown table, exit 1 if events differ
 """
@@ -35,8 +35,8 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-MANIFEST = ROOT / "tools" / "identical_manifest.json"
+ROOT = Path(__file__).resolve().parents[2]
+MANIFEST = ROOT / "tools" / "dev" / "identical_manifest.json"
 TIMING_KEYS = {"wall_seconds", "seconds_per_event", "timers"}
 RUN_FILES = (".tdem-run.json", ".tdem.lock")    # tdem.outdir's marker (loop time) and lock (pid)
 

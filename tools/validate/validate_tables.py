@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """The paper's Tables 1 and 2 (remeshing around rebars) and the E/nu calibration, over seeds.
 
-    nice -n 10 .venv/bin/python tools/validate_tables.py [--seeds N] [--quick]
+    nice -n 10 .venv/bin/python tools/validate/validate_tables.py [--seeds N] [--quick]
 
 Writes the section between ``<!-- tables:begin -->`` and ``<!-- tables:end -->`` of
 docs/validation.md (only that section; the rest of the file is left as it is).
@@ -29,13 +29,12 @@ import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
+ROOT = Path(__file__).resolve().parents[2]
 
 from tdem.studies import report, tables  # noqa: E402
 from tdem.studies.tables import PAPER, TARGET  # noqa: E402
 
-TOOL = "nice -n 10 .venv/bin/python tools/validate_tables.py"
+TOOL = "nice -n 10 .venv/bin/python tools/validate/validate_tables.py"
 log = logging.getLogger("tdem.studies.tables").info
 
 

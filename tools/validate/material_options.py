@@ -2,7 +2,7 @@
 """The material options beyond the paper: what contact on closed cracks adds to f_c and what it
 costs, and what saw-tooth softening does to G_F against the cell size.
 
-    nice -n 10 .venv/bin/python tools/material_options.py [--quick]
+    nice -n 10 .venv/bin/python tools/validate/material_options.py [--quick]
 
 Contact: strength tests (tdem.material.run_strength, frictionless platens along x) of the
 paper's printed parameters and of the calibrated tables of scenes/concrete/, contact off and on,
@@ -23,18 +23,17 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
+ROOT = Path(__file__).resolve().parents[2]
 from tdem.calibrate import STRENGTH_DROP as DROP  # noqa: E402
 from tdem.material import CALIBRATED_CELL as CELL, HELD_OUT_SEEDS as HELD_OUT, PAPER_CONCRETE  # noqa: E402
 from tdem.studies.report import JsonCache  # noqa: E402
 
-TOOL = "nice -n 10 .venv/bin/python tools/material_options.py"
+TOOL = "nice -n 10 .venv/bin/python tools/validate/material_options.py"
 CONCRETES = ("paper", "mivelaz", "c30")
 MODES = (("tension", "none"), ("compression", "none"), ("compression", "axial"))
 PRISM = {2: (40, 20), 3: (16, 8, 8)}          # the calibration prism (tdem.calibrate._Prism)
 BENCH = {"2D 128 x 128": ((128, 128), (1.0, 1.0)), "3D 20 x 20 x 20": ((20, 20, 20), (1.0, 1.0, 1.0)),
-         "3D 150 x 15 x 6": ((150, 15, 6), (5.0, 0.5, 0.2))}   # tools/bench_events.py's lattices
+         "3D 150 x 15 x 6": ((150, 15, 6), (5.0, 0.5, 0.2))}   # tools/bench/bench_events.py's lattices
 
 
 def concrete_of(name: str, dim: int):

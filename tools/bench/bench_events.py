@@ -4,9 +4,9 @@
 Writes the "## Event loop" section of docs/performance.md (only that section is replaced) and
 the plot docs/event_scaling.png.
 
-    .venv/bin/python tools/bench_events.py            # the targets' lattices (a few minutes)
-    .venv/bin/python tools/bench_events.py --growth   # also 2D 32^2 and 3D 8^3 to 16^3
-    .venv/bin/python tools/bench_events.py --quick    # smoke run on small lattices (out/bench/)
+    .venv/bin/python tools/bench/bench_events.py            # the targets' lattices (a few minutes)
+    .venv/bin/python tools/bench/bench_events.py --growth   # also 2D 32^2 and 3D 8^3 to 16^3
+    .venv/bin/python tools/bench/bench_events.py --quick    # smoke run on small lattices (out/bench/)
 
 The protocol is PROTOCOL below (it is written into the report too): events and the bare and fused
 floors alternate one by one on the very same beams, as ratios in one run.
@@ -22,9 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
+ROOT = Path(__file__).resolve().parents[2]
 from tdem.studies.report import machine, machine_line, replace_titled_section  # noqa: E402
 
 PHASES = ("kernels", "downdate", "solve", "connectivity", "refactor")
@@ -306,7 +304,7 @@ def main(argv=None) -> int:
     plot(res, png)
     flags = "".join(f" --{k}" for k in ("quick", "growth") if getattr(args, k))
     flags += f" --events {args.events}" if args.events != 20 else ""
-    body = report(res, data, ".venv/bin/python tools/bench_events.py" + flags)
+    body = report(res, data, ".venv/bin/python tools/bench/bench_events.py" + flags)
     replace_titled_section(doc, "Event loop", body)
     print(body)
     return 0

@@ -2,9 +2,9 @@
 one solver thread (and against the second thread used whatever the load), side by side in one
 process, on an idle machine and with busy processes beside it.
 
-    .venv/bin/python tools/bench_contention.py [--cells 20] [--events 12] [--loads 0 2 4 8]
+    .venv/bin/python tools/bench/bench_contention.py [--cells 20] [--events 12] [--loads 0 2 4 8]
 
-One child process builds the 3D box of tools/bench_peer.py (``--cells``^3 cells, tension along
+One child process builds the 3D box of tools/bench/bench_peer.py (``--cells``^3 cells, tension along
 x, theta_cr -> infinity), compiles the kernels with a first event, then for each load starts
 that many busy processes (a pure-Python loop each), lets them settle, and times ``--events``
 events per setting, the settings alternating event by event: *one* (`TDEM_SOLVER_THREADS=1`),
@@ -25,14 +25,13 @@ import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SETTINGS = {"one": "1", "default": None, "any load": "2"}
 BUSY = "while True: pass"
 
 
 def child(cells: int, events: int, loads: list[int]) -> None:
     """The measurement (in a fresh process): prints one JSON line per load."""
-    sys.path[:0] = [str(ROOT), str(ROOT / "tools")]
     import dataclasses
     import numpy as np
     from tdem.backend import init_taichi
@@ -82,7 +81,6 @@ def child(cells: int, events: int, loads: list[int]) -> None:
 
 
 def write_doc(rows: list[dict], args) -> None:
-    sys.path.insert(0, str(ROOT))
     from tdem.studies.report import machine, machine_line, replace_section
     r0 = rows[0]
     table = ["| busy processes | runnable threads | one thread (ms) | default (ms) | any load (ms) | "
@@ -97,7 +95,7 @@ def write_doc(rows: list[dict], args) -> None:
     text = "\n".join([
         "## The solver's second thread on busy cores",
         "",
-        f"Written by `.venv/bin/python tools/bench_contention.py --cells {args.cells} --events "
+        f"Written by `.venv/bin/python tools/bench/bench_contention.py --cells {args.cells} --events "
         f"{args.events} --loads {' '.join(map(str, args.loads))}` "
         f"({time.strftime('%Y-%m-%d %H:%M')}). {machine_line(machine(ROOT))}",
         "",

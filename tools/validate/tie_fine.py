@@ -3,13 +3,13 @@ paper's 15 particles per metre) beside the member scene's 60 x 12 x 5 at the sam
 Eurocode 2 and Model Code 2010, then both meshes over more seeds to 1 per mille; writes the
 "tie-fine" section of docs/validation.md (tools/templates/tie_fine.md).
 
-    nice .venv/bin/python tools/tie_fine.py --seeds 2-7   # runs what is not done: about 1 h
+    nice .venv/bin/python tools/validate/tie_fine.py --seeds 2-7   # runs what is not done: about 1 h
 
 The coarse run is scenes/mivelaz_tie_member.toml with snapshots every 100 events and no VTU or
 pictures (the same physics, byte for byte); finished runs in out/members/ are reused. The other
 seeds of the fine mesh run with `tdem sweep` of the scene stopped at 5.2 mm (1.04 per mille: the
 same events as the full scene up to there), into out/members/tie-fine-sweep/; the coarse mesh's
-seeds are tools/tie_cracks.py's (out/tie-sweep/, run that first). The crack measures are
+seeds are tools/validate/tie_cracks.py's (out/tie-sweep/, run that first). The crack measures are
 tdem.studies.members.tie_seed, as for the tie over seeds.
 """
 from __future__ import annotations
@@ -19,8 +19,7 @@ import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+ROOT = Path(__file__).resolve().parents[2]
 
 from tdem import metrics  # noqa: E402
 from tdem.studies import members  # noqa: E402
@@ -58,7 +57,7 @@ def over_seeds(numbers: list[int], seed1: Path) -> dict:
     coarse_dirs = [ROOT / "out" / "tie-sweep" / f"seed-{n}" for n in [1] + numbers]
     missing = [str(d) for d in coarse_dirs if not (d / "summary.json").is_file()]
     if missing:
-        raise SystemExit(f"error: run tools/tie_cracks.py first (missing {missing})")
+        raise SystemExit(f"error: run tools/validate/tie_cracks.py first (missing {missing})")
     coarse_ref = members.tie_references(load_scene(ROOT / "scenes" / "mivelaz_tie_member.toml"), E_C, F_T)
     fine_dirs = [seed1] + [OUT / "tie-fine-sweep" / f"seed-{n}" for n in numbers]
     return {"seeds": [1] + numbers, "ref": fine_ref,
@@ -100,7 +99,7 @@ def main() -> int:
                      "seed": members.tie_seed(out, ref), "summary": read_summary(out), "cmd": info[name][0]})
     seeds = over_seeds(parse_seeds(args.seeds), OUT / "tie-fine")
     text = render(ROOT / "tools" / "templates" / "tie_fine.md", rows=rows, machine=machine_line(machine(ROOT)),
-                  cmd=f"nice .venv/bin/python tools/tie_fine.py --seeds {args.seeds}",
+                  cmd=f"nice .venv/bin/python tools/validate/tie_fine.py --seeds {args.seeds}",
                   wall=time.perf_counter() - t0, seeds=seeds, stats=seed_stats(seeds))
     replace_section(ROOT / "docs" / "validation.md", text, "tie-fine")
     print(text)

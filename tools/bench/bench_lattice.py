@@ -3,8 +3,8 @@
 
 Writes the "## Lattice" section of docs/performance.md (only that section is replaced).
 
-    .venv/bin/python tools/bench_lattice.py            # 20^3 and 47^3 (~104,000 particles)
-    .venv/bin/python tools/bench_lattice.py --quick    # smoke run (8^3, 12^3) into out/bench/
+    .venv/bin/python tools/bench/bench_lattice.py            # 20^3 and 47^3 (~104,000 particles)
+    .venv/bin/python tools/bench/bench_lattice.py --quick    # smoke run (8^3, 12^3) into out/bench/
 
 Per size, repeated (median of --reps), interleaved so that machine noise hits every variant
 alike: tessellate (mirroring, Qhull Voronoi, facet geometry, beams, volumes);
@@ -25,8 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+ROOT = Path(__file__).resolve().parents[2]
 
 from tdem import lattice as L  # noqa: E402
 from tdem.studies import report  # noqa: E402
@@ -150,7 +149,7 @@ def text(results, prof, info, args, wall) -> str:
     return report.render(ROOT / "tools/templates/lattice.md", results=results, big=results[-1], prof=prof,
                          machine=report.machine_line(info), reps=args.reps, wall=wall,
                          date=time.strftime("%Y-%m-%d %H:%M"), qhull=L.QHULL_OPTIONS, spread=spread,
-                         command=".venv/bin/python tools/bench_lattice.py" + (" --quick" if args.quick else ""))
+                         command=".venv/bin/python tools/bench/bench_lattice.py" + (" --quick" if args.quick else ""))
 
 
 def main(argv=None) -> int:

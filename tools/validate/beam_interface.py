@@ -4,12 +4,12 @@
 and report its effect").
 
 Runs ``scenes/pera_3pb.toml`` with ``theta_cr_interface`` = factor x theta_cr on every bar (the
-factor-1 run is the scene itself, shared with tools/run_structural.py), and writes the peak, the
+factor-1 run is the scene itself, shared with tools/validate/run_structural.py), and writes the peak, the
 deflection at the peak, how the run ended and how much of the breaking happened in interface
 beams into the marked "interface" section of ``docs/validation.md``, with a figure.
 
-    .venv/bin/python tools/beam_interface.py                 # factors 1, 2, 10 (about 15 min each)
-    .venv/bin/python tools/beam_interface.py --factors 1 4
+    .venv/bin/python tools/validate/beam_interface.py                 # factors 1, 2, 10 (about 15 min each)
+    .venv/bin/python tools/validate/beam_interface.py --factors 1 4
 
 Finished runs in ``out/structural/`` are reused when their checkpoint belongs to the same scene
 file; variant scene files are written next to them.
@@ -23,8 +23,7 @@ import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+ROOT = Path(__file__).resolve().parents[2]
 
 from tdem.studies import report  # noqa: E402
 from tdem.studies.batch import ensure_runs  # noqa: E402
@@ -71,7 +70,7 @@ def main(argv=None) -> int:
     rows = [{"factor": f} | interface_breaks(outs[f], paths[f]) | {"scene": str(paths[f].relative_to(ROOT))}
             for f in factors]
     png = fig_interface(outs, rows, ROOT / "docs/figures/beam_interface.png").name
-    cmd = ".venv/bin/python tools/beam_interface.py" + (
+    cmd = ".venv/bin/python tools/validate/beam_interface.py" + (
         "" if factors == [1.0, 2.0, 10.0] else " --factors " + " ".join(f"{f:g}" for f in factors))
     runs = {f: info[f"x{f:g}"] for f in factors}
     report.replace_section(ROOT / "docs/validation.md", text(rows, runs, png, cmd, time.perf_counter() - t),

@@ -2,7 +2,7 @@
 of what a user can vary on one machine, their headline physics against the default setting's.
 Writes the "bands" section of docs/reliability.md.
 
-    .venv/bin/python tools/reproducibility.py [--scenes default tie2d ...] [--settings ...]
+    .venv/bin/python tools/dev/reproducibility.py [--scenes default tie2d ...] [--settings ...]
 
 Each setting is one fresh process with its environment changed (every scene runs in it, renders
 and ParaView files off): the solver's threads (`TDEM_SOLVER_THREADS`), CHOLMOD's BLAS threads
@@ -25,7 +25,7 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SCENES = ["default", "tie2d", "plate2d", "pullout2d", "material_tension_2d",
           "material_compression_2d", "mivelaz_tie_small", "pera_3pb_small",
           "material_tension_33mm", "material_compression_33mm"]
@@ -63,7 +63,6 @@ def crack_count(out: Path) -> int:
 
 def child(stems: list[str]) -> None:
     """Every scene in this process: prints one JSON line per scene."""
-    sys.path.insert(0, str(ROOT))
     from tdem.backend import init_taichi
     from tdem.run import run_scene
     from tdem.scene import parse_scene
@@ -104,7 +103,6 @@ def rel(a, b) -> float:
 
 
 def write_doc(results: dict, stems: list[str], wall: float, load0) -> None:
-    sys.path.insert(0, str(ROOT))
     from tdem.studies.report import machine, machine_line, replace_section
     base = results["default"]
     others = {n: r for n, r in results.items() if n != "default" and "error" not in r}
@@ -149,7 +147,7 @@ def write_doc(results: dict, stems: list[str], wall: float, load0) -> None:
     text = "\n".join([
         "## Measured bands across thread settings and BLAS kernels",
         "",
-        f"Written by `.venv/bin/python tools/reproducibility.py` ({time.strftime('%Y-%m-%d %H:%M')}"
+        f"Written by `.venv/bin/python tools/dev/reproducibility.py` ({time.strftime('%Y-%m-%d %H:%M')}"
         f"{f', {wall / 60:.0f} min' if wall else ''}). {machine_line(machine(ROOT))} The default setting is this "
         f"machine's environment ({env_text}).",
         "",

@@ -1,9 +1,9 @@
 #!/usr/bin/env python
 """The event kernel's two loop modes side by side, and what a Taichi launch costs.
 
-    .venv/bin/python tools/bench_kernel.py
+    .venv/bin/python tools/bench/bench_kernel.py
 
-Per lattice (the targets' lattices of tools/bench_events.py and a few smaller ones), a
+Per lattice (the targets' lattices of tools/bench/bench_events.py and a few smaller ones), a
 Predictor takes two events; then the event kernel (tdem.kernels.event_kernel, one launch:
 per-beam factors, chunk minima, per-particle forces; the host finishes the minimum) runs with
 serial and with parallel loops, alternately: *hot*, launch after launch on the same u, and
@@ -21,9 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "tools"))
+ROOT = Path(__file__).resolve().parents[2]
 
 from bench_events import Bench, box_spec, plate_spec  # noqa: E402
 from tdem.studies.report import machine, machine_line, render, replace_section  # noqa: E402
@@ -124,7 +122,7 @@ def main() -> int:
     text = render(ROOT / "tools/templates/bench_kernel.md", rows=rows, costs=costs,
                   machine=machine_line(info), date=info["date"], REPEAT=REPEAT,
                   SERIAL_BELOW=SERIAL_BELOW, TUNE=TUNE_LAUNCHES,
-                  cmd=".venv/bin/python tools/bench_kernel.py")
+                  cmd=".venv/bin/python tools/bench/bench_kernel.py")
     replace_section(ROOT / "docs/performance.md", text, "event-kernel")
     print(text)
     return 0

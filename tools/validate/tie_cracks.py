@@ -4,7 +4,7 @@ VTU or pictures: the physics and the curves are the scene's, byte for byte), the
 "tie-cracks" section of docs/validation.md (tools/templates/tie_cracks.md) and
 docs/figures/tie_spacing_hist.png.
 
-    nice .venv/bin/python tools/tie_cracks.py --seeds 1-5 --workers 2   # about 40 min, 2 shared cores
+    nice .venv/bin/python tools/validate/tie_cracks.py --seeds 1-5 --workers 2   # about 40 min, 2 shared cores
 
 A rerun skips the finished seeds (the sweep's own rule). The analysis is tdem.studies.members.
 """
@@ -15,8 +15,7 @@ import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+ROOT = Path(__file__).resolve().parents[2]
 
 from tdem.studies import members  # noqa: E402
 from tdem.backend import init_taichi  # noqa: E402
@@ -49,7 +48,7 @@ def main() -> int:
     init_taichi("cpu")
     plain = [{"seed": n, **members.plain_cracking(scene_path, n, Path(args.out).parent / "tie-plain")}
              for n in numbers[:2]]
-    cmd = f"nice .venv/bin/python tools/tie_cracks.py --seeds {args.seeds} --workers {args.workers}"
+    cmd = f"nice .venv/bin/python tools/validate/tie_cracks.py --seeds {args.seeds} --workers {args.workers}"
     out = render(ROOT / "tools" / "templates" / "tie_cracks.md", ref=ref, numbers=numbers, seeds=seeds,
                  stages=members.stage_stats(seeds), k=members.tie_mechanisms(seeds, plain), plain=plain,
                  runs=members.run_stats(summaries), fig=FIG.name, cmd=cmd, wall=time.perf_counter() - t0)

@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """The material: tdem's lattice against the concrete a scene names, before and after calibration.
 
-    nice -n 10 .venv/bin/python tools/validate_material.py [--quick]
+    nice -n 10 .venv/bin/python tools/validate/validate_material.py [--quick]
 
 For each concrete (Mivelaz: E 32 GPa, nu 0.2, f_t 2.6 MPa, f_c 39 MPa; C30/37: 33 GPa, 0.2,
 2.9 MPa, 38 MPa) and dimension, the strength tests (tdem.material.run_strength, frictionless
@@ -21,13 +21,12 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
+ROOT = Path(__file__).resolve().parents[2]
 
 from tdem.calibrate import STRENGTH_DROP as DROP  # noqa: E402
 from tdem.material import CALIBRATED_CELL as CELL, HELD_OUT_SEEDS as HELD_OUT, PAPER_CONCRETE  # noqa: E402
 from tdem.studies.report import JsonCache as Cache, render, replace_section  # noqa: E402
-TOOL = "nice -n 10 .venv/bin/python tools/validate_material.py"
+TOOL = "nice -n 10 .venv/bin/python tools/validate/validate_material.py"
 TARGETS = {"mivelaz": (32e9, 0.2, 2.6e6, 39e6), "c30": (33e9, 0.2, 2.9e6, 38e6)}
 PRISM = {2: (40, 20), 3: (16, 8, 8)}          # the calibration prism (tdem.calibrate._Prism)
 OTHER = {2: (50, 20), 3: (20, 8, 8)}          # a held-out box

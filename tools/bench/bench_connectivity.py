@@ -1,7 +1,7 @@
 """The connectivity check after a break (`Predictor._side`, a bidirectional breadth-first search
 over intact beams) against a per-edge form of the same search, side by side on the same states.
 
-    .venv/bin/python tools/bench_connectivity.py [--cells 64] [--events 220]
+    .venv/bin/python tools/bench/bench_connectivity.py [--cells 64] [--events 220]
 
 A 2D plate in tension (tdem.studies.variants.plate) runs ``--events`` events; after each one, both
 searches run on the pair of particles of the beam it broke (the state the event left), timed,
@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def per_edge(pred, a: int, b: int):
@@ -42,7 +42,6 @@ def main() -> int:
     ap.add_argument("--cells", type=int, default=64)
     ap.add_argument("--events", type=int, default=220)
     args = ap.parse_args()
-    sys.path.insert(0, str(ROOT))
     from tdem.backend import init_taichi
     init_taichi("cpu")
     from tdem.prediction import Predictor
@@ -81,7 +80,7 @@ def main() -> int:
     from tdem.studies.report import machine, machine_line, replace_section
     text = "\n".join([
         "## The connectivity check after a break", "",
-        f"`.venv/bin/python tools/bench_connectivity.py --cells {args.cells} --events {args.events}` "
+        f"`.venv/bin/python tools/bench/bench_connectivity.py --cells {args.cells} --events {args.events}` "
         f"({time.strftime('%Y-%m-%d %H:%M')}). {machine_line(machine(ROOT))}", "",
         "After each break `Predictor._side` searches, from both ends of the broken beam, whether "
         "they are still linked, growing the smaller side. A loop over a particle's beams with one "

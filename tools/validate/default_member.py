@@ -3,7 +3,7 @@ partition at the peak, and what the supports and the load do to it (two variants
 writes the "default" section of docs/validation.md (tools/templates/default_member.md) and the
 README picture docs/default_cracks.png.
 
-    .venv/bin/python tools/default_member.py            # about 1.5 min on 2 shared cores
+    .venv/bin/python tools/validate/default_member.py            # about 1.5 min on 2 shared cores
 
 The variants change one thing each: "clamped" holds uy on the whole bottom layer of each support
 plate (a plate that cannot rotate), "flat load" drives the whole top layer of the load plate.
@@ -18,8 +18,7 @@ import time
 import tomllib
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+ROOT = Path(__file__).resolve().parents[2]
 
 from tdem import io, references  # noqa: E402
 from tdem.studies import members  # noqa: E402
@@ -76,7 +75,7 @@ def main() -> int:
     parts = [members.moment_partition(p.lattice, p.model.ei, pk["peak"], x) for x in CUTS]
     text = render(ROOT / "tools" / "templates" / "default_member.md", rows=rows, parts=parts, hand=hand,
                   hand_plate=hand_plate, first_yield=first["bottom bar"], A_S=A_S, F_Y=F_Y, F_C=F_C, B=B, D=D,
-                  cmd=".venv/bin/python tools/default_member.py", wall=time.perf_counter() - t0)
+                  cmd=".venv/bin/python tools/validate/default_member.py", wall=time.perf_counter() - t0)
     replace_section(ROOT / "docs" / "validation.md", text, "default")
     print(text)
     return 0

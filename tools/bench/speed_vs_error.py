@@ -1,9 +1,9 @@
 #!/usr/bin/env python
 """Speed against error: every knob that buys speed, measured against the error it costs.
 
-    .venv/bin/python tools/speed_vs_error.py            # the full study (11.5 min on 2 idle cores)
-    .venv/bin/python tools/speed_vs_error.py --quick    # a smoke run (~1 min)
-    .venv/bin/python tools/speed_vs_error.py --report-only   # rewrite the report from results.json
+    .venv/bin/python tools/bench/speed_vs_error.py            # the full study (11.5 min on 2 idle cores)
+    .venv/bin/python tools/bench/speed_vs_error.py --quick    # a smoke run (~1 min)
+    .venv/bin/python tools/bench/speed_vs_error.py --report-only   # rewrite the report from results.json
 
 The full study writes docs/speed-vs-error.md and docs/figures/speed/*.png; the run folders and
 every number (results.json) go to out/speed_vs_error/. --quick writes its report, figures and
@@ -28,9 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
+ROOT = Path(__file__).resolve().parents[2]
 
 from tdem.studies import knob_figures, knobs, report as reports  # noqa: E402
 from tdem.metrics import GRID  # noqa: E402

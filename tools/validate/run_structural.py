@@ -7,8 +7,8 @@ SSNL119), draws the figures into ``docs/figures/`` (tdem.studies.structural_figu
 marked "structural" sections of ``docs/validation.md`` and ``docs/performance.md`` from
 tools/templates/structural*.md.
 
-    .venv/bin/python tools/run_structural.py            # full scenes (tens of minutes on 2 cores)
-    .venv/bin/python tools/run_structural.py --quick    # reduced scenes, out/structural-quick only
+    .venv/bin/python tools/validate/run_structural.py            # full scenes (tens of minutes on 2 cores)
+    .venv/bin/python tools/validate/run_structural.py --quick    # reduced scenes, out/structural-quick only
 
 Finished runs in ``out/structural/<scene>/`` are reused when their checkpoint belongs to the same
 scene file (``--rerun`` forces fresh runs); an interrupted run is continued with ``--resume``
@@ -27,8 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+ROOT = Path(__file__).resolve().parents[2]
 
 from tdem import references  # noqa: E402
 from tdem.studies import report, structural, structural_figures as sf  # noqa: E402
@@ -122,7 +121,7 @@ def main(argv=None) -> int:
     res = analyses(jobs, base / "work")
     print("figures", flush=True)
     figs = figures(jobs, res, figdir)
-    meta = {"command": ".venv/bin/python tools/run_structural.py" + (" --quick" if args.quick else ""),
+    meta = {"command": ".venv/bin/python tools/validate/run_structural.py" + (" --quick" if args.quick else ""),
             "machine": report.cpu_line(report.machine()), "runs": runs, "notes": args.run_notes,
             "summaries": {n: json.loads((o / "summary.json").read_text()) for n, _, o, _ in jobs},
             "wall": time.perf_counter() - t_analysis, "load": " ".join(f"{x:.1f}" for x in os.getloadavg())}

@@ -2,9 +2,9 @@
 """Where a small 2D event's time goes: each piece of `Predictor.step()` timed inside the event
 loop, and the same calls repeated hot on the state the loop left.
 
-    .venv/bin/python tools/profile_event.py [--cells 64] [--events 60]
+    .venv/bin/python tools/bench/profile_event.py [--cells 64] [--events 60]
 
-A 2D plate in tension (the lattice of tools/bench_events.py) takes 3 events, then ``--events``
+A 2D plate in tension (the lattice of tools/bench/bench_events.py) takes 3 events, then ``--events``
 more with its methods wrapped in timers (a wrapper costs about 1 us a call; the pieces nest:
 the removal holds the downdate and the break's term). Then each
 piece runs 2,000 times in a row on the last state: *hot*, with its code and data in the
@@ -22,9 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "tools"))
+ROOT = Path(__file__).resolve().parents[2]
 
 T = time.perf_counter
 PIECES = [  # (label, owner path, attribute)
@@ -119,7 +117,7 @@ def main() -> int:
     info = machine(ROOT)
     text = "\n".join([
         "## Where a small 2D event's time goes", "",
-        f"`.venv/bin/python tools/profile_event.py --cells {args.cells} --events {args.events}` "
+        f"`.venv/bin/python tools/bench/profile_event.py --cells {args.cells} --events {args.events}` "
         f"({info['date']}). {machine_line(info)}", "",
         f"2D {args.cells} x {args.cells} plate in tension ({pred.model.lattice.particle_count} "
         f"particles), events 4-{3 + args.events}: {1e3 * per_event:.3f} ms an event with the "

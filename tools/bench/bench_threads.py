@@ -4,10 +4,10 @@ and the events to the peak, with the wheels' OpenBLAS limited to one thread, as
 second thread (the back solve and the long columns of the one-pass update, one thread against
 two on the same downdates).
 
-    .venv/bin/python tools/bench_threads.py [--repeat 5] [--cases 2D-57 2D-113 3D-10]
+    .venv/bin/python tools/bench/bench_threads.py [--repeat 5] [--cases 2D-57 2D-113 3D-10]
         [--solver-cases 2D-113 3D-10 3D-20]
 
-The cases are tools/bench_peer.py's lattices (rotation never breaking, to the peak: the peer's
+The cases are tools/bench/bench_peer.py's lattices (rotation never breaking, to the peak: the peer's
 "tdem in process"). Each measurement is a fresh child process; the two settings alternate,
 ``--repeat`` children each. A child builds the scene, compiles the kernels with a first
 Predictor step (not timed), then times three Predictor runs from their set-up to the peak
@@ -24,13 +24,12 @@ import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SETTINGS = ("limited", "default")
 
 
 def child(case: str, setting: str) -> None:
     """One measurement (run in a fresh process): prints a JSON line."""
-    sys.path[:0] = [str(ROOT), str(ROOT / "tools")]
     import dataclasses
     import numpy as np
     if setting == "limited":
@@ -57,7 +56,6 @@ def solver_child(case: str) -> None:
     """Two factors of the same K_ff, one kept on one thread (Factor.back_threads(1)); the same
     40 beam downdates on both, in alternating order, each timed, then 21 back solves of each:
     prints a JSON line with the medians and whether the results are bitwise equal."""
-    sys.path[:0] = [str(ROOT), str(ROOT / "tools")]
     import numpy as np
     from tdem.backend import init_taichi
     init_taichi("cpu")
@@ -150,7 +148,6 @@ def main() -> int:
 
 
 def write_doc(rows: list[dict], repeat: int, load0, solver: list[dict]) -> None:
-    sys.path.insert(0, str(ROOT))
     from tdem.studies.report import machine, machine_line, replace_section
     table = ["| lattice | particles | events to the peak | set-up, limited (s) | set-up, default (s) | "
              "to the peak, limited (s) | to the peak, default (s) | default / limited | same peak |",
@@ -163,7 +160,7 @@ def write_doc(rows: list[dict], repeat: int, load0, solver: list[dict]) -> None:
     text = "\n".join([
         "## Threads: numpy's and scipy's BLAS, CHOLMOD's, the solver's own",
         "",
-        f"Written by `.venv/bin/python tools/bench_threads.py` ({time.strftime('%Y-%m-%d %H:%M')}; "
+        f"Written by `.venv/bin/python tools/bench/bench_threads.py` ({time.strftime('%Y-%m-%d %H:%M')}; "
         f"load average at start {load0[0]:.1f}, {load0[1]:.1f}, {load0[2]:.1f}). "
         f"{machine_line(machine(ROOT))}",
         "",
@@ -175,7 +172,7 @@ def write_doc(rows: list[dict], repeat: int, load0, solver: list[dict]) -> None:
         "`tdem.backend.init_taichi` therefore limits the wheels' two pools to one thread "
         "(threadpoolctl) and leaves CHOLMOD's at its default.",
         "",
-        f"The lattices of tools/bench_peer.py (theta_cr -> infinity), from the Predictor's set-up "
+        f"The lattices of tools/bench/bench_peer.py (theta_cr -> infinity), from the Predictor's set-up "
         f"(the first factorization) to the peak event; each cell is the median over {repeat} "
         "fresh processes (the two settings alternating) of each process's median of 3 runs. "
         "*limited*: what `tdem` does; *default*: every pool at its default.",

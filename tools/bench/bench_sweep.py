@@ -1,6 +1,6 @@
 """tdem sweep against serial runs, measured side by side in one run; writes docs/sweep-benchmark.md.
 
-    .venv/bin/python tools/bench_sweep.py [--scene scenes/plate2d.toml] [--seeds 6] [--workers 2]
+    .venv/bin/python tools/bench/bench_sweep.py [--scene scenes/plate2d.toml] [--seeds 6] [--workers 2]
                                           [--repeat 2] [-o docs/sweep-benchmark.md]
 
 Per repeat, in this order: (1) serial: one ``tdem run`` process per seed, one after the other (a
@@ -24,9 +24,8 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 PY = sys.executable
-sys.path.insert(0, str(ROOT))
 
 from tdem.studies.report import render  # noqa: E402
 
@@ -41,10 +40,10 @@ def seed_file(scene: Path, seed: int, folder: Path) -> Path:
     return path
 
 
-def timed(cmd: list[str]) -> float:
+def timed(cmd: list[str], env: dict | None = None) -> float:
     t = time.perf_counter()
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                   env=os.environ | {"CI": "1"})
+                   env=os.environ | {"CI": "1"} | (env or {}))
     return time.perf_counter() - t
 
 
@@ -64,8 +63,7 @@ def sweep(scene: Path, seeds: list[int], workers: int, out: Path) -> float:
 SUBPROCESS_SWEEP = """
 import subprocess, sys
 from pathlib import Path
-sys.path.insert(0, {tools!r})
-from bench_sweep import seed_file
+from bench_sweep import seed_file      # tools/bench on PYTHONPATH (sweep_subprocess)
 from tdem.sweep import run_sweep
 
 def task(scene_path, digest, seed, out, arch):
@@ -82,9 +80,9 @@ if __name__ == "__main__":
 
 def sweep_subprocess(scene: Path, seeds: list[int], workers: int, out: Path, tmp: Path) -> float:
     script = tmp / "subprocess_sweep.py"
-    script.write_text(SUBPROCESS_SWEEP.format(tools=str(ROOT / "tools"), scene=str(scene),
-                                              seeds=seeds, out=str(out), workers=workers))
-    return timed([PY, str(script)])
+    script.write_text(SUBPROCESS_SWEEP.format(scene=str(scene), seeds=seeds, out=str(out),
+                                              workers=workers))
+    return timed([PY, str(script)], {"PYTHONPATH": str(Path(__file__).resolve().parent)})
 
 
 def in_process(scene: Path, seeds: list[int], tmp: Path) -> float:
@@ -154,7 +152,7 @@ def report(args, m: dict) -> str:
         ov={k: statistics.median(o[k] for o in t["overhead"]) for k in ("startup", "task", "close")},
         scene=args.scene, workers=args.workers, repeat=args.repeat, cores=os.cpu_count(), load=m["load"],
         identical=m["identical"], raw=json.dumps({k: [round(x, 3) for x in v] for k, v in t.items() if k != "overhead"}),
-        cmd=(f".venv/bin/python tools/bench_sweep.py --scene {args.scene} --seeds {args.seeds} "
+        cmd=(f".venv/bin/python tools/bench/bench_sweep.py --scene {args.scene} --seeds {args.seeds} "
              f"--workers {args.workers} --repeat {args.repeat}"))
 
 
