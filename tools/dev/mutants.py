@@ -172,6 +172,17 @@ MUTANTS = [
     ("--resume: the pin restored, its particles' pinned marks lost", "tdem/prediction.py",
      'st.labels[:] = ck["labels"]', 'st.labels[:] = ck["labels"]; st.pinned[:] = False',
      ["tests/test_outputs.py", "-k", "fragment"]),
+    ("facet law: the cohesive-frictional branch without its friction term", "tdem/traction.py",
+     "    s = tau + mu * sn\n", "    s = tau\n",
+     ["tests/test_traction.py", "-k", "brute_force"]),
+    ("bond slip: the candidate 10 % late (the slip's breakpoint overshot)", "tdem/laws/bond.py",
+     "        lam = np.divide(b.target(pred.state.bond_stage), slip, out=np.full(b.count, np.inf),",
+     "        lam = np.divide(1.1 * b.target(pred.state.bond_stage), slip, out=np.full(b.count, np.inf),",
+     ["tests/test_bond.py", "-k", "brute_force or mc2010_at"]),
+    ("event loop: the last law asked wins, not the first event", "tdem/prediction.py",
+     "            if c_idx >= 0 and (idx < 0 or _first(c_val, c_idx, val, idx)):",
+     "            if c_idx >= 0:",
+     ["tests/test_laws.py", "tests/test_steel.py"]),
 ]
 
 
