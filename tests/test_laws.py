@@ -25,6 +25,7 @@ class Fuse(Law):
     ops = {OP_FUSE: "toy fuse blown"}
     beam_ops = (OP_FUSE,)
     beam = -1
+    share = 0.5          # of eps_cr at which it blows
 
     @classmethod
     def wanted(cls, model, settings) -> bool:
@@ -38,7 +39,7 @@ class Fuse(Law):
         b = Fuse.beam
         if pred.state.blown[b] or ev.eps[b] == 0:
             return np.inf, -1
-        return 0.5 / (pred.model.inv_eps_cr[b] * abs(ev.eps[b])), b
+        return Fuse.share / (pred.model.inv_eps_cr[b] * abs(ev.eps[b])), b
 
     def take(self, pred, item, event) -> None:
         self.blow(pred, item, True)
@@ -95,6 +96,19 @@ def test_a_registered_toy_law_runs_an_exact_event(fuse):
     before = Predictor(p.model, p.dofmap)
     before.laws = [law for law in before.laws if law.name == "strain"]
     assert np.max(np.abs(before.solve()[0] - u1)) > 1e-6 * np.max(np.abs(u1))   # it changed K
+
+
+def test_the_first_event_of_all_laws_is_taken(fuse):
+    """A fuse set past its beam's breaking strain never comes first: the plain criterion's
+    break does (whatever the order the laws are asked in)."""
+    data, p = fuse
+    Fuse.share = 2.0
+    try:
+        pred = Predictor(p.model, p.dofmap)
+        ev = pred.step()
+    finally:
+        Fuse.share = 0.5
+    assert ev.kind == "strain" and ev.beam == Fuse.beam and list(ev.beams) == [Fuse.beam]
 
 
 def test_a_toy_law_resumes_bitwise(fuse, tmp_path):
