@@ -178,7 +178,9 @@ HISTORY = re.compile(r"""\bissues?\s+\#?[0-9]+
     |\bbefore\s+this\s+(?:issue|stop|change)\b
     |\bcam[p]aigns?\b
     |\bthe\s+(?:\w+\s+)?issue's\b
-    |\bprevious\s+(?:version|session|stop|path)\b""", re.I | re.X)
+    |\bprevious\s+(?:version|session|stop|path)\b
+    |\b(?:at|from|since)\s+commit\s+[0-9a-f]{7,40}\b
+    |\bhelp[e]rs?\s+(?:agent|branch)s?\b|\bwork[t]rees?\b""", re.I | re.X)
 TEXT_SUFFIXES = {".md", ".py", ".toml", ".c", ".sh", ".txt", ".cfg", ".json"}
 PENDING: set[str] = set()      # files left out of the history scan (none)
 
