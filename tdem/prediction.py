@@ -18,13 +18,13 @@ from . import laws
 from .errors import NumericalError, TdemError
 from .kernels import P_EA, P_EI, P_GJ, P_INV_EPS, P_INV_THETA, BeamKernels
 from .laws import OP_BREAK, OP_PIN, OP_REFACTOR  # noqa: F401 - OP_BREAK: the tools' name for it
+from .laws.base import TIE_TOL
 from .model import BeamState, Model
 from .scene import SOLVER_DEFAULTS
 from .solver import Factor, low_rank_factor
 
 log = logging.getLogger(__name__)
 
-TIE_TOL = 1e-12
 BROKEN, FRAGMENT = BeamState.BROKEN, BeamState.FRAGMENT
 RESIDUAL_LIMIT = 1e-6            # a fresh factorization's residual beyond it: results meaningless
 

@@ -7,6 +7,21 @@ import numpy as np
 # Op codes of the event loop itself (the topology and the factor, not a law's).
 OP_BREAK, OP_PIN, OP_REFACTOR = 0, 1, 2
 CORE_OPS = {OP_BREAK: "break", OP_PIN: "pin", OP_REFACTOR: "refactor"}
+TIE_TOL = 1e-12      # load factors within this relative distance tie: the smaller item comes first
+
+
+def first_reached(target: np.ndarray, rate: np.ndarray, items: np.ndarray) -> tuple[float, int]:
+    """(lambda, item) of the first of ``items`` whose quantity, ``rate`` per unit load factor
+    (>= 0), reaches its ``target``: lambda = target / rate, ties within TIE_TOL to the smallest
+    item; (inf, -1) when none can (rate 0 everywhere)."""
+    lam = np.divide(target, rate, out=np.full(len(items), np.inf), where=rate > 0)
+    if not len(lam):
+        return np.inf, -1
+    k = int(np.argmin(lam))
+    if not np.isfinite(lam[k]):
+        return np.inf, -1
+    ties = np.flatnonzero(lam <= lam[k] * (1.0 + TIE_TOL))
+    return float(lam[k]), int(items[ties].min())
 
 
 class Law:

@@ -8,10 +8,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import Law, register
+from .base import Law, first_reached, register
 
 OP_BOND = 10
-TIE_TOL = 1e-12
 
 
 @register
@@ -42,13 +41,7 @@ class Bond(Law):
         a link is its slip over its length)."""
         b = self.links
         slip = np.abs(ev.eps[b.beams]) * b.length
-        lam = np.divide(b.target(pred.state.bond_stage), slip, out=np.full(b.count, np.inf),
-                        where=slip > 0)
-        k = int(np.argmin(lam))
-        if not np.isfinite(lam[k]):
-            return np.inf, -1
-        ties = np.flatnonzero(lam <= lam[k] * (1.0 + TIE_TOL))
-        return float(lam[k]), int(b.beams[ties].min())
+        return first_reached(b.target(pred.state.bond_stage), slip, b.beams)
 
     def take(self, pred, item: int, event) -> None:
         self.step(pred, item, True)

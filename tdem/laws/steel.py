@@ -7,10 +7,9 @@ from __future__ import annotations
 import numpy as np
 
 from ..beams import secant_ratio, yield_switch_strain
-from .base import Law, register
+from .base import Law, first_reached, register
 
 OP_YIELD = 3
-TIE_TOL = 1e-12
 
 
 @register
@@ -35,12 +34,7 @@ class Steel(Law):
         b = self.beams
         eps = np.abs(ev.eps[b])
         target = yield_switch_strain(pred.state.yield_stage[b], pred.model.yield_strain[b])
-        lam = np.divide(target, eps, out=np.full(len(b), np.inf), where=eps > 0)
-        k = int(np.argmin(lam))
-        if not np.isfinite(lam[k]):
-            return np.inf, -1
-        ties = np.flatnonzero(lam <= lam[k] * (1.0 + TIE_TOL))
-        return float(lam[k]), int(b[ties].min())
+        return first_reached(target, eps, b)
 
     def take(self, pred, item: int, event) -> None:
         self.step(pred, item, True)

@@ -12,9 +12,8 @@ import numpy as np
 from ..errors import TdemError
 from ..model import BeamState
 from ..traction import FacetStress, softening_stress, traction_beams, traction_factors
-from .base import Law, register
+from .base import TIE_TOL, Law, register
 
-TIE_TOL = 1e-12
 
 
 @register
