@@ -96,7 +96,7 @@ class _Prism:
     """The virtual strength specimen: a (2n, n[, n])-cell prism of cell size h, per seed."""
 
     def __init__(self, dim: int, n: int, h: float, seeds: list[int], fracture: bool = False):
-        self.dim, self.seeds = dim, seeds
+        self.dim, self.n, self.seeds = dim, n, seeds
         cells = (2 * n,) + (n,) * (dim - 1)
         self.samples = [prism_sample(dim, cells, h, seed) for seed in seeds]
         # the fracture-energy specimens of --GF (tdem.fracture_test), the same seeds
@@ -191,13 +191,20 @@ class _StrengthFit:
     EPS0 = 1e-4
 
     def __init__(self, prism: _Prism, e_b: float, alpha: float, events: int, drops: dict,
-                 ft: float, fc: float, progress=None, gf: float | None = None):
+                 ft: float, fc: float, progress=None, gf: float | None = None,
+                 make=None, label: str = "theta_cr / eps_cr"):
+        """``make(r, g, s)``: the concrete of ratio r, unit-scale G_F g and scale s (default
+        the strain criterion's, eps_cr = s EPS0 and theta_cr = r eps_cr); ``label``: what r is
+        (the progress lines, the errors and warnings)."""
         self.prism, self.e_b, self.alpha, self.events, self.drops = prism, e_b, alpha, events, drops
         self.ft, self.fc, self.progress, self.gf = ft, fc, progress, gf
+        self.make, self.label = make, label
         self.cache: dict[tuple, tuple[float, float, float]] = {}
         self.energy_cache: dict[tuple, tuple[float, float]] = {}
 
     def concrete(self, r: float, g: float | None, s: float = 1.0) -> Concrete:
+        if self.make is not None:
+            return self.make(r, g, s)
         return Concrete(E_b=self.e_b, alpha=self.alpha, eps_cr=s * self.EPS0,
                         theta_cr=s * r * self.EPS0, nu_b=0.2,
                         G_F=None if g is None else s * s * g)
@@ -211,7 +218,7 @@ class _StrengthFit:
                                                    for x in res]))
                                     for i, k in ((0, 0), (1, 1), (2, 0)))
             t, c, w = self.cache[key]
-            _tell(self.progress, f"strength test {len(self.cache)}: theta_cr / eps_cr = {r:.4g}"
+            _tell(self.progress, f"strength test {len(self.cache)}: {self.label} = {r:.4g}"
                                  + (f", G_F {g:.4g} J/m^2" if g is not None else "") +
                                  f": f_t {t / 1e6:.4g} MPa, f_c {c / 1e6:.4g} MPa, f_c / f_t "
                                  f"{c / t:.4g} (target {self.fc / self.ft:.4g})")
@@ -244,7 +251,7 @@ class _StrengthFit:
         def excess(log_r):
             t, c, _ = self.strengths(float(np.exp(log_r)), g)
             return c / t - self.fc / self.ft
-        lo, hi = _bracket(excess, self.ft, self.fc, start, step, span)
+        lo, hi = _bracket(excess, self.ft, self.fc, start, step, span, self.label)
         return float(np.exp(brentq(excess, lo, hi, xtol=1e-3)))
 
     def energy(self, r: float, gf: float) -> float:
@@ -256,7 +263,7 @@ class _StrengthFit:
         tested and log(W / f_t^2) is fitted by a line in log G_F (least squares over the
         points and seeds' means), solved for the target within the bracket."""
         target = gf / self.ft ** 2
-        least = 1.001 * self.prism.brittle_energy(self.e_b, self.EPS0)
+        least = 1.001 * self.prism.brittle_energy(self.e_b, self.concrete(r, None).eps_cr)
 
         def excess(log_g):
             t, w = self.tension(r, float(np.exp(log_g)))
@@ -323,21 +330,8 @@ def calibrate_strength(dim: int, e_target: float, nu_target: float, ft: float, f
     drops = STRENGTH_DROP
     fit = _StrengthFit(prism, e_b, alpha, events, drops, ft, fc, progress, gf)
     r, g, warnings = fit.ratio(None, RATIO_FIRST[dim], RATIO_FIRST_STEP), None, []
-    for k in range(GF_ROUNDS if gf is not None else 0):
-        g = fit.energy(r, gf)
-        _tell(progress, f"energy fit {k + 1}: G_F = {g:.4g} J/m^2 at unit scale; the ratio again")
-        try:
-            r = fit.ratio(g, start=r, step=GF_RATIO_STEP, span=(r / GF_RATIO_SPAN, r * GF_RATIO_SPAN))
-        except TdemError as exc:      # the saw-tooth caps f_c / f_t: keep r, say what f_c is
-            t, c, _ = fit.strengths(r, g)
-            warnings.append(f"--fc: with the saw-tooth of --GF {gf:g} J/m^2 this lattice gives "
-                            f"f_c / f_t of {c / t:.3g} (target {fc / ft:.3g}) and f_c hardly "
-                            f"follows theta_cr ({exc.message}); the table keeps the brittle fit's "
-                            "theta_cr / eps_cr, and f_c is what `measured` says")
-            break
-        t, w = fit.tension(r, g)
-        if abs(w / t ** 2 * ft ** 2 / gf - 1.0) <= GF_TOL:
-            break
+    if gf is not None:
+        r, g, warnings = fit_energy(fit, r)
     s = ft / fit.strengths(r, g)[0]
     fitted = fit.concrete(r, g, s)
     _tell(progress, f"strength fit done: eps_cr = {fitted.eps_cr:.4g}, theta_cr = "
@@ -345,15 +339,47 @@ def calibrate_strength(dim: int, e_target: float, nu_target: float, ft: float, f
                     "; final tests with the fitted values")
     out = _measured(prism, fitted, events, h, n, seeds, drops)
     if gf is not None:
-        opening = mc2010_crack_opening(gf, ft)
-        work = [x["work_of_fracture"] for x in prism.fracture(fitted, opening, events)]
-        out["G_F"], out["G_F_target"] = fitted.G_F, gf
-        out["fracture_energy"] = _stats(work)
-        out["fracture_test"] = {"cells": list(fracture_cells(dim, n)), "opening": opening,
-                                "per_seed": work}
+        out.update(fracture_measured(prism, fitted, gf, ft, events))
     if warnings:
         out["warnings"] = warnings
     return out
+
+
+def fit_energy(fit: _StrengthFit, r: float) -> tuple[float, float, list[str]]:
+    """(r, unit-scale G_F, warnings) of the fracture energy fit from the brittle fit's ratio r:
+    the energy fit (``fit.energy``) and the ratio's refit for f_c / f_t (``fit.ratio`` near r)
+    alternate up to GF_ROUNDS times, until the energy is within GF_TOL of ``fit.gf``. Both fits
+    hold at every scale s (strengths x s, G_F x s^2), so the scale for f_t comes after. Where
+    the saw-tooth caps f_c / f_t, r stays and a warning says what f_c is."""
+    gf, ft, fc, warnings = fit.gf, fit.ft, fit.fc, []
+    name = fit.label.split(" / ")[0]
+    for k in range(GF_ROUNDS):
+        g = fit.energy(r, gf)
+        _tell(fit.progress, f"energy fit {k + 1}: G_F = {g:.4g} J/m^2 at unit scale; the ratio again")
+        try:
+            r = fit.ratio(g, start=r, step=GF_RATIO_STEP, span=(r / GF_RATIO_SPAN, r * GF_RATIO_SPAN))
+        except TdemError as exc:      # the saw-tooth caps f_c / f_t: keep r, say what f_c is
+            t, c, _ = fit.strengths(r, g)
+            warnings.append(f"--fc: with the saw-tooth of --GF {gf:g} J/m^2 this lattice gives "
+                            f"f_c / f_t of {c / t:.3g} (target {fc / ft:.3g}) and f_c hardly "
+                            f"follows {name} ({exc.message}); the table keeps the brittle fit's "
+                            f"{fit.label}, and f_c is what `measured` says")
+            break
+        t, w = fit.tension(r, g)
+        if abs(w / t ** 2 * ft ** 2 / gf - 1.0) <= GF_TOL:
+            break
+    return r, g, warnings
+
+
+def fracture_measured(prism: _Prism, fitted: Concrete, gf: float, ft: float, events: int) -> dict:
+    """What a --GF fit adds to the measured values: G_F and its target, the fitted table's work
+    of fracture on the fracture-energy tests up to MC2010's w_c = 5 gf / ft (mean, sd over the
+    seeds; in place of the strength prism's) and the test's specimen, opening and seeds' work."""
+    opening = mc2010_crack_opening(gf, ft)
+    work = [x["work_of_fracture"] for x in prism.fracture(fitted, opening, events)]
+    return {"G_F": fitted.G_F, "G_F_target": gf, "fracture_energy": _stats(work),
+            "fracture_test": {"cells": list(fracture_cells(prism.dim, prism.n)), "opening": opening,
+                              "per_seed": work}}
 
 
 def _bracket(excess, ft: float, fc: float, start: float = RATIO_START,
@@ -449,15 +475,32 @@ def concrete_toml(result: dict, source: str) -> str:
     keys = ("E_b", "alpha", "eps_cr", "theta_cr", "nu_b") + (("G_F",) if result.get("G_F") else ())
     lines = [f"# {source}",
              f"# measured: E {result['E']['mean']:.4g} Pa, nu {result['nu']['mean']:.4g}, "
-             f"f_t {result['f_t']['mean']:.4g} Pa, f_c {result['f_c']['mean']:.4g} Pa, "
-             f"G_F {result['fracture_energy']['mean']:.4g} J/m^2 (mean of {result['seeds']} seeds, cell "
+             f"f_t {result['f_t']['mean']:.4g} Pa, f_c {result['f_c']['mean']:.4g} Pa"
+             + _energy_note(result) + f" (mean of {result['seeds']} seeds, cell "
              f"{result['cell']} m, {result.get('seconds', 0.0):.0f} s)",
-             "[concrete]"] + [f"{k} = {float(result[k])!r}" for k in keys]
+             "[concrete]"] + [f"{k} = {float(result[k])!r}" + _holds_for(k, result) for k in keys]
     lines += [f'failure = "{result.get("failure", "strain")}"']
     lines += [f"{k} = {float(result[k])!r}" for k in TRACTION_KEYS if k in result]
     lines += [f"rings = {int(result['rings'])}"] if "rings" in result else []
     lines += [f"cell = {float(result['cell'])!r}   # m: the grid cell size the table holds for"]
     return "\n".join(lines) + "\n"
+
+
+def _energy_note(result: dict) -> str:
+    """The header's fracture energy: the fracture-energy test's work with --GF, the strength
+    prism's tension test's for the strain criterion; none for the facet law without --GF (its
+    prism test runs on along the bridging tail: that energy is no G_F)."""
+    if result.get("failure", "strain") != "strain" and "fracture_test" not in result:
+        return ""
+    return f", G_F {result['fracture_energy']['mean']:.4g} J/m^2"
+
+
+def _holds_for(key: str, result: dict) -> str:
+    """The comment after a --GF table's G_F: what it holds for."""
+    if key != "G_F" or "G_F_target" not in result:
+        return ""
+    return (f"   # J/m^2 per facet: the fracture-energy test dissipates {result['G_F_target']:g} "
+            f"J/m^2 with it at cell = {result['cell']:g} m")
 
 
 def is_calibrate_output(path: str | Path) -> bool:

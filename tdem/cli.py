@@ -389,9 +389,6 @@ def _calibrate_strength(args, out: Path | None) -> int:
             raise TdemError("command line", flag, "must be a strength in [1e3, 1e9] Pa", value)
     if args.GF is not None and not (math.isfinite(args.GF) and 1.0 <= args.GF <= 1e4):
         raise TdemError("command line", "--GF", "must be a fracture energy in [1, 1e4] J/m^2", args.GF)
-    if args.failure == "traction" and args.GF is not None:
-        raise TdemError("command line", "--GF", "the fracture energy fit is for --failure strain "
-                        "(the paper's criterion)", args.GF)
     if args.fc2c is not None:
         if args.failure != "traction":
             raise TdemError("command line", "--fc2c", "fits the facet law's cap: it needs --failure "
@@ -418,7 +415,8 @@ def _calibrate_strength(args, out: Path | None) -> int:
         if args.failure == "traction":      # the facet law's strengths from f_t and f_c
             from .traction_fit import identify
             result = {**identify(args.dim, args.E, args.nu, args.ft, args.fc, h, args.cells,
-                                 args.seeds, progress, fc2c=args.fc2c), "failure": "traction"}
+                                 args.seeds, progress, fc2c=args.fc2c, gf=args.GF),
+                      "failure": "traction"}
         else:
             result = fit(args.dim, args.E, args.nu, args.ft, args.fc, h, args.cells, args.seeds,
                          progress, args.GF)

@@ -3,8 +3,9 @@ compressive strength: ``tdem calibrate ... --failure traction [--fc2c]``."""
 import numpy as np
 from scipy.optimize import brentq
 
-from .calibrate import (STRENGTH_CELLS, STRENGTH_DROP, STRENGTH_EVENTS, _bracket, _fit_elastic,
-                        _measured, _Prism, _tell)
+from .calibrate import (GF_EVENTS_FACTOR, STRENGTH_CELLS, STRENGTH_DROP, STRENGTH_EVENTS, _bracket,
+                        _fit_elastic, _measured, _Prism, _StrengthFit, _tell, fit_energy,
+                        fracture_measured)
 from .calibrate import concrete_toml as strain_toml
 from .errors import TdemError
 from .facet_law import CAP_RATIO, FRICTION, RINGS, cap_cohesion
@@ -21,7 +22,7 @@ CAP_OVER_RANGE = (1.0, 4.0)     # the cap's ratio to the cohesive-frictional bra
 
 def identify(dim: int, e_target: float, nu_target: float, ft: float, fc: float, h: float,
              n: int | None = None, seeds: int = 3, progress=None, rings: int = RINGS,
-             fc2c: float | None = None) -> dict:
+             fc2c: float | None = None, gf: float | None = None) -> dict:
     """The facet law's strengths from f_t, f_c and the equibiaxial strength f_c2c on the virtual
     specimens of tdem.calibrate (``tdem calibrate ... --failure traction [--fc2c]``), with
     mu = FRICTION and ``rings`` held; f_c2c defaults to fib Model Code 2010's (5.1.5.1,
@@ -39,6 +40,11 @@ def identify(dim: int, e_target: float, nu_target: float, ft: float, fc: float, 
     log K for f_c2c / f_c, and last sigma_t = s sigma_t0 for f_t (as calibrate_strength does
     with theta_cr / eps_cr). The validation tests (splitting, bending, the cube, Kupfer's
     biaxial tests) are not used.
+
+    With ``gf`` (J/m^2) also the saw-tooth's G_F, as calibrate_strength fits it for the strain
+    criterion (calibrate.fit_energy): the strengths scale with s and G_F with s^2, so the energy
+    fit and the refit of k for f_c / f_t alternate at unit scale, the cap ratio K held at the
+    brittle fit's; f_c2c / f_c is measured again with the saw-tooth.
     """
     from .calibrate import prism_sample
     from .material import run_equibiaxial, run_strength
@@ -46,20 +52,20 @@ def identify(dim: int, e_target: float, nu_target: float, ft: float, fc: float, 
     from .references import mc2010_biaxial_ratio
     n = n or STRENGTH_CELLS[dim]
     seed_list = list(range(1, seeds + 1))
-    prism = _Prism(dim, n, h, seed_list)
+    prism = _Prism(dim, n, h, seed_list, fracture=gf is not None)
     boxes = [prism_sample(dim, (n,) * dim, h, seed) for seed in seed_list]
     target = fc2c / fc if fc2c is not None else mc2010_biaxial_ratio(fc)
     e_b, alpha = _fit_elastic(prism, e_target, nu_target, progress)
     _tell(progress, f"elastic fit done: alpha = {alpha:.5g}, E_b = {e_b / 1e9:.5g} GPa")
-    events = STRENGTH_EVENTS[dim]
+    events = STRENGTH_EVENTS[dim] * (GF_EVENTS_FACTOR if gf is not None else 1)
     st0 = 1e6
 
-    def concrete(k: float, cap: float, s: float = 1.0) -> Concrete:
+    def concrete(k: float, cap: float, s: float = 1.0, g: float | None = None) -> Concrete:
         sc = k * st0 * s
         return Concrete(E_b=e_b, alpha=alpha, eps_cr=st0 * s / e_b, theta_cr=sc / e_b, nu_b=0.2,
                         failure="traction", sigma_t=st0 * s,
                         cohesion=cap_cohesion(sc / cap, FRICTION), mu=FRICTION, sigma_c=sc,
-                        rings=rings)
+                        rings=rings, G_F=None if g is None else s * s * g)
 
     def ratio_k(cap: float, start: float) -> tuple[float, tuple[float, float]]:
         """k for f_c / f_t at this cap ratio, and the (f_t, f_c) it gives."""
@@ -85,9 +91,9 @@ def identify(dim: int, e_target: float, nu_target: float, ft: float, fc: float, 
         root = float(brentq(excess, lo, hi, xtol=1e-3))
         return float(np.exp(root)), strengths(root)
 
-    def biaxial(k: float, cap: float) -> float:
+    def biaxial(k: float, cap: float, g: float | None = None) -> float:
         """The boxes' mean equibiaxial over mean uniaxial compressive strength."""
-        c = concrete(k, cap)
+        c = concrete(k, cap, 1.0, g)
         bi, uni = [], []
         for solid, lat in boxes:
             model = build_model(lat, c, file="calibrate")
@@ -117,20 +123,31 @@ def identify(dim: int, e_target: float, nu_target: float, ft: float, fc: float, 
             break
         cap = nxt
     _, cap, k, r, t = min(tried)
+    g, brittle, more = None, {}, []
+    if gf is not None:                          # the saw-tooth at this cap (calibrate.fit_energy)
+        fit = _StrengthFit(prism, e_b, alpha, events, STRENGTH_DROP, ft, fc, progress, gf,
+                           lambda k_, g_, s_: concrete(k_, cap, s_, g_), "sigma_c / sigma_t")
+        k, g, more = fit_energy(fit, k)
+        t, brittle = fit.strengths(k, g)[0], {"measured_brittle": r}
+        r = biaxial(k, cap, g)
     warnings = {}
     if abs(r / target - 1.0) > BIAXIAL_TOL:
         warnings["warnings"] = [f"the facet law reaches f_c2c / f_c = {r:.3g} against the "
                                 f"target {target:.3g} (cap / f_s = {cap:.3g}, the best of "
-                                f"{len(tried)} tried)"]
+                                f"{len(tried)} tried" + (", fitted brittle" if g else "") + ")"]
+    if more:
+        warnings["warnings"] = more + warnings.get("warnings", [])
     s = ft / t
-    fitted = concrete(k, cap, s)
+    fitted = concrete(k, cap, s, g)
     _tell(progress, f"strength fit done: sigma_t = {fitted.sigma_t:.4g} Pa, cohesion = "
                     f"{fitted.cohesion:.4g} Pa, sigma_c = {fitted.sigma_c:.4g} Pa; final tests "
                     "with the fitted values")
     out = _measured(prism, fitted, events, h, n, seeds)
+    if gf is not None:
+        out.update(fracture_measured(prism, fitted, gf, ft, events))
     return out | {"failure": "traction", "sigma_t": fitted.sigma_t, "cohesion": fitted.cohesion,
                   "mu": fitted.mu, "sigma_c": fitted.sigma_c, "rings": fitted.rings,
-                  "biaxial": {"target": target, "measured": r, "cap_over_shear": cap}} | warnings
+                  "biaxial": {"target": target, "measured": r, "cap_over_shear": cap} | brittle} | warnings
 
 
 def concrete_toml(result: dict, source: str) -> str:

@@ -3,6 +3,7 @@
 fit did not use.
 
     nice -n 10 .venv/bin/python tools/validate/fracture_energy.py [--dim 2] [--seeds 3]
+        [--failure strain|traction]
 
 The C30/37 targets of scenes/concrete/c30_2d.toml (E 33 GPa, nu 0.2, f_t 2.9 MPa, f_c 38 MPa) at
 the calibration cell size (tdem.material.CALIBRATED_CELL), with the fracture energy fib Model
@@ -15,6 +16,13 @@ the fit replaced, its tail shown beside) and in compression to 80 % of the peak;
 brittle table fitted without --GF (scenes/concrete/c30_2d.toml) on the same seeds, for the cost
 (events, s / event). Writes the section "Fracture energy identified" of docs/validation.md;
 results cached in out/validate_fracture_energy/results.json.
+
+With --failure traction the same for the facet-traction law (tdem.traction_fit.identify with
+gf, `tdem calibrate ... --failure traction --GF`), against scenes/concrete/c30_2d_traction.toml
+fitted without --GF: the held-out tests, with E, nu and the strain at the compressive peak
+against EC2's eps_c1 besides, the tension prism stopped as the fit stops it (its run on to
+separation follows the facet law's bridging tail, no G_F); the section "Fracture energy
+identified: the facet-traction criterion".
 """
 from __future__ import annotations
 
@@ -31,7 +39,7 @@ from tdem.fracture_test import fracture_cells, run_fracture, work_to_opening
 from tdem.material import (CALIBRATED_CELL, HELD_OUT_SEEDS, envelope_fell, envelope_window,
                            run_strength)
 from tdem.model import build_model
-from tdem.references import mc2010_crack_opening, mc2010_fracture_energy
+from tdem.references import ec2_peak_strain, mc2010_crack_opening, mc2010_fracture_energy
 from tdem.scene import Concrete, load_concrete
 from tdem.studies.report import JsonCache, machine, machine_line, replace_titled_section
 
@@ -41,6 +49,8 @@ TITLE = "Fracture energy identified"
 TOOL = "nice -n 10 .venv/bin/python tools/validate/fracture_energy.py"
 TARGET = dict(E=33e9, nu=0.2, ft=2.9e6, fc=38e6)
 KEYS = ("E_b", "alpha", "eps_cr", "theta_cr", "nu_b", "G_F")
+FACET_KEYS = KEYS + ("failure", "sigma_t", "cohesion", "mu", "sigma_c", "rings")
+TITLE_FACET = TITLE + ": the facet-traction criterion"
 
 
 def fit(dim: int, seeds: int, gf: float) -> dict:
@@ -108,8 +118,9 @@ def windows(dim: int, table: dict, seeds) -> dict:
     return out
 
 
-def held_out(dim: int, table: dict, seeds=HELD_OUT_SEEDS, gf: float = 0.0) -> dict:
-    c = Concrete(**{k: table.get(k) for k in KEYS})
+def held_out(dim: int, table: dict, seeds=HELD_OUT_SEEDS, gf: float = 0.0, keys=KEYS,
+             tension_drop: float = GF_DROP) -> dict:
+    c = Concrete(**{k: table.get(k) for k in keys})
     n = STRENGTH_CELLS[dim]
     events = STRENGTH_EVENTS[dim] * GF_EVENTS_FACTOR
     opening = mc2010_crack_opening(gf, TARGET["ft"])
@@ -117,7 +128,7 @@ def held_out(dim: int, table: dict, seeds=HELD_OUT_SEEDS, gf: float = 0.0) -> di
     for seed in seeds:
         solid_c, lat_c = prism_sample(dim, (2 * n,) + (n,) * (dim - 1), CALIBRATED_CELL[dim], seed)
         m = build_model(lat_c, c)
-        t = run_strength(m, solid_c, 0, "tension", "frictionless", events, GF_DROP)
+        t = run_strength(m, solid_c, 0, "tension", "frictionless", events, tension_drop)
         k = run_strength(m, solid_c, 0, "compression", "frictionless", events, STRENGTH_DROP["compression"])
         solid, lat = prism_sample(dim, fracture_cells(dim, n), CALIBRATED_CELL[dim], seed)
         w = run_fracture(build_model(lat, c), solid, opening, events)
@@ -127,6 +138,7 @@ def held_out(dim: int, table: dict, seeds=HELD_OUT_SEEDS, gf: float = 0.0) -> di
         rows.append({"f_t": t["peak_stress"], "f_c": k["peak_stress"], "W": w["work_of_fracture"],
                      "f_c25": f_c25 / float(np.prod(solid_c.size[1:]) * lat_c.thickness),
                      "W_prism": t["fracture_energy"], "events_w": w["events"],
+                     "E": t["E"], "nu": t["nu"], "eps_peak": abs(k["strain_at_peak"]),
                      "events_t": t["events"], "events_c": k["events"],
                      "s_event": sum(x["seconds"] for x in runs) / max(sum(x["events"] for x in runs), 1)})
     return {key: [float(np.mean([r[key] for r in rows])), float(np.std([r[key] for r in rows], ddof=1))]
@@ -138,11 +150,14 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dim", type=int, default=2)
     ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--failure", choices=("strain", "traction"), default="strain")
     args = ap.parse_args()
     init_taichi("cpu")
     dim = args.dim
     gf = mc2010_fracture_energy(TARGET["fc"])
     cache = JsonCache(ROOT / "out" / "validate_fracture_energy" / "results.json")
+    if args.failure == "traction":
+        return facet_section(dim, args.seeds, gf, cache)
     cache.get(f"fit-{dim}-{args.seeds}", lambda: fit(dim, args.seeds, gf))
     brittle = load_concrete(ROOT / "scenes" / "concrete" / f"c30_{dim}d.toml")
     fits = sorted(int(k.rsplit("-", 1)[1]) for k in cache.data if k.startswith(f"fit-{dim}-"))
@@ -227,6 +242,86 @@ def main() -> None:
         "displacement less the elastic elongation at the event's force; cv: sd over mean).",
         "", *why])
     replace_titled_section(DOC, TITLE, body)
+    print("\n".join(table))
+
+
+def fit_facet(dim: int, seeds: int, gf: float) -> dict:
+    from tdem.traction_fit import identify
+    t = time.perf_counter()
+    r = identify(dim, TARGET["E"], TARGET["nu"], TARGET["ft"], TARGET["fc"], CALIBRATED_CELL[dim],
+                 None, seeds, print, gf=gf)
+    return r | {"seconds": time.perf_counter() - t}
+
+
+def facet_row(name: str, fit_seeds: str, held, h: dict, gf: float, eps_c1: float) -> str:
+    """One row of the facet law's table: mean +- sd over the held-out seeds."""
+    def ms(key, scale=1.0, f=".2f"):
+        return f"{h[key][0] * scale:{f}} +- {h[key][1] * scale:{f}}"
+    return (f"| {name} | {fit_seeds} | {', '.join(map(str, held))} | {ms('W', f='.1f')} | "
+            f"{h['W'][0] / gf:.2f} | {', '.join(f'{w:.0f}' for w in h['W_seeds'])} | "
+            f"{ms('f_t', 1e-6)} | {ms('f_c', 1e-6)} | {ms('E', 1e-9, '.1f')} | {ms('nu', f='.3f')} | "
+            f"{ms('eps_peak', 1e3)} | {100 * (h['eps_peak'][0] / eps_c1 - 1):+.0f} % | "
+            f"{h['events_w'][0]:.0f} + {h['events_t'][0]:.0f} + {h['events_c'][0]:.0f} | "
+            f"{h['s_event'][0] * 1e3:.2f} ms |")
+
+
+def facet_section(dim: int, seeds: int, mc2010: float, cache: JsonCache) -> None:
+    """The facet law's fit with --GF against its brittle table on held-out seeds: the section
+    TITLE_FACET of docs/validation.md. The target is MC2010's G_F as a command line gives it
+    (4 digits), so that the fit is the one `tdem calibrate` writes: GF_TABLE, where it exists,
+    is compared key by key."""
+    gf = float(f"{mc2010:.4g}")
+    fitted = cache.get(f"traction-fit-{dim}-{seeds}", lambda: fit_facet(dim, seeds, gf))
+    name = f"c30_{dim}d_traction.toml"
+    brittle = load_concrete(ROOT / "scenes" / "concrete" / name)
+    shipped = ROOT / "scenes" / "concrete" / f"c30_{dim}d_traction_gf.toml"
+    same = shipped.is_file() and all(getattr(load_concrete(shipped), k) == fitted[k] for k in FACET_KEYS)
+    held = held_seeds(seeds)
+    drop = STRENGTH_DROP["tension"]
+    rows = {"--GF": cache.get(f"traction-held-{dim}-{seeds}", lambda: held_out(
+                dim, fitted, held, gf, FACET_KEYS, drop)),
+            "brittle": cache.get(f"traction-held-brittle-{dim}-{held[0]}", lambda: held_out(
+                dim, {k: getattr(brittle, k) for k in FACET_KEYS}, held, gf, FACET_KEYS, drop))}
+    eps_c1 = ec2_peak_strain(TARGET["fc"])
+    table = ["| table | fit seeds | held-out seeds | work of fracture to w_c (J/m^2) | / target | "
+             "per seed | f_t (MPa) | f_c (MPa) | E (GPa) | nu | strain at the compressive peak "
+             "(per mille) | against EC2 eps_c1 | events fracture + tension + compression | "
+             "s / event |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    table += [facet_row(k, f"1-{seeds}" if k == "--GF" else "1-3 (its own fit)", held, h, gf, eps_c1)
+              for k, h in rows.items()]
+    n, bi = STRENGTH_CELLS[dim], fitted["biaxial"]
+    ratio = rows["--GF"]["s_event"][0] / rows["brittle"]["s_event"][0]
+    events = sum(rows["--GF"][k][0] for k in ("events_w", "events_t", "events_c")) / sum(
+        rows["brittle"][k][0] for k in ("events_w", "events_t", "events_c"))
+    body = "\n".join([
+        f"Regenerate: `{TOOL} --dim {dim} --seeds {seeds} --failure traction`. The facet-traction "
+        f"law (`failure = \"traction\"`) fitted with MC2010's G_F = 73 f_cm^0.18 = {mc2010:.2f} J/m^2 "
+        f"as `--GF {gf:g}` (tdem.traction_fit.identify, what `tdem calibrate ... --failure traction "
+        f"--GF` runs) to the C30/37 targets (E 33 GPa, nu 0.2, f_t 2.9 MPa, f_c 38 MPa), {dim}D, "
+        f"{CALIBRATED_CELL[dim] * 1e3:g} mm cells, on seeds 1-{seeds}; `brittle` is "
+        f"scenes/concrete/{name} (no --GF). Both tested on seeds {', '.join(map(str, held))}, "
+        f"which no fit used (mean +- sd): the fracture-energy test ({' x '.join(map(str, fracture_cells(dim, n)))} "
+        f"cells, its work of fracture per ligament area up to MC2010's w_c = 5 G_F / f_t = "
+        f"{mc2010_crack_opening(gf, TARGET['ft']) * 1e3:.3f} mm), and on the {2 * n} x {n}"
+        f"{' x %d' % n if dim == 3 else ''} strength prism f_t, E and nu in tension (stopped at "
+        f"{100 * drop:.0f} % of the peak, as the fit stops it), f_c and the strain at its peak in "
+        f"compression (stopped at {100 * STRENGTH_DROP['compression']:.0f} %), against EC2's "
+        f"eps_c1 = 0.7 f_cm^0.31 = {eps_c1 * 1e3:.2f} per mille (target within 30 %). s / event: "
+        "the event loop's wall time over the events of the three tests. " + machine_line(machine()),
+        "", *table, "",
+        f"The fit ({fitted['seconds']:.0f} s): G_F = {fitted['G_F']:.4g} J/m^2 per facet, sigma_t = "
+        f"{fitted['sigma_t'] / 1e6:.4g} MPa, sigma_c / sigma_t = {fitted['sigma_c'] / fitted['sigma_t']:.4g}, "
+        f"cap / f_s = {bi['cap_over_shear']:.4g} (fitted brittle); on its own seeds its work of fracture "
+        f"was {fitted['fracture_energy']['mean']:.1f} +- {fitted['fracture_energy']['sd']:.1f} J/m^2, "
+        f"f_c {fitted['f_c']['mean'] / 1e6:.1f} +- {fitted['f_c']['sd'] / 1e6:.1f} MPa, and the "
+        f"boxes' f_c2c / f_c {bi['measured']:.3f} with the saw-tooth against {bi['measured_brittle']:.3f} "
+        f"brittle (target {bi['target']:.3f}). "
+        + (" ".join(fitted.get("warnings", [])) or "No warning."),
+        f"Against the brittle table on the same seeds the saw-tooth takes {events:.1f} x the events "
+        f"of the three tests at {ratio:.2f} x the seconds per event. "
+        + (f"scenes/concrete/{shipped.name} (its first line the command) holds this fit's values."
+           if same else f"scenes/concrete/{shipped.name} does not hold this fit's values.")])
+    replace_titled_section(DOC, TITLE_FACET, body)
     print("\n".join(table))
 
 
