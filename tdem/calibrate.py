@@ -499,8 +499,8 @@ def _holds_for(key: str, result: dict) -> str:
     """The comment after a --GF table's G_F: what it holds for."""
     if key != "G_F" or "G_F_target" not in result:
         return ""
-    return (f"   # J/m^2 per facet: the fracture-energy test dissipates {result['G_F_target']:g} "
-            f"J/m^2 with it at cell = {result['cell']:g} m")
+    return (f"   # J/m^2 per facet, fitted for a work of fracture of {result['G_F_target']:g} J/m^2 "
+            f"at cell = {result['cell']:g} m")
 
 
 def is_calibrate_output(path: str | Path) -> bool:

@@ -70,7 +70,7 @@ def test_calibrate_fits_the_fracture_energy_of_the_facet_law(tdem_cli, tmp_path)
     # the strengths keep the facet law's shape: sigma_c / sigma_t and the cohesion of the cap
     assert table["sigma_c"] / table["sigma_t"] == pytest.approx(table["theta_cr"] / table["eps_cr"], rel=1e-12)
     assert f"G_F {r['fracture_energy']['mean']:.4g} J/m^2" in text.splitlines()[1]
-    assert f"dissipates {gf:g} J/m^2 with it at cell = 0.01 m" in text
+    assert f"fitted for a work of fracture of {gf:g} J/m^2 at cell = 0.01 m" in text
     assert "biaxial" in r and "measured_brittle" in r["biaxial"]
 
 
