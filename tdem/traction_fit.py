@@ -17,11 +17,73 @@ BIAXIAL_TOL = 0.02              # the cap's fit stops once the lattice's f_c2c /
 BIAXIAL_ROUNDS = 4              # cap ratios tried at most (the best one is kept)
 BIAXIAL_SLOPE = 0.5             # d log(f_c2c / f_c) / d log(cap ratio), the first step's guess
 CAP_OVER_RANGE = (1.0, 4.0)     # the cap's ratio to the cohesive-frictional branch's f_c searched
+# The first cap ratio K tried is CAP_OVER_START[dim] x the target f_c2c / f_c: in 2D the target
+# itself; the 3D lattice needs a cap about 1.6-1.7 x the target (C30 fitted at 10 and 33 mm cells:
+# K = 1.97 and about 1.85 for the target 1.17, with f_c2c / f_c 0.98 at K = 1.17 on both).
+CAP_OVER_START = {2: 1.0, 3: 1.6}
+# The root find on k for f_c / f_t. With RATIO_TOL[dim] = 0 (2D, whose tests take seconds) a
+# bracket (calibrate._bracket) and Brent's method to 1e-3 in log k; with a tolerance (3D) the
+# log-log secant of loglog_root, which stops at the first k whose f_c / f_t is within the
+# tolerance of the target: on three seeds of the 3D prisms at 33 mm cells f_c / f_t is not
+# monotone in k at the 1 % level (tests 0.05-0.5 % apart in k differ by up to 1 %, not always in
+# k's order), so Brent's method dithered there for 3-5 tests of 30-90 s each.
+RATIO_TOL = {2: 0.0, 3: 0.01}
+RATIO_EVALS = 8                 # tests of the log-log secant at most (the best one is kept)
+RATIO_SLOPE = 1.0               # d log(f_c / f_t) / d log k, the first step's guess (measured 0.9-1.1)
+RATIO_XTOL = 1e-3               # log k: two tests closer than this are one (the noise floor)
+
+
+def loglog_root(ratio, target: float, start: float, span: tuple, tol: float,
+                slope: float = RATIO_SLOPE, step_factor: float = CAP_STEP,
+                evals: int = RATIO_EVALS) -> tuple[float, float, float]:
+    """x in ``span`` with ratio(x) within ``tol`` of ``target`` (|ratio / target - 1| <= tol),
+    for a ratio that rises with x and is noisy at about the tolerance's level: secant steps
+    on the log-log line through the two tested points nearest the target on either side once
+    they bracket it, before that from the last point with the slope of the last two (``slope``
+    at first, or where theirs is below a tenth of it), each step at most ``step_factor``.
+    Stops at the first point within ``tol``, after ``evals`` tests, or when the bracket is
+    narrower than RATIO_XTOL in log x; returns (x, ratio(x), slope) of the tested point nearest
+    the target in log ratio, with the log-log slope of the bracket or last pair (the next root
+    find's first guess). A target beyond ratio at an end of ``span`` raises ValueError naming
+    that end and its ratio."""
+    lt, lo_b, hi_b = np.log(target), np.log(span[0]), np.log(span[1])
+    pts: list[tuple[float, float, float]] = []      # (log x, log ratio, ratio)
+    x, last_slope = float(np.clip(np.log(start), lo_b, hi_b)), slope
+    for _ in range(evals):
+        got = float(ratio(float(np.exp(x))))
+        y = float(np.log(got))
+        pts.append((x, y, got))
+        if abs(np.exp(y - lt) - 1.0) <= tol:
+            break
+        below = [p for p in pts if p[1] < lt]
+        above = [p for p in pts if p[1] > lt]
+        if below and above:                         # bracketed: the log-log line through it
+            a, b = max(below, key=lambda p: p[1]), min(above, key=lambda p: p[1])
+            if abs(b[0] - a[0]) < RATIO_XTOL:
+                break
+            s = (b[1] - a[1]) / (b[0] - a[0])
+            last_slope = s if s > 0.1 * slope else last_slope
+            nxt = a[0] + (lt - a[1]) * (b[0] - a[0]) / (b[1] - a[1])
+            if min(abs(nxt - p[0]) for p in pts) < RATIO_XTOL / 2:
+                break
+        else:
+            if len(pts) > 1 and pts[-1][0] != pts[-2][0]:
+                s = (pts[-1][1] - pts[-2][1]) / (pts[-1][0] - pts[-2][0])
+                last_slope = s if s > 0.1 * slope else slope
+            step = float(np.clip((lt - y) / last_slope, -np.log(step_factor), np.log(step_factor)))
+            nxt = float(np.clip(x + step, lo_b, hi_b))
+            if nxt == x:                            # at an end of the span, still short
+                raise ValueError(float(np.exp(x)), got)
+        x = float(nxt)
+    bx, _, got = min(pts, key=lambda p: abs(p[1] - lt))
+    return float(np.exp(bx)), got, float(last_slope)
+
+
 
 
 def identify(dim: int, e_target: float, nu_target: float, ft: float, fc: float, h: float,
              n: int | None = None, seeds: int = 3, progress=None, rings: int = RINGS,
-             fc2c: float | None = None) -> dict:
+             fc2c: float | None = None, tol: float | None = None) -> dict:
     """The facet law's strengths from f_t, f_c and the equibiaxial strength f_c2c on the virtual
     specimens of tdem.calibrate (``tdem calibrate ... --failure traction [--fc2c]``), with
     mu = FRICTION and ``rings`` held; f_c2c defaults to fib Model Code 2010's (5.1.5.1,
@@ -38,7 +100,8 @@ def identify(dim: int, e_target: float, nu_target: float, ft: float, fc: float, 
     equibiaxial to uniaxial strength on the n x n [x n] boxes of the same seeds, a secant on
     log K for f_c2c / f_c, and last sigma_t = s sigma_t0 for f_t (as calibrate_strength does
     with theta_cr / eps_cr). The validation tests (splitting, bending, the cube, Kupfer's
-    biaxial tests) are not used.
+    biaxial tests) are not used. ``tol``: the root find's tolerance on f_c / f_t (default
+    RATIO_TOL[dim]; 0: Brent's method to 1e-3 in log k).
     """
     from .calibrate import prism_sample
     from .material import run_equibiaxial, run_strength
@@ -49,6 +112,9 @@ def identify(dim: int, e_target: float, nu_target: float, ft: float, fc: float, 
     prism = _Prism(dim, n, h, seed_list)
     boxes = [prism_sample(dim, (n,) * dim, h, seed) for seed in seed_list]
     target = fc2c / fc if fc2c is not None else mc2010_biaxial_ratio(fc)
+    tol = RATIO_TOL[dim] if tol is None else tol
+    k_slope = [RATIO_SLOPE]                     # the last root find's log-log slope
+    misses: dict[float, str] = {}               # cap: its root find on k ended outside tol
     e_b, alpha = _fit_elastic(prism, e_target, nu_target, progress)
     _tell(progress, f"elastic fit done: alpha = {alpha:.5g}, E_b = {e_b / 1e9:.5g} GPa")
     events = STRENGTH_EVENTS[dim]
@@ -77,10 +143,29 @@ def identify(dim: int, e_target: float, nu_target: float, ft: float, fc: float, 
                                 f"{c / t:.4g} (target {fc / ft:.4g})")
             return cache[log_k]
 
+        def ratio_of(tc: tuple[float, float]) -> float:
+            return tc[1] / tc[0]
+
         def excess(log_k: float) -> float:
             t, c = strengths(log_k)
             return c / t - fc / ft
 
+        if tol > 0:
+            try:
+                k, _, k_slope[0] = loglog_root(lambda k: ratio_of(strengths(np.log(k))),
+                                               fc / ft, start, CAP_RANGE, tol, k_slope[0])
+            except ValueError as exc:
+                end, got = exc.args
+                side = "at most" if got < fc / ft else "at least"
+                raise TdemError("command line", "--fc", f"out of reach: with f_t = {ft:.4g} Pa "
+                                f"this model gives f_c {side} {got * ft:.4g} Pa (sigma_c / sigma_t "
+                                f"= {end:.4g}, the end of {list(CAP_RANGE)})", fc) from None
+            t, c = strengths(np.log(k))
+            if abs(c / t / (fc / ft) - 1.0) > tol:
+                misses[cap] = (f"the root find on sigma_c / sigma_t stopped at f_c / f_t = "
+                              f"{c / t:.4g} against {fc / ft:.4g} (cap / f_s = {cap:.4g}, the "
+                              f"best of its tests)")
+            return k, (t, c)
         lo, hi = _bracket(excess, ft, fc, start, CAP_STEP, CAP_RANGE, "sigma_c / sigma_t")
         root = float(brentq(excess, lo, hi, xtol=1e-3))
         return float(np.exp(root)), strengths(root)
@@ -99,7 +184,7 @@ def identify(dim: int, e_target: float, nu_target: float, ft: float, fc: float, 
         return r
 
     tried = []                                  # (|log miss|, cap, k, ratio, f_t)
-    cap, k = float(np.clip(target, *CAP_OVER_RANGE)), CAP_START
+    cap, k = float(np.clip(CAP_OVER_START[dim] * target, *CAP_OVER_RANGE)), CAP_START
     for _ in range(BIAXIAL_ROUNDS):
         k, (t, _) = ratio_k(cap, k)
         r = biaxial(k, cap)
@@ -117,9 +202,10 @@ def identify(dim: int, e_target: float, nu_target: float, ft: float, fc: float, 
             break
         cap = nxt
     _, cap, k, r, t = min(tried)
-    warnings = {}
+    miss = [misses[cap]] if cap in misses else []
+    warnings = {"warnings": miss} if miss else {}
     if abs(r / target - 1.0) > BIAXIAL_TOL:
-        warnings["warnings"] = [f"the facet law reaches f_c2c / f_c = {r:.3g} against the "
+        warnings["warnings"] = miss + [f"the facet law reaches f_c2c / f_c = {r:.3g} against the "
                                 f"target {target:.3g} (cap / f_s = {cap:.3g}, the best of "
                                 f"{len(tried)} tried)"]
     s = ft / t
