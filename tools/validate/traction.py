@@ -273,7 +273,7 @@ class SharedCache:
 
 def ring_table(rings: int, cache, dim: int = 2) -> object:
     """The C30 concrete fitted under the facet law with ``rings`` (tdem.traction_fit.identify,
-    seeds 1 to 3 as the tables; 3D on the 12 x 6 x 6 prism of c30_3d_traction.toml), kept in
+    seeds 1 to 3 as the tables; 3D on a 12 x 6 x 6 prism of 10 mm cells), kept in
     ``cache``."""
     from tdem.scene import Concrete
     from tdem.traction_fit import identify
