@@ -84,11 +84,12 @@ def loglog_root(ratio, target: float, start: float, span: tuple, tol: float,
 
 def identify(dim: int, e_target: float, nu_target: float, ft: float, fc: float, h: float,
              n: int | None = None, seeds: int = 3, progress=None, rings: int = RINGS,
-             fc2c: float | None = None, gf: float | None = None, tol: float | None = None) -> dict:
+             fc2c: float | None = None, gf: float | None = None, tol: float | None = None,
+             mu: float = FRICTION) -> dict:
     """The facet law's strengths from f_t, f_c and the equibiaxial strength f_c2c on the virtual
     specimens of tdem.calibrate (``tdem calibrate ... --failure traction [--fc2c]``), with
-    mu = FRICTION and ``rings`` held; f_c2c defaults to fib Model Code 2010's (5.1.5.1,
-    tdem.references.mc2010_biaxial_ratio).
+    the friction ``mu`` (FRICTION by default) and ``rings`` held; f_c2c defaults to fib Model
+    Code 2010's (5.1.5.1, tdem.references.mc2010_biaxial_ratio).
 
     alpha and E_b as for the strain criterion (calibrate._fit_elastic). The surface has two
     shapes to fit: k = sigma_c / sigma_t (the cap against the tensile cut-off) and
@@ -130,7 +131,7 @@ def identify(dim: int, e_target: float, nu_target: float, ft: float, fc: float, 
         sc = k * st0 * s
         return Concrete(E_b=e_b, alpha=alpha, eps_cr=st0 * s / e_b, theta_cr=sc / e_b, nu_b=0.2,
                         failure="traction", sigma_t=st0 * s,
-                        cohesion=cap_cohesion(sc / cap, FRICTION), mu=FRICTION, sigma_c=sc,
+                        cohesion=cap_cohesion(sc / cap, mu), mu=mu, sigma_c=sc,
                         rings=rings, G_F=None if g is None else s * s * g)
 
     def ratio_k(cap: float, start: float) -> tuple[float, tuple[float, float]]:
