@@ -2,7 +2,7 @@
 """Platens with friction: a 150 mm cube in compression against the uniaxial prism.
 
     nice -n 10 .venv/bin/python tools/validate/platens.py [--dims 2 3] [--seeds 4 5 6]
-        [--failure strain traction]
+        [--failure strain traction] [--concrete c30|mivelaz|c50]
 
 The concrete is scenes/concrete/c30_{2d,3d}.toml (the paper's criterion) and
 c30_{2d,3d}_traction.toml (the facet-traction criterion), calibrated at the cells of
@@ -13,7 +13,9 @@ size) between frictionless platens, platens with friction 0.1 and 0.2, and fixed
 reference: EC2 Table 3.1 gives the cube strength about 1.2-1.25 times the cylinder's for normal
 concrete (tdem.references.CUBE_TO_CYLINDER), the uniaxial prism standing for the cylinder.
 Writes the section "Platens with friction: the cube against the prism" of docs/validation.md;
-results cached in out/validate_platens/results.json.
+results cached in out/validate_platens/results.json. ``--concrete`` names another concrete's
+tables, scenes/concrete/{name}_{2d,3d}[_traction].toml, each with its own section (the criteria
+whose tables exist by default).
 """
 from __future__ import annotations
 
@@ -39,15 +41,17 @@ PRISM = {2: (40, 20), 3: (16, 8, 8)}           # the calibration prism
 CUBE = 0.15                                     # m
 CUBE_CELLS = {2: 15, 3: 5}                      # 10 mm and 30 mm cells
 CASES = (("frictionless", None), ("friction", 0.1), ("friction", 0.2), ("fixed", None))
+CONCRETES = {"c30": "C30", "mivelaz": "Mivelaz", "c50": "C50/60"}   # name -> label
 
 
-def table(dim: int, failure: str) -> Path:
-    return ROOT / "scenes" / "concrete" / (f"c30_{dim}d.toml" if failure == "strain"
-                                           else f"c30_{dim}d_traction.toml")
+def table(dim: int, failure: str, name: str = "c30") -> Path:
+    return ROOT / "scenes" / "concrete" / (f"{name}_{dim}d.toml" if failure == "strain"
+                                           else f"{name}_{dim}d_traction.toml")
 
 
-def strength(dim: int, seed: int, cells, h: float, platens: str, mu, failure: str = "strain") -> dict:
-    concrete = load_concrete(table(dim, failure))
+def strength(dim: int, seed: int, cells, h: float, platens: str, mu, failure: str = "strain",
+             name: str = "c30") -> dict:
+    concrete = load_concrete(table(dim, failure, name))
     solid, lat = prism_sample(dim, tuple(cells), h, seed)
     t = time.perf_counter()
     r = run_strength(build_model(lat, concrete), solid, 0, "compression", platens, 8000,
@@ -60,8 +64,16 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dims", type=int, nargs="+", default=[2, 3])
     ap.add_argument("--seeds", type=int, nargs="+", default=list(HELD_OUT_SEEDS))
-    ap.add_argument("--failure", nargs="+", choices=("strain", "traction"), default=["strain", "traction"])
+    ap.add_argument("--failure", nargs="+", choices=("strain", "traction"),
+                    help="the criteria (default: those whose tables the concrete has)")
+    ap.add_argument("--concrete", choices=tuple(CONCRETES), default="c30")
     args = ap.parse_args()
+    conc = args.concrete
+    have = [f for f in ("strain", "traction") if all(table(d, f, conc).is_file() for d in args.dims)]
+    args.failure = args.failure or have
+    for failure in args.failure:
+        if failure not in have:
+            ap.error(f"--failure {failure}: the {CONCRETES[conc]} concrete has no such tables")
     init_taichi("cpu")
     cache = JsonCache(ROOT / "out" / "validate_platens" / "results.json")
     rows = []
@@ -69,13 +81,14 @@ def main() -> None:
         for dim in args.dims:
             h = CALIBRATED_CELL[dim]
             n = CUBE_CELLS[dim]
-            # the paper's criterion keeps its first keys; the facet law's runs are keyed by its table
-            tag = "" if failure == "strain" else f"-traction-{table_tag(table(dim, failure))}"
+            # the C30 strain runs keep their first keys; the others are keyed by their table
+            tag = ("" if failure == "strain" and conc == "c30"
+                   else f"-{failure}-{table_tag(table(dim, failure, conc))}")
             prism = {s: cache.get(f"{dim}{tag}-prism-{s}", lambda: strength(
-                dim, s, PRISM[dim], h, "frictionless", None, failure)) for s in args.seeds}
+                dim, s, PRISM[dim], h, "frictionless", None, failure, conc)) for s in args.seeds}
             for platens, mu in CASES:
                 res = {s: cache.get(f"{dim}{tag}-cube-{platens}-{mu}-{s}", lambda: strength(
-                    dim, s, (n,) * dim, CUBE / n, platens, mu, failure)) for s in args.seeds}
+                    dim, s, (n,) * dim, CUBE / n, platens, mu, failure, conc)) for s in args.seeds}
                 ratio = np.array([res[s]["peak"] / prism[s]["peak"] for s in args.seeds])
                 events = np.mean([res[s]["events"] for s in args.seeds])
                 per_event = np.mean([res[s]["loop"] / max(res[s]["events"], 1) for s in args.seeds])
@@ -99,11 +112,16 @@ def main() -> None:
             got = [r for r in rows if r[0] == failure and r[1] == dim and r[2].startswith("friction ")]
             inside = [f"{r[2]}: {r[4]:.3f} ({'inside' if 1.1 <= r[4] <= 1.35 else 'outside'})" for r in got]
             verdict.append(f"- {failure}, {dim}D: " + "; ".join(inside) + ".")
+    flags = ("" if conc == "c30" else
+             f" --concrete {conc}" + ("" if args.failure == have else " --failure " + " ".join(args.failure)))
+    strain = (f"scenes/concrete/{conc}_2d.toml and {conc}_3d.toml (the paper's criterion, "
+              "`failure = \"strain\"`) and of " if "strain" in args.failure else "")
+    trac = (f"{conc}_2d_traction.toml and {conc}_3d_traction.toml (the facet-traction criterion, "
+            "its cap fitted to MC2010's equibiaxial strength)")
+    concrete = (f"The concrete of {strain}" + (trac if strain else "scenes/concrete/" + trac)
+                + ("" if conc == "c30" else f", the {CONCRETES[conc]} concrete"))
     body = "\n".join([
-        f"Regenerate: `{TOOL}`. The concrete of scenes/concrete/c30_2d.toml and c30_3d.toml "
-        "(the paper's criterion, `failure = \"strain\"`) and of c30_2d_traction.toml and "
-        "c30_3d_traction.toml (the facet-traction criterion, its cap fitted to MC2010's "
-        f"equibiaxial strength), seeds {', '.join(map(str, args.seeds))} "
+        f"Regenerate: `{TOOL}{flags}`. {concrete}, seeds {', '.join(map(str, args.seeds))} "
         "(not used by the fits). The cube is 150 mm "
         f"({', '.join(f'{CUBE_CELLS[d]}^{d} cells in {d}D' for d in args.dims)}); the prism is the "
         "calibration prism (2n x n [x n] cells at the calibration cell size, frictionless platens); "
@@ -112,14 +130,14 @@ def main() -> None:
         "strength; the target band of a platen with friction 0.1-0.2 is [1.1, 1.35]. s / event: "
         "the event loop's wall time over its events (AMD EPYC, 2 cores shared).",
         "", *lines, "",
-        "Against the band [1.1, 1.35], the platens with friction:", "", *verdict, "",
-        "Under the paper's criterion (beam stretch and rotation, no shear-compression branch) a "
+        "Against the band [1.1, 1.35], the platens with friction:", "", *verdict,
+        *(["", "Under the paper's criterion (beam stretch and rotation, no shear-compression branch) a "
         "confined lattice stays far stronger than concrete, whatever restrains the faces. Under "
         "the facet-traction criterion the cohesive-frictional branch gains strength with the "
         "confinement the platens' friction gives, up to the compressive cap: the cube gains "
         "over the prism, and the fixed platens' full restraint adds little more than friction "
-        "0.2."])
-    replace_titled_section(DOC, TITLE, body)
+        "0.2."] if conc == "c30" else [])])
+    replace_titled_section(DOC, TITLE if conc == "c30" else f"{TITLE}, {CONCRETES[conc]} concrete", body)
     print("\n".join(lines))
 
 

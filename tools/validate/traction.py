@@ -3,7 +3,12 @@ splitting of a 3D mesh disk (MC2010: f_ct = 0.9 f_sp), plain 4-point bending in 
 f_ctm,fl) and equibiaxial compression in 2D (Kupfer: 1.16 f_c), each under failure = "traction"
 and under the paper's strain criterion, on seeds the identification did not use.
 
-    python tools/validate/traction.py [--seeds 4 5 6] [--write docs/validation.md]
+    python tools/validate/traction.py [--concrete c30|mivelaz|c50] [--seeds 4 5 6]
+        [--write docs/validation.md]
+
+Each concrete (CONCRETES) has its tables in scenes/concrete/ and its own section; its targets
+(E, nu, f_t, f_c) are read from its traction tables' first lines, the calibrate commands. A
+concrete without the strain criterion's tables gets the facet law's rows only.
 """
 from __future__ import annotations
 
@@ -233,6 +238,40 @@ TABLES = {("strain", 2): "scenes/concrete/c30_2d.toml", ("strain", 3): "scenes/c
 F_T, F_C = 2.9e6, 38e6       # the tables' targets (their first lines: the calibrate commands)
 DEPTHS = (0.1, 0.2, 0.4)
 TITLE = "Facet-traction criterion: splitting, bending and biaxial compression"
+# the concretes: name -> its label; tables scenes/concrete/{name}_{dim}d[_traction].toml
+CONCRETES = {"c30": "C30", "mivelaz": "Mivelaz", "c50": "C50/60"}
+
+
+def tables_of(name: str) -> dict:
+    """The concrete's tables that exist, by (failure, dim): the traction tables always (an
+    error if one is missing), the strain criterion's where shipped."""
+    from pathlib import Path
+    if name == "c30":
+        return dict(TABLES)
+    out = {}
+    for failure, tail in (("strain", ""), ("traction", "_traction")):
+        for dim in (2, 3):
+            path = f"scenes/concrete/{name}_{dim}d{tail}.toml"
+            if Path(path).is_file():
+                out[failure, dim] = path
+            elif failure == "traction":
+                raise SystemExit(f"error: {path}: the {CONCRETES[name]} concrete has no facet-law table")
+    return out
+
+
+def targets_of(tables: dict) -> dict:
+    """E, nu, f_t, f_c of the tables' calibrate commands (their first lines), the same in all."""
+    import shlex
+    from pathlib import Path
+    got = {}
+    for path in tables.values():
+        words = shlex.split(Path(path).read_text().splitlines()[0].lstrip("# "))
+        t = {k: float(words[words.index(flag) + 1])
+             for k, flag in (("E", "--E"), ("nu", "--nu"), ("f_t", "--ft"), ("f_c", "--fc"))}
+        if got and t != got:
+            raise SystemExit(f"error: {path}: targets {t} differ from the other tables' {got}")
+        got = t
+    return got
 
 
 def _stats(values) -> tuple[float, float]:
@@ -286,9 +325,11 @@ def ring_table(rings: int, cache, dim: int = 2) -> object:
                     mu=r["mu"], sigma_c=r["sigma_c"], rings=int(r["rings"]))
 
 
-def measure(seeds, cache, cases=("disk", "bending", "biaxial")) -> dict:
-    """Every run of the validation, kept in ``cache`` (a JsonCache) by case, criterion and seed."""
+def measure(seeds, cache, cases=("disk", "bending", "biaxial"), tables=None) -> dict:
+    """Every run of the validation, kept in ``cache`` (a JsonCache) by case, criterion and seed;
+    ``tables``: the concrete's (tables_of), the C30 ones by default."""
     out = {}
+    tables = TABLES if tables is None else tables
     if "rings" in cases:                 # the facet law with 1 and 2 rings of averaging
         for rings in (1, 2):
             c = ring_table(rings, cache)
@@ -303,12 +344,14 @@ def measure(seeds, cache, cases=("disk", "bending", "biaxial")) -> dict:
                 k: (v if k == "stop" else float(v)) for k, v in brazilian(c, seed).items()
                 if k in ("f_sp", "events", "seconds", "stop", "particles")})
     for failure in ("strain", "traction"):
-        c2 = load_concrete(TABLES[failure, 2]) if {"bending", "biaxial", "disk2d"} & set(cases) else None
-        c3 = load_concrete(TABLES[failure, 3]) if "disk" in cases else None
-        c2u, c3u = ((load_concrete(TABLES[failure, 2]), load_concrete(TABLES[failure, 3]))
+        if (failure, 2) not in tables:
+            continue
+        c2 = load_concrete(tables[failure, 2]) if {"bending", "biaxial", "disk2d"} & set(cases) else None
+        c3 = load_concrete(tables[failure, 3]) if "disk" in cases else None
+        c2u, c3u = ((load_concrete(tables[failure, 2]), load_concrete(tables[failure, 3]))
                     if "uniaxial" in cases else (None, None))
         from tdem.studies.report import table_tag
-        t2, t3 = table_tag(TABLES[failure, 2]), table_tag(TABLES[failure, 3])
+        t2, t3 = table_tag(tables[failure, 2]), table_tag(tables[failure, 3])
         for seed in seeds:
             def keep(r, *names):
                 return {k: (float(r[k]) if k not in ("stop",) else r[k]) for k in names}
@@ -350,7 +393,8 @@ def cpu_name() -> str:
     return platform.machine()
 
 
-def section(res: dict, seeds, command: str) -> str:
+def section(res: dict, seeds, command: str, concrete: str = "c30") -> str:
+    """The section of the concrete ``concrete`` (CONCRETES) from the runs ``res`` (measure)."""
     from tdem.references import (KUPFER_EQUIBIAXIAL, ec2_peak_strain, mc2010_biaxial_ratio,
                                  mc2010_flexural_strength, splitting_strength)
     seeds = list(seeds)
@@ -359,7 +403,9 @@ def section(res: dict, seeds, command: str) -> str:
 
     def runs(failure, case):
         return [res[failure, case, s] for s in seeds if (failure, case, s) in res]
-    targets = {"E": 33e9, "nu": 0.2, "f_t": F_T, "f_c": F_C}
+    tables = tables_of(concrete)
+    targets = targets_of(tables)
+    F_T, F_C = targets["f_t"], targets["f_c"]
     eps_c1 = ec2_peak_strain(F_C)
     for failure in ("strain", "traction"):
         for dim in (2, 3):
@@ -433,10 +479,13 @@ def section(res: dict, seeds, command: str) -> str:
     rings_text = ("; rows \"rings = 1\" and \"rings = 2\": the law fitted again the same way with "
                   "that averaging (tdem.traction_fit.identify, seeds 1 to 3, the tables' prisms "
                   "and boxes)") if with_rings else ""
+    files = {k: v.rsplit("/", 1)[-1] for k, v in tables.items()}
+    strain = (f"`{files['strain', 2]}`, `{files['strain', 3]}` for\nthe strain criterion; "
+              if ("strain", 2) in files else "no tables of the strain criterion: the facet law's rows only;\n")
+    both = ", both criteria measured in the same session" if ("strain", 2) in files else ""
     head = f"""Regenerate: `{command}` (results kept in `docs/figures/traction_runs.json` under a digest of
-each table: a table fitted again is run again). Concrete: the C30 tables of `scenes/concrete/`
-fitted to f_t = {F_T / 1e6:.1f} MPa and f_c = {F_C / 1e6:.0f} MPa (`c30_2d.toml`, `c30_3d.toml` for
-the strain criterion; `c30_2d_traction.toml`, `c30_3d_traction.toml` by `tdem calibrate ...
+each table: a table fitted again is run again). Concrete: the {CONCRETES[concrete]} tables of `scenes/concrete/`
+fitted to f_t = {F_T / 1e6:.1f} MPa and f_c = {F_C / 1e6:.0f} MPa ({strain}`{files['traction', 2]}`, `{files['traction', 3]}` by `tdem calibrate ...
 --failure traction`, their first lines the commands; that fit also sets the facet law's cap for
 fib Model Code 2010's equibiaxial strength f_c2c = (1.2 - f_ck / 1000) f_c = {mc2010_biaxial_ratio(F_C):.3f} f_c,
 measured on n x n (x n) boxes), on seeds 1 to 3; these runs use seeds {", ".join(map(str, seeds))},
@@ -458,27 +507,39 @@ its split read over the ligament's grid rows. Bending:
 envelope. Biaxial: a 100 mm square, 10 mm cells, frictionless platens, against the uniaxial test of
 the same square. "traction" is the law's default, the particles' own stresses
 (`rings = 0`){rings_text}. Events and ms/event: means per run (CPU: {cpu_name()}, 2 cores shared
-with other work: times are indicative, both criteria measured in the same session).
+with other work: times are indicative{both}).
 """
     return head + "\n" + "\n".join(rows) + "\n"
+
+
+def title_of(name: str) -> str:
+    """The section's title: TITLE for C30, with the concrete's label for the others."""
+    return TITLE if name == "c30" else f"{TITLE}, {CONCRETES[name]} concrete"
 
 
 def main(argv=None) -> int:
     from pathlib import Path
     from tdem.studies.report import replace_titled_section
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--concrete", choices=tuple(CONCRETES), default="c30",
+                    help="the concrete whose tables are run (default c30)")
     ap.add_argument("--seeds", type=int, nargs="+", default=[4, 5, 6])
     ap.add_argument("--cases", nargs="+", default=["uniaxial", "disk", "disk2d", "bending", "biaxial"],
-                    help='the tests; "rings" adds the law fitted again with 1 and 2 rings')
+                    help='the tests; "rings" (C30 only) adds the law fitted again with 1 and 2 rings')
     ap.add_argument("--cache", default="docs/figures/traction_runs.json")
     ap.add_argument("--write", help="write the section into this markdown file")
     args = ap.parse_args(argv)
+    if "rings" in args.cases and args.concrete != "c30":
+        ap.error("--cases rings: the refits with rings are of the C30 concrete only")
+    tables = tables_of(args.concrete)
     init_taichi("cpu")
-    res = measure(args.seeds, SharedCache(Path(args.cache)), args.cases)
-    text = section(res, args.seeds, "python tools/validate/traction.py --write docs/validation.md")
+    res = measure(args.seeds, SharedCache(Path(args.cache)), args.cases, tables)
+    flag = "" if args.concrete == "c30" else f"--concrete {args.concrete} "
+    text = section(res, args.seeds, f"python tools/validate/traction.py {flag}--write docs/validation.md",
+                   args.concrete)
     print(text)
     if args.write:
-        replace_titled_section(Path(args.write), TITLE, text)
+        replace_titled_section(Path(args.write), title_of(args.concrete), text)
     return 0
 
 
