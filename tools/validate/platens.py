@@ -29,6 +29,7 @@ from tdem.backend import init_taichi
 from tdem.calibrate import STRENGTH_DROP, prism_sample
 from tdem.material import CALIBRATED_CELL, HELD_OUT_SEEDS, run_strength
 from tdem.model import build_model
+from tdem.prediction import IllConditioned
 from tdem.references import CUBE_TO_CYLINDER
 from tdem.scene import load_concrete
 from tdem.studies.report import JsonCache, replace_titled_section, table_tag
@@ -54,8 +55,11 @@ def strength(dim: int, seed: int, cells, h: float, platens: str, mu, failure: st
     concrete = load_concrete(table(dim, failure, name))
     solid, lat = prism_sample(dim, tuple(cells), h, seed)
     t = time.perf_counter()
-    r = run_strength(build_model(lat, concrete), solid, 0, "compression", platens, 8000,
-                     STRENGTH_DROP["compression"], friction=mu)
+    try:
+        r = run_strength(build_model(lat, concrete), solid, 0, "compression", platens, 8000,
+                         STRENGTH_DROP["compression"], friction=mu)
+    except IllConditioned as exc:       # the run is kept as failed, with the solver's message
+        return {"failed": str(exc), "seconds": time.perf_counter() - t}
     return {"peak": r["peak_stress"], "events": r["events"], "seconds": time.perf_counter() - t,
             "loop": r["seconds"]}
 
@@ -76,7 +80,7 @@ def main() -> None:
             ap.error(f"--failure {failure}: the {CONCRETES[conc]} concrete has no such tables")
     init_taichi("cpu")
     cache = JsonCache(ROOT / "out" / "validate_platens" / "results.json")
-    rows = []
+    rows, failed = [], []
     for failure in args.failure:
         for dim in args.dims:
             h = CALIBRATED_CELL[dim]
@@ -89,17 +93,22 @@ def main() -> None:
             for platens, mu in CASES:
                 res = {s: cache.get(f"{dim}{tag}-cube-{platens}-{mu}-{s}", lambda: strength(
                     dim, s, (n,) * dim, CUBE / n, platens, mu, failure, conc)) for s in args.seeds}
-                ratio = np.array([res[s]["peak"] / prism[s]["peak"] for s in args.seeds])
-                events = np.mean([res[s]["events"] for s in args.seeds])
-                per_event = np.mean([res[s]["loop"] / max(res[s]["events"], 1) for s in args.seeds])
-                rows.append((failure, dim, platens if mu is None else f"friction {mu:g}",
-                             np.mean([res[s]["peak"] for s in args.seeds]) / 1e6, ratio.mean(),
-                             ratio.std(ddof=1) if len(ratio) > 1 else float("nan"), events, per_event,
-                             ", ".join(f"{x:.3f}" for x in ratio)))
-            rows.append((failure, dim, "prism (frictionless)",
-                         np.mean([p["peak"] for p in prism.values()]) / 1e6, 1.0, 0.0,
-                         np.mean([p["events"] for p in prism.values()]),
-                         np.mean([p["loop"] / max(p["events"], 1) for p in prism.values()]), ""))
+                case = platens if mu is None else f"friction {mu:g}"
+                done = [s for s in args.seeds if "failed" not in res[s] and "failed" not in prism[s]]
+                failed += [f"{failure}, {dim}D, {case}, seed {s}: {(res[s] | prism[s])['failed']}"
+                           for s in args.seeds if s not in done]
+                ratio = np.array([res[s]["peak"] / prism[s]["peak"] for s in done])
+                events = np.mean([res[s]["events"] for s in done])
+                per_event = np.mean([res[s]["loop"] / max(res[s]["events"], 1) for s in done])
+                rows.append((failure, dim, case, np.mean([res[s]["peak"] for s in done]) / 1e6,
+                             ratio.mean(), ratio.std(ddof=1) if len(ratio) > 1 else float("nan"),
+                             events, per_event,
+                             ", ".join(f"{res[s]['peak'] / prism[s]['peak']:.3f}" if s in done else "failed"
+                                       for s in args.seeds)))
+            ok = [p for p in prism.values() if "failed" not in p]
+            rows.append((failure, dim, "prism (frictionless)", np.mean([p["peak"] for p in ok]) / 1e6,
+                         1.0, 0.0, np.mean([p["events"] for p in ok]),
+                         np.mean([p["loop"] / max(p["events"], 1) for p in ok]), ""))
     lo, hi = CUBE_TO_CYLINDER
     lines = ["| criterion | dim | platens | cube strength (MPa) | cube / prism (mean) | sd | per seed | "
              "events | s / event |", "|---|---|---|---|---|---|---|---|---|"]
@@ -130,6 +139,7 @@ def main() -> None:
         "strength; the target band of a platen with friction 0.1-0.2 is [1.1, 1.35]. s / event: "
         "the event loop's wall time over its events (AMD EPYC, 2 cores shared).",
         "", *lines, "",
+        *([f"Runs that failed (left out of the means): {'; '.join(failed)}.", ""] if failed else []),
         "Against the band [1.1, 1.35], the platens with friction:", "", *verdict,
         *(["", "Under the paper's criterion (beam stretch and rotation, no shear-compression branch) a "
         "confined lattice stays far stronger than concrete, whatever restrains the faces. Under "
