@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from tdem.backend import init_taichi
+from tdem.errors import TdemError
 from tdem.calibrate import (GF_DROP, GF_EVENTS_FACTOR, STRENGTH_CELLS, STRENGTH_DROP, STRENGTH_EVENTS,
                             calibrate_strength, prism_sample)
 from tdem.fracture_test import fracture_cells, run_fracture, work_to_opening
@@ -53,11 +54,35 @@ FACET_KEYS = KEYS + ("failure", "sigma_t", "cohesion", "mu", "sigma_c", "rings")
 TITLE_FACET = TITLE + ": the facet-traction criterion"
 
 
+def section_title(dim: int, facet: bool = False) -> str:
+    """The section of docs/validation.md a run in ``dim`` writes: 2D's TITLE (TITLE_FACET), 3D's
+    with "in 3D" after TITLE, so that one dimension's section never replaces the other's."""
+    head = TITLE if dim == 2 else f"{TITLE} in {dim}D"
+    return head + (TITLE_FACET[len(TITLE):] if facet else "")
+
+
+def timed(run) -> dict:
+    """``run(progress)``'s result with its wall and CPU seconds (time.process_time: every thread
+    of the process) and its progress lines (printed as they come); a fit that ends in an exit-2
+    error (tdem.errors.TdemError: a target out of reach) gives ``error``, the line the command
+    prints, in place of the result."""
+    t, cpu, lines = time.perf_counter(), time.process_time(), []
+
+    def progress(text: str) -> None:
+        lines.append(text)
+        print(text, flush=True)
+    try:
+        r = run(progress)
+    except TdemError as exc:
+        r = {"error": f"error: {exc}"}
+    return r | {"seconds": time.perf_counter() - t, "cpu_seconds": time.process_time() - cpu,
+                "progress": lines}
+
+
 def fit(dim: int, seeds: int, gf: float) -> dict:
-    t = time.perf_counter()
-    r = calibrate_strength(dim, TARGET["E"], TARGET["nu"], TARGET["ft"], TARGET["fc"],
-                           CALIBRATED_CELL[dim], None, seeds, print, gf)
-    return r | {"seconds": time.perf_counter() - t}
+    return timed(lambda progress: calibrate_strength(
+        dim, TARGET["E"], TARGET["nu"], TARGET["ft"], TARGET["fc"], CALIBRATED_CELL[dim], None,
+        seeds, progress, gf))
 
 
 def held_seeds(count: int) -> tuple[int, ...]:
@@ -140,7 +165,8 @@ def held_out(dim: int, table: dict, seeds=HELD_OUT_SEEDS, gf: float = 0.0, keys=
                      "W_prism": t["fracture_energy"], "events_w": w["events"],
                      "E": t["E"], "nu": t["nu"], "eps_peak": abs(k["strain_at_peak"]),
                      "events_t": t["events"], "events_c": k["events"],
-                     "s_event": sum(x["seconds"] for x in runs) / max(sum(x["events"] for x in runs), 1)})
+                     "s_event": sum(x["seconds"] for x in runs) / max(sum(x["events"] for x in runs), 1),
+                     "s_event_w": w["seconds"] / max(w["events"], 1)})
     return {key: [float(np.mean([r[key] for r in rows])), float(np.std([r[key] for r in rows], ddof=1))]
             for key in rows[0]} | {"W_seeds": [r["W"] for r in rows],
                                    "W_prism_seeds": [r["W_prism"] for r in rows]}
@@ -158,8 +184,11 @@ def main() -> None:
     cache = JsonCache(ROOT / "out" / "validate_fracture_energy" / "results.json")
     if args.failure == "traction":
         return facet_section(dim, args.seeds, gf, cache)
-    cache.get(f"fit-{dim}-{args.seeds}", lambda: fit(dim, args.seeds, gf))
+    fitted = cache.get(f"fit-{dim}-{args.seeds}", lambda: fit(dim, args.seeds, gf))
     brittle = load_concrete(ROOT / "scenes" / "concrete" / f"c30_{dim}d.toml")
+    if "error" in fitted:
+        return unreached_section(dim, args.seeds, gf, gf, cache, fitted, f"c30_{dim}d.toml",
+                                 brittle, facet=False)
     fits = sorted(int(k.rsplit("-", 1)[1]) for k in cache.data if k.startswith(f"fit-{dim}-"))
     n = STRENGTH_CELLS[dim]
     table = ["| table | fit seeds | held-out seeds | work of fracture to w_c (J/m^2) | / target | "
@@ -183,7 +212,7 @@ def main() -> None:
                          f"{h['f_c'][1] / 1e6:.2f} | {h['f_c25'][0] / 1e6:.2f} +- {h['f_c25'][1] / 1e6:.2f} | "
                          f"{h['events_w'][0]:.0f} + {h['events_t'][0]:.0f} + "
                          f"{h['events_c'][0]:.0f} | {h['s_event'][0] * 1e3:.2f} ms |")
-        notes.append(f"Fit on seeds 1-{count} ({fitted['seconds']:.0f} s): G_F = {fitted['G_F']:.4g} "
+        notes.append(f"Fit on seeds 1-{count} ({spent(fitted, dim, count)}): G_F = {fitted['G_F']:.4g} "
                      f"J/m^2 per facet, eps_cr = {fitted['eps_cr']:.4g}, theta_cr = "
                      f"{fitted['theta_cr']:.4g}; on its own seeds its work of fracture was "
                      f"{fitted['fracture_energy']['mean']:.1f} +- {fitted['fracture_energy']['sd']:.1f} "
@@ -191,6 +220,15 @@ def main() -> None:
                      f"{fitted['f_c']['sd'] / 1e6:.1f} MPa. "
                      + (" ".join(fitted.get("warnings", [])) or "It met f_c / f_t with the saw-tooth."))
     first = min(fits)
+    if dim != 2:        # the 2D section's diagnoses (8 seeds x 3 boxes to separation) are hours in 3D
+        body = "\n".join([
+            f"Regenerate: `{TOOL} --dim {dim} --seeds N` for N = {', '.join(map(str, fits))}. The "
+            f"C30/37 targets and MC2010's G_F = {gf:.1f} J/m^2 as in 2D (section \"{TITLE}\"), "
+            f"{dim}D, {CALIBRATED_CELL[dim] * 1e3:g} mm cells, the {2 * n} x {n} x {n} strength prism "
+            f"and the {' x '.join(map(str, fracture_cells(dim, n)))}-cell fracture-energy test. "
+            + machine_line(machine()), "", *table, "", *notes])
+        replace_titled_section(DOC, section_title(dim), body)
+        return print("\n".join(table))
     seeds = tuple(range(first + 1, first + 9))
     fitted = cache.data[f"fit-{dim}-{first}"]
     ratio = brittle.theta_cr / brittle.eps_cr
@@ -241,16 +279,51 @@ def main() -> None:
         "the peak or it separates, read to separation and to w_c (the crack opening, the "
         "displacement less the elastic elongation at the event's force; cv: sd over mean).",
         "", *why])
-    replace_titled_section(DOC, TITLE, body)
+    replace_titled_section(DOC, section_title(dim), body)
     print("\n".join(table))
 
 
 def fit_facet(dim: int, seeds: int, gf: float) -> dict:
     from tdem.traction_fit import identify
-    t = time.perf_counter()
-    r = identify(dim, TARGET["E"], TARGET["nu"], TARGET["ft"], TARGET["fc"], CALIBRATED_CELL[dim],
-                 None, seeds, print, gf=gf)
-    return r | {"seconds": time.perf_counter() - t}
+    return timed(lambda progress: identify(
+        dim, TARGET["E"], TARGET["nu"], TARGET["ft"], TARGET["fc"], CALIBRATED_CELL[dim], None,
+        seeds, progress, gf=gf))
+
+
+def least_saw_tooth(dim: int, table: dict, seeds, gf: float, keys=FACET_KEYS) -> dict:
+    """The fracture-energy test of ``table`` with the least saw-tooth a --GF fit tries (its
+    first energy test: G_F 1.001 x the largest energy a brittle beam of the seeds' strength
+    prisms and fracture boxes dissipates, E_b eps_cr^2 l / 2), per seed: the work of fracture to
+    MC2010's w_c (J/m^2), events and the event loop's seconds per event."""
+    n = STRENGTH_CELLS[dim]
+    boxes = {seed: [prism_sample(dim, cells, CALIBRATED_CELL[dim], seed)
+                    for cells in ((2 * n,) + (n,) * (dim - 1), fracture_cells(dim, n))] for seed in seeds}
+    least = 1.001 * max(float(table["E_b"] * table["eps_cr"] ** 2 * lat.beam_length.max() / 2)
+                        for pair in boxes.values() for _, lat in pair)
+    c = Concrete(**({k: table.get(k) for k in keys} | {"G_F": least}))
+    out = {"G_F": least, "W": [], "events": [], "s_event": []}
+    for seed in seeds:
+        solid, lat = boxes[seed][1]
+        w = run_fracture(build_model(lat, c), solid, mc2010_crack_opening(gf, TARGET["ft"]),
+                         STRENGTH_EVENTS[dim] * GF_EVENTS_FACTOR)
+        out["W"].append(w["work_of_fracture"])
+        out["events"].append(w["events"])
+        out["s_event"].append(w["seconds"] / max(w["events"], 1))
+        print(f"least saw-tooth, seed {seed}: G_F {least:.4g} J/m^2: work of fracture "
+              f"{w['work_of_fracture']:.4g} J/m^2, {w['events']} events", flush=True)
+    return out
+
+
+def fit_time(fitted: dict, seeds: int) -> str:
+    """The fit's wall and CPU seconds, and per seed of the fit."""
+    return (f"{fitted['seconds']:.0f} s wall, {fitted['cpu_seconds']:.0f} s CPU: "
+            f"{fitted['seconds'] / seeds:.0f} s wall, {fitted['cpu_seconds'] / seeds:.0f} s CPU a seed")
+
+
+def spent(fitted: dict, dim: int, seeds: int) -> str:
+    """A fit's time as its section gives it: the wall seconds in 2D (as those sections were
+    written), wall and CPU in all and per seed in 3D."""
+    return f"{fitted['seconds']:.0f} s" if dim == 2 else fit_time(fitted, seeds)
 
 
 def facet_row(name: str, fit_seeds: str, held, h: dict, gf: float, eps_c1: float) -> str:
@@ -274,6 +347,8 @@ def facet_section(dim: int, seeds: int, mc2010: float, cache: JsonCache) -> None
     fitted = cache.get(f"traction-fit-{dim}-{seeds}", lambda: fit_facet(dim, seeds, gf))
     name = f"c30_{dim}d_traction.toml"
     brittle = load_concrete(ROOT / "scenes" / "concrete" / name)
+    if "error" in fitted:
+        return unreached_section(dim, seeds, mc2010, gf, cache, fitted, name, brittle)
     shipped = ROOT / "scenes" / "concrete" / f"c30_{dim}d_traction_gf.toml"
     same = shipped.is_file() and all(getattr(load_concrete(shipped), k) == fitted[k] for k in FACET_KEYS)
     held = held_seeds(seeds)
@@ -294,10 +369,13 @@ def facet_section(dim: int, seeds: int, mc2010: float, cache: JsonCache) -> None
     events = sum(rows["--GF"][k][0] for k in ("events_w", "events_t", "events_c")) / sum(
         rows["brittle"][k][0] for k in ("events_w", "events_t", "events_c"))
     body = "\n".join([
-        f"Regenerate: `{TOOL} --dim {dim} --seeds {seeds} --failure traction`. The facet-traction "
-        f"law (`failure = \"traction\"`) fitted with MC2010's G_F = 73 f_cm^0.18 = {mc2010:.2f} J/m^2 "
-        f"as `--GF {gf:g}` (tdem.traction_fit.identify, what `tdem calibrate ... --failure traction "
-        f"--GF` runs) to the C30/37 targets (E 33 GPa, nu 0.2, f_t 2.9 MPa, f_c 38 MPa), {dim}D, "
+        f"Regenerate: `{TOOL} --dim {dim} --seeds {seeds}{' --failure traction' if facet else ''}`. "
+        + ("The facet-traction law (`failure = \"traction\"`)" if facet else
+           "The paper's criterion (`failure = \"strain\"`)")
+        + f" fitted with MC2010's G_F = 73 f_cm^0.18 = {mc2010:.2f} J/m^2 as `--GF {gf:g}` ("
+        + ("tdem.traction_fit.identify, what `tdem calibrate ... --failure traction --GF` runs"
+           if facet else "tdem.calibrate.calibrate_strength, what `tdem calibrate ... --GF` runs")
+        + f") to the C30/37 targets (E 33 GPa, nu 0.2, f_t 2.9 MPa, f_c 38 MPa), {dim}D, "
         f"{CALIBRATED_CELL[dim] * 1e3:g} mm cells, on seeds 1-{seeds}; `brittle` is "
         f"scenes/concrete/{name} (no --GF). Both tested on seeds {', '.join(map(str, held))}, "
         f"which no fit used (mean +- sd): the fracture-energy test ({' x '.join(map(str, fracture_cells(dim, n)))} "
@@ -309,7 +387,7 @@ def facet_section(dim: int, seeds: int, mc2010: float, cache: JsonCache) -> None
         f"eps_c1 = 0.7 f_cm^0.31 = {eps_c1 * 1e3:.2f} per mille (target within 30 %). s / event: "
         "the event loop's wall time over the events of the three tests. " + machine_line(machine()),
         "", *table, "",
-        f"The fit ({fitted['seconds']:.0f} s): G_F = {fitted['G_F']:.4g} J/m^2 per facet, sigma_t = "
+        f"The fit ({spent(fitted, dim, seeds)}): G_F = {fitted['G_F']:.4g} J/m^2 per facet, sigma_t = "
         f"{fitted['sigma_t'] / 1e6:.4g} MPa, sigma_c / sigma_t = {fitted['sigma_c'] / fitted['sigma_t']:.4g}, "
         f"cap / f_s = {bi['cap_over_shear']:.4g} (fitted brittle); on its own seeds its work of fracture "
         f"was {fitted['fracture_energy']['mean']:.1f} +- {fitted['fracture_energy']['sd']:.1f} J/m^2, "
@@ -321,8 +399,64 @@ def facet_section(dim: int, seeds: int, mc2010: float, cache: JsonCache) -> None
         f"of the three tests at {ratio:.2f} x the seconds per event. "
         + (f"scenes/concrete/{shipped.name} (its first line the command) holds this fit's values."
            if same else f"scenes/concrete/{shipped.name} does not hold this fit's values.")])
-    replace_titled_section(DOC, TITLE_FACET, body)
+    replace_titled_section(DOC, section_title(dim, True), body)
     print("\n".join(table))
+
+
+def unreached_section(dim: int, seeds: int, mc2010: float, gf: float, cache: JsonCache,
+                      fitted: dict, name: str, brittle: Concrete, facet: bool = True) -> None:
+    """The section of a --GF fit that ended in an error (the target out of reach): the error
+    and the fit's energy tests as the fit printed them, the brittle table on the held-out seeds
+    and, beside it, the least saw-tooth the fit could try on the same seeds. ``facet``: the
+    facet-traction law's fit (else the paper's criterion's)."""
+    held = held_seeds(seeds)
+    keys, pre = (FACET_KEYS, "traction-") if facet else (KEYS, "")
+    table_b = {k: getattr(brittle, k) for k in keys}
+    drop = STRENGTH_DROP["tension"] if facet else GF_DROP
+    h = cache.get(f"{pre}held-brittle-{dim}-{held[0]}", lambda: held_out(dim, table_b, held, gf, keys, drop))
+    least = cache.get(f"{pre}least-{dim}-{held[0]}", lambda: least_saw_tooth(dim, table_b, held, gf, keys))
+    eps_c1 = ec2_peak_strain(TARGET["fc"])
+    n = STRENGTH_CELLS[dim]
+    w = np.array(least["W"])
+    table = ["| table | fit seeds | held-out seeds | work of fracture to w_c (J/m^2) | / target | "
+             "per seed | f_t (MPa) | f_c (MPa) | E (GPa) | nu | strain at the compressive peak "
+             "(per mille) | against EC2 eps_c1 | events fracture + tension + compression | "
+             "s / event |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+             facet_row("brittle", "1-3 (its own fit)", held, h, gf, eps_c1)]
+    reach = ["| table | G_F per facet (J/m^2) | held-out seeds | work of fracture to w_c (J/m^2) | "
+             "/ target | per seed | events of the fracture test | s / event |", "|---|---|---|---|---|---|---|---|",
+             f"| brittle | none | {', '.join(map(str, held))} | {h['W'][0]:.1f} +- {h['W'][1]:.1f} | "
+             f"{h['W'][0] / gf:.2f} | {', '.join(f'{x:.0f}' for x in h['W_seeds'])} | "
+             f"{h['events_w'][0]:.0f} | {h['s_event_w'][0] * 1e3:.2f} ms |",
+             f"| least saw-tooth | {least['G_F']:.4g} | {', '.join(map(str, held))} | "
+             f"{w.mean():.1f} +- {w.std(ddof=1):.1f} | {w.mean() / gf:.2f} | "
+             f"{', '.join(f'{x:.0f}' for x in w)} | {np.mean(least['events']):.0f} | "
+             f"{np.mean(least['s_event']) * 1e3:.2f} ms |"]
+    energy = [line for line in fitted["progress"] if line.startswith(("fracture test", "energy line"))]
+    body = "\n".join([
+        f"Regenerate: `{TOOL} --dim {dim} --seeds {seeds} --failure traction`. The facet-traction "
+        f"law (`failure = \"traction\"`) fitted with MC2010's G_F = 73 f_cm^0.18 = {mc2010:.2f} J/m^2 "
+        f"as `--GF {gf:g}` (tdem.traction_fit.identify, what `tdem calibrate ... --failure traction "
+        f"--GF` runs) to the C30/37 targets (E 33 GPa, nu 0.2, f_t 2.9 MPa, f_c 38 MPa), {dim}D, "
+        f"{CALIBRATED_CELL[dim] * 1e3:g} mm cells, on seeds 1-{seeds}. The fit ends in the error "
+        f"the command prints ({fit_time(fitted, seeds)}):", "",
+        f"    {fitted['error']}", "",
+        "its energy tests (at unit scale, the work of fracture of the fracture-energy test, "
+        f"{' x '.join(map(str, fracture_cells(dim, n)))} cells, to MC2010's w_c = 5 G_F / f_t = "
+        f"{mc2010_crack_opening(gf, TARGET['ft']) * 1e3:.3f} mm, mean of the fit's seeds): "
+        + "; ".join(f"`{line}`" for line in energy) + ". No table with --GF exists at this cell "
+        f"size; scenes/concrete/{name}, fitted without --GF, on seeds {', '.join(map(str, held))}, "
+        "which no fit used (mean +- sd), with the least saw-tooth a fit can try on the same seeds "
+        "(G_F at 1.001 x the largest energy a brittle beam of the seeds' prisms and boxes "
+        "dissipates, E_b eps_cr^2 l / 2: a smaller G_F is an error) beside it. The strength "
+        f"prism ({2 * n} x {n}{' x %d' % n if dim == 3 else ''} cells): f_t, E and nu in tension "
+        f"(stopped at {100 * drop:.0f} % of the peak), f_c and the strain at its "
+        f"peak in compression (stopped at {100 * STRENGTH_DROP['compression']:.0f} %), against "
+        f"EC2's eps_c1 = 0.7 f_cm^0.31 = {eps_c1 * 1e3:.2f} per mille. s / event: the event loop's "
+        "wall time over the events of the tests. " + machine_line(machine()),
+        "", *table, "", *reach])
+    replace_titled_section(DOC, section_title(dim, facet), body)
+    print("\n".join(table + reach))
 
 
 if __name__ == "__main__":
