@@ -23,6 +23,14 @@ fitted without --GF: the held-out tests, with E, nu and the strain at the compre
 against EC2's eps_c1 besides, the tension prism stopped as the fit stops it (its run on to
 separation follows the facet law's bridging tail, no G_F); the section "Fracture energy
 identified: the facet-traction criterion".
+
+With --dim 3 the same at 3D's calibration cell size and prisms, into the sections "Fracture
+energy identified in 3D" (and "...in 3D: the facet-traction criterion"), with the fit's wall and
+CPU seconds; the 2D section's diagnoses of the strain criterion (the 25-event envelope, the
+energy's scatter on 8 seeds and 3 boxes) are left out there. A fit whose target is out of reach
+(the exit-2 error `tdem calibrate` prints) is cached with its error; its section gives the
+error, the fit's energy tests, and on the held-out seeds the brittle table beside the least
+saw-tooth the fit could try.
 """
 from __future__ import annotations
 
