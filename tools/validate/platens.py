@@ -113,7 +113,8 @@ def main() -> None:
     lines = ["| criterion | dim | platens | cube strength (MPa) | cube / prism (mean) | sd | per seed | "
              "events | s / event |", "|---|---|---|---|---|---|---|---|---|"]
     for failure, dim, name, mpa, ratio, sd, events, per, each in rows:
-        lines.append(f"| {failure} | {dim}D | {name} | {mpa:.1f} | {ratio:.3f} | {sd:.3f} | {each} | "
+        sd_txt = f"{sd:.3f}" if np.isfinite(sd) else "- (one seed)"
+        lines.append(f"| {failure} | {dim}D | {name} | {mpa:.1f} | {ratio:.3f} | {sd_txt} | {each} | "
                      f"{events:.0f} | {per * 1e3:.2f} ms |")
     verdict = []
     for failure in args.failure:
