@@ -42,7 +42,7 @@ from scipy.sparse.csgraph import connected_components
 
 from .errors import NumericalError, TdemError
 from .laws.friction import OP_SLIP, OP_STICK
-from .prediction import Predictor
+from .prediction import FRAGMENT, Predictor
 
 log = logging.getLogger(__name__)
 
@@ -268,6 +268,32 @@ class FrictionPredictor(Predictor):
             self.slip_changes += len(slip) + len(stick)
         raise NumericalError(f"the platens' stick/slip set did not settle in {SETTLE_LIMIT} rounds "
                              f"at event {self.state.events + 1}")
+
+    def residual(self, forces: np.ndarray, u: np.ndarray) -> float:
+        """As Predictor's, with the forces of the fragments' beams added to the kernels' (which
+        leave those beams out). A pinned fragment elsewhere stays at rest or moves rigidly, so
+        its beams carry nothing; one lying on a platen is held laterally by its particles'
+        springs as well as by its pins, and when the platens' motion turns it (a strut between
+        the two platens) the weak springs of its slipping particles strain it a little: its
+        beams then carry those springs' forces, which K holds and the residual must count."""
+        frag = self.state.beam_state == FRAGMENT
+        if np.any(frag):
+            forces = forces + (self._fragment_k(frag) @ u.ravel()).reshape(forces.shape)
+        return super().residual(forces, u)
+
+    _fragment_cache: tuple = (b"", None)
+
+    def _fragment_k(self, frag: np.ndarray) -> sp.csr_matrix:
+        """K of the fragments' beams on every dof (their sections as the state has them), kept
+        while the set of fragment beams stays the same."""
+        from dataclasses import replace
+        from .assembly import assemble
+        key = np.flatnonzero(frag).tobytes()
+        if self._fragment_cache[0] != key:
+            st = self.state
+            k = assemble(replace(self.model, ea=st.ea, ei=st.ei, gj=st.gj), frag)
+            self._fragment_cache = (key, sp.csr_matrix(k))
+        return self._fragment_cache[1]
 
     def _violations(self, u: np.ndarray, ev) -> tuple[np.ndarray, np.ndarray]:
         """(stick particles beyond their cone, worst first; slipping particles whose lateral

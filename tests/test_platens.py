@@ -138,3 +138,31 @@ def test_friction_is_a_key_of_uniaxial_tests_only():
     doc["analysis"] = {"kind": "fracture", "friction": 0.1}
     with pytest.raises(TdemError, match='analysis.friction: is a key of kind = "uniaxial" only'):
         scene(doc)
+
+
+def test_a_fragment_turned_by_the_platens_counts_in_the_drift_residual():
+    """A C50/60 cube (3D, 5^3 cells of 30 mm, seed 4) between platens with friction 0.1 under the
+    paper's criterion shatters into fragments; one of them, a strut of two particles between the
+    two platens, is turned by the platens' motion and its slipping particles' weak springs strain
+    its beam. K holds that beam, the kernels' forces do not: the residual must add it. Without it
+    the drift monitor read 1.46e-6 after a fresh factorization whose solve was exact to 7e-16 and
+    the run stopped as ill-conditioned at event 477. It now runs to its force drop, and its
+    residual is the one of K u = rhs + friction loads with the fresh K."""
+    from pathlib import Path
+    from tdem.calibrate import prism_sample
+    from tdem.material import _strength_loop
+    from tdem.model import BeamState, build_model
+    from tdem.scene import load_concrete
+    c = load_concrete(Path(__file__).resolve().parents[1] / "scenes" / "concrete" / "c50_3d.toml")
+    solid, lat = prism_sample(3, (5, 5, 5), 0.03, 4)
+    model = build_model(lat, c)
+    setup = uniaxial_setup(model, solid, 0, "compression", "friction")
+    pred = FrictionPredictor(model, setup.dofmap, platens="friction", friction=0.1, axis=0)
+    rows, reason, _ = _strength_loop(pred, 8000, 0.2)
+    assert reason == "force_drop" and len(rows) > 477
+    assert pred.state.max_residual <= pred.residual_tol
+    assert np.any(pred.state.beam_state == BeamState.FRAGMENT)
+    u, ev, res = pred._solve_once()
+    k, free = pred.current_k_ff(), pred.dofmap.free
+    ref = np.linalg.norm(k @ u.ravel()[free] - pred._load - pred.state.rhs) / np.linalg.norm(pred.state.rhs)
+    assert res == pytest.approx(ref, rel=1e-3)
