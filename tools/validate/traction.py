@@ -427,22 +427,16 @@ def section(res: dict, seeds, command: str, concrete: str = "c30") -> str:
                             f"{ref * scale:.3g}{u}, within {tol} | {failure} | {m * scale:.3g} (sd {sd * scale:.2g}){u} "
                             f"| {100 * (m / ref - 1):+.1f} % | {_cost(t + c)} |")
     ref_sp = splitting_strength(F_T) / F_T
-    for failure in ("strain", "traction"):
-        r = runs(failure, "disk2d")
-        if r:
-            m, sd = _stats([x["f_sp"] / F_T for x in r])
-            split = sum(x["stop"] == "split" for x in r)
-            rows.append(f"| Brazilian splitting, 2D polygon disk, f_sp / f_t | EC2 1 / 0.9 = {ref_sp:.3f}; target [1.0, 1.25] "
-                        f"| {failure} | {m:.3f} (sd {sd:.3f}); split in {split} of {len(r)} | {100 * (m / ref_sp - 1):+.0f} % "
-                        f"| {_cost(r)} |")
-    for failure in ("strain", "traction", "traction, rings = 2"):
-        r = runs(failure, "disk")
-        if r:
-            m, sd = _stats([x["f_sp"] / F_T for x in r])
-            split = sum(x["stop"] == "split" for x in r)
-            rows.append(f"| Brazilian splitting, 3D disk, f_sp / f_t | EC2 1 / 0.9 = {ref_sp:.3f}; target [1.0, 1.25] "
-                        f"| {failure} | {m:.3f} (sd {sd:.3f}); split in {split} of {len(r)} | {100 * (m / ref_sp - 1):+.0f} % "
-                        f"| {_cost(r)} |")
+    for shape, case, failures in (("2D polygon disk", "disk2d", ("strain", "traction")),
+                                  ("3D disk", "disk", ("strain", "traction", "traction, rings = 2"))):
+        for failure in failures:
+            r = runs(failure, case)
+            if r:
+                m, sd = _stats([x["f_sp"] / F_T for x in r])
+                split = sum(x["stop"] == "split" for x in r)
+                rows.append(f"| Brazilian splitting, {shape}, f_sp / f_t | EC2 1 / 0.9 = {ref_sp:.3f}; target [1.0, 1.25] "
+                            f"| {failure} | {m:.3f} (sd {sd:.3f}); split in {split} of {len(r)} | "
+                            f"{100 * (m / ref_sp - 1):+.0f} % | {_cost(r)} |")
     for failure in ("strain", "traction", "traction, rings = 1", "traction, rings = 2"):
         mors = {}
         for h in DEPTHS:
