@@ -3,7 +3,7 @@
 fit did not use.
 
     nice -n 10 .venv/bin/python tools/validate/fracture_energy.py [--dim 2] [--seeds 3]
-        [--failure strain|traction]
+        [--failure strain|traction] [--concrete c30|mivelaz|c50]
 
 The C30/37 targets of scenes/concrete/c30_2d.toml (E 33 GPa, nu 0.2, f_t 2.9 MPa, f_c 38 MPa) at
 the calibration cell size (tdem.material.CALIBRATED_CELL), with the fracture energy fib Model
@@ -31,6 +31,11 @@ energy's scatter on 8 seeds and 3 boxes) are left out there. A fit whose target 
 (the exit-2 error `tdem calibrate` prints) is cached with its error; its section gives the
 error, the fit's energy tests, and on the held-out seeds the brittle table beside the least
 saw-tooth the fit could try.
+
+With --concrete mivelaz or c50 the same for that concrete's targets and tables
+(scenes/concrete/{name}_{dim}d[_traction].toml, the --GF table {name}_{dim}d_traction_gf.toml),
+in sections of their own (the title followed by ", Mivelaz concrete" or ", C50/60 concrete") and
+under cache keys of their own.
 """
 from __future__ import annotations
 
@@ -56,7 +61,44 @@ ROOT = Path(__file__).resolve().parents[2]
 DOC = ROOT / "docs" / "validation.md"
 TITLE = "Fracture energy identified"
 TOOL = "nice -n 10 .venv/bin/python tools/validate/fracture_energy.py"
-TARGET = dict(E=33e9, nu=0.2, ft=2.9e6, fc=38e6)
+# the concretes: name -> (label, targets); the C30/37 ones are TARGET until main picks another
+CONCRETES = {"c30": ("C30/37", dict(E=33e9, nu=0.2, ft=2.9e6, fc=38e6)),
+             "mivelaz": ("Mivelaz", dict(E=32e9, nu=0.2, ft=2.6e6, fc=39e6)),
+             "c50": ("C50/60", dict(E=37e9, nu=0.2, ft=4.1e6, fc=58e6))}
+TARGET = dict(CONCRETES["c30"][1])
+CONCRETE = {"name": "c30"}          # the concrete of this invocation (main sets it)
+
+
+def concrete_name() -> str:
+    return CONCRETE["name"]
+
+
+def targets_text() -> str:
+    """The targets as the sections give them: 'the C30/37 targets (E 33 GPa, ...)'."""
+    label = CONCRETES[concrete_name()][0]
+    return (f"the {label} targets (E {TARGET['E'] / 1e9:g} GPa, nu {TARGET['nu']:g}, f_t "
+            f"{TARGET['ft'] / 1e6:g} MPa, f_c {TARGET['fc'] / 1e6:g} MPa)")
+
+
+def table_path(dim: int, tail: str = "") -> str:
+    """scenes/concrete/{name}_{dim}d{tail}.toml of this invocation's concrete, from the root."""
+    return f"{concrete_name()}_{dim}d{tail}.toml"
+
+
+def key(text: str) -> str:
+    """A cache key: C30's as it always was, another concrete's behind its name."""
+    return text if concrete_name() == "c30" else f"{concrete_name()}-{text}"
+
+
+def concrete_arg() -> str:
+    """The --concrete option of this invocation as its Regenerate line gives it."""
+    return "" if concrete_name() == "c30" else f" --concrete {concrete_name()}"
+
+
+def doc_title(title: str) -> str:
+    return title if concrete_name() == "c30" else f"{title}, {CONCRETES[concrete_name()][0]} concrete"
+
+
 KEYS = ("E_b", "alpha", "eps_cr", "theta_cr", "nu_b", "G_F")
 FACET_KEYS = KEYS + ("failure", "sigma_t", "cohesion", "mu", "sigma_c", "rings")
 TITLE_FACET = TITLE + ": the facet-traction criterion"
@@ -185,19 +227,22 @@ def main() -> None:
     ap.add_argument("--dim", type=int, default=2)
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--failure", choices=("strain", "traction"), default="strain")
+    ap.add_argument("--concrete", choices=tuple(CONCRETES), default="c30")
     args = ap.parse_args()
+    CONCRETE["name"] = args.concrete
+    TARGET.update(CONCRETES[args.concrete][1])
     init_taichi("cpu")
     dim = args.dim
     gf = mc2010_fracture_energy(TARGET["fc"])
     cache = JsonCache(ROOT / "out" / "validate_fracture_energy" / "results.json")
     if args.failure == "traction":
         return facet_section(dim, args.seeds, gf, cache)
-    fitted = cache.get(f"fit-{dim}-{args.seeds}", lambda: fit(dim, args.seeds, gf))
-    brittle = load_concrete(ROOT / "scenes" / "concrete" / f"c30_{dim}d.toml")
+    fitted = cache.get(key(f"fit-{dim}-{args.seeds}"), lambda: fit(dim, args.seeds, gf))
+    brittle = load_concrete(ROOT / "scenes" / "concrete" / table_path(dim))
     if "error" in fitted:
-        return unreached_section(dim, args.seeds, gf, gf, cache, fitted, f"c30_{dim}d.toml",
+        return unreached_section(dim, args.seeds, gf, gf, cache, fitted, table_path(dim),
                                  brittle, facet=False)
-    fits = sorted(int(k.rsplit("-", 1)[1]) for k in cache.data if k.startswith(f"fit-{dim}-"))
+    fits = sorted(int(k.rsplit("-", 1)[1]) for k in cache.data if k.startswith(key(f"fit-{dim}-")))
     n = STRENGTH_CELLS[dim]
     table = ["| table | fit seeds | held-out seeds | work of fracture to w_c (J/m^2) | / target | "
              "per seed | prism to separation (J/m^2) | per seed | f_t (MPa) | f_c (MPa) | "
@@ -205,10 +250,10 @@ def main() -> None:
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     notes = []
     for count in fits:
-        fitted = cache.data[f"fit-{dim}-{count}"]
+        fitted = cache.data[key(f"fit-{dim}-{count}")]
         held = held_seeds(count)
-        rows = {"--GF": cache.get(f"held-{dim}-{count}", lambda: held_out(dim, fitted, held, gf)),
-                "brittle": cache.get(f"held-brittle-{dim}-{held[0]}", lambda: held_out(
+        rows = {"--GF": cache.get(key(f"held-{dim}-{count}"), lambda: held_out(dim, fitted, held, gf)),
+                "brittle": cache.get(key(f"held-brittle-{dim}-{held[0]}"), lambda: held_out(
                     dim, {k: getattr(brittle, k) for k in KEYS}, held, gf))}
         for name, h in rows.items():
             table.append(f"| {name} | {'1-%d' % count if name == '--GF' else '-'} | "
@@ -230,42 +275,41 @@ def main() -> None:
     first = min(fits)
     if dim != 2:        # the 2D section's diagnoses (8 seeds x 3 boxes to separation) are hours in 3D
         body = "\n".join([
-            f"Regenerate: `{TOOL} --dim {dim} --seeds N` for N = {', '.join(map(str, fits))}. The "
-            f"C30/37 targets and MC2010's G_F = {gf:.1f} J/m^2 as in 2D (section \"{TITLE}\"), "
+            f"Regenerate: `{TOOL}{concrete_arg()} --dim {dim} --seeds N` for N = {', '.join(map(str, fits))}. The "
+            f"{CONCRETES[concrete_name()][0]} targets and MC2010's G_F = {gf:.1f} J/m^2 as in 2D (section \"{TITLE}\"), "
             f"{dim}D, {CALIBRATED_CELL[dim] * 1e3:g} mm cells, the {2 * n} x {n} x {n} strength prism "
             f"and the {' x '.join(map(str, fracture_cells(dim, n)))}-cell fracture-energy test. "
             + machine_line(machine()), "", *table, "", *notes])
-        replace_titled_section(DOC, section_title(dim), body)
+        replace_titled_section(DOC, doc_title(section_title(dim)), body)
         return print("\n".join(table))
     seeds = tuple(range(first + 1, first + 9))
-    fitted = cache.data[f"fit-{dim}-{first}"]
+    fitted = cache.data[key(f"fit-{dim}-{first}")]
     ratio = brittle.theta_cr / brittle.eps_cr
     at_brittle = {**fitted, "theta_cr": fitted["eps_cr"] * ratio}
     variants = {"the fit's": fitted, f"theta_cr / eps_cr {ratio:.1f} (the brittle table's)": at_brittle}
     why = ["| table | box (cells along the load x across) | to separation: mean +- sd (J/m^2) | cv | "
            "per seed | to w_c: mean +- sd (J/m^2) | cv |", "|---|---|---|---|---|---|---|"]
     for name, t in variants.items():
-        diag = cache.get(f"diagnosis-{dim}-{first}-{name.split()[0]}", lambda: diagnosis(dim, t, seeds, gf))
+        diag = cache.get(key(f"diagnosis-{dim}-{first}-{name.split()[0]}"), lambda: diagnosis(dim, t, seeds, gf))
         for box, v in diag.items():
             a, b = np.array(v["separation"]), np.array(v["w_c"])
             why.append(f"| {name} | {box} | {a.mean():.1f} +- {a.std(ddof=1):.1f} | "
                        f"{a.std(ddof=1) / a.mean():.2f} | {', '.join(f'{x:.0f}' for x in a)} | "
                        f"{b.mean():.1f} +- {b.std(ddof=1):.1f} | {b.std(ddof=1) / b.mean():.2f} |")
     held = held_seeds(first)
-    win = cache.get(f"windows-{dim}-{first}", lambda: windows(dim, at_brittle, held))
+    win = cache.get(key(f"windows-{dim}-{first}"), lambda: windows(dim, at_brittle, held))
     fc_new, fc_25 = np.array(win["window"]) / 1e6, np.array(win["25"]) / 1e6
     cells = " x ".join(map(str, fracture_cells(dim, n)))
     body = "\n".join([
-        f"Regenerate: `{TOOL} --dim {dim} --seeds N` for N = {', '.join(map(str, fits))} (each "
-        "adds its fit to the cached others). The C30/37 targets (E 33 GPa, nu "
-        f"0.2, f_t 2.9 MPa, f_c 38 MPa) and MC2010's G_F = 73 f_cm^0.18 = {gf:.1f} J/m^2 for "
-        f"f_cm = 38 MPa, {dim}D, {CALIBRATED_CELL[dim] * 1e3:g} mm cells; f_t and f_c on the "
+        f"Regenerate: `{TOOL}{concrete_arg()} --dim {dim} --seeds N` for N = {', '.join(map(str, fits))} (each "
+        f"adds its fit to the cached others). {targets_text()[0].upper()}{targets_text()[1:]} and MC2010's "
+        f"G_F = 73 f_cm^0.18 = {gf:.1f} J/m^2 for f_cm = {TARGET['fc'] / 1e6:g} MPa, {dim}D, {CALIBRATED_CELL[dim] * 1e3:g} mm cells; f_t and f_c on the "
         f"{2 * n} x {n}{' x %d' % n if dim == 3 else ''} strength prism, the energy on the "
         f"fracture-energy test ({cells} cells, short along the load; its work of fracture per "
         "ligament area up to the event whose crack opening passes MC2010's w_c = 5 G_F / f_t = "
         f"{mc2010_crack_opening(gf, TARGET['ft']) * 1e3:.3f} mm, the elastic energy still stored "
         "there left out; docs/model.md, section 7). Each fit tested on three seeds it did not use "
-        f"(mean +- sd); `brittle` is scenes/concrete/c30_{dim}d.toml (no --GF) on the same seeds. "
+        f"(mean +- sd); `brittle` is scenes/concrete/{table_path(dim)} (no --GF) on the same seeds. "
         "\"prism to separation\": the strength prism's tension run until the envelope falls under "
         "2 % of the peak or the prism separates, the energy the fit read before: its tail (a few "
         "beams bridging the open crack in bending or shear, a few per cent of the peak over millimetres) "
@@ -287,7 +331,7 @@ def main() -> None:
         "the peak or it separates, read to separation and to w_c (the crack opening, the "
         "displacement less the elastic elongation at the event's force; cv: sd over mean).",
         "", *why])
-    replace_titled_section(DOC, section_title(dim), body)
+    replace_titled_section(DOC, doc_title(section_title(dim)), body)
     print("\n".join(table))
 
 
@@ -352,18 +396,18 @@ def facet_section(dim: int, seeds: int, mc2010: float, cache: JsonCache) -> None
     (4 digits), so that the fit is the one `tdem calibrate` writes: GF_TABLE, where it exists,
     is compared key by key."""
     gf = float(f"{mc2010:.4g}")
-    fitted = cache.get(f"traction-fit-{dim}-{seeds}", lambda: fit_facet(dim, seeds, gf))
-    name = f"c30_{dim}d_traction.toml"
+    fitted = cache.get(key(f"traction-fit-{dim}-{seeds}"), lambda: fit_facet(dim, seeds, gf))
+    name = table_path(dim, "_traction")
     brittle = load_concrete(ROOT / "scenes" / "concrete" / name)
     if "error" in fitted:
         return unreached_section(dim, seeds, mc2010, gf, cache, fitted, name, brittle)
-    shipped = ROOT / "scenes" / "concrete" / f"c30_{dim}d_traction_gf.toml"
+    shipped = ROOT / "scenes" / "concrete" / table_path(dim, "_traction_gf")
     same = shipped.is_file() and all(getattr(load_concrete(shipped), k) == fitted[k] for k in FACET_KEYS)
     held = held_seeds(seeds)
     drop = STRENGTH_DROP["tension"]
-    rows = {"--GF": cache.get(f"traction-held-{dim}-{seeds}", lambda: held_out(
+    rows = {"--GF": cache.get(key(f"traction-held-{dim}-{seeds}"), lambda: held_out(
                 dim, fitted, held, gf, FACET_KEYS, drop)),
-            "brittle": cache.get(f"traction-held-brittle-{dim}-{held[0]}", lambda: held_out(
+            "brittle": cache.get(key(f"traction-held-brittle-{dim}-{held[0]}"), lambda: held_out(
                 dim, {k: getattr(brittle, k) for k in FACET_KEYS}, held, gf, FACET_KEYS, drop))}
     eps_c1 = ec2_peak_strain(TARGET["fc"])
     table = ["| table | fit seeds | held-out seeds | work of fracture to w_c (J/m^2) | / target | "
@@ -377,13 +421,11 @@ def facet_section(dim: int, seeds: int, mc2010: float, cache: JsonCache) -> None
     events = sum(rows["--GF"][k][0] for k in ("events_w", "events_t", "events_c")) / sum(
         rows["brittle"][k][0] for k in ("events_w", "events_t", "events_c"))
     body = "\n".join([
-        f"Regenerate: `{TOOL} --dim {dim} --seeds {seeds}{' --failure traction' if facet else ''}`. "
-        + ("The facet-traction law (`failure = \"traction\"`)" if facet else
-           "The paper's criterion (`failure = \"strain\"`)")
+        f"Regenerate: `{TOOL}{concrete_arg()} --dim {dim} --seeds {seeds} --failure traction`. "
+        + "The facet-traction law (`failure = \"traction\"`)"
         + f" fitted with MC2010's G_F = 73 f_cm^0.18 = {mc2010:.2f} J/m^2 as `--GF {gf:g}` ("
-        + ("tdem.traction_fit.identify, what `tdem calibrate ... --failure traction --GF` runs"
-           if facet else "tdem.calibrate.calibrate_strength, what `tdem calibrate ... --GF` runs")
-        + f") to the C30/37 targets (E 33 GPa, nu 0.2, f_t 2.9 MPa, f_c 38 MPa), {dim}D, "
+        + "tdem.traction_fit.identify, what `tdem calibrate ... --failure traction --GF` runs"
+        + f") to {targets_text()}, {dim}D, "
         f"{CALIBRATED_CELL[dim] * 1e3:g} mm cells, on seeds 1-{seeds}; `brittle` is "
         f"scenes/concrete/{name} (no --GF). Both tested on seeds {', '.join(map(str, held))}, "
         f"which no fit used (mean +- sd): the fracture-energy test ({' x '.join(map(str, fracture_cells(dim, n)))} "
@@ -407,7 +449,7 @@ def facet_section(dim: int, seeds: int, mc2010: float, cache: JsonCache) -> None
         f"of the three tests at {ratio:.2f} x the seconds per event. "
         + (f"scenes/concrete/{shipped.name} (its first line the command) holds this fit's values."
            if same else f"scenes/concrete/{shipped.name} does not hold this fit's values.")])
-    replace_titled_section(DOC, section_title(dim, True), body)
+    replace_titled_section(DOC, doc_title(section_title(dim, True)), body)
     print("\n".join(table))
 
 
@@ -421,8 +463,8 @@ def unreached_section(dim: int, seeds: int, mc2010: float, gf: float, cache: Jso
     keys, pre = (FACET_KEYS, "traction-") if facet else (KEYS, "")
     table_b = {k: getattr(brittle, k) for k in keys}
     drop = STRENGTH_DROP["tension"] if facet else GF_DROP
-    h = cache.get(f"{pre}held-brittle-{dim}-{held[0]}", lambda: held_out(dim, table_b, held, gf, keys, drop))
-    least = cache.get(f"{pre}least-{dim}-{held[0]}", lambda: least_saw_tooth(dim, table_b, held, gf, keys))
+    h = cache.get(key(f"{pre}held-brittle-{dim}-{held[0]}"), lambda: held_out(dim, table_b, held, gf, keys, drop))
+    least = cache.get(key(f"{pre}least-{dim}-{held[0]}"), lambda: least_saw_tooth(dim, table_b, held, gf, keys))
     eps_c1 = ec2_peak_strain(TARGET["fc"])
     n = STRENGTH_CELLS[dim]
     w = np.array(least["W"])
@@ -442,10 +484,13 @@ def unreached_section(dim: int, seeds: int, mc2010: float, gf: float, cache: Jso
              f"{np.mean(least['s_event']) * 1e3:.2f} ms |"]
     energy = [line for line in fitted["progress"] if line.startswith(("fracture test", "energy line"))]
     body = "\n".join([
-        f"Regenerate: `{TOOL} --dim {dim} --seeds {seeds} --failure traction`. The facet-traction "
-        f"law (`failure = \"traction\"`) fitted with MC2010's G_F = 73 f_cm^0.18 = {mc2010:.2f} J/m^2 "
-        f"as `--GF {gf:g}` (tdem.traction_fit.identify, what `tdem calibrate ... --failure traction "
-        f"--GF` runs) to the C30/37 targets (E 33 GPa, nu 0.2, f_t 2.9 MPa, f_c 38 MPa), {dim}D, "
+        f"Regenerate: `{TOOL}{concrete_arg()} --dim {dim} --seeds {seeds}"
+        + (" --failure traction`. The facet-traction law (`failure = \"traction\"`)" if facet else
+           "`. The paper's criterion (`failure = \"strain\"`)")
+        + f" fitted with MC2010's G_F = 73 f_cm^0.18 = {mc2010:.2f} J/m^2 as `--GF {gf:g}` ("
+        + ("tdem.traction_fit.identify, what `tdem calibrate ... --failure traction --GF` runs" if facet
+           else "tdem.calibrate.calibrate_strength, what `tdem calibrate ... --GF` runs")
+        + f") to {targets_text()}, {dim}D, "
         f"{CALIBRATED_CELL[dim] * 1e3:g} mm cells, on seeds 1-{seeds}. The fit ends in the error "
         f"the command prints ({fit_time(fitted, seeds)}):", "",
         f"    {fitted['error']}", "",
@@ -463,7 +508,7 @@ def unreached_section(dim: int, seeds: int, mc2010: float, gf: float, cache: Jso
         f"EC2's eps_c1 = 0.7 f_cm^0.31 = {eps_c1 * 1e3:.2f} per mille. s / event: the event loop's "
         "wall time over the events of the tests. " + machine_line(machine()),
         "", *table, "", *reach])
-    replace_titled_section(DOC, section_title(dim, facet), body)
+    replace_titled_section(DOC, doc_title(section_title(dim, facet)), body)
     print("\n".join(table + reach))
 
 
