@@ -5,13 +5,17 @@ of docs/validation.md.
 
     nice .venv/bin/python tools/validate/tie.py --seeds 1-5
     nice .venv/bin/python tools/validate/tie.py --seeds 1-3 --length 1.25
+    nice .venv/bin/python tools/validate/tie.py --seeds 1-3 --length 1.25 --variants parallel
 
 Both variants are the fine scene stopped at 1.04 per mille (5.2 mm; its events up to there are
 the full scene's), the slip one with ``bond = "slip"`` and ``bond_f_cm = 39e6`` added to every bar:
 out/tie-bond/tie_rigid.toml and tie_slip.toml, swept into out/tie-bond/rigid/ and slip/ (a rerun
 skips the finished seeds). ``--length L``: a piece of the tie L long (its bars and box cut to L,
 15 particles per metre kept, snapshots every 50 events), into out/tie-bond/<L>m/. ``--no-run``
-reads the finished seeds only.
+reads the finished seeds only. ``--variants``: which of them (default rigid,slip); ``parallel``
+is the rigid-bond scene with ``link = "parallel"`` on every bar (the concrete link between two
+bar particles kept, the steel beam beside it), written alone into a section of its own
+("tie-parallel").
 """
 from __future__ import annotations
 
@@ -34,6 +38,7 @@ STOP, STOP_TO_1 = "stop_displacement = 0.0075\n", "stop_displacement = 0.0052\n"
 NAME = 'name = "mivelaz-tie-fine"'
 LINK = 'link = "composite"\n'
 STRAIN = 1.0e-3
+VARIANTS = {"rigid": "rigid bond", "slip": "slip bond", "parallel": "rigid bond, parallel link"}
 TARGETS = {"s_mean": (0.8, 1.2), "ratio": (0.75, 1.25), "ratio_cover": (0.75, 1.25), "k_t": (0.45, 0.75),
            "F_cr": (0.93, 1.07)}
 
@@ -48,6 +53,8 @@ def variant(bond: str, length: float | None = None) -> Path:
     text = text.replace(STOP, STOP_TO_1).replace(NAME, f'name = "tie-fine-{bond}"')
     if bond == "slip":
         text = text.replace(LINK, LINK + f'bond = "slip"\nbond_f_cm = {F_CM}\n')
+    elif bond == "parallel":
+        text = text.replace(LINK, 'link = "parallel"\n')
     folder = OUT
     if length is not None:
         import tomllib
@@ -107,7 +114,7 @@ def table(stats: dict, ref: dict, seeds: dict) -> str:
             ("events to 1.04 per mille", {b: fmt(stats[b]["events"], digits=0) for b in stats}, "", None),
             ("seconds per event", {b: fmt(stats[b]["per_event"], digits=3) for b in stats}, "", None)]
     names = list(stats)
-    out = ["| quantity | " + " | ".join(f"{b} bond" for b in names) + " | target | met (" +
+    out = ["| quantity | " + " | ".join(VARIANTS[b] for b in names) + " | target | met (" +
            ", ".join(names) + ") |", "|---|" + "---:|" * len(names) + "---|---|"]
     for label, vals, target, check in rows:
         met = ", ".join(verdict(check[0], stats[b][check[0]], check[1]) for b in names) if check else ""
@@ -121,14 +128,18 @@ def main() -> int:
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--no-run", action="store_true", help="read the finished seeds only")
     p.add_argument("--length", type=float, default=None, help="a piece of the tie this long (m)")
+    p.add_argument("--variants", default="rigid,slip", help="comma-separated: rigid, slip, parallel")
     args = p.parse_args()
+    variants = args.variants.split(",")
+    if not variants or any(v not in VARIANTS for v in variants):
+        p.error(f"--variants: each of {', '.join(VARIANTS)}, got {args.variants}")
     t0 = time.perf_counter()
     info = machine(ROOT)
     numbers = parse_seeds(args.seeds)
     ref = members.tie_references(load_scene(variant("rigid", args.length)), E_C, F_T)
     eps_cr = load_scene(FINE).concrete.eps_cr
     stats, seeds = {}, {}
-    for bond in ("rigid", "slip"):
+    for bond in variants:
         scene = variant(bond, args.length)
         out = scene.parent / bond
         if not args.no_run:
@@ -143,19 +154,28 @@ def main() -> int:
                                                              load_scene(scene))
                                            for n in done])
     piece = f" --length {args.length:g}" if args.length is not None else ""
-    cmd = f"nice .venv/bin/python tools/validate/tie.py --seeds {args.seeds}{piece}"
+    chosen = "" if variants == ["rigid", "slip"] else f" --variants {args.variants}"
+    cmd = f"nice .venv/bin/python tools/validate/tie.py --seeds {args.seeds}{piece}{chosen}"
     length = load_scene(variant("rigid", args.length)).geometry.box[0]
     cells = load_scene(variant("rigid", args.length)).lattice.cells
+    parallel = variants == ["parallel"]
+    what = ("with `link = \"parallel\"` on every bar (rigid bond: the concrete link between two "
+            "bar particles kept as a concrete beam, the steel beam beside it; docs/model.md, "
+            "section 6)" if parallel else
+            "once as it is (rigid bond, the paper's) and once with `bond = \"slip\"` on every bar "
+            "(MC2010's tau(s), good bond, pull-out, "
+            f"f_cm = {float(F_CM) / 1e6:g} MPa: tau_max = 2.5 sqrt(f_cm), s1 = 1 mm, s2 = 2 mm, s3 = 0.6 phi, "
+            "tau_f = 0.4 tau_max; docs/model.md, \"Bond slip\")")
+    title = ("## The tie with parallel links under rigid bond" if parallel else
+             "## The tie under bond slip: rigid and MC2010 bond side by side")
     text = "\n".join([
-        "## The tie under bond slip: rigid and MC2010 bond side by side" + (f" ({args.length:g} m piece)" if piece else ""),
+        title + (f" ({args.length:g} m piece)" if piece else ""),
         "",
-        "`scenes/mivelaz_tie_fine.toml` (composite bars, the calibrated Mivelaz concrete: E_c 32 GPa, "
+        f"`scenes/mivelaz_tie_fine.toml` ({'' if parallel else 'composite bars, '}the calibrated Mivelaz "
+        "concrete: E_c 32 GPa, "
         f"f_t 2.6 MPa){' as a piece' if args.length is not None else ''} {length:g} m long "
         f"({' x '.join(map(str, cells))} cells, {cells[0] / length:g} particles per metre) stopped at "
-        "1.04 per mille, once as it is (rigid bond, "
-        "the paper's) and once with `bond = \"slip\"` on every bar (MC2010's tau(s), good bond, pull-out, "
-        f"f_cm = {float(F_CM) / 1e6:g} MPa: tau_max = 2.5 sqrt(f_cm), s1 = 1 mm, s2 = 2 mm, s3 = 0.6 phi, "
-        "tau_f = 0.4 tau_max; docs/model.md, \"Bond slip\"), with `tdem sweep`. At the snapshot nearest "
+        f"1.04 per mille, {what}, with `tdem sweep`. At the snapshot nearest "
         f"{STRAIN * 1e3:.1f} per mille: cracks, spacing and widths by "
         "`tdem.studies.members.tie_seed` (`axial_cracks`, concrete particles off the bars, maxima more than "
         "two gaps apart never merged), crack counts over width thresholds, and the share of intact concrete: "
@@ -170,7 +190,8 @@ def main() -> int:
         "",
         table(stats, ref, seeds),
         ""])
-    replace_section(ROOT / "docs" / "validation.md", text, "tie-slip" + (f"-{args.length:g}m" if piece else ""))
+    replace_section(ROOT / "docs" / "validation.md", text,
+                    ("tie-parallel" if parallel else "tie-slip") + (f"-{args.length:g}m" if piece else ""))
     print(text)
     return 0
 
