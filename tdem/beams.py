@@ -151,7 +151,18 @@ def secant_ratio(stage: np.ndarray, eps_y: np.ndarray, hardening: np.ndarray,
     bilinear curve sigma = f_y + E_h (eps - eps_y) at the stage's switch strain. On the strains
     it covers, [switch(k - 1), switch(k)], it stays below the curve by at most tol."""
     stage = np.asarray(stage)
-    eps = yield_switch_strain(stage, eps_y, tol)
-    ratio = (eps_y + hardening * (eps - eps_y)) / eps
+    ratio = secant_at(yield_switch_strain(stage, eps_y, tol), eps_y, hardening)
     return np.where(stage == 0, 1.0, ratio)
+
+
+def secant_at(eps, eps_y, hardening):
+    """E_k / E_s of the secant through the bilinear curve at the switch strain ``eps`` (arrays
+    or floats, elementwise): secant_ratio's formula."""
+    return (eps_y + hardening * (eps - eps_y)) / eps
+
+
+def switch_factors(count: int, tol: float = YIELD_TOL) -> list[float]:
+    """(1 + d)^k for the stages k < count, as floats: yield_switch_strain(k, eps_y) is eps_y
+    times the k-th (the power is elementwise, so each is the value a call at that stage gives)."""
+    return ((1.0 + tol / (1.0 - tol)) ** np.arange(count)).tolist()
 

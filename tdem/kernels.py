@@ -293,6 +293,8 @@ class BeamKernels:
         self._ends = np.zeros((b, 2, self.nd))
         self._nc, self._chunk = _chunking(b)
         self.minimum = (np.inf, -1)
+        self._u_shape, self._res_len = (n, self.nd), 3 * b + self._nc + RES_TAIL
+        self._checked = (None, None)    # the (state, props) arrays evaluate last found right
         # loop mode of the event kernel: True serial, False parallel, None still timing both
         self.serial = _serial_default(b)
         self._timings: list[tuple[bool, float]] = []
@@ -323,21 +325,27 @@ class BeamKernels:
         sections and thresholds, (B, dim + 6) like ``self.props`` (the model's, by default).
         """
         props = self.props if props is None else props
-        if u.shape != (len(self.ptr) - 1, self.nd) or state.dtype != np.int32 or \
-                state.shape != (len(self.props),) or props.shape != self.props.shape or \
-                props.dtype != np.float64 or not props.flags.c_contiguous:
-            raise ValueError(f"u must be (N, {self.nd}), state int32 and props like the model's, got "
-                             f"{u.shape}, {state.dtype}, {props.shape}")
-        out = np.empty_like(u)
+        checked = self._checked
+        if u.shape != self._u_shape or state is not checked[0] or props is not checked[1]:
+            if u.shape != self._u_shape or state.dtype != np.int32 or \
+                    state.shape != (len(self.props),) or props.shape != self.props.shape or \
+                    props.dtype != np.float64 or not props.flags.c_contiguous:
+                raise ValueError(f"u must be (N, {self.nd}), state int32 and props like the "
+                                 f"model's, got {u.shape}, {state.dtype}, {props.shape}")
+            self._checked = (state, props)      # the same arrays next time: not checked again
+        out = np.empty(self._u_shape)
         b = len(state)
-        res = np.empty(3 * b + self._nc + RES_TAIL)
+        res = np.empty(self._res_len)
         res[-RES_TAIL] = rel_tol
         self.eps, self.dth, self.lam = res[:b], res[b:2 * b], res[2 * b:3 * b]
-        serial = self.serial if self.serial is not None else len(self._timings) % 2 == 1
-        t = time.perf_counter()
-        launch(event_kernel(self.dim, serial, bool(inverse_p)),
-               (_f64(u), self.topo, props, state, res, self._ends, out))
-        if self.serial is None:
+        serial = self.serial
+        args = (_f64(u), self.topo, props, state, res, self._ends, out)
+        if serial is not None:
+            launch(event_kernel(self.dim, serial, bool(inverse_p)), args)
+        else:                               # still timing both loop modes
+            serial = len(self._timings) % 2 == 1
+            t = time.perf_counter()
+            launch(event_kernel(self.dim, serial, bool(inverse_p)), args)
             self._timed(serial, time.perf_counter() - t)
         val, idx = float(res[-2]), int(res[-1])
         self.minimum = (val, idx) if idx >= 0 else (np.inf, -1)

@@ -26,6 +26,11 @@ from .solver import Factor, low_rank_factor
 
 log = logging.getLogger(__name__)
 
+try:                       # np.einsum's own call (its default, optimize=False), without its wrapper
+    from numpy._core.multiarray import c_einsum
+except ImportError:        # pragma: no cover - another numpy layout
+    c_einsum = np.einsum
+
 BROKEN, FRAGMENT = BeamState.BROKEN, BeamState.FRAGMENT
 RESIDUAL_LIMIT = 1e-6            # a fresh factorization's residual beyond it: results meaningless
 
@@ -42,10 +47,20 @@ def _first(a_val: float, a_idx: int, b_val: float, b_idx: int) -> bool:
     return a_val < b_val
 
 
+def _overrides(law, hook: str) -> bool:
+    """Whether a law does something of its own in ``hook`` (not the base class's method)."""
+    return getattr(type(law), hook) is not getattr(laws.Law, hook) or hook in vars(law)
+
+
+_NO_BEAMS = np.zeros(0, dtype=np.int64)     # an event that breaks no beam (read-only)
+_NO_BEAMS.flags.writeable = False
+_BROKEN = int(BROKEN)                       # plain ints: numpy takes them without the enum's lookups
+
+
 def _norm(x: np.ndarray) -> float:
     """2-norm without BLAS (a threaded ddot contends with Taichi's threads on the hot path) and
     without a temporary array."""
-    return math.sqrt(np.einsum("i,i", x, x))
+    return math.sqrt(c_einsum("i,i", x, x))
 
 
 class EventState:
@@ -196,6 +211,11 @@ class Predictor:
         # (B, 2 nd) each beam's end dofs among the free ones, -1 where imposed
         self._beam_loc = self.free_index[beam_dofs(model, np.arange(model.lattice.beam_count))]
         self._beam_loc.flags.writeable = False              # beam_term hands out its rows
+        self._beam_free = (self._beam_loc >= 0).all(axis=1).tolist()   # no end dof imposed
+        self._beam_ends = model.lattice.beam_nodes.tolist()          # (i, j) of each beam
+        self._ea_column = model.dim + P_EA                           # the props column of EA
+        self._axial: dict[int, np.ndarray] = {}      # downdate_axial's unit vectors, by beam
+        self._incidences: list = [None] * model.lattice.particle_count   # side's, made as needed
         self._free32 = dofmap.free.astype(np.int32)         # where the solve writes into u
         self._free_mask = np.zeros(dofmap.pattern.size)     # 1.0 on the free dofs
         self._free_mask[dofmap.free] = 1.0
@@ -216,6 +236,10 @@ class Predictor:
         self.fragments = self       # what breaks a beam and holds cut-off parts (a law may take it)
         self.laws = [cls(self) for cls in laws.wanted_laws(model, kn)]
         self._ops = {code: law for law in self.laws for code in law.ops}
+        # the laws that have something to do in each hook of an event (the others inherit the
+        # base class's empty one)
+        self._hooked = {hook: [law for law in self.laws if _overrides(law, hook)]
+                        for hook in ("add_forces", "revise", "after_step")}
 
     def _first_k_ff(self, k_ff: sp.spmatrix) -> sp.spmatrix:
         """The matrix of the first factorization: K_ff (a subclass adds its springs)."""
@@ -290,14 +314,21 @@ class Predictor:
     def side(self, a: int, b: int) -> np.ndarray | None:
         """After a removal: None if a and b are still linked, else the smaller side's particles
         (``split_side`` over the intact beams)."""
-        k, state = self.kernels, self.state.beam_state
-        ptr, inc, other = k.ptr_list, k.incident, k.other
-        broken = int(BROKEN)          # a plain int: comparing with the enum costs numpy lookups
+        state, pairs = self.state.beam_state, self._incidences
+        item = state.item
 
         def neighbours(p: int) -> list:
-            lo, hi = ptr[p], ptr[p + 1]
-            return other[lo:hi][state[inc[lo:hi]] != broken].tolist()   # intact, incidence order
+            mine = pairs[p]
+            if mine is None:
+                mine = pairs[p] = self._incident_pairs(p)
+            return [q for q, e in mine if item(e) != _BROKEN]   # intact, incidence order
         return split_side(a, b, neighbours)
+
+    def _incident_pairs(self, p: int) -> list[tuple[int, int]]:
+        """(the other particle, the beam) of each beam at particle p, in incidence order."""
+        k = self.kernels
+        lo, hi = k.ptr_list[p], k.ptr_list[p + 1]
+        return list(zip(k.other[lo:hi].tolist(), k.incident[lo:hi].tolist()))
 
     # ------------------------------------------------------------------ one event
     def solve(self) -> tuple[np.ndarray, np.ndarray]:
@@ -354,9 +385,10 @@ class Predictor:
         laws' own forces added."""
         ev = self.kernels.evaluate(u, self.state.beam_state, self.inverse_p, TIE_TOL, self.state.props)
         self.evaluated_u = u                # what a law's add_forces may read (tdem.laws.bond)
-        for law in self.laws:
+        hooked = self._hooked
+        for law in hooked["add_forces"]:
             law.add_forces(self, ev)
-        for law in self.laws:
+        for law in hooked["revise"]:
             ev = law.revise(self, u, ev)
         return ev
 
@@ -373,7 +405,7 @@ class Predictor:
         if self.fragments.has_pin_forces():
             u_free = u.ravel()[self.dofmap.free]
             return _norm(f[self.dofmap.free] + self.fragments.pin_forces(u_free)) / norm
-        return math.sqrt(np.einsum("i,i,i", f, f, self._free_mask)) / norm
+        return math.sqrt(c_einsum("i,i,i", f, f, self._free_mask)) / norm
 
     def tracked_factor(self) -> Factor:
         """The factor, tracking the state's rhs array (again, if that array was replaced), with
@@ -411,13 +443,13 @@ class Predictor:
         st = self.state
         st.events += 1
         st.since_refactor += 1
-        force1 = float((evaluation.forces.ravel()[self.dofmap.fixed] * self._pattern_fixed).sum()) / \
-            self.pattern_scale
-        ev = Event(st.events, val, val * self.pattern_scale, val * force1, idx,
-                   np.zeros(0, dtype=np.int64), u, kind=best.name, eps=evaluation.eps,
-                   dth=evaluation.dth, lam=evaluation.lam)
+        # (np.add.reduce: what ndarray.sum calls, without its Python wrapper)
+        force1 = float(np.add.reduce(evaluation.forces.ravel()[self.dofmap.fixed] *
+                                     self._pattern_fixed)) / self.pattern_scale
+        ev = Event(st.events, val, val * self.pattern_scale, val * force1, idx, _NO_BEAMS, u,
+                   kind=best.name, eps=evaluation.eps, dth=evaluation.dth, lam=evaluation.lam)
         best.take(self, idx, ev)
-        for law in self.laws:
+        for law in self._hooked["after_step"]:
             law.after_step(self, ev)
         return ev
 
@@ -434,7 +466,12 @@ class Predictor:
         """Break the event's beams in order; a break after which nothing loaded is supported
         ends the list there (the event is marked disconnected)."""
         event.beams = beams
-        self._deferred = [] if len(beams) > 1 else None     # a batch: its breaks in one call
+        if len(beams) == 1:
+            self._deferred = None
+            if self.fragments.remove(int(beams[0])):
+                event.disconnected, event.cut = True, self.cut
+            return
+        self._deferred = []                                 # a batch: its breaks in one call
         for e in beams:
             if self.fragments.remove(int(e)):
                 event.disconnected, event.cut = True, self.cut
@@ -444,13 +481,15 @@ class Predictor:
 
     def downdate_axial(self, e: int, d_ea: float, numeric: bool = True) -> None:
         """K <- K - (d_ea / l) a a^T of beam e, a = (-n, +n) on its translations."""
-        nd, dim = self.dofmap.nd, self.model.dim
-        a = np.zeros(2 * nd)
-        n = self.model.lattice.beam_normal[e]
-        a[:dim], a[nd:nd + dim] = -n, n
-        a *= np.sqrt(d_ea / self.model.lattice.beam_length[e])
+        a = self._axial.get(e)
+        if a is None:                       # the beam's (-n, +n), made at its first step
+            nd, dim = self.dofmap.nd, self.model.dim
+            a = self._axial[e] = np.zeros(2 * nd)
+            n = self.model.lattice.beam_normal[e]
+            a[:dim], a[nd:nd + dim] = -n, n
+        a = a * math.sqrt(d_ea / self.model.lattice.beam_length[e])
         loc = self._beam_loc[e]
-        if loc.min() >= 0:                                  # no end dof imposed
+        if self._beam_free[e]:                              # no end dof imposed
             self.apply_downdate(loc, a[:, None], None, numeric)
             return
         dofs = beam_dofs(self.model, np.array([e]))[0]
@@ -494,8 +533,8 @@ class Predictor:
         against every rigid motion (_pin: isostatic springs that carry no force).
         """
         st = self.state
-        i, j = (int(x) for x in self.model.lattice.beam_nodes[e])
-        st.beam_state[e] = BROKEN
+        i, j = self._beam_ends[e]
+        st.beam_state[e] = _BROKEN
         t = perf_counter()
         side = self.side(i, j)
         st.timers["connectivity"] += perf_counter() - t
@@ -528,7 +567,7 @@ class Predictor:
         loc = self._beam_loc[e]
         ke = self.ke[e] * (share if share is not None else self._left(e))
         c = low_rank_factor(ke) if numeric else None
-        if loc.min() >= 0:                                  # no end dof imposed
+        if self._beam_free[e]:                              # no end dof imposed
             return loc, c, None
         free, fixed = loc >= 0, loc < 0
         dofs = beam_dofs(self.model, np.array([e]))[0]
@@ -541,8 +580,8 @@ class Predictor:
     def _left(self, e: int) -> float:
         """The share of its element matrix beam e still has (its stiffness now over its
         elastic one: saw-tooth stages halve it; 0 for a beam without stiffness)."""
-        ea = self.model.ea[e]
-        return float(self.state.ea[e] / ea) if ea and self.state.ea[e] != ea else 1.0
+        ea, now = self.model.ea[e], self.state.props[e, self._ea_column]
+        return float(now / ea) if ea and now != ea else 1.0
 
     def _pin(self, parts: np.ndarray) -> None:
         """Hold a part's free rigid motions by an isostatic set of springs (_register_pin)."""

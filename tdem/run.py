@@ -538,7 +538,8 @@ class FractureRun:
     def _record(self, ev) -> None:
         self.rows.append([ev.index, ev.load_factor, ev.displacement, ev.force, ev.beam])
         if not ev.disconnected:
-            self.broken_event[ev.beams] = ev.index
+            if len(ev.beams):
+                self.broken_event[ev.beams] = ev.index
         else:
             self.broken_event[ev.beams[:-1]] = ev.index
         new_peak = ev.force > self.peak[0]

@@ -51,8 +51,9 @@ def low_rank_factor(ke: np.ndarray, tol: float = 1e-13) -> np.ndarray:
     Returns (m, r), r = numerical rank (3 in 2D, 6 in 3D for a beam).
     """
     w, v = _eigh(ke)
-    keep = w > tol * max(w[-1], 1e-300)
-    return v[:, keep] * np.sqrt(w[keep])
+    # the eigenvalues come in increasing order: those above the threshold are the last ones
+    first = int(w.searchsorted(tol * max(w[-1], 1e-300), side="right"))
+    return v[:, first:] * np.sqrt(w[first:])
 
 
 try:                       # numpy's own gufunc of np.linalg.eigh, without its Python around it
@@ -66,7 +67,7 @@ def _eigh(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     converge (NaN from the gufunc) goes through np.linalg.eigh, which raises."""
     if _EIGH_LO is None or a.dtype != np.float64 or a.ndim != 2:
         return np.linalg.eigh(a)
-    w, v = _EIGH_LO(a, signature="d->dd")
+    w, v = _EIGH_LO(a)                  # float64: the gufunc's "d->dd" loop
     if not w[0] == w[0]:
         return np.linalg.eigh(a)
     return w, v

@@ -419,3 +419,23 @@ def test_no_core_is_free_for_the_second_thread_beside_busy_processes():
         for p in busy:
             p.kill()
             p.wait()
+
+
+def test_the_low_rank_factor_keeps_the_eigenpairs_above_its_threshold():
+    """C C^T = K_e with one column per eigenvalue above tol x the largest, bitwise the columns
+    numpy's eigh gives those eigenvalues (times their square roots), for beams' element
+    matrices and a matrix of lower rank."""
+    from tdem.solver import low_rank_factor
+    rng = np.random.default_rng(5)
+    mats = []
+    for rank in (1, 3, 6):
+        a = rng.normal(size=(6, rank))
+        mats.append(a @ a.T)
+    mats.append(np.zeros((6, 6)))
+    for ke in mats:
+        w, v = np.linalg.eigh(ke)
+        keep = w > 1e-13 * max(w[-1], 1e-300)
+        c = low_rank_factor(ke)
+        assert np.array_equal(c, v[:, keep] * np.sqrt(w[keep]))
+        np.testing.assert_allclose(c @ c.T, ke, atol=1e-12 * max(1.0, np.abs(ke).max()))
+    assert [low_rank_factor(m).shape[1] for m in mats] == [1, 3, 6, 0]

@@ -157,3 +157,51 @@ def test_the_kept_switch_strains_and_rhs_norm_are_those_computed_afresh():
         versions.add(version)
     assert len(versions) > 1                           # the rhs did change along the way
     assert pred.state.yield_stage.sum() == 30
+
+
+@pytest.mark.parametrize("e_h", [E_H, 0.0])
+def test_a_step_in_floats_is_the_array_functions_bitwise(e_h):
+    """A secant step's values from the table of switch factors in floats (the steel law's step)
+    are those of secant_ratio and yield_switch_strain bit for bit, whether these are called for
+    the step's two stages, for one stage or for every stage at once."""
+    from tdem.beams import secant_at, switch_factors
+    eps_y, h = F_Y / E_S, e_h / E_S
+    f = switch_factors(400)
+    every = np.arange(400)
+    all_ratio, all_switch = secant_ratio(every, eps_y, h), yield_switch_strain(every, eps_y)
+    for k in range(399):
+        pair = np.array([k, k + 1])
+        ratio, switch = secant_ratio(pair, eps_y, h), yield_switch_strain(pair, eps_y)
+        s_k = 1.0 if k == 0 else secant_at(eps_y * f[k], eps_y, h)
+        assert s_k == ratio[0] == all_ratio[k]
+        assert secant_at(eps_y * f[k + 1], eps_y, h) == ratio[1] == all_ratio[k + 1]
+        assert eps_y * f[k + 1] == switch[1] == all_switch[k + 1] == \
+            yield_switch_strain(np.array([k + 1]), eps_y)[0]
+
+
+def test_the_kept_first_reached_search_is_first_reached():
+    """FirstReached (the steel law's search, its arrays kept) against first_reached and a brute
+    force over the items: the same lambda and item, with rates of zero, exact ties and ties
+    within the tolerance."""
+    from tdem.laws.base import TIE_TOL, FirstReached, first_reached
+    rng = np.random.default_rng(3)
+    for trial in range(200):
+        n = int(rng.integers(1, 40))
+        items = np.sort(rng.choice(500, n, replace=False))
+        values = rng.normal(size=500) * 1e-3
+        target = 1e-3 * (1.0 + rng.random(n))
+        if trial % 4 == 1:
+            values[items[rng.integers(0, n, 3)]] = 0.0            # rates of zero
+        if trial % 4 == 2 and n > 2:                               # an exact tie, a near one
+            values[items[-1]], target[-1] = values[items[0]], target[0]
+            target[1] = target[0] * abs(values[items[1]] / values[items[0]]) * (1 + TIE_TOL / 4)
+        if trial % 4 == 3:
+            values[items] = 0.0                                    # none can
+        rate = np.abs(values[items])
+        got = FirstReached(items)(target, values)
+        assert got == first_reached(target, rate, items)
+        lam = [t / r if r > 0 else np.inf for t, r in zip(target, rate)]
+        low = min(lam)
+        want = (np.inf, -1) if low == np.inf else \
+            (low, min(int(i) for i, x in zip(items, lam) if x <= low * (1 + TIE_TOL)))
+        assert got == want

@@ -23,6 +23,36 @@ def first_reached(target: np.ndarray, rate: np.ndarray, items: np.ndarray) -> tu
     return low, int(items[lam <= low * (1.0 + TIE_TOL)].min())
 
 
+class FirstReached:
+    """``first_reached`` over a fixed array of ``items`` (sorted, distinct) whose rates are the
+    absolute values of a per-item quantity taken from a larger array: the same (lambda, item),
+    with its scratch arrays kept between calls and fewer numpy calls (the smallest item within
+    the tie tolerance is the first one, the items being sorted)."""
+
+    def __init__(self, items: np.ndarray) -> None:
+        self.items = items
+        self._lam, self._ok = np.empty(len(items)), np.empty(len(items), dtype=bool)
+
+    def __call__(self, target: np.ndarray, values: np.ndarray) -> tuple[float, int]:
+        """first_reached(target, |values[items]|, items)."""
+        items = self.items
+        if not len(items):
+            return np.inf, -1
+        lam, ok = self._lam, self._ok
+        rate = np.absolute(values[items])
+        if np.minimum.reduce(rate) > 0.0:           # every rate > 0 (and none nan)
+            np.divide(target, rate, out=lam)
+        else:
+            np.greater(rate, 0.0, out=ok)
+            lam.fill(np.inf)
+            np.divide(target, rate, out=lam, where=ok)
+        low = float(lam[lam.argmin()])
+        if not low < np.inf:                        # inf or nan: none can
+            return np.inf, -1
+        np.less_equal(lam, low * (1.0 + TIE_TOL), out=ok)
+        return low, int(items[ok.argmax()])
+
+
 class Law:
     """One law of the event loop (module docstring). Class attributes:
 

@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..beams import secant_ratio, yield_switch_strain
-from .base import Law, first_reached, register
+from ..beams import secant_at, switch_factors, yield_switch_strain
+from .base import FirstReached, Law, register
 
 OP_YIELD = 3
 
@@ -29,15 +29,16 @@ class Steel(Law):
         self._eps_y = pred.model.yield_strain[self.beams]
         self._slot = {int(e): k for k, e in enumerate(self.beams)}   # beam -> its place in beams
         self._target = None     # switch strains of beams at their stages, kept by step
+        self._reached = FirstReached(self.beams)     # first_reached over the steel beams
+        self._factors: list[float] = []   # switch_factors, extended as the stages grow
 
     def summary(self) -> dict:
         return {"steel_yielded": int(np.sum(self.pred.state.yield_stage > 0))}
 
     def candidate(self, pred, ev) -> tuple[float, int]:
-        b = self.beams
         if self._target is None:
-            self._target = yield_switch_strain(pred.state.yield_stage[b], self._eps_y)
-        return first_reached(self._target, np.abs(ev.eps[b]), b)
+            self._target = yield_switch_strain(pred.state.yield_stage[self.beams], self._eps_y)
+        return self._reached(self._target, ev.eps)
 
     def take(self, pred, item: int, event) -> None:
         self.step(pred, item, True)
@@ -49,15 +50,22 @@ class Steel(Law):
     def step(self, pred, e: int, numeric: bool) -> None:
         """Steel beam e takes its next secant: EA from s_k to s_(k+1) times its elastic EA."""
         m, st = pred.model, pred.state
-        k = int(st.yield_stage[e])
-        ratios = secant_ratio(np.array([k, k + 1]), m.yield_strain[e], m.hardening[e])
-        d_ea = m.ea[e] * (ratios[0] - ratios[1])
-        st.yield_stage[e] = k + 1
-        st.ea[e] = m.ea[e] * ratios[1]
+        stage = st.law_arrays["yield_stage"]
+        k = int(stage[e])
+        if k + 2 > len(self._factors):
+            self._factors = switch_factors(2 * k + 64)
+        # secant_ratio at stages k and k + 1 and the switch strain of stage k + 1 (the beam's
+        # next), in floats: bitwise the elementwise array functions' values
+        eps_y, h = float(m.yield_strain[e]), float(m.hardening[e])
+        switch = eps_y * self._factors[k + 1]
+        s_k = 1.0 if k == 0 else secant_at(eps_y * self._factors[k], eps_y, h)
+        s_next = secant_at(switch, eps_y, h)
+        d_ea = m.ea[e] * (s_k - s_next)
+        stage[e] = k + 1
+        st.ea[e] = m.ea[e] * s_next
         st.ops.append((OP_YIELD, e))
-        if self._target is not None:        # the beam's next switch strain (elementwise: bitwise
-            i = self._slot[e]                # the same as the call over every steel beam)
-            self._target[i] = yield_switch_strain(st.yield_stage[e:e + 1], self._eps_y[i:i + 1])[0]
+        if self._target is not None:
+            self._target[self._slot[e]] = switch
         pred.downdate_axial(e, d_ea, numeric)
 
     @classmethod
