@@ -602,14 +602,13 @@ class FractureRun:
         write(io.write_npz, self.out / "snapshots" / f"snapshot_{tag}.npz", event=ev.index,
               load_factor=ev.load_factor, u1=ev.u1.copy(), beam_state=state,
               broken_event=broken_event, pinned=pred.state.pinned.copy())
-        sec = self._sections(pred, ev, state)
-        nodal = forces.nodal_forces(lat, sec, u)
-        self._reactions(ev, nodal)
         vtu = (self.out / "vtu", tag, self.pipe, u, state, ev.eps * ev.load_factor,
-               ev.dth * ev.load_factor, sec, nodal) if self.pipe.scene.output.vtu else None
-        # the crack table (output only) and the VTU files that show it: on the writer's thread,
-        # in order, so each checkpoint job after it finds its rows
-        write(self._cracks, lat, u, broken, broken_event, ev.index, self.final, vtu)
+               ev.dth * ev.load_factor) if self.pipe.scene.output.vtu else None
+        # the sections, nodal forces and reactions, the crack table (output only) and the VTU
+        # files that show them: on the writer's thread, in order, so each checkpoint job after
+        # it finds its rows
+        write(self._snapshot_outputs, ev.index, ev.load_factor, self._sections(pred, ev, state),
+              u, self._snapshot_events(), lat, broken, broken_event, self.final, vtu)
         if vtu is not None:
             broke = self.broken_event[self.broken_event > 0]
             first = int(broke.min()) if len(broke) else None     # snapshots after it have cracks
@@ -619,6 +618,20 @@ class FractureRun:
                 if first is not None and k > first:
                     entries.append((k, 1, f"vtu/cracks_{k:07d}.vtu"))
             write(io.write_pvd, self.out / "tdem.pvd", entries)
+
+    def _snapshot_outputs(self, index: int, load_factor: float, sections: tuple, u, events: list,
+                          lat, broken, broken_event, final: list | None, vtu) -> None:
+        """A snapshot's outputs from its arrays: the sections (``sections``: forces.sections'
+        arguments after the model), the nodal forces, the reactions and reactions.csv (the rows
+        of ``events``), then the crack table and the VTU files (``_cracks``; ``vtu``: the first
+        arguments of write_vtu_snapshot before the sections, or None)."""
+        sec = forces.sections(self.pipe.model, *sections)
+        nodal = forces.nodal_forces(lat, sec, u)
+        self.reactions[index] = forces.reaction_rows(index, load_factor, self.regions, nodal)
+        rows = [r for k in events for r in self.reactions.get(k, [])]
+        io.atomic_write(self.out / REACTIONS, forces.reactions_csv(rows))
+        self._cracks(lat, u, broken, broken_event, index, final,
+                     None if vtu is None else vtu + (sec, nodal))
 
     def _cracks(self, lat, u, broken, broken_event, index: int, final: list | None, vtu) -> None:
         """A snapshot's crack table: a periodic one's rows appended to crack_rows, a final one's
@@ -642,9 +655,10 @@ class FractureRun:
     def _snapshot_events(self) -> list[int]:
         return self.snapshots + ([self.final[0]] if self.final else [])
 
-    def _sections(self, pred, ev, state: np.ndarray) -> forces.Sections:
-        """The sections the event's unit solution was solved with: the predictor's, less the
-        secant or saw-tooth step the event (or an event taken after it but not recorded) made."""
+    def _sections(self, pred, ev, state: np.ndarray) -> tuple:
+        """forces.sections' arguments after the model (copies) for the sections the event's unit
+        solution was solved with: the predictor's, less the secant or saw-tooth step the event
+        (or an event taken after it but not recorded) made."""
         model = self.pipe.model
         stage = pred.state.yield_stage.copy() if model.yield_strain is not None else None
         tooth = pred.state.tooth.copy() if model.soften is not None else None
@@ -657,14 +671,8 @@ class FractureRun:
                 tooth[e.beam] -= 1
             if e.kind == "bond" and slip is not None:
                 slip[pred.law("bond").link_of[e.beam]] -= 1
-        contact = pred.state.contact if self.pipe.scene.analysis.contact != "none" else None
-        return forces.sections(model, state, stage, tooth, contact, slip)
-
-
-    def _reactions(self, ev, nodal: np.ndarray) -> None:
-        """reactions.csv with this snapshot's rows (the file holds the listed snapshots only)."""
-        self.reactions[ev.index] = forces.reaction_rows(ev.index, ev.load_factor, self.regions, nodal)
-        self._write_reactions()
+        contact = pred.state.contact.copy() if self.pipe.scene.analysis.contact != "none" else None
+        return state, stage, tooth, contact, slip
 
     def _write_reactions(self) -> None:
         rows = [r for k in self._snapshot_events() for r in self.reactions.get(k, [])]
