@@ -259,6 +259,9 @@ def _f64(a: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(a, dtype=np.float64)
 
 
+_F64 = np.dtype(np.float64)
+
+
 class BeamKernels:
     """The per-event kernels bound to one model's arrays, packed for the event kernel
     (int32/float64, contiguous; see event_kernel). ``props`` holds the model's sections and
@@ -339,7 +342,9 @@ class BeamKernels:
         res[-RES_TAIL] = rel_tol
         self.eps, self.dth, self.lam = res[:b], res[b:2 * b], res[2 * b:3 * b]
         serial = self.serial
-        args = (_f64(u), self.topo, props, state, res, self._ends, out)
+        if u.dtype is not _F64 or not u.flags.c_contiguous:
+            u = _f64(u)
+        args = (u, self.topo, props, state, res, self._ends, out)
         if serial is not None:
             launch(event_kernel(self.dim, serial, bool(inverse_p)), args)
         else:                               # still timing both loop modes

@@ -322,6 +322,9 @@ class Predictor:
             if mine is None:
                 mine = pairs[p] = self._incident_pairs(p)
             return [q for q, e in mine if item(e) != _BROKEN]   # intact, incidence order
+        near = set(neighbours(a))
+        if b in near or not near.isdisjoint(neighbours(b)):
+            return None                 # linked by another beam or through a common neighbour
         return split_side(a, b, neighbours)
 
     def _incident_pairs(self, p: int) -> list[tuple[int, int]]:
@@ -369,15 +372,16 @@ class Predictor:
 
     def _solve_once(self):
         st = self.state
+        timers = st.timers
         t = perf_counter()
         u = self.dofmap.pattern.copy()           # the imposed unit values; the solve fills the rest
         if self.tracked_factor().solution_into(u, self._free32):
             raise NumericalError(f"non-finite displacement at event {st.events + 1}")
-        st.timers["solve"] += perf_counter() - t
+        t1 = perf_counter()
+        timers["solve"] += t1 - t
         u = u.reshape(-1, self.dofmap.nd)
-        t = perf_counter()
         ev = self.evaluate(u)
-        st.timers["kernels"] += perf_counter() - t
+        timers["kernels"] += perf_counter() - t1
         return u, ev, self.residual(ev.forces, u)
 
     def evaluate(self, u: np.ndarray):

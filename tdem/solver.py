@@ -52,7 +52,7 @@ def low_rank_factor(ke: np.ndarray, tol: float = 1e-13) -> np.ndarray:
     """
     w, v = _eigh(ke)
     # the eigenvalues come in increasing order: those above the threshold are the last ones
-    first = int(w.searchsorted(tol * max(w[-1], 1e-300), side="right"))
+    first = int(w.searchsorted(tol * max(w.item(-1), 1e-300), side="right"))
     return v[:, first:] * np.sqrt(w[first:])
 
 
@@ -68,7 +68,8 @@ def _eigh(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     if _EIGH_LO is None or a.dtype != np.float64 or a.ndim != 2:
         return np.linalg.eigh(a)
     w, v = _EIGH_LO(a)                  # float64: the gufunc's "d->dd" loop
-    if not w[0] == w[0]:
+    first = w.item(0)
+    if not first == first:
         return np.linalg.eigh(a)
     return w, v
 

@@ -46,11 +46,12 @@ class FirstReached:
             np.greater(rate, 0.0, out=ok)
             lam.fill(np.inf)
             np.divide(target, rate, out=lam, where=ok)
-        low = float(lam[lam.argmin()])
+        k = int(lam.argmin())                       # the first smallest
+        low = lam.item(k)
         if not low < np.inf:                        # inf or nan: none can
             return np.inf, -1
         np.less_equal(lam, low * (1.0 + TIE_TOL), out=ok)
-        return low, int(items[ok.argmax()])
+        return low, items.item(int(ok.argmax()))
 
 
 class Law:
