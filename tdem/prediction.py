@@ -215,7 +215,7 @@ class Predictor:
         self._beam_ends = model.lattice.beam_nodes.tolist()          # (i, j) of each beam
         self._ea_column = model.dim + P_EA                           # the props column of EA
         self._axial: dict[int, np.ndarray] = {}      # downdate_axial's unit vectors, by beam
-        self._incidences: list = [None] * model.lattice.particle_count   # side's, made as needed
+        self._incidences: list | None = None          # side's, made at its first call
         self._free32 = dofmap.free.astype(np.int32)         # where the solve writes into u
         self._free_mask = np.zeros(dofmap.pattern.size)     # 1.0 on the free dofs
         self._free_mask[dofmap.free] = 1.0
@@ -314,24 +314,23 @@ class Predictor:
     def side(self, a: int, b: int) -> np.ndarray | None:
         """After a removal: None if a and b are still linked, else the smaller side's particles
         (``split_side`` over the intact beams)."""
-        state, pairs = self.state.beam_state, self._incidences
-        item = state.item
+        if self._incidences is None:
+            self._incidences = self._incident_pairs()
+        pairs, item = self._incidences, self.state.beam_state.item
 
         def neighbours(p: int) -> list:
-            mine = pairs[p]
-            if mine is None:
-                mine = pairs[p] = self._incident_pairs(p)
-            return [q for q, e in mine if item(e) != _BROKEN]   # intact, incidence order
+            return [q for q, e in pairs[p] if item(e) != _BROKEN]   # intact, incidence order
         near = set(neighbours(a))
         if b in near or not near.isdisjoint(neighbours(b)):
             return None                 # linked by another beam or through a common neighbour
         return split_side(a, b, neighbours)
 
-    def _incident_pairs(self, p: int) -> list[tuple[int, int]]:
-        """(the other particle, the beam) of each beam at particle p, in incidence order."""
+    def _incident_pairs(self) -> list[list[tuple[int, int]]]:
+        """Per particle, (the other particle, the beam) of each beam at it, in incidence order."""
         k = self.kernels
-        lo, hi = k.ptr_list[p], k.ptr_list[p + 1]
-        return list(zip(k.other[lo:hi].tolist(), k.incident[lo:hi].tolist()))
+        pairs = list(zip(k.other.tolist(), k.incident.tolist()))
+        ptr = k.ptr_list
+        return [pairs[lo:hi] for lo, hi in zip(ptr[:-1], ptr[1:])]
 
     # ------------------------------------------------------------------ one event
     def solve(self) -> tuple[np.ndarray, np.ndarray]:
