@@ -568,7 +568,8 @@ class Predictor:
         them (None when not ``numeric``), and the change of the rhs on those rows (None when no
         end dof of the beam is imposed)."""
         loc = self._beam_loc[e]
-        ke = self.ke[e] * (share if share is not None else self._left(e))
+        share = share if share is not None else self._left(e)
+        ke = self.ke[e] if share == 1.0 else self.ke[e] * share     # (times 1.0: the same bits)
         c = low_rank_factor(ke) if numeric else None
         if self._beam_free[e]:                              # no end dof imposed
             return loc, c, None
