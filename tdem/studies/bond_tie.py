@@ -12,8 +12,10 @@ import numpy as np
 
 from .. import io, metrics
 from ..bond import steel_nodes
+from ..references import transformed_axial_stiffness
 from ..results import read_curve, read_lattice, read_summary, snapshot_files
 from . import members
+from .variants import layer_length
 
 WIDTHS = (0.05e-3, 0.10e-3)        # crack count thresholds (m)
 
@@ -41,7 +43,9 @@ def tie_seed(out: str | Path, ref: dict, strain: float, eps_cr: float, scene=Non
     """One seed's run folder at the snapshot nearest ``strain``: first cracking (N), cracks,
     mean spacing (m), w_max and EC2's w_k (m), k_t (tdem.studies.members.tie_seed), the share of
     intact concrete (``intact_share``), the crack counts at the widths of ``WIDTHS``, and the
-    run's events and seconds per event; with ``scene``, the cracks' widths in the bars' cover
+    run's events and seconds per event, the first event's stiffness k0 (N/m) and its ratio to the
+    transformed section's (E_c A_c + (E_s - E_c) A_s) / L_n (L_n between the first and last grid
+    layers: where the supports and the load act); with ``scene``, the cracks' widths in the bars' cover
     zone too (tdem.crack_cover: "w_cover", "ratio_cover" = w_cover / w_k, "n_cover", "s_cover")."""
     out = Path(out)
     seed = members.tie_seed(out, ref, (strain,), scene=scene)
@@ -52,7 +56,8 @@ def tie_seed(out: str | Path, ref: dict, strain: float, eps_cr: float, scene=Non
     counts = [len(metrics.axial_cracks(lat, u, ref["f_t"] / ref["E_c"], w_min=w, merge_gaps=2)[0])
               for w in WIDTHS]
     summary = read_summary(out)
-    return {"F_cr": seed["F_cr"], "strain": st["strain"], "n": st["n"], "s_mean": st["s_mean"],
+    k_tr = transformed_axial_stiffness(ref["E_c"], ref["A_c"], ref["E_s"], ref["A_s"], layer_length(lat))
+    return {"F_cr": seed["F_cr"], "k0": seed["k0"], "k0_ratio": seed["k0"] / k_tr, "strain": st["strain"], "n": st["n"], "s_mean": st["s_mean"],
             "w_max": st["w_max"], "w_k": st["w_k"], "ratio": st["w_max"] / st["w_k"], "k_t": st["k_t"],
             "intact": intact_share(lat, u, eps_cr), "n_05": counts[0], "n_10": counts[1],
             "events": summary["events"], "per_event": summary["seconds_per_event"],

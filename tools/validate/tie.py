@@ -39,7 +39,8 @@ NAME = 'name = "mivelaz-tie-fine"'
 LINK = 'link = "composite"\n'
 STRAIN = 1.0e-3
 VARIANTS = {"rigid": "rigid bond", "slip": "slip bond", "parallel": "rigid bond, parallel link"}
-TARGETS = {"s_mean": (0.8, 1.2), "ratio": (0.75, 1.25), "ratio_cover": (0.75, 1.25), "k_t": (0.45, 0.75),
+TARGETS = {"k0_ratio": (0.95, 1.05), "s_mean": (0.8, 1.2), "ratio": (0.75, 1.25), "ratio_cover": (0.75, 1.25),
+           "k_t": (0.45, 0.75),
            "F_cr": (0.93, 1.07)}
 
 
@@ -102,6 +103,9 @@ def table(stats: dict, ref: dict, seeds: dict) -> str:
             ("EC2 w_k (mm)", {b: fmt(stats[b]["w_k"], 1e3) for b in stats}, "", None),
             ("k_t", {b: fmt(stats[b]["k_t"], digits=2) for b in stats}, "0.45 to 0.75 (EC2: 0.6 short-term)",
              ("k_t", 1.0)),
+            ("pre-cracking stiffness k0 (GN/m); over the transformed section (E_c A_c + (E_s - E_c) A_s) / L_n",
+             {b: fmt(stats[b]["k0"], 1e-9, 3) + "; " + fmt(stats[b]["k0_ratio"], digits=3) for b in stats},
+             "within 5 %", ("k0_ratio", 1.0)),
             ("first cracking (kN)", {b: fmt(stats[b]["F_cr"], 1e-3, 0) for b in stats},
              f"f_t (A_c + (n - 1) A_s) = {ref['F_tr'] / 1e3:.0f}, within 7 %", ("F_cr", ref["F_tr"])),
             ("cracks (tdem.metrics.tie_stage)", {b: fmt(stats[b]["n"], digits=1) for b in stats}, "", None),
