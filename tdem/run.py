@@ -628,8 +628,7 @@ class FractureRun:
         sec = forces.sections(self.pipe.model, *sections)
         nodal = forces.nodal_forces(lat, sec, u)
         self.reactions[index] = forces.reaction_rows(index, load_factor, self.regions, nodal)
-        rows = [r for k in events for r in self.reactions.get(k, [])]
-        io.atomic_write(self.out / REACTIONS, forces.reactions_csv(rows))
+        io.atomic_write(self.out / REACTIONS, self._reactions_text(events))
         self._cracks(lat, u, broken, broken_event, index, final,
                      None if vtu is None else vtu + (sec, nodal))
 
@@ -674,9 +673,12 @@ class FractureRun:
         contact = pred.state.contact.copy() if self.pipe.scene.analysis.contact != "none" else None
         return state, stage, tooth, contact, slip
 
+    def _reactions_text(self, events: list[int]) -> str:
+        """reactions.csv holding the rows of the snapshots ``events``."""
+        return forces.reactions_csv([r for k in events for r in self.reactions.get(k, [])])
+
     def _write_reactions(self) -> None:
-        rows = [r for k in self._snapshot_events() for r in self.reactions.get(k, [])]
-        self._write(io.atomic_write, self.out / REACTIONS, forces.reactions_csv(rows))
+        self._write(io.atomic_write, self.out / REACTIONS, self._reactions_text(self._snapshot_events()))
 
     def _drop_stale_snapshots(self) -> None:
         keep = {f"{k:07d}" for k in self._snapshot_events()}
