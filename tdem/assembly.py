@@ -94,7 +94,7 @@ def element_stack(model: Model) -> np.ndarray:
     """Element matrices of every beam (B, 2 nd, 2 nd)."""
     lat = model.lattice
     ke = element_matrices(lat.dim, lat.beam_normal, lat.beam_length, model.ea, model.ei, model.gj)
-    if model.bond is not None:                      # zero-length bond links: their other springs (tdem.bond)
+    if model.bond is not None:                      # bond links: all their stiffness (tdem.bond), at their stages
         ke[model.bond.beams] += model.bond.element_matrices(lat.dim)
     return ke
 

@@ -1,5 +1,5 @@
-"""Bond-slip of bars (``[[rebar]] bond = "slip"``): steel nodes beside the bar particles, joined to
-them by zero-length bond links that carry Model Code 2010's tau(s) along the bar (docs/model.md,
+"""Bond-slip of bars (``[[rebar]] bond = "slip"``) and embedded bars: steel nodes joined to the
+concrete particles by zero-length bond links that carry Model Code 2010's tau(s) along the bar (docs/model.md,
 "Bond slip").
 
 With ``bond = "rigid"`` (the paper's, the default) a bar's steel beams join the concrete particles
@@ -12,13 +12,15 @@ as the engine carries yielding steel (tdem.laws.bond): at stage k a link has the
 (s_k, tau(s_k)), and when its slip |(u_steel - u_concrete) . t| reaches s_k it takes the next
 one, a rank-1 downdate of K along t, at the exact load factor s_k / |slip per unit load factor|.
 
-The link is a beam of the lattice of length l and normal t whose EA is its axial secant times l:
-the beams' element matrix (EI = GJ = 0) is then exactly its axial spring, and the event state's
-sections carry its stage as they carry a steel beam's. The springs across the bar and on the
-rotations are the link's own (``BondLinks.element_matrices``, ``BondLinks.forces``).
+The link is a beam of the lattice (length l, normal t) with no section in the kernels: its
+element matrix B^T D B (``BondLinks.element_matrices``) and its forces are the host's. With
+``link = "embedded"`` (tdem.lattice.add_embedded_bars) the node sits on the bar where it
+crosses the particle's cell, and the link acts on the particle's rigid arm r = x_node -
+x_particle; beside a bar particle r = 0.
 
 Plain numpy: the per-link arrays (``BondLinks``), the law and its discretisation (``BondLaw``),
-the link matrices and forces; the lattice surgery is tdem.lattice.add_steel_nodes.
+the link matrices and forces; the lattice surgery is tdem.lattice.add_steel_nodes and
+add_embedded_bars.
 """
 from __future__ import annotations
 
@@ -98,9 +100,17 @@ class BondLinks:
     slips: np.ndarray = field(repr=False)     # (R, K)
     secants: np.ndarray = field(repr=False)   # (R, K)
 
+    arm: np.ndarray | None = field(default=None, repr=False)    # (L, d) x_node - x_particle (None: 0)
+    stage: np.ndarray | None = field(default=None, repr=False)  # (L,) each link's stage (None: 0)
+
     @property
     def count(self) -> int:
         return len(self.beams)
+
+    def at(self, stage: np.ndarray) -> "BondLinks":
+        """These links with their axial secants at ``stage`` (element_matrices, forces)."""
+        from dataclasses import replace
+        return replace(self, stage=np.asarray(stage))
 
     def axial(self, stage: np.ndarray) -> np.ndarray:
         """(L,) the axial stiffness of each link at its ``stage`` (N/m)."""
@@ -116,34 +126,69 @@ class BondLinks:
         k = np.minimum(stage, self.slips.shape[1] - 1)
         return self.slips[self.law, k]
 
-    def axial_ea(self, stage: np.ndarray) -> np.ndarray:
-        """(L,) the EA of each link's beam at ``stage``: its axial stiffness times its length (N)."""
-        return self.axial(stage) * self.length
+    def current(self) -> np.ndarray:
+        """(L,) the axial stiffness of each link at its own stage (N/m)."""
+        return self.axial(np.zeros(self.count, dtype=np.int64) if self.stage is None else self.stage)
 
-    def element_matrices(self, dim: int) -> np.ndarray:
-        """(L, 2 nd, 2 nd): the springs besides the axial one, [[S, -S], [-S, S]] with
-        S = k_n (I - t t^T) on the translations and k_r I on the rotations (a spring of zero
-        length: no rigid motion strains it)."""
+    def kinematics(self, dim: int) -> np.ndarray:
+        """(L, nd, 2 nd) B: the link's relative motion (translations, then rotations) from its
+        end dofs (particle, steel node). The translation is the node's less that of the
+        particle's point on the bar, u_p + theta_p x r with the rigid arm r = x_node -
+        x_particle: B u_e = (u_n - u_p - theta_p x r, theta_n - theta_p), zero for every rigid
+        motion of the two."""
+        nd = 3 if dim == 2 else 6
+        nr = nd - dim
+        b = np.zeros((self.count, nd, 2 * nd))
+        eye_t, eye_r = np.eye(dim), np.eye(nr)
+        b[:, :dim, :dim], b[:, :dim, nd:nd + dim] = -eye_t, eye_t
+        b[:, dim:, dim:nd], b[:, dim:, nd + dim:] = -eye_r, eye_r
+        if self.arm is not None:
+            r = self.arm
+            if dim == 2:                        # theta x r = theta (-r_y, r_x)
+                b[:, 0, 2], b[:, 1, 2] = r[:, 1], -r[:, 0]
+            else:                               # theta x r = -[r]x theta
+                b[:, 0, 4], b[:, 0, 5] = -r[:, 2], r[:, 1]
+                b[:, 1, 3], b[:, 1, 5] = r[:, 2], -r[:, 0]
+                b[:, 2, 3], b[:, 2, 4] = -r[:, 1], r[:, 0]
+        return b
+
+    def springs(self, dim: int) -> np.ndarray:
+        """(L, nd, nd) D: k_a t t^T + k_n (I - t t^T) on the relative translation (k_a the axial
+        secant at the links' stage), k_r I on the relative rotation."""
         nd = 3 if dim == 2 else 6
         t = self.tangent
         tt = t[:, :, None] * t[:, None, :]
-        s = np.zeros((self.count, nd, nd))
-        s[:, :dim, :dim] = self.k_normal[:, None, None] * (np.eye(dim)[None] - tt)
+        d = np.zeros((self.count, nd, nd))
+        d[:, :dim, :dim] = self.current()[:, None, None] * tt + \
+            self.k_normal[:, None, None] * (np.eye(dim)[None] - tt)
         r = np.arange(dim, nd)
-        s[:, r, r] = self.k_rot[:, None]
-        return np.block([[s, -s], [-s, s]])
+        d[:, r, r] = self.k_rot[:, None]
+        return d
 
-    def forces(self, u: np.ndarray, nodes: np.ndarray) -> np.ndarray:
-        """(L, nd) the force and moment the springs of ``element_matrices`` apply to each steel
-        node (its particle gets the opposite), for displacements u (N, nd); ``nodes`` (L, 2) the
-        links' particle and node. The axial force is the beam's (its EA)."""
+    def element_matrices(self, dim: int) -> np.ndarray:
+        """(L, 2 nd, 2 nd): each link's B^T D B (kinematics, springs): a spring of zero length
+        at the bar, on the particle's rigid arm (no rigid motion strains it)."""
+        b = self.kinematics(dim)
+        return np.einsum("lji,ljk,lkm->lim", b, self.springs(dim), b)
+
+    def along(self, dim: int) -> np.ndarray:
+        """(L, 2 nd) B^T (t, 0): the slip's gradient on the link's end dofs (a step's downdate
+        vector)."""
+        t = np.zeros((self.count, 3 if dim == 2 else 6))
+        t[:, :dim] = self.tangent
+        return np.einsum("lji,lj->li", self.kinematics(dim), t)
+
+    def slip_and_forces(self, u: np.ndarray, nodes: np.ndarray,
+                        b: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """((L,) the slip t . (u_n - u_p - theta_p x r), (L, 2 nd) K_e u_e: the forces and moments
+        of each link on its particle and steel node) for displacements u (N, nd); ``nodes``
+        (L, 2) the links' particle and node; ``b`` their kinematics, when the caller has it."""
         dim = self.tangent.shape[1]
-        d = u[nodes[:, 1]] - u[nodes[:, 0]]
-        along = np.einsum("ij,ij->i", d[:, :dim], self.tangent)
-        out = np.empty_like(d)
-        out[:, :dim] = -self.k_normal[:, None] * (d[:, :dim] - along[:, None] * self.tangent)
-        out[:, dim:] = -self.k_rot[:, None] * d[:, dim:]
-        return out
+        b = self.kinematics(dim) if b is None else b
+        ue = u[nodes].reshape(len(nodes), -1)
+        rel = np.einsum("lij,lj->li", b, ue)
+        return (np.einsum("li,li->l", rel[:, :dim], self.tangent),
+                np.einsum("lji,ljk,lk->li", b, self.springs(dim), rel))
 
 
 def bar_law(bar) -> BondLaw:
@@ -170,20 +215,28 @@ def steel_nodes(lat) -> np.ndarray:
 
 
 def build_bond_links(lat, bars) -> BondLinks | None:
-    """The BondLinks of a lattice's bond beams (None when it has none): per slipping bar its law,
-    contact areas pi phi l, k_n = E_s pi l (a steel layer one diameter thick over the contact
-    area, per unit of its thickness: stiff against the concrete links), k_r = k_n phi^2."""
-    from .lattice import KIND_BOND
+    """The BondLinks of a lattice's bond beams (None when it has none): per linked bar (slipping,
+    or embedded with rigid bond) its law, contact areas pi phi l, k_n = E_s pi l (a steel layer
+    one diameter thick over the contact area, per unit of its thickness: stiff against the
+    concrete links), k_r = k_n phi^2, the rigid arm r = x_node - x_particle (0 for the steel
+    nodes beside bar particles). A rigid embedded bar's links are as stiff along the bar as
+    across it (one stage, k_a = k_n)."""
+    from .lattice import KIND_BOND, linked_bars
     beams = np.flatnonzero(lat.beam_kind == KIND_BOND)
     if not len(beams):
         return None
-    from .lattice import slip_bars
-    which = slip_bars(bars)
-    laws = [bar_law(bars[b]) for b in which]
-    tables = [(law.breakpoints(), law.secants()) for law in laws]
+    which = linked_bars(bars)
+    tables = []
+    for b in which:
+        bar = bars[b]
+        if bar.bond == "slip":
+            law = bar_law(bar)
+            tables.append((law.breakpoints(), law.secants()))
+        else:                                   # k_a = pi phi l secant = k_n = E_s pi l
+            tables.append((np.array([np.inf]), np.array([bar.E / bar.diameter])))
     width = max(len(s) for s, _ in tables)
-    slips = np.full((len(laws), width), np.inf)
-    secants = np.zeros((len(laws), width))
+    slips = np.full((len(which), width), np.inf)
+    secants = np.zeros((len(which), width))
     for r, (s, k) in enumerate(tables):
         slips[r, : len(s) - 1] = s[:-1]           # the last stage takes no further step
         secants[r, : len(k)] = k
@@ -195,5 +248,7 @@ def build_bond_links(lat, bars) -> BondLinks | None:
     e_s = np.array([bars[b].E for b in bar])
     length = lat.beam_length[beams]
     k_n = e_s * np.pi * length
+    ends = lat.beam_nodes[beams]
+    arm = lat.points[ends[:, 1]] - lat.points[ends[:, 0]]
     return BondLinks(beams, row[bar], lat.beam_normal[beams], length, np.pi * phi * length, k_n,
-                     k_n * phi ** 2, slips, secants)
+                     k_n * phi ** 2, slips, secants, arm=arm)

@@ -39,7 +39,7 @@ class Sections:
     ei: np.ndarray
     gj: np.ndarray
     contact_ea: np.ndarray          # (B,) EA of broken beams in contact, 0 elsewhere
-    bond: object = None             # tdem.bond.BondLinks (bond = "slip": their springs across the bar), or None
+    bond: object = None             # tdem.bond.BondLinks at the state's stages (bond = "slip", link = "embedded"), or None
 
 
 def sections(model, beam_state: np.ndarray, yield_stage: np.ndarray | None = None,
@@ -57,22 +57,22 @@ def sections(model, beam_state: np.ndarray, yield_stage: np.ndarray | None = Non
     if model.soften is not None and tooth is not None:
         share = 2.0 ** -np.asarray(tooth, dtype=np.float64)
         ea, ei, gj = ea * share, ei * share, gj * share
-    if model.bond is not None:      # a bond link's EA: its axial secant at its stage (stage 0 when not given)
-        stage = bond_stage if bond_stage is not None else np.zeros(model.bond.count, dtype=np.int64)
-        ea[model.bond.beams] = model.bond.axial_ea(stage)
+    bond = None
+    if model.bond is not None:      # the bond links at their stages (stage 0 when not given)
+        bond = model.bond.at(bond_stage if bond_stage is not None else np.zeros(model.bond.count, dtype=np.int64))
     broken = beam_state == BeamState.BROKEN
     closed = broken & (contact if contact is not None else False)
     contact_ea = np.where(closed, model.ea, 0.0)
     ea, ei, gj = (np.where(broken, 0.0, a) for a in (ea, ei, gj))
-    return Sections(ea, ei, gj, contact_ea, model.bond)
+    return Sections(ea, ei, gj, contact_ea, bond)
 
 
-def bond_link_forces(lat, sec: Sections, u: np.ndarray) -> np.ndarray | None:
-    """(L, nd) the force and moment of each bond link's springs across the bar and on the
-    rotations on its steel node (tdem.bond; the axial one is its beam's), or None."""
+def bond_link_forces(lat, sec: Sections, u: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """((L,) slip, (L, 2 nd) K_e u_e on each bond link's particle and steel node: tdem.bond, the
+    kernels hold none of it), or None."""
     if sec.bond is None:
         return None
-    return sec.bond.forces(u, lat.beam_nodes[sec.bond.beams])
+    return sec.bond.slip_and_forces(u, lat.beam_nodes[sec.bond.beams])
 
 
 def end_forces(dim: int, normal, length, ea, ei, gj, u: np.ndarray, nodes: np.ndarray):
@@ -122,6 +122,9 @@ def beam_forces(lat, sec: Sections, u: np.ndarray) -> dict[str, np.ndarray]:
                                     sec.gj, u, lat.beam_nodes)
     n = lat.beam_normal
     axial = np.einsum("ij,ij->i", f_j, n) + contact_forces(lat, sec.contact_ea, u)
+    link = bond_link_forces(lat, sec, u)
+    if link is not None:            # a bond link's N: its force along the bar, k_a times its slip
+        axial[sec.bond.beams] = sec.bond.current() * link[0]
     if lat.dim == 2:
         t = np.column_stack([-n[:, 1], n[:, 0]])
         shear = np.einsum("ij,ij->i", f_j, t)
@@ -167,9 +170,9 @@ def nodal_forces(lat, sec: Sections, u: np.ndarray) -> np.ndarray:
             out[:, 3 + k] = np.bincount(i, m_i[:, k], lat.particle_count) + \
                 np.bincount(j, m_j[:, k], lat.particle_count)
     link = bond_link_forces(lat, sec, u)
-    if link is not None:            # the bond links' other springs: K u on their ends
-        np.add.at(out, lat.beam_nodes[sec.bond.beams, 1], -link)
-        np.add.at(out, lat.beam_nodes[sec.bond.beams, 0], link)
+    if link is not None:            # the bond links: K u on their ends
+        np.add.at(out, lat.beam_nodes[sec.bond.beams, 0], link[1][:, :nd])
+        np.add.at(out, lat.beam_nodes[sec.bond.beams, 1], link[1][:, nd:])
     return out
 
 

@@ -129,6 +129,7 @@ def build_lattice(spec: LatticeSpec, solid: Solid, bars: tuple = (), *, seed: in
     if chains:
         lat = classify_beams(bars, file, lat, chains)
         lat = add_steel_nodes(bars, lat, chains)
+        lat = add_embedded_bars(bars, lat, float(np.min(h)))
     return lat
 
 
@@ -159,7 +160,8 @@ def _fill_gaps(bars, lat: Lattice, chains, solid: Solid, h):
     new_pts, new_bar, new_chains, total = [], [], [], lat.particle_count
     for b, (bar, chain) in enumerate(zip(bars, chains)):
         a, c = _chain_pairs(bar, chain)
-        gaps = np.flatnonzero(_find_beams(lat, a, c) < 0) if bar.steel else np.zeros(0, int)
+        linked = bar.steel and bar.link != "embedded"
+        gaps = np.flatnonzero(_find_beams(lat, a, c) < 0) if linked else np.zeros(0, int)
         if len(gaps) == 0:
             new_chains.append(chain)
             continue
@@ -389,16 +391,7 @@ def crossed_cells(points: np.ndarray, tree: cKDTree, polyline: np.ndarray, h: fl
     checked, recursively, so that a cell crossed over any length is found (cells are convex, so
     two samples in the same cell have only that cell between them).
     """
-    found = []
-    for a, b in zip(polyline[:-1], polyline[1:]):
-        n_s = max(2, int(np.ceil(np.linalg.norm(b - a) / (h / 4))) + 1)
-        t = np.linspace(0.0, 1.0, n_s)
-        _, near = tree.query(a + t[:, None] * (b - a))
-        seq = [int(near[0])]
-        for k in range(1, n_s):
-            if near[k] != seq[-1]:
-                seq.extend(_between(points, tree, a, b, t[k - 1], t[k], seq[-1], int(near[k]), 0))
-        found.extend(seq)
+    found = [c for seg in cell_pieces(points, tree, polyline, h / 4) for c, _ in seg]
     out = [found[0]]
     for c in found[1:]:
         if c != out[-1]:
@@ -406,20 +399,39 @@ def crossed_cells(points: np.ndarray, tree: cKDTree, polyline: np.ndarray, h: fl
     return np.asarray(out)
 
 
+def cell_pieces(points: np.ndarray, tree: cKDTree, polyline: np.ndarray, step: float) -> list:
+    """Per segment a -> b of the polyline, the cells it crosses in order with the parameter t in
+    [0, 1] at which it enters each: [(cell, t), ...], the first at t = 0. Sampled at ``step``,
+    then between two samples in different cells the bisector's crossing, recursively
+    (crossed_cells)."""
+    out = []
+    for a, b in zip(polyline[:-1], polyline[1:]):
+        n_s = max(2, int(np.ceil(np.linalg.norm(b - a) / step)) + 1)
+        t = np.linspace(0.0, 1.0, n_s)
+        _, near = tree.query(a + t[:, None] * (b - a))
+        seq = [(int(near[0]), 0.0)]
+        for k in range(1, n_s):
+            if near[k] != seq[-1][0]:
+                seq.extend(_between(points, tree, a, b, t[k - 1], t[k], seq[-1][0], int(near[k]), 0))
+        out.append(seq)
+    return out
+
+
 def _between(points, tree, a, b, t0, t1, c0, c1, depth):
-    """Cells met going from cell c0 at t0 to cell c1 at t1 on the segment a-b (c1 included)."""
+    """Cells met going from cell c0 at t0 to cell c1 at t1 on the segment a-b (c1 included),
+    each with the parameter at which the segment enters it."""
     pa, pb = points[c0], points[c1]
     d = b - a
     denom = 2.0 * np.dot(pb - pa, d)
     if depth > 40 or abs(denom) < 1e-300:
-        return [c1]
+        return [(c1, 0.5 * (t0 + t1))]
     ts = (np.dot(pb, pb) - np.dot(pa, pa) - 2.0 * np.dot(pb - pa, a)) / denom
     ts = min(max(ts, t0), t1)
     x = a + ts * d
     dist, near = tree.query(x, k=3)
     ref = np.linalg.norm(x - pa)
     if near[0] in (c0, c1) or dist[0] >= ref * (1 - 1e-12):
-        return [c1]
+        return [(c1, float(ts))]
     mid = int(near[0])
     return (_between(points, tree, a, b, t0, ts, c0, mid, depth + 1) +
             _between(points, tree, a, b, ts, t1, mid, c1, depth + 1))
@@ -438,6 +450,8 @@ def snap_rebars(bars, file, solid: Solid, points, cell_index, h):
     best = np.full(len(points), np.inf)
     for b, bar in enumerate(bars):
         _check_bar_inside(file, solid, bar)
+        if bar.link == "embedded":          # crosses the cells as they are (add_embedded_bars)
+            continue
         cells = np.unique(crossed_cells(points, tree, bar.points, hmin))
         foot, _ = polyline_closest(points[cells], bar.points)
         dist = np.linalg.norm(points[cells] - foot, axis=1)
@@ -446,12 +460,15 @@ def snap_rebars(bars, file, solid: Solid, points, cell_index, h):
         best[cells[closer]] = dist[closer]
     bar_cells = [np.flatnonzero(owner == b) for b in range(len(bars))]
     for b, cells in enumerate(bar_cells):
-        if len(cells) < 2:
+        if len(cells) < 2 and bars[b].link != "embedded":
             raise TdemError(file, bars[b].key, "crosses fewer than 2 cells of its "
                             "own (bars closer than a cell?)", int(len(cells)))
     drop = np.zeros(len(points), dtype=bool)
     chains_s = []
     for b, (bar, cells) in enumerate(zip(bars, bar_cells)):
+        if bar.link == "embedded":
+            chains_s.append(np.zeros(0, dtype=np.int64))
+            continue
         foot, s = polyline_closest(points[cells], bar.points)
         order = np.argsort(s, kind="stable")
         cells, s = cells[order], s[order]
@@ -506,7 +523,7 @@ def classify_beams(bars, file, lat: Lattice, chains) -> Lattice:
     beam_bar = np.full(lat.beam_count, -1)
     extra_nodes, extra_bar = [], []
     for b, (bar, chain) in enumerate(zip(bars, chains)):
-        if not bar.steel:
+        if not bar.steel or bar.link == "embedded":
             continue
         a, c = _chain_pairs(bar, chain)
         beams = _find_beams(lat, a, c)
@@ -551,8 +568,22 @@ def _append_steel(lat: Lattice, nodes: np.ndarray, bar: np.ndarray) -> Lattice:
 
 # --------------------------------------------------------------------------- bond slip (tdem.bond)
 def slip_bars(bars) -> list[int]:
-    """The indices of the steel bars with bond = "slip"."""
-    return [b for b, bar in enumerate(bars) if bar.steel and bar.bond == "slip"]
+    """The indices of the snapped steel bars with bond = "slip" (their steel nodes beside the bar
+    particles: add_steel_nodes)."""
+    return [b for b, bar in enumerate(bars) if bar.steel and bar.bond == "slip" and bar.link != "embedded"]
+
+
+def linked_bars(bars) -> list[int]:
+    """The indices of the bars whose steel joins the concrete through bond links: slipping
+    bars and embedded ones, in scene order."""
+    return [b for b, bar in enumerate(bars) if bar.steel and (bar.bond == "slip" or bar.link == "embedded")]
+
+
+def _bar_tangents(bar, s: np.ndarray, total: float) -> np.ndarray:
+    """(M, d) the unit tangent of a bar at arc lengths s."""
+    eps = 1e-6 * total
+    t = polyline_point(bar.points, np.minimum(s + eps, total)) - polyline_point(bar.points, np.maximum(s - eps, 0.0))
+    return t / np.linalg.norm(t, axis=1)[:, None]
 
 
 def add_steel_nodes(bars, lat: Lattice, chains) -> Lattice:
@@ -575,9 +606,7 @@ def add_steel_nodes(bars, lat: Lattice, chains) -> Lattice:
         nodes[steel] = np.sort(node_of[lat.beam_nodes[steel]], axis=1)
         _, s = polyline_closest(lat.points[chain], bar.points)
         total = float(np.sum(np.linalg.norm(np.diff(bar.points, axis=0), axis=1)))
-        eps = 1e-6 * total
-        t = polyline_point(bar.points, np.minimum(s + eps, total)) - polyline_point(bar.points, np.maximum(s - eps, 0.0))
-        tangents.append(t / np.linalg.norm(t, axis=1)[:, None])
+        tangents.append(_bar_tangents(bar, s, total))
         if is_closed(bar.points):
             prev, nxt = np.roll(s, 1), np.roll(s, -1)
             prev[0] -= total
@@ -612,3 +641,105 @@ def add_steel_nodes(bars, lat: Lattice, chains) -> Lattice:
         beam_kind=np.concatenate([lat.beam_kind, np.full(m, KIND_BOND, dtype=np.int8)]),
         beam_bar=np.concatenate([lat.beam_bar, np.concatenate(bars_of)]),
         facet_ptr=np.concatenate([lat.facet_ptr, np.full(m, lat.facet_ptr[-1])]))
+
+
+def add_embedded_bars(bars, lat: Lattice, h: float) -> Lattice:
+    """The lattice with the bars of ``link = "embedded"``: a bar crosses the cells as they are
+    (no nucleus moves). Each stretch of it inside one cell gets a steel node at the stretch's
+    middle (no volume, ``particle_bar`` the bar, the cell's grid index), bond links (kind BOND,
+    no facet, normal the bar's tangent, length the stretch's) join each node to its cell's
+    particle, on the rigid arm from the particle to the node (tdem.bond), and steel beams join
+    consecutive nodes. A stretch shorter than MERGE_FRACTION h goes to the neighbouring stretch
+    whose nucleus is nearer to it (a node per cell crossed over a real length)."""
+    embedded = [b for b, bar in enumerate(bars) if bar.steel and bar.link == "embedded"]
+    if not embedded:
+        return lat
+    hosts = np.setdiff1d(np.arange(lat.particle_count), lat.beam_nodes[lat.beam_kind == KIND_BOND, 1])
+    tree = cKDTree(lat.points[hosts])
+    count = lat.particle_count
+    new_pts, new_cells, new_bar, steel, steel_bar = [], [], [], [], []
+    links, tangents, lengths, link_bar = [], [], [], []
+    for b in embedded:
+        bar = bars[b]
+        pieces = _stretches(bar, lat.points[hosts], tree, h)
+        cell, s0, s1 = hosts[pieces[:, 0].astype(np.int64)], pieces[:, 1], pieces[:, 2]
+        total = float(np.sum(np.linalg.norm(np.diff(bar.points, axis=0), axis=1)))
+        mid = np.mod(0.5 * (s0 + s1), total)
+        ids = count + np.arange(len(cell))
+        count += len(cell)
+        new_pts.append(polyline_point(bar.points, mid))
+        new_cells.append(lat.cell_index[cell])
+        new_bar.append(np.full(len(cell), b))
+        pairs = np.stack([ids[:-1], ids[1:]], axis=1)
+        if is_closed(bar.points) and len(ids) > 2:
+            pairs = np.vstack([pairs, [ids[-1], ids[0]]])
+        steel.append(pairs)
+        steel_bar.append(np.full(len(pairs), b))
+        links.append(np.stack([cell, ids], axis=1))
+        tangents.append(_bar_tangents(bar, mid, total))
+        lengths.append(s1 - s0)
+        link_bar.append(np.full(len(cell), b))
+    lat = _with_arrays(
+        lat, points=np.vstack([lat.points, *new_pts]), cell_index=np.vstack([lat.cell_index, *new_cells]),
+        particle_volume=np.concatenate([lat.particle_volume, np.zeros(count - lat.particle_count)]),
+        particle_bar=np.concatenate([lat.particle_bar, *new_bar]))
+    lat = _append_steel(lat, np.vstack(steel), np.concatenate(steel_bar))
+    links = np.vstack(links)
+    m = len(links)
+    return _with_arrays(
+        lat, beam_nodes=np.vstack([lat.beam_nodes, links]).astype(np.int64),
+        beam_length=np.concatenate([lat.beam_length, *lengths]),
+        beam_normal=np.vstack([lat.beam_normal, *tangents]),
+        beam_facet=np.concatenate([lat.beam_facet, np.zeros(m)]),
+        beam_centroid=np.vstack([lat.beam_centroid, lat.points[links[:, 1]]]),
+        beam_kind=np.concatenate([lat.beam_kind, np.full(m, KIND_BOND, dtype=np.int8)]),
+        beam_bar=np.concatenate([lat.beam_bar, *link_bar]),
+        facet_ptr=np.concatenate([lat.facet_ptr, np.full(m, lat.facet_ptr[-1])]))
+
+
+def _stretches(bar, points: np.ndarray, tree: cKDTree, h: float) -> np.ndarray:
+    """(K, 3): per stretch of the bar inside one cell, in order along it, (cell among
+    ``points``, arc length where it enters, where it leaves). Stretches shorter than
+    MERGE_FRACTION h merge into the neighbour whose nucleus is nearer to their middle; a closed
+    bar's first and last stretch, in the same cell, are one (its start then below 0)."""
+    seg_len = np.linalg.norm(np.diff(bar.points, axis=0), axis=1)
+    start = np.concatenate([[0.0], np.cumsum(seg_len)])
+    cells, enter = [], []
+    for k, seq in enumerate(cell_pieces(points, tree, bar.points, h / 8)):
+        for c, t in seq:
+            if cells and cells[-1] == c:
+                continue
+            cells.append(c)
+            enter.append(start[k] + t * seg_len[k])
+    total = float(start[-1])
+    pieces = [[c, a, e] for c, a, e in zip(cells, enter, enter[1:] + [total])]
+    closed = is_closed(bar.points)
+    if closed and len(pieces) > 1 and pieces[0][0] == pieces[-1][0]:
+        last = pieces.pop()
+        pieces[0][1] = last[1] - total
+    while len(pieces) > 1:
+        size = [p[2] - p[1] for p in pieces]
+        k = int(np.argmin(size))
+        if size[k] >= MERGE_FRACTION * h:
+            break
+        x = polyline_point(bar.points, np.array([np.mod(0.5 * (pieces[k][1] + pieces[k][2]), total)]))[0]
+        n = len(pieces)
+        prev, nxt = ((k - 1) % n, (k + 1) % n) if closed else (k - 1, k + 1)
+        near = [j for j in (prev, nxt) if 0 <= j < n]
+        j = min(near, key=lambda q: float(np.linalg.norm(points[pieces[q][0]] - x)))
+        if j == prev:                   # the stretches are contiguous (cyclically when closed)
+            pieces[j][2] += size[k]
+        else:
+            pieces[j][1] -= size[k]
+        del pieces[k]
+        merged = [pieces[0]]
+        for p in pieces[1:]:            # neighbours now in one cell: one stretch
+            if p[0] == merged[-1][0]:
+                merged[-1][2] = p[2]
+            else:
+                merged.append(p)
+        if closed and len(merged) > 1 and merged[0][0] == merged[-1][0]:
+            last = merged.pop()
+            merged[0][1] = last[1] - total
+        pieces = merged
+    return np.asarray(pieces, dtype=np.float64)

@@ -110,8 +110,7 @@ def build_model(lat: Lattice, concrete, rebars=(), plates=(), file: str = "scene
         from .bond import build_bond_links
         link = lat.beam_kind == KIND_BOND
         ea, ei, gj, inv_eps, inv_theta = (np.where(link, 0.0, a) for a in (ea, ei, gj, inv_eps, inv_theta))
-        bond = build_bond_links(lat, rebars)
-        ea[bond.beams] = bond.axial_ea(np.zeros(bond.count, dtype=np.int64))   # the axial secant, stage 0
+        bond = build_bond_links(lat, rebars)         # the links' whole stiffness, axial too
     soften, teeth = (None, 0) if concrete.G_F is None else softening_ratio(lat, concrete, inv_eps, file)
     traction = None
     if getattr(concrete, "failure", "strain") == "traction":

@@ -286,12 +286,10 @@ class FrictionPredictor(Predictor):
     def _fragment_k(self, frag: np.ndarray) -> sp.csr_matrix:
         """K of the fragments' beams on every dof (their sections as the state has them), kept
         while the set of fragment beams stays the same."""
-        from dataclasses import replace
         from .assembly import assemble
         key = np.flatnonzero(frag).tobytes()
         if self._fragment_cache[0] != key:
-            st = self.state
-            k = assemble(replace(self.model, ea=st.ea, ei=st.ei, gj=st.gj), frag)
+            k = assemble(self.current_model(), frag)
             self._fragment_cache = (key, sp.csr_matrix(k))
         return self._fragment_cache[1]
 

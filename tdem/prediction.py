@@ -490,7 +490,10 @@ class Predictor:
             a = self._axial[e] = np.zeros(2 * nd)
             n = self.model.lattice.beam_normal[e]
             a[:dim], a[nd:nd + dim] = -n, n
-        a = a * math.sqrt(d_ea / self.model.lattice.beam_length[e])
+        self.downdate_along(e, a * math.sqrt(d_ea / self.model.lattice.beam_length[e]), numeric)
+
+    def downdate_along(self, e: int, a: np.ndarray, numeric: bool = True) -> None:
+        """K <- K - a a^T, a (2 nd) on the end dofs of beam e."""
         loc = self._beam_loc[e]
         if self._beam_free[e]:                              # no end dof imposed
             self.apply_downdate(loc, a[:, None], None, numeric)
@@ -633,12 +636,19 @@ class Predictor:
     def pin_terms(self):
         return [(rows, self.springs(len(rows))) for rows in self.state.pin_rows]
 
+    def current_model(self) -> Model:
+        """The model with the state's sections (and its bond links' stages)."""
+        st = self.state
+        model = replace(self.model, ea=st.ea, ei=st.ei, gj=st.gj)
+        if model.bond is not None:
+            model = replace(model, bond=model.bond.at(st.bond_stage))
+        return model
+
     def current_k_ff(self) -> sp.csc_matrix:
         """K_ff of the current state (intact and fragment beams with their current sections,
         the pins, the laws' own terms), assembled fresh."""
         st = self.state
-        model = replace(self.model, ea=st.ea, ei=st.ei, gj=st.gj)
-        k = assemble(model, st.beam_state != BROKEN)
+        k = assemble(self.current_model(), st.beam_state != BROKEN)
         k_ff = k[self.dofmap.free][:, self.dofmap.free]
         n = k_ff.shape[0]
         terms = list(self.fragments.pin_terms())

@@ -110,7 +110,7 @@ class Concrete:
     cell: float | None = field(default=None, metadata=OMIT_DEFAULT)   # m: the grid cell size a calibrated table holds for
 
 
-LINKS = ("replace", "parallel", "composite")
+LINKS = ("replace", "parallel", "composite", "embedded")
 BONDS = ("rigid", "slip")
 BOND_STRESS = (1e3, 1e9)             # Pa: bond_f_cm, bond_tau_max
 SLIP = (1e-9, 1.0)                   # m: bond_s0 ... bond_s3, bond_c_clear, bond_c_min, bond_c_max
@@ -706,6 +706,9 @@ def _rebar(r: _Reader, dim: int, concrete: Concrete, path: Path,
         r.fail("E_h", "must be below the bar's E", bar.E_h)
     if bar.f_y is None and "E_h" in r.table:
         r.fail("E_h", "needs f_y", bar.E_h)
+    if bar.link == "embedded" and "theta_cr_interface" in r.table:
+        r.fail("theta_cr_interface", 'an embedded bar (link = "embedded") has no interface beams: '
+               'its bond links join it to the concrete', r.table["theta_cr_interface"])
     if bar.link != "replace" and not bar.steel:
         r.fail("link", f'a "{bar.link}" link needs steel = true', bar.link)
     if bar.f_y is not None and not bar.steel:
@@ -722,8 +725,8 @@ def _bond_law(r: _Reader, bar: Rebar) -> tuple:
     if not bar.steel:
         r.fail("bond", 'bond = "slip" needs steel = true', "slip")
     if bar.link == "replace":
-        r.fail("bond", 'bond = "slip" needs link = "parallel" or "composite" (the concrete link '
-               'between the bar particles stays; the steel joins the steel nodes)', "slip")
+        r.fail("bond", 'bond = "slip" needs link = "parallel", "composite" or "embedded" (the '
+               'concrete link between the bar particles stays; the steel joins the steel nodes)', "slip")
     phi = bar.diameter
     failure = r.get("bond_failure", str, "pull-out", lambda v: v in ("pull-out", "splitting"),
                     'must be "pull-out" or "splitting"')

@@ -74,7 +74,7 @@ def two_node(length=0.05):
     links = BondLinks(np.array([0]), np.array([0]), t[None], one * length, one * area, one * 1e9,
                       one * 1e5, np.append(s[:-1], np.inf)[None], k[None])
     z = np.zeros(1)
-    model = Model(lat, links.axial_ea(np.zeros(1, dtype=np.int64)), z, z, z, z, bond=links)
+    model = Model(lat, z, z, z, z, z, bond=links)        # a link's stiffness is all its own
     cons = [(np.array([0]), c, 0.0, "support") for c in range(6)]
     cons += [(np.array([1]), 0, 1.0, "load")]
     return model, make_dofmap(6, 2, cons), b, area
@@ -101,12 +101,12 @@ def test_a_bond_link_follows_mc2010_at_its_secant_points():
         pred.step()
 
 
-def slip_tie(cells=(10, 3), seed=1, **bond) -> dict:
-    """A small 2D tie: a 0.5 x 0.12 m plate, one 16 mm bar along its middle with bond slip."""
+def slip_tie(cells=(10, 3), seed=1, link="composite", y=0.06, **bond) -> dict:
+    """A small 2D tie: a 0.5 x 0.12 m plate, one 16 mm bar along it (at height y) with bond slip."""
     return {"name": "tie", "dim": 2, "seed": seed,
             "geometry": {"box": [0.5, 0.12], "thickness": 0.1},
             "lattice": {"cells": list(cells)}, "concrete": dict(CONCRETE),
-            "rebar": [{"points": [[0.0, 0.06], [0.5, 0.06]], "diameter": PHI, "link": "composite",
+            "rebar": [{"points": [[0.0, y], [0.5, y]], "diameter": PHI, "link": link,
                        "bond": "slip", "bond_f_cm": F_CM, **bond}],
             "support": [{"region": "x_min", "fix": ["ux"]},
                         {"region": {"point": [0.0, 0.0]}, "fix": ["uy", "rz"]}],
@@ -136,20 +136,26 @@ def test_steel_nodes_sit_beside_the_bar_particles():
     assert not np.any(r.beam_kind == KIND_BOND) and r.particle_count == lat.particle_count - len(links)
 
 
-def test_the_slip_candidate_is_exact_against_a_brute_force_search():
+@pytest.mark.parametrize("link", ["composite", "embedded"])
+def test_the_slip_candidate_is_exact_against_a_brute_force_search(link):
     """At each event the bond candidate's load factor is the smallest lambda at which some
-    link's slip |lambda (u_node - u_particle) . t| reaches its stage's breakpoint, found by a
+    link's slip |lambda t . (u_node - u_particle - theta_particle x r)| (r the arm from the
+    particle to the node: 0 beside a bar particle) reaches its stage's breakpoint, found by a
     bisection on the slips of the displacement field (1e-12 relative)."""
     from tdem.prediction import Predictor
-    p = prepare(scene(slip_tie()))
+    p = prepare(scene(slip_tie(link=link, y=0.05)))
     pred = Predictor(p.model, p.dofmap)
     b = p.model.bond
     nodes = p.lattice.beam_nodes[b.beams]
+    r = p.lattice.points[nodes[:, 1]] - p.lattice.points[nodes[:, 0]]
+    assert (np.abs(r).max() > 0.005) == (link == "embedded")
     seen = 0
     for _ in range(60):
         u, ev = pred.solve_drift()
         lam, beam = pred.law("bond").candidate(pred, ev)
-        slip = np.abs(np.einsum("ij,ij->i", u[nodes[:, 1], :2] - u[nodes[:, 0], :2], b.tangent))
+        th = u[nodes[:, 0], 2]
+        point = u[nodes[:, 0], :2] + th[:, None] * np.column_stack([-r[:, 1], r[:, 0]])
+        slip = np.abs(np.einsum("ij,ij->i", u[nodes[:, 1], :2] - point, b.tangent))
         target = b.target(pred.state.bond_stage)
         reached = lambda x: np.any(x * slip >= target)          # noqa: E731
         lo, hi = 0.0, 1.0
@@ -166,8 +172,9 @@ def test_the_slip_candidate_is_exact_against_a_brute_force_search():
     assert seen >= 10
 
 
-def test_bond_slip_resume_is_byte_identical(tmp_path):
-    doc = slip_tie()
+@pytest.mark.parametrize("link", ["composite", "embedded"])
+def test_bond_slip_resume_is_byte_identical(tmp_path, link):
+    doc = slip_tie(link=link)
     doc["output"] = {"every": 20, "vtu": False, "render": False}
     full = tmp_path / "full"
     s = run_scene(scene(doc), full)
@@ -309,3 +316,79 @@ def test_bond_slip_under_the_facet_law_keeps_every_traction_finite():
             kinds.add(pred.step().kind)
             assert np.isfinite(tr.sigma_n).all() and np.isfinite(tr.tau).all()
     assert "traction" in kinds
+
+
+def test_embedded_bars_move_no_nucleus():
+    """link = "embedded": the concrete particles are the plain lattice's, to the bit; a steel node
+    per stretch of the bar in a cell, on the bar, in its host's cell (its nearest nucleus) for
+    every stretch kept; the links' lengths add up to the bar; the steel beams join the nodes."""
+    from scipy.spatial import cKDTree
+    doc = slip_tie(cells=(12, 4), link="embedded", y=0.047)
+    lat = prepare(scene(doc)).lattice
+    plain = dict(doc)
+    plain.pop("rebar")
+    bare = prepare(scene(plain)).lattice
+    n0 = bare.particle_count
+    np.testing.assert_array_equal(lat.points[:n0], bare.points)
+    node = steel_nodes(lat)
+    assert not np.any(node[:n0]) and np.all(node[n0:])
+    links = np.flatnonzero(lat.beam_kind == KIND_BOND)
+    host, ids = lat.beam_nodes[links].T
+    np.testing.assert_allclose(lat.points[ids, 1], 0.047, atol=1e-15)
+    assert lat.beam_length[links].sum() == pytest.approx(0.5, rel=1e-12)
+    assert np.all(lat.beam_length[links] >= 0.25 * 0.5 / 12 * (1 - 1e-12))
+    _, near = cKDTree(bare.points).query(lat.points[ids])
+    assert np.mean(near == host) >= 0.9 and len(np.unique(host)) == len(host)
+    steel = lat.beam_kind == KIND_STEEL
+    assert np.all(node[lat.beam_nodes[steel]]) and steel.sum() == len(links) - 1
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_bond_links_on_their_arms_strain_under_no_rigid_motion(dim):
+    """An embedded bar's links (rigid bond, and slip at random stages): K of the links alone
+    times every rigid motion is zero (1e-12 of K's scale), and tdem.forces' K u equals the
+    assembled K u for a random u (1e-12)."""
+    from dataclasses import replace
+    from tdem import forces
+    from tdem.assembly import assemble, rigid_modes
+    if dim == 2:
+        doc = slip_tie(cells=(10, 3), link="embedded", y=0.047)
+    else:
+        doc = {"name": "bar3", "dim": 3, "seed": 2, "geometry": {"box": [0.4, 0.12, 0.12]},
+               "lattice": {"cells": [6, 2, 2]}, "concrete": dict(CONCRETE),
+               "rebar": [{"points": [[0.0, 0.05, 0.07], [0.4, 0.07, 0.05]], "diameter": PHI,
+                          "link": "embedded", "bond": "slip", "bond_f_cm": F_CM}],
+               "support": [{"region": "x_min", "fix": ["ux", "uy", "uz", "rx", "ry", "rz"]}],
+               "load": [{"region": "x_max", "displacement": {"ux": 1e-4}}]}
+    p = prepare(scene(doc))
+    m, lat = p.model, p.lattice
+    rng = np.random.default_rng(3)
+    stage = rng.integers(0, 6, m.bond.count)
+    m = replace(m, bond=m.bond.at(stage))
+    only = lat.beam_kind == KIND_BOND
+    k = assemble(m, only)
+    modes = rigid_modes(lat.points, dim, center=lat.points.mean(axis=0) + 0.3)
+    assert np.abs(k @ modes).max() <= 1e-12 * abs(k).max() * np.abs(modes).max()
+    u = rng.standard_normal((lat.particle_count, 3 if dim == 2 else 6)) * 1e-4
+    sec = forces.sections(m, np.zeros(lat.beam_count, dtype=np.int32), bond_stage=stage)
+    want = (assemble(m) @ u.ravel()).reshape(u.shape)
+    got = forces.nodal_forces(lat, sec, u)
+    np.testing.assert_allclose(got, want, atol=1e-12 * np.abs(want).max())
+
+
+def test_an_embedded_bar_adds_its_steel_to_the_plain_lattice():
+    """Rigid bond, link = "embedded": the tie's first stiffness is the plain plate's plus the
+    steel's E_s A_s / L, from above within 3 % (the bar moves no nucleus, so the concrete is the
+    plain lattice's; measured +2.2 % at 20 x 5 cells and +1.3 % at 40 x 10: the stiff links hold
+    the lattice's non-affine relaxation along the bar, a share that falls with the cell size)."""
+    from tdem.prediction import Predictor
+    doc = slip_tie(cells=(20, 5), link="embedded", y=0.047)
+    del doc["rebar"][0]["bond"], doc["rebar"][0]["bond_f_cm"]
+    plain = {k: v for k, v in doc.items() if k != "rebar"}
+
+    def k0(d):
+        p = prepare(scene(d))
+        ev = Predictor(p.model, p.dofmap).step()
+        return ev.force / ev.displacement
+    steel = 200e9 * np.pi * PHI ** 2 / 4 / 0.5
+    assert 1.0 <= k0(doc) / (k0(plain) + steel) <= 1.03

@@ -38,7 +38,8 @@ STOP, STOP_TO_1 = "stop_displacement = 0.0075\n", "stop_displacement = 0.0052\n"
 NAME = 'name = "mivelaz-tie-fine"'
 LINK = 'link = "composite"\n'
 STRAIN = 1.0e-3
-VARIANTS = {"rigid": "rigid bond", "slip": "slip bond", "parallel": "rigid bond, parallel link"}
+VARIANTS = {"rigid": "rigid bond", "slip": "slip bond", "parallel": "rigid bond, parallel link",
+            "embedded": "slip bond, embedded bars", "embedded-rigid": "rigid bond, embedded bars"}
 TARGETS = {"k0_ratio": (0.95, 1.05), "s_mean": (0.8, 1.2), "ratio": (0.75, 1.25), "ratio_cover": (0.75, 1.25),
            "k_t": (0.45, 0.75),
            "F_cr": (0.93, 1.07)}
@@ -56,6 +57,10 @@ def variant(bond: str, length: float | None = None) -> Path:
         text = text.replace(LINK, LINK + f'bond = "slip"\nbond_f_cm = {F_CM}\n')
     elif bond == "parallel":
         text = text.replace(LINK, 'link = "parallel"\n')
+    elif bond == "embedded":
+        text = text.replace(LINK, f'link = "embedded"\nbond = "slip"\nbond_f_cm = {F_CM}\n')
+    elif bond == "embedded-rigid":
+        text = text.replace(LINK, 'link = "embedded"\n')
     folder = OUT
     if length is not None:
         import tomllib
@@ -132,7 +137,7 @@ def main() -> int:
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--no-run", action="store_true", help="read the finished seeds only")
     p.add_argument("--length", type=float, default=None, help="a piece of the tie this long (m)")
-    p.add_argument("--variants", default="rigid,slip", help="comma-separated: rigid, slip, parallel")
+    p.add_argument("--variants", default="rigid,slip", help="comma-separated: " + ", ".join(VARIANTS))
     args = p.parse_args()
     variants = args.variants.split(",")
     if not variants or any(v not in VARIANTS for v in variants):
@@ -163,14 +168,20 @@ def main() -> int:
     length = load_scene(variant("rigid", args.length)).geometry.box[0]
     cells = load_scene(variant("rigid", args.length)).lattice.cells
     parallel = variants == ["parallel"]
+    embedded = any(v.startswith("embedded") for v in variants)
+    law = ("MC2010's tau(s), good bond, pull-out, "
+           f"f_cm = {float(F_CM) / 1e6:g} MPa: tau_max = 2.5 sqrt(f_cm), s1 = 1 mm, s2 = 2 mm, s3 = 0.6 phi, "
+           "tau_f = 0.4 tau_max; docs/model.md, \"Bond slip\"")
     what = ("with `link = \"parallel\"` on every bar (rigid bond: the concrete link between two "
             "bar particles kept as a concrete beam, the steel beam beside it; docs/model.md, "
             "section 6)" if parallel else
+            f"with `link = \"embedded\"` on every bar (no nucleus moved: a steel node where the bar "
+            f"crosses each cell, a bond link on the rigid arm to the cell's particle; docs/model.md, "
+            f"\"Embedded bars\"), as {' and '.join(VARIANTS[v] for v in variants)} ({law})" if embedded else
             "once as it is (rigid bond, the paper's) and once with `bond = \"slip\"` on every bar "
-            "(MC2010's tau(s), good bond, pull-out, "
-            f"f_cm = {float(F_CM) / 1e6:g} MPa: tau_max = 2.5 sqrt(f_cm), s1 = 1 mm, s2 = 2 mm, s3 = 0.6 phi, "
-            "tau_f = 0.4 tau_max; docs/model.md, \"Bond slip\")")
+            f"({law})")
     title = ("## The tie with parallel links under rigid bond" if parallel else
+             "## The tie with embedded bars" if embedded else
              "## The tie under bond slip: rigid and MC2010 bond side by side")
     text = "\n".join([
         title + (f" ({args.length:g} m piece)" if piece else ""),
@@ -195,7 +206,8 @@ def main() -> int:
         table(stats, ref, seeds),
         ""])
     replace_section(ROOT / "docs" / "validation.md", text,
-                    ("tie-parallel" if parallel else "tie-slip") + (f"-{args.length:g}m" if piece else ""))
+                    ("tie-parallel" if parallel else "tie-embedded" if embedded else "tie-slip")
+                    + (f"-{args.length:g}m" if piece else ""))
     print(text)
     return 0
 
