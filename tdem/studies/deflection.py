@@ -172,7 +172,9 @@ def decompose(pipe, u: np.ndarray, force: float, section, f_ct: float, alive=Non
     res["stirrup_length_share"] = float(np.sum(dx[inside & near]) / np.sum(dx[inside]))
     bar = sc.rebars[0]
     y_bar = float(bar.points[0][1])
-    on_bar = (lat.particle_bar == 0) & (np.abs(lat.points[:, 1] - y_bar) < 1e-9) & (lat.particle_volume > 0)
+    on_bar = (lat.particle_bar == 0) & (np.abs(lat.points[:, 1] - y_bar) < 1e-9)
+    if np.any(on_bar & (lat.particle_volume > 0)):      # the bar particles (an embedded bar: its steel nodes)
+        on_bar &= lat.particle_volume > 0
     xb, eb, yb = _chord(lat, u, on_bar, (x0, x1), gauge)
     xt, et, yt = _chord(lat, u, (row == top_row) & conc, (x0, x1), gauge)
     kappa = (eb - np.interp(xb, xt, et)) / (yt - yb)

@@ -12,7 +12,8 @@ with the moment at the load plate's edge (tdem.references.ec2_block_load). Varia
 concrete's criterion ("strain": the scene's table, scenes/concrete/mivelaz_2d.toml's values;
 "traction": scenes/concrete/mivelaz_2d_traction.toml, calibrated by its first line's command
 to the same E, nu, f_t, f_c) and every bar's bond ("rigid", the scene's, or "slip": Model Code
-2010's law at f_cm = 39 MPa, pull-out, good bond).
+2010's law at f_cm = 39 MPa, pull-out, good bond), on the scene's composite bars or on embedded
+ones ("embedded", "embedded-slip": link = "embedded", no nucleus moved).
 """
 from __future__ import annotations
 
@@ -39,7 +40,8 @@ E_C, NU_C, F_C, F_T, PLATE = 32e9, 0.2, 39e6, 2.6e6, 0.10      # the scene's con
 DROP, STOP_U, MAX_EVENTS = 0.01, 0.02, 5000
 # (criterion, bond, stirrups): the last one a diagnostic, the scene without its stirrups
 VARIANTS = (("strain", "rigid", True), ("strain", "slip", True), ("traction", "rigid", True),
-            ("traction", "slip", True), ("traction", "slip", False))
+            ("traction", "slip", True), ("traction", "slip", False), ("strain", "embedded", True),
+            ("strain", "embedded-slip", True), ("traction", "embedded", True), ("traction", "embedded-slip", True))
 
 
 def scene_data(criterion: str, bond: str, seed: int, stirrups: bool = True) -> dict:
@@ -50,8 +52,10 @@ def scene_data(criterion: str, bond: str, seed: int, stirrups: bool = True) -> d
     if criterion == "traction":
         d["concrete"] = tomllib.loads(TRACTION.read_text())["concrete"]
     for bar in d["rebar"]:
-        if bond == "slip":
+        if bond.endswith("slip"):
             bar["bond"], bar["bond_f_cm"] = "slip", F_C
+        if bond.startswith("embedded"):
+            bar["link"] = "embedded"
     d["name"] = f"default-{criterion}-{bond}"
     return d
 
@@ -202,6 +206,15 @@ def reading(res: dict) -> list[str]:
         "cracked shear spans: the shear and the sliding of a web crossed by inclined cracks, which EC2's interpolation "
         "of curvatures leaves out (it adds the uncracked shear term only).",
     ]
+    er, es = res[("strain", "embedded", True)], res[("strain", "embedded-slip", True)]
+    lines.append(
+        f"- **Embedded bars**: rigid bond {pc(er, lambda y: y['total'], lambda y: y['ec2'])} % from EC2's deflection "
+        f"({_m(er, lambda y: y['broken_near_bar']):.0f} broken beams near the bar, rest {1e3 * _m(er, lambda y: y['rest']):.2f} mm), "
+        f"slip {pc(es, lambda y: y['total'], lambda y: y['ec2'])} % ({_m(es, lambda y: y['broken_near_bar']):.0f} near "
+        f"the bar, rest {1e3 * _m(es, lambda y: y['rest']):.2f} mm), against the composite bars' "
+        f"{pc(sr, lambda y: y['total'], lambda y: y['ec2'])} % and {pc(ss, lambda y: y['total'], lambda y: y['ec2'])} %: "
+        "the stirrups, embedded too, no longer line the web up with straight chains of nuclei, and the rest (shear and "
+        "sliding in the cracked shear spans) does not fall with them.")
     verdicts = []
     for (crit, bond, st), runs in res.items():
         if not st:
@@ -269,8 +282,9 @@ def main() -> int:
         "local deformation. EC2 (7.4.3, `Section.ec2_deflection`, f_ct 2.6 MPa, E_c 32 GPa, beta 1) at the event's own "
         "force over each seed's span. Variants: the concrete criterion (`strain`: the scene's table; `traction`: "
         "`scenes/concrete/mivelaz_2d_traction.toml`, the same E, nu, f_t, f_c by `tdem calibrate --failure traction`) "
-        "and every bar's bond (`rigid`, the scene's; `slip`: MC2010, f_cm 39 MPa, pull-out, good bond). Mean ± sd over "
-        "the seeds.",
+        "and every bar's bond (`rigid`, the scene's; `slip`: MC2010, f_cm 39 MPa, pull-out, good bond), on the scene's "
+        "composite bars or embedded ones (`embedded`, `embedded-slip`: `link = \"embedded\"`, no nucleus moved, "
+        "docs/model.md, \"Embedded bars\"). Mean ± sd over the seeds.",
         "",
         ref,
         "",

@@ -186,7 +186,7 @@ def main() -> int:
     text = "\n".join([
         title + (f" ({args.length:g} m piece)" if piece else ""),
         "",
-        f"`scenes/mivelaz_tie_fine.toml` ({'' if parallel else 'composite bars, '}the calibrated Mivelaz "
+        f"`scenes/mivelaz_tie_fine.toml` ({'' if parallel or embedded else 'composite bars, '}the calibrated Mivelaz "
         "concrete: E_c 32 GPa, "
         f"f_t 2.6 MPa){' as a piece' if args.length is not None else ''} {length:g} m long "
         f"({' x '.join(map(str, cells))} cells, {cells[0] / length:g} particles per metre) stopped at "
