@@ -53,17 +53,19 @@ DROP = 0.01
 def scene_for(src: Path, bond: str) -> Path:
     """The scene file of a bond law, under out/validate/: the shipped Pera scene for "rigid",
     else a copy with every bar's ``bond`` set (with "slip", Model Code 2010's law at the
-    concrete's f_cm, its defaults otherwise: pull-out, good bond). The default scene runs with
+    concrete's f_cm, its defaults otherwise: pull-out, good bond; "embedded", "embedded-slip":
+    every bar's ``link = "embedded"``, rigid or slip bond). The default scene runs with
     its force-drop stop at 1 % (DROP) under either law: its 20 % stop ends some seeds at a
     cracking tooth, before the bar yields."""
     if bond == "rigid" and src == PERA:
         return src
     d = tomllib.loads(src.read_text())
     for bar in d["rebar"]:
-        if bond != "rigid":
-            bar["bond"] = bond
-        if bond == "slip":
+        if bond.endswith("slip"):
+            bar["bond"] = "slip"
             bar["bond_f_cm"] = F_C if src == PERA else D_F_C
+        if bond.startswith("embedded"):
+            bar["link"] = "embedded"
     if src == DEFAULT:
         d["analysis"]["stop_force_drop"] = DROP
     d["name"] = f"{d['name']}-{bond}"
@@ -118,12 +120,20 @@ def compression_breaks(out: Path, lat, curve, h: float) -> np.ndarray:
     return np.sort(np.array(found))
 
 
-def bond_band(lat, broken: np.ndarray, bars: list[int], x0: float, x1: float) -> float:
-    """Share of the grid columns between x0 and x1 in which a bond beam (an interface beam) of
-    the bars ``bars`` is broken."""
+def bond_band(lat, broken: np.ndarray, bars: list[int], x0: float, x1: float, scene=None) -> float:
+    """Share of the grid columns between x0 and x1 in which a concrete beam along the bars
+    ``bars`` is broken: an interface beam of theirs, or (embedded bars, which have none) a beam
+    whose facet centroid is within half a cell of one of their axes (in the section's plane)."""
     m = np.zeros(lat.beam_count, bool)
     m[broken] = True
     sel = m & (lat.beam_kind == KIND_INTERFACE) & np.isin(lat.beam_bar, bars)
+    if scene is not None and any(scene.rebars[b].link == "embedded" for b in bars):
+        near = np.zeros(lat.beam_count, bool)
+        reach = 0.5 * float(np.min(lat.spacing[1:]))
+        for b in bars:
+            y, z = np.asarray(scene.rebars[b].points)[0, 1:]
+            near |= np.hypot(lat.beam_centroid[:, 1] - y, lat.beam_centroid[:, 2] - z) <= reach
+        sel = m & (lat.beam_kind == KIND_CONCRETE) & near
     cx = float(lat.spacing[0])
     cols = np.unique(np.floor(lat.beam_centroid[sel, 0] / cx).astype(int))
     lo, hi = int(np.floor(x0 / cx)), int(np.floor(x1 / cx))
@@ -166,7 +176,7 @@ def pera_seed(out: Path, scene, hand: dict) -> dict:
             "crush_before_yield": int(np.sum(crush <= y["u"])) if y else len(crush),
             "crush_yield_u": float(crush[crush > y["u"]][0]) if y and np.any(crush > y["u"]) else None,
             "half_event": ev, "half_force": float(curve[curve[:, 0] == ev, 3][0]),
-            "band": bond_band(lat, broken, bottom, a, scene.geometry.box[0] - a),
+            "band": bond_band(lat, broken, bottom, a, scene.geometry.box[0] - a, scene),
             "crossing": int(st[3]), "w_max": float(st[4]), "w_mean": float(st[5]), "s_mean": float(st[7]),
             "k0": float(curve[0, 3] / curve[0, 2]), "summary": read_summary(out), "events": int(curve[-1, 0])}
 
@@ -388,7 +398,7 @@ def fig_curves(outs: dict, seeds: list[int], hand: dict, png: Path) -> Path:
     from tdem.figures import agg_figure, save_png
     fig = agg_figure((7.5, 4.2))
     ax = fig.add_subplot()
-    for (bond, out), col in zip(outs.items(), ("tab:blue", "tab:red", "tab:green")):
+    for (bond, out), col in zip(outs.items(), ("tab:blue", "tab:red", "tab:green", "tab:purple")):
         for k in seeds:
             x, f = metrics.curve_envelope(read_curve(out / f"seed-{k}"))
             ax.plot(1e3 * x, 1e-3 * f, color=col, lw=0.9, label=f"lattice, bond {bond}" if k == seeds[0] else None)
@@ -406,7 +416,7 @@ def fig_curves(outs: dict, seeds: list[int], hand: dict, png: Path) -> Path:
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seeds", default="1,2,3")
-    p.add_argument("--bond", default="rigid", help="bond laws, comma-separated: rigid, slip")
+    p.add_argument("--bond", default="rigid", help="bond laws, comma-separated: rigid, slip, embedded, embedded-slip")
     p.add_argument("--workers", type=int, default=2)
     args = p.parse_args()
     seeds, bonds = parse_seeds(args.seeds), args.bond.split(",")
