@@ -392,3 +392,10 @@ def test_an_embedded_bar_adds_its_steel_to_the_plain_lattice():
         return ev.force / ev.displacement
     steel = 200e9 * np.pi * PHI ** 2 / 4 / 0.5
     assert 1.0 <= k0(doc) / (k0(plain) + steel) <= 1.03
+
+
+def test_an_embedded_bar_takes_no_interface_threshold():
+    doc = slip_tie(link="embedded")
+    doc["rebar"][0]["theta_cr_interface"] = 0.01
+    with pytest.raises(TdemError, match=r"rebar\[0\]\.theta_cr_interface: an embedded bar"):
+        scene(doc)
