@@ -399,3 +399,17 @@ def test_an_embedded_bar_takes_no_interface_threshold():
     doc["rebar"][0]["theta_cr_interface"] = 0.01
     with pytest.raises(TdemError, match=r"rebar\[0\]\.theta_cr_interface: an embedded bar"):
         scene(doc)
+
+
+def test_the_embedded_tie_is_the_fine_tie_with_embedded_bars():
+    """scenes/mivelaz_tie_embedded.toml is scenes/mivelaz_tie_fine.toml with every bar embedded
+    (what tools/validate/tie.py --variants embedded-rigid runs and documents)."""
+    from pathlib import Path
+    root = Path(__file__).resolve().parents[1] / "scenes"
+
+    def body(name):
+        text = (root / name).read_text()
+        return text[text.index("\nname = "):].split("\n", 2)[2]
+    fine = body("mivelaz_tie_fine.toml")
+    assert fine.count('link = "composite"\n') == 24
+    assert body("mivelaz_tie_embedded.toml") == fine.replace('link = "composite"\n', 'link = "embedded"\n')

@@ -131,6 +131,22 @@ def table(stats: dict, ref: dict, seeds: dict) -> str:
     return "\n".join(out)
 
 
+SUMMARY = (("k0_ratio", 1.0, "pre-cracking stiffness"), ("F_cr", "F_tr", "first cracking"),
+           ("s_mean", "s_rm", "mean spacing"), ("ratio", 1.0, "w_max / w_k"), ("k_t", 1.0, "k_t"),
+           ("ratio_cover", 1.0, "cover-zone width / w_k"))
+
+
+def summary_lines(stats: dict, ref: dict) -> list[str]:
+    """Per variant, the targets of the table it meets and misses (means over the seeds)."""
+    out = []
+    for b in stats:
+        got = {True: [], False: []}
+        for key, r, name in SUMMARY:
+            got[verdict(key, stats[b][key], ref[r] if isinstance(r, str) else r) == "yes"].append(name)
+        out.append(f"- **{VARIANTS[b]}**: meets {', '.join(got[True]) or 'none'}; misses {', '.join(got[False]) or 'none'}.")
+    return out
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seeds", default="1-5", help="seeds of both variants (tdem sweep)")
@@ -204,6 +220,8 @@ def main() -> int:
         + machine_line(info),
         "",
         table(stats, ref, seeds),
+        "",
+        *summary_lines(stats, ref),
         ""])
     replace_section(ROOT / "docs" / "validation.md", text,
                     ("tie-parallel" if parallel else "tie-embedded" if embedded else "tie-slip")
