@@ -193,7 +193,11 @@ def main() -> int:
             "section 6)" if parallel else
             f"with `link = \"embedded\"` on every bar (no nucleus moved: a steel node where the bar "
             f"crosses each cell, a bond link on the rigid arm to the cell's particle; docs/model.md, "
-            f"\"Embedded bars\"), as {' and '.join(VARIANTS[v] for v in variants)} ({law})" if embedded else
+            f"\"Embedded bars\"), as {' and '.join(VARIANTS[v] for v in variants)}"
+            + (f" ({law})" if "embedded" in variants else " (each bond link as stiff along the bar as across it)")
+            + ("; rigid bond on embedded bars is the shipped `scenes/mivelaz_tie_embedded.toml`"
+               if "embedded-rigid" in variants and args.length is None else "")
+            if embedded else
             "once as it is (rigid bond, the paper's) and once with `bond = \"slip\"` on every bar "
             f"({law})")
     title = ("## The tie with parallel links under rigid bond" if parallel else
