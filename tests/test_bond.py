@@ -413,3 +413,27 @@ def test_the_embedded_tie_is_the_fine_tie_with_embedded_bars():
     fine = body("mivelaz_tie_fine.toml")
     assert fine.count('link = "composite"\n') == 24
     assert body("mivelaz_tie_embedded.toml") == fine.replace('link = "composite"\n', 'link = "embedded"\n')
+
+
+def test_a_closed_embedded_stirrup_is_a_loop_of_steel_nodes():
+    """A closed bar (a stirrup around a 3D box's section), embedded: its links' lengths add up to
+    its perimeter, its steel beams close the loop (as many as its nodes), every node lies on the
+    bar, and the lattice carries load (the first event is a break)."""
+    from tdem.prediction import Predictor
+    loop = [[0.15, 0.03, 0.03], [0.15, 0.17, 0.03], [0.15, 0.17, 0.17], [0.15, 0.03, 0.17], [0.15, 0.03, 0.03]]
+    doc = {"name": "stirrup", "dim": 3, "seed": 4, "geometry": {"box": [0.3, 0.2, 0.2]},
+           "lattice": {"cells": [6, 4, 4]}, "concrete": dict(CONCRETE),
+           "rebar": [{"points": loop, "diameter": 0.008, "link": "embedded"}],
+           "support": [{"region": "x_min", "fix": ["ux", "uy", "uz", "rx", "ry", "rz"]}],
+           "load": [{"region": "x_max", "displacement": {"ux": 1e-4}}]}
+    p = prepare(scene(doc))
+    lat = p.lattice
+    links = np.flatnonzero(lat.beam_kind == KIND_BOND)
+    steel = np.flatnonzero(lat.beam_kind == KIND_STEEL)
+    assert lat.beam_length[links].sum() == pytest.approx(4 * 0.14, rel=1e-12)
+    assert len(steel) == len(links) >= 4
+    nodes = lat.points[lat.beam_nodes[links, 1]]
+    on_edge = np.isclose(nodes[:, 1], 0.03) | np.isclose(nodes[:, 1], 0.17) | \
+        np.isclose(nodes[:, 2], 0.03) | np.isclose(nodes[:, 2], 0.17)
+    assert np.all(np.isclose(nodes[:, 0], 0.15)) and np.all(on_edge)
+    assert Predictor(p.model, p.dofmap).step().kind == "strain"
