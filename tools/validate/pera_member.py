@@ -254,7 +254,8 @@ def pera_text(res: dict, hand: dict, seeds: list[int], scene) -> list[str]:
     row("their mean spacing (mm)", lambda r: ms([x["s_mean"] for x in r], 1e3, ".0f"))
     row("their largest cover-zone width w (mm)", lambda r: ms([x["w_max"] for x in r], 1e3, ".3f"))
     row("their mean w (mm)", lambda r: ms([x["w_mean"] for x in r], 1e3, ".3f"))
-    row("share of the bottom bars' length with a broken bond beam", lambda r: ms([x["band"] for x in r], 1, ".2f"))
+    row("share of the bottom bars' length with a broken bond beam (embedded bars: a broken concrete beam within half "
+        "a cell of the bar's axis)", lambda r: ms([x["band"] for x in r], 1, ".2f"))
     row("events; wall time of a run (s)", lambda r: ms([x["events"] for x in r], 1, ".0f") + "; "
         + ms([x["summary"]["wall_seconds"] for x in r], 1, ".0f"))
     return lines
@@ -346,7 +347,9 @@ def reading(pera: dict, dflt: dict, hand: dict) -> list[str]:
                f"more load at the same deflection but its steel strains about as the test's did."
                if y else "No bottom bar yields."))
         out.append(
-            f"- **Bond {b}, the bond band**: at 0.5 P_y a bond beam is broken along "
+            f"- **Bond {b}, the bond band**: at 0.5 P_y "
+            + ("a concrete beam within half a cell of a bar's axis" if b.startswith("embedded") else "a bond beam")
+            + " is broken along "
             f"{100 * np.mean([r['band'] for r in runs]):.0f} % of the bottom bars' length between the supports, "
             f"and {np.mean([r['crossing'] for r in runs]):.0f} cracks cross the bars' cover zone "
             f"(mean spacing {1e3 * np.nanmean([r['s_mean'] for r in runs]):.0f} mm, EC2's s_r,max at this section "
