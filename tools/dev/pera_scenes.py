@@ -1,6 +1,7 @@
 """Write the shipped Pera beam scenes as built: scenes/pera_beam.toml (the paper's 33 mm cells),
 scenes/pera_beam_no_stirrups.toml (the same without stirrups) and scenes/pera_beam_member.toml
-(50 mm cells, the size the validation runs over seeds use).
+(50 mm cells, the size the validation runs over seeds use), and scenes/pera_beam_member_embedded.toml
+(the same cells, every bar embedded: the stirrups closed loops around the bars, as built).
 
     .venv/bin/python tools/dev/pera_scenes.py
 
@@ -66,9 +67,20 @@ def header(kind: str, cells, stirrups: bool) -> str:
     return "\n".join(lines) + "\n"
 
 
-def bar(p0, p1, phi: float) -> str:
+def bar(p0, p1, phi: float, embedded: bool = False, *more) -> str:
     f = lambda p: "[" + ", ".join(f"{v:.6g}" for v in p) + "]"  # noqa: E731
-    return f"[[rebar]]\npoints = [{f(p0)}, {f(p1)}]\ndiameter = {phi:.6g}\n{STEEL}"
+    steel = STEEL.replace('"composite"', '"embedded"') if embedded else STEEL
+    return f"[[rebar]]\npoints = [{', '.join(f(q) for q in (p0, p1, *more))}]\ndiameter = {phi:.6g}\n{steel}"
+
+
+def closed_stirrup(x: float) -> str:
+    """A closed HA8 stirrup at x: its centre line 20 mm of cover plus its half diameter inside
+    every face, around the four bars."""
+    b = PERA_BEAM
+    c = 0.020 + b["stirrup_phi"] / 2
+    H, W = b["height"], b["width"]
+    corners = [(x, c, c), (x, H - c, c), (x, H - c, W - c), (x, c, W - c), (x, c, c)]
+    return bar(corners[0], corners[1], b["stirrup_phi"], True, *corners[2:])
 
 
 def stirrup_positions(cell: float) -> list[float]:
@@ -84,21 +96,34 @@ def stirrup_positions(cell: float) -> list[float]:
     return sorted(round(x, 6) for x in xs)
 
 
-def scene(name: str, kind: str, cells, stirrups: bool, stop: float, every: int) -> str:
+def scene(name: str, kind: str, cells, stirrups: bool, stop: float, every: int, embedded: bool = False) -> str:
     b = PERA_BEAM
     L, H, W = b["length"], b["height"], b["width"]
     cx, cy = L / cells[0], H / cells[1]
     z_mid_cell = (int(W / 2 / (W / cells[2])) - 0.5) * (W / cells[2]) if cells[2] % 2 == 0 else W / 2
     if cells[2] % 2 == 1:
         raise SystemExit("an odd cell count across the width puts the stirrups on the bars' cells")
-    parts = [header(kind, cells, stirrups), f'name = "{name}"\ndim = 3\nseed = 1\n',
+    head = header(kind, cells, stirrups)
+    if embedded:
+        head = head.replace('all yielding, "composite" links.', 'all yielding, embedded (link = "embedded":\n# no nucleus moved onto a bar, docs/model.md, "Embedded bars").')
+        head = "\n".join(l for l in head.splitlines() if not l.startswith(("# outside the load plate", "# (phi ", "# bars' level"))
+                          and not l.startswith("# Stirrups:")) + "\n"
+        head = head.replace("# Supports and load", f"# Stirrups: closed HA8 loops every {1000 * PERA_BEAM['stirrup_spacing']:.0f} mm along the whole beam, placed symmetrically\n"
+                            "# about mid-span, their centre lines 24 mm inside every face (20 mm cover, the half stirrup).\n# Supports and load")
+    parts = [head, f'name = "{name}"\ndim = 3\nseed = 1\n',
              f"[geometry]\nbox = [{L}, {H}, {W}]\n", f"[lattice]\ncells = [{cells[0]}, {cells[1]}, {cells[2]}]\n",
              CONCRETE]
     for z in (b["bottom_z"], W - b["bottom_z"]):
-        parts.append(bar((0.0, b["bottom_y"], z), (L, b["bottom_y"], z), 0.032))
+        parts.append(bar((0.0, b["bottom_y"], z), (L, b["bottom_y"], z), 0.032, embedded))
     for z in (b["top_z"], W - b["top_z"]):
-        parts.append(bar((0.0, b["top_y"], z), (L, b["top_y"], z), 0.008))
-    if stirrups:
+        parts.append(bar((0.0, b["top_y"], z), (L, b["top_y"], z), 0.008, embedded))
+    if stirrups and embedded:
+        s = b["stirrup_spacing"]
+        xs = [round(L / 2 + sign * (s / 2 + k * s), 6) for k in range(int((L / 2 - s / 2) / s + 1e-9) + 1) for sign in (-1, 1)]
+        parts.append(f"# stirrups: {len(xs)} closed loops every {s} m\n")
+        for x in sorted(xs):
+            parts.append(closed_stirrup(x))
+    elif stirrups:
         xs = stirrup_positions(cx)
         parts.append(f"# stirrups: {len(xs)} of 2 phi8 legs every {b['stirrup_spacing']} m, one bar of equal area each\n")
         for x in xs:
@@ -132,6 +157,9 @@ def main() -> int:
                                        (162, 15, 6), False, 0.0275, 500),
         "pera_beam_member": scene("pera-beam-member", "The Pera beam as built at 50 mm cells: the size the validation"
                                   " runs over seeds use (tools/validate/pera_member.py).", (108, 10, 4), True, 0.03, 200),
+        "pera_beam_member_embedded": scene("pera-beam-member-embedded", "The Pera beam as built at 50 mm cells with"
+                                           " embedded bars and closed stirrups (tools/validate/pera_member.py).",
+                                           (108, 10, 4), True, 0.03, 200, embedded=True),
     }
     for stem, text in out.items():
         (ROOT / "scenes" / f"{stem}.toml").write_text(text)

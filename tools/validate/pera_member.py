@@ -39,6 +39,7 @@ from tdem.sweep import parse_seeds, run_sweep
 
 ROOT = Path(__file__).resolve().parents[2]
 PERA = ROOT / "scenes" / "pera_beam_member.toml"
+PERA_EMBEDDED = ROOT / "scenes" / "pera_beam_member_embedded.toml"   # every bar embedded, closed stirrups
 DEFAULT = ROOT / "tdem" / "scenes" / "default.toml"
 OUT = ROOT / "out" / "validate"
 FIGS = ROOT / "docs" / "figures"
@@ -54,16 +55,21 @@ def scene_for(src: Path, bond: str) -> Path:
     """The scene file of a bond law, under out/validate/: the shipped Pera scene for "rigid",
     else a copy with every bar's ``bond`` set (with "slip", Model Code 2010's law at the
     concrete's f_cm, its defaults otherwise: pull-out, good bond; "embedded", "embedded-slip":
-    every bar's ``link = "embedded"``, rigid or slip bond). The default scene runs with
+    every bar's ``link = "embedded"``, rigid or slip bond; for the Pera beam the shipped
+    scenes/pera_beam_member_embedded.toml, whose stirrups are closed loops as built). The default scene runs with
     its force-drop stop at 1 % (DROP) under either law: its 20 % stop ends some seeds at a
     cracking tooth, before the bar yields."""
     if bond == "rigid" and src == PERA:
         return src
+    if bond.startswith("embedded") and src == PERA:      # the beam as built with closed stirrups
+        if bond == "embedded":
+            return PERA_EMBEDDED
+        src = PERA_EMBEDDED
     d = tomllib.loads(src.read_text())
     for bar in d["rebar"]:
         if bond.endswith("slip"):
             bar["bond"] = "slip"
-            bar["bond_f_cm"] = F_C if src == PERA else D_F_C
+            bar["bond_f_cm"] = F_C if src in (PERA, PERA_EMBEDDED) else D_F_C
         if bond.startswith("embedded"):
             bar["link"] = "embedded"
     if src == DEFAULT:
@@ -75,6 +81,8 @@ def scene_for(src: Path, bond: str) -> Path:
 
 
 def folder(src: Path, bond: str) -> str:
+    if src == PERA and bond.startswith("embedded"):
+        src = PERA_EMBEDDED
     return f"{src.stem}-{bond}" + ("-drop1" if src == DEFAULT else "")
 
 
@@ -479,7 +487,11 @@ def main() -> int:
         f"runs already finished reused). {machine_line(machine(ROOT))} Bond slip: the same scenes with every "
         f"bar's `bond = \"slip\"` and `bond_f_cm` the concrete's f_cm (Model Code 2010's law, its defaults: "
         f"pull-out, good bond), written to out/validate/; the default scene runs with its force-drop stop at "
-        f"{100 * DROP:.0f} % under both laws (at its 20 % a seed can stop at a cracking tooth before its bar yields).",
+        f"{100 * DROP:.0f} % under both laws (at its 20 % a seed can stop at a cracking tooth before its bar yields)."
+        + (" Embedded bars: every bar's `link = \"embedded\"` (docs/model.md, \"Embedded bars\"); the Pera beam is then "
+           "`scenes/pera_beam_member_embedded.toml`, whose stirrups are closed HA8 loops every 100 mm around the four "
+           "bars, as built (the snapped scenes draw each pair of legs as one vertical bar of the same area in a column "
+           "of cells no main bar crosses)." if any(b.startswith("embedded") for b in bonds) else ""),
         "",
         f"Hand values: span {span:.3f} m between the pins; 4 M_y / L = {hand['P_y'] / 1e3:.1f} kN (the "
         f"bottom bars at f_y, a 0.85 f_c block), EC2's block with the moment at the load plate's "
