@@ -160,8 +160,7 @@ def _fill_gaps(bars, lat: Lattice, chains, solid: Solid, h):
     new_pts, new_bar, new_chains, total = [], [], [], lat.particle_count
     for b, (bar, chain) in enumerate(zip(bars, chains)):
         a, c = _chain_pairs(bar, chain)
-        linked = bar.steel and bar.link != "embedded"
-        gaps = np.flatnonzero(_find_beams(lat, a, c) < 0) if linked else np.zeros(0, int)
+        gaps = np.flatnonzero(_find_beams(lat, a, c) < 0) if bar.steel else np.zeros(0, int)
         if len(gaps) == 0:
             new_chains.append(chain)
             continue
