@@ -5,7 +5,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from tdem.crack_cover import CROSSING, CoverZone, cover_stage, cover_widths
+from tdem.crack_cover import (CROSSING, CoverZone, basins, cover_stage, cover_widths, opening_profile,
+                              profile_cv, profile_spacing)
 from tdem.cracks import MemberFrame
 from tdem.geometry import Solid
 from tdem.lattice import seed_nuclei, tessellate
@@ -83,3 +84,46 @@ def test_two_cracks_and_a_partial_one(dim, cells, size):
     assert part[0, 8] == pytest.approx(1e-4, rel=2 / cells[1])
     top = cover_widths(lat, frame, [CoverZone(h, h / 4)], u, low, be, 7, 1.0)
     assert len(top) == 0 or top[0, 7] < CROSSING
+
+
+def test_basins_split_a_profile_at_its_minima():
+    """One crack per local maximum; a valley gap shared by two cracks weighs 1/2 in each; an
+    empty gap (no broken facet) ends a crack; the weights of every held gap sum to 1."""
+    o = np.array([0.0, 1.0, 3.0, 2.0, 0.0, 0.5, 2.0, 5.0, 1.0, 4.0])
+    held = np.array([0, 1, 1, 1, 0, 1, 1, 1, 1, 1], dtype=bool)
+    w = basins(o, held)
+    assert w.shape == (3, 10)
+    assert w[0].tolist() == [0, 1, 1, 1, 0, 0, 0, 0, 0, 0]
+    assert w[1].tolist() == [0, 0, 0, 0, 0, 1, 1, 1, 0.5, 0]
+    assert w[2].tolist() == [0, 0, 0, 0, 0, 0, 0, 0, 0.5, 1]
+    assert np.array_equal(w.sum(axis=0), held.astype(float))
+    assert (w @ o).tolist() == [6.0, 8.0, 4.5]
+
+
+@pytest.mark.parametrize("dim, cells, size", CASES, ids=["2d", "3d"])
+def test_cracks_joined_along_the_bar_stay_two(dim, cells, size):
+    """Two separations (w1, w2) whose facets are joined by a band of broken facets along the
+    axis (one connected cluster of facets, as a splitting crack along a bar makes it) still
+    read as two cracks of widths w1 and w2 (the band's facets, parallel to the axis, carry no
+    axial opening), their profile has their spacing, and its sd / mean is that of two peaks."""
+    lat = box_lattice(dim, cells, size, 4)
+    h, width = size[1], (0.1 if dim == 2 else size[2])
+    frame = MemberFrame(0, 1, h, width, h / cells[1], (0.0,), (), False)
+    x1, x2 = 0.25 * size[0] + 0.01, 0.75 * size[0] + 0.01
+    u1, c1, be = opened(lat, x1, 1e-4, dim)
+    u2, c2, _ = opened(lat, x2, 3e-4, dim)
+    mid = lat.beam_centroid[:, 0]
+    y0 = h / cells[1]
+    below = lat.points[:, 1] < y0
+    band = np.flatnonzero((below[lat.beam_nodes[:, 0]] != below[lat.beam_nodes[:, 1]]) & (mid > x1) & (mid < x2))
+    beams = np.union1d(np.union1d(c1, c2), band)
+    rows = cover_widths(lat, frame, [CoverZone(0.0, h)], u1 + u2, beams, be, 7, 1.0)
+    cross = rows[rows[:, 7] >= CROSSING]
+    assert len(cross) == 2
+    assert cross[:, 8].tolist() == pytest.approx([1e-4, 3e-4], rel=1e-9, abs=1e-12)
+    assert cross[:, 5].tolist() == pytest.approx([x1, x2], abs=size[0] / cells[0])
+    pr = opening_profile(lat, frame, CoverZone(0.0, h), u1 + u2, beams)
+    assert pr["o"].sum() == pytest.approx(4e-4, rel=1e-9)
+    assert profile_spacing(pr) == pytest.approx(x2 - x1, abs=2 * size[0] / cells[0])
+    assert profile_cv(pr["o"]) > 2.0           # two cracks in 11 gaps: sqrt(11 / 2 - 1) = 2.1 if equal
+    assert profile_cv(np.full(8, 2e-5)) == pytest.approx(0.0, abs=1e-12)

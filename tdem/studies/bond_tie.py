@@ -46,7 +46,8 @@ def tie_seed(out: str | Path, ref: dict, strain: float, eps_cr: float, scene=Non
     run's events and seconds per event, the first event's stiffness k0 (N/m) and its ratio to the
     transformed section's (E_c A_c + (E_s - E_c) A_s) / L_n (L_n between the first and last grid
     layers: where the supports and the load act); with ``scene``, the cracks' widths in the bars' cover
-    zone too (tdem.crack_cover: "w_cover", "ratio_cover" = w_cover / w_k, "n_cover", "s_cover")."""
+    zone too (tdem.crack_cover: "w_cover", "ratio_cover" = w_cover / w_k, "n_cover", "s_cover", the profiles' "cv_cover" and
+    shuffled spacing "s_cover_null", "resolved": tdem.studies.members.tie_stage_at)."""
     out = Path(out)
     seed = members.tie_seed(out, ref, (strain,), scene=scene)
     st = seed["stages"][0]
@@ -63,7 +64,9 @@ def tie_seed(out: str | Path, ref: dict, strain: float, eps_cr: float, scene=Non
             "events": summary["events"], "per_event": summary["seconds_per_event"],
             "wall": summary["wall_seconds"], "particles": summary["particles"], "dofs": summary["dofs"],
             **({"w_cover": st["w_cover_max"], "ratio_cover": st["w_cover_max"] / st["w_k"], "n_cover": st["n_cover"],
-                "s_cover": st["s_cover"]} if "w_cover_max" in st else {})}
+                "s_cover": st["s_cover"], "cv_cover": st["cv_cover"], "s_cover_null": st["s_cover_null"],
+                "resolved": st["resolved"]}
+               if "w_cover_max" in st else {})}
 
 
 def over_seeds(rows: list[dict]) -> dict:

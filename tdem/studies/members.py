@@ -61,7 +61,11 @@ def tie_stage_at(lat, curve: np.ndarray, files: dict, strain: float, ref: dict, 
     ``cover`` (a (frame, zones) pair of tdem.crack_cover), also the cracks' widths in the bars'
     cover zones, no width threshold: the cracks crossing the bars ("n_cover", both faces
     counted), their mean spacing ("s_cover", m), the largest and mean width ("w_cover_max",
-    "w_cover_mean", m)."""
+    "w_cover_mean", m), and the coefficient of variation of the zones' opening profiles
+    ("cv_cover", mean over the zones: near 0 where every gap opens alike) and the crossing
+    cracks' mean spacing of the same profiles with their gaps shuffled ("s_cover_null", m:
+    tdem.crack_cover.shuffled_spacing, what a profile without spatial structure reads) with the
+    share of the zones whose own spacing differs from it at p < RESOLVED_P ("resolved")."""
     disp = dict(zip(curve[:, 0].astype(int).tolist(), curve[:, 2].tolist()))
     force = dict(zip(curve[:, 0].astype(int).tolist(), curve[:, 3].tolist()))
     ev = snapshot_near(curve, files, strain, ref["L"])
@@ -82,16 +86,21 @@ def tie_stage_at(lat, curve: np.ndarray, files: dict, strain: float, ref: dict, 
 
 def _cover_stage(lat, cover, u, broken, broken_event, ev, force) -> dict:
     """tie_stage_at's cover-zone keys: the stage rows of tdem.crack_cover over the zones."""
-    from ..crack_cover import cover_stage, cover_widths
+    from ..crack_cover import RESOLVED_P, cover_stage, cover_widths, opening_profile, profile_cv, shuffled_spacing
     frame, zones = cover
     st = np.array(cover_stage(cover_widths(lat, frame, zones, u, broken, broken_event, ev, force), ev, force,
                               [z.face for z in zones]))
     n = st[:, 3]
     w = [r[4] for r in st if r[3] > 0]
+    profiles = [opening_profile(lat, frame, z, u, broken) for z in zones]
+    null = np.array([shuffled_spacing(p) for p in profiles]).reshape(-1, 2)
     return {"n_cover": float(n.mean()), "s_cover": float(np.nanmean(st[:, 7])) if np.isfinite(st[:, 7]).any() else math.nan,
             "w_cover_max": float(max(w)) if w else math.nan,
             "w_cover_mean": float(np.average([r[5] for r in st if r[3] > 0], weights=[r[3] for r in st if r[3] > 0]))
-            if w else math.nan}
+            if w else math.nan,
+            "cv_cover": float(np.mean([profile_cv(p["o"]) for p in profiles])),
+            "s_cover_null": float(np.nanmean(null[:, 0])) if np.isfinite(null[:, 0]).any() else math.nan,
+            "resolved": float(np.mean(null[:, 1] < RESOLVED_P))}
 
 
 def cover_of(out: str | Path, scene, e_c: float):
@@ -164,7 +173,7 @@ def spacing_histogram(seeds: list[dict], ref: dict, stage: int, png: Path, cell:
 
 
 STAGE_KEYS = ("strain", "envelope", "n", "s_mean", "s_max", "w_mean", "w_max", "w_k", "w_d", "off_axis")
-COVER_KEYS = ("n_cover", "s_cover", "w_cover_max", "w_cover_mean")
+COVER_KEYS = ("n_cover", "s_cover", "w_cover_max", "w_cover_mean", "cv_cover", "s_cover_null", "resolved")
 
 
 def stage_stats(seeds: list[dict]) -> list[dict]:
