@@ -158,6 +158,20 @@ def ec2_spacing(out: Path, scene, e_c: float) -> float:
     return references.ec2_crack_spacing(st["cover"], st["phi"], st["rho_eff"], k2=0.5)
 
 
+def profile_check(out: Path, scene, e_c: float, ev: int) -> dict:
+    """The cover zones' opening profiles at snapshot ``ev`` (tdem.crack_cover): the crossing
+    cracks' mean spacing with the profile's gaps shuffled (m, mean over the zones) and the share
+    of the zones whose own spacing differs from it at p < RESOLVED_P."""
+    from tdem.crack_cover import RESOLVED_P, opening_profile, shuffled_spacing
+    lat, s = read_lattice(out), io.read_npz(snapshot_files(out)[ev])
+    frame, zones = members.cover_of(out, scene, e_c)
+    u = float(s["load_factor"]) * s["u1"]
+    broken = np.flatnonzero(s["beam_state"] == BeamState.BROKEN)
+    null = np.array([shuffled_spacing(opening_profile(lat, frame, z, u, broken)) for z in zones]).reshape(-1, 2)
+    return {"s_null": float(np.nanmean(null[:, 0])) if np.isfinite(null[:, 0]).any() else np.nan,
+            "resolved": float(np.mean(null[:, 1] < RESOLVED_P)) if len(null) else np.nan}
+
+
 def pera_seed(out: Path, scene, hand: dict) -> dict:
     curve, lat, files = read_curve(out), read_lattice(out), snapshot_files(out)
     h = scene.geometry.box[1]
@@ -186,6 +200,7 @@ def pera_seed(out: Path, scene, hand: dict) -> dict:
             "half_event": ev, "half_force": float(curve[curve[:, 0] == ev, 3][0]),
             "band": bond_band(lat, broken, bottom, a, scene.geometry.box[0] - a, scene),
             "crossing": int(st[3]), "w_max": float(st[4]), "w_mean": float(st[5]), "s_mean": float(st[7]),
+            **profile_check(out, scene, E_C, ev),
             "k0": float(curve[0, 3] / curve[0, 2]), "summary": read_summary(out), "events": int(curve[-1, 0])}
 
 
@@ -211,6 +226,7 @@ def default_seed(out: Path, scene) -> dict:
             "span": span, "crossing": int(stages[0][3]) if len(stages) else 0,
             "w_max": float(stages[0][4]) if len(stages) else np.nan,
             "s_mean": float(stages[0][7]) if len(stages) else np.nan,
+            **profile_check(out, scene, D_E_C, ev),
             "summary": read_summary(out), "events": int(curve[-1, 0])}
 
 
@@ -260,6 +276,8 @@ def pera_text(res: dict, hand: dict, seeds: list[int], scene) -> list[str]:
     row(f"at 0.5 P_y ({0.5 * hand['P_y'] / 1e3:.0f} kN): cracks crossing the bottom bars' cover zone",
         lambda r: ms([x["crossing"] for x in r], 1, ".1f"))
     row("their mean spacing (mm)", lambda r: ms([x["s_mean"] for x in r], 1e3, ".0f"))
+    row("the same profiles, their gaps shuffled: mean spacing (mm); zones whose spacing differs from it (p < 0.05)",
+        lambda r: ms([x["s_null"] for x in r], 1e3, ".0f") + "; " + ms([x["resolved"] for x in r], 100, ".0f") + " %")
     row("their largest cover-zone width w (mm)", lambda r: ms([x["w_max"] for x in r], 1e3, ".3f"))
     row("their mean w (mm)", lambda r: ms([x["w_mean"] for x in r], 1e3, ".3f"))
     row("share of the bottom bars' length with a broken bond beam (embedded bars: a broken concrete beam within half "
@@ -289,6 +307,9 @@ def default_text(res: dict) -> list[str]:
     lines.append("| at first yield: cracks crossing the bar's cover zone; mean spacing (mm); largest w (mm) | | "
                  + " | ".join(ms([x["crossing"] for x in res[b]], 1, ".1f") + "; " + ms([x["s_mean"] for x in res[b]], 1e3, ".0f")
                               + "; " + ms([x["w_max"] for x in res[b]], 1e3, ".3f") for b in bonds) + " |")
+    lines.append("| the same profile, its gaps shuffled: mean spacing (mm); zones whose spacing differs from it (p < 0.05) | | "
+                 + " | ".join(ms([x["s_null"] for x in res[b]], 1e3, ".0f") + "; " + ms([x["resolved"] for x in res[b]], 100, ".0f")
+                              + " %" for b in bonds) + " |")
     lines.append("| events; wall time of a run (s) | | " + " | ".join(
         ms([x["events"] for x in res[b]], 1, ".0f") + "; " + ms([x["summary"]["wall_seconds"] for x in res[b]], 1, ".1f") for b in bonds) + " |")
     return lines
@@ -361,7 +382,11 @@ def reading(pera: dict, dflt: dict, hand: dict) -> list[str]:
             f"{100 * np.mean([r['band'] for r in runs]):.0f} % of the bottom bars' length between the supports, "
             f"and {np.mean([r['crossing'] for r in runs]):.0f} cracks cross the bars' cover zone "
             f"(mean spacing {1e3 * np.nanmean([r['s_mean'] for r in runs]):.0f} mm, EC2's s_r,max at this section "
-            f"{1e3 * hand['s_rmax']:.0f} mm).")
+            f"{1e3 * hand['s_rmax']:.0f} mm; the same profile with its gaps shuffled reads "
+            f"{1e3 * np.nanmean([r['s_null'] for r in runs]):.0f} mm, and "
+            f"{100 * np.nanmean([r['resolved'] for r in runs]):.0f} % of the zones differ from it at p < 0.05"
+            + (": the spacing is the measure's own, not cracks the mesh resolves" if np.nanmean([r['resolved'] for r in runs]) < 0.5
+               else "") + ").")
     first = next(iter(pera.values()))
     out.append(
         "- **Failure**: under either bond the bottom bars yield first and the concrete of the compression zone "
