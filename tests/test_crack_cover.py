@@ -29,6 +29,20 @@ def opened(lat, x_c, w, dim):
     return u, cut, np.full(lat.beam_count, 7)
 
 
+def two_openings(dim, cells, size, seed, at):
+    """The lattice, a one-zone frame, the two positions (shares ``at`` of the length), and the
+    u, cut beams and broken events of openings of 0.1 and 0.3 mm there (the second's at 9)."""
+    lat = box_lattice(dim, cells, size, seed)
+    h, width = size[1], (0.1 if dim == 2 else size[2])
+    frame = MemberFrame(0, 1, h, width, h / cells[1], (0.0,), (), False)
+    x1, x2 = at[0] * size[0] + 0.01, at[1] * size[0] + 0.01
+    u1, c1, be = opened(lat, x1, 1e-4, dim)
+    u2, c2, _ = opened(lat, x2, 3e-4, dim)
+    be = be.copy()
+    be[c2] = 9
+    return lat, frame, h, (x1, x2), u1 + u2, np.union1d(c1, c2), be
+
+
 CASES = [(2, (24, 6), (1.2, 0.3)), (3, (12, 5, 4), (1.2, 0.5, 0.2))]
 
 
@@ -63,15 +77,8 @@ def test_two_cracks_and_a_partial_one(dim, cells, size):
     """Two separations of w1 and w2 give two cracks of those widths, their spacing, and the sum
     w1 + w2; a crack cut only through the lower half of the section, opened by w, reads about w / 2
     over the whole depth and does not cross the bar when the zone is the upper quarter."""
-    lat = box_lattice(dim, cells, size, 3)
-    h, width = size[1], (0.1 if dim == 2 else size[2])
-    frame = MemberFrame(0, 1, h, width, h / cells[1], (0.0,), (), False)
-    x1, x2 = 0.3 * size[0] + 0.01, 0.7 * size[0] + 0.01
-    u1, c1, be = opened(lat, x1, 1e-4, dim)
-    u2, c2, _ = opened(lat, x2, 3e-4, dim)
-    be = be.copy()
-    be[c2] = 9
-    rows = cover_widths(lat, frame, [CoverZone(0.0, h)], u1 + u2, np.union1d(c1, c2), be, 9, 1.0)
+    lat, frame, h, (x1, x2), u, cut, be = two_openings(dim, cells, size, 3, (0.3, 0.7))
+    rows = cover_widths(lat, frame, [CoverZone(0.0, h)], u, cut, be, 9, 1.0)
     assert sorted(rows[:, 8].tolist()) == pytest.approx([1e-4, 3e-4], rel=1e-12)
     assert sorted(rows[:, 2].tolist()) == [7, 9]
     st = cover_stage(rows, 9, 1.0, [0.0])[0]
@@ -106,23 +113,18 @@ def test_cracks_joined_along_the_bar_stay_two(dim, cells, size):
     axis (one connected cluster of facets, as a splitting crack along a bar makes it) still
     read as two cracks of widths w1 and w2 (the band's facets, parallel to the axis, carry no
     axial opening), their profile has their spacing, and its sd / mean is that of two peaks."""
-    lat = box_lattice(dim, cells, size, 4)
-    h, width = size[1], (0.1 if dim == 2 else size[2])
-    frame = MemberFrame(0, 1, h, width, h / cells[1], (0.0,), (), False)
-    x1, x2 = 0.25 * size[0] + 0.01, 0.75 * size[0] + 0.01
-    u1, c1, be = opened(lat, x1, 1e-4, dim)
-    u2, c2, _ = opened(lat, x2, 3e-4, dim)
+    lat, frame, h, (x1, x2), u, cut, be = two_openings(dim, cells, size, 4, (0.25, 0.75))
     mid = lat.beam_centroid[:, 0]
     y0 = h / cells[1]
     below = lat.points[:, 1] < y0
     band = np.flatnonzero((below[lat.beam_nodes[:, 0]] != below[lat.beam_nodes[:, 1]]) & (mid > x1) & (mid < x2))
-    beams = np.union1d(np.union1d(c1, c2), band)
-    rows = cover_widths(lat, frame, [CoverZone(0.0, h)], u1 + u2, beams, be, 7, 1.0)
+    beams = np.union1d(cut, band)
+    rows = cover_widths(lat, frame, [CoverZone(0.0, h)], u, beams, be, 9, 1.0)
     cross = rows[rows[:, 7] >= CROSSING]
     assert len(cross) == 2
     assert cross[:, 8].tolist() == pytest.approx([1e-4, 3e-4], rel=1e-9, abs=1e-12)
     assert cross[:, 5].tolist() == pytest.approx([x1, x2], abs=size[0] / cells[0])
-    pr = opening_profile(lat, frame, CoverZone(0.0, h), u1 + u2, beams)
+    pr = opening_profile(lat, frame, CoverZone(0.0, h), u, beams)
     assert pr["o"].sum() == pytest.approx(4e-4, rel=1e-9)
     assert profile_spacing(pr) == pytest.approx(x2 - x1, abs=2 * size[0] / cells[0])
     assert profile_cv(pr["o"]) > 2.0           # two cracks in 11 gaps: sqrt(11 / 2 - 1) = 2.1 if equal
