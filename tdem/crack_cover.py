@@ -89,15 +89,16 @@ def layer_gaps(lat, axis: int) -> np.ndarray:
 
 def basins(profile: np.ndarray, held: np.ndarray) -> np.ndarray:
     """(C, K) weights of each gap in each crack of an opening profile (K,): one crack per local
-    maximum, over the gaps its slopes fall through (``held``: the gap has a broken facet; an
-    empty gap ends a slope); a valley gap reached from both sides weighs 1/2 in each."""
+    maximum (the right end of a plateau), over the gaps its slopes fall or stay level through
+    (``held``: the gap has a broken facet; an empty gap ends a slope): every held gap is in a
+    crack, and a gap reached from both sides weighs 1/2 in each."""
     o, k_n = np.where(held, profile, -np.inf), len(profile)
     peaks = [k for k in range(k_n) if held[k] and (k == 0 or o[k] >= o[k - 1])
              and (k == k_n - 1 or o[k] > o[k + 1])]
     w = np.zeros((len(peaks), k_n))
     for c, p in enumerate(peaks):
         a = p
-        while a > 0 and held[a - 1] and o[a - 1] < o[a]:
+        while a > 0 and held[a - 1] and o[a - 1] <= o[a]:
             a -= 1
         b = p
         while b < k_n - 1 and held[b + 1] and o[b + 1] <= o[b]:

@@ -105,6 +105,8 @@ def test_basins_split_a_profile_at_its_minima():
     assert w[2].tolist() == [0, 0, 0, 0, 0, 0, 0, 0, 0.5, 1]
     assert np.array_equal(w.sum(axis=0), held.astype(float))
     assert (w @ o).tolist() == [6.0, 8.0, 4.5]
+    flat = basins(np.array([2.0, 2.0, 0.0, 0.0, 1.0]), np.ones(5, dtype=bool))   # plateaus, level valley
+    assert flat.tolist() == [[1, 1, 0.5, 0.5, 0], [0, 0, 0.5, 0.5, 1]]
 
 
 @pytest.mark.parametrize("dim, cells, size", CASES, ids=["2d", "3d"])
