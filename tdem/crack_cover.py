@@ -164,6 +164,18 @@ def shuffled_spacing(pr: dict, draws: int = SHUFFLES, seed: int = 0) -> tuple[fl
     return m, float((1 + np.sum(np.abs(got - m) >= abs(own - m))) / (1 + len(got)))
 
 
+def profile_checks(lat, frame, zones, u: np.ndarray, beams: np.ndarray) -> dict:
+    """Whether the zones' opening profiles at one state resolve cracks (means over the zones):
+    their sd / mean ("cv"), the crossing cracks' spacing with the gaps shuffled ("s_null", m;
+    shuffled_spacing) and the share of the zones whose own spacing differs from it at
+    p < RESOLVED_P ("resolved")."""
+    profiles = [opening_profile(lat, frame, z, u, beams) for z in zones]
+    null = np.array([shuffled_spacing(p) for p in profiles]).reshape(-1, 2)
+    return {"cv": float(np.mean([profile_cv(p["o"]) for p in profiles])) if profiles else float("nan"),
+            "s_null": float(np.nanmean(null[:, 0])) if np.isfinite(null[:, 0]).any() else float("nan"),
+            "resolved": float(np.mean(null[:, 1] < RESOLVED_P)) if len(null) else float("nan")}
+
+
 def cover_widths(lat, frame, zones, u: np.ndarray, beams: np.ndarray, broken_event: np.ndarray,
                  event: int, force: float) -> np.ndarray:
     """Rows (COVER_COLUMNS) of every crack of the opening profile of each cover zone at one

@@ -65,7 +65,7 @@ def tie_stage_at(lat, curve: np.ndarray, files: dict, strain: float, ref: dict, 
     ("cv_cover", mean over the zones: near 0 where every gap opens alike) and the crossing
     cracks' mean spacing of the same profiles with their gaps shuffled ("s_cover_null", m:
     tdem.crack_cover.shuffled_spacing, what a profile without spatial structure reads) with the
-    share of the zones whose own spacing differs from it at p < RESOLVED_P ("resolved")."""
+    share of the zones whose own spacing differs from it at p < 0.05 ("resolved"; tdem.crack_cover.profile_checks)."""
     disp = dict(zip(curve[:, 0].astype(int).tolist(), curve[:, 2].tolist()))
     force = dict(zip(curve[:, 0].astype(int).tolist(), curve[:, 3].tolist()))
     ev = snapshot_near(curve, files, strain, ref["L"])
@@ -86,21 +86,18 @@ def tie_stage_at(lat, curve: np.ndarray, files: dict, strain: float, ref: dict, 
 
 def _cover_stage(lat, cover, u, broken, broken_event, ev, force) -> dict:
     """tie_stage_at's cover-zone keys: the stage rows of tdem.crack_cover over the zones."""
-    from ..crack_cover import RESOLVED_P, cover_stage, cover_widths, opening_profile, profile_cv, shuffled_spacing
+    from ..crack_cover import cover_stage, cover_widths, profile_checks
     frame, zones = cover
     st = np.array(cover_stage(cover_widths(lat, frame, zones, u, broken, broken_event, ev, force), ev, force,
                               [z.face for z in zones]))
     n = st[:, 3]
     w = [r[4] for r in st if r[3] > 0]
-    profiles = [opening_profile(lat, frame, z, u, broken) for z in zones]
-    null = np.array([shuffled_spacing(p) for p in profiles]).reshape(-1, 2)
+    check = profile_checks(lat, frame, zones, u, broken)
     return {"n_cover": float(n.mean()), "s_cover": float(np.nanmean(st[:, 7])) if np.isfinite(st[:, 7]).any() else math.nan,
             "w_cover_max": float(max(w)) if w else math.nan,
             "w_cover_mean": float(np.average([r[5] for r in st if r[3] > 0], weights=[r[3] for r in st if r[3] > 0]))
             if w else math.nan,
-            "cv_cover": float(np.mean([profile_cv(p["o"]) for p in profiles])),
-            "s_cover_null": float(np.nanmean(null[:, 0])) if np.isfinite(null[:, 0]).any() else math.nan,
-            "resolved": float(np.mean(null[:, 1] < RESOLVED_P))}
+            "cv_cover": check["cv"], "s_cover_null": check["s_null"], "resolved": check["resolved"]}
 
 
 def cover_of(out: str | Path, scene, e_c: float):

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from tdem import io, metrics, references
-from tdem.crack_cover import run_cover
+from tdem.crack_cover import profile_checks, run_cover
 from tdem.lattice import KIND_CONCRETE, KIND_INTERFACE, KIND_STEEL, axial_jump
 from tdem.model import BeamState
 from tdem.results import read_curve, read_lattice, read_summary, snapshot_files
@@ -159,17 +159,12 @@ def ec2_spacing(out: Path, scene, e_c: float) -> float:
 
 
 def profile_check(out: Path, scene, e_c: float, ev: int) -> dict:
-    """The cover zones' opening profiles at snapshot ``ev`` (tdem.crack_cover): the crossing
-    cracks' mean spacing with the profile's gaps shuffled (m, mean over the zones) and the share
-    of the zones whose own spacing differs from it at p < RESOLVED_P."""
-    from tdem.crack_cover import RESOLVED_P, opening_profile, shuffled_spacing
+    """tdem.crack_cover.profile_checks of a run's cover zones at snapshot ``ev``."""
     lat, s = read_lattice(out), io.read_npz(snapshot_files(out)[ev])
     frame, zones = members.cover_of(out, scene, e_c)
-    u = float(s["load_factor"]) * s["u1"]
-    broken = np.flatnonzero(s["beam_state"] == BeamState.BROKEN)
-    null = np.array([shuffled_spacing(opening_profile(lat, frame, z, u, broken)) for z in zones]).reshape(-1, 2)
-    return {"s_null": float(np.nanmean(null[:, 0])) if np.isfinite(null[:, 0]).any() else np.nan,
-            "resolved": float(np.mean(null[:, 1] < RESOLVED_P)) if len(null) else np.nan}
+    c = profile_checks(lat, frame, zones, float(s["load_factor"]) * s["u1"],
+                       np.flatnonzero(s["beam_state"] == BeamState.BROKEN))
+    return {"s_null": c["s_null"], "resolved": c["resolved"]}
 
 
 def pera_seed(out: Path, scene, hand: dict) -> dict:
