@@ -36,12 +36,14 @@ ALPHA = (1e-3, 1e3)
 DISPLACEMENT = (1e-12, 1.0)          # m: |imposed displacement| (or 0)
 # Memory of a run per grid cell (RSS growth measured on 20-event runs, plus margin:
 # docs/reliability.md gives the command) and the interpreter's base.
-BYTES_PER_CELL = {2: 12e3, 3: 140e3}
+BYTES_PER_CELL = {2: 12e3, 3: 125e3}
 BASE_BYTES = 0.4e9
-# In 3D the factor's fill grows faster than the cells (peak RSS ~ N^1.22 from a few thousand
-# particles on, docs/performance.md "Memory"): beyond FILL_CELLS the bytes per cell grow as
-# (cells / FILL_CELLS)^FILL_EXPONENT.
-FILL_CELLS, FILL_EXPONENT = 8000, 0.22
+# In 3D the factor's fill grows faster than the cells: beyond FILL_CELLS the bytes per cell grow
+# as (cells / FILL_CELLS)^FILL_EXPONENT, nested dissection's asymptote (nnz(L) ~ N^(4/3)), which
+# the measured peak approaches from below (its exponent grows from 1.22 over 8,000-27,000
+# particles to 1.33 over 17,576-85,184: docs/performance.md "Memory"), so the estimate stays
+# above it as lattices grow.
+FILL_CELLS, FILL_EXPONENT = 8000, 1.0 / 3.0
 # The address space a run holds beyond the memory it uses (Taichi's 1 GiB memory pool, the
 # libraries' mappings, the threads' stacks): VmPeak less VmHWM of 2D plate runs of 32 to 22,500
 # cells on 2 cores, 1.9 to 2.05 GB. RLIMIT_AS is compared with the estimate plus this.

@@ -306,6 +306,19 @@ def _fake_cgroup(root: Path, monkeypatch, v2: bool, limit: str, use: int, cache:
     return folder / names[0]
 
 
+def test_3d_memory_estimate_grows_as_nested_dissection_fill():
+    """Beyond FILL_CELLS the 3D estimate grows at least as N^(4/3), the factor's fill under
+    nested dissection, which the measured peak approaches from below (docs/performance.md,
+    "Memory"): an estimate growing slower falls under the peak of large lattices, and the check
+    that refuses a run too large for the memory would let through runs that do not fit."""
+    from tdem import scene
+    for cells in (8000, 27000, 85184, 351000, 10 ** 6):
+        grow = (scene.memory_estimate(3, 8 * cells) - scene.BASE_BYTES) / \
+            (scene.memory_estimate(3, cells) - scene.BASE_BYTES)
+        assert grow >= 8 ** (4 / 3) * (1 - 1e-12), (cells, grow)
+    assert scene.memory_estimate(3, 100) == pytest.approx(scene.BASE_BYTES + 100 * scene.BYTES_PER_CELL[3])
+
+
 @pytest.mark.parametrize("v2", [True, False], ids=["v2", "v1"])
 def test_run_over_the_cgroup_memory_limit(tmp_path, capfd, monkeypatch, v2):
     """The limit less the group's use (page cache apart) is the memory left: 1 GB - (0.6 - 0.1)

@@ -146,6 +146,9 @@ def text(rows: list[dict], cmd: str) -> str:
              "| dim | cells | particles | beams | free dofs | entries of L | peak RSS (MiB) | "
              "floor (MiB) | peak / particle (kB) | estimate (MiB) | peak / estimate | run (s) |",
              "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    from tdem.scene import memory_estimate
+    for r in rows:          # the estimate of the code as it is (a stored row may predate it)
+        r["estimate_MiB"] = memory_estimate(r["dim"], r["cells"] ** r["dim"]) / 2 ** 20
     for r in sorted(rows, key=lambda r: (r["dim"], r["particles"])):
         cells = f"{r['cells']}^{r['dim']}"
         lines.append(f"| {r['dim']}D | {cells} | {r['particles']} | {r['beams']} | {r['dofs']} | "
@@ -173,7 +176,11 @@ def text(rows: list[dict], cmd: str) -> str:
                      f"MiB (fitted on the {f['sizes']} largest sizes"
                      + (f", largest log residual {f['max_resid']:.3f}" if f["sizes"] > 2 else "")
                      + f"). {at}; this machine's {here:.1f} GB ({here * GB / 2 ** 30:.1f} GiB): "
-                     f"N = {here_n:.3g}.")
+                     f"N = {here_n:.3g}. At the 128 GB size the scene parser estimates "
+                     + "; ".join(f"{memory_estimate(dim, round(n)) / GB:.0f} GB" for n in f["at"].values())
+                     + " (the fit's peak over the estimate: "
+                     + "; ".join(f"{gb * GB / memory_estimate(dim, round(n)):.2f}" for gb, n in f["at"].items())
+                     + ").")
     lines += ["", "The fit is the range's own exponent: in 3D the factor's fill (nested dissection, "
               "nnz(L) ~ N^(4/3) asymptotically, more on the way there) dominates from a few "
               "thousand particles on, in 2D the lattice's arrays and the factor (nnz(L) ~ N log N) "
