@@ -204,6 +204,11 @@ def child_cpu(cmd: list[str], env: dict | None = None) -> tuple[float, float]:
     return time.perf_counter() - t, usage.ru_utime + usage.ru_stime
 
 
+# the floor: a process that imports what every run needs and starts Taichi, then exits
+FLOOR = ("import numpy, taichi, scipy.sparse, scipy.spatial\n"
+         "from tdem.backend import init_taichi\ninit_taichi('cpu')")
+
+
 def peer_side_by_side(tdem: str, repeat: int, case: str = "2D-28") -> dict | None:
     """`tdem run` of the peer's case against the LAMMPS worker at the first rate within 2 %, the
     two whole processes alternated ``repeat`` times; None where bench_peer.py has not run it."""
@@ -223,14 +228,16 @@ def peer_side_by_side(tdem: str, repeat: int, case: str = "2D-28") -> dict | Non
               str(periods), str(folder / "startup-lammps.json")]
     with tempfile.TemporaryDirectory() as tmp:
         run = [tdem, "run", str(folder / "scene.toml"), "-o", str(Path(tmp) / "run"), "--overwrite"]
+        floor = [sys.executable, "-c", FLOOR]
         child_cpu(run)
         child_cpu(lammps, env)                                 # both warm
-        pairs = [(child_cpu(run), child_cpu(lammps, env)) for _ in range(repeat)]
-    t_cpu = [a[1] for a, _ in pairs]
-    l_cpu = [b[1] for _, b in pairs]
+        rounds = [(child_cpu(run), child_cpu(lammps, env), child_cpu(floor)) for _ in range(repeat)]
+    t_cpu = [a[1] for a, _, _ in rounds]
+    l_cpu = [b[1] for _, b, _ in rounds]
     return {"case": case, "particles": c["particles"], "periods": periods, "error": ok[0]["error"],
-            "tdem_cpu": t_cpu, "lammps_cpu": l_cpu, "tdem_wall": [a[0] for a, _ in pairs],
-            "lammps_wall": [b[0] for _, b in pairs], "ratios": [a / b for a, b in zip(t_cpu, l_cpu)]}
+            "tdem_cpu": t_cpu, "lammps_cpu": l_cpu, "tdem_wall": [a[0] for a, _, _ in rounds],
+            "lammps_wall": [b[0] for _, b, _ in rounds], "ratios": [a / b for a, b in zip(t_cpu, l_cpu)],
+            "floor_cpu": [f[1] for _, _, f in rounds]}
 
 
 def worker_tasks(scene: Path, out: Path, repeat: int) -> list[tuple[float, float, int]]:
@@ -376,6 +383,11 @@ def split_lines(split: list[dict]) -> list[str]:
                 f"{a['loop_cpu']:.3f} s ({a['loop_cpu'] / b['loop_cpu']:.2f}x); its share "
                 f"{statistics.median(b['share_cpu']):.0%} -> "
                 f"**{statistics.median(a['share_cpu']):.0%}** (target: at most 15 %)."]
+    else:
+        a = med["", True]
+        out += ["", f"With the writer thread, in the loop thread's CPU, the Python around the solver "
+                f"is **{statistics.median(a['share_cpu']):.0%}** of the loop, "
+                f"{a['python_cpu'] / a['events'] * 1e6:.0f} us an event (target: at most 15 %)."]
     if pieces:
         out += ["", "Where the loop thread's CPU goes, in one more run (writer thread) with these "
                 "methods timed too (inclusive: a method's time holds the calls it makes, so the "
@@ -412,16 +424,19 @@ def peer_lines(peer: dict | None) -> list[str]:
 
 def floor_lines(peer: dict, lammps: float) -> list[str]:
     """What a tdem process pays before it builds anything, against the LAMMPS process."""
-    if "stages" not in peer:
+    if "stages" not in peer or not peer.get("floor_cpu"):
         return []
     stages = {name: float(sec) for name, sec, _ in
               (part.rsplit(" ", 2) for part in peer["stages"].split("; "))}
-    before = ("import numpy", "import scipy.sparse, scipy.spatial", "import taichi", "init_taichi")
-    floor = peer["python_cpu"] + sum(stages[k] for k in before)
+    floors = peer.get("floor_cpu")
+    floor = statistics.median(floors)
+    ratios = [f / b for f, b in zip(floors, peer["lammps_cpu"])]
     return ["", f"Before tdem does anything of its own a process has paid, in CPU time: Python "
             f"itself {peer['python_cpu']:.3f} s (`python -c pass`), then numpy, Taichi, scipy's "
-            f"sparse and spatial modules and init_taichi, {floor - peer['python_cpu']:.3f} s, so "
-            f"{floor:.3f} s in all, **{floor / lammps:.2f} x the whole LAMMPS process**: the floor "
+            f"sparse and spatial modules and init_taichi: a process doing only that, alternated "
+            f"with the two above, took {floor:.3f} s (median; {min(floors):.3f} - {max(floors):.3f}), "
+            f"**{floor / lammps:.2f} x the whole LAMMPS process** (round by round "
+            f"{min(ratios):.2f} - {max(ratios):.2f}): the floor "
             "of any process built on these libraries. tdem's own modules (`import tdem.run`) add "
             f"{stages['import tdem.run']:.3f} s, the first launch (Taichi building the event "
             "kernel from its Python source, which it does even when its offline cache holds the "
