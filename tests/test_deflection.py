@@ -73,3 +73,25 @@ def test_the_first_yield_state(beam):
     assert r["rest_at_stirrups"] + r["rest_elsewhere"] == pytest.approx(r["rest"], rel=0.05)
     assert 0 < r["broken_near_bar"] <= r["broken"] == int(np.sum(~y["alive"]))
     assert run["stop"] == "displacement"
+
+
+def test_the_open_section_at_the_peak_balances_the_load(beam):
+    """The cut of least concrete tension at the run's peak state, on either side of the load
+    plate: the moment of the beams crossing it about the bar's height is the statically
+    determinate beam's at that x under the peak force (pins, one load particle: to 1e-8; measured
+    3e-11 and 8e-11), the bar's force there at most A_s f_y plus a secant step's overshoot
+    (tdem.beams.YIELD_TOL), and the concrete's tension across it non-negative and below the
+    bar's force (the most open cut of a beam past its bar's yield)."""
+    from tdem.beams import YIELD_TOL
+    from tdem.studies.deflection import beam_points, open_section
+    pipe, _, run = beam
+    pts = beam_points(pipe)
+    (x0, x1), xl, force = pts["x_sup"], pts["x_load"], run["peak"]
+    for lo, hi in ((xl - 0.3, xl - 0.1), (xl + 0.1, xl + 0.3)):
+        s = open_section(pipe, run["at_peak"], (lo, hi))
+        x = s["x"]
+        assert lo - 1e-9 <= x <= hi + 1e-9
+        statics = force * ((x1 - xl) * (x - x0) if x < xl else (xl - x0) * (x1 - x)) / (x1 - x0)
+        assert s["moment"] == pytest.approx(statics, rel=1e-8)
+        assert 0 < s["steel"] <= A_S * F_Y * (1 + YIELD_TOL)
+        assert 0 <= s["tension"] < s["steel"]

@@ -51,10 +51,11 @@ def run_beam(pipe, stop_drop: float, stop_displacement: float, max_events: int) 
     pred = predictor(pipe.model, pipe.dofmap, pipe.scene.analysis, str(pipe.scene.path))
     bottom = (lat.beam_kind == KIND_STEEL) & (np.abs(lat.beam_normal[:, 0]) > 0.9) & \
         (lat.beam_centroid[:, 1] < h / 2)
-    first = yielded = first_u = None
+    first = yielded = first_u = at_peak = None
     peak, u_peak, stop = 0.0, 0.0, "max_events"
     while pred.state.events < max_events:
         alive = pred.state.beam_state != BeamState.BROKEN
+        ea, ei = pred.state.ea.copy(), pred.state.ei.copy()
         try:
             ev = pred.step()
         except StopIteration:
@@ -65,6 +66,7 @@ def run_beam(pipe, stop_drop: float, stop_displacement: float, max_events: int) 
             first_u = ev.load_factor * ev.u1
         if ev.force > peak:
             peak, u_peak = ev.force, ev.displacement
+            at_peak = {"u": ev.load_factor * ev.u1, "alive": alive, "ea": ea, "ei": ei}
         if yielded is None and ev.kind == "steel" and bottom[ev.beam]:
             yielded = {"event": ev.index, "force": ev.force, "displacement": ev.displacement,
                        "u": ev.load_factor * ev.u1, "alive": alive}
@@ -78,7 +80,32 @@ def run_beam(pipe, stop_drop: float, stop_displacement: float, max_events: int) 
             stop = "displacement"
             break
     return {"first": first, "first_u": first_u, "yield": yielded, "peak": peak, "u_peak": u_peak, "stop": stop,
-            "events": pred.state.events}
+            "events": pred.state.events, "at_peak": at_peak}
+
+
+def open_section(pipe, state: dict, x_range: tuple[float, float], step: float = 0.004) -> dict:
+    """The vertical cut of least concrete tension between x_range (m), every ``step``, at a state
+    {"u", "alive", "ea", "ei"} (the stiffnesses the state's u was solved with): "x" (m), and of
+    the intact beams crossing it (bond links left out: they join a bar to its own cell) "steel"
+    (N), the axial force of the steel beams along x, "tension" (N), the sum of the concrete
+    beams' axial forces in tension, and "moment" (N m) about the bar's height of all of them, the
+    section's bending moment (tdem.metrics.section_moments)."""
+    from .. import metrics
+    from ..lattice import KIND_BOND
+    lat, u = pipe.lattice, state["u"]
+    y_bar = float(pipe.scene.rebars[0].points[0][1])
+    best = None
+    for x in np.arange(x_range[0], x_range[1] + 1e-12, step):
+        cut = metrics.cut_beams(lat, float(x), state["alive"])
+        cut = cut[lat.beam_kind[cut] != KIND_BOND]
+        n = metrics.axial_forces(lat, state["ea"], u, cut)
+        steel = lat.beam_kind[cut] == KIND_STEEL
+        along = steel & (np.abs(lat.beam_normal[cut, 0]) > 0.9)
+        tension = float(n[~steel & (n > 0)].sum())
+        if best is None or tension < best["tension"]:
+            m = metrics.section_moments(lat, state["ea"], state["ei"], u, cut, (float(x), y_bar))
+            best = {"x": float(x), "steel": float(n[along].sum()), "tension": tension, "moment": float(m.sum())}
+    return best
 
 
 def _columns(lat) -> list[np.ndarray]:

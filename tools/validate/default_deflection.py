@@ -29,7 +29,7 @@ from tdem import metrics, references
 from tdem.backend import init_taichi
 from tdem.run import prepare
 from tdem.scene import bar_area, parse_scene
-from tdem.studies.deflection import decompose, run_beam
+from tdem.studies.deflection import beam_points, decompose, open_section, run_beam
 from tdem.studies.report import machine, machine_line, replace_section
 from tdem.sweep import parse_seeds
 
@@ -78,6 +78,9 @@ def one(criterion: str, bond: str, seed: int, stirrups: bool = True) -> dict:
            "peak": run["peak"], "u_peak": run["u_peak"], "stop": run["stop"], "events": run["events"],
            "block": references.ec2_block_load(a_s, bar.f_y, h - y_s, b, F_C, span - PLATE), "yield": None,
            "elastic_rotation": elastic["bending"] / bend, "elastic_chord": elastic["chord"] / bend}
+    x_load = beam_points(pipe)["x_load"]
+    sec_peak = open_section(pipe, run["at_peak"], (x_load - span / 6, x_load + span / 6))
+    out["peak_section"] = {**sec_peak, "yield_force": a_s * bar.f_y}
     if run["yield"] is not None:
         y = run["yield"]
         out["yield"] = decompose(pipe, y["u"], y["force"], sec, F_T, y["alive"])
@@ -146,6 +149,11 @@ def table(res: dict) -> list[str]:
     lines.append("| peak of the run (kN) | " + " | ".join(ms([r["peak"] for r in runs], 1e-3) for runs in res.values()) + " |")
     lines.append("| **peak against EC2's block, moment at the plate edge: target within 10 %** | " + " | ".join(
         pct([r["peak"] / r["block"] for r in runs]) for runs in res.values()) + " |")
+    lines.append("| at the peak, the cut of least concrete tension within L/6 of the load: its concrete beams' "
+                 "tension (kN); the bar's force there over A_s f_y | " + " | ".join(
+                     ms([r["peak_section"]["tension"] for r in runs], 1e-3) + "; " +
+                     ms([r["peak_section"]["steel"] / r["peak_section"]["yield_force"] for r in runs])
+                     for runs in res.values()) + " |")
     lines.append("| per seed: peak (kN) at deflection (mm), stop | " + " | ".join(", ".join(
         f"{r['peak'] / 1e3:.1f} at {r['u_peak'] * 1e3:.1f} `{r['stop']}`" for r in runs) for runs in res.values()) + " |")
     lines.append("| events; wall time of a run (s) | " + " | ".join(
@@ -207,6 +215,19 @@ def reading(res: dict) -> list[str]:
         "of curvatures leaves out (it adds the uncracked shear term only).",
     ]
     er, es = res[("strain", "embedded", True)], res[("strain", "embedded-slip", True)]
+    te, tes = res[("traction", "embedded", True)], res[("traction", "embedded-slip", True)]
+    pk = lambda runs: 100 * (np.mean([r["peak"] / r["block"] for r in runs]) - 1)    # noqa: E731
+    ten = lambda runs: np.mean([r["peak_section"]["tension"] for r in runs]) / 1e3   # noqa: E731
+    bar = lambda runs: np.mean([r["peak_section"]["steel"] / r["peak_section"]["yield_force"] for r in runs])  # noqa: E731
+    lines.append(
+        f"- **What lifts a peak above the EC2 block**: at the peak, the most open cut within L/6 of the load "
+        f"carries {ten(sr):.1f} kN of concrete tension under the strain criterion with rigid bond (peak "
+        f"{pk(sr):+.1f} % from the block, the bar at {bar(sr):.2f} A_s f_y there) and {ten(tr):.1f} kN and "
+        f"{ten(ts):.1f} kN under the facet law on the composite bars (rigid, slip; peaks {pk(tr):+.1f} % and "
+        f"{pk(ts):+.1f} %), but {ten(te):.1f} kN and {ten(tes):.1f} kN under the facet law on embedded bars (rigid, "
+        f"slip; peaks {pk(te):+.1f} % and {pk(tes):+.1f} %, the bar at {bar(te):.2f} and {bar(tes):.2f} A_s f_y): "
+        "there no crack is open through the tension zone when the beam peaks, and the concrete still bridging it "
+        "adds to the bar's moment what EC2's block, which gives concrete no tension, leaves out.")
     lines.append(
         f"- **Embedded bars**: rigid bond {pc(er, lambda y: y['total'], lambda y: y['ec2'])} % from EC2's deflection "
         f"({_m(er, lambda y: y['broken_near_bar']):.0f} broken beams near the bar, rest {1e3 * _m(er, lambda y: y['rest']):.2f} mm), "
