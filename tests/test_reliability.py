@@ -353,8 +353,8 @@ def test_too_big_for_memory_is_refused_with_the_estimate(tdem_main, tmp_path):
     rc, stdout, stderr = tdem_main(["run", scene_path, "-o", tmp_path / "out"])
     line = check_error(rc, stdout, stderr, file=scene_path, key="lattice.cells",
                        values=["[400, 400, 400]"])
-    # 0.4 GB + 64e6 cells x 140 kB x (64e6 / 8000)^0.22 (the 3D fill's growth)
-    assert "6.47e+04 GB" in line, line
+    # 0.4 GB + 64e6 cells x 125 kB x (64e6 / 8000)^(1/3) (the 3D fill's growth): 1.6e5 GB
+    assert "1.6e+05 GB" in line, line
     rc, stdout, stderr = tdem_main(["calibrate", "--dim", "3", "--E", "30e9", "--nu", "0.2",
                                     "--cells", "100000"])
     check_error(rc, stdout, stderr, key="--cells", values=["100000"], dotted=False)
