@@ -428,7 +428,7 @@ def floor_lines(peer: dict, lammps: float) -> list[str]:
         return []
     stages = {name: float(sec) for name, sec, _ in
               (part.rsplit(" ", 2) for part in peer["stages"].split("; "))}
-    floors = peer.get("floor_cpu")
+    floors = peer["floor_cpu"]
     floor = statistics.median(floors)
     ratios = [f / b for f, b in zip(floors, peer["lammps_cpu"])]
     return ["", f"Before tdem does anything of its own a process has paid, in CPU time: Python "
