@@ -1,6 +1,7 @@
 """Identification (docs/model.md, section 7): alpha from nu by a 1D root find, then E_b by scaling."""
 from __future__ import annotations
 
+import dataclasses
 import os
 import stat
 import tomllib
@@ -17,6 +18,7 @@ from .model import build_model
 from .fracture_test import fracture_cells, run_fracture
 from .references import mc2010_crack_opening
 from .scene import Concrete, LatticeSpec
+from .testcache import cached
 
 ALPHA_RANGE = (0.02, 5.0)
 MAX_SEEDS = 1000                 # specimens of one fit (--seeds)
@@ -112,15 +114,22 @@ class _Prism:
         drops = drops or STRENGTH_DROP
         out = []
         for solid, lat in self.samples:
-            model = build_model(lat, concrete, file="calibrate")
-            out.append(tuple(run_strength(model, solid, 0, mode, "frictionless", events,
-                                          drops[mode]) for mode in modes))
+            models = []             # built once for the modes not in the cache
+
+            def run(mode):
+                models[:] = models or [build_model(lat, concrete, file="calibrate")]
+                return run_strength(models[0], solid, 0, mode, "frictionless", events, drops[mode])
+            out.append(tuple(cached("strength", test_key(solid, lat, concrete, mode=mode,
+                                                         events=events, drop=drops[mode]),
+                                    lambda: run(mode)) for mode in modes))
         return out
 
     def fracture(self, concrete: Concrete, opening: float, events: int) -> list[dict]:
         """The fracture-energy test (tdem.fracture_test.run_fracture) of each seed's specimen,
         its work of fracture read up to the imposed ``opening`` (m)."""
-        return [run_fracture(build_model(lat, concrete, file="calibrate"), solid, opening, events)
+        return [cached("fracture", test_key(solid, lat, concrete, opening=opening, events=events),
+                       lambda: run_fracture(build_model(lat, concrete, file="calibrate"), solid,
+                                            opening, events))
                 for solid, lat in self.fracture_samples]
 
     def brittle_energy(self, e_b: float, eps_cr: float) -> float:
@@ -129,6 +138,13 @@ class _Prism:
         tdem.model.softening_ratio)."""
         return max(float(e_b * eps_cr ** 2 * lat.beam_length.max() / 2)
                    for _, lat in self.samples + self.fracture_samples)
+
+
+def test_key(solid: Solid, lat, concrete: Concrete, **test) -> dict:
+    """A virtual test's inputs for tdem.testcache: the specimen (its box and nuclei), the
+    concrete and the test's own settings."""
+    return {"box": [solid.lo, solid.hi], "points": lat.points,
+            "concrete": dataclasses.asdict(concrete), **test}
 
 
 def prism_sample(dim: int, cells: tuple[int, ...], h: float, seed: int) -> tuple[Solid, object]:

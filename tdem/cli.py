@@ -104,6 +104,11 @@ def parser() -> argparse.ArgumentParser:
     c.add_argument("--overwrite", action="store_true",
                    help="let -o replace a file that is not an earlier calibrate output")
     c.add_argument("--arch", choices=("cpu", "gpu"), default="cpu")
+    cache = c.add_mutually_exclusive_group()
+    cache.add_argument("--cache", metavar="DIR", help="keep each finished virtual test of the "
+                       "strength fit here, so that rerunning a killed command resumes (default "
+                       "$TDEM_CACHE_DIR, else ~/.cache/tdem/tests)")
+    cache.add_argument("--no-cache", action="store_true", help="compute every virtual test")
     d = sub.add_parser("render", help="picture of a run's crack pattern")
     d.add_argument("out")
     d.add_argument("--event", type=_event)
@@ -129,6 +134,7 @@ def _log_level() -> str:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")   # stdout holds tdem's JSON only
+    args = None
     try:
         logging.basicConfig(level=_log_level(), format="%(levelname)s %(name)s: %(message)s")
         args = parser().parse_args(argv) if argv else None
@@ -142,7 +148,9 @@ def main(argv: list[str] | None = None) -> int:
         sys.stderr.write(f"error: numerical failure: {one_line(exc)}\n")
         return 1
     except KeyboardInterrupt:
-        sys.stderr.write("error: interrupted; resume with --resume\n")
+        hint = ("rerun the same command to resume" if args is not None and args.command ==
+                "calibrate" and not getattr(args, "no_cache", True) else "resume with --resume")
+        sys.stderr.write(f"error: interrupted; {hint}\n")
         return 130
     except Exception as exc:  # noqa: BLE001 - internal failure, one line unless debugging
         if os.environ.get("TDEM_DEBUG"):
@@ -366,6 +374,24 @@ def _calibration_out(args) -> Path | None:
     return out
 
 
+def _test_cache(args) -> Path | None:
+    """The folder of finished virtual tests (tdem.testcache), or None with --no-cache or when it
+    cannot be made (then a warning: a killed fit would start again)."""
+    from .testcache import default_directory
+    if args.no_cache:
+        return None
+    folder = Path(args.cache) if args.cache else default_directory()
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        if not os.access(folder, os.W_OK | os.X_OK):
+            raise PermissionError(13, "Permission denied")
+    except OSError as exc:
+        _warn(f"the virtual tests are not cached: {folder}: {exc.strerror or exc} (a killed "
+              "fit will start again; --cache DIR names another folder)")
+        return None
+    return folder
+
+
 def _check_fitted(result: dict, e_target: float) -> None:
     """A fitted E_b that a scene would refuse is a target out of reach (exit 2); a non-finite
     value is a numerical failure."""
@@ -383,6 +409,7 @@ FC2C_RANGE = (1.0, 2.0)      # --fc2c / --fc accepted (Kupfer: 1.16 at equal str
 
 def _calibrate_strength(args, out: Path | None) -> int:
     from .calibrate import concrete_toml, fit, ratio_warning, spread_warning
+    from .testcache import caching
     from . import io
     for flag, value in (("--ft", args.ft), ("--fc", args.fc)):
         if not (math.isfinite(value) and 1e3 <= value <= 1e9):
@@ -411,7 +438,7 @@ def _calibrate_strength(args, out: Path | None) -> int:
     init_taichi(args.arch)
     h = args.cell if args.cell is not None else 0.01
     t0 = time.perf_counter()
-    with _calibration_progress() as progress:
+    with _calibration_progress() as progress, caching(_test_cache(args)):
         if args.failure == "traction":      # the facet law's strengths from f_t and f_c
             from .traction_fit import identify
             result = {**identify(args.dim, args.E, args.nu, args.ft, args.fc, h, args.cells,

@@ -10,6 +10,7 @@ from .calibrate import concrete_toml as strain_toml
 from .errors import TdemError
 from .facet_law import CAP_RATIO, FRICTION, RINGS, cap_cohesion
 from .scene import Concrete
+from .testcache import cached
 
 # ------------------------------------------------------------------ identification
 CAP_RANGE = (2.0, 400.0)        # sigma_c / sigma_t searched
@@ -110,7 +111,7 @@ def identify(dim: int, e_target: float, nu_target: float, ft: float, fc: float, 
     fit and the refit of k for f_c / f_t alternate at unit scale, the cap ratio K held at the
     brittle fit's; f_c2c / f_c is measured again with the saw-tooth.
     """
-    from .calibrate import prism_sample
+    from .calibrate import prism_sample, test_key
     from .material import run_equibiaxial, run_strength
     from .model import build_model
     from .references import mc2010_biaxial_ratio
@@ -181,11 +182,14 @@ def identify(dim: int, e_target: float, nu_target: float, ft: float, fc: float, 
         """The boxes' mean equibiaxial over mean uniaxial compressive strength."""
         c = concrete(k, cap, 1.0, g)
         bi, uni = [], []
+        drop = STRENGTH_DROP["compression"]
         for solid, lat in boxes:
-            model = build_model(lat, c, file="calibrate")
-            bi.append(run_equibiaxial(model, solid, events, STRENGTH_DROP["compression"])["peak_stress"])
-            uni.append(run_strength(model, solid, 0, "compression", "frictionless", events,
-                                    STRENGTH_DROP["compression"])["peak_stress"])
+            key = test_key(solid, lat, c, events=events, drop=drop)
+            bi.append(cached("equibiaxial", key, lambda: run_equibiaxial(
+                build_model(lat, c, file="calibrate"), solid, events, drop))["peak_stress"])
+            uni.append(cached("strength", key | {"mode": "compression"}, lambda: run_strength(
+                build_model(lat, c, file="calibrate"), solid, 0, "compression", "frictionless",
+                events, drop))["peak_stress"])
         r = float(np.mean(bi) / np.mean(uni))
         _tell(progress, f"biaxial test: cap / f_s = {cap:.4g}: f_c2c / f_c {r:.4g} (target {target:.4g})")
         return r

@@ -16,6 +16,13 @@ def taichi_cpu_f64():
     yield
 
 
+@pytest.fixture(autouse=True)
+def own_test_cache(monkeypatch, tmp_path_factory):
+    """Each test its own empty cache of calibrate's virtual tests (tdem.testcache), also for the
+    processes it starts: no test reads another's results, none writes into the user's."""
+    monkeypatch.setenv("TDEM_CACHE_DIR", str(tmp_path_factory.mktemp("tdem-cache")))
+
+
 @pytest.fixture
 def tdem_cli(monkeypatch, capfd):
     """``tdem ARGV`` in this process: ``run(argv, cwd=None) -> (exit status, stdout, stderr)``.

@@ -12,7 +12,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 # scene -> lattice -> model -> events -> results (run.py writes the outputs: results) -> cli
 STAGES = {
-    "errors": 0, "scene": 0, "backend": 0, "outline": 0, "references": 0,
+    "errors": 0, "scene": 0, "backend": 0, "outline": 0, "references": 0, "testcache": 0,
     "geometry": 1, "lattice": 1,
     "beams": 2, "model": 2, "assembly": 2, "facet_law": 2, "bond": 2,
     "kernels": 3, "solver": 3, "cracks": 3, "homogenize": 3, "calibrate": 3,

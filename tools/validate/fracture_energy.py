@@ -55,6 +55,7 @@ from tdem.material import (CALIBRATED_CELL, HELD_OUT_SEEDS, envelope_fell, envel
 from tdem.model import build_model
 from tdem.references import ec2_peak_strain, mc2010_crack_opening, mc2010_fracture_energy
 from tdem.scene import Concrete, load_concrete
+from tdem.testcache import caching, default_directory
 from tdem.studies.report import JsonCache, machine, machine_line, replace_titled_section
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -115,18 +116,22 @@ def timed(run) -> dict:
     """``run(progress)``'s result with its wall and CPU seconds (time.process_time: every thread
     of the process) and its progress lines (printed as they come); a fit that ends in an exit-2
     error (tdem.errors.TdemError: a target out of reach) gives ``error``, the line the command
-    prints, in place of the result."""
+    prints, in place of the result. The virtual tests are cached as `tdem calibrate` caches them
+    (tdem.testcache), so a killed fit resumes; the seconds then add what the tests read from the
+    cache had cost when they ran (``cached_tests`` says how many)."""
     t, cpu, lines = time.perf_counter(), time.process_time(), []
 
     def progress(text: str) -> None:
         lines.append(text)
         print(text, flush=True)
-    try:
-        r = run(progress)
-    except TdemError as exc:
-        r = {"error": f"error: {exc}"}
-    return r | {"seconds": time.perf_counter() - t, "cpu_seconds": time.process_time() - cpu,
-                "progress": lines}
+    with caching(default_directory()) as reads:
+        try:
+            r = run(progress)
+        except TdemError as exc:
+            r = {"error": f"error: {exc}"}
+    return r | {"seconds": time.perf_counter() - t + reads.seconds,
+                "cpu_seconds": time.process_time() - cpu + reads.cpu_seconds,
+                "cached_tests": reads.tests, "progress": lines}
 
 
 def fit(dim: int, seeds: int, gf: float) -> dict:
