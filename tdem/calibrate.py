@@ -92,6 +92,19 @@ STRENGTH_CELLS = {2: 20, 3: 8}   # cells across the default strength prism (2n x
 # energy is reported), compression only needs its peak
 STRENGTH_DROP = {"tension": 0.3, "compression": 0.8}
 STRENGTH_EVENTS = {2: 3000, 3: 8000}
+# The ratio's root find stops at the first test whose f_c / f_t is within this share of the
+# target: 0 in 2D (Brent's method to 1e-3 in log r: its tests take seconds); 1 % in 3D, whose
+# tests take minutes and whose f_c / f_t under the saw-tooth jumps (C30 at 33 mm cells, three
+# seeds: 12.99 at r = 290.6, 15.14 at 290.8), where Brent's refinement only closes on the jump.
+RATIO_TOL = {2: 0.0, 3: 0.01}
+
+
+class _Within(Exception):
+    """A test within the root find's tolerance: its log r ends the search."""
+
+    def __init__(self, log_r: float) -> None:
+        super().__init__(log_r)
+        self.log_r = log_r
 
 
 class _Prism:
@@ -208,11 +221,14 @@ class _StrengthFit:
 
     def __init__(self, prism: _Prism, e_b: float, alpha: float, events: int, drops: dict,
                  ft: float, fc: float, progress=None, gf: float | None = None,
-                 make=None, label: str = "theta_cr / eps_cr"):
+                 make=None, label: str = "theta_cr / eps_cr", tol: float = 0.0):
         """``make(r, g, s)``: the concrete of ratio r, unit-scale G_F g and scale s (default
         the strain criterion's, eps_cr = s EPS0 and theta_cr = r eps_cr); ``label``: what r is
-        (the progress lines, the errors and warnings)."""
+        (the progress lines, the errors and warnings); ``tol``: the ratio's root find stops at
+        the first test whose f_c / f_t is within this share of the target (0: Brent's method to
+        its end)."""
         self.prism, self.e_b, self.alpha, self.events, self.drops = prism, e_b, alpha, events, drops
+        self.tol = tol
         self.ft, self.fc, self.progress, self.gf = ft, fc, progress, gf
         self.make, self.label = make, label
         self.cache: dict[tuple, tuple[float, float, float]] = {}
@@ -263,12 +279,20 @@ class _StrengthFit:
 
     def ratio(self, g: float | None, start: float = RATIO_START, step: float = RATIO_STEP,
               span: tuple = RATIO_RANGE) -> float:
-        """r whose f_c / f_t is the target (Brent's method on log r, bracketed within span)."""
+        """r whose f_c / f_t is the target (Brent's method on log r, bracketed within span),
+        or the first r tested within ``tol`` of it."""
+        target = self.fc / self.ft
+
         def excess(log_r):
             t, c, _ = self.strengths(float(np.exp(log_r)), g)
-            return c / t - self.fc / self.ft
-        lo, hi = _bracket(excess, self.ft, self.fc, start, step, span, self.label)
-        return float(np.exp(brentq(excess, lo, hi, xtol=1e-3)))
+            if self.tol and abs(c / t / target - 1.0) <= self.tol:
+                raise _Within(log_r)
+            return c / t - target
+        try:
+            lo, hi = _bracket(excess, self.ft, self.fc, start, step, span, self.label)
+            return float(np.exp(brentq(excess, lo, hi, xtol=1e-3)))
+        except _Within as hit:
+            return float(np.exp(hit.log_r))
 
     def energy(self, r: float, gf: float) -> float:
         """The saw-tooth G_F (unit scale) whose fracture tests dissipate gf at the scale that
@@ -344,7 +368,7 @@ def calibrate_strength(dim: int, e_target: float, nu_target: float, ft: float, f
     _tell(progress, f"elastic fit done: alpha = {alpha:.5g}, E_b = {e_b / 1e9:.5g} GPa")
     events = STRENGTH_EVENTS[dim] * (GF_EVENTS_FACTOR if gf is not None else 1)
     drops = STRENGTH_DROP
-    fit = _StrengthFit(prism, e_b, alpha, events, drops, ft, fc, progress, gf)
+    fit = _StrengthFit(prism, e_b, alpha, events, drops, ft, fc, progress, gf, tol=RATIO_TOL[dim])
     r, g, warnings = fit.ratio(None, RATIO_FIRST[dim], RATIO_FIRST_STEP), None, []
     if gf is not None:
         r, g, warnings = fit_energy(fit, r)

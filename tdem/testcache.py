@@ -12,6 +12,7 @@ does, docs/user-guide.md "Calibrate resumes"); without it every test is computed
 """
 from __future__ import annotations
 
+import ast
 import contextlib
 import contextvars
 import hashlib
@@ -28,7 +29,8 @@ from pathlib import Path
 import numpy as np
 
 CACHE_ENV = "TDEM_CACHE_DIR"        # the default folder's override
-THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "TI_NUM_THREADS")
+THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "TI_CPU_MAX_NUM_THREADS",
+              "TDEM_SOLVER_THREADS")
 _ACTIVE: contextvars.ContextVar = contextvars.ContextVar("tdem_test_cache", default=None)
 COST = "__cost__"                   # a stored test's (wall, CPU) seconds when it was computed
 
@@ -72,14 +74,74 @@ def _cpu() -> str:
     return platform.processor()
 
 
+# The modules a virtual test runs: the lattice it is built from, the model, the test loops
+# (tdem.material, tdem.fracture_test). Their sources and those of every tdem module they import,
+# at any depth, are part of the environment; the modules that only drive tests (calibrate,
+# traction_fit, the command line, the studies) are not, so that a change to a fit's strategy
+# keeps the tests it has finished.
+TEST_ROOTS = ("lattice", "model", "material", "fracture_test")
+
+
+def _module_file(root: Path, parts: list[str]) -> Path | None:
+    base = root.joinpath(*parts)
+    for path in (base.with_suffix(".py"), base / "__init__.py"):
+        if path.is_file():
+            return path
+    return None
+
+
+def _imports(root: Path, path: Path) -> set[Path]:
+    """The tdem source files ``path`` imports (relative or as tdem.x, at any depth of the file:
+    function-level imports too), each package's __init__ with its modules."""
+    package = list(path.relative_to(root).parent.parts)
+    out = set()
+    for node in ast.walk(ast.parse(path.read_bytes())):
+        targets = []
+        if isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package[:len(package) - node.level + 1]
+            elif node.module and node.module.split(".")[0] == "tdem":
+                base = []
+            else:
+                continue
+            mod = (node.module or "").split(".")
+            mod = mod[1:] if not node.level and mod[0] == "tdem" else [m for m in mod if m]
+            targets.append(base + mod)
+            targets += [base + mod + [a.name] for a in node.names]
+        elif isinstance(node, ast.Import):
+            targets += [a.name.split(".")[1:] for a in node.names if a.name.split(".")[0] == "tdem"]
+        for parts in targets:
+            for k in range(1, len(parts) + 1):      # a package's __init__ runs before its module
+                found = _module_file(root, parts[:k])
+                if found is not None:
+                    out.add(found)
+    return out
+
+
+def test_sources() -> list[Path]:
+    """The source files a virtual test's bytes depend on: TEST_ROOTS and their import closure,
+    with the CHOLMOD shim (its C source and the built library)."""
+    root = Path(__file__).resolve().parent
+    todo = [_module_file(root, [name]) for name in TEST_ROOTS]
+    seen: set[Path] = set()
+    while todo:
+        path = todo.pop()
+        if path in seen:
+            continue
+        seen.add(path)
+        todo += sorted(_imports(root, path) - seen)
+    shim = [root / name for name in ("_cholmod.c", "_cholmod.so") if (root / name).is_file()]
+    return sorted(seen) + shim
+
+
 @lru_cache(maxsize=1)
 def environment() -> str:
-    """The digest of what a test's bytes depend on besides its inputs: tdem's sources (every .py
-    and .c file of the package), Python's and the numerical libraries' versions, the CPU, the
-    core count and the thread settings."""
+    """The digest of what a test's bytes depend on besides its inputs: tdem's sources that run
+    it (test_sources), Python's and the numerical libraries' versions, the CPU, the core count
+    and the thread settings."""
     h = hashlib.sha256()
     root = Path(__file__).resolve().parent
-    for path in sorted(p for p in root.rglob("*") if p.suffix in (".py", ".c")):
+    for path in test_sources():
         h.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes() + b"\0")
     from importlib import metadata
     for name in ("numpy", "scipy", "taichi", "scikit-sparse"):
@@ -111,9 +173,19 @@ def _key_text(value) -> str:
     return json.dumps(plain(value), sort_keys=True)
 
 
+def _arch() -> str:
+    """The Taichi backend the kernels run on ("-" before Taichi starts)."""
+    ti = sys.modules.get("taichi")
+    try:
+        return str(ti.lang.impl.current_cfg().arch) if ti is not None else "-"
+    except AttributeError:
+        return "-"
+
+
 def digest(kind: str, key) -> str:
-    """The file name of a test: its kind and the digest of its inputs and the environment."""
-    text = f"{kind}\0{_key_text(key)}\0{environment()}"
+    """The file name of a test: its kind and the digest of its inputs, the environment and the
+    Taichi backend."""
+    text = f"{kind}\0{_key_text(key)}\0{environment()}\0{_arch()}"
     return f"{kind}-{hashlib.sha256(text.encode()).hexdigest()[:32]}"
 
 

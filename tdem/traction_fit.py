@@ -217,7 +217,7 @@ def identify(dim: int, e_target: float, nu_target: float, ft: float, fc: float, 
     g, brittle, more = None, {}, []
     if gf is not None:                          # the saw-tooth at this cap (calibrate.fit_energy)
         fit = _StrengthFit(prism, e_b, alpha, events, STRENGTH_DROP, ft, fc, progress, gf,
-                           lambda k_, g_, s_: concrete(k_, cap, s_, g_), "sigma_c / sigma_t")
+                           lambda k_, g_, s_: concrete(k_, cap, s_, g_), "sigma_c / sigma_t", tol)
         k, g, more = fit_energy(fit, k)
         t, brittle = fit.strengths(k, g)[0], {"measured_brittle": r}
         r = biaxial(k, cap, g)

@@ -149,3 +149,35 @@ def test_calibrate_flags_are_checked_before_any_work(argv, flag, message, tdem_c
     assert rc == 2 and out == "" and err.count("\n") == 1
     assert err.startswith(f"error: command line: {flag}: {message}")
     assert not (tmp_path / "c.toml").exists()
+
+
+class _PowerPrism:
+    """A stand-in for the strength prisms: f_t = 1 and f_c = r^0.8 at ratio r (theta_cr / eps_cr
+    of the concrete), counting its tests."""
+
+    def __init__(self):
+        self.ratios = []
+
+    def tests(self, concrete, events, drops, modes=("tension", "compression")):
+        r = concrete.theta_cr / concrete.eps_cr
+        self.ratios.append(r)
+        return [({"peak_stress": 1.0, "fracture_energy": 0.0}, {"peak_stress": r ** 0.8})]
+
+
+@pytest.mark.parametrize("tol", [0.0, 0.01])
+def test_the_ratio_root_find_stops_at_the_first_test_within_its_tolerance(tol):
+    """f_c / f_t = r^0.8, target 13.1: the root is r = 13.1^1.25 = 24.99. Brent's method (tol 0)
+    ends within 1e-3 of it in log r; with tol 0.01 the search returns the first tested r whose
+    f_c / f_t is within 1 % of the target, after fewer tests."""
+    from tdem.calibrate import _StrengthFit
+    prism = _PowerPrism()
+    fit = _StrengthFit(prism, 1e9, 0.3, 10, {}, 1.0, 13.1, tol=tol)
+    r = fit.ratio(None, start=80.0, step=2.0)
+    root = 13.1 ** 1.25
+    if tol:
+        first = next(x for x in prism.ratios if abs(x ** 0.8 / 13.1 - 1) <= tol)
+        assert r == first and abs(r ** 0.8 / 13.1 - 1) <= tol
+        assert prism.ratios[-1] == first            # no test after it
+    else:
+        assert abs(np.log(r / root)) < 2e-3
+        assert len(prism.ratios) > 4

@@ -55,6 +55,20 @@ def test_reads_add_what_the_tests_had_cost(tmp_path):
     assert reads.tests == 1 and 0 < reads.cpu_seconds < 10 and 0 < reads.seconds < 10
 
 
+def test_the_environment_holds_the_sources_that_run_a_test_and_no_other():
+    """The import closure of the lattice, the model and the test loops: the solver, the kernels,
+    every law and the shim are in it; the fits and the command line, which only drive tests, not."""
+    names = {str(p.relative_to(p.parents[1] if p.parent.name == "laws" else p.parent))
+             for p in testcache.test_sources()}
+    for inside in ("lattice.py", "model.py", "material.py", "fracture_test.py", "prediction.py",
+                   "solver.py", "kernels.py", "beams.py", "platens.py", "traction.py",
+                   "laws/__init__.py", "laws/strain.py", "laws/sawtooth.py", "laws/traction.py",
+                   "_cholmod.c"):
+        assert inside in names, inside
+    for outside in ("calibrate.py", "traction_fit.py", "cli.py", "testcache.py", "run.py", "sweep.py"):
+        assert outside not in names, outside
+
+
 def test_key_tells_apart_floats_one_ulp_apart(tmp_path):
     a = testcache.digest("t", {"x": 0.1})
     assert a == testcache.digest("t", {"x": 0.1})
