@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from tdem.backend import init_taichi
-from tdem.calibrate import (RATIO_FIRST, RATIO_FIRST_STEP, STRENGTH_CELLS, STRENGTH_DROP,
+from tdem.calibrate import (RATIO_FIRST, RATIO_FIRST_STEP, RATIO_TOL, STRENGTH_CELLS, STRENGTH_DROP,
                             calibrate_strength, prism_sample)
 from tdem.material import CALIBRATED_CELL, HELD_OUT_SEEDS, run_strength
 from tdem.model import build_model
@@ -60,11 +60,15 @@ def evaluation(n: int) -> dict:
 def step_count(bracket: str, n: int = 5) -> dict:
     """Strength tests of a one-seed fit on the (2n, n, n) prism with the fit's bracket start
     (``new``: tdem.calibrate.RATIO_FIRST, factors of RATIO_FIRST_STEP) or the former one
-    (``old``: 10, factors of 4), and the fitted ratio."""
+    (``old``: 10, factors of 4), both with Brent's method to its end, or (``tol``) the fit as it
+    is: the new start, stopped at the first test within tdem.calibrate.RATIO_TOL of f_c / f_t;
+    and the fitted ratio."""
     import tdem.calibrate as cal
-    first, step = cal.RATIO_FIRST, cal.RATIO_FIRST_STEP
+    first, step, tol = cal.RATIO_FIRST, cal.RATIO_FIRST_STEP, dict(cal.RATIO_TOL)
     if bracket == "old":
         cal.RATIO_FIRST, cal.RATIO_FIRST_STEP = {2: 10.0, 3: 10.0}, 4.0
+    if bracket != "tol":
+        cal.RATIO_TOL[3] = 0.0
     try:
         lines = []
         c0 = time.process_time()
@@ -72,6 +76,7 @@ def step_count(bracket: str, n: int = 5) -> dict:
                                    CALIBRATED_CELL[3], n, 1, lines.append)
     finally:
         cal.RATIO_FIRST, cal.RATIO_FIRST_STEP = first, step
+        cal.RATIO_TOL.update(tol)
     return {"tests": sum("strength test" in x for x in lines), "cpu": time.process_time() - c0,
             "ratio": r["theta_cr"] / r["eps_cr"], "f_c": r["f_c"]["mean"]}
 
@@ -103,8 +108,9 @@ def main() -> None:
     rows = [("shipped c30_3d.toml", REFERENCE_N, None,
              cache.get("held-shipped", lambda: held_out(shipped.__dict__)))]
     for n in args.cells:
-        r = cache.get(f"fit-{n}-{args.seeds}", lambda: fit(n, args.seeds))
-        rows.append((f"fit on 2n x n x n, n = {n}", n, r, cache.get(f"held-{n}-{args.seeds}",
+        tag = f"{n}-{args.seeds}-tol{RATIO_TOL[3]:g}"     # the fit as it stops now
+        r = cache.get(f"fit-{tag}", lambda: fit(n, args.seeds))
+        rows.append((f"fit on 2n x n x n, n = {n}", n, r, cache.get(f"held-{tag}",
                                                                      lambda: held_out(r))))
     table = ["| table | n | CPU s / seed | wall s / seed | E (GPa) | nu | f_t (MPa) | f_c (MPa) |",
              "|---|---|---|---|---|---|---|---|"]
@@ -119,7 +125,7 @@ def main() -> None:
         e = cache.get(f"eval-{n}", lambda: evaluation(n))
         steps.append(f"| {n} | {2 * n} x {n} x {n} | {e['cpu']:.1f} | {e['ev_t']} + {e['ev_c']} | "
                      f"{e['ft'] / 1e6:.2f} | {e['fc'] / 1e6:.2f} |")
-    counts = {b: cache.get(f"count-{b}-5", lambda: step_count(b)) for b in ("old", "new")}
+    counts = {b: cache.get(f"count-{b}-5", lambda: step_count(b)) for b in ("old", "new", "tol")}
     body = "\n".join([
         f"Regenerate: `{TOOL} --cells {' '.join(map(str, args.cells))} --seeds {args.seeds}` "
         f"(CPU: {os.uname().machine}, {os.cpu_count()} cores shared with other work: the CPU "
@@ -130,17 +136,21 @@ def main() -> None:
         f"(mean +- sd); `tdem calibrate --dim 3` fits on n = {STRENGTH_CELLS[3]} by default.",
         "", *table, "",
         "One step of the fit (a tension and a compression test of one seed, the shipped table, "
-        "seed 1) against the prism size; a fit takes about 10 such steps a seed (Brent's "
-        "method on theta_cr / eps_cr, then the final tests) besides the elastic fit:",
+        "seed 1) against the prism size; a fit takes a few such steps a seed (the root find on "
+        "theta_cr / eps_cr, then the final tests) besides the elastic fit:",
         "", *steps, "",
-        "Strength tests of a one-seed fit (10 x 5 x 5 prism) with the bracket's start: from 10 by "
-        f"factors of 4 (before) {counts['old']['tests']} (theta_cr / eps_cr "
-        f"{counts['old']['ratio']:.1f}), from {RATIO_FIRST[3]:g} by factors of {RATIO_FIRST_STEP:g} "
-        f"(now) {counts['new']['tests']} ({counts['new']['ratio']:.1f}). With the final tests, a fit "
-        f"on the default 16 x 8 x 8 prism then takes about {counts['new']['tests'] + 1} steps of "
+        "Strength tests of a one-seed fit (10 x 5 x 5 prism) with Brent's method to its end and the "
+        f"bracket's start from 10 by factors of 4: {counts['old']['tests']} (theta_cr / eps_cr "
+        f"{counts['old']['ratio']:.1f}); from {RATIO_FIRST[3]:g} by factors of {RATIO_FIRST_STEP:g}: "
+        f"{counts['new']['tests']} ({counts['new']['ratio']:.1f}); from there stopped at the first test "
+        f"within {100 * RATIO_TOL[3]:g} % of f_c / f_t (the fit as it is, tdem.calibrate.RATIO_TOL): "
+        f"{counts['tol']['tests']} ({counts['tol']['ratio']:.1f}, f_c {counts['tol']['f_c'] / 1e6:.2f} "
+        f"MPa against {counts['new']['f_c'] / 1e6:.2f} with Brent's end). With the final tests, a fit "
+        f"on the default 16 x 8 x 8 prism then takes about {counts['tol']['tests'] + 1} steps of "
         f"{cache.data['eval-8']['cpu']:.0f} CPU s a seed, "
-        f"{(counts['new']['tests'] + 1) * cache.data['eval-8']['cpu'] / 60:.1f} min besides the "
-        f"elastic fit (before: {(counts['old']['tests'] + 1) * cache.data['eval-8']['cpu'] / 60:.1f} "
+        f"{(counts['tol']['tests'] + 1) * cache.data['eval-8']['cpu'] / 60:.1f} min besides the "
+        f"elastic fit (Brent's end: {(counts['new']['tests'] + 1) * cache.data['eval-8']['cpu'] / 60:.1f} "
+        f"min; the first bracket: {(counts['old']['tests'] + 1) * cache.data['eval-8']['cpu'] / 60:.1f} "
         "min); a 12 x 6 x 6 prism would take a fifth of that but its f_c misses the 16 x 8 x 8 "
         "prism's by the table above."])
     replace_titled_section(DOC, TITLE, body)
