@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import os
 import stat
 import tomllib
@@ -127,14 +128,14 @@ class _Prism:
         drops = drops or STRENGTH_DROP
         out = []
         for solid, lat in self.samples:
-            models = []             # built once for the modes not in the cache
-
-            def run(mode):
-                models[:] = models or [build_model(lat, concrete, file="calibrate")]
-                return run_strength(models[0], solid, 0, mode, "frictionless", events, drops[mode])
-            out.append(tuple(cached("strength", test_key(solid, lat, concrete, mode=mode,
-                                                         events=events, drop=drops[mode]),
-                                    lambda: run(mode)) for mode in modes))
+            # the model is built once, and only for a mode the cache does not hold
+            model = functools.cache(lambda lat=lat: build_model(lat, concrete, file="calibrate"))
+            row = []
+            for mode in modes:
+                key = test_key(solid, lat, concrete, mode=mode, events=events, drop=drops[mode])
+                row.append(cached("strength", key, lambda mode=mode, solid=solid: run_strength(
+                    model(), solid, 0, mode, "frictionless", events, drops[mode])))
+            out.append(tuple(row))
         return out
 
     def fracture(self, concrete: Concrete, opening: float, events: int) -> list[dict]:
