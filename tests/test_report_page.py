@@ -4,9 +4,11 @@ and report no JavaScript error."""
 from __future__ import annotations
 
 import base64
+import os
 import re
 import shutil
 import subprocess
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -126,10 +128,15 @@ def prism(tmp_path_factory) -> Path:
 
 
 def browser(url: str, *args: str, budget_ms: int = 4000) -> subprocess.CompletedProcess:
-    """Headless chromium on ``url`` with its console messages on stderr."""
-    cmd = [CHROMIUM, "--headless", "--disable-gpu", "--no-sandbox", "--enable-logging=stderr",
-           "--v=0", f"--virtual-time-budget={budget_ms}", *args, url]
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+    """Headless chromium on ``url`` with its console messages on stderr, its profile and cache
+    in a temporary folder (none left in the user's ~/.cache)."""
+    with tempfile.TemporaryDirectory() as home:
+        cmd = [CHROMIUM, "--headless", "--disable-gpu", "--no-sandbox", "--enable-logging=stderr",
+               "--v=0", f"--virtual-time-budget={budget_ms}", f"--user-data-dir={home}/profile",
+               *args, url]
+        env = dict(os.environ, HOME=home, XDG_CACHE_HOME=f"{home}/cache",
+                   XDG_CONFIG_HOME=f"{home}/config")
+        return subprocess.run(cmd, capture_output=True, text=True, timeout=60, env=env)
 
 
 def console_errors(stderr: str) -> list[str]:
