@@ -210,6 +210,12 @@ GF_TOL = 0.03
 GF_SPAN = 1e4                    # G_F searched from the least (brittle) beam energy to this x it
 GF_INNER = 3                     # G_F tested inside the energy fit's bracket, besides its ends
 GF_RATIO_STEP, GF_RATIO_SPAN = 2.0, 8.0   # the ratio's refit: from the last r by factors of 2, within 8x
+# The refit's tolerance on f_c / f_t (RATIO_TOL's role, with the saw-tooth): in 3D half the 10 %
+# band f_c is held to. Under the saw-tooth the 3D prisms' f_c / f_t over three seeds follows the
+# failure path more than r (C30 at 33 mm cells, G_F 62.5 J/m^2 a facet: 12.52 at r = 147.6, 11.54
+# at 169.8, 15.41 at 295.1; 12.99 at 290.6 and 15.14 at 290.8 with G_F 62.9): a root find finer
+# than that scatter only chases it.
+GF_RATIO_TOL = {2: 0.0, 3: 0.05}
 FAILURES = ("strain", "traction")
 
 
@@ -279,14 +285,14 @@ class _StrengthFit:
         return self.energy_cache[key]
 
     def ratio(self, g: float | None, start: float = RATIO_START, step: float = RATIO_STEP,
-              span: tuple = RATIO_RANGE) -> float:
+              span: tuple = RATIO_RANGE, tol: float | None = None) -> float:
         """r whose f_c / f_t is the target (Brent's method on log r, bracketed within span),
-        or the first r tested within ``tol`` of it."""
-        target = self.fc / self.ft
+        or the first r tested within ``tol`` (default the fit's) of it."""
+        target, tol = self.fc / self.ft, self.tol if tol is None else tol
 
         def excess(log_r):
             t, c, _ = self.strengths(float(np.exp(log_r)), g)
-            if self.tol and abs(c / t / target - 1.0) <= self.tol:
+            if tol and abs(c / t / target - 1.0) <= tol:
                 raise _Within(log_r)
             return c / t - target
         try:
@@ -398,7 +404,8 @@ def fit_energy(fit: _StrengthFit, r: float) -> tuple[float, float, list[str]]:
         g = fit.energy(r, gf)
         _tell(fit.progress, f"energy fit {k + 1}: G_F = {g:.4g} J/m^2 at unit scale; the ratio again")
         try:
-            r = fit.ratio(g, start=r, step=GF_RATIO_STEP, span=(r / GF_RATIO_SPAN, r * GF_RATIO_SPAN))
+            r = fit.ratio(g, start=r, step=GF_RATIO_STEP, span=(r / GF_RATIO_SPAN, r * GF_RATIO_SPAN),
+                          tol=GF_RATIO_TOL[fit.prism.dim])
         except TdemError as exc:      # the saw-tooth caps f_c / f_t: keep r, say what f_c is
             t, c, _ = fit.strengths(r, g)
             warnings.append(f"--fc: with the saw-tooth of --GF {gf:g} J/m^2 this lattice gives "

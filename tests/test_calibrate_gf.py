@@ -181,3 +181,19 @@ def test_the_ratio_root_find_stops_at_the_first_test_within_its_tolerance(tol):
     else:
         assert abs(np.log(r / root)) < 2e-3
         assert len(prism.ratios) > 4
+
+
+def test_the_saw_tooth_refit_takes_its_own_tolerance():
+    """fit_energy's refit passes GF_RATIO_TOL (5 % in 3D) over the fit's own 1 %. On the r^0.8
+    stub from r = 80 by factors of 2 the tests are 80, 40, 20, then Brent's 23.94 (f_c / f_t
+    3.2 % under the target) and 24.94 (0.04 % under): 5 % ends at the fourth, 1 % at the fifth."""
+    from tdem.calibrate import GF_RATIO_TOL, _StrengthFit
+    assert GF_RATIO_TOL == {2: 0.0, 3: 0.05}
+    counts = {}
+    for tol in (0.01, 0.05):
+        prism = _PowerPrism()
+        fit = _StrengthFit(prism, 1e9, 0.3, 10, {}, 1.0, 13.1, tol=0.01)
+        r = fit.ratio(None, start=80.0, step=2.0, tol=tol)
+        assert abs(r ** 0.8 / 13.1 - 1) <= tol and prism.ratios[-1] == r
+        counts[tol] = len(prism.ratios)
+    assert counts == {0.01: 5, 0.05: 4}
