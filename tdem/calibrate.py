@@ -400,7 +400,9 @@ def fit_energy(fit: _StrengthFit, r: float) -> tuple[float, float, list[str]]:
     the saw-tooth caps f_c / f_t, r stays and a warning says what f_c is."""
     gf, ft, fc, warnings = fit.gf, fit.ft, fit.fc, []
     name = fit.label.split(" / ")[0]
+    tried, miss, rounds = None, 0.0, 0
     for k in range(GF_ROUNDS):
+        rounds = k + 1
         g = fit.energy(r, gf)
         _tell(fit.progress, f"energy fit {k + 1}: G_F = {g:.4g} J/m^2 at unit scale; the ratio again")
         try:
@@ -414,8 +416,19 @@ def fit_energy(fit: _StrengthFit, r: float) -> tuple[float, float, list[str]]:
                             f"{fit.label}, and f_c is what `measured` says")
             break
         t, w = fit.tension(r, g)
-        if abs(w / t ** 2 * ft ** 2 / gf - 1.0) <= GF_TOL:
+        miss = w / t ** 2 * ft ** 2 / gf - 1.0
+        if abs(miss) <= GF_TOL:
             break
+        if (r, g) == tried:             # the refit moved nothing: another round repeats it
+            break
+        tried = (r, g)
+    if not warnings and abs(miss) > GF_TOL:
+        fits = f"{rounds} energy fit{'s' if rounds > 1 else ''}"
+        warnings.append(f"--GF: after {fits} the fracture-energy tests of the fit's seeds "
+                        f"dissipate {gf * (1 + miss):.4g} J/m^2, "
+                        f"{100 * miss:+.1f} % of the target {gf:g} (tolerance "
+                        f"{100 * GF_TOL:g} %): the energy line and the refit of {fit.label} "
+                        "settled there; `fracture_energy` in the JSON is what the table gives")
     return r, g, warnings
 
 

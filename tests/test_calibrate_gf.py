@@ -197,3 +197,23 @@ def test_the_saw_tooth_refit_takes_its_own_tolerance():
         assert abs(r ** 0.8 / 13.1 - 1) <= tol and prism.ratios[-1] == r
         counts[tol] = len(prism.ratios)
     assert counts == {0.01: 5, 0.05: 4}
+
+
+def test_an_energy_fit_that_settles_outside_its_tolerance_says_so():
+    """An energy fit whose refit moves nothing stops at its second round (a third would repeat
+    it) and, its tests 4 % short of the target (GF_TOL 3 %), warns with the energy it reached."""
+    from tdem.calibrate import GF_TOL, _StrengthFit, fit_energy
+    prism = _PowerPrism()
+    prism.dim = 3
+    fit = _StrengthFit(prism, 1e9, 0.3, 10, {}, 1.0, 13.1, gf=100.0, tol=0.01)
+    calls = []
+    fit.energy = lambda r, gf: calls.append(r) or 10.0          # the same G_F every round
+    fit.tension = lambda r, g: (1.0, 96.0)                        # W / f_t^2 = 0.96 gf / f_t^2
+    r0 = 13.1 ** 1.25
+    r, g, warnings = fit_energy(fit, r0)
+    assert GF_TOL == 0.03 and g == 10.0 and len(calls) == 2
+    assert abs(r ** 0.8 / 13.1 - 1) <= 0.05
+    assert warnings == ["--GF: after 2 energy fits the fracture-energy tests of the fit's seeds "
+                        "dissipate 96 J/m^2, -4.0 % of the target 100 (tolerance 3 %): the energy "
+                        "line and the refit of theta_cr / eps_cr settled there; `fracture_energy` "
+                        "in the JSON is what the table gives"]
