@@ -438,7 +438,7 @@ def _calibrate_strength(args, out: Path | None) -> int:
     init_taichi(args.arch)
     h = args.cell if args.cell is not None else 0.01
     t0 = time.perf_counter()
-    with _calibration_progress() as progress, caching(_test_cache(args)):
+    with _calibration_progress() as progress, caching(_test_cache(args)) as reads:
         if args.failure == "traction":      # the facet law's strengths from f_t and f_c
             from .traction_fit import identify
             result = {**identify(args.dim, args.E, args.nu, args.ft, args.fc, h, args.cells,
@@ -447,7 +447,9 @@ def _calibrate_strength(args, out: Path | None) -> int:
         else:
             result = fit(args.dim, args.E, args.nu, args.ft, args.fc, h, args.cells, args.seeds,
                          progress, args.GF)
-    result["seconds"] = time.perf_counter() - t0
+    # a resumed fit's whole cost: the tests read from the cache at what they cost when they ran
+    result["seconds"] = time.perf_counter() - t0 + reads.seconds
+    result["cached_tests"] = reads.tests
     _check_fitted(result, args.E)
     for text in result.get("warnings", []) + [spread_warning(result)]:
         _warn(text)

@@ -25,9 +25,13 @@ class Counted:
         return self.real(*args, **kwargs)
 
 
-def _result(out: str) -> dict:
+def _result(out: str, cached: int | None = None) -> dict:
+    """The JSON of a fit less its cost (``seconds``, ``cached_tests``: the fields that differ
+    between a resumed fit and a whole one), ``cached_tests`` checked when given."""
     result = json.loads(out)
-    result.pop("seconds")           # the wall time of the fit, the one field that may differ
+    result.pop("seconds")
+    got = result.pop("cached_tests")
+    assert cached is None or got == cached, (got, cached)
     return result
 
 
@@ -86,7 +90,7 @@ def test_killed_calibrate_resumes_to_the_uninterrupted_result(tdem_cli, tmp_path
     monkeypatch.setattr(material, "run_strength", whole)
     rc, out, err = tdem_cli(ARGV + ["--no-cache"])
     assert rc == 0, err
-    expected, total = _result(out), whole.calls
+    expected, total = _result(out, cached=0), whole.calls
     assert total > 6                # the elastic fit, the ratio's root find, the final tests
 
     cache = tmp_path / "cache"
@@ -100,15 +104,17 @@ def test_killed_calibrate_resumes_to_the_uninterrupted_result(tdem_cli, tmp_path
     monkeypatch.setattr(material, "run_strength", resumed)
     rc, out, err = tdem_cli(ARGV + ["--cache", cache])
     assert rc == 0, err
-    assert _result(out) == expected
+    assert _result(out, cached=3) == expected
     assert resumed.calls == total - 3
 
     # a third run reads every test; a changed source (the environment's digest) reads none
     again = Counted()
     monkeypatch.setattr(material, "run_strength", again)
-    assert _result(tdem_cli(ARGV + ["--cache", cache])[1]) == expected and again.calls == 0
+    assert _result(tdem_cli(ARGV + ["--cache", cache])[1], cached=total) == expected
+    assert again.calls == 0
     monkeypatch.setattr(testcache, "environment", lambda: "another tdem")
-    assert _result(tdem_cli(ARGV + ["--cache", cache])[1]) == expected and again.calls == total
+    assert _result(tdem_cli(ARGV + ["--cache", cache])[1], cached=0) == expected
+    assert again.calls == total
 
 
 def test_cache_that_cannot_be_made_warns_and_computes(tdem_cli, tmp_path):
