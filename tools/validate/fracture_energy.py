@@ -15,7 +15,8 @@ MC2010's w_c = 5 G_F / f_t), the strength prism in tension run to separation (th
 the fit replaced, its tail shown beside) and in compression to 80 % of the peak; beside it the
 brittle table fitted without --GF (scenes/concrete/c30_2d.toml) on the same seeds, for the cost
 (events, s / event). Writes the section "Fracture energy identified" of docs/validation.md;
-results cached in out/validate_fracture_energy/results.json.
+results cached in out/validate_fracture_energy/results.json, and each virtual test as tdem calibrate
+caches it (tdem.testcache), so a killed run resumes.
 
 With --failure traction the same for the facet-traction law (tdem.traction_fit.identify with
 gf, `tdem calibrate ... --failure traction --GF`), against scenes/concrete/c30_2d_traction.toml
@@ -48,14 +49,14 @@ import numpy as np
 from tdem.backend import init_taichi
 from tdem.errors import TdemError
 from tdem.calibrate import (GF_DROP, GF_EVENTS_FACTOR, STRENGTH_CELLS, STRENGTH_DROP, STRENGTH_EVENTS,
-                            calibrate_strength, prism_sample)
+                            calibrate_strength, prism_sample, test_key)
 from tdem.fracture_test import fracture_cells, run_fracture, work_to_opening
 from tdem.material import (CALIBRATED_CELL, HELD_OUT_SEEDS, envelope_fell, envelope_window,
                            run_strength)
 from tdem.model import build_model
 from tdem.references import ec2_peak_strain, mc2010_crack_opening, mc2010_fracture_energy
 from tdem.scene import Concrete, load_concrete
-from tdem.testcache import caching, default_directory
+from tdem.testcache import cached, caching, default_directory
 from tdem.studies.report import JsonCache, machine, machine_line, replace_titled_section
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -208,10 +209,16 @@ def held_out(dim: int, table: dict, seeds=HELD_OUT_SEEDS, gf: float = 0.0, keys=
     for seed in seeds:
         solid_c, lat_c = prism_sample(dim, (2 * n,) + (n,) * (dim - 1), CALIBRATED_CELL[dim], seed)
         m = build_model(lat_c, c)
-        t = run_strength(m, solid_c, 0, "tension", "frictionless", events, tension_drop)
-        k = run_strength(m, solid_c, 0, "compression", "frictionless", events, STRENGTH_DROP["compression"])
+        # each run kept as calibrate keeps its tests (tdem.testcache): a killed run resumes
+        t = cached("strength", test_key(solid_c, lat_c, c, mode="tension", events=events,
+                                        drop=tension_drop),
+                   lambda: run_strength(m, solid_c, 0, "tension", "frictionless", events, tension_drop))
+        drop = STRENGTH_DROP["compression"]
+        k = cached("strength", test_key(solid_c, lat_c, c, mode="compression", events=events, drop=drop),
+                   lambda: run_strength(m, solid_c, 0, "compression", "frictionless", events, drop))
         solid, lat = prism_sample(dim, fracture_cells(dim, n), CALIBRATED_CELL[dim], seed)
-        w = run_fracture(build_model(lat, c), solid, opening, events)
+        w = cached("fracture", test_key(solid, lat, c, opening=opening, events=events),
+                   lambda: run_fracture(build_model(lat, c), solid, opening, events))
         runs = (w, t, k)
         window = envelope_window(m) // (m.teeth + 1)
         f_c25 = peak_before_window_stop(k["rows"][:, 3], STRENGTH_DROP["compression"], window)
@@ -237,6 +244,11 @@ def main() -> None:
     CONCRETE["name"] = args.concrete
     TARGET.update(CONCRETES[args.concrete][1])
     init_taichi("cpu")
+    with caching(default_directory()):
+        return sections(args)
+
+
+def sections(args) -> None:
     dim = args.dim
     gf = mc2010_fracture_energy(TARGET["fc"])
     cache = JsonCache(ROOT / "out" / "validate_fracture_energy" / "results.json")
