@@ -212,3 +212,26 @@ def test_a_calibrated_table_loads_as_the_scene_reads_it(tmp_path):
     bad.write_text("[concrete]\nE_b = 40e9\nalpha = 0.85\neps_cr = -1.0\ntheta_cr = 8e-4\n")
     with pytest.raises(TdemError, match=r"concrete\.eps_cr"):
         load_concrete(bad)
+
+
+@pytest.mark.parametrize("path", sorted((Path(__file__).resolve().parents[1] / "scenes" / "concrete")
+                                        .glob("*.toml")), ids=lambda p: p.stem)
+def test_every_shipped_table_is_what_its_first_line_asked_for(path):
+    """A shipped concrete table loads as a scene reads it, its first line is the `tdem calibrate`
+    command that wrote it (to this very file), and the table holds what that command asks for:
+    its dimension's cell size (`cell`, where the table records it), the criterion, and a G_F
+    exactly when the command gave --GF."""
+    import shlex
+    from tdem.scene import load_concrete
+    c = load_concrete(path)
+    words = shlex.split(path.read_text().splitlines()[0].lstrip("# "))
+    assert words[:2] == ["tdem", "calibrate"]
+    opt = {w: words[i + 1] for i, w in enumerate(words[:-1]) if w.startswith("--")}
+    root = Path(__file__).resolve().parents[1]
+    assert (root / words[words.index("-o") + 1]).resolve() == path
+    assert c.failure == opt.get("--failure", "strain")
+    assert (c.G_F is not None) == ("--GF" in opt)
+    if c.cell is not None:
+        assert c.cell == float(opt["--cell"])
+    assert path.stem.startswith(f"{path.stem.split('_')[0]}_{opt['--dim']}d")
+    assert ("_gf" in path.stem) == ("--GF" in opt) and ("_traction" in path.stem) == ("--failure" in opt)
