@@ -275,6 +275,16 @@ KUPFER_EQUIBIAXIAL = 1.16   # Kupfer, Hilsdorf and Rusch (1969): sigma_1 = sigma
 F_CK_MARGIN = 8e6           # fib Model Code 2010, eq. 5.1-1: f_cm = f_ck + 8 MPa
 
 
+def kupfer_biaxial(ratio: float) -> float:
+    """Kupfer and Gerstle (1973), the biaxial compression envelope of plain concrete: the larger
+    principal compression at failure over f_c, (1 + 3.65 a) / (1 + a)^2, with the smaller one
+    a times it (0 <= a <= 1; the third principal stress zero: plane stress). 1 at a = 0, 1.1625 at
+    a = 1 (Kupfer, Hilsdorf and Rusch's equibiaxial 1.16), largest (1.257) at a = 1.65 / 3.65."""
+    if not 0.0 <= ratio <= 1.0:
+        raise ValueError(f"ratio {ratio!r}: must be in [0, 1]")
+    return (1.0 + 3.65 * ratio) / (1.0 + ratio) ** 2
+
+
 def mc2010_biaxial_ratio(f_cm: float) -> float:
     """fib Model Code 2010, 5.1.5.1: the equibiaxial compressive strength f_c2c = (1.2 - f_ck /
     1000) f_ck (f_ck in MPa): the ratio f_c2c / f_c = 1.2 - f_ck / 1000, here with the mean

@@ -169,3 +169,18 @@ def test_pera_test_yield_deflection_by_hand():
     (15.8988 mm, 2.0344e-3): 11.0627 + (2.0 - 1.2757) / (2.0344 - 1.2757) x 4.8361 = 15.6795 mm."""
     from tdem.references import pera_test_yield_deflection
     assert pera_test_yield_deflection(400e6 / 200e9) == pytest.approx(15.6795e-3, rel=1e-4)
+
+
+def test_kupfer_biaxial_envelope_by_hand():
+    """Kupfer and Gerstle's envelope: uniaxial at a = 0, the equibiaxial 1.16 at a = 1, its
+    largest value where d/da (1 + 3.65 a) / (1 + a)^2 = 0, a = 1.65 / 3.65 (2.65 / 1.452^2)."""
+    from tdem.references import KUPFER_EQUIBIAXIAL, kupfer_biaxial
+    assert kupfer_biaxial(0.0) == 1.0
+    assert kupfer_biaxial(1.0) == pytest.approx(4.65 / 4, rel=1e-15)
+    assert kupfer_biaxial(1.0) == pytest.approx(KUPFER_EQUIBIAXIAL, abs=0.005)
+    assert kupfer_biaxial(0.1) == pytest.approx(1.365 / 1.21, rel=1e-15)
+    a = 1.65 / 3.65
+    assert kupfer_biaxial(a) == pytest.approx(2.65 / (1 + a) ** 2, rel=1e-15)
+    assert kupfer_biaxial(a) > max(kupfer_biaxial(a - 1e-3), kupfer_biaxial(a + 1e-3))
+    with pytest.raises(ValueError, match="ratio"):
+        kupfer_biaxial(1.5)

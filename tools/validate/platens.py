@@ -30,7 +30,7 @@ from tdem.calibrate import STRENGTH_DROP, prism_sample
 from tdem.material import CALIBRATED_CELL, HELD_OUT_SEEDS, run_strength
 from tdem.model import build_model
 from tdem.prediction import IllConditioned
-from tdem.references import CUBE_TO_CYLINDER
+from tdem.references import CUBE_TO_CYLINDER, kupfer_biaxial
 from tdem.scene import load_concrete
 from tdem.studies.report import JsonCache, replace_titled_section, table_tag
 
@@ -122,6 +122,34 @@ def main() -> None:
             got = [r for r in rows if r[0] == failure and r[1] == dim and r[2].startswith("friction ")]
             inside = [f"{r[2]}: {r[4]:.3f} ({'inside' if 1.1 <= r[4] <= 1.35 else 'outside'})" for r in got]
             verdict.append(f"- {failure}, {dim}D: " + "; ".join(inside) + ".")
+    plane = []
+    if 2 in args.dims:
+        # what plane stress allows: Kupfer's envelope at the most confinement Coulomb platens give
+        est = {mu: kupfer_biaxial(mu) for _, mu in CASES if mu is not None}
+        share = {}
+        for failure in args.failure:
+            got = {r[2]: r[4] for r in rows if r[0] == failure and r[1] == 2}
+            share[failure] = [(got[f"friction {mu:g}"] / got["frictionless"] - 1) / (e - 1)
+                              for mu, e in est.items()]
+            plane.append(f"{failure}: " + "; ".join(
+                f"friction {mu:g}: {got[f'friction {mu:g}'] / got['frictionless']:.3f} against "
+                f"Kupfer {e:.3f} (over the prism: {got[f'friction {mu:g}']:.3f} against "
+                f"{got['frictionless'] * e:.3f})" for mu, e in est.items())
+                + f"; fixed: {got['fixed'] / got['frictionless']:.3f}")
+        plane = ["", "A 2D lattice is a plate in plane stress: its cube has no third direction to "
+                 "confine, so its gain is governed by the biaxial envelope. Friction mu on the two "
+                 "platens balances the lateral force across the cube's mid-line, so the lateral "
+                 "compression there averages at most mu times the axial; Kupfer and Gerstle's "
+                 "envelope (1973; tdem.references.kupfer_biaxial: (1 + 3.65 a) / (1 + a)^2 at a lateral "
+                 "stress a times the axial) at a = mu estimates what such a cube gains over the "
+                 "same cube unconfined (an estimate, not a bound: the confinement is not uniform, "
+                 "larger at the platens, smaller at mid-height). The 2D cube with friction over the "
+                 "frictionless cube, against it (and over the prism, against the estimate times the "
+                 "frictionless cube's ratio): " + "; ".join(plane) + ". Of the gain the envelope "
+                 "gives at a = mu, the 2D cube takes " + "; ".join(
+                     f"{' and '.join(f'{100 * x:.0f} %' for x in v)} ({f}, friction "
+                     f"{', '.join(f'{mu:g}' for mu in est)})" for f, v in share.items())
+                 + ". The band [1.1, 1.35] is a 3D cube's, confined on four faces."]
     flags = ("" if conc == "c30" else
              f" --concrete {conc}" + ("" if args.failure == have else " --failure " + " ".join(args.failure)))
     strain = (f"scenes/concrete/{conc}_2d.toml and {conc}_3d.toml (the paper's criterion, "
@@ -141,7 +169,7 @@ def main() -> None:
         "the event loop's wall time over its events (AMD EPYC, 2 cores shared).",
         "", *lines, "",
         *([f"Runs that failed (left out of the means): {'; '.join(failed)}.", ""] if failed else []),
-        "Against the band [1.1, 1.35], the platens with friction:", "", *verdict,
+        "Against the band [1.1, 1.35], the platens with friction:", "", *verdict, *plane,
         *(["", "Under the paper's criterion (beam stretch and rotation, no shear-compression branch) a "
         "confined lattice stays far stronger than concrete, whatever restrains the faces. Under "
         "the facet-traction criterion the cohesive-frictional branch gains strength with the "
