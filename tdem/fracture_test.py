@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from .geometry import Solid
-from .material import dissipated_energy, event_loop, uniaxial_setup
+from .material import SEPARATED, dissipated_energy, displacement_limit, event_loop, uniaxial_setup
 from .model import Model
 
 # The specimen in grid cells, as multiples of the strength prism's n: along the load (x), across
@@ -60,7 +60,8 @@ def run_fracture(model: Model, solid: Solid, opening: float, max_events: int) ->
     """The fracture-energy test along x with frictionless platens: events until the crack
     opening (``crack_opening``) passes ``opening`` (m), the box separates, or ``max_events``. Returns
     ``work_of_fracture`` (J/m^2 of the box's cross-section, the ligament), the peak stress,
-    ``events``, ``stop_reason`` ("opening", "disconnected", "no_breakable_beam", "max_events"),
+    ``events``, ``stop_reason`` ("opening", "disconnected", "no_breakable_beam",
+    "displacement_limit", "max_events"),
     the curve ``rows`` (K, 5) and the loop's ``seconds``."""
     from .prediction import Predictor
     setup = uniaxial_setup(model, solid, 0, "tension", "frictionless")
@@ -70,9 +71,9 @@ def run_fracture(model: Model, solid: Solid, opening: float, max_events: int) ->
     def opened(ev) -> bool:
         first[:] = first or [ev.displacement, ev.force]
         return ev.displacement - ev.force * first[0] / first[1] > opening
-    rows, reason, seconds = event_loop(pred, max_events, opened, "opening")
+    rows, reason, seconds = event_loop(pred, max_events, opened, "opening", displacement_limit(solid))
     d, f = rows[:, 2], rows[:, 3]
-    w = work_to_opening(d, f, opening, reason == "disconnected")
+    w = work_to_opening(d, f, opening, reason in SEPARATED)
     return {"work_of_fracture": w / setup.area, "peak_stress": float(f.max(initial=0.0)) / setup.area,
             "events": len(rows), "stop_reason": reason, "rows": rows,
             "seconds": seconds}

@@ -107,7 +107,10 @@ def lateral_contraction(lat, u: np.ndarray, axis: int, eps_axial: float) -> floa
     return float(np.mean(nus))
 
 
-SEPARATED = ("disconnected", "local_failure")     # stops whose last break leaves no load path
+# stops whose last break leaves no load path; "displacement_limit": the next event needs a
+# displacement beyond DISPLACEMENT_LIMIT of the specimen's size (what is left holds next to nothing)
+SEPARATED = ("disconnected", "local_failure", "displacement_limit")
+DISPLACEMENT_LIMIT = 0.1        # of the specimen's largest size: beyond, small strains are moot
 
 
 def dissipated_energy(displacement: np.ndarray, force: np.ndarray, separated: bool = False) -> float:
@@ -174,14 +177,21 @@ def run_strength(model: Model, solid: Solid, axis: int, mode: str, platens: str 
                                  friction=friction, axis=axis)
     else:
         pred = Predictor(model, setup.dofmap, criterion=criterion, contact=contact)
-    rows, reason, seconds = _strength_loop(pred, max_events, drop)
+    rows, reason, seconds = _strength_loop(pred, max_events, drop, displacement_limit(solid))
     e, nu = elastic_constants(model, setup, friction if platens == "friction" else None)
     return strength_summary(rows, setup, e, nu, reason) | {"events": len(rows), "stop_reason": reason,
                                                    "rows": rows, "seconds": seconds,
                                                    "timers": dict(pred.state.timers)}
 
 
-def _strength_loop(pred, max_events: int, drop: float) -> tuple[np.ndarray, str, float]:
+def displacement_limit(solid: Solid) -> float:
+    """The largest displacement (m) an event of a test on ``solid`` may need:
+    DISPLACEMENT_LIMIT of its largest size."""
+    return DISPLACEMENT_LIMIT * float(np.max(solid.size))
+
+
+def _strength_loop(pred, max_events: int, drop: float,
+                   limit: float = np.inf) -> tuple[np.ndarray, str, float]:
     """A strength test's events: until the post-peak envelope falls below ``drop`` x the peak
     (stop "force_drop"), the box breaks through, or ``max_events`` (event_loop)."""
     forces, peak, window = [], [0.0], envelope_window(pred.model)
@@ -190,14 +200,17 @@ def _strength_loop(pred, max_events: int, drop: float) -> tuple[np.ndarray, str,
         forces.append(ev.force)
         peak[0] = max(peak[0], ev.force)
         return envelope_fell(forces[-window:], peak[0], drop, window)
-    return event_loop(pred, max_events, fell, "force_drop")
+    return event_loop(pred, max_events, fell, "force_drop", limit)
 
 
-def event_loop(pred, max_events: int, done, reason: str) -> tuple[np.ndarray, str, float]:
+def event_loop(pred, max_events: int, done, reason: str,
+               limit: float = np.inf) -> tuple[np.ndarray, str, float]:
     """A test's events in memory: until ``done(event)`` (stop ``reason``), the loaded part is cut
-    off ("disconnected"), no beam can break ("no_breakable_beam"), or ``max_events``. Returns the
-    curve rows (K, 5: index, load factor, displacement, force, beam), the stop and the loop's
-    seconds."""
+    off ("disconnected"), no beam can break ("no_breakable_beam"), the next event needs a
+    displacement beyond ``limit`` (m; "displacement_limit", that event not recorded: the part
+    still linked to the supports holds next to nothing, as a beam with a sliver of a facet does
+    once the beams around it are gone), or ``max_events``. Returns the curve rows (K, 5: index,
+    load factor, displacement, force, beam), the stop and the loop's seconds."""
     from time import perf_counter
     rows, stop = [], "max_events"
     t0 = perf_counter()
@@ -206,6 +219,9 @@ def event_loop(pred, max_events: int, done, reason: str) -> tuple[np.ndarray, st
             ev = pred.step()
         except StopIteration:
             stop = "no_breakable_beam"
+            break
+        if ev.displacement > limit:
+            stop = "displacement_limit"
             break
         rows.append((ev.index, ev.load_factor, ev.displacement, ev.force, ev.beam))
         if ev.disconnected:
@@ -239,7 +255,7 @@ def run_equibiaxial(model: Model, solid: Solid, max_events: int = 4000, drop: fl
         cons.append((np.array([centre]), 2, 0.0, "pin"))
     face = side * (lat.thickness if dim == 2 else float(solid.size[2]))
     pred = Predictor(model, make_dofmap(nd, lat.particle_count, cons))
-    rows, reason, seconds = _strength_loop(pred, max_events, drop)
+    rows, reason, seconds = _strength_loop(pred, max_events, drop, displacement_limit(solid))
     peak = float(rows[:, 3].max()) if len(rows) else 0.0
     return {"peak_stress": peak / (2.0 * face), "events": len(rows), "stop_reason": reason,
             "seconds": seconds}

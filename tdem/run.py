@@ -24,7 +24,7 @@ from .cracks import crack_table
 from .errors import NumericalError, TdemError
 from .geometry import Solid, make_solid, region_particles
 from .lattice import BeamKind, Lattice, build_lattice
-from .material import ENVELOPE_WINDOW, UniaxialSetup, elastic_constants, envelope_fell, \
+from .material import DISPLACEMENT_LIMIT, ENVELOPE_WINDOW, UniaxialSetup, elastic_constants, envelope_fell, \
     envelope_window, strength_summary, uniaxial_setup
 from .model import Model, build_model
 from .prediction import BROKEN, IllConditioned, Predictor
@@ -92,7 +92,6 @@ def default_out(scene: Scene) -> Path:
 TERMINAL_STOPS = ("disconnected", "local_failure", "force_drop", "displacement",
                   "no_breakable_beam", "ill_conditioned", "displacement_limit")
 FAILED_STOPS = ("ill_conditioned",)     # exit 1; "displacement_limit" is the run's natural end
-DISPLACEMENT_LIMIT = 0.1        # of the specimen's largest size: beyond, small strains are moot
 UNCRACKED = 0.8                 # a peak at this share of the initial secant stiffness is uncracked
 
 

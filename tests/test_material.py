@@ -235,3 +235,41 @@ def test_every_shipped_table_is_what_its_first_line_asked_for(path):
         assert c.cell == float(opt["--cell"])
     assert path.stem.startswith(f"{path.stem.split('_')[0]}_{opt['--dim']}d")
     assert ("_gf" in path.stem) == ("--GF" in opt) and ("_traction" in path.stem) == ("--failure" in opt)
+
+
+def test_the_in_memory_loop_refuses_an_event_beyond_the_displacement_limit():
+    """event_loop stops at the first event whose displacement passes the limit, without
+    recording it (stop "displacement_limit"), which counts as a separation for the energy."""
+    from types import SimpleNamespace
+    from tdem.material import SEPARATED, event_loop
+    steps = iter([1e-3, 2e-3, 3e7, 4e-3])
+
+    class Fake:
+        state = SimpleNamespace(events=0)
+
+        def step(self):
+            self.state.events += 1
+            return SimpleNamespace(index=self.state.events, load_factor=1.0, displacement=next(steps),
+                                   force=1.0, beam=0, disconnected=False)
+    rows, reason, _ = event_loop(Fake(), 10, lambda ev: False, "force_drop", limit=0.04)
+    assert reason == "displacement_limit" and "displacement_limit" in SEPARATED
+    assert rows[:, 2].tolist() == [1e-3, 2e-3]
+
+
+def test_a_prism_left_hanging_by_a_sliver_of_a_facet_stops_at_the_displacement_limit():
+    """The Mivelaz 2D --GF table's tension prism, seed 8, run to separation: near its end (here,
+    event 1050) the loaded end is held only by one beam whose facet is a 9 um sliver (EA 35 kN,
+    EI 1.7e-9 N m^2) at its last tooth; it slides across that beam at no force, and the next
+    event needed 3e7 m. The test stops there: no event beyond 10 % of the prism's length, and
+    the energy to separation stays that of the curve (the unguarded loop read 5e11 J/m^2)."""
+    from tdem.calibrate import GF_DROP, GF_EVENTS_FACTOR, STRENGTH_EVENTS, prism_sample
+    from tdem.material import SEPARATED, run_strength
+    from tdem.model import build_model
+    from tdem.scene import load_concrete
+    c = load_concrete(Path(__file__).resolve().parents[1] / "scenes" / "concrete" / "mivelaz_2d_gf.toml")
+    solid, lat = prism_sample(2, (40, 20), 0.01, 8)
+    r = run_strength(build_model(lat, c), solid, 0, "tension", "frictionless",
+                     STRENGTH_EVENTS[2] * GF_EVENTS_FACTOR, GF_DROP)
+    assert r["stop_reason"] in SEPARATED + ("force_drop",)
+    assert r["rows"][:, 2].max() <= 0.1 * 0.4
+    assert 0 < r["fracture_energy"] < 2000.0
