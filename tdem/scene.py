@@ -235,15 +235,15 @@ class _Reader:
             if default is ...:
                 self.fail(name, "missing required key", has_value=False)
             return default
-        value = self.table[name]
+        value = raw = self.table[name]            # errors show the value as the file wrote it
         if kind is float and isinstance(value, int) and not isinstance(value, bool):
             value = float(value)
         if kind is int and isinstance(value, bool) or not isinstance(value, kind):
-            self.fail(name, f"must be {_kind_name(kind)}", value)
+            self.fail(name, f"must be {_kind_name(kind)}", raw)
         if kind is float and not math.isfinite(value):
-            self.fail(name, "must be finite", value)
+            self.fail(name, "must be finite", raw)
         if check is not None and not check(value):
-            self.fail(name, message, value)
+            self.fail(name, message, raw)
         return value
 
     def positive(self, name, default=...):
@@ -254,7 +254,7 @@ class _Reader:
         lo, hi = bounds
         value = self.get(name, float, default, lambda v: v > 0, "must be > 0")
         if value is not None and not lo <= value <= hi:
-            self.fail(name, f"must be in [{lo:g}, {hi:g}] {unit}".rstrip(), value)
+            self.fail(name, f"must be in [{lo:g}, {hi:g}] {unit}".rstrip(), self.table.get(name, value))
         return value
 
     def table_of(self, name, default=...) -> "_Reader":

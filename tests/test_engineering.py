@@ -241,7 +241,7 @@ def test_service_force_key_and_option_are_checked(tmp_path, tdem_cli):
                                        "force of the code checks it enters), got 2000000.0")
     path = write_scene(tmp_path, plate((8, 4), max_events=3) | {"output": {"service_force": -1}})
     rc, _, err = tdem_cli(["run", str(path), "-o", str(tmp_path / "o")])
-    assert rc == 2 and "output.service_force: must be > 0, got -1.0" in err
+    assert rc == 2 and "output.service_force: must be > 0, got -1" in err
     path = write_scene(tmp_path, plate((8, 4), max_events=3))
     rc, _, err = tdem_cli(["run", str(path), "-o", str(tmp_path / "o"), "--service-force", "0"])
     assert rc == 2 and err.startswith("error: command line: --service-force: must be a force")
@@ -449,3 +449,15 @@ def test_a_homogenize_run_loads_with_empty_tables(tmp_path):
     assert [len(t) for t in (got.curve, got.cracks, got.crack_widths, got.crack_stages)] == [0] * 4
     assert got.crack_widths.dtype.names == COLUMNS
     assert (tmp_path / "o" / "crack_stages.csv").read_text() == ",".join(cracks.STAGE_COLUMNS) + "\n"
+
+
+def test_a_bad_value_is_quoted_as_the_file_wrote_it(tmp_path, tdem_cli):
+    """The error line gives the value as written: an integer stays an integer (INTERFACE's own
+    example), a float keeps its point."""
+    for value, shown in ((-3, "-3"), (-3.0, "-3.0"), (5, "5")):
+        data = plate((8, 4), max_events=3)
+        data["concrete"]["E_b"] = value
+        path = write_scene(tmp_path, data)
+        rc, _, err = tdem_cli(["run", str(path), "-o", str(tmp_path / "o")])
+        reason = "must be > 0" if value < 0 else "must be in [100000, 1e+13] Pa"
+        assert rc == 2 and err.strip() == f"error: {path}: concrete.E_b: {reason}, got {shown}"
