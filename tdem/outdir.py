@@ -74,7 +74,10 @@ def folder_state(out: str | Path) -> str:
         return "missing"
     if not out.is_dir():
         return "foreign"
-    entries = {p.name for p in out.iterdir()} - {LOCK}
+    # the lock, and what a run killed while writing its first marker leaves of it (the marker's
+    # temporary file), are no run yet
+    stale = re.compile("|".join(_temp_patterns([re.escape(MARKER)])))
+    entries = {p.name for p in out.iterdir() if not stale.fullmatch(p.name)} - {LOCK}
     if not entries:
         return "empty"
     marker = read_marker(out)

@@ -683,3 +683,21 @@ def test_a_load_that_breaks_no_beam_is_named(tdem_cli, tmp_path):
     rc, stdout, stderr = tdem_cli(["run", scene, "-o", tmp_path / "out"])
     line = check_error(rc, stdout, stderr, file=scene, key="load", values=["x_max: ux=-1e-05"])
     assert "breaks no beam" in line and not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("flag", [[], ["--resume"], ["--overwrite"]])
+def test_a_run_killed_while_writing_its_first_marker_leaves_a_usable_folder(tmp_path, tdem_cli, flag):
+    """Killed between taking the folder's lock and renaming its first marker into place, a run
+    leaves only the lock and the marker's temporary file: no run yet. The same command, with
+    --resume or --overwrite too, starts the run there, cleans the temporary file, and gives the
+    run that was never interrupted."""
+    path = write_scene(tmp_path, small_plate())
+    assert tdem_cli(["run", path, "-o", tmp_path / "whole"])[0] == 0
+    out = tmp_path / "killed"
+    out.mkdir()
+    (out / outdir.LOCK).write_text("")
+    (out / f".{outdir.MARKER}.k3x9_q2a").write_text('{"tdem": "run fol')
+    rc, _, err = tdem_cli(["run", path, "-o", out, *flag])
+    assert rc == 0, err
+    assert not list(out.glob(f".{outdir.MARKER}.*"))
+    assert (out / "curve.csv").read_bytes() == (tmp_path / "whole" / "curve.csv").read_bytes()
