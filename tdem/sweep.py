@@ -8,8 +8,8 @@ Layout of a sweep folder ``OUT``::
                           and those an earlier sweep of the same scene finished there):
                           ``seed``, every scalar field of its summary.json, and ``cracks``
                           (every macro-crack of cracks.csv) for fracture runs
-    OUT/sweep.json        per numeric column of sweep.csv: mean, sd (sample, ddof = 1), min,
-                          max, n
+    OUT/sweep.json        per column of sweep.csv: mean, sd (sample, ddof = 1), min, max, n
+                          (nulls and n = 0 for a column of texts or flags)
     OUT/sweep.png         distributions of the fields that matter for the scene's kind
 
 Each seed is a dask task that decides for itself what to do with its folder: nothing when
@@ -639,7 +639,7 @@ def sweep_rows(out: Path, seeds: Sequence[int], kind: str) -> list[dict]:
             continue
         summary = json.loads((folder / "summary.json").read_text())
         row = {"seed": s} | {k: v for k, v in summary.items() if k != "seed"
-                             and isinstance(v, (str, int, float, bool))}
+                             and (v is None or isinstance(v, (str, int, float, bool)))}
         if kind != "homogenize" and (folder / "cracks.csv").is_file():
             row["cracks"] = final_crack_count(folder / "cracks.csv")
         rows.append(row)
@@ -652,13 +652,18 @@ def final_crack_count(path: Path) -> int:
     return events.count(max(events)) if events else 0
 
 
+NO_STATS = {"mean": None, "sd": None, "min": None, "max": None, "n": 0}
+
+
 def sweep_stats(rows: list[dict]) -> dict:
-    """Per numeric column: mean, sd (sample standard deviation, ddof = 1; null for n < 2), min,
-    max and n (the rows that have it)."""
+    """Per column of sweep.csv: mean, sd (sample standard deviation, ddof = 1; null for n < 2),
+    min, max and n (the rows that have a number there; a null is a row without it). A column that
+    is not numeric in every row that has it (a text, a flag) has nulls and n = 0."""
     stats = {}
     for key in _columns(rows):
         vals = [r[key] for r in rows if _numeric(r.get(key))]
-        if key == "seed" or not vals or len(vals) < sum(key in r for r in rows):
+        if not vals or len(vals) < sum(r.get(key) is not None for r in rows):
+            stats[key] = dict(NO_STATS)
             continue
         v = np.asarray(vals, dtype=np.float64)
         stats[key] = {"mean": float(v.mean()), "sd": float(v.std(ddof=1)) if len(v) > 1 else None,
@@ -710,7 +715,7 @@ def stats_lines(stats: dict, kind: str) -> list[str]:
     lines = []
     for field in PRINT_FIELDS.get(kind, ()):
         st = stats.get(field)
-        if st is None:
+        if st is None or not st["n"]:
             continue
         scale, unit = PRINT_UNITS.get(field, (1.0, ""))
         u = f" {unit}" if unit else ""
@@ -735,7 +740,8 @@ def sweep_png(rows: list[dict], kind: str) -> bytes:
     fig = Figure(figsize=(3.2 * len(fields), 2.8), layout="constrained")
     FigureCanvasAgg(fig)
     for ax, field in zip(np.atleast_1d(fig.subplots(1, len(fields))), fields):
-        _histogram(ax, [r[field] for r in rows if _numeric(r.get(field))], field, stats.get(field))
+        st = stats.get(field)
+        _histogram(ax, [r[field] for r in rows if _numeric(r.get(field))], field, st if st and st["n"] else None)
     buf = _stdio.BytesIO()
     fig.savefig(buf, format="png", dpi=100)
     return buf.getvalue()

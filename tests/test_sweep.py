@@ -93,8 +93,17 @@ def test_statistics_against_numpy(swept):
     stats = json.loads((tmp / "out" / "sweep.json").read_text())
     assert [int(r["seed"]) for r in rows] == SEEDS
     assert {"peak_force", "events", "cracks", "broken_beams"} <= stats.keys()
-    assert "wall_seconds" in rows[0] and "scene" in rows[0] and "scene" not in stats
+    assert "wall_seconds" in rows[0] and "scene" in rows[0]
+    assert list(stats) == list(rows[0])                     # every column, in the csv's order
+    summary = json.loads((tmp / "out" / f"seed-{SEEDS[0]}" / "summary.json").read_text())
+    scalars = {k for k, v in summary.items() if not isinstance(v, (dict, list))}
+    assert scalars <= set(rows[0])                          # null fields too: an empty cell
+    assert stats["scene"] == stats["stop_reason"] == {"mean": None, "sd": None, "min": None,
+                                                      "max": None, "n": 0}
     for key, st in stats.items():
+        if not st["n"]:
+            assert not all(r[key] and r[key][0] in "-0123456789" for r in rows), key
+            continue
         v = np.array([float(r[key]) for r in rows])
         assert st["n"] == 3
         np.testing.assert_allclose([st["mean"], st["sd"], st["min"], st["max"]],
@@ -106,16 +115,19 @@ def test_statistics_against_numpy(swept):
 
 
 def test_stats_of_one_row_and_mixed_columns():
-    st = sweep.sweep_stats([{"seed": 4, "a": 2.5, "b": "x", "c": True}])
-    assert st == {"a": {"mean": 2.5, "sd": None, "min": 2.5, "max": 2.5, "n": 1}}
+    st = sweep.sweep_stats([{"seed": 4, "a": 2.5, "b": "x", "c": True, "d": None}])
+    none = {"mean": None, "sd": None, "min": None, "max": None, "n": 0}
+    assert st == {"seed": {"mean": 4.0, "sd": None, "min": 4.0, "max": 4.0, "n": 1},
+                  "a": {"mean": 2.5, "sd": None, "min": 2.5, "max": 2.5, "n": 1},
+                  "b": none, "c": none, "d": none}
 
 
 def test_stats_count_only_the_seeds_that_have_the_field():
-    """A field missing from a seed's summary is left out of that field's statistics, not taken
-    as 0: b over seeds 1 and 3 only (2 and 6: mean 4, sd sqrt(8), n 2), c over seed 2 alone."""
-    rows = [{"seed": 1, "a": 1.0, "b": 2.0}, {"seed": 2, "a": 3.0, "c": 5}, {"seed": 3, "a": 8.0, "b": 6.0}]
+    """A field missing from a seed's summary (or null there) is left out of that field's
+    statistics, not taken as 0: b over seeds 1 and 3 only (2 and 6: mean 4, sd sqrt(8), n 2), c over seed 2 alone."""
+    rows = [{"seed": 1, "a": 1.0, "b": 2.0}, {"seed": 2, "a": 3.0, "c": 5, "b": None}, {"seed": 3, "a": 8.0, "b": 6.0}]
     st = sweep.sweep_stats(rows)
-    assert st.keys() == {"a", "b", "c"}
+    assert st.keys() == {"seed", "a", "b", "c"}
     assert st["a"] == pytest.approx({"mean": 4.0, "sd": 13.0**0.5, "min": 1.0, "max": 8.0, "n": 3}, rel=1e-15)
     assert st["b"] == pytest.approx({"mean": 4.0, "sd": 8.0**0.5, "min": 2.0, "max": 6.0, "n": 2}, rel=1e-15)
     assert st["c"] == {"mean": 5.0, "sd": None, "min": 5.0, "max": 5.0, "n": 1}
