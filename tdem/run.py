@@ -123,7 +123,13 @@ def run_scene(scene: Scene, out: Path, resume: bool = False, max_events: int | N
     pipe = prepare(scene)
     if resume and scene.analysis.kind != "homogenize":   # a corrupt checkpoint changes nothing
         path = out / outdir.CHECKPOINT
-        checkpoint.check(io.read_npz(path), path, pipe, TERMINAL_STOPS)
+        ck = io.read_npz(path)
+        checkpoint.check(ck, path, pipe, TERMINAL_STOPS)
+        limit = max_events if max_events is not None else scene.analysis.max_events
+        if int(ck["events"]) > limit:       # its events past the limit cannot be undone
+            raise TdemError(str(out), "--max-events" if max_events is not None else "analysis.max_events",
+                            f"the run in this folder is at event {int(ck['events'])}, past the limit: "
+                            "a resume cannot go back (replace the run with --overwrite)", limit)
     with outdir.claim(out, scene.name, mode) as held:
         try:
             if scene.analysis.kind == "homogenize":

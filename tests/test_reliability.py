@@ -701,3 +701,31 @@ def test_a_run_killed_while_writing_its_first_marker_leaves_a_usable_folder(tmp_
     assert rc == 0, err
     assert not list(out.glob(f".{outdir.MARKER}.*"))
     assert (out / "curve.csv").read_bytes() == (tmp_path / "whole" / "curve.csv").read_bytes()
+
+
+def test_a_resume_below_the_events_already_made_is_refused(tmp_path, tdem_cli):
+    """A run killed past event 8 cannot be resumed to --max-events 8: its checkpoint holds
+    the state of a later event and a resume never goes back. The command exits 2 naming
+    --max-events and leaves the folder as it was; the plain --resume then ends as the run never
+    interrupted, and a --max-events at or past the checkpoint's event continues it."""
+    path = tmp_path / "scene.toml"
+    path.write_text(toml_text(small_plate()))
+    run_scene(load_scene(path), tmp_path / "full")
+    out = tmp_path / "killed"
+    r = subprocess.run(KILLER + ["step:17", "run", str(path), "-o", str(out)], env=dict(os.environ, CI="1"),
+                       capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert r.returncode == -9, r.stderr
+    at = int(np.load(out / outdir.CHECKPOINT)["events"])
+    assert 8 < at < 17
+    before = tree_state(out)
+    rc, _, err = tdem_cli(["run", path, "-o", out, "--resume", "--max-events", "8"])
+    assert rc == 2 and err.strip() == (f"error: {out}: --max-events: the run in this folder is at event {at}, "
+                                       "past the limit: a resume cannot go back (replace the run with "
+                                       "--overwrite), got 8")
+    assert tree_state(out) == before
+    rc, _, err = tdem_cli(["run", path, "-o", out, "--resume", "--max-events", str(at)])
+    assert rc == 0, err
+    assert json.loads((out / "summary.json").read_text())["events"] == at
+    rc, _, err = tdem_cli(["run", path, "-o", out, "--resume"])
+    assert rc == 0, err
+    assert (out / "curve.csv").read_bytes() == (tmp_path / "full" / "curve.csv").read_bytes()
