@@ -131,6 +131,42 @@ def _log_level() -> str:
     return level
 
 
+class HeldWarnings(logging.Filter):
+    """The warnings `tdem run` logs while it sets up, held back: bad input found late in the
+    set-up (a law that refuses the scene's other keys, supports that barely hold it) then prints
+    its one error line alone. Released (printed, in order) once the run has made its first
+    event (tdem.run.FIRST_EVENT_HOOKS) or ends without a user error; dropped with one."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.held: dict[int, logging.LogRecord] = {}      # each record once, however many handlers
+        self.holding = True
+        self.handlers = [h for h in logging.getLogger().handlers if isinstance(h, logging.StreamHandler)]
+        for h in self.handlers:
+            h.addFilter(self)
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if self.holding and record.levelno >= logging.WARNING:
+            self.held.setdefault(id(record), record)
+            return False
+        return True
+
+    def release(self) -> None:
+        if not self.holding:
+            return
+        self.holding = False
+        held, self.held = list(self.held.values()), {}
+        for record in held:                  # through its logger again: each handler once
+            logging.getLogger(record.name).handle(record)
+
+    def close(self, drop: bool) -> None:
+        if drop:
+            self.held = {}
+        self.release()
+        for h in self.handlers:
+            h.removeFilter(self)
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")   # stdout holds tdem's JSON only
@@ -197,7 +233,7 @@ def _run_default(scene) -> int:
 
 def _run(scene, out, arch, max_events, resume, overwrite=False, service_force=None) -> int:
     from . import outdir
-    from .run import FAILED_STOPS, default_out, end_text, run_scene, unwritable
+    from .run import FAILED_STOPS, FIRST_EVENT_HOOKS, default_out, end_text, run_scene, unwritable
     from .scene import with_service_force
     if service_force is not None:
         scene = with_service_force(scene, service_force)
@@ -209,11 +245,20 @@ def _run(scene, out, arch, max_events, resume, overwrite=False, service_force=No
     out = Path(out) if out is not None else default_out(scene)
     outdir.check(out, scene.name, "resume" if resume else "overwrite" if overwrite else "new")
     init_taichi(arch)
+    hold = HeldWarnings()
+    FIRST_EVENT_HOOKS.append(hold.release)
     try:
         summary = run_scene(scene, out, resume=resume, max_events=max_events, arch=arch,
                             overwrite=overwrite, progress="auto")
     except OSError as exc:                 # the output folder cannot be written (disk full, ...)
+        hold.close(drop=True)
         raise unwritable(exc, out) from None
+    except TdemError:
+        hold.close(drop=True)
+        raise
+    finally:
+        hold.close(drop=False)
+        FIRST_EVENT_HOOKS.remove(hold.release)
     keys = ("scene", "particles", "beams", "events", "stop_reason", "peak_force", "peak_stress",
             "E_x", "nu_x")
     print(json.dumps({k: summary[k] for k in keys if k in summary}))

@@ -91,6 +91,9 @@ def default_out(scene: Scene) -> Path:
 # only (the command line exits 1); "max_events" is the one a --resume with more events continues.
 TERMINAL_STOPS = ("disconnected", "local_failure", "force_drop", "displacement",
                   "no_breakable_beam", "ill_conditioned", "displacement_limit")
+# called once, in order, after the first event a run of this process records (tdem.cli holds a
+# run's set-up warnings until then: bad input found in the set-up gets its one error line alone)
+FIRST_EVENT_HOOKS: list = []
 FAILED_STOPS = ("ill_conditioned",)     # exit 1; "displacement_limit" is the run's natural end
 UNCRACKED = 0.8                 # a peak at this share of the initial secant stiffness is uncracked
 
@@ -476,6 +479,8 @@ class FractureRun:
                 self.writer.flush()         # a checkpoint is on disk half way to the next one
                 written_by = None
             self._record(ev)
+            for hook in list(FIRST_EVENT_HOOKS) if last is None else ():
+                hook()
             done = self._stopped(pred, ev)
             periodic = ev.index % every == 0
             if done or periodic:

@@ -3,6 +3,7 @@ its warning, and calibrate's guards (f_c / f_t band, the seeds' spread)."""
 from __future__ import annotations
 
 import logging
+from pathlib import Path
 from dataclasses import replace
 
 import numpy as np
@@ -217,3 +218,25 @@ def test_an_energy_fit_that_settles_outside_its_tolerance_says_so():
                         "dissipate 96 J/m^2, -4.0 % of the target 100 (tolerance 3 %): the energy "
                         "line and the refit of theta_cr / eps_cr settled there; `fracture_energy` "
                         "in the JSON is what the table gives"]
+
+
+def test_bad_input_found_in_the_set_up_prints_its_error_line_alone(tmp_path, tdem_cli):
+    """The cell warning of a scene whose table was fitted at other cells is held while the run
+    sets up: a scene refused later in the set-up (contact with the facet law) prints only its
+    one error line; a scene that runs prints the warning (once) and runs."""
+    import tomllib
+    from tdem.io import scene_toml
+    root = Path(__file__).resolve().parents[1]
+    table = tomllib.loads((root / "scenes" / "concrete" / "c30_2d_traction.toml").read_text())["concrete"]
+    data = plate_scene((10, 5)) | {"concrete": table, "analysis": {"max_events": 3, "contact": "axial"},
+                                   "output": {"vtu": False, "render": False}}
+    path = tmp_path / "s.toml"
+    path.write_text(scene_toml(data))
+    rc, _, err = tdem_cli(["run", path, "-o", tmp_path / "o"])
+    assert rc == 2 and err.splitlines() == [
+        f"error: {path}: analysis.contact: is not available with failure = \"traction\", got 'axial'"]
+    del data["analysis"]["contact"]
+    path.write_text(scene_toml(data))
+    rc, _, err = tdem_cli(["run", path, "-o", tmp_path / "o2"])
+    lines = err.splitlines()
+    assert rc == 0 and len(lines) == 1 and "lattice.cells: cells of 0.02 m" in lines[0], err
