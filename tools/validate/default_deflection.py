@@ -5,7 +5,7 @@ interpolation (7.4.3, zeta), under the concrete criteria and bond laws side by s
     nice -n 10 .venv/bin/python tools/validate/default_deflection.py            # seeds 1-6, about 4 min
 
 Each run is tdem/scenes/default.toml (seed replaced) stepped in-process (tdem.studies.deflection
-.run_beam) to a 1 % force drop, 20 mm or 5000 events; at the event of the bottom bar's first
+.run_beam) to a 1 % force drop, 20 mm or 5000 events (50000 with a saw-tooth table); at the event of the bottom bar's first
 secant step its mid-span deflection is split into parts (tdem.studies.deflection.decompose)
 and compared with tdem.references.Section at the event's force; the peak against EC2's block
 with the moment at the load plate's edge (tdem.references.ec2_block_load). Variants: the
@@ -36,12 +36,17 @@ from tdem.sweep import parse_seeds
 ROOT = Path(__file__).resolve().parents[2]
 SCENE = ROOT / "tdem" / "scenes" / "default.toml"
 TRACTION = ROOT / "scenes" / "concrete" / "mivelaz_2d_traction.toml"
+# the criteria besides the scene's own: the concrete table each takes
+TABLES = {"traction": TRACTION, "strain-gf": ROOT / "scenes" / "concrete" / "mivelaz_2d_gf.toml",
+          "traction-gf": ROOT / "scenes" / "concrete" / "mivelaz_2d_traction_gf.toml"}
+GF_EVENTS = 50000           # a saw-tooth table's event limit: every softening beam takes its teeth
 E_C, NU_C, F_C, F_T, PLATE = 32e9, 0.2, 39e6, 2.6e6, 0.10      # the scene's concrete; load plate (m)
 DROP, STOP_U, MAX_EVENTS = 0.01, 0.02, 5000
 # (criterion, bond, stirrups): the last one a diagnostic, the scene without its stirrups
 VARIANTS = (("strain", "rigid", True), ("strain", "slip", True), ("traction", "rigid", True),
             ("traction", "slip", True), ("traction", "slip", False), ("strain", "embedded", True),
-            ("strain", "embedded-slip", True), ("traction", "embedded", True), ("traction", "embedded-slip", True))
+            ("strain", "embedded-slip", True), ("traction", "embedded", True), ("traction", "embedded-slip", True),
+            ("strain-gf", "rigid", True), ("strain-gf", "slip", True), ("traction-gf", "slip", True))
 
 
 def scene_data(criterion: str, bond: str, seed: int, stirrups: bool = True) -> dict:
@@ -49,8 +54,8 @@ def scene_data(criterion: str, bond: str, seed: int, stirrups: bool = True) -> d
     d["seed"] = seed
     if not stirrups:
         d["rebar"] = [b for b in d["rebar"] if b["points"][0][1] == b["points"][1][1]]
-    if criterion == "traction":
-        d["concrete"] = tomllib.loads(TRACTION.read_text())["concrete"]
+    if criterion in TABLES:
+        d["concrete"] = tomllib.loads(TABLES[criterion].read_text())["concrete"]
     for bar in d["rebar"]:
         if bond.endswith("slip"):
             bar["bond"], bar["bond_f_cm"] = "slip", F_C
@@ -64,7 +69,7 @@ def one(criterion: str, bond: str, seed: int, stirrups: bool = True) -> dict:
     t = time.perf_counter()
     sc = parse_scene(scene_data(criterion, bond, seed, stirrups), SCENE)
     pipe = prepare(sc)
-    run = run_beam(pipe, DROP, STOP_U, MAX_EVENTS)
+    run = run_beam(pipe, DROP, STOP_U, GF_EVENTS if criterion.endswith("-gf") else MAX_EVENTS)
     bar = sc.rebars[0]
     a_s, y_s = bar_area(bar.diameter), float(bar.points[0][1])
     h, b = sc.geometry.box[1], sc.geometry.thickness
@@ -236,6 +241,16 @@ def reading(res: dict) -> list[str]:
         f"{pc(sr, lambda y: y['total'], lambda y: y['ec2'])} % and {pc(ss, lambda y: y['total'], lambda y: y['ec2'])} %: "
         "the stirrups, embedded too, no longer line the web up with straight chains of nuclei, and the rest (shear and "
         "sliding in the cracked shear spans) does not fall with them.")
+    gr, gs, gt = res[("strain-gf", "rigid", True)], res[("strain-gf", "slip", True)], res[("traction-gf", "slip", True)]
+    lines.append(
+        f"- **Fracture energy (saw-tooth tables)**: with the paper's criterion fitted to Model Code 2010's G_F, rigid "
+        f"bond gives a deflection {pc(gr, lambda y: y['total'], lambda y: y['ec2'])} % from EC2's "
+        f"({_m(gr, lambda y: y['broken_near_bar']):.0f} broken beams near the bar, rest "
+        f"{1e3 * _m(gr, lambda y: y['rest']):.2f} mm) and slip {pc(gs, lambda y: y['total'], lambda y: y['ec2'])} % "
+        f"({_m(gs, lambda y: y['broken_near_bar']):.0f} near the bar, rest {1e3 * _m(gs, lambda y: y['rest']):.2f} mm), "
+        f"peaks {pk(gr):+.1f} % and {pk(gs):+.1f} % from the block (the bar at {bar(gs):.2f} A_s f_y at the slip "
+        f"runs' peak, {ten(gs):.1f} kN of concrete tension across the most open cut); the facet law fitted the same "
+        f"way with slip: deflection {pc(gt, lambda y: y['total'], lambda y: y['ec2'])} %, peak {pk(gt):+.1f} %.")
     verdicts = []
     for (crit, bond, st), runs in res.items():
         if not st:
@@ -252,7 +267,10 @@ def reading(res: dict) -> list[str]:
                  "shipped scene is left as it is."
                  if not any(v.count("(met") == 2 for v in verdicts) else
                  "- **Against the targets** (deflection at first yield within 20 % of EC2's zeta, peak within 10 % of "
-                 "the EC2 block, means over the seeds): " + "; ".join(verdicts) + ".")
+                 "the EC2 block, means over the seeds): " + "; ".join(verdicts) + ". Both are met by "
+                 + ", ".join(v.split(":")[0] for v in verdicts if v.count("(met") == 2)
+                 + "; `scenes/default_beam_member.toml` is the default beam with the paper's criterion fitted to "
+                 "Model Code 2010's G_F and MC2010 bond slip on every bar.")
     return lines
 
 
@@ -293,7 +311,8 @@ def main() -> int:
         f"Regenerate: `nice -n 10 .venv/bin/python tools/validate/default_deflection.py` (seeds "
         f"{', '.join(map(str, seeds))}; {(time.perf_counter() - t0) / 60:.1f} min). {machine_line(info)}",
         "",
-        "`tdem/scenes/default.toml` stepped in-process to a 1 % force drop (or 20 mm, 5000 events); at the event of the "
+        "`tdem/scenes/default.toml` stepped in-process to a 1 % force drop (or 20 mm, 5000 events; 50000 with a saw-tooth "
+        "table); at the event of the "
         "bottom bar's first secant step (the state of that event, not a snapshot) the mid-span deflection is split "
         "into parts (`tdem.studies.deflection.decompose`): the load point's displacement; the bottom and top faces at "
         "mid-span relative to the same faces at the supports' x (the deflection EC2 means); the plane sections' "
@@ -302,7 +321,10 @@ def main() -> int:
         "of the bar row's and of the top concrete row's particles over 40 mm gauges); the rest is shear, sliding and "
         "local deformation. EC2 (7.4.3, `Section.ec2_deflection`, f_ct 2.6 MPa, E_c 32 GPa, beta 1) at the event's own "
         "force over each seed's span. Variants: the concrete criterion (`strain`: the scene's table; `traction`: "
-        "`scenes/concrete/mivelaz_2d_traction.toml`, the same E, nu, f_t, f_c by `tdem calibrate --failure traction`) "
+        "`scenes/concrete/mivelaz_2d_traction.toml`, the same E, nu, f_t, f_c by `tdem calibrate --failure traction`; "
+        "`strain-gf` and `traction-gf`: `scenes/concrete/mivelaz_2d_gf.toml` and `mivelaz_2d_traction_gf.toml`, the same "
+        "targets fitted with `--GF` to Model Code 2010's fracture energy, 141 J/m^2, so each cracking beam softens "
+        "along a saw-tooth) "
         "and every bar's bond (`rigid`, the scene's; `slip`: MC2010, f_cm 39 MPa, pull-out, good bond), on the scene's "
         "composite bars or embedded ones (`embedded`, `embedded-slip`: `link = \"embedded\"`, no nucleus moved, "
         "docs/model.md, \"Embedded bars\"). Mean ± sd over the seeds.",
