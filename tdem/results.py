@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -67,7 +68,10 @@ def read_cracks(out: str | Path) -> np.ndarray:
     path = Path(out) / "cracks.csv"
     if not path.is_file():
         raise TdemError(str(out), "", "not a finished run folder (no cracks.csv)", has_value=False)
-    return np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2).reshape(-1, len(CRACK_COLUMNS))
+    with warnings.catch_warnings():         # a run without cracks (homogenize): header only
+        warnings.filterwarnings("ignore", "loadtxt: input contained no data", UserWarning)
+        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    return data.reshape(-1, len(CRACK_COLUMNS))
 
 
 def read_lattice(out: str | Path):

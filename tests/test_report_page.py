@@ -223,3 +223,18 @@ def test_report_maps_the_cracks_near_the_service_force(beam, tmp_path):
     (copy / "scene.json").write_text(json.dumps(rec))
     titles = re.findall(r"<h3>([^<]*)</h3>", write_report(copy).read_text())
     assert titles[0].startswith("Cracks near the service load") and "snapshot at event 20," in titles[0]
+
+
+def test_report_of_a_homogenization_writes_nothing_on_stderr(tmp_path, capfd):
+    """A homogenize run has header-only curve.csv and cracks.csv: its report is written, and
+    nothing (no numpy warning about the empty files) reaches stderr."""
+    import warnings
+    text = (Path(__file__).resolve().parents[1] / "scenes" / "table1_reference.toml").read_text()
+    text = text.replace("cells = [128, 128]", "cells = [12, 12]")
+    assert "cells = [12, 12]" in text
+    out = make_run(tmp_path, text)
+    capfd.readouterr()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert main([str(out), "-o", str(tmp_path / "page.html")]) == 0
+    assert capfd.readouterr().err == "" and (tmp_path / "page.html").is_file()
