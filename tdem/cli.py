@@ -245,19 +245,19 @@ def _run(scene, out, arch, max_events, resume, overwrite=False, service_force=No
     out = Path(out) if out is not None else default_out(scene)
     outdir.check(out, scene.name, "resume" if resume else "overwrite" if overwrite else "new")
     init_taichi(arch)
-    hold = HeldWarnings()
+    hold, user_error = HeldWarnings(), False
     FIRST_EVENT_HOOKS.append(hold.release)
     try:
         summary = run_scene(scene, out, resume=resume, max_events=max_events, arch=arch,
                             overwrite=overwrite, progress="auto")
     except OSError as exc:                 # the output folder cannot be written (disk full, ...)
-        hold.close(drop=True)
+        user_error = True
         raise unwritable(exc, out) from None
     except TdemError:
-        hold.close(drop=True)
+        user_error = True
         raise
     finally:
-        hold.close(drop=False)
+        hold.close(drop=user_error)
         FIRST_EVENT_HOOKS.remove(hold.release)
     keys = ("scene", "particles", "beams", "events", "stop_reason", "peak_force", "peak_stress",
             "E_x", "nu_x")

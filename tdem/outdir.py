@@ -48,6 +48,8 @@ def _temp_patterns(patterns) -> list[str]:
 
 
 OWN_NAMES = tuple(re.escape(name) for name in OWN_FILES)
+# what a run killed while writing its first marker leaves of it: with the lock, no run yet
+_MARKER_TEMP = re.compile(_temp_patterns([re.escape(MARKER)])[0])
 
 
 # ----------------------------------------------------------------------------- reading a folder
@@ -74,10 +76,7 @@ def folder_state(out: str | Path) -> str:
         return "missing"
     if not out.is_dir():
         return "foreign"
-    # the lock, and what a run killed while writing its first marker leaves of it (the marker's
-    # temporary file), are no run yet
-    stale = re.compile("|".join(_temp_patterns([re.escape(MARKER)])))
-    entries = {p.name for p in out.iterdir() if not stale.fullmatch(p.name)} - {LOCK}
+    entries = {p.name for p in out.iterdir() if not _MARKER_TEMP.fullmatch(p.name)} - {LOCK}
     if not entries:
         return "empty"
     marker = read_marker(out)

@@ -24,8 +24,8 @@ from .cracks import crack_table
 from .errors import NumericalError, TdemError
 from .geometry import Solid, make_solid, region_particles
 from .lattice import BeamKind, Lattice, build_lattice
-from .material import DISPLACEMENT_LIMIT, ENVELOPE_WINDOW, UniaxialSetup, elastic_constants, envelope_fell, \
-    envelope_window, strength_summary, uniaxial_setup
+from .material import DISPLACEMENT_LIMIT, ENVELOPE_WINDOW, UniaxialSetup, displacement_limit, \
+    elastic_constants, envelope_fell, envelope_window, strength_summary, uniaxial_setup
 from .model import Model, build_model
 from .prediction import BROKEN, IllConditioned, Predictor
 from .results import read_summary
@@ -428,7 +428,7 @@ class FractureRun:
         self.t0 = 0.0
         self.stop_reason = ""             # "" while running, then one of TERMINAL_STOPS or max_events
         self.stop_detail = ""
-        self.displacement_limit = DISPLACEMENT_LIMIT * float(np.max(pipe.solid.size))
+        self.displacement_limit = displacement_limit(pipe.solid)
         self.local_failure: dict | None = None
         self.refused = None               # an event the predictor took but the run did not record
         self.regions = reaction_regions(pipe)
