@@ -20,7 +20,8 @@
  * The one pass's row loop runs in SIMD where the CPU has it (AVX-512: 8 rows of a path column
  * at once, AVX2: 4; chosen at run time, tdem_simd), each lane doing the scalar loop's very
  * multiplies and adds in its order (no fused multiply-add: built with -ffp-contract=off), so the
- * factor is bitwise the scalar loop's. tdem_updown_many takes several updates in turn (the
+ * factor is bitwise the scalar loop's; its workspace is slot-major, so a run of consecutive
+ * rows loads each slot as one vector. tdem_updown_many takes several updates in turn (the
  * beams of a batch), one by one or in one pass over the union of their paths
  * (tdem_batch_groups), bitwise the same either way.
  *
@@ -63,7 +64,8 @@ typedef struct {
     int *iperm;              /* iperm[Perm[k]] = k */
     int n;
     int method;              /* 0: own one-pass update where it applies; 1: CHOLMOD always */
-    double *w;               /* onepass workspace: n x RANK_MAX (row-major), zero between calls */
+    double *w;               /* onepass workspace: RANK_MAX slots of n (slot-major), zero
+                              * between calls */
     int *mark, stamp;        /* onepass: the pattern check of the path's first column */
     int sorted;              /* onepass: rows sorted in every column of L (-1: not known) */
     long calls[2];           /* updates done by onepass, by CHOLMOD */
@@ -72,7 +74,8 @@ typedef struct {
     int serial_back;         /* 1: the back solve on one thread whatever the plan */
     int any_load;            /* 1: the second thread even when no core is free for it */
     int simd;                /* onepass row loops: 0 scalar, 1 AVX2, 2 AVX-512 (as the CPU has) */
-    double *wm;              /* batched onepass workspace: n x 8 GROUPS_MAX, zero between calls */
+    double *wm;              /* batched onepass workspace: GROUPS_MAX single-update workspaces
+                              * (RANK_MAX slots of n each), zero between calls */
     void *wm_base;           /* its allocation (wm aligned to 64 bytes in it) */
     int groups;              /* groups per batched pass, 1 to GROUPS_MAX (1, the default: one
                               * by one; see tdem_batch_groups) */
@@ -176,6 +179,7 @@ struct backplan {
     struct pcol *q;
     int qcap, pub, ncol, simd;
     double *Lx, *w;
+    size_t ld;               /* the workspace's slot length (n) */
     const int *Li;
     long split;              /* paths split between the threads (whoever did B's share) */
     long shared;             /* path columns whose rows B did */
@@ -741,325 +745,184 @@ static int check_rows(tdem_chol *h, int nrows, const int *rows)
  * and the forward solution, with S the path: x'_j = x_j + db_j + sum_{k in S, k < j}
  * (l_jk x_k - l'_jk x'_k), the sum scattered into acc as each column is done.
  *
- * Row i of the workspace holds w_i (k <= RANK_MAX - 1 entries) and acc_i in its last slot: one
- * cache line of 64 bytes. (Tried and not kept, no faster here: CHOLMOD's blocks of up to 4
- * path columns with nested patterns done in one sweep of their rows, and the step written as
- * l = c l + g w with one multiply-add on the chain through l.) */
+ * The workspace is slot-major: slot r (r < k: w_i's entries; ACC: acc_i) of row i at
+ * w[r n + i], so that a run of consecutive rows of a path column (most of a 3D path's entries:
+ * its dense separator columns) has each slot in one vector. (Row-major, each row's 8 slots in
+ * one cache line, was about 1.2x slower: the SIMD loops then spent most of their time
+ * transposing 8 x 8 blocks in registers. Tried and not kept, no faster here: CHOLMOD's blocks
+ * of up to 4 path columns with nested patterns done in one sweep of their rows, and the step
+ * written as l = c l + g w with one multiply-add on the chain through l.) */
 #define ACC (RANK_MAX - 1)
 
 /* The diagonal of path column j: d_j, the g_r of the k steps, w_j saved and cleared, and x_j
- * (xo old, returned xn new). */
+ * (xo old, returned xn new). w: the group's workspace (slot r of row i at w[r ld + i]). */
 static inline __attribute__((always_inline)) int pivot_at(
-    int j, int ncol, double sigma, const int *Lp, double *Lx, double *x, double *wr,
+    int j, int ncol, double sigma, const int *Lp, double *Lx, double *x, double *w, size_t ld,
     double *alpha, double *g, double *wj, double *xo, double *xn)
 {
     int bad = 0;
     double d = Lx[Lp[j]];
 #pragma GCC unroll 8
     for (int r = 0; r < ncol; r++) {
-        double pj = wr[r], an = alpha[r] + sigma * pj * pj / d;
+        double pj = w[r * ld + j], an = alpha[r] + sigma * pj * pj / d;
         if (!(an > 0.0)) bad = 1;
         double dn = d * an / alpha[r];
         g[r] = sigma * pj / (dn * alpha[r]);
         alpha[r] = an;
         d = dn;
         wj[r] = pj;
-        wr[r] = 0.0;
+        w[r * ld + j] = 0.0;
     }
     if (!(d > 0.0)) bad = 1;
     Lx[Lp[j]] = d;
     *xo = x[j];
-    *xn = *xo + wr[ACC];
-    wr[ACC] = 0.0;
+    *xn = *xo + w[ACC * ld + j];
+    w[ACC * ld + j] = 0.0;
     x[j] = *xn;
     return bad;
 }
 
-/* The pivot of a single update (workspace rows of RANK_MAX doubles). */
-static inline __attribute__((always_inline)) int pivot(
-    int j, int ncol, double sigma, const int *Lp, double *Lx, double *x, double *w,
-    double *alpha, double *g, double *wj, double *xo, double *xn)
-{
-    return pivot_at(j, ncol, sigma, Lp, Lx, x, w + (size_t) j * RANK_MAX, alpha, g, wj, xo, xn);
-}
-
 /* Entry q of path column j (row i): the k steps on l_ij and w_i, and its share of acc_i. */
-#define STEP(q, wj, g, xo, xn) do { \
+#define STEP(q, i, wj, g, xo, xn) do { \
         double l = Lx[q], lo = l; \
         _Pragma("GCC unroll 8") \
-        for (int r = 0; r < ncol; r++) { wi[r] -= (wj)[r] * l; l += (g)[r] * wi[r]; } \
+        for (int r = 0; r < ncol; r++) { \
+            double *wr = w + (size_t) r * ld + (i); \
+            *wr -= (wj)[r] * l; \
+            l += (g)[r] * *wr; \
+        } \
         Lx[q] = l; \
-        wi[ACC] += lo * (xo) - l * (xn); \
+        w[ACC * ld + (i)] += lo * (xo) - l * (xn); \
     } while (0)
 
 /* Rows [q0, q1) of a path column: the k steps (STEP) for each; rows are distinct, so two
  * threads can share a column by rows with the same arithmetic per row. */
 static inline __attribute__((always_inline)) void scalar_rows(
-    int q0, int q1, int ncol, const int *Li, double *Lx, double *w, const double *wj,
+    int q0, int q1, int ncol, const int *Li, double *Lx, double *w, size_t ld, const double *wj,
     const double *g, double xo, double xn)
 {
-    for (int q = q0; q < q1; q++) {
-        double *wi = w + (size_t) Li[q] * RANK_MAX;
-        STEP(q, wj, g, xo, xn);
-    }
+    for (int q = q0; q < q1; q++) STEP(q, Li[q], wj, g, xo, xn);
 }
 
-/* ---- the same row loop in SIMD: 4 rows of a column at once (AVX2), lane t doing row t with
- * the scalar loop's very operations in the very same order (a multiply, then an add or a
- * subtract: no fused multiply-add, and the file is built with -ffp-contract=off), so the
- * factor is bitwise the scalar one. The 4 rows' workspace lines (w_i and acc_i: 8 doubles,
- * 64 bytes, each at its own place) are loaded whole and transposed in registers into 8
- * vectors of 4 rows (two 4 x 4 transposes), and back. Chosen at run time (``tdem_simd``): any x86-64 runs the shim, and a
- * CPU without AVX2 (or another architecture) takes the scalar loop. */
+/* ---- the same row loop in SIMD: 4 rows of a column at once (AVX2) or 8 (AVX-512), lane t
+ * doing row t with the scalar loop's very operations in the very same order (a multiply, then
+ * an add or a subtract: no fused multiply-add, and the file is built with -ffp-contract=off),
+ * so the factor is bitwise the scalar one. The workspace is slot-major (slot r of every row,
+ * then slot r + 1), and the rows of a path column mostly come in runs of consecutive rows
+ * (about 94 % of a 3D path's entries lie in runs of 8): such a block's slot r is one vector
+ * load and store. Other blocks are gathered and scattered (AVX-512) or done by the scalar step
+ * (AVX2, which has no scatter). Chosen at run time (``tdem_simd``): any x86-64 runs the shim,
+ * and a CPU without AVX2 (or another architecture) takes the scalar loop. */
 
-/* One group's columns on a path column (the batched pass has one per beam): its place in the
- * workspace row (off), its rank k, the pivot's scalars. */
+/* One group's columns on a path column (the batched pass has one per beam): its workspace (at
+ * w + off), its rank k, the pivot's scalars. */
 struct act {
-    int off, k;
+    size_t off;
+    int k;
     double wj[RANK_MAX], g[RANK_MAX], xo, xn;
 };
 
 #if TDEM_X86
 #define AVX2_FN __attribute__((target("avx2")))
-/* v[0..4) as the rows of a 4 x 4 matrix, transposed in place (its own inverse). */
-static inline __attribute__((always_inline, target("avx2"))) void transpose4(__m256d *v)
-{
-    __m256d t0 = _mm256_unpacklo_pd(v[0], v[1]), t1 = _mm256_unpackhi_pd(v[0], v[1]);
-    __m256d t2 = _mm256_unpacklo_pd(v[2], v[3]), t3 = _mm256_unpackhi_pd(v[2], v[3]);
-    v[0] = _mm256_permute2f128_pd(t0, t2, 0x20);
-    v[1] = _mm256_permute2f128_pd(t1, t3, 0x20);
-    v[2] = _mm256_permute2f128_pd(t0, t2, 0x31);
-    v[3] = _mm256_permute2f128_pd(t1, t3, 0x31);
-}
 
-/* One group's k steps on 4 rows (their lines p0-p3 at the group's offset), l in L; returns the
- * new l. */
-static inline __attribute__((always_inline, target("avx2"))) __m256d block4(
-    __m256d L, int k, double *p0, double *p1, double *p2, double *p3, const double *wj,
-    const double *g, double xo, double xn)
-{
-    __m256d W[RANK_MAX];
-    double *p[4] = {p0, p1, p2, p3};
-    for (int u = 0; u < 4; u++) {               /* the 4 rows' lines, in two halves */
-        W[u] = _mm256_load_pd(p[u]);
-        W[4 + u] = _mm256_load_pd(p[u] + 4);
-    }
-    transpose4(W);                              /* W[s]: slot s of each row */
-    transpose4(W + 4);
-    __m256d lo = L;
-#pragma GCC unroll 8
-    for (int r = 0; r < k; r++) {
-        W[r] = _mm256_sub_pd(W[r], _mm256_mul_pd(_mm256_set1_pd(wj[r]), L));
-        L = _mm256_add_pd(L, _mm256_mul_pd(_mm256_set1_pd(g[r]), W[r]));
-    }
-    W[ACC] = _mm256_add_pd(W[ACC], _mm256_sub_pd(_mm256_mul_pd(lo, _mm256_set1_pd(xo)),
-                                                 _mm256_mul_pd(L, _mm256_set1_pd(xn))));
-    transpose4(W);
-    transpose4(W + 4);
-    for (int u = 0; u < 4; u++) {
-        _mm256_store_pd(p[u], W[u]);
-        _mm256_store_pd(p[u] + 4, W[4 + u]);
-    }
-    return L;
-}
-
-/* One group (rank k, constant where inlined) on rows [q0, q1) of rows ``stride`` doubles
- * apart: 4 rows at a time, the rest by the scalar step. */
+/* One group (rank k, constant where inlined) on rows [q0, q1): 4 consecutive rows at a time,
+ * the rest by the scalar step. */
 static inline __attribute__((always_inline, target("avx2"))) void avx2_rows_k(
-    int q0, int q1, int k, const int *Li, double *Lx, double *w, int stride, const double *wj,
+    int q0, int q1, int k, const int *Li, double *Lx, double *w, size_t ld, const double *wj,
     const double *g, double xo, double xn)
 {
-    int q = q0;
-    for (; q + 4 <= q1; q += 4) {
-        double *p0 = w + (size_t) Li[q] * stride, *p1 = w + (size_t) Li[q + 1] * stride;
-        double *p2 = w + (size_t) Li[q + 2] * stride, *p3 = w + (size_t) Li[q + 3] * stride;
-        __m256d L = _mm256_loadu_pd(Lx + q);
-        L = block4(L, k, p0, p1, p2, p3, wj, g, xo, xn);
+    int q = q0, ncol = k;
+    while (q + 4 <= q1) {
+        int i0 = Li[q];
+        if (Li[q + 3] - i0 != 3) {              /* not 4 consecutive rows: one by the scalar step */
+            STEP(q, i0, wj, g, xo, xn);
+            q++;
+            continue;
+        }
+        __m256d L = _mm256_loadu_pd(Lx + q), lo = L;
+#pragma GCC unroll 8
+        for (int r = 0; r < k; r++) {
+            double *wr = w + (size_t) r * ld + i0;
+            __m256d W = _mm256_sub_pd(_mm256_loadu_pd(wr), _mm256_mul_pd(_mm256_set1_pd(wj[r]), L));
+            L = _mm256_add_pd(L, _mm256_mul_pd(_mm256_set1_pd(g[r]), W));
+            _mm256_storeu_pd(wr, W);
+        }
+        double *wa = w + ACC * ld + i0;
+        _mm256_storeu_pd(wa, _mm256_add_pd(_mm256_loadu_pd(wa),
+                         _mm256_sub_pd(_mm256_mul_pd(lo, _mm256_set1_pd(xo)),
+                                       _mm256_mul_pd(L, _mm256_set1_pd(xn)))));
         _mm256_storeu_pd(Lx + q, L);
+        q += 4;
     }
-    int ncol = k;
-    for (; q < q1; q++) {
-        double *wi = w + (size_t) Li[q] * stride;
-        STEP(q, wj, g, xo, xn);
-    }
+    for (; q < q1; q++) STEP(q, Li[q], wj, g, xo, xn);
 }
 
 AVX2_FN static void avx2_rows(int q0, int q1, int k, const int *Li, double *Lx, double *w,
-                              int stride, const double *wj, const double *g, double xo,
+                              size_t ld, const double *wj, const double *g, double xo,
                               double xn)
 {
     switch (k) {        /* constant k: the loops over r unroll */
-        case 1: avx2_rows_k(q0, q1, 1, Li, Lx, w, stride, wj, g, xo, xn); break;
-        case 3: avx2_rows_k(q0, q1, 3, Li, Lx, w, stride, wj, g, xo, xn); break;
-        case 6: avx2_rows_k(q0, q1, 6, Li, Lx, w, stride, wj, g, xo, xn); break;
-        default: avx2_rows_k(q0, q1, k, Li, Lx, w, stride, wj, g, xo, xn);
+        case 1: avx2_rows_k(q0, q1, 1, Li, Lx, w, ld, wj, g, xo, xn); break;
+        case 3: avx2_rows_k(q0, q1, 3, Li, Lx, w, ld, wj, g, xo, xn); break;
+        case 6: avx2_rows_k(q0, q1, 6, Li, Lx, w, ld, wj, g, xo, xn); break;
+        default: avx2_rows_k(q0, q1, k, Li, Lx, w, ld, wj, g, xo, xn);
     }
 }
 
-/* Several groups on rows [q0, q1) (the batched pass): each group's steps in turn on each
- * row, l carried from one group to the next, as sequential single updates would do them. */
-AVX2_FN static void avx2_rows_many(int q0, int q1, int na, const struct act *a, const int *Li,
-                                   double *Lx, double *w, int stride)
-{
-    int q = q0;
-    for (; q + 4 <= q1; q += 4) {
-        double *r0 = w + (size_t) Li[q] * stride, *r1 = w + (size_t) Li[q + 1] * stride;
-        double *r2 = w + (size_t) Li[q + 2] * stride, *r3 = w + (size_t) Li[q + 3] * stride;
-        __m256d L = _mm256_loadu_pd(Lx + q);
-        for (int t = 0; t < na; t++) {
-            const struct act *c = a + t;
-            int o = c->off;
-            switch (c->k) {
-                case 6: L = block4(L, 6, r0 + o, r1 + o, r2 + o, r3 + o, c->wj, c->g, c->xo, c->xn); break;
-                case 3: L = block4(L, 3, r0 + o, r1 + o, r2 + o, r3 + o, c->wj, c->g, c->xo, c->xn); break;
-                default: L = block4(L, c->k, r0 + o, r1 + o, r2 + o, r3 + o, c->wj, c->g, c->xo, c->xn);
-            }
-        }
-        _mm256_storeu_pd(Lx + q, L);
-    }
-    for (; q < q1; q++) {
-        double *row = w + (size_t) Li[q] * stride;
-        for (int t = 0; t < na; t++) {
-            const struct act *c = a + t;
-            double *wi = row + c->off;
-            int ncol = c->k;
-            STEP(q, c->wj, c->g, c->xo, c->xn);
-        }
-    }
-}
-
-/* ---- the same in AVX-512: 8 rows at once, their 8 lines (64 bytes each) loaded whole and
- * transposed in registers (8 x 8), and back; the rows past the last group of 8 by the AVX2
+/* ---- the same in AVX-512: 8 rows at once; the rows past the last group of 8 by the AVX2
  * loop and the scalar step. */
 #define AVX512_FN __attribute__((target("avx2,avx512f,avx512dq")))
-#define P8(u) (base + ix[u])
-
-/* v[0..8) as the rows of an 8 x 8 matrix, transposed in place (its own inverse). */
-static inline __attribute__((always_inline, target("avx2,avx512f,avx512dq"))) void transpose8(
-    __m512d *v)
-{
-    __m512d t[8], u[8];
-    for (int i = 0; i < 4; i++) {
-        t[2 * i] = _mm512_unpacklo_pd(v[2 * i], v[2 * i + 1]);
-        t[2 * i + 1] = _mm512_unpackhi_pd(v[2 * i], v[2 * i + 1]);
-    }
-    for (int h = 0; h < 2; h++) {       /* rows 4h..4h+3 */
-        __m512d *tt = t + 4 * h, *uu = u + 4 * h;
-        uu[0] = _mm512_shuffle_f64x2(tt[0], tt[2], 0x88);
-        uu[1] = _mm512_shuffle_f64x2(tt[0], tt[2], 0xDD);
-        uu[2] = _mm512_shuffle_f64x2(tt[1], tt[3], 0x88);
-        uu[3] = _mm512_shuffle_f64x2(tt[1], tt[3], 0xDD);
-    }
-    v[0] = _mm512_shuffle_f64x2(u[0], u[4], 0x88);
-    v[4] = _mm512_shuffle_f64x2(u[0], u[4], 0xDD);
-    v[2] = _mm512_shuffle_f64x2(u[1], u[5], 0x88);
-    v[6] = _mm512_shuffle_f64x2(u[1], u[5], 0xDD);
-    v[1] = _mm512_shuffle_f64x2(u[2], u[6], 0x88);
-    v[5] = _mm512_shuffle_f64x2(u[2], u[6], 0xDD);
-    v[3] = _mm512_shuffle_f64x2(u[3], u[7], 0x88);
-    v[7] = _mm512_shuffle_f64x2(u[3], u[7], 0xDD);
-}
-
-static inline __attribute__((always_inline, target("avx2,avx512f,avx512dq"))) __m512d block8(
-    __m512d L, int k, double *base, const size_t *ix, const double *wj, const double *g,
-    double xo, double xn)
-{
-    __m512d W[RANK_MAX];
-    for (int u = 0; u < 8; u++) W[u] = _mm512_load_pd(P8(u));    /* the 8 rows' lines */
-    transpose8(W);                                                /* W[s]: slot s of each */
-    __m512d lo = L;
-#pragma GCC unroll 8
-    for (int r = 0; r < k; r++) {
-        W[r] = _mm512_sub_pd(W[r], _mm512_mul_pd(_mm512_set1_pd(wj[r]), L));
-        L = _mm512_add_pd(L, _mm512_mul_pd(_mm512_set1_pd(g[r]), W[r]));
-    }
-    W[ACC] = _mm512_add_pd(W[ACC], _mm512_sub_pd(_mm512_mul_pd(lo, _mm512_set1_pd(xo)),
-                                                 _mm512_mul_pd(L, _mm512_set1_pd(xn))));
-    transpose8(W);
-    for (int u = 0; u < 8; u++) _mm512_store_pd(P8(u), W[u]);
-    return L;
-}
 
 static inline __attribute__((always_inline, target("avx2,avx512f,avx512dq"))) void avx512_rows_k(
-    int q0, int q1, int k, const int *Li, double *Lx, double *w, int stride, const double *wj,
+    int q0, int q1, int k, const int *Li, double *Lx, double *w, size_t ld, const double *wj,
     const double *g, double xo, double xn)
 {
     int q = q0;
     for (; q + 8 <= q1; q += 8) {
-        size_t ix[8];
-        for (int t = 0; t < 8; t++) ix[t] = (size_t) Li[q + t] * stride;
-        __m512d L = _mm512_loadu_pd(Lx + q);
-        L = block8(L, k, w, ix, wj, g, xo, xn);
-        _mm512_storeu_pd(Lx + q, L);
-    }
-    avx2_rows_k(q, q1, k, Li, Lx, w, stride, wj, g, xo, xn);
-}
-
-AVX512_FN static void avx512_rows(int q0, int q1, int k, const int *Li, double *Lx, double *w,
-                                  int stride, const double *wj, const double *g, double xo,
-                                  double xn)
-{
-    switch (k) {        /* constant k: the loops over r unroll */
-        case 1: avx512_rows_k(q0, q1, 1, Li, Lx, w, stride, wj, g, xo, xn); break;
-        case 3: avx512_rows_k(q0, q1, 3, Li, Lx, w, stride, wj, g, xo, xn); break;
-        case 6: avx512_rows_k(q0, q1, 6, Li, Lx, w, stride, wj, g, xo, xn); break;
-        default: avx512_rows_k(q0, q1, k, Li, Lx, w, stride, wj, g, xo, xn);
-    }
-}
-
-AVX512_FN static void avx512_rows_many(int q0, int q1, int na, const struct act *a,
-                                       const int *Li, double *Lx, double *w, int stride)
-{
-    int q = q0;
-    for (; q + 8 <= q1; q += 8) {
-        size_t ix[8];
-        for (int t = 0; t < 8; t++) ix[t] = (size_t) Li[q + t] * stride;
-        __m512d L = _mm512_loadu_pd(Lx + q);
-        for (int t = 0; t < na; t++) {
-            const struct act *c = a + t;
-            switch (c->k) {
-                case 6: L = block8(L, 6, w + c->off, ix, c->wj, c->g, c->xo, c->xn); break;
-                case 3: L = block8(L, 3, w + c->off, ix, c->wj, c->g, c->xo, c->xn); break;
-                default: L = block8(L, c->k, w + c->off, ix, c->wj, c->g, c->xo, c->xn);
+        int i0 = Li[q];
+        __m512d L = _mm512_loadu_pd(Lx + q), lo = L;
+        if (Li[q + 7] - i0 == 7) {              /* 8 consecutive rows (rows rise in a column) */
+#pragma GCC unroll 8
+            for (int r = 0; r < k; r++) {
+                double *wr = w + (size_t) r * ld + i0;
+                __m512d W = _mm512_sub_pd(_mm512_loadu_pd(wr),
+                                          _mm512_mul_pd(_mm512_set1_pd(wj[r]), L));
+                L = _mm512_add_pd(L, _mm512_mul_pd(_mm512_set1_pd(g[r]), W));
+                _mm512_storeu_pd(wr, W);
             }
+            double *wa = w + ACC * ld + i0;
+            _mm512_storeu_pd(wa, _mm512_add_pd(_mm512_loadu_pd(wa),
+                             _mm512_sub_pd(_mm512_mul_pd(lo, _mm512_set1_pd(xo)),
+                                           _mm512_mul_pd(L, _mm512_set1_pd(xn)))));
+        } else {                                /* 8 distinct rows: gathered, scattered */
+            __m256i ix = _mm256_loadu_si256((const __m256i *) (Li + q));
+#pragma GCC unroll 8
+            for (int r = 0; r < k; r++) {
+                double *wr = w + (size_t) r * ld;
+                __m512d W = _mm512_sub_pd(_mm512_i32gather_pd(ix, wr, 8),
+                                          _mm512_mul_pd(_mm512_set1_pd(wj[r]), L));
+                L = _mm512_add_pd(L, _mm512_mul_pd(_mm512_set1_pd(g[r]), W));
+                _mm512_i32scatter_pd(wr, ix, W, 8);
+            }
+            double *wa = w + ACC * ld;
+            _mm512_i32scatter_pd(wa, ix, _mm512_add_pd(_mm512_i32gather_pd(ix, wa, 8),
+                                 _mm512_sub_pd(_mm512_mul_pd(lo, _mm512_set1_pd(xo)),
+                                               _mm512_mul_pd(L, _mm512_set1_pd(xn)))), 8);
         }
         _mm512_storeu_pd(Lx + q, L);
     }
-    avx2_rows_many(q, q1, na, a, Li, Lx, w, stride);
+    avx2_rows_k(q, q1, k, Li, Lx, w, ld, wj, g, xo, xn);
 }
 
-/* Two groups of rank k (constant where inlined) on rows [q0, q1): avx512_rows_many's
- * arithmetic with both groups' scalars in registers. */
-static inline __attribute__((always_inline, target("avx2,avx512f,avx512dq"))) void avx512_two_k(
-    int q0, int q1, int k, const struct act *a, const int *Li, double *Lx, double *w, int stride)
+AVX512_FN static void avx512_rows(int q0, int q1, int k, const int *Li, double *Lx, double *w,
+                                  size_t ld, const double *wj, const double *g, double xo,
+                                  double xn)
 {
-    int q = q0;
-    double *w0 = w + a[0].off, *w1 = w + a[1].off;
-    for (; q + 8 <= q1; q += 8) {
-        size_t ix[8];
-        for (int t = 0; t < 8; t++) ix[t] = (size_t) Li[q + t] * stride;
-        __m512d L = _mm512_loadu_pd(Lx + q);
-        L = block8(L, k, w0, ix, a[0].wj, a[0].g, a[0].xo, a[0].xn);
-        L = block8(L, k, w1, ix, a[1].wj, a[1].g, a[1].xo, a[1].xn);
-        _mm512_storeu_pd(Lx + q, L);
-    }
-    avx2_rows_many(q, q1, 2, a, Li, Lx, w, stride);
-}
-
-/* The batched pass's rows at one path column: the single-group loop where one group is
- * active there, two groups of the same rank 6 or 3 unrolled, else the general loop. */
-AVX512_FN static void avx512_rows_active(int q0, int q1, int na, const struct act *a,
-                                         const int *Li, double *Lx, double *w, int stride)
-{
-    if (na == 1) {
-        avx512_rows(q0, q1, a[0].k, Li, Lx, w + a[0].off, stride, a[0].wj, a[0].g, a[0].xo,
-                    a[0].xn);
-    } else if (na == 2 && a[0].k == 6 && a[1].k == 6) {
-        avx512_two_k(q0, q1, 6, a, Li, Lx, w, stride);
-    } else if (na == 2 && a[0].k == 3 && a[1].k == 3) {
-        avx512_two_k(q0, q1, 3, a, Li, Lx, w, stride);
-    } else {
-        avx512_rows_many(q0, q1, na, a, Li, Lx, w, stride);
+    switch (k) {        /* constant k: the loops over r unroll */
+        case 1: avx512_rows_k(q0, q1, 1, Li, Lx, w, ld, wj, g, xo, xn); break;
+        case 3: avx512_rows_k(q0, q1, 3, Li, Lx, w, ld, wj, g, xo, xn); break;
+        case 6: avx512_rows_k(q0, q1, 6, Li, Lx, w, ld, wj, g, xo, xn); break;
+        default: avx512_rows_k(q0, q1, k, Li, Lx, w, ld, wj, g, xo, xn);
     }
 }
 
@@ -1074,37 +937,18 @@ static int simd_supported(void)
 static int simd_supported(void) { return 0; }
 #endif
 
-/* The scalar loop of the batched pass (avx2_rows_many's arithmetic, one row at a time). */
-#define STEP_K(K) do { const int ncol = (K); STEP(q, c->wj, c->g, c->xo, c->xn); } while (0)
-static void scalar_rows_many(int q0, int q1, int na, const struct act *a, const int *Li,
-                             double *Lx, double *w, int stride)
-{
-    for (int q = q0; q < q1; q++) {
-        double *row = w + (size_t) Li[q] * stride;
-        for (int t = 0; t < na; t++) {
-            const struct act *c = a + t;
-            double *wi = row + c->off;
-            switch (c->k) {     /* constant ncol: the loops over r unroll */
-                case 6: STEP_K(6); break;
-                case 3: STEP_K(3); break;
-                default: STEP_K(c->k);
-            }
-        }
-    }
-}
-
 /* Rows [q0, q1) of a path column, by the SIMD loop where simd (bitwise the scalar one). */
 static inline __attribute__((always_inline)) void path_rows(
-    int q0, int q1, int ncol, const int *Li, double *Lx, double *w, const double *wj,
+    int q0, int q1, int ncol, const int *Li, double *Lx, double *w, size_t ld, const double *wj,
     const double *g, double xo, double xn, int simd)
 {
 #if TDEM_X86
-    if (simd == 2) { avx512_rows(q0, q1, ncol, Li, Lx, w, RANK_MAX, wj, g, xo, xn); return; }
-    if (simd == 1) { avx2_rows(q0, q1, ncol, Li, Lx, w, RANK_MAX, wj, g, xo, xn); return; }
+    if (simd == 2) { avx512_rows(q0, q1, ncol, Li, Lx, w, ld, wj, g, xo, xn); return; }
+    if (simd == 1) { avx2_rows(q0, q1, ncol, Li, Lx, w, ld, wj, g, xo, xn); return; }
 #else
     (void) simd;
 #endif
-    scalar_rows(q0, q1, ncol, Li, Lx, w, wj, g, xo, xn);
+    scalar_rows(q0, q1, ncol, Li, Lx, w, ld, wj, g, xo, xn);
 }
 
 /* A path is shared between the threads from this many entries of L on its columns. */
@@ -1113,13 +957,14 @@ static inline __attribute__((always_inline)) void path_rows(
 #endif
 
 static inline __attribute__((always_inline)) void rows_of(
-    const struct pcol *c, int q0, int ncol, const int *Li, double *Lx, double *w, int simd)
+    const struct pcol *c, int q0, int ncol, const int *Li, double *Lx, double *w, size_t ld,
+    int simd)
 {
     switch (ncol) {     /* constant ncol: the loops over r unroll */
-        case 1: path_rows(q0, c->p + c->len, 1, Li, Lx, w, c->wj, c->g, c->xo, c->xn, simd); break;
-        case 3: path_rows(q0, c->p + c->len, 3, Li, Lx, w, c->wj, c->g, c->xo, c->xn, simd); break;
-        case 6: path_rows(q0, c->p + c->len, 6, Li, Lx, w, c->wj, c->g, c->xo, c->xn, simd); break;
-        default: path_rows(q0, c->p + c->len, ncol, Li, Lx, w, c->wj, c->g, c->xo, c->xn, simd);
+        case 1: path_rows(q0, c->p + c->len, 1, Li, Lx, w, ld, c->wj, c->g, c->xo, c->xn, simd); break;
+        case 3: path_rows(q0, c->p + c->len, 3, Li, Lx, w, ld, c->wj, c->g, c->xo, c->xn, simd); break;
+        case 6: path_rows(q0, c->p + c->len, 6, Li, Lx, w, ld, c->wj, c->g, c->xo, c->xn, simd); break;
+        default: path_rows(q0, c->p + c->len, ncol, Li, Lx, w, ld, c->wj, c->g, c->xo, c->xn, simd);
     }
 }
 
@@ -1131,7 +976,7 @@ static void path_b(struct backplan *pl)
         int ok;
         WAIT_FOR(load_acq(&pl->pub) > k || load_acq(&pl->next) != k, load_acq(&pl->pub), 1, ok);
         if (!ok || !claim_one(&pl->next, k)) return;
-        rows_of(&pl->q[k], pl->q[k].s, pl->ncol, pl->Li, pl->Lx, pl->w, pl->simd);
+        rows_of(&pl->q[k], pl->q[k].s, pl->ncol, pl->Li, pl->Lx, pl->w, pl->ld, pl->simd);
         __atomic_fetch_add(&pl->shared, 1, __ATOMIC_RELAXED);
         store_rel(&pl->done, k + 1);
     }
@@ -1184,20 +1029,20 @@ static inline __attribute__((always_inline)) int serial_path(
 {
     double g[RANK_MAX] = {0}, wj[RANK_MAX] = {0};
     int bad = 0;
+    size_t ld = (size_t) n;
     while (j >= 0) {
         int p = Lp[j], len = Lnz[j];
         double xo, xn;
-        bad |= pivot(j, ncol, sigma, Lp, Lx, x, w, alpha, g, wj, &xo, &xn);
+        bad |= pivot_at(j, ncol, sigma, Lp, Lx, x, w, ld, alpha, g, wj, &xo, &xn);
         if (sorted) {
-            path_rows(p + 1, p + len, ncol, Li, Lx, w, wj, g, xo, xn, simd);
+            path_rows(p + 1, p + len, ncol, Li, Lx, w, ld, wj, g, xo, xn, simd);
             j = len > 1 ? Li[p + 1] : -1;
             continue;
         }
         int next = n;
         for (int q = p + 1; q < p + len; q++) {
             int i = Li[q];
-            double *wi = w + (size_t) i * RANK_MAX;
-            STEP(q, wj, g, xo, xn);
+            STEP(q, i, wj, g, xo, xn);
             if (i < next) next = i;
         }
         if (sorted) next = len > 1 ? Li[p + 1] : n;
@@ -1214,7 +1059,8 @@ static inline __attribute__((always_inline)) int serial_path(
  * the serial one whoever does which rows. Returns the first column of the tail (A alone). */
 static inline __attribute__((always_inline)) int shared_head(
     struct backplan *pl, int m, long work, int ncol, double sigma, const int *Lp,
-    const int *Li, double *Lx, double *x, double *w, double *alpha, int *bad, int simd)
+    const int *Li, double *Lx, double *x, double *w, size_t ld, double *alpha, int *bad,
+    int simd)
 {
     struct pcol *q = pl->q;
     int ends[32], levels = 0;
@@ -1234,19 +1080,21 @@ static inline __attribute__((always_inline)) int shared_head(
     pl->Li = Li;
     pl->Lx = Lx;
     pl->w = w;
+    pl->ld = ld;
     pl->simd = simd;
     int given = dispatch(pl, 2, ends[levels - 1], 1);    /* a core was free */
     for (int l = 0, k0 = 0; l < levels; k0 = ends[l++]) {
         for (int k = k0; k < ends[l]; k++) {
             struct pcol *c = &q[k];
-            *bad |= pivot(c->j, ncol, sigma, Lp, Lx, x, w, alpha, c->g, c->wj, &c->xo, &c->xn);
+            *bad |= pivot_at(c->j, ncol, sigma, Lp, Lx, x, w, ld, alpha, c->g, c->wj, &c->xo,
+                             &c->xn);
             if (given) store_rel(&pl->pub, k + 1);
-            path_rows(c->p + 1, given ? c->s : c->p + c->len, ncol, Li, Lx, w, c->wj, c->g,
+            path_rows(c->p + 1, given ? c->s : c->p + c->len, ncol, Li, Lx, w, ld, c->wj, c->g,
                       c->xo, c->xn, simd);
         }
         if (given)
             for (int k = take_rest(pl, ends[l]); k < ends[l]; k++)
-                rows_of(&q[k], q[k].s, ncol, Li, Lx, w, simd);
+                rows_of(&q[k], q[k].s, ncol, Li, Lx, w, ld, simd);
     }
     return ends[levels - 1];
 }
@@ -1292,7 +1140,8 @@ static inline __attribute__((always_inline)) int onepass_path(
     if (pl != NULL && !free) pl->loaded++;
     int m = free ? walk_path(pl, j, Lp, Li, Lnz, &work) : -1;
     if (m > 1 && work >= PATH_PARALLEL_MIN) {
-        int K = shared_head(pl, m, work, ncol, sigma, Lp, Li, Lx, x, w, alpha, &bad, simd);
+        int K = shared_head(pl, m, work, ncol, sigma, Lp, Li, Lx, x, w, (size_t) n, alpha, &bad,
+                            simd);
         if (K > 0) j = pl->q[K].j;           /* the tail, on this thread */
     }
     return bad | serial_path(j, n, ncol, sigma, sorted, Lp, Li, Lnz, Lx, x, w, alpha, simd);
@@ -1333,9 +1182,9 @@ static int onepass(tdem_chol *h, double sigma, int nrows, const int *prow, const
     for (int q = Lp[j]; q < Lp[j] + Lnz[j]; q++) h->mark[Li[q]] = h->stamp;
     for (int k = 0; k < nrows; k++) if (h->mark[prow[k]] != h->stamp) return NOT_APPLIED;
     for (int k = 0; k < nrows; k++) {
-        double *wk = w + (size_t) prow[order[k]] * RANK_MAX;
-        for (int r = 0; r < ncol; r++) wk[r] = c[(size_t) r * nrows + order[k]];
-        if (db != NULL) wk[ACC] += db[order[k]];
+        double *wk = w + prow[order[k]];        /* its slot r at wk[r n] */
+        for (int r = 0; r < ncol; r++) wk[(size_t) r * n] = c[(size_t) r * nrows + order[k]];
+        if (db != NULL) wk[(size_t) ACC * n] += db[order[k]];
     }
     int bad, sorted = h->sorted;
     struct backplan *pl = h->plan;           /* the back solve's thread, where it runs */
@@ -1351,13 +1200,14 @@ static int onepass(tdem_chol *h, double sigma, int nrows, const int *prow, const
 
 /* The batched one pass: ``groups`` updates (each C_g, nrows[g] x ncol[g], on its rows; the
  * arrays of all groups one after another) in passes of up to GROUPS_MAX groups, each pass one
- * walk over the union of the groups' paths. Row i of the workspace holds each group's 8 doubles
- * (w and acc, as in a single update) one after another. At each union column, the groups whose
- * own path holds it (from their first column, parent by parent) take their pivots in turn, and
- * on each row each of them takes its steps in turn, l going from one group to the next: per
- * entry of L, per pivot and per entry of x, the very operations of the single updates done
- * one after another, so the factor and x are bitwise theirs (the other groups' steps never
- * touch a group's w or acc). Returns NOT_APPLIED where the one pass does not apply to all
+ * walk over the union of the groups' paths. Each group has a workspace of its own (a single
+ * update's, slot-major). At each union column, the groups whose own path holds it (from their
+ * first column, parent by parent) take their pivots in turn, then each of them takes its steps
+ * on the whole column in turn (the column stays in cache from one group to the next): each
+ * entry of L takes the groups' steps in their order, l going from one group to the next, so
+ * per entry of L, per pivot and per entry of x these are the very operations of the single
+ * updates done one after another, and the factor and x are bitwise theirs (a group's steps
+ * never touch another group's w or acc). Returns NOT_APPLIED where the one pass does not apply to all
  * groups (the caller then does them one by one), else as onepass. */
 static int onepass_many(tdem_chol *h, double sigma, int groups, const int *nrows,
                         const int *rows, const int *ncol, const double *c, const double *db)
@@ -1394,8 +1244,9 @@ static int onepass_many(tdem_chol *h, double sigma, int groups, const int *nrows
         for (int k = 0; k < nrows[g]; k++) if (h->mark[h->iperm[rows[ro + k]]] != h->stamp) return NOT_APPLIED;
     }
     int bad = 0;
+    size_t ld = (size_t) n, slab = (size_t) RANK_MAX * ld;   /* a group's workspace */
     for (int g0 = 0, ro0 = 0, co0 = 0; g0 < groups; ) {
-        int G = groups - g0 < h->groups ? groups - g0 : h->groups, stride = RANK_MAX * G;
+        int G = groups - g0 < h->groups ? groups - g0 : h->groups;
         int cur[GROUPS_MAX];
         double alpha[GROUPS_MAX][RANK_MAX];
         struct act a[GROUPS_MAX];
@@ -1404,9 +1255,9 @@ static int onepass_many(tdem_chol *h, double sigma, int groups, const int *nrows
             cur[t] = n;
             for (int i = 0; i < m; i++) {
                 int pr = h->iperm[rows[ro + i]];
-                double *wk = w + (size_t) pr * stride + RANK_MAX * t;
-                for (int r = 0; r < k; r++) wk[r] = c[co + (size_t) r * m + i];
-                if (db != NULL) wk[ACC] += db[ro + i];
+                double *wk = w + t * slab + pr;
+                for (int r = 0; r < k; r++) wk[(size_t) r * ld] = c[co + (size_t) r * m + i];
+                if (db != NULL) wk[(size_t) ACC * ld] += db[ro + i];
                 if (pr < cur[t]) cur[t] = pr;
             }
             for (int r = 0; r < RANK_MAX; r++) alpha[t][r] = 1.0;
@@ -1421,20 +1272,28 @@ static int onepass_many(tdem_chol *h, double sigma, int groups, const int *nrows
             for (int t = 0; t < G; t++) {
                 if (cur[t] != j) continue;
                 struct act *e = a + na++;
-                e->off = RANK_MAX * t;
+                e->off = t * slab;
                 e->k = ncol[g0 + t];
-                bad |= pivot_at(j, e->k, sigma, Lp, Lx, x, w + (size_t) j * stride + e->off,
-                                alpha[t], e->g, e->wj, &e->xo, &e->xn);
+                bad |= pivot_at(j, e->k, sigma, Lp, Lx, x, w + e->off, ld, alpha[t], e->g, e->wj,
+                                &e->xo, &e->xn);
             }
+            /* each group whose path holds the column: its steps on the whole column in turn
+             * (an entry takes the groups' steps in their order, as one update after another
+             * would; the column stays in cache from one group to the next) */
+            for (int t = 0; t < na; t++) {
+                const struct act *e = a + t;
 #if TDEM_X86
-            if (h->simd == 2) avx512_rows_active(p + 1, p + len, na, a, Li, Lx, w, stride);
-            else if (h->simd == 1 && na == 1)
-                avx2_rows(p + 1, p + len, a[0].k, Li, Lx, w + a[0].off, stride, a[0].wj, a[0].g,
-                          a[0].xo, a[0].xn);
-            else if (h->simd == 1) avx2_rows_many(p + 1, p + len, na, a, Li, Lx, w, stride);
-            else
+                if (h->simd == 2)
+                    avx512_rows(p + 1, p + len, e->k, Li, Lx, w + e->off, ld, e->wj, e->g, e->xo,
+                                e->xn);
+                else if (h->simd == 1)
+                    avx2_rows(p + 1, p + len, e->k, Li, Lx, w + e->off, ld, e->wj, e->g, e->xo,
+                              e->xn);
+                else
 #endif
-                scalar_rows_many(p + 1, p + len, na, a, Li, Lx, w, stride);
+                    scalar_rows(p + 1, p + len, e->k, Li, Lx, w + e->off, ld, e->wj, e->g, e->xo,
+                                e->xn);
+            }
             int parent = len > 1 ? Li[p + 1] : n;
             for (int t = 0; t < G; t++) if (cur[t] == j) cur[t] = parent;
         }
