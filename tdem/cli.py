@@ -107,7 +107,7 @@ def parser() -> argparse.ArgumentParser:
     cache = c.add_mutually_exclusive_group()
     cache.add_argument("--cache", metavar="DIR", help="keep each finished virtual test of the "
                        "strength fit here, so that rerunning a killed command resumes (default "
-                       "$TDEM_CACHE_DIR, else ~/.cache/tdem/tests)")
+                       "$TDEM_CACHE_DIR, else $XDG_CACHE_HOME/tdem/tests, else ~/.cache/tdem/tests)")
     cache.add_argument("--no-cache", action="store_true", help="compute every virtual test")
     d = sub.add_parser("render", help="picture of a run's crack pattern")
     d.add_argument("out")
@@ -184,9 +184,14 @@ def main(argv: list[str] | None = None) -> int:
         sys.stderr.write(f"error: numerical failure: {one_line(exc)}\n")
         return 1
     except KeyboardInterrupt:
-        hint = ("rerun the same command to resume" if args is not None and args.command ==
-                "calibrate" and not getattr(args, "no_cache", True) else "resume with --resume")
-        sys.stderr.write(f"error: interrupted; {hint}\n")
+        command = "run" if args is None else args.command     # no argument: the default run
+        if command == "run":
+            hint = "; resume with --resume"
+        elif command == "calibrate" and not getattr(args, "no_cache", True):
+            hint = "; rerun the same command to resume"
+        else:
+            hint = ""                   # nothing of a render or a report to resume
+        sys.stderr.write(f"error: interrupted{hint}\n")
         return 130
     except Exception as exc:  # noqa: BLE001 - internal failure, one line unless debugging
         if os.environ.get("TDEM_DEBUG"):

@@ -238,3 +238,15 @@ def test_report_of_a_homogenization_writes_nothing_on_stderr(tmp_path, capfd):
         warnings.simplefilter("error")
         assert main([str(out), "-o", str(tmp_path / "page.html")]) == 0
     assert capfd.readouterr().err == "" and (tmp_path / "page.html").is_file()
+
+
+def test_an_interrupted_report_names_nothing_to_resume(beam, tdem_cli, monkeypatch):
+    """Ctrl-C during `tdem report`: exit 130 and one line, with no --resume hint (a report has
+    nothing to resume; `tdem run`'s hint is tests/test_reliability.py's)."""
+    from tdem import report_page
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(report_page, "write_report", interrupted)
+    rc, out, err = tdem_cli(["report", str(beam)])
+    assert rc == 130 and out == "" and err.strip().splitlines() == ["error: interrupted"], err
