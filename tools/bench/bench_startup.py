@@ -11,7 +11,7 @@ fresh process, the CPU time (time.process_time, all threads) of its stages, in t
 import tdem.run, init_taichi (ti.init and the BLAS limit), scene -> Predictor, the first kernel
 launch (the kernels come from the offline cache), a second launch. CPU time is what a quiet machine's wall time would be; on a
 shared machine the wall time is longer. Then, in one more process that has called init_taichi
-(a sweep's worker, or the test suite's session), the same plate as ``--repeat`` + 1 sweep tasks
+(a sweep's worker, or the test suite's process), the same plate as ``--repeat`` + 1 sweep tasks
 (``tdem.sweep.run_seed``, seeds 1, 2, ...; the first compiles the kernels of that process): the
 wall time of each task, and its start (the task's wall time less its event loop, from its
 summary.json: wall_seconds - events x seconds_per_event).
@@ -463,7 +463,7 @@ def write_doc(walls, cpus, stages: str, load: float, tasks, split=(), peer=None)
         "| stage | CPU (s) |", "|---|---:|",
         *[f"| {name} | {float(sec):.3f} |" for name, sec, _ in rows],
         "", f"The same plate as {len(tasks)} sweep tasks in one process that has called "
-        "`init_taichi` (a sweep's worker; the test suite's session is the same), wall time of "
+        "`init_taichi` (a sweep's worker; the test suite's process is the same), wall time of "
         "each task and its *start* (the task less its event loop: scene, lattice, factorization "
         "and outputs; the first launches fall in the loop, so the first task's compilation is in "
         "its wall time only; the target is a start under 0.3 s once warm):", "",

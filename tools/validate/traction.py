@@ -476,7 +476,7 @@ def section(res: dict, seeds, command: str, concrete: str = "c30") -> str:
     files = {k: v.rsplit("/", 1)[-1] for k, v in tables.items()}
     strain = (f"`{files['strain', 2]}`, `{files['strain', 3]}` for\nthe strain criterion; "
               if ("strain", 2) in files else "no tables of the strain criterion: the facet law's rows only;\n")
-    both = ", both criteria measured in the same session" if ("strain", 2) in files else ""
+    both = ", both criteria measured in the same run of the tool" if ("strain", 2) in files else ""
     head = f"""Regenerate: `{command}` (results kept in `docs/figures/traction_runs.json` under a digest of
 each table: a table fitted again is run again). Concrete: the {CONCRETES[concrete]} tables of `scenes/concrete/`
 fitted to f_t = {F_T / 1e6:.1f} MPa and f_c = {F_C / 1e6:.0f} MPa ({strain}`{files['traction', 2]}`, `{files['traction', 3]}` by `tdem calibrate ...
