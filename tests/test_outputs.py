@@ -183,22 +183,26 @@ def test_vtu_files_read_back(default_run):
 
 
 def test_resume_after_a_fragment_pin_is_byte_identical(tmp_path):
-    """The punch beam (tests/helpers.punch_beam) detaches (and pins) a fragment at event
-    149: stopped at 160 and resumed, it equals the run never stopped, to the byte, through 200:
-    curve, cracks, and every array of its snapshots (the pinned particles among them) and of
-    its checkpoint."""
+    """The punch beam (tests/helpers.punch_beam) detaches (and pins) a fragment before event
+    200 (at event 149 on the machine this was written on; where near-ties go the other way, at
+    another): stopped at the first snapshot after the pin and resumed, it equals the run never
+    stopped, to the byte, through 200: curve, cracks, and every array of its snapshots (the
+    pinned particles among them) and of its checkpoint."""
     doc = punch_beam()
     doc["analysis"]["max_events"] = 200
     doc["output"] = {"every": 40, "vtu": False, "render": False}
     sc = scene(doc, "default.toml")
     full = run_scene(sc, tmp_path / "full")
-    part = run_scene(sc, tmp_path / "part", max_events=160)
-    assert part["fragments"] == 1 and part["events"] == 160
+    assert full["events"] == 200 and full["fragments"] >= 1
+    snaps = tmp_path / "full" / "snapshots"
+    pinned = [k for k in (40, 80, 120, 160) if read_npz(snaps / f"snapshot_{k:07d}.npz")["pinned"].any()]
+    stop = pinned[0] if pinned else 199          # a pin between 160 and 199: stop at 199
+    part = run_scene(sc, tmp_path / "part", max_events=stop)
+    assert part["fragments"] >= 1 and part["events"] == stop
     run_scene(sc, tmp_path / "part", resume=True)
     for name in ("curve.csv", "cracks.csv"):
         assert (tmp_path / "full" / name).read_bytes() == (tmp_path / "part" / name).read_bytes()
-    assert full["events"] == 200
-    assert read_npz(tmp_path / "full" / "snapshots" / "snapshot_0000200.npz")["pinned"].any()
+    assert read_npz(snaps / "snapshot_0000200.npz")["pinned"].any()
     assert_same_run(tmp_path / "full", tmp_path / "part")    # every snapshot and checkpoint array
 
 
