@@ -350,6 +350,37 @@ def inputs_digest(data: dict, files: tuple[Path, ...]) -> str:
     return h.hexdigest()
 
 
+def _overflows(v) -> bool:
+    """An integer too large for a float64 (TOML integers have no bound)."""
+    if isinstance(v, bool) or not isinstance(v, int):
+        return False
+    try:
+        float(v)
+    except OverflowError:
+        return True
+    return False
+
+
+def _refuse_huge_integers(file: str, data: dict) -> None:
+    """Refuse any integer a float64 cannot hold, naming its key as the other errors do
+    (``rebar[0].points``, ``load[1].displacement.ux``) and its value as written: no key takes
+    such a value, and converting it would fail deep inside the reader."""
+    def walk(key: str, value, shown):
+        if isinstance(value, dict):
+            for k, v in value.items():
+                walk(f"{key}.{k}" if key else str(k), v, v)
+        elif isinstance(value, list):
+            for i, v in enumerate(value):
+                if isinstance(v, dict):          # an array of tables: rebar[0].diameter
+                    for k, x in v.items():
+                        walk(f"{key}[{i}].{k}", x, x)
+                else:
+                    walk(key, v, shown)
+        elif _overflows(value):
+            raise TdemError(file, key, "must be a number a float64 can hold (|x| < 1.8e308)", shown)
+    walk("", data, data)
+
+
 def _plain_name(v: str) -> bool:
     """A scene name is a plain file name: printable, no separator, not hidden, not . or .."""
     return 0 < len(v) <= MAX_NAME_CHARS and v.isprintable() and v == v.strip() and \
@@ -362,6 +393,7 @@ def parse_scene(data: dict, path: Path, digest: str = "", allow_external: bool =
     ``allow_external``: files named by the scene (mesh, bar paths) may lie outside its folder.
     """
     file = str(path)
+    _refuse_huge_integers(file, data)
     top = _Reader(file, data, "")
     name = top.get("name", str, check=_plain_name,
                    message=f"must be a plain file name (1 to {MAX_NAME_CHARS} printable "

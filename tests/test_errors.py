@@ -451,6 +451,14 @@ SCENE_CASES = [
          "0.1"),
     case("rebar-yield-without-steel", setv("rebar", [dict(REBAR, steel=False, f_y=500e6)]),
          "rebar[0].f_y", "500000000.0"),
+    # ---- an integer no float64 holds (TOML integers have no bound), in a float key, a list and
+    # an inline table
+    case("huge-int-float-key", setv("concrete.E_b", 10 ** 400), "concrete.E_b", "1000000000"),
+    case("huge-int-in-box", setv("geometry.box", [10 ** 400, 0.1]), "geometry.box", "[1000000000"),
+    case("huge-int-rebar-point", with_rebar(points=[[0.0, 0.05], [-10 ** 400, 0.05]]),
+         "rebar[0].points", "-1000000000"),
+    case("huge-int-displacement", setv("load[0].displacement", {"ux": 10 ** 400}),
+         "load[0].displacement.ux", "1000000000"),
 ]
 
 
