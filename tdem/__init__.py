@@ -46,11 +46,24 @@ def run(scene, out=None, *, resume: bool = False, overwrite: bool = False,
     from .results import load_run
     from .run import default_out, run_scene, unwritable
     from .scene import with_service_force
+    import math
+    import os
     if resume and overwrite:
         raise TdemError("tdem.run", "overwrite", "give either resume or overwrite", has_value=False)
+    if max_events is not None and (isinstance(max_events, bool) or not isinstance(max_events, int)
+                                   or max_events < 1):
+        raise TdemError("tdem.run", "max_events", "must be a positive integer", max_events)
+    if arch not in ("cpu", "gpu"):
+        raise TdemError("tdem.run", "arch", 'must be "cpu" or "gpu"', arch)
+    if service_force is not None and (isinstance(service_force, bool) or
+                                      not isinstance(service_force, (int, float)) or
+                                      not math.isfinite(service_force)):
+        raise TdemError("tdem.run", "service_force", "must be a number (N)", service_force)
+    if out is not None and not isinstance(out, (str, os.PathLike)):
+        raise TdemError("tdem.run", "out", "must be a folder's path (str or Path)", out)
     sc = _scene(scene, allow_external_files)
     if service_force is not None:
-        sc = with_service_force(sc, service_force, "tdem.run", "service_force")
+        sc = with_service_force(sc, float(service_force), "tdem.run", "service_force")
     if out is not None and str(out) == "":
         raise TdemError("tdem.run", "out", "must name a folder", out)
     out = Path(out) if out is not None else default_out(sc)

@@ -419,6 +419,22 @@ def test_api_errors_carry_the_command_line_message(tmp_path, tdem_cli):
     assert not (tmp_path / "api").exists() and not (tmp_path / "cli").exists()
 
 
+@pytest.mark.parametrize("kwargs,key", [
+    ({"max_events": 0}, "max_events"), ({"max_events": -1}, "max_events"),
+    ({"max_events": 1.5}, "max_events"), ({"max_events": True}, "max_events"),
+    ({"max_events": "5"}, "max_events"), ({"arch": "foo"}, "arch"),
+    ({"service_force": "1e3"}, "service_force"), ({"service_force": float("nan")}, "service_force"),
+    ({"service_force": -1.0}, "service_force"), ({"out": 5}, "out")])
+def test_api_keyword_errors_are_tdem_errors(tmp_path, kwargs, key):
+    """tdem.run's keywords are checked as the command line checks its options: a TdemError
+    naming the keyword, and no folder."""
+    data = plate((8, 4), max_events=3)
+    kwargs = {"out": tmp_path / "o", **kwargs}
+    with pytest.raises(TdemError, match=rf"^tdem.run: {key}: "):
+        tdem.run(data, progress=None, **kwargs)
+    assert not (tmp_path / "o").exists()
+
+
 def test_a_failed_call_can_be_made_again(tmp_path, monkeypatch):
     """A call that fails inside, after checkpoints were written, leaves nothing of its run (the
     folder it made goes too), and the same call then runs."""
