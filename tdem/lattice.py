@@ -13,7 +13,7 @@ from scipy.spatial import Voronoi, cKDTree
 
 from .errors import TdemError
 from .geometry import Solid, polyline_closest, polyline_point
-from .scene import LatticeSpec
+from .scene import LatticeSpec, bar_points_key
 
 log = logging.getLogger(__name__)
 
@@ -501,7 +501,8 @@ def _check_bar_inside(file, solid: Solid, bar):
     if len(out):    # on the surface (a bar to an end face) counts as inside, as for a box
         tol = 1e-9 * float(np.max(solid.size))
         if np.any(solid.signed_distance(out) < -tol):
-            raise TdemError(file, bar.key + ".points", "rebar leaves the solid", bar.points.tolist())
+            key, value = bar_points_key(bar, file)
+            raise TdemError(file, key, "rebar leaves the solid", value)
 
 
 def is_closed(polyline: np.ndarray) -> bool:

@@ -774,7 +774,7 @@ def _bond_law(r: _Reader, bar: Rebar) -> tuple:
     c_min = r.quantity("bond_c_min", SLIP, "m", ... if need else None)
     c_max = r.quantity("bond_c_max", SLIP, "m", ... if need else None)
     k_tr = r.get("bond_k_tr", float, 0.0, lambda v: 0 <= v <= 1, "must be in [0, 1]")
-    for name in ("bond_c_min", "bond_c_max", "bond_k_tr"):
+    for name in ("bond_c_min", "bond_c_max", "bond_k_tr", "bond_confinement"):
         if not need and name in r.table:
             r.fail(name, 'needs bond_failure = "splitting"', r.table[name])
     if need and c_max < c_min:
@@ -1030,6 +1030,15 @@ def with_service_force(scene: Scene, force: float, file: str = "command line",
     return replace(scene, output=replace(scene.output, service_force=float(force)), digest=digest)
 
 
+def bar_points_key(bar: Rebar, file: str) -> tuple[str, object]:
+    """(key, value) an error about a bar's polyline names: ``points`` and the points, or, for a
+    bar read from a path file, ``path`` and the file as the scene names it (relative to the
+    scene's folder)."""
+    if bar.source is None:
+        return bar.key + ".points", bar.points.tolist()
+    return bar.key + ".path", os.path.relpath(bar.source, Path(file).parent)
+
+
 def _check_inside(file, geometry: Geometry, rebars, supports, loads, dim):
     """Box scenes: rebars and region boxes/points must lie in (or touch) the solid."""
     if geometry.box is None:
@@ -1038,8 +1047,8 @@ def _check_inside(file, geometry: Geometry, rebars, supports, loads, dim):
     tol = 1e-9 * box.max()
     for bar in rebars:
         if np.any(bar.points < -tol) or np.any(bar.points > box + tol):
-            raise TdemError(file, bar.key + ".points", "rebar leaves the solid [0, box]",
-                            bar.points.tolist())
+            key, value = bar_points_key(bar, file)
+            raise TdemError(file, key, "rebar leaves the solid [0, box]", value)
         if bar.diameter >= box.min():
             raise TdemError(file, bar.key + ".diameter", f"must be smaller than the box's "
                             f"smallest side ({box.min():g} m)", bar.diameter)

@@ -219,6 +219,7 @@ def test_outputs_of_a_slip_run(slip_run):
     ("bond_tau_f", 1e9, "rebar[0].bond_tau_f: must be <= bond_tau_max"),
     ("bond_failure", "splitting", "rebar[0].bond_c_min: missing required key"),
     ("bond_c_min", 0.03, 'rebar[0].bond_c_min: needs bond_failure = "splitting"'),
+    ("bond_confinement", "stirrups", 'rebar[0].bond_confinement: needs bond_failure = "splitting"'),
     ("link", "replace", 'rebar[0].bond: bond = "slip" needs link'),
     ("bond_tol", 0.9, "rebar[0].bond_tol: must be in"),
 ])

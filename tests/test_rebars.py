@@ -312,6 +312,20 @@ def test_bar_path_loaded_with_trimesh(tmp_path):
     np.testing.assert_array_equal(lat_file.beam_kind, lat_pts.beam_kind)
 
 
+def test_a_bar_path_leaving_the_solid_names_its_path(tmp_path):
+    """A path file whose polyline leaves the box: the error names rebar[0].path and the file as
+    the scene wrote it, not points the file never showed."""
+    import trimesh
+    from tdem.errors import TdemError
+    path = trimesh.load_path(np.array([[0.0, 0.2], [1.5, 0.2]]))
+    (tmp_path / "bar.dxf").write_text(path.export(file_type="dxf"))
+    doc = block(2, bars=[])
+    doc["rebar"] = [{"path": "bar.dxf", "diameter": 0.02}]
+    with pytest.raises(TdemError, match=r"rebar\[0\]\.path: rebar leaves the solid \[0, box\], "
+                       r"got 'bar\.dxf'$"):
+        scene(doc, str(tmp_path / "scene.toml"))
+
+
 def test_a_steel_beam_twists_with_g_from_the_steels_poisson_ratio():
     """Torsion of one steel beam: a bar on the axis of two regular 3D cells (0.02 x 0.01 x 0.01
     m) puts both nuclei on it, so the only beam is steel: phi 8 mm, J = 2 I = pi phi^4 / 32,
