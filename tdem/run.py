@@ -441,9 +441,10 @@ class FractureRun:
         pred = platens.predictor(self.pipe.model, self.pipe.dofmap, a, str(scene.path))
         if resume:
             self._restore(pred)
-        else:
-            io.save_lattice(self.out / "lattice.npz", self.pipe.lattice,
-                            [b.points for b in scene.rebars], self.pipe.solid.lo, self.pipe.solid.hi)
+        # the lattice file, written again on a resume (it is the scene's and the seed's, which the
+        # checkpoint binds): a damaged or deleted copy does not outlive the run
+        io.save_lattice(self.out / "lattice.npz", self.pipe.lattice,
+                        [b.points for b in scene.rebars], self.pipe.solid.lo, self.pipe.solid.hi)
         outdir.write_marker(self.out, scene.name, loop_seconds=self.loop_seconds,
                             wall_seconds=self._wall())
         if self.progress is not None:

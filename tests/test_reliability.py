@@ -238,6 +238,19 @@ def test_resume_with_more_events_leaves_no_stale_files(tmp_path):
     same_run(tmp_path / "part", tmp_path / "full")
 
 
+def test_resume_writes_a_damaged_lattice_file_again(tmp_path):
+    """lattice.npz damaged (or gone) in a stopped run's folder: the resume writes it again, and
+    the folder equals the uninterrupted run's."""
+    data = small_plate()
+    run_scene(scene(data), tmp_path / "full")
+    for k, damage in enumerate((lambda p: p.write_bytes(os.urandom(500)), lambda p: p.unlink())):
+        part = tmp_path / f"part{k}"
+        run_scene(scene(data), part, max_events=12)
+        damage(part / "lattice.npz")
+        run_scene(scene(data), part, resume=True)
+        same_run(part, tmp_path / "full")
+
+
 # =========================================================================== Medium
 # ---- 4. two runs never write into one folder at once
 def test_second_run_is_refused_naming_the_first(tdem_main, tmp_path):
