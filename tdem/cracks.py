@@ -230,9 +230,11 @@ INTEGER_STAGE_COLUMNS = ("event", "service", "cracks", "one_facet_cracks", "engi
 
 def measures_csv(rows: np.ndarray, columns: tuple[str, ...], integers: tuple[str, ...]) -> str:
     """CSV text of crack_widths.csv or crack_stages.csv: the header (units in the names), one
-    line a row, counts as integers, floats as repr (nan where a measure does not exist)."""
+    line a row, counts as integers, floats as repr, and an empty field where a measure does not
+    exist (no NaN is written; tdem.results.read_table reads it back as NaN)."""
     ints = [c in integers for c in columns]
     lines = [",".join(columns)]
     for r in np.asarray(rows, float).reshape(-1, len(columns)).tolist():
-        lines.append(",".join(str(int(x)) if i else repr(x) for x, i in zip(r, ints)))
+        lines.append(",".join(str(int(x)) if i else repr(x) if x == x else ""
+                              for x, i in zip(r, ints)))
     return "\n".join(lines) + "\n"

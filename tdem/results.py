@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -167,15 +168,21 @@ INTEGER_COLUMNS = {"event", "beam", "crack", "facets", "engineering", "service",
                    "one_facet_cracks", "engineering_cracks"}
 
 
+_EMPTY_FIELD = re.compile(r"(?:^|(?<=,))(?=,|$)")     # a field with nothing in it
+
+
 def read_table(path: Path) -> np.ndarray:
     """A CSV file tdem writes (a header, then numbers) as a numpy structured array: one field
-    a column, named as in the header, counts as int64 and the rest float64."""
+    a column, named as in the header, counts as int64 and the rest float64; an empty field (a
+    measure that does not exist) reads as NaN."""
     path = Path(path)
     try:
         lines = path.read_text().splitlines()
         names = lines[0].split(",")
-        values = np.loadtxt(lines[1:], delimiter=",", ndmin=2).reshape(-1, len(names)) \
-            if any(x.strip() for x in lines[1:]) else np.zeros((0, len(names)))
+        rows = [_EMPTY_FIELD.sub("nan", x) if ",," in x or x.startswith(",") or x.endswith(",")
+                else x for x in lines[1:]]
+        values = np.loadtxt(rows, delimiter=",", ndmin=2).reshape(-1, len(names)) \
+            if any(x.strip() for x in rows) else np.zeros((0, len(names)))
     except (OSError, IndexError, ValueError) as exc:
         raise TdemError(str(path), "", f"damaged run file ({type(exc).__name__})",
                         has_value=False) from None

@@ -219,6 +219,19 @@ def test_tables_agree_with_cracks_csv(default_run):
     assert s["crack_spacing"] == last["s_rm_m"] and s["crack_width_face_max"] == last["w_face_max_m"]
 
 
+def test_no_output_file_holds_a_nan(default_run):
+    """Measures that do not exist (a crack that does not reach the bar level, a spacing with
+    one crack) are empty fields, read back as NaN; no file of the run holds the text nan."""
+    texts = {p.name: p.read_text() for p in default_run.glob("*.csv")}
+    texts["summary.json"] = (default_run / "summary.json").read_text()
+    assert {"crack_widths.csv", "crack_stages.csv", "curve.csv"} <= set(texts)
+    assert not [name for name, text in texts.items() if "nan" in text.lower()]
+    widths = read_table(default_run / "crack_widths.csv")
+    empty = sum(line.count(",,") + line.endswith(",")
+                for line in texts["crack_widths.csv"].splitlines()[1:])
+    assert empty > 0 and np.isnan(widths["w_bar_m"]).sum() + np.isnan(widths["w_face_m"]).sum() >= empty
+
+
 def test_service_point_survives_a_resume(tmp_path):
     """A run with a service force stopped at 40 events and resumed to 80 writes the summary,
     crack_widths.csv and crack_stages.csv of the run never stopped."""
