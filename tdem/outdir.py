@@ -138,8 +138,9 @@ def _check(out: Path, scene_name: str, mode: str, locked: bool) -> str:
         check_creatable(out)
     state = folder_state(out)
     if state == "foreign":
-        raise TdemError(str(out), "-o", "not empty and not a tdem run folder (no "
-                        f"{MARKER}): tdem writes only into a new or empty folder", str(out))
+        why = f"its {MARKER} is not one tdem wrote" if (out / MARKER).exists() else f"no {MARKER}"
+        raise TdemError(str(out), "-o", f"not empty and not a tdem run folder ({why}): tdem "
+                        "writes only into a new or empty folder", str(out))
     if mode == "resume":
         _check_resume(out, state, scene_name)
     elif mode == "new" and state not in ("missing", "empty"):

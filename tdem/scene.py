@@ -465,8 +465,10 @@ def input_file(r: _Reader, name: str, scene_path: Path, allow_external: bool) ->
     if not allow_external and not file.is_relative_to(base):
         r.fail(name, "must name a file inside the scene's folder (tdem run "
                "--allow-external-files lifts this)", rel)
+    if file.is_dir():
+        r.fail(name, "is a folder, not a file", rel)
     if not file.is_file():
-        r.fail(name, "file does not exist", rel)
+        r.fail(name, "file does not exist" if not file.exists() else "not a regular file", rel)
     return file
 
 

@@ -473,6 +473,14 @@ def test_scene_error(tdem_main, tmp_path, mutation, key, values):
     assert tree_state(tmp_path) == before
 
 
+def test_a_mesh_that_is_a_folder_is_named_so(tdem_main, tmp_path):
+    (tmp_path / "part.stl").mkdir()
+    scene = write_scene(tmp_path, scene_doc(as_3d_mesh("part.stl")))
+    rc, stdout, stderr = tdem_main(["run", scene, "-o", tmp_path / "out"])
+    line = check_error(rc, stdout, stderr, file=scene, key="geometry.mesh", values=["part.stl"])
+    assert "is a folder, not a file" in line and not (tmp_path / "out").exists()
+
+
 def test_scene_file_missing(tdem_main, tmp_path):
     scene = tmp_path / "nope.toml"
     rc, stdout, stderr = tdem_main(["run", scene, "-o", tmp_path / "out"])

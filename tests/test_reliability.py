@@ -592,6 +592,12 @@ def test_unusable_out_and_damaged_run_files(tdem_main, tmp_path):
         assert tree_state(tmp_path) == before
     out = tmp_path / "run"
     run_scene(scene(small_plate()), out)
+    marker = (out / outdir.MARKER).read_bytes()
+    (out / outdir.MARKER).write_text("garbage\n")       # a marker tdem did not write: named so
+    rc, stdout, stderr = tdem_main(["run", scene_path, "-o", out, "--resume"])
+    line = check_error(rc, stdout, stderr, key="-o", dotted=False)
+    assert f"its {outdir.MARKER} is not one tdem wrote" in line, line
+    (out / outdir.MARKER).write_bytes(marker)
     (out / "lattice.npz").write_bytes(b"PK\x03\x04 not a zip")
     rc, stdout, stderr = tdem_main(["render", out])
     check_error(rc, stdout, stderr, file=out / "lattice.npz")
