@@ -131,6 +131,14 @@ def _log_level() -> str:
     return level
 
 
+def _check_solver_threads() -> None:
+    """TDEM_SOLVER_THREADS: unset (or empty), 1 or 2; another value is a TdemError."""
+    from .solver import SOLVER_THREADS_VAR
+    value = os.environ.get(SOLVER_THREADS_VAR, "")
+    if value.strip() not in ("", "1", "2"):
+        raise TdemError("environment", SOLVER_THREADS_VAR, "must be 1 or 2 (or unset)", value)
+
+
 class HeldWarnings(logging.Filter):
     """The warnings `tdem run` logs while it sets up, held back: bad input found late in the
     set-up (a law that refuses the scene's other keys, supports that barely hold it) then prints
@@ -173,6 +181,7 @@ def main(argv: list[str] | None = None) -> int:
     args = None
     try:
         logging.basicConfig(level=_log_level(), format="%(levelname)s %(name)s: %(message)s")
+        _check_solver_threads()
         args = parser().parse_args(argv) if argv else None
         if args is not None:
             args.argv = list(argv)          # the command a calibrate output records

@@ -158,7 +158,7 @@ class Factor:
         self.method = method
         self._check(self._lib.tdem_method(self._h, self.METHODS.index(method)), "method")
         self.threads = (2, False)      # back_threads' arguments: what the factor uses now
-        setting = os.environ.get(SOLVER_THREADS_VAR)
+        setting = os.environ.get(SOLVER_THREADS_VAR, "").strip()
         if setting in ("1", "2"):
             self.back_threads(int(setting), any_load=setting == "2")
         self.refactor(k_ff)

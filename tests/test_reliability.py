@@ -580,6 +580,14 @@ def test_bad_log_level_is_refused(tdem_main, tmp_path, monkeypatch):          # 
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.parametrize("value", ["abc", "3", "0"])
+def test_bad_solver_threads_are_refused(tdem_main, tmp_path, monkeypatch, value):
+    monkeypatch.setenv("TDEM_SOLVER_THREADS", value)
+    rc, stdout, stderr = tdem_main(["run", write_scene(tmp_path, BASE), "-o", tmp_path / "out"])
+    check_error(rc, stdout, stderr, file="environment", key="TDEM_SOLVER_THREADS", values=[value])
+    assert not (tmp_path / "out").exists()
+
+
 # ---- 11. unusable output paths and damaged run files
 def test_unusable_out_and_damaged_run_files(tdem_main, tmp_path):
     scene_path = write_scene(tmp_path, BASE)
