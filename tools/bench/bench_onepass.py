@@ -277,11 +277,11 @@ def peak_table(runs: list[dict]) -> list[str]:
                   "Reading: the batched runs break about as many beams as the exact loop but "
                   "solve far fewer times, so the set-up (the factorization, the same in every "
                   "run) and the beams' downdates are what is left of their time. The pass over "
-                  "the union of a batch's paths reads and writes each shared column of L once, "
-                  "but holds the workspace lines of all its beams at each row at once (8 times "
-                  "one update's with 8 beams), and each entry still takes every beam's steps "
-                  "in turn: here it is the " + ("slower" if slower else "faster") + " of the two "
-                  "(the default is one after another)."]
+                  "the union of a batch's paths brings each shared column of L into the cache "
+                  "once for all the beams whose paths hold it (each beam's steps on the column in "
+                  "turn), where one after another reads it from memory once a beam; each entry "
+                  "still takes every beam's steps: here it is the " +
+                  ("slower" if slower else "faster") + " of the two."]
 
 
 def report(data: dict, cmd: str) -> str:
@@ -293,11 +293,13 @@ def report(data: dict, cmd: str) -> str:
              "The one pass's row loop runs in AVX-512 or AVX2 where the CPU has it (chosen at "
              "run time; eight or four rows of a path column at once, each lane doing the scalar "
              "loop's multiplies and adds in its order, no fused multiply-add: bitwise the scalar "
-             "factor). A "
+             "factor); its workspace is slot-major, so a block of consecutive rows (most of a "
+             "3D path's entries) loads each of its slots as one vector, other blocks being "
+             "gathered and scattered. A "
              "batch's beams go to the factor in one call (`Factor.downdate_many`), one after "
              "another, or in one pass over the union of their paths (`Factor.batch_groups`: "
-             "each beam's steps on its own path columns, in turn on each row, bitwise the beams "
-             "one after another).",
+             "at each column of the union, each beam whose path holds it takes its steps on the "
+             "whole column in turn, bitwise the beams one after another).",
              "", PROTOCOL_EVENTS, ""] + event_table(data["events"]) + [
              "", PROTOCOL_PEAK, "", f"{data['repeats']} repeats; medians (range):", ""] + \
         peak_table(data["peaks"])
