@@ -20,20 +20,34 @@ def atomic_write(path: Path, data: bytes | str) -> None:
     """Write a file through a temporary file in the same folder, then rename it."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix="." + path.name + ".")
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)                  # mkstemp creates 0600
+    fd, tmp = _temporary(path)
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data.encode() if isinstance(data, str) else data)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         if os.path.exists(tmp):
             os.unlink(tmp)
+        _name_the_file(exc, path)
         raise
+
+
+def _temporary(path: Path) -> tuple[int, str]:
+    """A temporary file beside ``path``, ``.<name>.<8 random characters>`` (what tdem.outdir
+    recognises as tdem's and removes after a kill), with the umask's permissions."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix="." + path.name + ".")
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)                  # mkstemp creates 0600
+    return fd, tmp
+
+
+def _name_the_file(exc: BaseException, path: Path) -> None:
+    """An OSError of a write (a full disk: write() names no file) names the file it was for."""
+    if isinstance(exc, OSError) and exc.filename is None:
+        exc.filename = str(path)
 
 
 def write_json(path: Path, obj: dict) -> None:
@@ -153,11 +167,25 @@ def write_vtu_cracks(path: Path, lat, beams: np.ndarray, opening: np.ndarray,
 
 
 def _write_mesh(path: Path, mesh) -> None:
+    """A VTU file written as atomic_write writes: a temporary file beside it (removed on any
+    failure, and recognised as tdem's after a kill), synced, then renamed."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name("." + path.name + ".tmp")
-    mesh.write(tmp, file_format="vtu")
-    os.replace(tmp, path)
+    fd, tmp = _temporary(path)
+    os.close(fd)
+    try:
+        mesh.write(tmp, file_format="vtu")
+        fd = os.open(tmp, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        os.replace(tmp, path)
+    except BaseException as exc:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        _name_the_file(exc, path)
+        raise
 
 
 def write_pvd(path: Path, entries: list[tuple[float, int, str]]) -> None:

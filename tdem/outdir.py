@@ -110,7 +110,7 @@ def _pid_in(fd: int) -> int:
     return int(text) if text.isdigit() else 0
 
 
-def _busy(out: Path, pid: int) -> TdemError:
+def busy(out: Path, pid: int) -> TdemError:
     who = f"pid {pid}" if pid else "a process"
     return TdemError(str(out), "-o", f"another tdem run ({who}) is writing into this folder",
                      str(out))
@@ -133,7 +133,7 @@ def _check(out: Path, scene_name: str, mode: str, locked: bool) -> str:
         raise TdemError(str(out), "-o", "exists and is not a folder", str(out))
     pid = None if locked else holder(out)
     if pid is not None:
-        raise _busy(out, pid)
+        raise busy(out, pid)
     if not out.exists():
         check_creatable(out)
     state = folder_state(out)
@@ -307,7 +307,7 @@ def _lock(held: Claim) -> None:
         pid = _pid_in(held.fd)
         os.close(held.fd)
         held.fd = -1
-        raise _busy(held.out, pid) from None
+        raise busy(held.out, pid) from None
     os.ftruncate(held.fd, 0)
     os.pwrite(held.fd, f"{os.getpid()}\n".encode(), 0)
 

@@ -465,6 +465,16 @@ def page(run: Run) -> str:
             + "\n".join(parts) + "\n</body></html>\n")
 
 
+def _a_report(path: Path) -> bool:
+    """Whether the file at ``path`` is a page this module wrote (its first bytes)."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(256)
+    except OSError:
+        return False
+    return head.startswith(b"<!DOCTYPE html>\n") and b"<title>tdem report: " in head
+
+
 def write_report(out: Path, dest: Path | None = None) -> Path:
     """Write the report page of the finished run in ``out`` to ``dest`` (default
     OUT/report.html), atomically; returns its path. Not a finished run folder: TdemError."""
@@ -473,6 +483,11 @@ def write_report(out: Path, dest: Path | None = None) -> Path:
     dest = Path(dest) if dest is not None else out / REPORT_NAME
     if dest.is_dir():
         raise TdemError("command line", "-o", "is a folder, give a file name", str(dest))
+    if dest.suffix.lower() not in (".html", ".htm"):
+        raise TdemError("command line", "-o", "must name an .html file", str(dest))
+    if dest.exists() and not _a_report(dest):
+        raise TdemError("command line", "-o", "exists and is not a tdem report: tdem replaces "
+                        "only its own pages", str(dest))
     try:
         io.atomic_write(dest, page(run))
     except OSError as exc:

@@ -1,6 +1,7 @@
 """Scene -> outputs: builds the pipeline, drives the event loop, writes results and checkpoints."""
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import os
@@ -126,8 +127,9 @@ def run_scene(scene: Scene, out: Path, resume: bool = False, max_events: int | N
     pipe = prepare(scene)
     if resume and scene.analysis.kind != "homogenize":   # a corrupt checkpoint changes nothing
         path = out / outdir.CHECKPOINT
-        ck = io.read_npz(path)
-        checkpoint.check(ck, path, pipe, TERMINAL_STOPS)
+        with _not_taken(out):
+            ck = io.read_npz(path)
+            checkpoint.check(ck, path, pipe, TERMINAL_STOPS)
         limit = max_events if max_events is not None else scene.analysis.max_events
         if int(ck["events"]) > limit:       # its events past the limit cannot be undone
             raise TdemError(str(out), "--max-events" if max_events is not None else "analysis.max_events",
@@ -151,10 +153,16 @@ def run_scene(scene: Scene, out: Path, resume: bool = False, max_events: int | N
 
 
 def unwritable(exc: OSError, out: Path) -> TdemError:
-    """The user error of an output folder that cannot be written (disk full, ...)."""
+    """The user error of an output folder that cannot be written (disk full, ...): the file it
+    failed on, and how to go on (--resume where a checkpoint is left, else the same command:
+    a run that failed before its first checkpoint leaves nothing of its own)."""
+    try:
+        again = "resume with --resume" if outdir.folder_state(out) == "resumable" else \
+            "run the same command again"
+    except OSError:
+        again = "run the same command again"
     return TdemError(exc.filename or str(out), "", f"cannot write ({exc.strerror or exc}); "
-                     "free the space or fix the folder, then resume with --resume",
-                     has_value=False)
+                     f"free the space or fix the folder, then {again}", has_value=False)
 
 
 def _homogenize(pipe: Pipeline, out: Path, arch: str, t0: float) -> dict:
@@ -206,14 +214,29 @@ def _homogenized_state(pipe: Pipeline, out: Path, fields: list[np.ndarray]) -> N
     io.write_pvd(out / "tdem.pvd", [(0, 0, "vtu/particles_0000000.vtu")])    # no crack: no cracks VTU
 
 
+@contextlib.contextmanager
+def _not_taken(out: Path):
+    """A resume's reads of the folder before it takes the lock: a file that is not as it should
+    be because another run (an --overwrite) took the folder meanwhile is that run's doing, and
+    the error says so, not that the file is damaged."""
+    try:
+        yield
+    except TdemError:
+        pid = outdir.holder(out)
+        if pid is not None:
+            raise outdir.busy(out, pid) from None
+        raise
+
+
 def finished_summary(out: Path, scene: Scene, max_events: int | None) -> dict | None:
     """The summary of a finished run in ``out`` that a resume would not extend, else None."""
     if outdir.folder_state(out) != "finished":
         return None
     if scene.analysis.kind != "homogenize":
         path = Path(out) / outdir.CHECKPOINT
-        ck = io.read_npz(path)
-        checkpoint.check_origin(ck, path, scene)
+        with _not_taken(out):
+            ck = io.read_npz(path)
+            checkpoint.check_origin(ck, path, scene)
         limit = max_events if max_events is not None else scene.analysis.max_events
         if str(ck["stop_reason"]) not in TERMINAL_STOPS and int(ck["events"]) < limit:
             return None

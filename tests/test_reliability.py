@@ -25,7 +25,7 @@ from helpers import plate, scene, toml_text
 from test_errors import (BASE, ROOT, as_3d_mesh, check_error, error_lines, scene_doc, setv,  # noqa: F401
                          tdem_main, tree_state, with_rebar, write_scene)
 from tdem import cli, io, outdir
-from tdem.errors import MAX_LINE_CHARS
+from tdem.errors import MAX_LINE_CHARS, TdemError
 from tdem.run import run_scene
 from tdem.scene import load_scene
 
@@ -216,6 +216,63 @@ def test_fault_in_the_write_out_then_resume(tdem_cli, tmp_path, monkeypatch, fau
     rc, stdout, stderr = tdem_cli(["run", path, "-o", out, "--resume"])
     assert rc == 0, stderr
     same_run(out, tmp_path / "full")
+
+
+def test_a_full_disk_before_the_first_checkpoint_leaves_a_folder_to_run_again(tdem_cli, tmp_path,
+                                                                            monkeypatch):
+    """ENOSPC in the middle of the first snapshot's VTU file (meshio had written part of it):
+    exit 2, one line naming that file and saying to run the command again (there is nothing to
+    resume); the partial temporary file goes with the run's other files, so the same command
+    then runs and equals a run that never failed."""
+    import meshio
+    data = small_plate(vtu=True)
+    path = tmp_path / "scene.toml"
+    path.write_text(toml_text(data))
+    run_scene(load_scene(path), tmp_path / "full")
+    original = meshio.Mesh.write
+
+    def full_disk(self, target, *args, **kwargs):
+        Path(target).write_bytes(b"<?xml partial")
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+    monkeypatch.setattr(meshio.Mesh, "write", full_disk)
+    out = tmp_path / "out"
+    rc, stdout, stderr = tdem_cli(["run", path, "-o", out])
+    line = check_error(rc, stdout, stderr, file=out / "vtu" / "particles_0000005.vtu")
+    assert "No space left on device" in line and "run the same command again" in line, line
+    assert outdir.folder_state(out) in ("missing", "empty"), sorted(p.name for p in out.rglob("*"))
+    monkeypatch.setattr(meshio.Mesh, "write", original)
+    rc, stdout, stderr = tdem_cli(["run", path, "-o", out])
+    assert rc == 0, stderr
+    same_run(out, tmp_path / "full")
+
+
+def test_a_killed_vtu_write_leaves_a_temporary_file_the_next_run_removes(tmp_path):
+    data = small_plate(vtu=True)
+    out = tmp_path / "o"
+    run_scene(scene(data), out, max_events=10)
+    stale = out / "vtu" / ".cracks_0000010.vtu.k3x9q2ab"      # what a kill in meshio leaves
+    stale.write_bytes(b"<?xml partial")
+    run_scene(scene(data), out, overwrite=True, max_events=10)
+    assert not stale.exists()
+
+
+def test_a_resume_that_loses_a_race_names_the_other_run(tmp_path, monkeypatch):
+    """A --resume checks the folder, then reads the checkpoint; if another run (an --overwrite)
+    took the folder in between and removed it, the resume says that run is writing there, not
+    that the checkpoint is damaged."""
+    data = small_plate()
+    out = tmp_path / "o"
+    run_scene(scene(data), out, max_events=10)
+    (out / outdir.CHECKPOINT).unlink()
+    (out / outdir.CHECKPOINT).write_bytes(b"")          # what the other run left of it
+    calls = []
+
+    def holder(folder):
+        calls.append(folder)
+        return None if len(calls) == 1 else 4242         # free at the check, held at the read
+    monkeypatch.setattr(outdir, "holder", holder)
+    with pytest.raises(TdemError, match="another tdem run \\(pid 4242\\) is writing"):
+        run_scene(scene(data), out, resume=True)
 
 
 def test_resume_of_a_finished_run_changes_nothing(tmp_path):

@@ -182,6 +182,14 @@ def test_report_of_a_folder_that_is_no_finished_run_is_refused(tmp_path, beam, c
     assert main([str(beam), "-o", str(target)]) == 0
     assert capsys.readouterr().out.strip() == str(target) and target.is_file()
     assert main([str(beam), "-o", str(tmp_path)]) == 2
+    assert main([str(beam), "-o", str(target)]) == 0              # its own page: replaced
+    for name in ("summary.json", "curve.csv"):                      # a run's file: refused
+        before = (beam / name).read_bytes()
+        assert main([str(beam), "-o", str(beam / name)]) == 2
+        assert (beam / name).read_bytes() == before
+    (tmp_path / "mine.html").write_text("<html>my notes</html>\n")
+    assert main([str(beam), "-o", str(tmp_path / "mine.html")]) == 2
+    assert (tmp_path / "mine.html").read_text() == "<html>my notes</html>\n"
 
 
 @needs_chromium
