@@ -380,14 +380,38 @@ def _client(workers: int | None, scheduler: str | None):
     k = workers or os.cpu_count() or 1
     with _quiet_distributed(), _environ_kept():
         with dask.config.set({"distributed.nanny.pre-spawn-environ": _spawn_environ(k)}), \
-                warnings.catch_warnings():
+                warnings.catch_warnings(), _workers_ignore_ctrl_c():
             # its HTTP server moves to a free port when 8787 is taken (another sweep): no news
             warnings.filterwarnings("ignore", message="Port .* is already in use",
                                     category=UserWarning)
             cluster = LocalCluster(n_workers=k, threads_per_worker=1, processes=True,
                                    dashboard_address=None, silence_logs=logging.ERROR)
         with cluster, Client(cluster) as client:
-            yield client
+            try:
+                yield client
+            except KeyboardInterrupt:   # the cluster closes under an interrupt: no news either
+                logging.getLogger("distributed").setLevel(logging.CRITICAL + 1)
+                raise
+
+
+@contextlib.contextmanager
+def _workers_ignore_ctrl_c() -> Iterator[None]:
+    """SIGINT ignored while the LocalCluster spawns its worker processes: they inherit it (and
+    Python keeps an ignored SIGINT ignored), so a Ctrl-C, which a terminal sends to the whole
+    process group, reaches only this process, which closes the cluster and exits 130; the
+    workers would each print tracebacks of their own. Outside the main thread (no signals
+    there) nothing changes."""
+    import signal
+    import threading
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
 
 
 @contextlib.contextmanager

@@ -185,6 +185,26 @@ def test_client_killed_then_rerun_gives_the_same_sweep(swept, cluster):
         assert not left                                             # no temporary file left
 
 
+def test_ctrl_c_prints_one_line_and_the_rerun_resumes(swept, cluster):
+    """A Ctrl-C (SIGINT to the whole process group, as a terminal sends it) mid-sweep: exit 130
+    and one line on stderr, no worker's traceback; the rerun ends with the uninterrupted
+    sweep's sweep.csv."""
+    scene, _, tmp = swept
+    out = tmp / "ctrl-c"
+    cmd = [sys.executable, "-m", "tdem.cli", "sweep", str(scene), "--seeds", "1-3",
+           "--workers", "2", "-o", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            env=os.environ | {"CI": "1"}, start_new_session=True)
+    _wait_for_checkpoint(proc, out)
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert proc.returncode == 130 and lines == ["error: interrupted; rerun the same command to resume"], err
+    res = sweep.run_sweep(scene, SEEDS, out, scheduler=cluster, progress=False)
+    assert res.failed == {}
+    assert _untimed(out / "sweep.csv") == _untimed(tmp / "out" / "sweep.csv")
+
+
 def test_worker_killed_the_sweep_goes_on(swept):
     """SIGKILL of a worker mid-run: dask restarts it, the seed resumes from its checkpoint, and
     the sweep ends by itself with the uninterrupted sweep's sweep.csv."""
