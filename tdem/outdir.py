@@ -131,6 +131,9 @@ def _check(out: Path, scene_name: str, mode: str, locked: bool) -> str:
         raise ValueError("embedded null byte")
     if out.exists() and not out.is_dir():
         raise TdemError(str(out), "-o", "exists and is not a folder", str(out))
+    if out.is_symlink() and not out.exists():
+        raise TdemError(str(out), "-o", "is a symbolic link to nothing (tdem neither writes nor "
+                        "creates folders through links)", str(out))
     pid = None if locked else holder(out)
     if pid is not None:
         raise busy(out, pid)

@@ -48,7 +48,8 @@ def read_run(out: Path) -> Run:
     from .plots import curve_marks
     from .record import read_scene_record
     from .results import snapshot_files
-    state = outdir.folder_state(out) if out.is_dir() else "missing"
+    state = outdir.folder_state(out) if out.is_dir() else \
+        "a file" if out.exists() else "missing"
     if state != "finished" or not (out / "summary.json").is_file():
         raise TdemError(str(out), "OUT", f"not a finished tdem run folder ({state})", str(out))
     try:

@@ -649,8 +649,9 @@ def test_bad_solver_threads_are_refused(tdem_main, tmp_path, monkeypatch, value)
 def test_unusable_out_and_damaged_run_files(tdem_main, tmp_path):
     scene_path = write_scene(tmp_path, BASE)
     (tmp_path / "afile").write_text("x\n")
+    (tmp_path / "dangling").symlink_to(tmp_path / "nowhere")
     for out in (tmp_path / "afile", tmp_path / "afile" / "sub", f"{tmp_path}/nul\x00byte",
-                tmp_path / ("n" * 300)):
+                tmp_path / ("n" * 300), tmp_path / "dangling"):
         before = tree_state(tmp_path)
         rc, stdout, stderr = tdem_main(["run", scene_path, "-o", out])
         bounded(check_error(rc, stdout, stderr, key="-o", dotted=False))

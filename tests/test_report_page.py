@@ -174,6 +174,9 @@ def test_report_flexural_hand_value_is_the_references(beam):
 def test_report_of_a_folder_that_is_no_finished_run_is_refused(tmp_path, beam, capsys):
     with pytest.raises(TdemError, match="not a finished tdem run folder"):
         write_report(tmp_path / "missing")
+    (tmp_path / "afile").write_text("x\n")
+    with pytest.raises(TdemError, match=r"not a finished tdem run folder \(a file\)"):
+        write_report(tmp_path / "afile")
     (tmp_path / "empty").mkdir()
     assert main([str(tmp_path / "empty")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
