@@ -1329,10 +1329,10 @@ int tdem_simd(tdem_chol *h, int level)
 }
 
 /* At most this many groups (1 to GROUPS_MAX) in one pass of tdem_updown_many; 1 (the
- * default): every group on its own, bitwise the same. The batched pass reads and writes each
- * shared column of L once, but holds every group's workspace line of each row on the path at
- * once (G times one update's); on the 3D lattices measured here (docs/performance.md) that
- * costs more than it saves, from 2 groups on. */
+ * default): every group on its own, bitwise the same. The batched pass brings each shared
+ * column of L into the cache once for all its groups; on one solver thread it is the faster on
+ * the 3D lattices measured here (docs/performance.md), but it never splits a path between two
+ * threads as a single update does where a core is free, so it is not the default. */
 int tdem_batch_groups(tdem_chol *h, int groups)
 {
     if (h == NULL || groups < 1 || groups > GROUPS_MAX) return TDEM_BAD_ARG;

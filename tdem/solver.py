@@ -317,8 +317,9 @@ class Factor:
 
     def batch_groups(self, groups: int) -> None:
         """At most ``groups`` (1-8) updates of ``downdate_many`` in one pass over the union of
-        their paths; 1 (the default): one after another, which was the faster on the 3D
-        lattices measured (docs/performance.md). Bitwise the same factor either way."""
+        their paths; 1 (the default): one after another. On one solver thread the pass is the
+        faster on the 3D lattices measured (docs/performance.md), but it never splits a path
+        between two threads as a single update does. Bitwise the same factor either way."""
         if groups not in range(1, 9):
             raise ValueError(f"updates per batched pass: 1 to 8, got {groups!r}")
         self._check(self._lib.tdem_batch_groups(self._handle(), groups), "batch groups")
