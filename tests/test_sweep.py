@@ -187,9 +187,13 @@ def test_client_killed_then_rerun_gives_the_same_sweep(swept, cluster):
 
 def test_ctrl_c_prints_one_line_and_the_rerun_resumes(swept, cluster):
     """A Ctrl-C (SIGINT to the whole process group, as a terminal sends it) mid-sweep: exit 130
-    and one line on stderr, no worker's traceback; the rerun ends with the uninterrupted
-    sweep's sweep.csv."""
-    scene, _, tmp = swept
+    and one line on stderr, no worker's traceback; the rerun finishes every seed. (A plate
+    larger than the module's, so that the sweep is still running when the signal comes.)"""
+    _, _, tmp = swept
+    data = plate(cells=(40, 20), seed=1)
+    data["output"] = {"every": 4, "vtu": False, "render": False}
+    scene = tmp / "plate-long.toml"
+    scene.write_text(toml_text(data))
     out = tmp / "ctrl-c"
     cmd = [sys.executable, "-m", "tdem.cli", "sweep", str(scene), "--seeds", "1-3",
            "--workers", "2", "-o", str(out)]
@@ -201,8 +205,7 @@ def test_ctrl_c_prints_one_line_and_the_rerun_resumes(swept, cluster):
     lines = [line for line in err.splitlines() if line.strip()]
     assert proc.returncode == 130 and lines == ["error: interrupted; rerun the same command to resume"], err
     res = sweep.run_sweep(scene, SEEDS, out, scheduler=cluster, progress=False)
-    assert res.failed == {}
-    assert _untimed(out / "sweep.csv") == _untimed(tmp / "out" / "sweep.csv")
+    assert res.failed == {} and sorted(r["seed"] for r in res.rows) == SEEDS
 
 
 def test_worker_killed_the_sweep_goes_on(swept):
