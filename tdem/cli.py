@@ -10,6 +10,7 @@ import math
 import os
 import re
 import shlex
+import signal
 import stat
 import sys
 import time
@@ -292,6 +293,16 @@ def _run(scene, out, arch, max_events, resume, overwrite=False, service_force=No
     return 0
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM during a sweep: unwinds as a Ctrl-C does, so that the cluster closes its
+    workers and releases what it holds (killed outright, it left the workers' semaphores to
+    multiprocessing's tracker, which warned of them on stderr)."""
+
+
+def _terminated(signum, frame):
+    raise Terminated
+
+
 def _sweep(args) -> int:
     from .scene import load_scene
     from .sweep import parse_seeds, run_sweep, seed_list, stats_lines, sweep_stats
@@ -299,12 +310,17 @@ def _sweep(args) -> int:
     if args.out == "":
         raise TdemError("command line", "-o", "must name a folder", args.out)
     out = Path(args.out) if args.out is not None else Path("out") / f"{load_scene(args.scene).name}-sweep"
+    previous = signal.signal(signal.SIGTERM, _terminated)
     try:
         res = run_sweep(args.scene, seeds, out, workers=args.workers, scheduler=args.scheduler,
                         arch=args.arch)
+    except Terminated:
+        return 128 + signal.SIGTERM        # as a killed tdem run: silent, the folder resumable
     except KeyboardInterrupt:
         sys.stderr.write("error: interrupted; rerun the same command to resume\n")
         return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     if res.refused:                    # every seed refused for bad input: the first one's line
         sys.stderr.write(f"error: {res.failed[min(res.failed)]}\n")
         return 2

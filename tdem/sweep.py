@@ -399,19 +399,27 @@ def _workers_ignore_ctrl_c() -> Iterator[None]:
     """SIGINT ignored while the LocalCluster spawns its worker processes: they inherit it (and
     Python keeps an ignored SIGINT ignored), so a Ctrl-C, which a terminal sends to the whole
     process group, reaches only this process, which closes the cluster and exits 130; the
-    workers would each print tracebacks of their own. Outside the main thread (no signals
-    there) nothing changes."""
+    workers would each print tracebacks of their own. A SIGTERM that comes while the cluster
+    starts is held until it has started (dask, interrupted half way, printed tracebacks of its
+    own), then handled. Outside the main thread (no signals there) nothing changes."""
     import signal
     import threading
     if threading.current_thread() is not threading.main_thread():
         yield
         return
     previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    term = signal.getsignal(signal.SIGTERM)
+    came = []
+    if callable(term):                  # the command line's SIGTERM handler: held back until the
+        signal.signal(signal.SIGTERM, lambda *a: came.append(a))   # cluster is whole
     try:
         yield
     finally:
         signal.signal(signal.SIGINT, previous)
-
+        if callable(term):
+            signal.signal(signal.SIGTERM, term)
+        if came:                        # handled now, in place of whatever the start raised
+            term(*came[0])              # (its workers, killed by the same signal, never came)
 
 
 @contextlib.contextmanager

@@ -185,25 +185,30 @@ def test_client_killed_then_rerun_gives_the_same_sweep(swept, cluster):
         assert not left                                             # no temporary file left
 
 
-def test_ctrl_c_prints_one_line_and_the_rerun_resumes(swept, cluster):
+@pytest.mark.parametrize("sig, status, err_lines", [
+    (signal.SIGINT, 130, ["error: interrupted; rerun the same command to resume"]),
+    (signal.SIGTERM, 143, [])], ids=["ctrl-c", "sigterm"])
+def test_ctrl_c_prints_one_line_and_the_rerun_resumes(swept, cluster, sig, status, err_lines):
     """A Ctrl-C (SIGINT to the whole process group, as a terminal sends it) mid-sweep: exit 130
-    and one line on stderr, no worker's traceback; the rerun finishes every seed. (A plate
-    larger than the module's, so that the sweep is still running when the signal comes.)"""
+    and one line on stderr, no worker's traceback; SIGTERM to the group: exit 143 and nothing on
+    stderr (multiprocessing's tracker warned of leaked semaphores); the rerun finishes every
+    seed. (A plate larger than the module's, so that the sweep is still running when the
+    signal comes.)"""
     _, _, tmp = swept
     data = plate(cells=(40, 20), seed=1)
     data["output"] = {"every": 4, "vtu": False, "render": False}
     scene = tmp / "plate-long.toml"
     scene.write_text(toml_text(data))
-    out = tmp / "ctrl-c"
+    out = tmp / f"signal-{int(sig)}"
     cmd = [sys.executable, "-m", "tdem.cli", "sweep", str(scene), "--seeds", "1-3",
            "--workers", "2", "-o", str(out)]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                             env=os.environ | {"CI": "1"}, start_new_session=True)
     _wait_for_checkpoint(proc, out)
-    os.killpg(proc.pid, signal.SIGINT)
+    os.killpg(proc.pid, sig)
     _, err = proc.communicate(timeout=120)
     lines = [line for line in err.splitlines() if line.strip()]
-    assert proc.returncode == 130 and lines == ["error: interrupted; rerun the same command to resume"], err
+    assert proc.returncode == status and lines == err_lines, err
     res = sweep.run_sweep(scene, SEEDS, out, scheduler=cluster, progress=False)
     assert res.failed == {} and sorted(r["seed"] for r in res.rows) == SEEDS
 
