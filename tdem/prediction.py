@@ -22,7 +22,7 @@ from .laws import OP_BREAK, OP_PIN, OP_REFACTOR  # noqa: F401 - OP_BREAK: the to
 from .laws.base import TIE_TOL
 from .model import BeamState, Model
 from .scene import SOLVER_DEFAULTS
-from .solver import Factor, low_rank_factor
+from .solver import Factor, NotPositiveDefinite, low_rank_factor
 
 log = logging.getLogger(__name__)
 
@@ -451,7 +451,16 @@ class Predictor:
                                      self._pattern_fixed)) / self.pattern_scale
         ev = Event(st.events, val, val * self.pattern_scale, val * force1, idx, _NO_BEAMS, u,
                    kind=best.name, eps=evaluation.eps, dth=evaluation.dth, lam=evaluation.lam)
-        best.take(self, idx, ev)
+        try:
+            best.take(self, idx, ev)
+        except NotPositiveDefinite:         # K after the step, factorized afresh, is not either
+            st.events -= 1
+            st.since_refactor -= 1
+            raise IllConditioned(
+                f"the stiffness matrix after event {st.events + 1} is not positive definite, "
+                "downdated or factorized afresh: a part of the lattice is held only by beams many "
+                "decades weaker than the rest (sliver facets, as in a lattice with randomness "
+                "near 0); no event counted") from None
         for law in self._hooked["after_step"]:
             law.after_step(self, ev)
         return ev
@@ -516,7 +525,10 @@ class Predictor:
             self._deferred.append((rows, c, delta))
             return
         t = perf_counter()
-        self.tracked_factor().downdate(rows, c, delta)
+        try:
+            self.tracked_factor().downdate(rows, c, delta)
+        except NotPositiveDefinite:
+            self._refactor_after_failed_downdate()
         self.state.timers["downdate"] += perf_counter() - t
 
     # the breaks of a batch, downdated at its end (or before any other change of the factor)
@@ -527,8 +539,23 @@ class Predictor:
         terms, self._deferred = self._deferred, [] if go_on else None
         if terms:
             t = perf_counter()
-            self.tracked_factor().downdate_many(terms)
+            try:
+                self.tracked_factor().downdate_many(terms)
+            except NotPositiveDefinite:
+                self._refactor_after_failed_downdate()
             self.state.timers["downdate"] += perf_counter() - t
+
+    def _refactor_after_failed_downdate(self) -> None:
+        """A downdate whose pivot went non-positive in round-off (the factor then partly
+        changed; its right-hand side already holds the change): K after it, factorized afresh.
+        What is left of a lattice whose beams differ in stiffness by many decades (a sliver
+        facet holding a particle) is positive definite while a downdate of it is not; where K
+        itself is not (a part truly cut loose that the connectivity check missed), the fresh
+        factorization raises NotPositiveDefinite and the run stops. The refactorization is in
+        the op log after the step's own op, so a resume replays it bitwise."""
+        log.info("a downdate at event %d lost positive definiteness in round-off: refactorizing",
+                 self.state.events)
+        self.refactor()
 
     def remove(self, e: int) -> bool:
         """Break beam e. Returns True when no part of the lattice is left that is loaded and
@@ -561,8 +588,8 @@ class Predictor:
             for part, f in zip((side, rest), free):
                 if f:
                     self._pin(part)
-        self.downdate_beam(e)
-        st.ops.append((OP_BREAK, e))
+        st.ops.append((OP_BREAK, e))       # before its downdate: a refactorization it may need
+        self.downdate_beam(e)              # (_refactor_after_failed_downdate) comes after it
         return False
 
     def beam_term(self, e: int, numeric: bool = True, share: float | None = None) -> tuple:

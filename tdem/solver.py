@@ -45,6 +45,12 @@ STATUS = {-1: "method not installed", -2: "out of memory", -3: "integer overflow
 _LIB: ctypes.CDLL | None = None
 
 
+class NotPositiveDefinite(NumericalError):
+    """CHOLMOD found a pivot that is not positive: a factorization of a matrix that is not
+    positive definite, or an update that would leave one (the factor is then partly changed:
+    refactor it, or stop)."""
+
+
 def low_rank_factor(ke: np.ndarray, tol: float = 1e-13) -> np.ndarray:
     """C with C C^T = K_e for a symmetric positive semi-definite element matrix (m, m).
 
@@ -186,8 +192,9 @@ class Factor:
         if code == 0:
             return
         if code == NOT_POSDEF:
-            raise NumericalError("stiffness matrix is not positive definite (CHOLMOD: "
-                                 f"{STATUS[code]}); a part of the lattice is not held by the supports")
+            raise NotPositiveDefinite("stiffness matrix is not positive definite (CHOLMOD: "
+                                      f"{STATUS[code]}); a part of the lattice is not held by "
+                                      "the supports")
         if code > 0:
             log.warning("CHOLMOD %s: %s", what, STATUS.get(code, f"status {code}"))
             return

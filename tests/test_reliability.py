@@ -814,3 +814,67 @@ def test_a_resume_below_the_events_already_made_is_refused(tmp_path, tdem_cli):
     rc, _, err = tdem_cli(["run", path, "-o", out, "--resume"])
     assert rc == 0, err
     assert (out / "curve.csv").read_bytes() == (tmp_path / "full" / "curve.csv").read_bytes()
+
+
+# ---- 20. nearly regular lattices: sliver facets many decades weaker than the rest
+def _near_regular(dim: int, randomness: float) -> dict:
+    """A bar of concrete (E_b 40 GPa, eps_cr 1.2e-4) pulled along x: its hand peak is
+    E_b eps_cr A (2D 0.2 x 0.1 x 0.1 m: 48 kN; 3D 0.1 x 0.05 x 0.05 m: 12 kN)."""
+    box, cells = ([0.2, 0.1], [20, 10]) if dim == 2 else ([0.1, 0.05, 0.05], [10, 5, 5])
+    supports = [{"region": "x_min", "fix": ["ux"]}]
+    if dim == 2:
+        supports.append({"region": {"point": [0.0, 0.0]}, "fix": ["uy"]})
+    else:
+        supports += [{"region": {"point": [0.0, 0.0, 0.0]}, "fix": ["uy", "uz"]},
+                     {"region": {"point": [0.0, 0.05, 0.0]}, "fix": ["uz"]},
+                     {"region": {"point": [0.0, 0.0, 0.05]}, "fix": ["uy"]}]
+    doc = {"name": "near-regular", "dim": dim, "seed": 1,
+           "geometry": {"box": box, **({"thickness": 0.1} if dim == 2 else {})},
+           "lattice": {"cells": cells, "randomness": randomness},
+           "concrete": {"E_b": 40e9, "alpha": 0.85, "eps_cr": 1.2e-4, "theta_cr": 8e-4},
+           "support": supports, "load": [{"region": "x_max", "displacement": {"ux": 1e-5}}],
+           "analysis": {"max_events": 300},
+           "output": {"every": 50, "vtu": False, "render": False}}
+    return doc
+
+
+@pytest.mark.parametrize("dim, randomness, stops", [
+    (2, 2e-6, ("displacement_limit",)),      # a downdate loses definiteness: refactorized
+    (3, 1e-9, ("ill_conditioned",))],        # K itself is not, afresh: a stop with its summary
+    ids=["2D-refactorized", "3D-stopped"])
+def test_a_nearly_regular_lattice_reaches_its_hand_peak(tmp_path, dim, randomness, stops):
+    """Randomness near 0 leaves sliver facets between diagonal neighbours, their beams many
+    decades weaker than the rest: a downdate whose pivot goes non-positive in round-off is
+    refactorized (the run goes on), and a matrix that is not positive definite afresh either
+    stops the run as ill_conditioned, with its summary and the events before it; the peak is
+    the hand value either way."""
+    summary = run_scene(scene(_near_regular(dim, randomness)), tmp_path / "o")
+    hand = 48e3 if dim == 2 else 12e3
+    assert summary["stop_reason"] in stops, summary["stop_reason"]
+    assert summary["peak_force"] == pytest.approx(hand, rel=1e-5)
+    assert summary["events"] == len(io.read_curve(tmp_path / "o" / "curve.csv")) > 5
+    assert json.loads((tmp_path / "o" / "summary.json").read_text())["events"] == summary["events"]
+
+
+def test_a_refactorization_after_a_failed_downdate_resumes_bitwise(tmp_path, monkeypatch):
+    """A downdate that reports its pivot non-positive (here one made to, at the 6th update)
+    is followed by a fresh factorization logged after the break: a run stopped after it and
+    resumed (where no downdate fails) equals the run never stopped, to the byte."""
+    from tdem import solver
+    original = solver.Factor.downdate
+    calls = []
+
+    def failing(self, rows, c, delta=None):
+        original(self, rows, c, delta)                 # the change made, then the pivot fails
+        calls.append(1)
+        if len(calls) == 6:
+            raise solver.NotPositiveDefinite("a pivot went non-positive (made to)")
+    data = small_plate()
+    monkeypatch.setattr(solver.Factor, "downdate", failing)
+    full = run_scene(scene(data), tmp_path / "full")
+    assert full["refactorizations"] >= 1 and len(calls) > 6
+    calls.clear()
+    run_scene(scene(data), tmp_path / "part", max_events=10)
+    monkeypatch.setattr(solver.Factor, "downdate", original)
+    run_scene(scene(data), tmp_path / "part", resume=True)
+    same_run(tmp_path / "part", tmp_path / "full")
