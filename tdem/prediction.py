@@ -57,6 +57,16 @@ _NO_BEAMS.flags.writeable = False
 _BROKEN = int(BROKEN)                       # plain ints: numpy takes them without the enum's lookups
 
 
+def residual_weights(model: Model, nd: int) -> np.ndarray:
+    """(N nd,) squared weights of the drift monitor's norm: 1 on translations, 1 / L^2 on
+    rotations, L the mean beam length (a moment over L is a force)."""
+    lengths = model.lattice.beam_length
+    scale = float(np.mean(lengths)) if len(lengths) else 1.0
+    per = np.ones(nd)
+    per[model.dim:] = 1.0 / (scale * scale)
+    return np.tile(per, model.lattice.particle_count)
+
+
 def _norm(x: np.ndarray) -> float:
     """2-norm without BLAS (a threaded ddot contends with Taichi's threads on the hot path) and
     without a temporary array."""
@@ -217,8 +227,12 @@ class Predictor:
         self._axial: dict[int, np.ndarray] = {}      # downdate_axial's unit vectors, by beam
         self._incidences: list | None = None          # side's, made at its first call
         self._free32 = dofmap.free.astype(np.int32)         # where the solve writes into u
-        self._free_mask = np.zeros(dofmap.pattern.size)     # 1.0 on the free dofs
-        self._free_mask[dofmap.free] = 1.0
+        # the drift monitor's weights (squared) on f = K u: 1 on the free translations, 1 / L^2 on
+        # the free rotations (L the mean beam length: moments over L are forces, so the residual
+        # has one unit and does not change with the specimen's size), 0 on the imposed dofs
+        self._free_mask = np.zeros(dofmap.pattern.size)
+        self._free_mask[dofmap.free] = residual_weights(model, dofmap.nd)[dofmap.free]
+        self._rhs_weights = self._free_mask[dofmap.free].copy()      # the same on the rhs (F,)
         k_free = assemble(model, ke=self.ke)[dofmap.free]     # the free rows, taken once
         self._k_fc = k_free[:, dofmap.fixed]
         k_ff = k_free[:, dofmap.free]
@@ -401,13 +415,15 @@ class Predictor:
         factor, version, norm = self._rhs_norm
         if factor is not self.factor or version != self.factor.rhs_version or \
                 not self.factor.tracks(self.state.rhs):
-            norm = _norm(self.state.rhs) or 1.0        # the rhs changed since the last residual
+            rhs = self.state.rhs                       # the rhs changed since the last residual
+            norm = math.sqrt(c_einsum("i,i,i", rhs, rhs, self._rhs_weights)) or 1.0
             if self.factor.tracks(self.state.rhs):
                 self._rhs_norm = (self.factor, self.factor.rhs_version, norm)
         f = forces.ravel()
         if self.fragments.has_pin_forces():
             u_free = u.ravel()[self.dofmap.free]
-            return _norm(f[self.dofmap.free] + self.fragments.pin_forces(u_free)) / norm
+            r = f[self.dofmap.free] + self.fragments.pin_forces(u_free)
+            return math.sqrt(c_einsum("i,i,i", r, r, self._rhs_weights)) / norm
         return math.sqrt(c_einsum("i,i,i", f, f, self._free_mask)) / norm
 
     def tracked_factor(self) -> Factor:

@@ -878,3 +878,39 @@ def test_a_refactorization_after_a_failed_downdate_resumes_bitwise(tmp_path, mon
     monkeypatch.setattr(solver.Factor, "downdate", original)
     run_scene(scene(data), tmp_path / "part", resume=True)
     same_run(tmp_path / "part", tmp_path / "full")
+
+
+# ---- 21. the drift monitor at any size
+def _tiny_plate(every: int = 0) -> dict:
+    """A 0.1 mm plate of 40 x 40 cells (beams of 2.5 um) pulled along x, 60 events."""
+    size = 1e-4
+    return {"name": "tiny", "dim": 2, "seed": 1,
+            "geometry": {"box": [size, size], "thickness": size},
+            "lattice": {"cells": [40, 40], "randomness": 1.0},
+            "concrete": {"E_b": 40e9, "alpha": 0.85, "eps_cr": 1.2e-4, "theta_cr": 8e-4},
+            "support": [{"region": "x_min", "fix": ["ux"]},
+                        {"region": {"point": [0.0, 0.0]}, "fix": ["uy"]}],
+            "load": [{"region": "x_max", "displacement": {"ux": size * 1e-5}}],
+            "analysis": {"max_events": 60, "refactor_every": every},
+            "output": {"every": 100, "vtu": False, "render": False}}
+
+
+def test_the_drift_monitor_sees_a_small_specimens_moments(tmp_path, monkeypatch):
+    """The residual weighs the moments by 1 / the mean beam length: on a 0.1 mm plate the
+    downdated run refactorizes where it drifts and its load factors stay within 1e-6 of a run
+    refactorized at every event. With unweighted moments (the forces' units mixed with N m of
+    beams 2.5 um long) the same run saw no drift and its load factors moved by 2.6 %."""
+    from tdem import prediction
+
+    def load_factors(name, **kw):
+        run_scene(scene(_tiny_plate(**kw)), tmp_path / name)
+        return io.read_curve(tmp_path / name / "curve.csv")
+    ref = load_factors("every-event", every=1)
+    got = load_factors("monitored")
+    assert np.array_equal(got[:, 4], ref[:, 4])                     # the same beams, in order
+    assert np.max(np.abs(got[:, 1] - ref[:, 1]) / ref[:, 1]) < 1e-6
+    monkeypatch.setattr(prediction, "residual_weights",
+                        lambda model, nd: np.ones(model.lattice.particle_count * nd))
+    old = load_factors("unweighted")
+    n = min(len(old), len(ref))
+    assert np.max(np.abs(old[:n, 1] - ref[:n, 1]) / ref[:n, 1]) > 1e-3
