@@ -18,14 +18,22 @@ CURVE_HEADER = "event,load_factor,displacement,force,beam"
 
 def atomic_write(path: Path, data: bytes | str) -> None:
     """Write a file through a temporary file in the same folder, then rename it."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = _temporary(path)
-    try:
+    def fill(fd: int, tmp: str) -> None:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data.encode() if isinstance(data, str) else data)
             fh.flush()
             os.fsync(fh.fileno())
+    _through_temporary(Path(path), fill)
+
+
+def _through_temporary(path: Path, fill) -> None:
+    """``fill(fd, tmp)`` writes (and syncs) a temporary file beside ``path`` (its descriptor
+    open, which fill closes), then the file replaces ``path``; on any failure the temporary
+    file goes and an OSError names ``path``."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = _temporary(path)
+    try:
+        fill(fd, tmp)
         os.replace(tmp, path)
     except BaseException as exc:
         if os.path.exists(tmp):
@@ -169,23 +177,15 @@ def write_vtu_cracks(path: Path, lat, beams: np.ndarray, opening: np.ndarray,
 def _write_mesh(path: Path, mesh) -> None:
     """A VTU file written as atomic_write writes: a temporary file beside it (removed on any
     failure, and recognised as tdem's after a kill), synced, then renamed."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = _temporary(path)
-    os.close(fd)
-    try:
+    def fill(fd: int, tmp: str) -> None:
+        os.close(fd)                            # meshio writes the file by its name
         mesh.write(tmp, file_format="vtu")
         fd = os.open(tmp, os.O_RDONLY)
         try:
             os.fsync(fd)
         finally:
             os.close(fd)
-        os.replace(tmp, path)
-    except BaseException as exc:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        _name_the_file(exc, path)
-        raise
+    _through_temporary(Path(path), fill)
 
 
 def write_pvd(path: Path, entries: list[tuple[float, int, str]]) -> None:
