@@ -13,6 +13,7 @@ import shlex
 import signal
 import stat
 import sys
+import threading
 import time
 from importlib import resources
 from pathlib import Path
@@ -310,7 +311,8 @@ def _sweep(args) -> int:
     if args.out == "":
         raise TdemError("command line", "-o", "must name a folder", args.out)
     out = Path(args.out) if args.out is not None else Path("out") / f"{load_scene(args.scene).name}-sweep"
-    previous = signal.signal(signal.SIGTERM, _terminated)
+    main_thread = threading.current_thread() is threading.main_thread()   # signals: only there
+    previous = signal.signal(signal.SIGTERM, _terminated) if main_thread else None
     try:
         res = run_sweep(args.scene, seeds, out, workers=args.workers, scheduler=args.scheduler,
                         arch=args.arch)
@@ -320,7 +322,8 @@ def _sweep(args) -> int:
         sys.stderr.write("error: interrupted; rerun the same command to resume\n")
         return 130
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        if main_thread:
+            signal.signal(signal.SIGTERM, previous)
     if res.refused:                    # every seed refused for bad input: the first one's line
         sys.stderr.write(f"error: {res.failed[min(res.failed)]}\n")
         return 2
