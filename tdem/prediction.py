@@ -286,9 +286,12 @@ class Predictor:
         for c in range(count):
             parts = np.flatnonzero(labels == c)
             if self._free_modes(parts, self._constrained(parts)):
+                why = (f": the lattice falls into {count} pieces (a part of the solid thinner "
+                       "than a cell, which more cells resolve, or a separate solid)"
+                       if count > 1 else "")
                 raise TdemError(self.file, "support", "a part of the lattice is not held against "
-                                "rigid motion by the supports and loads (isolated particles, a "
-                                "separate solid?)", f"{len(parts)} particles")
+                                f"rigid motion by the supports and loads{why}",
+                                f"{len(parts)} particles")
         return labels
 
     def _free_modes(self, parts: np.ndarray, held: np.ndarray | None = None) -> int:

@@ -706,7 +706,7 @@ def test_exe_separate_solid_held_by_the_load_only(meshes, tmp_path):
     out = tmp_path / "out"
     rc, stdout, stderr = run_tdem(["run", scene, "-o", out])
     line = check_error(rc, stdout, stderr, file=scene, key="support", values=["particles"])
-    assert "rigid motion" in line
+    assert "rigid motion" in line and "the lattice falls into 2 pieces" in line, line
     assert not out.exists()
 
 
