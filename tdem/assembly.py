@@ -80,6 +80,10 @@ def scene_dofmap(scene, lat) -> DofMap:
     for ld in scene.loads:
         parts = region_particles(ld.region, lat.points, lat.cell_index)
         _nonempty(scene, ld.region, parts)
+        if len(parts) == lat.particle_count:
+            raise TdemError(scene.path, ld.region.key, "selects every particle: the imposed "
+                            "displacement moves the specimen as a rigid body and strains no "
+                            "beam (load a face or a box)", ld.region.describe())
         cons += [(parts, names.index(k), v, ld.region.key.rsplit(".", 1)[0])
                  for k, v in ld.displacement]
     return make_dofmap(len(names), lat.particle_count, cons, str(scene.path))

@@ -698,6 +698,16 @@ def test_exe_mesh_not_a_watertight_solid(meshes, tmp_path, mesh):
     assert not out.exists()
 
 
+def test_a_load_on_every_particle_is_refused(tdem_main, tmp_path):
+    """A load region that holds the whole lattice moves it as a rigid body: refused (exit 2,
+    naming the region), not reported as supports that barely hold the specimen."""
+    doc = scene_doc(setv("load[0].region", {"box": [[-1.0, -1.0], [1.0, 1.0]]}))
+    scene = write_scene(tmp_path, doc)
+    rc, stdout, stderr = run_tdem(["run", scene, "-o", tmp_path / "out"])
+    line = check_error(rc, stdout, stderr, file=scene, key="load[0].region")
+    assert "selects every particle" in line and not (tmp_path / "out").exists()
+
+
 def test_exe_separate_solid_held_by_the_load_only(meshes, tmp_path):
     """Two solids in one mesh: the supports hold the first, the load (ux on x_max) the second,
     which can still move sideways: a rigid-body mode, refused before any solve."""
