@@ -67,12 +67,6 @@ def residual_weights(model: Model, nd: int) -> np.ndarray:
     return np.tile(per, model.lattice.particle_count)
 
 
-def _norm(x: np.ndarray) -> float:
-    """2-norm without BLAS (a threaded ddot contends with Taichi's threads on the hot path) and
-    without a temporary array."""
-    return math.sqrt(c_einsum("i,i", x, x))
-
-
 class EventState:
     """Everything an event changes, in one object passed explicitly: beam states (B,), pinned
     particles and component labels (N,), the free right-hand side (F,), the live components,
@@ -418,16 +412,20 @@ class Predictor:
         factor, version, norm = self._rhs_norm
         if factor is not self.factor or version != self.factor.rhs_version or \
                 not self.factor.tracks(self.state.rhs):
-            rhs = self.state.rhs                       # the rhs changed since the last residual
-            norm = math.sqrt(c_einsum("i,i,i", rhs, rhs, self._rhs_weights)) or 1.0
+            norm = self.free_norm(self.state.rhs) or 1.0     # the rhs changed since the last one
             if self.factor.tracks(self.state.rhs):
                 self._rhs_norm = (self.factor, self.factor.rhs_version, norm)
         f = forces.ravel()
         if self.fragments.has_pin_forces():
             u_free = u.ravel()[self.dofmap.free]
-            r = f[self.dofmap.free] + self.fragments.pin_forces(u_free)
-            return math.sqrt(c_einsum("i,i,i", r, r, self._rhs_weights)) / norm
+            return self.free_norm(f[self.dofmap.free] + self.fragments.pin_forces(u_free)) / norm
         return math.sqrt(c_einsum("i,i,i", f, f, self._free_mask)) / norm
+
+    def free_norm(self, x: np.ndarray) -> float:
+        """The drift monitor's norm of a vector on the free dofs (F,): moments over the mean beam
+        length (residual_weights); without BLAS (a threaded ddot contends with Taichi's threads
+        on the hot path) and without a temporary array."""
+        return math.sqrt(c_einsum("i,i,i", x, x, self._rhs_weights))
 
     def tracked_factor(self) -> Factor:
         """The factor, tracking the state's rhs array (again, if that array was replaced), with

@@ -141,7 +141,7 @@ def test_the_kept_switch_strains_and_rhs_norm_are_those_computed_afresh():
     |rhs| while the factor's rhs_version stays: after every event both equal, bitwise, what a
     fresh computation over every beam gives (the bar's end beam has an imposed dof, so its
     secant steps change the rhs too)."""
-    from tdem.prediction import Predictor, _norm
+    from tdem.prediction import Predictor
     pipe = prepare(scene(bar()))
     pred = Predictor(pipe.model, pipe.dofmap)
     law = pred.law("steel")
@@ -153,7 +153,7 @@ def test_the_kept_switch_strains_and_rhs_norm_are_those_computed_afresh():
         pred.solve()                                   # a residual on the state after the step
         factor, version, norm = pred._rhs_norm
         assert factor is pred.factor and version == pred.factor.rhs_version
-        assert norm == _norm(pred.state.rhs)
+        assert norm == pred.free_norm(pred.state.rhs)
         versions.add(version)
     assert len(versions) > 1                           # the rhs did change along the way
     assert pred.state.yield_stage.sum() == 30
