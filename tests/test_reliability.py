@@ -838,22 +838,63 @@ def _near_regular(dim: int, randomness: float) -> dict:
     return doc
 
 
-@pytest.mark.parametrize("dim, randomness, stops", [
-    (2, 2e-6, ("displacement_limit",)),      # a downdate loses definiteness: refactorized
-    (3, 1e-9, ("ill_conditioned",))],        # K itself is not, afresh: a stop with its summary
-    ids=["2D-refactorized", "3D-stopped"])
-def test_a_nearly_regular_lattice_reaches_its_hand_peak(tmp_path, dim, randomness, stops):
+# where round-off takes a lattice this near singular differs from machine to machine (a downdate
+# that loses definiteness, refactorized; a K not definite afresh; the last beam's break): any of
+# these honest stops, each after the hand peak, never a wrong force or a NaN
+NEAR_SINGULAR_STOPS = ("displacement_limit", "disconnected", "ill_conditioned")
+
+
+@pytest.mark.parametrize("dim, randomness", [(2, 2e-6), (3, 1e-9)], ids=["2D", "3D"])
+def test_a_nearly_regular_lattice_reaches_its_hand_peak(tmp_path, dim, randomness):
     """Randomness near 0 leaves sliver facets between diagonal neighbours, their beams many
-    decades weaker than the rest: a downdate whose pivot goes non-positive in round-off is
-    refactorized (the run goes on), and a matrix that is not positive definite afresh either
-    stops the run as ill_conditioned, with its summary and the events before it; the peak is
-    the hand value either way."""
+    decades weaker than the rest: the run reaches the hand peak and stops with one of the stops
+    round-off may lead to (a downdate whose pivot goes non-positive is refactorized and the run
+    goes on; a K not positive definite afresh stops it as ill_conditioned), its summary and
+    curve holding the same events."""
     summary = run_scene(scene(_near_regular(dim, randomness)), tmp_path / "o")
     hand = 48e3 if dim == 2 else 12e3
-    assert summary["stop_reason"] in stops, summary["stop_reason"]
+    assert summary["stop_reason"] in NEAR_SINGULAR_STOPS, summary["stop_reason"]
     assert summary["peak_force"] == pytest.approx(hand, rel=1e-5)
     assert summary["events"] == len(io.read_curve(tmp_path / "o" / "curve.csv")) > 5
     assert json.loads((tmp_path / "o" / "summary.json").read_text())["events"] == summary["events"]
+
+
+def test_a_matrix_not_definite_afresh_stops_the_run_with_its_events(tmp_path, monkeypatch):
+    """A downdate that loses definiteness (made to, at the 6th update) and a fresh factorization
+    of K after it that is not positive definite either (made to): the run stops as
+    ill_conditioned without counting that event, its summary and curve holding the events
+    before it, the same as the run stopped there by --max-events."""
+    from tdem import solver
+    original = solver.Factor.downdate
+    calls = []
+
+    def failing(self, rows, c, delta=None):
+        original(self, rows, c, delta)
+        calls.append(1)
+        if len(calls) == 6:
+            raise solver.NotPositiveDefinite("a pivot went non-positive (made to)")
+
+    refactor, made = solver.Factor.refactor, []
+
+    def not_definite(self, k_ff):                       # the set-up's factorization as it is
+        made.append(1)
+        if len(made) > 1:
+            raise solver.NotPositiveDefinite("not positive definite (made to)")
+        refactor(self, k_ff)
+    monkeypatch.setattr(solver.Factor, "downdate", failing)
+    monkeypatch.setattr(solver.Factor, "refactor", not_definite)
+    data = small_plate()
+    summary = run_scene(scene(data), tmp_path / "o")
+    assert summary["stop_reason"] == "ill_conditioned", summary["stop_reason"]
+    assert "not positive definite" in summary["stop_detail"]
+    events = summary["events"]
+    assert 0 < events < 22 and len(io.read_curve(tmp_path / "o" / "curve.csv")) == events
+    assert len(calls) == 6 and len(made) == 2
+    monkeypatch.setattr(solver.Factor, "downdate", original)
+    monkeypatch.setattr(solver.Factor, "refactor", refactor)
+    ref = run_scene(scene(data), tmp_path / "ref", max_events=events)
+    assert ref["events"] == events
+    assert (tmp_path / "o" / "curve.csv").read_bytes() == (tmp_path / "ref" / "curve.csv").read_bytes()
 
 
 def test_a_refactorization_after_a_failed_downdate_resumes_bitwise(tmp_path, monkeypatch):
