@@ -59,6 +59,11 @@ def test_machine_lines():
         "0.2); Python 3.11.7, numpy 2.2.6, scipy 1.15.3, taichi ?, scikit-sparse ?; thread counts "
         "at defaults.")
     assert report.cpu_line(info) == "CPU X, 4 logical cores, Linux 6.1, Python 3.11.7"
+    info["cpu_id"] = report.cpu_id({"CPU family": "25", "Model": "17", "Stepping": "1",
+                                     "Flags": "fpu sse4_2 avx2 fma avx512f avx512bw"})
+    assert info["cpu_id"] == "family 25 model 17 stepping 1, avx512"
+    assert report.cpu_line(info).startswith("CPU X (family 25 model 17 stepping 1, avx512), 4 ")
+    assert report.cpu_id({"Flags": "sse4_2 avx2"}) == "avx2" and report.cpu_id({}) == ""
     m = report.machine()
     assert m["cpus"] >= 1 and set(m["versions"]) >= {"python", "numpy", "scipy"}
 

@@ -59,11 +59,25 @@ def git_state(root: Path) -> tuple[str, str]:
         return "?", ""
 
 
+def cpu_id(fields: dict) -> str:
+    """"family F model M stepping S, SIMD" from ``lscpu``'s fields: which generation a CPU whose
+    model name is only its brand ("AMD EPYC") is, and its widest vector extension (an AVX-512
+    and an AVX2 machine run other code paths, with other timings and other last bits); "" where
+    lscpu gives none of them."""
+    gen = " ".join(f"{name} {fields[key]}" for key, name in
+                   (("CPU family", "family"), ("Model", "model"), ("Stepping", "stepping"))
+                   if fields.get(key))
+    flags = set(fields.get("Flags", "").split())
+    simd = next((x for x in ("avx512f", "avx2", "sse4_2") if x in flags), "")
+    return ", ".join(x for x in (gen, simd.replace("avx512f", "avx512")) if x)
+
+
 def machine(root: Path | None = None) -> dict:
-    """What the numbers were measured on: CPU model and count, memory, load, versions, thread
-    settings, kernel release, date, and (with ``root``) the git commit of that checkout."""
+    """What the numbers were measured on: CPU model, generation and count, memory, load,
+    versions, thread settings, kernel release, date, and (with ``root``) the git commit of that
+    checkout."""
     f = _lscpu()
-    info = {"model": f.get("Model name", platform.processor() or "unknown"),
+    info = {"model": f.get("Model name", platform.processor() or "unknown"), "cpu_id": cpu_id(f),
             "cpus": int(f.get("CPU(s)", os.cpu_count() or 0)),
             "threads_per_core": f.get("Thread(s) per core", "?"), "memory_gib": _memory_gib(),
             "loadavg_start": list(os.getloadavg()), "versions": versions(),
@@ -77,8 +91,13 @@ def machine(root: Path | None = None) -> dict:
 
 def cpu_line(info: dict) -> str:
     """"model, N logical cores, Linux release, Python version" of a :func:`machine` dict."""
-    return (f"{info['model']}, {info['cpus']} logical cores, Linux {info['release']}, "
+    return (f"{_model(info)}, {info['cpus']} logical cores, Linux {info['release']}, "
             f"Python {info['versions']['python']}")
+
+
+def _model(info: dict) -> str:
+    """The CPU's model name, with its generation and SIMD in brackets where known."""
+    return f"{info['model']} ({info['cpu_id']})" if info.get("cpu_id") else info["model"]
 
 
 def machine_line(info: dict) -> str:
@@ -86,7 +105,7 @@ def machine_line(info: dict) -> str:
     v = info["versions"]
     load = ", ".join(f"{x:.1f}" for x in info["loadavg_start"])
     env = ", ".join(f"{k}={x}" for k, x in info["threads_env"].items()) or "thread counts at defaults"
-    return (f"Machine: {info['model']}, {info['cpus']} cores, {info.get('memory_gib')} GiB, shared "
+    return (f"Machine: {_model(info)}, {info['cpus']} cores, {info.get('memory_gib')} GiB, shared "
             f"with other jobs (load average at start {load}); Python {v['python']}, numpy "
             f"{v['numpy']}, scipy {v['scipy']}, taichi {v.get('taichi', '?')}, scikit-sparse "
             f"{v.get('sksparse', '?')}; {env}.")
