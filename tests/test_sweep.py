@@ -202,8 +202,11 @@ def test_ctrl_c_prints_one_line_and_the_rerun_resumes(swept, cluster, sig, statu
     out = tmp / f"signal-{int(sig)}"
     cmd = [sys.executable, "-m", "tdem.cli", "sweep", str(scene), "--seeds", "1-3",
            "--workers", "2", "-o", str(out)]
+    # SIGINT at its default in the child as a terminal's foreground job has it, whatever this
+    # process inherited (a shell starts a background job with SIGINT ignored, and so its children)
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                            env=os.environ | {"CI": "1"}, start_new_session=True)
+                            env=os.environ | {"CI": "1"}, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     _wait_for_checkpoint(proc, out)
     os.killpg(proc.pid, sig)
     _, err = proc.communicate(timeout=120)
