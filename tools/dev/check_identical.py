@@ -10,10 +10,11 @@ physical fields of summary.json (timings dropped).
 The manifest holds those digests for the code as it is. A change meant to keep every output
 leaves them all equal; a change meant to alter some output is checked difference by difference
 (``--keep`` a tree of outputs before and after it, ``--diff`` them) and then rewrites the
-manifest with ``--write``. The digests are one machine's: the manifest records its CPU and its
-OpenBLAS kernel path (``OPENBLAS_CORETYPE``), and on another the last bits differ within the
-bands of docs/reliability.md, so there two code versions are compared with ``--keep`` and
-``--diff`` instead.
+manifest with ``--write``. The digests are one machine's: the manifest records its CPU (model
+name, generation and widest SIMD: two "AMD EPYC" machines may be two generations) and its OpenBLAS
+kernel path (``OPENBLAS_CORETYPE``), and on another the last bits differ within the bands of
+docs/reliability.md, so there two code versions are compared with ``--keep`` and ``--diff``
+instead.
 
     python tools/dev/check_identical.py --write     # make tools/dev/identical_manifest.json
     python tools/dev/check_identical.py             # compare; exit 1 and list what differs
@@ -130,7 +131,8 @@ def main() -> int:
         for q in paths:
             new[q.stem] = run_one(q, args.max_events, args.keep or Path(tmp))
             print(f"ran {q.relative_to(ROOT)}", flush=True)
-    cpu = machine()["model"]
+    info = machine()
+    cpu = f"{info['model']} ({info['cpu_id']})" if info["cpu_id"] else info["model"]
     if args.write:
         MANIFEST.write_text(json.dumps({"max_events": args.max_events, "cpu": cpu,
                                         "openblas_coretype": os.environ.get("OPENBLAS_CORETYPE"),
