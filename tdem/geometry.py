@@ -240,8 +240,59 @@ def load_mesh(scene_path: Path, mesh_path: Path):
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
         raise TdemError(scene_path, key, "not a triangle mesh", str(mesh_path))
     if not mesh.is_watertight or mesh.volume <= 0:
-        raise TdemError(scene_path, key, "not a watertight solid", str(mesh_path))
+        raise TdemError(scene_path, key, f"not a watertight solid{_open_edges(mesh)}", str(mesh_path))
+    pair = overlapping_bodies(mesh)
+    if pair is not None:
+        raise TdemError(scene_path, key, f"two of its {pair[2]} closed surfaces overlap or touch "
+                        "(parts put together without a union): a solid's material must lie inside "
+                        "one surface; unite the parts (a boolean union in the CAD tool, Blender or "
+                        "MeshLab)", str(mesh_path))
     return mesh
+
+
+def _open_edges(mesh) -> str:
+    """What makes a surface not closed, for the error: edges of one face (holes) or of more
+    than two (parts touching along a face or an edge); "" where neither (a negative volume)."""
+    _, count = np.unique(mesh.edges_sorted, axis=0, return_counts=True)
+    if (count > 2).any():
+        return (f": {int((count > 2).sum())} of its edges belong to more than two faces (parts "
+                "touching along a face or an edge, put together without a union: unite them)")
+    if (count == 1).any():
+        return f": {int((count == 1).sum())} of its edges belong to one face only (holes)"
+    return ""
+
+
+BODY_POINTS = 2000       # points of a closed surface tested against another (at most)
+TOUCH_TOL = 1e-9         # closer than this fraction of the mesh's size: touching
+
+
+def overlapping_bodies(mesh) -> tuple[int, int, int] | None:
+    """(i, j, count) of the first two closed surfaces of the mesh that enclose material
+    (positive volume; a cavity's surface, inward, is not one) where one has a vertex or a face
+    centre inside the other or on it, with the number of closed surfaces; None where they are
+    apart. Parts put together as one file without a union make such a mesh: it is watertight
+    and its volume is positive, but the material between overlapping surfaces is inside twice
+    and the lattice, cut at every surface, is cut inside the material. At most BODY_POINTS
+    points of a surface are tested (spread over its vertices and faces)."""
+    bodies = mesh.split(only_watertight=False)
+    if len(bodies) < 2:
+        return None
+    solid = [b for b in bodies if b.volume > 0]
+    tol = TOUCH_TOL * float(np.linalg.norm(mesh.extents))
+    for i, a in enumerate(solid):
+        pts = np.vstack([a.vertices, a.triangles_center])
+        pts = pts[np.linspace(0, len(pts) - 1, min(len(pts), BODY_POINTS)).astype(int)]
+        for j, b in enumerate(solid):
+            if j == i:
+                continue
+            lo, hi = b.bounds
+            near = pts[np.all((pts >= lo - tol) & (pts <= hi + tol), axis=1)]
+            if not len(near):
+                continue
+            inside = b.contains(near)
+            if inside.any() or (b.nearest.on_surface(near)[1] <= tol).any():
+                return min(i, j), max(i, j), len(bodies)
+    return None
 
 
 def _mesh_bounds(mesh):

@@ -670,6 +670,14 @@ def meshes(tmp_path_factory):
     second = box.copy()
     second.apply_translation([0.3, 0.0, 0.0])
     trimesh.util.concatenate([box, second]).export(folder / "two.stl")   # two solids, 0.1 m apart
+    for name, shift in (("overlapping", 0.1), ("touching", 0.2)):   # parts without a union
+        part = box.copy()
+        part.apply_translation([shift, 0.0, 0.0])
+        trimesh.util.concatenate([box, part]).export(folder / f"{name}.stl")
+    cavity = trimesh.creation.box(extents=[0.1, 0.04, 0.04])
+    cavity.apply_translation([0.1, 0.05, 0.05])
+    cavity.invert()                                                      # inward: a void
+    trimesh.util.concatenate([box, cavity]).export(folder / "hollow.stl")
     huge = box.copy()
     huge.apply_scale(1e6)
     huge.export(folder / "huge.stl")                                     # 200 km long
@@ -696,6 +704,32 @@ def test_exe_mesh_not_a_watertight_solid(meshes, tmp_path, mesh):
     rc, stdout, stderr = run_tdem(["run", scene, "-o", out])
     check_error(rc, stdout, stderr, file=scene, key="geometry.mesh", values=[mesh])
     assert not out.exists()
+
+
+@pytest.mark.parametrize("mesh", ["overlapping.stl", "touching.stl"])
+def test_exe_mesh_of_parts_without_a_union(meshes, tmp_path, mesh):
+    """Two boxes in one file, overlapping by half (watertight, with a positive volume) or
+    touching face to face (its edges there of four faces), but the lattice would be cut at the surfaces inside the material (the
+    overlapping pair ran with a peak 40 x below the bar's): refused, naming the file."""
+    scene = write_scene(meshes, scene_doc(as_3d_mesh(mesh)), f"scene_{tmp_path.name}.toml")
+    out = tmp_path / "out"
+    rc, stdout, stderr = run_tdem(["run", scene, "-o", out])
+    line = check_error(rc, stdout, stderr, file=scene, key="geometry.mesh", values=[mesh])
+    # touching faces share their vertices once the STL is read: edges of four faces
+    assert ("overlap or touch" if mesh == "overlapping.stl" else "more than two faces") in line
+    assert "without a union" in line and not out.exists()
+
+
+def test_mesh_bodies_apart_or_a_cavity_are_one_solid(meshes):
+    """Closed surfaces apart, or a cavity's inward surface inside a solid's, are no overlap."""
+    import trimesh
+    from tdem.geometry import overlapping_bodies
+    assert overlapping_bodies(trimesh.load(meshes / "two.stl")) is None
+    hollow = trimesh.load(meshes / "hollow.stl")
+    assert hollow.is_watertight and hollow.volume == pytest.approx(0.002 - 0.00016)
+    assert overlapping_bodies(hollow) is None
+    assert overlapping_bodies(trimesh.load(meshes / "closed.stl")) is None
+    assert overlapping_bodies(trimesh.load(meshes / "overlapping.stl")) == (0, 1, 2)
 
 
 def test_a_load_on_every_particle_is_refused(tdem_main, tmp_path):
