@@ -20,6 +20,7 @@ log = logging.getLogger(__name__)
 FACET_TOL = 1e-12          # facet measure below this fraction of the mean is no facet
 MERGE_FRACTION = 0.25      # snapped nuclei closer than this fraction of the cell size merge
 GAP_ROUNDS = 4             # rounds of nuclei added to link a bar's consecutive particles
+FILL_TOL = 0.1             # cells holding a solid's volume off by more than this: a warning
 QHULL_OPTIONS = "Qbb Qc Qz"    # Qhull options of the Voronoi diagram (scipy.spatial.Voronoi)
 
 
@@ -126,11 +127,33 @@ def build_lattice(spec: LatticeSpec, solid: Solid, bars: tuple = (), *, seed: in
         particle_bar = np.concatenate([particle_bar, new_bar])
         lat = tessellate(points, solid, h, thickness)
     lat = _with_arrays(lat, cell_index=cell_index, particle_bar=particle_bar)
+    if not solid.is_box:
+        check_fill(lat, solid, file)
     if chains:
         lat = classify_beams(bars, file, lat, chains)
         lat = add_steel_nodes(bars, lat, chains)
         lat = add_embedded_bars(bars, lat, float(np.min(h)))
     return lat
+
+
+def check_fill(lat: Lattice, solid: Solid, file: str | Path) -> float:
+    """The cells' volume over the solid's (a mesh's enclosed volume, an outline's area times the
+    thickness), logged as a warning beyond FILL_TOL either way. The cells of a lattice that
+    follows its solid hold its volume within a few per cent (the cells at a curved surface are
+    cut by its tangent planes); far more where parts of the solid are a few cells thick or
+    less (a cell there reaches past the surface), far less where a mesh is not one surface
+    around its material (its surface crosses itself or another part: the cells are cut at the
+    surfaces inside the material)."""
+    cells = float(lat.particle_volume.sum())
+    ratio = cells / (solid.volume * lat.thickness)      # thickness 1 in 3D
+    if abs(ratio - 1.0) > FILL_TOL:
+        key = "geometry.mesh" if solid.mesh is not None else "geometry.polygon"
+        log.warning("%s: %s: the lattice's cells hold %.3g x the solid's volume: the lattice does "
+                    "not follow the solid (parts of it a few cells thick or less%s); use smaller "
+                    "cells (lattice.cells)%s", file, key, ratio,
+                    ", or a surface that crosses itself or another part" if solid.mesh is not None
+                    else "", " or repair the mesh" if solid.mesh is not None else "")
+    return ratio
 
 
 def _chain_pairs(bar, chain: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

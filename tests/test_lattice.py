@@ -257,6 +257,32 @@ def test_a_curved_mesh_is_filled_by_its_cells(tmp_path):
     assert lat.particle_volume.sum() / cyl.volume == pytest.approx(1.0, abs=0.06)
 
 
+@pytest.mark.parametrize("cells, warned", [((12, 12, 4), False), ((4, 4, 2), True)])
+def test_cells_that_do_not_fill_the_solid_are_warned_of(tmp_path, caplog, cells, warned):
+    """A torus (radii 0.1 and 0.03 m) at 12 x 12 x 4 cells: its cells hold its volume to within
+    FILL_TOL (measured +7 %), no warning; at 4 x 4 x 2 cells, a tube one cell thick, they hold
+    2.7 times it: a warning naming the file, the key and the ratio."""
+    import logging
+    import trimesh
+    from helpers import bar3d, scene
+    from tdem.lattice import FILL_TOL
+    from tdem.run import prepare
+    torus = trimesh.creation.torus(0.1, 0.03)
+    torus.apply_translation(-torus.bounds[0])
+    torus.export(tmp_path / "torus.stl")
+    data = bar3d(cells) | {"seed": 1}
+    data["geometry"] = {"mesh": "torus.stl"}
+    data["support"] = [{"region": {"box": [[0.0, 0.0, 0.0], [0.05, 0.26, 0.06]]}, "fix": ["ux", "uy", "uz"]}]
+    data["load"] = [{"region": {"box": [[0.21, 0.0, 0.0], [0.26, 0.26, 0.06]]}, "displacement": {"ux": 1e-5}}]
+    with caplog.at_level(logging.WARNING, logger="tdem.lattice"):
+        lat = prepare(scene(data, str(tmp_path / "scene.toml"))).lattice
+    ratio = lat.particle_volume.sum() / torus.volume
+    lines = [r.getMessage() for r in caplog.records if "cells hold" in r.getMessage()]
+    assert (abs(ratio - 1) > FILL_TOL) == warned and len(lines) == int(warned)
+    if warned:
+        assert ratio > 2 and "scene.toml: geometry.mesh:" in lines[0] and f"{ratio:.3g} x" in lines[0]
+
+
 def test_no_beam_crosses_the_gap_of_a_non_convex_mesh(tmp_path):
     """Two watertight boxes 0.2 m apart in one mesh, [0, .4] and [.6, 1] x [0, .1] x [0, .1] at
     12 x 3 x 3 cells: the mirror images do not cut the Voronoi cells across the gap, and before
