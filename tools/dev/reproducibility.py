@@ -1,6 +1,7 @@
 """What agrees across thread settings and BLAS kernels: the shipped scenes run once per setting
 of what a user can vary on one machine, their headline physics against the default setting's.
-Writes the "bands" section of docs/reliability.md.
+Writes the "bands" section of docs/reliability.md, and keeps the default setting's rows of each
+CPU it has run on in docs/figures/reproducibility_machines.json: the section compares them too.
 
     .venv/bin/python tools/dev/reproducibility.py [--scenes default tie2d ...] [--settings ...]
 
@@ -40,6 +41,7 @@ SETTINGS = {
     "BLAS kernel native": {"OPENBLAS_CORETYPE": None, "OPENBLAS_L2_SIZE": None},
 }
 CRACK_SHARE = 0.1
+MACHINES = ROOT / "docs" / "figures" / "reproducibility_machines.json"   # default setting per CPU
 
 
 def scene_path(stem: str) -> Path:
@@ -163,8 +165,56 @@ def write_doc(results: dict, stems: list[str], wall: float, load0) -> None:
         "tie to round-off the event count moves; elsewhere the runs are the same event by event, "
         "their forces the same to round-off."
         + (f" Failed settings: {failed}." if failed else ""),
-        "", *by_setting, "", *by_scene])
+        "", *by_setting, "", *by_scene, "", *machines_text(record_machine(base, env_text, stems))])
     replace_section(ROOT / "docs" / "reliability.md", text, "bands")
+
+
+def machine_name() -> str:
+    """This CPU as the records name it: the model and, where known, its generation and SIMD."""
+    from tdem.studies.report import machine
+    info = machine()
+    return f"{info['model']} ({info['cpu_id']})" if info.get("cpu_id") else info["model"]
+
+
+def record_machine(base: dict, env_text: str, stems: list[str]) -> dict:
+    """MACHINES with this CPU's default setting (its rows of every scene of SCENES) put in or
+    replaced, written back; the records of the other CPUs as they were."""
+    records = json.loads(MACHINES.read_text()) if MACHINES.is_file() else {}
+    if sorted(stems) == sorted(SCENES):
+        records[machine_name()] = {"date": time.strftime("%Y-%m-%d"), "environment": env_text,
+                                   "rows": {s: base[s] for s in SCENES}}
+        MACHINES.write_text(json.dumps(records, indent=1, sort_keys=True) + "\n")
+    return records
+
+
+def machines_text(records: dict) -> list[str]:
+    """The default setting of every CPU recorded, scene by scene against the first recorded."""
+    names = sorted(records)
+    head = ["### Across machines", "",
+            f"The default setting of each CPU this tool has run on (its record in "
+            f"`{MACHINES.relative_to(ROOT)}`, replaced whenever the tool runs on that CPU again), "
+            "against the first CPU's."]
+    if len(names) < 2:
+        return head + ["", f"One CPU recorded so far ({', '.join(names) or 'none'}): each run of "
+                       "the tool on another adds its own."]
+    ref = records[names[0]]["rows"]
+    lines = head + [""] + [f"- {n}: {records[n]['date']}, {records[n]['environment']}" for n in names]
+    lines += ["", "| scene | CPU | events | peak force | vs the first | displacement at peak vs the first "
+              "| cracks >= 0.1 w_max | same stop |", "|---|---|---:|---:|---:|---:|---:|---|"]
+    worst_p = worst_d = 0.0
+    for stem in SCENES:
+        for n in names:
+            row = records[n]["rows"][stem]
+            dp, dd = rel(row["peak_force"], ref[stem]["peak_force"]), \
+                rel(row["displacement_at_peak"], ref[stem]["displacement_at_peak"])
+            if n != names[0]:
+                worst_p, worst_d = max(worst_p, dp), max(worst_d, dd)
+            lines.append(f"| {stem} | {n} | {row['events']} | {row['peak_force'] / 1e3:.6g} kN | "
+                         f"{'-' if n == names[0] else f'{100 * dp:.2g} %'} | "
+                         f"{'-' if n == names[0] else f'{100 * dd:.2g} %'} | {row.get('cracks')} | "
+                         f"{'yes' if row['stop_reason'] == ref[stem]['stop_reason'] else '**no**'} |")
+    return lines + ["", f"Across these CPUs the peak force differs by at most {100 * worst_p:.2g} % "
+                    f"and the displacement at the peak by at most {100 * worst_d:.2g} %."]
 
 
 def cached(path: Path) -> dict:
