@@ -279,19 +279,17 @@ def overlapping_bodies(mesh) -> tuple[int, int, int] | None:
         return None
     solid = [b for b in bodies if b.volume > 0]
     tol = TOUCH_TOL * float(np.linalg.norm(mesh.extents))
-    for i, a in enumerate(solid):
+    lo, hi = (np.array([b.bounds[k] for b in solid]) for k in (0, 1))
+    meet = np.all((lo[:, None] <= hi[None] + tol) & (lo[None] <= hi[:, None] + tol), axis=2)
+    for i, j in zip(*np.nonzero(meet)):          # each ordered pair whose bounding boxes meet
+        if i == j:
+            continue
+        a, b = solid[i], solid[j]
         pts = np.vstack([a.vertices, a.triangles_center])
         pts = pts[np.linspace(0, len(pts) - 1, min(len(pts), BODY_POINTS)).astype(int)]
-        for j, b in enumerate(solid):
-            if j == i:
-                continue
-            lo, hi = b.bounds
-            near = pts[np.all((pts >= lo - tol) & (pts <= hi + tol), axis=1)]
-            if not len(near):
-                continue
-            inside = b.contains(near)
-            if inside.any() or (b.nearest.on_surface(near)[1] <= tol).any():
-                return min(i, j), max(i, j), len(bodies)
+        near = pts[np.all((pts >= lo[j] - tol) & (pts <= hi[j] + tol), axis=1)]
+        if len(near) and (b.contains(near).any() or (b.nearest.on_surface(near)[1] <= tol).any()):
+            return int(min(i, j)), int(max(i, j)), len(bodies)
     return None
 
 
