@@ -91,10 +91,17 @@ def runs(tmp_path_factory):
     return get
 
 
+# the residuals of this case's solves, fresh or downdated, stay below this (round-off: about 1e-13)
+ROUND_OFF = 1e-12
+
+
 def check_stable(sc, r):
+    """No NaN; the residual under the tolerance or, where the tolerance is below round-off (3e-14:
+    each fresh factorization's residual becomes the floor, the latest one kept, so twice the last
+    floor does not bound an earlier residual), under round-off; the run to its displacement."""
     assert finite_run(r), "NaN or inf in curve.csv, summary or u1"
     s = r["summary"]
-    tol = max(sc.analysis.residual_tol, 2 * s["residual_floor"])
+    tol = max(sc.analysis.residual_tol, 2 * s["residual_floor"], ROUND_OFF)
     assert s["max_residual"] < tol, (s["max_residual"], tol)
     assert s["residual_floor"] < 1e-12
     assert s["broken_beams"] >= s["events"] > 0
