@@ -4,6 +4,7 @@ Kernels are built once per dimension (cached factories), take numpy arrays as nd
 no state. Thin wrappers below them check shapes and dtypes and allocate outputs.
 """
 
+import ctypes
 import functools
 import time
 from typing import NamedTuple
@@ -406,18 +407,38 @@ class _Launcher:
         self.compiled = self.prog.compile_kernel(self.prog.config(), self.prog.get_device_caps(),
                                                  self.kernel)
         self.types = tuple((a.dtype, a.ndim) for a in args)
+        # per argument, the last array seen there and its data address: most of an event's
+        # arrays (topology, sections, states) are the same objects launch after launch (an
+        # array's data never moves; held here, its address cannot pass to another array)
+        self._last: list = [(None, None)] * len(args)
 
     def fits(self, args: tuple) -> bool:
-        return impl.get_runtime().prog is self.prog and len(args) == len(self.types) and all(
-            isinstance(a, np.ndarray) and a.dtype == dt and a.ndim == nd and a.flags.c_contiguous
-            for a, (dt, nd) in zip(args, self.types))
+        if impl.get_runtime().prog is not self.prog or len(args) != len(self.types):
+            return False
+        last = self._last
+        return all((a is last[i][0] and a.ndim == nd) or (
+            isinstance(a, np.ndarray) and a.dtype == dt and a.ndim == nd and a.flags.c_contiguous)
+                   for i, (a, (dt, nd)) in enumerate(zip(args, self.types)))
 
     def __call__(self, args: tuple) -> None:
         ctx = self.kernel.make_launch_context()
+        last = self._last
         for i, a in enumerate(args):
-            ctx.set_arg_external_array_with_shape((i,), a.__array_interface__["data"][0], a.nbytes,
-                                                  a.shape, 0)
+            held, address = last[i]
+            if a is not held:
+                address = _address(a)
+                last[i] = (a, address)
+            ctx.set_arg_external_array_with_shape((i,), address, a.nbytes, a.shape, 0)
         self.prog.launch_kernel(self.compiled, ctx)
+
+
+def _address(a: np.ndarray) -> int:
+    """The address of an array's first byte: through the buffer protocol where the array is
+    writeable, C-contiguous and not empty (a third of ``__array_interface__``'s cost), else
+    from it."""
+    if a.flags.writeable and a.flags.c_contiguous and a.nbytes:
+        return ctypes.addressof(ctypes.c_char.from_buffer(a))
+    return a.__array_interface__["data"][0]
 
 
 _LAUNCHERS: dict = {}

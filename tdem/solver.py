@@ -38,6 +38,7 @@ SHIM = Path(__file__).with_name("_cholmod.so")
 # unset: the second thread where a core is free for it. The results are bitwise the same.
 SOLVER_THREADS_VAR = "TDEM_SOLVER_THREADS"
 BAD_ARG = -100                 # the shim refused an argument before CHOLMOD saw it
+SMALL_ROWS = 64                # an update of at most this many rows is checked without a sort
 NOT_POSDEF, DSMALL = 1, 2      # CHOLMOD's warnings
 STATUS = {-1: "method not installed", -2: "out of memory", -3: "integer overflow",
           -4: "invalid input", -5: "GPU problem", NOT_POSDEF: "matrix not positive definite",
@@ -116,6 +117,12 @@ def shim() -> ctypes.CDLL:
 
 
 def _ptr(a: np.ndarray) -> ctypes.c_void_p:
+    """The address of an array's first byte: through the buffer protocol where the array is
+    writeable, contiguous and not empty (about half of ``ndarray.ctypes``'s cost)."""
+    if a.flags.f_contiguous and not a.flags.c_contiguous:
+        a = a.T                             # the same first byte, C-contiguous
+    if a.flags.writeable and a.flags.c_contiguous and a.nbytes:
+        return ctypes.c_void_p(ctypes.addressof(ctypes.c_char.from_buffer(a)))
     return ctypes.c_void_p(a.ctypes.data)
 
 
@@ -356,8 +363,14 @@ class Factor:
         c = np.asarray(c, dtype=np.float64)
         if rows.ndim != 1 or c.ndim != 2 or c.shape[0] != len(rows):
             raise ValueError(f"update of rows {rows.shape} with C {c.shape}: C needs one row per row")
-        srt = np.sort(rows)
-        if len(rows) and (srt[0] < 0 or srt[-1] >= self.n or np.any(srt[1:] == srt[:-1])):
+        if len(rows) <= SMALL_ROWS:         # a beam's or a few beams' rows: a set, no sort
+            listed = rows.tolist()
+            bad = bool(listed) and (min(listed) < 0 or max(listed) >= self.n or
+                                    len(set(listed)) != len(listed))
+        else:
+            srt = np.sort(rows)
+            bad = srt[0] < 0 or srt[-1] >= self.n or bool((srt[1:] == srt[:-1]).any())
+        if bad:
             raise ValueError(f"update rows must be distinct and in [0, {self.n}), got {rows.tolist()}")
         if delta is not None:
             if self._rhs is None:

@@ -509,6 +509,41 @@ def test_event_kernel_fast_launch_is_taichis_own_call(model, serial, monkeypatch
     assert np.isfinite(fast.forces).all() and np.abs(fast.forces).max() > 0
 
 
+def test_the_launcher_follows_its_arrays_from_launch_to_launch(model):
+    """The launcher keeps the address of an argument array that comes again (the event's
+    state and section arrays): the values it reads are that array's at each launch, a new
+    array in the same place is read in its stead, and a read-only one too; each launch
+    bitwise Taichi's own call on the same arrays."""
+    from tdem import kernels
+    u = unit_field(model, 36)
+    bk = BeamKernels(model)
+    state = broken_mask(model, 0.1, 12)
+    bk.evaluate(u, state, False)                      # Taichi's own first call, then the launcher
+    kern = kernels.event_kernel(model.dim, bk.serial, False)
+    b = len(state)
+
+    def own(st, props):
+        res, out = np.full(3 * b + bk._nc + kernels.RES_TAIL, np.nan), np.full_like(u, np.nan)
+        res[-kernels.RES_TAIL] = 1e-12
+        kern(np.ascontiguousarray(u), bk.topo, props, st, res, bk._ends, out)
+        return out, res[:3 * b]
+
+    first = bk.evaluate(u, state, False)
+    state[np.flatnonzero(state == 0)[:b // 4]] = 1    # the same array, changed in place
+    again = bk.evaluate(u, state, False)
+    other = broken_mask(model, 0.3, 13)               # another array in its place
+    props = bk.props.copy()
+    props[:, model.dim + kernels.P_EA] *= 0.5
+    props.flags.writeable = False
+    third = bk.evaluate(u, other, False, props=props)
+    for ev, st, pr in ((again, state, bk.props), (third, other, props)):
+        out, res = own(st, pr)
+        assert np.array_equal(ev.forces, out)
+        assert np.array_equal(np.concatenate([ev.eps, ev.dth, ev.lam]), res)
+    assert not np.array_equal(first.forces, again.forces)
+    assert not np.array_equal(again.forces, third.forces)
+
+
 def test_launch_without_the_launchers_internals_is_taichis_call(model, monkeypatch):
     """Where the launcher cannot be built (another Taichi's internals), launch() keeps using
     Taichi's own call, with the same results."""

@@ -27,6 +27,28 @@ def spd(n: int = 30, seed: int = 0) -> sp.csc_matrix:
     return sp.csc_matrix(lap + sp.diags(rng.uniform(0.1, 1.0, n)))
 
 
+def test_an_update_of_many_rows_is_checked_and_applied_as_a_few():
+    """Updates of more rows than the set check takes (tdem.solver.SMALL_ROWS) go through the
+    sorted check: a repeated row or one out of range is refused before anything changes, and
+    a valid one, in any row order, matches the dense solve."""
+    from tdem.solver import SMALL_ROWS
+    n = 3 * SMALL_ROWS
+    rng = np.random.default_rng(4)
+    k = spd(n).toarray()
+    b = rng.normal(size=n)
+    f = Factor(sp.csc_matrix(k), rhs=b)
+    rows = rng.permutation(n)[: SMALL_ROWS + 8]
+    c = 0.2 * rng.normal(size=(len(rows), 3))
+    for bad in (np.r_[rows[:-1], rows[0]], np.r_[rows[:-1], n], np.r_[rows[:-1], -1]):
+        with pytest.raises(ValueError, match="distinct and in"):
+            f.update(bad, c)
+    assert f.updates == 0
+    f.update(rows, c)
+    k[np.ix_(rows, rows)] += c @ c.T
+    ref = np.linalg.solve(k, b)
+    assert np.linalg.norm(f.solution() - ref) / np.linalg.norm(ref) < 1e-12
+
+
 @pytest.mark.parametrize("method", Factor.METHODS)
 def test_fused_updates_match_a_dense_solve(method):
     """Rank 1-6 updates and downdates with rhs changes: solution() (back solve of the carried
@@ -128,6 +150,8 @@ def test_the_binding_refuses_misuse():
         f.downdate(np.array([0, n]), np.ones((2, 1)))
     with pytest.raises(ValueError, match="distinct and in"):
         f.update(np.array([3, 3]), np.ones((2, 1)))
+    with pytest.raises(ValueError, match="distinct and in"):
+        f.update(np.array([-1, 3]), np.ones((2, 1)))
     with pytest.raises(ValueError, match="one row per row"):
         f.update(np.array([1, 2]), np.ones((3, 1)))
     with pytest.raises(ValueError, match="tracked rhs"):
