@@ -380,7 +380,7 @@ def _client(workers: int | None, scheduler: str | None):
     k = workers or os.cpu_count() or 1
     with _quiet_distributed(), _environ_kept():
         with dask.config.set({"distributed.nanny.pre-spawn-environ": _spawn_environ(k)}), \
-                warnings.catch_warnings(), _workers_ignore_ctrl_c():
+                warnings.catch_warnings(), _workers_ignore_ctrl_c() as came:
             # its HTTP server moves to a free port when 8787 is taken (another sweep): no news
             warnings.filterwarnings("ignore", message="Port .* is already in use",
                                     category=UserWarning)
@@ -388,38 +388,60 @@ def _client(workers: int | None, scheduler: str | None):
                                    dashboard_address=None, silence_logs=logging.ERROR)
         with cluster, Client(cluster) as client:
             try:
+                came.release()          # a Ctrl-C while it started: the cluster closes under it
                 yield client
             except KeyboardInterrupt:   # the cluster closes under an interrupt: no news either
                 logging.getLogger("distributed").setLevel(logging.CRITICAL + 1)
                 raise
 
 
+class _Held(list):
+    """The signals that came while the cluster started, as (handler, its arguments)."""
+
+    def release(self) -> None:
+        """Handle them now, as this process would have when they came."""
+        held, self[:] = list(self), []
+        for handler, args in held:
+            handler(*args)
+
+
 @contextlib.contextmanager
-def _workers_ignore_ctrl_c() -> Iterator[None]:
-    """SIGINT ignored while the LocalCluster spawns its worker processes: they inherit it (and
-    Python keeps an ignored SIGINT ignored), so a Ctrl-C, which a terminal sends to the whole
-    process group, reaches only this process, which closes the cluster and exits 130; the
-    workers would each print tracebacks of their own. A SIGTERM that comes while the cluster
-    starts is held until it has started (dask, interrupted half way, printed tracebacks of its
-    own), then handled. Outside the main thread (no signals there) nothing changes."""
+def _workers_ignore_ctrl_c() -> Iterator[_Held]:
+    """SIGINT blocked in this thread while the LocalCluster spawns its worker processes: the
+    threads that start them are made here and take this thread's signal mask, and a process
+    keeps its mask across exec, so the workers never see a Ctrl-C (which a terminal sends to the
+    whole process group; they would each print tracebacks of their own), nor do workers that
+    dask restarts later (the nannies' threads keep the mask). A Ctrl-C or a SIGTERM
+    that comes while the cluster starts (dask, interrupted half way, printed tracebacks of its
+    own) is held: the caller releases it once the cluster is whole and closes under it, or it
+    is handled as the context ends, in place of whatever the start raised. Outside the main
+    thread (no signals there) nothing changes."""
     import signal
     import threading
+    from multiprocessing import resource_tracker
+    came = _Held()
     if threading.current_thread() is not threading.main_thread():
-        yield
+        yield came
         return
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
-    term = signal.getsignal(signal.SIGTERM)
-    came = []
-    if callable(term):                  # the command line's SIGTERM handler: held back until the
-        signal.signal(signal.SIGTERM, lambda *a: came.append(a))   # cluster is whole
+    # multiprocessing's resource tracker, started by the first worker's spawn, would unblock
+    # SIGINT in the thread that starts the workers (bpo-33613): started here, before the block
+    resource_tracker.ensure_running()
+    handlers = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    for sig, handler in handlers.items():
+        if callable(handler):           # an ignored or default signal stays so
+            signal.signal(sig, lambda *a, h=handler: came.append((h, a)))
+    mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    failed = True
     try:
-        yield
+        yield came
+        failed = False
     finally:
-        signal.signal(signal.SIGINT, previous)
-        if callable(term):
-            signal.signal(signal.SIGTERM, term)
-        if came:                        # handled now, in place of whatever the start raised
-            term(*came[0])              # (its workers, killed by the same signal, never came)
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)    # a Ctrl-C pending here comes now,
+        for sig, handler in handlers.items():               # and signal.signal takes it first
+            if callable(handler):
+                signal.signal(sig, handler)
+        if failed:                      # the start failed, or a signal came: handled now
+            came.release()              # (its workers, killed by the same signal, never came)
 
 
 @contextlib.contextmanager

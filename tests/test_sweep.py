@@ -216,6 +216,36 @@ def test_ctrl_c_prints_one_line_and_the_rerun_resumes(swept, cluster, sig, statu
     assert res.failed == {} and sorted(r["seed"] for r in res.rows) == SEEDS
 
 
+def test_ctrl_c_while_the_cluster_starts_is_not_lost(swept):
+    """A Ctrl-C to the process group as the first worker process appears (the cluster still
+    starting): held until the cluster is whole, then the sweep exits 130 with its one line, no
+    worker's traceback, and no seed has started."""
+    scene, _, tmp = swept
+    out = tmp / "ctrl-c-at-start"
+    cmd = [sys.executable, "-m", "tdem.cli", "sweep", str(scene), "--seeds", "1-3",
+           "--workers", "2", "-o", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            env=os.environ | {"CI": "1"}, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    def spawned() -> bool:
+        for child in _children(proc.pid):
+            try:
+                if "spawn_main" in " ".join(child.cmdline()):
+                    return True
+            except psutil.Error:        # gone, or not yet readable
+                pass
+        return False
+    t = time.monotonic()
+    while not spawned():
+        assert proc.poll() is None and time.monotonic() - t < 60, proc.stderr.read()
+        time.sleep(0.002)
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert proc.returncode == 130 and lines == ["error: interrupted; rerun the same command to resume"], err
+    assert not list(out.glob("seed-*/curve.csv"))
+
+
 def test_worker_killed_the_sweep_goes_on(swept):
     """SIGKILL of a worker mid-run: dask restarts it, the seed resumes from its checkpoint, and
     the sweep ends by itself with the uninterrupted sweep's sweep.csv."""
