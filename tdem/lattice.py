@@ -13,7 +13,7 @@ from scipy.spatial import Voronoi, cKDTree
 
 from .errors import TdemError
 from .geometry import Solid, polyline_closest, polyline_point
-from .scene import LatticeSpec, bar_points_key
+from .scene import LatticeSpec, bar_points_key, check_cell_aspect
 
 log = logging.getLogger(__name__)
 
@@ -101,9 +101,10 @@ def build_lattice(spec: LatticeSpec, solid: Solid, bars: tuple = (), *, seed: in
     thickness : plate thickness in 2D (m); ignored in 3D.
     file : the scene file, named by the errors.
     """
+    h = solid.size / np.asarray(spec.cells)
+    check_cell_aspect(h, spec.cells, file)
     rng = np.random.default_rng(seed)
     points, cell_index = seed_nuclei(solid.lo, solid.size, spec.cells, spec.randomness, rng)
-    h = solid.size / np.asarray(spec.cells)
     if not solid.is_box:
         inside = solid.contains(points)
         points, cell_index = points[inside], cell_index[inside]

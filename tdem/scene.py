@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import math
 import os
 import re
@@ -28,6 +29,7 @@ MAX_NAME_CHARS = 100
 # solver's float64 arithmetic overflows or underflows far outside them.
 MODULUS = (1e5, 1e13)                # Pa: E_b, a bar's E
 LENGTH = (1e-4, 1e4)                 # m: box edges, thickness
+CELL_ASPECT = (2.0, 10.0)            # grid cells longer than wide beyond: a warning, an error
 DIAMETER = (1e-5, 10.0)              # m
 STRAIN = (1e-8, 0.1)                 # eps_cr
 ROTATION = (1e-8, 1.0)               # rad: theta_cr, theta_cr_interface
@@ -426,6 +428,10 @@ def parse_scene(data: dict, path: Path, digest: str = "", allow_external: bool =
     if analysis.kind == "uniaxial":
         _check_uniaxial_cells(file, analysis, lattice)
     _check_inside(file, geometry, rebars, (*supports, *plates), loads, dim)
+    if geometry.mesh is None:           # a mesh's box is known once it is read (build_lattice)
+        span = (np.asarray(geometry.box, float) if geometry.polygon is None else
+                np.ptp(np.asarray(geometry.polygon), axis=0))
+        check_cell_aspect(span / np.asarray(lattice.cells), lattice.cells, file, warn=False)
     return Scene(name, dim, seed, path, geometry, lattice, concrete, rebars, supports, loads,
                  analysis, output, digest, plates)
 
@@ -541,6 +547,27 @@ def _lattice(r: _Reader, dim: int) -> LatticeSpec:
     randomness = r.get("randomness", float, 1.0, lambda v: 0 <= v <= 1, "must be in [0, 1]")
     r.finish()
     return LatticeSpec(tuple(cells), randomness)
+
+
+def check_cell_aspect(h: np.ndarray, cells: tuple, file: str | Path, warn: bool = True) -> float:
+    """The grid cells' longest side over their shortest (h: the cell sizes, m, of the solid's
+    bounding box over ``cells``): a TdemError beyond CELL_ASPECT[1], and with ``warn`` a warning
+    (logger tdem.lattice) beyond CELL_ASPECT[0]. The parser checks a box's and an outline's
+    cells, build_lattice every solid's, a mesh's too, and warns. The lattice's elasticity and strength, and every calibration of them, are
+    for cells of about equal sides; far from that its Voronoi facets degenerate (slivers and
+    missing neighbours: at 2e7:1 no facet is left)."""
+    aspect = float(np.max(h) / np.min(h))
+    sides = " x ".join(f"{x:.3g}" for x in h)
+    if aspect > CELL_ASPECT[1]:
+        raise TdemError(file, "lattice.cells", f"gives cells of {sides} m, {aspect:.3g}:1; they "
+                        f"must be at most {CELL_ASPECT[1]:g}:1 (choose cells in proportion to "
+                        "the solid's sides)", list(cells))
+    if warn and aspect > CELL_ASPECT[0]:
+        logging.getLogger("tdem.lattice").warning(
+            "%s: lattice.cells: cells of %s m, %.3g:1: the lattice and its calibrations are for "
+            "cells of about equal sides; choose cells in proportion to the solid's sides", file,
+            sides, aspect)
+    return aspect
 
 
 def memory_estimate(dim: int, cells: int) -> float:

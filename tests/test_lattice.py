@@ -257,6 +257,25 @@ def test_a_curved_mesh_is_filled_by_its_cells(tmp_path):
     assert lat.particle_volume.sum() / cyl.volume == pytest.approx(1.0, abs=0.06)
 
 
+@pytest.mark.parametrize("cells, aspect, warned", [((8, 4), 1.0, False), ((12, 4), 1.5, False),
+                                                   ((8, 12), 3.0, True)])
+def test_cells_far_from_equal_sides_are_warned_of(caplog, cells, aspect, warned):
+    """Grid cells up to CELL_ASPECT[0] longer than wide pass in silence; beyond, a warning
+    naming the key, the cell sizes and the ratio (beyond CELL_ASPECT[1] an error:
+    tests/test_errors.py)."""
+    import logging
+    from helpers import plate, scene
+    from tdem.run import prepare
+    data = plate(cells=cells)
+    data["geometry"]["box"] = [0.2, 0.1]
+    with caplog.at_level(logging.WARNING, logger="tdem.lattice"):
+        prepare(scene(data))
+    lines = [r.getMessage() for r in caplog.records if "lattice.cells: cells of" in r.getMessage()]
+    assert len(lines) == int(warned)
+    if warned:
+        assert f"{aspect:.3g}:1" in lines[0] and "0.025 x 0.00833 m" in lines[0]
+
+
 @pytest.mark.parametrize("cells, warned", [((12, 12, 4), False), ((4, 4, 2), True)])
 def test_cells_that_do_not_fill_the_solid_are_warned_of(tmp_path, caplog, cells, warned):
     """A torus (radii 0.1 and 0.03 m) at 12 x 12 x 4 cells: its cells hold its volume to within
