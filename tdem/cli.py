@@ -149,7 +149,9 @@ class HeldWarnings(logging.Filter):
 
     def __init__(self) -> None:
         super().__init__()
-        self.held: dict[int, logging.LogRecord] = {}      # each record once, however many handlers
+        # each warning once, however many handlers pass it and however many times the set-up
+        # logs it (a lattice built twice, as composite bars' correction builds it, warns twice)
+        self.held: dict[tuple, logging.LogRecord] = {}
         self.holding = True
         self.handlers = [h for h in logging.getLogger().handlers if isinstance(h, logging.StreamHandler)]
         for h in self.handlers:
@@ -157,7 +159,7 @@ class HeldWarnings(logging.Filter):
 
     def filter(self, record: logging.LogRecord) -> bool:
         if self.holding and record.levelno >= logging.WARNING:
-            self.held.setdefault(id(record), record)
+            self.held.setdefault((record.name, record.levelno, record.getMessage()), record)
             return False
         return True
 

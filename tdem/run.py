@@ -76,12 +76,22 @@ def _chain_beta(scene: Scene, solid: Solid, lat: Lattice) -> float:
     run = sum(np.abs(np.diff(scene.rebars[b].points, axis=0)).sum(axis=0) for b in bars)
     plain_lat = build_lattice(scene.lattice, solid, (), seed=scene.seed,
                               thickness=scene.geometry.thickness, file=scene.path)
-    plain = build_model(plain_lat, scene.concrete)
+    file = str(scene.path)
+    plain = build_model(plain_lat, scene.concrete, file=file)
     as_parallel = tuple(replace(bar, link="parallel") if bar.link == "composite" else bar
                         for bar in scene.rebars)            # the chain links uncorrected
-    reinforced = build_model(lat, scene.concrete, as_parallel)
+    reinforced = build_model(lat, scene.concrete, as_parallel, file=file)
     chain = np.any([composite_chain_links(lat, b) for b in bars], axis=0)
-    return remeshing_beta(plain, solid, reinforced, chain, int(np.argmax(run)))
+    axis = int(np.argmax(run))
+    try:        # (a layer of one particle's span, a sliver of an outline: its nu is not used)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return remeshing_beta(plain, solid, reinforced, chain, axis)
+    except NumericalError as exc:
+        raise TdemError(file, f"rebar[{bars[0]}].link", f'"composite" needs the remeshing '
+                        f"correction of the chain links, which this solid's lattice does not "
+                        f"give ({exc}; its tension test along {'xyz'[axis]} between the solid's "
+                        'end layers); use link = "replace" or "parallel", or a solid whose end '
+                        "faces are layers of cells", "composite") from None
 
 
 def default_out(scene: Scene) -> Path:

@@ -724,6 +724,36 @@ def test_exe_mesh_of_parts_without_a_union(meshes, tmp_path, mesh):
     assert "without a union" in line and not out.exists()
 
 
+def test_exe_composite_bars_on_a_solid_without_end_layers(tmp_path):
+    """A triangle's outline: its lattice has no two end layers of cells along the bar for the
+    composite correction's tension test, which cannot converge; refused naming the bar's link
+    (the same scene with link = "replace" runs)."""
+    doc = scene_doc(setv("geometry.polygon", [[0, 0], [1, 0], [0.5, 0.2]]))
+    del doc["geometry"]["box"]
+    doc["lattice"]["cells"] = [20, 4]
+    doc["rebar"] = [dict(REBAR, points=[[0.2, 0.03], [0.8, 0.03]], link="composite")]
+    doc["support"] = [{"region": {"point": [0.02, 0.0]}, "fix": ["ux", "uy"]},
+                      {"region": {"point": [0.98, 0.0]}, "fix": ["uy"]}]
+    doc["load"] = [{"region": {"point": [0.5, 0.19]}, "displacement": {"uy": -1e-4}}]
+    scene = write_scene(tmp_path, doc)
+    out = tmp_path / "out"
+    rc, stdout, stderr = run_tdem(["run", scene, "-o", out])
+    line = check_error(rc, stdout, stderr, file=scene, key="rebar[0].link", values=["composite"])
+    assert "remeshing correction" in line and not out.exists()
+
+
+def test_exe_a_late_error_with_composite_bars_names_the_file(tmp_path):
+    """Composite bars' correction builds its own models of the lattice; an error found there
+    (a fracture energy below the brittle beams') names the scene file as any other does."""
+    doc = scene_doc(setv("concrete.G_F", 1.0))
+    doc["rebar"] = [dict(REBAR, link="composite")]
+    scene = write_scene(tmp_path, doc)
+    out = tmp_path / "out"
+    rc, stdout, stderr = run_tdem(["run", scene, "-o", out])
+    check_error(rc, stdout, stderr, file=scene, key="concrete.G_F", values=["1.0"])
+    assert not out.exists()
+
+
 def test_mesh_bodies_apart_or_a_cavity_are_one_solid(meshes):
     """Closed surfaces apart, or a cavity's inward surface inside a solid's, are no overlap."""
     import trimesh

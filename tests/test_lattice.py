@@ -276,6 +276,25 @@ def test_cells_far_from_equal_sides_are_warned_of(caplog, cells, aspect, warned)
         assert f"{aspect:.3g}:1" in lines[0] and "0.025 x 0.00833 m" in lines[0]
 
 
+def test_a_set_up_warning_logged_twice_is_printed_once(tmp_path):
+    """Composite bars build the lattice a second time for their correction (tdem.run's
+    _chain_beta), which logs the cells' aspect warning again: `tdem run` prints it once."""
+    import subprocess
+    import sys
+    from helpers import plate, toml_text
+    data = plate(cells=(16, 2))                         # 0.0125 x 0.05 m: 4:1
+    data["rebar"] = [{"points": [[0.0, 0.05], [0.2, 0.05]], "diameter": 0.01,
+                      "link": "composite"}]
+    data["analysis"]["max_events"] = 3
+    scene = tmp_path / "aspect.toml"
+    scene.write_text(toml_text(data))
+    proc = subprocess.run([sys.executable, "-m", "tdem.cli", "run", str(scene), "-o",
+                           str(tmp_path / "out")], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    lines = [line for line in proc.stderr.splitlines() if "lattice.cells: cells of" in line]
+    assert len(lines) == 1 and "4:1" in lines[0], proc.stderr
+
+
 @pytest.mark.parametrize("cells, warned", [((12, 12, 4), False), ((4, 4, 2), True)])
 def test_cells_that_do_not_fill_the_solid_are_warned_of(tmp_path, caplog, cells, warned):
     """A torus (radii 0.1 and 0.03 m) at 12 x 12 x 4 cells: its cells hold its volume to within
