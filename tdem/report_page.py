@@ -12,7 +12,6 @@ from __future__ import annotations
 import argparse
 import base64
 import html
-import json
 import math
 import sys
 from dataclasses import dataclass
@@ -52,8 +51,9 @@ def read_run(out: Path) -> Run:
         "a file" if out.exists() else "missing"
     if state != "finished" or not (out / "summary.json").is_file():
         raise TdemError(str(out), "OUT", f"not a finished tdem run folder ({state})", str(out))
+    from .results import read_summary
+    summary = read_summary(out)                 # a JSON object, or a TdemError naming the file
     try:
-        summary = json.loads((out / "summary.json").read_text())
         curve = io.read_curve(out / "curve.csv")
         lat = io.load_lattice(out)
         lo, hi, _ = io.load_domain(out)
@@ -489,8 +489,13 @@ def write_report(out: Path, dest: Path | None = None) -> Path:
     if dest.exists() and not _a_report(dest):
         raise TdemError("command line", "-o", "exists and is not a tdem report: tdem replaces "
                         "only its own pages", str(dest))
+    try:        # the page reads the run's files as tdem wrote them: other shapes are damage
+        text = page(run)
+    except (KeyError, ValueError, IndexError, AttributeError, TypeError) as exc:
+        raise TdemError(str(out), "OUT", f"damaged run files ({type(exc).__name__}: {exc})",
+                        str(out)) from None
     try:
-        io.atomic_write(dest, page(run))
+        io.atomic_write(dest, text)
     except OSError as exc:
         raise TdemError(str(dest), "-o", f"cannot write the report ({exc.strerror or exc})", str(dest)) from None
     return dest

@@ -195,6 +195,24 @@ def test_report_of_a_folder_that_is_no_finished_run_is_refused(tmp_path, beam, c
     assert (tmp_path / "mine.html").read_text() == "<html>my notes</html>\n"
 
 
+@pytest.mark.parametrize("name, text, says", [
+    ("summary.json", "[1, 2]", "summary.json: damaged run file (not a JSON object)"),
+    ("scene.json", '{"concrete": 5, "rebars": "x"}', "damaged run files (AttributeError"),
+    ("cracks.csv", "foo,bar\n1,2\n", "damaged run files (ValueError")])
+def test_report_of_a_run_with_damaged_files_is_refused(tmp_path, beam, capsys, name, text, says):
+    """A finished run folder whose files were edited into other shapes: exit 2, one line
+    naming the damage, no page written."""
+    import shutil
+    run = tmp_path / "run"
+    shutil.copytree(beam, run)
+    (run / name).write_text(text)
+    (run / "report.html").unlink(missing_ok=True)
+    assert main([str(run)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: ") and says in err[0], err
+    assert not (run / "report.html").exists()
+
+
 @needs_chromium
 def test_report_opens_in_a_browser(beam, tmp_path):
     """The page renders (a screenshot with drawn pixels) and logs no JavaScript error."""
