@@ -106,6 +106,52 @@ def test_self_intersection_is_found():
     assert polygon_self_intersection(np.array([[0, 0], [2, 0], [2, 2], [1, 0], [0, 2.0]])) is not None
 
 
+def _circle(n: int) -> np.ndarray:
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    return np.c_[0.1 + 0.1 * np.cos(t), 0.1 + 0.1 * np.sin(t)]
+
+
+def test_self_intersection_of_an_outline_of_many_vertices():
+    """The check pairs only edges whose x-ranges overlap: a 20,000-vertex circle (the most an
+    outline may have; every pair tried took 16 s) is simple, found in well under a second, and
+    two of its vertices swapped make edges 4999 and 15000 the first pair that meets (the pair
+    every pair tried gave); a vertex on a non-adjacent edge, collinear, counts."""
+    import time
+    circle = _circle(20_000)
+    t = time.perf_counter()
+    assert polygon_self_intersection(circle) is None
+    assert time.perf_counter() - t < 2.0
+    crossed = circle.copy()
+    crossed[[5000, 15000]] = crossed[[15000, 5000]]
+    assert polygon_self_intersection(crossed) == (4999, 15000)
+    zigzag = np.array([[0, 0], [3, 0], [3, 1], [2, 0], [1, 1], [0, 1.0]])   # touches at (2, 0)
+    assert polygon_self_intersection(zigzag) == (0, 2)
+
+
+def test_closest_points_of_an_outline_of_many_vertices_are_every_edges():
+    """Beyond BRUTE_PAIRS points x edges the closest point comes from the edges near each point
+    (a k-d tree of samples along the edges): bitwise what trying every edge gives, for points
+    inside, outside, on vertices and on edges of a 20,000-vertex star and a 3,000-vertex
+    circle."""
+    from tdem import outline
+    rng = np.random.default_rng(5)
+    n = 20_000
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    r = np.where(np.arange(n) % 2 == 0, 0.1, 0.07)
+    star = np.c_[0.1 + r * np.cos(t), 0.1 + r * np.sin(t)]
+    for poly in (star, _circle(3000)):
+        pts = np.vstack([rng.uniform(-0.05, 0.25, (600, 2)), poly[:40],
+                         0.5 * (poly[:40] + np.roll(poly, -1, axis=0)[:40])])
+        fast = outline._indexed_closest(poly, pts)
+        brute = outline.BRUTE_PAIRS
+        try:
+            outline.BRUTE_PAIRS = 10 ** 18
+            every = outline.polygon_closest(poly, pts)
+        finally:
+            outline.BRUTE_PAIRS = brute
+        assert np.array_equal(fast[0], every[0]) and np.array_equal(fast[1], every[1])
+
+
 @pytest.mark.parametrize("polygon, message", [
     ([[0, 0], [1, 0]], "3 to"),
     ([[0, 0], [0, 0.1], [0.2, 0.1], [0.2, 0]], "counter-clockwise"),
