@@ -239,6 +239,10 @@ def load_mesh(scene_path: Path, mesh_path: Path):
         raise TdemError(scene_path, key, "not a solid trimesh can load", str(mesh_path)) from None
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
         raise TdemError(scene_path, key, "not a triangle mesh", str(mesh_path))
+    if mesh.is_watertight and mesh.volume < 0:
+        raise TdemError(scene_path, key, f"a closed surface whose faces point inward (volume "
+                        f"{mesh.volume:.3g} m^3): flip its normals (trimesh's invert, MeshLab or "
+                        "Blender)", str(mesh_path))
     if not mesh.is_watertight or mesh.volume <= 0:
         raise TdemError(scene_path, key, f"not a watertight solid{_open_edges(mesh)}", str(mesh_path))
     pair = overlapping_bodies(mesh)
@@ -252,7 +256,7 @@ def load_mesh(scene_path: Path, mesh_path: Path):
 
 def _open_edges(mesh) -> str:
     """What makes a surface not closed, for the error: edges of one face (holes) or of more
-    than two (parts touching along a face or an edge); "" where neither (a negative volume)."""
+    than two (parts touching along a face or an edge); "" where neither."""
     _, count = np.unique(mesh.edges_sorted, axis=0, return_counts=True)
     if (count > 2).any():
         return (f": {int((count > 2).sum())} of its edges belong to more than two faces (parts "

@@ -682,6 +682,9 @@ def meshes(tmp_path_factory):
     cavity.apply_translation([0.1, 0.05, 0.05])
     cavity.invert()                                                      # inward: a void
     trimesh.util.concatenate([box, cavity]).export(folder / "hollow.stl")
+    inverted = box.copy()
+    inverted.invert()
+    inverted.export(folder / "inverted.stl")                             # faces inward
     huge = box.copy()
     huge.apply_scale(1e6)
     huge.export(folder / "huge.stl")                                     # 200 km long
@@ -708,6 +711,16 @@ def test_exe_mesh_not_a_watertight_solid(meshes, tmp_path, mesh):
     rc, stdout, stderr = run_tdem(["run", scene, "-o", out])
     check_error(rc, stdout, stderr, file=scene, key="geometry.mesh", values=[mesh])
     assert not out.exists()
+
+
+def test_exe_mesh_whose_faces_point_inward(meshes, tmp_path):
+    """A closed box whose faces all point inward (a negative volume): named so, not as an open
+    surface."""
+    scene = write_scene(meshes, scene_doc(as_3d_mesh("inverted.stl")), f"scene_{tmp_path.name}.toml")
+    out = tmp_path / "out"
+    rc, stdout, stderr = run_tdem(["run", scene, "-o", out])
+    line = check_error(rc, stdout, stderr, file=scene, key="geometry.mesh", values=["inverted.stl"])
+    assert "faces point inward" in line and "-0.002 m^3" in line and not out.exists()
 
 
 @pytest.mark.parametrize("mesh", ["overlapping.stl", "touching.stl"])
