@@ -583,6 +583,10 @@ def _render_target(text: str) -> Path:
     parent = next((p for p in png.absolute().parents if p.exists()), None)
     if parent is None or not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
         raise TdemError("command line", "-o", "folder is not writable", str(png.parent))
+    from .figures import is_own_png
+    if png.exists() and not is_own_png(png):
+        raise TdemError("command line", "-o", "exists and is not a tdem picture: tdem replaces "
+                        "only its own pictures", text)
     return png
 
 

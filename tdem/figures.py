@@ -10,6 +10,17 @@ from matplotlib.figure import Figure
 from . import io
 
 DPI = 150
+SOFTWARE = "tdem (matplotlib)"     # a PNG's Software text: the pictures tdem may replace
+
+
+def is_own_png(path: Path) -> bool:
+    """Whether ``path`` is a PNG file tdem wrote (its Software text, in the first chunks)."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(4096)
+    except OSError:
+        return False
+    return head.startswith(b"\x89PNG\r\n\x1a\n") and b"Software\x00" + SOFTWARE.encode() in head
 
 
 def agg_figure(figsize: tuple[float, float], dpi: int = DPI) -> Figure:
@@ -22,7 +33,7 @@ def agg_figure(figsize: tuple[float, float], dpi: int = DPI) -> Figure:
 def png_bytes(fig: Figure) -> bytes:
     """The figure as PNG bytes."""
     buf = BytesIO()
-    fig.savefig(buf, format="png", dpi=fig.dpi)
+    fig.savefig(buf, format="png", dpi=fig.dpi, metadata={"Software": SOFTWARE})
     return buf.getvalue()
 
 

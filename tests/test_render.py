@@ -209,6 +209,12 @@ def test_cli_render_event_and_bad_event(run2d, tmp_path, tdem_cli):
     target = tmp_path / "pic.png"
     assert tdem_cli(["render", str(run2d), "--event", str(k), "-o", str(target)])[0] == 0
     assert target.is_file()
+    assert tdem_cli(["render", str(run2d), "--event", str(k), "-o", str(target)])[0] == 0
+    mine = tmp_path / "mine.png"                       # not tdem's: kept, exit 2, one line
+    mine.write_bytes(b"\x89PNG\r\n\x1a\n my own picture")
+    rc, _, err = tdem_cli(["render", str(run2d), "--event", str(k), "-o", str(mine)])
+    assert rc == 2 and "not a tdem picture" in err and len(err.strip().splitlines()) == 1
+    assert mine.read_bytes() == b"\x89PNG\r\n\x1a\n my own picture"
     bad = tdem("render", str(run2d), "--event", str(k + 1))
     assert bad.returncode == 2
     lines = bad.stderr.strip().splitlines()
