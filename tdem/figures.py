@@ -15,11 +15,7 @@ SOFTWARE = "tdem (matplotlib)"     # a PNG's Software text: the pictures tdem ma
 
 def is_own_png(path: Path) -> bool:
     """Whether ``path`` is a PNG file tdem wrote (its Software text, in the first chunks)."""
-    try:
-        with open(path, "rb") as f:
-            head = f.read(4096)
-    except OSError:
-        return False
+    head = io.file_head(path, 4096)
     return head.startswith(b"\x89PNG\r\n\x1a\n") and b"Software\x00" + SOFTWARE.encode() in head
 
 

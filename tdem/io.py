@@ -58,6 +58,16 @@ def _name_the_file(exc: BaseException, path: Path) -> None:
         exc.filename = str(path)
 
 
+def file_head(path: Path, size: int) -> bytes:
+    """The first ``size`` bytes of a file, b"" where it cannot be read (tdem's own files are
+    told from others by them)."""
+    try:
+        with open(path, "rb") as f:
+            return f.read(size)
+    except OSError:
+        return b""
+
+
 def write_json(path: Path, obj: dict) -> None:
     """Write ``obj`` as JSON; a NaN or an infinity in it is a NumericalError (nothing written)."""
     try:

@@ -468,11 +468,7 @@ def page(run: Run) -> str:
 
 def _a_report(path: Path) -> bool:
     """Whether the file at ``path`` is a page this module wrote (its first bytes)."""
-    try:
-        with open(path, "rb") as fh:
-            head = fh.read(256)
-    except OSError:
-        return False
+    head = io.file_head(path, 256)
     return head.startswith(b"<!DOCTYPE html>\n") and b"<title>tdem report: " in head
 
 
