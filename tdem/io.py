@@ -117,10 +117,17 @@ def curve_text(rows: np.ndarray) -> str:
 
 
 def read_curve(path: Path) -> np.ndarray:
-    """curve.csv -> (K, 5) float array (K = 0 for a header-only file)."""
+    """curve.csv -> (K, 5) float array (K = 0 for a header-only file); a ValueError for a file
+    that is not a curve tdem wrote (another header, another width, a value not finite)."""
+    with open(path, encoding="utf-8", errors="replace") as f:
+        header = f.readline().rstrip("\r\n")
+    if header != CURVE_HEADER:
+        raise ValueError(f"curve.csv: its header is not {CURVE_HEADER!r}")
     with warnings.catch_warnings():         # a run without events (homogenize): header only
         warnings.filterwarnings("ignore", "loadtxt: input contained no data", UserWarning)
         data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    if data.size and (data.shape[1] != 5 or not np.isfinite(data).all()):
+        raise ValueError("curve.csv: rows of 5 finite values expected")
     return data.reshape(-1, 5)
 
 

@@ -58,7 +58,8 @@ def read_run(out: Path) -> Run:
         lat = io.load_lattice(out)
         lo, hi, _ = io.load_domain(out)
     except (OSError, ValueError, KeyError) as exc:
-        raise TdemError(str(out), "OUT", f"damaged run files ({type(exc).__name__})", str(out)) from None
+        raise TdemError(str(out), "OUT", f"damaged run files ({type(exc).__name__}: {exc})",
+                        str(out)) from None
     return Run(out, summary, read_scene_record(out), curve, lat, np.asarray(lo, float),
                np.asarray(hi, float), curve_marks(out, curve), list(snapshot_files(out)))
 

@@ -198,7 +198,10 @@ def test_report_of_a_folder_that_is_no_finished_run_is_refused(tmp_path, beam, c
 @pytest.mark.parametrize("name, text, says", [
     ("summary.json", "[1, 2]", "summary.json: damaged run file (not a JSON object)"),
     ("scene.json", '{"concrete": 5, "rebars": "x"}', "damaged run files (AttributeError"),
-    ("cracks.csv", "foo,bar\n1,2\n", "damaged run files (ValueError")])
+    ("cracks.csv", "foo,bar\n1,2\n", "damaged run files (ValueError"),
+    ("curve.csv", "abc", "its header is not"),
+    ("curve.csv", "event,load_factor,displacement,force,beam\n1,nan,0.1,2.0,3\n",
+     "rows of 5 finite values")])
 def test_report_of_a_run_with_damaged_files_is_refused(tmp_path, beam, capsys, name, text, says):
     """A finished run folder whose files were edited into other shapes: exit 2, one line
     naming the damage, no page written."""
