@@ -30,8 +30,8 @@ PIECES = [  # (label, owner path, attribute)
     ("event kernel (`BeamKernels.evaluate`)", "kernels.BeamKernels", "evaluate"),
     ("downdate (`Factor.downdate`)", "solver.Factor", "downdate"),
     ("the break's rank-3 term (`Predictor.beam_term`)", "prediction.Predictor", "beam_term"),
-    ("connectivity (`Predictor._side`)", "prediction.Predictor", "_side"),
-    ("drift residual (`Predictor._residual`)", "prediction.Predictor", "_residual"),
+    ("connectivity (`Predictor.side`)", "prediction.Predictor", "side"),
+    ("drift residual (`Predictor.residual`)", "prediction.Predictor", "residual"),
 ]
 
 
@@ -105,8 +105,8 @@ def main() -> int:
         # a downdate and the update that undoes it: half of the pair is one downdate
         by["downdate"]: lambda: (pred.factor.downdate(rows, c), pred.factor.update(rows, c)),
         by["beam_term"]: lambda: pred.beam_term(e),
-        by["_side"]: lambda: pred.side(i, j),
-        by["_residual"]: lambda: pred.residual(ev.forces, u),
+        by["side"]: lambda: pred.side(i, j),
+        by["residual"]: lambda: pred.residual(ev.forces, u),
     }
     rows_out = []
     for label, *_ in PIECES:
@@ -130,10 +130,13 @@ def main() -> int:
         f"{sum(a for _, a, _ in rows_out[3:]):.3f} ms in the event against "
         f"{sum(b for _, _, b in rows_out[3:]):.3f} ms hot: in the event each "
         "numpy call finds its code and data out of the caches (the back solve and the downdate "
-        "stream megabytes of L between two calls), and costs 10 to 40 us whatever its size. The back solve itself streams all of L and is no slower in "
-        "the event. What is left above the fused floor at this size is the kernel's loop and "
-        "these calls; none of them is a large share, so no single change takes the event to "
-        "1.15 x the floor."])
+        "stream megabytes of L between two calls), and costs 10 to 40 us whatever its size. "
+        f"The back solve streams all of L: {rows_out[0][1] / rows_out[0][2]:.1f} x its hot time "
+        "in the event (hot, what the cache holds of L stays there from one solve to the next; "
+        "in the event the kernel's arrays and the downdate's columns come between). What is "
+        "left above "
+        "the fused floor at this size is the kernel's loop and these calls; none of them is a "
+        "large share, so no single change takes the event to 1.15 x the floor."])
     replace_section(ROOT / "docs/performance.md", text, "event-pieces")
     print(text)
     return 0
