@@ -119,8 +119,8 @@ def _indexed_closest(outline: np.ndarray, points: np.ndarray, per_edge: int = 8,
     from scipy.spatial import cKDTree
     a = outline
     seg = np.roll(outline, -1, axis=0) - outline
-    length = np.sqrt(np.sum(seg * seg, axis=1))
     len2 = np.sum(seg * seg, axis=1)
+    length = np.sqrt(len2)
     step = float(length.sum()) / min(per_edge * len(a), most)
     count = np.maximum(1, np.ceil(length / step).astype(np.int64))
     owner = np.repeat(np.arange(len(a)), count)

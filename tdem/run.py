@@ -74,9 +74,9 @@ def _chain_beta(scene: Scene, solid: Solid, lat: Lattice) -> float:
     if not bars:
         return 1.0
     run = sum(np.abs(np.diff(scene.rebars[b].points, axis=0)).sum(axis=0) for b in bars)
-    plain_lat = build_lattice(scene.lattice, solid, (), seed=scene.seed,
-                              thickness=scene.geometry.thickness, file=scene.path)
     file = str(scene.path)
+    plain_lat = build_lattice(scene.lattice, solid, (), seed=scene.seed,
+                              thickness=scene.geometry.thickness, file=file)
     plain = build_model(plain_lat, scene.concrete, file=file)
     as_parallel = tuple(replace(bar, link="parallel") if bar.link == "composite" else bar
                         for bar in scene.rebars)            # the chain links uncorrected

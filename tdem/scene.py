@@ -553,9 +553,9 @@ def check_cell_aspect(h: np.ndarray, cells: tuple, file: str | Path, warn: bool 
     """The grid cells' longest side over their shortest (h: the cell sizes, m, of the solid's
     bounding box over ``cells``): a TdemError beyond CELL_ASPECT[1], and with ``warn`` a warning
     (logger tdem.lattice) beyond CELL_ASPECT[0]. The parser checks a box's and an outline's
-    cells, build_lattice every solid's, a mesh's too, and warns. The lattice's elasticity and strength, and every calibration of them, are
-    for cells of about equal sides; far from that its Voronoi facets degenerate (slivers and
-    missing neighbours: at 2e7:1 no facet is left)."""
+    cells, build_lattice every solid's (a mesh's too) and warns. The lattice's elasticity and
+    strength, and every calibration of them, are for cells of about equal sides; far from that
+    its Voronoi facets degenerate (slivers and missing neighbours: at 2e7:1 no facet is left)."""
     aspect = float(np.max(h) / np.min(h))
     sides = " x ".join(f"{x:.3g}" for x in h)
     if aspect > CELL_ASPECT[1]:
