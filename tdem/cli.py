@@ -179,9 +179,19 @@ class HeldWarnings(logging.Filter):
             h.removeFilter(self)
 
 
+def _printable_streams() -> None:
+    """A name the terminal's encoding cannot write (a scene called "béton" under an ASCII locale)
+    is written escaped, as Python writes it to stderr, rather than failing the run after its
+    results are on disk."""
+    for stream in (sys.stdout, sys.stderr):
+        if hasattr(stream, "reconfigure"):
+            stream.reconfigure(errors="backslashreplace")
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")   # stdout holds tdem's JSON only
+    _printable_streams()
     args = None
     try:
         logging.basicConfig(level=_log_level(), format="%(levelname)s %(name)s: %(message)s")

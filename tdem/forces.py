@@ -205,12 +205,24 @@ def reactions_csv(rows: list[list]) -> str:
 
 
 def read_reactions(path) -> list[list]:
-    """reactions.csv -> rows as reactions_csv takes them (the floats round-trip exactly)."""
+    """reactions.csv -> rows as reactions_csv takes them (the floats round-trip exactly); a
+    ValueError for a file that is not one tdem wrote (another header, a row of another width, a
+    value that does not parse or is not finite). The file is written whole (io.atomic_write), so
+    no partial row is expected after a kill."""
     rows = []
-    with open(path) as fh:
-        next(fh, None)
-        for line in fh:
-            c = line.rstrip("\n").split(",")
-            if len(c) == len(REACTION_COLUMNS):
-                rows.append([int(c[0]), float(c[1]), c[2], c[3], int(c[4]), *map(float, c[5:])])
+    with open(path, encoding="utf-8", errors="replace") as fh:
+        if next(fh, "").rstrip("\r\n") != ",".join(REACTION_COLUMNS):
+            raise ValueError(f"reactions.csv: its header is not {','.join(REACTION_COLUMNS)!r}")
+        for k, line in enumerate(fh, start=2):
+            c = line.rstrip("\r\n").split(",")
+            try:
+                if len(c) != len(REACTION_COLUMNS):
+                    raise ValueError
+                row = [int(c[0]), float(c[1]), c[2], c[3], int(c[4]), *map(float, c[5:])]
+            except ValueError:
+                raise ValueError(f"reactions.csv: line {k} is not a row of "
+                                 f"{len(REACTION_COLUMNS)} columns as tdem writes them") from None
+            if not np.isfinite([row[1], *row[5:]]).all():
+                raise ValueError(f"reactions.csv: line {k} holds a value that is not finite")
+            rows.append(row)
     return rows

@@ -295,7 +295,11 @@ def reaction_table(run: Run) -> str:
     path = run.out / "reactions.csv"
     if not path.is_file():
         return "<p>No reactions.csv in this run folder.</p>"
-    rows = read_reactions(path)
+    try:
+        rows = read_reactions(path)
+    except (OSError, ValueError) as exc:
+        raise TdemError(str(run.out), "OUT", f"damaged run files ({type(exc).__name__}: {exc})",
+                        str(run.out)) from None
     if not rows:
         return "<p>No reaction recorded.</p>"
     events = sorted({r[0] for r in rows})

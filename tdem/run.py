@@ -140,6 +140,7 @@ def run_scene(scene: Scene, out: Path, resume: bool = False, max_events: int | N
         with _not_taken(out):
             ck = io.read_npz(path)
             checkpoint.check(ck, path, pipe, TERMINAL_STOPS)
+            _resumed_reactions(out / REACTIONS)
         limit = max_events if max_events is not None else scene.analysis.max_events
         if int(ck["events"]) > limit:       # its events past the limit cannot be undone
             raise TdemError(str(out), "--max-events" if max_events is not None else "analysis.max_events",
@@ -796,8 +797,7 @@ class FractureRun:
             self.final = None               # the run goes on: it had ended only at max_events
         self._drop_stale_snapshots()
         keep = set(self._snapshot_events())
-        path = self.out / REACTIONS
-        for row in (forces.read_reactions(path) if path.is_file() else []):
+        for row in _resumed_reactions(self.out / REACTIONS):
             if row[0] in keep:
                 self.reactions.setdefault(row[0], []).append(row)
 
@@ -916,6 +916,16 @@ class FractureRun:
 
 
 REACTIONS = "reactions.csv"
+
+
+def _resumed_reactions(path: Path) -> list[list]:
+    """The rows a resumed run carries on from its reactions.csv; a file edited into another
+    shape is a TdemError naming it (read before the folder is claimed, so nothing changes)."""
+    try:
+        return forces.read_reactions(path) if path.is_file() else []
+    except ValueError as exc:
+        raise TdemError(str(path), "", f"damaged run file, cannot resume ({exc})",
+                        has_value=False) from None
 
 
 def write_vtu_snapshot(folder: Path, tag: str, pipe: Pipeline, u: np.ndarray, state: np.ndarray,

@@ -52,9 +52,10 @@ def one_error(rc: int, err: str, *fragments: str) -> str:
     return lines[0]
 
 
-def run_exe(argv, timeout=120, **kwargs) -> subprocess.CompletedProcess:
+def run_exe(argv, timeout=120, extra_env=None, **kwargs) -> subprocess.CompletedProcess:
     env = {k: v for k, v in os.environ.items() if k not in ("TDEM_DEBUG", "TDEM_LOG")}
     env["CI"] = "1"
+    env.update(extra_env or {})
     return subprocess.run(TDEM + [str(a) for a in argv], capture_output=True, text=True, cwd=ROOT,
                           env=env, timeout=timeout, **kwargs)
 
@@ -457,3 +458,16 @@ def test_sweep_seed_equals_tdem_run_with_the_workers_thread_variables(tmp_path, 
     for key in sweep.TIMING_FIELDS:
         got.pop(key), want.pop(key)
     assert got == want and got["events"] == 6
+
+
+def test_a_name_the_terminal_cannot_encode_is_written_escaped(tmp_path):
+    """A scene named "béton" under an ASCII locale: the run's lines are written with the name
+    escaped and the run exits 0 (it failed as an internal error once its results were on disk)."""
+    scene = plate_scene(tmp_path, "béton.toml")
+    scene.write_text(scene.read_text().replace('name = "plate"', 'name = "béton"', 1))
+    p = run_exe(["run", scene, "-o", tmp_path / "outé"],
+                extra_env={"PYTHONIOENCODING": "ascii"})
+    assert p.returncode == 0, p.stderr
+    assert "b\\xe9ton: 5 events" in p.stdout
+    assert "results in " in p.stdout and "Traceback" not in p.stderr
+    assert (tmp_path / "outé" / "summary.json").is_file()

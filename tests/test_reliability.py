@@ -414,6 +414,21 @@ def test_corrupt_checkpoint_is_refused(tdem_cli, tmp_path, mutate, key):
     assert tree_state(out) == before
 
 
+def test_resume_refuses_a_damaged_reactions_file(tdem_cli, tmp_path):
+    """reactions.csv edited into another shape in a stopped run's folder: the resume would carry
+    its rows into the new file, so it stops with one line naming the file; nothing changes."""
+    scene_path = write_scene(tmp_path, scene_doc(setv("analysis.max_events", 8)))
+    out = tmp_path / "out"
+    rc, _, stderr = tdem_cli(["run", scene_path, "-o", out, "--max-events", "3"])
+    assert rc == 0, stderr
+    (out / "reactions.csv").write_text("event,force\n3,1.0\n")
+    before = tree_state(out)
+    rc, stdout, stderr = tdem_cli(["run", scene_path, "-o", out, "--resume"])
+    line = bounded(check_error(rc, stdout, stderr, file=out / "reactions.csv", key=None))
+    assert "damaged run file" in line and "its header is not" in line, line
+    assert tree_state(out) == before
+
+
 # ---- 7. memory, calibrate cells, scene file size
 def test_too_big_for_memory_is_refused_with_the_estimate(tdem_main, tmp_path):
     doc = scene_doc(setv("dim", 3), setv("geometry.box", [0.2, 0.1, 0.1]),

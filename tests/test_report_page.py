@@ -201,7 +201,12 @@ def test_report_of_a_folder_that_is_no_finished_run_is_refused(tmp_path, beam, c
     ("cracks.csv", "foo,bar\n1,2\n", "damaged run files (ValueError"),
     ("curve.csv", "abc", "its header is not"),
     ("curve.csv", "event,load_factor,displacement,force,beam\n1,nan,0.1,2.0,3\n",
-     "rows of 5 finite values")])
+     "rows of 5 finite values"),
+    ("reactions.csv", "garbage,here\n1,2,3\n", "reactions.csv: its header is not"),
+    ("reactions.csv", "event,load_factor,region,role,particles,Fx,Fy,Fz,Mx,My,Mz\n1,0.5,s,support\n",
+     "line 2 is not a row of 11 columns"),
+    ("reactions.csv", "event,load_factor,region,role,particles,Fx,Fy,Fz,Mx,My,Mz\n"
+     "1,0.5,s,support,3,inf,0,0,0,0,0\n", "line 2 holds a value that is not finite")])
 def test_report_of_a_run_with_damaged_files_is_refused(tmp_path, beam, capsys, name, text, says):
     """A finished run folder whose files were edited into other shapes: exit 2, one line
     naming the damage, no page written."""
