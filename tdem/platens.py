@@ -43,6 +43,7 @@ from scipy.sparse.csgraph import connected_components
 from .errors import NumericalError, TdemError
 from .laws.friction import OP_SLIP, OP_STICK
 from .prediction import FRAGMENT, Predictor
+from .solver import NotPositiveDefinite
 
 log = logging.getLogger(__name__)
 
@@ -58,6 +59,13 @@ SETTLE_LIMIT = 500              # set changes per event
 ONE_AT_A_TIME = 50              # after this many rounds, change only the worst particle a round
 FLIP_LIMIT = 4                  # changes of one particle that make the rounds one at a time, and
                                 # then that leave it stuck
+CONDENSED_AFTER = 1             # rounds of full solves with changes before the condensed settle
+CONDENSED_ROWS = 3000           # at most this many platen lateral dofs settle on the condensed
+                                # system (one solve each per settle); more settle by full rounds
+PREDICT_TOL = 1e-8              # the condensed fixed point's relative error it may keep
+SIGN_TRIES = 4                  # sign patterns of the normal reactions the direct solve tries
+CONDENSED_ENTRIES = 25_000_000  # and its solves (free dofs x lateral dofs) at most this many
+                                # floats (200 MB)
 
 
 class _Locked(Exception):
@@ -68,6 +76,11 @@ class _Locked(Exception):
     def __init__(self, particle: int):
         super().__init__(particle)
         self.particle = particle
+
+
+class _Unsettled(Exception):
+    """The condensed system cannot settle a set (its friction magnitudes found by no sign
+    pattern, or too inexact to tell): the full rounds take over."""
 
 
 def predictor(model, dofmap, analysis=None, file: str = "scene", **knobs) -> Predictor:
@@ -175,7 +188,10 @@ class FrictionPredictor(Predictor):
         t = perf_counter()
         factor = self.tracked_factor()
         term = self._spring_term(np.array([k]), self.stick_k - self.slip_k)
-        (factor.downdate if kind == OP_SLIP else factor.update)(*term)
+        try:
+            (factor.downdate if kind == OP_SLIP else factor.update)(*term)
+        except NotPositiveDefinite:    # the stiff spring's downdate, in round-off: K afresh
+            self._refactor_after_failed_downdate()
         st.timers["downdate"] += perf_counter() - t
 
     # ------------------------------------------------------------------ solves
@@ -235,39 +251,141 @@ class FrictionPredictor(Predictor):
         return ev
 
     def fresh_solve(self):
-        """The unit solution with the stick/slip set settled (module docstring)."""
-        flips = np.zeros(len(self.platen), dtype=np.int64)    # changes per particle
-        locked = np.zeros(len(self.platen), dtype=bool)        # stuck for this settle
-        single = False                 # one change a round (after the simultaneous rounds cycled)
-        for round_ in range(SETTLE_LIMIT):
+        """The unit solution with the stick/slip set settled (module docstring). The first round
+        that finds a particle out of its law settles the set on the condensed system of the
+        platens' lateral dofs (``_condensed_settle``); the factor then takes only the net
+        changes, and the rounds here go on from that set until a full solve confirms it."""
+        settle = _Settle(len(self.platen))
+        condensed = False
+        while settle.round < SETTLE_LIMIT:
             try:
                 u, ev = super().fresh_solve()
             except _Locked as exc:     # its friction feeds its own normal reaction: it locks
-                locked[exc.particle] = True
+                settle.locked[exc.particle] = True
                 self.platen_flip(OP_STICK, exc.particle)
                 self.slip_changes += 1
+                settle.round += 1
                 continue
-            slip, stick = self._violations(u, ev)
-            slip = slip[~locked[slip]]
-            if single:                 # cycling at its cone's edge: a particle stays stuck
-                slip = slip[flips[slip] < FLIP_LIMIT]
+            slip, stick = settle.wanted(*self._violations(u, ev))
             if not len(slip) and not len(stick):
-                edge = (flips >= FLIP_LIMIT) if single else np.zeros_like(locked)
-                self.held_at_edge = max(self.held_at_edge, int(np.sum(edge | locked)))
+                self.held_at_edge = max(self.held_at_edge, settle.held())
                 return u, ev
-            if not single and (round_ >= ONE_AT_A_TIME or np.any(flips >= FLIP_LIMIT)):
-                single, flips[:] = True, 0
-            if single:                 # the worst first, one at a time
-                slip, stick = (slip[:1], stick[:0]) if len(slip) else (slip, stick[:1])
+            if not condensed and settle.round >= CONDENSED_AFTER:
+                condensed = True       # settle on the platens' dofs, then confirm it here
+                if self._condensed_settle(u, ev, settle):
+                    continue
+            slip, stick = settle.step(slip, stick)
             for k in stick:
                 self.platen_flip(OP_STICK, int(k))
             for k in slip:
                 self.platen_flip(OP_SLIP, int(k))
-            flips[slip] += 1
-            flips[stick] += 1
+            settle.count(slip, stick)
             self.slip_changes += len(slip) + len(stick)
         raise NumericalError(f"the platens' stick/slip set did not settle in {SETTLE_LIMIT} rounds "
                              f"at event {self.state.events + 1}")
+
+    # ------------------------------------------------------------------ the condensed settle
+    def _condensed_settle(self, u: np.ndarray, ev, settle: "_Settle") -> bool:
+        """Settle the stick/slip set on the platens' lateral dofs alone, from the solution u of
+        the current set S0 (whose factor K0 holds S0's springs), then hand the factor the net
+        changes (each one up/downdate, logged as the rounds log theirs). With Z = K0^-1 E (E:
+        the unit vectors of the m lateral rows), C = E^T Z and N = K_nf Z (the platens' normal
+        reactions per unit lateral load, K_nf the rows of their normal dofs), a set S differs
+        from S0 by the springs of the particles that changed, taken as loads: its lateral
+        displacements v solve (I - Delta C Sigma) v = v_b + C l, its normal reactions are
+        r_b + N (l + Delta Sigma v), l the friction loads, Delta the stick spring less the slip
+        one, Sigma +1 on rows whose particle slips now and stuck in S0, -1 the other way round.
+        The rounds, their one-at-a-time phase, the locks and the friction's fixed point are
+        those of fresh_solve, on m unknowns instead of a solve each. False, and nothing
+        changed, where the condensed rounds do not settle."""
+        influence = self._influence()
+        if influence is None:
+            return False
+        c, n = influence
+        rows = self.platen_rows.ravel()
+        l0 = self._load[rows]
+        v_b = u[self.platen][:, self.lateral].ravel() - c @ l0
+        r_b = ev.forces[self.platen, self.axis] - n @ l0
+        sys = _Condensed(self, c, n, v_b, r_b)
+        slip0, dir0 = self.slip.copy(), self.slip_dir.copy()
+        trial = settle.copy()
+        slip, dirs = slip0.copy(), dir0.copy()
+        changes = 0
+        while trial.round < SETTLE_LIMIT:
+            try:
+                v, rn = sys.solve(slip, dirs, slip0)
+            except _Unsettled:         # the full rounds go on from the set as it was
+                return False
+            over, back = self._violations_of(v.reshape(len(self.platen), -1), rn, slip, dirs)
+            s_on, s_off = trial.wanted(over, back)
+            if not len(s_on) and not len(s_off):
+                break
+            s_on, s_off = trial.step(s_on, s_off)
+            slip[s_off] = False
+            slip[s_on] = True
+            trial.count(s_on, s_off)
+            changes += len(s_on) + len(s_off)
+        else:
+            return False
+        for k in np.flatnonzero(slip0 & ~slip):
+            self.platen_flip(OP_STICK, int(k))
+        for k in np.flatnonzero(~slip0 & slip):
+            self.platen_flip(OP_SLIP, int(k))
+        self.slip_dir[:] = dirs
+        self.slip_changes += changes
+        settle.take(trial)
+        return True
+
+    def _influence(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(C, N) of the current factor: the lateral displacements (m, m) and the normal
+        reactions (P, m) per unit lateral load on each of the platens' m lateral rows (one
+        solve a row), kept while the factor stays as it is (the op log's length and the
+        factor's identity); None where the platens have more rows than the condensed system
+        takes (CONDENSED_ROWS, CONDENSED_ENTRIES)."""
+        m = self.platen_rows.size
+        if m > CONDENSED_ROWS or m * len(self.dofmap.free) > CONDENSED_ENTRIES:
+            return None
+        key = (id(self.factor), len(self.state.ops))
+        if self._influence_of[0] == key:
+            return self._influence_of[1]
+        t = perf_counter()
+        rows = self.platen_rows.ravel()
+        e = np.zeros((len(self.dofmap.free), m))
+        e[rows, np.arange(m)] = 1.0
+        z = self.tracked_factor().solve(e)
+        self.state.timers["solve"] += perf_counter() - t
+        self._influence_of = (key, (z[rows], self._normal_rows() @ z))
+        return self._influence_of[1]
+
+    _influence_of: tuple = (None, None)
+
+    def _normal_rows(self) -> sp.csr_matrix:
+        """K_nf: the rows of K at the platen particles' normal dofs on the free dofs (their
+        normal reactions are K_nf u_f + their imposed part), from the beams the kernels' forces
+        count (intact ones at the platen particles)."""
+        from .assembly import assemble
+        lat, nd = self.model.lattice, self.dofmap.nd
+        at = np.zeros(lat.particle_count, dtype=bool)
+        at[self.platen] = True
+        beams = (self.state.beam_state == 0) & at[lat.beam_nodes].any(axis=1)
+        k = assemble(self.current_model(), beams).tocsr()
+        return k[self.platen * nd + self.axis][:, self.dofmap.free]
+
+    def _violations_of(self, lat: np.ndarray, rn: np.ndarray, slip: np.ndarray,
+                       dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """_violations of a set given by ``slip`` and ``dirs`` (the latter updated for the
+        particles that slip), from lateral displacements ``lat`` (P, dim - 1) and normal
+        reactions ``rn`` (P,)."""
+        rn = np.abs(rn)
+        ft = self.stick_k * np.linalg.norm(lat, axis=1)
+        over = ~slip & (ft > self.mu * rn * (1.0 + SLIP_TOL))
+        excess = ft - self.mu * rn
+        s = np.flatnonzero(over)
+        s = s[np.lexsort((s, -excess[s]))]
+        back = np.flatnonzero(slip & (np.sum(lat * dirs, axis=1) < 0))
+        for k in s:
+            dirs[k] = lat[k] / np.linalg.norm(lat[k])
+        return s, back
 
     def residual(self, forces: np.ndarray, u: np.ndarray) -> float:
         """As Predictor's, with the forces of the fragments' beams added to the kernels' (which
@@ -296,15 +414,118 @@ class FrictionPredictor(Predictor):
     def _violations(self, u: np.ndarray, ev) -> tuple[np.ndarray, np.ndarray]:
         """(stick particles beyond their cone, worst first; slipping particles whose lateral
         displacement turned against their slip direction)."""
-        lat = u[self.platen][:, self.lateral]
-        rn = np.abs(ev.forces[self.platen, self.axis])
-        ft = self.stick_k * np.linalg.norm(lat, axis=1)
-        over = ~self.slip & (ft > self.mu * rn * (1.0 + SLIP_TOL))
-        excess = ft - self.mu * rn
-        slip = np.flatnonzero(over)
-        slip = slip[np.lexsort((slip, -excess[slip]))]
-        back = self.slip & (np.sum(lat * self.slip_dir, axis=1) < 0)
-        stick = np.flatnonzero(back)
-        for k in slip:
-            self.slip_dir[k] = lat[k] / np.linalg.norm(lat[k])
+        return self._violations_of(u[self.platen][:, self.lateral],
+                                   ev.forces[self.platen, self.axis], self.slip, self.slip_dir)
+
+
+class _Settle:
+    """The bookkeeping of one settle's rounds: changes per particle, the locked particles, the
+    one-at-a-time phase, the rounds so far."""
+
+    def __init__(self, count: int) -> None:
+        self.flips = np.zeros(count, dtype=np.int64)      # changes per particle
+        self.locked = np.zeros(count, dtype=bool)          # stuck for this settle
+        self.single = False            # one change a round (after the simultaneous rounds cycled)
+        self.round = 0
+
+    def copy(self) -> "_Settle":
+        out = _Settle(len(self.flips))
+        out.take(self)
+        return out
+
+    def take(self, other: "_Settle") -> None:
+        self.flips, self.locked = other.flips.copy(), other.locked.copy()
+        self.single, self.round = other.single, other.round
+
+    def wanted(self, slip: np.ndarray, stick: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The violations found that may change: none of a locked particle's slips, none of
+        one at its cone's edge once one at a time (nothing changes here)."""
+        slip = slip[~self.locked[slip]]
+        if self.single:                # cycling at its cone's edge: a particle stays stuck
+            slip = slip[self.flips[slip] < FLIP_LIMIT]
         return slip, stick
+
+    def step(self, slip: np.ndarray, stick: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The changes this round makes of the wanted ones (not none): all at once, or after
+        the rounds cycled one at a time, the worst first; the round counted."""
+        if not self.single and (self.round >= ONE_AT_A_TIME or np.any(self.flips >= FLIP_LIMIT)):
+            self.single, self.flips[:] = True, 0
+        if self.single:                # the worst first, one at a time
+            slip, stick = (slip[:1], stick[:0]) if len(slip) else (slip, stick[:1])
+        self.round += 1
+        return slip, stick
+
+    def count(self, slip: np.ndarray, stick: np.ndarray) -> None:
+        self.flips[slip] += 1
+        self.flips[stick] += 1
+
+    def held(self) -> int:
+        """Particles this settle kept stuck at their cone's edge or locked."""
+        edge = (self.flips >= FLIP_LIMIT) if self.single else np.zeros_like(self.locked)
+        return int(np.sum(edge | self.locked))
+
+
+class _Condensed:
+    """The stick/slip problem on the platens' lateral dofs (FrictionPredictor._condensed_settle):
+    lateral displacements and normal reactions of a set, its friction magnitudes the fixed point
+    m = mu |R_n| by Anderson's method as in FrictionPredictor._solve_once."""
+
+    def __init__(self, pred: FrictionPredictor, c, n, v_b, r_b) -> None:
+        self.pred, self.c, self.n, self.v_b, self.r_b = pred, c, n, v_b, r_b
+        self.delta = pred.stick_k - pred.slip_k
+        self.per = len(pred.lateral)
+
+    def solve(self, slip: np.ndarray, dirs: np.ndarray, slip0: np.ndarray):
+        """(v (m,), R_n (P,)) of the set ``slip`` with directions ``dirs``."""
+        import scipy.linalg as sla
+        p = self.pred
+        sigma = np.repeat(slip.astype(float) - slip0.astype(float), self.per)
+        a = np.eye(len(sigma)) - self.delta * self.c * sigma[None, :]
+        lu = sla.lu_factor(a, check_finite=False)
+        s = np.flatnonzero(slip)
+
+        def state(x):
+            load = np.zeros(len(sigma))
+            load.reshape(-1, self.per)[s] = -x[:, None] * dirs[s]
+            v = sla.lu_solve(lu, self.v_b + self.c @ load, check_finite=False)
+            rn = self.r_b + self.n @ (load + self.delta * sigma * v)
+            return v, rn
+
+        v, rn = state(np.zeros(len(s)))
+        if not len(s):
+            return v, rn
+        x = p.mu * np.abs(rn[s])
+        direct = self._direct(lu, sigma, s, dirs, rn, x)
+        if direct is None:
+            raise _Unsettled
+        v, rn = state(direct)
+        g = p.mu * np.abs(rn[s])
+        if np.max(np.abs(g - direct)) > PREDICT_TOL * max(float(np.max(g)), 1e-300):
+            raise _Unsettled       # the springs' changes cancel too much of C to say
+        return v, rn
+
+    def _direct(self, lu, sigma, s, dirs, rn0, x0):
+        """The friction magnitudes of the slipping particles s as one linear solve: with the
+        normal reactions' signs held, x = mu |r(x)| is affine (r(x) = rn0 + M x); the signs
+        of r at the solution must be those assumed (up to SIGN_TRIES guesses), else None (the
+        fixed point then goes by Anderson's iterations)."""
+        import scipy.linalg as sla
+        m, k = len(sigma), len(s)
+        cols = np.zeros((m, k))             # the lateral load of a unit magnitude at each of s
+        cols.reshape(-1, self.per, k)[s, :, np.arange(k)] = -dirs[s]
+        v = sla.lu_solve(lu, self.c @ cols, check_finite=False)
+        big = (self.n @ (cols + self.delta * sigma[:, None] * v))[s]     # (k, k): d r_s / d x
+        sign = np.sign(rn0[s] + big @ x0)
+        for _ in range(SIGN_TRIES):
+            sign[sign == 0] = 1.0
+            a = np.eye(k) - self.pred.mu * sign[:, None] * big
+            try:
+                x = np.linalg.solve(a, self.pred.mu * sign * rn0[s])
+            except np.linalg.LinAlgError:
+                return None
+            r = rn0[s] + big @ x
+            now = np.sign(r)
+            if np.all((now == sign) | (r == 0)) and np.all(x >= 0):
+                return x
+            sign = now
+        return None

@@ -166,3 +166,55 @@ def test_a_fragment_turned_by_the_platens_counts_in_the_drift_residual():
     k, free = pred.current_k_ff(), pred.dofmap.free
     ref = np.linalg.norm(k @ u.ravel()[free] - pred._load - pred.state.rhs) / np.linalg.norm(pred.state.rhs)
     assert res == pytest.approx(ref, rel=1e-3)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_the_condensed_settle_follows_the_full_rounds(dim, monkeypatch):
+    """The stick/slip set settled on the platens' lateral dofs (the condensed system) is the one
+    the rounds of full solves find: the same curve (here equal to 1e-9; asserted to 0.1 % of the
+    peak, the settle's near-ties being round-off's to decide), with fewer full solves."""
+    from tdem import platens
+    from tdem.material import _strength_loop
+    runs = {}
+    for rows in (platens.CONDENSED_ROWS, 0):          # 0: every round a full solve
+        monkeypatch.setattr(platens, "CONDENSED_ROWS", rows)
+        pred = predictor(cube(dim=dim))
+        solves = [0]
+        once = FrictionPredictor._solve_once
+
+        def counted(self, once=once, solves=solves):
+            solves[0] += 1
+            return once(self)
+        monkeypatch.setattr(FrictionPredictor, "_solve_once", counted)
+        curve, reason, _ = _strength_loop(pred, 3000, 0.5)
+        monkeypatch.setattr(FrictionPredictor, "_solve_once", once)
+        runs[rows] = (curve, reason, solves[0] / len(curve), pred)
+    (a, ra, sa, pa), (b, rb, sb, pb) = runs.values()
+    assert ra == rb and abs(len(a) - len(b)) <= 0.05 * len(b)
+    assert a[:, 3].max() == pytest.approx(b[:, 3].max(), rel=1e-3)
+    assert pa.slip_changes > 100 and sa < 0.75 * sb        # the settles happened, condensed
+    for p in (pa, pb):
+        assert p.state.max_residual <= p.residual_tol
+
+
+def test_a_spring_downdate_lost_in_round_off_refactorizes(monkeypatch):
+    """A stiff spring's downdate (a particle starts to slip) that loses positive definiteness in
+    round-off is followed by a fresh factorization, as a beam's is: the run goes on, exact."""
+    from tdem.solver import Factor, NotPositiveDefinite
+    pred = predictor(cube())
+    calls = [0]
+    real = Factor.downdate
+
+    def failing(self, rows, c, delta=None):
+        calls[0] += 1
+        if calls[0] == 3 and len(rows) == 1:          # a 2D spring: one lateral row
+            raise NotPositiveDefinite("made to fail")
+        return real(self, rows, c, delta)
+    monkeypatch.setattr(Factor, "downdate", failing)
+    for _ in range(60):
+        pred.step()
+    assert calls[0] > 3 and pred.state.refactorizations >= 1
+    assert pred.state.max_residual < 1e-8
+    u, _ = pred.solve_drift()
+    fresh = spla.spsolve(pred.current_k_ff().tocsc(), pred.state.rhs + pred._load)
+    assert np.max(np.abs(u.ravel()[pred.dofmap.free] - fresh)) <= 1e-8 * np.max(np.abs(fresh))
