@@ -24,10 +24,9 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT))
+from tdem.studies.report import machine, machine_line, render, replace_section
 
-from tdem.studies.report import machine, machine_line, render, replace_section  # noqa: E402
+ROOT = Path(__file__).resolve().parents[2]
 
 CUBE, CELLS = 0.15, {2: 15, 3: 5}
 
