@@ -59,7 +59,9 @@ SETTLE_LIMIT = 500              # set changes per event
 ONE_AT_A_TIME = 50              # after this many rounds, change only the worst particle a round
 FLIP_LIMIT = 4                  # changes of one particle that make the rounds one at a time, and
                                 # then that leave it stuck
-CONDENSED_AFTER = 1             # rounds of full solves with changes before the condensed settle
+CONDENSED_AFTER = 0.125         # the condensed settle starts once a settle's fixed-point solves
+                                # reach this share of the condensed system's m solves (each
+                                # carries a force evaluation, several times a plain solve)
 CONDENSED_ROWS = 3000           # at most this many platen lateral dofs settle on the condensed
                                 # system (one solve each per settle); more settle by full rounds
 PREDICT_TOL = 1e-8              # the condensed fixed point's relative error it may keep
@@ -121,6 +123,7 @@ class FrictionPredictor(Predictor):
         self.slip_dir = np.zeros((len(self.platen), dim - 1))
         self.slip_changes = 0                  # set changes over the run (summary)
         self.held_at_edge = 0                  # most particles one settle kept stuck at their cone
+        self.full_solves = 0                   # the friction fixed points' solves with the factor
         self._load = np.zeros(len(dofmap.free))     # the friction forces of the last solve
         super().__init__(model, dofmap, analysis, file, **(knobs | {"platens": "friction"}))
 
@@ -216,6 +219,7 @@ class FrictionPredictor(Predictor):
         x = self.mu * np.abs(ev.forces[self.platen[s], self.axis])
         xs, gs = [], []
         for _ in range(FIXED_LIMIT):
+            self.full_solves += 1
             load = np.zeros(len(self.dofmap.free))
             load[self.platen_rows[s].ravel()] = (-x[:, None] * d).ravel()
             t = perf_counter()
@@ -251,12 +255,13 @@ class FrictionPredictor(Predictor):
         return ev
 
     def fresh_solve(self):
-        """The unit solution with the stick/slip set settled (module docstring). The first round
-        that finds a particle out of its law settles the set on the condensed system of the
-        platens' lateral dofs (``_condensed_settle``); the factor then takes only the net
-        changes, and the rounds here go on from that set until a full solve confirms it."""
+        """The unit solution with the stick/slip set settled (module docstring). Once the rounds
+        of a settle have taken CONDENSED_AFTER x m fixed-point solves, the set settles on the
+        condensed system of the platens' m lateral dofs (``_condensed_settle``); the factor
+        then takes only the net changes, and the rounds here go on from that set until a full
+        solve confirms it."""
         settle = _Settle(len(self.platen))
-        condensed = False
+        condensed, start = False, self.full_solves
         while settle.round < SETTLE_LIMIT:
             try:
                 u, ev = super().fresh_solve()
@@ -270,7 +275,7 @@ class FrictionPredictor(Predictor):
             if not len(slip) and not len(stick):
                 self.held_at_edge = max(self.held_at_edge, settle.held())
                 return u, ev
-            if not condensed and settle.round >= CONDENSED_AFTER:
+            if not condensed and self.full_solves - start >= CONDENSED_AFTER * self.platen_rows.size:
                 condensed = True       # settle on the platens' dofs, then confirm it here
                 if self._condensed_settle(u, ev, settle):
                     continue
