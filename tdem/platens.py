@@ -59,9 +59,10 @@ SETTLE_LIMIT = 500              # set changes per event
 ONE_AT_A_TIME = 50              # after this many rounds, change only the worst particle a round
 FLIP_LIMIT = 4                  # changes of one particle that make the rounds one at a time, and
                                 # then that leave it stuck
-CONDENSED_AFTER = 0.125         # the condensed settle starts once a settle's fixed-point solves
-                                # reach this share of the condensed system's m solves (each
-                                # carries a force evaluation, several times a plain solve)
+CONDENSED_AFTER = 0.125         # the condensed settle starts after a round of changes, once the
+                                # settle's fixed-point solves reach this share of the condensed
+                                # system's m solves (each carries a force evaluation, several
+                                # times a plain solve)
 CONDENSED_ROWS = 3000           # at most this many platen lateral dofs settle on the condensed
                                 # system (one solve each per settle); more settle by full rounds
 PREDICT_TOL = 1e-8              # the condensed fixed point's relative error it may keep
@@ -256,10 +257,10 @@ class FrictionPredictor(Predictor):
 
     def fresh_solve(self):
         """The unit solution with the stick/slip set settled (module docstring). Once the rounds
-        of a settle have taken CONDENSED_AFTER x m fixed-point solves, the set settles on the
-        condensed system of the platens' m lateral dofs (``_condensed_settle``); the factor
-        then takes only the net changes, and the rounds here go on from that set until a full
-        solve confirms it."""
+        of a settle have made changes and taken CONDENSED_AFTER x m fixed-point solves, the set
+        settles on the condensed system of the platens' m lateral dofs (``_condensed_settle``);
+        the factor then takes only the net changes, and the rounds here go on from that set
+        until a full solve confirms it."""
         settle = _Settle(len(self.platen))
         condensed, start = False, self.full_solves
         while settle.round < SETTLE_LIMIT:
@@ -275,7 +276,8 @@ class FrictionPredictor(Predictor):
             if not len(slip) and not len(stick):
                 self.held_at_edge = max(self.held_at_edge, settle.held())
                 return u, ev
-            if not condensed and self.full_solves - start >= CONDENSED_AFTER * self.platen_rows.size:
+            if not condensed and settle.round >= 1 and \
+                    self.full_solves - start >= CONDENSED_AFTER * self.platen_rows.size:
                 condensed = True       # settle on the platens' dofs, then confirm it here
                 if self._condensed_settle(u, ev, settle):
                     continue
