@@ -7,8 +7,8 @@ The 150 mm cube of tools/validate/platens.py (2D 15^2 cells of 10 mm, 3D 5^3 cel
 in compression between platens with friction mu, for the C30 tables of scenes/concrete/ under
 both criteria (c30_{2,3}d.toml, c30_{2,3}d_traction.toml), each seed run to the calibration's
 force drop twice, alternately: with the condensed settle (tdem.platens.FrictionPredictor, as
-shipped) and with every round a full solve (tdem.platens.CONDENSED_ROWS = 0, the settle as it
-was before the condensed system). Per run: events, stop, peak force, the process's CPU time
+shipped) and with every round a full solve (tdem.platens.CONDENSED_ROWS = 0: the
+settle without the condensed system). Per run: events, stop, peak force, the process's CPU time
 (time.process_time: every thread), the full solves of the friction fixed point
 (FrictionPredictor._solve_once calls), refactorizations and set changes; per pair, the peaks'
 relative difference and the largest difference of the two curves' forces over their common
