@@ -314,9 +314,8 @@ class FrictionPredictor(Predictor):
         v_b = u[self.platen][:, self.lateral].ravel() - c @ l0
         r_b = ev.forces[self.platen, self.axis] - n @ l0
         sys = _Condensed(self, c, n, v_b, r_b)
-        slip0, dir0 = self.slip.copy(), self.slip_dir.copy()
+        slip0, slip, dirs = self.slip.copy(), self.slip.copy(), self.slip_dir.copy()
         trial = settle.copy()
-        slip, dirs = slip0.copy(), dir0.copy()
         changes = 0
         while trial.round < SETTLE_LIMIT:
             try:
@@ -475,7 +474,7 @@ class _Settle:
 class _Condensed:
     """The stick/slip problem on the platens' lateral dofs (FrictionPredictor._condensed_settle):
     lateral displacements and normal reactions of a set, its friction magnitudes the fixed point
-    m = mu |R_n| by Anderson's method as in FrictionPredictor._solve_once."""
+    m = mu |R_n| as one linear solve (``_direct``); _Unsettled where that cannot be had."""
 
     def __init__(self, pred: FrictionPredictor, c, n, v_b, r_b) -> None:
         self.pred, self.c, self.n, self.v_b, self.r_b = pred, c, n, v_b, r_b
@@ -514,8 +513,7 @@ class _Condensed:
     def _direct(self, lu, sigma, s, dirs, rn0, x0):
         """The friction magnitudes of the slipping particles s as one linear solve: with the
         normal reactions' signs held, x = mu |r(x)| is affine (r(x) = rn0 + M x); the signs
-        of r at the solution must be those assumed (up to SIGN_TRIES guesses), else None (the
-        fixed point then goes by Anderson's iterations)."""
+        of r at the solution must be those assumed (up to SIGN_TRIES guesses), else None."""
         import scipy.linalg as sla
         m, k = len(sigma), len(s)
         cols = np.zeros((m, k))             # the lateral load of a unit magnitude at each of s

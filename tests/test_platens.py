@@ -202,18 +202,19 @@ def test_a_spring_downdate_lost_in_round_off_refactorizes(monkeypatch):
     round-off is followed by a fresh factorization, as a beam's is: the run goes on, exact."""
     from tdem.solver import Factor, NotPositiveDefinite
     pred = predictor(cube())
-    calls = [0]
+    springs = [0]                                     # spring downdates so far
     real = Factor.downdate
 
     def failing(self, rows, c, delta=None):
-        calls[0] += 1
-        if calls[0] == 3 and len(rows) == 1:          # a 2D spring: one lateral row
-            raise NotPositiveDefinite("made to fail")
+        if len(rows) == 1:                            # a 2D spring: one lateral row
+            springs[0] += 1
+            if springs[0] == 2:
+                raise NotPositiveDefinite("made to fail")
         return real(self, rows, c, delta)
     monkeypatch.setattr(Factor, "downdate", failing)
     for _ in range(60):
         pred.step()
-    assert calls[0] > 3 and pred.state.refactorizations >= 1
+    assert springs[0] > 2 and pred.state.refactorizations >= 1
     assert pred.state.max_residual < 1e-8
     u, _ = pred.solve_drift()
     fresh = spla.spsolve(pred.current_k_ff().tocsc(), pred.state.rhs + pred._load)
